@@ -1,0 +1,91 @@
+"""The ``course-rl`` command.
+
+Each sub-command lives in its own module, imported only when it runs (so
+``course-rl --help`` is instant).  A command module provides
+
+    add_arguments(parser: argparse.ArgumentParser) -> None
+    run(args: argparse.Namespace) -> int          # the exit code
+
+Usage errors (an unknown command or option, a bad value) print one line
+``course-rl: error: ...`` and exit 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+#: name -> (module, one-line help).  The grading commands live with the
+#: autograder, which ships next to the library in a checkout and a handout.
+COMMANDS: dict[str, tuple[str, str]] = {
+    "demo": ("course_rl.demos.cli", "run a demo (default: the policy-evaluation example)"),
+    "check": ("autograder.cli_check", "check your exercises against the public tests"),
+    "grade": ("autograder.cli_grade", "grade submissions (instructors): Gradescope JSON, gradebook CSV"),
+    "build": ("course_rl.build", "regenerate exercises/ (student stubs) from solutions/ (course authors)"),
+    "notebooks": ("course_rl.notebooks", "generate the exercise notebooks"),
+    "gradescope-bundle": ("autograder.gradescope", "write the autograder zip that Gradescope takes"),
+    "handout": ("autograder.handout", "write the student distribution (no solutions, no hidden tests)"),
+    "envs": ("course_rl.envs.cli", "list the catalog of small MDPs"),
+}
+
+
+class _OneLineParser(argparse.ArgumentParser):
+    """argparse, but a usage error is a single line on stderr and exit 2."""
+
+    def error(self, message: str):  # noqa: D401 - argparse API
+        self.exit(2, f"course-rl: error: {message} (see '{self.prog} --help')\n")
+
+
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    parser = _OneLineParser(
+        prog="course-rl",
+        description="Interactive tabular RL exercises: demos, checks, grading, notebooks.",
+        epilog="Start with:  course-rl demo policy-evaluation",
+    )
+    from course_rl import __version__
+
+    parser.add_argument("--version", action="version", version=f"course-rl {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_OneLineParser)
+    for name, (module_name, help_text) in COMMANDS.items():
+        command_parser = sub.add_parser(name, help=help_text, description=help_text)
+        if name == command:
+            _load(module_name).add_arguments(command_parser)
+    return parser
+
+
+def _load(module_name: str):
+    try:
+        return importlib.import_module(module_name)
+    except ModuleNotFoundError as error:
+        if error.name and module_name.startswith(error.name):
+            raise SystemExit(f"course-rl: error: this installation lacks {module_name} ({error})") from None
+        raise
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    # Find the command (first non-option word) so that only its module is imported.
+    command = next((word for word in argv if not word.startswith("-")), None)
+    if command is not None and command not in COMMANDS:
+        sys.stderr.write(
+            f"course-rl: error: unknown command {command!r}; choose from {', '.join(COMMANDS)}\n"
+        )
+        return 2
+    parser = build_parser(command)
+    args = parser.parse_args(argv)
+    if args.command is None:
+        parser.print_help()
+        return 0
+    module_name = COMMANDS[args.command][0]
+    try:
+        return int(_load(module_name).run(args) or 0)
+    except KeyboardInterrupt:
+        sys.stderr.write("course-rl: interrupted\n")
+        return 130
+    except BrokenPipeError:
+        return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,146 @@
+"""``TabularEnv``: a real ``gymnasium.Env`` that simulates any ``TabularMDP``.
+
+Observation and action spaces are ``Discrete(S)`` and ``Discrete(A)``.
+
+* ``reset(seed=None)`` draws s_0 ~ ``mdp.initial``; ``info = {"prob": p(s_0)}``.
+* ``step(a)`` draws s' ~ p(.|s, a), pays ``outcome_rewards[s, a, s']`` (or
+  ``r(s, a)`` when the model has none), and returns
+  ``(s', reward, terminated, truncated=False, info)`` with ``terminated`` True on
+  entering a terminal state and ``info = {"prob": p(s'|s, a)}``.  Time limits
+  come from Gymnasium's ``TimeLimit`` wrapper (``gymnasium.make`` adds it from
+  each catalog entry's ``max_episode_steps``).
+* All randomness comes from ``self.np_random``, seeded by ``reset(seed=...)``.
+
+A step is a table lookup and one categorical sample: the cumulative transition
+table is precomputed, and a uniform draw is located in it by a search on a
+row of at most S numbers.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from course_rl.mdp import TabularMDP
+
+
+class TabularEnv(gym.Env):
+    """Simulator of a ``TabularMDP``; see the module docstring."""
+
+    metadata = {"render_modes": ["ansi", "rgb_array"], "render_fps": 4}
+
+    def __init__(self, mdp: TabularMDP, render_mode: str | None = None) -> None:
+        if not isinstance(mdp, TabularMDP):
+            raise TypeError(f"TabularEnv needs a TabularMDP; got {type(mdp).__name__}")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(
+                f"unknown render_mode {render_mode!r}; choose from {self.metadata['render_modes']} or None"
+            )
+        self.mdp = mdp
+        self.render_mode = render_mode
+        self.observation_space = spaces.Discrete(mdp.n_states)
+        self.action_space = spaces.Discrete(mdp.n_actions)
+        # Precomputed tables: cumulative p(.|s,a) for sampling, outcome rewards,
+        # terminal flags, as plain Python lists/arrays for cheap indexing.
+        cumulative = np.cumsum(mdp.P, axis=2)
+        cumulative[:, :, -1] = 1.0  # guard against round-off leaving u > last entry
+        self._cumulative = cumulative
+        self._rewards = np.asarray(mdp.reward_table(), dtype=float)
+        self._terminal = mdp.terminal.tolist()
+        self._initial_cumulative = np.cumsum(mdp.initial)
+        self._initial_cumulative[-1] = 1.0
+        self._P = mdp.P
+        self.s: int | None = None
+        self.last_action: int | None = None
+
+    # ------------------------------------------------------------------ API
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        u = self.np_random.random()
+        self.s = int(np.searchsorted(self._initial_cumulative, u, side="right"))
+        self.last_action = None
+        return self.s, {"prob": float(self.mdp.initial[self.s])}
+
+    def step(self, action):
+        if self.s is None:
+            raise RuntimeError("call reset() before step()")
+        a = int(action)
+        if not 0 <= a < self.mdp.n_actions:
+            raise ValueError(f"action {action!r} is not in Discrete({self.mdp.n_actions})")
+        s = self.s
+        row = self._cumulative[s, a]
+        s_next = int(row.searchsorted(self.np_random.random(), side="right"))
+        reward = float(self._rewards[s, a, s_next])
+        self.s = s_next
+        self.last_action = a
+        terminated = self._terminal[s_next]
+        return s_next, reward, terminated, False, {"prob": float(self._P[s, a, s_next])}
+
+    def render(self):
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; pass render_mode='ansi' or 'rgb_array'")
+            return None
+        if self.render_mode == "ansi":
+            return render_text(self.mdp, self.s, self.last_action)
+        return render_rgb(self.mdp, self.s)
+
+
+# ---------------------------------------------------------------- rendering
+def render_text(mdp: TabularMDP, state: int | None, last_action: int | None = None) -> str:
+    """A text picture: the grid with the agent as ``@`` (or a state line without a grid)."""
+    lines = []
+    if last_action is not None:
+        lines.append(f"  ({mdp.action_names[last_action]})")
+    if mdp.grid is None:
+        lines.append(f"state {state if state is not None else '-'}: "
+                     f"{mdp.state_names[state] if state is not None else '(not reset)'}")
+        return "\n".join(lines) + "\n"
+    grid = mdp.grid
+    labels = dict(grid.labels or {})
+    for row in range(grid.n_rows):
+        chars = []
+        for col in range(grid.n_cols):
+            s = grid.state_at(row, col)
+            if (row, col) in grid.walls or s is None:
+                chars.append("#")
+            elif s == state:
+                chars.append("@")
+            else:
+                chars.append(labels.get((row, col), "."))
+        lines.append("".join(chars))
+    return "\n".join(lines) + "\n"
+
+
+def render_rgb(mdp: TabularMDP, state: int | None, cell_pixels: int = 32) -> np.ndarray:
+    """An RGB image (H, W, 3) uint8: cells coloured by kind, the agent as a red square."""
+    colours = {"wall": (60, 60, 60), "free": (235, 235, 235), "terminal": (120, 200, 120),
+               "H": (70, 110, 200), "agent": (220, 40, 40)}
+    if mdp.grid is None:  # a row of cells, one per state
+        n_rows, n_cols = 1, mdp.n_states
+        cells = [(0, s) for s in range(mdp.n_states)]
+        walls: frozenset = frozenset()
+        labels: dict = {}
+    else:
+        n_rows, n_cols = mdp.grid.n_rows, mdp.grid.n_cols
+        cells, walls, labels = list(mdp.grid.cells), mdp.grid.walls, dict(mdp.grid.labels or {})
+    image = np.zeros((n_rows * cell_pixels, n_cols * cell_pixels, 3), dtype=np.uint8)
+    image[:] = colours["wall"]
+
+    def fill(row, col, colour, margin=1):
+        y0, x0 = row * cell_pixels + margin, col * cell_pixels + margin
+        image[y0:y0 + cell_pixels - 2 * margin, x0:x0 + cell_pixels - 2 * margin] = colour
+
+    for s, (row, col) in enumerate(cells):
+        if (row, col) in walls:
+            continue
+        kind = "terminal" if mdp.terminal[s] else "free"
+        if labels.get((row, col)) == "H":
+            kind = "H"
+        fill(row, col, colours[kind])
+    if state is not None:
+        row, col = cells[state]
+        fill(row, col, colours["agent"], margin=cell_pixels // 4)
+    return image
