@@ -1,0 +1,310 @@
+"""One source for solution and stub: ``course-rl build`` writes exercises/ from solutions/.
+
+A reference solution marks the code a student must write, nbgrader style,
+inside a function body::
+
+    def policy_evaluation(mdp, policy, tol=1e-8):
+        \"\"\"Docstring: stays.\"\"\"
+        policy = _check_policy(mdp, policy)          # stays (helper code)
+        ### BEGIN SOLUTION: repeat bellman_expectation_backup until max |V_new - V| < tol
+        V = np.zeros(mdp.n_states)                   # removed
+        ...
+        ### END SOLUTION
+
+``make_stub`` replaces every marked block (markers included) by one line at the
+block's indentation::
+
+        raise NotImplementedError("policy_evaluation: repeat bellman_expectation_backup until max |V_new - V| < tol")
+
+The text after ``### BEGIN SOLUTION:`` is the hint (what to write), prefixed
+with the enclosing function's name; without a hint the message is
+``"<function>: not implemented yet"``.  Everything outside the markers
+(docstrings, signatures, imports, helpers) is copied unchanged.
+
+Markers are comment lines whose stripped text starts with ``### BEGIN
+SOLUTION`` / ``### END SOLUTION``.  A nested BEGIN, an END without BEGIN or a
+BEGIN never closed raises ``MarkerError`` (a ValueError) naming the file and
+line; so does a stub that would not compile.
+
+``split_solution`` cuts a solution file into top-level segments (module
+docstring, code between definitions, each function or class) for the notebook
+builder.
+
+The command::
+
+    course-rl build [--check] [--solutions DIR] [--exercises DIR]
+
+regenerates ``exercises/<m>.py`` for every ``solutions/<m>.py`` (not
+``__init__.py``), writing only files whose content changes.  ``--check``
+writes nothing and exits 1 listing the out-of-date files.
+"""
+
+from __future__ import annotations
+
+import argparse
+import ast
+import re
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+BEGIN_MARKER = "### BEGIN SOLUTION"
+END_MARKER = "### END SOLUTION"
+_BEGIN_RE = re.compile(r"^(?P<indent>[ \t]*)### BEGIN SOLUTION(?P<rest>.*)$")
+_END_RE = re.compile(r"^(?P<indent>[ \t]*)### END SOLUTION\s*$")
+
+
+class MarkerError(ValueError):
+    """Solution markers that cannot be turned into a stub; the message names file and line."""
+
+
+@dataclass(frozen=True)
+class SolutionBlock:
+    """One marked block: 1-based line numbers of its BEGIN and END markers."""
+
+    begin_line: int
+    end_line: int
+    indent: str
+    hint: str | None
+    function: str | None  # the innermost enclosing def, None at module level
+
+
+def _enclosing_functions(source: str, filename: str) -> list[tuple[int, int, str]]:
+    """(first line, last line, name) of every def in ``source``."""
+    try:
+        tree = ast.parse(source, filename=filename)
+    except SyntaxError as error:
+        raise MarkerError(f"{filename}:{error.lineno}: syntax error in the solution: {error.msg}") from None
+    return [
+        (node.lineno, node.end_lineno or node.lineno, node.name)
+        for node in ast.walk(tree)
+        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef))
+    ]
+
+
+def find_blocks(source: str, filename: str = "<solution>") -> list[SolutionBlock]:
+    """The marked blocks of ``source``, in order; MarkerError on unbalanced or nested markers."""
+    lines = source.splitlines()
+    functions = _enclosing_functions(source, filename)
+    blocks: list[SolutionBlock] = []
+    open_begin: tuple[int, str, str | None] | None = None  # (line, indent, hint)
+    for number, line in enumerate(lines, start=1):
+        begin = _BEGIN_RE.match(line)
+        end = _END_RE.match(line)
+        if begin:
+            if open_begin is not None:
+                raise MarkerError(
+                    f"{filename}:{number}: nested '{BEGIN_MARKER}' (the block opened at line "
+                    f"{open_begin[0]} is not closed)"
+                )
+            rest = begin.group("rest").strip()
+            if rest and not rest.startswith(":"):
+                raise MarkerError(
+                    f"{filename}:{number}: write '{BEGIN_MARKER}' alone or '{BEGIN_MARKER}: <hint>'; got {line.strip()!r}"
+                )
+            hint = rest[1:].strip() or None
+            open_begin = (number, begin.group("indent"), hint)
+        elif end:
+            if open_begin is None:
+                raise MarkerError(f"{filename}:{number}: '{END_MARKER}' without a '{BEGIN_MARKER}' before it")
+            begin_line, indent, hint = open_begin
+            inside = [(first, last, name) for first, last, name in functions if first <= begin_line <= last]
+            function = max(inside)[2] if inside else None  # the innermost: the latest first line
+            blocks.append(SolutionBlock(begin_line, number, indent, hint, function))
+            open_begin = None
+        elif "BEGIN SOLUTION" in line or "END SOLUTION" in line:
+            if line.lstrip().startswith("#"):
+                raise MarkerError(
+                    f"{filename}:{number}: malformed solution marker {line.strip()!r} "
+                    f"(write '{BEGIN_MARKER}' or '{END_MARKER}', three '#')"
+                )
+    if open_begin is not None:
+        raise MarkerError(f"{filename}:{open_begin[0]}: '{BEGIN_MARKER}' is never closed by '{END_MARKER}'")
+    return blocks
+
+
+def _stub_message(block: SolutionBlock) -> str:
+    name = block.function or "this block"
+    return f"{name}: {block.hint}" if block.hint else f"{name}: not implemented yet"
+
+
+def _quoted(text: str) -> str:
+    """A Python string literal for ``text``, in double quotes when that needs no escaping."""
+    if '"' not in text and "\\" not in text and text.isprintable():
+        return f'"{text}"'
+    return repr(text)
+
+
+def make_stub(source: str, filename: str = "<solution>") -> str:
+    """The student stub of a solution file: each marked block becomes ``raise NotImplementedError(hint)``.
+
+    ``filename`` only names the file in error messages.  Raises MarkerError on
+    unbalanced or nested markers, or when the stub would not compile.
+    """
+    blocks = find_blocks(source, filename)
+    lines = source.splitlines(keepends=True)
+    newline = "\r\n" if lines and lines[0].endswith("\r\n") else "\n"
+    out: list[str] = []
+    position = 0  # 0-based index of the next line to copy
+    for block in blocks:
+        out.extend(lines[position:block.begin_line - 1])
+        out.append(f"{block.indent}raise NotImplementedError({_quoted(_stub_message(block))}){newline}")
+        position = block.end_line
+    out.extend(lines[position:])
+    stub = "".join(out)
+    try:
+        compile(stub, filename, "exec", dont_inherit=True)
+    except SyntaxError as error:
+        raise MarkerError(
+            f"{filename}: the generated stub does not compile (stub line {error.lineno}: {error.msg}); "
+            "put each solution block around whole statements inside a function body"
+        ) from None
+    return stub
+
+
+@dataclass(frozen=True)
+class Segment:
+    """A top-level piece of a solution file, in file order.
+
+    kind          "docstring" (the module docstring), "code" (imports, constants,
+                  statements between definitions), "function" or "class"
+    name          the function/class name; None for "docstring" and "code"
+    source        the solution text of the segment, lines as in the file (the
+                  comment lines right above a definition belong to it)
+    stub          the same text with its solution blocks replaced (== source when
+                  there are none)
+    has_solution  whether the segment holds a ### BEGIN SOLUTION block
+    first_line    1-based line of the segment's first line in the file
+    docstring     the cleaned docstring (module docstring, or the function's/class's), else None
+
+    ``"".join(segment.source for segment in split_solution(text)) == text``.
+    """
+
+    kind: str
+    name: str | None
+    source: str
+    stub: str
+    has_solution: bool
+    first_line: int
+    docstring: str | None
+
+
+def split_solution(source: str, filename: str = "<solution>") -> list[Segment]:
+    """Cut a solution file into its top-level segments (see ``Segment``); MarkerError on bad markers."""
+    blocks = find_blocks(source, filename)
+    tree = ast.parse(source, filename=filename)
+    lines = source.splitlines(keepends=True)
+    # Each top-level statement starts a piece at its first line (decorators included),
+    # pulled up over the comment lines directly above it.
+    starts: list[tuple[int, ast.stmt]] = []
+    for node in tree.body:
+        first = min([node.lineno] + [d.lineno for d in getattr(node, "decorator_list", [])])
+        while first > 1 and lines[first - 2].strip().startswith("#") and not _BEGIN_RE.match(lines[first - 2]) \
+                and not _END_RE.match(lines[first - 2]):
+            first -= 1
+        starts.append((first, node))
+    pieces: list[tuple[str, str | None, int, int, str | None]] = []  # kind, name, first, last, docstring
+    for index, (first, node) in enumerate(starts):
+        last = (starts[index + 1][0] - 1) if index + 1 < len(starts) else len(lines)
+        if index == 0:
+            first = 1  # anything before the first statement (a shebang, comments) goes with it
+        if index == 0 and isinstance(node, ast.Expr) and isinstance(getattr(node, "value", None), ast.Constant) \
+                and isinstance(node.value.value, str):
+            pieces.append(("docstring", None, first, last, ast.get_docstring(tree)))
+        elif isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
+            kind = "class" if isinstance(node, ast.ClassDef) else "function"
+            pieces.append((kind, node.name, first, last, ast.get_docstring(node)))
+        elif pieces and pieces[-1][0] == "code":
+            kind, name, first0, _, doc = pieces[-1]
+            pieces[-1] = (kind, name, first0, last, doc)  # consecutive statements: one code segment
+        else:
+            pieces.append(("code", None, first, last, None))
+    if not pieces and lines:
+        pieces.append(("code", None, 1, len(lines), None))
+    segments = []
+    for kind, name, first, last, doc in pieces:
+        text = "".join(lines[first - 1:last])
+        has_solution = any(first <= block.begin_line <= last for block in blocks)
+        stub = make_stub(text, f"{filename} (segment at line {first})") if has_solution else text
+        segments.append(Segment(kind, name, text, stub, has_solution, first, doc))
+    return segments
+
+
+# ------------------------------------------------------------------ the command
+def _default_folder(name: str) -> Path:
+    from course_rl.impl import PROJECT_ROOT
+
+    return PROJECT_ROOT / name
+
+
+def planned_stubs(solutions: Path, exercises: Path) -> dict[Path, str]:
+    """exercise path -> stub text, for every solutions/*.py except ``__init__.py``."""
+    planned = {}
+    for path in sorted(solutions.glob("*.py")):
+        if path.name == "__init__.py":
+            continue
+        source = path.read_text(encoding="utf-8")
+        planned[exercises / path.name] = make_stub(source, str(path))
+    return planned
+
+
+def out_of_date(planned: dict[Path, str]) -> list[Path]:
+    """The planned files whose current content differs (or that are missing)."""
+    stale = []
+    for path, text in planned.items():
+        if not path.is_file() or path.read_text(encoding="utf-8") != text:
+            stale.append(path)
+    return stale
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--check", action="store_true",
+                        help="write nothing; exit 1 listing the exercises that are out of date")
+    parser.add_argument("--solutions", metavar="DIR", default=None,
+                        help="folder of reference solutions (default: solutions/ of this checkout)")
+    parser.add_argument("--exercises", metavar="DIR", default=None,
+                        help="folder to write the stubs to (default: exercises/ of this checkout)")
+
+
+def _shown(path: Path) -> str:
+    try:
+        return str(path.resolve().relative_to(Path.cwd().resolve()))
+    except ValueError:
+        return str(path)
+
+
+def run(args: argparse.Namespace) -> int:
+    solutions = Path(args.solutions) if args.solutions else _default_folder("solutions")
+    exercises = Path(args.exercises) if args.exercises else _default_folder("exercises")
+    if not solutions.is_dir():
+        sys.stderr.write(f"course-rl build: error: solutions folder {solutions} not found\n")
+        return 2
+    if exercises.exists() and not exercises.is_dir():
+        sys.stderr.write(f"course-rl build: error: {exercises} is not a folder\n")
+        return 2
+    try:
+        planned = planned_stubs(solutions, exercises)
+    except MarkerError as error:
+        sys.stderr.write(f"course-rl build: error: {error}\n")
+        return 2
+    except (OSError, UnicodeDecodeError) as error:
+        sys.stderr.write(f"course-rl build: error: cannot read the solutions: {error}\n")
+        return 2
+    if not planned:
+        sys.stderr.write(f"course-rl build: error: no solution files (*.py) in {solutions}\n")
+        return 2
+    stale = out_of_date(planned)
+    if args.check:
+        if stale:
+            print(f"{len(stale)} exercise file(s) out of date (run 'course-rl build'):")
+            for path in stale:
+                print(f"  {_shown(path)}")
+            return 1
+        print(f"exercises up to date ({len(planned)} files)")
+        return 0
+    exercises.mkdir(parents=True, exist_ok=True)
+    for path in stale:
+        path.write_text(planned[path], encoding="utf-8")
+        print(f"wrote {_shown(path)}")
+    print(f"{len(stale)} written, {len(planned) - len(stale)} unchanged")
+    return 0

@@ -1,0 +1,144 @@
+"""Dynamic programming: evaluate and improve policies with the model in hand.
+
+Conventions
+-----------
+* ``mdp`` is a ``course_rl.TabularMDP``: ``mdp.P[s, a, s'] = p(s'|s, a)`` (S, A, S),
+  ``mdp.R[s, a] = r(s, a)`` (S, A), ``mdp.gamma``, ``mdp.terminal`` (S,) bool.
+* ``policy`` is an array (S, A) with ``policy[s, a] = pi(a|s)`` (rows sum to 1);
+  ``V`` is (S,) and ``Q`` is (S, A).
+* Terminal states are absorbing with zero reward, so ``V(t) = 0`` and
+  ``Q(t, a) = 0``.  The functions here *mask* them: whatever value a terminal
+  state holds in an input ``V``, it counts as 0 and is returned as 0.  That is
+  what makes gamma = 1 usable on episodic problems.
+
+The math (the lecture's notation)
+---------------------------------
+The value of a policy is the expected discounted return from each state,
+V_pi(s) = E_pi[ sum_t gamma^t r_t | s_0 = s ].  It is the unique fixed point of
+the Bellman expectation operator T_pi:
+
+    (T_pi V)(s) = sum_a pi(a|s) [ r(s,a) + gamma sum_s' p(s'|s,a) V(s') ]
+
+With the one-step look-ahead ``q_from_v``,
+
+    Q(s,a) = r(s,a) + gamma sum_s' p(s'|s,a) V(s'),
+
+a sweep is just (T_pi V)(s) = sum_a pi(a|s) Q(s,a).  In numpy the sum over s' is
+one tensor contraction of P with V: ``np.einsum("sat,t->sa", P, V)``, i.e.
+``np.tensordot(P, V, axes=1)``, all states at once ("synchronous").
+
+* Policy evaluation iterates V_{k+1} = T_pi V_k from V_0 = 0.  For gamma < 1, T_pi
+  is a gamma-contraction in the max norm, so V_k -> V_pi geometrically and
+  ||V_k - V_pi|| <= gamma/(1-gamma) ||V_k - V_{k-1}||.  We stop when the last
+  sweep changed no state by tol or more.
+* The Bellman optimality operator replaces the average over actions by a max:
+  (T* V)(s) = max_a Q(s,a).  Value iteration iterates it; V_k -> V*.
+* Greedy improvement: pi'(s) = argmax_a Q_pi(s,a) is at least as good as pi in
+  every state (policy improvement theorem).  Policy iteration alternates
+  evaluation and greedy improvement until the policy no longer changes; a
+  policy that is greedy with respect to its own value is optimal.
+
+In the exercises, each function body raises NotImplementedError until you write
+it; ``course-rl check`` tells you how far you are.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+#: Safety net for policy_evaluation / value_iteration: with gamma = 1 a policy
+#: that never reaches a terminal state can have infinite value, and the sweeps
+#: would never settle.  Past this many sweeps we stop with an error instead.
+MAX_SWEEPS = 100_000
+
+
+def _check_policy(mdp, policy) -> np.ndarray:
+    """Return ``policy`` as a float array (S, A), or raise ValueError saying what is wrong."""
+    policy = np.asarray(policy, dtype=float)
+    if policy.shape != (mdp.n_states, mdp.n_actions):
+        raise ValueError(f"policy must have shape (S, A) = {(mdp.n_states, mdp.n_actions)}; got {policy.shape}")
+    if not np.all(np.isfinite(policy)) or (policy < 0).any() or not np.allclose(policy.sum(axis=1), 1.0, atol=1e-8):
+        raise ValueError("policy rows must be probability distributions pi(.|s) (non-negative, summing to 1)")
+    return policy
+
+
+def _check_values(mdp, V) -> np.ndarray:
+    V = np.asarray(V, dtype=float)
+    if V.shape != (mdp.n_states,):
+        raise ValueError(f"V must have shape (S,) = ({mdp.n_states},); got {V.shape}")
+    return V
+
+
+def bellman_expectation_backup(mdp, policy, V):
+    """One synchronous sweep of the Bellman expectation operator; returns a new array.
+
+        V_new(s) = sum_a pi(a|s) [ r(s,a) + gamma sum_s' p(s'|s,a) V(s') ]
+
+    Every state is backed up from the *old* ``V`` (which is not modified);
+    terminal states count as 0 in ``V`` and get V_new = 0.
+    """
+    policy = _check_policy(mdp, policy)
+    V = _check_values(mdp, V)
+    raise NotImplementedError("bellman_expectation_backup: V_new(s) = sum_a pi(a|s) [r(s,a) + gamma sum_s' p(s'|s,a) V(s')], terminal states 0 (hint: q_from_v)")
+
+
+def policy_evaluation(mdp, policy, tol=1e-8):
+    """V_pi by repeated sweeps from V = 0, until the largest change is below ``tol``.
+
+    Stops at the first k with max_s |V_{k+1}(s) - V_k(s)| < tol and returns
+    V_{k+1}.  (For gamma < 1 its error is at most tol * gamma / (1 - gamma).)
+    Raises RuntimeError if the sweeps have not settled after MAX_SWEEPS (with
+    gamma = 1: a policy that does not reach a terminal state).
+    """
+    policy = _check_policy(mdp, policy)
+    if not tol > 0:
+        raise ValueError(f"tol must be positive; got {tol}")
+    raise NotImplementedError("policy_evaluation: from V = 0, repeat V = bellman_expectation_backup(mdp, policy, V) until max |V_new - V| < tol")
+
+
+def q_from_v(mdp, V):
+    """One-step look-ahead: Q(s,a) = r(s,a) + gamma sum_s' p(s'|s,a) V(s').
+
+    Terminal states count as 0 in ``V``; Q(t, a) = 0 for a terminal state t.
+    Returns a new (S, A) array.
+    """
+    V = _check_values(mdp, V)
+    raise NotImplementedError("q_from_v: Q(s,a) = r(s,a) + gamma sum_s' p(s'|s,a) V(s') with V = 0 on terminal states (one tensordot/einsum of mdp.P with V)")
+
+
+def greedy_policy(Q):
+    """The deterministic policy pi(s) = argmax_a Q(s,a) as a one-hot (S, A) array.
+
+    Ties go to the lowest action index (exact ties; what ``np.argmax`` does).
+    """
+    Q = np.asarray(Q, dtype=float)
+    if Q.ndim != 2:
+        raise ValueError(f"Q must have shape (S, A); got {Q.shape}")
+    raise NotImplementedError("greedy_policy: one-hot (S, A) array with a 1 at argmax_a Q[s, a] in each row (ties: lowest index)")
+
+
+def value_iteration(mdp, tol=1e-8):
+    """V* and a greedy optimal policy by iterating V <- max_a Q(s,a) from V = 0.
+
+    Stops at the first sweep that changes no state by ``tol`` or more (then
+    ||V - V*|| <= tol * gamma / (1 - gamma) for gamma < 1), and returns that
+    V together with ``greedy_policy(q_from_v(mdp, V))``.
+    """
+    if not tol > 0:
+        raise ValueError(f"tol must be positive; got {tol}")
+    raise NotImplementedError("value_iteration: from V = 0, repeat V = max_a q_from_v(mdp, V) until max |V_new - V| < tol; return V, greedy_policy(q_from_v(mdp, V))")
+
+
+def policy_iteration(mdp):
+    """Optimal (V, policy) by policy iteration from the uniform random policy.
+
+    Repeat: V = policy_evaluation(mdp, policy); policy' = greedy in q_from_v(mdp, V);
+    until policy' == policy (the policy is stable).  Returns the last V and the
+    (deterministic, one-hot) policy.
+
+    Why the tie rule below: V is only known to ~1e-8, so two equally good
+    actions can swap order from one evaluation to the next and the loop would
+    never see a stable policy.  The current action is therefore kept whenever
+    it is within ``1e-6 * (1 + |Q|)`` of the best one.
+    """
+    raise NotImplementedError("policy_iteration: start from the uniform policy; evaluate, improve greedily (keep the old action when it is as good, up to evaluation error); stop when the policy is stable")
