@@ -1,0 +1,423 @@
+"""autograder.submission: every shape of submission becomes a flat folder of modules.
+
+Hostile archives (zip-slip, absolute paths, symlinks, bombs, encrypted or
+damaged members) must be skipped or reported, never followed or crash.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import stat
+import zipfile
+from pathlib import Path
+
+import nbformat
+import pytest
+
+from autograder import submission
+from autograder.submission import MODULES, prepare_submission
+
+DP_SOURCE = "def policy_evaluation(mdp, policy, tol=1e-8):\n    return 'dp answer'\n"
+TD_SOURCE = "def td0_update(V, s, r, s_next, terminated, alpha, gamma):\n    return 'td answer'\n"
+
+
+def _prepare(tmp_path: Path, source: Path):
+    return prepare_submission(source, tmp_path / "prepared")
+
+
+def _load(info, module: str) -> dict:
+    """Execute the prepared module file in a fresh namespace (as the child would)."""
+    namespace: dict = {"__name__": f"prepared_{module}"}
+    code = (info.folder / f"{module}.py").read_bytes()
+    exec(compile(code, str(info.folder / f"{module}.py"), "exec"), namespace)
+    return namespace
+
+
+def _zip(path: Path, members: dict[str, bytes | str]) -> Path:
+    with zipfile.ZipFile(path, "w") as zf:
+        for name, data in members.items():
+            zf.writestr(name, data)
+    return path
+
+
+def _notebook(cells: list[tuple[str, str, list[str]]]) -> str:
+    """cells: (kind, source, tags)."""
+    nb = nbformat.v4.new_notebook()
+    for kind, source, tags in cells:
+        cell = nbformat.v4.new_code_cell(source) if kind == "code" else nbformat.v4.new_markdown_cell(source)
+        if tags:
+            cell.metadata["tags"] = tags
+        nb.cells.append(cell)
+    return nbformat.writes(nb)
+
+
+# --------------------------------------------------------------------------- plain shapes
+
+
+def test_directory_with_some_modules(tmp_path):
+    folder = tmp_path / "sub"
+    folder.mkdir()
+    (folder / "dp.py").write_text(DP_SOURCE)
+    (folder / "td.py").write_text(TD_SOURCE)
+    (folder / "notes.txt").write_text("hello")
+    info = _prepare(tmp_path, folder)
+    assert info.modules == ["dp", "td"]
+    assert info.missing == ["mc", "q_learning", "reinforce"]
+    assert info.errors == [] and info.warnings == []
+    assert sorted(p.name for p in info.folder.iterdir()) == ["dp.py", "td.py"]
+    assert (info.folder / "dp.py").read_text() == DP_SOURCE
+    assert _load(info, "td")["td0_update"](None, 0, 0, 0, False, 0, 0) == "td answer"
+
+
+def test_zip_nested_in_one_top_folder(tmp_path):
+    archive = _zip(tmp_path / "hw.zip", {"hw3/dp.py": DP_SOURCE, "hw3/mc.py": "X = 1\n", "__MACOSX/hw3/._dp.py": b"\0\1"})
+    info = _prepare(tmp_path, archive)
+    assert info.modules == ["dp", "mc"]
+    assert info.origins["dp"] == "hw3/dp.py"
+    assert info.errors == [] and info.warnings == []
+
+
+def test_zip_of_a_whole_handout_ignores_the_library(tmp_path):
+    archive = _zip(
+        tmp_path / "all.zip",
+        {"course/exercises/dp.py": DP_SOURCE, "course/course_rl/dp.py": "WRONG = 1\n", "course/autograder/tests/td.py": ""},
+    )
+    info = _prepare(tmp_path, archive)
+    assert info.modules == ["dp"]
+    assert info.origins["dp"] == "course/exercises/dp.py"
+
+
+def test_single_py_file(tmp_path):
+    path = tmp_path / "q_learning.py"
+    path.write_text("Q = 3\n")
+    info = _prepare(tmp_path, path)
+    assert info.modules == ["q_learning"]
+    assert _load(info, "q_learning")["Q"] == 3
+
+
+def test_renamed_files_are_graded_with_a_warning(tmp_path):
+    folder = tmp_path / "sub"
+    folder.mkdir()
+    (folder / "DP (1).py").write_text(DP_SOURCE)
+    (folder / "q-learning.py").write_text("Q = 1\n")
+    (folder / "02_mc.ipynb").write_text(_notebook([("code", "M = 2", [])]))
+    info = _prepare(tmp_path, folder)
+    assert info.modules == ["dp", "mc", "q_learning"]
+    assert any("DP (1).py was graded as dp.py" in w for w in info.warnings)
+    assert any("q-learning.py was graded as q_learning.py" in w for w in info.warnings)
+
+
+def test_nothing_found_names_what_was_found(tmp_path):
+    archive = _zip(tmp_path / "oops.zip", {"report.pdf": b"%PDF", "policy_eval.py": "x = 1\n"})
+    info = _prepare(tmp_path, archive)
+    assert info.modules == []
+    assert len(info.errors) == 1
+    assert "no exercise file" in info.errors[0] and "dp.py" in info.errors[0]
+    assert "policy_eval.py" in info.errors[0] and "report.pdf" in info.errors[0]
+    assert list(info.folder.iterdir()) == []
+
+
+def test_empty_directory(tmp_path):
+    folder = tmp_path / "empty"
+    folder.mkdir()
+    info = _prepare(tmp_path, folder)
+    assert info.modules == [] and "empty" in info.errors[0]
+
+
+def test_bad_calls_raise_value_error(tmp_path):
+    with pytest.raises(ValueError, match="does not exist"):
+        prepare_submission(tmp_path / "nope", tmp_path / "out")
+    folder = tmp_path / "sub"
+    folder.mkdir()
+    busy = tmp_path / "busy"
+    busy.mkdir()
+    (busy / "x").write_text("")
+    with pytest.raises(ValueError, match="not an empty folder"):
+        prepare_submission(folder, busy)
+
+
+def test_unsupported_file_is_a_graded_error(tmp_path):
+    path = tmp_path / "answers.docx"
+    path.write_bytes(b"PK not really")
+    info = _prepare(tmp_path, path)
+    assert info.modules == [] and "neither a folder, a .zip" in info.errors[0]
+
+
+# --------------------------------------------------------------------------- damaged and hostile zips
+
+
+def test_unreadable_zip_is_an_error_not_a_crash(tmp_path):
+    path = tmp_path / "broken.zip"
+    path.write_bytes(b"this is not a zip at all")
+    info = _prepare(tmp_path, path)
+    assert info.modules == [] and "not a readable zip" in info.errors[0]
+
+
+def test_truncated_zip(tmp_path):
+    good = _zip(tmp_path / "good.zip", {"dp.py": DP_SOURCE * 50, "td.py": TD_SOURCE})
+    data = good.read_bytes()
+    truncated = tmp_path / "truncated.zip"
+    truncated.write_bytes(data[: len(data) // 2])
+    info = _prepare(tmp_path, truncated)
+    assert info.modules == [] and info.errors
+
+
+def test_corrupt_member_is_reported_for_that_module(tmp_path):
+    path = tmp_path / "corrupt.zip"
+    with zipfile.ZipFile(path, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+        zf.writestr("dp.py", DP_SOURCE * 200)
+        zf.writestr("td.py", TD_SOURCE)
+    data = bytearray(path.read_bytes())
+    # Flip bytes in the middle of dp.py's compressed data (it is the first member).
+    header = zipfile.ZipFile(path).getinfo("dp.py")
+    start = header.header_offset + 30 + len("dp.py") + 10
+    for i in range(start, start + 20):
+        data[i] ^= 0xFF
+    path.write_bytes(bytes(data))
+    info = _prepare(tmp_path, path)
+    assert "td" in info.modules and "dp" not in info.modules
+    assert "dp.py could not be read" in info.module_errors["dp"]
+    assert info.module_errors["dp"] in info.errors
+
+
+def test_zip_slip_and_absolute_paths_are_skipped(tmp_path):
+    outside = tmp_path / "escaped.py"
+    archive = _zip(
+        tmp_path / "evil.zip",
+        {"../../escaped.py": "x", "../dp.py": "EVIL = 1\n", "/etc/td.py": "EVIL = 1\n", "C:/mc.py": "EVIL = 1\n", "ok/reinforce.py": "R = 1\n"},
+    )
+    info = _prepare(tmp_path, archive)
+    assert info.modules == ["reinforce"]
+    assert not outside.exists()
+    unsafe = [w for w in info.warnings if "unsafe path" in w]
+    assert len(unsafe) == 3
+    assert sorted(p.name for p in info.folder.iterdir()) == ["reinforce.py"]
+
+
+def test_symlink_members_in_zip_are_skipped(tmp_path):
+    path = tmp_path / "links.zip"
+    with zipfile.ZipFile(path, "w") as zf:
+        link = zipfile.ZipInfo("dp.py")
+        link.external_attr = (stat.S_IFLNK | 0o777) << 16
+        zf.writestr(link, "/autograder/source/solutions/dp.py")
+        zf.writestr("td.py", TD_SOURCE)
+    info = _prepare(tmp_path, path)
+    assert info.modules == ["td"]
+    assert any("dp.py is a symbolic link" in w for w in info.warnings)
+
+
+def test_symlinks_in_a_directory_are_not_followed(tmp_path):
+    secret = tmp_path / "secret"
+    secret.mkdir()
+    (secret / "dp.py").write_text("SECRET = 1\n")
+    folder = tmp_path / "sub"
+    folder.mkdir()
+    os.symlink(secret / "dp.py", folder / "dp.py")
+    os.symlink(secret, folder / "linked_dir")
+    (folder / "td.py").write_text(TD_SOURCE)
+    info = _prepare(tmp_path, folder)
+    assert info.modules == ["td"]
+    assert any("dp.py is a symbolic link" in w for w in info.warnings)
+
+
+def test_fifo_is_not_read(tmp_path):
+    folder = tmp_path / "sub"
+    folder.mkdir()
+    os.mkfifo(folder / "dp.py")  # reading it would block forever
+    info = _prepare(tmp_path, folder)
+    assert info.modules == []
+    assert any("not a regular file" in w for w in info.warnings)
+
+
+def test_zip_bomb_by_declared_size(tmp_path):
+    path = tmp_path / "bomb.zip"
+    with zipfile.ZipFile(path, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+        zf.writestr("dp.py", DP_SOURCE)
+        # 600 MB of zeros compress to well under a megabyte.
+        with zf.open("padding.bin", "w", force_zip64=True) as handle:
+            block = b"\0" * 2**20
+            for _ in range(600):
+                handle.write(block)
+    assert path.stat().st_size < 5 * 2**20
+    info = _prepare(tmp_path, path)
+    assert info.modules == [] and "would unpack to" in info.errors[0]
+
+
+def test_oversized_member_is_rejected_by_the_capped_read(tmp_path, monkeypatch):
+    # A smaller per-file cap keeps the test fast; the zip stays far below the
+    # declared-total cap, so only the capped read can reject it.  (A header that
+    # under-states a size is bounded by zipfile itself, which stops at the
+    # declared size and then fails the CRC check: an unreadable member.)
+    monkeypatch.setattr(submission, "MAX_PY_BYTES", 1000)
+    path = tmp_path / "liar.zip"
+    with zipfile.ZipFile(path, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+        zf.writestr("dp.py", "# " + "x" * 5000 + "\n")
+    info = _prepare(tmp_path, path)
+    assert "dp" not in info.modules and "larger than" in info.module_errors["dp"]
+
+
+def test_too_many_entries(tmp_path, monkeypatch):
+    monkeypatch.setattr(submission, "MAX_ENTRIES", 50)
+    archive = _zip(tmp_path / "many.zip", {f"f{i}.txt": "" for i in range(51)} | {"dp.py": DP_SOURCE})
+    info = _prepare(tmp_path, archive)
+    assert info.modules == [] and "entries" in info.errors[0]
+    folder = tmp_path / "many"
+    folder.mkdir()
+    for i in range(51):
+        (folder / f"f{i}.txt").write_text("")
+    info = prepare_submission(folder, tmp_path / "prepared2")
+    assert info.modules == [] and "more than 50 files" in info.errors[0]
+
+
+def test_encrypted_member(tmp_path):
+    # zipfile cannot write encrypted members; set the "encrypted" flag bit by hand
+    # in both the local header and the central directory.
+    path = _zip(tmp_path / "enc.zip", {"dp.py": DP_SOURCE, "td.py": TD_SOURCE})
+    data = bytearray(path.read_bytes())
+    for signature, flag_offset in ((b"PK\x03\x04", 6), (b"PK\x01\x02", 8)):
+        position = data.find(signature)  # the first member (dp.py) in each table
+        data[position + flag_offset] |= 0x1
+    path.write_bytes(bytes(data))
+    info = _prepare(tmp_path, path)
+    assert info.modules == ["td"]
+    assert "encrypted" in info.module_errors["dp"]
+
+
+def test_duplicate_member_names_in_zip(tmp_path):
+    path = tmp_path / "dup.zip"
+    with zipfile.ZipFile(path, "w") as zf:
+        zf.writestr("dp.py", "FIRST = 1\n")
+        with pytest.warns(UserWarning):  # zipfile warns about the duplicate name
+            zf.writestr("dp.py", "SECOND = 1\n")
+    info = _prepare(tmp_path, path)
+    assert info.modules == ["dp"]
+    assert "FIRST" in _load(info, "dp")
+    assert any("more than once" in w for w in info.warnings)
+
+
+# --------------------------------------------------------------------------- text encodings
+
+
+def test_non_utf8_file_is_reported(tmp_path):
+    folder = tmp_path / "sub"
+    folder.mkdir()
+    (folder / "dp.py").write_bytes(b"# caf\xe9\nX = 1\n")
+    (folder / "td.py").write_text(TD_SOURCE)
+    info = _prepare(tmp_path, folder)
+    assert info.modules == ["td"]
+    assert "not valid UTF-8" in info.module_errors["dp"] and "line 1" in info.module_errors["dp"]
+
+
+def test_declared_latin1_and_bom_are_accepted(tmp_path):
+    folder = tmp_path / "sub"
+    folder.mkdir()
+    (folder / "dp.py").write_bytes(b"# -*- coding: latin-1 -*-\nNAME = 'caf\xe9'\n")
+    (folder / "td.py").write_bytes(b"\xef\xbb\xbfNAME = 'bom'\n")
+    info = _prepare(tmp_path, folder)
+    assert info.modules == ["dp", "td"]
+    assert _load(info, "dp")["NAME"] == "café"
+    assert _load(info, "td")["NAME"] == "bom"
+
+
+def test_binary_file_is_reported(tmp_path):
+    folder = tmp_path / "sub"
+    folder.mkdir()
+    (folder / "mc.py").write_bytes(b"\x7fELF\x00\x00\x01")
+    info = _prepare(tmp_path, folder)
+    assert "binary" in info.module_errors["mc"]
+
+
+# --------------------------------------------------------------------------- notebooks
+
+
+def test_notebook_code_cells_without_magics_checks_or_displays(tmp_path):
+    text = _notebook(
+        [
+            ("markdown", "# Dynamic programming", []),
+            ("code", "%matplotlib inline\n!pip install numpy\nimport math\nGAMMA = 0.5", []),
+            ("code", "%%time\nraise SystemExit('cell magic must not run')", []),
+            ("code", "def policy_evaluation(mdp, policy, tol=1e-8):\n    return GAMMA * 2", ["exercise"]),
+            ("code", "raise AssertionError('check cell must not run')", ["check"]),
+            ("code", "raise AssertionError('demo cell must not run')", ["demo"]),
+            ("code", "policy_evaluation(None, None)\ndisplay(V)\nassert False, 'student test'", []),
+            ("code", "def helper():\n    return math.pi", []),
+        ]
+    )
+    folder = tmp_path / "sub"
+    folder.mkdir()
+    (folder / "dp.ipynb").write_text(text)
+    info = _prepare(tmp_path, folder)
+    assert info.modules == ["dp"] and info.errors == [] and info.warnings == []
+    namespace = _load(info, "dp")  # would raise if any check/demo/display line were kept
+    assert namespace["policy_evaluation"](None, None) == 1.0
+    assert abs(namespace["helper"]() - 3.141592653589793) < 1e-15
+
+
+def test_nbgrader_test_cells_are_skipped(tmp_path):
+    nb = nbformat.v4.new_notebook()
+    answer = nbformat.v4.new_code_cell("def f():\n    return 1")
+    answer.metadata["nbgrader"] = {"solution": True, "grade": False}
+    check = nbformat.v4.new_code_cell("raise AssertionError('nbgrader test cell')")
+    check.metadata["nbgrader"] = {"solution": False, "grade": True, "points": 1}
+    nb.cells += [answer, check]
+    path = tmp_path / "td.ipynb"
+    path.write_text(nbformat.writes(nb))
+    info = _prepare(tmp_path, path)
+    assert _load(info, "td")["f"]() == 1
+
+
+def test_notebook_cell_with_syntax_error_is_left_out_with_a_warning(tmp_path):
+    text = _notebook([("code", "def f():\n    return 1", []), ("code", "np.zeros?\nfor", [])])
+    path = tmp_path / "mc.ipynb"
+    path.write_text(text)
+    info = _prepare(tmp_path, path)
+    assert info.modules == ["mc"]
+    assert any("code cell 2 is not valid Python" in w for w in info.warnings)
+    assert _load(info, "mc")["f"]() == 1
+
+
+def test_statements_sharing_a_line_are_kept_together(tmp_path):
+    text = _notebook([("code", "X = 1; print('hi')\nprint('dropped')", [])])
+    path = tmp_path / "mc.ipynb"
+    path.write_text(text)
+    info = _prepare(tmp_path, path)
+    code = (info.folder / "mc.py").read_text()
+    assert "X = 1; print('hi')" in code and "dropped" not in code
+
+
+def test_broken_notebook_is_reported(tmp_path):
+    folder = tmp_path / "sub"
+    folder.mkdir()
+    (folder / "dp.ipynb").write_text("{not json")
+    (folder / "td.ipynb").write_text(json.dumps({"cells": "nope"}))
+    info = _prepare(tmp_path, folder)
+    assert info.modules == []
+    assert "not a readable Jupyter notebook" in info.module_errors["dp"]
+    assert "not a readable Jupyter notebook" in info.module_errors["td"]
+
+
+def test_py_is_preferred_over_notebook_and_the_student_is_told(tmp_path):
+    folder = tmp_path / "sub"
+    folder.mkdir()
+    (folder / "dp.py").write_text("FROM = 'py'\n")
+    (folder / "dp.ipynb").write_text(_notebook([("code", "FROM = 'ipynb'", [])]))
+    info = _prepare(tmp_path, folder)
+    assert _load(info, "dp")["FROM"] == "py"
+    assert any("dp.py was graded" in w and "preferred over a notebook" in w for w in info.warnings)
+
+
+def test_summary_mentions_files_errors_and_warnings(tmp_path):
+    folder = tmp_path / "sub"
+    folder.mkdir()
+    (folder / "dp.py").write_text(DP_SOURCE)
+    (folder / "td.py").write_bytes(b"\xff\xfe")
+    (folder / "DP.ipynb").write_text(_notebook([]))
+    text = prepare_submission(folder, tmp_path / "p").summary()
+    assert "dp.py (from dp.py)" in text and "Error: td.py is not valid UTF-8" in text and "Warning:" in text
+
+
+@pytest.mark.parametrize("module", MODULES)
+def test_every_module_name_is_recognised(tmp_path, module):
+    archive = _zip(tmp_path / "one.zip", {f"{module}.py": "OK = 1\n"})
+    assert _prepare(tmp_path, archive).modules == [module]
