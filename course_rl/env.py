@@ -13,11 +13,13 @@ Observation and action spaces are ``Discrete(S)`` and ``Discrete(A)``.
 
 A step is a table lookup and one categorical sample: the cumulative transition
 table is precomputed, and a uniform draw is located in it by a search on a
-row of at most S numbers.
+row of at most S numbers (a Python list, so no numpy scalar overhead).
 """
 
 from __future__ import annotations
 
+import operator
+from bisect import bisect_right
 from typing import Any
 
 import gymnasium as gym
@@ -43,41 +45,61 @@ class TabularEnv(gym.Env):
         self.render_mode = render_mode
         self.observation_space = spaces.Discrete(mdp.n_states)
         self.action_space = spaces.Discrete(mdp.n_actions)
-        # Precomputed tables: cumulative p(.|s,a) for sampling, outcome rewards,
-        # terminal flags, as plain Python lists/arrays for cheap indexing.
-        cumulative = np.cumsum(mdp.P, axis=2)
-        cumulative[:, :, -1] = 1.0  # guard against round-off leaving u > last entry
-        self._cumulative = cumulative
-        self._rewards = np.asarray(mdp.reward_table(), dtype=float)
+        # Precomputed tables, one row per (s, a) at flat index k = s * A + a,
+        # over the outcomes with p > 0 only: cumulative probabilities (for a
+        # bisect on a uniform draw), next states, rewards, probabilities.  Plain
+        # Python lists and floats: indexing them is several times cheaper than
+        # numpy scalar indexing, and a step is ~10 list lookups.
+        rewards = mdp.reward_table()
+        self._outcomes: list[tuple[list[float], list[int], list[float], list[float]]] = []
+        for s in range(mdp.n_states):
+            for a in range(mdp.n_actions):
+                nexts = np.flatnonzero(mdp.P[s, a])
+                probs = mdp.P[s, a, nexts]
+                cumulative = np.cumsum(probs)
+                cumulative[-1] = 1.0  # guard: a draw u < 1 always lands inside the row
+                self._outcomes.append((
+                    cumulative.tolist(), nexts.tolist(),
+                    rewards[s, a, nexts].astype(float).tolist(), probs.astype(float).tolist(),
+                ))
+        self._n_actions = mdp.n_actions
         self._terminal = mdp.terminal.tolist()
-        self._initial_cumulative = np.cumsum(mdp.initial)
-        self._initial_cumulative[-1] = 1.0
-        self._P = mdp.P
+        starts = np.flatnonzero(mdp.initial)
+        initial_cumulative = np.cumsum(mdp.initial[starts])
+        initial_cumulative[-1] = 1.0
+        self._initial = (initial_cumulative.tolist(), starts.tolist(), mdp.initial[starts].astype(float).tolist())
         self.s: int | None = None
         self.last_action: int | None = None
 
     # ------------------------------------------------------------------ API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
-        u = self.np_random.random()
-        self.s = int(np.searchsorted(self._initial_cumulative, u, side="right"))
+        cumulative, starts, probs = self._initial
+        # One categorical draw (none needed when the start is certain).
+        i = 0 if len(starts) == 1 else bisect_right(cumulative, self.np_random.random())
+        self.s = starts[i]
         self.last_action = None
-        return self.s, {"prob": float(self.mdp.initial[self.s])}
+        return self.s, {"prob": probs[i]}
 
     def step(self, action):
-        if self.s is None:
-            raise RuntimeError("call reset() before step()")
-        a = int(action)
-        if not 0 <= a < self.mdp.n_actions:
-            raise ValueError(f"action {action!r} is not in Discrete({self.mdp.n_actions})")
         s = self.s
-        row = self._cumulative[s, a]
-        s_next = int(row.searchsorted(self.np_random.random(), side="right"))
-        reward = float(self._rewards[s, a, s_next])
+        if s is None:
+            raise RuntimeError("call reset() before step()")
+        try:
+            a = action if action.__class__ is int else operator.index(action)
+        except TypeError:
+            raise ValueError(f"action must be an integer in Discrete({self._n_actions}); got {action!r}") from None
+        if not 0 <= a < self._n_actions:
+            raise ValueError(f"action {action!r} is not in Discrete({self._n_actions})")
+        cumulative, nexts, rewards, probs = self._outcomes[s * self._n_actions + a]
+        # One categorical sample: bisect a uniform draw into the cumulative row
+        # (no draw at all for a deterministic transition).  ``self.np_random``
+        # is Gymnasium's property; after reset() it is the ``_np_random`` below.
+        i = 0 if len(nexts) == 1 else bisect_right(cumulative, (self._np_random or self.np_random).random())
+        s_next = nexts[i]
         self.s = s_next
         self.last_action = a
-        terminated = self._terminal[s_next]
-        return s_next, reward, terminated, False, {"prob": float(self._P[s, a, s_next])}
+        return s_next, rewards[i], self._terminal[s_next], False, {"prob": probs[i]}
 
     def render(self):
         if self.render_mode is None:
@@ -117,7 +139,8 @@ def render_text(mdp: TabularMDP, state: int | None, last_action: int | None = No
 def render_rgb(mdp: TabularMDP, state: int | None, cell_pixels: int = 32) -> np.ndarray:
     """An RGB image (H, W, 3) uint8: cells coloured by kind, the agent as a red square."""
     colours = {"wall": (60, 60, 60), "free": (235, 235, 235), "terminal": (120, 200, 120),
-               "H": (70, 110, 200), "agent": (220, 40, 40)}
+               "H": (70, 110, 200), "X": (70, 110, 200), "C": (150, 100, 60),
+               "S": (250, 230, 150), "agent": (220, 40, 40)}
     if mdp.grid is None:  # a row of cells, one per state
         n_rows, n_cols = 1, mdp.n_states
         cells = [(0, s) for s in range(mdp.n_states)]
@@ -137,8 +160,8 @@ def render_rgb(mdp: TabularMDP, state: int | None, cell_pixels: int = 32) -> np.
         if (row, col) in walls:
             continue
         kind = "terminal" if mdp.terminal[s] else "free"
-        if labels.get((row, col)) == "H":
-            kind = "H"
+        if labels.get((row, col)) in ("H", "X", "C", "S"):
+            kind = labels[(row, col)]
         fill(row, col, colours[kind])
     if state is not None:
         row, col = cells[state]
