@@ -1,0 +1,138 @@
+"""``course-rl demo NAME [options]``: run a demo on the loaded implementation.
+
+Every demo takes the same options where they apply (a demo refuses, in one
+line, an option it has no use for):
+
+  --impl solutions|exercises|DIR   whose code to run (default: solutions when
+                                   present, else exercises)
+  --env ID        a catalog environment (``course-rl envs`` lists them)
+  --method M      which methods to show (policy-evaluation: dp|mc|td|all)
+  --gamma G       discount in [0, 1]
+  --episodes N    episodes per run (or pulls, for the bandit)
+  --alpha A       step size in (0, 1]
+  --runs N        independent runs to average over
+  --seed S        seed of the env (env.reset(seed=S)) and of rng = default_rng(S)
+  --step          pause after each sweep / batch of episodes (Enter goes on)
+  --plot FILE     also write a PNG
+
+``course-rl demo`` alone lists the demos.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from course_rl import impl
+
+#: demo name -> (module, one-line summary), in teaching order.
+DEMOS: dict[str, tuple[str, str]] = {
+    "policy-evaluation": ("course_rl.demos.policy_evaluation",
+                          "V_pi of the lecture's example by DP, MC and TD(0)"),
+    "value-iteration": ("course_rl.demos.value_iteration", "values and greedy policy, iteration by iteration"),
+    "policy-iteration": ("course_rl.demos.policy_iteration", "evaluate, improve, until the policy is stable"),
+    "mc-vs-td": ("course_rl.demos.mc_vs_td", "RMS error vs episodes, random walk (S&B Ex. 6.2)"),
+    "cliff": ("course_rl.demos.cliff", "Q-learning vs SARSA, cliff walking (S&B Ex. 6.6)"),
+    "exploration": ("course_rl.demos.exploration", "epsilon-greedy vs Boltzmann on a bandit"),
+    "reinforce": ("course_rl.demos.reinforce", "REINFORCE, with/without reward-to-go, baseline"),
+}
+
+#: Every option a demo may take (each demo module lists the ones it takes in OPTIONS).
+OPTION_NAMES = ("impl", "env", "method", "gamma", "episodes", "alpha", "runs", "seed", "step", "plot")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.formatter_class = argparse.RawDescriptionHelpFormatter
+    parser.epilog = "demos:\n" + "\n".join(f"  {name:<18} {summary}" for name, (_, summary) in DEMOS.items())
+    parser.add_argument("name", nargs="?", metavar="NAME", help="the demo to run (omit to list them)")
+    parser.add_argument("--impl", metavar="SRC", default=None,
+                        help="solutions, exercises or a folder with dp.py, mc.py, ... "
+                             "(default: solutions when present, else exercises)")
+    parser.add_argument("--env", metavar="ID", default=None, help="a catalog environment id (course-rl envs)")
+    parser.add_argument("--method", default=None, help="which method(s) to show (policy-evaluation: dp|mc|td|all)")
+    parser.add_argument("--gamma", type=float, default=None, help="discount gamma in [0, 1]")
+    parser.add_argument("--episodes", type=int, default=None, help="episodes per run")
+    parser.add_argument("--alpha", type=float, default=None, help="step size alpha in (0, 1]")
+    parser.add_argument("--runs", type=int, default=None, help="independent runs to average over")
+    parser.add_argument("--seed", type=int, default=None, help="seed of the env and of the agent's rng (default 0)")
+    parser.add_argument("--step", action="store_true", default=None,
+                        help="pause after each sweep or batch of episodes (Enter goes on)")
+    parser.add_argument("--plot", metavar="FILE", default=None, help="also write a PNG figure")
+    # run() needs the parser to report a bad value as a one-line usage error.
+    parser.set_defaults(demo_parser=parser)
+
+
+def list_demos() -> str:
+    lines = ["Demos (course-rl demo NAME [--help for options]):", ""]
+    lines += [f"  {name:<18} {summary}" for name, (_, summary) in DEMOS.items()]
+    lines += ["", "Start with:  course-rl demo policy-evaluation"]
+    return "\n".join(lines) + "\n"
+
+
+def validate(args: argparse.Namespace, demo, error) -> None:
+    """Refuse options the demo does not take and values outside their range (one line via ``error``)."""
+    accepted = set(demo.OPTIONS)
+    for option in OPTION_NAMES:
+        if getattr(args, option, None) is not None and option not in accepted:
+            error(f"demo {args.name} does not take --{option} (it takes "
+                  + ", ".join(f"--{o}" for o in demo.OPTIONS) + ")")
+    for option, default in demo.DEFAULTS.items():
+        if getattr(args, option, None) is None:
+            setattr(args, option, default)
+    if args.gamma is not None and not 0.0 <= args.gamma <= 1.0:
+        error(f"--gamma must be in [0, 1]; got {args.gamma}")
+    if args.alpha is not None and not 0.0 < args.alpha <= 1.0:
+        error(f"--alpha must be in (0, 1]; got {args.alpha}")
+    for option in ("episodes", "runs"):
+        value = getattr(args, option, None)
+        if value is not None and value < 1:
+            error(f"--{option} must be a positive integer; got {value}")
+        limit = getattr(demo, "LIMITS", {}).get(option)
+        if value is not None and limit is not None and value > limit:
+            error(f"--{option} must be at most {limit} for this demo; got {value}")
+    if args.seed is not None and args.seed < 0:
+        error(f"--seed must be a non-negative integer; got {args.seed}")
+    if args.plot is not None and not str(args.plot).lower().endswith(".png"):
+        error(f"--plot writes a PNG: give a file name ending in .png; got {args.plot!r}")
+    if args.env is not None:
+        from course_rl.demos.common import catalog_names, normalise_env_name
+
+        names = catalog_names()
+        if normalise_env_name(args.env) not in names:
+            error(f"unknown environment {args.env!r}; choose from {', '.join(names)}")
+        allowed = getattr(demo, "ENVS", None)
+        if allowed is not None and normalise_env_name(args.env) not in allowed:
+            error(f"demo {args.name} works on {', '.join(allowed)}; got {args.env!r}")
+    if args.impl is not None:
+        try:
+            impl.resolve_source(args.impl)
+        except impl.ImplementationError as problem:
+            error(f"--impl: {problem}")
+    check = getattr(demo, "validate", None)
+    if check is not None:
+        check(args, error)
+
+
+def run(args: argparse.Namespace) -> int:
+    parser = args.demo_parser
+    if args.name is None:
+        sys.stdout.write(list_demos())
+        return 0
+    if args.name not in DEMOS:
+        parser.error(f"unknown demo {args.name!r}; choose from {', '.join(DEMOS)}")
+    demo = importlib.import_module(DEMOS[args.name][0])
+    validate(args, demo, parser.error)
+
+    from course_rl.demos.common import DemoError, Implementation, Session
+
+    session = Session(step=bool(args.step))
+    try:
+        implementation = Implementation(args.impl)
+        return int(demo.run(args, implementation, session) or 0)
+    except (impl.ImplementationError, DemoError) as problem:
+        # One clear line, no traceback: "policy_evaluation in exercises/dp.py is not implemented yet".
+        session.end_progress()
+        sys.stdout.flush()
+        sys.stderr.write(f"{problem}\n")
+        return 1

@@ -1,0 +1,197 @@
+"""What the demos share: the loaded implementation, the environments, stepping, progress, errors.
+
+A demo computes nothing that an exercise asks for.  Every number that an
+exercise defines (a backup, a value function, a greedy policy, an update...)
+comes from the *loaded implementation* (``solutions/``, ``exercises/`` or a
+student's folder, see ``course_rl.impl``) through :class:`Implementation`; the
+demo only schedules the calls, measures errors and draws the results.
+"""
+
+from __future__ import annotations
+
+import sys
+from dataclasses import dataclass, field
+from typing import IO, Any
+
+import numpy as np
+
+from course_rl import impl
+
+
+class DemoError(Exception):
+    """A problem the user can fix, reported as one line on stderr (exit 1)."""
+
+
+class Implementation:
+    """The exercise modules of one source, loaded on first use.
+
+    ``Implementation("exercises").module("dp").policy_evaluation(mdp, pi)`` calls
+    the student's function through ``course_rl.impl.call``, so a stub that is
+    not written yet raises ``NotImplementedYet`` with the one-line message
+    "policy_evaluation in exercises/dp.py is not implemented yet".
+    """
+
+    def __init__(self, source: str | None) -> None:
+        self.source = source
+        self.folder = impl.resolve_source(source)  # ImplementationError if missing
+        self._modules: dict[str, _Module] = {}
+
+    def module(self, name: str) -> "_Module":
+        if name not in self._modules:
+            loaded = impl.load_module(self.folder, name)
+            self._modules[name] = _Module(loaded, impl.display_path(self.folder, name))
+        return self._modules[name]
+
+    def describe(self) -> str:
+        """The folder, as a user would name it (``solutions/``, ``exercises/``, a path)."""
+        for name in ("solutions", "exercises"):
+            if self.folder == (impl.PROJECT_ROOT / name).resolve():
+                return f"{name}/"
+        return str(self.folder)
+
+
+class _Module:
+    """Attribute access returns a caller that goes through ``impl.call``."""
+
+    def __init__(self, module, label: str) -> None:
+        self._module = module
+        self._label = label
+
+    def __getattr__(self, function: str):
+        def caller(*args, **kwargs):
+            return impl.call(self._module, function, *args, source_label=self._label, **kwargs)
+
+        caller.__name__ = function
+        return caller
+
+
+# ------------------------------------------------------------- environments
+def catalog_names() -> list[str]:
+    from course_rl import envs
+
+    return list(envs.names())
+
+
+def normalise_env_name(name: str) -> str:
+    """``"course_rl/CliffWalking-v0"`` or ``"CliffWalking-v0"`` -> ``"CliffWalking-v0"``."""
+    return name.split("/", 1)[1] if name.startswith("course_rl/") else name
+
+
+def make_mdp(name: str, gamma: float | None = None):
+    """The catalog model ``name``, with its discount replaced by ``gamma`` if given."""
+    from course_rl import envs
+
+    mdp = envs.make_mdp(normalise_env_name(name))
+    return mdp if gamma is None else mdp.with_gamma(gamma)
+
+
+def make_env(mdp, name: str | None, seed: int | None):
+    """A simulator of ``mdp`` with the catalog's time limit for ``name``, reset with ``seed``.
+
+    The env is seeded once here (``env.reset(seed=seed)``); the exercise code
+    then starts each episode with a plain ``env.reset()``, as the contract says.
+    """
+    from gymnasium.wrappers import TimeLimit
+
+    from course_rl import envs
+    from course_rl.env import TabularEnv
+
+    max_steps = 1000
+    if name is not None and normalise_env_name(name) in envs.names():
+        max_steps = envs.max_episode_steps(normalise_env_name(name))
+    env = TimeLimit(TabularEnv(mdp), max_episode_steps=max_steps)
+    env.reset(seed=seed)
+    return env
+
+
+# ------------------------------------------------------------------ errors
+def rms_and_max(estimate: np.ndarray, exact: np.ndarray, mask: np.ndarray | None = None) -> tuple[float, float]:
+    """RMS and max of |estimate - exact| over the states in ``mask`` (default: all)."""
+    diff = np.abs(np.asarray(estimate, dtype=float) - np.asarray(exact, dtype=float))
+    if mask is not None:
+        diff = diff[mask]
+    if diff.size == 0:
+        return 0.0, 0.0
+    return float(np.sqrt(np.mean(diff**2))), float(diff.max())
+
+
+def checkpoints(total: int, start: int = 1) -> list[int]:
+    """Episode counts 1, 3, 10, 30, 100, ... below ``total``, then ``total`` (a log scale)."""
+    points, base = [], 1
+    while True:
+        for factor in (1, 3):
+            n = base * factor
+            if start <= n < total:
+                points.append(n)
+        if base * 3 >= total:
+            break
+        base *= 10
+    return points + [total]
+
+
+# ------------------------------------------------------------- the session
+@dataclass
+class Session:
+    """Where a demo writes, and the ``--step`` pauses.
+
+    With ``step`` on, :meth:`pause` waits for Enter on ``stdin``; at the end of
+    input (Ctrl-D, or no terminal) stepping stops and the demo runs to the end.
+    Progress of long runs goes to ``err`` (overwritten in place on a terminal).
+    """
+
+    out: IO[str] = field(default_factory=lambda: sys.stdout)
+    err: IO[str] = field(default_factory=lambda: sys.stderr)
+    stdin: IO[str] = field(default_factory=lambda: sys.stdin)
+    step: bool = False
+    _progress_open: bool = False
+
+    def print(self, *lines: Any) -> None:
+        self.end_progress()
+        for line in lines:
+            if isinstance(line, (list, tuple)):
+                for sub in line:
+                    self.out.write(f"{sub}\n")
+            else:
+                self.out.write(f"{line}\n")
+        self.out.flush()
+
+    def pause(self, what: str = "next step") -> None:
+        if not self.step:
+            return
+        self.err.write(f"  [Enter: {what}; Ctrl-D: run to the end] ")
+        self.err.flush()
+        line = self.stdin.readline()
+        if line == "":  # end of input: stop stepping, finish without pauses
+            self.step = False
+            self.err.write("\n")
+
+    def progress(self, message: str) -> None:
+        """One progress message; on a terminal it overwrites the previous one."""
+        if _is_tty(self.err):
+            self.err.write("\r" + message[:79].ljust(79))
+            self._progress_open = True
+        else:
+            self.err.write(message + "\n")
+        self.err.flush()
+
+    def end_progress(self) -> None:
+        if self._progress_open:
+            self.err.write("\r" + " " * 79 + "\r")
+            self.err.flush()
+            self._progress_open = False
+
+
+def _is_tty(stream) -> bool:
+    try:
+        return stream.isatty()
+    except (AttributeError, ValueError):
+        return False
+
+
+def format_error(value: float) -> str:
+    """An error for a table: fixed point while readable, scientific when tiny."""
+    if value == 0.0:
+        return "0"
+    if abs(value) < 1e-3:
+        return f"{value:.1e}"
+    return f"{value:.4f}"

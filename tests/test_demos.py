@@ -1,0 +1,190 @@
+"""The demos: `course-rl demo NAME ...` on the reference solutions, the stubs and a student's folder.
+
+Most tests call ``course_rl.cli.main`` in-process (fast); one runs the real
+console script, as the README's quick start does.  Expected values are derived
+here independently of the demo (a linear solve for V_pi), never copied from its
+output.
+"""
+
+from __future__ import annotations
+
+import io
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from course_rl import cli
+from course_rl.demos.cli import DEMOS
+from course_rl.envs import policy_evaluation_example
+
+ROOT = Path(__file__).resolve().parent.parent
+WIDTH = 80
+
+
+def run_demo(capsys, *argv, stdin: str | None = None, monkeypatch=None):
+    if stdin is not None:
+        monkeypatch.setattr(sys, "stdin", io.StringIO(stdin))
+    try:
+        code = cli.main(["demo", *argv])
+    except SystemExit as exit_:  # argparse's parser.error
+        code = exit_.code
+    captured = capsys.readouterr()
+    return code, captured.out, captured.err
+
+
+def exact_v_pi(mdp, policy) -> np.ndarray:
+    """V_pi by a linear solve (I - gamma P_pi) V = r_pi on the non-terminal states (V = 0 on terminals)."""
+    live = ~np.asarray(mdp.terminal)
+    P_pi = np.einsum("sa,sat->st", policy, mdp.P)[np.ix_(live, live)]
+    r_pi = np.sum(policy * mdp.R, axis=1)[live]
+    V = np.zeros(mdp.n_states)
+    V[live] = np.linalg.solve(np.eye(live.sum()) - mdp.gamma * P_pi, r_pi)
+    return V
+
+
+def grid_numbers(out: str, title: str) -> list[float]:
+    """The numbers of the value grid printed under ``title`` (the left-most block of its row)."""
+    lines = out.splitlines()
+    start = next(i for i, line in enumerate(lines) if line.startswith(title))
+    column = lines[start].index(title)
+    numbers = []
+    for line in lines[start + 1:]:
+        if not line.strip():
+            break
+        numbers += [float(x) for x in re.findall(r"-?\d+\.\d+", line[column:column + 24])]
+    return numbers
+
+
+# ------------------------------------------------------------ the front door
+def test_front_door_default_shows_grid_policy_and_three_methods(capsys):
+    code, out, err = run_demo(capsys, "policy-evaluation")
+    assert code == 0, err
+    for heading in ("The grid world", "The policy pi", "DP: iterative policy evaluation",
+                    "From episodes", "V_pi side by side", "RMS error", "max error"):
+        assert heading in out
+    assert "exact (DP, tol 1e-10)" in out
+    assert re.search(r"MC, 1000 episodes\s+\d", out) and re.search(r"TD\(0\), 1000 ep\., alpha 0\.05\s+\d", out)
+    too_wide = [line for line in out.splitlines() if len(line) > WIDTH]
+    assert not too_wide, too_wide
+
+
+def test_front_door_exact_column_is_v_pi(capsys):
+    """The printed exact values match an independent linear solve of V_pi (to the 2 printed decimals)."""
+    code, out, _ = run_demo(capsys, "policy-evaluation", "--method", "dp")
+    assert code == 0
+    mdp, policy = policy_evaluation_example()
+    V = exact_v_pi(mdp, policy)
+    # Labelled terminal cells (G, H) print their label instead of 0.
+    labels = dict(mdp.grid.labels or {})
+    expected = [V[s] for s, cell in enumerate(mdp.grid.cells) if not (mdp.terminal[s] and cell in labels)]
+    printed = grid_numbers(out, "exact (DP, tol 1e-10)")
+    assert np.allclose(printed, np.round(expected, 2), atol=0.0051), (printed, expected)
+
+
+def test_front_door_gamma_option_changes_the_values(capsys):
+    mdp, policy = policy_evaluation_example()
+    code, out, _ = run_demo(capsys, "policy-evaluation", "--method", "dp", "--gamma", "0.5")
+    assert code == 0 and "gamma = 0.5" in out
+    V = exact_v_pi(mdp.with_gamma(0.5), policy)
+    labels = dict(mdp.grid.labels or {})
+    expected = [V[s] for s, cell in enumerate(mdp.grid.cells) if not (mdp.terminal[s] and cell in labels)]
+    assert np.allclose(grid_numbers(out, "exact (DP, tol 1e-10)"), expected, atol=0.0051)
+
+
+def test_front_door_is_seeded(capsys):
+    args = ("policy-evaluation", "--method", "td", "--episodes", "50")
+    first = run_demo(capsys, *args, "--seed", "3")[1]
+    again = run_demo(capsys, *args, "--seed", "3")[1]
+    other = run_demo(capsys, *args, "--seed", "4")[1]
+    assert first == again
+    assert first != other
+
+
+def test_front_door_single_method_shows_only_it(capsys):
+    code, out, _ = run_demo(capsys, "policy-evaluation", "--method", "mc", "--episodes", "30")
+    assert code == 0
+    assert "MC, 30 episodes" in out and "TD(0)" not in out and "sweep by sweep" not in out
+
+
+def test_front_door_stub_gives_one_line_and_exit_1(capsys):
+    code, out, err = run_demo(capsys, "policy-evaluation", "--impl", "exercises")
+    assert code == 1
+    assert err == "policy_evaluation in exercises/dp.py is not implemented yet\n"
+    assert "Traceback" not in out + err
+
+
+def test_front_door_names_the_first_missing_function_of_a_student_folder(capsys, tmp_path):
+    """dp written, mc still a stub: the demo runs DP and stops at mc_policy_evaluation, naming the file."""
+    shutil.copy(ROOT / "solutions" / "dp.py", tmp_path / "dp.py")
+    for module in ("mc", "td"):
+        shutil.copy(ROOT / "exercises" / f"{module}.py", tmp_path / f"{module}.py")
+    code, out, err = run_demo(capsys, "policy-evaluation", "--impl", str(tmp_path))
+    assert code == 1
+    assert "Converged after" in out
+    lines = err.splitlines()
+    assert len(lines) == 1 and lines[0].startswith("mc_policy_evaluation in ")
+    assert lines[0].endswith("mc.py is not implemented yet")
+
+
+@pytest.mark.parametrize("argv, fragment", [
+    (["--gamma", "1.5"], "--gamma must be in [0, 1]"),
+    (["--alpha", "0"], "--alpha must be in (0, 1]"),
+    (["--episodes", "0"], "--episodes must be a positive integer"),
+    (["--episodes", "ten"], "invalid int value"),
+    (["--seed", "-1"], "--seed must be a non-negative integer"),
+    (["--method", "sarsa"], "--method must be one of dp, mc, td, all"),
+    (["--runs", "3"], "does not take --runs"),
+    (["--plot", "out.jpg"], "PNG"),
+    (["--impl", "/no/such/folder"], "not found"),
+])
+def test_front_door_bad_option_is_one_line_exit_2(capsys, argv, fragment):
+    code, out, err = run_demo(capsys, "policy-evaluation", *argv)
+    assert code == 2
+    assert len(err.strip().splitlines()) == 1 and fragment in err, err
+    assert out == ""
+
+
+def test_step_pauses_after_each_shown_sweep_and_eof_ends_stepping(capsys, monkeypatch):
+    code, out, err = run_demo(capsys, "policy-evaluation", "--step", "--episodes", "10",
+                              stdin="\n\n", monkeypatch=monkeypatch)
+    assert code == 0
+    # Two Enters answer two pauses; the third pause meets the end of input and stepping stops.
+    assert err.count("[Enter:") == 3
+    assert "sweep 1: max change" in out and "sweep 3: max change" in out
+    assert "V_pi side by side" in out
+
+
+def test_plot_writes_a_png(capsys, tmp_path):
+    target = tmp_path / "pe.png"
+    code, out, _ = run_demo(capsys, "policy-evaluation", "--episodes", "30", "--plot", str(target))
+    assert code == 0 and f"Wrote {target}" in out
+    assert target.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and target.stat().st_size > 10_000
+
+
+def test_console_script_front_door():
+    """The README's quick start command, as a real process."""
+    script = Path(sys.executable).parent / "course-rl"
+    command = [str(script)] if script.exists() else [sys.executable, "-m", "course_rl.cli"]
+    result = subprocess.run(command + ["demo", "policy-evaluation"], capture_output=True, text=True,
+                            timeout=60, cwd=ROOT)
+    assert result.returncode == 0, result.stderr
+    assert "V_pi side by side" in result.stdout
+
+
+# ------------------------------------------------------------- the demo list
+def test_demo_without_name_lists_every_demo(capsys):
+    code, out, _ = run_demo(capsys)
+    assert code == 0
+    for name in DEMOS:
+        assert name in out
+
+
+def test_unknown_demo_is_one_line_exit_2(capsys):
+    code, out, err = run_demo(capsys, "policy-evaluatoin")
+    assert code == 2 and out == ""
+    assert len(err.strip().splitlines()) == 1 and "unknown demo 'policy-evaluatoin'" in err
