@@ -11,7 +11,8 @@ line, an option it has no use for):
   --episodes N    episodes per run (or pulls, for the bandit)
   --alpha A       step size in (0, 1]
   --runs N        independent runs to average over
-  --seed S        seed of the env (env.reset(seed=S)) and of rng = default_rng(S)
+  --seed S        seed of the env (env.reset(seed=S)) and of the agent's rng
+                  (default_rng([S, 1]): a stream independent of the env's)
   --step          pause after each sweep / batch of episodes (Enter goes on)
   --plot FILE     also write a PNG
 

@@ -104,6 +104,18 @@ def make_env(mdp, name: str | None, seed: int | None):
     return env
 
 
+def agent_rng(seed: int | None) -> np.random.Generator:
+    """The agent's generator for ``--seed seed``: ``np.random.default_rng([seed, 1])``.
+
+    Why not ``default_rng(seed)``: Gymnasium seeds ``env.np_random`` exactly
+    that way, so with one seed for both the agent's draws and the env's draws
+    would be the *same* stream, and actions would be correlated with outcomes
+    (on the policy-evaluation example this biases MC and TD by ~0.15).  The
+    entropy ``[seed, 1]`` gives an independent stream, still fixed by ``seed``.
+    """
+    return np.random.default_rng(None if seed is None else [seed, 1])
+
+
 # ------------------------------------------------------------------ errors
 def rms_and_max(estimate: np.ndarray, exact: np.ndarray, mask: np.ndarray | None = None) -> tuple[float, float]:
     """RMS and max of |estimate - exact| over the states in ``mask`` (default: all)."""

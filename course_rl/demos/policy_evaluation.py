@@ -21,7 +21,7 @@ with a tight tolerance (1e-10): the demo computes no value itself.  Errors are R
 max over the non-terminal states.
 
 MC and TD after n episodes: each checkpoint is a fresh call with ``num_episodes = n``,
-the env reset with the same seed and ``rng = default_rng(seed)``.  Since a run of n
+the env reset with the same seed and the same agent ``rng`` (``common.agent_rng``).  Since a run of n
 episodes replays the first n episodes of a longer run exactly, the checkpoints are
 the successive estimates of one run.
 """
@@ -31,10 +31,10 @@ from __future__ import annotations
 import numpy as np
 
 from course_rl import textviz
-from course_rl.demos.common import DemoError, checkpoints, format_error, make_env, rms_and_max
+from course_rl.demos.common import DemoError, agent_rng, checkpoints, format_error, make_env, rms_and_max
 
 OPTIONS = ("impl", "method", "gamma", "episodes", "alpha", "seed", "step", "plot")
-DEFAULTS = {"method": "all", "gamma": 0.9, "episodes": 1000, "alpha": 0.05, "seed": 0}
+DEFAULTS = {"method": "all", "gamma": 0.9, "episodes": 1000, "alpha": 0.02, "seed": 0}
 LIMITS = {"episodes": 1_000_000}
 METHODS = ("dp", "mc", "td", "all")
 
@@ -174,7 +174,7 @@ def _sampled(session, mdp, policy, implementation, methods, exact, non_terminal,
         textviz.rule("From episodes: " + ", ".join(names[m] for m in methods)),
         "MC:  V(s_t) <- average of the returns R_>=t seen from s_t (first visits)" if "mc" in methods else "",
         "TD:  V(s) += alpha [r + gamma V(s') - V(s)]" if "td" in methods else "",
-        f"(seed {args.seed}: env.reset(seed={args.seed}), rng = np.random.default_rng({args.seed}))",
+        f"(seed {args.seed}: env.reset(seed={args.seed}), rng = np.random.default_rng([{args.seed}, 1]))",
         "",
     )
     estimates: dict[str, list[tuple[int, np.ndarray]]] = {m: [] for m in methods}
@@ -186,7 +186,7 @@ def _sampled(session, mdp, policy, implementation, methods, exact, non_terminal,
         row = [n]
         for method in methods:
             env = make_env(mdp, mdp.name, args.seed)
-            rng = np.random.default_rng(args.seed)
+            rng = agent_rng(args.seed)
             if method == "mc":
                 V = implementation.module("mc").mc_policy_evaluation(env, policy, mdp.gamma, n, rng)
             else:
