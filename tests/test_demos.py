@@ -68,7 +68,7 @@ def test_front_door_default_shows_grid_policy_and_three_methods(capsys):
                     "From episodes", "V_pi side by side", "RMS error", "max error"):
         assert heading in out
     assert "exact (DP, tol 1e-10)" in out
-    assert re.search(r"MC, 1000 episodes\s+\d", out) and re.search(r"TD\(0\), 1000 ep\., alpha 0\.05\s+\d", out)
+    assert re.search(r"MC, 1000 episodes\s+\d", out) and re.search(r"TD\(0\), 1000 ep\., alpha 0\.02\s+\d", out)
     too_wide = [line for line in out.splitlines() if len(line) > WIDTH]
     assert not too_wide, too_wide
 
