@@ -129,16 +129,36 @@ def value_iteration(mdp, tol=1e-8):
     raise NotImplementedError("value_iteration: from V = 0, repeat V = max_a q_from_v(mdp, V) until max |V_new - V| < tol; return V, greedy_policy(q_from_v(mdp, V))")
 
 
+def exact_policy_evaluation(mdp, policy):
+    """V_pi exactly, by solving the Bellman equation as a linear system.
+
+    On the non-terminal states N, V = r_pi + gamma P_pi V with
+    P_pi[s, s'] = sum_a pi(a|s) p(s'|s,a) and r_pi(s) = sum_a pi(a|s) r(s,a), i.e.
+
+        (I - gamma P_pi[N, N]) V[N] = r_pi[N],        V = 0 on terminal states.
+
+    One ``np.linalg.solve`` (cost ~S^3) instead of many sweeps: much faster when
+    gamma P_pi contracts slowly (gamma = 1 and long episodes, as for the random
+    policy on cliff walking, whose sweeps need ~2e5 iterations).  With gamma = 1
+    the system is singular when the policy can loop forever without reaching a
+    terminal state; that is a ValueError.
+    """
+    policy = _check_policy(mdp, policy)
+    raise NotImplementedError('exact_policy_evaluation: build P_pi = einsum("sa,sat->st", policy, P) and r_pi; solve (I - gamma P_pi) V = r_pi on the non-terminal states; V = 0 on terminal ones')
+
+
 def policy_iteration(mdp):
     """Optimal (V, policy) by policy iteration from the uniform random policy.
 
-    Repeat: V = policy_evaluation(mdp, policy); policy' = greedy in q_from_v(mdp, V);
-    until policy' == policy (the policy is stable).  Returns the last V and the
-    (deterministic, one-hot) policy.
+    Repeat: V = V_pi (``exact_policy_evaluation``); policy' = greedy in
+    q_from_v(mdp, V); until policy' == policy (the policy is stable).  Returns
+    the last V and the (deterministic, one-hot) policy.  (Iterative
+    ``policy_evaluation`` works too, but can need 1e5+ sweeps for the uniform
+    policy when gamma = 1.)
 
-    Why the tie rule below: V is only known to ~1e-8, so two equally good
-    actions can swap order from one evaluation to the next and the loop would
-    never see a stable policy.  The current action is therefore kept whenever
-    it is within ``1e-6 * (1 + |Q|)`` of the best one.
+    Why the tie rule below: V carries round-off, so two equally good actions
+    can swap order from one evaluation to the next and the loop would never
+    see a stable policy.  The current action is therefore kept whenever it is
+    within ``1e-9 * (1 + |Q|)`` of the best one.
     """
-    raise NotImplementedError("policy_iteration: start from the uniform policy; evaluate, improve greedily (keep the old action when it is as good, up to evaluation error); stop when the policy is stable")
+    raise NotImplementedError("policy_iteration: start from the uniform policy; V = exact_policy_evaluation, improve greedily (keep the old action when it is as good, up to round-off); stop when the policy is stable")

@@ -1,0 +1,240 @@
+"""course_rl.build: stubs from solutions (make_stub, split_solution) and `course-rl build`."""
+
+from __future__ import annotations
+
+import ast
+import inspect
+import re
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from course_rl import TabularMDP
+from course_rl.build import MarkerError, find_blocks, make_stub, split_solution
+from course_rl.cli import main
+from course_rl.impl import MODULES, PROJECT_ROOT, load_module
+
+SOLUTIONS = PROJECT_ROOT / "solutions"
+EXERCISES = PROJECT_ROOT / "exercises"
+
+EXAMPLE = '''"""Module doc."""
+
+import numpy as np
+
+SCALE = 2
+
+
+def helper(x):
+    return x + 1
+
+
+# A comment that belongs to `double`.
+def double(x):
+    """Twice x."""
+    x = np.asarray(x)
+    ### BEGIN SOLUTION: return 2 * x
+    y = SCALE * x
+    return y
+    ### END SOLUTION
+
+
+def branchy(flag):
+    if flag:
+        ### BEGIN SOLUTION
+        secret_value = 42
+        return secret_value
+        ### END SOLUTION
+    return helper(0)
+'''
+
+
+@pytest.mark.parametrize("module", MODULES)
+def test_exercises_are_up_to_date(module):
+    """exercises/<m>.py is exactly the stub of solutions/<m>.py (else run `course-rl build`)."""
+    source = (SOLUTIONS / f"{module}.py").read_text(encoding="utf-8")
+    exercise = EXERCISES / f"{module}.py"
+    assert exercise.is_file(), f"{exercise} missing: run `course-rl build`"
+    assert exercise.read_text(encoding="utf-8") == make_stub(source, f"solutions/{module}.py"), (
+        f"exercises/{module}.py is out of date with solutions/{module}.py: run `course-rl build`"
+    )
+
+
+def test_make_stub_replaces_blocks_keeps_the_rest():
+    stub = make_stub(EXAMPLE)
+    expected = EXAMPLE.replace(
+        "    ### BEGIN SOLUTION: return 2 * x\n    y = SCALE * x\n    return y\n    ### END SOLUTION\n",
+        '    raise NotImplementedError("double: return 2 * x")\n',
+    ).replace(
+        "        ### BEGIN SOLUTION\n        secret_value = 42\n        return secret_value\n        ### END SOLUTION\n",
+        '        raise NotImplementedError("branchy: not implemented yet")\n',
+    )
+    assert stub == expected
+    assert "secret_value" not in stub and "SCALE * x" not in stub
+    namespace: dict = {}
+    exec(compile(stub, "<stub>", "exec"), namespace)
+    assert namespace["helper"](1) == 2  # helper code stays and works
+    with pytest.raises(NotImplementedError, match="^double: return 2 \\* x$"):
+        namespace["double"](3)
+    with pytest.raises(NotImplementedError, match="^branchy: not implemented yet$"):
+        namespace["branchy"](True)
+    assert namespace["branchy"](False) == 1  # code outside the block still runs
+
+
+def test_make_stub_quotes_awkward_hints():
+    source = 'def f():\n    ### BEGIN SOLUTION: say "hi" \\ there\n    return 1\n    ### END SOLUTION\n'
+    namespace: dict = {}
+    exec(make_stub(source), namespace)
+    with pytest.raises(NotImplementedError) as error:
+        namespace["f"]()
+    assert str(error.value) == 'f: say "hi" \\ there'
+
+
+@pytest.mark.parametrize(
+    "source, line, words",
+    [
+        ("def f():\n    ### BEGIN SOLUTION\n    ### BEGIN SOLUTION\n    x = 1\n    ### END SOLUTION\n", 3, "nested"),
+        ("def f():\n    x = 1\n    ### END SOLUTION\n", 3, "without"),
+        ("def f():\n    ### BEGIN SOLUTION\n    x = 1\n", 2, "never closed"),
+        ("def f():\n    ## BEGIN SOLUTION\n    x = 1\n", 2, "malformed"),
+        ("def f():\n    ### BEGIN SOLUTIONS\n    x = 1\n    ### END SOLUTION\n", 2, "BEGIN SOLUTION"),
+        ("def f(:\n    pass\n", 1, "syntax error"),
+    ],
+)
+def test_bad_markers_name_file_and_line(source, line, words):
+    with pytest.raises(MarkerError, match=rf"^solutions/x\.py:{line}: .*{words}"):
+        make_stub(source, "solutions/x.py")
+
+
+def test_stub_that_would_not_compile_is_an_error():
+    # Markers inside an expression: removing the block leaves a broken list literal.
+    source = "x = [\n### BEGIN SOLUTION\n1,\n### END SOLUTION\n]\n"
+    with pytest.raises(MarkerError, match="does not compile"):
+        make_stub(source, "solutions/x.py")
+
+
+@pytest.mark.parametrize("module", MODULES)
+def test_stub_keeps_everything_outside_the_blocks(module):
+    """The stub is the solution minus the marked lines plus one raise per block, nothing else."""
+    source = (SOLUTIONS / f"{module}.py").read_text(encoding="utf-8")
+    blocks = find_blocks(source)
+    assert blocks, f"solutions/{module}.py has no solution blocks"
+    inside = set()
+    for block in blocks:
+        inside.update(range(block.begin_line, block.end_line + 1))
+        assert block.function is not None, f"a block at module level in {module}.py (line {block.begin_line})"
+    kept = [line for number, line in enumerate(source.splitlines(), start=1) if number not in inside]
+    stub_lines = make_stub(source).splitlines()
+    assert [line for line in stub_lines if "raise NotImplementedError(" not in line or line in kept] == kept
+    assert len(stub_lines) == len(kept) + len(blocks)
+
+
+def _arguments_for(name: str, env):
+    """A plausible value for each parameter name of the exercise API (enough to reach the stub's raise)."""
+    mdp = TabularMDP.from_gymnasium(env, 0.9)
+    S, A = mdp.n_states, mdp.n_actions
+    table = {
+        "mdp": mdp, "policy": np.full((S, A), 1.0 / A), "V": np.zeros(S), "Q": np.zeros((S, A)),
+        "env": env, "rng": np.random.default_rng(0), "rewards": np.array([1.0, 0.0]), "gamma": 0.9,
+        "theta": np.zeros((S, A)), "states": np.array([0, 1]), "actions": np.array([0, 1]),
+        "s": 0, "a": 0, "r": 0.0, "s_next": 1, "a_next": 0, "terminated": False, "alpha": 0.1,
+        "epsilon": 0.1, "beta": 1.0, "q_values": np.zeros(A), "num_episodes": 1, "learning_rate": 0.1,
+    }
+    return table[name]
+
+
+@pytest.mark.parametrize("module", MODULES)
+def test_every_stub_raises_not_implemented_with_its_message(module):
+    source = (SOLUTIONS / f"{module}.py").read_text(encoding="utf-8")
+    messages = {}
+    for block in find_blocks(source):
+        messages[block.function] = f"{block.function}: {block.hint}" if block.hint else f"{block.function}: not implemented yet"
+    stub = load_module("exercises", module)
+    env = gym.make("FrozenLake-v1")
+    env.reset(seed=0)
+    for function, message in messages.items():
+        target = getattr(stub, function)
+        parameters = [p for p in inspect.signature(target).parameters.values() if p.default is inspect.Parameter.empty]
+        arguments = [_arguments_for(p.name, env) for p in parameters]
+        with pytest.raises(NotImplementedError, match="^" + re.escape(message) + "$"):
+            target(*arguments)
+        assert len(message) > len(function) + 2
+
+
+@pytest.mark.parametrize("module", MODULES)
+def test_every_public_function_has_a_solution_block(module):
+    tree = ast.parse((SOLUTIONS / f"{module}.py").read_text(encoding="utf-8"))
+    public = {node.name for node in tree.body if isinstance(node, ast.FunctionDef) and not node.name.startswith("_")}
+    with_block = {block.function for block in find_blocks((SOLUTIONS / f"{module}.py").read_text(encoding="utf-8"))}
+    assert public == with_block
+
+
+@pytest.mark.parametrize("module", MODULES)
+def test_split_solution_round_trips(module):
+    source = (SOLUTIONS / f"{module}.py").read_text(encoding="utf-8")
+    segments = split_solution(source)
+    assert "".join(segment.source for segment in segments) == source
+    assert "".join(segment.stub for segment in segments) == make_stub(source)
+    assert segments[0].kind == "docstring" and segments[0].docstring.startswith(ast.get_docstring(ast.parse(source))[:20])
+    functions = [segment for segment in segments if segment.kind == "function"]
+    assert all(segment.has_solution == (not segment.name.startswith("_")) for segment in functions)
+    assert all(segment.source.lstrip().startswith(("def ", "#", "@")) for segment in functions)
+
+
+def test_split_solution_segments_of_the_example():
+    segments = split_solution(EXAMPLE)
+    assert [(s.kind, s.name, s.has_solution) for s in segments] == [
+        ("docstring", None, False), ("code", None, False), ("function", "helper", False),
+        ("function", "double", True), ("function", "branchy", True),
+    ]
+    assert segments[3].source.startswith("# A comment that belongs to `double`.\ndef double")
+    assert segments[3].docstring == "Twice x."
+    assert segments[3].first_line == EXAMPLE.splitlines().index("# A comment that belongs to `double`.") + 1
+    assert "import numpy" in segments[1].source and "SCALE = 2" in segments[1].source
+
+
+# ------------------------------------------------------------------ the command
+def _write(folder: Path, name: str, text: str) -> Path:
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / name
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+def test_build_command_check_then_write(tmp_path, capsys):
+    solutions, exercises = tmp_path / "sol", tmp_path / "ex"
+    _write(solutions, "__init__.py", "")
+    _write(solutions, "example.py", EXAMPLE)
+    options = ["--solutions", str(solutions), "--exercises", str(exercises)]
+
+    assert main(["build", "--check", *options]) == 1
+    out = capsys.readouterr().out
+    assert "out of date" in out and "example.py" in out
+    assert not exercises.exists()  # --check writes nothing
+
+    assert main(["build", *options]) == 0
+    assert (exercises / "example.py").read_text() == make_stub(EXAMPLE)
+    assert not (exercises / "__init__.py").exists()
+    capsys.readouterr()
+
+    before = (exercises / "example.py").stat().st_mtime_ns
+    assert main(["build", *options]) == 0
+    assert "0 written, 1 unchanged" in capsys.readouterr().out
+    assert (exercises / "example.py").stat().st_mtime_ns == before  # unchanged files are not rewritten
+    assert main(["build", "--check", *options]) == 0
+
+    (exercises / "example.py").write_text("edited by hand\n")
+    assert main(["build", "--check", *options]) == 1
+
+
+def test_build_command_bad_input_is_one_line_exit_2(tmp_path, capsys):
+    assert main(["build", "--solutions", str(tmp_path / "nowhere"), "--exercises", str(tmp_path / "ex")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "not found" in err
+
+    _write(tmp_path / "sol", "bad.py", "def f():\n    ### BEGIN SOLUTION\n    return 1\n")
+    assert main(["build", "--solutions", str(tmp_path / "sol"), "--exercises", str(tmp_path / "ex")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "bad.py:2" in err and "never closed" in err
+    assert not (tmp_path / "ex").exists()
