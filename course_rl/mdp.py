@@ -130,7 +130,7 @@ class TabularMDP:
         if bad.any():
             s, a = np.argwhere(bad)[0]
             raise ValueError(
-                f"P[{s}, {a}, :] sums to {row_sums[s, a]!r}, not 1 (tolerance {PROB_ATOL}); "
+                f"P[{s}, {a}, :] sums to {float(row_sums[s, a])!r}, not 1 (tolerance {PROB_ATOL}); "
                 f"{int(bad.sum())} row(s) of P are not probability distributions"
             )
         P = P / row_sums[:, :, None]
@@ -155,8 +155,8 @@ class TabularMDP:
             if (gap > REWARD_ATOL * np.maximum(1.0, np.abs(R))).any():
                 s, a = np.unravel_index(int(np.argmax(gap)), gap.shape)
                 raise ValueError(
-                    f"R[{s}, {a}] = {R[s, a]!r} is not the expectation of outcome_rewards "
-                    f"over P[{s}, {a}, :] (which is {expected[s, a]!r})"
+                    f"R[{s}, {a}] = {float(R[s, a])!r} is not the expectation of outcome_rewards "
+                    f"over P[{s}, {a}, :] (which is {float(expected[s, a])!r})"
                 )
 
         try:
@@ -203,7 +203,7 @@ class TabularMDP:
             if np.isnan(initial).any() or (initial < 0).any():
                 raise ValueError("initial must be non-negative with no NaN")
             if abs(initial.sum() - 1.0) > PROB_ATOL:
-                raise ValueError(f"initial must sum to 1 (tolerance {PROB_ATOL}); it sums to {initial.sum()!r}")
+                raise ValueError(f"initial must sum to 1 (tolerance {PROB_ATOL}); it sums to {float(initial.sum())!r}")
             initial = initial / initial.sum()
 
         if state_names is not None and len(state_names) != n_states:
