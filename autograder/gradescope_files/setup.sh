@@ -1,0 +1,35 @@
+#!/usr/bin/env bash
+# Gradescope runs this once, as root, when it builds the autograder image
+# (the zip is unpacked in /autograder/source).  It installs Python, the
+# course_rl library and its dependencies into a virtual environment at
+# $ROOT/venv, and makes the grader's private files (tests, oracle, committed
+# data) readable by root only, so student code run as an unprivileged user
+# cannot read them.  Written by `course-rl gradescope-bundle`.
+set -euo pipefail
+
+ROOT="${COURSE_RL_AUTOGRADER_ROOT:-/autograder}"
+SOURCE="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
+
+if ! python3 -c 'import sys, venv, ensurepip; sys.exit(sys.version_info < (3, 10))' 2>/dev/null; then
+    export DEBIAN_FRONTEND=noninteractive
+    apt-get update -q
+    apt-get install -y -q python3 python3-venv python3-pip
+fi
+python3 -c 'import sys; assert sys.version_info >= (3, 10), "course-rl needs Python >= 3.10, this image has " + sys.version'
+
+python3 -m venv "$ROOT/venv"
+"$ROOT/venv/bin/python" -m pip install -q --upgrade pip
+# The bundle's pyproject.toml packages only the library (course_rl): the
+# autograder itself runs from $SOURCE and is never installed where the
+# unprivileged student process could read it.
+"$ROOT/venv/bin/python" -m pip install -q "$SOURCE"
+chmod -R a+rX "$ROOT/venv"
+
+# Private: readable by root only (the parent grader runs as root).
+for private in @PRIVATE_PATHS@; do
+    if [ -e "$SOURCE/$private" ]; then
+        chmod -R go-rwx "$SOURCE/$private"
+    fi
+done
+chmod +x "$SOURCE/run_autograder"
+"$ROOT/venv/bin/python" -c 'import course_rl, numpy, gymnasium; print("course-rl", course_rl.__version__, "installed")'
