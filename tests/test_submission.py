@@ -421,3 +421,27 @@ def test_summary_mentions_files_errors_and_warnings(tmp_path):
 def test_every_module_name_is_recognised(tmp_path, module):
     archive = _zip(tmp_path / "one.zip", {f"{module}.py": "OK = 1\n"})
     assert _prepare(tmp_path, archive).modules == [module]
+
+
+# --------------------------------------------------------------------------- the generated notebooks
+
+
+@pytest.mark.parametrize("module", MODULES)
+def test_generated_solution_notebook_gives_the_reference_functions(tmp_path, module):
+    """A notebook built by course_rl.notebooks (solutions filled in) yields a module with
+    every function of solutions/<module>.py, importable without running the try-it,
+    demo or check cells (those would print, plot or start the grader)."""
+    import ast as python_ast
+
+    from course_rl import notebooks
+
+    path = tmp_path / f"{module}.ipynb"
+    path.write_bytes(notebooks.notebook_for_module(module, solutions=True))
+    info = _prepare(tmp_path, path)
+    assert info.modules == [module] and info.errors == [] and info.warnings == []
+    reference = (Path(__file__).resolve().parent.parent / "solutions" / f"{module}.py").read_text()
+    wanted = {n.name for n in python_ast.parse(reference).body if isinstance(n, python_ast.FunctionDef)}
+    code = (info.folder / f"{module}.py").read_text()
+    assert "check_notebook_code" not in code  # the check cell is left out
+    namespace = _load(info, module)
+    assert wanted and wanted <= {name for name, value in namespace.items() if callable(value)}
