@@ -82,7 +82,7 @@ def validate_policy(policy: Any, n_states: int, n_actions: int) -> np.ndarray:
     if bad.any():
         s = int(np.flatnonzero(bad)[0])
         raise ValueError(
-            f"policy[{s}] sums to {sums[s]!r}, not 1 (tolerance {POLICY_ATOL}): each row must be "
+            f"policy[{s}] sums to {float(sums[s])!r}, not 1 (tolerance {POLICY_ATOL}): each row must be "
             f"a distribution pi(.|s); {int(bad.sum())} row(s) are not"
         )
     return array
