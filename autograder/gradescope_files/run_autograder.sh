@@ -17,4 +17,8 @@ SOURCE="$ROOT/source"
 cd "$SOURCE" || { echo "run_autograder: $SOURCE not found" >&2; exit 1; }
 # The grader (autograder/) runs from the unpacked bundle, never from an install.
 export PYTHONPATH="$SOURCE${PYTHONPATH:+:$PYTHONPATH}"
+# Besides the bundle (which the grader closes itself), student processes must
+# not touch the results folder or this script.
+export COURSE_RL_PROTECT="$ROOT/results:$ROOT/run_autograder${COURSE_RL_PROTECT:+:$COURSE_RL_PROTECT}"
+mkdir -p "$ROOT/results"
 exec "$PYTHON" -m autograder.gradescope run-autograder --root "$ROOT"

@@ -24,6 +24,9 @@ python3 -m venv "$ROOT/venv"
 # unprivileged student process could read it.
 "$ROOT/venv/bin/python" -m pip install -q "$SOURCE"
 chmod -R a+rX "$ROOT/venv"
+# The unprivileged student process must reach the venv (search permission on
+# the root only: it can open paths it knows, not list or write the folder).
+chmod a+x "$ROOT"
 
 # Private: readable by root only (the parent grader runs as root).
 for private in @PRIVATE_PATHS@; do

@@ -1,0 +1,143 @@
+"""How fast the grader is: `check` on the references, and `grade` on a class, --jobs 1 vs 2.
+
+    python benchmarks/bench_grading.py [--submissions 40] [--rounds 1] [--skip-check]
+
+(a) wall time of ``course-rl check --path solutions`` (the target of issue 4:
+    at most 10 s on the 2-core machine); best and median of --check-runs.
+(b) ``course-rl grade`` on N submissions (default 40) made from copies of the
+    reference solutions, of the stubs, and of the buggy variants in
+    ``tests/buggy/`` when that folder exists (each buggy file replaces one
+    module of a reference submission), with ``--jobs 1`` and ``--jobs 2`` run
+    side by side (alternating, --rounds times), printing submissions per
+    second and the ratio (target of issue 6: at least 1.7x).  It also checks
+    that both runs give every submission the same score: parallel grading must
+    not change a result.
+
+Everything runs as subprocesses of the installed ``course-rl`` command line,
+exactly as an instructor would run it.  Timings are wall-clock
+(``time.perf_counter``) on a machine shared with whatever else is running;
+run it on a quiet machine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+PROJECT = Path(__file__).resolve().parent.parent
+MODULES = ("dp", "mc", "td", "q_learning", "reinforce")
+
+
+def course_rl(*args: str, cwd: Path = PROJECT) -> tuple[float, subprocess.CompletedProcess]:
+    started = time.perf_counter()
+    completed = subprocess.run([sys.executable, "-m", "course_rl.cli", *args], cwd=cwd,
+                               capture_output=True, text=True)
+    return time.perf_counter() - started, completed
+
+
+def buggy_variants() -> list[tuple[str, Path]]:
+    """(module, file) for every buggy variant under tests/buggy/ (any layout naming the module)."""
+    folder = PROJECT / "tests" / "buggy"
+    if not folder.is_dir():
+        return []
+    found = []
+    for path in sorted(folder.rglob("*.py")):
+        if path.name == "__init__.py" or "__pycache__" in path.parts:
+            continue
+        names = [part for part in (path.stem, *path.parent.relative_to(folder).parts) if part]
+        module = next((m for name in names for m in sorted(MODULES, key=len, reverse=True)
+                       if name == m or name.startswith(m + "_") or name.startswith(m + "-")), None)
+        if module is not None:
+            found.append((module, path))
+    return found
+
+
+def make_submissions(root: Path, count: int) -> list[Path]:
+    """``count`` submission folders cycling over: reference, stubs, buggy variants."""
+    kinds: list[tuple[str, str | None, Path | None]] = [("solutions", None, None), ("exercises", None, None)]
+    kinds += [("buggy", module, path) for module, path in buggy_variants()]
+    submissions = []
+    for index in range(count):
+        kind, module, path = kinds[index % len(kinds)]
+        folder = root / f"student{index:03d}_{kind}"
+        folder.mkdir()
+        base = "exercises" if kind == "exercises" else "solutions"
+        for m in MODULES:
+            shutil.copy(PROJECT / base / f"{m}.py", folder / f"{m}.py")
+        if path is not None:
+            shutil.copy(path, folder / f"{module}.py")
+        submissions.append(folder)
+    return submissions
+
+
+def scores(out: Path) -> dict[str, float]:
+    return {p.stem: json.loads(p.read_text())["score"] for p in sorted(out.glob("*.json"))}
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--submissions", type=int, default=40)
+    parser.add_argument("--rounds", type=int, default=1, help="alternating jobs-1 / jobs-2 rounds (default 1)")
+    parser.add_argument("--check-runs", type=int, default=3)
+    parser.add_argument("--skip-check", action="store_true")
+    args = parser.parse_args(argv)
+
+    if not args.skip_check:
+        times = []
+        for _ in range(args.check_runs):
+            seconds, completed = course_rl("check", "--path", "solutions")
+            if completed.returncode != 0:
+                print(completed.stdout[-2000:], completed.stderr[-2000:], sep="\n")
+                print("check --path solutions did not pass: the timing is not meaningful")
+                return 1
+            times.append(seconds)
+        print(f"(a) course-rl check --path solutions: best {min(times):.2f} s, median {statistics.median(times):.2f} s "
+              f"over {len(times)} runs (target <= 10 s)")
+
+    with tempfile.TemporaryDirectory(prefix="bench-grading-") as scratch:
+        scratch = Path(scratch)
+        (scratch / "class").mkdir()
+        submissions = make_submissions(scratch / "class", args.submissions)
+        kinds = {}
+        for folder in submissions:
+            kind = folder.name.split("_", 1)[1]
+            kinds[kind] = kinds.get(kind, 0) + 1
+        print(f"(b) {len(submissions)} submissions: " + ", ".join(f"{n} {k}" for k, n in sorted(kinds.items()))
+              + ("" if buggy_variants() else " (no tests/buggy/ folder: no buggy variants)"))
+        timings: dict[int, list[float]] = {1: [], 2: []}
+        results: dict[int, dict[str, float]] = {}
+        for round_index in range(args.rounds):
+            for jobs in (1, 2):
+                out = scratch / f"out_jobs{jobs}_round{round_index}"
+                seconds, completed = course_rl("grade", *map(str, submissions), "--jobs", str(jobs), "--out", str(out))
+                if completed.returncode != 0:
+                    print(completed.stderr[-2000:])
+                    print(f"grade --jobs {jobs} failed (exit {completed.returncode})")
+                    return 1
+                timings[jobs].append(seconds)
+                results[jobs] = scores(out)
+        if results[1] != results[2]:
+            differing = [name for name in results[1] if results[1][name] != results[2].get(name)]
+            print(f"WARNING: --jobs 1 and --jobs 2 gave different scores for {differing[:5]}")
+        best = {jobs: min(t) for jobs, t in timings.items()}
+        print(f"    {'':10}{'wall (best)':>14}{'submissions/s':>16}")
+        for jobs in (1, 2):
+            print(f"    --jobs {jobs}  {best[jobs]:>11.1f} s{len(submissions) / best[jobs]:>16.2f}")
+        ratio = best[1] / best[2]
+        print(f"    throughput ratio jobs2/jobs1: {ratio:.2f}x (target >= 1.7x); "
+              f"scores identical across --jobs: {results[1] == results[2]}")
+        mean = statistics.mean(results[1].values()) if results[1] else float('nan')
+        print(f"    mean score {mean:.1f}; per-run times: "
+              + "; ".join(f"jobs {j}: " + ", ".join(f"{t:.1f}" for t in timings[j]) for j in (1, 2)))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
