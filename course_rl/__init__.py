@@ -4,8 +4,10 @@ The library that exercises, demos, notebooks and the autograder stand on:
 
 * ``course_rl.TabularMDP``  the explicit model (P, R, gamma, terminal, initial);
 * ``course_rl.TabularEnv``  a ``gymnasium.Env`` simulating any model;
-* ``course_rl.catalog``     the small MDPs of the course (also registered as
-  ``gymnasium.make("course_rl/<Name>-v0")``);
+* ``course_rl.envs``        the catalog of small MDPs; ``import course_rl``
+  registers them, so ``gymnasium.make("course_rl/<Name>-v0")`` works after it
+  (Gymnasium >= 1.0 has no plug-in entry points; a process that has not imported
+  course_rl can say ``gymnasium.make("course_rl:course_rl/<Name>-v0")``);
 * ``course_rl.policies``, ``course_rl.plotting`` (matplotlib, imported on use);
 * ``course_rl.impl``        loads an implementation (solutions, exercises or a
   student's folder) by path, as a plug-in.
@@ -14,13 +16,14 @@ Nothing here solves an exercise.
 """
 
 from course_rl.mdp import GridLayout, TabularMDP
+from course_rl import envs as _catalog  # registers gymnasium ids "course_rl/<name>"
 
 __version__ = "0.1.0"
 __all__ = ["TabularMDP", "TabularEnv", "GridLayout", "__version__"]
 
 
 def __getattr__(name):
-    # Lazy so that `import course_rl` stays cheap (no gymnasium, no matplotlib).
+    # Lazy attribute, for symmetry with the docs; matplotlib is never imported here.
     if name == "TabularEnv":
         from course_rl.env import TabularEnv
 
