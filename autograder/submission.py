@@ -153,6 +153,11 @@ def prepare_submission(path: str | os.PathLike, dest_dir: str | os.PathLike) -> 
             raise _Rejected(f"the submission {source.name} is a symbolic link; submit the files themselves")
         if source.is_dir():
             candidates, others = _scan_directory(source, info)
+            inner_zip = _only_a_zip_inside(source, candidates, others)
+            if inner_zip is not None:
+                # Gradescope keeps an uploaded zip as it is: grade what is inside.
+                info.warnings.append(f"the files inside {inner_zip.name} were graded")
+                candidates, others, zf = _scan_zip(inner_zip, info)
         elif source.is_file() and source.suffix.lower() in _SUFFIXES:
             candidates, others = _scan_single_file(source, info)
         elif source.is_file() and zipfile.is_zipfile(source):
@@ -235,6 +240,18 @@ def _scan_directory(root: Path, info: SubmissionInfo):
             elif not filename.startswith("."):
                 others.append(name)
     return candidates, others
+
+
+def _only_a_zip_inside(root: Path, candidates: list, others: list[str]) -> Path | None:
+    """The zip to open when a folder holds no exercise file but zip(s) at its top: the first by name."""
+    if candidates:
+        return None
+    zips = sorted(name for name in others if "/" not in name and name.lower().endswith(".zip"))
+    for name in zips:
+        path = root / name
+        if not path.is_symlink() and path.is_file() and zipfile.is_zipfile(path):
+            return path
+    return None
 
 
 def _scan_single_file(path: Path, info: SubmissionInfo):

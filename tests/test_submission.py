@@ -445,3 +445,13 @@ def test_generated_solution_notebook_gives_the_reference_functions(tmp_path, mod
     assert "check_notebook_code" not in code  # the check cell is left out
     namespace = _load(info, module)
     assert wanted and wanted <= {name for name, value in namespace.items() if callable(value)}
+
+
+def test_a_folder_holding_only_a_zip_grades_the_zip(tmp_path):
+    folder = tmp_path / "sub"
+    folder.mkdir()
+    _zip(folder / "hw.zip", {"hw/dp.py": DP_SOURCE})
+    (folder / "readme.txt").write_text("hi")
+    info = _prepare(tmp_path, folder)
+    assert info.modules == ["dp"] and info.origins["dp"] == "hw/dp.py"
+    assert any("inside hw.zip were graded" in w for w in info.warnings)
