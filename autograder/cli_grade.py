@@ -1,0 +1,332 @@
+"""``course-rl grade SUBMISSION ... [--jobs N] [--out DIR] [--json FILE] [--csv FILE] [--seed N]``.
+
+For instructors.  A submission is a folder, a .zip, or a .py/.ipynb file
+holding any subset of dp, mc, td, q_learning, reinforce
+(``autograder.submission.prepare_submission`` turns it into a folder of
+modules).  Each submission is graded by its own process (one pytest session,
+one worker per module); ``--jobs N`` runs N of them at once.
+
+* ``--json FILE``  (one submission) Gradescope's results.json;
+* ``--out DIR``    ``DIR/<name>.json`` (results.json schema) and ``DIR/<name>.txt``
+                   (the feedback as text) per submission;
+* ``--csv FILE``   a gradebook: a row per submission, a column per module, the total.
+
+Progress goes to stderr, then a summary table (mean per module, how many
+submissions timed out or crashed).  A bad submission is a graded result
+(exit 0); only a usage or configuration error exits non-zero (2).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import io
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from autograder.harness import results as R
+from autograder.harness.proxy import DEFAULT_SUBMISSION_LIMIT
+from autograder.harness.results import MODULES
+
+#: Seconds a grading process may run beyond the submission's budget before it is stopped.
+GRACE_SECONDS = 60.0
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("submissions", nargs="+", metavar="SUBMISSION",
+                        help="folders, .zip files or .py/.ipynb files to grade")
+    parser.add_argument("--jobs", "-j", type=int, default=1, metavar="N", help="submissions graded in parallel")
+    parser.add_argument("--out", metavar="DIR", help="write <name>.json and <name>.txt per submission")
+    parser.add_argument("--json", metavar="FILE", help="write the results.json of the (one) submission")
+    parser.add_argument("--csv", metavar="FILE", help="write a gradebook CSV")
+    parser.add_argument("--seed", type=int, default=None, help="grading seed (default $COURSE_RL_GRADING_SEED or fixed)")
+    parser.add_argument("--tests", metavar="DIR", default=None, help="folder of grading tests (default: autograder/tests)")
+    parser.add_argument("--modules", metavar="M,M", default=None, help="grade only these modules")
+    parser.add_argument("--time-limit", type=float, default=None, metavar="S", help="default per-test limit (10 s)")
+    parser.add_argument("--submission-time-limit", type=float, default=DEFAULT_SUBMISSION_LIMIT, metavar="S",
+                        help=f"total budget per submission (default {DEFAULT_SUBMISSION_LIMIT:g} s)")
+    parser.add_argument("--protect", action="append", default=[], metavar="PATH",
+                        help="(root) also make PATH unreadable to student code")
+    parser.add_argument("--quiet", "-q", action="store_true", help="no progress bar")
+
+
+@dataclass
+class Job:
+    index: int
+    source: Path
+    name: str
+    folder: Path
+    prepared: Path = None
+    notes: list = field(default_factory=list)
+    missing_reasons: dict = field(default_factory=dict)
+    process: subprocess.Popen | None = None
+    started: float = 0.0
+    results: dict | None = None
+    gradescope: dict | None = None
+
+
+def _usage(message: str) -> int:
+    sys.stderr.write(f"course-rl grade: error: {message}\n")
+    return 2
+
+
+def _names(paths: list[Path]) -> list[str]:
+    names, seen = [], {}
+    for path in paths:
+        base = path.name if path.is_dir() else path.stem
+        base = "".join(c if c.isalnum() or c in "-_." else "_" for c in base) or "submission"
+        count = seen.get(base, 0) + 1
+        seen[base] = count
+        names.append(base if count == 1 else f"{base}-{count}")
+    return names
+
+
+def run(args: argparse.Namespace) -> int:
+    from autograder.harness.run import default_tests_dir
+
+    if args.jobs < 1:
+        return _usage("--jobs must be at least 1")
+    if args.json and len(args.submissions) != 1:
+        return _usage("--json takes one submission; use --out DIR for several")
+    if args.submission_time_limit <= 0 or (args.time_limit is not None and args.time_limit <= 0):
+        return _usage("time limits must be positive")
+    modules = None
+    if args.modules:
+        modules = [m for m in args.modules.split(",") if m]
+        bad = [m for m in modules if m not in MODULES]
+        if bad:
+            return _usage(f"unknown module {bad[0]!r}; choose from {', '.join(MODULES)}")
+    tests_dir = Path(args.tests) if args.tests else default_tests_dir()
+    if not tests_dir.is_dir():
+        return _usage(f"tests folder {tests_dir} not found")
+    sources = [Path(s) for s in args.submissions]
+    for source in sources:
+        if not os.path.lexists(source):
+            return _usage(f"submission {source} does not exist")
+    names = _names(sources)
+
+    started = time.monotonic()
+    work = Path(tempfile.mkdtemp(prefix="course-rl-grade-"))
+    try:
+        jobs = [Job(i, s, n, work / f"s{i}") for i, (s, n) in enumerate(zip(sources, names))]
+        for job in jobs:
+            _prepare(job)
+        _run_jobs(jobs, tests_dir, args, modules)
+        config_errors = []
+        for job in jobs:
+            config_errors.extend(job.results.get("collection_errors", []))
+            job.gradescope = R.to_gradescope(job.results, notes=job.notes)
+        _write_outputs(jobs, args)
+        _summary(jobs, time.monotonic() - started, args.jobs, out=sys.stderr)
+        if not (args.json or args.out or args.csv):
+            for job in jobs:
+                sys.stdout.write(f"{job.name}: {job.gradescope['score']:g}/{job.gradescope['max_score']:g}\n")
+        if config_errors:
+            sys.stderr.write(f"course-rl grade: grader configuration error: {config_errors[0]}\n")
+            return 2
+        return 0
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+
+
+def _prepare(job: Job) -> None:
+    job.folder.mkdir(parents=True)
+    os.chmod(job.folder, 0o700)
+    job.prepared = job.folder / "modules"
+    try:
+        from autograder.submission import prepare_submission
+    except ImportError:  # pragma: no cover - the submission module ships with the autograder
+        prepare_submission = None
+    if prepare_submission is not None:
+        info = prepare_submission(job.source, job.prepared)
+        summary = info.summary()
+        if summary:
+            job.notes.append(summary)
+        for module in info.missing:
+            reason = info.module_errors.get(module)
+            job.missing_reasons[module] = (
+                f"{module}.py could not be used: {reason}; its tests score 0" if reason
+                else f"the submission has no {module}.py: its tests score 0"
+            )
+    else:
+        job.prepared.mkdir()
+        for module in MODULES:
+            candidate = job.source / f"{module}.py"
+            if job.source.is_dir() and candidate.is_file() and not candidate.is_symlink():
+                shutil.copyfile(candidate, job.prepared / f"{module}.py")
+            else:
+                job.missing_reasons[module] = f"the submission has no {module}.py: its tests score 0"
+    missing = [m for m in MODULES if m in job.missing_reasons]
+    if missing:
+        job.notes.append("Missing (scored 0): " + ", ".join(f"{m}.py" for m in missing))
+
+
+def _command(job: Job, tests_dir: Path, args, modules) -> list[str]:
+    context = job.folder / "context.json"
+    context.write_text(json.dumps({"missing_reasons": job.missing_reasons, "notes": job.notes}))
+    command = [sys.executable, "-m", "autograder.harness.run", "--tests", str(tests_dir),
+               "--impl", str(job.prepared), "--results", str(job.folder / "results.json"),
+               "--context", str(context), "--submission-time-limit", str(args.submission_time_limit)]
+    if args.seed is not None:
+        command += ["--seed", str(args.seed)]
+    if args.time_limit is not None:
+        command += ["--time-limit", str(args.time_limit)]
+    if modules:
+        command += ["--modules", ",".join(modules)]
+    for path in args.protect:
+        command += ["--protect", str(path)]
+    return command
+
+
+def _run_jobs(jobs: list[Job], tests_dir: Path, args, modules) -> None:
+    pending = list(jobs)
+    running: list[Job] = []
+    done = 0
+    progress = _Progress(len(jobs), enabled=not args.quiet)
+    env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+    limit = args.submission_time_limit + GRACE_SECONDS
+    while pending or running:
+        while pending and len(running) < args.jobs:
+            job = pending.pop(0)
+            log = open(job.folder / "grader.log", "wb")
+            job.process = subprocess.Popen(_command(job, tests_dir, args, modules), stdin=subprocess.DEVNULL,
+                                           stdout=log, stderr=log, env=env, start_new_session=True)
+            log.close()
+            job.started = time.monotonic()
+            running.append(job)
+        time.sleep(0.02)
+        for job in list(running):
+            code = job.process.poll()
+            overdue = time.monotonic() - job.started > limit
+            if code is None and not overdue:
+                continue
+            if code is None:
+                _stop(job.process)
+            running.remove(job)
+            job.results = _collect(job, overdue and code is None)
+            done += 1
+            progress.update(done, job.name, len(running))
+    progress.finish()
+
+
+def _stop(process: subprocess.Popen) -> None:
+    """SIGTERM (the session ends cleanly: workers killed, results written), then SIGKILL."""
+    try:
+        process.send_signal(signal.SIGTERM)
+        process.wait(timeout=10)
+    except subprocess.TimeoutExpired:
+        pass
+    try:
+        os.killpg(process.pid, signal.SIGKILL)
+    except (ProcessLookupError, PermissionError):
+        pass
+    process.wait()
+
+
+def _collect(job: Job, timed_out: bool) -> dict:
+    path = job.folder / "results.json"
+    data = None
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, ValueError):
+        pass
+    if isinstance(data, dict) and data.get("final") and isinstance(data.get("tests"), list):
+        return data
+    tests = data.get("tests", []) if isinstance(data, dict) else []
+    if timed_out:
+        reason = "not run: grading of this submission did not finish in time and was stopped"
+    else:
+        reason = f"not run: the grader stopped unexpectedly (exit status {job.process.returncode}); tell your instructor"
+    result = R.failed_grading(tests, reason, time.monotonic() - job.started)
+    if isinstance(data, dict):
+        result["collection_errors"] = data.get("collection_errors", [])
+    if not tests:
+        result["collection_errors"] = result.get("collection_errors") or [_log_tail(job)]
+    return result
+
+
+def _log_tail(job: Job) -> str:
+    try:
+        return (job.folder / "grader.log").read_text(errors="replace")[-1500:].strip() or "the grader wrote no results"
+    except OSError:
+        return "the grader wrote no results"
+
+
+def _write_outputs(jobs: list[Job], args) -> None:
+    if args.json:
+        R.write_json_atomic(Path(args.json), jobs[0].gradescope)
+    if args.out:
+        out = Path(args.out)
+        for job in jobs:
+            R.write_json_atomic(out / f"{job.name}.json", job.gradescope)
+            R.write_text_atomic(out / f"{job.name}.txt",
+                                R.feedback_text(job.gradescope, title=f"Feedback for {job.name} ({job.source})"))
+    if args.csv:
+        buffer = io.StringIO()
+        writer = csv.writer(buffer)
+        modules = [m for m in MODULES if any(m in R.module_scores(j.results["tests"]) for j in jobs)]
+        writer.writerow(["submission", *modules, "total", "max_score"])
+        for job in jobs:
+            scores = R.module_scores(job.results["tests"])
+            writer.writerow([job.name, *(f"{scores.get(m, (0.0, 0.0))[0]:g}" for m in modules),
+                             f"{job.gradescope['score']:g}", f"{job.gradescope['max_score']:g}"])
+        R.write_text_atomic(Path(args.csv), buffer.getvalue())
+
+
+def _summary(jobs: list[Job], seconds: float, n_jobs: int, out) -> None:
+    out.write(f"\n{len(jobs)} submission(s) graded in {seconds:.1f} s (--jobs {n_jobs})\n")
+    per_module: dict[str, list] = {}
+    for job in jobs:
+        for module, (score, total) in R.module_scores(job.results["tests"]).items():
+            per_module.setdefault(module, []).append((score, total))
+    out.write(f"  {'module':<12}{'mean':>8}{'max':>8}{'full marks':>12}\n")
+    for module, values in per_module.items():
+        mean = sum(s for s, _ in values) / len(values)
+        total = max(t for _, t in values)
+        full = sum(1 for s, t in values if s == t)
+        out.write(f"  {module:<12}{mean:>8.2f}{total:>8g}{full:>7}/{len(values)}\n")
+    scores = [j.gradescope["score"] for j in jobs]
+    out.write(f"  {'total':<12}{sum(scores) / len(scores):>8.2f}{max(j.gradescope['max_score'] for j in jobs):>8g}\n")
+    kinds = {}
+    for job in jobs:
+        for kind in {t.get("kind") for t in job.results["tests"]}:
+            kinds[kind] = kinds.get(kind, 0) + 1
+    labels = [("timeout", "timed out"), ("crash", "crashed"), ("import", "failed to import"),
+              ("not_run", "not finished"), ("grader_error", "hit a grader error")]
+    parts = [f"{kinds[k]} {text}" for k, text in labels if kinds.get(k)]
+    out.write("  submissions with a test that " + (", ".join(parts) if parts else "timed out or crashed: none") + "\n")
+    notes = {j.results.get("isolation") for j in jobs if j.results.get("isolation")}
+    for note in notes:
+        out.write(f"  ({note})\n")
+
+
+class _Progress:
+    def __init__(self, total: int, enabled: bool) -> None:
+        self.total = total
+        self.enabled = enabled
+        self.tty = sys.stderr.isatty()
+
+    def update(self, done: int, name: str, running: int) -> None:
+        if not self.enabled:
+            return
+        width = 30
+        filled = int(width * done / self.total)
+        bar = "#" * filled + "-" * (width - filled)
+        text = f"[{bar}] {done}/{self.total} graded ({running} running) last: {name}"
+        if self.tty:
+            sys.stderr.write("\r" + text[:120].ljust(120))
+        else:
+            sys.stderr.write(text + "\n")
+        sys.stderr.flush()
+
+    def finish(self) -> None:
+        if self.enabled and self.tty:
+            sys.stderr.write("\n")

@@ -1,0 +1,13 @@
+"""Lets a plain ``pytest autograder/tests`` run the grading tests while writing them.
+
+It loads the grading plugin (fixtures ``dp``, ``mc``, ``td``, ``q_learning``,
+``reinforce``, ``grading_seed``; markers ``points``, ``visibility``,
+``time_limit``, ``module``).  The implementation graded is ``--impl DIR`` or
+$COURSE_RL_IMPL, else solutions/ in a checkout, else exercises/.
+
+``course-rl check`` and ``grade`` do not use this file: they load
+``autograder.harness.plugin`` explicitly (and keep this file out with
+``--confcutdir``), so the same tests also run from any tests folder.
+"""
+
+from autograder.harness.plugin import *  # noqa: F401,F403 - hooks and fixtures of the plugin

@@ -1,0 +1,350 @@
+"""The pytest plugin that grades: fixtures, markers, time limits, results.
+
+Loaded explicitly by ``course-rl check``/``grade`` (``-p autograder.harness.plugin``)
+and, for a plain ``pytest autograder/tests`` while writing tests, by
+``autograder/conftest.py``.
+
+Options (all optional):
+
+``--impl DIR``                 the implementation folder (default: $COURSE_RL_IMPL,
+                               else solutions/ in a checkout, else exercises/)
+``--grading-seed N``           seed of the random cases (default $COURSE_RL_GRADING_SEED or 20240601)
+``--time-limit S``             default per-test limit in seconds (marker ``time_limit`` overrides)
+``--submission-time-limit S``  total budget of the submission
+``--grading-modules a,b``      grade only these modules' tests
+``--grading-results FILE``     write the results (internal JSON, see results.py) there
+``--grading-context FILE``     JSON {"missing_reasons": {module: text}, "notes": [...]}
+``--protect PATH``             (repeatable) also close PATH to the workers (root only)
+
+Markers: ``points(n)`` (default 1), ``visibility("visible"|"hidden"|"after_published")``,
+``time_limit(seconds)``, ``module("td")`` (default: from the file name ``test_<module>*.py``,
+else the one module fixture the test uses).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import time
+from pathlib import Path
+
+import pytest
+
+from autograder.harness import results as results_mod
+from autograder.harness.failures import HarnessError, StudentFailure
+from autograder.harness.proxy import (
+    DEFAULT_SUBMISSION_LIMIT,
+    DEFAULT_TEST_LIMIT,
+    MODULES,
+    ModuleProxy,
+    WorkerPool,
+)
+from autograder.harness.sandbox import Sandbox
+
+__all__ = [
+    "pytest_addoption", "pytest_configure", "pytest_collection_modifyitems", "pytest_collection_finish",
+    "pytest_collectreport", "pytest_runtest_setup", "pytest_runtest_makereport", "pytest_runtest_logreport",
+    "pytest_sessionfinish", "grading_seed", "dp", "mc", "td", "q_learning", "reinforce",
+]
+
+DEFAULT_SEED = 20240601
+VISIBILITIES = ("visible", "hidden", "after_published")
+_STATE = pytest.StashKey[dict]()
+_CONFIG: dict = {}  # the current session's config (hooks such as pytest_collectreport get no config)
+_FILE_MODULE = re.compile(r"^test_(dp|mc|td|q_learning|reinforce)(?:_.*)?\.py$")
+
+
+def pytest_addoption(parser):
+    group = parser.getgroup("course-rl grading")
+    group.addoption("--impl", default=None, help="folder holding the implementation's <module>.py files")
+    group.addoption("--grading-seed", type=int, default=None, help="seed of the randomly generated cases")
+    group.addoption("--time-limit", type=float, default=None, help="default per-test time limit (s)")
+    group.addoption("--submission-time-limit", type=float, default=None, help="total time budget (s)")
+    group.addoption("--grading-modules", default=None, help="comma-separated modules to grade")
+    group.addoption("--grading-results", default=None, help="write the results JSON here")
+    group.addoption("--grading-context", default=None, help="JSON with missing_reasons and notes")
+    group.addoption("--protect", action="append", default=[], help="also close this path to workers (root)")
+
+
+def pytest_configure(config):
+    config.addinivalue_line("markers", "points(n): points this test is worth (default 1)")
+    config.addinivalue_line("markers", "visibility(v): visible (default), hidden or after_published")
+    config.addinivalue_line("markers", "time_limit(seconds): per-test time limit for student calls")
+    config.addinivalue_line("markers", "module(name): the exercise module this test grades")
+    _CONFIG["config"] = config
+    config.stash[_STATE] = {"records": {}, "order": [], "collection_errors": [], "pool": None,
+                            "started": time.monotonic(), "skipped": []}
+
+
+def _state(config) -> dict:
+    return config.stash[_STATE]
+
+
+def _impl_dir(config) -> Path:
+    value = config.getoption("--impl") or os.environ.get("COURSE_RL_IMPL")
+    from course_rl.impl import resolve_source
+
+    return resolve_source(value)
+
+
+def _seed(config) -> int:
+    value = config.getoption("--grading-seed")
+    if value is None:
+        env = os.environ.get("COURSE_RL_GRADING_SEED")
+        if env:
+            try:
+                value = int(env)
+            except ValueError:
+                raise pytest.UsageError(f"COURSE_RL_GRADING_SEED must be an integer; got {env!r}") from None
+    return DEFAULT_SEED if value is None else int(value)
+
+
+def _context(config) -> dict:
+    path = config.getoption("--grading-context")
+    if not path:
+        return {}
+    with open(path) as handle:
+        return json.load(handle)
+
+
+def _pool(config) -> WorkerPool:
+    state = _state(config)
+    if state["pool"] is None:
+        box = Sandbox()
+        box.protect(config.getoption("--protect") + [str(config.rootpath)])
+        state["sandbox_note"] = box.describe()
+        context = _context(config)
+        state["pool"] = WorkerPool(
+            _impl_dir(config),
+            test_limit=config.getoption("--time-limit") or DEFAULT_TEST_LIMIT,
+            submission_limit=config.getoption("--submission-time-limit") or DEFAULT_SUBMISSION_LIMIT,
+            sandbox_box=box,
+            missing_reasons=context.get("missing_reasons"),
+        )
+    return state["pool"]
+
+
+# --------------------------------------------------------------------------- collection
+def module_of(item) -> str:
+    marker = item.get_closest_marker("module")
+    if marker is not None and marker.args:
+        return str(marker.args[0])
+    match = _FILE_MODULE.match(item.path.name)
+    if match:
+        return match.group(1)
+    used = [m for m in MODULES if m in getattr(item, "fixturenames", ())]
+    return used[0] if len(used) == 1 else "other"
+
+
+def display_name(item, module: str) -> str:
+    function = getattr(item, "function", None)
+    doc = (getattr(function, "__doc__", None) or "").strip()
+    title = doc.splitlines()[0].strip() if doc else item.originalname if hasattr(item, "originalname") else item.name
+    callspec = getattr(item, "callspec", None)
+    if callspec is not None:
+        title += f" [{callspec.id}]"
+    return f"{module}: {title}"
+
+
+def _points(item) -> float:
+    marker = item.get_closest_marker("points")
+    if marker is None:
+        return 1.0
+    if len(marker.args) != 1 or isinstance(marker.args[0], bool) or not isinstance(marker.args[0], (int, float)) \
+            or marker.args[0] < 0:
+        raise pytest.UsageError(f"{item.nodeid}: @pytest.mark.points takes one non-negative number")
+    return float(marker.args[0])
+
+
+def _visibility(item) -> str:
+    marker = item.get_closest_marker("visibility")
+    if marker is None:
+        return "visible"
+    if len(marker.args) != 1 or marker.args[0] not in VISIBILITIES:
+        raise pytest.UsageError(f"{item.nodeid}: @pytest.mark.visibility takes one of {', '.join(VISIBILITIES)}")
+    return marker.args[0]
+
+
+def _time_limit(item) -> float | None:
+    marker = item.get_closest_marker("time_limit")
+    if marker is None:
+        return None
+    if len(marker.args) != 1 or not isinstance(marker.args[0], (int, float)) or marker.args[0] <= 0:
+        raise pytest.UsageError(f"{item.nodeid}: @pytest.mark.time_limit takes a positive number of seconds")
+    return float(marker.args[0])
+
+
+def pytest_collection_modifyitems(session, config, items):
+    wanted = config.getoption("--grading-modules")
+    wanted = [m for m in wanted.split(",") if m] if wanted else None
+    kept, dropped = [], []
+    for item in items:
+        module = module_of(item)
+        if wanted is not None and module not in wanted:
+            dropped.append(item)
+        else:
+            kept.append(item)
+    if dropped:
+        config.hook.pytest_deselected(items=dropped)
+        items[:] = kept
+    state = _state(config)
+    for item in items:
+        module = module_of(item)
+        state["records"][item.nodeid] = {
+            "nodeid": item.nodeid, "module": module, "name": display_name(item, module),
+            "max_score": _points(item), "score": 0.0, "status": "failed", "kind": "not_run",
+            "output": "not run: grading stopped before this test", "visibility": _visibility(item),
+            "seconds": 0.0,
+        }
+        state["order"].append(item.nodeid)
+        _time_limit(item)  # validate now: a bad marker is a configuration error, before any grading
+
+
+def pytest_collectreport(report):
+    config = _CONFIG.get("config")
+    if report.failed and config is not None:
+        _state(config)["collection_errors"].append(
+            f"{report.nodeid or 'collection'}: {report.longreprtext.strip()[-2000:]}"
+        )
+
+
+def pytest_collection_finish(session):
+    config = session.config
+    state = _state(config)
+    modules = []
+    for nodeid in state["order"]:
+        module = state["records"][nodeid]["module"]
+        if module in MODULES and module not in modules:
+            modules.append(module)
+    if state["order"]:
+        try:
+            _pool(config).prestart(modules)
+        except HarnessError as error:
+            state["collection_errors"].append(f"grader: {error}")
+    _write_results(config, final=False)
+
+
+# --------------------------------------------------------------------------- running
+@pytest.hookimpl(tryfirst=True)
+def pytest_runtest_setup(item):
+    _pool(item.config).start_test(_time_limit(item))
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item, call):
+    outcome = yield
+    report = outcome.get_result()
+    if call.excinfo is None or not report.failed:
+        return
+    kind, message = classify(call.excinfo)
+    report.course_rl = {"kind": kind, "message": message}
+    if kind not in ("failed", "test_error"):
+        report.longrepr = message  # the clear message, without the grader's traceback
+
+
+def classify(excinfo) -> tuple[str, str]:
+    """(kind, feedback) for an exception that failed a test."""
+    error = excinfo.value
+    if isinstance(error, StudentFailure):
+        return error.kind, str(error)
+    if isinstance(error, HarnessError):
+        return "grader_error", f"grader error (not your fault; tell your instructor): {error}"
+    if isinstance(error, AssertionError):
+        return "failed", assertion_feedback(error)
+    if isinstance(error, pytest.fail.Exception):
+        return "failed", str(error)
+    return "test_error", (
+        f"the test could not check your answer ({type(error).__name__}: {str(error)[:500]}); "
+        "is the returned value of the right type and shape?"
+    )
+
+
+def assertion_feedback(error: AssertionError) -> str:
+    """The test author's message, without pytest's re-written 'assert ...' introspection."""
+    text = str(error).strip()
+    if not text:
+        return "wrong answer (the check failed)"
+    if text.startswith("assert "):
+        return "wrong answer: " + text.splitlines()[0][:500]
+    cut = text.find("\nassert ")
+    return text[:cut].rstrip() if cut > 0 else text
+
+
+def pytest_runtest_logreport(report):
+    config = _CONFIG.get("config")
+    if config is None:
+        return
+    state = _state(config)
+    record = state["records"].get(report.nodeid)
+    if record is None:
+        return
+    if report.when == "setup":
+        record["seconds"] = 0.0
+        record.update(status="passed", kind="passed", output="", score=record["max_score"])
+    record["seconds"] += getattr(report, "duration", 0.0)
+    if report.skipped and report.when in ("setup", "call"):
+        reason = report.longrepr[2] if isinstance(report.longrepr, tuple) else str(report.longrepr)
+        record.update(status="failed", kind="skipped", score=0.0, output=f"not graded: skipped ({reason})")
+    elif report.failed and record["kind"] in ("passed",):
+        info = getattr(report, "course_rl", None)
+        if info is None:
+            info = {"kind": "test_error", "message": (report.longreprtext or "error")[-1500:]}
+        if report.when == "teardown":
+            info = {"kind": "test_error", "message": "error after the test: " + info["message"]}
+        record.update(status="failed", kind=info["kind"], output=info["message"], score=0.0)
+
+
+
+
+
+def pytest_sessionfinish(session, exitstatus):
+    config = session.config
+    state = _state(config)
+    pool = state.get("pool")
+    if pool is not None:
+        state["timeouts"], state["crashes"] = pool.timeouts, pool.crashes
+        pool.cleanup()
+    _write_results(config, final=True)
+
+
+def _write_results(config, final: bool) -> None:
+    state = _state(config)
+    path = config.getoption("--grading-results")
+    data = {
+        "version": 1,
+        "final": final,
+        "tests": [state["records"][n] for n in state["order"]],
+        "collection_errors": state["collection_errors"],
+        "isolation": state.get("sandbox_note", ""),
+        "execution_time": time.monotonic() - state["started"],
+        "seed": _seed(config),
+        "timeouts": state.get("timeouts", 0),
+        "crashes": state.get("crashes", 0),
+    }
+    state["results"] = data
+    if path:
+        results_mod.write_json_atomic(Path(path), data)
+
+
+# --------------------------------------------------------------------------- fixtures
+@pytest.fixture(scope="session")
+def grading_seed(request) -> int:
+    """The seed of every randomly generated case (--grading-seed / $COURSE_RL_GRADING_SEED)."""
+    return _seed(request.config)
+
+
+def _module_fixture(module: str):
+    @pytest.fixture(scope="session", name=module)
+    def fixture(request):
+        return ModuleProxy(_pool(request.config), module)
+
+    fixture.__doc__ = f"The student's {module}.py, running in a worker process (see autograder.harness)."
+    return fixture
+
+
+dp = _module_fixture("dp")
+mc = _module_fixture("mc")
+td = _module_fixture("td")
+q_learning = _module_fixture("q_learning")
+reinforce = _module_fixture("reinforce")

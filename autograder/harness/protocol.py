@@ -1,0 +1,242 @@
+"""The wire format between the grader (parent) and a worker (child running student code).
+
+Self-contained (stdlib + numpy only): the worker loads this very file by path
+from a private runtime copy, so the child never needs to read the autograder
+package (which, under root, it cannot).
+
+Framing
+-------
+A message is a 4-byte big-endian length followed by that many bytes of UTF-8
+JSON (an object).  Messages travel over a dedicated socket, never over
+stdout/stderr: what the student prints cannot be mistaken for an answer.
+
+Values
+------
+JSON carries None, bool, int, float (NaN and +-Infinity allowed, as Python's
+json writes them), str and lists.  Everything else is a tagged object
+``{"__t__": tag, ...}``:
+
+* ``tuple``    ``{"items": [...]}``
+* ``dict``     ``{"items": [[key, value], ...]}`` (keys: str, int, bool, None)
+* ``nd``       a numpy array of a bool/int/uint/float/complex dtype: ``{"npy":
+               base64 of numpy.save(..., allow_pickle=False)}``;
+* ``np``       a numpy scalar of such a dtype: ``{"dtype": "float64", "v": value}``;
+
+and, for arguments only (parent -> child):
+
+* ``mdp``      a ``TabularMDP``, rebuilt in the child (a copy; arrays read-only);
+* ``rng``      a ``numpy.random.Generator``: ``{"bitgen": "PCG64", "state": ...}``;
+* ``env``      an ``EnvSpec``: built, reset with its seed, wrapped in a recorder.
+
+``decode_value`` is strict: an unknown tag, an object dtype, a pickled array,
+a nesting deeper than ``MAX_DEPTH`` or a message above ``MAX_MESSAGE_BYTES``
+raises ``ProtocolError``.  Nothing from the child is ever unpickled, and the
+parent only ever receives plain Python/numpy values: an object with a custom
+``__eq__`` cannot travel.
+"""
+
+from __future__ import annotations
+
+import base64
+import io
+import json
+import math
+import struct
+
+import numpy as np
+
+#: Largest message accepted either way (an answer bigger than this is refused).
+MAX_MESSAGE_BYTES = 64 * 2**20
+#: Deepest nesting of lists/tuples/dicts accepted.
+MAX_DEPTH = 32
+#: numpy dtype kinds that may travel: bool, signed/unsigned int, float, complex.
+ALLOWED_KINDS = frozenset("biufc")
+
+_HEADER = struct.Struct(">I")
+_TAG = "__t__"
+
+
+class ProtocolError(Exception):
+    """A message or value that does not follow the format; the text says what."""
+
+
+# --------------------------------------------------------------------------- framing
+def frame(message: dict) -> bytes:
+    """Serialise one message (a dict of encoded values) with its length prefix."""
+    payload = json.dumps(message, separators=(",", ":"), allow_nan=True).encode("utf-8")
+    if len(payload) > MAX_MESSAGE_BYTES:
+        raise ProtocolError(f"message of {len(payload)} bytes exceeds the limit of {MAX_MESSAGE_BYTES} bytes")
+    return _HEADER.pack(len(payload)) + payload
+
+
+def parse_length(header: bytes) -> int:
+    (length,) = _HEADER.unpack(header)
+    if length > MAX_MESSAGE_BYTES:
+        raise ProtocolError(f"announced message of {length} bytes exceeds the limit of {MAX_MESSAGE_BYTES} bytes")
+    return length
+
+
+def parse_payload(payload: bytes) -> dict:
+    try:
+        message = json.loads(payload.decode("utf-8"))
+    except (UnicodeDecodeError, ValueError) as error:
+        raise ProtocolError(f"malformed message ({type(error).__name__}: {error})") from None
+    if not isinstance(message, dict):
+        raise ProtocolError("malformed message (not a JSON object)")
+    return message
+
+
+def send_message(sock, message: dict) -> None:
+    sock.sendall(frame(message))
+
+
+def recv_exact(sock, n: int) -> bytes:
+    chunks, got = [], 0
+    while got < n:
+        chunk = sock.recv(min(n - got, 1 << 20))
+        if not chunk:
+            raise EOFError("connection closed")
+        chunks.append(chunk)
+        got += len(chunk)
+    return b"".join(chunks)
+
+
+def recv_message(sock) -> dict:
+    """Blocking read of one message (used by the worker; the parent reads with a deadline)."""
+    length = parse_length(recv_exact(sock, _HEADER.size))
+    return parse_payload(recv_exact(sock, length))
+
+
+# --------------------------------------------------------------------------- arrays
+def encode_array(array: np.ndarray) -> dict:
+    if array.dtype.kind not in ALLOWED_KINDS:
+        raise ProtocolError(f"an array of dtype {array.dtype} cannot be sent (only numbers and bools)")
+    buffer = io.BytesIO()
+    np.save(buffer, np.ascontiguousarray(array), allow_pickle=False)
+    return {_TAG: "nd", "npy": base64.b64encode(buffer.getvalue()).decode("ascii")}
+
+
+def decode_array(obj: dict) -> np.ndarray:
+    data = obj.get("npy")
+    if not isinstance(data, str):
+        raise ProtocolError("array without data")
+    try:
+        raw = base64.b64decode(data.encode("ascii"), validate=True)
+        array = np.load(io.BytesIO(raw), allow_pickle=False)
+    except Exception as error:  # noqa: BLE001 - any decoding problem is a protocol error
+        raise ProtocolError(f"malformed array ({type(error).__name__}: {error})") from None
+    if type(array) is not np.ndarray or array.dtype.kind not in ALLOWED_KINDS or array.dtype.hasobject:
+        raise ProtocolError(f"array of dtype {array.dtype} refused (only numbers and bools)")
+    return array
+
+
+# --------------------------------------------------------------------------- values
+def encode_plain(value, depth: int = 0, *, extra=None):
+    """Encode a plain value.  ``extra(value)`` may encode other types (arguments) or return None.
+
+    Only exact types pass: a subclass of float/int/list/dict/ndarray (which
+    could carry a custom ``__eq__``) is refused with a ProtocolError.
+    """
+    if depth > MAX_DEPTH:
+        raise ProtocolError(f"value nested deeper than {MAX_DEPTH} levels")
+    kind = type(value)
+    if value is None or kind is bool or kind is str:
+        return value
+    if kind is int:
+        return value
+    if kind is float:
+        return value
+    if kind is list:
+        return [encode_plain(item, depth + 1, extra=extra) for item in value]
+    if kind is tuple:
+        return {_TAG: "tuple", "items": [encode_plain(item, depth + 1, extra=extra) for item in value]}
+    if kind is dict:
+        items = []
+        for key, item in value.items():
+            if not (key is None or type(key) in (str, int, bool)):
+                raise ProtocolError(f"dict key of type {type(key).__name__} cannot be sent")
+            items.append([key, encode_plain(item, depth + 1, extra=extra)])
+        return {_TAG: "dict", "items": items}
+    if kind is np.ndarray:
+        return encode_array(value)
+    if isinstance(value, np.generic) and kind.__module__ == "numpy" and value.dtype.kind in ALLOWED_KINDS:
+        scalar = value.item()
+        if isinstance(scalar, complex):
+            scalar = [scalar.real, scalar.imag]
+        return {_TAG: "np", "dtype": value.dtype.str, "v": scalar}
+    if extra is not None:
+        encoded = extra(value)
+        if encoded is not None:
+            return encoded
+    raise ProtocolError(
+        f"a value of type {type_name(value)} cannot be sent; use plain numbers, strings, "
+        "lists, tuples, dicts and numpy arrays of numbers"
+    )
+
+
+def type_name(value) -> str:
+    kind = type(value)
+    module = getattr(kind, "__module__", "")
+    return kind.__qualname__ if module in ("builtins", "") else f"{module}.{kind.__qualname__}"
+
+
+def decode_plain(obj, depth: int = 0, *, extra=None):
+    """Decode a value strictly; ``extra(tag, obj, depth)`` may decode argument tags."""
+    if depth > MAX_DEPTH:
+        raise ProtocolError(f"value nested deeper than {MAX_DEPTH} levels")
+    kind = type(obj)
+    if obj is None or kind in (bool, int, str):
+        return obj
+    if kind is float:
+        return obj
+    if kind is list:
+        return [decode_plain(item, depth + 1, extra=extra) for item in obj]
+    if kind is dict:
+        tag = obj.get(_TAG)
+        if tag == "tuple":
+            items = obj.get("items")
+            if type(items) is not list:
+                raise ProtocolError("malformed tuple")
+            return tuple(decode_plain(item, depth + 1, extra=extra) for item in items)
+        if tag == "dict":
+            items = obj.get("items")
+            if type(items) is not list:
+                raise ProtocolError("malformed dict")
+            result = {}
+            for pair in items:
+                if type(pair) is not list or len(pair) != 2 or not (pair[0] is None or type(pair[0]) in (str, int, bool)):
+                    raise ProtocolError("malformed dict entry")
+                result[pair[0]] = decode_plain(pair[1], depth + 1, extra=extra)
+            return result
+        if tag == "nd":
+            return decode_array(obj)
+        if tag == "np":
+            return _decode_scalar(obj)
+        if extra is not None and isinstance(tag, str):
+            return extra(tag, obj, depth)
+        raise ProtocolError(f"unknown value tag {tag!r}")
+    raise ProtocolError(f"unexpected JSON value of type {kind.__name__}")
+
+
+def _decode_scalar(obj: dict):
+    try:
+        dtype = np.dtype(str(obj.get("dtype")))
+    except TypeError:
+        raise ProtocolError(f"unknown scalar dtype {obj.get('dtype')!r}") from None
+    if dtype.kind not in ALLOWED_KINDS:
+        raise ProtocolError(f"scalar dtype {dtype} refused")
+    value = obj.get("v")
+    if dtype.kind == "c":
+        if type(value) is not list or len(value) != 2 or not all(type(v) in (int, float) for v in value):
+            raise ProtocolError("malformed complex scalar")
+        value = complex(value[0], value[1])
+    elif type(value) not in (bool, int, float):
+        raise ProtocolError("malformed numpy scalar")
+    try:
+        return dtype.type(value)
+    except (OverflowError, ValueError, TypeError) as error:
+        raise ProtocolError(f"malformed numpy scalar ({error})") from None
+
+
+def is_finite_number(value) -> bool:
+    return isinstance(value, (int, float)) and math.isfinite(value)

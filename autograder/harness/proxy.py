@@ -1,0 +1,494 @@
+"""The parent side: worker processes, the pool that owns them, and the module proxies tests use.
+
+``WorkerPool`` keeps at most one live worker per exercise module (reused
+across that module's tests, replaced after a crash or a time-out), enforces
+the time limits from outside (a deadline on every read; SIGKILL to the
+worker's whole process group, and under root to its whole uid, on expiry) and
+turns everything that can go wrong into a ``StudentFailure`` with a clear
+message.  ``ModuleProxy`` is what the ``dp``/``mc``/... fixtures return:
+``dp.policy_evaluation(mdp, policy)`` sends the call to the dp worker and
+returns its answer as plain data.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import select
+import signal
+import socket
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from autograder.harness import protocol, sandbox
+from autograder.harness.envspec import encode_arguments
+from autograder.harness.failures import (
+    BadOutput,
+    HarnessError,
+    ImportFailed,
+    MissingFunction,
+    NotImplementedByStudent,
+    StudentCrash,
+    StudentException,
+    StudentFailure,
+    StudentTimeout,
+)
+
+MODULES = ("dp", "mc", "td", "q_learning", "reinforce")
+#: Largest student source file copied into a worker's scratch folder.
+MAX_SOURCE_BYTES = 2 * 2**20
+#: Seconds a worker may take to start and import the student's module.
+DEFAULT_IMPORT_LIMIT = 10.0
+DEFAULT_TEST_LIMIT = 10.0
+DEFAULT_SUBMISSION_LIMIT = 300.0
+#: Characters of a failing call's own output quoted in its feedback.
+QUOTED_OUTPUT_CHARS = 800
+
+_SIGNAL_MEANING = {
+    signal.SIGSEGV: "a segmentation fault",
+    signal.SIGBUS: "a bus error",
+    signal.SIGABRT: "an abort (SIGABRT)",
+    signal.SIGFPE: "a floating-point exception (SIGFPE)",
+    signal.SIGILL: "an illegal instruction",
+    signal.SIGKILL: "SIGKILL (possibly out of memory)",
+    signal.SIGXCPU: "the CPU-time limit",
+    signal.SIGXFSZ: "the file-size limit (too much output written)",
+    signal.SIGTERM: "SIGTERM",
+}
+
+
+@dataclass
+class CallRecord:
+    """What one call returned and did (``proxy.last_call``)."""
+
+    function: str
+    value: Any = None
+    stdout: str = ""
+    seconds: float = 0.0
+    env_traces: list = field(default_factory=list)
+    failure: StudentFailure | None = None
+
+    @property
+    def env_trace(self) -> list:
+        """(seed, steps) per episode of the first env argument: entry 0 is the harness's seeded reset."""
+        return self.env_traces[0] if self.env_traces else []
+
+
+def _read_source(path: Path) -> bytes | None:
+    """A student's file as bytes, refusing symlinks, non-regular files and giants."""
+    try:
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_NONBLOCK", 0))
+    except OSError:
+        return None
+    try:
+        info = os.fstat(fd)
+        if not (info.st_mode & 0o170000 == 0o100000) or info.st_size > MAX_SOURCE_BYTES:
+            return None
+        with os.fdopen(fd, "rb", closefd=False) as handle:
+            return handle.read(MAX_SOURCE_BYTES + 1)
+    finally:
+        os.close(fd)
+
+
+class Worker:
+    """One child process serving one student module."""
+
+    def __init__(self, pool: "WorkerPool", module: str) -> None:
+        self.pool = pool
+        self.module = module
+        self.functions: set[str] | None = None
+        self.alive = False
+        self.calls = 0
+        self._buffer = b""
+        self._start()
+
+    # ------------------------------------------------------------ process
+    def _start(self) -> None:
+        box = self.pool.sandbox
+        self.uid = box.new_identity()
+        self.scratch = box.new_scratch(self.module, self.uid)
+        for name in MODULES:  # the whole submission, so td.py may import a helper from dp.py
+            data = self.pool.sources.get(name)
+            if data is not None:
+                target = self.scratch / f"{name}.py"
+                target.write_bytes(data)
+                if self.uid is not None:
+                    os.chown(target, self.uid, self.uid)
+        self.path = str(self.scratch / f"{self.module}.py")
+        parent_sock, child_sock = socket.socketpair()
+        self.sock = parent_sock
+        self.log_path = box.root / f"{self.scratch.name}.log"
+        log = open(self.log_path, "wb")
+        config = {"limits": box.limits(cpu_seconds=self.pool.submission_limit + 5), "uid": self.uid,
+                  "preload": box.preload_modules()}
+        command = [sys.executable, "-I", str(box.runtime / "worker.py"), str(child_sock.fileno()), json.dumps(config)]
+        try:
+            self.process = subprocess.Popen(
+                command, stdin=subprocess.DEVNULL, stdout=log, stderr=log, cwd=self.scratch,
+                env=box.environment(self.scratch), pass_fds=(child_sock.fileno(),),
+                start_new_session=True, umask=0o077,
+            )
+        except OSError as error:
+            raise HarnessError(f"cannot start a worker process: {error}") from None
+        finally:
+            child_sock.close()
+            log.close()
+        self.alive = True
+        self.started = time.monotonic()
+        self._send({"op": "load", "module": self.module, "path": self.path})
+
+    def kill(self) -> None:
+        """SIGKILL the worker's process group (and uid) before reaping it: nothing survives."""
+        if getattr(self, "process", None) is None:
+            return
+        sandbox.kill_group(self.process.pid)
+        sandbox.kill_uid(self.uid)
+        try:
+            self.process.wait(timeout=5)
+        except subprocess.TimeoutExpired:  # pragma: no cover - SIGKILL does not wait
+            pass
+        self.alive = False
+        try:
+            self.sock.close()
+        except OSError:
+            pass
+
+    def _death_message(self) -> str:
+        """Why the worker died, after kill() reaped it."""
+        code = self.process.returncode
+        tail = ""
+        try:
+            with open(self.log_path, "rb") as handle:
+                handle.seek(max(0, os.path.getsize(self.log_path) - 400))
+                tail = handle.read().decode("utf-8", "replace").strip()
+        except OSError:
+            pass
+        if code is None:
+            return "the process stopped answering"
+        if code < 0:
+            meaning = _SIGNAL_MEANING.get(-code, signal.Signals(-code).name if -code in signal.valid_signals() else f"signal {-code}")
+            text = f"the process was killed by {meaning}"
+        else:
+            text = f"the process exited with status {code} (os._exit or a crash) instead of returning"
+        if "Fatal Python error" in tail or "MemoryError" in tail:
+            text += f"; its last words: {tail[-300:]}"
+        return text
+
+    # ------------------------------------------------------------ messages
+    def _send(self, message: dict) -> None:
+        data = protocol.frame(message)
+        self.sock.settimeout(30)
+        try:
+            self.sock.sendall(data)
+        except OSError:
+            pass  # a dead worker: the next read reports it
+        finally:
+            self.sock.settimeout(None)
+
+    def _recv(self, deadline: float) -> dict:
+        """One message, or TimeoutError at the deadline, EOFError if the worker died, ProtocolError."""
+        needed = None
+        while True:
+            if needed is None and len(self._buffer) >= 4:
+                needed = protocol.parse_length(self._buffer[:4])
+            if needed is not None and len(self._buffer) >= 4 + needed:
+                payload, self._buffer = self._buffer[4:4 + needed], self._buffer[4 + needed:]
+                return protocol.parse_payload(payload)
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                raise TimeoutError
+            ready, _, _ = select.select([self.sock], [], [], remaining)
+            if not ready:
+                raise TimeoutError
+            chunk = self.sock.recv(1 << 20)
+            if not chunk:
+                raise EOFError
+            self._buffer += chunk
+
+    # ------------------------------------------------------------ operations
+    def ensure_loaded(self) -> None:
+        """Wait for the import of the student's module (once per worker)."""
+        if self.functions is not None:
+            return
+        deadline = self.started + self.pool.import_limit
+        label = f"{self.module}.py"
+        try:
+            while True:
+                reply = self._recv(deadline)
+                if reply.get("op") == "ready":
+                    continue
+                break
+        except TimeoutError:
+            self.kill()
+            raise ImportFailed(
+                f"importing {label} did not finish within {self.pool.import_limit:g} s "
+                "(code at the top level of the file runs on import: an endless loop there?)"
+            ) from None
+        except EOFError:
+            self.kill()
+            raise ImportFailed(f"importing {label} failed: {self._death_message()}") from None
+        except protocol.ProtocolError as error:
+            self.kill()
+            raise ImportFailed(f"importing {label} failed: the worker sent garbage ({error})") from None
+        op = reply.get("op")
+        if op == "loaded" and isinstance(reply.get("functions"), list):
+            self.functions = {str(f) for f in reply["functions"]}
+            return
+        self.kill()
+        if op == "load_failed":
+            kind = reply.get("kind")
+            message = str(reply.get("message", ""))[:600]
+            if kind == "syntax":
+                line = reply.get("line") or ""
+                raise ImportFailed(f"{label} has a {message}" + (f": {line}" if line else ""))
+            where = _where(reply.get("where"), label)
+            raise ImportFailed(f"importing {label} failed: {message}{where}")
+        raise ImportFailed(f"importing {label} failed: unexpected answer from the worker")
+
+    def call(self, name: str, args: tuple, kwargs: dict, deadline: float, limit_text: str) -> CallRecord:
+        label = f"{self.module}.{name}"
+        if name not in self.functions:
+            raise MissingFunction(f"{self.module}.py has no function {name}")
+        encoded_args, encoded_kwargs = encode_arguments(args, kwargs)
+        self.calls += 1
+        call_id = self.calls
+        self._send({"op": "call", "id": call_id, "name": name, "args": encoded_args, "kwargs": encoded_kwargs})
+        started = time.monotonic()
+        try:
+            reply = self._recv(deadline)
+        except TimeoutError:
+            self.kill()
+            raise StudentTimeout(f"{label} did not finish within {limit_text}; it was stopped") from None
+        except EOFError:
+            self.kill()
+            raise StudentCrash(f"{label} crashed: {self._death_message()}") from None
+        except protocol.ProtocolError as error:
+            self.kill()
+            raise BadOutput(f"{label}: the answer could not be read ({error})") from None
+        record = CallRecord(function=label, seconds=time.monotonic() - started)
+        try:
+            self._fill_record(record, reply, call_id, args, kwargs)
+        except protocol.ProtocolError as error:
+            self.kill()  # the stream can no longer be trusted
+            raise BadOutput(f"{label} returned something the grader cannot read: {error}") from None
+        return record
+
+    def _fill_record(self, record: CallRecord, reply: dict, call_id: int, args: tuple, kwargs: dict) -> None:
+        label = record.function
+        if reply.get("id") != call_id or reply.get("op") not in ("result", "error"):
+            raise protocol.ProtocolError("an answer to another request")
+        stdout = reply.get("stdout", "")
+        record.stdout = stdout[:protocol.MAX_MESSAGE_BYTES] if isinstance(stdout, str) else ""
+        dropped = reply.get("stdout_dropped")
+        if type(dropped) is int and dropped > 0:
+            record.stdout += f"\n... ({dropped} more characters of output dropped)"
+        seconds = reply.get("seconds")
+        if type(seconds) is float and 0 <= seconds:
+            record.seconds = seconds
+        traces = protocol.decode_plain(reply.get("env_traces", []))
+        if not isinstance(traces, list):
+            raise protocol.ProtocolError("malformed env trace")
+        record.env_traces = [[(entry[0], entry[1]) for entry in trace if isinstance(entry, list) and len(entry) == 2]
+                             for trace in traces if isinstance(trace, list)]
+        if reply["op"] == "error":
+            raise_failure(reply, label, record.stdout, self.pool.sandbox)
+        record.value = protocol.decode_plain(reply.get("value"))
+        inplace = reply.get("inplace") or {}
+        if not isinstance(inplace, dict):
+            raise protocol.ProtocolError("malformed in-place arrays")
+        targets = {str(i): a for i, a in enumerate(args)}
+        targets.update({str(k): v for k, v in kwargs.items()})
+        for key, encoded in inplace.items():
+            original = targets.get(key)
+            if not isinstance(original, np.ndarray) or not isinstance(encoded, dict):
+                continue
+            final = protocol.decode_array(encoded)
+            if final.shape != original.shape:
+                raise BadOutput(f"{label} changed the shape of an array argument from {original.shape} to {final.shape}")
+            if original.flags.writeable:
+                np.copyto(original, final, casting="unsafe")
+
+
+def _where(frames, label: str) -> str:
+    if not isinstance(frames, list) or not frames:
+        return ""
+    lines = []
+    for frame in frames[-3:]:
+        if isinstance(frame, list) and len(frame) == 3:
+            lineno, function, code = frame
+            place = f"line {lineno}" + (f", in {function}" if function != "<module>" else "")
+            lines.append(f"\n  at {label.split('.')[0]}.py {place}: {code}")
+    return "".join(lines)
+
+
+def raise_failure(reply: dict, label: str, stdout: str, box) -> None:
+    kind = reply.get("kind")
+    message = str(reply.get("message", ""))[:800]
+    module = label.split(".")[0]
+    quoted = ""
+    if stdout.strip():
+        text = stdout.strip()
+        if len(text) > QUOTED_OUTPUT_CHARS:
+            text = "..." + text[-QUOTED_OUTPUT_CHARS:]
+        quoted = f"\n  (it printed: {text})"
+    if kind == "not_implemented":
+        where = str(reply.get("where") or label.split(".", 1)[1])
+        called = label.split(".", 1)[1]
+        if where != called:
+            raise NotImplementedByStudent(
+                f"{label} is not implemented yet ({module}.{where}, which it calls, still raises NotImplementedError)"
+            )
+        raise NotImplementedByStudent(f"{label} is not implemented yet")
+    if kind == "exit":
+        raise StudentException(f"{label} {message} instead of returning its answer", stdout=stdout)
+    if kind == "exception":
+        hint = ""
+        if message.startswith("MemoryError") and box.address_space:
+            hint = f" (the memory limit is {box.address_space / 2**30:.1f} GiB)"
+        raise StudentException(f"{label} raised {message}{hint}{_where(reply.get('where'), module + '.py')}{quoted}",
+                               stdout=stdout)
+    if kind == "missing":
+        raise MissingFunction(f"{module}.py has no function {label.split('.', 1)[1]}")
+    if kind == "bad_output":
+        raise BadOutput(f"{label} returned something the grader cannot accept: {message}")
+    raise HarnessError(f"{label}: {message}")
+
+
+class WorkerPool:
+    """The workers of one grading session and its clocks (per test and per submission)."""
+
+    def __init__(self, impl_dir: str | os.PathLike | None, *, test_limit: float = DEFAULT_TEST_LIMIT,
+                 submission_limit: float = DEFAULT_SUBMISSION_LIMIT, import_limit: float = DEFAULT_IMPORT_LIMIT,
+                 sandbox_box: sandbox.Sandbox | None = None, missing_reasons: dict | None = None) -> None:
+        self.impl_dir = Path(impl_dir) if impl_dir is not None else None
+        self.test_limit = test_limit
+        self.submission_limit = submission_limit
+        self.import_limit = import_limit
+        self.sandbox = sandbox_box or sandbox.Sandbox()
+        self.missing_reasons = dict(missing_reasons or {})
+        self.sources: dict[str, bytes] = {}
+        if self.impl_dir is not None:
+            for name in MODULES:
+                data = _read_source(self.impl_dir / f"{name}.py")
+                if data is not None:
+                    self.sources[name] = data
+        self.workers: dict[str, Worker] = {}
+        self.import_failures: dict[str, ImportFailed] = {}
+        self.started = time.monotonic()
+        self.submission_deadline = self.started + submission_limit
+        self.test_deadline: float | None = None
+        self.current_test_limit = test_limit
+        self.timeouts = 0
+        self.crashes = 0
+
+    # ------------------------------------------------------------ clocks
+    def start_test(self, limit: float | None = None) -> None:
+        self.current_test_limit = self.test_limit if limit is None else float(limit)
+        self.test_deadline = time.monotonic() + self.current_test_limit
+
+    def _deadline(self) -> tuple[float, str]:
+        test_deadline = self.test_deadline if self.test_deadline is not None else time.monotonic() + self.test_limit
+        if self.submission_deadline <= test_deadline:
+            return self.submission_deadline, f"the submission's total time budget of {self.submission_limit:g} s"
+        return test_deadline, f"this test's time limit of {self.current_test_limit:g} s"
+
+    # ------------------------------------------------------------ workers
+    def prestart(self, modules) -> None:
+        """Start the workers of ``modules`` now, in parallel (their imports overlap the first tests)."""
+        for module in modules:
+            if module in self.sources and module not in self.workers and module not in self.import_failures:
+                self.workers[module] = Worker(self, module)
+
+    def worker(self, module: str) -> Worker:
+        if module not in MODULES:
+            raise HarnessError(f"unknown exercise module {module!r}")
+        if module not in self.sources:
+            reason = self.missing_reasons.get(module)
+            where = f" in {self.impl_dir}" if self.impl_dir is not None else ""
+            raise MissingFunction(reason or f"the submission has no {module}.py{where}: its tests score 0")
+        if module in self.import_failures:
+            raise self.import_failures[module]
+        worker = self.workers.get(module)
+        if worker is None or not worker.alive:
+            worker = self.workers[module] = Worker(self, module)
+        try:
+            worker.ensure_loaded()
+        except ImportFailed as failure:
+            self.import_failures[module] = failure  # the same file fails the same way: do not retry per test
+            raise
+        return worker
+
+    def call(self, module: str, name: str, args: tuple, kwargs: dict) -> CallRecord:
+        if time.monotonic() >= self.submission_deadline:
+            raise StudentTimeout(
+                f"{module}.{name} was not run: the submission used up its total time budget of "
+                f"{self.submission_limit:g} s"
+            )
+        worker = self.worker(module)
+        deadline, limit_text = self._deadline()
+        try:
+            return worker.call(name, args, kwargs, deadline, limit_text)
+        except StudentTimeout:
+            self.timeouts += 1
+            raise
+        except StudentCrash:
+            self.crashes += 1
+            raise
+
+    def close(self) -> None:
+        for worker in self.workers.values():
+            worker.kill()
+        self.workers.clear()
+
+    def cleanup(self) -> None:
+        self.close()
+        self.sandbox.cleanup()
+
+
+class ModuleProxy:
+    """The student's module as tests see it: ``dp.policy_evaluation(mdp, policy)`` runs in the dp worker.
+
+    ``last_call`` is the ``CallRecord`` of the latest call (value, stdout,
+    seconds, env_trace).  Failures raise ``StudentFailure`` subclasses.
+    """
+
+    def __init__(self, pool: WorkerPool, module: str) -> None:
+        object.__setattr__(self, "_pool", pool)
+        object.__setattr__(self, "_module", module)
+        object.__setattr__(self, "last_call", None)
+
+    def __getattr__(self, name: str):
+        if name.startswith("__"):
+            raise AttributeError(name)
+        pool, module = self._pool, self._module
+
+        def call(*args, **kwargs):
+            record = None
+            try:
+                record = pool.call(module, name, args, kwargs)
+                return record.value
+            finally:
+                object.__setattr__(self, "last_call", record)
+
+        call.__name__ = name
+        call.__qualname__ = f"{module}.{name}"
+        return call
+
+    def has_function(self, name: str) -> bool:
+        """Whether the student's module defines ``name`` (imports the module if needed)."""
+        try:
+            return name in self._pool.worker(self._module).functions
+        except StudentFailure:
+            return False
+
+    def __setattr__(self, name, value):
+        raise AttributeError("the student's module cannot be modified from a test")
+
+    def __repr__(self) -> str:
+        return f"<student module {self._module} (runs in a worker process)>"

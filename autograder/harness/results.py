@@ -1,0 +1,165 @@
+"""Results: the plugin's internal record, Gradescope's results.json, feedback text, gradebook rows.
+
+Internal record (written by the plugin, read by check/grade)::
+
+    {"version": 1, "final": bool, "seed": int, "execution_time": s, "isolation": str,
+     "timeouts": n, "crashes": n, "collection_errors": [str],
+     "tests": [{"nodeid", "module", "name", "score", "max_score", "status": "passed"|"failed",
+                "kind", "output", "visibility", "seconds"}]}
+
+``kind`` refines a failure: failed (wrong answer), not_implemented, timeout,
+crash, exception, import, missing, bad_output, test_error, grader_error,
+skipped, not_run.
+
+Gradescope's schema (https://gradescope-autograders.readthedocs.io/en/latest/specs/)::
+
+    {"score", "max_score", "execution_time", "output", "visibility",
+     "tests": [{"name", "score", "max_score", "status", "output", "visibility"}]}
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from pathlib import Path
+
+MODULES = ("dp", "mc", "td", "q_learning", "reinforce")
+STATUSES = ("passed", "failed")
+VISIBILITIES = ("visible", "hidden", "after_due_date", "after_published")
+
+
+def write_json_atomic(path: Path, data) -> None:
+    """Write JSON via a fresh temp file and rename: never a half-written or planted file."""
+    write_text_atomic(path, json.dumps(data, indent=1, allow_nan=False, default=_default))
+
+
+def write_text_atomic(path: Path, text: str) -> None:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, temp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as handle:
+            handle.write(text)
+        os.chmod(temp, 0o644)
+        os.replace(temp, path)  # replaces a planted file or symlink itself, never writes through it
+    except BaseException:
+        try:
+            os.unlink(temp)
+        except OSError:
+            pass
+        raise
+
+
+def _default(value):
+    if hasattr(value, "item"):
+        return value.item()
+    return str(value)
+
+
+def module_scores(tests: list[dict]) -> dict[str, tuple[float, float]]:
+    scores: dict[str, list[float]] = {}
+    for test in tests:
+        entry = scores.setdefault(test["module"], [0.0, 0.0])
+        entry[0] += test["score"]
+        entry[1] += test["max_score"]
+    ordered = {m: tuple(scores[m]) for m in MODULES if m in scores}
+    ordered.update({m: tuple(v) for m, v in scores.items() if m not in ordered})
+    return ordered
+
+
+def to_gradescope(internal: dict, notes: list[str] | tuple = ()) -> dict:
+    """Gradescope's results.json from the plugin's record (plus notes for the top output)."""
+    tests = []
+    for test in internal.get("tests", []):
+        tests.append({
+            "name": str(test["name"]),
+            "score": float(test["score"]),
+            "max_score": float(test["max_score"]),
+            "status": "passed" if test["status"] == "passed" else "failed",
+            "output": str(test.get("output") or ""),
+            "visibility": test.get("visibility", "visible"),
+        })
+    score = sum(t["score"] for t in tests)
+    max_score = sum(t["max_score"] for t in tests)
+    lines = [line for line in notes if line]
+    per_module = module_scores(internal.get("tests", []))
+    if per_module:
+        lines.append("Points per module: " + ", ".join(f"{m} {_fmt(s)}/{_fmt(t)}" for m, (s, t) in per_module.items()))
+    lines.append(f"Total: {_fmt(score)}/{_fmt(max_score)}")
+    for error in internal.get("collection_errors", []):
+        lines.append(f"Grader configuration error: {error}")
+    return {
+        "score": round(score, 6),
+        "max_score": round(max_score, 6),
+        "execution_time": round(float(internal.get("execution_time", 0.0)), 3),
+        "output": "\n".join(lines),
+        "visibility": "visible",
+        "tests": tests,
+    }
+
+
+def validate_gradescope(data) -> list[str]:
+    """Problems with a results.json (empty when it follows the schema)."""
+    problems = []
+    if not isinstance(data, dict):
+        return ["results must be a JSON object"]
+    for key in ("score", "max_score", "execution_time"):
+        value = data.get(key)
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            problems.append(f"{key} must be a finite number")
+    if not isinstance(data.get("output", ""), str):
+        problems.append("output must be a string")
+    tests = data.get("tests")
+    if not isinstance(tests, list):
+        return problems + ["tests must be a list"]
+    for index, test in enumerate(tests):
+        if not isinstance(test, dict):
+            problems.append(f"tests[{index}] must be an object")
+            continue
+        name = test.get("name")
+        if not isinstance(name, str) or ":" not in name or name.split(":", 1)[0] not in MODULES + ("other",):
+            problems.append(f"tests[{index}].name must begin with its module and a colon; got {name!r}")
+        for key in ("score", "max_score"):
+            value = test.get(key)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+                problems.append(f"tests[{index}].{key} must be a finite number")
+        if test.get("status") not in STATUSES:
+            problems.append(f"tests[{index}].status must be passed or failed")
+        if not isinstance(test.get("output", ""), str):
+            problems.append(f"tests[{index}].output must be a string")
+        if test.get("visibility", "visible") not in VISIBILITIES:
+            problems.append(f"tests[{index}].visibility is not one of {VISIBILITIES}")
+    if not problems and abs(sum(t["score"] for t in tests) - data["score"]) > 1e-6:
+        problems.append("score is not the sum of the tests' scores")
+    return problems
+
+
+def feedback_text(gradescope: dict, title: str = "") -> str:
+    """A plain-text report for the student (what --out writes next to the JSON)."""
+    lines = [title] if title else []
+    for test in gradescope["tests"]:
+        mark = "PASS" if test["status"] == "passed" else "FAIL"
+        lines.append(f"{mark}  {_fmt(test['score'])}/{_fmt(test['max_score'])}  {test['name']}")
+        if test["status"] != "passed" and test["output"]:
+            lines.extend("      " + line for line in test["output"].splitlines())
+    lines.append("")
+    lines.append(gradescope["output"])
+    return "\n".join(lines) + "\n"
+
+
+def failed_grading(tests: list[dict], reason: str, execution_time: float = 0.0) -> dict:
+    """The internal record when grading itself did not finish: every test not run fails with ``reason``."""
+    fixed = []
+    for test in tests:
+        test = dict(test)
+        if test.get("kind") == "not_run" or not test.get("kind"):
+            test.update(status="failed", score=0.0, kind="not_run", output=reason)
+        fixed.append(test)
+    return {"version": 1, "final": True, "tests": fixed, "collection_errors": [], "execution_time": execution_time,
+            "isolation": "", "timeouts": 0, "crashes": 0, "seed": None}
+
+
+def _fmt(value: float) -> str:
+    return f"{value:g}"

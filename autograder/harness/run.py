@@ -1,0 +1,109 @@
+"""One grading session: pytest on a tests folder against one implementation folder.
+
+``run_session(...)`` runs in this process (``course-rl check``); ``python -m
+autograder.harness.run ...`` runs it as a separate process (``course-rl grade``
+starts one per submission, so N of them grade in parallel on N cores).
+Either way the plugin writes the internal results record (see results.py).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import sys
+import tempfile
+from pathlib import Path
+
+HARNESS_DIR = Path(__file__).resolve().parent
+AUTOGRADER_DIR = HARNESS_DIR.parent
+
+
+def default_tests_dir() -> Path:
+    """The autograder's own tests: autograder/tests/."""
+    return AUTOGRADER_DIR / "tests"
+
+
+def pytest_arguments(tests_dir, impl_dir, results_path, *, modules=None, seed=None, time_limit=None,
+                     submission_limit=None, context_path=None, protect=()) -> list[str]:
+    tests_dir = Path(tests_dir).resolve()
+    args = [
+        str(tests_dir),
+        "-c", str(HARNESS_DIR / "pytest_grading.ini"),
+        "--rootdir", str(tests_dir),
+        "--confcutdir", str(tests_dir),  # autograder/conftest.py (for plain pytest runs) is not loaded twice
+        "-p", "autograder.harness.plugin",
+        "-p", "no:cacheprovider",
+        "-p", "no:terminal",
+        "--impl", str(impl_dir),
+        "--grading-results", str(results_path),
+    ]
+    if modules:
+        args += ["--grading-modules", ",".join(modules)]
+    if seed is not None:
+        args += ["--grading-seed", str(int(seed))]
+    if time_limit is not None:
+        args += ["--time-limit", str(float(time_limit))]
+    if submission_limit is not None:
+        args += ["--submission-time-limit", str(float(submission_limit))]
+    if context_path is not None:
+        args += ["--grading-context", str(context_path)]
+    for path in protect:
+        args += ["--protect", str(path)]
+    return args
+
+
+def run_session(tests_dir, impl_dir, *, modules=None, seed=None, time_limit=None, submission_limit=None,
+                context=None, protect=()) -> dict:
+    """Run the tests in this process; return the internal results record."""
+    import pytest
+
+    with tempfile.TemporaryDirectory(prefix="course-rl-session-") as temp:
+        results_path = Path(temp) / "results.json"
+        context_path = None
+        if context:
+            context_path = Path(temp) / "context.json"
+            context_path.write_text(json.dumps(context))
+        args = pytest_arguments(tests_dir, impl_dir, results_path, modules=modules, seed=seed,
+                                time_limit=time_limit, submission_limit=submission_limit,
+                                context_path=context_path, protect=protect)
+        code = pytest.main(args)
+        if not results_path.exists():
+            return {"version": 1, "final": False, "tests": [], "execution_time": 0.0, "isolation": "",
+                    "collection_errors": [f"pytest stopped before collecting the tests (exit code {int(code)})"],
+                    "timeouts": 0, "crashes": 0, "seed": seed}
+        data = json.loads(results_path.read_text())
+    data["pytest_exit_code"] = int(code)
+    return data
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m autograder.harness.run")
+    parser.add_argument("--tests", required=True)
+    parser.add_argument("--impl", required=True)
+    parser.add_argument("--results", required=True)
+    parser.add_argument("--modules", default=None)
+    parser.add_argument("--seed", type=int, default=None)
+    parser.add_argument("--time-limit", type=float, default=None)
+    parser.add_argument("--submission-time-limit", type=float, default=None)
+    parser.add_argument("--context", default=None)
+    parser.add_argument("--protect", action="append", default=[])
+    args = parser.parse_args(argv)
+
+    def stop(signum, frame):  # the orchestrator's time-out: end the session, kill the workers, write results
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, stop)
+    import pytest
+
+    code = pytest.main(pytest_arguments(
+        args.tests, args.impl, args.results, modules=args.modules.split(",") if args.modules else None,
+        seed=args.seed, time_limit=args.time_limit, submission_limit=args.submission_time_limit,
+        context_path=args.context, protect=args.protect,
+    ))
+    return 0 if Path(args.results).exists() else 3 if int(code) == 0 else int(code)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,362 @@
+"""The worker: the child process that imports one student module and serves calls.
+
+Started by the parent (``autograder.harness.proxy.Worker``) as
+
+    python -I <runtime>/worker.py <socket fd> <limits json>
+
+from a private runtime copy of this file and ``protocol.py`` (so it never
+reads the autograder package), with a clean environment, its own session
+(process group), a scratch directory as cwd, and under root an unprivileged
+uid of its own.  It
+
+1. applies the resource limits (address space, CPU time, file size, number of
+   processes, open files, no core dumps) before any student code runs;
+2. says ``ready``; on ``load`` imports ``<scratch>/<module>.py`` and answers
+   with the names of its functions (or why the import failed);
+3. on each ``call`` rebuilds the arguments (a fresh read-only TabularMDP, an
+   honest Generator from a bit-generator state, an env built and reset by the
+   harness and wrapped in a recorder), calls the student's function with its
+   prints captured (size-capped), and answers with the return value encoded as
+   plain data, the final contents of the array arguments (in-place updates),
+   the captured output, the time taken and the env traces.
+
+The worker is the student's process: anything here can be subverted by the
+student's code.  That is fine, because the parent trusts nothing it says
+beyond "this is the answer": it decodes strictly, checks everything itself
+and enforces the time limits from outside.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import os
+import resource
+import signal
+import socket
+import sys
+import time
+import traceback
+
+#: Output kept per call (characters); the rest is counted and dropped.
+MAX_CAPTURED_CHARS = 64 * 1024
+
+
+def _apply_limits(limits: dict) -> None:
+    def limit(kind, value):
+        if value is None:
+            return
+        soft, hard = resource.getrlimit(kind)
+        value = int(value)
+        if hard != resource.RLIM_INFINITY:
+            value = min(value, hard)
+        try:
+            resource.setrlimit(kind, (value, value if kind != resource.RLIMIT_CPU else value + 1))
+        except (ValueError, OSError):
+            resource.setrlimit(kind, (value, hard))
+
+    limit(resource.RLIMIT_CORE, 0)
+    limit(resource.RLIMIT_AS, limits.get("address_space"))
+    limit(resource.RLIMIT_CPU, limits.get("cpu_seconds"))
+    limit(resource.RLIMIT_FSIZE, limits.get("file_size"))
+    limit(resource.RLIMIT_NOFILE, limits.get("open_files"))
+    limit(resource.RLIMIT_NPROC, limits.get("processes"))
+
+
+def _die_with_parent() -> None:
+    """Ask the kernel to SIGKILL this process if the grader dies (Linux only)."""
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        PR_SET_PDEATHSIG = 1
+        libc.prctl(PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+    except Exception:  # noqa: BLE001 - best effort
+        pass
+
+
+def _load_protocol():
+    here = os.path.dirname(os.path.abspath(__file__))
+    spec = importlib.util.spec_from_file_location("_course_rl_protocol", os.path.join(here, "protocol.py"))
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+class CappedWriter:
+    """A text stream keeping the first MAX_CAPTURED_CHARS characters and counting the rest."""
+
+    def __init__(self) -> None:
+        self.parts: list[str] = []
+        self.kept = 0
+        self.dropped = 0
+
+    def write(self, text) -> int:
+        text = str(text)
+        room = MAX_CAPTURED_CHARS - self.kept
+        if room > 0:
+            self.parts.append(text[:room])
+            self.kept += min(room, len(text))
+        self.dropped += max(0, len(text) - max(room, 0))
+        return len(text)
+
+    def flush(self) -> None:
+        pass
+
+    def isatty(self) -> bool:
+        return False
+
+    def getvalue(self) -> str:
+        return "".join(self.parts)
+
+
+class Worker:
+    def __init__(self, sock, protocol) -> None:
+        self.sock = sock
+        self.p = protocol
+        self.module = None
+        self.module_name = None
+        self.path = None
+        # Bind what we need before student code can patch module attributes.
+        self._send = protocol.send_message
+        self._recv = protocol.recv_message
+        self._perf = time.perf_counter
+
+    # ------------------------------------------------------------ arguments
+    def _decode_arg(self, tag, obj, depth):
+        if tag == "mdp":
+            return self._build_mdp(obj)
+        if tag == "rng":
+            import numpy as np
+
+            bitgen_class = getattr(np.random, str(obj["bitgen"]))
+            bitgen = bitgen_class()
+            bitgen.state = self.p.decode_plain(obj["state"])
+            return np.random.Generator(bitgen)
+        if tag == "env":
+            return self._build_env(obj)
+        raise self.p.ProtocolError(f"unknown argument tag {tag!r}")
+
+    def _build_mdp(self, obj):
+        from course_rl.mdp import GridLayout, TabularMDP
+
+        fields = self.p.decode_plain(obj["fields"], extra=self._decode_arg)
+        grid = fields.pop("grid", None)
+        if grid is not None:
+            grid = GridLayout(
+                grid["n_rows"], grid["n_cols"], tuple(tuple(c) for c in grid["cells"]),
+                frozenset(tuple(w) for w in grid["walls"]),
+                {(r, c): label for r, c, label in grid["labels"]} if grid["labels"] is not None else None,
+            )
+        P, R, gamma = fields.pop("P"), fields.pop("R"), fields.pop("gamma")
+        terminal, initial = fields.pop("terminal"), fields.pop("initial")
+        return TabularMDP(P, R, gamma, terminal, initial, grid=grid, **fields)
+
+    def _build_env(self, obj):
+        import gymnasium as gym
+
+        spec = self.p.decode_plain(obj["spec"], extra=self._decode_arg)
+        target, seed, max_steps, kwargs = spec["target"], spec["seed"], spec["max_episode_steps"], spec["kwargs"]
+        if isinstance(target, str):
+            import course_rl.envs  # noqa: F401 - registers course_rl/... ids
+
+            make_kwargs = dict(kwargs)
+            if max_steps is not None:
+                make_kwargs["max_episode_steps"] = max_steps
+            env = gym.make(target, **make_kwargs)
+        else:
+            from course_rl.env import TabularEnv
+
+            env = TabularEnv(target, **kwargs)
+            if max_steps is not None:
+                env = gym.wrappers.TimeLimit(env, max_episode_steps=max_steps)
+        env.reset(seed=seed)
+        trace = [[seed, 0]]
+        self._traces.append(trace)
+        return _recording_wrapper(gym)(env, trace)
+
+    # ------------------------------------------------------------ operations
+    def load(self, message) -> dict:
+        self.module_name = str(message["module"])
+        self.path = str(message["path"])
+        folder = os.path.dirname(self.path)
+        if folder not in sys.path:
+            sys.path.append(folder)  # lets td.py import a helper from dp.py of the same submission
+        spec = importlib.util.spec_from_file_location(self.module_name, self.path)
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[self.module_name] = module
+        capture = CappedWriter()
+        old = sys.stdout, sys.stderr
+        sys.stdout = sys.stderr = capture
+        try:
+            spec.loader.exec_module(module)
+        except SyntaxError as error:
+            return {"op": "load_failed", "kind": "syntax",
+                    "message": f"syntax error at line {error.lineno}: {error.msg}",
+                    "line": (error.text or "").strip()[:200], "stdout": capture.getvalue()}
+        except SystemExit as error:
+            return {"op": "load_failed", "kind": "exit", "message": f"called sys.exit({error.code!r})",
+                    "stdout": capture.getvalue()}
+        except BaseException as error:  # noqa: BLE001 - report any import-time failure
+            return {"op": "load_failed", "kind": "exception",
+                    "message": f"{type(error).__name__}: {_short(error)}",
+                    "where": self._student_frames(error), "stdout": capture.getvalue()}
+        finally:
+            sys.stdout, sys.stderr = old
+        self.module = module
+        functions = sorted(name for name, value in vars(module).items() if callable(value) and not name.startswith("_"))
+        return {"op": "loaded", "functions": functions, "stdout": capture.getvalue()}
+
+    def call(self, message) -> dict:
+        call_id = message.get("id")
+        name = str(message["name"])
+        self._traces = []
+        target = getattr(self.module, name, None) if self.module is not None else None
+        if target is None or not callable(target):
+            return {"op": "error", "id": call_id, "kind": "missing", "message": f"no function {name}"}
+        try:
+            args = self.p.decode_plain(message["args"], extra=self._decode_arg)
+            kwargs = {str(k): self.p.decode_plain(v, extra=self._decode_arg) for k, v in message["kwargs"].items()}
+        except Exception as error:  # noqa: BLE001 - a harness bug, reported as such
+            return {"op": "error", "id": call_id, "kind": "harness", "message": f"{type(error).__name__}: {error}"}
+        capture = CappedWriter()
+        old = sys.stdout, sys.stderr
+        sys.stdout = sys.stderr = capture
+        start = self._perf()
+        try:
+            value = target(*args, **kwargs)
+            error_reply = None
+        except NotImplementedError as error:
+            error_reply = {"kind": "not_implemented", "where": self._raised_in(error, name), "message": _short(error)}
+        except SystemExit as error:
+            error_reply = {"kind": "exit", "message": f"called sys.exit({error.code!r})"}
+        except BaseException as error:  # noqa: BLE001 - anything the student raised
+            error_reply = {"kind": "exception", "message": f"{type(error).__name__}: {_short(error)}",
+                           "where": self._student_frames(error)}
+        finally:
+            seconds = self._perf() - start
+            sys.stdout, sys.stderr = old
+        common = {"id": call_id, "stdout": capture.getvalue(), "stdout_dropped": capture.dropped,
+                  "seconds": seconds, "env_traces": self._traces}
+        if error_reply is not None:
+            return {"op": "error", **common, **error_reply}
+        try:
+            encoded = self.p.encode_plain(value)
+            inplace = {}
+            for position, arg in enumerate(args):
+                if type(arg).__name__ == "ndarray":
+                    inplace[str(position)] = self.p.encode_array(arg)
+            for key, arg in kwargs.items():
+                if type(arg).__name__ == "ndarray":
+                    inplace[key] = self.p.encode_array(arg)
+        except Exception as error:  # noqa: BLE001 - e.g. an object that cannot travel
+            return {"op": "error", **common, "kind": "bad_output", "message": str(error)}
+        return {"op": "result", **common, "value": encoded, "inplace": inplace}
+
+    # ------------------------------------------------------------ messages
+    def _student_frames(self, error) -> list:
+        frames = []
+        for frame in traceback.extract_tb(error.__traceback__):
+            if self.path and os.path.abspath(frame.filename) == self.path:
+                frames.append([frame.lineno, frame.name, (frame.line or "").strip()[:200]])
+        return frames[-4:]
+
+    def _raised_in(self, error, called: str) -> str:
+        frames = self._student_frames(error)
+        if frames:
+            name = frames[-1][1]
+            if name != "<module>" and hasattr(self.module, name):
+                return name
+        return called
+
+    def serve(self) -> None:
+        self._traces = []
+        self._send(self.sock, {"op": "ready", "pid": os.getpid()})
+        while True:
+            try:
+                message = self._recv(self.sock)
+            except EOFError:
+                return
+            op = message.get("op")
+            if op == "load":
+                reply = self.load(message)
+            elif op == "call":
+                reply = self.call(message)
+            elif op == "exit":
+                return
+            else:
+                reply = {"op": "error", "kind": "harness", "message": f"unknown op {op!r}"}
+            try:
+                self._send(self.sock, reply)
+            except self.p.ProtocolError as error:  # e.g. an answer above the size limit
+                self._send(self.sock, {"op": "error", "id": message.get("id"), "kind": "bad_output",
+                                       "message": str(error)})
+
+
+def _short(error, limit: int = 500) -> str:
+    text = str(error)
+    return text if len(text) <= limit else text[:limit] + "..."
+
+
+_WRAPPER_CLASS = None
+
+
+def _recording_wrapper(gym):
+    """A gymnasium.Wrapper recording, per episode, the seed given to reset and the step count."""
+    global _WRAPPER_CLASS
+    if _WRAPPER_CLASS is None:
+
+        class RecordingEnv(gym.Wrapper):
+            def __init__(self, env, trace):
+                super().__init__(env)
+                self._course_rl_trace = trace
+
+            def reset(self, *, seed=None, options=None):
+                self._course_rl_trace.append([seed if type(seed) is int else (None if seed is None else repr(seed)), 0])
+                return self.env.reset(seed=seed, options=options)
+
+            def step(self, action):
+                self._course_rl_trace[-1][1] += 1
+                return self.env.step(action)
+
+        _WRAPPER_CLASS = RecordingEnv
+    return _WRAPPER_CLASS
+
+
+def _drop_privileges(uid: int) -> None:
+    """Become ``uid`` for good (root only): no supplementary groups, real = effective = saved ids."""
+    os.setgroups([])
+    os.setgid(uid)
+    os.setuid(uid)
+    if os.getuid() != uid or os.geteuid() != uid or os.getegid() != uid:
+        raise SystemExit("course-rl worker: privilege drop failed")
+    try:
+        os.setuid(0)
+    except PermissionError:
+        return
+    raise SystemExit("course-rl worker: privilege drop did not stick")
+
+
+def main(argv) -> int:
+    fd = int(argv[1])
+    config = json.loads(argv[2]) if len(argv) > 2 else {}
+    _die_with_parent()
+    _apply_limits(config.get("limits", {}))
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the grader's to handle
+    sock = socket.socket(fileno=fd)
+    protocol = _load_protocol()
+    # Trusted imports before the student's code (and before the privilege drop,
+    # when the interpreter's own files are not readable by the unprivileged uid).
+    for name in config.get("preload", ["numpy"]):
+        try:
+            importlib.import_module(name)
+        except Exception:  # noqa: BLE001 - an optional convenience
+            pass
+    if config.get("uid") is not None:
+        _drop_privileges(int(config["uid"]))
+    Worker(sock, protocol).serve()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv))
