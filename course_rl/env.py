@@ -13,7 +13,9 @@ Observation and action spaces are ``Discrete(S)`` and ``Discrete(A)``.
 
 A step is a table lookup and one categorical sample: the cumulative transition
 table is precomputed, and a uniform draw is located in it by a search on a
-row of at most S numbers (a Python list, so no numpy scalar overhead).
+row of at most S numbers (a Python list, so no numpy scalar overhead).  A
+transition or start with a single possible outcome consumes no random draw.
+``benchmarks/bench_env_step.py`` compares a step with Gymnasium's own envs.
 """
 
 from __future__ import annotations
