@@ -188,3 +188,69 @@ def test_unknown_demo_is_one_line_exit_2(capsys):
     code, out, err = run_demo(capsys, "policy-evaluatoin")
     assert code == 2 and out == ""
     assert len(err.strip().splitlines()) == 1 and "unknown demo 'policy-evaluatoin'" in err
+
+
+# ------------------------------------------------------------- the other demos
+# Small runs (each well under a second or two); what they show is checked on
+# facts that follow from the problems, not on numbers copied from a run.
+SMALL = {
+    "value-iteration": [],
+    "policy-iteration": [],
+    "mc-vs-td": ["--episodes", "10", "--runs", "2"],
+    "cliff": ["--episodes", "60", "--runs", "1"],
+    "exploration": ["--episodes", "30", "--runs", "2"],
+    "reinforce": ["--episodes", "20", "--runs", "1"],
+}
+
+
+@pytest.mark.parametrize("name", list(SMALL))
+def test_other_demos_run_in_80_columns(capsys, name, tmp_path):
+    target = tmp_path / f"{name}.png"
+    code, out, err = run_demo(capsys, name, *SMALL[name], "--plot", str(target))
+    assert code == 0, err
+    assert not [line for line in out.splitlines() if len(line) > WIDTH and not line.startswith("Wrote ")]
+    assert target.read_bytes()[:4] == b"\x89PNG"
+
+
+@pytest.mark.parametrize("name, first", [
+    ("value-iteration", "q_from_v"), ("policy-iteration", "policy_evaluation"),
+    ("mc-vs-td", "policy_evaluation"), ("cliff", "q_learning"),
+    ("exploration", "epsilon_greedy"), ("reinforce", "reinforce"),
+])
+def test_other_demos_on_stubs_give_one_line(capsys, name, first):
+    code, out, err = run_demo(capsys, name, *SMALL[name], "--impl", "exercises")
+    # Off a terminal, progress lines ("cliff: q_learning run 1/1") may precede the one error line.
+    assert code == 1 and "Traceback" not in err
+    last = err.strip().splitlines()[-1]
+    assert last.startswith(f"{first} in exercises/") and last.endswith("is not implemented yet"), err
+
+
+def test_value_iteration_matches_sutton_barto_figure_3_5(capsys):
+    """S&B Fig. 3.5 prints V*(A) = 24.4 for the 5x5 grid world, gamma 0.9 (cell A is top row, 2nd column)."""
+    code, out, _ = run_demo(capsys, "value-iteration")
+    assert code == 0
+    lines = out.splitlines()
+    row = lines[lines.index(next(line for line in lines if line.startswith("V*"))) + 1]
+    assert row.split()[1] == "24.42"
+
+
+def test_policy_iteration_starts_from_the_random_policy_of_sutton_barto_4_1(capsys):
+    """S&B Fig. 4.1: V of the random policy on the 4x4 grid is -14, -20, -22 along the top row."""
+    code, out, _ = run_demo(capsys, "policy-iteration")
+    assert code == 0
+    lines = out.splitlines()
+    top = lines[lines.index(next(line for line in lines if line.startswith("V of pi_0"))) + 1]
+    assert top.split()[:4] == ["G", "-14.00", "-20.00", "-22.00"]
+
+
+def test_cliff_draws_both_greedy_paths(capsys):
+    code, out, _ = run_demo(capsys, "cliff", "--episodes", "200", "--runs", "1")
+    assert code == 0
+    assert "Q-learning" in out and "SARSA" in out and out.count(" steps") >= 2
+
+
+def test_env_option_rejects_unknown_ids_and_demos_without_it(capsys):
+    code, _, err = run_demo(capsys, "value-iteration", "--env", "Nope-v0")
+    assert code == 2 and "unknown environment 'Nope-v0'" in err
+    code, _, err = run_demo(capsys, "cliff", "--env", "FrozenLake4x4-v0")
+    assert code == 2 and "does not take --env" in err

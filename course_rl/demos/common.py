@@ -177,13 +177,17 @@ class Session:
             self.step = False
             self.err.write("\n")
 
-    def progress(self, message: str) -> None:
-        """One progress message; on a terminal it overwrites the previous one."""
+    def progress(self, message: str, phase: object = None) -> None:
+        """One progress message; on a terminal it overwrites the previous one.
+
+        Off a terminal (a log, a pipe) only the first message of each ``phase`` is written.
+        """
         if _is_tty(self.err):
             self.err.write("\r" + message[:79].ljust(79))
             self._progress_open = True
-        else:
+        elif phase is None or phase != getattr(self, "_last_phase", object()):
             self.err.write(message + "\n")
+            self._last_phase = phase
         self.err.flush()
 
     def end_progress(self) -> None:

@@ -1,0 +1,65 @@
+"""``course-rl demo policy-iteration``: evaluate, improve greedily, until the policy is stable.
+
+From the uniform random policy pi_0: V_i = policy_evaluation(mdp, pi_i) (the
+loaded implementation's), Q_i = q_from_v(mdp, V_i), pi_{i+1} = greedy_policy(Q_i).
+The view stops when pi_{i+1} = pi_i, or when the greedy policy no longer improves
+any state by more than 1e-9 (two equally good actions may swap from one exact-ish
+evaluation to the next); then the implementation's own ``policy_iteration`` is
+called and compared.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from course_rl import textviz
+from course_rl.demos.common import DemoError, format_error, make_mdp
+
+OPTIONS = ("impl", "env", "gamma", "step", "plot")
+DEFAULTS = {"env": "Gridworld4x4-v0"}
+MAX_ITERATIONS = 1000
+IMPROVEMENT_TOL = 1e-9
+
+
+def run(args, implementation, session) -> int:
+    try:
+        mdp = make_mdp(args.env, args.gamma)
+    except ValueError as problem:
+        raise DemoError(f"--gamma {args.gamma}: {problem}") from None
+    dp = implementation.module("dp")
+    session.print(textviz.rule(f"Policy iteration on {args.env}, gamma = {mdp.gamma:g}"),
+                  f"Implementation: {implementation.describe()}",
+                  "evaluate: V_i = V_pi_i (your policy_evaluation)",
+                  "improve:  pi_i+1 = greedy in Q_i (your q_from_v, greedy_policy)", "pi_0 = uniform random", "")
+    policy = np.full((mdp.n_states, mdp.n_actions), 1.0 / mdp.n_actions)
+    values_at_start = []
+    for i in range(MAX_ITERATIONS):
+        V = np.asarray(dp.policy_evaluation(mdp, policy), dtype=float)
+        Q = np.asarray(dp.q_from_v(mdp, V), dtype=float)
+        improved = np.asarray(dp.greedy_policy(Q), dtype=float)
+        gain = float(np.max(np.sum(improved * Q, axis=1) - V))
+        values_at_start.append(float(np.dot(mdp.initial, V)))
+        session.print(textviz.side_by_side([textviz.value_grid(mdp, V, f"V of pi_{i}"),
+                                            textviz.policy_grid(mdp, policy, f"pi_{i}"),
+                                            textviz.policy_grid(mdp, improved, f"pi_{i + 1} = greedy")]),
+                      f"largest improvement max_s [max_a Q_{i}(s,a) - V_{i}(s)] = {format_error(gain)}", "")
+        stable = np.array_equal(improved, policy) or gain <= IMPROVEMENT_TOL * (1 + np.max(np.abs(V)))
+        if stable:
+            break
+        session.pause("next improvement")
+        policy = improved
+    else:
+        raise DemoError(f"policy iteration did not settle in {MAX_ITERATIONS} iterations")
+    session.print(f"Stable after {i} improvement(s): pi_{i} is greedy in its own value, hence optimal.", "")
+    V_star, pi_star = dp.policy_iteration(mdp)
+    V_star = np.asarray(V_star, dtype=float)
+    session.print(textviz.rule("Your policy_iteration(mdp)"),
+                  textviz.side_by_side([textviz.value_grid(mdp, V_star, "V"), textviz.policy_grid(mdp, pi_star, "policy")]),
+                  "", f"max |V (this view) - V (policy_iteration)| = {format_error(float(np.max(np.abs(V - V_star))))}")
+    if args.plot:
+        from course_rl.demos import figures
+        figures.curves_figure(args.plot, f"Policy iteration on {args.env}", "iteration i",
+                              "start value sum_s initial(s) V_pi_i(s)",
+                              [("value of pi_i", np.arange(len(values_at_start)), values_at_start, None)])
+        session.print(f"Wrote {args.plot}")
+    return 0

@@ -1,0 +1,70 @@
+"""``course-rl demo value-iteration``: V_k and the greedy policy, iteration by iteration.
+
+Value iteration: V_{k+1}(s) = max_a Q_k(s, a) with Q_k(s,a) = r(s,a) + gamma sum_s' p(s'|s,a) V_k(s'),
+from V_0 = 0.  Each iteration of the view calls the loaded implementation's
+``q_from_v`` and ``greedy_policy``; V_{k+1} is the value of the greedy action,
+sum_a pi_k(a|s) Q_k(s, a) with pi_k = greedy(Q_k), i.e. max_a Q_k(s, a).  At the
+end the implementation's own ``value_iteration`` is called and compared.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from course_rl import textviz
+from course_rl.demos.common import DemoError, format_error, make_mdp
+
+OPTIONS = ("impl", "env", "gamma", "step", "plot")
+DEFAULTS = {"env": "Gridworld5x5-v0"}
+TOL = 1e-8
+MAX_ITERATIONS = 100_000
+DRAWN = (1, 2, 3)
+SHOWN = (1, 2, 3, 4, 5, 10, 20, 50, 100, 200, 500, 1000)
+
+
+def run(args, implementation, session) -> int:
+    try:
+        mdp = make_mdp(args.env, args.gamma)
+    except ValueError as problem:
+        raise DemoError(f"--gamma {args.gamma}: {problem}") from None
+    dp = implementation.module("dp")
+    session.print(textviz.rule(f"Value iteration on {args.env}, gamma = {mdp.gamma:g}"),
+                  f"Implementation: {implementation.describe()}",
+                  "V_k+1(s) = max_a [r(s,a) + gamma sum_s' p(s'|s,a) V_k(s')],  V_0 = 0",
+                  "(each iteration: your q_from_v and greedy_policy)", "")
+    V = np.zeros(mdp.n_states)
+    previous = None
+    rows, history = [], []
+    for k in range(1, MAX_ITERATIONS + 1):
+        Q = np.asarray(dp.q_from_v(mdp, V), dtype=float)
+        greedy = np.asarray(dp.greedy_policy(Q), dtype=float)
+        V_new = np.sum(greedy * Q, axis=1)
+        change = float(np.max(np.abs(V_new - V)))
+        changed = "-" if previous is None else int(np.sum(np.any(greedy != previous, axis=1)))
+        V, previous = V_new, greedy
+        history.append(change)
+        done = change < TOL
+        if k in SHOWN or done:
+            rows.append([k, format_error(change), changed])
+            if k in DRAWN or session.step:
+                session.print(textviz.side_by_side([textviz.value_grid(mdp, V, f"V_{k}"),
+                                                    textviz.policy_grid(mdp, greedy, f"greedy in Q_{k - 1}")]), "")
+                session.pause("next iteration")
+        if done:
+            break
+    else:
+        raise DemoError(f"value iteration did not settle in {MAX_ITERATIONS} iterations")
+    session.print(textviz.table(["iteration", "max|V_k+1 - V_k|", "states whose greedy action changed"], rows, "rrr"), "")
+    V_star, pi_star = dp.value_iteration(mdp)
+    V_star = np.asarray(V_star, dtype=float)
+    session.print(textviz.rule("Your value_iteration(mdp)"),
+                  textviz.side_by_side([textviz.value_grid(mdp, V_star, "V*"),
+                                        textviz.policy_grid(mdp, pi_star, "its greedy policy")]),
+                  "", f"max |V_k - V*| after {k} iterations of the view: {format_error(float(np.max(np.abs(V - V_star))))}")
+    if args.plot:
+        from course_rl.demos import figures
+        figures.curves_figure(args.plot, f"Value iteration on {args.env}", "iteration k", "max |V_k+1 - V_k|",
+                              [("change per iteration", np.arange(1, len(history) + 1), np.maximum(history, 1e-16), None)],
+                              logy=True)
+        session.print(f"Wrote {args.plot}")
+    return 0
