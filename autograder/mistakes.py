@@ -1,0 +1,331 @@
+"""The catalog of common mistakes, and how each one is recognised.
+
+A mistake is recognised by *computing the mistaken answer* (with the oracle,
+on the very inputs of the failing case) and comparing it with the student's
+output: when the output matches the mistaken answer and not the right one, the
+feedback names the mistake and gives its hint.  The functions ``*_candidates``
+below return ``{mistake name: mistaken answer}`` for one case; the tests pass
+them to ``feedback.Checker.compare``.  Statistical tests instead compare the
+student's estimate with the *expectation* of the mistaken estimator.
+
+The oracle is imported inside the functions: this module ships in the student
+handout (for the names and hints), the oracle does not.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Mistake:
+    title: str
+    hint: str
+
+
+CATALOG: dict[str, Mistake] = {
+    # -- values and backups
+    "missing_gamma": Mistake("a missing gamma", "the future value is discounted: multiply it by gamma."),
+    "max_instead_of_expectation": Mistake(
+        "max instead of expectation in evaluation",
+        "evaluating a policy averages over its actions, sum_a pi(a|s) [...]; max_a belongs to value iteration."),
+    "expectation_instead_of_max": Mistake(
+        "expectation instead of max", "value iteration backs up max_a Q(s,a), not the average under a policy."),
+    "in_place_sweep": Mistake(
+        "an in-place (Gauss-Seidel) sweep where a synchronous one is asked",
+        "compute every V_new(s) from the OLD V: write into a new array, do not update V while sweeping."),
+    "modified_input": Mistake("the input array was modified", "return a new array and leave the argument unchanged."),
+    "policy_ignored": Mistake("the policy is ignored (uniform actions)",
+                              "weight each action by pi(a|s) = policy[s, a]."),
+    "single_sweep": Mistake("only one sweep", "repeat the backup until the largest change is below tol."),
+    "q_uses_current_state": Mistake(
+        "V(s) used instead of the expectation over s'",
+        "Q(s,a) = r(s,a) + gamma sum_s' p(s'|s,a) V(s'): contract P with V over the next state."),
+    "evaluation_only": Mistake(
+        "the policy was never improved",
+        "after evaluating, make the policy greedy in q_from_v(mdp, V) and repeat until it is stable."),
+    # -- greedy choices
+    "ties_to_highest": Mistake("ties broken to the highest index", "np.argmax picks the lowest index among equal values."),
+    "argmin": Mistake("argmin instead of argmax", "the greedy action maximises Q(s, a)."),
+    "uniform_over_ties": Mistake("ties spread uniformly", "greedy_policy is one-hot: put all the mass on one action."),
+    # -- returns
+    "gamma_power_from_episode_start": Mistake(
+        "gamma^t factor added", "G_t = sum_k gamma^k r_{t+k}: the discount restarts at 1 at time t."),
+    "forward_returns": Mistake(
+        "returns summed from the episode start", "G_t sums the rewards from t to the end (reward-to-go), not up to t."),
+    "return_excludes_current_reward": Mistake(
+        "the reward of step t left out of G_t", "G_t = r_t + gamma G_{t+1} includes r_t."),
+    # -- Monte Carlo
+    "every_visit_instead_of_first": Mistake(
+        "every-visit where first-visit is asked", "with first_visit=True, only the first time t a state appears in an episode counts."),
+    "first_visit_instead_of_every": Mistake(
+        "first-visit where every-visit is asked", "with first_visit=False, every time t counts."),
+    "alpha_ignored": Mistake("alpha ignored", "move by alpha times the error: V += alpha (target - V)."),
+    "reset_with_seed": Mistake(
+        "resetting the env with the same seed every episode",
+        "the caller seeds the env once; each episode starts with a plain env.reset() (no seed), "
+        "otherwise every episode is the same."),
+    # -- TD and control
+    "terminal_bootstrap": Mistake(
+        "bootstrapping from a terminal state", "when terminated is True the target is r alone: V(terminal) = 0."),
+    "no_bootstrap_on_truncation": Mistake(
+        "no bootstrap on truncation",
+        "a time limit (truncated) is not a terminal state: the target still uses gamma V(s')."),
+    "delta_after_update": Mistake(
+        "the TD error returned after the update", "compute delta = target - V(s) before changing V(s) and return that."),
+    "not_in_place": Mistake("the table was not updated in place", "write the new value into the array you were given."),
+    "sarsa_with_max": Mistake(
+        "SARSA with a max", "SARSA's target uses Q(s', a') for the action a' actually taken next, not max_a' Q(s', a')."),
+    "q_learning_with_next_action": Mistake(
+        "Q-learning with SARSA's target", "Q-learning's target is r + gamma max_a' Q(s', a')."),
+    # -- exploration
+    "no_random_tie_break": Mistake(
+        "epsilon-greedy without random tie-breaking",
+        "among equal greedy values pick one uniformly at random (np.argmax always picks the first)."),
+    "greedy_excluded_from_exploration": Mistake(
+        "exploration never picks the greedy action",
+        "with probability epsilon the action is uniform over ALL actions, the greedy one included."),
+    "never_explores": Mistake("never explores", "with probability epsilon pick a uniformly random action."),
+    "epsilon_inverted": Mistake("epsilon used the wrong way round", "explore with probability epsilon, exploit with 1 - epsilon."),
+    "softmax_overflow": Mistake(
+        "softmax overflow", "subtract the maximum (of beta*q, of each row of theta) before exp: exp(1000) is inf."),
+    "beta_ignored": Mistake("beta ignored", "the probabilities are softmax(beta * q)."),
+    "greedy_instead_of_sampling": Mistake("the most likely action instead of a sample",
+                                          "draw the action with rng.choice(A, p=probabilities)."),
+    "softmax_wrong_axis": Mistake("softmax over the wrong axis", "normalise each row: sum over actions (axis=1)."),
+    # -- policy gradient
+    "missing_minus_pi": Mistake(
+        "a missing -pi term in grad log pi", "d log pi(a|s) / d theta[s, b] = 1[b = a] - pi(b|s): subtract pi(.|s) in row s."),
+    "grad_pi_instead_of_log_pi": Mistake(
+        "grad pi instead of grad log pi", "the score is grad log pi = grad pi / pi = onehot(a) - pi(.|s)."),
+    "score_sign_flipped": Mistake("the sign of the score flipped", "row s is onehot(a) - pi(.|s), not pi(.|s) - onehot(a)."),
+    "score_all_rows": Mistake("pi subtracted in every row", "only row s depends on theta[s, .]; the other rows are 0."),
+    "reward_to_go_ignored": Mistake(
+        "reward-to-go ignored", "with reward_to_go=True, Psi_t = R_>=t (rewards from t on), not the whole return."),
+    "reward_to_go_always": Mistake(
+        "reward-to-go used where the whole return is asked", "with reward_to_go=False, Psi_t = R(xi) for every t."),
+    "baseline_added": Mistake("a baseline added instead of subtracted", "the weight is Psi_t - b."),
+    "baseline_ignored": Mistake("the baseline ignored", "subtract b from every Psi_t."),
+    "gamma_t_factor": Mistake(
+        "gamma^t factor added", "the lecture's estimate has no gamma^t in front: g = sum_t (Psi_t - b) grad log pi."),
+    "descent_instead_of_ascent": Mistake("descent instead of ascent", "REINFORCE maximises J: theta += learning_rate * g."),
+    "global_rng": Mistake(
+        "the global random generator used",
+        "draw every random number from the rng argument (rng.random(), rng.choice(...)), never np.random.* or random.*."),
+}
+
+
+def match(got: Any, candidates: dict[str, Any], expected: Any, *, atol: float = 1e-9, rtol: float = 1e-7) -> list[str]:
+    """Names of the catalogued mistakes whose answer ``got`` matches (and the right answer does not)."""
+    from autograder.feedback import is_close
+
+    if is_close(got, expected, atol, rtol):
+        return []
+    names = []
+    for name, value in candidates.items():
+        if value is None:
+            continue
+        try:
+            if is_close(got, value, atol, rtol) and not is_close(value, expected, atol, rtol):
+                names.append(name)
+        except (TypeError, ValueError):
+            continue
+    return names
+
+
+def describe(names: list[str]) -> list[str]:
+    """Feedback lines naming each mistake and its hint."""
+    lines = []
+    for name in names:
+        m = CATALOG[name]
+        lines.append(f"  this looks like a known mistake: {m.title} [{name}]")
+        lines.append(f"  hint: {m.hint}")
+    return lines
+
+
+# ------------------------------------------------------ mistaken answers: dp
+
+
+def backup_candidates(mdp, policy, V) -> dict[str, Any]:
+    from autograder import oracle
+
+    policy = np.asarray(policy, dtype=float)
+    V = np.asarray(V, dtype=float)
+    uniform = np.full_like(policy, 1.0 / policy.shape[1])
+    gauss_seidel = V.copy()
+    for s in range(mdp.n_states):
+        gauss_seidel[s] = oracle.backup(mdp, policy, gauss_seidel)[s]
+    return {
+        "missing_gamma": oracle.backup(mdp, policy, V, gamma=1.0),
+        "max_instead_of_expectation": oracle.q_from_v(mdp, V).max(axis=1),
+        "in_place_sweep": gauss_seidel,
+        "policy_ignored": oracle.backup(mdp, uniform, V),
+    }
+
+
+def policy_evaluation_candidates(mdp, policy) -> dict[str, Any]:
+    from autograder import oracle
+
+    uniform = np.full((mdp.n_states, mdp.n_actions), 1.0 / mdp.n_actions)
+    out = {
+        "max_instead_of_expectation": oracle.optimal_values(mdp) if _all_policies_end(mdp) else None,
+        "single_sweep": oracle.backup(mdp, policy, np.zeros(mdp.n_states)),
+        "policy_ignored": oracle.policy_values(mdp, uniform),
+    }
+    if np.asarray(mdp.terminal).any():
+        out["missing_gamma"] = oracle.policy_values(mdp, policy, gamma=1.0)
+    return out
+
+
+def _all_policies_end(mdp) -> bool:
+    return mdp.gamma < 1.0 or getattr(mdp, "_grader_all_policies_end", False)
+
+
+def q_from_v_candidates(mdp, V) -> dict[str, Any]:
+    from autograder import oracle
+
+    V0 = np.where(np.asarray(mdp.terminal), 0.0, np.asarray(V, dtype=float))
+    current = np.asarray(mdp.R) + mdp.gamma * V0[:, None]
+    current[np.asarray(mdp.terminal)] = 0.0
+    return {"missing_gamma": oracle.q_from_v(mdp, V, gamma=1.0), "q_uses_current_state": current}
+
+
+def greedy_candidates(Q) -> dict[str, Any]:
+    Q = np.asarray(Q, dtype=float)
+    S, A = Q.shape
+    highest = np.zeros_like(Q)
+    highest[np.arange(S), A - 1 - np.argmax(Q[:, ::-1], axis=1)] = 1.0
+    lowest_min = np.zeros_like(Q)
+    lowest_min[np.arange(S), np.argmin(Q, axis=1)] = 1.0
+    ties = (Q == Q.max(axis=1, keepdims=True)).astype(float)
+    return {"ties_to_highest": highest, "argmin": lowest_min, "uniform_over_ties": ties / ties.sum(axis=1, keepdims=True)}
+
+
+def optimal_candidates(mdp) -> dict[str, Any]:
+    """Mistaken V for value/policy iteration: an evaluation of the uniform policy."""
+    from autograder import oracle
+
+    uniform = np.full((mdp.n_states, mdp.n_actions), 1.0 / mdp.n_actions)
+    return {"evaluation_only": oracle.policy_values(mdp, uniform),
+            "expectation_instead_of_max": oracle.policy_values(mdp, uniform)}
+
+
+# ------------------------------------------------------ mistaken answers: mc
+
+
+def returns_candidates(rewards, gamma) -> dict[str, Any]:
+    from autograder import oracle
+
+    r = np.asarray(rewards, dtype=float)
+    T = len(r)
+    G = oracle.discounted_returns(r, gamma)
+    forward = np.array([sum(gamma ** k * r[k] for k in range(t + 1)) for t in range(T)])
+    return {
+        "missing_gamma": oracle.discounted_returns(r, 1.0),
+        "gamma_power_from_episode_start": G * gamma ** np.arange(T),
+        "forward_returns": forward,
+        "return_excludes_current_reward": np.append(G[1:], 0.0) if T else G,
+    }
+
+
+# ------------------------------------------------------ mistaken answers: td
+
+
+def td0_update_candidates(V, s, r, s_next, terminated, alpha, gamma) -> dict[str, Any]:
+    """Mistaken (V_after, delta) pairs, flattened as one vector [V..., delta]."""
+    from autograder import oracle
+
+    def pack(V_new, delta):
+        return np.append(V_new, delta)
+
+    V = np.asarray(V, dtype=float)
+    V_ok, d_ok = oracle.td0_step(V, s, r, s_next, terminated, alpha, gamma)
+    out = {
+        "terminal_bootstrap": pack(*oracle.td0_step(V, s, r, s_next, False, alpha, gamma)),
+        "missing_gamma": pack(*oracle.td0_step(V, s, r, s_next, terminated, alpha, 1.0)),
+        "alpha_ignored": pack(*oracle.td0_step(V, s, r, s_next, terminated, 1.0, gamma)),
+        "not_in_place": pack(V, d_ok),
+    }
+    V_after = V_ok
+    target = r + (0.0 if terminated else gamma * V_after[s_next])
+    out["delta_after_update"] = pack(V_ok, target - V_after[s])
+    return out
+
+
+def q_update_candidates(Q, s, a, r, s_next, a_next, terminated, alpha, gamma, rule) -> dict[str, Any]:
+    """Mistaken (Q_after flattened, delta) for q_learning_update (rule 'q') or sarsa_update ('sarsa')."""
+    from autograder import oracle
+
+    def pack(Q_new, delta):
+        return np.append(np.asarray(Q_new).ravel(), delta)
+
+    Q = np.asarray(Q, dtype=float)
+    if rule == "q":
+        step = lambda **kw: oracle.q_learning_step(Q, s, a, r, s_next, kw.get("term", terminated),
+                                                   kw.get("alpha", alpha), kw.get("gamma", gamma))
+        other = {"q_learning_with_next_action": pack(*oracle.sarsa_step(Q, s, a, r, s_next, a_next, terminated,
+                                                                        alpha, gamma))} if a_next is not None else {}
+    else:
+        step = lambda **kw: oracle.sarsa_step(Q, s, a, r, s_next, a_next, kw.get("term", terminated),
+                                              kw.get("alpha", alpha), kw.get("gamma", gamma))
+        other = {"sarsa_with_max": pack(*oracle.q_learning_step(Q, s, a, r, s_next, terminated, alpha, gamma))}
+    Q_ok, d_ok = step()
+    out = {
+        "terminal_bootstrap": pack(*step(term=False)),
+        "missing_gamma": pack(*step(gamma=1.0)),
+        "alpha_ignored": pack(*step(alpha=1.0)),
+        "not_in_place": pack(Q, d_ok),
+        "delta_after_update": pack(Q_ok, d_ok * (1 - alpha)),
+    }
+    out.update(other)
+    return out
+
+
+# ----------------------------------------------- mistaken answers: reinforce
+
+
+def softmax_candidates(theta) -> dict[str, Any]:
+    theta = np.asarray(theta, dtype=float)
+    with np.errstate(over="ignore", invalid="ignore"):
+        e = np.exp(theta)
+        cols = e / e.sum(axis=0, keepdims=True)
+        z = np.exp(theta - theta.max(axis=0, keepdims=True))
+        cols_stable = z / z.sum(axis=0, keepdims=True)
+    return {"softmax_wrong_axis": cols if np.isfinite(cols).all() else cols_stable}
+
+
+def score_candidates(theta, s, a) -> dict[str, Any]:
+    from autograder import oracle
+
+    theta = np.asarray(theta, dtype=float)
+    pi = oracle.softmax(theta)
+    onehot = np.zeros_like(theta)
+    onehot[s, a] = 1.0
+    right = oracle.score(theta, s, a)
+    all_rows = onehot - pi
+    return {
+        "missing_minus_pi": onehot,
+        "score_sign_flipped": -right,
+        "grad_pi_instead_of_log_pi": pi[s, a] * right,
+        "score_all_rows": all_rows,
+    }
+
+
+def reinforce_gradient_candidates(theta, states, actions, rewards, gamma, reward_to_go, baseline) -> dict[str, Any]:
+    from autograder import oracle
+
+    g = lambda **kw: oracle.reinforce_gradient(theta, states, actions, rewards, kw.get("gamma", gamma),
+                                               kw.get("rtg", reward_to_go), kw.get("b", baseline),
+                                               gamma_t_factor=kw.get("gt", False))
+    out = {
+        "baseline_added": g(b=-baseline) if baseline else None,
+        "baseline_ignored": g(b=0.0) if baseline else None,
+        "gamma_t_factor": g(gt=True),
+        "missing_gamma": g(gamma=1.0),
+        "descent_instead_of_ascent": -g(),
+    }
+    out["reward_to_go_ignored" if reward_to_go else "reward_to_go_always"] = g(rtg=not reward_to_go)
+    return out

@@ -1,0 +1,284 @@
+"""Cases for the grading tests: small MDPs, random inputs from the grading seed, env replicas.
+
+Everything random here is drawn from ``numpy.random.default_rng([grading_seed, tag])``
+so an instructor's secret seed changes every hidden case, and the same seed
+always gives the same cases.
+
+Env replicas.  The student's code gets ``EnvSpec(mdp, seed)``: the child
+builds ``TabularEnv(mdp)`` and calls ``env.reset(seed=seed)`` before the
+call.  ``TabularEnv`` draws exactly one uniform number per ``reset`` and one
+per ``step`` whatever the action, so the parent can rebuild the same env and,
+given the actions the student took, the exact same trajectory.  When the
+policy is deterministic, or the transitions do not depend on the action, the
+state trajectory is known in advance: that is what makes exact checks of the
+sample-based functions possible (see each test's docstring).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from course_rl import TabularMDP
+
+SEED_TAGS = {}  # documentation only: each test passes its own integer tag
+
+
+def case_rng(grading_seed: int, tag: int) -> np.random.Generator:
+    return np.random.default_rng([int(grading_seed), int(tag)])
+
+
+def student_rng(grading_seed: int, tag: int, i: int = 0) -> np.random.Generator:
+    """The Generator handed to the student (a fresh one per call)."""
+    return np.random.default_rng([int(grading_seed), int(tag), int(i), 7])
+
+
+def env_spec(mdp, seed: int, max_episode_steps=None):
+    from autograder.harness import EnvSpec
+
+    return EnvSpec(mdp, int(seed), max_episode_steps=max_episode_steps)
+
+
+# ------------------------------------------------------------------- MDPs
+
+
+def small_fixed_mdp() -> TabularMDP:
+    """A 4-state, 2-action MDP with one terminal state (hand-written, gamma 0.9).
+
+    State 3 is terminal.  Action 0 is "safe" (small reward, slow), action 1
+    "risky"; numbers chosen so that every backup touches every term.
+    """
+    P = np.zeros((4, 2, 4))
+    P[0, 0] = [0.5, 0.5, 0.0, 0.0]
+    P[0, 1] = [0.0, 0.2, 0.6, 0.2]
+    P[1, 0] = [0.3, 0.0, 0.7, 0.0]
+    P[1, 1] = [0.0, 0.0, 0.5, 0.5]
+    P[2, 0] = [0.0, 0.4, 0.2, 0.4]
+    P[2, 1] = [0.1, 0.0, 0.0, 0.9]
+    P[3, :, 3] = 1.0
+    R = np.array([[1.0, -0.5], [0.0, 2.0], [0.5, -1.0], [0.0, 0.0]])
+    return TabularMDP(P, R, 0.9, terminal=[False, False, False, True], initial=[1.0, 0.0, 0.0, 0.0],
+                      name="grader-fixed-4")
+
+
+def tie_mdp() -> TabularMDP:
+    """3 states, 3 actions, where actions 0 and 2 are exact copies: every optimal policy has ties."""
+    P = np.zeros((3, 3, 3))
+    P[0, 0] = [0.0, 1.0, 0.0]
+    P[0, 1] = [0.5, 0.0, 0.5]
+    P[0, 2] = P[0, 0]
+    P[1, 0] = [0.0, 0.0, 1.0]
+    P[1, 1] = [0.0, 0.5, 0.5]
+    P[1, 2] = P[1, 0]
+    P[2, :, 2] = 1.0
+    R = np.array([[1.0, 0.0, 1.0], [1.0, 0.5, 1.0], [0.0, 0.0, 0.0]])
+    return TabularMDP(P, R, 1.0, terminal=[False, False, True], initial=[1.0, 0.0, 0.0], name="grader-ties")
+
+
+def random_mdp(rng: np.random.Generator, n_states: int, n_actions: int, gamma: float,
+               n_terminal: int = 1) -> TabularMDP:
+    """A random MDP; with gamma = 1 every (state, action) ends the episode with probability >= 0.2.
+
+    Rewards are multiples of 0.1 in [-1, 1] (readable feedback).  Transitions
+    are sparse-ish (each row uses about half of the states).
+    """
+    S, A = n_states, n_actions
+    terminal = np.zeros(S, dtype=bool)
+    if n_terminal:
+        terminal[S - n_terminal:] = True
+    P = np.zeros((S, A, S))
+    for s in range(S):
+        for a in range(A):
+            if terminal[s]:
+                P[s, a, s] = 1.0
+                continue
+            support = rng.random(S) < 0.6
+            support[rng.integers(S)] = True
+            w = rng.dirichlet(np.ones(S)) * support
+            w /= w.sum()
+            if gamma == 1.0:
+                w = 0.8 * w
+                w[rng.choice(np.flatnonzero(terminal))] += 0.2
+            P[s, a] = w
+    R = np.round(rng.uniform(-1, 1, size=(S, A)), 1)
+    R[terminal] = 0.0
+    mdp = TabularMDP(P, R, gamma, terminal=terminal if n_terminal else None)
+    mdp._grader_all_policies_end = bool(gamma == 1.0)
+    return mdp
+
+
+def random_policy(rng: np.random.Generator, n_states: int, n_actions: int) -> np.ndarray:
+    """Rows from a Dirichlet; about one row in four deterministic."""
+    pi = rng.dirichlet(np.ones(n_actions), size=n_states)
+    for s in range(n_states):
+        if rng.random() < 0.25:
+            pi[s] = np.eye(n_actions)[rng.integers(n_actions)]
+    return pi
+
+
+def dp_random_cases(grading_seed: int, tag: int, count: int = 6):
+    """(label, size, mdp) for random MDPs of growing size, gamma in {0.5, 0.9, 1.0}."""
+    rng = case_rng(grading_seed, tag)
+    cases = []
+    for i in range(count):
+        S = 2 + i // 2 + int(rng.integers(0, 2))
+        A = 2 + int(rng.integers(0, 2))
+        gamma = [0.5, 0.9, 1.0][i % 3]
+        n_terminal = 1 if gamma == 1.0 else int(rng.integers(0, 2))
+        mdp = random_mdp(rng, S + n_terminal, A, gamma, n_terminal)
+        cases.append((f"random MDP #{i} (S={mdp.n_states}, A={A}, gamma={gamma}, "
+                      f"terminal={np.flatnonzero(mdp.terminal).tolist()}, seed-derived)", S * A, mdp, rng))
+    return cases
+
+
+def describe_mdp(mdp) -> str:
+    text = (f"MDP with S={mdp.n_states}, A={mdp.n_actions}, gamma={mdp.gamma}, "
+            f"terminal={np.flatnonzero(mdp.terminal).tolist()}")
+    if mdp.n_states <= 4:
+        text += f"\n  P={np.array2string(np.asarray(mdp.P), precision=3, separator=',')}"
+        text += f"\n  R={np.array2string(np.asarray(mdp.R), precision=3, separator=',')}"
+    return text
+
+
+def action_independent_mdp(rng: np.random.Generator, n_states: int, n_actions: int, stop: float = 0.3) -> TabularMDP:
+    """Transitions that do not depend on the action (rewards do): the state trajectory is fixed by the env seed.
+
+    The last state is terminal; from every other state the episode ends with
+    probability ``stop`` per step and otherwise moves to a random state (self
+    loops and revisits included, so first- and every-visit differ).  Rewards
+    r(s, a) are distinct multiples of 0.5 in [-2, 2].
+    """
+    S = n_states
+    P = np.zeros((S, n_actions, S))
+    for s in range(S - 1):
+        row = (1 - stop) * rng.dirichlet(np.ones(S - 1))
+        row = np.append(row, stop)
+        P[s, :] = row
+    P[S - 1, :, S - 1] = 1.0
+    R = np.round(rng.uniform(-2, 2, size=(S, n_actions)) * 2) / 2
+    R[S - 1] = 0.0
+    initial = np.zeros(S)
+    initial[:S - 1] = rng.dirichlet(np.ones(S - 1))
+    terminal = np.zeros(S, dtype=bool)
+    terminal[S - 1] = True
+    return TabularMDP(P, R, 0.9, terminal=terminal, initial=initial, name="grader-action-independent")
+
+
+def tree_mdp(rng: np.random.Generator, gamma: float = 0.9) -> TabularMDP:
+    """Root (state 0) -> one child per action (states 1..3) -> terminal state 4; deterministic.
+
+    Rewards r1[a] on leaving the root are 10 * (a permutation of 0, 1, 2) and
+    r2[c, b] on leaving child c are distinct integers in 1..9 per child, so an
+    episode's undiscounted return 10 k + d names both actions it took.  The
+    learning loops return only (Q or theta, episode_returns): from the returns
+    the grader knows every action the agent took and can replay its learning.
+    """
+    A = 3
+    S = 1 + A + 1
+    P = np.zeros((S, A, S))
+    R = np.zeros((S, A))
+    first = 10.0 * rng.permutation(A)
+    for a in range(A):
+        P[0, a, 1 + a] = 1.0
+        R[0, a] = first[a]
+        second = rng.choice(np.arange(1, 10), size=A, replace=False).astype(float)
+        for b in range(A):
+            P[1 + a, b, S - 1] = 1.0
+            R[1 + a, b] = second[b]
+    P[S - 1, :, S - 1] = 1.0
+    initial = np.zeros(S)
+    initial[0] = 1.0
+    terminal = np.zeros(S, dtype=bool)
+    terminal[-1] = True
+    return TabularMDP(P, R, gamma, terminal=terminal, initial=initial, name="grader-tree")
+
+
+def decode_tree_returns(mdp, returns) -> list | None:
+    """Episodes [(s, a, r, s_next, terminated), ...] from the undiscounted returns of the tree MDP, or None."""
+    R = np.asarray(mdp.R)
+    episodes = []
+    for value in np.asarray(returns, dtype=float):
+        found = None
+        for a in range(mdp.n_actions):
+            for b in range(mdp.n_actions):
+                if abs(R[0, a] + R[1 + a, b] - value) < 1e-9:
+                    found = (a, b)
+        if found is None:
+            return None
+        a, b = found
+        episodes.append([(0, a, R[0, a], 1 + a, False), (1 + a, b, R[1 + a, b], mdp.n_states - 1, True)])
+    return episodes
+
+
+# --------------------------------------------------------------- replicas
+
+
+def replica_env(mdp, seed: int, max_episode_steps=None):
+    """The env the student was given, rebuilt in the parent (reset(seed) already done)."""
+    from course_rl.env import TabularEnv
+
+    env = TabularEnv(mdp)
+    if max_episode_steps is not None:
+        from gymnasium.wrappers import TimeLimit
+
+        env = TimeLimit(env, max_episode_steps=max_episode_steps)
+    env.reset(seed=int(seed))
+    return env
+
+
+def replay_episodes(mdp, seed: int, num_episodes: int, choose, max_episode_steps=None, max_steps=10_000):
+    """Episodes of the replica env with actions from ``choose(state)``.
+
+    Returns a list of dicts ``states, actions, rewards, next_states,
+    terminated`` (the step whose s' is terminal has terminated True; an
+    episode cut by the time limit ends with terminated False).
+    """
+    env = replica_env(mdp, seed, max_episode_steps)
+    episodes = []
+    for _ in range(num_episodes):
+        s, _ = env.reset()
+        ep = {"states": [], "actions": [], "rewards": [], "next_states": [], "terminated": []}
+        for _ in range(max_steps):
+            a = int(choose(s))
+            s2, r, term, trunc, _ = env.step(a)
+            for key, value in zip(ep, (s, a, r, s2, term)):
+                ep[key].append(value)
+            if term or trunc:
+                break
+            s = s2
+        episodes.append({k: np.array(v) for k, v in ep.items()})
+    return episodes
+
+
+def replay_given_actions(mdp, seed: int, actions) -> dict:
+    """One episode of the replica env (fresh reset) driven by a given action list."""
+    env = replica_env(mdp, seed)
+    s, _ = env.reset()
+    ep = {"states": [], "rewards": [], "terminated": []}
+    for a in actions:
+        ep["states"].append(s)
+        s, r, term, trunc, _ = env.step(int(a))
+        ep["rewards"].append(r)
+        ep["terminated"].append(term)
+        if term or trunc:
+            break
+    return {k: np.array(v) for k, v in ep.items()}
+
+
+def reward_rows(mdp, policy, episodes):
+    """For a stochastic policy on an action-independent MDP: per-step mean reward and reward range.
+
+    Returns (rbar list per episode (T,), ranges list per episode (T,)):
+    rbar_t = sum_a pi(a|s_t) r(s_t, a) and range_t = max - min of r(s_t, a)
+    over the actions with pi(a|s_t) > 0.
+    """
+    R = np.asarray(mdp.R)
+    policy = np.asarray(policy)
+    rbar, ranges = [], []
+    for ep in episodes:
+        s = ep["states"].astype(int)
+        rbar.append(np.sum(policy[s] * R[s], axis=1))
+        support = policy[s] > 0
+        hi = np.where(support, R[s], -np.inf).max(axis=1)
+        lo = np.where(support, R[s], np.inf).min(axis=1)
+        ranges.append(hi - lo)
+    return rbar, ranges

@@ -1,0 +1,282 @@
+"""dp: dynamic programming (20 points).
+
+Pure functions are compared with the oracle (exact linear solves, closed
+forms) to 1e-9; value_iteration and policy_iteration are judged on their own:
+their V against V* and their policy by its *exact value* (any optimal policy
+passes, whatever its tie-breaking), never through the student's
+policy_evaluation.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from autograder import mistakes
+from autograder.feedback import Checker, expectation, expected
+from autograder.tests import grading_cases as cases
+
+TOL = 1e-9
+
+
+def _fixed_inputs():
+    mdp = cases.small_fixed_mdp()
+    policies = [np.full((4, 2), 0.5), np.array([[0.2, 0.8], [1.0, 0.0], [0.6, 0.4], [0.5, 0.5]])]
+    values = [np.zeros(4), np.array([1.0, -2.0, 0.5, 0.0])]
+    return mdp, policies, values
+
+
+@expectation("dp.backup.fixed")
+def _backup_fixed():
+    from autograder import oracle
+
+    mdp, policies, values = _fixed_inputs()
+    return [{"expected": oracle.backup(mdp, pi, V), "candidates": mistakes.backup_candidates(mdp, pi, V)}
+            for pi in policies for V in values]
+
+
+def _check_backup(dp, check, label, size, mdp, policy, V, want, candidates):
+    V_in = np.array(V, dtype=float)
+    got = dp.bellman_expectation_backup(mdp, policy, V_in)
+    if not np.array_equal(V_in, V):
+        check.fail(label, V_in, V, size=size, output_name="V after the call (must be unchanged)",
+                   candidates={}, detail=mistakes.describe(["modified_input"])[1])
+        return
+    check.compare(label, got, want, size=size, atol=TOL, rtol=TOL, candidates=candidates,
+                  hint="V_new(s) = sum_a pi(a|s) [r(s,a) + gamma sum_s' p(s'|s,a) V(s')], all states from the old V.")
+
+
+@pytest.mark.points(2)
+@pytest.mark.visibility("visible")
+def test_backup_fixed(dp):
+    """bellman_expectation_backup on a hand-written 4-state MDP"""
+    mdp, policies, values = _fixed_inputs()
+    data = expected("dp.backup.fixed")
+    check = Checker("bellman_expectation_backup")
+    i = 0
+    for pi in policies:
+        for V in values:
+            label = f"{cases.describe_mdp(mdp)}\n  policy={pi.tolist()}\n  V={V.tolist()}"
+            _check_backup(dp, check, label, i, mdp, pi, V, data[i]["expected"], data[i]["candidates"])
+            i += 1
+    check.done()
+
+
+@pytest.mark.points(2)
+@pytest.mark.visibility("hidden")
+def test_backup_random(dp, grading_seed):
+    """bellman_expectation_backup on random MDPs (with and without terminal states, gamma up to 1)"""
+    from autograder import oracle
+
+    check = Checker("bellman_expectation_backup")
+    for label, size, mdp, rng in cases.dp_random_cases(grading_seed, 101):
+        pi = cases.random_policy(rng, mdp.n_states, mdp.n_actions)
+        V = np.where(mdp.terminal, 0.0, np.round(rng.normal(size=mdp.n_states), 2))
+        _check_backup(dp, check, f"{label}\n  policy={np.round(pi, 4).tolist()}\n  V={V.tolist()}", size,
+                      mdp, pi, V, oracle.backup(mdp, pi, V), mistakes.backup_candidates(mdp, pi, V))
+    check.done()
+
+
+@expectation("dp.policy_evaluation.fixed")
+def _pe_fixed():
+    from autograder import oracle
+
+    mdp, policies, _ = _fixed_inputs()
+    tie = cases.tie_mdp()
+    tie_pi = np.array([[0.3, 0.3, 0.4], [0.0, 1.0, 0.0], [1 / 3, 1 / 3, 1 / 3]])
+    out = [{"expected": oracle.policy_values(mdp, pi), "candidates": mistakes.policy_evaluation_candidates(mdp, pi)}
+           for pi in policies]
+    tie._grader_all_policies_end = True
+    out.append({"expected": oracle.policy_values(tie, tie_pi),
+                "candidates": mistakes.policy_evaluation_candidates(tie, tie_pi)})
+    return out
+
+
+def _check_pe(dp, check, label, size, mdp, pi, want, candidates):
+    # tol 1e-10: the error after stopping is at most tol * gamma / (1 - gamma) for
+    # gamma < 1 (here <= 1e-9), and of the same order on our gamma = 1 cases, whose
+    # policies end with probability >= 0.2 per step; 1e-6 leaves a wide margin.
+    got = dp.policy_evaluation(mdp, pi, 1e-10)
+    check.compare(label, got, want, size=size, atol=1e-6, rtol=0, candidates=candidates,
+                  hint="repeat synchronous backups from V = 0 until the largest change is below tol.")
+
+
+@pytest.mark.points(2)
+@pytest.mark.visibility("visible")
+def test_policy_evaluation_fixed(dp):
+    """policy_evaluation against the exact solution of the Bellman equation"""
+    mdp, policies, _ = _fixed_inputs()
+    tie = cases.tie_mdp()
+    tie_pi = np.array([[0.3, 0.3, 0.4], [0.0, 1.0, 0.0], [1 / 3, 1 / 3, 1 / 3]])
+    data = expected("dp.policy_evaluation.fixed")
+    check = Checker("policy_evaluation")
+    inputs = [(mdp, pi) for pi in policies] + [(tie, tie_pi)]
+    for i, ((m, pi), d) in enumerate(zip(inputs, data)):
+        _check_pe(dp, check, f"{cases.describe_mdp(m)}\n  policy={pi.tolist()}", m.n_states, m, pi,
+                  d["expected"], d["candidates"])
+    check.done()
+
+
+@pytest.mark.points(2)
+@pytest.mark.visibility("hidden")
+def test_policy_evaluation_random(dp, grading_seed):
+    """policy_evaluation on random MDPs against an exact linear solve"""
+    from autograder import oracle
+
+    check = Checker("policy_evaluation")
+    for label, size, mdp, rng in cases.dp_random_cases(grading_seed, 102):
+        pi = cases.random_policy(rng, mdp.n_states, mdp.n_actions)
+        _check_pe(dp, check, f"{label}\n  policy={np.round(pi, 4).tolist()}", size, mdp, pi,
+                  oracle.policy_values(mdp, pi), mistakes.policy_evaluation_candidates(mdp, pi))
+    check.done()
+
+
+@expectation("dp.q_from_v.fixed")
+def _q_fixed():
+    from autograder import oracle
+
+    mdp, _, values = _fixed_inputs()
+    return [{"expected": oracle.q_from_v(mdp, V), "candidates": mistakes.q_from_v_candidates(mdp, V)} for V in values]
+
+
+@pytest.mark.points(1)
+@pytest.mark.visibility("visible")
+def test_q_from_v_fixed(dp):
+    """q_from_v on a hand-written MDP"""
+    mdp, _, values = _fixed_inputs()
+    data = expected("dp.q_from_v.fixed")
+    check = Checker("q_from_v")
+    for i, (V, d) in enumerate(zip(values, data)):
+        check.compare(f"{cases.describe_mdp(mdp)}\n  V={V.tolist()}", dp.q_from_v(mdp, V), d["expected"], size=i,
+                      atol=TOL, rtol=TOL, candidates=d["candidates"],
+                      hint="Q(s,a) = r(s,a) + gamma sum_s' p(s'|s,a) V(s'); Q(terminal, .) = 0.")
+    check.done()
+
+
+@pytest.mark.points(1)
+@pytest.mark.visibility("hidden")
+def test_q_from_v_random(dp, grading_seed):
+    """q_from_v on random MDPs"""
+    from autograder import oracle
+
+    check = Checker("q_from_v")
+    for label, size, mdp, rng in cases.dp_random_cases(grading_seed, 103):
+        V = np.where(mdp.terminal, 0.0, np.round(rng.normal(size=mdp.n_states), 2))
+        check.compare(f"{label}\n  V={V.tolist()}", dp.q_from_v(mdp, V), oracle.q_from_v(mdp, V), size=size,
+                      atol=TOL, rtol=TOL, candidates=mistakes.q_from_v_candidates(mdp, V),
+                      hint="Q(s,a) = r(s,a) + gamma sum_s' p(s'|s,a) V(s').")
+    check.done()
+
+
+def _greedy_check(dp, check, label, size, Q):
+    from_oracle = np.zeros_like(Q)
+    for s in range(Q.shape[0]):  # the first index of the maximum (the contract's tie rule)
+        from_oracle[s, int(np.flatnonzero(Q[s] == Q[s].max())[0])] = 1.0
+    check.compare(label, dp.greedy_policy(Q), from_oracle, size=size, atol=0, rtol=0,
+                  candidates=mistakes.greedy_candidates(Q),
+                  hint="a one-hot row per state on argmax_a Q(s,a); ties go to the lowest action index.")
+
+
+@pytest.mark.points(1)
+@pytest.mark.visibility("visible")
+def test_greedy_policy_fixed(dp):
+    """greedy_policy with ties (ties go to the lowest index)"""
+    check = Checker("greedy_policy")
+    Qs = [np.array([[1.0, 2.0]]), np.array([[0.0, 0.0, 0.0], [1.0, 3.0, 3.0], [-1.0, -2.0, -1.0], [5.0, 4.0, 0.0]])]
+    for i, Q in enumerate(Qs):
+        _greedy_check(dp, check, f"Q={Q.tolist()}", i, Q)
+    check.done()
+
+
+@pytest.mark.points(1)
+@pytest.mark.visibility("hidden")
+def test_greedy_policy_random(dp, grading_seed):
+    """greedy_policy on random Q tables with many ties"""
+    rng = cases.case_rng(grading_seed, 104)
+    check = Checker("greedy_policy")
+    for i in range(5):
+        Q = rng.integers(-2, 3, size=(2 + i, 2 + i % 3)).astype(float)
+        _greedy_check(dp, check, f"Q={Q.tolist()}", Q.size, Q)
+    check.done()
+
+
+def _judge_optimal(check, function, label, size, mdp, result):
+    """V close to V*, and the policy optimal by its exact value (any optimal policy passes)."""
+    from autograder import oracle
+
+    V_star = oracle.optimal_values(mdp)
+    if not isinstance(result, (tuple, list)) or len(result) != 2:
+        check.add(f"case {label}:\n  {function} should return (V, policy); got {str(result)[:200]}", size)
+        return
+    V, policy = result
+    if not check.compare(label, V, V_star, size=size, atol=1e-5, rtol=0, output_name="V (should be V*)",
+                         candidates=mistakes.optimal_candidates(mdp),
+                         hint="V* satisfies V*(s) = max_a [r(s,a) + gamma sum_s' p(s'|s,a) V*(s')]."):
+        return
+    try:
+        policy = np.asarray(policy, dtype=float)
+        ok = (policy.shape == (mdp.n_states, mdp.n_actions) and (policy >= 0).all()
+              and np.allclose(policy.sum(axis=1), 1.0, atol=1e-8))
+    except (TypeError, ValueError):
+        ok = False
+    if not ok:
+        check.add(f"case {label}:\n  {function}: the policy must be an (S, A) array of probability rows; "
+                  f"got {str(policy)[:200]}", size)
+        return
+    V_pi = oracle.policy_values(mdp, policy)
+    if V_pi is None:
+        check.add(f"case {label}:\n  {function}: your policy never reaches a terminal state (gamma = 1), "
+                  f"so it cannot be optimal. policy={policy.tolist()}", size)
+        return
+    # An exactly optimal policy has V_pi = V* (to solver round-off); a near tie
+    # resolved with V known to ~1e-8 loses at most 2 gamma eps / (1 - gamma) ~ 1e-7.
+    check.compare(label, V_pi, V_star, size=size, atol=1e-6, rtol=0,
+                  output_name="value of your policy (should be V*)",
+                  hint="the returned policy must be greedy with respect to the final V (any optimal action is fine).")
+
+
+def _optimal_fixed_inputs():
+    tie = cases.tie_mdp()
+    tie._grader_all_policies_end = True
+    return [("hand-written 4-state MDP\n  " + cases.describe_mdp(cases.small_fixed_mdp()), 4, cases.small_fixed_mdp()),
+            ("an MDP whose actions 0 and 2 are copies (ties)\n  " + cases.describe_mdp(tie), 3, tie)]
+
+
+@pytest.mark.points(2)
+@pytest.mark.visibility("visible")
+def test_value_iteration_fixed(dp):
+    """value_iteration: V* and an optimal policy (any optimal policy passes)"""
+    check = Checker("value_iteration")
+    for label, size, mdp in _optimal_fixed_inputs():
+        _judge_optimal(check, "value_iteration", label, size, mdp, dp.value_iteration(mdp, 1e-10))
+    check.done()
+
+
+@pytest.mark.points(2)
+@pytest.mark.visibility("hidden")
+def test_value_iteration_random(dp, grading_seed):
+    """value_iteration on random MDPs"""
+    check = Checker("value_iteration")
+    for label, size, mdp, _ in cases.dp_random_cases(grading_seed, 105):
+        _judge_optimal(check, "value_iteration", label, size, mdp, dp.value_iteration(mdp, 1e-10))
+    check.done()
+
+
+@pytest.mark.points(2)
+@pytest.mark.visibility("visible")
+def test_policy_iteration_fixed(dp):
+    """policy_iteration: V* and an optimal policy (judged by its value, not via your policy_evaluation)"""
+    check = Checker("policy_iteration")
+    for label, size, mdp in _optimal_fixed_inputs():
+        _judge_optimal(check, "policy_iteration", label, size, mdp, dp.policy_iteration(mdp))
+    check.done()
+
+
+@pytest.mark.points(2)
+@pytest.mark.visibility("hidden")
+def test_policy_iteration_random(dp, grading_seed):
+    """policy_iteration on random MDPs"""
+    check = Checker("policy_iteration")
+    for label, size, mdp, _ in cases.dp_random_cases(grading_seed, 106):
+        _judge_optimal(check, "policy_iteration", label, size, mdp, dp.policy_iteration(mdp))
+    check.done()

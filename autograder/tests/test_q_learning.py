@@ -1,0 +1,409 @@
+"""q_learning: exploration, Q-learning and SARSA (20 points).
+
+* epsilon_greedy / boltzmann: many calls, each with a fresh Generator seeded
+  from the grading seed; the count of each action is tested against its exact
+  binomial region (any correct sampling method passes).
+* updates: exact, on fixed and random cases and a scripted sequence.
+* q_learning / sarsa: on the "tree" MDP (grading_cases.tree_mdp) whose
+  episode returns name every action taken, the grader replays the learning
+  exactly (Q must match to 1e-9) and tests the exploration statistically.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from autograder import mistakes
+from autograder.feedback import Checker, check_env_trace, expectation, expected, fmt
+from autograder.stats import binomial_band
+from autograder.tests import grading_cases as cases
+from autograder.tests.test_mc import _determinism
+
+
+def _action_counts(call, n_actions, n_calls, tag, grading_seed=0):
+    counts = np.zeros(n_actions, dtype=int)
+    for i in range(n_calls):
+        a = call(cases.student_rng(grading_seed, tag, i))
+        try:
+            ok = float(a) == int(a) and 0 <= int(a) < n_actions
+        except (TypeError, ValueError):
+            ok = False
+        if not ok:
+            raise AssertionError(f"should return an action index in 0..{n_actions - 1}; got {fmt(a)}")
+        a = int(a)
+        counts[a] += 1
+    return counts
+
+
+def _judge_counts(what, label, counts, probs, delta, mistaken_probs):
+    n = int(counts.sum())
+    A = len(probs)
+    for a in range(A):
+        lo, hi = binomial_band(n, probs[a], delta / A)
+        if not lo <= counts[a] <= hi:
+            named = []
+            for name, p in mistaken_probs.items():
+                if all(binomial_band(n, p[b], delta / A)[0] <= counts[b] <= binomial_band(n, p[b], delta / A)[1]
+                       for b in range(A)):
+                    named.append(name)
+            raise AssertionError("\n".join(
+                [f"{what}: {label}",
+                 f"  over {n} calls (each with a fresh rng) action {a} came {counts[a]} times; with probability "
+                 f"{probs[a]:.4g} a count in [{lo}, {hi}] was expected (a correct solution falls outside "
+                 f"with probability < {delta / A:.0e})",
+                 f"  counts per action: {counts.tolist()}; expected about {np.round(n * np.asarray(probs), 1).tolist()}"]
+                + mistakes.describe(named)))
+
+
+def _eg_mistakes(q, eps):
+    from autograder import oracle
+
+    q = np.asarray(q, dtype=float)
+    A = len(q)
+    greedy = q == q.max()
+    first = np.zeros(A)
+    first[int(np.argmax(q))] = 1.0
+    out = {"no_random_tie_break": eps / A + (1 - eps) * first,
+           "never_explores": oracle.epsilon_greedy_probabilities(q, 0.0),
+           "epsilon_inverted": oracle.epsilon_greedy_probabilities(q, 1 - eps)}
+    if not greedy.all():
+        out["greedy_excluded_from_exploration"] = eps * (~greedy) / (~greedy).sum() + (1 - eps) * greedy / greedy.sum()
+    return out
+
+
+EG_FIXED = [([0.0, 2.0, 2.0, 1.0], 0.6, 600), ([1.0, 0.0, 0.5], 0.2, 400), ([0.0, 0.0], 0.0, 100)]
+EG_DELTA = 1e-5
+
+
+@expectation("q_learning.epsilon_greedy.fixed")
+def _eg_fixed():
+    from autograder import oracle
+
+    return [{"probs": oracle.epsilon_greedy_probabilities(q, e), "mistakes": _eg_mistakes(q, e)} for q, e, _ in EG_FIXED]
+
+
+@pytest.mark.points(2)
+@pytest.mark.visibility("visible")
+def test_epsilon_greedy_fixed(q_learning):
+    """epsilon_greedy: action frequencies (ties broken at random, exploration over all actions)
+
+    Each configuration's counts are tested per action against exact binomial
+    regions at level 1e-5 / A (Bonferroni): false-failure probability <= 1e-5
+    per configuration, 3e-5 for the test.
+    """
+    for i, ((q, eps, n), d) in enumerate(zip(EG_FIXED, expected("q_learning.epsilon_greedy.fixed"))):
+        counts = _action_counts(lambda rng: q_learning.epsilon_greedy(np.array(q), eps, rng), len(q), n, 401 + i)
+        _judge_counts("epsilon_greedy", f"q_values={q}, epsilon={eps}", counts, d["probs"], EG_DELTA, d["mistakes"])
+
+
+@pytest.mark.points(2)
+@pytest.mark.visibility("hidden")
+def test_epsilon_greedy_random(q_learning, grading_seed):
+    """epsilon_greedy on random Q rows (false-failure probability <= 1e-5, exact binomial regions)"""
+    from autograder import oracle
+
+    rng = cases.case_rng(grading_seed, 402)
+    q = rng.integers(0, 3, size=int(rng.integers(3, 6))).astype(float)
+    eps = float(rng.choice([0.3, 0.5]))
+    counts = _action_counts(lambda r: q_learning.epsilon_greedy(q, eps, r), len(q), 500, 402, grading_seed)
+    _judge_counts("epsilon_greedy", f"q_values={q.tolist()}, epsilon={eps}", counts,
+                  oracle.epsilon_greedy_probabilities(q, eps), EG_DELTA, _eg_mistakes(q, eps))
+
+
+@pytest.mark.points(1)
+@pytest.mark.visibility("visible")
+def test_epsilon_greedy_deterministic(q_learning):
+    """epsilon_greedy is reproducible: the same rng seed gives the same action"""
+    q = np.array([0.0, 1.0, 1.0, 0.0])
+    _determinism(lambda: [[q_learning.epsilon_greedy(q, 0.5, cases.student_rng(0, 403, i)) for i in range(30)]
+                          for _ in range(2)], "epsilon_greedy")
+
+
+BZ_FIXED = [([1.0, 2.0, 0.0], 1.0), ([0.0, 1.0, 0.5], 3.0)]
+
+
+@expectation("q_learning.boltzmann.fixed")
+def _bz_fixed():
+    from autograder import oracle
+
+    out = []
+    for q, beta in BZ_FIXED:
+        greedy = np.zeros(len(q))
+        greedy[int(np.argmax(q))] = 1.0
+        out.append({"probs": oracle.boltzmann_probabilities(q, beta),
+                    "mistakes": {"beta_ignored": oracle.boltzmann_probabilities(q, 1.0) if beta != 1 else None,
+                                 "greedy_instead_of_sampling": greedy}})
+    return out
+
+
+@pytest.mark.points(1)
+@pytest.mark.visibility("visible")
+def test_boltzmann_fixed(q_learning):
+    """boltzmann: action frequencies follow softmax(beta q) (false-failure probability <= 2e-5, exact binomial)"""
+    for i, ((q, beta), d) in enumerate(zip(BZ_FIXED, expected("q_learning.boltzmann.fixed"))):
+        mist = {k: v for k, v in d["mistakes"].items() if v is not None}
+        counts = _action_counts(lambda rng: q_learning.boltzmann(np.array(q), beta, rng), len(q), 400, 404 + i)
+        _judge_counts("boltzmann", f"q_values={q}, beta={beta}", counts, d["probs"], EG_DELTA, mist)
+
+
+@pytest.mark.points(1)
+@pytest.mark.visibility("visible")
+def test_boltzmann_large_values(q_learning):
+    """boltzmann is stable for large values (no overflow): q = [1000, 1001, 999]"""
+    q = np.array([1000.0, 1001.0, 999.0])
+    z = np.exp(q - q.max())
+    probs = z / z.sum()  # the softmax of these values, computed stably
+    counts = _action_counts(lambda rng: q_learning.boltzmann(q, 1.0, rng), 3, 300, 406)
+    _judge_counts("boltzmann", "q_values=[1000, 1001, 999], beta=1 (exp(1000) overflows: subtract the max first)",
+                  counts, probs, EG_DELTA, {})
+
+
+@pytest.mark.points(1)
+@pytest.mark.visibility("visible")
+def test_boltzmann_deterministic(q_learning):
+    """boltzmann is reproducible: the same rng seed gives the same action"""
+    q = np.array([0.0, 0.5, 1.0])
+    _determinism(lambda: [[q_learning.boltzmann(q, 2.0, cases.student_rng(0, 407, i)) for i in range(30)]
+                          for _ in range(2)], "boltzmann")
+
+
+# ----------------------------------------------------------------- updates
+
+Q0 = [[0.0, 1.0], [2.0, -1.0], [0.5, 0.5]]
+UPDATE_FIXED = [  # (Q, s, a, r, s_next, a_next, terminated, alpha, gamma)
+    (Q0, 0, 0, 1.0, 1, 1, False, 0.5, 0.9),
+    (Q0, 1, 1, -1.0, 2, 0, True, 0.5, 0.9),
+    (Q0, 2, 0, 0.0, 2, 1, False, 0.1, 0.5),
+]
+
+
+def _run_q_update(proxy, rule, case):
+    Q, s, a, r, s2, a2, term, alpha, gamma = case
+    arr = np.array(Q, dtype=float)
+    if rule == "q":
+        delta = proxy.q_learning_update(arr, s, a, r, s2, term, alpha, gamma)
+    else:
+        delta = proxy.sarsa_update(arr, s, a, r, s2, a2, term, alpha, gamma)
+    try:
+        delta = float(delta)
+    except (TypeError, ValueError):
+        delta = np.nan
+    return np.append(arr.ravel(), delta)
+
+
+def _oracle_q(rule, case):
+    from autograder import oracle
+
+    Q, s, a, r, s2, a2, term, alpha, gamma = case
+    if rule == "q":
+        return np.append(*(lambda q, d: (q.ravel(), d))(*oracle.q_learning_step(Q, s, a, r, s2, term, alpha, gamma)))
+    return np.append(*(lambda q, d: (q.ravel(), d))(*oracle.sarsa_step(Q, s, a, r, s2, a2, term, alpha, gamma)))
+
+
+@expectation("q_learning.updates.fixed")
+def _updates_fixed():
+    return {rule: [{"expected": _oracle_q(rule, c),
+                    "candidates": mistakes.q_update_candidates(*c, rule=rule)} for c in UPDATE_FIXED]
+            for rule in ("q", "sarsa")}
+
+
+def _update_label(rule, case):
+    Q, s, a, r, s2, a2, term, alpha, gamma = case
+    extra = "" if rule == "q" else f", a_next={a2}"
+    name = "q_learning_update" if rule == "q" else "sarsa_update"
+    return f"{name}(Q={Q}, s={s}, a={a}, r={r}, s_next={s2}{extra}, terminated={term}, alpha={alpha}, gamma={gamma})"
+
+
+HINTS = {"q": "target = r + gamma max_a' Q(s', a') (r if terminated); Q[s, a] += alpha (target - Q[s, a]); return delta.",
+         "sarsa": "target = r + gamma Q(s', a') with the given a' (r if terminated); update in place; return delta."}
+
+
+def _check_updates(proxy, rule, items):
+    check = Checker("q_learning_update" if rule == "q" else "sarsa_update")
+    for i, (case, want, cands) in enumerate(items):
+        check.compare(_update_label(rule, case), _run_q_update(proxy, rule, case), want, size=i, atol=1e-12,
+                      rtol=1e-12, candidates=cands, hint=HINTS[rule], output_name="[Q after the call (flattened)..., delta]")
+    check.done()
+
+
+@pytest.mark.points(1)
+@pytest.mark.visibility("visible")
+def test_q_learning_update_fixed(q_learning):
+    """q_learning_update: Q updated in place and delta returned"""
+    d = expected("q_learning.updates.fixed")["q"]
+    _check_updates(q_learning, "q", [(c, x["expected"], x["candidates"]) for c, x in zip(UPDATE_FIXED, d)])
+
+
+@pytest.mark.points(1)
+@pytest.mark.visibility("visible")
+def test_sarsa_update_fixed(q_learning):
+    """sarsa_update: Q updated in place towards r + gamma Q(s', a')"""
+    d = expected("q_learning.updates.fixed")["sarsa"]
+    _check_updates(q_learning, "sarsa", [(c, x["expected"], x["candidates"]) for c, x in zip(UPDATE_FIXED, d)])
+
+
+def _random_updates(grading_seed, tag):
+    rng = cases.case_rng(grading_seed, tag)
+    out = []
+    for i in range(6):
+        S, A = 2 + i // 3, 2 + i % 2
+        Q = np.round(rng.normal(size=(S, A)), 2).tolist()
+        out.append((Q, int(rng.integers(S)), int(rng.integers(A)), float(np.round(rng.normal(), 2)),
+                    int(rng.integers(S)), int(rng.integers(A)), bool(rng.random() < 0.3),
+                    float(rng.choice([0.1, 0.5])), float(rng.choice([0.5, 0.9, 1.0]))))
+    return out
+
+
+@pytest.mark.points(1)
+@pytest.mark.visibility("hidden")
+def test_q_learning_update_random(q_learning, grading_seed):
+    """q_learning_update on random inputs"""
+    cs = _random_updates(grading_seed, 408)
+    _check_updates(q_learning, "q", [(c, _oracle_q("q", c), mistakes.q_update_candidates(*c, rule="q")) for c in cs])
+
+
+@pytest.mark.points(1)
+@pytest.mark.visibility("hidden")
+def test_sarsa_update_random(q_learning, grading_seed):
+    """sarsa_update on random inputs"""
+    cs = _random_updates(grading_seed, 409)
+    _check_updates(q_learning, "sarsa",
+                   [(c, _oracle_q("sarsa", c), mistakes.q_update_candidates(*c, rule="sarsa")) for c in cs])
+
+
+# ------------------------------------------------------- learning loops
+
+N_EPISODES, EPSILON, ALPHA, GAMMA = 300, 0.5, 0.5, 0.9
+
+
+def _run_loop(proxy, function, mdp, seed, rng_seed):
+    result = getattr(proxy, function)(cases.env_spec(mdp, seed), GAMMA, ALPHA, EPSILON, N_EPISODES,
+                                      cases.student_rng(rng_seed, 410))
+    check_env_trace(proxy.last_call.env_trace, function, N_EPISODES)
+    if not isinstance(result, (tuple, list)) or len(result) != 2:
+        raise AssertionError(f"{function} should return (Q, episode_returns); got {fmt(result)}")
+    Q = np.asarray(result[0], dtype=float)
+    returns = np.asarray(result[1], dtype=float)
+    if Q.shape != (mdp.n_states, mdp.n_actions) or returns.shape != (N_EPISODES,):
+        raise AssertionError(f"{function}: Q should have shape {(mdp.n_states, mdp.n_actions)} and episode_returns "
+                             f"shape ({N_EPISODES},); got {Q.shape} and {returns.shape}")
+    episodes = cases.decode_tree_returns(mdp, returns)
+    if episodes is None:
+        raise AssertionError(
+            f"{function}: episode_returns {fmt(returns[:10])}... are not sums of the rewards of one episode of this "
+            f"env (rewards {np.asarray(mdp.R)[:4].tolist()}); episode_returns[i] is the undiscounted sum of the "
+            f"rewards of episode i.")
+    return Q, returns, episodes
+
+
+def _judge_replay(function, rule, mdp, Q, episodes, label):
+    from autograder import oracle
+
+    want, _ = oracle.replay_control(mdp.n_states, mdp.n_actions, episodes, GAMMA, ALPHA, rule)
+    cands = {}
+    for mistake in ("no_gamma", "terminal_bootstrap", "alpha_ignored",
+                    "sarsa_max" if rule == "sarsa" else "q_with_next_action"):
+        name = {"no_gamma": "missing_gamma", "sarsa_max": "sarsa_with_max",
+                "q_with_next_action": "q_learning_with_next_action"}.get(mistake, mistake)
+        cands[name] = oracle.replay_control(mdp.n_states, mdp.n_actions, episodes, GAMMA, ALPHA, rule, mistake)[0]
+    check = Checker(function)
+    if check.compare(label, Q, want, atol=1e-9, rtol=1e-9, candidates=cands, output_name="Q after learning"):
+        return
+    check.failures.clear()
+    check.fail(label + f"\n  (the grader replayed your {len(episodes)} episodes, read from episode_returns: "
+               f"the first ones were {[[(s, a) for s, a, *_ in ep] for ep in episodes[:3]]})",
+               Q, want, atol=1e-9, rtol=1e-9, candidates=cands, output_name="Q after learning (replayed)",
+               hint=HINTS[rule])
+    check.done()
+
+
+def _judge_exploration(function, rule, mdp, episodes, delta=1e-5):
+    """Non-greedy choices at steps with a unique greedy action are i.i.d. Bernoulli(eps (A-1)/A).
+
+    The steps are selected by a rule known before each choice (|greedy set| = 1
+    under the replayed Q), so by optional skipping the selected indicators are
+    i.i.d.; their number m is random, so the band is taken at level delta / M
+    for every possible m <= M (union bound): false-failure probability <= delta.
+    """
+    from autograder import oracle
+
+    _, seen = oracle.replay_control(mdp.n_states, mdp.n_actions, episodes, GAMMA, ALPHA, rule)
+    A = mdp.n_actions
+    m, explored = 0, 0
+    for ep, rows in zip(episodes, seen):
+        for (s, a, *_), q in zip(ep, rows):
+            greedy = np.flatnonzero(q == q.max())
+            if len(greedy) == 1:
+                m += 1
+                explored += int(a != greedy[0])
+    M = sum(len(ep) for ep in episodes)
+    p = EPSILON * (A - 1) / A
+    lo, hi = binomial_band(m, p, delta / M)
+    if not lo <= explored <= hi:
+        raise AssertionError(
+            f"{function}: at {m} steps with a unique greedy action, a non-greedy action was taken {explored} times; "
+            f"epsilon-greedy with epsilon={EPSILON} over {A} actions takes one with probability {p:.3g}, so a count "
+            f"in [{lo}, {hi}] was expected (false-failure probability < {delta:.0e}). "
+            f"Choose every action with epsilon_greedy(Q[s], epsilon, rng) on the current Q.")
+
+
+def _tree(grading_seed, tag):
+    rng = cases.case_rng(grading_seed, tag)
+    return cases.tree_mdp(rng, GAMMA), int(rng.integers(1 << 30))
+
+
+@pytest.mark.points(2)
+@pytest.mark.visibility("hidden")
+def test_q_learning_replayed(q_learning, grading_seed):
+    """q_learning: Q equals the exact replay of Q-learning on the episodes it ran"""
+    mdp, seed = _tree(grading_seed, 411)
+    Q, _, episodes = _run_loop(q_learning, "q_learning", mdp, seed, grading_seed)
+    _judge_replay("q_learning", "q_learning", mdp, Q, episodes,
+                  f"{cases.describe_mdp(mdp)}; gamma={GAMMA}, alpha={ALPHA}, epsilon={EPSILON}, {N_EPISODES} episodes")
+
+
+@pytest.mark.points(1)
+@pytest.mark.visibility("hidden")
+def test_q_learning_explores(q_learning, grading_seed):
+    """q_learning explores epsilon-greedily (false-failure probability <= 1e-5, exact binomial + union bound)"""
+    mdp, seed = _tree(grading_seed, 412)
+    _, _, episodes = _run_loop(q_learning, "q_learning", mdp, seed, grading_seed)
+    _judge_exploration("q_learning", "q_learning", mdp, episodes)
+
+
+@pytest.mark.points(1)
+@pytest.mark.visibility("visible")
+def test_q_learning_deterministic(q_learning):
+    """q_learning is reproducible: same seeds, same Q and returns"""
+    mdp, seed = _tree(0, 413)
+    _determinism(lambda: [q_learning.q_learning(cases.env_spec(mdp, seed), GAMMA, ALPHA, EPSILON, 20,
+                                                cases.student_rng(0, 413)) for _ in range(2)], "q_learning")
+
+
+@pytest.mark.points(2)
+@pytest.mark.visibility("hidden")
+def test_sarsa_replayed(q_learning, grading_seed):
+    """sarsa: Q equals the exact replay of SARSA on the episodes it ran"""
+    mdp, seed = _tree(grading_seed, 414)
+    Q, _, episodes = _run_loop(q_learning, "sarsa", mdp, seed, grading_seed)
+    _judge_replay("sarsa", "sarsa", mdp, Q, episodes,
+                  f"{cases.describe_mdp(mdp)}; gamma={GAMMA}, alpha={ALPHA}, epsilon={EPSILON}, {N_EPISODES} episodes")
+
+
+@pytest.mark.points(1)
+@pytest.mark.visibility("hidden")
+def test_sarsa_explores(q_learning, grading_seed):
+    """sarsa explores epsilon-greedily (false-failure probability <= 1e-5, exact binomial + union bound)"""
+    mdp, seed = _tree(grading_seed, 415)
+    _, _, episodes = _run_loop(q_learning, "sarsa", mdp, seed, grading_seed)
+    _judge_exploration("sarsa", "sarsa", mdp, episodes)
+
+
+@pytest.mark.points(1)
+@pytest.mark.visibility("visible")
+def test_sarsa_deterministic(q_learning):
+    """sarsa is reproducible: same seeds, same Q and returns"""
+    mdp, seed = _tree(0, 416)
+    _determinism(lambda: [q_learning.sarsa(cases.env_spec(mdp, seed), GAMMA, ALPHA, EPSILON, 20,
+                                           cases.student_rng(0, 416)) for _ in range(2)], "sarsa")

@@ -1,0 +1,271 @@
+"""reinforce: policy gradient with a tabular softmax policy (20 points).
+
+softmax_policy, log_policy_gradient and reinforce_gradient are checked
+exactly.  reinforce runs on the tree MDP (grading_cases.tree_mdp) whose episode
+returns name every action taken: the grader replays the gradient-ascent steps
+exactly (theta must match), and tests that the actions were sampled from the
+current softmax policy (Azuma-Hoeffding, false-failure probability stated).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from autograder import mistakes
+from autograder.feedback import Checker, check_env_trace, expectation, expected, fmt
+from autograder.stats import hoeffding_radius
+from autograder.tests import grading_cases as cases
+from autograder.tests.test_mc import _determinism
+
+THETAS = [np.zeros((1, 3)), np.array([[1.0, 2.0, 0.0], [0.5, -0.5, 0.0]]), np.array([[0.0, 3.0], [2.0, 2.0], [-1.0, 1.0]])]
+
+
+@expectation("reinforce.softmax.fixed")
+def _softmax_fixed():
+    from autograder import oracle
+
+    return [{"expected": oracle.softmax(t), "candidates": mistakes.softmax_candidates(t)} for t in THETAS]
+
+
+@pytest.mark.points(2)
+@pytest.mark.visibility("visible")
+def test_softmax_policy_fixed(reinforce):
+    """softmax_policy: rows exp(theta[s]) / sum exp(theta[s])"""
+    check = Checker("softmax_policy")
+    for i, (t, d) in enumerate(zip(THETAS, expected("reinforce.softmax.fixed"))):
+        check.compare(f"theta={t.tolist()}", reinforce.softmax_policy(t), d["expected"], size=i, atol=1e-12,
+                      rtol=1e-10, candidates=d["candidates"], hint="normalise each row over the actions.")
+    check.done()
+
+
+@pytest.mark.points(1)
+@pytest.mark.visibility("visible")
+def test_softmax_policy_large_logits(reinforce):
+    """softmax_policy is stable for large logits (theta = [[1000, 1001], [-1000, 0]])"""
+    theta = np.array([[1000.0, 1001.0], [-1000.0, 0.0]])
+    want = np.array([[1 / (1 + math.e), math.e / (1 + math.e)], [math.exp(-1000.0), 1.0]])  # closed form
+    got = reinforce.softmax_policy(theta)
+    arr = np.asarray(got, dtype=float) if np.shape(got) == (2, 2) else None
+    check = Checker("softmax_policy")
+    if arr is not None and not np.isfinite(arr).all():
+        check.add(f"case theta={theta.tolist()}:\n  got {fmt(got)} (not finite)\n"
+                  + "\n".join(mistakes.describe(["softmax_overflow"])))
+    else:
+        check.compare(f"theta={theta.tolist()}", got, want, atol=1e-12, rtol=1e-10,
+                      hint="subtract the row maximum before exp.")
+    check.done()
+
+
+@pytest.mark.points(1)
+@pytest.mark.visibility("hidden")
+def test_softmax_policy_random(reinforce, grading_seed):
+    """softmax_policy on random logits"""
+    from autograder import oracle
+
+    rng = cases.case_rng(grading_seed, 501)
+    check = Checker("softmax_policy")
+    for i in range(4):
+        t = np.round(rng.normal(scale=3, size=(2 + i, 2 + i % 3)), 2)
+        check.compare(f"theta={t.tolist()}", reinforce.softmax_policy(t), oracle.softmax(t), size=i, atol=1e-12,
+                      rtol=1e-10, candidates=mistakes.softmax_candidates(t))
+    check.done()
+
+
+SCORE_FIXED = [(THETAS[0], 0, 1), (THETAS[1], 1, 0), (THETAS[2], 2, 1)]
+
+
+@expectation("reinforce.score.fixed")
+def _score_fixed():
+    from autograder import oracle
+
+    return [{"expected": oracle.score(t, s, a), "candidates": mistakes.score_candidates(t, s, a)} for t, s, a in SCORE_FIXED]
+
+
+SCORE_HINT = "row s is onehot(a) - pi(.|s); every other row is 0."
+
+
+@pytest.mark.points(2)
+@pytest.mark.visibility("visible")
+def test_log_policy_gradient_fixed(reinforce):
+    """log_policy_gradient: the score function of the softmax policy"""
+    check = Checker("log_policy_gradient")
+    for i, ((t, s, a), d) in enumerate(zip(SCORE_FIXED, expected("reinforce.score.fixed"))):
+        check.compare(f"theta={t.tolist()}, s={s}, a={a}", reinforce.log_policy_gradient(t, s, a), d["expected"],
+                      size=i, atol=1e-12, rtol=1e-10, candidates=d["candidates"], hint=SCORE_HINT)
+    check.done()
+
+
+@pytest.mark.points(2)
+@pytest.mark.visibility("hidden")
+def test_log_policy_gradient_random(reinforce, grading_seed):
+    """log_policy_gradient on random logits"""
+    from autograder import oracle
+
+    rng = cases.case_rng(grading_seed, 502)
+    check = Checker("log_policy_gradient")
+    for i in range(5):
+        t = np.round(rng.normal(scale=2, size=(2 + i % 3, 2 + i % 2)), 2)
+        s, a = int(rng.integers(t.shape[0])), int(rng.integers(t.shape[1]))
+        check.compare(f"theta={t.tolist()}, s={s}, a={a}", reinforce.log_policy_gradient(t, s, a),
+                      oracle.score(t, s, a), size=i, atol=1e-12, rtol=1e-10,
+                      candidates=mistakes.score_candidates(t, s, a), hint=SCORE_HINT)
+    check.done()
+
+
+GRAD_THETA = np.array([[0.5, -0.5, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
+GRAD_FIXED = [  # (states, actions, rewards, gamma, reward_to_go, baseline)
+    ([0], [1], [1.0], 0.9, True, 0.0),
+    ([0, 1, 2], [0, 2, 1], [1.0, 0.0, 2.0], 0.9, True, 0.0),
+    ([0, 1, 2], [0, 2, 1], [1.0, 0.0, 2.0], 0.9, False, 0.0),
+    ([0, 1, 0], [1, 1, 2], [0.0, 1.0, -1.0], 0.5, True, 0.7),
+    ([2, 0, 1, 0], [0, 1, 2, 0], [1.0, 1.0, 0.0, 3.0], 1.0, False, 1.5),
+]
+
+
+@expectation("reinforce.gradient.fixed")
+def _grad_fixed():
+    from autograder import oracle
+
+    return [{"expected": oracle.reinforce_gradient(GRAD_THETA, *c),
+             "candidates": mistakes.reinforce_gradient_candidates(GRAD_THETA, *c)} for c in GRAD_FIXED]
+
+
+GRAD_HINT = ("g = sum_t (Psi_t - b) grad log pi(a_t|s_t) with Psi_t = R_>=t (reward_to_go) or R(xi); "
+             "no gamma^t factor.")
+
+
+def _grad_label(theta, c):
+    st, ac, rw, g, rtg, b = c
+    return f"theta={np.asarray(theta).tolist()}, states={st}, actions={ac}, rewards={rw}, gamma={g}, reward_to_go={rtg}, baseline={b}"
+
+
+@pytest.mark.points(3)
+@pytest.mark.visibility("visible")
+def test_reinforce_gradient_fixed(reinforce):
+    """reinforce_gradient: reward-to-go or whole return, with a baseline"""
+    check = Checker("reinforce_gradient")
+    for i, (c, d) in enumerate(zip(GRAD_FIXED, expected("reinforce.gradient.fixed"))):
+        st, ac, rw, g, rtg, b = c
+        got = reinforce.reinforce_gradient(GRAD_THETA, np.array(st), np.array(ac), np.array(rw), g, rtg, b)
+        check.compare(_grad_label(GRAD_THETA, c), got, d["expected"], size=len(st), atol=1e-10, rtol=1e-9,
+                      candidates=d["candidates"], hint=GRAD_HINT)
+    check.done()
+
+
+@pytest.mark.points(3)
+@pytest.mark.visibility("hidden")
+def test_reinforce_gradient_random(reinforce, grading_seed):
+    """reinforce_gradient on random episodes"""
+    from autograder import oracle
+
+    rng = cases.case_rng(grading_seed, 503)
+    check = Checker("reinforce_gradient")
+    for i in range(6):
+        S, A, T = 3, 2 + i % 2, 1 + i
+        theta = np.round(rng.normal(size=(S, A)), 2)
+        c = (rng.integers(S, size=T).tolist(), rng.integers(A, size=T).tolist(), np.round(rng.normal(size=T), 2).tolist(),
+             float(rng.choice([0.5, 0.9, 1.0])), bool(i % 2), float(rng.choice([0.0, 0.5, -1.0])))
+        got = reinforce.reinforce_gradient(theta, np.array(c[0]), np.array(c[1]), np.array(c[2]), *c[3:])
+        check.compare(_grad_label(theta, c), got, oracle.reinforce_gradient(theta, *c), size=T, atol=1e-10, rtol=1e-9,
+                      candidates=mistakes.reinforce_gradient_candidates(theta, *c), hint=GRAD_HINT)
+    check.done()
+
+
+# ------------------------------------------------------------- the loop
+
+N_EPISODES, LR, GAMMA = 200, 0.02, 0.9
+
+
+def _run(reinforce, mdp, seed, rng_seed, reward_to_go, baseline, n=N_EPISODES):
+    result = reinforce.reinforce(cases.env_spec(mdp, seed), GAMMA, LR, n, cases.student_rng(rng_seed, 504),
+                                 reward_to_go, baseline)
+    check_env_trace(reinforce.last_call.env_trace, "reinforce", n)
+    if not isinstance(result, (tuple, list)) or len(result) != 2:
+        raise AssertionError(f"reinforce should return (theta, episode_returns); got {fmt(result)}")
+    theta, returns = np.asarray(result[0], dtype=float), np.asarray(result[1], dtype=float)
+    if theta.shape != (mdp.n_states, mdp.n_actions) or returns.shape != (n,):
+        raise AssertionError(f"reinforce: theta should have shape {(mdp.n_states, mdp.n_actions)} and "
+                             f"episode_returns ({n},); got {theta.shape} and {returns.shape}")
+    episodes = cases.decode_tree_returns(mdp, returns)
+    if episodes is None:
+        raise AssertionError(f"reinforce: episode_returns {fmt(returns[:10])}... are not undiscounted sums of the "
+                             f"rewards of one episode of this env")
+    return theta, [[(s, a, r) for s, a, r, *_ in ep] for ep in episodes]
+
+
+@pytest.mark.points(3)
+@pytest.mark.visibility("hidden")
+def test_reinforce_replayed(reinforce, grading_seed):
+    """reinforce: theta equals the exact replay of the gradient-ascent steps (with and without baseline)"""
+    from autograder import oracle
+
+    rng = cases.case_rng(grading_seed, 505)
+    mdp = cases.tree_mdp(rng, GAMMA)
+    check = Checker("reinforce")
+    for i, (rtg, baseline) in enumerate(((True, False), (False, True))):
+        seed = int(rng.integers(1 << 30))
+        theta, episodes = _run(reinforce, mdp, seed, grading_seed + i, rtg, baseline)
+        replay = lambda variant=None: oracle.replay_reinforce(mdp.n_states, mdp.n_actions, episodes, GAMMA, LR, rtg,
+                                                              baseline, variant)[0]
+        cands = {"descent_instead_of_ascent": replay("descent"), "gamma_t_factor": replay("gamma_t"),
+                 ("reward_to_go_ignored" if rtg else "reward_to_go_always"): replay("reward_to_go_ignored")}
+        if baseline:
+            cands["baseline_added"] = replay("baseline_added")
+            cands["baseline_ignored"] = oracle.replay_reinforce(mdp.n_states, mdp.n_actions, episodes, GAMMA, LR, rtg,
+                                                                False)[0]
+        check.compare(f"{cases.describe_mdp(mdp)}; gamma={GAMMA}, learning_rate={LR}, {N_EPISODES} episodes, "
+                      f"reward_to_go={rtg}, baseline={baseline} (the grader replayed your episodes, read from "
+                      f"episode_returns)", theta, replay(), size=i, atol=1e-9, rtol=1e-8, candidates=cands,
+                      output_name="theta after learning",
+                      hint="per episode: g = reinforce_gradient(...) with theta fixed during the episode, then "
+                           "theta += learning_rate * g; baseline = mean discounted return of earlier episodes.")
+    check.done()
+
+
+@pytest.mark.points(1)
+@pytest.mark.visibility("hidden")
+def test_reinforce_samples_policy(reinforce, grading_seed):
+    """reinforce draws actions from the current softmax policy
+
+    For each action b, M_n = sum_t (1[a_t = b] - pi_t(b|s_t)) over all steps
+    is a martingale with increments in intervals of length 1, so
+    P(|M_n| >= x) <= 2 exp(-2 x^2 / n) (Azuma-Hoeffding); tested at level
+    1e-5 / A per action: false-failure probability <= 1e-5.
+    """
+    from autograder import oracle
+
+    rng = cases.case_rng(grading_seed, 506)
+    mdp = cases.tree_mdp(rng, GAMMA)
+    _, episodes = _run(reinforce, mdp, int(rng.integers(1 << 30)), grading_seed, True, False, 300)
+    _, pis = oracle.replay_reinforce(mdp.n_states, mdp.n_actions, episodes, GAMMA, LR, True, False)
+    A, delta = mdp.n_actions, 1e-5
+    n = sum(len(ep) for ep in episodes)
+    for b in range(A):
+        M = sum(float(a == b) - pi[s, b] for ep, pi in zip(episodes, pis) for s, a, _ in ep)
+        x = hoeffding_radius(n, delta / A)
+        if abs(M) > x:
+            taken = sum(a == b for ep in episodes for _, a, _ in ep)
+            raise AssertionError(
+                f"reinforce: action {b} was taken {taken} times in {n} steps, while the policies you were following "
+                f"(replayed) give it {taken - M:.1f} in expectation; a difference above {x:.1f} has probability "
+                f"< {delta / A:.0e} for a correct sampler. Draw a_t with rng.choice(A, p=softmax_policy(theta)[s_t]).")
+
+
+@pytest.mark.points(1)
+@pytest.mark.visibility("visible")
+def test_reinforce_deterministic(reinforce):
+    """reinforce is reproducible: same seeds, same theta and returns"""
+    mdp = cases.tree_mdp(cases.case_rng(0, 507), GAMMA)
+    _determinism(lambda: [reinforce.reinforce(cases.env_spec(mdp, 5), GAMMA, LR, 20, cases.student_rng(0, 507))
+                          for _ in range(2)], "reinforce")
+
+
+@pytest.mark.points(1)
+@pytest.mark.visibility("visible")
+def test_reinforce_output(reinforce):
+    """reinforce returns (theta (S, A), episode_returns (n,)), each return the undiscounted sum of one episode"""
+    mdp = cases.tree_mdp(cases.case_rng(0, 508), GAMMA)
+    _run(reinforce, mdp, 6, 0, True, False, 10)
