@@ -87,13 +87,22 @@ def policy_evaluation(mdp, policy, tol=1e-8):
 
     Stops at the first k with max_s |V_{k+1}(s) - V_k(s)| < tol and returns
     V_{k+1}.  (For gamma < 1 its error is at most tol * gamma / (1 - gamma).)
+
+    Each sweep is ``bellman_expectation_backup``; written with the policy's
+    own tables it is one (S, S) matrix-vector product,
+
+        V <- r_pi + gamma P_pi V,   P_pi[s, s'] = sum_a pi(a|s) p(s'|s,a),  r_pi(s) = sum_a pi(a|s) r(s,a),
+
+    which is A times cheaper than recomputing Q.  Zeroing the columns of the
+    terminal states in P_pi is the "V(terminal) = 0" mask.
+
     Raises RuntimeError if the sweeps have not settled after MAX_SWEEPS (with
     gamma = 1: a policy that does not reach a terminal state).
     """
     policy = _check_policy(mdp, policy)
     if not tol > 0:
         raise ValueError(f"tol must be positive; got {tol}")
-    raise NotImplementedError("policy_evaluation: from V = 0, repeat V = bellman_expectation_backup(mdp, policy, V) until max |V_new - V| < tol")
+    raise NotImplementedError("policy_evaluation: from V = 0, repeat the sweep V_new = r_pi + gamma P_pi V (= bellman_expectation_backup) until max |V_new - V| < tol")
 
 
 def q_from_v(mdp, V):
