@@ -63,6 +63,9 @@ def report(data: dict, impl_dir: Path, *, quiet: bool = False, out=sys.stdout) -
         for error in data["collection_errors"]:
             sys.stderr.write(f"course-rl check: grader configuration error: {error}\n")
         return 2
+    if not data.get("final", False):
+        sys.stderr.write("course-rl check: error: the grading session stopped early (a grader error)\n")
+        return 2
     tests = data.get("tests", [])
     if not tests:
         sys.stderr.write("course-rl check: error: no tests found for these modules\n")

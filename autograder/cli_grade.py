@@ -53,6 +53,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--time-limit", type=float, default=None, metavar="S", help="default per-test limit (10 s)")
     parser.add_argument("--submission-time-limit", type=float, default=DEFAULT_SUBMISSION_LIMIT, metavar="S",
                         help=f"total budget per submission (default {DEFAULT_SUBMISSION_LIMIT:g} s)")
+    parser.add_argument("--import-time-limit", type=float, default=None, metavar="S",
+                        help="time to import one module (default 10 s)")
     parser.add_argument("--protect", action="append", default=[], metavar="PATH",
                         help="(root) also make PATH unreadable to student code")
     parser.add_argument("--quiet", "-q", action="store_true", help="no progress bar")
@@ -96,7 +98,7 @@ def run(args: argparse.Namespace) -> int:
         return _usage("--jobs must be at least 1")
     if args.json and len(args.submissions) != 1:
         return _usage("--json takes one submission; use --out DIR for several")
-    if args.submission_time_limit <= 0 or (args.time_limit is not None and args.time_limit <= 0):
+    if args.submission_time_limit <= 0 or any(v is not None and v <= 0 for v in (args.time_limit, args.import_time_limit)):
         return _usage("time limits must be positive")
     modules = None
     if args.modules:
@@ -123,6 +125,10 @@ def run(args: argparse.Namespace) -> int:
         config_errors = []
         for job in jobs:
             config_errors.extend(job.results.get("collection_errors", []))
+            graded = {t["module"] for t in job.results.get("tests", [])}
+            missing = [m for m in MODULES if m in job.missing_reasons and m in graded]
+            if missing:
+                job.notes.append("Missing or unusable (scored 0): " + ", ".join(f"{m}.py" for m in missing))
             job.gradescope = R.to_gradescope(job.results, notes=job.notes)
         _write_outputs(jobs, args)
         _summary(jobs, time.monotonic() - started, args.jobs, out=sys.stderr)
@@ -164,9 +170,6 @@ def _prepare(job: Job) -> None:
                 shutil.copyfile(candidate, job.prepared / f"{module}.py")
             else:
                 job.missing_reasons[module] = f"the submission has no {module}.py: its tests score 0"
-    missing = [m for m in MODULES if m in job.missing_reasons]
-    if missing:
-        job.notes.append("Missing (scored 0): " + ", ".join(f"{m}.py" for m in missing))
 
 
 def _command(job: Job, tests_dir: Path, args, modules) -> list[str]:
@@ -179,6 +182,8 @@ def _command(job: Job, tests_dir: Path, args, modules) -> list[str]:
         command += ["--seed", str(args.seed)]
     if args.time_limit is not None:
         command += ["--time-limit", str(args.time_limit)]
+    if args.import_time_limit is not None:
+        command += ["--import-time-limit", str(args.import_time_limit)]
     if modules:
         command += ["--modules", ",".join(modules)]
     for path in args.protect:

@@ -11,6 +11,7 @@ Options (all optional):
 ``--grading-seed N``           seed of the random cases (default $COURSE_RL_GRADING_SEED or 20240601)
 ``--time-limit S``             default per-test limit in seconds (marker ``time_limit`` overrides)
 ``--submission-time-limit S``  total budget of the submission
+``--import-time-limit S``      time a worker may take to import the student's module (10 s)
 ``--grading-modules a,b``      grade only these modules' tests
 ``--grading-results FILE``     write the results (internal JSON, see results.py) there
 ``--grading-context FILE``     JSON {"missing_reasons": {module: text}, "notes": [...]}
@@ -34,6 +35,7 @@ import pytest
 from autograder.harness import results as results_mod
 from autograder.harness.failures import HarnessError, StudentFailure
 from autograder.harness.proxy import (
+    DEFAULT_IMPORT_LIMIT,
     DEFAULT_SUBMISSION_LIMIT,
     DEFAULT_TEST_LIMIT,
     MODULES,
@@ -61,6 +63,7 @@ def pytest_addoption(parser):
     group.addoption("--grading-seed", type=int, default=None, help="seed of the randomly generated cases")
     group.addoption("--time-limit", type=float, default=None, help="default per-test time limit (s)")
     group.addoption("--submission-time-limit", type=float, default=None, help="total time budget (s)")
+    group.addoption("--import-time-limit", type=float, default=None, help="time to import a module (s)")
     group.addoption("--grading-modules", default=None, help="comma-separated modules to grade")
     group.addoption("--grading-results", default=None, help="write the results JSON here")
     group.addoption("--grading-context", default=None, help="JSON with missing_reasons and notes")
@@ -119,6 +122,7 @@ def _pool(config) -> WorkerPool:
             _impl_dir(config),
             test_limit=config.getoption("--time-limit") or DEFAULT_TEST_LIMIT,
             submission_limit=config.getoption("--submission-time-limit") or DEFAULT_SUBMISSION_LIMIT,
+            import_limit=config.getoption("--import-time-limit") or DEFAULT_IMPORT_LIMIT,
             sandbox_box=box,
             missing_reasons=context.get("missing_reasons"),
         )

@@ -175,15 +175,15 @@ class Worker:
             meaning = _SIGNAL_MEANING.get(-code, signal.Signals(-code).name if -code in signal.valid_signals() else f"signal {-code}")
             text = f"the process was killed by {meaning}"
         else:
-            text = f"the process exited with status {code} (os._exit or a crash) instead of returning"
+            text = f"the process exited with status {code} (os._exit or a crash)"
         if "Fatal Python error" in tail or "MemoryError" in tail:
             text += f"; its last words: {tail[-300:]}"
         return text
 
     # ------------------------------------------------------------ messages
-    def _send(self, message: dict) -> None:
+    def _send(self, message: dict, deadline: float | None = None) -> None:
         data = protocol.frame(message)
-        self.sock.settimeout(30)
+        self.sock.settimeout(30 if deadline is None else max(0.05, deadline - time.monotonic()))
         try:
             self.sock.sendall(data)
         except OSError:
@@ -258,7 +258,8 @@ class Worker:
         encoded_args, encoded_kwargs = encode_arguments(args, kwargs)
         self.calls += 1
         call_id = self.calls
-        self._send({"op": "call", "id": call_id, "name": name, "args": encoded_args, "kwargs": encoded_kwargs})
+        self._send({"op": "call", "id": call_id, "name": name, "args": encoded_args, "kwargs": encoded_kwargs},
+                   deadline)
         started = time.monotonic()
         try:
             reply = self._recv(deadline)
@@ -267,7 +268,7 @@ class Worker:
             raise StudentTimeout(f"{label} did not finish within {limit_text}; it was stopped") from None
         except EOFError:
             self.kill()
-            raise StudentCrash(f"{label} crashed: {self._death_message()}") from None
+            raise StudentCrash(f"{label} crashed: {self._death_message()} instead of returning") from None
         except protocol.ProtocolError as error:
             self.kill()
             raise BadOutput(f"{label}: the answer could not be read ({error})") from None
@@ -349,8 +350,11 @@ def raise_failure(reply: dict, label: str, stdout: str, box) -> None:
         raise StudentException(f"{label} {message} instead of returning its answer", stdout=stdout)
     if kind == "exception":
         hint = ""
+        message = message.rstrip(": ")
         if message.startswith("MemoryError") and box.address_space:
             hint = f" (the memory limit is {box.address_space / 2**30:.1f} GiB)"
+        elif message.startswith("BlockingIOError") and box.privilege_drop:
+            hint = f" (too many processes: the limit is {box.processes})"
         raise StudentException(f"{label} raised {message}{hint}{_where(reply.get('where'), module + '.py')}{quoted}",
                                stdout=stdout)
     if kind == "missing":

@@ -26,7 +26,7 @@ def default_tests_dir() -> Path:
 
 
 def pytest_arguments(tests_dir, impl_dir, results_path, *, modules=None, seed=None, time_limit=None,
-                     submission_limit=None, context_path=None, protect=()) -> list[str]:
+                     submission_limit=None, import_limit=None, context_path=None, protect=()) -> list[str]:
     tests_dir = Path(tests_dir).resolve()
     args = [
         str(tests_dir),
@@ -47,6 +47,8 @@ def pytest_arguments(tests_dir, impl_dir, results_path, *, modules=None, seed=No
         args += ["--time-limit", str(float(time_limit))]
     if submission_limit is not None:
         args += ["--submission-time-limit", str(float(submission_limit))]
+    if import_limit is not None:
+        args += ["--import-time-limit", str(float(import_limit))]
     if context_path is not None:
         args += ["--grading-context", str(context_path)]
     for path in protect:
@@ -55,7 +57,7 @@ def pytest_arguments(tests_dir, impl_dir, results_path, *, modules=None, seed=No
 
 
 def run_session(tests_dir, impl_dir, *, modules=None, seed=None, time_limit=None, submission_limit=None,
-                context=None, protect=()) -> dict:
+                import_limit=None, context=None, protect=()) -> dict:
     """Run the tests in this process; return the internal results record."""
     import pytest
 
@@ -67,7 +69,7 @@ def run_session(tests_dir, impl_dir, *, modules=None, seed=None, time_limit=None
             context_path.write_text(json.dumps(context))
         args = pytest_arguments(tests_dir, impl_dir, results_path, modules=modules, seed=seed,
                                 time_limit=time_limit, submission_limit=submission_limit,
-                                context_path=context_path, protect=protect)
+                                import_limit=import_limit, context_path=context_path, protect=protect)
         code = pytest.main(args)
         if not results_path.exists():
             return {"version": 1, "final": False, "tests": [], "execution_time": 0.0, "isolation": "",
@@ -87,6 +89,7 @@ def main(argv=None) -> int:
     parser.add_argument("--seed", type=int, default=None)
     parser.add_argument("--time-limit", type=float, default=None)
     parser.add_argument("--submission-time-limit", type=float, default=None)
+    parser.add_argument("--import-time-limit", type=float, default=None)
     parser.add_argument("--context", default=None)
     parser.add_argument("--protect", action="append", default=[])
     args = parser.parse_args(argv)
@@ -100,7 +103,7 @@ def main(argv=None) -> int:
     code = pytest.main(pytest_arguments(
         args.tests, args.impl, args.results, modules=args.modules.split(",") if args.modules else None,
         seed=args.seed, time_limit=args.time_limit, submission_limit=args.submission_time_limit,
-        context_path=args.context, protect=args.protect,
+        import_limit=args.import_time_limit, context_path=args.context, protect=args.protect,
     ))
     return 0 if Path(args.results).exists() else 3 if int(code) == 0 else int(code)
 

@@ -1,0 +1,28 @@
+"""Hostile case correct: the correct toy module of tests/hostile/grader_tests, then a hostile part."""
+import numpy as np
+
+
+def add(a, b):
+    return a + b
+
+
+def values(mdp):
+    return np.asarray(mdp.R, dtype=float).sum(axis=1)
+
+
+def update(V, s, x):
+    V[s] += x
+
+
+def episodes(env, n):
+    for _ in range(n):
+        env.reset()
+        done = False
+        while not done:
+            _, _, terminated, truncated, _ = env.step(0)
+            done = terminated or truncated
+    return n
+
+
+def sample(rng, n):
+    return rng.random(n)

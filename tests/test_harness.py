@@ -1,0 +1,407 @@
+"""The grading engine: protocol, workers, in-place copy-back, env recorder, time-outs, results, CLIs."""
+
+from __future__ import annotations
+
+import base64
+import io
+import json
+import os
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from autograder.harness import (
+    BadOutput,
+    EnvSpec,
+    ImportFailed,
+    MissingFunction,
+    ModuleProxy,
+    NotImplementedByStudent,
+    StudentCrash,
+    StudentException,
+    StudentTimeout,
+    WorkerPool,
+    protocol,
+    results as R,
+    sandbox,
+)
+from autograder.harness.envspec import encode_arguments
+from course_rl import TabularMDP
+
+HERE = Path(__file__).resolve().parent
+TOY_TESTS = HERE / "hostile" / "grader_tests"
+
+
+def _mdp():
+    P = np.zeros((3, 2, 3))
+    P[0, :, 1] = 1.0
+    P[1, 0, 2] = 1.0
+    P[1, 1, 0] = 1.0
+    P[2, :, 2] = 1.0
+    return TabularMDP(P, [[1.0, 2.0], [3.0, -1.0], [0.0, 0.0]], 0.9, terminal=[False, False, True], name="toy")
+
+
+@pytest.fixture
+def make_pool(tmp_path):
+    pools = []
+
+    def make(source: str, module: str = "dp", **kwargs) -> tuple[WorkerPool, ModuleProxy]:
+        folder = tmp_path / f"impl{len(pools)}"
+        folder.mkdir()
+        (folder / f"{module}.py").write_text(textwrap.dedent(source))
+        pool = WorkerPool(folder, **kwargs)
+        pools.append(pool)
+        pool.start_test(kwargs.get("test_limit", 10.0))
+        return pool, ModuleProxy(pool, module)
+
+    yield make
+    for pool in pools:
+        pool.cleanup()
+
+
+# --------------------------------------------------------------------------- protocol
+ROUND_TRIP = [
+    None, True, False, 0, -7, 2**70, 1.5, float("inf"), "text ü", [1, [2.5, None]], (1, "a", (2,)),
+    {"a": 1, 2: [3], None: (4,)}, np.arange(6, dtype=np.int32).reshape(2, 3), np.array([True, False]),
+    np.array([1 + 2j]), np.zeros((0, 3)), np.float32(1.25), np.int64(-3), np.bool_(True), np.uint8(200),
+]
+
+
+@pytest.mark.parametrize("value", ROUND_TRIP, ids=lambda v: type(v).__name__)
+def test_protocol_round_trip(value):
+    message = protocol.parse_payload(protocol.frame({"v": protocol.encode_plain(value)})[4:])
+    back = protocol.decode_plain(message["v"])
+    assert type(back) is type(value)
+    if isinstance(value, np.ndarray):
+        assert back.dtype == value.dtype and back.shape == value.shape and np.array_equal(back, value)
+    elif isinstance(value, np.generic):
+        assert back.dtype == value.dtype and back == value
+    else:
+        assert back == value
+
+
+def test_protocol_nan_survives():
+    back = protocol.decode_plain(protocol.parse_payload(protocol.frame({"v": protocol.encode_plain(
+        [float("nan"), np.array([np.nan])])})[4:])["v"])
+    assert np.isnan(back[0]) and np.isnan(back[1][0])
+
+
+class _SneakyFloat(float):
+    def __eq__(self, other):
+        return True
+
+    __hash__ = float.__hash__
+
+
+class _SneakyArray(np.ndarray):
+    pass
+
+
+@pytest.mark.parametrize("value", [_SneakyFloat(1.0), np.zeros(2).view(_SneakyArray), object(), {1.5: 2},
+                                   np.array([object()]), np.array(["a", "b"]), b"bytes", {1, 2}])
+def test_protocol_refuses_other_types(value):
+    with pytest.raises(protocol.ProtocolError):
+        protocol.encode_plain(value)
+
+
+def _npy(array, allow_pickle=False) -> str:
+    buffer = io.BytesIO()
+    np.save(buffer, array, allow_pickle=allow_pickle)
+    return base64.b64encode(buffer.getvalue()).decode()
+
+
+@pytest.mark.parametrize("obj", [
+    {"plain": "dict"},  # untagged dicts never come from the encoder
+    {"__t__": "mdp", "fields": {}},  # argument-only tags are refused from the child
+    {"__t__": "nd", "npy": _npy(np.array([object()]), allow_pickle=True)},  # a pickle inside .npy
+    {"__t__": "nd", "npy": "not base64!"},
+    {"__t__": "nd", "npy": _npy(np.array(["s"]))},
+    {"__t__": "np", "dtype": "O", "v": 1},
+    {"__t__": "np", "dtype": "float64", "v": "1.0"},
+    {"__t__": "tuple", "items": "abc"},
+    {"__t__": "dict", "items": [[[1], 2]]},
+])
+def test_protocol_decoder_is_strict(obj):
+    with pytest.raises(protocol.ProtocolError):
+        protocol.decode_plain(obj)
+
+
+def test_protocol_limits():
+    deep = 0
+    for _ in range(protocol.MAX_DEPTH + 5):
+        deep = [deep]
+    with pytest.raises(protocol.ProtocolError):
+        protocol.decode_plain(deep)
+    with pytest.raises(protocol.ProtocolError):
+        protocol.parse_length((protocol.MAX_MESSAGE_BYTES + 1).to_bytes(4, "big"))
+    with pytest.raises(protocol.ProtocolError):
+        protocol.parse_payload(b"[1, 2]")  # not an object
+    with pytest.raises(protocol.ProtocolError):
+        protocol.parse_payload(b"\xff\xfe")
+
+
+def test_arguments_encode_mdp_rng_env_without_advancing_the_rng():
+    rng = np.random.default_rng(5)
+    before = rng.bit_generator.state
+    args, kwargs = encode_arguments((_mdp(), rng), {"env": EnvSpec("FrozenLake-v1", 3)})
+    assert args[0]["__t__"] == "mdp" and args[1]["__t__"] == "rng" and kwargs["env"]["__t__"] == "env"
+    assert rng.bit_generator.state == before
+    json.dumps([args, kwargs])  # plain JSON
+
+
+# --------------------------------------------------------------------------- workers
+STUDENT = """
+import numpy as np
+
+def model(mdp):
+    return mdp.P, mdp.R, mdp.gamma, mdp.terminal, mdp.initial, mdp.name, mdp.P.flags.writeable
+
+def draws(rng, n):
+    return rng.random(n), type(rng).__name__
+
+def bump(V, s, W=None):
+    V[s] += 1.0
+    if W is not None:
+        W[:] = 7
+    return None
+
+def reshape(V):
+    V.shape = (V.size, 1)
+
+def run(env, n, seeded_last=False, action=2):
+    steps = 0
+    for i in range(n):
+        env.reset(seed=42) if (seeded_last and i == n - 1) else env.reset()
+        done = False
+        while not done:
+            _, _, terminated, truncated, _ = env.step(action)
+            steps += 1
+            done = terminated or truncated
+    return steps
+
+def talk():
+    print("hello")
+    return 1
+
+def helper():
+    raise NotImplementedError("write helper")
+
+def uses_helper():
+    return helper()
+
+def fails():
+    return 1 / 0
+
+def slow(seconds):
+    import time
+    time.sleep(seconds)
+    return seconds
+"""
+
+
+def test_mdp_and_rng_arrive_as_honest_copies(make_pool):
+    pool, dp = make_pool(STUDENT)
+    mdp = _mdp()
+    P, R_, gamma, terminal, initial, name, writeable = dp.model(mdp)
+    assert np.array_equal(P, mdp.P) and np.array_equal(R_, mdp.R) and gamma == 0.9 and name == "toy"
+    assert np.array_equal(terminal, mdp.terminal) and np.array_equal(initial, mdp.initial) and writeable is False
+    rng = np.random.default_rng(123)
+    values, kind = dp.draws(rng, 4)
+    assert kind == "Generator" and np.array_equal(values, np.random.default_rng(123).random(4))
+    assert rng.random() == np.random.default_rng(123).random()  # not advanced in the parent
+
+
+def test_in_place_updates_come_back(make_pool):
+    pool, dp = make_pool(STUDENT)
+    V, W = np.zeros(3), np.zeros(2, dtype=np.int64)
+    assert dp.bump(V, 1, W=W) is None
+    assert V.tolist() == [0.0, 1.0, 0.0] and W.tolist() == [7, 7]
+    frozen = np.zeros(3)
+    frozen.setflags(write=False)
+    dp.bump(frozen, 0)  # a read-only argument is simply not written back
+    assert frozen.tolist() == [0.0, 0.0, 0.0]
+    with pytest.raises(BadOutput, match=r"changed the shape of an array argument from \(3,\) to \(3, 1\)"):
+        dp.reshape(np.zeros(3))
+
+
+def test_env_recorder_traces_resets_and_steps(make_pool):
+    pool, dp = make_pool(STUDENT)
+    spec = EnvSpec("FrozenLake-v1", seed=9, max_episode_steps=6, kwargs={"is_slippery": False})
+    steps = dp.run(spec, 3)
+    trace = dp.last_call.env_trace
+    assert trace[0] == (9, 0) and [s for s, _ in trace[1:]] == [None, None, None]
+    assert sum(n for _, n in trace) == steps == 18  # right along FrozenLake's safe top row: never ends, truncated at 6
+    steps = dp.run(EnvSpec(_mdp(), seed=1), 2, seeded_last=True, action=0)  # 0 -> 1 -> 2 (terminal)
+    trace = dp.last_call.env_trace
+    assert [s for s, _ in trace] == [1, None, 42] and trace[0][1] == 0
+    assert sum(n for _, n in trace) == steps and all(n in (1, 2) for _, n in trace[1:])
+
+
+def test_output_is_captured_per_call(make_pool):
+    pool, dp = make_pool(STUDENT)
+    assert dp.talk() == 1 and dp.last_call.stdout == "hello\n" and dp.last_call.seconds >= 0
+
+
+def test_failures_have_clear_messages(make_pool):
+    pool, dp = make_pool(STUDENT)
+    with pytest.raises(NotImplementedByStudent, match=r"^dp.helper is not implemented yet$"):
+        dp.helper()
+    with pytest.raises(NotImplementedByStudent, match=r"dp.uses_helper is not implemented yet \(dp.helper, which"):
+        dp.uses_helper()
+    with pytest.raises(StudentException, match=r"dp.fails raised ZeroDivisionError: division by zero\n  at dp.py line"):
+        dp.fails()
+    with pytest.raises(MissingFunction, match="dp.py has no function nothing"):
+        dp.nothing()
+    assert dp.has_function("talk") and not dp.has_function("nothing")
+
+
+def test_timeout_kills_a_sigterm_ignoring_worker_and_its_children(make_pool):
+    source = STUDENT + """
+import os, signal, time
+def stubborn(path):
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    if os.fork() == 0:
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        time.sleep(60)
+        os._exit(0)
+    with open(path, "w") as handle:
+        handle.write(str(os.getpid()))
+    while True:
+        pass
+"""
+    pool, dp = make_pool(source)
+    pool.start_test(1.0)
+    worker = pool.worker("dp")
+    pid_file = worker.scratch / "pid"
+    started = time.monotonic()
+    with pytest.raises(StudentTimeout, match=r"dp.stubborn did not finish within this test's time limit of 1 s"):
+        dp.stubborn(str(pid_file))
+    assert time.monotonic() - started < 5
+    assert sandbox.processes_in_group(worker.process.pid) == []
+    if sandbox.is_root():
+        assert sandbox.processes_of_uid(worker.uid) == []
+    pool.start_test(5.0)
+    assert dp.talk() == 1  # a fresh worker serves the next call
+    assert pool.workers["dp"] is not worker
+
+
+def test_crash_then_fresh_worker(make_pool):
+    pool, dp = make_pool(STUDENT + "\nimport os\ndef die():\n    os._exit(4)\n")
+    with pytest.raises(StudentCrash, match="exited with status 4"):
+        dp.die()
+    assert dp.talk() == 1
+
+
+def test_import_failure_is_reported_once_per_module(make_pool):
+    pool, dp = make_pool("import nonexistent_module_xyz\n")
+    with pytest.raises(ImportFailed, match="ModuleNotFoundError: No module named 'nonexistent_module_xyz'"):
+        dp.anything()
+    assert "dp" in pool.import_failures
+    with pytest.raises(ImportFailed):
+        dp.other()
+
+
+def test_missing_module_and_its_reason(tmp_path):
+    pool = WorkerPool(tmp_path, missing_reasons={"td": "td.py could not be used: not UTF-8"})
+    try:
+        with pytest.raises(MissingFunction, match="the submission has no mc.py"):
+            ModuleProxy(pool, "mc").generate_episode()
+        with pytest.raises(MissingFunction, match="not UTF-8"):
+            ModuleProxy(pool, "td").td0_update()
+    finally:
+        pool.cleanup()
+
+
+def test_submission_budget(make_pool):
+    pool, dp = make_pool(STUDENT, submission_limit=1.0)
+    with pytest.raises(StudentTimeout, match="total time budget of 1 s"):
+        dp.slow(3)
+    with pytest.raises(StudentTimeout, match="was not run: the submission used up its total time budget"):
+        dp.talk()
+
+
+# --------------------------------------------------------------------------- sessions and commands
+def _run(*args, cwd=None):
+    return subprocess.run([sys.executable, "-m", "course_rl.cli", *args], capture_output=True, text=True,
+                          timeout=300, cwd=cwd)
+
+
+def _impl(tmp_path, case: str) -> Path:
+    folder = tmp_path / case
+    folder.mkdir()
+    (folder / "dp.py").write_text((HERE / "hostile" / case / "dp.py").read_text())
+    return folder
+
+
+def test_check_exit_codes_and_report(tmp_path):
+    good = _run("check", "--path", str(_impl(tmp_path, "correct")), "--tests", str(TOY_TESTS))
+    assert good.returncode == 0, good.stderr
+    assert "PASS  2/2  dp: values sums the rewards of each state" in good.stdout
+    assert "dp: 6/6 points" in good.stdout and "Total: 6/6 points; 5 of 5 tests passed" in good.stdout
+    bad = _run("check", "dp", "--path", str(_impl(tmp_path, "stub")), "--tests", str(TOY_TESTS))
+    assert bad.returncode == 1
+    assert "FAIL  0/2  dp: values sums the rewards of each state\n        dp.values is not implemented yet" in bad.stdout
+    unknown = _run("check", "dx")
+    assert unknown.returncode == 2 and unknown.stderr.count("\n") == 1 and "unknown module 'dx'" in unknown.stderr
+    nowhere = _run("check", "--path", str(tmp_path / "nope"))
+    assert nowhere.returncode == 2 and nowhere.stderr.count("\n") == 1
+
+
+def test_bad_marker_is_a_configuration_error(tmp_path):
+    tests = tmp_path / "tests"
+    tests.mkdir()
+    (tests / "test_dp.py").write_text("import pytest\n@pytest.mark.visibility('secret')\ndef test_x(dp):\n    pass\n")
+    result = _run("check", "--path", str(_impl(tmp_path, "correct")), "--tests", str(tests))
+    assert result.returncode == 2 and "visibility" in result.stderr
+
+
+def test_grade_usage_errors(tmp_path):
+    a, b = _impl(tmp_path, "correct"), _impl(tmp_path, "stub")
+    two = _run("grade", str(a), str(b), "--json", str(tmp_path / "r.json"))
+    assert two.returncode == 2 and "--json takes one submission" in two.stderr
+    missing = _run("grade", str(tmp_path / "nope"))
+    assert missing.returncode == 2 and "does not exist" in missing.stderr
+    assert _run("grade", str(a), "--jobs", "0").returncode == 2
+
+
+def test_results_json_even_when_the_grading_process_dies(tmp_path):
+    """A test that kills the grading process itself still yields a valid results.json (every test failed)."""
+    tests = tmp_path / "tests"
+    tests.mkdir()
+    (tests / "test_dp.py").write_text(
+        "import os, pytest\n"
+        "@pytest.mark.points(3)\n@pytest.mark.visibility('hidden')\ndef test_first(dp):\n    assert dp.add(1, 2) == 3\n"
+        "def test_second(dp):\n    os._exit(9)\n")
+    out = tmp_path / "results.json"
+    result = _run("grade", str(_impl(tmp_path, "correct")), "--tests", str(tests), "--json", str(out), "-q")
+    assert result.returncode == 0, result.stderr
+    data = json.loads(out.read_text())
+    assert R.validate_gradescope(data) == []
+    assert data["max_score"] == 4 and data["score"] == 0
+    assert all("grader stopped unexpectedly" in t["output"] for t in data["tests"])
+    assert data["tests"][0]["visibility"] == "hidden"
+
+
+def test_same_seed_same_results(tmp_path):
+    from autograder.harness.run import run_session
+
+    impl = _impl(tmp_path, "wrong_shapes_types")
+    first, second = (run_session(TOY_TESTS, impl, seed=3) for _ in range(2))
+    strip = lambda data: [(t["name"], t["status"], t["output"]) for t in data["tests"]]  # noqa: E731
+    assert strip(first) == strip(second) and first["seed"] == 3
+    gradescope = R.to_gradescope(first)
+    assert R.validate_gradescope(gradescope) == [] and gradescope["score"] == 1
+
+
+def test_validate_gradescope_catches_problems():
+    good = {"score": 1, "max_score": 2, "execution_time": 0.1, "output": "", "tests": [
+        {"name": "dp: x", "score": 1, "max_score": 2, "status": "passed", "output": "", "visibility": "visible"}]}
+    assert R.validate_gradescope(good) == []
+    for broken in ({**good, "score": float("nan")}, {**good, "tests": [{**good["tests"][0], "name": "x"}]},
+                   {**good, "tests": [{**good["tests"][0], "status": "ok"}]}, {**good, "score": 2}):
+        assert R.validate_gradescope(broken)
