@@ -90,7 +90,7 @@ def main(argv=None) -> int:
         return 2
     dp = load_module("solutions", "dp")
     print(f"numpy {np.__version__}; accuracy target max|V - exact| <= {args.accuracy:g}; best of {args.repeats}\n")
-    header = f"{'MDP':<14}{'algorithm':<20}{'ours s':>10}{'toolbox s':>11}{'ratio':>8}  {'our tol':>8} {'tb eps':>8}  agreement"
+    header = f"{'MDP':<18}{'algorithm':<20}{'ours s':>10}{'toolbox s':>11}{'ratio':>8}  {'our tol':>8} {'tb eps':>8}  agreement"
     print(header)
     print("-" * len(header))
     for mdp in (make_mdp("FrozenLake8x8-v0"), grid_30x30()):
@@ -122,11 +122,11 @@ def main(argv=None) -> int:
         t_ours, _ = best_time(lambda: ours_vi(tol_ours), args.repeats)
         t_tb, _ = best_time(lambda: toolbox_vi(eps_tb), args.repeats)
         agreement = f"max|dV| {np.max(np.abs(V_ours - V_tb)):.1e}, greedy {greedy_agreement(mdp, dp, V_ours, V_tb):.0%}"
-        print(f"{mdp.name:<14}{'value_iteration':<20}{t_ours:>10.4f}{t_tb:>11.4f}{t_tb / t_ours:>8.2f}  "
+        print(f"{mdp.name:<18}{'value_iteration':<20}{t_ours:>10.4f}{t_tb:>11.4f}{t_tb / t_ours:>8.2f}  "
               f"{tol_ours:>8.0e} {eps_tb:>8.0e}  {agreement}")
         V_default, _ = toolbox_vi(0.01, lift_cap=False)
         V_ours_default, _ = dp.value_iteration(mdp)
-        print(f"{'':<14}{'  (defaults)':<20} ours tol 1e-8: error {np.max(np.abs(V_ours_default - V_star)):.1e}; "
+        print(f"{'':<18}{'  (defaults)':<20} ours tol 1e-8: error {np.max(np.abs(V_ours_default - V_star)):.1e}; "
               f"toolbox epsilon 0.01 as designed: error {np.max(np.abs(V_default - V_star)):.1e}")
 
         # ---- policy evaluation (a fixed random deterministic policy)
@@ -142,7 +142,7 @@ def main(argv=None) -> int:
         eps_tb, V_tb = loosest(toolbox_pe, V_pi, args.accuracy)
         t_ours, _ = best_time(lambda: ours_pe(tol_ours), args.repeats)
         t_tb, _ = best_time(lambda: toolbox_pe(eps_tb), args.repeats)
-        print(f"{'':<14}{'policy_evaluation':<20}{t_ours:>10.4f}{t_tb:>11.4f}{t_tb / t_ours:>8.2f}  "
+        print(f"{'':<18}{'policy_evaluation':<20}{t_ours:>10.4f}{t_tb:>11.4f}{t_tb / t_ours:>8.2f}  "
               f"{tol_ours:>8.0e} {eps_tb:>8.0e}  max|dV| {np.max(np.abs(V_ours - V_tb)):.1e}")
 
         # ---- exact evaluation by linear solve (both libraries have one)
@@ -153,7 +153,7 @@ def main(argv=None) -> int:
 
         t_ours, V_ours = best_time(lambda: dp.exact_policy_evaluation(mdp, policy), args.repeats)
         t_tb, V_tb = best_time(toolbox_exact, args.repeats)
-        print(f"{'':<14}{'exact (linear)':<20}{t_ours:>10.4f}{t_tb:>11.4f}{t_tb / t_ours:>8.2f}  "
+        print(f"{'':<18}{'exact (linear)':<20}{t_ours:>10.4f}{t_tb:>11.4f}{t_tb / t_ours:>8.2f}  "
               f"{'-':>8} {'-':>8}  max|dV| {np.max(np.abs(V_ours - V_tb)):.1e}")
     print("\nratio = toolbox seconds / ours (> 1: the reference is faster). Toolbox times exclude its "
           "constructor's input checks (skip_check=True); ours include their validation.")
