@@ -251,8 +251,8 @@ def test_first_visit_mc_on_random_walk_hoeffding():
     Markov property), and V(s) is their mean, so by Hoeffding
     P(|V(s) - V_pi(s)| >= eps | n_s) <= 2 exp(-2 n_s eps^2).  With n_s ~ Binomial(N, h_s),
     E[exp(-c n_s)] = (1 - h_s (1 - e^-c))^N.  Summed over the 5 states (h = 0.6,
-    0.75, 1, 0.75, 0.6 from C) this is < 6e-5 per seed for N = 1000, eps = 0.1;
-    3 seeds: < 2e-4.  (The env has no time limit here: an episode always ends.)
+    0.75, 1, 0.75, 0.6 from C) this is 2.7e-5 per seed for N = 1000, eps = 0.1;
+    3 seeds: < 1e-4.  (The env has no time limit here: an episode always ends.)
     """
     mdp, policy = random_walk()
     truth = exact_policy_value(mdp, policy)
