@@ -132,7 +132,7 @@ class Checker:
 
     def fail(self, case: str, got: Any, expected: Any, *, size: float = 0, atol: float = 1e-8, rtol: float = 1e-8,
              hint: str = "", candidates: dict[str, Any] | None = None, output_name: str = "the result",
-             detail: str = "") -> None:
+             detail: str = "", named: list[str] | None = None) -> None:
         lines = [f"case {case}:",
                  f"  expected {output_name}: {fmt(expected)}",
                  f"  got:      {fmt(got)}"]
@@ -141,7 +141,8 @@ class Checker:
             lines.append(f"  {where}")
         if detail:
             lines.append(f"  {detail}")
-        named = catalog.match(got, candidates or {}, expected, atol=max(atol, 1e-9), rtol=max(rtol, 1e-7))
+        named = list(named or []) + catalog.match(got, candidates or {}, expected, atol=max(atol, 1e-9),
+                                                  rtol=max(rtol, 1e-7))
         lines.extend(catalog.describe(named))
         if hint and not named:
             lines.append(f"  hint: {hint}")

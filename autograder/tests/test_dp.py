@@ -40,7 +40,7 @@ def _check_backup(dp, check, label, size, mdp, policy, V, want, candidates):
     got = dp.bellman_expectation_backup(mdp, policy, V_in)
     if not np.array_equal(V_in, V):
         check.fail(label, V_in, V, size=size, output_name="V after the call (must be unchanged)",
-                   candidates={}, detail=mistakes.describe(["modified_input"])[1])
+                   candidates={}, named=["modified_input"])
         return
     check.compare(label, got, want, size=size, atol=TOL, rtol=TOL, candidates=candidates,
                   hint="V_new(s) = sum_a pi(a|s) [r(s,a) + gamma sum_s' p(s'|s,a) V(s')], all states from the old V.")

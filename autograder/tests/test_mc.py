@@ -220,6 +220,7 @@ def _judge_exact_mc(mc, what, mdp, policy, seed, gamma, first_visit, alpha, data
     if check.compare(label, got, data["prefixes"][-1], atol=1e-9, rtol=1e-9, candidates=data["candidates"],
                      output_name=f"V after {num} episodes"):
         return
+    named = mistakes.match(got, data["candidates"], data["prefixes"][-1])
     # Find the first episode after which the values leave the reference.
     for k in range(1, num + 1):
         got_k = mc.mc_policy_evaluation(cases.env_spec(mdp, seed), policy, gamma, k, cases.student_rng(0, 206, seed),
@@ -232,7 +233,7 @@ def _judge_exact_mc(mc, what, mdp, policy, seed, gamma, first_visit, alpha, data
                        f"states {np.asarray(ep['states']).tolist()}, rewards {np.asarray(ep['rewards']).tolist()}"
                        f"\n  V before that episode (reference): {fmt(before)}",
                        np.asarray(got_k, dtype=float), data["prefixes"][k - 1], atol=1e-9, rtol=1e-9,
-                       candidates={}, output_name=f"V after {k} episode(s)",
+                       candidates={}, named=named, output_name=f"V after {k} episode(s)",
                        hint="after each episode, for t = 0..T-1 in order, move V(s_t) towards G_t "
                             "(first visits only if first_visit; step 1/N(s) or alpha).")
             break
@@ -330,7 +331,7 @@ def judge_statistical(check, what, label, got, mean, radius, mistaken_means, del
     return False
 
 
-@pytest.mark.points(2)
+@pytest.mark.points(3)
 @pytest.mark.visibility("hidden")
 def test_mc_statistical(mc, grading_seed):
     """mc_policy_evaluation with a stochastic policy: estimates within a Hoeffding band

@@ -154,7 +154,13 @@ def test_boltzmann_large_values(q_learning):
     q = np.array([1000.0, 1001.0, 999.0])
     z = np.exp(q - q.max())
     probs = z / z.sum()  # the softmax of these values, computed stably
-    counts = _action_counts(lambda rng: q_learning.boltzmann(q, 1.0, rng), 3, 300, 406)
+    from autograder.harness.failures import StudentException
+
+    try:
+        counts = _action_counts(lambda rng: q_learning.boltzmann(q, 1.0, rng), 3, 300, 406)
+    except StudentException as error:  # re-raised with the mistake named (overflow -> NaN probabilities)
+        raise AssertionError(f"boltzmann(q_values=[1000, 1001, 999], beta=1) failed:\n  {error}\n"
+                             + "\n".join(mistakes.describe(["softmax_overflow"]))) from None
     _judge_counts("boltzmann", "q_values=[1000, 1001, 999], beta=1 (exp(1000) overflows: subtract the max first)",
                   counts, probs, EG_DELTA, {})
 

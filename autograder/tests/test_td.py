@@ -158,6 +158,7 @@ def _judge_exact_td(td, mdp, policy, seed, gamma, alpha, max_episode_steps, data
     if check.compare(label, got, data["prefixes"][-1], atol=1e-9, rtol=1e-9, candidates=data["candidates"],
                      output_name=f"V after {n} episodes"):
         return
+    named = mistakes.match(got, data["candidates"], data["prefixes"][-1])
     for k in range(1, n + 1):
         got_k = np.asarray(td.td0_policy_evaluation(spec(), policy, gamma, alpha, k, cases.student_rng(0, 302, seed)),
                            dtype=float)
@@ -171,7 +172,7 @@ def _judge_exact_td(td, mdp, policy, seed, gamma, alpha, max_episode_steps, data
             check.failures.clear()
             check.fail(label + f"\n  the values first leave the reference in episode {k}: steps {steps}{truncated}"
                        f"\n  V before that episode (reference): {fmt(before)}",
-                       got_k, data["prefixes"][k - 1], candidates={}, output_name=f"V after {k} episode(s)",
+                       got_k, data["prefixes"][k - 1], candidates={}, named=named, output_name=f"V after {k} episode(s)",
                        hint="update after every step with td0_update; bootstrap on truncation, never on termination.")
             break
     check.done()

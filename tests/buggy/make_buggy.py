@@ -1,0 +1,108 @@
+"""Write tests/buggy/<module>/<variant>.py: the reference solution with exactly one realistic mistake.
+
+Each variant is one textual edit of ``solutions/<module>.py`` (asserted to
+apply exactly once), so every file is a full module differing from the
+reference in one place.  ``EXPECTED_NAME`` is the catalog name
+(autograder/mistakes.py) the feedback should give, or None when the mistake
+is only expected to lose points.  Regenerate after the solutions change:
+
+    python tests/buggy/make_buggy.py
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+HERE = Path(__file__).resolve().parent
+
+# module -> variant -> (old, new, expected mistake name)
+VARIANTS = {
+    "dp": {
+        "missing_gamma": ("Q = mdp.R + mdp.gamma * np.tensordot", "Q = mdp.R + np.tensordot", "missing_gamma"),
+        "in_place_sweep": ("    Q = q_from_v(mdp, V)\n    V_new = np.sum(policy * Q, axis=1)",
+                           "    V_new = V.copy()\n    for s in range(mdp.n_states):\n"
+                           "        V_new[s] = np.sum(policy[s] * q_from_v(mdp, V_new)[s])", "in_place_sweep"),
+        "max_instead_of_expectation": ("V_new = np.sum(policy * Q, axis=1)", "V_new = Q.max(axis=1)",
+                                       "max_instead_of_expectation"),
+        "ties_to_highest": ("policy[np.arange(Q.shape[0]), np.argmax(Q, axis=1)] = 1.0",
+                            "policy[np.arange(Q.shape[0]), Q.shape[1] - 1 - np.argmax(Q[:, ::-1], axis=1)] = 1.0",
+                            "ties_to_highest"),
+        "never_improves": ("        if np.array_equal(new_policy, policy):\n            return V, policy",
+                           "        if True:\n            return V, policy", "evaluation_only"),
+        "modifies_input": ("    V_new[mdp.terminal] = 0.0\n    return V_new",
+                           "    V_new[mdp.terminal] = 0.0\n    V[:] = V_new\n    return V", "modified_input"),
+    },
+    "mc": {
+        "every_visit_always": ("            if first_visit and s in seen:\n                continue\n", "",
+                               "every_visit_instead_of_first"),
+        "missing_gamma": ("future = rewards[t] + gamma * future", "future = rewards[t] + future", "missing_gamma"),
+        "alpha_ignored": ("step = 1.0 / visits[s] if alpha is None else alpha", "step = 1.0 / visits[s]",
+                          "alpha_ignored"),
+        "reset_with_seed": ("    s, _ = env.reset()\n", "    s, _ = env.reset(seed=0)\n", "reset_with_seed"),
+        "global_rng": ("a = int(rng.choice(n_actions, p=policy[s]))", "a = int(np.random.choice(n_actions, p=policy[s]))",
+                       "global_rng"),
+        "gamma_t_in_returns": ("        G[t] = future\n", "        G[t] = future * gamma ** t\n",
+                               "gamma_power_from_episode_start"),
+    },
+    "td": {
+        "terminal_bootstrap": ("target = r if terminated else r + gamma * V[s_next]", "target = r + gamma * V[s_next]",
+                               "terminal_bootstrap"),
+        "missing_gamma": ("target = r if terminated else r + gamma * V[s_next]",
+                          "target = r if terminated else r + V[s_next]", "missing_gamma"),
+        "alpha_ignored": ("    V[s] += alpha * delta\n    return float(delta)", "    V[s] += delta\n    return float(delta)",
+                          "alpha_ignored"),
+        "no_bootstrap_on_truncation": ("            td0_update(V, s, r, s_next, terminated, alpha, gamma)\n",
+                                       "            td0_update(V, s, r, s_next, terminated or truncated, alpha, gamma)\n",
+                                       "no_bootstrap_on_truncation"),
+        "delta_after_update": ("    V[s] += alpha * delta\n    return float(delta)",
+                               "    V[s] += alpha * delta\n    return float(target - V[s])", "delta_after_update"),
+        "global_rng": ("a = int(rng.choice(n_actions, p=policy[s]))", "a = int(np.random.choice(n_actions, p=policy[s]))",
+                       "global_rng"),
+    },
+    "q_learning": {
+        "no_random_tie_break": ("return int(best_actions[rng.integers(len(best_actions))])", "return int(best_actions[0])",
+                                "no_random_tie_break"),
+        "greedy_excluded_from_exploration": (
+            "        return int(rng.integers(len(q_values)))",
+            "        others = np.flatnonzero(q_values != q_values.max())\n"
+            "        return int(rng.choice(others)) if len(others) else int(rng.integers(len(q_values)))",
+            "greedy_excluded_from_exploration"),
+        "sarsa_with_max": ("target = r if terminated else r + gamma * Q[s_next, a_next]",
+                           "target = r if terminated else r + gamma * np.max(Q[s_next])", "sarsa_with_max"),
+        "terminal_bootstrap": ("target = r if terminated else r + gamma * np.max(Q[s_next])",
+                               "target = r + gamma * np.max(Q[s_next])", "terminal_bootstrap"),
+        "softmax_overflow": ("    z = z - z.max()", "    z = z", "softmax_overflow"),
+        "epsilon_inverted": ("    if rng.random() < epsilon:\n        return", "    if rng.random() > epsilon:\n        return",
+                             "epsilon_inverted"),
+    },
+    "reinforce": {
+        "missing_minus_pi": ("grad[s] = -softmax_policy(theta)[s]", "grad[s] = 0.0", "missing_minus_pi"),
+        "softmax_overflow": ("z = theta - theta.max(axis=1, keepdims=True)", "z = theta", "softmax_overflow"),
+        "reward_to_go_swapped": ("    if reward_to_go:\n        psi = reward_to_go_values",
+                                 "    if not reward_to_go:\n        psi = reward_to_go_values", "reward_to_go_ignored"),
+        "baseline_added": ("weights = psi - baseline", "weights = psi + baseline", "baseline_added"),
+        "descent": ("theta += learning_rate * reinforce_gradient(", "theta -= learning_rate * reinforce_gradient(",
+                    "descent_instead_of_ascent"),
+        "gamma_t_factor": ("weights = psi - baseline", "weights = (psi - baseline) * gamma ** np.arange(len(rewards))",
+                           "gamma_t_factor"),
+    },
+}
+
+
+def main() -> None:
+    for module, variants in VARIANTS.items():
+        source = (ROOT / "solutions" / f"{module}.py").read_text()
+        folder = HERE / module
+        folder.mkdir(exist_ok=True)
+        for name, (old, new, _) in variants.items():
+            count = source.count(old)
+            if count != 1:
+                raise SystemExit(f"{module}/{name}: the edit matches {count} places in solutions/{module}.py")
+            header = f"# BUGGY VARIANT (tests/buggy/make_buggy.py): {module}/{name}: one deliberate mistake.\n"
+            (folder / f"{name}.py").write_text(header + source.replace(old, new))
+    print("written:", sum(len(v) for v in VARIANTS.values()), "variants")
+
+
+if __name__ == "__main__":
+    main()
