@@ -51,7 +51,7 @@ __all__ = [
 ]
 
 DEFAULT_SEED = 20240601
-VISIBILITIES = ("visible", "hidden", "after_published")
+VISIBILITIES = ("visible", "hidden", "after_due_date", "after_published")
 _STATE = pytest.StashKey[dict]()
 _CONFIG: dict = {}  # the current session's config (hooks such as pytest_collectreport get no config)
 _FILE_MODULE = re.compile(r"^test_(dp|mc|td|q_learning|reinforce)(?:_.*)?\.py$")
