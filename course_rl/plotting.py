@@ -1,12 +1,15 @@
 """Pictures of value functions, policies and learning curves (matplotlib, headless).
 
-Every function returns a ``matplotlib.figure.Figure`` and, given ``path=``,
-also writes it as a PNG.  Figures are made with ``matplotlib.figure.Figure``
-directly, not through ``pyplot``: no global figure registry, no backend
-switch (saving uses matplotlib's Agg renderer), so the functions work the
-same in a script, a test, a headless CI box and a notebook (``display(fig)``).
+Every figure function returns a ``matplotlib.figure.Figure`` and, given
+``path=``, also writes it as a PNG.  Figures are made with
+``matplotlib.figure.Figure`` directly, not through ``pyplot``: no global figure
+registry, no backend switch (saving uses matplotlib's Agg renderer), so the
+functions work the same in a script, a test, a headless CI box and a notebook
+(``display(fig)``).
 
 matplotlib is imported on first use only: ``import course_rl`` stays cheap.
+
+Figures:
 
 * ``value_heatmap(mdp, V)``: V_pi(s) (or any per-state numbers) on the grid,
   numbers written in; a row of cells for MDPs without a grid.
@@ -16,11 +19,21 @@ matplotlib is imported on first use only: ``import course_rl`` stays cheap.
   (standard deviation, standard error or min-max), several labelled curves.
 * ``error_curves({label: errors})``: error against iterations/episodes,
   log scale by default (e.g. max_s |V_k(s) - V_pi(s)|).
+* ``value_heatmaps(mdp, {title: V})`` and, more generally,
+  ``multi_panel(mdp, grids=[ValuePanel | PolicyPanel ...], curves=[CurvePanel ...])``:
+  several grids side by side on one colour scale (e.g. V_pi by DP, MC and TD),
+  with a row of curve panels underneath (e.g. their errors).
+
+Axes-level drawers, for a layout of your own (``fig, axes = plt.subplots(...)``):
+``draw_value_heatmap(ax, mdp, V, vmin=..., vmax=...)``, ``draw_policy_arrows(ax,
+mdp, policy)``, ``draw_curves(ax, CurvePanel(...))``.
 """
 
 from __future__ import annotations
 
+import math
 import os
+from dataclasses import dataclass
 from typing import Any, Mapping, Sequence
 
 import numpy as np
@@ -29,8 +42,62 @@ from course_rl.mdp import TabularMDP
 
 #: Unit vectors (dx, dy) in plot coordinates (y up) of the arrow glyphs the catalog uses.
 _ARROW_VECTORS = {"←": (-1.0, 0.0), "→": (1.0, 0.0), "↑": (0.0, 1.0), "↓": (0.0, -1.0)}
+#: Widest a multi-panel figure gets before its grid panels wrap to another row (inches).
+_MAX_WIDTH = 15.0
+_BANDS = ("std", "sem", "minmax", "none")
 
 
+# ------------------------------------------------------------------ panels
+@dataclass(frozen=True)
+class ValuePanel:
+    """A grid panel of ``multi_panel``: V (shape (S,)) as a heatmap with its numbers."""
+
+    title: str
+    V: Any
+
+
+@dataclass(frozen=True)
+class PolicyPanel:
+    """A grid panel of ``multi_panel``: pi(a|s) (shape (S, A)) as arrows.
+
+    ``states``: draw arrows only in these states (e.g. a greedy path); default all.
+    """
+
+    title: str
+    policy: Any
+    states: Sequence[int] | None = None
+
+
+@dataclass(frozen=True)
+class CurvePanel:
+    """A curve panel: one line per ``curves[label]`` (shape (n_points,) or (n_seeds, n_points)).
+
+    Several seeds are drawn as their mean and a band: ``"std"`` (mean +- one
+    standard deviation over seeds), ``"sem"`` (+- one standard error,
+    std / sqrt(n_seeds)), ``"minmax"`` (the range) or ``"none"``.  ``smooth``:
+    a trailing moving-average window applied to each run first.  ``x``: the x
+    values shared by all curves (default 1..n_points).  With ``logy`` values
+    must be non-negative; zeros are drawn at the bottom of the axis (a tenth
+    of the smallest positive value), not dropped.  ``ylim`` (low, high) clips
+    the view (e.g. a cliff's rare -100 episodes).  ``linestyles[label]``
+    (``"-"``, ``"--"``, ``":"``...) tells families of curves apart.
+    """
+
+    curves: Mapping[str, Any]
+    x: Sequence[float] | None = None
+    xlabel: str = "episode"
+    ylabel: str = "return"
+    title: str | None = None
+    band: str = "std"
+    smooth: int = 1
+    logx: bool = False
+    logy: bool = False
+    ylim: tuple[float, float] | None = None
+    marker: str | None = None
+    linestyles: Mapping[str, str] | None = None
+
+
+# ---------------------------------------------------------------- plumbing
 def _figure(figsize: tuple[float, float]):
     from matplotlib.figure import Figure
 
@@ -51,6 +118,11 @@ def _cells(mdp: TabularMDP):
     return grid.n_rows, grid.n_cols, list(grid.cells), grid.walls, dict(grid.labels or {})
 
 
+def _is_strip(mdp: TabularMDP) -> bool:
+    """One row of cells: its numbers are written in, a colour bar would be a sliver."""
+    return mdp.grid is None or mdp.grid.n_rows == 1
+
+
 def _state_values(values: Any, mdp: TabularMDP, name: str) -> np.ndarray:
     try:
         array = np.asarray(values, dtype=float)
@@ -69,79 +141,86 @@ def _format(fmt: str, value: float) -> str:
     return text
 
 
-def _draw_grid_lines(ax, n_rows: int, n_cols: int) -> None:
-    ax.set_xticks(np.arange(-0.5, n_cols, 1.0), minor=True)
-    ax.set_yticks(np.arange(-0.5, n_rows, 1.0), minor=True)
-    ax.grid(which="minor", color="white", linewidth=2)
-    ax.tick_params(which="both", length=0)
+def _auto_format(values: np.ndarray) -> str:
+    """Two decimals while the numbers are small, fewer once they would not fit a cell."""
+    finite = np.abs(values[np.isfinite(values)])
+    largest = float(finite.max()) if finite.size else 0.0
+    return "{:.2f}" if largest < 10 else "{:.1f}" if largest < 100 else "{:.0f}"
 
 
-def value_heatmap(
-    mdp: TabularMDP,
-    V: Any,
-    *,
-    title: str | None = None,
-    fmt: str = "{:.2f}",
-    cmap: str = "RdYlGn",
-    path: str | os.PathLike | None = None,
-):
-    """A heatmap of ``V`` (shape (S,)) on ``mdp.grid``, each cell's number written in.
-
-    Walls are dark grey; cells with a label (G, H, S, ...) show it in a
-    corner.  Values of mixed sign get a colour scale centred on 0.  An MDP
-    without a grid is drawn as one row of cells named by ``mdp.state_names``.
-    """
-    values = _state_values(V, mdp, "V")
-    n_rows, n_cols, cells, walls, labels = _cells(mdp)
-    image = np.full((n_rows, n_cols), np.nan)
-    for s, (row, col) in enumerate(cells):
-        image[row, col] = values[s]
-    finite = values[np.isfinite(values)]
+def value_range(*arrays: Any) -> tuple[float, float]:
+    """The colour scale (low, high) shared by ``arrays``: centred on 0 for mixed signs."""
+    finite = np.concatenate([np.ravel(np.asarray(a, dtype=float)) for a in arrays]) if arrays else np.zeros(0)
+    finite = finite[np.isfinite(finite)]
     low, high = (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0)
     if low < 0 < high:  # centre the diverging scale on 0
         low, high = -max(-low, high), max(-low, high)
     if low == high:
         low, high = low - 1.0, high + 1.0
+    return low, high
 
-    row_only = mdp.grid is None or n_rows == 1
-    fig = _figure((max(3.0, 1.1 * n_cols + 1.5), 2.4 if row_only else 0.9 * n_rows + 0.9))
-    ax = fig.add_subplot()
-    ax.set_facecolor((0.25, 0.25, 0.25))  # walls and unplaced cells
-    mesh = ax.imshow(np.ma.masked_invalid(image), cmap=cmap, vmin=low, vmax=high)
-    if not row_only:  # a one-row strip has its numbers written in; a colour bar would be a sliver
-        fig.colorbar(mesh, ax=ax, shrink=0.8)
-    for s, (row, col) in enumerate(cells):
-        level = (values[s] - low) / (high - low) if np.isfinite(values[s]) else 0.5
-        colour = "white" if abs(level - 0.5) > 0.38 else "black"
-        ax.text(col, row, _format(fmt, values[s]), ha="center", va="center", fontsize=9, color=colour)
-        if (row, col) in labels:
-            ax.text(col - 0.42, row - 0.42, labels[(row, col)], ha="left", va="top", fontsize=7,
-                    color=colour, fontweight="bold")
-    _draw_grid_lines(ax, n_rows, n_cols)
+
+def _grid_axes(ax, mdp: TabularMDP, title: str) -> None:
+    n_rows, n_cols = _cells(mdp)[:2]
+    ax.set_xticks(np.arange(-0.5, n_cols, 1.0), minor=True)
+    ax.set_yticks(np.arange(-0.5, n_rows, 1.0), minor=True)
+    ax.grid(which="minor", color="white", linewidth=2)
+    ax.tick_params(which="both", length=0)
     if mdp.grid is None:
         ax.set_xticks(range(n_cols), [str(name) for name in mdp.state_names], rotation=30, ha="right")
         ax.set_yticks([])
     else:
         ax.set_xticks(range(n_cols))
         ax.set_yticks(range(n_rows))
-    ax.set_title(title if title is not None else f"{mdp.name}: V(s)")
-    return _finish(fig, path)
+        ax.tick_params(labelsize=7)
+    ax.set_title(title, fontsize=10)
 
 
-def policy_arrows(
-    mdp: TabularMDP,
-    policy: Any,
-    *,
-    V: Any = None,
-    title: str | None = None,
-    path: str | os.PathLike | None = None,
-):
-    """Draw ``policy[s, a] = pi(a|s)`` (shape (S, A)) on the grid.
+# ------------------------------------------------------- axes-level drawers
+def draw_value_heatmap(ax, mdp: TabularMDP, V: Any, *, vmin: float | None = None, vmax: float | None = None,
+                       title: str | None = None, fmt: str | None = None, cmap: str = "RdYlGn"):
+    """Draw ``V`` (shape (S,)) on ``ax`` as a heatmap with each cell's number; returns the image.
+
+    Walls are dark grey; cells with a label (G, H, S, ...) show it in a
+    corner.  ``vmin``/``vmax`` fix the colour scale (to share it between
+    panels, see ``value_range``); by default it is V's own, centred on 0 for
+    mixed signs.  ``fmt`` (e.g. ``"{:.2f}"``): default two decimals, fewer for
+    large numbers.
+    """
+    values = _state_values(V, mdp, "V")
+    low, high = value_range(values)
+    low, high = (low if vmin is None else float(vmin)), (high if vmax is None else float(vmax))
+    if not high > low:
+        raise ValueError(f"vmax must be above vmin; got vmin {low}, vmax {high}")
+    fmt = fmt or _auto_format(values)
+    n_rows, n_cols, cells, walls, labels = _cells(mdp)
+    image = np.full((n_rows, n_cols), np.nan)
+    for s, (row, col) in enumerate(cells):
+        image[row, col] = values[s]
+    ax.set_facecolor((0.25, 0.25, 0.25))  # walls and unplaced cells
+    mesh = ax.imshow(np.ma.masked_invalid(image), cmap=cmap, vmin=low, vmax=high)
+    size = 9 if n_cols <= 8 else 7
+    for s, (row, col) in enumerate(cells):
+        level = (values[s] - low) / (high - low) if np.isfinite(values[s]) else 0.5
+        colour = "white" if abs(level - 0.5) > 0.38 else "black"  # dark ends of RdYlGn
+        ax.text(col, row, _format(fmt, values[s]), ha="center", va="center", fontsize=size, color=colour)
+        if (row, col) in labels:
+            ax.text(col - 0.44, row - 0.44, labels[(row, col)], ha="left", va="top", fontsize=7,
+                    color=colour, fontweight="bold")
+    _grid_axes(ax, mdp, title if title is not None else f"{mdp.name}: V(s)")
+    return mesh
+
+
+def draw_policy_arrows(ax, mdp: TabularMDP, policy: Any, *, V: Any = None, states: Sequence[int] | None = None,
+                       title: str | None = None):
+    """Draw ``policy[s, a] = pi(a|s)`` (shape (S, A)) on ``ax``; returns the image underneath.
 
     With directional actions (``mdp.action_arrows`` among ← ↓ → ↑) each action
     is an arrow from the cell centre as long as its probability; otherwise the
     most probable action's glyph (or name) is written in.  Terminal states get
-    no arrows.  ``V`` (optional, shape (S,)) colours the cells underneath.
+    no arrows, nor do states outside ``states`` (when given).  ``V`` (optional,
+    shape (S,)) colours the cells underneath; otherwise terminal cells are a
+    darker grey than the others.
     """
     from course_rl.policies import validate_policy
 
@@ -150,46 +229,44 @@ def policy_arrows(
     n_rows, n_cols, cells, walls, labels = _cells(mdp)
     glyphs = list(mdp.action_arrows or mdp.action_names)
     directional = all(glyph in _ARROW_VECTORS for glyph in glyphs)
+    shown = set(range(mdp.n_states)) if states is None else {int(s) for s in states}
 
-    fig = _figure((max(3.0, 1.0 * n_cols + 1.0), max(1.6, 0.9 * n_rows + 0.9)))
-    ax = fig.add_subplot()
     ax.set_facecolor((0.25, 0.25, 0.25))
     image = np.full((n_rows, n_cols), np.nan)
     for s, (row, col) in enumerate(cells):
-        image[row, col] = values[s] if values is not None else (0.75 if mdp.terminal[s] else 0.92)
+        image[row, col] = values[s] if values is not None else (0.7 if mdp.terminal[s] else 0.94)
     if values is not None:
-        mesh = ax.imshow(np.ma.masked_invalid(image), cmap="RdYlGn")
-        fig.colorbar(mesh, ax=ax, shrink=0.8)
+        low, high = value_range(values)
+        mesh = ax.imshow(np.ma.masked_invalid(image), cmap="RdYlGn", vmin=low, vmax=high)
     else:
-        ax.imshow(np.ma.masked_invalid(image), cmap="Greys_r", vmin=0.0, vmax=1.0)
+        mesh = ax.imshow(np.ma.masked_invalid(image), cmap="Greys_r", vmin=0.0, vmax=1.0)
     for s, (row, col) in enumerate(cells):
+        without_arrows = bool(mdp.terminal[s]) or s not in shown
         if (row, col) in labels:
-            ax.text(col - 0.42, row - 0.42, labels[(row, col)], ha="left", va="top", fontsize=7,
-                    fontweight="bold")
-        if mdp.terminal[s]:
+            if without_arrows:  # G, H, the cliff's C...: the cell's own name, in the middle
+                ax.text(col, row, labels[(row, col)], ha="center", va="center", fontsize=10,
+                        fontweight="bold", color=(0.3, 0.3, 0.3))
+            else:
+                ax.text(col - 0.44, row - 0.44, labels[(row, col)], ha="left", va="top", fontsize=7,
+                        fontweight="bold")
+        if without_arrows:
             continue
         if directional:
             for a, glyph in enumerate(glyphs):
                 if pi[s, a] <= 1e-9:
                     continue
                 dx, dy = _ARROW_VECTORS[glyph]
-                length = 0.45 * pi[s, a]
-                ax.arrow(col, row, dx * length, -dy * length, width=0.02 + 0.03 * pi[s, a],
-                         head_width=0.05 + 0.15 * pi[s, a], head_length=0.4 * length,
+                # A floor on the length keeps the four arrows of a near-uniform policy apart.
+                length = 0.12 + 0.3 * pi[s, a]
+                ax.arrow(col, row, dx * length, -dy * length, width=0.015 + 0.035 * pi[s, a],
+                         head_width=0.06 + 0.14 * pi[s, a], head_length=min(0.45 * length, 0.05 + 0.1 * pi[s, a]),
                          length_includes_head=True, color="black")
         else:
             best = int(np.argmax(pi[s]))
             text = glyphs[best] if pi[s, best] > 0.999 else f"{glyphs[best]}\n{pi[s, best]:.2f}"
             ax.text(col, row, text, ha="center", va="center", fontsize=9)
-    _draw_grid_lines(ax, n_rows, n_cols)
-    if mdp.grid is None:
-        ax.set_xticks(range(n_cols), [str(name) for name in mdp.state_names], rotation=30, ha="right")
-        ax.set_yticks([])
-    else:
-        ax.set_xticks(range(n_cols))
-        ax.set_yticks(range(n_rows))
-    ax.set_title(title if title is not None else f"{mdp.name}: pi(a|s)")
-    return _finish(fig, path)
+    _grid_axes(ax, mdp, title if title is not None else f"{mdp.name}: pi(a|s)")
+    return mesh
 
 
 def _runs(values: Any, label: str) -> np.ndarray:
@@ -214,6 +291,124 @@ def _smooth(y: np.ndarray, window: int) -> np.ndarray:
     return (cumulative[..., idx] - cumulative[..., start]) / (idx - start)
 
 
+def _check_curve_panel(panel: CurvePanel) -> None:
+    if not isinstance(panel.curves, Mapping) or not panel.curves:
+        raise ValueError("curves must be a non-empty mapping {label: array (n_seeds, n_points)}")
+    if panel.band not in _BANDS:
+        raise ValueError(f"band must be 'std', 'sem', 'minmax' or 'none'; got {panel.band!r}")
+    smooth = panel.smooth
+    if isinstance(smooth, bool) or not isinstance(smooth, (int, np.integer)) or smooth < 1:
+        raise ValueError(f"smooth must be a positive integer window; got {smooth!r}")
+
+
+def _readable_log_ticks(ax) -> None:
+    """Within two decades, label 1, 2, 5 x 10^k as plain numbers (0.02, 0.05, 0.1) instead of 2x10^-2."""
+    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
+
+    low, high = ax.get_ylim()
+    if low > 0 and high / low < 100:
+        ax.yaxis.set_major_locator(LogLocator(subs=(1.0, 2.0, 5.0)))
+        ax.yaxis.set_major_formatter(FuncFormatter(lambda y, _: f"{y:g}"))
+        ax.yaxis.set_minor_formatter(NullFormatter())
+
+
+def draw_curves(ax, panel: CurvePanel) -> None:
+    """Draw a ``CurvePanel`` on ``ax``: per label the mean over seeds and its band."""
+    _check_curve_panel(panel)
+    for label, values in panel.curves.items():
+        runs = _smooth(_runs(values, label), int(panel.smooth))
+        if panel.logy:
+            if (runs < 0).any():
+                raise ValueError(f"curve {label!r} must be non-negative for a log scale (pass logy=False)")
+            positive = runs[runs > 0]
+            runs = np.maximum(runs, positive.min() / 10 if positive.size else 1e-16)
+        n_seeds, n_points = runs.shape
+        xs = np.arange(1, n_points + 1) if panel.x is None else np.asarray(panel.x, dtype=float)
+        if xs.shape != (n_points,):
+            raise ValueError(f"x has {xs.shape[0] if xs.ndim else 0} values but curve {label!r} has {n_points} points")
+        mean = runs.mean(axis=0)
+        style = (panel.linestyles or {}).get(label, "-")
+        (line,) = ax.plot(xs, mean, marker=panel.marker, markersize=4, linestyle=style,
+                          label=f"{label}" + (f" ({n_seeds} seeds)" if n_seeds > 1 else ""))
+        if n_seeds > 1 and panel.band != "none":
+            if panel.band == "minmax":
+                lower, upper = runs.min(axis=0), runs.max(axis=0)
+            else:
+                spread = runs.std(axis=0, ddof=1)
+                if panel.band == "sem":
+                    spread = spread / np.sqrt(n_seeds)
+                lower, upper = mean - spread, mean + spread
+                if panel.logy:  # a band below zero has no place on a log axis
+                    lower = np.maximum(lower, mean / 10)
+            ax.fill_between(xs, lower, upper, color=line.get_color(), alpha=0.2, linewidth=0)
+    if panel.logx:
+        ax.set_xscale("log")
+    if panel.logy:
+        ax.set_yscale("log")
+        _readable_log_ticks(ax)
+    if panel.x is not None and np.allclose(panel.x, np.round(panel.x)):
+        from matplotlib.ticker import MaxNLocator
+
+        if not panel.logx:  # sweeps, improvements: no "0.2 of an iteration"
+            ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+    if panel.ylim is not None:
+        ax.set_ylim(*panel.ylim)
+    ax.set_xlabel(panel.xlabel)
+    ax.set_ylabel(panel.ylabel)
+    if panel.title is not None:
+        ax.set_title(panel.title, fontsize=10)
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3, which="both" if (panel.logx or panel.logy) else "major")
+
+
+# ------------------------------------------------------------------ figures
+def value_heatmap(
+    mdp: TabularMDP,
+    V: Any,
+    *,
+    title: str | None = None,
+    fmt: str | None = None,
+    cmap: str = "RdYlGn",
+    path: str | os.PathLike | None = None,
+):
+    """A heatmap of ``V`` (shape (S,)) on ``mdp.grid``, each cell's number written in.
+
+    Walls are dark grey; cells with a label (G, H, S, ...) show it in a
+    corner.  Values of mixed sign get a colour scale centred on 0.  An MDP
+    without a grid is drawn as one row of cells named by ``mdp.state_names``.
+    """
+    values = _state_values(V, mdp, "V")
+    n_rows, n_cols = _cells(mdp)[:2]
+    strip = _is_strip(mdp)
+    fig = _figure((max(3.0, 1.1 * n_cols + 1.5), 2.4 if strip else 0.9 * n_rows + 0.9))
+    ax = fig.add_subplot()
+    mesh = draw_value_heatmap(ax, mdp, values, title=title, fmt=fmt, cmap=cmap)
+    if not strip:
+        fig.colorbar(mesh, ax=ax, shrink=0.8)
+    return _finish(fig, path)
+
+
+def policy_arrows(
+    mdp: TabularMDP,
+    policy: Any,
+    *,
+    V: Any = None,
+    title: str | None = None,
+    path: str | os.PathLike | None = None,
+):
+    """Draw ``policy[s, a] = pi(a|s)`` (shape (S, A)) on the grid (see ``draw_policy_arrows``).
+
+    ``V`` (optional, shape (S,)) colours the cells underneath, with a colour bar.
+    """
+    n_rows, n_cols = _cells(mdp)[:2]
+    fig = _figure((max(3.0, 1.0 * n_cols + 1.0), max(1.6, 0.9 * n_rows + 0.9)))
+    ax = fig.add_subplot()
+    mesh = draw_policy_arrows(ax, mdp, policy, V=V, title=title)
+    if V is not None:
+        fig.colorbar(mesh, ax=ax, shrink=0.8)
+    return _finish(fig, path)
+
+
 def learning_curves(
     curves: Mapping[str, Any],
     *,
@@ -223,7 +418,10 @@ def learning_curves(
     xlabel: str = "episode",
     ylabel: str = "return",
     title: str | None = None,
+    logx: bool = False,
     logy: bool = False,
+    ylim: tuple[float, float] | None = None,
+    marker: str | None = None,
     path: str | os.PathLike | None = None,
 ):
     """Mean over seeds with a band, one labelled line per entry of ``curves``.
@@ -233,41 +431,13 @@ def learning_curves(
     seeds), ``"sem"`` (+- one standard error, std / sqrt(n_seeds)),
     ``"minmax"`` (the range over seeds) or ``"none"``.  ``smooth``: a trailing
     moving-average window applied to each run first.  ``x``: the x values
-    (default 1..n_points).
+    (default 1..n_points).  See ``CurvePanel`` for the rest.
     """
-    if not isinstance(curves, Mapping) or not curves:
-        raise ValueError("curves must be a non-empty mapping {label: array (n_seeds, n_points)}")
-    if band not in ("std", "sem", "minmax", "none"):
-        raise ValueError(f"band must be 'std', 'sem', 'minmax' or 'none'; got {band!r}")
-    if isinstance(smooth, bool) or not isinstance(smooth, (int, np.integer)) or smooth < 1:
-        raise ValueError(f"smooth must be a positive integer window; got {smooth!r}")
+    panel = CurvePanel(curves, x=x, xlabel=xlabel, ylabel=ylabel, title=title, band=band, smooth=smooth,
+                       logx=logx, logy=logy, ylim=ylim, marker=marker)
+    _check_curve_panel(panel)
     fig = _figure((6.4, 4.0))
-    ax = fig.add_subplot()
-    for label, values in curves.items():
-        runs = _smooth(_runs(values, label), int(smooth))
-        n_seeds, n_points = runs.shape
-        xs = np.arange(1, n_points + 1) if x is None else np.asarray(x, dtype=float)
-        if xs.shape != (n_points,):
-            raise ValueError(f"x has {xs.shape[0] if xs.ndim else 0} values but curve {label!r} has {n_points} points")
-        mean = runs.mean(axis=0)
-        (line,) = ax.plot(xs, mean, label=f"{label}" + (f" ({n_seeds} seeds)" if n_seeds > 1 else ""))
-        if n_seeds > 1 and band != "none":
-            if band == "minmax":
-                lower, upper = runs.min(axis=0), runs.max(axis=0)
-            else:
-                spread = runs.std(axis=0, ddof=1)
-                if band == "sem":
-                    spread = spread / np.sqrt(n_seeds)
-                lower, upper = mean - spread, mean + spread
-            ax.fill_between(xs, lower, upper, color=line.get_color(), alpha=0.2, linewidth=0)
-    if logy:
-        ax.set_yscale("log")
-    ax.set_xlabel(xlabel)
-    ax.set_ylabel(ylabel)
-    if title is not None:
-        ax.set_title(title)
-    ax.legend()
-    ax.grid(alpha=0.3)
+    draw_curves(fig.add_subplot(), panel)
     return _finish(fig, path)
 
 
@@ -278,6 +448,7 @@ def error_curves(
     xlabel: str = "iteration",
     ylabel: str = "error  max_s |V(s) - V_pi(s)|",
     title: str | None = None,
+    logx: bool = False,
     logy: bool = True,
     band: str = "std",
     path: str | os.PathLike | None = None,
@@ -289,15 +460,103 @@ def error_curves(
     RMS error of TD(0) after each episode over several seeds.  With a log
     scale, zero errors are drawn at the bottom of the axis (not dropped).
     """
-    if logy:
-        cleaned = {}
-        for label, values in errors.items():
-            runs = _runs(values, label)
-            if (runs < 0).any():
-                raise ValueError(f"errors {label!r} must be non-negative for a log scale (pass logy=False)")
-            positive = runs[runs > 0]
-            floor = positive.min() / 10 if positive.size else 1e-16
-            cleaned[label] = np.maximum(runs, floor)
-        errors = cleaned
     return learning_curves(errors, x=x, band=band, xlabel=xlabel, ylabel=ylabel, title=title,
-                           logy=logy, path=path)
+                           logx=logx, logy=logy, path=path)
+
+
+def multi_panel(
+    mdp: TabularMDP | None,
+    grids: Sequence[ValuePanel | PolicyPanel] = (),
+    curves: Sequence[CurvePanel] = (),
+    *,
+    title: str | None = None,
+    fmt: str | None = None,
+    cmap: str = "RdYlGn",
+    colorbar_label: str = "V(s)",
+    path: str | os.PathLike | None = None,
+):
+    """Grid panels of ``mdp`` side by side (wrapping when wide), then a row of curve panels.
+
+    Every ``ValuePanel`` shares one colour scale (``value_range`` of all of
+    them) and one colour bar, so that equal colours mean equal values across
+    panels (e.g. the exact V_pi next to MC's and TD's estimates).  ``fmt`` is
+    shared too (default: by the largest number).  ``mdp`` may be None when
+    there are only curve panels.
+    """
+    grids, curves = list(grids), list(curves)
+    if not grids and not curves:
+        raise ValueError("multi_panel needs at least one grid or curve panel")
+    for panel in grids:
+        if not isinstance(panel, (ValuePanel, PolicyPanel)):
+            raise ValueError(f"grid panels must be ValuePanel or PolicyPanel; got {type(panel).__name__}")
+    for panel in curves:
+        if not isinstance(panel, CurvePanel):
+            raise ValueError(f"curve panels must be CurvePanel; got {type(panel).__name__}")
+        _check_curve_panel(panel)
+    if grids and mdp is None:
+        raise ValueError("grid panels need the mdp")
+
+    value_arrays = [_state_values(p.V, mdp, f"V of panel {p.title!r}") for p in grids if isinstance(p, ValuePanel)]
+    low, high = value_range(*value_arrays) if value_arrays else (0.0, 1.0)
+    fmt = fmt or (_auto_format(np.concatenate(value_arrays)) if value_arrays else None)
+
+    if grids:
+        n_rows, n_cols = _cells(mdp)[:2]
+        strip = _is_strip(mdp)
+        cell = 0.62 if n_cols <= 8 else 0.5
+        panel_width = cell * n_cols + 0.6
+        panel_height = (0.9 if strip else cell * n_rows) + 0.6
+        per_row = max(1, min(len(grids), int((_MAX_WIDTH - 1.0) // panel_width)))
+        grid_rows = math.ceil(len(grids) / per_row)
+        grids_width = per_row * panel_width + (0.0 if strip or not value_arrays else 1.3)
+        grids_height = grid_rows * panel_height
+    else:
+        grids_width = grids_height = 0.0
+    curves_width, curves_height = (min(_MAX_WIDTH, 5.2 * len(curves)), 3.6) if curves else (0.0, 0.0)
+    width = max(grids_width, curves_width, 4.0)
+    fig = _figure((width, grids_height + curves_height + (0.4 if title else 0.0)))
+    if grids and curves:
+        top, bottom = fig.subfigures(2, 1, height_ratios=[grids_height, curves_height])
+    else:
+        top = bottom = fig
+
+    if grids:
+        axes = list(np.ravel(top.subplots(grid_rows, per_row, squeeze=False)))
+        value_meshes = []
+        for ax, panel in zip(axes, grids):
+            if isinstance(panel, ValuePanel):
+                value_meshes.append(draw_value_heatmap(ax, mdp, panel.V, vmin=low, vmax=high, title=panel.title,
+                                                       fmt=fmt, cmap=cmap))
+            else:
+                draw_policy_arrows(ax, mdp, panel.policy, states=panel.states, title=panel.title)
+        for ax in axes[len(grids):]:
+            ax.set_visible(False)
+        if value_meshes and not strip:
+            top.colorbar(value_meshes[0], ax=axes[: len(grids)], shrink=0.8, label=colorbar_label)
+    if curves:
+        for ax, panel in zip(np.ravel(bottom.subplots(1, len(curves), squeeze=False)), curves):
+            draw_curves(ax, panel)
+    if title:
+        fig.suptitle(title)
+    return _finish(fig, path)
+
+
+def value_heatmaps(
+    mdp: TabularMDP,
+    values: Mapping[str, Any],
+    *,
+    curves: Sequence[CurvePanel] = (),
+    title: str | None = None,
+    fmt: str | None = None,
+    cmap: str = "RdYlGn",
+    path: str | os.PathLike | None = None,
+):
+    """One heatmap per ``values[panel title]`` (shape (S,)) on a shared colour scale, curves below.
+
+    E.g. ``value_heatmaps(mdp, {"exact": V, "MC": V_mc, "TD(0)": V_td},
+    curves=[CurvePanel({"MC": err_mc, "TD(0)": err_td}, x=episodes, logy=True)])``.
+    """
+    if not isinstance(values, Mapping) or not values:
+        raise ValueError("values must be a non-empty mapping {panel title: V (S,)}")
+    return multi_panel(mdp, [ValuePanel(t, V) for t, V in values.items()], curves, title=title, fmt=fmt, cmap=cmap,
+                       path=path)

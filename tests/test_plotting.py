@@ -81,3 +81,54 @@ def test_bad_inputs_are_clear_errors(call, message):
     mdp = catalog.make_mdp("PolicyEvaluation-v0")
     with pytest.raises(ValueError, match=message):
         call(mdp)
+
+
+def test_multi_panel_shares_one_colour_scale_and_draws_curves_below(tmp_path):
+    """Equal colours mean equal values across panels: every heatmap gets the range of all of them."""
+    mdp, policy = catalog.policy_evaluation_example()
+    low_values, high_values = np.zeros(mdp.n_states), np.linspace(-2.0, 3.0, mdp.n_states)
+    fig = plotting.multi_panel(
+        mdp,
+        [plotting.ValuePanel("a", low_values), plotting.ValuePanel("b", high_values),
+         plotting.PolicyPanel("pi", policy)],
+        [plotting.CurvePanel({"DP": 0.9 ** np.arange(20)}, logy=True),
+         plotting.CurvePanel({"MC": np.ones((3, 5)), "TD": np.ones((3, 5))}, x=[1, 3, 10, 30, 100], logx=True)],
+        title="t", path=tmp_path / "m.png")
+    assert _is_png(tmp_path / "m.png")
+    heatmaps = [ax for ax in fig.get_axes() if ax.get_title() in ("a", "b")]
+    assert len(heatmaps) == 2
+    # value_range centres mixed signs on 0: (-3, 3) for values in [-2, 3].
+    assert [ax.images[0].get_clim() for ax in heatmaps] == [(-3.0, 3.0), (-3.0, 3.0)]
+    assert sum(ax.get_ylabel() == "V(s)" for ax in fig.get_axes()) == 1  # one colour bar for the row
+    curve_axes = [ax for ax in fig.get_axes() if ax.get_lines()]
+    assert [len(ax.get_lines()) for ax in curve_axes] == [1, 2]
+
+
+def test_policy_panel_states_limits_the_arrows():
+    mdp, policy = catalog.policy_evaluation_example()
+    path = [8, 4, 0, 1]  # any non-terminal states of the example
+    assert not mdp.terminal[path].any()
+    fig = plotting.multi_panel(mdp, [plotting.PolicyPanel("path", policy, states=path)])
+    assert len(fig.axes[0].patches) == len(path) * mdp.n_actions
+
+
+def test_value_heatmaps_is_a_panel_per_entry():
+    mdp = catalog.make_mdp("Gridworld4x4-v0")
+    fig = plotting.value_heatmaps(mdp, {"x": np.zeros(16), "y": np.arange(16.0), "z": -np.arange(16.0)})
+    assert {ax.get_title() for ax in fig.get_axes()} >= {"x", "y", "z"}
+    with pytest.raises(ValueError, match="non-empty mapping"):
+        plotting.value_heatmaps(mdp, {})
+    with pytest.raises(ValueError, match=r"V of panel 'x' must have shape"):
+        plotting.value_heatmaps(mdp, {"x": np.zeros(3)})
+    with pytest.raises(ValueError, match="at least one"):
+        plotting.multi_panel(mdp)
+
+
+def test_draw_value_heatmap_on_a_pyplot_axes_formats_large_numbers_shorter():
+    from matplotlib.figure import Figure
+
+    mdp = catalog.make_mdp("Gridworld4x4-v0")
+    ax = Figure().add_subplot()
+    plotting.draw_value_heatmap(ax, mdp, np.full(16, -123.456), vmin=-200, vmax=0)
+    assert "-123" in [t.get_text() for t in ax.texts]  # "{:.0f}" past 100: fits a cell
+    assert ax.images[0].get_clim() == (-200.0, 0.0)

@@ -74,13 +74,9 @@ def run(args, implementation, session) -> int:
                   textviz.side_by_side([path_picture(mdp, greedy[n], labels[n]) for n in ("q_learning", "sarsa")]))
     if args.plot:
         from course_rl.demos import figures
-        window = max(1, args.episodes // 50)
-        kernel = np.ones(window) / window
-        series = []
-        for n in returns:
-            mean = np.convolve(returns[n].mean(axis=0), kernel, mode="valid")
-            series.append((labels[n], np.arange(len(mean)) + window, np.maximum(mean, -150), None))
-        figures.curves_figure(args.plot, f"Cliff walking: online returns (moving average, {args.runs} runs)",
-                              "episode", "return per episode", series)
+        start = int(np.argmax(mdp.initial))
+        paths = {labels[n]: (greedy[n], greedy_path(mdp, greedy[n], start)) for n in ("q_learning", "sarsa")}
+        figures.cliff_figure(args.plot, mdp, {labels[n]: returns[n] for n in returns}, paths,
+                             window=max(1, args.episodes // 50), ylim=(-150, 0))
         session.print("", f"Wrote {args.plot}")
     return 0

@@ -15,7 +15,7 @@ from typing import IO, Any
 
 import numpy as np
 
-from course_rl import impl
+from course_rl import impl, textviz
 
 
 class DemoError(Exception):
@@ -83,6 +83,14 @@ def make_mdp(name: str, gamma: float | None = None):
 
     mdp = envs.make_mdp(normalise_env_name(name))
     return mdp if gamma is None else mdp.with_gamma(gamma)
+
+
+def catalog_mdp(name: str, gamma: float | None = None):
+    """``make_mdp`` for ``--env``/``--gamma``: a discount the model refuses is a one-line DemoError."""
+    try:
+        return make_mdp(name, gamma)
+    except ValueError as problem:
+        raise DemoError(f"--gamma {gamma:g} on {normalise_env_name(name)}: {problem}") from None
 
 
 def make_env(mdp, name: str | None, seed: int | None):
@@ -195,6 +203,11 @@ class Session:
             self.err.write("\r" + " " * 79 + "\r")
             self.err.flush()
             self._progress_open = False
+
+
+def print_header(session: "Session", title: str, implementation: "Implementation", *lines: str) -> None:
+    """The demo's title rule, whose code runs, and the lines that say what it computes."""
+    session.print(textviz.rule(title), f"Implementation: {implementation.describe()}", *lines, "")
 
 
 def _is_tty(stream) -> bool:

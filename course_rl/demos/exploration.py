@@ -79,11 +79,6 @@ def run(args, implementation, session) -> int:
                   f"{np.mean(ARM_PROBABILITIES):g})")
     if args.plot:
         from course_rl.demos import figures
-        window = max(1, args.episodes // 25)
-        kernel = np.ones(window) / window
-        series = [(key, np.arange(args.episodes - window + 1) + window,
-                   np.convolve(optimal[key].mean(axis=0), kernel, mode="valid"), None) for key in rewards]
-        figures.curves_figure(args.plot, f"Share of pulls of the best arm ({args.runs} runs, moving average)",
-                              "pull", "P(best arm)", series)
+        figures.exploration_figure(args.plot, rewards, optimal, window=max(1, args.episodes // 25), runs=args.runs)
         session.print(f"Wrote {args.plot}")
     return 0

@@ -1,7 +1,9 @@
-"""The demos' ``--plot`` figures (matplotlib, headless Agg backend, imported only here).
+"""The demos' ``--plot`` figures: which panels each demo shows, drawn by ``course_rl.plotting``.
 
 Display code only: every number drawn was computed by the loaded
-implementation (or is an error measured against its exact column).
+implementation (or is an error measured against its exact column).  The
+drawing itself (heatmaps, arrows, curves with bands over runs) lives in
+``course_rl.plotting``; this module only picks the panels and writes the file.
 """
 
 from __future__ import annotations
@@ -10,111 +12,111 @@ from pathlib import Path
 
 import numpy as np
 
-
-def _pyplot():
-    import matplotlib
-
-    matplotlib.use("Agg")  # headless: a demo writes a file, it opens no window
-    import matplotlib.pyplot as plt
-
-    return plt
+from course_rl import plotting
+from course_rl.demos.common import DemoError
+from course_rl.plotting import CurvePanel, PolicyPanel, ValuePanel
 
 
-def _grid_image(mdp, V) -> tuple[np.ndarray, list[tuple[int, int, str]]]:
-    """V laid out on the grid (NaN on walls) and the text of each cell."""
-    if mdp.grid is None:
-        image = np.asarray(V, dtype=float)[None, :]
-        texts = [(0, s, f"{V[s]:.2f}") for s in range(mdp.n_states)]
-        return image, texts
-    grid = mdp.grid
-    labels = dict(grid.labels or {})
-    image = np.full((grid.n_rows, grid.n_cols), np.nan)
-    texts = []
-    for s, (row, col) in enumerate(grid.cells):
-        image[row, col] = V[s]
-        label = labels.get((row, col))
-        text = label if (mdp.terminal[s] and label) else f"{V[s]:.2f}"
-        texts.append((row, col, text))
-    return image, texts
+def write(path, figure_of_path) -> None:
+    """Call ``figure_of_path(path)`` (a plotting function writing the PNG); a bad path is one line."""
+    path = Path(path)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        figure_of_path(path)
+    except OSError as problem:
+        raise DemoError(f"--plot {path}: {problem.strerror or problem}") from None
 
 
 def heatmap(ax, mdp, V, title: str, vmin: float, vmax: float):
-    """A value heatmap with the numbers written in (walls blank)."""
-    image, texts = _grid_image(mdp, np.asarray(V, dtype=float))
-    shown = ax.imshow(image, cmap="viridis", vmin=vmin, vmax=vmax)
-    for row, col, text in texts:
-        value = image[row, col]
-        light = np.isfinite(value) and (value - vmin) < 0.5 * (vmax - vmin)
-        ax.text(col, row, text, ha="center", va="center", fontsize=8, color="white" if light else "black")
-    ax.set_title(title, fontsize=9)
-    ax.set_xticks([])
-    ax.set_yticks([])
-    return shown
+    """``plotting.draw_value_heatmap`` on ``ax`` (kept for the notebooks' demo cells)."""
+    return plotting.draw_value_heatmap(ax, mdp, V, vmin=vmin, vmax=vmax, title=title)
 
 
-def save(fig, path) -> None:
-    path = Path(path)
-    if path.parent and not path.parent.exists():
-        path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110, bbox_inches="tight")
-    _pyplot().close(fig)
+def policy_evaluation_figure(path, mdp, exact, results, labels, curves, exact_label: str) -> None:
+    """Top: value heatmaps (exact and each method); bottom: error against sweeps / episodes.
 
-
-def policy_evaluation_figure(path, mdp, exact, results, labels, curves) -> None:
-    """Top: value heatmaps (exact and each method); bottom: error against sweeps / episodes."""
-    plt = _pyplot()
-    panels = [("exact (DP, tol 1e-10)", exact)] + [(labels[m], V) for m, V in results.items()]
-    all_values = np.concatenate([np.asarray(V, dtype=float) for _, V in panels])
-    vmin, vmax = float(all_values.min()), float(all_values.max())
-    fig = plt.figure(figsize=(3.0 * len(panels), 5.6))
-    spec = fig.add_gridspec(2, max(len(panels), 2), height_ratios=[1.0, 1.1])
-    top = [fig.add_subplot(spec[0, i]) for i in range(len(panels))]
-    for ax, (title, V) in zip(top, panels):
-        shown = heatmap(ax, mdp, V, title, vmin, vmax)
-    fig.colorbar(shown, ax=top, shrink=0.8, location="right", label="V(s)")
-    sampled = [m for m in ("mc", "td") if m in curves]
-    bottom = []
+    ``curves[method] = (x, RMS errors)``: sweeps for ``"dp"``, episodes for ``"mc"``/``"td"``.
+    """
+    grids = [ValuePanel(exact_label, exact)] + [ValuePanel(labels[m], V) for m, V in results.items()]
+    below = []
     if "dp" in curves:
-        ax = fig.add_subplot(spec[1, : max(1, len(panels) // 2)])
         sweeps, errors = curves["dp"]
-        ax.semilogy(sweeps, np.maximum(errors, 1e-16), marker=".", color="C0")
-        ax.set_xlabel("sweep k")
-        ax.set_ylabel("RMS error of V_k")
-        ax.set_title("DP: error against sweeps", fontsize=9)
-        bottom.append(ax)
+        below.append(CurvePanel({"DP": errors}, x=sweeps, xlabel="sweep k", ylabel="RMS error of V_k",
+                                title="DP: error against sweeps", logy=True, marker="."))
+    sampled = [m for m in ("mc", "td") if m in curves]
     if sampled:
-        start = max(1, len(panels) // 2) if "dp" in curves else 0
-        ax = fig.add_subplot(spec[1, start:])
-        for colour, method in zip(("C1", "C2"), sampled):
-            episodes, errors = curves[method]
-            ax.loglog(episodes, errors, marker="o", color=colour, label=labels[method])
-        ax.set_xlabel("episodes")
-        ax.set_ylabel("RMS error")
-        ax.set_title("MC and TD: error against episodes", fontsize=9)
-        ax.legend(fontsize=8)
-        bottom.append(ax)
-    for ax in bottom:
-        ax.grid(True, which="both", alpha=0.3)
-    save(fig, path)
+        episodes = curves[sampled[0]][0]
+        below.append(CurvePanel({labels[m]: curves[m][1] for m in sampled}, x=episodes, xlabel="episodes",
+                                ylabel="RMS error", title="From episodes: error against episodes",
+                                logx=True, logy=True, marker="o"))
+    write(path, lambda p: plotting.multi_panel(
+        mdp, grids, below, title=f"Policy evaluation on {mdp.name}, gamma {mdp.gamma:g}: V_pi(s)", path=p))
 
 
-def curves_figure(path, title: str, xlabel: str, ylabel: str, series, *, logx: bool = False,
-                  logy: bool = False) -> None:
-    """Learning curves: ``series`` is a list of (label, x, mean, spread or None) drawn as lines with bands."""
-    plt = _pyplot()
-    fig, ax = plt.subplots(figsize=(7.0, 4.2))
-    for i, (label, x, mean, spread) in enumerate(series):
-        colour = f"C{i % 10}"
-        ax.plot(x, mean, label=label, color=colour)
-        if spread is not None:
-            ax.fill_between(x, np.asarray(mean) - spread, np.asarray(mean) + spread, color=colour, alpha=0.15)
-    if logx:
-        ax.set_xscale("log")
-    if logy:
-        ax.set_yscale("log")
-    ax.set_xlabel(xlabel)
-    ax.set_ylabel(ylabel)
-    ax.set_title(title, fontsize=10)
-    ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=8)
-    save(fig, path)
+def value_iteration_figure(path, mdp, snapshots, V_star, pi_star, changes) -> None:
+    """V_k for a few k, V* with its greedy policy, and max |V_k+1 - V_k| against k."""
+    grids = [ValuePanel(title, V) for title, V in snapshots]
+    grids += [ValuePanel("V* (your value_iteration)", V_star), PolicyPanel("its greedy policy", pi_star)]
+    curve = CurvePanel({"max |V_k+1 - V_k|": changes}, x=np.arange(1, len(changes) + 1), xlabel="iteration k",
+                       ylabel="max |V_k+1 - V_k|", title="Value iteration: change per iteration", logy=True)
+    write(path, lambda p: plotting.multi_panel(
+        mdp, grids, [curve], title=f"Value iteration on {mdp.name}, gamma {mdp.gamma:g}", path=p))
+
+
+def policy_iteration_figure(path, mdp, values, policies, start_values) -> None:
+    """V of pi_0, ..., the last policy's arrows, and the start value of each pi_i."""
+    shown = list(range(len(values))) if len(values) <= 4 else [0, 1, len(values) - 2, len(values) - 1]
+    grids = [ValuePanel(f"V of pi_{i}", values[i]) for i in shown]
+    grids.append(PolicyPanel(f"pi_{len(policies) - 1} (stable)", policies[-1]))
+    curve = CurvePanel({"sum_s initial(s) V_pi_i(s)": start_values}, x=np.arange(len(start_values)),
+                       xlabel="improvement i", ylabel="value of pi_i from the start", marker="o",
+                       title="Policy iteration: each improvement is at least as good")
+    write(path, lambda p: plotting.multi_panel(
+        mdp, grids, [curve], title=f"Policy iteration on {mdp.name}, gamma {mdp.gamma:g}", path=p))
+
+
+def mc_vs_td_figure(path, env_name: str, points, errors, runs: int) -> None:
+    """RMS error against episodes, mean over runs +- one standard error, one line per method and alpha.
+
+    ``errors[label]`` (runs, checkpoints); labels starting "MC" are dashed, TD solid.
+    """
+    styles = {label: "--" if label.startswith("MC") else "-" for label in errors}
+    panel = CurvePanel(errors, x=points, band="sem", xlabel="episodes", ylabel="RMS error over the non-terminal states",
+                       title=f"{env_name}: MC (dashed) vs TD(0) (solid), mean over {runs} runs (band: +- 1 s.e.)",
+                       linestyles=styles)
+    write(path, lambda p: plotting.multi_panel(None, (), [panel], path=p))
+
+
+def cliff_figure(path, mdp, returns, paths, window: int, ylim) -> None:
+    """Greedy paths of the learned Q on the grid, and the online returns (moving average, band over runs)."""
+    grids = [PolicyPanel(f"{label}: greedy path ({len(states) - 1} steps)", greedy, states=states)
+             for label, (greedy, states) in paths.items()]
+    curve = CurvePanel(returns, smooth=window, band="sem", ylabel=f"return per episode (mean of last {window})",
+                       title="Online returns of the epsilon-greedy agents (band: +- 1 s.e. over runs)", ylim=ylim)
+    labels = set(dict(mdp.grid.labels or {}).values()) if mdp.grid is not None else set()
+    legend = ", ".join(text for letter, text in (("S", "S start"), ("G", "G goal"), ("C", "C cliff")) if letter in labels)
+    write(path, lambda p: plotting.multi_panel(
+        mdp, grids, [curve], title=f"Q-learning vs SARSA on {mdp.name}" + (f" ({legend})" if legend else ""),
+        path=p))
+
+
+def exploration_figure(path, rewards, chose_best, window: int, runs: int) -> None:
+    """Reward per pull and share of pulls of the best arm, moving average, band over runs."""
+    panels = [CurvePanel(rewards, smooth=window, band="sem", xlabel="pull", ylabel=f"reward (mean of last {window})",
+                         title="Reward per pull"),
+              CurvePanel(chose_best, smooth=window, band="sem", xlabel="pull",
+                         ylabel=f"P(best arm) (mean of last {window})", title="Share of pulls of the best arm")]
+    write(path, lambda p: plotting.multi_panel(
+        None, (), panels, title=f"Exploration on a 5-armed bandit ({runs} runs; band: +- 1 s.e.)", path=p))
+
+
+def reinforce_figure(path, mdp, curves, policy, policy_label: str, window: int, runs: int) -> None:
+    """Learning curves of the four variants; on a grid world also the final policy of one of them.
+
+    (A model without a grid, like the commute, has state names too long for a
+    strip of cells: the text output prints its policy as a table instead.)
+    """
+    curve = CurvePanel(curves, smooth=window, band="sem", ylabel=f"return (mean of last {window} episodes)",
+                       title=f"Online returns, {runs} runs (band: +- 1 s.e.)")
+    grids = [PolicyPanel(f"final pi_theta, run 1, {policy_label}", policy)] if mdp.grid is not None else []
+    write(path, lambda p: plotting.multi_panel(mdp, grids, [curve], title=f"REINFORCE on {mdp.name}", path=p))

@@ -70,8 +70,7 @@ def run(args, implementation, session) -> int:
                   f"({format_error(float(curves[best].mean(axis=0)[-1]))}).")
     if args.plot:
         from course_rl.demos import figures
-        series = [(f"{m} alpha {a:g}", points, curves[(m, a)].mean(axis=0), None) for m, a in SETTINGS]
-        figures.curves_figure(args.plot, f"Random walk: RMS error, averaged over {args.runs} runs",
-                              "episodes", "RMS error over A..E", series)
+        figures.mc_vs_td_figure(args.plot, "RandomWalk-v0", points,
+                                {f"{m} alpha {a:g}": curves[(m, a)] for m, a in SETTINGS}, args.runs)
         session.print(f"Wrote {args.plot}")
     return 0

@@ -224,4 +224,4 @@ def _print_comparison(session, mdp, exact, results, labels, non_terminal) -> Non
 def _plot(path, mdp, exact, results, labels, curves) -> None:
     from course_rl.demos.figures import policy_evaluation_figure
 
-    policy_evaluation_figure(path, mdp, exact, results, labels, curves)
+    policy_evaluation_figure(path, mdp, exact, results, labels, curves, f"exact (DP, tol {EXACT_TOL:g})")

@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from course_rl import textviz
-from course_rl.demos.common import DemoError, format_error, make_mdp
+from course_rl.demos.common import DemoError, catalog_mdp, format_error, print_header
 
 OPTIONS = ("impl", "env", "gamma", "step", "plot")
 DEFAULTS = {"env": "Gridworld4x4-v0"}
@@ -22,23 +22,21 @@ IMPROVEMENT_TOL = 1e-9
 
 
 def run(args, implementation, session) -> int:
-    try:
-        mdp = make_mdp(args.env, args.gamma)
-    except ValueError as problem:
-        raise DemoError(f"--gamma {args.gamma}: {problem}") from None
+    mdp = catalog_mdp(args.env, args.gamma)
     dp = implementation.module("dp")
-    session.print(textviz.rule(f"Policy iteration on {args.env}, gamma = {mdp.gamma:g}"),
-                  f"Implementation: {implementation.describe()}",
-                  "evaluate: V_i = V_pi_i (your policy_evaluation)",
-                  "improve:  pi_i+1 = greedy in Q_i (your q_from_v, greedy_policy)", "pi_0 = uniform random", "")
+    print_header(session, f"Policy iteration on {args.env}, gamma = {mdp.gamma:g}", implementation,
+                 "evaluate: V_i = V_pi_i (your policy_evaluation)",
+                 "improve:  pi_i+1 = greedy in Q_i (your q_from_v, greedy_policy)", "pi_0 = uniform random")
     policy = np.full((mdp.n_states, mdp.n_actions), 1.0 / mdp.n_actions)
-    values_at_start = []
+    values_at_start, values, policies = [], [], []
     for i in range(MAX_ITERATIONS):
         V = np.asarray(dp.policy_evaluation(mdp, policy), dtype=float)
         Q = np.asarray(dp.q_from_v(mdp, V), dtype=float)
         improved = np.asarray(dp.greedy_policy(Q), dtype=float)
         gain = float(np.max(np.sum(improved * Q, axis=1) - V))
         values_at_start.append(float(np.dot(mdp.initial, V)))
+        values.append(V)
+        policies.append(policy)
         session.print(textviz.side_by_side([textviz.value_grid(mdp, V, f"V of pi_{i}"),
                                             textviz.policy_grid(mdp, policy, f"pi_{i}"),
                                             textviz.policy_grid(mdp, improved, f"pi_{i + 1} = greedy")]),
@@ -58,8 +56,6 @@ def run(args, implementation, session) -> int:
                   "", f"max |V (this view) - V (policy_iteration)| = {format_error(float(np.max(np.abs(V - V_star))))}")
     if args.plot:
         from course_rl.demos import figures
-        figures.curves_figure(args.plot, f"Policy iteration on {args.env}", "iteration i",
-                              "start value sum_s initial(s) V_pi_i(s)",
-                              [("value of pi_i", np.arange(len(values_at_start)), values_at_start, None)])
+        figures.policy_iteration_figure(args.plot, mdp, values, policies, values_at_start)
         session.print(f"Wrote {args.plot}")
     return 0

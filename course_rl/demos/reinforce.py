@@ -55,11 +55,7 @@ def run(args, implementation, session) -> int:
                                 [[mdp.state_names[s]] + [f"{p:.2f}" for p in policies[label][s]] for s in live]))
     if args.plot:
         from course_rl.demos import figures
-        window = max(1, args.episodes // 30)
-        kernel = np.ones(window) / window
-        series = [(label, np.arange(args.episodes - window + 1) + window,
-                   np.convolve(c.mean(axis=0), kernel, mode="valid"), None) for label, c in curves.items()]
-        figures.curves_figure(args.plot, f"REINFORCE on {args.env} ({args.runs} runs, moving average)",
-                              "episode", "return", series)
+        figures.reinforce_figure(args.plot, mdp, curves, policies[label], label,
+                                 window=max(1, args.episodes // 30), runs=args.runs)
         session.print("", f"Wrote {args.plot}")
     return 0

@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from course_rl import textviz
-from course_rl.demos.common import DemoError, format_error, make_mdp
+from course_rl.demos.common import DemoError, catalog_mdp, format_error, print_header
 
 OPTIONS = ("impl", "env", "gamma", "step", "plot")
 DEFAULTS = {"env": "Gridworld5x5-v0"}
@@ -23,18 +23,14 @@ SHOWN = (1, 2, 3, 4, 5, 10, 20, 50, 100, 200, 500, 1000)
 
 
 def run(args, implementation, session) -> int:
-    try:
-        mdp = make_mdp(args.env, args.gamma)
-    except ValueError as problem:
-        raise DemoError(f"--gamma {args.gamma}: {problem}") from None
+    mdp = catalog_mdp(args.env, args.gamma)
     dp = implementation.module("dp")
-    session.print(textviz.rule(f"Value iteration on {args.env}, gamma = {mdp.gamma:g}"),
-                  f"Implementation: {implementation.describe()}",
-                  "V_k+1(s) = max_a [r(s,a) + gamma sum_s' p(s'|s,a) V_k(s')],  V_0 = 0",
-                  "(each iteration: your q_from_v and greedy_policy)", "")
+    print_header(session, f"Value iteration on {args.env}, gamma = {mdp.gamma:g}", implementation,
+                 "V_k+1(s) = max_a [r(s,a) + gamma sum_s' p(s'|s,a) V_k(s')],  V_0 = 0",
+                 "(each iteration: your q_from_v and greedy_policy)")
     V = np.zeros(mdp.n_states)
     previous = None
-    rows, history = [], []
+    rows, history, snapshots = [], [], []
     for k in range(1, MAX_ITERATIONS + 1):
         Q = np.asarray(dp.q_from_v(mdp, V), dtype=float)
         greedy = np.asarray(dp.greedy_policy(Q), dtype=float)
@@ -44,6 +40,8 @@ def run(args, implementation, session) -> int:
         V, previous = V_new, greedy
         history.append(change)
         done = change < TOL
+        if k in DRAWN:
+            snapshots.append((f"V_{k}", V))
         if k in SHOWN or done:
             rows.append([k, format_error(change), changed])
             if k in DRAWN or session.step:
@@ -63,8 +61,6 @@ def run(args, implementation, session) -> int:
                   "", f"max |V_k - V*| after {k} iterations of the view: {format_error(float(np.max(np.abs(V - V_star))))}")
     if args.plot:
         from course_rl.demos import figures
-        figures.curves_figure(args.plot, f"Value iteration on {args.env}", "iteration k", "max |V_k+1 - V_k|",
-                              [("change per iteration", np.arange(1, len(history) + 1), np.maximum(history, 1e-16), None)],
-                              logy=True)
+        figures.value_iteration_figure(args.plot, mdp, snapshots, V_star, pi_star, history)
         session.print(f"Wrote {args.plot}")
     return 0
