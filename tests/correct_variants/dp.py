@@ -1,0 +1,237 @@
+# CORRECT VARIANT (tests/correct_variants/make_variants.py): other sampling, same contract.
+"""Dynamic programming: evaluate and improve policies with the model in hand.
+
+Conventions
+-----------
+* ``mdp`` is a ``course_rl.TabularMDP``: ``mdp.P[s, a, s'] = p(s'|s, a)`` (S, A, S),
+  ``mdp.R[s, a] = r(s, a)`` (S, A), ``mdp.gamma``, ``mdp.terminal`` (S,) bool.
+* ``policy`` is an array (S, A) with ``policy[s, a] = pi(a|s)`` (rows sum to 1);
+  ``V`` is (S,) and ``Q`` is (S, A).
+* Terminal states are absorbing with zero reward, so ``V(t) = 0`` and
+  ``Q(t, a) = 0``.  The functions here *mask* them: whatever value a terminal
+  state holds in an input ``V``, it counts as 0 and is returned as 0.  That is
+  what makes gamma = 1 usable on episodic problems.
+
+The math (the lecture's notation)
+---------------------------------
+The value of a policy is the expected discounted return from each state,
+V_pi(s) = E_pi[ sum_t gamma^t r_t | s_0 = s ].  It is the unique fixed point of
+the Bellman expectation operator T_pi:
+
+    (T_pi V)(s) = sum_a pi(a|s) [ r(s,a) + gamma sum_s' p(s'|s,a) V(s') ]
+
+With the one-step look-ahead ``q_from_v``,
+
+    Q(s,a) = r(s,a) + gamma sum_s' p(s'|s,a) V(s'),
+
+a sweep is just (T_pi V)(s) = sum_a pi(a|s) Q(s,a).  In numpy the sum over s' is
+one tensor contraction of P with V: ``np.einsum("sat,t->sa", P, V)``, i.e.
+``np.tensordot(P, V, axes=1)``, all states at once ("synchronous").
+
+* Policy evaluation iterates V_{k+1} = T_pi V_k from V_0 = 0.  For gamma < 1, T_pi
+  is a gamma-contraction in the max norm, so V_k -> V_pi geometrically and
+  ||V_k - V_pi|| <= gamma/(1-gamma) ||V_k - V_{k-1}||.  We stop when the last
+  sweep changed no state by tol or more.
+* The Bellman optimality operator replaces the average over actions by a max:
+  (T* V)(s) = max_a Q(s,a).  Value iteration iterates it; V_k -> V*.
+* Greedy improvement: pi'(s) = argmax_a Q_pi(s,a) is at least as good as pi in
+  every state (policy improvement theorem).  Policy iteration alternates
+  evaluation and greedy improvement until the policy no longer changes; a
+  policy that is greedy with respect to its own value is optimal.
+
+In the exercises, each function body raises NotImplementedError until you write
+it; ``course-rl check`` tells you how far you are.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+#: Safety net for policy_evaluation / value_iteration: with gamma = 1 a policy
+#: that never reaches a terminal state can have infinite value, and the sweeps
+#: would never settle.  Past this many sweeps we stop with an error instead.
+MAX_SWEEPS = 100_000
+
+
+def _check_policy(mdp, policy) -> np.ndarray:
+    """Return ``policy`` as a float array (S, A), or raise ValueError saying what is wrong."""
+    policy = np.asarray(policy, dtype=float)
+    if policy.shape != (mdp.n_states, mdp.n_actions):
+        raise ValueError(f"policy must have shape (S, A) = {(mdp.n_states, mdp.n_actions)}; got {policy.shape}")
+    if not np.all(np.isfinite(policy)) or (policy < 0).any() or not np.allclose(policy.sum(axis=1), 1.0, atol=1e-8):
+        raise ValueError("policy rows must be probability distributions pi(.|s) (non-negative, summing to 1)")
+    return policy
+
+
+def _check_values(mdp, V) -> np.ndarray:
+    V = np.asarray(V, dtype=float)
+    if V.shape != (mdp.n_states,):
+        raise ValueError(f"V must have shape (S,) = ({mdp.n_states},); got {V.shape}")
+    return V
+
+
+def bellman_expectation_backup(mdp, policy, V):
+    """One synchronous sweep of the Bellman expectation operator; returns a new array.
+
+        V_new(s) = sum_a pi(a|s) [ r(s,a) + gamma sum_s' p(s'|s,a) V(s') ]
+
+    Every state is backed up from the *old* ``V`` (which is not modified);
+    terminal states count as 0 in ``V`` and get V_new = 0.
+    """
+    policy = _check_policy(mdp, policy)
+    V = _check_values(mdp, V)
+    ### BEGIN SOLUTION: V_new(s) = sum_a pi(a|s) [r(s,a) + gamma sum_s' p(s'|s,a) V(s')], terminal states 0 (hint: q_from_v)
+    Q = q_from_v(mdp, V)
+    V_new = np.sum(policy * Q, axis=1)
+    V_new[mdp.terminal] = 0.0
+    return V_new
+    ### END SOLUTION
+
+
+def policy_evaluation(mdp, policy, tol=1e-8):
+    """V_pi by repeated sweeps from V = 0, until the largest change is below ``tol``.
+
+    Stops at the first k with max_s |V_{k+1}(s) - V_k(s)| < tol and returns
+    V_{k+1}.  (For gamma < 1 its error is at most tol * gamma / (1 - gamma).)
+
+    Each sweep is ``bellman_expectation_backup``; written with the policy's
+    own tables it is one (S, S) matrix-vector product,
+
+        V <- r_pi + gamma P_pi V,   P_pi[s, s'] = sum_a pi(a|s) p(s'|s,a),  r_pi(s) = sum_a pi(a|s) r(s,a),
+
+    which is A times cheaper than recomputing Q.  Zeroing the columns of the
+    terminal states in P_pi is the "V(terminal) = 0" mask.
+
+    Raises RuntimeError if the sweeps have not settled after MAX_SWEEPS (with
+    gamma = 1: a policy that does not reach a terminal state).
+    """
+    policy = _check_policy(mdp, policy)
+    if not tol > 0:
+        raise ValueError(f"tol must be positive; got {tol}")
+    ### BEGIN SOLUTION: from V = 0, repeat the sweep V_new = r_pi + gamma P_pi V (= bellman_expectation_backup) until max |V_new - V| < tol
+    P_pi = np.einsum("sa,sat->st", policy, mdp.P)
+    P_pi[:, mdp.terminal] = 0.0  # V(terminal) = 0
+    r_pi = np.sum(policy * mdp.R, axis=1)
+    V = np.zeros(mdp.n_states)
+    for _ in range(MAX_SWEEPS):
+        V_new = r_pi + mdp.gamma * (P_pi @ V)
+        if np.max(np.abs(V_new - V)) < tol:
+            return V_new
+        V = V_new
+    raise RuntimeError(f"policy_evaluation did not converge in {MAX_SWEEPS} sweeps (gamma = 1 and a policy that never ends?)")
+    ### END SOLUTION
+
+
+def q_from_v(mdp, V):
+    """One-step look-ahead: Q(s,a) = r(s,a) + gamma sum_s' p(s'|s,a) V(s').
+
+    Terminal states count as 0 in ``V``; Q(t, a) = 0 for a terminal state t.
+    Returns a new (S, A) array.
+    """
+    V = _check_values(mdp, V)
+    ### BEGIN SOLUTION: Q(s,a) = r(s,a) + gamma sum_s' p(s'|s,a) V(s') with V = 0 on terminal states (one tensordot/einsum of mdp.P with V)
+    V_next = np.where(mdp.terminal, 0.0, V)  # V(terminal) = 0 by definition
+    # sum_s' p(s'|s,a) V(s') for all (s, a) at once: contract P's last axis with V,
+    # the same as np.einsum("sat,t->sa", P, V) but done as one BLAS matrix-vector product.
+    Q = mdp.R + mdp.gamma * np.tensordot(mdp.P, V_next, axes=1)
+    Q[mdp.terminal] = 0.0
+    return Q
+    ### END SOLUTION
+
+
+def greedy_policy(Q):
+    """The deterministic policy pi(s) = argmax_a Q(s,a) as a one-hot (S, A) array.
+
+    Ties go to the lowest action index (exact ties; what ``np.argmax`` does).
+    """
+    Q = np.asarray(Q, dtype=float)
+    if Q.ndim != 2:
+        raise ValueError(f"Q must have shape (S, A); got {Q.shape}")
+    ### BEGIN SOLUTION: one-hot (S, A) array with a 1 at argmax_a Q[s, a] in each row (ties: lowest index)
+    policy = np.zeros_like(Q)
+    policy[np.arange(Q.shape[0]), np.argmax(Q, axis=1)] = 1.0
+    return policy
+    ### END SOLUTION
+
+
+def value_iteration(mdp, tol=1e-8):
+    """V* and a greedy optimal policy by iterating V <- max_a Q(s,a) from V = 0.
+
+    Stops at the first sweep that changes no state by ``tol`` or more (then
+    ||V - V*|| <= tol * gamma / (1 - gamma) for gamma < 1), and returns that
+    V together with ``greedy_policy(q_from_v(mdp, V))``.
+    """
+    if not tol > 0:
+        raise ValueError(f"tol must be positive; got {tol}")
+    ### BEGIN SOLUTION: from V = 0, repeat V = max_a q_from_v(mdp, V) until max |V_new - V| < tol; return V, greedy_policy(q_from_v(mdp, V))
+    V = np.zeros(mdp.n_states)
+    for _ in range(MAX_SWEEPS):
+        V_new = q_from_v(mdp, V).max(axis=1)
+        if np.max(np.abs(V_new - V)) < tol:
+            Q = q_from_v(mdp, V_new)
+            best = Q.shape[1] - 1 - np.argmax(Q[:, ::-1], axis=1)
+            return V_new, np.eye(Q.shape[1])[best]
+        V = V_new
+    raise RuntimeError(f"value_iteration did not converge in {MAX_SWEEPS} sweeps")
+    ### END SOLUTION
+
+
+def exact_policy_evaluation(mdp, policy):
+    """V_pi exactly, by solving the Bellman equation as a linear system.
+
+    On the non-terminal states N, V = r_pi + gamma P_pi V with
+    P_pi[s, s'] = sum_a pi(a|s) p(s'|s,a) and r_pi(s) = sum_a pi(a|s) r(s,a), i.e.
+
+        (I - gamma P_pi[N, N]) V[N] = r_pi[N],        V = 0 on terminal states.
+
+    One ``np.linalg.solve`` (cost ~S^3) instead of many sweeps: much faster when
+    gamma P_pi contracts slowly (gamma = 1 and long episodes, as for the random
+    policy on cliff walking, whose sweeps need ~2e5 iterations).  With gamma = 1
+    the system is singular when the policy can loop forever without reaching a
+    terminal state; that is a ValueError.
+    """
+    policy = _check_policy(mdp, policy)
+    ### BEGIN SOLUTION: build P_pi = einsum("sa,sat->st", policy, P) and r_pi; solve (I - gamma P_pi) V = r_pi on the non-terminal states; V = 0 on terminal ones
+    live = ~mdp.terminal
+    P_pi = np.einsum("sa,sat->st", policy, mdp.P)
+    r_pi = np.sum(policy * mdp.R, axis=1)
+    A = np.eye(int(live.sum())) - mdp.gamma * P_pi[np.ix_(live, live)]
+    V = np.zeros(mdp.n_states)
+    try:
+        V[live] = np.linalg.solve(A, r_pi[live])
+    except np.linalg.LinAlgError:
+        raise ValueError("the Bellman equation of this policy is singular: with gamma = 1 it can loop forever "
+                         "without reaching a terminal state") from None
+    return V
+    ### END SOLUTION
+
+
+def policy_iteration(mdp):
+    """Optimal (V, policy) by policy iteration from the uniform random policy.
+
+    Repeat: V = V_pi (``exact_policy_evaluation``); policy' = greedy in
+    q_from_v(mdp, V); until policy' == policy (the policy is stable).  Returns
+    the last V and the (deterministic, one-hot) policy.  (Iterative
+    ``policy_evaluation`` works too, but can need 1e5+ sweeps for the uniform
+    policy when gamma = 1.)
+
+    Why the tie rule below: V carries round-off, so two equally good actions
+    can swap order from one evaluation to the next and the loop would never
+    see a stable policy.  The current action is therefore kept whenever it is
+    within ``1e-9 * (1 + |Q|)`` of the best one.
+    """
+    ### BEGIN SOLUTION: start from the uniform policy; V = exact_policy_evaluation, improve greedily (keep the old action when it is as good, up to round-off); stop when the policy is stable
+    policy = np.full((mdp.n_states, mdp.n_actions), 1.0 / mdp.n_actions)
+    while True:
+        V = exact_policy_evaluation(mdp, policy)
+        Q = q_from_v(mdp, V)
+        new_policy = greedy_policy(Q)
+        is_deterministic = policy.max(axis=1) == 1.0
+        current_value = np.sum(policy * Q, axis=1)
+        best_value = Q.max(axis=1)
+        keep = is_deterministic & (current_value >= best_value - 1e-9 * (1.0 + np.abs(best_value)))
+        new_policy[keep] = policy[keep]
+        if np.array_equal(new_policy, policy):
+            return V, policy
+        policy = new_policy
+    ### END SOLUTION

@@ -1,0 +1,129 @@
+# CORRECT VARIANT (tests/correct_variants/make_variants.py): other sampling, same contract.
+"""Monte Carlo policy evaluation: estimate V_pi from sampled episodes, no model.
+
+Conventions
+-----------
+* ``env`` is any ``gymnasium.Env`` with ``Discrete`` observation and action
+  spaces (ours, or Gymnasium's FrozenLake-v1 / CliffWalking-v1 unchanged).  The
+  caller seeds it once (``env.reset(seed=...)``); every episode here starts
+  with a plain ``env.reset()``, so a seeded env gives a reproducible stream.
+* ``policy`` is an array (S, A), ``policy[s, a] = pi(a|s)``; ``V`` is (S,).
+* ``rng`` is a ``numpy.random.Generator``: the agent's only randomness (the
+  action draws).  Never the global ``np.random`` or ``random``.
+* An episode ends when ``env.step`` says ``terminated`` (a terminal state: its
+  value is 0) or ``truncated`` (a time limit), or after ``max_steps`` steps.
+* Terminal states are never updated, so they keep V = 0; so do states no
+  episode visits.
+
+The math (the lecture's notation)
+---------------------------------
+An episode xi = (s_0, a_0, r_0, s_1, a_1, r_1, ..., s_{T-1}, a_{T-1}, r_{T-1})
+has the discounted reward-to-go from each time t
+
+    G_t = R_>=t = sum_{k=0}^{T-1-t} gamma^k r_{t+k},      G_t = r_t + gamma G_{t+1},
+
+(computed backwards from G_T = 0 in one pass), and R(xi) = G_0.  Since
+V_pi(s) = E_pi[G_t | s_t = s], the average of the G_t observed in s converges
+to V_pi(s) (law of large numbers).  The lecture's "version 2" updates after each
+episode, for t = 0, 1, ..., T-1 in that order:
+
+* every-visit: every t counts; first-visit: only the first t with s_t = s in
+  the episode (then the samples of one state are i.i.d. across episodes);
+* sample average (``alpha=None``): N(s) += 1; V(s) += (G_t - V(s)) / N(s),
+  which is exactly the running mean of the returns seen so far;
+* constant step (``alpha``): V(s) += alpha (G_t - V(s)), an exponentially
+  weighted mean that forgets old episodes (useful when pi changes).
+
+In the exercises, each function body raises NotImplementedError until you write
+it; ``course-rl check`` tells you how far you are.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def _check_policy_for_env(env, policy) -> np.ndarray:
+    """``policy`` as a float (S, A) array matching the env's spaces, or ValueError."""
+    n_states, n_actions = int(env.observation_space.n), int(env.action_space.n)
+    policy = np.asarray(policy, dtype=float)
+    if policy.shape != (n_states, n_actions):
+        raise ValueError(f"policy must have shape (S, A) = {(n_states, n_actions)} for this env; got {policy.shape}")
+    if not np.all(np.isfinite(policy)) or (policy < 0).any() or not np.allclose(policy.sum(axis=1), 1.0, atol=1e-8):
+        raise ValueError("policy rows must be probability distributions pi(.|s) (non-negative, summing to 1)")
+    return policy
+
+
+def discounted_returns(rewards, gamma):
+    """G_t = R_>=t = sum_k gamma^k r_{t+k} for every t, as a float array of len(rewards).
+
+    One backward pass: G_{T-1} = r_{T-1}, G_t = r_t + gamma G_{t+1}.
+    """
+    rewards = np.asarray(rewards, dtype=float)
+    if rewards.ndim != 1:
+        raise ValueError(f"rewards must be a 1-D sequence; got shape {rewards.shape}")
+    ### BEGIN SOLUTION: work backwards from the end: G[T-1] = r[T-1], G[t] = r[t] + gamma * G[t+1]
+    G = np.zeros(len(rewards))
+    future = 0.0
+    for t in reversed(range(len(rewards))):
+        future = rewards[t] + gamma * future
+        G[t] = future
+    return G
+    ### END SOLUTION
+
+
+def generate_episode(env, policy, rng, max_steps=None):
+    """Run one episode of ``policy``: ``(states, actions, rewards)``, arrays of one length T.
+
+    Starts with ``env.reset()``; at each step draws a_t ~ pi(.|s_t) with
+    ``rng.choice(A, p=policy[s_t])``, records (s_t, a_t, r_t) and stops when the
+    env says ``terminated`` or ``truncated``, or after ``max_steps`` steps.
+    The terminal state itself is not recorded (nothing happens there).
+    """
+    policy = _check_policy_for_env(env, policy)
+    if max_steps is not None and max_steps < 0:
+        raise ValueError(f"max_steps must be None or >= 0; got {max_steps}")
+    n_actions = policy.shape[1]
+    ### BEGIN SOLUTION: reset, then step with a = rng.choice(n_actions, p=policy[s]) recording (s, a, r) until terminated, truncated or max_steps
+    states, actions, rewards = [], [], []
+    s, _ = env.reset()
+    while max_steps is None or len(states) < max_steps:
+        a = int(min(np.searchsorted(np.cumsum(policy[s]), rng.random() * np.sum(policy[s]), side='right'), n_actions - 1))
+        s_next, r, terminated, truncated, _ = env.step(a)
+        states.append(s)
+        actions.append(a)
+        rewards.append(r)
+        if terminated or truncated:
+            break
+        s = s_next
+    return np.array(states, dtype=int), np.array(actions, dtype=int), np.array(rewards, dtype=float)
+    ### END SOLUTION
+
+
+def mc_policy_evaluation(env, policy, gamma, num_episodes, rng, first_visit=True, alpha=None):
+    """Monte Carlo estimate of V_pi from ``num_episodes`` episodes (the lecture's version 2).
+
+    After each episode, for t = 0..T-1 in order (first visits only if
+    ``first_visit``): with ``alpha=None`` the sample average
+    V(s_t) += (G_t - V(s_t)) / N(s_t), else V(s_t) += alpha (G_t - V(s_t)).
+    Unvisited states keep V = 0.
+    """
+    policy = _check_policy_for_env(env, policy)
+    if num_episodes < 0:
+        raise ValueError(f"num_episodes must be >= 0; got {num_episodes}")
+    ### BEGIN SOLUTION: for each episode: generate_episode, G = discounted_returns(rewards, gamma), then move V(s_t) towards G_t (first visits only if first_visit; step 1/N(s) or alpha)
+    V = np.zeros(policy.shape[0])
+    visits = np.zeros(policy.shape[0], dtype=int)  # N(s), for the sample average
+    for _ in range(num_episodes):
+        states, _, rewards = generate_episode(env, policy, rng)
+        G = discounted_returns(rewards, gamma)
+        seen = set()
+        for t, s in enumerate(states):
+            if first_visit and s in seen:
+                continue
+            seen.add(s)
+            visits[s] += 1
+            step = 1.0 / visits[s] if alpha is None else alpha
+            V[s] += step * (G[t] - V[s])
+    return V
+    ### END SOLUTION

@@ -1,0 +1,156 @@
+# CORRECT VARIANT (tests/correct_variants/make_variants.py): other sampling, same contract.
+"""Control with exploration: Q-learning (off-policy) and SARSA (on-policy).
+
+Conventions
+-----------
+* ``env`` is any ``gymnasium.Env`` with ``Discrete`` observation and action
+  spaces (ours, or Gymnasium's FrozenLake-v1 / CliffWalking-v1 unchanged).  The
+  caller seeds it once (``env.reset(seed=...)``); every episode here starts
+  with a plain ``env.reset()``.
+* ``Q`` is an array (S, A); it starts at 0.  Terminal states are never
+  updated, so Q(terminal, .) stays 0.
+* ``rng`` is a ``numpy.random.Generator``: the agent's only randomness
+  (exploration and tie-breaking).
+* Bootstrap on truncation, never on termination: ``terminated`` means s' is
+  terminal (its value is 0, the target is r alone); ``truncated`` (a time
+  limit) does not, and the target still uses Q(s', .).
+* ``episode_returns[i]`` is the undiscounted sum of the rewards of episode i
+  (what the agent earned while learning, "online" performance).
+
+The math (the lecture's notation)
+---------------------------------
+Exploration.  epsilon-greedy: with probability epsilon an action uniformly at
+random among all A, else a greedy action argmax_a Q(s,a) (ties broken
+uniformly at random, so that an all-zero Q does not always pick action 0).
+Boltzmann (softmax): pi(a|s) = exp(beta Q(s,a)) / sum_b exp(beta Q(s,b)),
+computed after subtracting max_b beta Q(s,b) so that exp never overflows.
+
+Both algorithms move Q(s,a) towards a bootstrapped target with step alpha:
+
+    delta = target - Q(s,a),    Q(s,a) <- Q(s,a) + alpha delta
+
+* Q-learning (off-policy): target = r + gamma max_a' Q(s',a').  It learns Q* (the
+  value of the greedy policy) whatever the behaviour, as long as every pair
+  keeps being tried.
+* SARSA (on-policy): target = r + gamma Q(s',a') with a' the action the
+  behaviour policy actually takes next.  It learns the value of the
+  epsilon-greedy policy it follows, exploration included.
+
+On cliff walking (Sutton & Barto, Example 6.6) this is visible: Q-learning's
+greedy path runs along the cliff edge (optimal, but its epsilon-greedy
+behaviour falls off now and then), SARSA's goes around, further from the
+edge, and SARSA earns more per episode while learning.
+
+In the exercises, each function body raises NotImplementedError until you write
+it; ``course-rl check`` tells you how far you are.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def _spaces(env) -> tuple[int, int]:
+    try:
+        return int(env.observation_space.n), int(env.action_space.n)
+    except AttributeError:
+        raise ValueError("env must have Discrete observation and action spaces") from None
+
+
+def epsilon_greedy(q_values, epsilon, rng):
+    """An action index: uniform over all actions with probability epsilon, else greedy.
+
+    Greedy ties are broken uniformly at random.  Draws: ``rng.random()`` decides
+    explore/exploit, then one ``rng.integers`` picks the action.
+    """
+    q_values = np.asarray(q_values, dtype=float)
+    if not 0.0 <= epsilon <= 1.0:
+        raise ValueError(f"epsilon must be in [0, 1]; got {epsilon}")
+    ### BEGIN SOLUTION: if rng.random() < epsilon: a uniformly random action; else a uniformly random one among the argmax ties
+    best_actions = np.flatnonzero(q_values == q_values.max())
+    greedy = int(rng.permutation(best_actions)[0])
+    explore = rng.random() < epsilon
+    return int(rng.choice(len(q_values))) if explore else greedy
+    ### END SOLUTION
+
+
+def boltzmann(q_values, beta, rng):
+    """An action index drawn from softmax(beta * q_values), stable for large values."""
+    q_values = np.asarray(q_values, dtype=float)
+    ### BEGIN SOLUTION: z = beta * q; subtract max(z) before exp; p = exp(z) / sum; return rng.choice(len(q), p=p)
+    z = beta * q_values
+    z = z - z.max()  # exp(z) <= 1: no overflow; the shift cancels in the ratio
+    p = np.exp(z)
+    p /= p.sum()
+    n_actions = len(q_values)
+    return int(np.argmax(np.where(p > 0, np.log(np.maximum(p, 1e-300)), -np.inf) + rng.gumbel(size=n_actions)))
+    ### END SOLUTION
+
+
+def q_learning_update(Q, s, a, r, s_next, terminated, alpha, gamma):
+    """One Q-learning step, in place: target r + gamma max_a' Q(s',a') (r if terminated); returns delta."""
+    ### BEGIN SOLUTION: target = r (+ gamma * max(Q[s_next]) unless terminated); delta = target - Q[s, a]; Q[s, a] += alpha * delta; return delta
+    target = r if terminated else r + gamma * np.max(Q[s_next])
+    delta = target - Q[s, a]
+    Q[s, a] += alpha * delta
+    return float(delta)
+    ### END SOLUTION
+
+
+def sarsa_update(Q, s, a, r, s_next, a_next, terminated, alpha, gamma):
+    """One SARSA step, in place: target r + gamma Q(s',a') (r if terminated); returns delta."""
+    ### BEGIN SOLUTION: target = r (+ gamma * Q[s_next, a_next] unless terminated); delta = target - Q[s, a]; Q[s, a] += alpha * delta; return delta
+    target = r if terminated else r + gamma * Q[s_next, a_next]
+    delta = target - Q[s, a]
+    Q[s, a] += alpha * delta
+    return float(delta)
+    ### END SOLUTION
+
+
+def q_learning(env, gamma, alpha, epsilon, num_episodes, rng):
+    """Q-learning with epsilon-greedy behaviour: ``(Q, episode_returns)``.
+
+    Q starts at 0.  Each step: a = epsilon_greedy(Q[s]), step, q_learning_update.
+    """
+    n_states, n_actions = _spaces(env)
+    ### BEGIN SOLUTION: Q = 0; per episode: reset; loop a = epsilon_greedy(Q[s], epsilon, rng), step, q_learning_update, add r to the episode's return, until terminated or truncated
+    Q = np.zeros((n_states, n_actions))
+    episode_returns = np.zeros(num_episodes)
+    for episode in range(num_episodes):
+        s, _ = env.reset()
+        while True:
+            a = epsilon_greedy(Q[s], epsilon, rng)
+            s_next, r, terminated, truncated, _ = env.step(a)
+            q_learning_update(Q, s, a, r, s_next, terminated, alpha, gamma)
+            episode_returns[episode] += r
+            if terminated or truncated:
+                break
+            s = s_next
+    return Q, episode_returns
+    ### END SOLUTION
+
+
+def sarsa(env, gamma, alpha, epsilon, num_episodes, rng):
+    """SARSA with epsilon-greedy behaviour: ``(Q, episode_returns)``.
+
+    Q starts at 0.  a is chosen before the step; after it, a' = epsilon_greedy(Q[s'])
+    (not drawn when s' is terminal), sarsa_update(Q, s, a, r, s', a'), then (s, a) = (s', a').
+    """
+    n_states, n_actions = _spaces(env)
+    ### BEGIN SOLUTION: Q = 0; per episode: reset, a = epsilon_greedy(Q[s]); loop: step, a_next = epsilon_greedy(Q[s_next]) unless terminated, sarsa_update, (s, a) = (s_next, a_next)
+    Q = np.zeros((n_states, n_actions))
+    episode_returns = np.zeros(num_episodes)
+    for episode in range(num_episodes):
+        s, _ = env.reset()
+        a = epsilon_greedy(Q[s], epsilon, rng)
+        while True:
+            s_next, r, terminated, truncated, _ = env.step(a)
+            # a' is the action the behaviour will really take next (no a' after a terminal state).
+            a_next = 0 if terminated else epsilon_greedy(Q[s_next], epsilon, rng)
+            sarsa_update(Q, s, a, r, s_next, a_next, terminated, alpha, gamma)
+            episode_returns[episode] += r
+            if terminated or truncated:
+                break
+            s, a = s_next, a_next
+    return Q, episode_returns
+    ### END SOLUTION

@@ -1,0 +1,90 @@
+# CORRECT VARIANT (tests/correct_variants/make_variants.py): other sampling, same contract.
+"""Temporal-difference learning: TD(0) policy evaluation, updating after every step.
+
+Conventions
+-----------
+* ``env`` is any ``gymnasium.Env`` with ``Discrete`` observation and action
+  spaces (ours, or Gymnasium's FrozenLake-v1 / CliffWalking-v1 unchanged).  The
+  caller seeds it once (``env.reset(seed=...)``); every episode here starts
+  with a plain ``env.reset()``.
+* ``policy`` is an array (S, A), ``policy[s, a] = pi(a|s)``; ``V`` is (S,).
+* ``rng`` is a ``numpy.random.Generator``: the agent's only randomness (the
+  action draws, a_t = ``rng.choice(A, p=policy[s_t])``).
+* Bootstrap on truncation, never on termination: ``terminated`` means s' is
+  terminal and V(s') = 0, so the target is r alone; ``truncated`` (a time
+  limit) says nothing about s', so the target still uses V(s').
+* Terminal states are never updated: they keep V = 0.
+
+The math (the lecture's notation)
+---------------------------------
+Monte Carlo moves V(s_t) towards the sampled return G_t, which needs the end of
+the episode.  TD(0) replaces G_t by the one-step *bootstrapped* target
+
+    r_t + gamma V(s_{t+1})        (just r_t if s_{t+1} is terminal),
+
+an unbiased estimate of V_pi(s_t) once V = V_pi, since
+V_pi(s) = E_pi[r_t + gamma V_pi(s_{t+1}) | s_t = s] (the Bellman equation).  With
+the TD error
+
+    delta_t = r_t + gamma V(s_{t+1}) - V(s_t),
+
+the update is V(s_t) <- V(s_t) + alpha delta_t, done online after every step.
+With a constant alpha, V keeps fluctuating around V_pi (variance of order
+alpha); decreasing alpha (sum alpha = inf, sum alpha^2 < inf) converges.
+
+In the exercises, each function body raises NotImplementedError until you write
+it; ``course-rl check`` tells you how far you are.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def _check_policy_for_env(env, policy) -> np.ndarray:
+    """``policy`` as a float (S, A) array matching the env's spaces, or ValueError."""
+    n_states, n_actions = int(env.observation_space.n), int(env.action_space.n)
+    policy = np.asarray(policy, dtype=float)
+    if policy.shape != (n_states, n_actions):
+        raise ValueError(f"policy must have shape (S, A) = {(n_states, n_actions)} for this env; got {policy.shape}")
+    if not np.all(np.isfinite(policy)) or (policy < 0).any() or not np.allclose(policy.sum(axis=1), 1.0, atol=1e-8):
+        raise ValueError("policy rows must be probability distributions pi(.|s) (non-negative, summing to 1)")
+    return policy
+
+
+def td0_update(V, s, r, s_next, terminated, alpha, gamma):
+    """One TD(0) step, in place: V[s] += alpha * delta; returns delta.
+
+        delta = r + gamma V(s_next) - V(s)      (delta = r - V(s) if terminated)
+    """
+    ### BEGIN SOLUTION: target = r (+ gamma * V[s_next] unless terminated); delta = target - V[s]; V[s] += alpha * delta; return delta
+    target = r if terminated else r + gamma * V[s_next]
+    delta = target - V[s]
+    V[s] += alpha * delta
+    return float(delta)
+    ### END SOLUTION
+
+
+def td0_policy_evaluation(env, policy, gamma, alpha, num_episodes, rng):
+    """TD(0) estimate of V_pi from ``num_episodes`` episodes, starting from V = 0.
+
+    Each episode: s = env.reset(); repeat a ~ pi(.|s) (``rng.choice``), step,
+    ``td0_update``, until terminated or truncated.
+    """
+    policy = _check_policy_for_env(env, policy)
+    if num_episodes < 0:
+        raise ValueError(f"num_episodes must be >= 0; got {num_episodes}")
+    n_actions = policy.shape[1]
+    ### BEGIN SOLUTION: V = 0; per episode: reset, then a = rng.choice(n_actions, p=policy[s]), step, td0_update(V, s, r, s_next, terminated, alpha, gamma) until terminated or truncated
+    V = np.zeros(policy.shape[0])
+    for _ in range(num_episodes):
+        s, _ = env.reset()
+        while True:
+            a = int(np.argmax(np.where(policy[s] > 0, np.log(np.maximum(policy[s], 1e-300)), -np.inf) + rng.gumbel(size=n_actions)))
+            s_next, r, terminated, truncated, _ = env.step(a)
+            td0_update(V, s, r, s_next, terminated, alpha, gamma)
+            if terminated or truncated:
+                break
+            s = s_next
+    return V
+    ### END SOLUTION

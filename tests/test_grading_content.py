@@ -1,0 +1,77 @@
+"""What the grader's tests catch: reference full marks, stubs zero, every buggy variant loses points and is named.
+
+Runs the real ``course-rl check`` (child workers and all) on solutions/,
+exercises/, tests/correct_variants/ (correct code that samples differently)
+and each one-mistake variant in tests/buggy/<module>/<variant>.py (written by
+tests/buggy/make_buggy.py, which records the catalog name each variant's
+feedback should give).  A few grading seeds only: the 200-seed calibration is
+benchmarks/calibrate_grader.py.
+"""
+
+from __future__ import annotations
+
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "tests" / "buggy"))
+from make_buggy import VARIANTS  # noqa: E402
+
+MODULES = ("dp", "mc", "td", "q_learning", "reinforce")
+COURSE_RL = str(Path(sys.executable).with_name("course-rl"))
+
+
+def check(path, *modules, seed=None) -> tuple[int, str]:
+    cmd = [COURSE_RL, "check", *modules, "--path", str(path)]
+    if seed is not None:
+        cmd += ["--seed", str(seed)]
+    proc = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, timeout=300)
+    return proc.returncode, proc.stdout + proc.stderr
+
+
+def points(output: str) -> dict[str, tuple[int, int]]:
+    return {m: (int(a), int(b)) for m, a, b in re.findall(r"^[ \t]+(\w+): (\d+)/(\d+) points", output, re.M)}
+
+
+@pytest.mark.parametrize("seed", [None, 987654321])
+def test_reference_gets_full_marks(seed):
+    code, out = check("solutions", seed=seed)
+    got = points(out)
+    assert set(got) == set(MODULES), out
+    assert all(a == b for a, b in got.values()), out
+    assert code == 0, out
+
+
+def test_correct_variants_get_full_marks():
+    """Correct code that draws its random numbers differently (inverse CDF, Gumbel-max, other call order)."""
+    code, out = check(ROOT / "tests" / "correct_variants")
+    assert all(a == b for a, b in points(out).values()) and len(points(out)) == 5, out
+    assert code == 0, out
+
+
+def test_stubs_get_zero_and_say_not_implemented():
+    code, out = check("exercises")
+    assert all(a == 0 for a, _ in points(out).values()) and len(points(out)) == 5, out
+    fails = re.findall(r"^\s+FAIL\s+0/\d+\s+\w+: .*\n\s+(.*)$", out, re.M)
+    assert fails and all("not implemented" in line for line in fails), out
+    assert not re.search(r"^\s+PASS", out, re.M), out
+    assert code == 1
+
+
+CASES = [(m, v, name) for m, variants in VARIANTS.items() for v, (_, _, name) in variants.items()]
+
+
+@pytest.mark.parametrize("module,variant,mistake", CASES, ids=[f"{m}/{v}" for m, v, _ in CASES])
+def test_buggy_variant_loses_points_and_is_named(module, variant, mistake, tmp_path):
+    shutil.copy(ROOT / "tests" / "buggy" / module / f"{variant}.py", tmp_path / f"{module}.py")
+    code, out = check(tmp_path, module)
+    got, total = points(out)[module]
+    assert got < total, f"{module}/{variant} was not caught:\n{out}"
+    assert code == 1
+    assert "case " in out or "episode" in out or "expected" in out, f"no failing case shown:\n{out}"
+    assert f"[{mistake}]" in out, f"{module}/{variant}: feedback does not name [{mistake}]:\n{out}"
