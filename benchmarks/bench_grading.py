@@ -60,12 +60,21 @@ def buggy_variants() -> list[tuple[str, Path]]:
 
 
 def make_submissions(root: Path, count: int) -> list[Path]:
-    """``count`` submission folders cycling over: reference, stubs, buggy variants."""
-    kinds: list[tuple[str, str | None, Path | None]] = [("solutions", None, None), ("exercises", None, None)]
-    kinds += [("buggy", module, path) for module, path in buggy_variants()]
+    """``count`` submission folders, a class-like mix cycling over
+    (reference, buggy, reference, buggy, stubs): 2/5 correct, 2/5 with one
+    buggy module (the variants taken in turn), 1/5 untouched stubs (which grade
+    fastest).  Without tests/buggy/ the buggy slots are references too."""
+    variants = buggy_variants()
+    pattern = ("solutions", "buggy", "solutions", "buggy", "exercises")
     submissions = []
+    used_variants = 0
     for index in range(count):
-        kind, module, path = kinds[index % len(kinds)]
+        kind, module, path = pattern[index % len(pattern)], None, None
+        if kind == "buggy" and variants:
+            module, path = variants[used_variants % len(variants)]
+            used_variants += 1
+        elif kind == "buggy":
+            kind = "solutions"
         folder = root / f"student{index:03d}_{kind}"
         folder.mkdir()
         base = "exercises" if kind == "exercises" else "solutions"
@@ -77,8 +86,18 @@ def make_submissions(root: Path, count: int) -> list[Path]:
     return submissions
 
 
-def scores(out: Path) -> dict[str, float]:
-    return {p.stem: json.loads(p.read_text())["score"] for p in sorted(out.glob("*.json"))}
+def scores(out: Path) -> dict[str, dict[str, float]]:
+    """submission -> {"total": score, "<test name>": score, ...}."""
+    found = {}
+    for path in sorted(out.glob("*.json")):
+        results = json.loads(path.read_text())
+        found[path.stem] = {"total": results["score"], **{t["name"]: t["score"] for t in results["tests"]}}
+    return found
+
+
+def outputs(out: Path, name: str) -> dict[str, str]:
+    results = json.loads((out / f"{name}.json").read_text())
+    return {t["name"]: t["output"] for t in results["tests"]}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -112,7 +131,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"(b) {len(submissions)} submissions: " + ", ".join(f"{n} {k}" for k, n in sorted(kinds.items()))
               + ("" if buggy_variants() else " (no tests/buggy/ folder: no buggy variants)"))
         timings: dict[int, list[float]] = {1: [], 2: []}
-        results: dict[int, dict[str, float]] = {}
+        results: dict[int, dict] = {}
+        outs: dict[int, Path] = {}
         for round_index in range(args.rounds):
             for jobs in (1, 2):
                 out = scratch / f"out_jobs{jobs}_round{round_index}"
@@ -123,9 +143,18 @@ def main(argv: list[str] | None = None) -> int:
                     return 1
                 timings[jobs].append(seconds)
                 results[jobs] = scores(out)
+                outs[jobs] = out
         if results[1] != results[2]:
             differing = [name for name in results[1] if results[1][name] != results[2].get(name)]
             print(f"WARNING: --jobs 1 and --jobs 2 gave different scores for {differing[:5]}")
+            for name in differing[:3]:
+                for test, score in results[1][name].items():
+                    other = results[2].get(name, {}).get(test)
+                    if test != "total" and score != other:
+                        print(f"    {name} / {test}: jobs 1 -> {score}, jobs 2 -> {other}")
+                        for jobs in (1, 2):
+                            text = outputs(outs[jobs], name).get(test, "").strip().replace("\n", " | ")
+                            print(f"        jobs {jobs}: {text[:300]}")
         best = {jobs: min(t) for jobs, t in timings.items()}
         print(f"    {'':10}{'wall (best)':>14}{'submissions/s':>16}")
         for jobs in (1, 2):
@@ -133,7 +162,7 @@ def main(argv: list[str] | None = None) -> int:
         ratio = best[1] / best[2]
         print(f"    throughput ratio jobs2/jobs1: {ratio:.2f}x (target >= 1.7x); "
               f"scores identical across --jobs: {results[1] == results[2]}")
-        mean = statistics.mean(results[1].values()) if results[1] else float('nan')
+        mean = statistics.mean(r["total"] for r in results[1].values()) if results[1] else float("nan")
         print(f"    mean score {mean:.1f}; per-run times: "
               + "; ".join(f"jobs {j}: " + ", ".join(f"{t:.1f}" for t in timings[j]) for j in (1, 2)))
     return 0
