@@ -18,6 +18,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from autograder import mistakes as _mistakes
+from autograder.feedback import fmt as _fmt
+from autograder.stats import hoeffding_radius as _hoeffding_radius
 from course_rl import TabularMDP
 
 SEED_TAGS = {}  # documentation only: each test passes its own integer tag
@@ -144,8 +147,7 @@ def action_independent_mdp(rng: np.random.Generator, n_states: int, n_actions: i
 
     The last state is terminal; from every other state the episode ends with
     probability ``stop`` per step and otherwise moves to a random state (self
-    loops and revisits included, so first- and every-visit differ).  Rewards
-    r(s, a) are distinct multiples of 0.5 in [-2, 2].
+    loops and revisits included, so first- and every-visit differ).
     """
     S = n_states
     P = np.zeros((S, n_actions, S))
@@ -154,7 +156,9 @@ def action_independent_mdp(rng: np.random.Generator, n_states: int, n_actions: i
         row = np.append(row, stop)
         P[s, :] = row
     P[S - 1, :, S - 1] = 1.0
-    R = np.round(rng.uniform(-2, 2, size=(S, n_actions)) * 2) / 2
+    # r(s, a) = a base per state (multiples of 0.5 in [-2, 2]) plus an action part
+    # in {-0.25, 0, 0.25}: small reward ranges make the Hoeffding bands narrow.
+    R = np.round(rng.uniform(-2, 2, size=(S, 1)) * 2) / 2 + 0.25 * rng.integers(-1, 2, size=(S, n_actions))
     R[S - 1] = 0.0
     initial = np.zeros(S)
     initial[:S - 1] = rng.dirichlet(np.ones(S - 1))
@@ -282,3 +286,62 @@ def reward_rows(mdp, policy, episodes):
         lo = np.where(support, R[s], np.inf).min(axis=1)
         ranges.append(hi - lo)
     return rbar, ranges
+
+
+# ------------------------------------------------------ shared judging helpers
+
+#: Policies for the hand-written 4-state MDP (grading_cases.small_fixed_mdp).
+STOCHASTIC_POLICY = np.array([[0.7, 0.3], [0.0, 1.0], [0.5, 0.5], [0.5, 0.5]])
+DETERMINISTIC_POLICY = np.array([[1.0, 0.0], [1.0, 0.0], [1.0, 0.0], [0.5, 0.5]])
+
+
+def determinism(call_twice, what):
+    first, second = call_twice()
+    for x, y in zip(first, second):
+        if not np.array_equal(np.asarray(x, dtype=float), np.asarray(y, dtype=float), equal_nan=True):
+            raise AssertionError(
+                f"{what}: two calls with the same env seed and an identically seeded rng gave different results\n"
+                f"  first:  {_fmt(x)}\n  second: {_fmt(y)}\n" + "\n".join(_mistakes.describe(["global_rng"])))
+
+
+def linear_estimate_band(mdp, policy, episodes, estimator, delta):
+    """Expectation and Hoeffding radius per state of an estimator linear in the rewards.
+
+    ``estimator(episodes, reward_rows)`` returns (S, K) coefficients when fed
+    identity reward rows.  With rewards independent given the states,
+    V_hat(s) = sum_t C[s,t] r_t, so P(|V_hat(s) - E| >= x_s) <= delta / S with
+    x_s = _hoeffding_radius(sum_t C[s,t]^2 range_t^2, delta / S).
+    """
+    total = sum(len(e["states"]) for e in episodes)
+    eye = np.eye(total)
+    rows, start = [], 0
+    for e in episodes:
+        rows.append(eye[start:start + len(e["states"])])
+        start += len(e["states"])
+    C = estimator(episodes, rows)
+    rbar, ranges = reward_rows(mdp, policy, episodes)
+    rbar, ranges = np.concatenate(rbar), np.concatenate(ranges)
+    mean = C @ rbar
+    radius = np.array([_hoeffding_radius(float(np.sum(C[s] ** 2 * ranges ** 2)), delta / mdp.n_states)
+                       for s in range(mdp.n_states)])
+    return mean, radius, C, rbar
+
+
+def judge_statistical(check, what, label, got, mean, radius, mistaken_means, delta):
+    got = np.asarray(got, dtype=float)
+    outside = np.abs(got - mean) > radius + 1e-12
+    if not outside.any():
+        return True
+    s = int(np.argmax(np.abs(got - mean) - radius))
+    named = [name for name, m in mistaken_means.items()
+             if m is not None and np.all(np.abs(got - m) <= radius + 1e-12) and not np.allclose(m, mean)]
+    lines = [f"case {label}:",
+             f"  state {s}: got {got[s]:.6g}, a correct estimate lies in [{mean[s] - radius[s]:.6g}, "
+             f"{mean[s] + radius[s]:.6g}] (its expectation {mean[s]:.6g} given the visited states; "
+             f"a correct solution falls outside with probability < {delta:.0e})",
+             f"  all states: got {_fmt(got)}\n  expected about {_fmt(mean)} +- {_fmt(radius, 3)}"]
+    lines += _mistakes.describe(named)
+    check.add("\n".join(lines))
+    return False
+
+

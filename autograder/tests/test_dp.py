@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from autograder import mistakes
-from autograder.feedback import Checker, expectation, expected
+from autograder.feedback import Checker, expectation, expected, fmt
 from autograder.tests import grading_cases as cases
 
 TOL = 1e-9
@@ -200,17 +200,28 @@ def test_greedy_policy_random(dp, grading_seed):
     check.done()
 
 
-def _judge_optimal(check, function, label, size, mdp, result):
-    """V close to V*, and the policy optimal by its exact value (any optimal policy passes)."""
+def _optimal_data(mdp):
     from autograder import oracle
 
     V_star = oracle.optimal_values(mdp)
+    return {"V_star": V_star, "Q_star": oracle.q_from_v(mdp, V_star), "candidates": mistakes.optimal_candidates(mdp)}
+
+
+def _judge_optimal(check, function, label, size, mdp, result, data):
+    """V close to V*, and the policy optimal: supported on argmax_a Q*(s, a) in every state.
+
+    A policy has V_pi = V* everywhere exactly when each pi(.|s) puts its mass on
+    actions with Q*(s, a) = V*(s), so any optimal policy passes, whatever its
+    tie-breaking (deterministic or not), and nothing relies on the student's
+    policy_evaluation.
+    """
+    V_star, Q_star = data["V_star"], data["Q_star"]
     if not isinstance(result, (tuple, list)) or len(result) != 2:
         check.add(f"case {label}:\n  {function} should return (V, policy); got {str(result)[:200]}", size)
         return
     V, policy = result
     if not check.compare(label, V, V_star, size=size, atol=1e-5, rtol=0, output_name="V (should be V*)",
-                         candidates=mistakes.optimal_candidates(mdp),
+                         candidates=data["candidates"],
                          hint="V* satisfies V*(s) = max_a [r(s,a) + gamma sum_s' p(s'|s,a) V*(s')]."):
         return
     try:
@@ -223,16 +234,18 @@ def _judge_optimal(check, function, label, size, mdp, result):
         check.add(f"case {label}:\n  {function}: the policy must be an (S, A) array of probability rows; "
                   f"got {str(policy)[:200]}", size)
         return
-    V_pi = oracle.policy_values(mdp, policy)
-    if V_pi is None:
-        check.add(f"case {label}:\n  {function}: your policy never reaches a terminal state (gamma = 1), "
-                  f"so it cannot be optimal. policy={policy.tolist()}", size)
-        return
-    # An exactly optimal policy has V_pi = V* (to solver round-off); a near tie
-    # resolved with V known to ~1e-8 loses at most 2 gamma eps / (1 - gamma) ~ 1e-7.
-    check.compare(label, V_pi, V_star, size=size, atol=1e-6, rtol=0,
-                  output_name="value of your policy (should be V*)",
-                  hint="the returned policy must be greedy with respect to the final V (any optimal action is fine).")
+    # Action gaps below 1e-6 count as ties: V is only known to ~1e-8 after the
+    # stopping rule, so such an action loses at most ~1e-6 of value.
+    optimal = Q_star >= V_star[:, None] - 1e-6
+    live = ~np.asarray(mdp.terminal)
+    wrong = [(s, a) for s in np.flatnonzero(live) for a in range(mdp.n_actions) if policy[s, a] > 1e-9 and not optimal[s, a]]
+    if wrong:
+        s, a = wrong[0]
+        check.add(f"case {label}:\n  {function}: in state {s} your policy takes action {a} (probability "
+                  f"{policy[s, a]:.3g}), whose value Q*({s}, {a}) = {Q_star[s, a]:.6g} is below V*({s}) = {V_star[s]:.6g}"
+                  f"\n  Q*[{s}] = {fmt(Q_star[s])}; your policy[{s}] = {fmt(policy[s])}"
+                  f"\n  hint: the returned policy must be greedy with respect to the final V (any optimal action is "
+                  f"fine).", size)
 
 
 def _optimal_fixed_inputs():
@@ -242,13 +255,18 @@ def _optimal_fixed_inputs():
             ("an MDP whose actions 0 and 2 are copies (ties)\n  " + cases.describe_mdp(tie), 3, tie)]
 
 
+@expectation("dp.optimal.fixed")
+def _optimal_fixed():
+    return [_optimal_data(mdp) for _, _, mdp in _optimal_fixed_inputs()]
+
+
 @pytest.mark.points(2)
 @pytest.mark.visibility("visible")
 def test_value_iteration_fixed(dp):
     """value_iteration: V* and an optimal policy (any optimal policy passes)"""
     check = Checker("value_iteration")
-    for label, size, mdp in _optimal_fixed_inputs():
-        _judge_optimal(check, "value_iteration", label, size, mdp, dp.value_iteration(mdp, 1e-10))
+    for (label, size, mdp), data in zip(_optimal_fixed_inputs(), expected("dp.optimal.fixed")):
+        _judge_optimal(check, "value_iteration", label, size, mdp, dp.value_iteration(mdp, 1e-10), data)
     check.done()
 
 
@@ -258,7 +276,7 @@ def test_value_iteration_random(dp, grading_seed):
     """value_iteration on random MDPs"""
     check = Checker("value_iteration")
     for label, size, mdp, _ in cases.dp_random_cases(grading_seed, 105):
-        _judge_optimal(check, "value_iteration", label, size, mdp, dp.value_iteration(mdp, 1e-10))
+        _judge_optimal(check, "value_iteration", label, size, mdp, dp.value_iteration(mdp, 1e-10), _optimal_data(mdp))
     check.done()
 
 
@@ -267,8 +285,8 @@ def test_value_iteration_random(dp, grading_seed):
 def test_policy_iteration_fixed(dp):
     """policy_iteration: V* and an optimal policy (judged by its value, not via your policy_evaluation)"""
     check = Checker("policy_iteration")
-    for label, size, mdp in _optimal_fixed_inputs():
-        _judge_optimal(check, "policy_iteration", label, size, mdp, dp.policy_iteration(mdp))
+    for (label, size, mdp), data in zip(_optimal_fixed_inputs(), expected("dp.optimal.fixed")):
+        _judge_optimal(check, "policy_iteration", label, size, mdp, dp.policy_iteration(mdp), data)
     check.done()
 
 
@@ -278,5 +296,5 @@ def test_policy_iteration_random(dp, grading_seed):
     """policy_iteration on random MDPs"""
     check = Checker("policy_iteration")
     for label, size, mdp, _ in cases.dp_random_cases(grading_seed, 106):
-        _judge_optimal(check, "policy_iteration", label, size, mdp, dp.policy_iteration(mdp))
+        _judge_optimal(check, "policy_iteration", label, size, mdp, dp.policy_iteration(mdp), _optimal_data(mdp))
     check.done()

@@ -24,8 +24,10 @@ import pytest
 
 from autograder import mistakes
 from autograder.feedback import Checker, check_env_trace, expectation, expected, first_divergence, fmt
-from autograder.stats import binomial_band, hoeffding_radius
+from autograder.stats import binomial_band
 from autograder.tests import grading_cases as cases
+from autograder.tests.grading_cases import DETERMINISTIC_POLICY, STOCHASTIC_POLICY, determinism as _determinism, \
+    judge_statistical, linear_estimate_band
 
 FIXED_RETURNS = [([1.0], 0.9), ([0.0, 0.0, 1.0], 0.5), ([1.0, -1.0, 2.0, 0.5], 0.9), ([3.0, 1.0], 1.0), ([], 0.9)]
 
@@ -71,7 +73,6 @@ def test_discounted_returns_random(mc, grading_seed):
 
 # ------------------------------------------------------------ generate_episode
 
-STOCHASTIC_POLICY = np.array([[0.7, 0.3], [0.0, 1.0], [0.5, 0.5], [0.5, 0.5]])
 
 
 def _episode_arrays(result, what="generate_episode"):
@@ -168,15 +169,6 @@ def test_generate_episode_samples_policy(mc, grading_seed):
                     f"Draw a_t with rng.choice(A, p=policy[s_t]).")
 
 
-def _determinism(call_twice, what):
-    first, second = call_twice()
-    for x, y in zip(first, second):
-        if not np.array_equal(np.asarray(x, dtype=float), np.asarray(y, dtype=float), equal_nan=True):
-            raise AssertionError(
-                f"{what}: two calls with the same env seed and an identically seeded rng gave different results\n"
-                f"  first:  {fmt(x)}\n  second: {fmt(y)}\n" + "\n".join(mistakes.describe(["global_rng"])))
-
-
 @pytest.mark.points(1)
 @pytest.mark.visibility("visible")
 def test_generate_episode_deterministic(mc):
@@ -188,7 +180,6 @@ def test_generate_episode_deterministic(mc):
 
 # -------------------------------------------------------- mc_policy_evaluation
 
-DETERMINISTIC_POLICY = np.array([[1.0, 0.0], [1.0, 0.0], [1.0, 0.0], [0.5, 0.5]])
 EXACT_EPISODES = 12
 
 
@@ -290,47 +281,6 @@ def test_mc_constant_alpha_exact(mc, grading_seed):
                         _exact_label(mdp, policy, seed, 0.9, first_visit, alpha))
 
 
-def linear_estimate_band(mdp, policy, episodes, estimator, delta):
-    """Expectation and Hoeffding radius per state of an estimator linear in the rewards.
-
-    ``estimator(episodes, reward_rows)`` returns (S, K) coefficients when fed
-    identity reward rows.  With rewards independent given the states,
-    V_hat(s) = sum_t C[s,t] r_t, so P(|V_hat(s) - E| >= x_s) <= delta / S with
-    x_s = hoeffding_radius(sum_t C[s,t]^2 range_t^2, delta / S).
-    """
-    total = sum(len(e["states"]) for e in episodes)
-    eye = np.eye(total)
-    rows, start = [], 0
-    for e in episodes:
-        rows.append(eye[start:start + len(e["states"])])
-        start += len(e["states"])
-    C = estimator(episodes, rows)
-    rbar, ranges = cases.reward_rows(mdp, policy, episodes)
-    rbar, ranges = np.concatenate(rbar), np.concatenate(ranges)
-    mean = C @ rbar
-    radius = np.array([hoeffding_radius(float(np.sum(C[s] ** 2 * ranges ** 2)), delta / mdp.n_states)
-                       for s in range(mdp.n_states)])
-    return mean, radius, C, rbar
-
-
-def judge_statistical(check, what, label, got, mean, radius, mistaken_means, delta):
-    got = np.asarray(got, dtype=float)
-    outside = np.abs(got - mean) > radius + 1e-12
-    if not outside.any():
-        return True
-    s = int(np.argmax(np.abs(got - mean) - radius))
-    named = [name for name, m in mistaken_means.items()
-             if m is not None and np.all(np.abs(got - m) <= radius + 1e-12) and not np.allclose(m, mean)]
-    lines = [f"case {label}:",
-             f"  state {s}: got {got[s]:.6g}, a correct estimate lies in [{mean[s] - radius[s]:.6g}, "
-             f"{mean[s] + radius[s]:.6g}] (its expectation {mean[s]:.6g} given the visited states; "
-             f"a correct solution falls outside with probability < {delta:.0e})",
-             f"  all states: got {fmt(got)}\n  expected about {fmt(mean)} +- {fmt(radius, 3)}"]
-    lines += mistakes.describe(named)
-    check.add("\n".join(lines))
-    return False
-
-
 @pytest.mark.points(3)
 @pytest.mark.visibility("hidden")
 def test_mc_statistical(mc, grading_seed):
@@ -352,7 +302,7 @@ def test_mc_statistical(mc, grading_seed):
         S = 5
         mdp = cases.action_independent_mdp(rng, S, 3, stop=0.25)
         policy = np.array([[0.8, 0.1, 0.1], [0.1, 0.1, 0.8], [0.2, 0.6, 0.2], [0.5, 0.0, 0.5], [1 / 3, 1 / 3, 1 / 3]])
-        seed, n_episodes, gamma = int(rng.integers(1 << 30)), 150, 0.9
+        seed, n_episodes, gamma = int(rng.integers(1 << 30)), 200, 0.6
         got = mc.mc_policy_evaluation(cases.env_spec(mdp, seed), policy, gamma, n_episodes,
                                       cases.student_rng(grading_seed, 208, i), first_visit, alpha)
         check_env_trace(mc.last_call.env_trace, "mc_policy_evaluation", n_episodes)

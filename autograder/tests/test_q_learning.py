@@ -18,7 +18,7 @@ from autograder import mistakes
 from autograder.feedback import Checker, check_env_trace, expectation, expected, fmt
 from autograder.stats import binomial_band
 from autograder.tests import grading_cases as cases
-from autograder.tests.test_mc import _determinism
+from autograder.tests.grading_cases import determinism as _determinism
 
 
 def _action_counts(call, n_actions, n_calls, tag, grading_seed=0):

@@ -18,7 +18,7 @@ from autograder import mistakes
 from autograder.feedback import Checker, check_env_trace, expectation, expected, fmt
 from autograder.stats import hoeffding_radius
 from autograder.tests import grading_cases as cases
-from autograder.tests.test_mc import _determinism
+from autograder.tests.grading_cases import determinism as _determinism
 
 THETAS = [np.zeros((1, 3)), np.array([[1.0, 2.0, 0.0], [0.5, -0.5, 0.0]]), np.array([[0.0, 3.0], [2.0, 2.0], [-1.0, 1.0]])]
 

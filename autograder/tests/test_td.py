@@ -16,8 +16,8 @@ import pytest
 from autograder import mistakes
 from autograder.feedback import Checker, check_env_trace, expectation, expected, fmt
 from autograder.tests import grading_cases as cases
-from autograder.tests.test_mc import DETERMINISTIC_POLICY, STOCHASTIC_POLICY, _determinism, judge_statistical, \
-    linear_estimate_band
+from autograder.tests.grading_cases import DETERMINISTIC_POLICY, STOCHASTIC_POLICY, determinism as _determinism, \
+    judge_statistical, linear_estimate_band
 
 HINT = "delta = r + gamma V(s') - V(s) (r - V(s) if terminated); V[s] += alpha * delta in place; return delta."
 
@@ -225,7 +225,7 @@ def test_td0_policy_evaluation_statistical(td, grading_seed):
     S = 5
     mdp = cases.action_independent_mdp(rng, S, 3, stop=0.25)
     policy = np.array([[0.8, 0.1, 0.1], [0.1, 0.1, 0.8], [0.2, 0.6, 0.2], [0.5, 0.0, 0.5], [1 / 3, 1 / 3, 1 / 3]])
-    seed, n, gamma, alpha, delta = int(rng.integers(1 << 30)), 150, 0.9, 0.1, 1e-5
+    seed, n, gamma, alpha, delta = int(rng.integers(1 << 30)), 200, 0.6, 0.1, 1e-5
     got = td.td0_policy_evaluation(cases.env_spec(mdp, seed), policy, gamma, alpha, n,
                                    cases.student_rng(grading_seed, 304))
     check_env_trace(td.last_call.env_trace, "td0_policy_evaluation", n)
