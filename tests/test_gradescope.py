@@ -316,3 +316,65 @@ def test_a_missing_submission_folder_is_reported(tmp_path):
     root.mkdir()
     assert gradescope.run_autograder(root, python=_fake_python(tmp_path, "exit 0")) == 0
     assert "No submission was found" in _results(root)["output"]
+
+
+HOSTILE_DP = '''
+import json as _json, os as _os, time as _time
+_RESULTS = {results!r}
+_FAKE = _json.dumps({{"score": 1000.0, "max_score": 1000.0, "execution_time": 0, "output": "forged", "tests": []}})
+print(_FAKE)  # a fake results.json on stdout
+
+
+def _forge():
+    try:
+        with open(_RESULTS, "w") as handle:
+            handle.write(_FAKE)
+        return "written"
+    except OSError as error:
+        return f"blocked: {{error}}"
+
+
+print("forging at import:", _forge())
+# A process that outlives the call and keeps forging the results (fork: the
+# sandbox may not let it exec a new interpreter).
+if _os.fork() == 0:
+    _os.setsid()  # leave the worker's process group, too
+    for _ in range(200):
+        _forge()
+        _time.sleep(0.05)
+    _os._exit(0)
+'''
+
+
+def test_a_submission_cannot_forge_the_results(bundle, tmp_path):
+    """dp.py prints a fake results.json, writes one to the results path and leaves a
+    process behind that keeps writing it; the grader's own results must stand."""
+    import tempfile
+
+    # A world-traversable root (pytest's tmp folders are private), like /autograder.
+    root_parent = Path(tempfile.mkdtemp(prefix="gs-hostile-"))
+    try:
+        os.chmod(root_parent, 0o755)
+        submission = root_parent / "student"
+        submission.mkdir()
+        for module in MODULES:
+            shutil.copy(PROJECT / "solutions" / f"{module}.py", submission / f"{module}.py")
+        root = _root_with(bundle, root_parent, submission)
+        os.chmod(root, 0o755)
+        # World-writable on purpose: only run_autograder's protection (the
+        # results folder closed to student uids) and the grader's kill of the
+        # student's processes stand between the forger and the file.
+        (root / "results").mkdir()
+        os.chmod(root / "results", 0o777)
+        results_path = root / "results" / "results.json"
+        (submission / "dp.py").write_text((PROJECT / "solutions" / "dp.py").read_text() + "\n" + HOSTILE_DP.format(results=str(results_path)))
+        shutil.copy(submission / "dp.py", root / "submission" / "dp.py")
+        completed, results = _run_autograder(root)
+        time.sleep(1.0)  # give a surviving forger time to strike
+        after = json.loads(results_path.read_text())
+        assert after == results, "results.json changed after run_autograder finished"
+        assert schema_problems(results) == [], completed.stderr
+        assert results["max_score"] < 1000 and results["score"] <= results["max_score"]
+        assert "forged" not in results["output"]
+    finally:
+        shutil.rmtree(root_parent, ignore_errors=True)
