@@ -38,15 +38,31 @@ def number_width(values: np.ndarray, decimals: int = 2) -> int:
     return max(len(f"{v:.{decimals}f}") for v in finite.ravel()) if finite.size else 1
 
 
-def value_grid(mdp, V, title: str = "", decimals: int = 2, width: int | None = None) -> list[str]:
+def fitting_decimals(mdp, *arrays, most: int = 2, width: int = WIDTH) -> int:
+    """The most decimals (``most``, ..., 0) with which a row of the grid of each array fits ``width``.
+
+    E.g. cliff walking's 12 columns of ``-13.00`` need 83 characters; ``-13.0`` fits.
+    """
+    n_cols = _layout(mdp)[1]
+    for decimals in range(most, 0, -1):
+        cell = max(number_width(np.asarray(a, dtype=float), decimals) for a in arrays)
+        if n_cols * (cell + 1) - 1 <= width:
+            return decimals
+    return 0
+
+
+def value_grid(mdp, V, title: str = "", decimals: int | None = None, width: int | None = None) -> list[str]:
     """The values V(s) written into the grid (walls ``#``), with an optional title line.
 
     Labelled terminal states show their label (``G``, ``H``) instead of their value 0.
 
-    ``width`` fixes the width of each number (so that several grids line up);
-    by default the widest entry of V decides.
+    ``decimals``: by default two, fewer when a row would not fit 80 columns
+    (``fitting_decimals``).  ``width`` fixes the width of each number (so that
+    several grids line up); by default the widest entry of V decides.
     """
     V = np.asarray(V, dtype=float)
+    if decimals is None:
+        decimals = fitting_decimals(mdp, V)
     n_rows, n_cols, cells, walls, labels = _layout(mdp)
     cell_width = width or number_width(V, decimals)
     table = [["#".rjust(cell_width) for _ in range(n_cols)] for _ in range(n_rows)]

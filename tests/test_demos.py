@@ -52,11 +52,14 @@ def grid_numbers(out: str, title: str) -> list[float]:
     lines = out.splitlines()
     start = next(i for i, line in enumerate(lines) if line.startswith(title))
     column = lines[start].index(title)
+    # The block ends where the next block's title starts on the title line.
+    rest = lines[start][column + len(title):]
+    span = len(title) + len(rest) - len(rest.lstrip()) if rest.strip() else 10_000
     numbers = []
     for line in lines[start + 1:]:
         if not line.strip():
             break
-        numbers += [float(x) for x in re.findall(r"-?\d+\.\d+", line[column:column + 24])]
+        numbers += [float(x) for x in re.findall(r"-?\d+\.\d+", line[column:column + span])]
     return numbers
 
 
@@ -249,8 +252,105 @@ def test_cliff_draws_both_greedy_paths(capsys):
     assert "Q-learning" in out and "SARSA" in out and out.count(" steps") >= 2
 
 
-def test_env_option_rejects_unknown_ids_and_demos_without_it(capsys):
-    code, _, err = run_demo(capsys, "value-iteration", "--env", "Nope-v0")
-    assert code == 2 and "unknown environment 'Nope-v0'" in err
-    code, _, err = run_demo(capsys, "cliff", "--env", "FrozenLake4x4-v0")
-    assert code == 2 and "does not take --env" in err
+def test_env_option_rejects_unknown_ids(capsys):
+    code, out, err = run_demo(capsys, "value-iteration", "--env", "Nope-v0")
+    assert code == 2 and out == "" and "unknown environment 'Nope-v0'" in err
+
+
+@pytest.mark.parametrize("argv, fragment", [
+    (["exploration", "--env", "FrozenLake4x4-v0"], "does not take --env: it runs on its own 5-armed bandit"),
+    # Gridworld5x5 (S&B 3.5) has no terminal states: its episodes end only at the time limit.
+    (["cliff", "--env", "Gridworld5x5-v0"], "needs an episodic model (terminal states)"),
+    (["reinforce", "--env", "Gridworld5x5-v0"], "needs an episodic model (terminal states)"),
+    (["mc-vs-td", "--env", "Gridworld5x5-v0"], "needs episodes that end"),
+    (["policy-evaluation", "--env", "Gridworld5x5-v0", "--method", "mc"], "--method mc needs episodes that end"),
+    (["value-iteration", "--env", "Gridworld5x5-v0", "--gamma", "1"], "gamma = 1 needs terminal states"),
+    # Uniform random on the cliff with gamma 1: the error of a sweep shrinks by
+    # rho = 0.99984 (spectral radius of P_pi), so ~147,000 sweeps to 1e-10.
+    (["policy-evaluation", "--env", "CliffWalking-v0"], "sweeps to converge"),
+])
+def test_env_a_demo_cannot_use_is_one_line_exit_2(capsys, argv, fragment):
+    code, out, err = run_demo(capsys, *argv)
+    assert code == 2 and out == ""
+    assert len(err.strip().splitlines()) == 1 and fragment in err, err
+
+
+def test_policy_evaluation_on_another_env_evaluates_the_uniform_policy(capsys):
+    """S&B Fig. 4.1: on the 4x4 grid the random policy's values are those of a linear solve (-14, -20, -22...)."""
+    from course_rl.envs import make_mdp
+    from course_rl.policies import uniform_random
+
+    code, out, err = run_demo(capsys, "policy-evaluation", "--env", "Gridworld4x4-v0", "--method", "dp")
+    assert code == 0, err
+    assert "pi: uniform random" in out and "Policy evaluation on Gridworld4x4-v0, gamma = 1" in out
+    mdp = make_mdp("Gridworld4x4-v0")
+    V = exact_v_pi(mdp, uniform_random(mdp.n_states, mdp.n_actions))
+    labels = dict(mdp.grid.labels or {})
+    expected = [V[s] for s, cell in enumerate(mdp.grid.cells) if not (mdp.terminal[s] and cell in labels)]
+    assert np.allclose(grid_numbers(out, "exact (DP, tol 1e-10)"), expected, atol=0.0051)
+
+
+def test_policy_evaluation_leaves_mc_out_where_episodes_need_not_end(capsys):
+    code, out, err = run_demo(capsys, "policy-evaluation", "--env", "Gridworld5x5-v0", "--episodes", "10")
+    assert code == 0, err
+    assert "MC left out" in out and "MC RMS" not in out and "TD RMS" in out
+    assert not [line for line in out.splitlines() if len(line) > WIDTH]
+
+
+@pytest.mark.parametrize("name, argv", [
+    ("cliff", ["--env", "FrozenLake4x4-v0", "--episodes", "30", "--runs", "1"]),
+    ("reinforce", ["--env", "Gridworld4x4-v0", "--episodes", "10", "--runs", "1"]),
+    ("mc-vs-td", ["--env", "Commute-v0", "--episodes", "10", "--runs", "1"]),
+    ("value-iteration", ["--env", "CliffWalking-v0"]),
+])
+def test_demos_run_on_other_envs_in_80_columns(capsys, name, argv):
+    code, out, err = run_demo(capsys, name, *argv)
+    assert code == 0, err
+    assert argv[1] in out
+    assert not [line for line in out.splitlines() if len(line) > WIDTH]
+
+
+# Batches per demo: mc-vs-td one per (method, alpha) setting (7), cliff five
+# blocks of episodes, exploration one per rule (7), reinforce one per variant (4).
+STEPPED = {
+    "mc-vs-td": (["--episodes", "5", "--runs", "1"], 7),
+    "cliff": (["--episodes", "10", "--runs", "1"], 5),
+    "exploration": (["--episodes", "5", "--runs", "1"], 7),
+    "reinforce": (["--episodes", "5", "--runs", "1"], 4),
+}
+
+
+@pytest.mark.parametrize("name", list(STEPPED))
+def test_step_pauses_after_each_batch_of_episodes(capsys, monkeypatch, name):
+    argv, batches = STEPPED[name]
+    code, out, err = run_demo(capsys, name, *argv, "--step", stdin="\n" * batches, monkeypatch=monkeypatch)
+    assert code == 0, err
+    assert err.count("[Enter:") == batches
+    # Ended early by the end of input: one pause, then the demo runs to the end without pausing.
+    code, out_eof, err = run_demo(capsys, name, *argv, "--step", stdin="", monkeypatch=monkeypatch)
+    assert code == 0 and err.count("[Enter:") == 1
+
+
+def test_an_implementation_that_raises_is_one_line_naming_it(capsys, tmp_path):
+    (tmp_path / "dp.py").write_text("def policy_evaluation(mdp, policy, tol=1e-8):\n"
+                                    "    raise ValueError('boom')\n")
+    code, out, err = run_demo(capsys, "policy-evaluation", "--method", "dp", "--impl", str(tmp_path))
+    assert code == 1 and "Traceback" not in err
+    assert err.strip().splitlines()[-1].endswith("dp.py raised ValueError: boom (at line 2)"), err
+
+
+def test_episode_helpers_match_hand_computed_cases():
+    """Derived by hand on the random walk (start C, ends two steps beyond A and E)."""
+    from course_rl.demos.common import episodes_end_surely, share_cut_by_time_limit
+    from course_rl.envs import make_mdp
+    from course_rl.policies import uniform_random
+
+    walk = make_mdp("RandomWalk-v0")
+    pi = uniform_random(walk.n_states, walk.n_actions)
+    # From C an end is 3 steps away: alive after 1 and 2 steps surely; after 3, ended
+    # with probability 2 * (1/2)^3 = 1/4 (all left or all right).
+    assert share_cut_by_time_limit(walk, pi, 2) == pytest.approx(1.0)
+    assert share_cut_by_time_limit(walk, pi, 3) == pytest.approx(0.75)
+    assert episodes_end_surely(walk, pi)
+    grid = make_mdp("Gridworld5x5-v0")  # no terminal states
+    assert not episodes_end_surely(grid, uniform_random(grid.n_states, grid.n_actions))

@@ -5,7 +5,7 @@ line, an option it has no use for):
 
   --impl solutions|exercises|DIR   whose code to run (default: solutions when
                                    present, else exercises)
-  --env ID        a catalog environment (``course-rl envs`` lists them)
+  --env ID        a catalog environment (``course-rl envs`` lists them); see below
   --method M      which methods to show (policy-evaluation: dp|mc|td|all)
   --gamma G       discount in [0, 1]
   --episodes N    episodes per run (or pulls, for the bandit)
@@ -17,6 +17,23 @@ line, an option it has no use for):
   --plot FILE     also write a PNG
 
 ``course-rl demo`` alone lists the demos.
+
+Where ``--env`` makes sense (each demo's docstring says more):
+
+  policy-evaluation  any model: the example's policy on PolicyEvaluation-v0, the
+                     uniform random policy elsewhere; refused when V_pi is not
+                     finite (gamma 1, episodes that never end) or would take
+                     over 20,000 sweeps; MC left out where episodes need not end
+  value-iteration,   any model (gamma 1 needs terminal states)
+  policy-iteration
+  mc-vs-td           episodic models where the uniform random policy ends
+  cliff, reinforce   episodic models (terminal states)
+  exploration        none: its problem is a bandit, not a catalog MDP
+
+``--step`` pauses after each sweep or iteration (policy-evaluation,
+value-iteration, policy-iteration) or batch of episodes (policy-evaluation's
+checkpoints, mc-vs-td's step sizes, cliff's blocks of episodes, exploration's
+rules, reinforce's variants).  Runs of many episodes show progress on stderr.
 """
 
 from __future__ import annotations
@@ -76,6 +93,9 @@ def validate(args: argparse.Namespace, demo, error) -> None:
     accepted = set(demo.OPTIONS)
     for option in OPTION_NAMES:
         if getattr(args, option, None) is not None and option not in accepted:
+            reason = getattr(demo, "NO_ENV", None) if option == "env" else None
+            if reason:
+                error(f"demo {args.name} does not take --env: {reason}")
             error(f"demo {args.name} does not take --{option} (it takes "
                   + ", ".join(f"--{o}" for o in demo.OPTIONS) + ")")
     for option, default in demo.DEFAULTS.items():

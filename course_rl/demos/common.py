@@ -10,6 +10,7 @@ demo only schedules the calls, measures errors and draws the results.
 from __future__ import annotations
 
 import sys
+import time
 from dataclasses import dataclass, field
 from typing import IO, Any
 
@@ -20,6 +21,11 @@ from course_rl import impl, textviz
 
 class DemoError(Exception):
     """A problem the user can fix, reported as one line on stderr (exit 1)."""
+
+
+def fail(message: str):
+    """``error`` for a demo's checks at run time (the CLI passes ``parser.error`` before)."""
+    raise DemoError(message)
 
 
 class Implementation:
@@ -59,10 +65,28 @@ class _Module:
 
     def __getattr__(self, function: str):
         def caller(*args, **kwargs):
-            return impl.call(self._module, function, *args, source_label=self._label, **kwargs)
+            try:
+                return impl.call(self._module, function, *args, source_label=self._label, **kwargs)
+            except impl.ImplementationError:
+                raise
+            except Exception as error:  # the implementation's own failure: one line naming where
+                raise DemoError(f"{function} in {self._label} raised {type(error).__name__}: {error}"
+                                f"{_where(error, self._module)}") from None
 
         caller.__name__ = function
         return caller
+
+
+def _where(error: BaseException, module) -> str:
+    """`` (at dp.py line 42)``: the last line of the implementation's file in the traceback."""
+    source = getattr(module, "__file__", None)
+    line = None
+    frame = error.__traceback__
+    while frame is not None:
+        if frame.tb_frame.f_code.co_filename == source:
+            line = frame.tb_lineno
+        frame = frame.tb_next
+    return f" (at line {line})" if line is not None else ""
 
 
 # ------------------------------------------------------------- environments
@@ -85,14 +109,6 @@ def make_mdp(name: str, gamma: float | None = None):
     return mdp if gamma is None else mdp.with_gamma(gamma)
 
 
-def catalog_mdp(name: str, gamma: float | None = None):
-    """``make_mdp`` for ``--env``/``--gamma``: a discount the model refuses is a one-line DemoError."""
-    try:
-        return make_mdp(name, gamma)
-    except ValueError as problem:
-        raise DemoError(f"--gamma {gamma:g} on {normalise_env_name(name)}: {problem}") from None
-
-
 def make_env(mdp, name: str | None, seed: int | None):
     """A simulator of ``mdp`` with the catalog's time limit for ``name``, reset with ``seed``.
 
@@ -110,6 +126,80 @@ def make_env(mdp, name: str | None, seed: int | None):
     env = TimeLimit(TabularEnv(mdp), max_episode_steps=max_steps)
     env.reset(seed=seed)
     return env
+
+
+def check_catalog_mdp(args, error, gamma: float | None = None):
+    """The ``--env`` model with ``gamma`` (default ``args.gamma``), or a one-line usage error via ``error``."""
+    gamma = getattr(args, "gamma", None) if gamma is None else gamma
+    try:
+        return make_mdp(args.env, gamma)
+    except ValueError as problem:
+        error(f"--gamma {gamma:g} on {normalise_env_name(args.env)}: {problem}")
+
+
+def episodic_mdp(args, error, demo: str, why: str):
+    """The ``--env`` model if it has terminal states (episodes can end), else a one-line usage error."""
+    mdp = check_catalog_mdp(args, error)
+    if not np.any(mdp.terminal):
+        error(f"demo {demo} needs an episodic model (terminal states): {normalise_env_name(args.env)} has none, "
+              f"so {why}")
+    return mdp
+
+
+def episodes_end_surely(mdp, policy) -> bool:
+    """Whether every episode under ``policy`` ends (reaches a terminal state) with probability 1.
+
+    In a finite chain that holds iff a terminal state can be reached from every
+    state along transitions of positive probability under pi (a graph search on
+    P_pi, not an evaluation).  It is what makes V_pi finite with gamma = 1, and
+    what a Monte Carlo return needs.
+    """
+    P_pi = np.einsum("sa,sat->st", np.asarray(policy, dtype=float), mdp.P) > 0
+    reaches = np.asarray(mdp.terminal, dtype=bool).copy()
+    while True:
+        grown = reaches | (P_pi & reaches[None, :]).any(axis=1)
+        if (grown == reaches).all():
+            return bool(reaches.all())
+        reaches = grown
+
+
+def sweeps_to_converge(mdp, policy, tol: float = 1e-10) -> float:
+    """About how many sweeps V_k+1 = r_pi + gamma P_pi V_k take to shrink an error by ``tol``.
+
+    The error contracts by rho = gamma * (spectral radius of P_pi on the
+    non-terminal states) per sweep, so about log(tol) / log(rho) sweeps
+    (``inf`` when rho >= 1).  A model property, for refusing hopeless runs.
+    """
+    live = ~np.asarray(mdp.terminal, dtype=bool)
+    if not live.any():
+        return 1.0
+    P_pi = np.einsum("sa,sat->st", np.asarray(policy, dtype=float), mdp.P)[np.ix_(live, live)]
+    rho = mdp.gamma * float(np.max(np.abs(np.linalg.eigvals(P_pi))))
+    if rho >= 1.0 - 1e-12:
+        return float("inf")
+    return float(np.log(tol) / np.log(rho)) if rho > 0 else 1.0
+
+
+def share_cut_by_time_limit(mdp, policy, max_steps: int) -> float:
+    """P(an episode from ``mdp.initial`` under pi has not ended after ``max_steps`` steps).
+
+    The state distribution d_{t+1} = d_t P_pi with the mass on terminal states
+    removed; what is left after ``max_steps`` steps is the chance the time limit
+    cuts the episode (then a Monte Carlo return is a truncated sum: biased).
+    """
+    P_pi = np.einsum("sa,sat->st", np.asarray(policy, dtype=float), mdp.P)
+    live = ~np.asarray(mdp.terminal, dtype=bool)
+    d = np.asarray(mdp.initial, dtype=float) * live
+    for _ in range(max_steps):
+        d = (d @ P_pi) * live
+    return float(d.sum())
+
+
+def time_limit(name: str) -> int:
+    """The catalog's episode time limit for ``name`` (what ``make_env`` wraps the env with)."""
+    from course_rl import envs
+
+    return int(envs.max_episode_steps(normalise_env_name(name)))
 
 
 def agent_rng(seed: int | None) -> np.random.Generator:
@@ -149,7 +239,26 @@ def checkpoints(total: int, start: int = 1) -> list[int]:
     return points + [total]
 
 
+def block_edges(episodes: int, blocks: int = 5) -> list[int]:
+    """Episode boundaries 0 = e_0 < e_1 < ... < e_k = episodes of (at most) ``blocks`` equal blocks."""
+    size = max(1, episodes // blocks)
+    return list(range(0, episodes, size))[:blocks] + [episodes]
+
+
+def block_table(first_header: str, curves: dict[str, np.ndarray], edges: list[int]) -> list[str]:
+    """A table row per ``curves[label]`` (runs, episodes): the mean return in each block of episodes."""
+    from course_rl import textviz
+
+    blocks = list(zip(edges[:-1], edges[1:]))
+    headers = [first_header] + [f"ep {a + 1}-{b}" for a, b in blocks]
+    rows = [[label] + [f"{runs[:, a:b].mean():.1f}" for a, b in blocks] for label, runs in curves.items()]
+    return textviz.table(headers, rows)
+
+
 # ------------------------------------------------------------- the session
+#: Seconds a demo runs before it starts showing progress (quick runs stay quiet).
+PROGRESS_AFTER = 1.0
+
 @dataclass
 class Session:
     """Where a demo writes, and the ``--step`` pauses.
@@ -164,6 +273,7 @@ class Session:
     stdin: IO[str] = field(default_factory=lambda: sys.stdin)
     step: bool = False
     _progress_open: bool = False
+    _started: float = field(default_factory=time.monotonic)
 
     def print(self, *lines: Any) -> None:
         self.end_progress()
@@ -188,8 +298,12 @@ class Session:
     def progress(self, message: str, phase: object = None) -> None:
         """One progress message; on a terminal it overwrites the previous one.
 
-        Off a terminal (a log, a pipe) only the first message of each ``phase`` is written.
+        Nothing is shown during the first ``PROGRESS_AFTER`` seconds of the demo,
+        so a quick run stays quiet.  Off a terminal (a log, a pipe) only the
+        first message shown of each ``phase`` is written.
         """
+        if time.monotonic() - self._started < PROGRESS_AFTER:
+            return
         if _is_tty(self.err):
             self.err.write("\r" + message[:79].ljust(79))
             self._progress_open = True

@@ -8,7 +8,12 @@ one episode: ``env.reset()``, an action chosen by the loaded implementation's
 ``env.step``, then its ``q_learning_update`` with ``terminated=True`` (so the
 target is the reward alone: Q(a) += alpha (r - Q(a))).  Q starts at 0, so a
 greedy agent sticks to the first arm that pays.  Shown: reward per pull and the
-share of pulls of the best arm, averaged over runs.
+share of pulls of the best arm, averaged over runs.  ``--step`` pauses after each
+rule (one batch of ``--runs`` runs).
+
+No ``--env``: the question here is how each rule spreads its pulls over arms
+whose payoffs it must learn; on a catalog MDP the comparison would mix in
+credit assignment over many steps, and a bandit is not in the catalog.
 """
 
 from __future__ import annotations
@@ -19,7 +24,10 @@ from course_rl import textviz
 from course_rl.demos.common import agent_rng, make_env
 from course_rl.mdp import TabularMDP
 
-OPTIONS = ("impl", "episodes", "alpha", "runs", "seed", "plot")
+OPTIONS = ("impl", "episodes", "alpha", "runs", "seed", "step", "plot")
+#: Why there is no --env (the CLI's one-line refusal says it).
+NO_ENV = ("it runs on its own 5-armed bandit, where each pull is a one-step episode and the share of pulls "
+          "of the best arm measures exploration")
 DEFAULTS = {"episodes": 500, "alpha": 0.1, "runs": 50, "seed": 0}
 LIMITS = {"episodes": 100_000, "runs": 10_000}
 ARM_PROBABILITIES = (0.3, 0.4, 0.5, 0.6, 0.8)
@@ -53,6 +61,9 @@ def run(args, implementation, session) -> int:
                   f"Q = 0 at first; Q(a) += alpha (r - Q(a)) with alpha {args.alpha:g};  "
                   f"{args.episodes} pulls x {args.runs} runs", "")
     rewards, optimal = {}, {}
+    tail = max(1, args.episodes // 5)
+    headers = ["rule", "mean reward", f"last {tail} pulls", f"best arm, last {tail}"]
+    rows = []
     for index, (rule, parameter) in enumerate(SETTINGS):
         reward = np.zeros((args.runs, args.episodes))
         chose_best = np.zeros((args.runs, args.episodes))
@@ -70,12 +81,15 @@ def run(args, implementation, session) -> int:
                 reward[r, t], chose_best[r, t] = r_t, a == best
         key = f"{'epsilon' if rule == 'epsilon_greedy' else 'beta'} {parameter:g}"
         rewards[key], optimal[key] = reward, chose_best
+        rows.append([key, f"{reward.mean():.3f}", f"{reward[:, -tail:].mean():.3f}",
+                     f"{100 * chose_best[:, -tail:].mean():.0f}%"])
+        if session.step:  # one batch: this rule's runs
+            session.print(textviz.table(headers, rows[-1:], "lrrr")[0 if index == 0 else 2:])
+            session.pause("next rule")
     session.end_progress()
-    tail = max(1, args.episodes // 5)
-    rows = [[key, f"{rewards[key].mean():.3f}", f"{rewards[key][:, -tail:].mean():.3f}",
-             f"{100 * optimal[key][:, -tail:].mean():.0f}%"] for key in rewards]
-    session.print(textviz.table(["rule", "mean reward", f"last {tail} pulls", f"best arm, last {tail}"], rows, "lrrr"),
-                  "", f"(the best arm pays {max(ARM_PROBABILITIES):g} per pull; a uniformly random choice "
+    if not session.step:
+        session.print(textviz.table(headers, rows, "lrrr"))
+    session.print("", f"(the best arm pays {max(ARM_PROBABILITIES):g} per pull; a uniformly random choice "
                   f"{np.mean(ARM_PROBABILITIES):g})")
     if args.plot:
         from course_rl.demos import figures

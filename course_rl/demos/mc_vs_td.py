@@ -3,13 +3,22 @@
 The 5-state random walk under the uniform policy (true values 1/6..5/6; here the
 "exact" column is the loaded implementation's ``policy_evaluation`` with tol 1e-10).
 For each step size, the implementation's ``td0_policy_evaluation`` and constant-alpha
-every-visit ``mc_policy_evaluation`` are run; the RMS error over A..E after n
-episodes is averaged over ``--runs`` independent runs (run r: env seed ``seed + r``).
-A run of n episodes replays the first n episodes of a longer run with the same
-seeds, so the checkpoints are one learning curve per run.
+every-visit ``mc_policy_evaluation`` are run; the RMS error over the non-terminal
+states after n episodes is averaged over ``--runs`` independent runs (run r: env
+seed ``seed + r``, agent rng ``agent_rng(seed + r)``).  A run of n episodes replays
+the first n episodes of a longer run with the same seeds, so the checkpoints are
+one learning curve per run.
 
 Unlike the book (which starts from V = 0.5), the exercises start from V = 0, so the
 curves start at RMS 0.55 rather than 0.24; the ordering of the methods is the same.
+
+``--env ID`` runs the same comparison on another catalog model under its uniform
+random policy, with the model's own discount.  It needs episodes that end (Monte
+Carlo averages whole returns): a model where some episodes under that policy never
+end (``Gridworld5x5-v0`` has no terminal states) is refused in one line; a note
+says when the time limit cuts more than 1% of the episodes.  The step sizes stay
+the book's, tuned for the random walk.  ``--step`` pauses after each method and
+step size (one batch of ``--runs`` runs).
 """
 
 from __future__ import annotations
@@ -17,12 +26,15 @@ from __future__ import annotations
 import numpy as np
 
 from course_rl import textviz
-from course_rl.demos.common import agent_rng, format_error, make_env, make_mdp, rms_and_max
+from course_rl.demos.common import (agent_rng, check_catalog_mdp, episodes_end_surely, fail, format_error, make_env,
+                                    normalise_env_name, print_header, rms_and_max, share_cut_by_time_limit,
+                                    time_limit)
 
-OPTIONS = ("impl", "episodes", "runs", "seed", "plot")
-DEFAULTS = {"episodes": 100, "runs": 10, "seed": 0}
+OPTIONS = ("impl", "env", "episodes", "runs", "seed", "step", "plot")
+DEFAULTS = {"env": "RandomWalk-v0", "episodes": 100, "runs": 10, "seed": 0}
 LIMITS = {"episodes": 100_000, "runs": 10_000}
 SETTINGS = (("TD", 0.15), ("TD", 0.1), ("TD", 0.05), ("MC", 0.01), ("MC", 0.02), ("MC", 0.03), ("MC", 0.04))
+EXAMPLE = "RandomWalk-v0"
 
 
 def _checkpoints(total: int) -> list[int]:
@@ -30,47 +42,78 @@ def _checkpoints(total: int) -> list[int]:
     return sorted({max(0, int(round(f * total))) for f in fractions} | {total})
 
 
-def run(args, implementation, session) -> int:
+def problem(args, error):
+    """(mdp, uniform policy) for ``--env``, or a one-line usage error."""
     from course_rl.policies import uniform_random
 
-    mdp = make_mdp("RandomWalk-v0")
+    mdp = check_catalog_mdp(args, error)
     policy = uniform_random(mdp.n_states, mdp.n_actions)
+    name = normalise_env_name(args.env)
+    if not episodes_end_surely(mdp, policy):
+        why = " (it has no terminal states)" if not np.any(mdp.terminal) else ""
+        error(f"demo mc-vs-td needs episodes that end: under the uniform random policy some episodes on {name} "
+              f"never end{why}, and Monte Carlo averages whole returns")
+    return mdp, policy
+
+
+def validate(args, error) -> None:
+    problem(args, error)
+
+
+def run(args, implementation, session) -> int:
+    mdp, policy = problem(args, fail)
+    name = normalise_env_name(args.env)
     dp, mc, td = (implementation.module(m) for m in ("dp", "mc", "td"))
     exact = np.asarray(dp.policy_evaluation(mdp, policy, tol=1e-10), dtype=float)
     live = ~np.asarray(mdp.terminal)
-    session.print(textviz.rule("MC vs TD(0) on the random walk (Sutton & Barto, Example 6.2)"),
-                  f"Implementation: {implementation.describe()}",
-                  f"{args.runs} runs of {args.episodes} episodes, seeds {args.seed}..{args.seed + args.runs - 1}",
-                  "exact V (DP, tol 1e-10): " + "  ".join(f"{mdp.state_names[s]} {exact[s]:.3f}" for s in np.flatnonzero(live)),
-                  "")
+    title = ("MC vs TD(0) on the random walk (Sutton & Barto, Example 6.2)" if name == EXAMPLE
+             else f"MC vs TD(0) on {name}, uniform random policy, gamma = {mdp.gamma:g}")
+    lines = [f"{args.runs} runs of {args.episodes} episodes, seeds {args.seed}..{args.seed + args.runs - 1}"]
+    exact_line = ("exact V (DP, tol 1e-10): "
+                  + "  ".join(f"{mdp.state_names[s]} {exact[s]:.3f}" for s in np.flatnonzero(live)))
+    lines.append(exact_line if len(exact_line) <= textviz.WIDTH else "exact V: your policy_evaluation with tol 1e-10")
+    cut = share_cut_by_time_limit(mdp, policy, time_limit(name))
+    if cut > 0.01:
+        lines.append(f"Note: the time limit ({time_limit(name)} steps) cuts {cut:.0%} of the episodes (MC biased).")
+    print_header(session, title, implementation, *lines)
+
     points = _checkpoints(args.episodes)
-    curves = {}
+    headers = ["method"] + [f"{n} ep" for n in points if n]
+    curves, rows = {}, []
+    if session.step:
+        session.print("Empirical RMS error over the non-terminal states, averaged over runs:")
     for index, (method, alpha) in enumerate(SETTINGS):
         errors = np.zeros((args.runs, len(points)))
         for r in range(args.runs):
-            session.progress(f"mc-vs-td: {method} alpha {alpha} ({index + 1}/{len(SETTINGS)}), run {r + 1}/{args.runs}", phase=index)
+            session.progress(f"mc-vs-td: {method} alpha {alpha} ({index + 1}/{len(SETTINGS)}), run {r + 1}/{args.runs}",
+                             phase=index)
             for j, n in enumerate(points):
                 if n == 0:
                     errors[r, j] = rms_and_max(np.zeros(mdp.n_states), exact, live)[0]
                     continue
-                env = make_env(mdp, "RandomWalk-v0", args.seed + r)
+                env = make_env(mdp, name, args.seed + r)
                 rng = agent_rng(args.seed + r)
                 if method == "TD":
-                    V = td.td0_policy_evaluation(env, policy, 1.0, alpha, n, rng)
+                    V = td.td0_policy_evaluation(env, policy, mdp.gamma, alpha, n, rng)
                 else:
-                    V = mc.mc_policy_evaluation(env, policy, 1.0, n, rng, first_visit=False, alpha=alpha)
+                    V = mc.mc_policy_evaluation(env, policy, mdp.gamma, n, rng, first_visit=False, alpha=alpha)
                 errors[r, j] = rms_and_max(np.asarray(V, dtype=float), exact, live)[0]
         curves[(method, alpha)] = errors
+        rows.append([f"{method} alpha {alpha:g}"] + [f"{e:.3f}" for e in errors.mean(axis=0)[1:]])
+        if session.step:
+            session.print(textviz.table(headers, rows[-1:])[0 if index == 0 else 2:])
+            session.pause("next step size")
     session.end_progress()
-    headers = ["method"] + [f"{n} ep" for n in points if n]
-    rows = [[f"{m} alpha {a:g}"] + [f"{e:.3f}" for e in curves[(m, a)].mean(axis=0)[1:]] for m, a in SETTINGS]
-    session.print("Empirical RMS error over A..E, averaged over runs:", textviz.table(headers, rows), "")
+    if not session.step:
+        session.print("Empirical RMS error over the non-terminal states, averaged over runs:",
+                      textviz.table(headers, rows))
+    session.print("")
     best = min(SETTINGS, key=lambda s: curves[s].mean(axis=0)[-1])
     session.print(f"Lowest error after {args.episodes} episodes: {best[0]} alpha {best[1]:g} "
                   f"({format_error(float(curves[best].mean(axis=0)[-1]))}).")
     if args.plot:
         from course_rl.demos import figures
-        figures.mc_vs_td_figure(args.plot, "RandomWalk-v0", points,
+        figures.mc_vs_td_figure(args.plot, name, points,
                                 {f"{m} alpha {a:g}": curves[(m, a)] for m, a in SETTINGS}, args.runs)
         session.print(f"Wrote {args.plot}")
     return 0

@@ -24,17 +24,34 @@ MC and TD after n episodes: each checkpoint is a fresh call with ``num_episodes 
 the env reset with the same seed and the same agent ``rng`` (``common.agent_rng``).  Since a run of n
 episodes replays the first n episodes of a longer run exactly, the checkpoints are
 the successive estimates of one run.
+
+``--env ID`` evaluates a policy on any catalog model instead: the example's own
+policy on ``PolicyEvaluation-v0`` (the default), the uniform random policy
+pi(a|s) = 1/A elsewhere, with the model's own discount unless ``--gamma`` is
+given.  Refused in one line: gamma = 1 when some episodes under pi never end
+(V_pi is not finite).  Monte Carlo needs episodes that end: where they need not
+(e.g. ``Gridworld5x5-v0``, no terminal states) ``--method mc`` is refused and
+``all`` leaves MC out, saying why; where the time limit cuts more than 1% of
+the episodes, a note says that MC's returns are truncated (biased).
 """
 
 from __future__ import annotations
 
+import textwrap
+
 import numpy as np
 
 from course_rl import textviz
-from course_rl.demos.common import DemoError, agent_rng, checkpoints, format_error, make_env, rms_and_max
+from course_rl.demos.common import (DemoError, agent_rng, check_catalog_mdp, checkpoints, episodes_end_surely, fail,
+                                    format_error, make_env, normalise_env_name, print_header, rms_and_max,
+                                    share_cut_by_time_limit, sweeps_to_converge, time_limit)
 
-OPTIONS = ("impl", "method", "gamma", "episodes", "alpha", "seed", "step", "plot")
-DEFAULTS = {"method": "all", "gamma": 0.9, "episodes": 1000, "alpha": 0.02, "seed": 0}
+OPTIONS = ("impl", "env", "method", "gamma", "episodes", "alpha", "seed", "step", "plot")
+#: gamma None: the model's own (0.9 for the lecture's example).
+DEFAULTS = {"env": "PolicyEvaluation-v0", "method": "all", "gamma": None, "episodes": 1000, "alpha": 0.02, "seed": 0}
+EXAMPLE = "PolicyEvaluation-v0"
+#: Above this share of episodes cut by the time limit, a note says MC's returns are truncated.
+TRUNCATION_NOTE = 0.01
 LIMITS = {"episodes": 1_000_000}
 METHODS = ("dp", "mc", "td", "all")
 
@@ -44,42 +61,84 @@ EXACT_TOL = 1e-10
 SWEEP_TOL = 1e-8
 #: Give up on the sweep view after this many sweeps (gamma = 1 and a policy that never ends).
 MAX_SWEEPS = 100_000
+#: Refuse a model and policy whose sweeps would take longer than this to reach EXACT_TOL
+#: (cliff walking under the uniform policy with gamma 1 needs ~150,000).
+MAX_SWEEPS_ESTIMATE = 20_000
 #: Sweeps that get a row in the table (plus the last one).
 SHOWN_SWEEPS = (1, 2, 3, 5, 10, 20, 50, 100, 200, 500, 1000, 2000, 5000, 10000)
 #: Sweeps drawn as grids (the table shows the rest).
 DRAWN_SWEEPS = (1, 2, 3)
 
 
-def validate(args, error) -> None:
+def problem(args, error):
+    """(mdp, policy, methods, notes) for the options, or a one-line usage error via ``error``."""
     if args.method not in METHODS:
         error(f"--method must be one of {', '.join(METHODS)}; got {args.method!r}")
-    if args.gamma == 1.0:
-        # The example has terminal states, so gamma = 1 is allowed by the model;
-        # the policy reaches them with probability 1, so V_pi is finite.
-        pass
+    name = normalise_env_name(args.env)
+    if name == EXAMPLE:
+        from course_rl.envs import policy_evaluation_example
+
+        example, policy = policy_evaluation_example()
+        try:
+            mdp = example if args.gamma is None else example.with_gamma(args.gamma)
+        except ValueError as why:
+            error(f"--gamma {args.gamma:g} on {name}: {why}")
+    else:
+        from course_rl.policies import uniform_random
+
+        mdp = check_catalog_mdp(args, error)
+        policy = uniform_random(mdp.n_states, mdp.n_actions)
+    ends = episodes_end_surely(mdp, policy)
+    if mdp.gamma == 1.0 and not ends:
+        error(f"with gamma 1, V_pi on {name} is not finite: under {_policy_name(name)} some episodes never end "
+              "(give --gamma below 1)")
+    needed = sweeps_to_converge(mdp, policy, EXACT_TOL)
+    if needed > MAX_SWEEPS_ESTIMATE:
+        error(f"V_pi of {_policy_name(name)} on {name} with gamma {mdp.gamma:g} takes about {needed:,.0f} sweeps "
+              "to converge; give a smaller --gamma (e.g. 0.99)")
+    methods = ("dp", "mc", "td") if args.method == "all" else (args.method,)
+    notes = []
+    if "mc" in methods and not ends:
+        why = (f"under {_policy_name(name)} some episodes on {name} never end"
+               + (" (it has no terminal states)" if not np.any(mdp.terminal) else "")
+               + ", so a Monte Carlo return would be cut by the time limit")
+        if args.method == "mc":
+            error(f"--method mc needs episodes that end: {why}; try --method td")
+        methods = tuple(m for m in methods if m != "mc")
+        notes.append(f"MC left out: {why}.")
+    elif "mc" in methods:
+        cut = share_cut_by_time_limit(mdp, policy, time_limit(name))
+        if cut > TRUNCATION_NOTE:
+            notes.append(f"Note: the time limit ({time_limit(name)} steps) cuts {cut:.0%} of the episodes; "
+                         "their MC returns are truncated sums (biased low in size).")
+    return mdp, policy, methods, notes
+
+
+def _policy_name(name: str) -> str:
+    return "the example's policy" if name == EXAMPLE else "the uniform random policy"
+
+
+def validate(args, error) -> None:
+    problem(args, error)
 
 
 def run(args, implementation, session) -> int:
-    from course_rl.envs import policy_evaluation_example
-
-    mdp, policy = policy_evaluation_example()
-    try:
-        mdp = mdp.with_gamma(args.gamma)
-    except ValueError as problem:
-        raise DemoError(f"--gamma {args.gamma}: {problem}") from None
-    methods = ("dp", "mc", "td") if args.method == "all" else (args.method,)
+    mdp, policy, methods, notes = problem(args, fail)
     dp = implementation.module("dp")
     non_terminal = ~np.asarray(mdp.terminal)
 
     _print_header(session, mdp, policy, implementation, args)
+    if notes:
+        session.print(*[textwrap.fill(note, textviz.WIDTH) for note in notes], "")
 
     exact = np.asarray(dp.policy_evaluation(mdp, policy, tol=EXACT_TOL), dtype=float)
+    decimals = textviz.fitting_decimals(mdp, exact)
     results: dict[str, np.ndarray] = {}
     curves: dict[str, tuple[list[int], list[float]]] = {}
     labels: dict[str, str] = {}
 
     if "dp" in methods:
-        V, sweeps, errors = _dp_sweeps(session, mdp, policy, dp, exact, non_terminal)
+        V, sweeps, errors = _dp_sweeps(session, mdp, policy, dp, exact, non_terminal, decimals)
         results["dp"], curves["dp"] = V, (list(range(1, sweeps + 1)), errors)
         labels["dp"] = f"DP, {sweeps} sweeps"
     sampled = [m for m in methods if m in ("mc", "td")]
@@ -101,30 +160,36 @@ def run(args, implementation, session) -> int:
 
 # ---------------------------------------------------------------- printing
 def _print_header(session, mdp, policy, implementation, args) -> None:
-    most_likely = policy.max(axis=1)[~np.asarray(mdp.terminal)]
-    if np.allclose(most_likely, most_likely[0]):
+    live = ~np.asarray(mdp.terminal)
+    most_likely = policy.max(axis=1)[live]
+    others = np.sort(policy[live], axis=1)[:, :-1]
+    if np.allclose(policy[live], 1.0 / mdp.n_actions):
+        arrow_note = f"*: every action equally likely, pi(a|s) = 1/{mdp.n_actions}"
+    elif np.allclose(most_likely, most_likely[0]):
         arrow_note = f"arrow: the most likely action, pi = {most_likely[0]:.2g}"
-        others = np.sort(policy[~np.asarray(mdp.terminal)], axis=1)[:, :-1]
         if np.allclose(others, others.flat[0]):
             arrow_note += f", each other action {others.flat[0]:.2g}"
     else:
         arrow_note = "arrow: the most likely action(s)"
-    session.print(
-        textviz.rule(f"Policy evaluation: the lecture's example, gamma = {args.gamma:g}"),
-        f"Implementation: {implementation.describe()}  (choose with --impl solutions|exercises|DIR)",
-        "",
-    )
+    example = mdp.name == EXAMPLE
+    title = (f"Policy evaluation: the lecture's example, gamma = {mdp.gamma:g}" if example
+             else f"Policy evaluation on {mdp.name}, gamma = {mdp.gamma:g}")
+    print_header(session, title, implementation, "(choose the code with --impl solutions|exercises|DIR, "
+                 "the model with --env)")
     legend = ["S start", "G goal  +1, ends", "H pit   -1, ends", "# wall",
               "slip: 0.8 as chosen,", "  0.1 to each side"]
     session.print(textviz.side_by_side([
-        textviz.layout_grid(mdp, "The grid world"),
-        textviz.policy_grid(mdp, policy, "The policy pi"),
-        legend if mdp.name == "PolicyEvaluation-v0" else [],
+        textviz.layout_grid(mdp, "The grid world" if mdp.grid is not None else "The states"),
+        textviz.policy_grid(mdp, policy, "The policy pi" if example else "pi: uniform random"),
+        legend if example else [],
     ], gap=6))
+    if mdp.grid is None:  # a row of states whose names do not fit a cell
+        names = ", ".join(mdp.state_names)
+        session.print(textwrap.fill(f"States, left to right: {names}", textviz.WIDTH))
     session.print(f"({arrow_note})", "")
 
 
-def _dp_sweeps(session, mdp, policy, dp, exact, non_terminal):
+def _dp_sweeps(session, mdp, policy, dp, exact, non_terminal, decimals):
     """Sweeps V_{k+1} = backup(V_k) from V_0 = 0 until max |V_{k+1} - V_k| < SWEEP_TOL."""
     session.print(
         textviz.rule("DP: iterative policy evaluation, sweep by sweep"),
@@ -132,7 +197,7 @@ def _dp_sweeps(session, mdp, policy, dp, exact, non_terminal):
         "(each sweep: one call of your bellman_expectation_backup)",
         "",
     )
-    width = max(textviz.number_width(exact), 5)
+    width = max(textviz.number_width(exact, decimals), 5)
     V = np.zeros(mdp.n_states)
     errors: list[float] = []
     rows = []
@@ -151,10 +216,10 @@ def _dp_sweeps(session, mdp, policy, dp, exact, non_terminal):
             if session.step:
                 session.print(f"sweep {sweep}: max change {format_error(change)}, "
                               f"RMS error {format_error(rms)}, max error {format_error(worst)}")
-                session.print(textviz.value_grid(mdp, V, width=width), "")
+                session.print(textviz.value_grid(mdp, V, decimals=decimals, width=width), "")
                 session.pause("next sweep")
             elif sweep in DRAWN_SWEEPS:
-                drawn.append(textviz.value_grid(mdp, V, f"V_{sweep}", width=width))
+                drawn.append(textviz.value_grid(mdp, V, f"V_{sweep}", decimals=decimals, width=width))
         if converged:
             break
     else:
@@ -182,10 +247,13 @@ def _sampled(session, mdp, policy, implementation, methods, exact, non_terminal,
     for m in methods:
         headers += [f"{m.upper()} RMS", f"{m.upper()} max"]
     rows = []
-    for n in checkpoints(args.episodes):
+    points = checkpoints(args.episodes)
+    for index, n in enumerate(points):
         row = [n]
         for method in methods:
-            env = make_env(mdp, mdp.name, args.seed)
+            session.progress(f"policy-evaluation: {method.upper()} with {n} episodes "
+                             f"(checkpoint {index + 1}/{len(points)})", phase="sampled")
+            env = make_env(mdp, args.env, args.seed)
             rng = agent_rng(args.seed)
             if method == "mc":
                 V = implementation.module("mc").mc_policy_evaluation(env, policy, mdp.gamma, n, rng)
@@ -208,10 +276,11 @@ def _sampled(session, mdp, policy, implementation, methods, exact, non_terminal,
 
 
 def _print_comparison(session, mdp, exact, results, labels, non_terminal) -> None:
-    width = max([textviz.number_width(exact)] + [textviz.number_width(V) for V in results.values()] + [5])
-    blocks = [textviz.value_grid(mdp, exact, f"exact (DP, tol {EXACT_TOL:g})", width=width)]
+    decimals = textviz.fitting_decimals(mdp, exact, *results.values())
+    width = max([textviz.number_width(V, decimals) for V in [exact, *results.values()]] + [5])
+    blocks = [textviz.value_grid(mdp, exact, f"exact (DP, tol {EXACT_TOL:g})", decimals=decimals, width=width)]
     for method, V in results.items():
-        blocks.append(textviz.value_grid(mdp, V, labels[method], width=width))
+        blocks.append(textviz.value_grid(mdp, V, labels[method], decimals=decimals, width=width))
     session.print(textviz.rule("V_pi side by side"), textviz.side_by_side(blocks), "")
     rows = []
     for method, V in results.items():

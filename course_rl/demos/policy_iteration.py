@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from course_rl import textviz
-from course_rl.demos.common import DemoError, catalog_mdp, format_error, print_header
+from course_rl.demos.common import DemoError, check_catalog_mdp, fail, format_error, print_header
 
 OPTIONS = ("impl", "env", "gamma", "step", "plot")
 DEFAULTS = {"env": "Gridworld4x4-v0"}
@@ -21,8 +21,12 @@ MAX_ITERATIONS = 1000
 IMPROVEMENT_TOL = 1e-9
 
 
+#: The CLI's check of the options: the model must take --gamma (gamma 1 needs terminal states).
+validate = check_catalog_mdp
+
+
 def run(args, implementation, session) -> int:
-    mdp = catalog_mdp(args.env, args.gamma)
+    mdp = check_catalog_mdp(args, fail)
     dp = implementation.module("dp")
     print_header(session, f"Policy iteration on {args.env}, gamma = {mdp.gamma:g}", implementation,
                  "evaluate: V_i = V_pi_i (your policy_evaluation)",

@@ -7,6 +7,11 @@ return per episode, averaged over runs) and the final policy pi_theta =
 ``softmax_policy(theta)`` of the first run.  Reward-to-go and the baseline leave
 the expected gradient alone and lower its variance, which shows as faster,
 steadier learning.
+
+``--env ID``: any episodic catalog model (terminal states), with its own discount;
+a model without terminal states (``Gridworld5x5-v0``) is refused, since its
+episodes, and so the returns REINFORCE weighs, end only at the time limit.
+``--step`` pauses after each variant (one batch of ``--runs`` runs).
 """
 
 from __future__ import annotations
@@ -14,24 +19,41 @@ from __future__ import annotations
 import numpy as np
 
 from course_rl import textviz
-from course_rl.demos.common import agent_rng, make_env, make_mdp
+from course_rl.demos.common import agent_rng, block_edges, block_table, episodic_mdp, fail, make_env, print_header
 
-OPTIONS = ("impl", "env", "episodes", "alpha", "runs", "seed", "plot")
+OPTIONS = ("impl", "env", "episodes", "alpha", "runs", "seed", "step", "plot")
 DEFAULTS = {"env": "Commute-v0", "episodes": 1000, "alpha": 0.002, "runs": 5, "seed": 0}
 LIMITS = {"episodes": 100_000, "runs": 1000}
 VARIANTS = ((False, False), (True, False), (False, True), (True, True))
 
 
+def _label(reward_to_go: bool, baseline: bool) -> str:
+    # Padded to one width, so that the rows printed one by one under --step line up.
+    text = f"{'reward-to-go' if reward_to_go else 'whole return'}, {'baseline' if baseline else 'no baseline'}"
+    return text.ljust(len("whole return, no baseline"))
+
+
+def problem(args, error):
+    return episodic_mdp(args, error, "reinforce", "an episode (and with it REINFORCE's return) ends only at "
+                        "the time limit")
+
+
+def validate(args, error) -> None:
+    problem(args, error)
+
+
 def run(args, implementation, session) -> int:
-    mdp = make_mdp(args.env)
+    mdp = problem(args, fail)
     reinforce = implementation.module("reinforce")
-    session.print(textviz.rule(f"REINFORCE on {args.env}"),
-                  f"Implementation: {implementation.describe()}",
-                  f"learning rate {args.alpha:g} (--alpha), gamma {mdp.gamma:g}, "
-                  f"{args.episodes} episodes x {args.runs} runs", "")
+    print_header(session, f"REINFORCE on {args.env}", implementation,
+                 f"learning rate {args.alpha:g} (--alpha), gamma {mdp.gamma:g}, "
+                 f"{args.episodes} episodes x {args.runs} runs")
+    edges = block_edges(args.episodes)
+    if session.step:
+        session.print("Mean return per episode (averaged over runs):")
     curves, policies = {}, {}
     for index, (reward_to_go, baseline) in enumerate(VARIANTS):
-        label = f"{'reward-to-go' if reward_to_go else 'whole return'}, {'baseline' if baseline else 'no baseline'}"
+        label = _label(reward_to_go, baseline)
         runs = []
         for r in range(args.runs):
             session.progress(f"reinforce: {label}, run {r + 1}/{args.runs}", phase=index)
@@ -42,17 +64,22 @@ def run(args, implementation, session) -> int:
             if r == 0:
                 policies[label] = np.asarray(reinforce.softmax_policy(np.asarray(theta, dtype=float)))
         curves[label] = np.array(runs)
+        if session.step:  # one batch: this variant's runs
+            session.print(block_table("variant", {label: curves[label]}, edges)[0 if index == 0 else 2:])
+            session.pause("next variant")
     session.end_progress()
-    block = max(1, args.episodes // 5)
-    edges = list(range(0, args.episodes, block))[:5] + [args.episodes]
-    headers = ["variant"] + [f"ep {a + 1}-{b}" for a, b in zip(edges[:-1], edges[1:])]
-    rows = [[label] + [f"{c[:, a:b].mean():.1f}" for a, b in zip(edges[:-1], edges[1:])] for label, c in curves.items()]
-    session.print("Mean return per episode (averaged over runs):", textviz.table(headers, rows), "")
+    if not session.step:
+        session.print("Mean return per episode (averaged over runs):", block_table("variant", curves, edges))
+    session.print("")
     label = list(policies)[-1]
     live = np.flatnonzero(~np.asarray(mdp.terminal))
-    session.print(f"Final policy pi_theta(a|s), run 1, {label}:",
-                  textviz.table(["state"] + list(mdp.action_names),
-                                [[mdp.state_names[s]] + [f"{p:.2f}" for p in policies[label][s]] for s in live]))
+    if mdp.grid is not None:  # a grid world: the most likely action(s) per cell
+        session.print(f"Final policy pi_theta, run 1, {label}: most likely action(s)",
+                      textviz.policy_grid(mdp, policies[label]))
+    else:
+        session.print(f"Final policy pi_theta(a|s), run 1, {label}:",
+                      textviz.table(["state"] + list(mdp.action_names),
+                                    [[mdp.state_names[s]] + [f"{p:.2f}" for p in policies[label][s]] for s in live]))
     if args.plot:
         from course_rl.demos import figures
         figures.reinforce_figure(args.plot, mdp, curves, policies[label], label,

@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from course_rl import textviz
-from course_rl.demos.common import DemoError, catalog_mdp, format_error, print_header
+from course_rl.demos.common import DemoError, check_catalog_mdp, fail, format_error, print_header
 
 OPTIONS = ("impl", "env", "gamma", "step", "plot")
 DEFAULTS = {"env": "Gridworld5x5-v0"}
@@ -22,8 +22,12 @@ DRAWN = (1, 2, 3)
 SHOWN = (1, 2, 3, 4, 5, 10, 20, 50, 100, 200, 500, 1000)
 
 
+#: The CLI's check of the options: the model must take --gamma (gamma 1 needs terminal states).
+validate = check_catalog_mdp
+
+
 def run(args, implementation, session) -> int:
-    mdp = catalog_mdp(args.env, args.gamma)
+    mdp = check_catalog_mdp(args, fail)
     dp = implementation.module("dp")
     print_header(session, f"Value iteration on {args.env}, gamma = {mdp.gamma:g}", implementation,
                  "V_k+1(s) = max_a [r(s,a) + gamma sum_s' p(s'|s,a) V_k(s')],  V_0 = 0",
