@@ -354,3 +354,20 @@ def test_episode_helpers_match_hand_computed_cases():
     assert episodes_end_surely(walk, pi)
     grid = make_mdp("Gridworld5x5-v0")  # no terminal states
     assert not episodes_end_surely(grid, uniform_random(grid.n_states, grid.n_actions))
+
+
+def test_agent_rng_is_not_the_env_stream():
+    """env.reset(seed=s) seeds env.np_random like default_rng(s); the agent's generator must differ.
+
+    (Same stream: the agent's action draws would equal the env's outcome draws,
+    correlating actions with outcomes.)  The premise is checked too, so the test
+    fails if Gymnasium changes how it seeds and the note in common.agent_rng goes stale.
+    """
+    from course_rl.demos.common import agent_rng, make_env
+    from course_rl.envs import make_mdp
+
+    env = make_env(make_mdp("RandomWalk-v0"), "RandomWalk-v0", seed=7)
+    env_draws = env.unwrapped.np_random.random(8)
+    assert np.array_equal(env_draws, np.random.default_rng(7).random(8))  # the premise
+    assert not np.allclose(agent_rng(7).random(8), env_draws)
+    assert np.array_equal(agent_rng(7).random(8), np.random.default_rng([7, 1]).random(8))
