@@ -67,7 +67,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--impl", metavar="SRC", default=None,
                         help="solutions, exercises or a folder with dp.py, mc.py, ... "
                              "(default: solutions when present, else exercises)")
-    parser.add_argument("--env", metavar="ID", default=None, help="a catalog environment id (course-rl envs)")
+    parser.add_argument("--env", metavar="ID", default=None,
+                        help="a catalog environment id (course-rl envs); every demo but exploration, "
+                             "refused in one line where the demo cannot use it")
     parser.add_argument("--method", default=None, help="which method(s) to show (policy-evaluation: dp|mc|td|all)")
     parser.add_argument("--gamma", type=float, default=None, help="discount gamma in [0, 1]")
     parser.add_argument("--episodes", type=int, default=None, help="episodes per run")
@@ -75,7 +77,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--runs", type=int, default=None, help="independent runs to average over")
     parser.add_argument("--seed", type=int, default=None, help="seed of the env and of the agent's rng (default 0)")
     parser.add_argument("--step", action="store_true", default=None,
-                        help="pause after each sweep or batch of episodes (Enter goes on)")
+                        help="pause after each sweep, iteration or batch of episodes (Enter goes on; "
+                             "Ctrl-D runs to the end)")
     parser.add_argument("--plot", metavar="FILE", default=None, help="also write a PNG figure")
     # run() needs the parser to report a bad value as a one-line usage error.
     parser.set_defaults(demo_parser=parser)

@@ -81,7 +81,7 @@ def run(args, implementation, session) -> int:
                 reward[r, t], chose_best[r, t] = r_t, a == best
         key = f"{'epsilon' if rule == 'epsilon_greedy' else 'beta'} {parameter:g}"
         rewards[key], optimal[key] = reward, chose_best
-        rows.append([key, f"{reward.mean():.3f}", f"{reward[:, -tail:].mean():.3f}",
+        rows.append([key.ljust(len("epsilon 0.01")), f"{reward.mean():.3f}", f"{reward[:, -tail:].mean():.3f}",
                      f"{100 * chose_best[:, -tail:].mean():.0f}%"])
         if session.step:  # one batch: this rule's runs
             session.print(textviz.table(headers, rows[-1:], "lrrr")[0 if index == 0 else 2:])

@@ -99,7 +99,9 @@ def run(args, implementation, session) -> int:
                     V = mc.mc_policy_evaluation(env, policy, mdp.gamma, n, rng, first_visit=False, alpha=alpha)
                 errors[r, j] = rms_and_max(np.asarray(V, dtype=float), exact, live)[0]
         curves[(method, alpha)] = errors
-        rows.append([f"{method} alpha {alpha:g}"] + [f"{e:.3f}" for e in errors.mean(axis=0)[1:]])
+        # Labels padded to one width, so that the rows printed one by one under --step line up.
+        label_width = max(len(f"{m} alpha {a:g}") for m, a in SETTINGS)
+        rows.append([f"{method} alpha {alpha:g}".ljust(label_width)] + [f"{e:.3f}" for e in errors.mean(axis=0)[1:]])
         if session.step:
             session.print(textviz.table(headers, rows[-1:])[0 if index == 0 else 2:])
             session.pause("next step size")

@@ -28,9 +28,7 @@ VARIANTS = ((False, False), (True, False), (False, True), (True, True))
 
 
 def _label(reward_to_go: bool, baseline: bool) -> str:
-    # Padded to one width, so that the rows printed one by one under --step line up.
-    text = f"{'reward-to-go' if reward_to_go else 'whole return'}, {'baseline' if baseline else 'no baseline'}"
-    return text.ljust(len("whole return, no baseline"))
+    return f"{'reward-to-go' if reward_to_go else 'whole return'}, {'baseline' if baseline else 'no baseline'}"
 
 
 def problem(args, error):
@@ -65,7 +63,9 @@ def run(args, implementation, session) -> int:
                 policies[label] = np.asarray(reinforce.softmax_policy(np.asarray(theta, dtype=float)))
         curves[label] = np.array(runs)
         if session.step:  # one batch: this variant's runs
-            session.print(block_table("variant", {label: curves[label]}, edges)[0 if index == 0 else 2:])
+            # Padded to the longest label, so that the rows printed one by one line up.
+            padded = label.ljust(max(len(_label(*v)) for v in VARIANTS))
+            session.print(block_table("variant", {padded: curves[label]}, edges)[0 if index == 0 else 2:])
             session.pause("next variant")
     session.end_progress()
     if not session.step:
