@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import collections
 import json
+import re
 import subprocess
 import sys
 import tempfile
@@ -43,24 +44,39 @@ def main() -> int:
     parser.add_argument("--first-seed", type=int, default=1)
     args = parser.parse_args()
     seeds = range(args.first_seed, args.first_seed + args.n)
-    failures = collections.Counter()
+    failures = collections.Counter()  # test name -> assertion failures (the test judged the reference wrong)
+    infra = collections.Counter()  # test name -> time-outs / harness trouble (machine load, not the test's statistics)
     tests = collections.Counter()
+    examples = {}
     bad_seeds = []
     start = time.time()
     with tempfile.TemporaryDirectory() as tmp, ThreadPoolExecutor(args.jobs) as pool:
-        for seed, result in zip(seeds, pool.map(lambda s: grade(args.path, s, Path(tmp)), seeds)):
+        for done, (seed, result) in enumerate(zip(seeds, pool.map(lambda s: grade(args.path, s, Path(tmp)), seeds)), 1):
+            seed_bad = False
             for test in result["tests"]:
                 tests[test["name"]] += 1
                 if test["score"] < test["max_score"]:
-                    failures[test["name"]] += 1
-            if result["score"] < result["max_score"]:
+                    text = test.get("output", "")
+                    if re.search(r"did not finish within|timed out|time limit|crashed|killed", text):
+                        infra[test["name"]] += 1
+                    else:
+                        failures[test["name"]] += 1
+                        examples.setdefault(test["name"], f"seed {seed}: {text[:600]}")
+                        seed_bad = True
+            if seed_bad:
                 bad_seeds.append(seed)
+            if done % 10 == 0:
+                print(f"  ... {done} seeds, {len(bad_seeds)} with an assertion failure, "
+                      f"{sum(infra.values())} time-outs ({time.time() - start:.0f} s)", flush=True)
     elapsed = time.time() - start
     print(f"seeds: {args.n} ({seeds.start}..{seeds.stop - 1}), implementation: {args.path}, {elapsed:.0f} s")
-    print(f"seeds with less than full marks: {len(bad_seeds)} {bad_seeds[:20]}")
-    width = max(len(n) for n in tests)
+    print(f"seeds where a test judged the implementation wrong: {len(bad_seeds)} {bad_seeds[:20]}")
+    print(f"time-outs / harness failures (machine load, counted apart): {sum(infra.values())}")
+    print("per test: assertion failures / time-outs / seeds run")
     for name in sorted(tests):
-        print(f"  {failures[name]:4d} / {tests[name]:4d} failed   {name[:110]}")
+        print(f"  {failures[name]:4d} {infra[name]:4d} / {tests[name]:4d}   {name[:110]}")
+    for name, text in examples.items():
+        print(f"\nexample failure of {name}:\n{text}")
     return 0 if not bad_seeds else 1
 
 

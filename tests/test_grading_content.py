@@ -10,6 +10,7 @@ benchmarks/calibrate_grader.py.
 
 from __future__ import annotations
 
+import json
 import re
 import shutil
 import subprocess
@@ -64,17 +65,42 @@ def test_stubs_get_zero_and_say_not_implemented():
 
 
 CASES = [(m, v, name) for m, variants in VARIANTS.items() for v, (_, _, name) in variants.items()]
+_GRADED: dict[str, dict] = {}
+
+
+def graded_variants(module: str, tmp_root: Path) -> dict:
+    """All buggy variants of ``module`` graded by one ``course-rl grade --jobs 2`` call: {variant: results.json}."""
+    if module not in _GRADED:
+        folders = []
+        for variant in VARIANTS[module]:
+            folder = tmp_root / module / variant
+            folder.mkdir(parents=True)
+            shutil.copy(ROOT / "tests" / "buggy" / module / f"{variant}.py", folder / f"{module}.py")
+            folders.append(str(folder))
+        out = tmp_root / f"out-{module}"
+        proc = subprocess.run([COURSE_RL, "grade", *folders, "--modules", module, "--jobs", "2", "--out", str(out),
+                               "--quiet"], capture_output=True, text=True, cwd=ROOT, timeout=600)
+        assert proc.returncode == 0, proc.stdout + proc.stderr
+        results = {}
+        for variant in VARIANTS[module]:
+            found = list(out.glob(f"*{variant}*.json"))
+            assert len(found) == 1, (variant, sorted(p.name for p in out.iterdir()))
+            results[variant] = json.loads(found[0].read_text())
+        _GRADED[module] = results
+    return _GRADED[module]
 
 
 @pytest.mark.parametrize("module,variant,mistake", CASES, ids=[f"{m}/{v}" for m, v, _ in CASES])
-def test_buggy_variant_loses_points_and_is_named(module, variant, mistake, tmp_path):
-    shutil.copy(ROOT / "tests" / "buggy" / module / f"{variant}.py", tmp_path / f"{module}.py")
-    code, out = check(tmp_path, module)
-    got, total = points(out)[module]
-    assert got < total, f"{module}/{variant} was not caught:\n{out}"
-    assert code == 1
-    assert "case " in out or "episode" in out or "expected" in out, f"no failing case shown:\n{out}"
-    assert f"[{mistake}]" in out, f"{module}/{variant}: feedback does not name [{mistake}]:\n{out}"
+def test_buggy_variant_loses_points_and_is_named(module, variant, mistake, tmp_path_factory):
+    """Each one-mistake variant loses points; its feedback shows a failing case and names the mistake."""
+    result = graded_variants(module, tmp_path_factory.getbasetemp() / "buggy")[variant]
+    ours = [t for t in result["tests"] if t["name"].startswith(f"{module}:")]
+    assert ours, result
+    failed = [t for t in ours if t["score"] < t["max_score"]]
+    assert failed, f"{module}/{variant} was not caught: {[t['name'] for t in ours]}"
+    feedback = "\n".join(t["output"] for t in failed)
+    assert any(word in feedback for word in ("case ", "episode", "expected")), f"no failing case shown:\n{feedback}"
+    assert f"[{mistake}]" in feedback, f"{module}/{variant}: feedback does not name [{mistake}]:\n{feedback}"
 
 
 def test_committed_expected_data_is_current():

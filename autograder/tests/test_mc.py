@@ -336,4 +336,4 @@ def test_mc_deterministic(mc):
     mdp = cases.small_fixed_mdp()
     _determinism(lambda: [[mc.mc_policy_evaluation(cases.env_spec(mdp, 21), STOCHASTIC_POLICY, 0.9, 10,
                                                     cases.student_rng(0, 209))] for _ in range(2)],
-                 "mc_policy_evaluation")
+                 "mc_policy_evaluation", "mc_policy_evaluation(env seed 21, gamma=0.9, 10 episodes) called twice")

@@ -117,7 +117,8 @@ def test_epsilon_greedy_deterministic(q_learning):
     """epsilon_greedy is reproducible: the same rng seed gives the same action"""
     q = np.array([0.0, 1.0, 1.0, 0.0])
     _determinism(lambda: [[q_learning.epsilon_greedy(q, 0.5, cases.student_rng(0, 403, i)) for i in range(30)]
-                          for _ in range(2)], "epsilon_greedy")
+                          for _ in range(2)], "epsilon_greedy",
+                 "30 calls epsilon_greedy(q=[0, 1, 1, 0], epsilon=0.5, rng seeded 0..29), repeated")
 
 
 BZ_FIXED = [([1.0, 2.0, 0.0], 1.0), ([0.0, 1.0, 0.5], 3.0)]
@@ -159,7 +160,7 @@ def test_boltzmann_large_values(q_learning):
     try:
         counts = _action_counts(lambda rng: q_learning.boltzmann(q, 1.0, rng), 3, 300, 406)
     except StudentException as error:  # re-raised with the mistake named (overflow -> NaN probabilities)
-        raise AssertionError(f"boltzmann(q_values=[1000, 1001, 999], beta=1) failed:\n  {error}\n"
+        raise AssertionError(f"boltzmann: case q_values=[1000, 1001, 999], beta=1 failed:\n  {error}\n"
                              + "\n".join(mistakes.describe(["softmax_overflow"]))) from None
     _judge_counts("boltzmann", "q_values=[1000, 1001, 999], beta=1 (exp(1000) overflows: subtract the max first)",
                   counts, probs, EG_DELTA, {})
@@ -171,7 +172,8 @@ def test_boltzmann_deterministic(q_learning):
     """boltzmann is reproducible: the same rng seed gives the same action"""
     q = np.array([0.0, 0.5, 1.0])
     _determinism(lambda: [[q_learning.boltzmann(q, 2.0, cases.student_rng(0, 407, i)) for i in range(30)]
-                          for _ in range(2)], "boltzmann")
+                          for _ in range(2)], "boltzmann",
+                 "30 calls boltzmann(q=[0, 0.5, 1], beta=2, rng seeded 0..29), repeated")
 
 
 # ----------------------------------------------------------------- updates
@@ -283,17 +285,17 @@ def test_sarsa_update_random(q_learning, grading_seed):
 N_EPISODES, EPSILON, ALPHA, GAMMA = 300, 0.5, 0.5, 0.9
 
 
-def _run_loop(proxy, function, mdp, seed, rng_seed):
-    result = getattr(proxy, function)(cases.env_spec(mdp, seed), GAMMA, ALPHA, EPSILON, N_EPISODES,
+def _run_loop(proxy, function, mdp, seed, rng_seed, n=N_EPISODES):
+    result = getattr(proxy, function)(cases.env_spec(mdp, seed), GAMMA, ALPHA, EPSILON, n,
                                       cases.student_rng(rng_seed, 410))
-    check_env_trace(proxy.last_call.env_trace, function, N_EPISODES)
+    check_env_trace(proxy.last_call.env_trace, function, n)
     if not isinstance(result, (tuple, list)) or len(result) != 2:
         raise AssertionError(f"{function} should return (Q, episode_returns); got {fmt(result)}")
     Q = np.asarray(result[0], dtype=float)
     returns = np.asarray(result[1], dtype=float)
-    if Q.shape != (mdp.n_states, mdp.n_actions) or returns.shape != (N_EPISODES,):
+    if Q.shape != (mdp.n_states, mdp.n_actions) or returns.shape != (n,):
         raise AssertionError(f"{function}: Q should have shape {(mdp.n_states, mdp.n_actions)} and episode_returns "
-                             f"shape ({N_EPISODES},); got {Q.shape} and {returns.shape}")
+                             f"shape ({n},); got {Q.shape} and {returns.shape}")
     episodes = cases.decode_tree_returns(mdp, returns)
     if episodes is None:
         raise AssertionError(
@@ -303,23 +305,51 @@ def _run_loop(proxy, function, mdp, seed, rng_seed):
     return Q, returns, episodes
 
 
-def _judge_replay(function, rule, mdp, Q, episodes, label):
+def _judge_replay(function, rule, mdp, Q, episodes, label, rerun=None):
+    """Q must equal the oracle's replay of ``rule`` on the episodes the agent ran.
+
+    On a mismatch, ``rerun(k)`` (the same call with k episodes: with the same
+    seeds its first k episodes are the same) locates by bisection the first
+    episode after which the student's Q leaves the replay.
+    """
     from autograder import oracle
 
-    want, _ = oracle.replay_control(mdp.n_states, mdp.n_actions, episodes, GAMMA, ALPHA, rule)
+    replay = lambda eps, mistake=None: oracle.replay_control(mdp.n_states, mdp.n_actions, eps, GAMMA, ALPHA, rule,
+                                                             mistake)[0]
+    want = replay(episodes)
     cands = {}
     for mistake in ("no_gamma", "terminal_bootstrap", "alpha_ignored",
                     "sarsa_max" if rule == "sarsa" else "q_with_next_action"):
         name = {"no_gamma": "missing_gamma", "sarsa_max": "sarsa_with_max",
                 "q_with_next_action": "q_learning_with_next_action"}.get(mistake, mistake)
-        cands[name] = oracle.replay_control(mdp.n_states, mdp.n_actions, episodes, GAMMA, ALPHA, rule, mistake)[0]
+        cands[name] = replay(episodes, mistake)
     check = Checker(function)
     if check.compare(label, Q, want, atol=1e-9, rtol=1e-9, candidates=cands, output_name="Q after learning"):
         return
+    named = mistakes.match(Q, cands, want)
+    detail = ""
+    if rerun is not None:
+        def wrong(k):
+            Q_k, eps_k = rerun(k)
+            return eps_k is None or not np.allclose(Q_k, replay(eps_k), atol=1e-9, rtol=1e-9), Q_k, eps_k
+        lo, hi = 1, len(episodes)  # invariant: episode hi is wrong
+        while lo < hi:
+            mid = (lo + hi) // 2
+            if wrong(mid)[0]:
+                hi = mid
+            else:
+                lo = mid + 1
+        bad, Q_k, eps_k = wrong(hi)
+        if bad and eps_k is not None:
+            steps = ", ".join(f"(s={s}, a={a}, r={r:g}, s'={s2}{', terminated' if t else ''})"
+                              for s, a, r, s2, t in eps_k[-1])
+            before = replay(eps_k[:-1])
+            detail = (f"\n  your Q first leaves the reference after episode {hi}: {steps}"
+                      f"\n  Q before it (reference): {fmt(before)}"
+                      f"\n  after it, expected {fmt(replay(eps_k))}\n  got {fmt(Q_k)}")
     check.failures.clear()
-    check.fail(label + f"\n  (the grader replayed your {len(episodes)} episodes, read from episode_returns: "
-               f"the first ones were {[[(s, a) for s, a, *_ in ep] for ep in episodes[:3]]})",
-               Q, want, atol=1e-9, rtol=1e-9, candidates=cands, output_name="Q after learning (replayed)",
+    check.fail(label + f"\n  (the grader replayed your {len(episodes)} episodes, read from episode_returns){detail}",
+               Q, want, atol=1e-9, rtol=1e-9, candidates={}, named=named, output_name="Q after learning (replayed)",
                hint=HINTS[rule])
     check.done()
 
@@ -365,8 +395,10 @@ def test_q_learning_replayed(q_learning, grading_seed):
     """q_learning: Q equals the exact replay of Q-learning on the episodes it ran"""
     mdp, seed = _tree(grading_seed, 411)
     Q, _, episodes = _run_loop(q_learning, "q_learning", mdp, seed, grading_seed)
+    rerun = lambda k: (lambda out: (out[0], out[2]))(_run_loop(q_learning, "q_learning", mdp, seed, grading_seed, k))
     _judge_replay("q_learning", "q_learning", mdp, Q, episodes,
-                  f"{cases.describe_mdp(mdp)}; gamma={GAMMA}, alpha={ALPHA}, epsilon={EPSILON}, {N_EPISODES} episodes")
+                  f"{cases.describe_mdp(mdp)}; gamma={GAMMA}, alpha={ALPHA}, epsilon={EPSILON}, {N_EPISODES} episodes",
+                  rerun)
 
 
 @pytest.mark.points(1)
@@ -384,7 +416,8 @@ def test_q_learning_deterministic(q_learning):
     """q_learning is reproducible: same seeds, same Q and returns"""
     mdp, seed = _tree(0, 413)
     _determinism(lambda: [q_learning.q_learning(cases.env_spec(mdp, seed), GAMMA, ALPHA, EPSILON, 20,
-                                                cases.student_rng(0, 413)) for _ in range(2)], "q_learning")
+                                                cases.student_rng(0, 413)) for _ in range(2)], "q_learning",
+                 f"q_learning on the tree MDP, env seed {seed}, 20 episodes, called twice")
 
 
 @pytest.mark.points(2)
@@ -393,8 +426,10 @@ def test_sarsa_replayed(q_learning, grading_seed):
     """sarsa: Q equals the exact replay of SARSA on the episodes it ran"""
     mdp, seed = _tree(grading_seed, 414)
     Q, _, episodes = _run_loop(q_learning, "sarsa", mdp, seed, grading_seed)
+    rerun = lambda k: (lambda out: (out[0], out[2]))(_run_loop(q_learning, "sarsa", mdp, seed, grading_seed, k))
     _judge_replay("sarsa", "sarsa", mdp, Q, episodes,
-                  f"{cases.describe_mdp(mdp)}; gamma={GAMMA}, alpha={ALPHA}, epsilon={EPSILON}, {N_EPISODES} episodes")
+                  f"{cases.describe_mdp(mdp)}; gamma={GAMMA}, alpha={ALPHA}, epsilon={EPSILON}, {N_EPISODES} episodes",
+                  rerun)
 
 
 @pytest.mark.points(1)
@@ -412,4 +447,5 @@ def test_sarsa_deterministic(q_learning):
     """sarsa is reproducible: same seeds, same Q and returns"""
     mdp, seed = _tree(0, 416)
     _determinism(lambda: [q_learning.sarsa(cases.env_spec(mdp, seed), GAMMA, ALPHA, EPSILON, 20,
-                                           cases.student_rng(0, 416)) for _ in range(2)], "sarsa")
+                                           cases.student_rng(0, 416)) for _ in range(2)], "sarsa",
+                 f"sarsa on the tree MDP, env seed {seed}, 20 episodes, called twice")

@@ -260,7 +260,8 @@ def test_reinforce_deterministic(reinforce):
     """reinforce is reproducible: same seeds, same theta and returns"""
     mdp = cases.tree_mdp(cases.case_rng(0, 507), GAMMA)
     _determinism(lambda: [reinforce.reinforce(cases.env_spec(mdp, 5), GAMMA, LR, 20, cases.student_rng(0, 507))
-                          for _ in range(2)], "reinforce")
+                          for _ in range(2)], "reinforce",
+                 "reinforce on the tree MDP, env seed 5, 20 episodes, called twice")
 
 
 @pytest.mark.points(1)

@@ -251,4 +251,4 @@ def test_td0_policy_evaluation_deterministic(td):
     mdp = cases.small_fixed_mdp()
     _determinism(lambda: [[td.td0_policy_evaluation(cases.env_spec(mdp, 22), STOCHASTIC_POLICY, 0.9, 0.2, 10,
                                                      cases.student_rng(0, 305))] for _ in range(2)],
-                 "td0_policy_evaluation")
+                 "td0_policy_evaluation", "td0_policy_evaluation(env seed 22, gamma=0.9, alpha=0.2, 10 episodes) called twice")
