@@ -220,8 +220,9 @@ def _judge_optimal(check, function, label, size, mdp, result, data):
         check.add(f"case {label}:\n  {function} should return (V, policy); got {str(result)[:200]}", size)
         return
     V, policy = result
+    wanted = "evaluation_only" if function == "policy_iteration" else "expectation_instead_of_max"
     if not check.compare(label, V, V_star, size=size, atol=1e-5, rtol=0, output_name="V (should be V*)",
-                         candidates=data["candidates"],
+                         candidates={k: v for k, v in data["candidates"].items() if k == wanted},
                          hint="V* satisfies V*(s) = max_a [r(s,a) + gamma sum_s' p(s'|s,a) V*(s')]."):
         return
     try:

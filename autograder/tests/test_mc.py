@@ -261,7 +261,11 @@ def test_mc_first_visit_exact(mc):
 @pytest.mark.points(2)
 @pytest.mark.visibility("visible")
 def test_mc_every_visit_exact(mc):
-    """mc_policy_evaluation, every-visit sample averages, on reproducible episodes"""
+    """mc_policy_evaluation, every-visit sample averages, on reproducible episodes
+
+    Exact (no false failures): the trajectory is fixed by the env seed and the actions taken, which the
+    grader knows; any correct way of sampling gives the same check.
+    """
     mdp = cases.small_fixed_mdp()
     _judge_exact_mc(mc, "mc_policy_evaluation", mdp, DETERMINISTIC_POLICY, 12, 0.9, False, None,
                     expected("mc.exact.every_visit"), _exact_label(mdp, DETERMINISTIC_POLICY, 12, 0.9, False, None))
@@ -270,7 +274,11 @@ def test_mc_every_visit_exact(mc):
 @pytest.mark.points(2)
 @pytest.mark.visibility("hidden")
 def test_mc_constant_alpha_exact(mc, grading_seed):
-    """mc_policy_evaluation with a constant alpha (first- and every-visit) on random MDPs"""
+    """mc_policy_evaluation with a constant alpha (first- and every-visit) on random MDPs
+
+    Exact (no false failures): the trajectory is fixed by the env seed and the actions taken, which the
+    grader knows; any correct way of sampling gives the same check.
+    """
     rng = cases.case_rng(grading_seed, 207)
     for i, first_visit in enumerate((True, False)):
         mdp = cases.random_mdp(rng, 4 + i, 2, 0.9, 1)

@@ -151,7 +151,10 @@ def test_boltzmann_fixed(q_learning):
 @pytest.mark.points(1)
 @pytest.mark.visibility("visible")
 def test_boltzmann_large_values(q_learning):
-    """boltzmann is stable for large values (no overflow): q = [1000, 1001, 999]"""
+    """boltzmann is stable for large values (no overflow): q = [1000, 1001, 999]
+
+    Exact binomial regions at level 1e-5 / 3 per action: false-failure probability <= 1e-5.
+    """
     q = np.array([1000.0, 1001.0, 999.0])
     z = np.exp(q - q.max())
     probs = z / z.sum()  # the softmax of these values, computed stably
@@ -392,7 +395,11 @@ def _tree(grading_seed, tag):
 @pytest.mark.points(2)
 @pytest.mark.visibility("hidden")
 def test_q_learning_replayed(q_learning, grading_seed):
-    """q_learning: Q equals the exact replay of Q-learning on the episodes it ran"""
+    """q_learning: Q equals the exact replay of Q-learning on the episodes it ran
+
+    Exact (no false failures): the trajectory is fixed by the env seed and the actions taken, which the
+    grader knows; any correct way of sampling gives the same check.
+    """
     mdp, seed = _tree(grading_seed, 411)
     Q, _, episodes = _run_loop(q_learning, "q_learning", mdp, seed, grading_seed)
     rerun = lambda k: (lambda out: (out[0], out[2]))(_run_loop(q_learning, "q_learning", mdp, seed, grading_seed, k))
@@ -423,7 +430,11 @@ def test_q_learning_deterministic(q_learning):
 @pytest.mark.points(2)
 @pytest.mark.visibility("hidden")
 def test_sarsa_replayed(q_learning, grading_seed):
-    """sarsa: Q equals the exact replay of SARSA on the episodes it ran"""
+    """sarsa: Q equals the exact replay of SARSA on the episodes it ran
+
+    Exact (no false failures): the trajectory is fixed by the env seed and the actions taken, which the
+    grader knows; any correct way of sampling gives the same check.
+    """
     mdp, seed = _tree(grading_seed, 414)
     Q, _, episodes = _run_loop(q_learning, "sarsa", mdp, seed, grading_seed)
     rerun = lambda k: (lambda out: (out[0], out[2]))(_run_loop(q_learning, "sarsa", mdp, seed, grading_seed, k))

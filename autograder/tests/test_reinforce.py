@@ -199,7 +199,11 @@ def _run(reinforce, mdp, seed, rng_seed, reward_to_go, baseline, n=N_EPISODES):
 @pytest.mark.points(3)
 @pytest.mark.visibility("hidden")
 def test_reinforce_replayed(reinforce, grading_seed):
-    """reinforce: theta equals the exact replay of the gradient-ascent steps (with and without baseline)"""
+    """reinforce: theta equals the exact replay of the gradient-ascent steps (with and without baseline)
+
+    Exact (no false failures): the trajectory is fixed by the env seed and the actions taken, which the
+    grader knows; any correct way of sampling gives the same check.
+    """
     from autograder import oracle
 
     rng = cases.case_rng(grading_seed, 505)

@@ -191,7 +191,11 @@ def _td_exact():
 @pytest.mark.points(3)
 @pytest.mark.visibility("visible")
 def test_td0_policy_evaluation_exact(td):
-    """td0_policy_evaluation on reproducible episodes (deterministic policy)"""
+    """td0_policy_evaluation on reproducible episodes (deterministic policy)
+
+    Exact (no false failures): the trajectory is fixed by the env seed and the actions taken, which the
+    grader knows; any correct way of sampling gives the same check.
+    """
     mdp = cases.small_fixed_mdp()
     _judge_exact_td(td, mdp, DETERMINISTIC_POLICY, 31, 0.9, 0.3, None, expected("td.exact"),
                     _td_label(mdp, DETERMINISTIC_POLICY, 31, 0.9, 0.3, None))
@@ -200,7 +204,11 @@ def test_td0_policy_evaluation_exact(td):
 @pytest.mark.points(3)
 @pytest.mark.visibility("hidden")
 def test_td0_policy_evaluation_truncation(td, grading_seed):
-    """td0_policy_evaluation with a time limit: bootstrap on truncation, not on termination"""
+    """td0_policy_evaluation with a time limit: bootstrap on truncation, not on termination
+
+    Exact (no false failures): the trajectory is fixed by the env seed and the actions taken, which the
+    grader knows; any correct way of sampling gives the same check.
+    """
     rng = cases.case_rng(grading_seed, 303)
     mdp = cases.random_mdp(rng, 5, 2, 0.9, 1)
     policy = np.eye(2)[rng.integers(2, size=5)]
