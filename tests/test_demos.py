@@ -143,6 +143,7 @@ def test_front_door_names_the_first_missing_function_of_a_student_folder(capsys,
     (["--method", "sarsa"], "--method must be one of dp, mc, td, all"),
     (["--runs", "3"], "does not take --runs"),
     (["--plot", "out.jpg"], "PNG"),
+    (["--plot", "/proc/no/such/out.png"], "cannot write there"),
     (["--impl", "/no/such/folder"], "not found"),
 ])
 def test_front_door_bad_option_is_one_line_exit_2(capsys, argv, fragment):

@@ -119,6 +119,8 @@ def validate(args: argparse.Namespace, demo, error) -> None:
         error(f"--seed must be a non-negative integer; got {args.seed}")
     if args.plot is not None and not str(args.plot).lower().endswith(".png"):
         error(f"--plot writes a PNG: give a file name ending in .png; got {args.plot!r}")
+    if args.plot is not None and not _can_write(args.plot):
+        error(f"--plot {args.plot}: cannot write there (no writable folder on the way)")
     if args.env is not None:
         from course_rl.demos.common import catalog_names, normalise_env_name
 
@@ -136,6 +138,27 @@ def validate(args: argparse.Namespace, demo, error) -> None:
     check = getattr(demo, "validate", None)
     if check is not None:
         check(args, error)
+
+
+def _can_write(path: str) -> bool:
+    """Whether the PNG can be written: tried with a temporary file in the nearest existing folder.
+
+    (Trying beats ``os.access``, which says yes to root everywhere, /proc included.)
+    """
+    import tempfile
+    from pathlib import Path
+
+    target = Path(path).absolute()
+    if target.is_dir():
+        return False
+    folder = target.parent
+    while not folder.exists():
+        folder = folder.parent
+    try:
+        with tempfile.TemporaryFile(dir=folder):
+            return True
+    except OSError:
+        return False
 
 
 def run(args: argparse.Namespace) -> int:
