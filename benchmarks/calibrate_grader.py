@@ -29,9 +29,25 @@ ROOT = Path(__file__).resolve().parents[1]
 COURSE_RL = str(Path(sys.executable).with_name("course-rl"))
 
 
+INFRA = re.compile(r"did not finish within|timed out|time limit|crashed|killed|worker")
+
+
+def grade_with_retries(path: str, seed: int, out_dir: Path, retries: int = 2) -> tuple[dict, int]:
+    """Grade; regrade (up to ``retries`` times) when the only failures are time-outs or harness trouble."""
+    for attempt in range(retries + 1):
+        result = grade(path, seed, out_dir)
+        failed = [t for t in result["tests"] if t["score"] < t["max_score"]]
+        if not failed or not all(INFRA.search(t.get("output", "")) for t in failed):
+            return result, attempt
+    return result, retries
+
+
 def grade(path: str, seed: int, out_dir: Path) -> dict:
     out = out_dir / f"seed{seed}.json"
-    subprocess.run([COURSE_RL, "grade", path, "--seed", str(seed), "--json", str(out), "--quiet"],
+    # Generous limits: on a loaded machine a worker's import (numpy, gymnasium) can
+    # exceed the default 10 s; calibration is about the tests' statistics.
+    subprocess.run([COURSE_RL, "grade", path, "--seed", str(seed), "--json", str(out), "--quiet",
+                    "--time-limit", "120", "--import-time-limit", "120", "--submission-time-limit", "1200"],
                    cwd=ROOT, capture_output=True, text=True, timeout=600)
     return json.loads(out.read_text())
 
@@ -49,16 +65,20 @@ def main() -> int:
     tests = collections.Counter()
     examples = {}
     bad_seeds = []
+    retried = 0
     start = time.time()
     with tempfile.TemporaryDirectory() as tmp, ThreadPoolExecutor(args.jobs) as pool:
-        for done, (seed, result) in enumerate(zip(seeds, pool.map(lambda s: grade(args.path, s, Path(tmp)), seeds)), 1):
+        for done, (seed, result) in enumerate(zip(seeds, pool.map(lambda s: grade_with_retries(args.path, s, Path(tmp)), seeds)), 1):
+            result, attempts = result
+            retried += attempts
             seed_bad = False
             for test in result["tests"]:
                 tests[test["name"]] += 1
                 if test["score"] < test["max_score"]:
                     text = test.get("output", "")
-                    if re.search(r"did not finish within|timed out|time limit|crashed|killed", text):
+                    if INFRA.search(text):
                         infra[test["name"]] += 1
+                        examples.setdefault("(time-out) " + test["name"], f"seed {seed}: {text[:300]}")
                     else:
                         failures[test["name"]] += 1
                         examples.setdefault(test["name"], f"seed {seed}: {text[:600]}")
@@ -71,7 +91,8 @@ def main() -> int:
     elapsed = time.time() - start
     print(f"seeds: {args.n} ({seeds.start}..{seeds.stop - 1}), implementation: {args.path}, {elapsed:.0f} s")
     print(f"seeds where a test judged the implementation wrong: {len(bad_seeds)} {bad_seeds[:20]}")
-    print(f"time-outs / harness failures (machine load, counted apart): {sum(infra.values())}")
+    print(f"time-outs / harness failures (machine load, counted apart): {sum(infra.values())} "
+          f"(after {retried} regrading(s) of seeds whose only failures were time-outs)")
     print("per test: assertion failures / time-outs / seeds run")
     for name in sorted(tests):
         print(f"  {failures[name]:4d} {infra[name]:4d} / {tests[name]:4d}   {name[:110]}")
