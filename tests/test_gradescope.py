@@ -378,3 +378,14 @@ def test_a_submission_cannot_forge_the_results(bundle, tmp_path):
         assert "forged" not in results["output"]
     finally:
         shutil.rmtree(root_parent, ignore_errors=True)
+
+
+def test_the_scripts_are_valid_bash(bundle, tmp_path):
+    """setup.sh is not run by the tests (it needs apt and the network); at least it parses."""
+    with zipfile.ZipFile(bundle) as zf:
+        for script in ("setup.sh", "run_autograder"):
+            path = tmp_path / script
+            path.write_bytes(zf.read(script))
+            checked = subprocess.run(["bash", "-n", str(path)], capture_output=True, text=True)
+            assert checked.returncode == 0, checked.stderr
+            assert path.read_text().startswith("#!/usr/bin/env bash\n")
