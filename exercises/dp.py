@@ -24,8 +24,8 @@ With the one-step look-ahead ``q_from_v``,
     Q(s,a) = r(s,a) + gamma sum_s' p(s'|s,a) V(s'),
 
 a sweep is just (T_pi V)(s) = sum_a pi(a|s) Q(s,a).  In numpy the sum over s' is
-one tensor contraction of P with V: ``np.einsum("sat,t->sa", P, V)``, i.e.
-``np.tensordot(P, V, axes=1)``, all states at once ("synchronous").
+one contraction of P's last axis with V, ``P.dot(V)`` (the same as ``P @ V``
+or ``np.einsum("sat,t->sa", P, V)``), all states at once ("synchronous").
 
 * Policy evaluation iterates V_{k+1} = T_pi V_k from V_0 = 0.  For gamma < 1, T_pi
   is a gamma-contraction in the max norm, so V_k -> V_pi geometrically and
@@ -112,7 +112,7 @@ def q_from_v(mdp, V):
     Returns a new (S, A) array.
     """
     V = _check_values(mdp, V)
-    raise NotImplementedError("q_from_v: Q(s,a) = r(s,a) + gamma sum_s' p(s'|s,a) V(s') with V = 0 on terminal states (one tensordot/einsum of mdp.P with V)")
+    raise NotImplementedError("q_from_v: Q(s,a) = r(s,a) + gamma sum_s' p(s'|s,a) V(s') with V = 0 on terminal states (one contraction of mdp.P with V: mdp.P.dot(V), @ or einsum)")
 
 
 def greedy_policy(Q):
