@@ -78,8 +78,11 @@ def tie_mdp() -> TabularMDP:
 
 
 def random_mdp(rng: np.random.Generator, n_states: int, n_actions: int, gamma: float,
-               n_terminal: int = 1) -> TabularMDP:
-    """A random MDP; with gamma = 1 every (state, action) ends the episode with probability >= 0.2.
+               n_terminal: int = 1, episodic: bool = False) -> TabularMDP:
+    """A random MDP; with gamma = 1 or ``episodic`` every (state, action) ends the episode with probability >= 0.2.
+
+    ``episodic`` is for the sample-based tests: every policy's episodes end
+    (geometrically fast), so a correct loop over episodes always finishes.
 
     Rewards are multiples of 0.1 in [-1, 1] (readable feedback).  Transitions
     are sparse-ish (each row uses about half of the states).
@@ -98,7 +101,7 @@ def random_mdp(rng: np.random.Generator, n_states: int, n_actions: int, gamma: f
             support[rng.integers(S)] = True
             w = rng.dirichlet(np.ones(S)) * support
             w /= w.sum()
-            if gamma == 1.0:
+            if gamma == 1.0 or episodic:
                 w = 0.8 * w
                 w[rng.choice(np.flatnonzero(terminal))] += 0.2
             P[s, a] = w

@@ -281,7 +281,7 @@ def test_mc_constant_alpha_exact(mc, grading_seed):
     """
     rng = cases.case_rng(grading_seed, 207)
     for i, first_visit in enumerate((True, False)):
-        mdp = cases.random_mdp(rng, 4 + i, 2, 0.9, 1)
+        mdp = cases.random_mdp(rng, 4 + i, 2, 0.9, 1, episodic=True)
         policy = np.eye(2)[rng.integers(2, size=mdp.n_states)]
         seed, alpha = int(rng.integers(1 << 30)), float(rng.choice([0.1, 0.3, 0.5]))
         data = _exact_expectations(mdp, policy, seed, EXACT_EPISODES, 0.9, first_visit, alpha)

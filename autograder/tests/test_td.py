@@ -210,7 +210,7 @@ def test_td0_policy_evaluation_truncation(td, grading_seed):
     grader knows; any correct way of sampling gives the same check.
     """
     rng = cases.case_rng(grading_seed, 303)
-    mdp = cases.random_mdp(rng, 5, 2, 0.9, 1)
+    mdp = cases.random_mdp(rng, 5, 2, 0.9, 1, episodic=True)
     policy = np.eye(2)[rng.integers(2, size=5)]
     seed, limit = int(rng.integers(1 << 30)), 3
     data = _td_exact_data(mdp, policy, seed, EXACT_EPISODES, 0.9, 0.4, limit)
