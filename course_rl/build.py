@@ -52,6 +52,9 @@ BEGIN_MARKER = "### BEGIN SOLUTION"
 END_MARKER = "### END SOLUTION"
 _BEGIN_RE = re.compile(r"^(?P<indent>[ \t]*)### BEGIN SOLUTION(?P<rest>.*)$")
 _END_RE = re.compile(r"^(?P<indent>[ \t]*)### END SOLUTION\s*$")
+# A comment that looks like a marker but is not one (typos such as "### END SOLUTIN",
+# "# begin solution"): an error rather than silently kept, which would leave the block open.
+_NEAR_MARKER_RE = re.compile(r"^[ \t]*#+[ \t]*(BEGIN|END)[ \t]+SOL", re.IGNORECASE)
 
 
 class MarkerError(ValueError):
@@ -112,7 +115,7 @@ def find_blocks(source: str, filename: str = "<solution>") -> list[SolutionBlock
             function = max(inside)[2] if inside else None  # the innermost: the latest first line
             blocks.append(SolutionBlock(begin_line, number, indent, hint, function))
             open_begin = None
-        elif "BEGIN SOLUTION" in line or "END SOLUTION" in line:
+        elif "BEGIN SOLUTION" in line or "END SOLUTION" in line or _NEAR_MARKER_RE.match(line):
             if line.lstrip().startswith("#"):
                 raise MarkerError(
                     f"{filename}:{number}: malformed solution marker {line.strip()!r} "
@@ -302,9 +305,13 @@ def run(args: argparse.Namespace) -> int:
             return 1
         print(f"exercises up to date ({len(planned)} files)")
         return 0
-    exercises.mkdir(parents=True, exist_ok=True)
-    for path in stale:
-        path.write_text(planned[path], encoding="utf-8")
-        print(f"wrote {_shown(path)}")
+    try:
+        exercises.mkdir(parents=True, exist_ok=True)
+        for path in stale:
+            path.write_text(planned[path], encoding="utf-8")
+            print(f"wrote {_shown(path)}")
+    except OSError as error:  # an unwritable --exercises (read-only, under /proc...)
+        sys.stderr.write(f"course-rl build: error: cannot write to {exercises}: {error.strerror or error}\n")
+        return 2
     print(f"{len(stale)} written, {len(planned) - len(stale)} unchanged")
     return 0

@@ -99,6 +99,9 @@ def test_make_stub_quotes_awkward_hints():
         ("def f():\n    ### BEGIN SOLUTION\n    x = 1\n", 2, "never closed"),
         ("def f():\n    ## BEGIN SOLUTION\n    x = 1\n", 2, "malformed"),
         ("def f():\n    ### BEGIN SOLUTIONS\n    x = 1\n    ### END SOLUTION\n", 2, "BEGIN SOLUTION"),
+        # A typo in the END marker: named at its own line, not as a block that is never closed.
+        ("def f():\n    ### BEGIN SOLUTION\n    x = 1\n    ### END SOLUTIN\n", 4, "malformed"),
+        ("def f():\n    # begin solution\n    x = 1\n", 2, "malformed"),
         ("def f(:\n    pass\n", 1, "syntax error"),
     ],
 )
@@ -149,7 +152,9 @@ def test_every_stub_raises_not_implemented_with_its_message(module):
     source = (SOLUTIONS / f"{module}.py").read_text(encoding="utf-8")
     messages = {}
     for block in find_blocks(source):
-        messages[block.function] = f"{block.function}: {block.hint}" if block.hint else f"{block.function}: not implemented yet"
+        # Every block says what to write (issue 3); "not implemented yet" alone would not.
+        assert block.hint, f"solutions/{module}.py:{block.begin_line}: the block has no hint ('### BEGIN SOLUTION: ...')"
+        messages[block.function] = f"{block.function}: {block.hint}"
     stub = load_module("exercises", module)
     env = gym.make("FrozenLake-v1")
     env.reset(seed=0)
@@ -159,7 +164,6 @@ def test_every_stub_raises_not_implemented_with_its_message(module):
         arguments = [_arguments_for(p.name, env) for p in parameters]
         with pytest.raises(NotImplementedError, match="^" + re.escape(message) + "$"):
             target(*arguments)
-        assert len(message) > len(function) + 2
 
 
 @pytest.mark.parametrize("module", MODULES)
@@ -238,3 +242,10 @@ def test_build_command_bad_input_is_one_line_exit_2(tmp_path, capsys):
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "bad.py:2" in err and "never closed" in err
     assert not (tmp_path / "ex").exists()
+
+    (tmp_path / "sol" / "bad.py").unlink()
+    _write(tmp_path / "sol", "good.py", EXAMPLE)
+    # /proc refuses new folders even to root: an unwritable destination is one line too.
+    assert main(["build", "--solutions", str(tmp_path / "sol"), "--exercises", "/proc/no-such/ex"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("course-rl build: error: cannot write to /proc/no-such/ex")
