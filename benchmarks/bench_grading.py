@@ -146,15 +146,19 @@ def main(argv: list[str] | None = None) -> int:
                 outs[jobs] = out
         if results[1] != results[2]:
             differing = [name for name in results[1] if results[1][name] != results[2].get(name)]
-            print(f"WARNING: --jobs 1 and --jobs 2 gave different scores for {differing[:5]}")
-            for name in differing[:3]:
+            print(f"WARNING: --jobs 1 and --jobs 2 gave different scores for {len(differing)} submissions: "
+                  + ", ".join(differing[:8]) + (" ..." if len(differing) > 8 else ""))
+            shown = 0
+            for name in differing:
                 for test, score in results[1][name].items():
                     other = results[2].get(name, {}).get(test)
-                    if test != "total" and score != other:
-                        print(f"    {name} / {test}: jobs 1 -> {score}, jobs 2 -> {other}")
-                        for jobs in (1, 2):
-                            text = outputs(outs[jobs], name).get(test, "").strip().replace("\n", " | ")
-                            print(f"        jobs {jobs}: {text[:300]}")
+                    if test == "total" or score == other or shown >= 4:
+                        continue
+                    shown += 1
+                    print(f"    {name} / {test}: jobs 1 -> {score}, jobs 2 -> {other}")
+                    for jobs in (1, 2):
+                        text = outputs(outs[jobs], name).get(test, "").strip().replace("\n", " | ")
+                        print(f"        jobs {jobs}: {text[:200] or '(passed, no output)'}")
         best = {jobs: min(t) for jobs, t in timings.items()}
         print(f"    {'':10}{'wall (best)':>14}{'submissions/s':>16}")
         for jobs in (1, 2):
