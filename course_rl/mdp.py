@@ -206,12 +206,17 @@ class TabularMDP:
                 raise ValueError(f"initial must sum to 1 (tolerance {PROB_ATOL}); it sums to {float(initial.sum())!r}")
             initial = initial / initial.sum()
 
-        if state_names is not None and len(state_names) != n_states:
-            raise ValueError(f"state_names must have {n_states} entries; got {len(state_names)}")
-        if action_names is not None and len(action_names) != n_actions:
-            raise ValueError(f"action_names must have {n_actions} entries; got {len(action_names)}")
-        if action_arrows is not None and len(action_arrows) != n_actions:
-            raise ValueError(f"action_arrows must have {n_actions} entries; got {len(action_arrows)}")
+        for label, names, count in (("state_names", state_names, n_states), ("action_names", action_names, n_actions),
+                                    ("action_arrows", action_arrows, n_actions)):
+            if names is None:
+                continue
+            # A plain string is only a shorthand for glyphs ("←↓→↑"); names need one string each.
+            if isinstance(names, str) and label != "action_arrows" or not hasattr(names, "__len__"):
+                raise ValueError(f"{label} must be a sequence of {count} strings; got {names!r}")
+            if len(names) != count:
+                raise ValueError(f"{label} must have {count} entries; got {len(names)}")
+        if grid is not None and not isinstance(grid, GridLayout):
+            raise ValueError(f"grid must be a course_rl.GridLayout; got {type(grid).__name__}")
         if grid is not None and len(grid.cells) != n_states:
             raise ValueError(f"grid must place all {n_states} states; it places {len(grid.cells)}")
 
@@ -306,6 +311,8 @@ class TabularMDP:
 
 
 def _as_float_array(value: Any, name: str) -> np.ndarray:
+    if np.iscomplexobj(value):  # numpy would drop the imaginary part with a mere warning
+        raise ValueError(f"{name} must be an array of real numbers; got complex entries")
     try:
         array = np.array(value, dtype=float)
     except (TypeError, ValueError) as error:

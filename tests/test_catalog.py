@@ -50,8 +50,10 @@ def test_make_mdp_and_specification(name):
     assert len(mdp.state_names) == mdp.n_states and len(mdp.action_names) == mdp.n_actions
     assert mdp.action_arrows is not None
     spec = catalog.describe(name)
-    for section in ("Description", "States", "Actions", "Rewards", "Start", "episode end", "Source"):
-        assert section.lower() in spec.lower(), f"{name}'s docstring lacks {section!r}"
+    # Issue 2: description, states, actions, dynamics, rewards, start, episode end, source.
+    headings = [line.lstrip("# ").lower() for line in spec.splitlines() if line.startswith("## ")]
+    for section in ("description", "states", "actions", "dynamics", "rewards", "start", "episode end", "source"):
+        assert any(section in heading for heading in headings), f"{name}'s docstring has no {section!r} section"
     assert catalog.summary(name) == spec.splitlines()[0] and len(catalog.summary(name)) < 100
     assert catalog.make_mdp(f"course_rl/{name}").n_states == mdp.n_states  # prefix accepted
 
@@ -148,6 +150,8 @@ def test_random_walk_uniform_policy_values_are_one_sixth_to_five_sixths():
     np.testing.assert_allclose(v_pi(walk19, uniform_random(21, 2))[1:20], np.arange(-18, 19, 2) / 20, atol=1e-12)
     with pytest.raises(ValueError, match="positive odd integer"):
         catalog.make_mdp("RandomWalk-v0", n_nonterminal=4)
+    with pytest.raises(ValueError, match="left_reward must be a number"):
+        catalog.make_mdp("RandomWalk-v0", left_reward="-1")
 
 
 def test_cliff_walking_is_sutton_barto_example_6_6():
@@ -243,7 +247,13 @@ def test_ascii_teleports_and_uniform_start():
     ("S..\n...", {}, "no goal 'G'"),
     ("###\n###", {}, "only walls"),
     ("S.G", {"slip": 1.5}, r"slip must be a probability in \[0, 1\]"),
+    ("S.G", {"slip": None}, r"slip must be a probability in \[0, 1\]; got None"),
+    ("S.G", {"slip": "0.1"}, r"slip must be a probability in \[0, 1\]; got '0.1'"),
     ("S.G", {"step_reward": float("nan")}, "step_reward must be finite"),
+    ("S.G", {"step_reward": None}, "step_reward must be a number; got None"),
+    ("S.G", {"goal_reward": "1"}, "goal_reward must be a number; got '1'"),
+    ("SAaG", {"teleports": {"A": ("a", None)}}, "the teleport reward for 'A' must be a number"),
+    ("S.G", {"teleports": [("A", ("a", 1.0))]}, "teleports must be a mapping"),
     ("SAG", {"teleports": {"A": ("b", 1.0)}}, "teleport target 'b' must appear exactly once"),
     ("S.G", {"teleports": {"A": ("S", 1.0)}}, "teleport source 'A' does not appear"),
     ("S.G", {"teleports": {"G": ("S", 1.0)}}, "teleport source 'G' must be one character"),

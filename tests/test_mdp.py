@@ -78,6 +78,12 @@ def _bad_P(kind):
         (dict(action_names=["a", "b", "c"]), "action_names must have 2 entries"),
         (dict(action_arrows=["<"]), "action_arrows must have 2 entries"),
         (dict(grid=GridLayout(1, 1, ((0, 0),))), "grid must place all 2 states"),
+        (dict(grid="a 2x1 grid"), "grid must be a course_rl.GridLayout"),
+        (dict(state_names=3), "state_names must be a sequence of 2 strings"),
+        (dict(state_names="ab"), "state_names must be a sequence of 2 strings"),
+        # numpy would silently drop the imaginary part (with only a ComplexWarning).
+        (dict(P=_two_state()["P"].astype(complex)), "P must be an array of real numbers"),
+        (dict(R=np.array([[1.0, 2.0j], [0.0, 0.0]])), "R must be an array of real numbers"),
     ],
     ids=lambda value: value if isinstance(value, str) else "",
 )

@@ -27,6 +27,15 @@ WALL_CHAR = "#"
 _KNOWN = FREE_CHARS + START_CHAR + GOAL_CHAR + PIT_CHARS + WALL_CHAR
 
 
+def finite_number(value, label: str) -> float:
+    """``value`` as a float, or a ValueError naming ``label`` (None, text, NaN and infinities refused)."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ValueError(f"{label} must be a number; got {value!r}")
+    if not np.isfinite(float(value)):
+        raise ValueError(f"{label} must be finite; got {value}")
+    return float(value)
+
+
 def gridworld_from_ascii(
     text: str,
     *,
@@ -110,14 +119,17 @@ def gridworld_from_ascii(
                 f"ragged map: row {r} has {len(line)} cells but row 0 has {n_cols}; "
                 "every row must have the same length"
             )
-    if not 0.0 <= float(slip) <= 1.0:
-        raise ValueError(f"slip must be a probability in [0, 1]; got {slip}")
-    for label, value in (("step_reward", step_reward), ("goal_reward", goal_reward),
-                         ("pit_reward", pit_reward), ("bump_reward", bump_reward)):
-        if value is not None and not np.isfinite(float(value)):
-            raise ValueError(f"{label} must be finite; got {value}")
-    bump_reward = step_reward if bump_reward is None else bump_reward
+    is_number = isinstance(slip, (int, float, np.integer, np.floating)) and not isinstance(slip, (bool, np.bool_))
+    if not (is_number and 0.0 <= float(slip) <= 1.0):  # NaN fails the comparison too
+        raise ValueError(f"slip must be a probability in [0, 1]; got {slip!r}")
+    slip = float(slip)
+    step_reward = finite_number(step_reward, "step_reward")
+    goal_reward = finite_number(goal_reward, "goal_reward")
+    pit_reward = finite_number(pit_reward, "pit_reward")
+    bump_reward = step_reward if bump_reward is None else finite_number(bump_reward, "bump_reward")
 
+    if teleports is not None and not isinstance(teleports, Mapping):
+        raise ValueError(f"teleports must be a mapping {{source_char: (target_char, reward)}}; got {teleports!r}")
     teleports = dict(teleports or {})
     teleport_letters: set[str] = set()
     for source, target in teleports.items():
@@ -165,10 +177,9 @@ def gridworld_from_ascii(
         if len(targets) != 1:
             raise ValueError(f"teleport target {target!r} must appear exactly once in the map; "
                              f"it appears {len(targets)} times")
-        if not np.isfinite(float(reward)):
-            raise ValueError(f"teleport reward for {source!r} must be finite; got {reward}")
+        reward = finite_number(reward, f"the teleport reward for {source!r}")
         for s in sources:
-            jump[s] = (targets[0], float(reward))
+            jump[s] = (targets[0], reward)
 
     P = np.zeros((n_states, n_actions, n_states))
     rewards = np.zeros((n_states, n_actions, n_states))

@@ -10,7 +10,7 @@ import string
 
 import numpy as np
 
-from course_rl.envs.ascii_grid import gridworld_from_ascii
+from course_rl.envs.ascii_grid import finite_number, gridworld_from_ascii
 from course_rl.mdp import GridLayout, TabularMDP
 
 GRIDWORLD_5X5_MAP = """
@@ -40,7 +40,12 @@ def gridworld_5x5(*, gamma: float = 0.9) -> TabularMDP:
     The 25 cells in row-major order (state = 5 * row + col).
 
     ## Actions
-    ``0 left, 1 down, 2 right, 3 up``, deterministic.
+    ``0 left, 1 down, 2 right, 3 up``.
+
+    ## Dynamics
+    Deterministic: the agent moves one cell in the chosen direction; an
+    action that would leave the grid leaves it where it is.  From A every
+    action moves it to A', from B every action to B'.
 
     ## Rewards
     +10 for any action in A (landing in A'), +5 for any action in B (landing
@@ -53,7 +58,7 @@ def gridworld_5x5(*, gamma: float = 0.9) -> TabularMDP:
     time limit (gymnasium.make: 100 steps, then ``truncated``).
 
     Under the uniform random policy ``V_pi`` is the table of Figure 3.2
-    (left), e.g. 8.8 at A and 5.3 at B; the tests re-derive it.
+    (right), e.g. 8.8 at A and 5.3 at B; the tests re-derive it.
 
     ## Source
     Sutton & Barto (2018), Example 3.5, p. 60.
@@ -92,8 +97,11 @@ def gridworld_4x4(*, gamma: float = 1.0) -> TabularMDP:
     (drawn twice) is our two terminal states 0 and 15.
 
     ## Actions
-    ``0 left, 1 down, 2 right, 3 up``, deterministic; a move off the grid
-    leaves the agent where it is.
+    ``0 left, 1 down, 2 right, 3 up``.
+
+    ## Dynamics
+    Deterministic: one cell in the chosen direction; a move off the grid
+    leaves the agent where it is.  The corners are absorbing.
 
     ## Rewards
     -1 on every transition (including the one into a corner and bumps).
@@ -131,8 +139,12 @@ def random_walk(*, n_nonterminal: int = 5, left_reward: float = 0.0, right_rewar
     the right end (terminal).
 
     ## Actions
-    ``0 left``, ``1 right``: deterministic moves one step along the chain.
-    The book's walk is the *uniform random policy* on these actions.
+    ``0 left``, ``1 right``.
+
+    ## Dynamics
+    Deterministic: one step along the chain in the chosen direction.  The
+    book's walk (left or right with probability 1/2 each) is the *uniform
+    random policy* on these actions.
 
     ## Rewards
     ``right_reward`` (+1) on entering the right end, ``left_reward`` (0) on
@@ -153,6 +165,8 @@ def random_walk(*, n_nonterminal: int = 5, left_reward: float = 0.0, right_rewar
     if isinstance(n_nonterminal, bool) or not isinstance(n_nonterminal, (int, np.integer)) \
             or n_nonterminal < 1 or n_nonterminal % 2 == 0:
         raise ValueError(f"n_nonterminal must be a positive odd integer (so there is a middle); got {n_nonterminal!r}")
+    left_reward = finite_number(left_reward, "left_reward")
+    right_reward = finite_number(right_reward, "right_reward")
     n = int(n_nonterminal)
     n_states = n + 2
     P = np.zeros((n_states, 2, n_states))
@@ -201,9 +215,12 @@ def cliff_walking(*, gamma: float = 1.0, is_slippery: bool = False) -> TabularMD
     sends the agent back to S).  G (47) is terminal.
 
     ## Actions
-    Gymnasium's order: ``0 up, 1 right, 2 down, 3 left``; deterministic
-    (``is_slippery=True``: Gymnasium's slippery variant).  Moves off the grid
-    leave the agent where it is.
+    Gymnasium's order: ``0 up, 1 right, 2 down, 3 left``.
+
+    ## Dynamics
+    Deterministic: one cell in the chosen direction (``is_slippery=True``:
+    Gymnasium's slippery variant).  Moves off the grid leave the agent where
+    it is; a move onto a cliff cell puts it back at S.
 
     ## Rewards
     -1 per step; stepping into the cliff costs -100 and puts the agent back
