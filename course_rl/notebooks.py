@@ -182,13 +182,10 @@ print("mean return, first / last 50 episodes:", np.mean(returns[:50]), np.mean(r
 # The closing demo/plot cell of each module (tagged "demo").
 _DEMO = {
     "dp": """\
-import matplotlib.pyplot as plt
-from course_rl.demos.figures import heatmap
-fig, axes = plt.subplots(1, 2, figsize=(8, 2.8))
-low, high = min(V_pi.min(), V_star.min()), max(V_pi.max(), V_star.max())
-heatmap(axes[0], mdp, V_pi, "V_pi (your policy_evaluation)", low, high)
-heatmap(axes[1], mdp, V_star, "V* (your value_iteration)", low, high)
-plt.show()""",
+%matplotlib inline
+from course_rl import plotting
+# One colour scale for both panels: equal colours mean equal values.
+display(plotting.value_heatmaps(mdp, {"V_pi (your policy_evaluation)": V_pi, "V* (your value_iteration)": V_star}))""",
     "mc": """\
 import matplotlib.pyplot as plt
 env.reset(seed=1)
@@ -441,10 +438,16 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         parser.error(f"--out {out} exists and is not a folder")
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as problem:  # e.g. under /proc, or a read-only place
+        parser.error(f"--out {out}: cannot create the folder ({problem.strerror or problem})")
     for module in args.modules or MODULES:
         target = out / f"{module}.ipynb"
-        target.write_bytes(notebook_for_module(module, solutions=args.solutions))
+        try:
+            target.write_bytes(notebook_for_module(module, solutions=args.solutions))
+        except OSError as problem:
+            parser.error(f"--out {out}: cannot write {target.name} ({problem.strerror or problem})")
         built_from = source_path(module).relative_to(PROJECT_ROOT)
         print(f"wrote {target}  ({'solutions' if args.solutions else 'stubs'}, from {built_from})")
     return 0

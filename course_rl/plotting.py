@@ -5,7 +5,8 @@ Every figure function returns a ``matplotlib.figure.Figure`` and, given
 ``matplotlib.figure.Figure`` directly, not through ``pyplot``: no global figure
 registry, no backend switch (saving uses matplotlib's Agg renderer), so the
 functions work the same in a script, a test, a headless CI box and a notebook
-(``display(fig)``).
+(``%matplotlib inline`` once, then ``display(fig)``: without the inline backend
+IPython shows only the figure's text repr).
 
 matplotlib is imported on first use only: ``import course_rl`` stays cheap.
 

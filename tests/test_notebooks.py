@@ -84,6 +84,9 @@ def test_solution_notebooks_execute_and_their_check_cells_pass(built):
         check = next(c for c in notebook.cells if "check" in tags(c))
         text = "".join(o.get("text", "") for o in check.outputs)
         assert f"All public tests of {module} pass on the code of this notebook." in text, text
+        # The closing demo cell draws a picture (not just a figure's text repr).
+        demo = next(c for c in notebook.cells if c.metadata.get("course_rl", {}).get("role") == "demo")
+        assert any("image/png" in o.get("data", {}) for o in demo.outputs), (module, demo.outputs)
 
 
 def test_stub_notebooks_stop_at_the_first_function_with_its_message(built):
@@ -101,3 +104,15 @@ def test_notebooks_command_rejects_an_unknown_module(capsys):
         cli.main(["notebooks", "nope"])
     assert exit_.value.code == 2
     assert "unknown module 'nope'" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("out, words", [
+    ("/proc/no-such/notebooks", "cannot create the folder"),  # /proc refuses new folders, even to root
+    ("/dev/null", "exists and is not a folder"),
+])
+def test_notebooks_command_unwritable_out_is_one_line_exit_2(capsys, out, words):
+    with pytest.raises(SystemExit) as exit_:
+        cli.main(["notebooks", "--out", out, "dp"])
+    assert exit_.value.code == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"--out {out}" in err and words in err, err

@@ -27,11 +27,6 @@ def write(path, figure_of_path) -> None:
         raise DemoError(f"--plot {path}: {problem.strerror or problem}") from None
 
 
-def heatmap(ax, mdp, V, title: str, vmin: float, vmax: float):
-    """``plotting.draw_value_heatmap`` on ``ax`` (kept for the notebooks' demo cells)."""
-    return plotting.draw_value_heatmap(ax, mdp, V, vmin=vmin, vmax=vmax, title=title)
-
-
 def policy_evaluation_figure(path, mdp, exact, results, labels, curves, exact_label: str) -> None:
     """Top: value heatmaps (exact and each method); bottom: error against sweeps / episodes.
 
