@@ -106,6 +106,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--rounds", type=int, default=1, help="alternating jobs-1 / jobs-2 rounds (default 1)")
     parser.add_argument("--check-runs", type=int, default=3)
     parser.add_argument("--skip-check", action="store_true")
+    parser.add_argument("--import-time-limit", type=float, default=None, metavar="S",
+                        help="passed to grade (default: the grader's own); a large value separates "
+                        "throughput from import time-outs on a loaded machine")
     args = parser.parse_args(argv)
 
     if not args.skip_check:
@@ -136,7 +139,9 @@ def main(argv: list[str] | None = None) -> int:
         for round_index in range(args.rounds):
             for jobs in (1, 2):
                 out = scratch / f"out_jobs{jobs}_round{round_index}"
-                seconds, completed = course_rl("grade", *map(str, submissions), "--jobs", str(jobs), "--out", str(out))
+                extra = [] if args.import_time_limit is None else ["--import-time-limit", str(args.import_time_limit)]
+                seconds, completed = course_rl("grade", *map(str, submissions), "--jobs", str(jobs), "--out", str(out),
+                                               *extra)
                 if completed.returncode != 0:
                     print(completed.stderr[-2000:])
                     print(f"grade --jobs {jobs} failed (exit {completed.returncode})")
