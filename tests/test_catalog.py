@@ -21,22 +21,13 @@ from course_rl import TabularEnv, TabularMDP
 from course_rl import envs as catalog
 from course_rl.cli import main as cli_main
 from course_rl.policies import deterministic, uniform_random, validate_policy
+from exact_values import policy_value as v_pi  # V_pi by a linear solve (see the module docstring)
 
 #: The names docs/ARCHITECTURE.md promises.
 DOCUMENTED_NAMES = [
     "PolicyEvaluation-v0", "Gridworld5x5-v0", "Gridworld4x4-v0", "RandomWalk-v0",
     "CliffWalking-v0", "Commute-v0", "FrozenLake4x4-v0", "FrozenLake8x8-v0",
 ]
-
-
-def v_pi(mdp: TabularMDP, policy: np.ndarray) -> np.ndarray:
-    """V_pi by a linear solve (see the module docstring)."""
-    P_pi = np.einsum("sa,sat->st", policy, mdp.P)
-    r_pi = (policy * mdp.R).sum(axis=1)
-    live = ~mdp.terminal
-    V = np.zeros(mdp.n_states)
-    V[live] = np.linalg.solve(np.eye(live.sum()) - mdp.gamma * P_pi[np.ix_(live, live)], r_pi[live])
-    return V
 
 
 def test_names_are_the_documented_ones():

@@ -21,6 +21,7 @@ import pytest
 from course_rl import cli
 from course_rl.demos.cli import DEMOS
 from course_rl.envs import policy_evaluation_example
+from exact_values import policy_value as exact_v_pi  # (I - gamma P_pi) V = r_pi on the live states
 
 ROOT = Path(__file__).resolve().parent.parent
 WIDTH = 80
@@ -35,16 +36,6 @@ def run_demo(capsys, *argv, stdin: str | None = None, monkeypatch=None):
         code = exit_.code
     captured = capsys.readouterr()
     return code, captured.out, captured.err
-
-
-def exact_v_pi(mdp, policy) -> np.ndarray:
-    """V_pi by a linear solve (I - gamma P_pi) V = r_pi on the non-terminal states (V = 0 on terminals)."""
-    live = ~np.asarray(mdp.terminal)
-    P_pi = np.einsum("sa,sat->st", policy, mdp.P)[np.ix_(live, live)]
-    r_pi = np.sum(policy * mdp.R, axis=1)[live]
-    V = np.zeros(mdp.n_states)
-    V[live] = np.linalg.solve(np.eye(live.sum()) - mdp.gamma * P_pi, r_pi)
-    return V
 
 
 def grid_numbers(out: str, title: str) -> list[float]:
@@ -230,12 +221,16 @@ def test_other_demos_on_stubs_give_one_line(capsys, name, first):
 
 
 def test_value_iteration_matches_sutton_barto_figure_3_5(capsys):
-    """S&B Fig. 3.5 prints V*(A) = 24.4 for the 5x5 grid world, gamma 0.9 (cell A is top row, 2nd column)."""
+    """S&B Fig. 3.5 prints V*(A) = 24.4 for the 5x5 grid world, gamma 0.9 (cell A is top row, 2nd column).
+
+    Exactly: the optimal cycle takes A's +10 jump to A' and walks the 4 cells back up,
+    so V*(A) = 10 + gamma^5 V*(A) = 10 / (1 - 0.9^5) = 24.419...
+    """
     code, out, _ = run_demo(capsys, "value-iteration")
     assert code == 0
     lines = out.splitlines()
     row = lines[lines.index(next(line for line in lines if line.startswith("V*"))) + 1]
-    assert row.split()[1] == "24.42"
+    assert row.split()[1] == f"{10 / (1 - 0.9 ** 5):.2f}"
 
 
 def test_policy_iteration_starts_from_the_random_policy_of_sutton_barto_4_1(capsys):

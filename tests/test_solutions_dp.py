@@ -17,22 +17,12 @@ import pytest
 from course_rl import TabularMDP
 from course_rl.envs import make_mdp
 from course_rl.impl import load_module
+from exact_values import policy_value as exact_policy_value  # (I - gamma P_pi) V = r_pi on the live states
 
 dp = load_module("solutions", "dp")
 
 
 # ------------------------------------------------------------------ truth
-def exact_policy_value(mdp, policy):
-    """V_pi from the linear system (I - gamma P_pi) V = r_pi on the non-terminal states; V = 0 on terminal."""
-    live = ~mdp.terminal
-    P_pi = np.einsum("sa,sat->st", policy, mdp.P)
-    r_pi = np.sum(policy * mdp.R, axis=1)
-    V = np.zeros(mdp.n_states)
-    A = np.eye(live.sum()) - mdp.gamma * P_pi[np.ix_(live, live)]
-    V[live] = np.linalg.solve(A, r_pi[live])
-    return V
-
-
 def loop_q(mdp, V):
     """Q(s,a) = r(s,a) + gamma sum_s' p(s'|s,a) V(s') by explicit loops, V masked to 0 on terminal states."""
     S, A = mdp.n_states, mdp.n_actions
@@ -146,6 +136,23 @@ def test_policy_evaluation_matches_linear_solve(seed, with_terminal, gamma_one):
     assert np.all(V[mdp.terminal] == 0.0)
 
 
+@pytest.mark.parametrize("seed, with_terminal, gamma_one", CASES)
+def test_exact_policy_evaluation_solves_the_bellman_equation(seed, with_terminal, gamma_one):
+    """dp.exact_policy_evaluation (the linear solve policy_iteration uses) is V_pi.
+
+    Two checks: it is the fixed point of the Bellman expectation equation written
+    with explicit loops, V(s) = sum_a pi(a|s) Q_V(s, a) (residual at round-off
+    level), and it equals this file's own linear solve.
+    """
+    mdp = random_mdp(seed, with_terminal=with_terminal, episodic_gamma_one=gamma_one)
+    policy = random_policy(mdp, seed)
+    V = dp.exact_policy_evaluation(mdp, policy)
+    assert V.shape == (mdp.n_states,) and np.all(V[mdp.terminal] == 0.0)
+    residual = np.where(mdp.terminal, 0.0, np.sum(policy * loop_q(mdp, V), axis=1)) - V
+    assert np.max(np.abs(residual)) < 1e-9 * (1 + np.max(np.abs(V)))
+    np.testing.assert_allclose(V, exact_policy_value(mdp, policy), rtol=0, atol=1e-9)
+
+
 def test_policy_evaluation_without_ending_is_an_error(monkeypatch):
     monkeypatch.setattr(dp, "MAX_SWEEPS", 2000)  # the module's safety net, shortened to keep the test fast
     # gamma = 1 and a policy that stays forever in a state paying 1: V is infinite.
@@ -255,6 +262,8 @@ def test_sutton_barto_example_4_1():
     mdp = make_mdp("Gridworld4x4-v0")
     # The book's k = infinity values are integers; the exact solution is too (checked by the linear solve).
     np.testing.assert_allclose(exact_policy_value(mdp, uniform(mdp)), as_grid_flat(mdp, SB_4_1_RANDOM), atol=1e-9)
+    np.testing.assert_allclose(dp.exact_policy_evaluation(mdp, uniform(mdp)), as_grid_flat(mdp, SB_4_1_RANDOM),
+                               atol=1e-9)
     np.testing.assert_allclose(as_grid(mdp, dp.policy_evaluation(mdp, uniform(mdp), tol=1e-10)), SB_4_1_RANDOM,
                                atol=1e-6)
     # Optimal: -1 per step to the nearest terminal corner: V*(row, col) = -min(row+col, 6-row-col).

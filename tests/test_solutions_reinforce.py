@@ -21,6 +21,7 @@ import gymnasium as gym
 
 from course_rl import TabularEnv, TabularMDP
 from course_rl.impl import load_module
+from exact_values import policy_value
 
 rf = load_module("solutions", "reinforce")
 
@@ -61,11 +62,7 @@ def exact_J(mdp, theta):
     """J(theta) = sum_s initial(s) V_pi(s), V_pi by linear solve on the live states."""
     pi = np.exp(theta - theta.max(axis=1, keepdims=True))
     pi /= pi.sum(axis=1, keepdims=True)
-    live = ~mdp.terminal
-    P_pi = np.einsum("sa,sat->st", pi, mdp.P)[np.ix_(live, live)]
-    r_pi = np.sum(pi * mdp.R, axis=1)[live]
-    V = np.linalg.solve(np.eye(live.sum()) - mdp.gamma * P_pi, r_pi)
-    return float(mdp.initial[live] @ V)
+    return float(mdp.initial @ policy_value(mdp, pi))
 
 
 def fd_gradient_J(mdp, theta, h=1e-6):
@@ -155,9 +152,7 @@ def test_expected_estimate_without_discount_factor_for_gamma_below_one():
     pi = rf.softmax_policy(THETA)
     live = ~mdp.terminal
     P_pi = np.einsum("sa,sat->st", pi, mdp.P)[np.ix_(live, live)]
-    r_pi = np.sum(pi * mdp.R, axis=1)
-    V = np.zeros(mdp.n_states)
-    V[live] = np.linalg.solve(np.eye(live.sum()) - mdp.gamma * P_pi, r_pi[live])
+    V = policy_value(mdp, pi)
     Q = mdp.R + mdp.gamma * mdp.P @ V
     score = np.array([[rf.log_policy_gradient(THETA, s, a) for a in range(2)] for s in range(4)])  # (S, A, S, A)
 
