@@ -177,19 +177,19 @@ def test_reinforce_improves_the_start_value(baseline):
     """J(theta) after 300 episodes (learning rate 0.1, gamma = 1) gains a third of J* - J(0), every seed.
 
     J(0) = 1.39375 (uniform policy) and J* = 3.3 (best deterministic policy), both exact
-    (linear solves below).  Calibration (offline, seeds 0..199, same settings): the fraction
-    (J(theta) - J(0)) / (J* - J(0)) was at least 0.73 without and 0.93 with the baseline
-    (means 0.96 and 0.98); the threshold 1/3 was never approached (0 of 400 runs below it).
+    (linear solves below).  Calibration (``python tests/test_solutions_reinforce.py``: seeds
+    0..199, same settings, re-run in review): the fraction (J(theta) - J(0)) / (J* - J(0)) was
+    at least 0.732 without and 0.935 with the baseline (means 0.963 and 0.982, sd 0.064 and
+    0.009), so 1/3 is over 9 sd below the mean; 0 of 400 runs came near it.  With 0 failures
+    in 200 seeds the per-seed false-failure rate is below 3/200 at 95% confidence (rule of
+    three) even without the margin; the 10 seeds below are not calibration seeds.
     """
     mdp = layered_mdp(1.0)
-    J0 = exact_J(mdp, np.zeros((4, 2)))
-    J_star = max(exact_J(mdp, 50.0 * np.eye(2)[list(actions) + [0]]) for actions in np.ndindex(2, 2, 2))
+    # The docstring's J(0), by hand under pi = 1/2: V(s2) = (3 - 2)/2 = 0.5,
+    # V(s1) = (2 + 0.5 + 0.5 V(s2))/2 = 1.375, V(s0) = (1 + 0.7 V(s1) + 0.3 V(s2) + 0.2 V(s1) + 0.8 V(s2))/2.
+    assert exact_J(mdp, np.zeros((4, 2))) == pytest.approx((1 + 0.9 * 1.375 + 1.1 * 0.5) / 2)
     for seed in LEARNING_SEEDS:
-        env = TabularEnv(mdp)
-        env.reset(seed=seed)
-        theta, returns = rf.reinforce(env, 1.0, 0.1, 300, np.random.default_rng([seed, 3]), baseline=baseline)
-        assert returns.shape == (300,)
-        assert exact_J(mdp, theta) > J0 + (J_star - J0) / 3, seed
+        assert learning_fraction(seed, baseline) > 1 / 3, seed
 
 
 def test_baseline_is_the_running_mean_of_earlier_returns():
@@ -231,3 +231,24 @@ def test_runs_on_gymnasium_envs(env_id, episodes, learning_rate):
     n_states, n_actions = env.observation_space.n, env.action_space.n
     assert theta.shape == (n_states, n_actions) and returns.shape == (episodes,)
     assert np.all(np.isfinite(theta))
+
+
+def learning_fraction(seed, baseline):
+    """(J(theta) - J(0)) / (J* - J(0)) after the test's run on ``seed``: 1 = learned the best policy."""
+    mdp = layered_mdp(1.0)
+    J0 = exact_J(mdp, np.zeros((4, 2)))
+    J_star = max(exact_J(mdp, 50.0 * np.eye(2)[list(actions) + [0]]) for actions in np.ndindex(2, 2, 2))
+    env = TabularEnv(mdp)
+    env.reset(seed=seed)
+    theta, _ = rf.reinforce(env, 1.0, 0.1, 300, np.random.default_rng([seed, 3]), baseline=baseline)
+    return (exact_J(mdp, theta) - J0) / (J_star - J0)
+
+
+if __name__ == "__main__":  # calibration: python tests/test_solutions_reinforce.py [N_SEEDS]  (seeds 0..N-1)
+    import sys
+
+    n_seeds = int(sys.argv[1]) if len(sys.argv) > 1 else 200
+    for baseline in (False, True):
+        fractions = np.array([learning_fraction(seed, baseline) for seed in range(n_seeds)])
+        print(f"baseline={baseline}: seeds 0..{n_seeds - 1}: fraction min {fractions.min():.3f}, "
+              f"mean {fractions.mean():.3f}, sd {fractions.std(ddof=1):.3f}; below 1/3 on {int(np.sum(fractions <= 1 / 3))}")
