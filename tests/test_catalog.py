@@ -61,6 +61,9 @@ def test_unknown_parameter_is_a_clear_error():
     with pytest.raises(ValueError, match="RandomWalk-v0 takes no parameter 'slip'; its parameters: n_nonterminal"):
         catalog.make_mdp("RandomWalk-v0", slip=0.1)
     assert catalog.make_mdp("FrozenLake4x4-v0", gamma=0.9).gamma == 0.9
+    for name in ("FrozenLake4x4-v0", "CliffWalking-v0"):  # "no" would be truthy: slippery
+        with pytest.raises(ValueError, match="is_slippery must be True or False; got 'no'"):
+            catalog.make_mdp(name, is_slippery="no")
 
 
 @pytest.mark.parametrize("name", DOCUMENTED_NAMES)
@@ -245,6 +248,7 @@ def test_ascii_teleports_and_uniform_start():
     ("S.G", {"goal_reward": "1"}, "goal_reward must be a number; got '1'"),
     ("SAaG", {"teleports": {"A": ("a", None)}}, "the teleport reward for 'A' must be a number"),
     ("S.G", {"teleports": [("A", ("a", 1.0))]}, "teleports must be a mapping"),
+    ("...\n..G", {"uniform_start": "yes"}, "uniform_start must be True or False; got 'yes'"),
     ("SAG", {"teleports": {"A": ("b", 1.0)}}, "teleport target 'b' must appear exactly once"),
     ("S.G", {"teleports": {"A": ("S", 1.0)}}, "teleport source 'A' does not appear"),
     ("S.G", {"teleports": {"G": ("S", 1.0)}}, "teleport source 'G' must be one character"),

@@ -36,6 +36,13 @@ def finite_number(value, label: str) -> float:
     return float(value)
 
 
+def flag(value, label: str) -> bool:
+    """``value`` if it is a bool, else a ValueError (a string such as "no" would be silently true)."""
+    if not isinstance(value, (bool, np.bool_)):
+        raise ValueError(f"{label} must be True or False; got {value!r}")
+    return bool(value)
+
+
 def gridworld_from_ascii(
     text: str,
     *,
@@ -131,6 +138,7 @@ def gridworld_from_ascii(
     if teleports is not None and not isinstance(teleports, Mapping):
         raise ValueError(f"teleports must be a mapping {{source_char: (target_char, reward)}}; got {teleports!r}")
     teleports = dict(teleports or {})
+    uniform_start, require_goal = flag(uniform_start, "uniform_start"), flag(require_goal, "require_goal")
     teleport_letters: set[str] = set()
     for source, target in teleports.items():
         if not (isinstance(source, str) and len(source) == 1 and source not in _KNOWN):

@@ -2,14 +2,14 @@
 
 from __future__ import annotations
 
-from course_rl.envs.ascii_grid import ACTION_ARROWS, ACTION_NAMES
+from course_rl.envs.ascii_grid import ACTION_ARROWS, ACTION_NAMES, flag
 from course_rl.mdp import GridLayout, TabularMDP
 
 
 def _frozen_lake(map_name: str, gamma: float, is_slippery: bool, name: str) -> TabularMDP:
     from gymnasium.envs.toy_text.frozen_lake import FrozenLakeEnv
 
-    env = FrozenLakeEnv(map_name=map_name, is_slippery=is_slippery)
+    env = FrozenLakeEnv(map_name=map_name, is_slippery=flag(is_slippery, "is_slippery"))
     desc = [[ch.decode() for ch in row] for row in env.desc]
     n_rows, n_cols = len(desc), len(desc[0])
     cells = tuple((r, c) for r in range(n_rows) for c in range(n_cols))

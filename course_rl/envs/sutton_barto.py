@@ -10,7 +10,7 @@ import string
 
 import numpy as np
 
-from course_rl.envs.ascii_grid import finite_number, gridworld_from_ascii
+from course_rl.envs.ascii_grid import finite_number, flag, gridworld_from_ascii
 from course_rl.mdp import GridLayout, TabularMDP
 
 GRIDWORLD_5X5_MAP = """
@@ -237,7 +237,7 @@ def cliff_walking(*, gamma: float = 1.0, is_slippery: bool = False) -> TabularMD
     """
     from gymnasium.envs.toy_text.cliffwalking import CliffWalkingEnv
 
-    env = CliffWalkingEnv(is_slippery=is_slippery)
+    env = CliffWalkingEnv(is_slippery=flag(is_slippery, "is_slippery"))
     n_rows, n_cols = env.shape
     labels = {(3, 0): "S", (3, n_cols - 1): "G"}
     labels.update({(3, c): "C" for c in range(1, n_cols - 1)})
