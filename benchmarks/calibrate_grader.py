@@ -46,9 +46,13 @@ def grade(path: str, seed: int, out_dir: Path) -> dict:
     out = out_dir / f"seed{seed}.json"
     # Generous limits: on a loaded machine a worker's import (numpy, gymnasium) can
     # exceed the default 10 s; calibration is about the tests' statistics.
-    subprocess.run([COURSE_RL, "grade", path, "--seed", str(seed), "--json", str(out), "--quiet",
-                    "--time-limit", "120", "--import-time-limit", "120", "--submission-time-limit", "1200"],
-                   cwd=ROOT, capture_output=True, text=True, timeout=600)
+    proc = subprocess.run([COURSE_RL, "grade", path, "--seed", str(seed), "--json", str(out), "--quiet",
+                           "--time-limit", "120", "--import-time-limit", "120", "--submission-time-limit", "1200"],
+                          cwd=ROOT, capture_output=True, text=True, timeout=1800)
+    if not out.is_file():  # the grader itself failed: report it as harness trouble, not a test failure
+        return {"score": 0, "max_score": 1, "tests": [{"name": "(course-rl grade produced no results.json)",
+                                                         "score": 0, "max_score": 1,
+                                                         "output": "worker/harness: " + proc.stderr[-300:]}]}
     return json.loads(out.read_text())
 
 
