@@ -21,7 +21,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests" / "buggy"))
-from make_buggy import VARIANTS  # noqa: E402
+from make_buggy import VARIANTS, variant_sources  # noqa: E402
 
 MODULES = ("dp", "mc", "td", "q_learning", "reinforce")
 COURSE_RL = str(Path(sys.executable).with_name("course-rl"))
@@ -127,3 +127,10 @@ def test_committed_expected_data_is_current():
 
     for key in live:
         assert same(decode(committed[key]), decode(live[key])), f"{key} is stale: run python autograder/data/make_expected.py"
+
+
+def test_buggy_variants_are_generated_from_the_current_references():
+    """Each variant must be today's reference with its one edit (else it tests yesterday's code)."""
+    stale = [str(path.relative_to(path.parents[2])) for path, text in variant_sources().items()
+             if not path.is_file() or path.read_text() != text]
+    assert not stale, f"stale buggy variants {stale}: run python tests/buggy/make_buggy.py"

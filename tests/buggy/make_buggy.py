@@ -19,7 +19,7 @@ HERE = Path(__file__).resolve().parent
 # module -> variant -> (old, new, expected mistake name)
 VARIANTS = {
     "dp": {
-        "missing_gamma": ("Q = mdp.R + mdp.gamma * np.tensordot", "Q = mdp.R + np.tensordot", "missing_gamma"),
+        "missing_gamma": ("Q = mdp.R + mdp.gamma * mdp.P.dot(V_next)", "Q = mdp.R + mdp.P.dot(V_next)", "missing_gamma"),
         "in_place_sweep": ("    Q = q_from_v(mdp, V)\n    V_new = np.sum(policy * Q, axis=1)",
                            "    V_new = V.copy()\n    for s in range(mdp.n_states):\n"
                            "        V_new[s] = np.sum(policy[s] * q_from_v(mdp, V_new)[s])", "in_place_sweep"),
@@ -90,18 +90,26 @@ VARIANTS = {
 }
 
 
-def main() -> None:
+def variant_sources() -> dict[Path, str]:
+    """What each variant file must hold: the current reference with its one edit."""
+    sources = {}
     for module, variants in VARIANTS.items():
         source = (ROOT / "solutions" / f"{module}.py").read_text()
-        folder = HERE / module
-        folder.mkdir(exist_ok=True)
         for name, (old, new, _) in variants.items():
             count = source.count(old)
             if count != 1:
                 raise SystemExit(f"{module}/{name}: the edit matches {count} places in solutions/{module}.py")
             header = f"# BUGGY VARIANT (tests/buggy/make_buggy.py): {module}/{name}: one deliberate mistake.\n"
-            (folder / f"{name}.py").write_text(header + source.replace(old, new))
-    print("written:", sum(len(v) for v in VARIANTS.values()), "variants")
+            sources[HERE / module / f"{name}.py"] = header + source.replace(old, new)
+    return sources
+
+
+def main() -> None:
+    sources = variant_sources()
+    for path, text in sources.items():
+        path.parent.mkdir(exist_ok=True)
+        path.write_text(text)
+    print("written:", len(sources), "variants")
 
 
 if __name__ == "__main__":

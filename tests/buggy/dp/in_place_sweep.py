@@ -25,8 +25,8 @@ With the one-step look-ahead ``q_from_v``,
     Q(s,a) = r(s,a) + gamma sum_s' p(s'|s,a) V(s'),
 
 a sweep is just (T_pi V)(s) = sum_a pi(a|s) Q(s,a).  In numpy the sum over s' is
-one tensor contraction of P with V: ``np.einsum("sat,t->sa", P, V)``, i.e.
-``np.tensordot(P, V, axes=1)``, all states at once ("synchronous").
+one contraction of P's last axis with V, ``P.dot(V)`` (the same as ``P @ V``
+or ``np.einsum("sat,t->sa", P, V)``), all states at once ("synchronous").
 
 * Policy evaluation iterates V_{k+1} = T_pi V_k from V_0 = 0.  For gamma < 1, T_pi
   is a gamma-contraction in the max norm, so V_k -> V_pi geometrically and
@@ -110,13 +110,13 @@ def policy_evaluation(mdp, policy, tol=1e-8):
     if not tol > 0:
         raise ValueError(f"tol must be positive; got {tol}")
     ### BEGIN SOLUTION: from V = 0, repeat the sweep V_new = r_pi + gamma P_pi V (= bellman_expectation_backup) until max |V_new - V| < tol
-    P_pi = np.einsum("sa,sat->st", policy, mdp.P)
-    P_pi[:, mdp.terminal] = 0.0  # V(terminal) = 0
+    gamma_P_pi = mdp.gamma * np.einsum("sa,sat->st", policy, mdp.P)  # gamma folded in once, not every sweep
+    gamma_P_pi[:, mdp.terminal] = 0.0  # V(terminal) = 0
     r_pi = np.sum(policy * mdp.R, axis=1)
     V = np.zeros(mdp.n_states)
     for _ in range(MAX_SWEEPS):
-        V_new = r_pi + mdp.gamma * (P_pi @ V)
-        if np.max(np.abs(V_new - V)) < tol:
+        V_new = r_pi + gamma_P_pi.dot(V)  # r_pi + gamma P_pi V
+        if np.abs(V_new - V).max() < tol:
             return V_new
         V = V_new
     raise RuntimeError(f"policy_evaluation did not converge in {MAX_SWEEPS} sweeps (gamma = 1 and a policy that never ends?)")
@@ -130,11 +130,11 @@ def q_from_v(mdp, V):
     Returns a new (S, A) array.
     """
     V = _check_values(mdp, V)
-    ### BEGIN SOLUTION: Q(s,a) = r(s,a) + gamma sum_s' p(s'|s,a) V(s') with V = 0 on terminal states (one tensordot/einsum of mdp.P with V)
+    ### BEGIN SOLUTION: Q(s,a) = r(s,a) + gamma sum_s' p(s'|s,a) V(s') with V = 0 on terminal states (one contraction of mdp.P with V: mdp.P.dot(V), @ or einsum)
     V_next = np.where(mdp.terminal, 0.0, V)  # V(terminal) = 0 by definition
-    # sum_s' p(s'|s,a) V(s') for all (s, a) at once: contract P's last axis with V,
-    # the same as np.einsum("sat,t->sa", P, V) but done as one BLAS matrix-vector product.
-    Q = mdp.R + mdp.gamma * np.tensordot(mdp.P, V_next, axes=1)
+    # sum_s' p(s'|s,a) V(s') for all (s, a) at once: P.dot(V) contracts P's last axis (s')
+    # with V, the same as P @ V or np.einsum("sat,t->sa", P, V), done by BLAS.
+    Q = mdp.R + mdp.gamma * mdp.P.dot(V_next)
     Q[mdp.terminal] = 0.0
     return Q
     ### END SOLUTION
@@ -168,7 +168,7 @@ def value_iteration(mdp, tol=1e-8):
     V = np.zeros(mdp.n_states)
     for _ in range(MAX_SWEEPS):
         V_new = q_from_v(mdp, V).max(axis=1)
-        if np.max(np.abs(V_new - V)) < tol:
+        if np.abs(V_new - V).max() < tol:
             return V_new, greedy_policy(q_from_v(mdp, V_new))
         V = V_new
     raise RuntimeError(f"value_iteration did not converge in {MAX_SWEEPS} sweeps")
