@@ -36,8 +36,9 @@ from autograder.harness import results as R
 from autograder.harness.proxy import DEFAULT_SUBMISSION_LIMIT
 from autograder.harness.results import MODULES
 
-#: Seconds a grading process may run beyond the submission's budget before it is stopped.
-GRACE_SECONDS = 60.0
+#: Seconds a grading process may run beyond the submission's budget (student seconds only) before it is
+#: stopped: the grader's own time (pytest, oracle code, worker start-ups) on a loaded machine.
+GRACE_SECONDS = 120.0
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -325,6 +325,67 @@ def test_submission_budget(make_pool):
         dp.talk()
 
 
+
+# --------------------------------------------------------------------------- whose time is it
+def _slowed_sandbox(marker: str, seconds: float) -> sandbox.Sandbox:
+    """A Sandbox whose worker runtime sleeps ``seconds`` right after ``marker`` (a line of worker.py).
+
+    It stands for grader overhead on a loaded machine: a slow interpreter
+    start-up/preload (marker in ``main``) or a slow argument rebuild (in
+    ``_build_env``); none of it is the student's time.
+    """
+    box = sandbox.Sandbox()
+    runtime = box.runtime / "worker.py"
+    text = runtime.read_text()
+    assert text.count(marker) == 1, marker
+    indent = " " * (len(marker) - len(marker.lstrip()) + 4)
+    runtime.write_text(text.replace(marker, f"{marker}\n{indent}time.sleep({seconds})"))
+    return box
+
+
+def test_start_up_is_not_import_time(make_pool):
+    """A start-up (interpreter + preload) slower than the import limit does not fail a correct module."""
+    box = _slowed_sandbox("def main(argv) -> int:", 2.0)
+    pool, dp = make_pool(STUDENT, import_limit=1.0, test_limit=1.0, sandbox_box=box)
+    assert dp.talk() == 1  # neither the 1 s import limit nor the 1 s test limit saw the 2 s start-up
+    assert pool.test_used < 1.0
+
+
+def test_an_early_worker_is_not_late(make_pool):
+    """A worker started ahead of its tests (prestart) whose answer waited unread is not an import time-out."""
+    pool, dp = make_pool(STUDENT, import_limit=1.0)
+    pool.prestart(["dp"])
+    time.sleep(1.5)  # the parent is busy with other tests meanwhile
+    assert dp.talk() == 1
+
+
+def test_start_up_failure_is_a_grader_error(make_pool):
+    from autograder.harness import HarnessError
+    from autograder.harness.failures import WorkerStartFailed
+
+    box = _slowed_sandbox("def main(argv) -> int:", 3.0)
+    pool, dp = make_pool(STUDENT, startup_limit=0.5, sandbox_box=box)
+    with pytest.raises(WorkerStartFailed, match=r"did not start within 0.5 s .*none of the student's code"):
+        dp.talk()
+    assert issubclass(WorkerStartFailed, HarnessError)
+
+
+def test_parent_time_in_a_test_is_not_the_students(make_pool):
+    """The per-test limit sums the student's calls; the test's own work in the parent is not counted."""
+    pool, dp = make_pool(STUDENT, test_limit=1.0)
+    for _ in range(3):
+        time.sleep(0.5)  # e.g. oracle code between two calls
+        assert dp.talk() == 1
+    with pytest.raises(StudentTimeout, match="this test's time limit of 1 s"):
+        dp.slow(0.4) and dp.slow(0.4) and dp.slow(0.4)  # the student's own seconds add up
+
+
+def test_building_an_env_is_not_the_students_time(make_pool):
+    """Rebuilding the arguments in the worker (gymnasium's import, make, reset) is grader time."""
+    box = _slowed_sandbox("    def _build_env(self, obj):", 1.5)
+    pool, dp = make_pool(STUDENT, test_limit=1.0, sandbox_box=box)
+    assert dp.run(EnvSpec(_mdp(), seed=1), 1, action=0) in (1, 2)  # no time-out: 1.5 s of set-up, 1 s limit
+
 # --------------------------------------------------------------------------- sessions and commands
 def _run(*args, cwd=None):
     return subprocess.run([sys.executable, "-m", "course_rl.cli", *args], capture_output=True, text=True,

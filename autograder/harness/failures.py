@@ -69,3 +69,7 @@ class BadOutput(StudentFailure):
 
 class HarnessError(Exception):
     """A fault of the grader itself or its configuration (not the student's); reported loudly."""
+
+
+class WorkerStartFailed(HarnessError):
+    """A worker process did not start (before any student code ran): the grading machine's fault."""

@@ -8,6 +8,26 @@ turns everything that can go wrong into a ``StudentFailure`` with a clear
 message.  ``ModuleProxy`` is what the ``dp``/``mc``/... fixtures return:
 ``dp.policy_evaluation(mdp, policy)`` sends the call to the dp worker and
 returns its answer as plain data.
+
+Whose time is it?  Every limit charges the student only for the student's own
+code, never for the grader's overhead:
+
+* start-up (interpreter, rlimits, the trusted preload of numpy & co., the
+  privilege drop) ends with the worker's ``ready`` message, which it sends
+  before any student code has run.  It has its own generous limit
+  (``startup_limit``, 60 s); missing it is a grader error, not the student's.
+* the import of the student's module is timed from ``ready`` (the worker's
+  own timestamp in that message, trusted because no student code has run
+  yet), so a worker started early whose answer waits unread in the socket
+  is never late;
+* a call is timed from the worker's ``started`` message, sent after it has
+  rebuilt the arguments (MDP copies, generators, envs: gymnasium's import and
+  ``make`` are grader work) and just before the student's function runs;
+  that set-up has its own limit (``SETUP_LIMIT``);
+* the per-test limit is a budget of student seconds (the sum of the test's
+  calls), so the time the test itself spends in the parent (oracle code,
+  pytest) is not counted; the submission's budget likewise sums the student
+  seconds of all calls and of the imports the grading had to wait for.
 """
 
 from __future__ import annotations
@@ -32,6 +52,7 @@ from autograder.harness.failures import (
     BadOutput,
     HarnessError,
     ImportFailed,
+    WorkerStartFailed,
     MissingFunction,
     NotImplementedByStudent,
     StudentCrash,
@@ -43,8 +64,14 @@ from autograder.harness.failures import (
 MODULES = ("dp", "mc", "td", "q_learning", "reinforce")
 #: Largest student source file copied into a worker's scratch folder.
 MAX_SOURCE_BYTES = 2 * 2**20
-#: Seconds a worker may take to start and import the student's module.
+#: Seconds the import of the student's module may take, counted from the worker's ``ready``.
 DEFAULT_IMPORT_LIMIT = 10.0
+#: Seconds a worker may take to start (interpreter, preload, privilege drop): the grader's time.
+DEFAULT_STARTUP_LIMIT = 60.0
+#: Seconds a worker may take to rebuild a call's arguments before the student's function starts.
+SETUP_LIMIT = 30.0
+#: CPU seconds a worker gets beyond the submission's budget (its preload and argument building).
+CPU_ALLOWANCE = 30.0
 DEFAULT_TEST_LIMIT = 10.0
 DEFAULT_SUBMISSION_LIMIT = 300.0
 #: Characters of a failing call's own output quoted in its feedback.
@@ -103,6 +130,7 @@ class Worker:
         self.pool = pool
         self.module = module
         self.functions: set[str] | None = None
+        self.ready_at: float | None = None
         self.alive = False
         self.calls = 0
         self._buffer = b""
@@ -125,7 +153,7 @@ class Worker:
         self.sock = parent_sock
         self.log_path = box.root / f"{self.scratch.name}.log"
         log = open(self.log_path, "wb")
-        config = {"limits": box.limits(cpu_seconds=self.pool.submission_limit + 5), "uid": self.uid,
+        config = {"limits": box.limits(cpu_seconds=self.pool.submission_limit + CPU_ALLOWANCE), "uid": self.uid,
                   "preload": box.preload_modules()}
         command = [sys.executable, "-I", str(box.runtime / "worker.py"), str(child_sock.fileno()), json.dumps(config)]
         try:
@@ -200,30 +228,70 @@ class Worker:
             if needed is not None and len(self._buffer) >= 4 + needed:
                 payload, self._buffer = self._buffer[4:4 + needed], self._buffer[4 + needed:]
                 return protocol.parse_payload(payload)
-            remaining = deadline - time.monotonic()
-            if remaining <= 0:
-                raise TimeoutError
+            # Past the deadline, still look (without waiting) at what has already arrived:
+            # a worker started early may have answered long before anyone asked.
+            remaining = max(0.0, deadline - time.monotonic())
             ready, _, _ = select.select([self.sock], [], [], remaining)
             if not ready:
                 raise TimeoutError
-            chunk = self.sock.recv(1 << 20)
+            try:
+                chunk = self.sock.recv(1 << 20)
+            except OSError:  # e.g. ECONNRESET: the worker died with our message unread
+                raise EOFError from None
             if not chunk:
                 raise EOFError
             self._buffer += chunk
 
     # ------------------------------------------------------------ operations
-    def ensure_loaded(self) -> None:
-        """Wait for the import of the student's module (once per worker)."""
-        if self.functions is not None:
+    def _wait_ready(self) -> None:
+        """Wait for ``ready``: the end of the worker's start-up, before any student code ran."""
+        if self.ready_at is not None:
             return
-        deadline = self.started + self.pool.import_limit
+        limit = self.pool.startup_limit
         label = f"{self.module}.py"
         try:
-            while True:
+            reply = self._recv(self.started + limit)
+        except TimeoutError:
+            self.kill()
+            raise WorkerStartFailed(
+                f"the worker process for {label} did not start within {limit:g} s (its start-up runs none "
+                "of the student's code: the grading machine is overloaded or broken)"
+            ) from None
+        except EOFError:
+            self.kill()
+            raise WorkerStartFailed(
+                f"the worker process for {label} died while starting, before any of the student's code ran: "
+                f"{self._death_message()}"
+            ) from None
+        except protocol.ProtocolError as error:
+            self.kill()
+            raise WorkerStartFailed(f"the worker process for {label} sent garbage while starting ({error})") from None
+        now = time.monotonic()
+        if reply.get("op") != "ready":
+            self.kill()
+            raise WorkerStartFailed(f"the worker process for {label} did not say ready (it sent {reply.get('op')!r})")
+        stamp = reply.get("t")
+        # Its own clock (CLOCK_MONOTONIC is system-wide), clamped to what the parent saw.
+        self.ready_at = min(now, max(self.started, stamp)) if type(stamp) is float else now
+
+    def ensure_loaded(self) -> None:
+        """Wait for the import of the student's module (once per worker).
+
+        The import limit counts from the worker's ``ready`` (start-up is the
+        grader's time); the submission's budget is charged only for the part
+        of the import the grading actually waited for.
+        """
+        if self.functions is not None:
+            return
+        self._wait_ready()
+        waiting_since = time.monotonic()
+        deadline = self.ready_at + self.pool.import_limit
+        label = f"{self.module}.py"
+        try:
+            try:
                 reply = self._recv(deadline)
-                if reply.get("op") == "ready":
-                    continue
-                break
+            finally:
+                self.pool.charge(time.monotonic() - max(self.ready_at, waiting_since))
         except TimeoutError:
             self.kill()
             raise ImportFailed(
@@ -251,7 +319,8 @@ class Worker:
             raise ImportFailed(f"importing {label} failed: {message}{where}")
         raise ImportFailed(f"importing {label} failed: unexpected answer from the worker")
 
-    def call(self, name: str, args: tuple, kwargs: dict, deadline: float, limit_text: str) -> CallRecord:
+    def call(self, name: str, args: tuple, kwargs: dict) -> CallRecord:
+        """Run one call; its student seconds (from ``started`` to the answer) are charged to the pool."""
         label = f"{self.module}.{name}"
         if name not in self.functions:
             raise MissingFunction(f"{self.module}.py has no function {name}")
@@ -259,19 +328,40 @@ class Worker:
         self.calls += 1
         call_id = self.calls
         self._send({"op": "call", "id": call_id, "name": name, "args": encoded_args, "kwargs": encoded_kwargs},
-                   deadline)
-        started = time.monotonic()
+                   time.monotonic() + SETUP_LIMIT)
+        # 1. the worker rebuilds the arguments (grader work, its own limit), then says "started".
         try:
-            reply = self._recv(deadline)
+            reply = self._recv(time.monotonic() + SETUP_LIMIT)
         except TimeoutError:
             self.kill()
-            raise StudentTimeout(f"{label} did not finish within {limit_text}; it was stopped") from None
+            raise HarnessError(
+                f"{label} was not run: the worker did not rebuild its arguments within {SETUP_LIMIT:g} s "
+                "(grader work, before the student's function starts)"
+            ) from None
         except EOFError:
             self.kill()
-            raise StudentCrash(f"{label} crashed: {self._death_message()} instead of returning") from None
+            raise StudentCrash(f"{label} crashed: {self._death_message()} before it started") from None
         except protocol.ProtocolError as error:
             self.kill()
             raise BadOutput(f"{label}: the answer could not be read ({error})") from None
+        started = time.monotonic()
+        if reply.get("op") == "started" and reply.get("id") == call_id:
+            # 2. the student's function runs: only this is the student's time.
+            seconds_left, limit_text = self.pool.budget()
+            try:
+                try:
+                    reply = self._recv(started + seconds_left)
+                finally:
+                    self.pool.charge(time.monotonic() - started)
+            except TimeoutError:
+                self.kill()
+                raise StudentTimeout(f"{label} did not finish within {limit_text}; it was stopped") from None
+            except EOFError:
+                self.kill()
+                raise StudentCrash(f"{label} crashed: {self._death_message()} instead of returning") from None
+            except protocol.ProtocolError as error:
+                self.kill()
+                raise BadOutput(f"{label}: the answer could not be read ({error})") from None
         record = CallRecord(function=label, seconds=time.monotonic() - started)
         try:
             self._fill_record(record, reply, call_id, args, kwargs)
@@ -369,11 +459,13 @@ class WorkerPool:
 
     def __init__(self, impl_dir: str | os.PathLike | None, *, test_limit: float = DEFAULT_TEST_LIMIT,
                  submission_limit: float = DEFAULT_SUBMISSION_LIMIT, import_limit: float = DEFAULT_IMPORT_LIMIT,
+                 startup_limit: float = DEFAULT_STARTUP_LIMIT,
                  sandbox_box: sandbox.Sandbox | None = None, missing_reasons: dict | None = None) -> None:
         self.impl_dir = Path(impl_dir) if impl_dir is not None else None
         self.test_limit = test_limit
         self.submission_limit = submission_limit
         self.import_limit = import_limit
+        self.startup_limit = startup_limit
         self.sandbox = sandbox_box or sandbox.Sandbox()
         self.missing_reasons = dict(missing_reasons or {})
         self.sources: dict[str, bytes] = {}
@@ -383,31 +475,63 @@ class WorkerPool:
                 if data is not None:
                     self.sources[name] = data
         self.workers: dict[str, Worker] = {}
-        self.import_failures: dict[str, ImportFailed] = {}
-        self.started = time.monotonic()
-        self.submission_deadline = self.started + submission_limit
-        self.test_deadline: float | None = None
+        self.import_failures: dict[str, Exception] = {}  # ImportFailed, or WorkerStartFailed
+        self.order: list[str] = []  # modules in the order their tests run (prestart)
         self.current_test_limit = test_limit
+        self.test_used = 0.0  # student seconds of the current test
+        self.submission_used = 0.0  # student seconds of the whole submission
+        self.answers = 0  # calls of the current test that returned a value (see plugin.classify)
         self.timeouts = 0
         self.crashes = 0
 
     # ------------------------------------------------------------ clocks
     def start_test(self, limit: float | None = None) -> None:
+        """A new test: a fresh per-test budget of student seconds."""
         self.current_test_limit = self.test_limit if limit is None else float(limit)
-        self.test_deadline = time.monotonic() + self.current_test_limit
+        self.test_used = 0.0
+        self.answers = 0
 
-    def _deadline(self) -> tuple[float, str]:
-        test_deadline = self.test_deadline if self.test_deadline is not None else time.monotonic() + self.test_limit
-        if self.submission_deadline <= test_deadline:
-            return self.submission_deadline, f"the submission's total time budget of {self.submission_limit:g} s"
-        return test_deadline, f"this test's time limit of {self.current_test_limit:g} s"
+    def charge(self, seconds: float) -> None:
+        """Count ``seconds`` of student time against the test's and the submission's budgets."""
+        seconds = max(0.0, float(seconds))
+        self.test_used += seconds
+        self.submission_used += seconds
+
+    def budget(self) -> tuple[float, str]:
+        """(student seconds left, the limit that binds, as the feedback names it)."""
+        test_left = self.current_test_limit - self.test_used
+        submission_left = self.submission_limit - self.submission_used
+        if submission_left <= test_left:
+            return max(0.0, submission_left), f"the submission's total time budget of {self.submission_limit:g} s"
+        return max(0.0, test_left), f"this test's time limit of {self.current_test_limit:g} s"
 
     # ------------------------------------------------------------ workers
     def prestart(self, modules) -> None:
-        """Start the workers of ``modules`` now, in parallel (their imports overlap the first tests)."""
-        for module in modules:
-            if module in self.sources and module not in self.workers and module not in self.import_failures:
-                self.workers[module] = Worker(self, module)
+        """Record the order in which modules' tests run and start the first module's worker now.
+
+        Workers start lazily after that: when a module's worker is first
+        used, the next module's worker is started, so at most two start-ups
+        (interpreter + preload) run at once and a module whose tests never
+        run (or that the submission lacks) costs nothing.
+        """
+        self.order = [m for m in modules if m in MODULES]
+        for module in self.order:
+            if self._start_early(module):
+                break
+
+    def _start_early(self, module: str) -> bool:
+        if module in self.sources and module not in self.workers and module not in self.import_failures:
+            self.workers[module] = Worker(self, module)
+            return True
+        return False
+
+    def _start_next_after(self, module: str) -> None:
+        if module in self.order:
+            for later in self.order[self.order.index(module) + 1:]:
+                if later in self.workers or later in self.import_failures or later not in self.sources:
+                    continue
+                self._start_early(later)
+                return
 
     def worker(self, module: str) -> Worker:
         if module not in MODULES:
@@ -419,25 +543,33 @@ class WorkerPool:
         if module in self.import_failures:
             raise self.import_failures[module]
         worker = self.workers.get(module)
+        first_use = worker is None
         if worker is None or not worker.alive:
             worker = self.workers[module] = Worker(self, module)
+        if first_use or worker.functions is None:
+            self._start_next_after(module)  # its start-up overlaps this module's tests
         try:
             worker.ensure_loaded()
-        except ImportFailed as failure:
+        except (ImportFailed, WorkerStartFailed) as failure:
             self.import_failures[module] = failure  # the same file fails the same way: do not retry per test
             raise
         return worker
 
     def call(self, module: str, name: str, args: tuple, kwargs: dict) -> CallRecord:
-        if time.monotonic() >= self.submission_deadline:
+        if self.submission_used >= self.submission_limit:
             raise StudentTimeout(
                 f"{module}.{name} was not run: the submission used up its total time budget of "
                 f"{self.submission_limit:g} s"
             )
         worker = self.worker(module)
-        deadline, limit_text = self._deadline()
+        seconds_left, limit_text = self.budget()
+        if seconds_left <= 0:
+            self.timeouts += 1
+            raise StudentTimeout(f"{module}.{name} was not run: earlier calls used up {limit_text}")
         try:
-            return worker.call(name, args, kwargs, deadline, limit_text)
+            record = worker.call(name, args, kwargs)
+            self.answers += 1
+            return record
         except StudentTimeout:
             self.timeouts += 1
             raise

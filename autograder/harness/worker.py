@@ -11,11 +11,13 @@ uid of its own.  It
 
 1. applies the resource limits (address space, CPU time, file size, number of
    processes, open files, no core dumps) before any student code runs;
-2. says ``ready``; on ``load`` imports ``<scratch>/<module>.py`` and answers
-   with the names of its functions (or why the import failed);
+2. says ``ready`` (with its monotonic clock: start-up is the grader's time);
+   on ``load`` imports ``<scratch>/<module>.py`` and answers with the names
+   of its functions (or why the import failed);
 3. on each ``call`` rebuilds the arguments (a fresh read-only TabularMDP, an
    honest Generator from a bit-generator state, an env built and reset by the
-   harness and wrapped in a recorder), calls the student's function with its
+   harness and wrapped in a recorder), says ``started`` (the student's clock
+   starts), calls the student's function with its
    prints captured (size-capped), and answers with the return value encoded as
    plain data, the final contents of the array arguments (in-place updates),
    the captured output, the time taken and the env traces.
@@ -219,6 +221,8 @@ class Worker:
             kwargs = {str(k): self.p.decode_plain(v, extra=self._decode_arg) for k, v in message["kwargs"].items()}
         except Exception as error:  # noqa: BLE001 - a harness bug, reported as such
             return {"op": "error", "id": call_id, "kind": "harness", "message": f"{type(error).__name__}: {error}"}
+        # The arguments are ready (envs built, gymnasium imported): the student's time starts now.
+        self._send(self.sock, {"op": "started", "id": call_id})
         capture = CappedWriter()
         old = sys.stdout, sys.stderr
         sys.stdout = sys.stderr = capture
@@ -271,7 +275,9 @@ class Worker:
 
     def serve(self) -> None:
         self._traces = []
-        self._send(self.sock, {"op": "ready", "pid": os.getpid()})
+        # Start-up is over (limits, preload, privilege drop) and no student code has run: the
+        # parent times the import from this moment (CLOCK_MONOTONIC is system-wide).
+        self._send(self.sock, {"op": "ready", "pid": os.getpid(), "t": time.monotonic()})
         while True:
             try:
                 message = self._recv(self.sock)
