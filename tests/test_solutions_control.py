@@ -146,64 +146,98 @@ def greedy_path(Q, max_len=100):
     return path
 
 
+def cliff_run(name, seed):
+    """(Q, episode_returns) of 500 episodes, epsilon = 0.1, alpha = 0.5, gamma = 1 (Sutton & Barto's settings)."""
+    env = gym.make("CliffWalking-v1")
+    env.reset(seed=seed)
+    return getattr(ql, name)(env, 1.0, 0.5, 0.1, 500, np.random.default_rng([seed, 11]))
+
+
 @pytest.fixture(scope="module")
 def cliff_runs():
-    """500 episodes of each algorithm, epsilon = 0.1, alpha = 0.5, gamma = 1, on 5 seeds."""
-    runs = {}
-    for seed in CLIFF_SEEDS:
-        for name in ("q_learning", "sarsa"):
-            env = gym.make("CliffWalking-v1")
-            env.reset(seed=seed)
-            runs[name, seed] = getattr(ql, name)(env, 1.0, 0.5, 0.1, 500, np.random.default_rng([seed, 11]))
-    return runs
+    return {(name, seed): cliff_run(name, seed) for seed in CLIFF_SEEDS for name in ("q_learning", "sarsa")}
+
+
+OPTIMAL_PATH = [START] + [2 * N_COLS + col for col in range(N_COLS)] + [GOAL]  # up, 11 x right on row 2, down
+
+
+def sarsa_path_problem(Q):
+    """Why SARSA's greedy path is not "safer" (None if it is): a step into the cliff, or > 8 edge cells.
+
+    The path follows argmax Q from the start until the goal or the first state it
+    revisits (a greedy policy that loops never leaves the loop); it is safer when no
+    step pays the cliff's -100 and it visits at most 8 distinct cells of row 2, next
+    to the cliff (the optimal path visits all 12).
+    """
+    s, path = START, [START]
+    for _ in range(CLIFF.n_states):
+        a = int(np.argmax(Q[s]))
+        if CLIFF.R[s, a] <= -100:
+            return f"steps into the cliff from state {s}"
+        s = int(np.argmax(CLIFF.P[s, a]))
+        if s in path or s == GOAL:
+            break
+        path.append(s)
+    on_edge_row = sum(state // N_COLS == 2 for state in path)
+    return f"{on_edge_row} cells of the edge row" if on_edge_row > 8 else None
+
+
+def online_gap(q_returns, sarsa_returns):
+    """Mean return over episodes 100..499: SARSA's minus Q-learning's (positive: SARSA earns more)."""
+    return float(sarsa_returns[100:].mean() - q_returns[100:].mean())
+
+
+# False failures.  Constant alpha = 0.5 leaves Q noisy, so a single run can miss a
+# property (the review's calibration found SARSA behind Q-learning online on 1 seed of
+# 300, and, with the old "steps on row 2 in 100 greedy steps" count, SARSA's greedy
+# path "unsafe" on 7 of 300: each a greedy loop next to the edge).  So the path
+# properties must hold on at least 4 of the 5 seeds, and the online comparison is on the
+# mean over the 5 seeds (as S&B's Figure 6.4 averages runs).  With per-seed failure
+# rate p, P(2 or more of 5 fail) <= 10 p^2; CALIBRATION (python
+# tests/test_solutions_control.py, seeds 0..299) has 0 failures of either path
+# property, so p < 3/300 at 95% confidence (rule of three) and the false-failure
+# probability of each path test is below 1e-3.  The online gap: see CALIBRATION.
+CALIBRATION_SEEDS = 300
+# Output of `python tests/test_solutions_control.py` (review run), pasted:
+CALIBRATION = """seeds 0..299: Q-learning path not optimal on 0 []; SARSA path not safer on 0 []; online gap per
+seed: mean 22.2, sd 5.0, min -2.0, below 0 on 1; mean of 5 seeds: 9.8 standard errors above 0"""
 
 
 def test_q_learning_greedy_path_is_the_optimal_one_along_the_cliff(cliff_runs):
     """The greedy path of Q-learning is up, 11 steps right along the edge (row 2), down: 13 steps.
 
-    Calibration (offline, seeds 0..99, same settings): it held on 100 of 100 seeds.
+    On at least 4 of the 5 seeds (false failure < 1e-3, see CALIBRATION).
     """
-    optimal = [START] + [2 * N_COLS + col for col in range(N_COLS)] + [GOAL]
-    for seed in CLIFF_SEEDS:
-        Q, _ = cliff_runs["q_learning", seed]
-        assert greedy_path(Q) == optimal, seed
+    failed = [seed for seed in CLIFF_SEEDS if greedy_path(cliff_runs["q_learning", seed][0]) != OPTIMAL_PATH]
+    assert len(failed) <= 1, f"not the optimal path on seeds {failed}"
 
 
 def test_sarsa_greedy_path_is_safer(cliff_runs):
-    """SARSA's greedy path never steps into the cliff and keeps off the edge row.
+    """SARSA's greedy path never steps into the cliff and keeps (mostly) off the edge row.
 
-    "Safer": following argmax Q from the start for up to 100 steps, no action
-    pays the -100 of the cliff, and at most 6 of the steps land on row 2 (next
-    to the cliff; the optimal path has 12 there), so it goes round through
-    rows 0-1.  Calibration (offline, seeds 0..99, same settings): held on 100
-    of 100 seeds (at most 4 steps on row 2).  Not asserted: on 15 of those 100
-    seeds the greedy path does not reach the goal within 100 steps (constant
-    alpha = 0.5 leaves Q noisy, and the greedy action somewhere is a bump into
-    a wall); on the other 85 it takes 17 or 19 steps.
+    See ``sarsa_path_problem``; on at least 4 of the 5 seeds (false failure < 1e-3,
+    see CALIBRATION).  Not asserted: that the greedy path reaches the goal (on some
+    seeds the greedy action somewhere is a bump into a wall, a loop).
     """
-    for seed in CLIFF_SEEDS:
-        Q, _ = cliff_runs["sarsa", seed]
-        s, steps_on_edge_row = START, 0
-        for _ in range(100):
-            a = int(np.argmax(Q[s]))
-            assert CLIFF.R[s, a] > -100, (seed, s, a)  # no step into the cliff
-            s = int(np.argmax(CLIFF.P[s, a]))
-            steps_on_edge_row += s // N_COLS == 2
-            if s == GOAL:
-                break
-        assert steps_on_edge_row <= 6, (seed, steps_on_edge_row)
+    problems = {seed: sarsa_path_problem(cliff_runs["sarsa", seed][0]) for seed in CLIFF_SEEDS}
+    failed = {seed: why for seed, why in problems.items() if why is not None}
+    assert len(failed) <= 1, failed
 
 
 def test_sarsa_earns_more_online_than_q_learning(cliff_runs):
-    """As in S&B Figure 6.4: mean return over episodes 100..499, SARSA > Q-learning on every seed.
+    """As in S&B Figure 6.4: mean return over episodes 100..499, SARSA > Q-learning, averaged over the 5 seeds.
 
-    Calibration (offline, seeds 0..99): SARSA higher on 100 of 100 seeds.
+    False failure: per seed the gap has mean 22.2 and sd 5.0 (CALIBRATION, 300 seeds; one
+    of them below 0, which is why a single seed is not asked to be ahead); the mean of
+    5 seeds is 9.8 standard errors above 0 (normal tail < 1e-20).
     """
+    gaps = []
     for seed in CLIFF_SEEDS:
         _, q_returns = cliff_runs["q_learning", seed]
         _, sarsa_returns = cliff_runs["sarsa", seed]
         assert q_returns.shape == sarsa_returns.shape == (500,)
-        assert sarsa_returns[100:].mean() > q_returns[100:].mean(), seed
+        gaps.append(online_gap(q_returns, sarsa_returns))
+    assert np.mean(gaps) > 0, gaps
 
 
 # ------------------------------------------------------------------ Gymnasium's own envs
@@ -231,3 +265,23 @@ def test_same_seeds_same_result():
     (Q1, r1), (Q2, r2) = run(), run()
     np.testing.assert_array_equal(Q1, Q2)
     np.testing.assert_array_equal(r1, r2)
+
+
+if __name__ == "__main__":  # calibration: python tests/test_solutions_control.py [N_SEEDS]  (seeds 0..N-1)
+    import sys
+
+    n_seeds = int(sys.argv[1]) if len(sys.argv) > 1 else CALIBRATION_SEEDS
+    q_fail, sarsa_fail, gaps = [], [], []
+    for seed in range(n_seeds):
+        (Q_q, r_q), (Q_s, r_s) = cliff_run("q_learning", seed), cliff_run("sarsa", seed)
+        if greedy_path(Q_q) != OPTIMAL_PATH:
+            q_fail.append(seed)
+        if sarsa_path_problem(Q_s) is not None:
+            sarsa_fail.append(seed)
+        gaps.append(online_gap(r_q, r_s))
+    gaps = np.array(gaps)
+    z = gaps.mean() / (gaps.std(ddof=1) / np.sqrt(len(CLIFF_SEEDS)))
+    print(f"seeds 0..{n_seeds - 1}: Q-learning path not optimal on {len(q_fail)} {q_fail}; SARSA path not safer "
+          f"on {len(sarsa_fail)} {sarsa_fail}; online gap per seed: mean {gaps.mean():.1f}, sd {gaps.std(ddof=1):.1f}, "
+          f"min {gaps.min():.1f}, below 0 on {int(np.sum(gaps <= 0))}; mean of {len(CLIFF_SEEDS)} seeds: "
+          f"{z:.1f} standard errors above 0")
