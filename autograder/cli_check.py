@@ -91,6 +91,9 @@ def report(data: dict, impl_dir: Path, *, quiet: bool = False, out=sys.stdout) -
     passed = sum(t["status"] == "passed" for t in tests)
     write(f"\nTotal: {_fmt(score)}/{_fmt(total)} points; {passed} of {len(tests)} tests passed"
           f" ({data.get('execution_time', 0.0):.1f} s)\n")
+    broken = sum(1 for t in tests if t.get("kind") == "grader_error")
+    if broken:
+        write(f"{broken} test(s) failed because of a grader error, not your code: tell your instructor\n")
     if data.get("isolation"):
         write(f"({data['isolation']})\n")
     return 0 if passed == len(tests) else 1

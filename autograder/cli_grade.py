@@ -12,8 +12,11 @@ one worker per module); ``--jobs N`` runs N of them at once.
 * ``--csv FILE``   a gradebook: a row per submission, a column per module, the total.
 
 Progress goes to stderr, then a summary table (mean per module, how many
-submissions timed out or crashed).  A bad submission is a graded result
-(exit 0); only a usage or configuration error exits non-zero (2).
+submissions timed out or crashed, and how many tests failed because of a
+grader error: a grading test that broke by itself, e.g. missing data; those
+score 0 and say "grader error (not your fault)").  A bad submission is a
+graded result (exit 0, grader errors included: the summary names them); only
+a usage or configuration error exits non-zero (2).
 """
 
 from __future__ import annotations
@@ -309,6 +312,15 @@ def _summary(jobs: list[Job], seconds: float, n_jobs: int, out) -> None:
               ("not_run", "not finished"), ("grader_error", "hit a grader error")]
     parts = [f"{kinds[k]} {text}" for k, text in labels if kinds.get(k)]
     out.write("  submissions with a test that " + (", ".join(parts) if parts else "timed out or crashed: none") + "\n")
+    broken = [(job, t) for job in jobs for t in job.results["tests"] if t.get("kind") == "grader_error"]
+    if broken:
+        count = len({job.name for job, _ in broken})
+        job, test = broken[0]
+        out.write(f"  GRADER ERRORS: {len(broken)} test(s) in {count} submission(s) failed because of the grader "
+                  f"itself, not the students (scored 0; fix the grader and regrade). First: {job.name} / "
+                  f"{test['name']}: {test['output'][:300]}\n")
+    else:
+        out.write("  grader errors: none\n")
     notes = {j.results.get("isolation") for j in jobs if j.results.get("isolation")}
     for note in notes:
         out.write(f"  ({note})\n")

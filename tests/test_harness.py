@@ -448,6 +448,63 @@ def test_results_json_even_when_the_grading_process_dies(tmp_path):
     assert data["tests"][0]["visibility"] == "hidden"
 
 
+BROKEN_TESTS = """
+import pytest
+from pathlib import Path
+
+@pytest.fixture
+def broken_fixture():
+    raise RuntimeError("fixture boom")
+
+def test_oracle_missing(dp):
+    import no_such_oracle_module_xyz  # noqa: F401
+    assert dp.add(1, 2) == 3
+
+def test_data_missing(dp):
+    assert dp.add(1, 2) == 3
+    Path(__file__).with_name("expected_values_that_are_not_there.npz").read_bytes()
+
+def test_fixture_breaks(dp, broken_fixture):
+    assert dp.add(1, 2) == 3
+
+def test_breaks_before_any_answer(dp):
+    cases = {}
+    assert dp.add(1, cases["first"]) == 3
+
+def test_chokes_on_the_answer(dp):
+    assert dp.add(1, 2)[0] == 3
+
+def test_fine(dp):
+    assert dp.add(1, 2) == 3
+"""
+
+
+def test_grader_errors_are_not_the_students_fault(tmp_path):
+    """A grading test that breaks by itself says so (0 points, flagged in the summary, exit 0)."""
+    tests = tmp_path / "tests"
+    tests.mkdir()
+    (tests / "test_dp.py").write_text(BROKEN_TESTS)
+    out = tmp_path / "out"
+    result = _run("grade", str(_impl(tmp_path, "correct")), "--tests", str(tests), "--out", str(out), "-q")
+    assert result.returncode == 0, result.stderr
+    data = json.loads((out / "correct.json").read_text())
+    outputs = {t["name"].split(": ", 1)[1]: t for t in data["tests"]}
+    for name, text in [("test_oracle_missing", "ModuleNotFoundError: No module named 'no_such_oracle_module_xyz'"),
+                       ("test_data_missing", "FileNotFoundError"),
+                       ("test_fixture_breaks", "the test's set-up failed: RuntimeError: fixture boom"),
+                       ("test_breaks_before_any_answer", "KeyError: 'first' (at test_dp.py line")]:
+        test = outputs[name]
+        assert test["status"] == "failed" and test["score"] == 0, test
+        assert test["output"].startswith("grader error (not your fault): "), test["output"]
+        assert text in test["output"] and "right type and shape" not in test["output"], test["output"]
+    choked = outputs["test_chokes_on_the_answer"]["output"]
+    assert choked.startswith("the test could not check your answer (TypeError"), choked
+    assert outputs["test_fine"]["status"] == "passed"
+    assert "4 test(s) could not be graded because of a grader error" in data["output"]
+    assert "GRADER ERRORS: 4 test(s) in 1 submission(s) failed because of the grader itself" in result.stderr
+    clean = _run("grade", str(_impl(tmp_path, "stub")), "--tests", str(TOY_TESTS), "-q")
+    assert clean.returncode == 0 and "grader errors: none" in clean.stderr
+
 def test_same_seed_same_results(tmp_path):
     from autograder.harness.run import run_session
 

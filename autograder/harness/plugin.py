@@ -241,27 +241,69 @@ def pytest_runtest_makereport(item, call):
     report = outcome.get_result()
     if call.excinfo is None or not report.failed:
         return
-    kind, message = classify(call.excinfo)
+    pool = _state(item.config).get("pool")
+    kind, message = classify(call.excinfo, when=call.when, answers=pool.answers if pool is not None else 0)
     report.course_rl = {"kind": kind, "message": message}
     if kind not in ("failed", "test_error"):
         report.longrepr = message  # the clear message, without the grader's traceback
 
 
-def classify(excinfo) -> tuple[str, str]:
-    """(kind, feedback) for an exception that failed a test."""
+#: Exceptions that come from the test's own machinery (a missing module, data file, name or
+#: fixture), whatever the student returned: a broken grading test, not a wrong answer.
+GRADER_EXCEPTIONS = (ImportError, OSError, NameError, SyntaxError, HarnessError)
+
+
+def classify(excinfo, when: str = "call", answers: int = 1) -> tuple[str, str]:
+    """(kind, feedback) for an exception that failed a test.
+
+    * ``StudentFailure``: the student's code failed (its own kind and message);
+    * an assertion (or ``pytest.fail``) in the test body: a wrong answer;
+    * a grader error ("grader error (not your fault): ..."): a ``HarnessError``;
+      anything raised while setting up or tearing down the test (fixtures);
+      an exception of a kind that cannot come from a returned value
+      (``GRADER_EXCEPTIONS``: ImportError, FileNotFoundError, NameError, ...);
+      or any exception raised before the student's code returned anything in
+      this test (``answers`` = the test's calls that returned a value), since
+      then no answer of the student's can be its cause;
+    * otherwise the test choked on the student's answer: "the test could not
+      check your answer (...)" (e.g. a list where an array of a given shape
+      was expected).
+    """
     error = excinfo.value
     if isinstance(error, StudentFailure):
         return error.kind, str(error)
     if isinstance(error, HarnessError):
-        return "grader_error", f"grader error (not your fault; tell your instructor): {error}"
+        return "grader_error", f"grader error (not your fault): {error}"
+    if when != "call":
+        return "grader_error", f"grader error (not your fault): the test's set-up failed: {_describe(excinfo)}"
     if isinstance(error, AssertionError):
         return "failed", assertion_feedback(error)
     if isinstance(error, pytest.fail.Exception):
         return "failed", str(error)
+    if isinstance(error, GRADER_EXCEPTIONS) or answers == 0:
+        return "grader_error", f"grader error (not your fault): the test itself failed: {_describe(excinfo)}"
     return "test_error", (
         f"the test could not check your answer ({type(error).__name__}: {str(error)[:500]}); "
         "is the returned value of the right type and shape?"
     )
+
+
+def _describe(excinfo) -> str:
+    """``Type: message (at file.py line N)``: the deepest frame of the grader's own code, for the instructor."""
+    error = excinfo.value
+    where = ""
+    try:
+        import traceback
+
+        frames = [f for f in traceback.extract_tb(excinfo.tb)
+                  if "site-packages" not in f.filename and "/_pytest/" not in f.filename
+                  and "/pluggy/" not in f.filename and not f.filename.startswith("<")]
+        if frames:
+            where = f" (at {Path(frames[-1].filename).name} line {frames[-1].lineno})"
+    except Exception:  # noqa: BLE001 - the location is a courtesy
+        pass
+    text = str(error)[:500] if not hasattr(error, "formatrepr") else str(error).strip().splitlines()[-1][:500]
+    return f"{type(error).__name__}: {text}{where}"
 
 
 def assertion_feedback(error: AssertionError) -> str:
@@ -294,7 +336,7 @@ def pytest_runtest_logreport(report):
         info = getattr(report, "course_rl", None)
         if info is None:
             info = {"kind": "test_error", "message": (report.longreprtext or "error")[-1500:]}
-        if report.when == "teardown":
+        if report.when == "teardown" and info["kind"] != "grader_error":
             info = {"kind": "test_error", "message": "error after the test: " + info["message"]}
         record.update(status="failed", kind=info["kind"], output=info["message"], score=0.0)
 
@@ -325,6 +367,7 @@ def _write_results(config, final: bool) -> None:
         "seed": _seed(config),
         "timeouts": state.get("timeouts", 0),
         "crashes": state.get("crashes", 0),
+        "grader_errors": sum(1 for n in state["order"] if state["records"][n]["kind"] == "grader_error"),
     }
     state["results"] = data
     if path:

@@ -3,7 +3,7 @@
 Internal record (written by the plugin, read by check/grade)::
 
     {"version": 1, "final": bool, "seed": int, "execution_time": s, "isolation": str,
-     "timeouts": n, "crashes": n, "collection_errors": [str],
+     "timeouts": n, "crashes": n, "grader_errors": n, "collection_errors": [str],
      "tests": [{"nodeid", "module", "name", "score", "max_score", "status": "passed"|"failed",
                 "kind", "output", "visibility", "seconds"}]}
 
@@ -88,6 +88,10 @@ def to_gradescope(internal: dict, notes: list[str] | tuple = ()) -> dict:
     if per_module:
         lines.append("Points per module: " + ", ".join(f"{m} {_fmt(s)}/{_fmt(t)}" for m, (s, t) in per_module.items()))
     lines.append(f"Total: {_fmt(score)}/{_fmt(max_score)}")
+    broken = sum(1 for t in internal.get("tests", []) if t.get("kind") == "grader_error")
+    if broken:
+        lines.append(f"{broken} test(s) could not be graded because of a grader error (not your fault; "
+                     "they score 0 until your instructor fixes the grader and regrades)")
     for error in internal.get("collection_errors", []):
         lines.append(f"Grader configuration error: {error}")
     return {
