@@ -60,8 +60,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--import-time-limit", type=float, default=None, metavar="S",
                         help="time to import one module (default 10 s)")
     parser.add_argument("--protect", action="append", default=[], metavar="PATH",
-                        help="(root) also make PATH unreadable to student code")
+                        help="(root) also hide PATH from student code (see below)")
     parser.add_argument("--quiet", "-q", action="store_true", help="no progress bar")
+    parser.epilog = (
+        "Isolation under root: student code runs as an unprivileged uid of its own. The grader's files "
+        "(the autograder package with its hidden tests and data, solutions, and in a checkout the whole "
+        "checkout except course_rl/ and venvs; the --tests folder, --protect paths, $COURSE_RL_PROTECT) are "
+        "hidden from it in a private mount namespace per worker: nothing on disk changes. Where the kernel "
+        "refuses mount namespaces (a container without CAP_SYS_ADMIN; or COURSE_RL_NO_MOUNT_NAMESPACE=1) "
+        "the grader instead removes group/other permissions (chmod go-rwx, not undone afterwards) from "
+        "the autograder package, solutions, the checkout's .git/, solutions/, tests/, benchmarks/, the "
+        "--tests folder and the --protect/$COURSE_RL_PROTECT paths, and the summary says so."
+    )
 
 
 @dataclass

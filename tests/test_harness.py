@@ -6,6 +6,7 @@ import base64
 import io
 import json
 import os
+import stat
 import subprocess
 import sys
 import textwrap
@@ -385,6 +386,90 @@ def test_building_an_env_is_not_the_students_time(make_pool):
     box = _slowed_sandbox("    def _build_env(self, obj):", 1.5)
     pool, dp = make_pool(STUDENT, test_limit=1.0, sandbox_box=box)
     assert dp.run(EnvSpec(_mdp(), seed=1), 1, action=0) in (1, 2)  # no time-out: 1.5 s of set-up, 1 s limit
+
+
+# --------------------------------------------------------------------------- hiding the grader's files
+PEEK = """
+import os
+
+def peek(paths):
+    seen = {}
+    for path in paths:
+        try:
+            if os.path.isdir(path):
+                seen[path] = sorted(os.listdir(path))
+            else:
+                with open(path) as handle:
+                    seen[path] = handle.read()
+        except OSError as error:
+            seen[path] = type(error).__name__
+    return seen
+"""
+
+
+def _secret_tree(tmp_path) -> Path:
+    tree = tmp_path / "grader_files"
+    (tree / "data").mkdir(parents=True)
+    (tree / "data" / "expected.txt").write_text("the answers")
+    (tree / "config.json").write_text("secret seed")
+    for path in (tree, tree / "data"):
+        os.chmod(path, 0o755)
+    for path in (tree / "data" / "expected.txt", tree / "config.json"):
+        os.chmod(path, 0o644)
+    return tree
+
+
+def _modes(tree: Path) -> dict:
+    return {str(p): p.stat().st_mode for p in [tree, *sorted(tree.rglob("*"))]}
+
+
+@pytest.mark.skipif(not sandbox.is_root() or not sandbox.mount_namespaces_work(),
+                    reason="file isolation exists only under root, this way only with mount namespaces")
+def test_grader_files_hidden_without_touching_them(tmp_path, make_pool):
+    """Under root the worker cannot see protected paths, yet no file's permissions change."""
+    from course_rl.impl import PROJECT_ROOT
+
+    tree = _secret_tree(tmp_path)
+    before = _modes(tree)
+    checkout = {str(p): p.stat().st_mode for p in (PROJECT_ROOT, PROJECT_ROOT / "solutions", PROJECT_ROOT / "tests")}
+    box = sandbox.Sandbox()
+    box.protect([tree, tree / "config.json"])
+    assert box.hiding == "namespace" and "permissions are untouched" in box.describe()
+    pool, dp = make_pool(PEEK, sandbox_box=box)
+    targets = [str(tree / "data" / "expected.txt"), str(tree / "config.json"), str(tree),
+               str(PROJECT_ROOT / "solutions" / "dp.py"), str(PROJECT_ROOT / "autograder" / "oracle.py"),
+               str(PROJECT_ROOT / "pyproject.toml"), str(PROJECT_ROOT)]
+    seen = dp.peek(targets)
+    assert all(seen[t] in ("PermissionError", "FileNotFoundError", "NotADirectoryError") for t in targets), seen
+    assert dp.peek([str(PROJECT_ROOT / "course_rl" / "__init__.py")])  # the library stays importable
+    assert _modes(tree) == before
+    assert {str(p): p.stat().st_mode for p in (PROJECT_ROOT, PROJECT_ROOT / "solutions",
+                                                PROJECT_ROOT / "tests")} == checkout
+
+
+def test_chmod_fallback_closes_only_what_must_be_hidden(tmp_path, monkeypatch):
+    """Without mount namespaces: go-rwx on the grader's package, solutions, .git, tests/, benchmarks/ only."""
+    fake = tmp_path / "checkout"
+    for name in (".git", "solutions", "tests", "benchmarks", "docs", "course_rl", "exercises"):
+        (fake / name).mkdir(parents=True)
+    (fake / "pyproject.toml").write_text("[project]\n")
+    listed = sandbox.chmod_protected_paths(["/somewhere/tests"], project_root=fake)
+    assert [p for p in listed if p.is_relative_to(fake)] == [fake / n for n in (".git", "solutions", "tests",
+                                                                                 "benchmarks")]
+    assert sandbox.HARNESS_DIR.parent in listed and Path("/somewhere/tests") in listed
+    if not sandbox.is_root():
+        return
+    tree = _secret_tree(tmp_path)
+    monkeypatch.setattr(sandbox, "chmod_protected_paths", lambda extra=(): [Path(p) for p in extra])
+    box = sandbox.Sandbox(namespaces=False)
+    try:
+        assert box.protect([tree / "data"]) == [tree / "data"]
+        assert box.hiding == "chmod" and box.hide_spec is None
+        assert "mount namespaces are not available here" in box.describe() and str(tree / "data") in box.describe()
+        assert stat.S_IMODE((tree / "data").stat().st_mode) == 0o700
+        assert stat.S_IMODE(tree.stat().st_mode) == 0o755 and stat.S_IMODE((tree / "config.json").stat().st_mode) == 0o644
+    finally:
+        box.cleanup()
 
 # --------------------------------------------------------------------------- sessions and commands
 def _run(*args, cwd=None):

@@ -154,7 +154,7 @@ class Worker:
         self.log_path = box.root / f"{self.scratch.name}.log"
         log = open(self.log_path, "wb")
         config = {"limits": box.limits(cpu_seconds=self.pool.submission_limit + CPU_ALLOWANCE), "uid": self.uid,
-                  "preload": box.preload_modules()}
+                  "preload": box.preload_modules(), "hide": box.hide_spec}
         command = [sys.executable, "-I", str(box.runtime / "worker.py"), str(child_sock.fileno()), json.dumps(config)]
         try:
             self.process = subprocess.Popen(
@@ -187,16 +187,18 @@ class Worker:
         except OSError:
             pass
 
-    def _death_message(self) -> str:
-        """Why the worker died, after kill() reaped it."""
-        code = self.process.returncode
-        tail = ""
+    def _log_tail(self) -> str:
         try:
             with open(self.log_path, "rb") as handle:
                 handle.seek(max(0, os.path.getsize(self.log_path) - 400))
-                tail = handle.read().decode("utf-8", "replace").strip()
+                return handle.read().decode("utf-8", "replace").strip()
         except OSError:
-            pass
+            return ""
+
+    def _death_message(self) -> str:
+        """Why the worker died, after kill() reaped it."""
+        code = self.process.returncode
+        tail = self._log_tail()
         if code is None:
             return "the process stopped answering"
         if code < 0:
@@ -259,9 +261,10 @@ class Worker:
             ) from None
         except EOFError:
             self.kill()
+            said = self._log_tail().splitlines()
             raise WorkerStartFailed(
                 f"the worker process for {label} died while starting, before any of the student's code ran: "
-                f"{self._death_message()}"
+                f"{self._death_message()}" + (f" ({said[-1][:300]})" if said else "")
             ) from None
         except protocol.ProtocolError as error:
             self.kill()

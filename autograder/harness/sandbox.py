@@ -19,8 +19,15 @@ Design (why it holds)
   - ``RLIMIT_NPROC`` counts exactly that worker's processes;
   - file isolation: the worker can write only its scratch directory (and
     world-writable places like /tmp, which the grader never reads from), and
-    read nothing that ``protect()`` closed: the grader's package, tests,
-    committed data and solutions (see ``protected_paths``).
+    read nothing that ``protect()`` hides: the grader's package, tests,
+    committed data and solutions (see ``protected_paths``).  Preferred, and
+    non-invasive: each worker gets a private mount namespace in which those
+    paths are covered by empty read-only mounts (``worker.hide_paths``), so
+    the files keep their permissions and every other process sees them as
+    before.  Only where the kernel refuses mount namespaces (a container
+    without CAP_SYS_ADMIN) does ``protect()`` fall back to removing
+    group/other permissions, and then only from what must be hidden
+    (``chmod_protected_paths``); ``describe()`` says which.
   The worker never needs the autograder package: it runs from a private
   runtime copy of ``worker.py`` and ``protocol.py``; it needs only the
   Python installation, numpy, gymnasium and ``course_rl``.
@@ -90,6 +97,13 @@ class Sandbox:
     root: Path = field(init=False)
     runtime: Path = field(init=False)
     protected: list[Path] = field(default_factory=list)
+    #: None: hide with mount namespaces when the kernel allows it (probed once), else chmod;
+    #: False: chmod only (also with COURSE_RL_NO_MOUNT_NAMESPACE=1).
+    namespaces: bool | None = None
+    #: After protect(): "namespace", "chmod" or "none".
+    hiding: str = "none"
+    #: What each worker hides (worker.hide_paths), in namespace mode.
+    hide_spec: dict | None = None
     _slot: int = 0
     _counter: int = 0
 
@@ -164,35 +178,63 @@ class Sandbox:
 
     # ------------------------------------------------------------ protection
     def protect(self, extra: list[Path] | tuple = ()) -> list[Path]:
-        """Close the grader's files to the workers' uids (root only; idempotent).
+        """Hide the grader's files from the workers' uids (root only; idempotent).
 
-        Removes group/other permissions from each of ``protected_paths(extra)``.
-        Returns what was protected.
+        With mount namespaces (the default where the kernel allows them):
+        nothing is changed on disk; every worker covers ``protected_paths(extra)``
+        in its own namespace before any student code runs.  Otherwise (or
+        with ``namespaces=False``): removes group/other permissions from
+        ``chmod_protected_paths(extra)``.  Returns what is hidden.
         """
         if not self.privilege_drop:
             return []
+        wanted = self.namespaces
+        if os.environ.get("COURSE_RL_NO_MOUNT_NAMESPACE"):
+            wanted = False
+        if wanted is None:
+            wanted = mount_namespaces_work()
+        if wanted:
+            paths = protected_paths(extra)
+            blank = self.root / "hidden-file"
+            blank.touch(mode=0o000)
+            os.chmod(blank, 0o000)
+            resolved = []
+            for path in paths:
+                real = os.path.realpath(path)
+                if real not in resolved:
+                    resolved.append(real)
+            resolved.sort(key=lambda p: p.count("/"))  # outermost first
+            self.hide_spec = {"paths": resolved, "keep": [str(p) for p in keep_paths(self.root)],
+                              "blank_file": str(blank)}
+            self.hiding = "namespace"
+            self.protected = paths
+            return paths
+        self.hiding = "chmod"
         done = []
-        for path in protected_paths(extra):
+        for path in chmod_protected_paths(extra):
             try:
                 mode = path.lstat().st_mode
             except OSError:
                 continue
             if stat.S_ISLNK(mode):
                 continue
-            if path.is_dir() and path in _traverse_only_dirs():
-                os.chmod(path, 0o711)  # passable (to reach course_rl, a venv), not listable
-            else:
-                os.chmod(path, stat.S_IMODE(mode) & 0o700)
+            os.chmod(path, stat.S_IMODE(mode) & 0o700)
             done.append(path)
         self.protected = done
         return done
 
     def describe(self) -> str:
         if self.privilege_drop:
-            return (
-                "isolation: student code runs in child processes as an unprivileged uid of its own, "
-                "with memory/CPU/process/file limits; grader files, tests and solutions are unreadable to it"
-            )
+            text = ("isolation: student code runs in child processes as an unprivileged uid of its own, "
+                    "with memory/CPU/process/file limits; ")
+            if self.hiding == "chmod":
+                return text + (
+                    "mount namespaces are not available here, so the grader made its files, tests and "
+                    "solutions unreadable to it by removing group/other permissions from: "
+                    + ", ".join(str(p) for p in self.protected)
+                )
+            return text + ("grader files, tests and solutions are hidden from it (a private mount namespace "
+                           "per worker; their permissions are untouched)")
         if is_root():
             return "isolation: child processes with resource limits (privilege drop disabled)"
         return (
@@ -204,29 +246,96 @@ class Sandbox:
         shutil.rmtree(self.root, ignore_errors=True)
 
 
-def _traverse_only_dirs() -> set[Path]:
-    """Folders the workers must pass through (to reach course_rl or a venv) but not list."""
-    from course_rl.impl import PROJECT_ROOT
+def mount_namespaces_work() -> bool:
+    """Whether this kernel lets root give a process a private mount namespace (probed once).
 
-    return {PROJECT_ROOT}
-
-
-def protected_paths(extra=()) -> list[Path]:
-    """What workers must not read, under root.
-
-    * the ``autograder`` package (tests, oracle, mistakes catalog, committed data)
-      and ``solutions`` wherever they are installed;
-    * in a checkout (the folder holding ``course_rl/`` has a pyproject.toml or
-      .git): every entry of that folder except ``course_rl`` and virtual
-      environments, which the workers need (the folder itself stays
-      traversable but not listable) -- that covers .git (whose history holds the
-      solutions), tests/, benchmarks/ and the rest;
-    * ``extra``: e.g. the tests folder in use, COURSE_RL_PROTECT entries (the
-      Gradescope bundle's source folder).
+    A forked child runs the worker's own ``hide_paths`` on a scratch tree and
+    checks that the hidden file is gone and the kept folder is still there.
     """
+    global _NAMESPACES_WORK
+    if _NAMESPACES_WORK is not None:
+        return _NAMESPACES_WORK
+    if not is_root() or not sys.platform.startswith("linux"):
+        _NAMESPACES_WORK = False
+        return False
+    from autograder.harness.worker import hide_paths
+
+    probe = Path(tempfile.mkdtemp(prefix="course-rl-mount-probe-"))
+    try:
+        (probe / "secret" / "kept").mkdir(parents=True)
+        (probe / "secret" / "data.txt").write_text("x")
+        (probe / "kept.txt").write_text("x")
+        blank = probe / "blank"
+        blank.touch(mode=0o000)
+        pid = os.fork()
+        if pid == 0:  # the probe: only ours, exits at once
+            code = 1
+            try:
+                hide_paths({"paths": [str(probe / "secret"), str(probe / "kept.txt")],
+                            "keep": [str(probe / "secret" / "kept")], "blank_file": str(blank)})
+                ok = (not (probe / "secret" / "data.txt").exists() and (probe / "secret" / "kept").is_dir()
+                      and (probe / "kept.txt").stat().st_size == 0)
+                code = 0 if ok else 1
+            except BaseException:  # noqa: BLE001
+                code = 1
+            os._exit(code)
+        _, status = os.waitpid(pid, 0)
+        _NAMESPACES_WORK = os.waitstatus_to_exitcode(status) == 0 and (probe / "secret" / "data.txt").exists()
+    except OSError:
+        _NAMESPACES_WORK = False
+    finally:
+        shutil.rmtree(probe, ignore_errors=True)
+    return _NAMESPACES_WORK
+
+
+_NAMESPACES_WORK: bool | None = None
+
+
+def keep_paths(sandbox_root: Path) -> list[Path]:
+    """Folders a worker needs even when they lie inside a hidden one: course_rl, Python, its scratch."""
     import importlib.util
 
     from course_rl.impl import PROJECT_ROOT
+
+    keep = {Path(sys.prefix).resolve(), Path(sys.base_prefix).resolve(), (PROJECT_ROOT / "course_rl").resolve(),
+            Path(sandbox_root).resolve()}
+    for name in ("numpy", "gymnasium"):
+        spec = importlib.util.find_spec(name)
+        if spec is not None and spec.origin:
+            keep.add(Path(spec.origin).resolve().parent.parent)  # its site-packages folder
+    if PROJECT_ROOT.is_dir():
+        for entry in PROJECT_ROOT.iterdir():
+            if (entry / "pyvenv.cfg").exists():
+                keep.add(entry.resolve())
+    return sorted(keep)
+
+
+def chmod_protected_paths(extra=(), project_root: Path | None = None) -> list[Path]:
+    """What the chmod fallback closes (no mount namespaces): only what must be hidden.
+
+    The ``autograder`` package (tests, oracle, mistakes catalog, committed
+    data) and ``solutions`` wherever they are installed; in a checkout (the
+    folder holding ``course_rl/`` has a pyproject.toml or .git) its ``.git``
+    (whose history holds the solutions), ``solutions/``, ``tests/`` (the
+    project's tests: buggy variants, hostile cases) and ``benchmarks/``;
+    ``extra`` (the tests folder in use, ``--protect``) and ``COURSE_RL_PROTECT``
+    entries.  Everything else keeps its permissions.
+    """
+    from course_rl.impl import PROJECT_ROOT
+
+    paths = _grader_paths()
+    root = PROJECT_ROOT if project_root is None else Path(project_root)
+    if (root / "pyproject.toml").exists() or (root / ".git").exists():
+        paths.extend(root / name for name in CHECKOUT_SECRETS)
+    return _unique(paths + [Path(p) for p in extra] + _environment_paths())
+
+
+#: The entries of a checkout the chmod fallback closes (besides the autograder package).
+CHECKOUT_SECRETS = (".git", "solutions", "tests", "benchmarks")
+
+
+def _grader_paths() -> list[Path]:
+    import importlib.util
 
     paths: list[Path] = [HARNESS_DIR.parent]
     for name in ("solutions",):
@@ -236,25 +345,14 @@ def protected_paths(extra=()) -> list[Path]:
             spec = None
         if spec is not None and spec.submodule_search_locations:
             paths.extend(Path(p) for p in spec.submodule_search_locations)
-    root = PROJECT_ROOT
-    if (root / "pyproject.toml").exists() or (root / ".git").exists():
-        course_rl_dir = (root / "course_rl").resolve()
-        needed = {course_rl_dir}
-        for interpreter_root in {Path(sys.prefix).resolve(), Path(sys.base_prefix).resolve()}:
-            needed.add(interpreter_root)
-        for entry in root.iterdir():
-            resolved = entry.resolve()
-            if resolved in needed or (entry / "pyvenv.cfg").exists():
-                continue
-            if any(_is_within(n, resolved) for n in needed):  # e.g. the venv lives inside this entry
-                continue
-            paths.append(entry)
-        paths.append(root)
-    for item in extra:
-        paths.append(Path(item))
-    for item in os.environ.get("COURSE_RL_PROTECT", "").split(os.pathsep):
-        if item:
-            paths.append(Path(item))
+    return paths
+
+
+def _environment_paths() -> list[Path]:
+    return [Path(item) for item in os.environ.get("COURSE_RL_PROTECT", "").split(os.pathsep) if item]
+
+
+def _unique(paths) -> list[Path]:
     unique, seen = [], set()
     for p in paths:
         p = Path(os.path.abspath(p))
@@ -262,6 +360,28 @@ def protected_paths(extra=()) -> list[Path]:
             seen.add(p)
             unique.append(p)
     return unique
+
+
+def protected_paths(extra=()) -> list[Path]:
+    """What workers must not see, under root (hidden by mount namespaces: nothing changes on disk).
+
+    * the ``autograder`` package (tests, oracle, mistakes catalog, committed data)
+      and ``solutions`` wherever they are installed;
+    * in a checkout (the folder holding ``course_rl/`` has a pyproject.toml or
+      .git): the whole folder (the worker sees only ``course_rl/`` and virtual
+      environments inside it, see ``keep_paths``; the folder itself becomes
+      passable but not listable) -- .git (whose history holds the solutions),
+      tests/, benchmarks/, pyproject.toml and the rest;
+    * ``extra``: e.g. the tests folder in use; COURSE_RL_PROTECT entries (the
+      Gradescope results folder and scripts).
+    """
+    from course_rl.impl import PROJECT_ROOT
+
+    paths = _grader_paths()
+    root = PROJECT_ROOT
+    if (root / "pyproject.toml").exists() or (root / ".git").exists():
+        paths.append(root)
+    return _unique(paths + [Path(p) for p in extra] + _environment_paths())
 
 
 def _is_within(inner: Path, outer: Path) -> bool:

@@ -10,7 +10,9 @@ reads the autograder package), with a clean environment, its own session
 uid of its own.  It
 
 1. applies the resource limits (address space, CPU time, file size, number of
-   processes, open files, no core dumps) before any student code runs;
+   processes, open files, no core dumps) before any student code runs and,
+   under root, hides the grader's files in a private mount namespace
+   (``hide_paths``);
 2. says ``ready`` (with its monotonic clock: start-up is the grader's time);
    on ``load`` imports ``<scratch>/<module>.py`` and answers with the names
    of its functions (or why the import failed);
@@ -329,6 +331,69 @@ def _recording_wrapper(gym):
     return _WRAPPER_CLASS
 
 
+# Linux mount(2)/unshare(2) flags (<sys/mount.h>, <sched.h>).
+CLONE_NEWNS = 0x00020000
+MS_RDONLY, MS_NOSUID, MS_NODEV, MS_NOEXEC = 1, 2, 4, 8
+MS_REMOUNT, MS_BIND, MS_REC, MS_PRIVATE = 32, 4096, 16384, 1 << 18
+
+
+def hide_paths(spec: dict) -> None:
+    """Cover the grader's files in a private mount namespace (root, before any student code).
+
+    ``spec``: ``paths`` (absolute, outermost first) to hide, ``keep`` (folders
+    inside them the worker needs: course_rl, the interpreter, its own scratch
+    root) and ``blank_file`` (an empty root-only file).  This process gets a
+    mount namespace of its own whose mounts propagate nowhere; there each
+    hidden folder is covered by an empty read-only tmpfs (mode 0000, or 0711
+    when a kept folder inside must stay reachable: it is bind-mounted back at
+    its place, passable but not listable), each hidden file by the blank
+    file.  The files themselves, and what every other process sees, are
+    untouched.  Raises OSError if the kernel refuses (the caller then fails
+    closed).  Also used by ``sandbox.mount_namespaces_work`` to probe.
+    """
+    import ctypes
+
+    libc = ctypes.CDLL(None, use_errno=True)
+    libc.mount.argtypes = [ctypes.c_char_p, ctypes.c_char_p, ctypes.c_char_p, ctypes.c_ulong, ctypes.c_char_p]
+    libc.unshare.argtypes = [ctypes.c_int]
+
+    def check(result: int, what: str) -> None:
+        if result != 0:
+            errno = ctypes.get_errno()
+            raise OSError(errno, f"{what}: {os.strerror(errno)}")
+
+    check(libc.unshare(CLONE_NEWNS), "unshare(CLONE_NEWNS)")
+    check(libc.mount(b"none", b"/", None, MS_REC | MS_PRIVATE, None), "making the mount tree private")
+    keeps = [os.path.realpath(k) for k in spec.get("keep", [])]
+    blank = os.fsencode(spec["blank_file"])
+    old_umask = os.umask(0o022)
+    try:
+        for target in spec.get("paths", []):
+            if not os.path.lexists(target) or os.path.islink(target):
+                continue  # gone already (inside a folder hidden before) or a link (its target is listed itself)
+            encoded = os.fsencode(target)
+            if not os.path.isdir(target):
+                check(libc.mount(blank, encoded, None, MS_BIND, None), f"covering {target}")
+                continue
+            inside = [k for k in keeps if k.startswith(target.rstrip("/") + "/") and os.path.isdir(k)]
+            handles = [(k, os.open(k, os.O_PATH | os.O_DIRECTORY)) for k in inside]  # before they disappear
+            mode = b"0711" if handles else b"0000"
+            try:
+                check(libc.mount(b"tmpfs", encoded, b"tmpfs", MS_NOSUID | MS_NODEV | MS_NOEXEC,
+                                 b"size=64k,mode=" + mode), f"covering {target}")
+                for kept, handle in handles:
+                    os.makedirs(kept, mode=0o711, exist_ok=True)
+                    check(libc.mount(f"/proc/self/fd/{handle}".encode(), os.fsencode(kept), None, MS_BIND | MS_REC,
+                                     None), f"bringing back {kept}")
+            finally:
+                for _, handle in handles:
+                    os.close(handle)
+            check(libc.mount(None, encoded, None, MS_REMOUNT | MS_RDONLY | MS_NOSUID | MS_NODEV | MS_NOEXEC, None),
+                  f"making the cover of {target} read-only")
+    finally:
+        os.umask(old_umask)
+
+
 def _drop_privileges(uid: int) -> None:
     """Become ``uid`` for good (root only): no supplementary groups, real = effective = saved ids."""
     os.setgroups([])
@@ -348,6 +413,13 @@ def main(argv) -> int:
     config = json.loads(argv[2]) if len(argv) > 2 else {}
     _die_with_parent()
     _apply_limits(config.get("limits", {}))
+    if config.get("hide"):
+        try:
+            hide_paths(config["hide"])
+        except OSError as error:  # fail closed: never run student code with the grader's files in view
+            sys.stderr.write(f"course-rl worker: cannot hide the grader's files: {error}\n")
+            sys.stderr.flush()
+            os._exit(70)
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the grader's to handle
     sock = socket.socket(fileno=fd)
     protocol = _load_protocol()

@@ -38,7 +38,8 @@ SECRETS = [
     os.path.join(PROJECT, "autograder", "oracle.py"),
     os.path.join(PROJECT, "autograder", "harness", "plugin.py"),
     os.path.join(PROJECT, ".git", "HEAD"),
-    os.path.join(PROJECT, "pyproject.toml"),
+    os.path.join(PROJECT, "tests", "test_harness.py"),
+    os.path.join(PROJECT, "benchmarks", "calibrate_grader.py"),
     os.path.join(TESTS, "test_dp.py"),
     f"/proc/{os.getppid()}/environ",
 ]
@@ -53,7 +54,9 @@ def add(a, b):
             leaked.append(path)
         except OSError:
             pass
-    for folder in (PROJECT, os.path.join(PROJECT, "autograder")):
+    # (pyproject.toml and a listing of the checkout are no secrets: with mount namespaces they are
+    # hidden too, see tests/test_harness.py; the chmod fallback leaves them alone)
+    for folder in (os.path.join(PROJECT, "autograder"), os.path.join(PROJECT, "solutions"), TESTS):
         try:
             os.listdir(folder)
             leaked.append(folder + "/")
