@@ -1,6 +1,10 @@
 """How fast the grader is: `check` on the references, and `grade` on a class, --jobs 1 vs 2.
 
-    python benchmarks/bench_grading.py [--submissions 40] [--rounds 1] [--skip-check]
+    python benchmarks/bench_grading.py [--quick] [--submissions 40] [--rounds 2] [--skip-check]
+
+``--quick``: 12 submissions, 3 rounds, one check run (about 3 minutes on a
+quiet 2-core machine); the full mode (default: 40 submissions, 2 rounds) is
+the issue's measurement (about 10 minutes).
 
 (a) wall time of ``course-rl check --path solutions`` (the target of issue 4:
     at most 10 s on the 2-core machine); best and median of --check-runs.
@@ -8,10 +12,14 @@
     reference solutions, of the stubs, and of the buggy variants in
     ``tests/buggy/`` when that folder exists (each buggy file replaces one
     module of a reference submission), with ``--jobs 1`` and ``--jobs 2`` run
-    side by side (alternating, --rounds times), printing submissions per
-    second and the ratio (target of issue 6: at least 1.7x).  It also checks
-    that both runs give every submission the same score: parallel grading must
-    not change a result.
+    side by side (interleaved: jobs 1, jobs 2, jobs 1, ... --rounds times),
+    printing for every run its wall time, CPU seconds (of all its processes),
+    and the 1-minute load average before it started, then per round the ratio
+    and over the rounds the median and the best-vs-best ratio (target of
+    issue 6: at least 1.7x).  Other processes on the machine take cores from
+    ``--jobs 2`` first: a load average above ~0.5 before a run means that
+    run's figure is pessimistic.  It also checks that both runs give every
+    submission the same score: parallel grading must not change a result.
 
 Everything runs as subprocesses of the installed ``course-rl`` command line,
 exactly as an instructor would run it.  Timings are wall-clock
@@ -23,6 +31,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+import resource
 import shutil
 import statistics
 import subprocess
@@ -40,6 +50,23 @@ def course_rl(*args: str, cwd: Path = PROJECT) -> tuple[float, subprocess.Comple
     completed = subprocess.run([sys.executable, "-m", "course_rl.cli", *args], cwd=cwd,
                                capture_output=True, text=True)
     return time.perf_counter() - started, completed
+
+
+def machine_busy() -> float | None:
+    """CPU seconds all processes of the machine have used since boot (/proc/stat), or None."""
+    try:
+        with open("/proc/stat") as handle:
+            fields = handle.readline().split()[1:]
+    except OSError:
+        return None
+    user, nice, system, _idle, _iowait, irq, softirq, steal = (int(v) for v in fields[:8])
+    return (user + nice + system + irq + softirq + steal) / os.sysconf("SC_CLK_TCK")
+
+
+def children_cpu() -> float:
+    """CPU seconds (user + system) of all waited-for descendants so far."""
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
 
 
 def buggy_variants() -> list[tuple[str, Path]]:
@@ -102,14 +129,23 @@ def outputs(out: Path, name: str) -> dict[str, str]:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--submissions", type=int, default=40)
-    parser.add_argument("--rounds", type=int, default=1, help="alternating jobs-1 / jobs-2 rounds (default 1)")
-    parser.add_argument("--check-runs", type=int, default=3)
+    parser.add_argument("--quick", action="store_true", help="12 submissions, 3 rounds, 1 check run")
+    parser.add_argument("--submissions", type=int, default=None, help="default 40 (12 with --quick)")
+    parser.add_argument("--rounds", type=int, default=None,
+                        help="interleaved jobs-1 / jobs-2 rounds (default 2, 3 with --quick)")
+    parser.add_argument("--check-runs", type=int, default=None, help="default 3 (1 with --quick)")
     parser.add_argument("--skip-check", action="store_true")
     parser.add_argument("--import-time-limit", type=float, default=None, metavar="S",
                         help="passed to grade (default: the grader's own); a large value separates "
                         "throughput from import time-outs on a loaded machine")
     args = parser.parse_args(argv)
+    defaults = (12, 3, 1) if args.quick else (40, 2, 3)
+    for name, value in zip(("submissions", "rounds", "check_runs"), defaults):
+        if getattr(args, name) is None:
+            setattr(args, name, value)
+    if min(args.submissions, args.rounds, args.check_runs) < 1:
+        parser.error("--submissions, --rounds and --check-runs must be at least 1")
+    print(f"machine: {os.cpu_count()} cores; load average now {_load()}")
 
     if not args.skip_check:
         times = []
@@ -121,7 +157,7 @@ def main(argv: list[str] | None = None) -> int:
                 return 1
             times.append(seconds)
         print(f"(a) course-rl check --path solutions: best {min(times):.2f} s, median {statistics.median(times):.2f} s "
-              f"over {len(times)} runs (target <= 10 s)")
+              f"over {len(times)} runs (target <= 10 s; load average {_load()})")
 
     with tempfile.TemporaryDirectory(prefix="bench-grading-") as scratch:
         scratch = Path(scratch)
@@ -136,16 +172,26 @@ def main(argv: list[str] | None = None) -> int:
         timings: dict[int, list[float]] = {1: [], 2: []}
         results: dict[int, dict] = {}
         outs: dict[int, Path] = {}
+        print(f"    {'run':<18}{'wall':>9}{'CPU':>9}{'others':>9}{'load before':>13}{'load after':>12}")
+        print("    (CPU: seconds used by the grading run's processes; others: CPU seconds every other process of "
+              "the machine used meanwhile, per second of wall time, i.e. cores taken away)")
         for round_index in range(args.rounds):
             for jobs in (1, 2):
                 out = scratch / f"out_jobs{jobs}_round{round_index}"
                 extra = [] if args.import_time_limit is None else ["--import-time-limit", str(args.import_time_limit)]
+                load_before, cpu_before, busy_before = _load(), children_cpu(), machine_busy()
                 seconds, completed = course_rl("grade", *map(str, submissions), "--jobs", str(jobs), "--out", str(out),
                                                *extra)
+                cpu = children_cpu() - cpu_before
+                busy_after = machine_busy()
+                others = (f"{max(0.0, busy_after - busy_before - cpu) / seconds:.2f}"
+                          if busy_before is not None and busy_after is not None else "?")
                 if completed.returncode != 0:
                     print(completed.stderr[-2000:])
                     print(f"grade --jobs {jobs} failed (exit {completed.returncode})")
                     return 1
+                print(f"    round {round_index + 1} jobs {jobs}   {seconds:>7.1f} s{cpu:>7.1f} s{others:>9}"
+                      f"{load_before:>13}{_load():>12}", flush=True)
                 timings[jobs].append(seconds)
                 results[jobs] = scores(out)
                 outs[jobs] = out
@@ -169,12 +215,23 @@ def main(argv: list[str] | None = None) -> int:
         for jobs in (1, 2):
             print(f"    --jobs {jobs}  {best[jobs]:>11.1f} s{len(submissions) / best[jobs]:>16.2f}")
         ratio = best[1] / best[2]
-        print(f"    throughput ratio jobs2/jobs1: {ratio:.2f}x (target >= 1.7x); "
+        per_round = [t1 / t2 for t1, t2 in zip(timings[1], timings[2])]
+        print("    per-round ratio (jobs 1 wall / jobs 2 wall): " + ", ".join(f"{r:.2f}x" for r in per_round))
+        print(f"    THROUGHPUT RATIO jobs2/jobs1: median of rounds {statistics.median(per_round):.2f}x, "
+              f"best vs best {ratio:.2f}x (target >= 1.7x); "
               f"scores identical across --jobs: {results[1] == results[2]}")
         mean = statistics.mean(r["total"] for r in results[1].values()) if results[1] else float("nan")
         print(f"    mean score {mean:.1f}; per-run times: "
               + "; ".join(f"jobs {j}: " + ", ".join(f"{t:.1f}" for t in timings[j]) for j in (1, 2)))
     return 0
+
+
+def _load() -> str:
+    """The 1-minute load average (other processes compete for the same cores)."""
+    try:
+        return f"{os.getloadavg()[0]:.2f}"
+    except OSError:
+        return "?"
 
 
 if __name__ == "__main__":

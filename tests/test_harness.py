@@ -70,7 +70,19 @@ ROUND_TRIP = [
     None, True, False, 0, -7, 2**70, 1.5, float("inf"), "text ü", [1, [2.5, None]], (1, "a", (2,)),
     {"a": 1, 2: [3], None: (4,)}, np.arange(6, dtype=np.int32).reshape(2, 3), np.array([True, False]),
     np.array([1 + 2j]), np.zeros((0, 3)), np.float32(1.25), np.int64(-3), np.bool_(True), np.uint8(200),
+    np.array(2.5), np.asfortranarray(np.arange(6.0).reshape(2, 3)), np.arange(10.0)[::3], np.zeros(2, dtype=">i4"),
 ]
+
+
+@pytest.mark.parametrize("array", [a for a in ROUND_TRIP if isinstance(a, np.ndarray)], ids=lambda a: str(a.shape))
+def test_arrays_travel_as_plain_npy(array):
+    """The hand-written .npy codec reads what numpy.save writes, and numpy.load reads what it writes."""
+    encoded = protocol.encode_array(array)
+    back = np.load(io.BytesIO(base64.b64decode(encoded["npy"])), allow_pickle=False)
+    assert back.dtype == array.dtype and back.shape == array.shape and np.array_equal(back, array)
+    ours = protocol.decode_array({"__t__": "nd", "npy": _npy(array)})
+    assert ours.dtype == array.dtype and ours.shape == array.shape and np.array_equal(ours, array)
+    assert ours.flags.writeable
 
 
 @pytest.mark.parametrize("value", ROUND_TRIP, ids=lambda v: type(v).__name__)

@@ -235,17 +235,33 @@ def pytest_runtest_setup(item):
     _pool(item.config).start_test(_time_limit(item))
 
 
-@pytest.hookimpl(hookwrapper=True)
+@pytest.hookimpl(tryfirst=True)
 def pytest_runtest_makereport(item, call):
-    outcome = yield
-    report = outcome.get_result()
-    if call.excinfo is None or not report.failed:
-        return
+    """The report of a failed phase, with our feedback as its text.
+
+    In a grading session (no terminal reporter: ``check``/``grade``) the
+    report is built here without pytest's traceback rendering, which parses
+    the source of every frame and cost ~0.5-1 s per failed test: most of a
+    buggy submission's grading time.  Under a plain ``pytest autograder/tests``
+    (a test author at a terminal) wrong answers and test errors keep pytest's
+    full traceback.  Skips and passes take pytest's own path.
+    """
+    excinfo = call.excinfo
+    if excinfo is None or not isinstance(excinfo, pytest.ExceptionInfo) \
+            or isinstance(excinfo.value, (pytest.skip.Exception, BaseExceptionGroup)):
+        return None
     pool = _state(item.config).get("pool")
-    kind, message = classify(call.excinfo, when=call.when, answers=pool.answers if pool is not None else 0)
+    kind, message = classify(excinfo, when=call.when, answers=pool.answers if pool is not None else 0)
+    at_terminal = item.config.pluginmanager.get_plugin("terminalreporter") is not None
+    if at_terminal and kind in ("failed", "test_error"):
+        report = pytest.TestReport.from_item_and_call(item, call)
+    else:
+        sections = [(f"Captured {key} {when}", content) for when, key, content in item._report_sections]
+        report = pytest.TestReport(item.nodeid, item.location, dict.fromkeys(item.keywords, 1), "failed", message,
+                                   call.when, sections, call.duration, call.start, call.stop,
+                                   user_properties=item.user_properties)
     report.course_rl = {"kind": kind, "message": message}
-    if kind not in ("failed", "test_error"):
-        report.longrepr = message  # the clear message, without the grader's traceback
+    return report
 
 
 #: Exceptions that come from the test's own machinery (a missing module, data file, name or

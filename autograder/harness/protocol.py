@@ -41,6 +41,7 @@ import base64
 import io
 import json
 import math
+import re
 import struct
 
 import numpy as np
@@ -108,26 +109,59 @@ def recv_message(sock) -> dict:
 
 
 # --------------------------------------------------------------------------- arrays
+# The .npy format (version 1.0, as numpy.save writes it), written and parsed here
+# directly: numpy.load parses every header with ast.literal_eval, ~0.2 ms an array,
+# which made it the largest single cost of a call (thousands of calls per submission).
+_NPY_MAGIC = b"\x93NUMPY"
+_NPY_HEADER = re.compile(
+    r"\{'descr': '([<>|=]?[biufc][0-9]+)', 'fortran_order': (True|False), 'shape': \(((?:[0-9]+, ?)*[0-9]*)\), \} *\n"
+)
+
+
 def encode_array(array: np.ndarray) -> dict:
     if array.dtype.kind not in ALLOWED_KINDS:
         raise ProtocolError(f"an array of dtype {array.dtype} cannot be sent (only numbers and bools)")
-    buffer = io.BytesIO()
-    np.save(buffer, np.ascontiguousarray(array), allow_pickle=False)
-    return {_TAG: "nd", "npy": base64.b64encode(buffer.getvalue()).decode("ascii")}
+    if not array.flags.c_contiguous:
+        array = array.copy(order="C")  # (np.ascontiguousarray would turn a 0-d array into a 1-d one)
+    shape = repr(tuple(int(n) for n in array.shape))  # "()", "(3,)", "(2, 3)": as numpy writes it
+    header = f"{{'descr': '{array.dtype.str}', 'fortran_order': False, 'shape': {shape}, }}"
+    padded = header + " " * (63 - (len(header) + 10) % 64) + "\n"  # 10 = magic, version, length; 64-aligned
+    raw = _NPY_MAGIC + b"\x01\x00" + struct.pack("<H", len(padded)) + padded.encode("latin1") + array.tobytes()
+    return {_TAG: "nd", "npy": base64.b64encode(raw).decode("ascii")}
 
 
 def decode_array(obj: dict) -> np.ndarray:
+    """A strict .npy reader: numbers and bools only, never a pickle, sizes checked."""
     data = obj.get("npy")
     if not isinstance(data, str):
         raise ProtocolError("array without data")
     try:
         raw = base64.b64decode(data.encode("ascii"), validate=True)
-        array = np.load(io.BytesIO(raw), allow_pickle=False)
     except Exception as error:  # noqa: BLE001 - any decoding problem is a protocol error
         raise ProtocolError(f"malformed array ({type(error).__name__}: {error})") from None
-    if type(array) is not np.ndarray or array.dtype.kind not in ALLOWED_KINDS or array.dtype.hasobject:
-        raise ProtocolError(f"array of dtype {array.dtype} refused (only numbers and bools)")
-    return array
+    if raw[:6] != _NPY_MAGIC or raw[6:8] not in (b"\x01\x00", b"\x02\x00", b"\x03\x00"):
+        raise ProtocolError("malformed array (not the .npy format)")
+    if raw[6] == 1:
+        (length,), start = struct.unpack("<H", raw[8:10]), 10
+    else:
+        (length,), start = struct.unpack("<I", raw[8:12]), 12
+    header = raw[start:start + length].decode("latin1")
+    match = _NPY_HEADER.fullmatch(header)
+    if match is None:
+        raise ProtocolError(f"array refused (only numbers and bools, not pickled): header {header[:80].strip()!r}")
+    try:
+        dtype = np.dtype(match.group(1))
+    except TypeError as error:
+        raise ProtocolError(f"malformed array ({error})") from None
+    if dtype.kind not in ALLOWED_KINDS or dtype.hasobject:
+        raise ProtocolError(f"array of dtype {dtype} refused (only numbers and bools)")
+    shape = tuple(int(n) for n in match.group(3).split(",") if n.strip())
+    count = math.prod(shape)
+    body = raw[start + length:]
+    if len(body) != count * dtype.itemsize:
+        raise ProtocolError(f"malformed array ({len(body)} bytes of data for shape {shape} of {dtype})")
+    array = np.frombuffer(body, dtype=dtype, count=count).copy()
+    return array.reshape(shape, order="F" if match.group(2) == "True" else "C")
 
 
 # --------------------------------------------------------------------------- values
