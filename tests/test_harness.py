@@ -372,6 +372,24 @@ def test_an_early_worker_is_not_late(make_pool):
     assert dp.talk() == 1
 
 
+def test_workers_fork_from_one_server_and_do_without_it(make_pool):
+    """Workers are forked by the session's fork server (one preload); if it dies, they start directly."""
+    import signal
+
+    pool, dp = make_pool(STUDENT + "\nimport os\ndef parent():\n    return os.getppid()\n"
+                         "def die():\n    os._exit(3)\n")
+    first_parent = dp.parent()
+    server = pool._zygote  # started with the first worker
+    assert first_parent == server.process.pid
+    with pytest.raises(StudentCrash, match="exited with status 3"):  # its exit status comes back through the server
+        dp.die()
+    assert dp.parent() == server.process.pid  # the replacement is forked too
+    pool.workers["dp"].kill()
+    os.kill(server.process.pid, signal.SIGKILL)
+    server.process.wait()
+    assert dp.talk() == 1 and isinstance(pool.workers["dp"].process, subprocess.Popen)
+    assert pool.zygote() is None
+
 def test_start_up_failure_is_a_grader_error(make_pool):
     from autograder.harness import HarnessError
     from autograder.harness.failures import WorkerStartFailed

@@ -123,6 +123,98 @@ def _read_source(path: Path) -> bytes | None:
         os.close(fd)
 
 
+class _ForkedProcess:
+    """What ``Worker`` uses of ``subprocess.Popen`` (pid, returncode, wait) for a worker forked by the zygote."""
+
+    def __init__(self, zygote: "Zygote", pid: int) -> None:
+        self.zygote = zygote
+        self.pid = pid
+        self.returncode: int | None = None
+
+    def wait(self, timeout: float | None = None) -> int:
+        if self.returncode is None:
+            code = self.zygote.reap(self.pid, 5.0 if timeout is None else timeout)
+            if code is None:
+                raise subprocess.TimeoutExpired("course-rl worker", timeout)
+            self.returncode = code
+        return self.returncode
+
+
+class Zygote:
+    """The session's fork server (``worker.zygote``): one interpreter start-up and preload for all workers.
+
+    Starting a worker as a fresh ``python -I worker.py`` costs ~0.3 s of CPU
+    (interpreter, numpy, gymnasium, course_rl), five times per submission;
+    forking it from this process costs a few milliseconds.  The forked
+    worker is set up exactly as a started one (session, stdio, cwd,
+    environment, limits, hidden files, uid).  If the zygote fails, workers
+    are started directly again (``WorkerPool.zygote`` returns None).
+    """
+
+    def __init__(self, box: sandbox.Sandbox) -> None:
+        parent_sock, child_sock = socket.socketpair(socket.AF_UNIX, socket.SOCK_SEQPACKET)
+        self.sock = parent_sock
+        log = open(box.root / "zygote.log", "wb")
+        config = {"preload": box.zygote_preload_modules()}
+        command = [sys.executable, "-I", str(box.runtime / "worker.py"), "--zygote", str(child_sock.fileno()),
+                   json.dumps(config)]
+        try:
+            self.process = subprocess.Popen(
+                command, stdin=subprocess.DEVNULL, stdout=log, stderr=log, cwd=box.root,
+                env=box.environment(box.root), pass_fds=(child_sock.fileno(),), start_new_session=True,
+                umask=0o077,
+            )
+        finally:
+            child_sock.close()
+            log.close()
+
+    def _ask(self, message: dict, timeout: float, fds=()) -> dict:
+        data = json.dumps(message).encode()
+        self.sock.settimeout(max(0.05, timeout))
+        try:
+            if fds:
+                socket.send_fds(self.sock, [data], list(fds))
+            else:
+                self.sock.send(data)
+            reply = self.sock.recv(1 << 16)
+        except OSError as error:  # socket.timeout included
+            raise HarnessError(f"the worker fork server did not answer ({type(error).__name__})") from None
+        finally:
+            self.sock.settimeout(None)
+        try:
+            answer = json.loads(reply) if reply else None
+        except ValueError:
+            answer = None
+        if not isinstance(answer, dict):
+            raise HarnessError("the worker fork server stopped")
+        return answer
+
+    def spawn(self, config: dict, cwd: Path, env: dict, sock_fd: int, log_fd: int, timeout: float) -> _ForkedProcess:
+        answer = self._ask({"op": "spawn", "config": config, "cwd": str(cwd), "env": env}, timeout, (sock_fd, log_fd))
+        if answer.get("op") != "spawned" or type(answer.get("pid")) is not int:
+            raise HarnessError("the worker fork server could not fork")
+        return _ForkedProcess(self, answer["pid"])
+
+    def reap(self, pid: int, timeout: float) -> int | None:
+        try:
+            answer = self._ask({"op": "reap", "pid": pid, "timeout": timeout}, timeout + 5)
+        except HarnessError:
+            return None
+        code = answer.get("code")
+        return code if type(code) is int else None
+
+    def close(self) -> None:
+        try:
+            self.sock.close()
+        except OSError:
+            pass
+        sandbox.kill_group(self.process.pid)
+        try:
+            self.process.wait(timeout=5)
+        except subprocess.TimeoutExpired:  # pragma: no cover - SIGKILL does not wait
+            pass
+
+
 class Worker:
     """One child process serving one student module."""
 
@@ -155,20 +247,30 @@ class Worker:
         log = open(self.log_path, "wb")
         config = {"limits": box.limits(cpu_seconds=self.pool.submission_limit + CPU_ALLOWANCE), "uid": self.uid,
                   "preload": box.preload_modules(), "hide": box.hide_spec}
-        command = [sys.executable, "-I", str(box.runtime / "worker.py"), str(child_sock.fileno()), json.dumps(config)]
+        self.started = time.monotonic()  # the start-up limit covers waiting for the fork server too
+        self.process = None
         try:
-            self.process = subprocess.Popen(
-                command, stdin=subprocess.DEVNULL, stdout=log, stderr=log, cwd=self.scratch,
-                env=box.environment(self.scratch), pass_fds=(child_sock.fileno(),),
-                start_new_session=True, umask=0o077,
-            )
+            zygote = self.pool.zygote()
+            if zygote is not None:
+                try:
+                    self.process = zygote.spawn(config, self.scratch, box.environment(self.scratch),
+                                                child_sock.fileno(), log.fileno(), self.pool.startup_limit)
+                except HarnessError:
+                    self.pool.zygote_failed()  # from now on workers start directly
+            if self.process is None:
+                command = [sys.executable, "-I", str(box.runtime / "worker.py"), str(child_sock.fileno()),
+                           json.dumps(config)]
+                self.process = subprocess.Popen(
+                    command, stdin=subprocess.DEVNULL, stdout=log, stderr=log, cwd=self.scratch,
+                    env=box.environment(self.scratch), pass_fds=(child_sock.fileno(),),
+                    start_new_session=True, umask=0o077,
+                )
         except OSError as error:
             raise HarnessError(f"cannot start a worker process: {error}") from None
         finally:
             child_sock.close()
             log.close()
         self.alive = True
-        self.started = time.monotonic()
         self._send({"op": "load", "module": self.module, "path": self.path})
 
     def kill(self) -> None:
@@ -462,13 +564,15 @@ class WorkerPool:
 
     def __init__(self, impl_dir: str | os.PathLike | None, *, test_limit: float = DEFAULT_TEST_LIMIT,
                  submission_limit: float = DEFAULT_SUBMISSION_LIMIT, import_limit: float = DEFAULT_IMPORT_LIMIT,
-                 startup_limit: float = DEFAULT_STARTUP_LIMIT,
+                 startup_limit: float = DEFAULT_STARTUP_LIMIT, fork_server: bool = True,
                  sandbox_box: sandbox.Sandbox | None = None, missing_reasons: dict | None = None) -> None:
         self.impl_dir = Path(impl_dir) if impl_dir is not None else None
         self.test_limit = test_limit
         self.submission_limit = submission_limit
         self.import_limit = import_limit
         self.startup_limit = startup_limit
+        self._zygote: Zygote | None = None
+        self._zygote_usable = fork_server and sys.platform.startswith("linux")
         self.sandbox = sandbox_box or sandbox.Sandbox()
         self.missing_reasons = dict(missing_reasons or {})
         self.sources: dict[str, bytes] = {}
@@ -509,6 +613,23 @@ class WorkerPool:
         return max(0.0, test_left), f"this test's time limit of {self.current_test_limit:g} s"
 
     # ------------------------------------------------------------ workers
+    def zygote(self) -> Zygote | None:
+        """The session's fork server (started on first use), or None when it is off or failed."""
+        if not self._zygote_usable:
+            return None
+        if self._zygote is None:
+            try:
+                self._zygote = Zygote(self.sandbox)
+            except OSError:
+                self._zygote_usable = False
+                return None
+        return self._zygote
+
+    def zygote_failed(self) -> None:
+        self._zygote_usable = False
+        if self._zygote is not None:
+            self._zygote.close()
+
     def prestart(self, modules) -> None:
         """Record the order in which modules' tests run and start the first module's worker now.
 
@@ -582,8 +703,11 @@ class WorkerPool:
 
     def close(self) -> None:
         for worker in self.workers.values():
-            worker.kill()
+            worker.kill()  # (reaped through the zygote: before it goes)
         self.workers.clear()
+        if self._zygote is not None:
+            self._zygote.close()
+            self._zygote = None
 
     def cleanup(self) -> None:
         self.close()

@@ -161,6 +161,16 @@ class Sandbox:
         return ["numpy", "gymnasium", "gymnasium.envs.toy_text", "gymnasium.wrappers", "course_rl",
                 "course_rl.env", "course_rl.envs", *COMMON_STDLIB]
 
+    def zygote_preload_modules(self) -> list[str]:
+        """What the fork server imports once for all workers: everything a worker may need.
+
+        Paid once per grading session instead of once per worker, so it
+        includes what ``preload_modules`` leaves to the worker's own import
+        (gymnasium, course_rl, common standard modules).
+        """
+        return ["numpy", "gymnasium", "gymnasium.envs.toy_text", "gymnasium.wrappers", "course_rl",
+                "course_rl.mdp", "course_rl.env", "course_rl.envs", *COMMON_STDLIB]
+
     def environment(self, scratch: Path) -> dict:
         """The worker's whole environment: nothing of the grader's leaks in."""
         return {

@@ -408,10 +408,8 @@ def _drop_privileges(uid: int) -> None:
     raise SystemExit("course-rl worker: privilege drop did not stick")
 
 
-def main(argv) -> int:
-    fd = int(argv[1])
-    config = json.loads(argv[2]) if len(argv) > 2 else {}
-    _die_with_parent()
+def _become_worker(fd: int, config: dict) -> int:
+    """Limits, hiding, trusted imports, privilege drop, then serve (the same for both ways to start)."""
     _apply_limits(config.get("limits", {}))
     if config.get("hide"):
         try:
@@ -425,6 +423,7 @@ def main(argv) -> int:
     protocol = _load_protocol()
     # Trusted imports before the student's code (and before the privilege drop,
     # when the interpreter's own files are not readable by the unprivileged uid).
+    # Forked from the zygote, these are already loaded: nothing to do.
     for name in config.get("preload", ["numpy"]):
         try:
             importlib.import_module(name)
@@ -434,6 +433,115 @@ def main(argv) -> int:
         _drop_privileges(int(config["uid"]))
     Worker(sock, protocol).serve()
     return 0
+
+
+def zygote(control_fd: int, config: dict) -> int:
+    """The fork server of one grading session: pay the interpreter start-up and preload once.
+
+    Started by ``proxy.Zygote`` (as root, clean environment, no student code
+    ever runs in it).  On a SOCK_SEQPACKET control socket it takes
+    ``{"op": "spawn", "config", "cwd", "env"}`` with two file descriptors
+    (the new worker's socket and log file) and answers ``{"pid": n}``; the
+    forked child becomes a worker exactly as ``main`` would make one (own
+    session, stdio to the log, cwd, environment, limits, hiding, privilege
+    drop).  ``{"op": "reap", "pid", "timeout"}`` waits for a worker the parent
+    has killed and answers its exit code (negative: the signal), as
+    subprocess does.  It exits when the parent closes the socket.
+    """
+    _die_with_parent()
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    for name in config.get("preload", ["numpy"]):
+        try:
+            importlib.import_module(name)
+        except Exception:  # noqa: BLE001
+            pass
+    _load_protocol()
+    control = socket.socket(fileno=control_fd)
+    while True:
+        try:
+            data, fds, _flags, _address = socket.recv_fds(control, 1 << 20, 2)
+        except OSError:
+            return 0
+        if not data:
+            return 0
+        try:
+            request = json.loads(data)
+            op = request.get("op")
+        except ValueError:
+            op = None
+        if op == "spawn" and len(fds) == 2:
+            pid = os.fork()
+            if pid == 0:
+                code = 70
+                try:
+                    control.close()
+                    code = _forked_worker(fds, request)
+                except BaseException:  # noqa: BLE001 - say why in the worker's log, then die
+                    traceback.print_exc()
+                finally:
+                    try:
+                        sys.stdout.flush()
+                        sys.stderr.flush()
+                    finally:
+                        os._exit(code)
+            for fd in fds:
+                os.close(fd)
+            reply = {"op": "spawned", "pid": pid}
+        elif op == "reap":
+            reply = {"op": "reaped", "code": _reap(int(request["pid"]), float(request.get("timeout", 5)))}
+        else:
+            for fd in fds:
+                os.close(fd)
+            reply = {"op": "error", "message": "unknown request"}
+        try:
+            control.send(json.dumps(reply).encode())
+        except OSError:
+            return 0
+
+
+def _reap(pid: int, timeout: float):
+    deadline = time.monotonic() + timeout
+    while True:
+        try:
+            done, status = os.waitpid(pid, os.WNOHANG)
+        except ChildProcessError:
+            return None
+        if done:
+            return os.waitstatus_to_exitcode(status)
+        if time.monotonic() >= deadline:
+            return None
+        time.sleep(0.002)
+
+
+def _forked_worker(fds, request) -> int:
+    """In the zygote's child: become the worker ``main`` would have started."""
+    sock_fd, log_fd = fds
+    os.setsid()  # its own session and process group, as start_new_session gives
+    null = os.open(os.devnull, os.O_RDONLY)
+    os.dup2(null, 0)
+    os.close(null)
+    os.dup2(log_fd, 1)
+    os.dup2(log_fd, 2)
+    os.close(log_fd)
+    os.chdir(request["cwd"])
+    os.environ.clear()
+    os.environ.update({str(k): str(v) for k, v in request["env"].items()})
+    import tempfile
+
+    tempfile.tempdir = None  # recomputed from the worker's TMPDIR
+    os.umask(0o077)
+    sys.argv = [sys.argv[0], str(sock_fd), "{}"]
+    _die_with_parent()
+    return _become_worker(sock_fd, request["config"])
+
+
+def main(argv) -> int:
+    if len(argv) > 1 and argv[1] == "--zygote":
+        return zygote(int(argv[2]), json.loads(argv[3]) if len(argv) > 3 else {})
+    fd = int(argv[1])
+    config = json.loads(argv[2]) if len(argv) > 2 else {}
+    _die_with_parent()
+    return _become_worker(fd, config)
 
 
 if __name__ == "__main__":
