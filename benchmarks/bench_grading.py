@@ -43,6 +43,8 @@ from pathlib import Path
 
 PROJECT = Path(__file__).resolve().parent.parent
 MODULES = ("dp", "mc", "td", "q_learning", "reinforce")
+#: A run is "quiet" when all other processes together used less than this many cores meanwhile.
+QUIET_CORES = 0.25
 
 
 def course_rl(*args: str, cwd: Path = PROJECT) -> tuple[float, subprocess.CompletedProcess]:
@@ -170,11 +172,12 @@ def main(argv: list[str] | None = None) -> int:
         print(f"(b) {len(submissions)} submissions: " + ", ".join(f"{n} {k}" for k, n in sorted(kinds.items()))
               + ("" if buggy_variants() else " (no tests/buggy/ folder: no buggy variants)"))
         timings: dict[int, list[float]] = {1: [], 2: []}
+        quiet: dict[int, list[float]] = {1: [], 2: []}  # runs during which others took < QUIET_CORES
         results: dict[int, dict] = {}
         outs: dict[int, Path] = {}
         print(f"    {'run':<18}{'wall':>9}{'CPU':>9}{'others':>9}{'load before':>13}{'load after':>12}")
         print("    (CPU: seconds used by the grading run's processes; others: CPU seconds every other process of "
-              "the machine used meanwhile, per second of wall time, i.e. cores taken away)")
+              "the machine used meanwhile, per second of wall time, i.e. cores taken away; * = noisy run)")
         for round_index in range(args.rounds):
             for jobs in (1, 2):
                 out = scratch / f"out_jobs{jobs}_round{round_index}"
@@ -184,8 +187,11 @@ def main(argv: list[str] | None = None) -> int:
                                                *extra)
                 cpu = children_cpu() - cpu_before
                 busy_after = machine_busy()
-                others = (f"{max(0.0, busy_after - busy_before - cpu) / seconds:.2f}"
-                          if busy_before is not None and busy_after is not None else "?")
+                taken = (max(0.0, busy_after - busy_before - cpu) / seconds
+                         if busy_before is not None and busy_after is not None else None)
+                others = "?" if taken is None else f"{taken:.2f}" + (" " if taken < QUIET_CORES else "*")
+                if taken is not None and taken < QUIET_CORES:
+                    quiet[jobs].append(seconds)
                 if completed.returncode != 0:
                     print(completed.stderr[-2000:])
                     print(f"grade --jobs {jobs} failed (exit {completed.returncode})")
@@ -220,6 +226,12 @@ def main(argv: list[str] | None = None) -> int:
         print(f"    THROUGHPUT RATIO jobs2/jobs1: median of rounds {statistics.median(per_round):.2f}x, "
               f"best vs best {ratio:.2f}x (target >= 1.7x); "
               f"scores identical across --jobs: {results[1] == results[2]}")
+        if quiet[1] and quiet[2]:
+            print(f"    quiet runs only (others < {QUIET_CORES} cores): best jobs 1 {min(quiet[1]):.1f} s, best jobs 2 "
+                  f"{min(quiet[2]):.1f} s, ratio {min(quiet[1]) / min(quiet[2]):.2f}x "
+                  f"({len(quiet[1])} + {len(quiet[2])} quiet runs)")
+        else:
+            print(f"    no quiet pair of runs (others took >= {QUIET_CORES} cores): rerun on a quiet machine")
         mean = statistics.mean(r["total"] for r in results[1].values()) if results[1] else float("nan")
         print(f"    mean score {mean:.1f}; per-run times: "
               + "; ".join(f"jobs {j}: " + ", ".join(f"{t:.1f}" for t in timings[j]) for j in (1, 2)))
