@@ -10,7 +10,7 @@ the issue's measurement (about 10 minutes).
     at most 10 s on the 2-core machine); best and median of --check-runs.
 (b) ``course-rl grade`` on N submissions (default 40) made from copies of the
     reference solutions, of the stubs, and of the buggy variants in
-    ``tests/buggy/`` when that folder exists (each buggy file replaces one
+    ``tests/buggy/make_buggy.py`` when it exists (each buggy file replaces one
     module of a reference submission), with ``--jobs 1`` and ``--jobs 2`` run
     side by side (interleaved: jobs 1, jobs 2, jobs 1, ... --rounds times),
     printing for every run its wall time, CPU seconds (of all its processes),
@@ -71,29 +71,26 @@ def children_cpu() -> float:
     return usage.ru_utime + usage.ru_stime
 
 
-def buggy_variants() -> list[tuple[str, Path]]:
-    """(module, file) for every buggy variant under tests/buggy/ (any layout naming the module)."""
-    folder = PROJECT / "tests" / "buggy"
-    if not folder.is_dir():
+def buggy_variants(folder: Path) -> list[tuple[str, Path]]:
+    """(module, file) for every buggy variant, generated under ``folder`` from today's
+    references by tests/buggy/make_buggy.py (absent in a handout: no variants)."""
+    maker = PROJECT / "tests" / "buggy" / "make_buggy.py"
+    if not maker.is_file():
         return []
-    found = []
-    for path in sorted(folder.rglob("*.py")):
-        if path.name == "__init__.py" or "__pycache__" in path.parts:
-            continue
-        names = [part for part in (path.stem, *path.parent.relative_to(folder).parts) if part]
-        module = next((m for name in names for m in sorted(MODULES, key=len, reverse=True)
-                       if name == m or name.startswith(m + "_") or name.startswith(m + "-")), None)
-        if module is not None:
-            found.append((module, path))
-    return found
+    sys.path.insert(0, str(maker.parent))
+    try:
+        import make_buggy
+    finally:
+        sys.path.pop(0)
+    return [(path.parent.name, path) for path in sorted(make_buggy.write_variants(folder))]
 
 
 def make_submissions(root: Path, count: int) -> list[Path]:
     """``count`` submission folders, a class-like mix cycling over
     (reference, buggy, reference, buggy, stubs): 2/5 correct, 2/5 with one
     buggy module (the variants taken in turn), 1/5 untouched stubs (which grade
-    fastest).  Without tests/buggy/ the buggy slots are references too."""
-    variants = buggy_variants()
+    fastest).  Without tests/buggy/make_buggy.py the buggy slots are references too."""
+    variants = buggy_variants(root / "_buggy_variants")
     pattern = ("solutions", "buggy", "solutions", "buggy", "exercises")
     submissions = []
     used_variants = 0
@@ -170,7 +167,7 @@ def main(argv: list[str] | None = None) -> int:
             kind = folder.name.split("_", 1)[1]
             kinds[kind] = kinds.get(kind, 0) + 1
         print(f"(b) {len(submissions)} submissions: " + ", ".join(f"{n} {k}" for k, n in sorted(kinds.items()))
-              + ("" if buggy_variants() else " (no tests/buggy/ folder: no buggy variants)"))
+              + ("" if (PROJECT / "tests" / "buggy" / "make_buggy.py").is_file() else " (no tests/buggy/make_buggy.py: no buggy variants)"))
         timings: dict[int, list[float]] = {1: [], 2: []}
         quiet: dict[int, list[float]] = {1: [], 2: []}  # runs during which others took < QUIET_CORES
         results: dict[int, dict] = {}

@@ -2,9 +2,9 @@
 
 Runs the real ``course-rl check`` (child workers and all) on solutions/,
 exercises/, tests/correct_variants/ (correct code that samples differently)
-and each one-mistake variant in tests/buggy/<module>/<variant>.py (written by
-tests/buggy/make_buggy.py, which records the catalog name each variant's
-feedback should give).  A few grading seeds only: the 200-seed calibration is
+and each one-mistake variant, generated into a temp folder from today's
+references by tests/buggy/make_buggy.py (which records the catalog name each
+variant's feedback should give).  A few grading seeds only: the 200-seed calibration is
 benchmarks/calibrate_grader.py.
 """
 
@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import json
 import re
-import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -21,7 +20,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests" / "buggy"))
-from make_buggy import VARIANTS, variant_sources  # noqa: E402
+from make_buggy import VARIANTS, variant_sources  # noqa: E402  (variants generated from today's references)
 
 MODULES = ("dp", "mc", "td", "q_learning", "reinforce")
 COURSE_RL = str(Path(sys.executable).with_name("course-rl"))
@@ -72,10 +71,11 @@ def graded_variants(module: str, tmp_root: Path) -> dict:
     """All buggy variants of ``module`` graded by one ``course-rl grade --jobs 2`` call: {variant: results.json}."""
     if module not in _GRADED:
         folders = []
+        sources = variant_sources(tmp_root / "sources")
         for variant in VARIANTS[module]:
             folder = tmp_root / module / variant
             folder.mkdir(parents=True)
-            shutil.copy(ROOT / "tests" / "buggy" / module / f"{variant}.py", folder / f"{module}.py")
+            (folder / f"{module}.py").write_text(sources[tmp_root / "sources" / module / f"{variant}.py"])
             folders.append(str(folder))
         out = tmp_root / f"out-{module}"
         proc = subprocess.run([COURSE_RL, "grade", *folders, "--modules", module, "--jobs", "2", "--out", str(out),
@@ -128,9 +128,3 @@ def test_committed_expected_data_is_current():
     for key in live:
         assert same(decode(committed[key]), decode(live[key])), f"{key} is stale: run python autograder/data/make_expected.py"
 
-
-def test_buggy_variants_are_generated_from_the_current_references():
-    """Each variant must be today's reference with its one edit (else it tests yesterday's code)."""
-    stale = [str(path.relative_to(path.parents[2])) for path, text in variant_sources().items()
-             if not path.is_file() or path.read_text() != text]
-    assert not stale, f"stale buggy variants {stale}: run python tests/buggy/make_buggy.py"

@@ -1,12 +1,14 @@
-"""Write tests/buggy/<module>/<variant>.py: the reference solution with exactly one realistic mistake.
+"""The buggy variants: the reference solution with exactly one realistic mistake each.
 
 Each variant is one textual edit of ``solutions/<module>.py`` (asserted to
 apply exactly once), so every file is a full module differing from the
 reference in one place.  ``EXPECTED_NAME`` is the catalog name
 (autograder/mistakes.py) the feedback should give, or None when the mistake
-is only expected to lose points.  Regenerate after the solutions change:
+is only expected to lose points.  The variants are generated from today's references whenever they are needed
+(tests/test_grading_content.py, benchmarks/bench_grading.py), so they cannot
+go stale and are not committed as copies. To read them:
 
-    python tests/buggy/make_buggy.py
+    python tests/buggy/make_buggy.py OUT_DIR      # writes OUT_DIR/<module>/<variant>.py
 """
 
 from __future__ import annotations
@@ -90,8 +92,8 @@ VARIANTS = {
 }
 
 
-def variant_sources() -> dict[Path, str]:
-    """What each variant file must hold: the current reference with its one edit."""
+def variant_sources(folder: Path) -> dict[Path, str]:
+    """``folder/<module>/<variant>.py`` -> its text: the current reference with its one edit."""
     sources = {}
     for module, variants in VARIANTS.items():
         source = (ROOT / "solutions" / f"{module}.py").read_text()
@@ -100,16 +102,25 @@ def variant_sources() -> dict[Path, str]:
             if count != 1:
                 raise SystemExit(f"{module}/{name}: the edit matches {count} places in solutions/{module}.py")
             header = f"# BUGGY VARIANT (tests/buggy/make_buggy.py): {module}/{name}: one deliberate mistake.\n"
-            sources[HERE / module / f"{name}.py"] = header + source.replace(old, new)
+            sources[Path(folder) / module / f"{name}.py"] = header + source.replace(old, new)
+    return sources
+
+
+def write_variants(folder: Path) -> dict[Path, str]:
+    """Write every variant under ``folder``; returns what was written."""
+    sources = variant_sources(folder)
+    for path, text in sources.items():
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(text)
     return sources
 
 
 def main() -> None:
-    sources = variant_sources()
-    for path, text in sources.items():
-        path.parent.mkdir(exist_ok=True)
-        path.write_text(text)
-    print("written:", len(sources), "variants")
+    import sys
+
+    if len(sys.argv) != 2:
+        raise SystemExit("usage: python tests/buggy/make_buggy.py OUT_DIR")
+    print("written:", len(write_variants(Path(sys.argv[1]))), "variants")
 
 
 if __name__ == "__main__":
