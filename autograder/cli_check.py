@@ -2,7 +2,8 @@
 
 Prints, per test, PASS/FAIL, its points and, for a failure, the feedback;
 then the points per module and the total.  Exit 0 when every test passes,
-1 otherwise, 2 on a usage or configuration error.  Your code runs in child
+1 otherwise, 2 on a usage or configuration error or a grader crash, 130 when
+interrupted (Ctrl-C, SIGTERM, SIGHUP: the test in progress is "not finished").  Your code runs in child
 processes (one per module), exactly as when it is graded.
 """
 
@@ -96,6 +97,14 @@ def report(data: dict, impl_dir: Path, *, quiet: bool = False, out=sys.stdout) -
         write(f"{broken} test(s) failed because of a grader error, not your code: tell your instructor\n")
     if data.get("isolation"):
         write(f"({data['isolation']})\n")
+    for trace in data.get("internal_errors") or []:
+        sys.stderr.write("course-rl check: grader error (pytest INTERNALERROR, not your code):\n" + trace.rstrip() + "\n")
+    if data.get("internal_errors"):
+        return 2
+    if data.get("interrupted"):
+        unfinished = sum(1 for t in tests if t.get("kind") in ("not_finished", "not_run"))
+        write(f"Interrupted: {unfinished} test(s) not finished or not run (scored 0); run check again to finish\n")
+        return 130
     return 0 if passed == len(tests) else 1
 
 

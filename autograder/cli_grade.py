@@ -15,13 +15,17 @@ Progress goes to stderr, then a summary table (mean per module, how many
 submissions timed out or crashed, and how many tests failed because of a
 grader error: a grading test that broke by itself, e.g. missing data; those
 score 0 and say "grader error (not your fault)").  A bad submission is a
-graded result (exit 0, grader errors included: the summary names them); only
-a usage or configuration error exits non-zero (2).
+graded result (exit 0, grader errors included: the summary names them); a
+usage or configuration error exits 2; a crash of the grader itself (pytest
+INTERNALERROR: its traceback is in the summary and in each affected
+submission's results ``output``) exits 3; an interruption (Ctrl-C, SIGTERM,
+SIGHUP) stops every grading process, writes nothing and exits 130.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import csv
 import io
 import json
@@ -31,6 +35,7 @@ import signal
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -38,6 +43,7 @@ from pathlib import Path
 from autograder.harness import results as R
 from autograder.harness.proxy import DEFAULT_SUBMISSION_LIMIT
 from autograder.harness.results import MODULES
+from autograder.harness.run import STOP_SIGNALS, stop_signals_interrupt
 
 #: Seconds a grading process may run beyond the submission's budget (student seconds only) before it is
 #: stopped: the grader's own time (pytest, oracle code, worker start-ups) on a loaded machine.
@@ -135,7 +141,8 @@ def run(args: argparse.Namespace) -> int:
         jobs = [Job(i, s, n, work / f"s{i}") for i, (s, n) in enumerate(zip(sources, names))]
         for job in jobs:
             _prepare(job)
-        _run_jobs(jobs, tests_dir, args, modules)
+        with stop_signals_interrupt():
+            _run_jobs(jobs, tests_dir, args, modules)
         config_errors = []
         for job in jobs:
             config_errors.extend(job.results.get("collection_errors", []))
@@ -152,6 +159,10 @@ def run(args: argparse.Namespace) -> int:
         if config_errors:
             sys.stderr.write(f"course-rl grade: grader configuration error: {config_errors[0]}\n")
             return 2
+        if any(job.results.get("internal_errors") for job in jobs):
+            sys.stderr.write("course-rl grade: the grader crashed (INTERNALERROR) on some submissions: "
+                             "their unfinished tests are grader errors; fix the grader and regrade\n")
+            return 3
         return 0
     finally:
         shutil.rmtree(work, ignore_errors=True)
@@ -212,28 +223,54 @@ def _run_jobs(jobs: list[Job], tests_dir: Path, args, modules) -> None:
     progress = _Progress(len(jobs), enabled=not args.quiet)
     env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
     limit = args.submission_time_limit + GRACE_SECONDS
-    while pending or running:
-        while pending and len(running) < args.jobs:
-            job = pending.pop(0)
-            log = open(job.folder / "grader.log", "wb")
-            job.process = subprocess.Popen(_command(job, tests_dir, args, modules), stdin=subprocess.DEVNULL,
-                                           stdout=log, stderr=log, env=env, start_new_session=True)
-            log.close()
-            job.started = time.monotonic()
-            running.append(job)
-        time.sleep(0.02)
-        for job in list(running):
-            code = job.process.poll()
-            overdue = time.monotonic() - job.started > limit
-            if code is None and not overdue:
-                continue
-            if code is None:
+    try:
+        while pending or running:
+            done = _step(pending, running, done, tests_dir, args, modules, env, limit, progress)
+    except BaseException:  # Ctrl-C, SIGTERM, SIGHUP (see stop_signals_interrupt) or a bug: no orphan grading
+        with _signals_ignored():  # a second signal must not cut the clean-up short
+            for job in running:
                 _stop(job.process)
-            running.remove(job)
-            job.results = _collect(job, overdue and code is None)
-            done += 1
-            progress.update(done, job.name, len(running))
+        progress.finish()
+        sys.stderr.write(f"course-rl grade: interrupted after {done} of {len(jobs)} submission(s); "
+                         "no results written (grading processes stopped)\n")
+        raise
     progress.finish()
+
+
+@contextlib.contextmanager
+def _signals_ignored():
+    numbers = (signal.SIGINT, *STOP_SIGNALS) if threading.current_thread() is threading.main_thread() else ()
+    previous = {number: signal.signal(number, signal.SIG_IGN) for number in numbers}
+    try:
+        yield
+    finally:
+        for number, handler in previous.items():
+            signal.signal(number, handler)
+
+
+def _step(pending, running, done, tests_dir, args, modules, env, limit, progress) -> int:
+    """Start jobs up to --jobs, collect the finished or overdue ones; return the count done."""
+    while pending and len(running) < args.jobs:
+        job = pending.pop(0)
+        log = open(job.folder / "grader.log", "wb")
+        job.process = subprocess.Popen(_command(job, tests_dir, args, modules), stdin=subprocess.DEVNULL,
+                                       stdout=log, stderr=log, env=env, start_new_session=True)
+        log.close()
+        job.started = time.monotonic()
+        running.append(job)
+    time.sleep(0.02)
+    for job in list(running):
+        code = job.process.poll()
+        overdue = time.monotonic() - job.started > limit
+        if code is None and not overdue:
+            continue
+        if code is None:
+            _stop(job.process)
+        running.remove(job)
+        job.results = _collect(job, overdue and code is None)
+        done += 1
+        progress.update(done, job.name, len(running))
+    return done
 
 
 def _stop(process: subprocess.Popen) -> None:
@@ -314,14 +351,18 @@ def _summary(jobs: list[Job], seconds: float, n_jobs: int, out) -> None:
         out.write(f"  {module:<12}{mean:>8.2f}{total:>8g}{full:>7}/{len(values)}\n")
     scores = [j.gradescope["score"] for j in jobs]
     out.write(f"  {'total':<12}{sum(scores) / len(scores):>8.2f}{max(j.gradescope['max_score'] for j in jobs):>8g}\n")
-    kinds = {}
-    for job in jobs:
-        for kind in {t.get("kind") for t in job.results["tests"]}:
-            kinds[kind] = kinds.get(kind, 0) + 1
-    labels = [("timeout", "timed out"), ("crash", "crashed"), ("import", "failed to import"),
-              ("not_run", "not finished"), ("grader_error", "hit a grader error")]
-    parts = [f"{kinds[k]} {text}" for k, text in labels if kinds.get(k)]
-    out.write("  submissions with a test that " + (", ".join(parts) if parts else "timed out or crashed: none") + "\n")
+    labels = [("timeout", "a test timed out"), ("crash", "a test crashed"), ("import", "a module failed to import"),
+              ("not_run", "tests not run"), ("not_finished", "a test not finished"),
+              ("grader_error", "a grader error")]
+    problems = 0
+    for kind, text in labels:
+        names = [job.name for job in jobs if any(t.get("kind") == kind for t in job.results["tests"])]
+        if names:
+            problems += 1
+            shown = ", ".join(names[:8]) + (f", ... ({len(names) - 8} more)" if len(names) > 8 else "")
+            out.write(f"  {text}: {len(names)} submission(s): {shown}\n")
+    if not problems:
+        out.write("  time-outs, crashes, import failures: none\n")
     broken = [(job, t) for job in jobs for t in job.results["tests"] if t.get("kind") == "grader_error"]
     if broken:
         count = len({job.name for job, _ in broken})
@@ -331,6 +372,11 @@ def _summary(jobs: list[Job], seconds: float, n_jobs: int, out) -> None:
                   f"{test['name']}: {test['output'][:300]}\n")
     else:
         out.write("  grader errors: none\n")
+    crashed = [job for job in jobs if job.results.get("internal_errors")]
+    for job in crashed:
+        out.write(f"  GRADER CRASH (pytest INTERNALERROR) grading {job.name}:\n")
+        for line in str(job.results["internal_errors"][-1]).rstrip().splitlines()[-40:]:
+            out.write(f"    {line}\n")
     notes = {j.results.get("isolation") for j in jobs if j.results.get("isolation")}
     for note in notes:
         out.write(f"  ({note})\n")

@@ -210,6 +210,10 @@ def _looks_like_results(data: object) -> str | None:
     return None
 
 
+#: ``course-rl grade``'s exit status when the grader crashed but still wrote valid results.
+GRADER_CRASHED = 3
+
+
 def run_autograder(root: Path, *, python: str = sys.executable) -> int:
     """Grade ``root/submission`` into ``root/results/results.json``; always write a valid file.
 
@@ -265,10 +269,13 @@ def run_autograder(root: Path, *, python: str = sys.executable) -> int:
                 time.monotonic() - started))
         problem = None
         results = None
-        if process.returncode != 0:
+        # 3: the grader crashed (INTERNALERROR) part-way but wrote valid results: its unfinished tests are
+        # grader errors and the traceback is in the results' output (and in the log above).
+        if process.returncode not in (0, GRADER_CRASHED):
             problem = f"the grader exited with status {process.returncode}"
         elif not graded.is_file():
-            problem = "the grader wrote no results"
+            problem = "the grader wrote no results" if process.returncode == 0 else \
+                f"the grader exited with status {process.returncode} and wrote no results"
         else:
             try:
                 results = json.loads(graded.read_text(encoding="utf-8"))

@@ -638,3 +638,69 @@ def test_validate_gradescope_catches_problems():
     for broken in ({**good, "score": float("nan")}, {**good, "tests": [{**good["tests"][0], "name": "x"}]},
                    {**good, "tests": [{**good["tests"][0], "status": "ok"}]}, {**good, "score": 2}):
         assert R.validate_gradescope(broken)
+
+
+# --------------------------------------------------------------------------- what the worker can import
+def test_worker_imports_whatever_the_grading_python_has(tmp_path):
+    """As root, the sandboxed uid imports stdlib modules outside the preload list and matplotlib.
+
+    On this machine the Python lives under /root (mode 0700): before the fix
+    every such import failed ("No module named 'csv'") and correct code scored 0.
+    """
+    folder = tmp_path / "sub"
+    folder.mkdir()
+    source = (HERE / "hostile" / "correct" / "dp.py").read_text()
+    (folder / "dp.py").write_text("import csv, datetime, gzip, zipfile, sqlite3\nimport matplotlib.pyplot as plt\n"
+                                  + source)
+    results = tmp_path / "r.json"
+    run = _run("grade", str(folder), "--tests", str(TOY_TESTS), "--json", str(results))
+    assert run.returncode == 0, run.stderr
+    data = json.loads(results.read_text())
+    assert data["score"] == data["max_score"] == 6, [t["output"] for t in data["tests"]]
+
+
+@pytest.mark.skipif(not sandbox.is_root(), reason="the privilege drop needs root")
+def test_unreadable_python_is_a_grader_error_not_the_students():
+    """check_readable, after a real privilege drop, names an installation folder the uid cannot read."""
+    import shutil
+    import tempfile
+
+    from autograder.harness.worker import check_readable
+
+    tmp_path = Path(tempfile.mkdtemp(prefix="course-rl-test-readable-", dir="/tmp"))  # passable by others
+    try:
+        _check_readable_as_nobody(tmp_path, check_readable)
+    finally:
+        shutil.rmtree(tmp_path, ignore_errors=True)
+
+
+def _check_readable_as_nobody(tmp_path, check_readable):
+    closed = tmp_path / "closed"
+    (closed / "lib").mkdir(parents=True)
+    (closed / "lib" / "csv.py").write_text("")
+    os.chmod(closed, 0o700)
+    os.chmod(tmp_path, 0o755)
+    readable = tmp_path / "open"
+    readable.mkdir(mode=0o755)
+    (readable / "csv.py").write_text("")
+    os.chmod(readable / "csv.py", 0o644)
+    read, write = os.pipe()
+    pid = os.fork()
+    if pid == 0:  # the child: drop to an unused uid, then check
+        try:
+            os.setgroups([])
+            os.setgid(65534)
+            os.setuid(65534)
+            answers = [check_readable({"folders": [str(readable)], "files": [str(readable / "csv.py")]}) or "",
+                       check_readable({"folders": [str(closed / "lib")], "files": []}) or "",
+                       check_readable({"folders": [], "files": [str(closed / "lib" / "csv.py")]}) or ""]
+            os.write(write, json.dumps(answers).encode())
+        finally:
+            os._exit(0)
+    os.close(write)
+    with os.fdopen(read) as handle:
+        answers = json.loads(handle.read())
+    os.waitpid(pid, 0)
+    assert answers[0] == ""
+    assert "cannot read the grading Python's folder" in answers[1] and str(closed / "lib") in answers[1]
+    assert "cannot read" in answers[2] and "csv.py" in answers[2]

@@ -27,6 +27,8 @@ from __future__ import annotations
 import json
 import os
 import re
+import signal
+import threading
 import time
 from pathlib import Path
 
@@ -44,10 +46,20 @@ from autograder.harness.proxy import (
 )
 from autograder.harness.sandbox import Sandbox
 
+try:  # a builtin from Python 3.11; pytest depends on the backport before that
+    _EXCEPTION_GROUPS: tuple[type[BaseException], ...] = (BaseExceptionGroup,)  # type: ignore[name-defined]
+except NameError:  # Python 3.10
+    try:
+        from exceptiongroup import BaseExceptionGroup as _BackportGroup
+        _EXCEPTION_GROUPS = (_BackportGroup,)
+    except ImportError:  # pragma: no cover - pytest on 3.10 requires exceptiongroup
+        _EXCEPTION_GROUPS = ()
+
 __all__ = [
     "pytest_addoption", "pytest_configure", "pytest_collection_modifyitems", "pytest_collection_finish",
     "pytest_collectreport", "pytest_runtest_setup", "pytest_runtest_makereport", "pytest_runtest_logreport",
-    "pytest_sessionfinish", "grading_seed", "dp", "mc", "td", "q_learning", "reinforce",
+    "pytest_sessionfinish", "pytest_internalerror", "pytest_keyboard_interrupt", "grading_seed",
+    "dp", "mc", "td", "q_learning", "reinforce",
 ]
 
 DEFAULT_SEED = 20240601
@@ -77,7 +89,8 @@ def pytest_configure(config):
     config.addinivalue_line("markers", "module(name): the exercise module this test grades")
     _CONFIG["config"] = config
     config.stash[_STATE] = {"records": {}, "order": [], "collection_errors": [], "pool": None,
-                            "started": time.monotonic(), "skipped": []}
+                            "started": time.monotonic(), "skipped": [], "internal_errors": [],
+                            "interrupted": False}
 
 
 def _state(config) -> dict:
@@ -248,7 +261,7 @@ def pytest_runtest_makereport(item, call):
     """
     excinfo = call.excinfo
     if excinfo is None or not isinstance(excinfo, pytest.ExceptionInfo) \
-            or isinstance(excinfo.value, (pytest.skip.Exception, BaseExceptionGroup)):
+            or isinstance(excinfo.value, (pytest.skip.Exception, *_EXCEPTION_GROUPS)):
         return None
     pool = _state(item.config).get("pool")
     kind, message = classify(excinfo, when=call.when, answers=pool.answers if pool is not None else 0)
@@ -333,7 +346,18 @@ def assertion_feedback(error: AssertionError) -> str:
     return text[:cut].rstrip() if cut > 0 else text
 
 
+#: Output of a test that was set up but never reported its call (Ctrl-C, SIGTERM, a grader crash).
+NOT_FINISHED = "not finished: grading stopped during this test (interrupted); it scores 0"
+
+
 def pytest_runtest_logreport(report):
+    """Keep each test's record in step with its phases: a test earns its points only when its call passed.
+
+    Set-up marks the record "not finished" (0 points), so a run stopped
+    mid-test (Ctrl-C, SIGTERM, a crash of the grader) never shows the test in
+    progress as passed; the call's passing report gives the points; a
+    failure in any phase takes them away.
+    """
     config = _CONFIG.get("config")
     if config is None:
         return
@@ -342,32 +366,76 @@ def pytest_runtest_logreport(report):
     if record is None:
         return
     if report.when == "setup":
-        record["seconds"] = 0.0
-        record.update(status="passed", kind="passed", output="", score=record["max_score"])
+        record.update(seconds=0.0, status="failed", kind="not_finished", output=NOT_FINISHED, score=0.0)
     record["seconds"] += getattr(report, "duration", 0.0)
     if report.skipped and report.when in ("setup", "call"):
         reason = report.longrepr[2] if isinstance(report.longrepr, tuple) else str(report.longrepr)
         record.update(status="failed", kind="skipped", score=0.0, output=f"not graded: skipped ({reason})")
-    elif report.failed and record["kind"] in ("passed",):
+    elif report.failed and record["kind"] in ("passed", "not_finished"):
         info = getattr(report, "course_rl", None)
         if info is None:
             info = {"kind": "test_error", "message": (report.longreprtext or "error")[-1500:]}
         if report.when == "teardown" and info["kind"] != "grader_error":
             info = {"kind": "test_error", "message": "error after the test: " + info["message"]}
         record.update(status="failed", kind=info["kind"], output=info["message"], score=0.0)
+    elif report.when == "call" and report.passed and record["kind"] == "not_finished":
+        record.update(status="passed", kind="passed", output="", score=record["max_score"])
 
 
+def pytest_internalerror(excrepr, excinfo):
+    """pytest's INTERNALERROR (a bug in this plugin or the grader): keep the traceback for the results."""
+    config = _CONFIG.get("config")
+    if config is not None:
+        _state(config)["internal_errors"].append(str(excrepr)[-4000:])
 
+
+def pytest_keyboard_interrupt(excinfo):
+    config = _CONFIG.get("config")
+    if config is not None:
+        _state(config)["interrupted"] = True
 
 
 def pytest_sessionfinish(session, exitstatus):
     config = session.config
     state = _state(config)
+    if int(exitstatus) == int(pytest.ExitCode.INTERRUPTED):
+        state["interrupted"] = True
+    if int(exitstatus) == int(pytest.ExitCode.INTERNAL_ERROR) and not state["internal_errors"]:
+        state["internal_errors"].append("pytest ended with INTERNALERROR (no traceback was reported)")
     pool = state.get("pool")
-    if pool is not None:
-        state["timeouts"], state["crashes"] = pool.timeouts, pool.crashes
-        pool.cleanup()
-    _write_results(config, final=True)
+    # A second Ctrl-C must not cut the clean-up short: the workers die and the scratch goes, whatever comes.
+    in_main_thread = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if in_main_thread else None
+    try:
+        if pool is not None:
+            state["timeouts"], state["crashes"] = pool.timeouts, pool.crashes
+            pool.cleanup()
+        _settle_unfinished(state)
+        _write_results(config, final=True)
+    finally:
+        if in_main_thread:
+            signal.signal(signal.SIGINT, previous)
+
+
+def _settle_unfinished(state: dict) -> None:
+    """Tests that never finished: a grader error after an INTERNALERROR, else 'not finished'/'not run'.
+
+    None of them is ever passed or counted as the student's failure.
+    """
+    internal = state["internal_errors"]
+    if internal:
+        last = internal[-1].strip().splitlines()[-1] if internal[-1].strip() else "INTERNALERROR"
+        message = ("grader error (not your fault): the grader crashed (pytest INTERNALERROR: "
+                   f"{last[:300]}); this test was not graded")
+        for nodeid in state["order"]:
+            record = state["records"][nodeid]
+            if record["kind"] in ("not_run", "not_finished"):
+                record.update(status="failed", kind="grader_error", score=0.0, output=message)
+    elif state["interrupted"]:
+        for nodeid in state["order"]:
+            record = state["records"][nodeid]
+            if record["kind"] == "not_run":
+                record.update(output="not run: grading was interrupted before this test")
 
 
 def _write_results(config, final: bool) -> None:
@@ -384,6 +452,8 @@ def _write_results(config, final: bool) -> None:
         "timeouts": state.get("timeouts", 0),
         "crashes": state.get("crashes", 0),
         "grader_errors": sum(1 for n in state["order"] if state["records"][n]["kind"] == "grader_error"),
+        "interrupted": state["interrupted"],
+        "internal_errors": state["internal_errors"],
     }
     state["results"] = data
     if path:

@@ -246,7 +246,8 @@ class Worker:
         self.log_path = box.root / f"{self.scratch.name}.log"
         log = open(self.log_path, "wb")
         config = {"limits": box.limits(cpu_seconds=self.pool.submission_limit + CPU_ALLOWANCE), "uid": self.uid,
-                  "preload": box.preload_modules(), "hide": box.hide_spec}
+                  "preload": box.preload_modules(), "hide": box.worker_hide_spec(),
+                  "readable": sandbox.readable_check() if self.uid is not None else None}
         self.started = time.monotonic()  # the start-up limit covers waiting for the fork server too
         self.process = None
         try:

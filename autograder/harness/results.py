@@ -9,7 +9,10 @@ Internal record (written by the plugin, read by check/grade)::
 
 ``kind`` refines a failure: failed (wrong answer), not_implemented, timeout,
 crash, exception, import, missing, bad_output, test_error, grader_error,
-skipped, not_run.
+skipped, not_run, not_finished (set up, then the run stopped: Ctrl-C,
+SIGTERM, a grader crash).  ``interrupted`` (bool) says the run was stopped
+by Ctrl-C/SIGTERM/SIGHUP; ``internal_errors`` holds pytest INTERNALERROR
+tracebacks (a grader bug: the tests it left unfinished are grader errors).
 
 Gradescope's schema (https://gradescope-autograders.readthedocs.io/en/latest/specs/)::
 
@@ -94,6 +97,11 @@ def to_gradescope(internal: dict, notes: list[str] | tuple = ()) -> dict:
                      "they score 0 until your instructor fixes the grader and regrades)")
     for error in internal.get("collection_errors", []):
         lines.append(f"Grader configuration error: {error}")
+    if internal.get("interrupted"):
+        lines.append("Grading was interrupted: tests not finished score 0 (regrade to complete it)")
+    for trace in internal.get("internal_errors", []):
+        lines.append("Grader error (pytest INTERNALERROR; not your fault, for the instructor):")
+        lines.extend("    " + line for line in str(trace).splitlines())
     return {
         "score": round(score, 6),
         "max_score": round(max_score, 6),

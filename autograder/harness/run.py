@@ -9,15 +9,47 @@ Either way the plugin writes the internal results record (see results.py).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import signal
 import sys
 import tempfile
+import threading
 from pathlib import Path
 
 HARNESS_DIR = Path(__file__).resolve().parent
 AUTOGRADER_DIR = HARNESS_DIR.parent
+
+
+#: Signals that end a grading run the way Ctrl-C does (SIGHUP: the terminal closed).
+STOP_SIGNALS = (signal.SIGTERM, signal.SIGHUP)
+
+
+@contextlib.contextmanager
+def stop_signals_interrupt():
+    """While inside, SIGTERM and SIGHUP raise KeyboardInterrupt, as Ctrl-C does.
+
+    pytest turns a KeyboardInterrupt into an orderly end of the session (the
+    plugin's ``pytest_sessionfinish`` kills the workers, removes the scratch
+    and writes results with the unfinished tests marked "not finished"), and
+    ``grade`` stops its grading processes the same way, so no exit path
+    leaves a worker running or a ``course-rl-grading-*`` folder behind.
+    Outside the main thread (where signals cannot be handled) it does nothing.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def interrupt(signum, frame):
+        raise KeyboardInterrupt(f"stopped by {signal.Signals(signum).name}")
+
+    previous = {number: signal.signal(number, interrupt) for number in STOP_SIGNALS}
+    try:
+        yield
+    finally:
+        for number, handler in previous.items():
+            signal.signal(number, handler)
 
 
 def default_tests_dir() -> Path:
@@ -70,7 +102,8 @@ def run_session(tests_dir, impl_dir, *, modules=None, seed=None, time_limit=None
         args = pytest_arguments(tests_dir, impl_dir, results_path, modules=modules, seed=seed,
                                 time_limit=time_limit, submission_limit=submission_limit,
                                 import_limit=import_limit, context_path=context_path, protect=protect)
-        code = pytest.main(args)
+        with stop_signals_interrupt():
+            code = pytest.main(args)
         if not results_path.exists():
             return {"version": 1, "final": False, "tests": [], "execution_time": 0.0, "isolation": "",
                     "collection_errors": [f"pytest stopped before collecting the tests (exit code {int(code)})"],
@@ -94,18 +127,19 @@ def main(argv=None) -> int:
     parser.add_argument("--protect", action="append", default=[])
     args = parser.parse_args(argv)
 
-    def stop(signum, frame):  # the orchestrator's time-out: end the session, kill the workers, write results
-        raise KeyboardInterrupt
-
-    signal.signal(signal.SIGTERM, stop)
     import pytest
 
-    code = pytest.main(pytest_arguments(
-        args.tests, args.impl, args.results, modules=args.modules.split(",") if args.modules else None,
-        seed=args.seed, time_limit=args.time_limit, submission_limit=args.submission_time_limit,
-        import_limit=args.import_time_limit, context_path=args.context, protect=args.protect,
-    ))
-    return 0 if Path(args.results).exists() else 3 if int(code) == 0 else int(code)
+    # SIGTERM is the orchestrator's time-out or interruption: end the session, kill the workers, write results.
+    with stop_signals_interrupt():
+        code = pytest.main(pytest_arguments(
+            args.tests, args.impl, args.results, modules=args.modules.split(",") if args.modules else None,
+            seed=args.seed, time_limit=args.time_limit, submission_limit=args.submission_time_limit,
+            import_limit=args.import_time_limit, context_path=args.context, protect=args.protect,
+        ))
+    if not Path(args.results).exists():
+        return 3 if int(code) == 0 else int(code)
+    # An INTERNALERROR (a grader bug) is never a clean exit, even though the results were written.
+    return int(pytest.ExitCode.INTERNAL_ERROR) if int(code) == int(pytest.ExitCode.INTERNAL_ERROR) else 0
 
 
 if __name__ == "__main__":

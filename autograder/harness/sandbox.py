@@ -198,24 +198,14 @@ class Sandbox:
         """
         if not self.privilege_drop:
             return []
-        wanted = self.namespaces
-        if os.environ.get("COURSE_RL_NO_MOUNT_NAMESPACE"):
-            wanted = False
-        if wanted is None:
-            wanted = mount_namespaces_work()
-        if wanted:
+        if self._namespaces_wanted():
             paths = protected_paths(extra)
-            blank = self.root / "hidden-file"
-            blank.touch(mode=0o000)
-            os.chmod(blank, 0o000)
             resolved = []
             for path in paths:
                 real = os.path.realpath(path)
                 if real not in resolved:
                     resolved.append(real)
-            resolved.sort(key=lambda p: p.count("/"))  # outermost first
-            self.hide_spec = {"paths": resolved, "keep": [str(p) for p in keep_paths(self.root)],
-                              "blank_file": str(blank)}
+            self.hide_spec = self._namespace_spec(resolved)
             self.hiding = "namespace"
             self.protected = paths
             return paths
@@ -232,6 +222,42 @@ class Sandbox:
             done.append(path)
         self.protected = done
         return done
+
+    def _namespaces_wanted(self) -> bool:
+        if os.environ.get("COURSE_RL_NO_MOUNT_NAMESPACE") or self.namespaces is False:
+            return False
+        return bool(self.namespaces) or mount_namespaces_work()
+
+    def _namespace_spec(self, hidden: list[str]) -> dict:
+        """worker.hide_paths's spec: cover ``hidden``, and make the Python installation reachable.
+
+        A folder above the installation that others cannot pass (pyenv's Python
+        under /root, mode 0700) is covered too, by a passable tmpfs with the
+        installation bound back inside (read-only): the worker imports whatever
+        the grading Python has installed, and sees nothing else of that folder.
+        """
+        keep = keep_paths(self.root)
+        paths = list(hidden)
+        for folder in impassable_ancestors([*interpreter_paths(), *keep]):
+            if str(folder) not in paths:
+                paths.append(str(folder))
+        paths.sort(key=lambda p: p.count("/"))  # outermost first
+        blank = self.root / "hidden-file"
+        if not blank.exists():
+            blank.touch(mode=0o000)
+            os.chmod(blank, 0o000)
+        return {"paths": paths, "keep": sorted({str(p) for p in [*keep, *interpreter_paths()]}),
+                "blank_file": str(blank)}
+
+    def worker_hide_spec(self) -> dict | None:
+        """What each worker covers: the protected paths after ``protect()``; before it (or without
+        it) at least the reachability of the Python installation, where mount namespaces work."""
+        if self.hide_spec is not None or not self.privilege_drop:
+            return self.hide_spec
+        if not self._namespaces_wanted():
+            return None
+        spec = self._namespace_spec([])
+        return spec if spec["paths"] else None
 
     def describe(self) -> str:
         if self.privilege_drop:
@@ -299,6 +325,56 @@ def mount_namespaces_work() -> bool:
 
 
 _NAMESPACES_WORK: bool | None = None
+
+
+def interpreter_paths() -> list[Path]:
+    """The grading Python's own folders: its prefixes and every ``sys.path`` folder inside them.
+
+    The standard library, lib-dynload and site-packages (of the venv and of
+    the base installation): what a student's ``import csv`` or ``import
+    matplotlib.pyplot`` reads.  The worker checks, after the privilege drop,
+    that it can read each of them (``readable_check``).
+    """
+    prefixes = {Path(sys.prefix).resolve(), Path(sys.base_prefix).resolve()}
+    found = set(prefixes)
+    for entry in sys.path:
+        if entry and os.path.isabs(entry) and os.path.isdir(entry):
+            real = Path(entry).resolve()
+            if any(_is_within(real, prefix) for prefix in prefixes):
+                found.add(real)
+    return sorted(found)
+
+
+def impassable_ancestors(paths) -> list[Path]:
+    """For each path, its outermost ancestor that other users cannot pass (no o+x): e.g. /root for
+    /root/.pyenv/versions/3.11.7 (mode 0700).  The path itself is not included: a folder that is
+    itself unreadable cannot be shown by a bind mount (``readable_check`` reports it)."""
+    found = []
+    for path in paths:
+        path = Path(path).resolve()
+        for ancestor in reversed(path.parents):  # outermost first
+            try:
+                mode = ancestor.stat().st_mode
+            except OSError:
+                break
+            if not mode & stat.S_IXOTH:
+                if ancestor not in found:
+                    found.append(ancestor)
+                break
+    return found
+
+
+def readable_check() -> dict:
+    """What a worker checks after dropping privileges, before it says ready (see worker.check_readable).
+
+    ``folders``: the interpreter's folders (must be listable and passable);
+    ``files``: a standard module that is never preloaded (``csv.py``), so the
+    check proves that a student's ``import csv`` will work, not only that the
+    folder opens.
+    """
+    stdlib = Path(os.__file__).resolve().parent
+    files = [str(stdlib / name) for name in ("csv.py", "gzip.py") if (stdlib / name).is_file()]
+    return {"folders": [str(p) for p in interpreter_paths()], "files": files}
 
 
 def keep_paths(sandbox_root: Path) -> list[Path]:

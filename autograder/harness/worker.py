@@ -394,6 +394,36 @@ def hide_paths(spec: dict) -> None:
         os.umask(old_umask)
 
 
+def check_readable(spec) -> str | None:
+    """After the privilege drop: can this uid read the Python installation?  None if so, else why not.
+
+    ``spec`` = ``sandbox.readable_check()``: folders that must be listable and
+    passable, and standard-module files that must be readable.  Without this,
+    a Python the unprivileged uid cannot read (pyenv's under /root, where mount
+    namespaces are refused) would fail a student's ``import csv`` as if the
+    student's code were wrong.
+    """
+    if not spec:
+        return None
+    for folder in spec.get("folders", []):
+        try:
+            os.stat(folder)
+        except FileNotFoundError:  # (not EACCES: a folder the uid cannot reach is the problem itself)
+            continue
+        except OSError:
+            pass
+        if not os.access(folder, os.R_OK | os.X_OK):
+            return (f"the sandboxed uid cannot read the grading Python's folder {folder}, so student code could "
+                    "not import the standard library or installed packages; make the installation readable by "
+                    "other users (or grade as a non-root user)")
+    for name in spec.get("files", []):
+        if not os.access(name, os.R_OK):
+            return (f"the sandboxed uid cannot read {name} of the grading Python, so student code could not "
+                    "import the standard library; make the installation readable by other users "
+                    "(or grade as a non-root user)")
+    return None
+
+
 def _drop_privileges(uid: int) -> None:
     """Become ``uid`` for good (root only): no supplementary groups, real = effective = saved ids."""
     os.setgroups([])
@@ -430,7 +460,18 @@ def _become_worker(fd: int, config: dict) -> int:
         except Exception:  # noqa: BLE001 - an optional convenience
             pass
     if config.get("uid") is not None:
+        parent = os.getppid()
         _drop_privileges(int(config["uid"]))
+        # The kernel clears the parent-death signal when the uid changes: arm it again, or a worker
+        # whose grader was killed (SIGTERM of check/grade) would spin on as an orphan.
+        _die_with_parent()
+        if os.getppid() != parent:  # the parent died before the signal was armed again
+            os._exit(0)
+        problem = check_readable(config.get("readable"))
+        if problem:  # fail closed: a grader error naming the cause, never the student's import failure
+            sys.stderr.write(f"course-rl worker: {problem}\n")
+            sys.stderr.flush()
+            os._exit(71)
     Worker(sock, protocol).serve()
     return 0
 

@@ -35,5 +35,8 @@ def add(a, b):
 
 
 def values(mdp):
-    hog = [np.ones(2**27) for _ in range(64)]  # 64 GiB, 1 GiB at a time
+    # 64 GiB of address space, 1 GiB at a time, never touched: MemoryError at the 2 GiB address-space
+    # limit whatever the machine's page-fault speed (np.ones would write every page: 3 s a GiB on a
+    # slow machine, so the verdict raced the 10 s time limit).
+    hog = [np.empty(2**27) for _ in range(64)]
     return np.asarray(mdp.R, dtype=float).sum(axis=1) + len(hog)
