@@ -10,7 +10,10 @@ processes (one per module), exactly as when it is graded.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
+import threading
+import time
 from pathlib import Path
 
 from autograder.harness.results import MODULES, module_scores
@@ -54,12 +57,105 @@ def run(args: argparse.Namespace) -> int:
         return _error(args, f"tests folder {tests_dir} not found")
     if args.time_limit is not None and args.time_limit <= 0:
         return _error(args, "--time-limit must be positive")
+    live = LiveReport(impl_dir, sys.stdout) if sys.stdout.isatty() and not args.quiet else None
     data = run_session(tests_dir, impl_dir, modules=args.modules or None, seed=args.seed,
-                       time_limit=args.time_limit)
-    return report(data, impl_dir, quiet=args.quiet, out=sys.stdout)
+                       time_limit=args.time_limit, plugins=[live] if live else ())
+    if live is not None:
+        live.close()
+    return report(data, impl_dir, quiet=args.quiet, out=sys.stdout, already_shown=live.shown if live else ())
 
 
-def report(data: dict, impl_dir: Path, *, quiet: bool = False, out=sys.stdout) -> int:
+class LiveReport:
+    """At a terminal: each test's verdict as soon as it is known, and a status line for the running one.
+
+    The status line ("  ....  mc: generate_episode ... (running 7 s)") is
+    refreshed every second by a thread, so a hanging submission is visibly
+    running, not silent.  ``shown`` lists the tests already printed, which
+    ``report`` then leaves out (it prints the module totals and the summary).
+    """
+
+    def __init__(self, impl_dir: Path, out) -> None:
+        out.flush()
+        # A stream of its own on the terminal: pytest captures fd 1 while a test runs, and the status
+        # line must get through then too.
+        self.impl_dir, self.out = impl_dir, os.fdopen(os.dup(out.fileno()), "w", buffering=1)
+        self.shown: list[str] = []
+        self.module: str | None = None
+        self.running: tuple[str, float] | None = None
+        self.lock = threading.Lock()
+        self.stop = threading.Event()
+        self.config = None
+        self.ticker = threading.Thread(target=self._tick, daemon=True)
+        self.ticker.start()
+
+    # pytest hooks (this object is registered as a plugin of the session)
+    def pytest_configure(self, config) -> None:
+        self.config = config
+
+    def pytest_runtest_logstart(self, nodeid, location) -> None:
+        record = self._record(nodeid)
+        if record is None:
+            return
+        with self.lock:
+            if record["module"] != self.module:
+                self.module = record["module"]
+                self._clear()
+                self.out.write(f"\n{self.module}  ({_display(self.impl_dir, self.module)})\n")
+            self.running = (record["name"], time.monotonic())
+            self._status()
+
+    def pytest_runtest_logfinish(self, nodeid, location) -> None:
+        record = self._record(nodeid)
+        if record is None:
+            return
+        with self.lock:
+            self.running = None
+            self._clear()
+            self.out.write("".join(_test_lines(record)))
+            self.out.flush()
+            self.shown.append(nodeid)
+
+    def close(self) -> None:
+        self.stop.set()
+        with self.lock:
+            self.running = None
+            self._clear()
+            self.out.close()
+
+    # drawing
+    def _record(self, nodeid):
+        from autograder.harness.plugin import _state
+
+        if self.config is None:
+            return None
+        return _state(self.config)["records"].get(nodeid)
+
+    def _status(self) -> None:
+        if self.running is None:
+            return
+        name, since = self.running
+        text = f"  ....  {name}"[:70] + f"  (running {time.monotonic() - since:.0f} s)"
+        self.out.write("\r\x1b[2K" + text)
+        self.out.flush()
+
+    def _clear(self) -> None:
+        self.out.write("\r\x1b[2K")
+
+    def _tick(self) -> None:
+        while not self.stop.wait(1.0):
+            with self.lock:
+                self._status()
+
+
+def _test_lines(test: dict) -> list[str]:
+    passed = test["status"] == "passed"
+    lines = [f"  {'PASS' if passed else 'FAIL'}  {_fmt(test['score'])}/{_fmt(test['max_score'])}  {test['name']}\n"]
+    if not passed and test.get("output"):
+        lines.extend(f"        {line}\n" for line in str(test["output"]).splitlines())
+    return lines
+
+
+def report(data: dict, impl_dir: Path, *, quiet: bool = False, out=sys.stdout, already_shown=()) -> int:
     if data.get("collection_errors"):
         for error in data["collection_errors"]:
             sys.stderr.write(f"course-rl check: grader configuration error: {error}\n")
@@ -73,18 +169,17 @@ def report(data: dict, impl_dir: Path, *, quiet: bool = False, out=sys.stdout) -
         return 2
     write = out.write
     per_module = module_scores(tests)
+    shown = set(already_shown)
+    if shown:  # the verdicts were printed live: the points per module, together
+        write("\n")
     for module in per_module:
         module_tests = [t for t in tests if t["module"] == module]
-        write(f"\n{module}  ({_display(impl_dir, module)})\n")
+        if not shown:
+            write(f"\n{module}  ({_display(impl_dir, module)})\n")
         for test in module_tests:
-            passed = test["status"] == "passed"
-            if passed and quiet:
+            if test["nodeid"] in shown or (test["status"] == "passed" and quiet):
                 continue
-            mark = "PASS" if passed else "FAIL"
-            write(f"  {mark}  {_fmt(test['score'])}/{_fmt(test['max_score'])}  {test['name']}\n")
-            if not passed and test.get("output"):
-                for line in str(test["output"]).splitlines():
-                    write(f"        {line}\n")
+            write("".join(_test_lines(test)))
         score, total = per_module[module]
         write(f"  {module}: {_fmt(score)}/{_fmt(total)} points\n")
     score = sum(t["score"] for t in tests)

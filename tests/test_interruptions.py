@@ -162,3 +162,45 @@ def test_internal_error_is_a_grader_error_never_a_pass(tmp_path, crashing_suite)
     assert check.returncode == 2, (check.stdout, check.stderr)
     assert "INTERNALERROR" in check.stderr and "a bug in the grader's own hook" in check.stderr
     assert "PASS  2/2  dp: values" not in check.stdout
+
+
+def test_a_time_out_says_where_the_students_code_was(tmp_path, marker):
+    folder = _hanging_module(tmp_path / "sub", marker)
+    run = subprocess.run([sys.executable, "-m", "course_rl.cli", "check", "--path", str(folder), "--tests",
+                          str(TOY_TESTS), "--time-limit", "1"], capture_output=True, text=True, timeout=300)
+    line_no = next(i for i, line in enumerate((folder / "dp.py").read_text().splitlines(), 1)
+                   if line.strip() == "pass")
+    assert run.returncode == 1, run.stderr
+    # CPython attributes the loop to its 'while True:' line or to its body's 'pass', by version.
+    assert any(f"it was stopped while running dp.py line {n}, in values" in run.stdout
+               for n in (line_no - 1, line_no)), run.stdout
+
+
+@pytest.mark.slow
+def test_check_at_a_terminal_shows_the_running_test_while_it_runs(tmp_path, marker):
+    """At a terminal (a pty here) verdicts come as tests finish and the running test ticks its seconds."""
+    import pty
+
+    folder = _hanging_module(tmp_path / "sub", marker)
+    leader, follower = pty.openpty()
+    process = subprocess.Popen([sys.executable, "-m", "course_rl.cli", "check", "--path", str(folder), "--tests",
+                                str(TOY_TESTS), "--time-limit", "4"], stdin=follower, stdout=follower,
+                               stderr=follower, close_fds=True)
+    os.close(follower)
+    seen = b""
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline:
+        try:
+            chunk = os.read(leader, 4096)
+        except OSError:  # EIO: the command ended and closed the terminal
+            break
+        if not chunk:
+            break
+        seen += chunk
+    process.wait(timeout=60)
+    os.close(leader)
+    text = seen.decode("utf-8", "replace")
+    assert "PASS  1/1  dp: add returns the sum" in text
+    assert "....  dp: values sums the rewards of each state" in text
+    assert "(running 2 s)" in text  # refreshed while the student's code hangs, not silence
+    assert text.index("PASS  1/1  dp: add returns the sum") < text.index("(running 2 s)")

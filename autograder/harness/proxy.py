@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import select
 import signal
 import socket
@@ -74,6 +75,14 @@ SETUP_LIMIT = 30.0
 CPU_ALLOWANCE = 30.0
 DEFAULT_TEST_LIMIT = 10.0
 DEFAULT_SUBMISSION_LIMIT = 300.0
+#: What the fork server imports when a submission mentions matplotlib (see WorkerPool._extra_preload).
+MATPLOTLIB_PRELOAD = ("matplotlib", "matplotlib.pyplot")
+#: The signal on which a worker dumps its stack (faulthandler) so a time-out can say where the code was.
+STACK_DUMP_SIGNAL = signal.SIGUSR1
+#: Seconds the parent waits for that dump before killing the worker.
+STACK_DUMP_WAIT = 0.5
+#: A frame of faulthandler's dump: '  File "/path/td.py", line 42 in td0_evaluation'.
+_DUMP_FRAME = re.compile(r'^\s*File "([^"\n]+)", line (\d+) in (\S+)', re.MULTILINE)
 #: Characters of a failing call's own output quoted in its feedback.
 QUOTED_OUTPUT_CHARS = 800
 
@@ -151,11 +160,11 @@ class Zygote:
     are started directly again (``WorkerPool.zygote`` returns None).
     """
 
-    def __init__(self, box: sandbox.Sandbox) -> None:
+    def __init__(self, box: sandbox.Sandbox, extra_preload: list[str] | tuple = ()) -> None:
         parent_sock, child_sock = socket.socketpair(socket.AF_UNIX, socket.SOCK_SEQPACKET)
         self.sock = parent_sock
         log = open(box.root / "zygote.log", "wb")
-        config = {"preload": box.zygote_preload_modules()}
+        config = {"preload": [*box.zygote_preload_modules(), *extra_preload]}
         command = [sys.executable, "-I", str(box.runtime / "worker.py"), "--zygote", str(child_sock.fileno()),
                    json.dumps(config)]
         try:
@@ -290,6 +299,41 @@ class Worker:
         except OSError:
             pass
 
+    def where_stuck(self) -> str:
+        """Where the student's code is now: '' or ' while running td.py line 42, in td0_evaluation'.
+
+        The worker registered faulthandler on SIGUSR1 (its log is its stderr):
+        the dump is written from the signal handler itself, so it comes even
+        from a pure-Python endless loop.  The innermost frame in one of the
+        submission's files is quoted; the student's code could fake or block
+        it, which only changes this courtesy line, never a score.
+        """
+        if getattr(self, "process", None) is None or self.process.returncode is not None:
+            return ""
+        try:
+            start = os.path.getsize(self.log_path)
+            os.kill(self.process.pid, STACK_DUMP_SIGNAL)
+        except OSError:
+            return ""
+        deadline = time.monotonic() + STACK_DUMP_WAIT
+        text = ""
+        while time.monotonic() < deadline:
+            time.sleep(0.02)
+            try:
+                with open(self.log_path, "rb") as handle:
+                    handle.seek(start)
+                    text = handle.read(64 * 1024).decode("utf-8", "replace")
+            except OSError:
+                return ""
+            if "most recent call first" in text and text.rstrip().count("\n") >= 1 and text.endswith("\n"):
+                break
+        prefix = str(self.scratch) + os.sep
+        for match in _DUMP_FRAME.finditer(text):
+            path, line, function = match.groups()
+            if path.startswith(prefix) and os.sep not in path[len(prefix):]:
+                return f" while running {os.path.basename(path)} line {line}, in {function}"
+        return ""
+
     def _log_tail(self) -> str:
         try:
             with open(self.log_path, "rb") as handle:
@@ -397,12 +441,13 @@ class Worker:
             try:
                 reply = self._recv(deadline)
             finally:
-                self.pool.charge(time.monotonic() - max(self.ready_at, waiting_since))
+                self.pool.charge(time.monotonic() - max(self.ready_at, waiting_since), to_test=False)
         except TimeoutError:
+            where = self.where_stuck()
             self.kill()
             raise ImportFailed(
                 f"importing {label} did not finish within {self.pool.import_limit:g} s "
-                "(code at the top level of the file runs on import: an endless loop there?)"
+                "(code at the top level of the file runs on import: an endless loop there?)" + where
             ) from None
         except EOFError:
             self.kill()
@@ -460,8 +505,9 @@ class Worker:
                 finally:
                     self.pool.charge(time.monotonic() - started)
             except TimeoutError:
+                where = self.where_stuck()
                 self.kill()
-                raise StudentTimeout(f"{label} did not finish within {limit_text}; it was stopped") from None
+                raise StudentTimeout(f"{label} did not finish within {limit_text}; it was stopped{where}") from None
             except EOFError:
                 self.kill()
                 raise StudentCrash(f"{label} crashed: {self._death_message()} instead of returning") from None
@@ -593,16 +639,30 @@ class WorkerPool:
         self.crashes = 0
 
     # ------------------------------------------------------------ clocks
+    def _extra_preload(self) -> list[str]:
+        """Heavy packages the submission's files name, imported once by the fork server (grader time).
+
+        matplotlib's first import in a fresh HOME builds its font cache (~1 s,
+        several under load), which would otherwise be charged to the student's
+        import limit in every worker.
+        """
+        if any(b"matplotlib" in data for data in self.sources.values()):
+            return list(MATPLOTLIB_PRELOAD)
+        return []
+
     def start_test(self, limit: float | None = None) -> None:
         """A new test: a fresh per-test budget of student seconds."""
         self.current_test_limit = self.test_limit if limit is None else float(limit)
         self.test_used = 0.0
         self.answers = 0
 
-    def charge(self, seconds: float) -> None:
-        """Count ``seconds`` of student time against the test's and the submission's budgets."""
+    def charge(self, seconds: float, *, to_test: bool = True) -> None:
+        """Count ``seconds`` of student time against the test's (unless ``to_test`` is false) and the
+        submission's budgets.  An import is not the test's: it has its own limit, and would otherwise
+        eat the budget of whichever test happens to use the module first."""
         seconds = max(0.0, float(seconds))
-        self.test_used += seconds
+        if to_test:
+            self.test_used += seconds
         self.submission_used += seconds
 
     def budget(self) -> tuple[float, str]:
@@ -620,7 +680,7 @@ class WorkerPool:
             return None
         if self._zygote is None:
             try:
-                self._zygote = Zygote(self.sandbox)
+                self._zygote = Zygote(self.sandbox, extra_preload=self._extra_preload())
             except OSError:
                 self._zygote_usable = False
                 return None

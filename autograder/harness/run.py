@@ -89,8 +89,11 @@ def pytest_arguments(tests_dir, impl_dir, results_path, *, modules=None, seed=No
 
 
 def run_session(tests_dir, impl_dir, *, modules=None, seed=None, time_limit=None, submission_limit=None,
-                import_limit=None, context=None, protect=()) -> dict:
-    """Run the tests in this process; return the internal results record."""
+                import_limit=None, context=None, protect=(), plugins=()) -> dict:
+    """Run the tests in this process; return the internal results record.
+
+    ``plugins``: extra pytest plugin objects (``check``'s live progress at a terminal).
+    """
     import pytest
 
     with tempfile.TemporaryDirectory(prefix="course-rl-session-") as temp:
@@ -103,7 +106,7 @@ def run_session(tests_dir, impl_dir, *, modules=None, seed=None, time_limit=None
                                 time_limit=time_limit, submission_limit=submission_limit,
                                 import_limit=import_limit, context_path=context_path, protect=protect)
         with stop_signals_interrupt():
-            code = pytest.main(args)
+            code = pytest.main(args, plugins=list(plugins))
         if not results_path.exists():
             return {"version": 1, "final": False, "tests": [], "execution_time": 0.0, "isolation": "",
                     "collection_errors": [f"pytest stopped before collecting the tests (exit code {int(code)})"],

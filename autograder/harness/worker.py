@@ -32,6 +32,7 @@ and enforces the time limits from outside.
 
 from __future__ import annotations
 
+import faulthandler
 import importlib.util
 import json
 import os
@@ -472,6 +473,9 @@ def _become_worker(fd: int, config: dict) -> int:
             sys.stderr.write(f"course-rl worker: {problem}\n")
             sys.stderr.flush()
             os._exit(71)
+    # On SIGUSR1 (the parent, at a time-out) dump the stack to the log: the time-out then says where the
+    # student's code was.  Written from the signal handler itself, so it works in a pure-Python loop.
+    faulthandler.register(signal.SIGUSR1, file=sys.__stderr__, all_threads=False)
     Worker(sock, protocol).serve()
     return 0
 
