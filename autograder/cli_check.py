@@ -16,6 +16,7 @@ import threading
 import time
 from pathlib import Path
 
+from autograder.harness import results as R
 from autograder.harness.results import MODULES, module_scores
 
 _fmt = "{:g}".format
@@ -82,6 +83,7 @@ class LiveReport:
         self.shown: list[str] = []
         self.module: str | None = None
         self.running: tuple[str, float] | None = None
+        self.previous: dict | None = None
         self.lock = threading.Lock()
         self.stop = threading.Event()
         self.config = None
@@ -111,9 +113,10 @@ class LiveReport:
         with self.lock:
             self.running = None
             self._clear()
-            self.out.write("".join(_test_lines(record)))
+            self.out.write("".join(_test_lines(record, self.previous)))
             self.out.flush()
             self.shown.append(nodeid)
+            self.previous = record
 
     def close(self) -> None:
         self.stop.set()
@@ -147,11 +150,16 @@ class LiveReport:
                 self._status()
 
 
-def _test_lines(test: dict) -> list[str]:
+def _test_lines(test: dict, previous: dict | None = None) -> list[str]:
+    """A test's verdict line and its feedback; feedback identical to the previous test's of the same
+    module (an import failure fails every test of the module alike) is said once."""
     passed = test["status"] == "passed"
     lines = [f"  {'PASS' if passed else 'FAIL'}  {_fmt(test['score'])}/{_fmt(test['max_score'])}  {test['name']}\n"]
     if not passed and test.get("output"):
-        lines.extend(f"        {line}\n" for line in str(test["output"]).splitlines())
+        if R.same_feedback(test, previous):
+            lines.append("        (the same as above)\n")
+        else:
+            lines.extend(f"        {line}\n" for line in str(test["output"]).splitlines())
     return lines
 
 
@@ -176,10 +184,12 @@ def report(data: dict, impl_dir: Path, *, quiet: bool = False, out=sys.stdout, a
         module_tests = [t for t in tests if t["module"] == module]
         if not shown:
             write(f"\n{module}  ({_display(impl_dir, module)})\n")
+        previous = None
         for test in module_tests:
             if test["nodeid"] in shown or (test["status"] == "passed" and quiet):
                 continue
-            write("".join(_test_lines(test)))
+            write("".join(_test_lines(test, previous)))
+            previous = test
         score, total = per_module[module]
         write(f"  {module}: {_fmt(score)}/{_fmt(total)} points\n")
     score = sum(t["score"] for t in tests)

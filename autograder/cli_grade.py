@@ -269,7 +269,8 @@ def _step(pending, running, done, tests_dir, args, modules, env, limit, progress
         running.remove(job)
         job.results = _collect(job, overdue and code is None)
         done += 1
-        progress.update(done, job.name, len(running))
+        # Counted as it will be a moment later: a pending submission takes the freed slot at once.
+        progress.update(done, job.name, min(len(running) + len(pending), args.jobs))
     return done
 
 
@@ -326,15 +327,66 @@ def _write_outputs(jobs: list[Job], args) -> None:
             R.write_text_atomic(out / f"{job.name}.txt",
                                 R.feedback_text(job.gradescope, title=f"Feedback for {job.name} ({job.source})"))
     if args.csv:
-        buffer = io.StringIO()
-        writer = csv.writer(buffer)
-        modules = [m for m in MODULES if any(m in R.module_scores(j.results["tests"]) for j in jobs)]
-        writer.writerow(["submission", *modules, "total", "max_score"])
-        for job in jobs:
-            scores = R.module_scores(job.results["tests"])
-            writer.writerow([job.name, *(f"{scores.get(m, (0.0, 0.0))[0]:g}" for m in modules),
-                             f"{job.gradescope['score']:g}", f"{job.gradescope['max_score']:g}"])
-        R.write_text_atomic(Path(args.csv), buffer.getvalue())
+        R.write_text_atomic(Path(args.csv), gradebook_csv(jobs))
+
+
+#: The gradebook's columns before the per-module points.
+GRADEBOOK_ID_COLUMNS = ("student_id", "student_name", "submission", "path", "status")
+
+
+def gradebook_csv(jobs: list[Job]) -> str:
+    """The gradebook: a header row, then one row per submission (UTF-8, comma-separated, RFC 4180 quoting).
+
+    Columns: ``student_id`` (the e-mail addresses, else ids, of the users in
+    Gradescope's ``submission_metadata.json`` when the submission or its
+    folder holds one, several joined by ';'; else the submission's name),
+    ``student_name``, ``submission`` (the name used for --out files: unique,
+    ``alice-2`` for the second ``alice``), ``path`` (the submission as given:
+    which file or folder the row is), ``status`` (graded, import failed, not
+    finished, grader error: the worst that happened), the points per module
+    in the course's order, ``total`` and ``max_score``.  A plain table with
+    one key column, as LMS grade imports take it (Moodle's CSV import and
+    Blackboard's map a chosen column to the user: pick ``student_id``).
+    """
+    buffer = io.StringIO()
+    writer = csv.writer(buffer)
+    modules = [m for m in MODULES if any(m in R.module_scores(j.results["tests"]) for j in jobs)]
+    writer.writerow([*GRADEBOOK_ID_COLUMNS, *modules, "total", "max_score"])
+    for job in jobs:
+        scores = R.module_scores(job.results["tests"])
+        student_id, student_name = _student_identity(job)
+        writer.writerow([student_id, student_name, job.name, str(job.source), _status(job.results),
+                         *(f"{scores.get(m, (0.0, 0.0))[0]:g}" for m in modules),
+                         f"{job.gradescope['score']:g}", f"{job.gradescope['max_score']:g}"])
+    return buffer.getvalue()
+
+
+def _status(results: dict) -> str:
+    kinds = {t.get("kind") for t in results.get("tests", [])}
+    if "grader_error" in kinds or results.get("collection_errors") or results.get("internal_errors"):
+        return "grader error"
+    if kinds & {"not_run", "not_finished"}:
+        return "not finished"
+    if "import" in kinds:
+        return "import failed"
+    return "graded"
+
+
+def _student_identity(job: Job) -> tuple[str, str]:
+    """(id, name) from Gradescope's submission_metadata.json in or beside the submission, else its name."""
+    source = Path(job.source)
+    for candidate in (source / "submission_metadata.json", source.parent / "submission_metadata.json"):
+        try:
+            if not candidate.is_file() or candidate.stat().st_size > 1 << 20:
+                continue
+            users = json.loads(candidate.read_text(encoding="utf-8")).get("users") or []
+        except (OSError, ValueError, AttributeError):
+            continue
+        ids = [str(u.get("email") or u.get("id") or "") for u in users if isinstance(u, dict)]
+        names = [str(u.get("name") or "") for u in users if isinstance(u, dict)]
+        if any(ids):
+            return ";".join(i for i in ids if i), ";".join(n for n in names if n)
+    return job.name, ""
 
 
 def _summary(jobs: list[Job], seconds: float, n_jobs: int, out) -> None:

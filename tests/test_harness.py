@@ -704,3 +704,19 @@ def _check_readable_as_nobody(tmp_path, check_readable):
     assert answers[0] == ""
     assert "cannot read the grading Python's folder" in answers[1] and str(closed / "lib") in answers[1]
     assert "cannot read" in answers[2] and "csv.py" in answers[2]
+
+
+def test_a_print_flood_is_quoted_by_its_last_lines(tmp_path):
+    """100k printed lines, then an exception: the feedback quotes the end, not the middle, and says so."""
+    folder = tmp_path / "sub"
+    folder.mkdir()
+    source = (HERE / "hostile" / "correct" / "dp.py").read_text().replace(
+        "def add(a, b):", "def add(a, b):\n    for i in range(100_000):\n        print('line', i)\n"
+        "    raise ValueError('boom')\n\n\ndef _unused_add(a, b):", 1)
+    (folder / "dp.py").write_text(source)
+    run = _run("check", "--path", str(folder), "--tests", str(TOY_TESTS))
+    feedback = run.stdout[run.stdout.index("dp: add returns the sum"):]
+    feedback = feedback[:feedback.index("PASS")]
+    assert "dp.add raised ValueError: boom" in feedback
+    assert "its output was long; its last" in feedback and "line 99999" in feedback
+    assert "line 50000\n" not in feedback and "line 4118\n" not in feedback

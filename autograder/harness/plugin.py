@@ -204,7 +204,9 @@ def pytest_collection_modifyitems(session, config, items):
             kept.append(item)
     if dropped:
         config.hook.pytest_deselected(items=dropped)
-        items[:] = kept
+    # The course's order (dp, mc, td, q_learning, reinforce), not the test files' alphabetical one.
+    rank = {module: index for index, module in enumerate(MODULES)}
+    items[:] = sorted(kept, key=lambda item: rank.get(module_of(item), len(rank)))
     state = _state(config)
     for item in items:
         module = module_of(item)

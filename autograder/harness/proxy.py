@@ -528,9 +528,6 @@ class Worker:
             raise protocol.ProtocolError("an answer to another request")
         stdout = reply.get("stdout", "")
         record.stdout = stdout[:protocol.MAX_MESSAGE_BYTES] if isinstance(stdout, str) else ""
-        dropped = reply.get("stdout_dropped")
-        if type(dropped) is int and dropped > 0:
-            record.stdout += f"\n... ({dropped} more characters of output dropped)"
         seconds = reply.get("seconds")
         if type(seconds) is float and 0 <= seconds:
             record.seconds = seconds
@@ -570,16 +567,27 @@ def _where(frames, label: str) -> str:
     return "".join(lines)
 
 
+def quote_output(stdout: str) -> str:
+    """The end of a call's output for its feedback: its last whole lines, saying when it was cut."""
+    text = stdout.strip()
+    if not text:
+        return ""
+    if len(text) <= QUOTED_OUTPUT_CHARS:
+        return f"\n  (it printed: {text})"
+    tail = text[-QUOTED_OUTPUT_CHARS:]
+    if "\n" in tail:
+        tail = tail[tail.index("\n") + 1:]
+    lines = tail.count("\n") + 1
+    return f"\n  (its output was long; its last {lines} line(s):)\n{tail}"
+
+
 def raise_failure(reply: dict, label: str, stdout: str, box) -> None:
     kind = reply.get("kind")
     message = str(reply.get("message", ""))[:800]
     module = label.split(".")[0]
     quoted = ""
     if stdout.strip():
-        text = stdout.strip()
-        if len(text) > QUOTED_OUTPUT_CHARS:
-            text = "..." + text[-QUOTED_OUTPUT_CHARS:]
-        quoted = f"\n  (it printed: {text})"
+        quoted = quote_output(stdout)
     if kind == "not_implemented":
         where = str(reply.get("where") or label.split(".", 1)[1])
         called = label.split(".", 1)[1]

@@ -148,16 +148,28 @@ def validate_gradescope(data) -> list[str]:
     return problems
 
 
+def same_feedback(test: dict, previous: dict | None) -> bool:
+    """Whether ``test`` failed with the very feedback of ``previous``, a test of the same module."""
+    return (previous is not None and previous.get("status") != "passed" and test.get("status") != "passed"
+            and str(test.get("name", "")).split(":")[0] == str(previous.get("name", "")).split(":")[0]
+            and bool(test.get("output")) and test.get("output") == previous.get("output"))
+
+
 def feedback_text(gradescope: dict, title: str = "") -> str:
     """A plain-text report for the student (what --out writes next to the JSON)."""
     lines = [title] if title else []
+    if gradescope.get("output"):  # what was graded, and the totals, first
+        lines.extend([gradescope["output"], ""])
+    previous = None
     for test in gradescope["tests"]:
         mark = "PASS" if test["status"] == "passed" else "FAIL"
         lines.append(f"{mark}  {_fmt(test['score'])}/{_fmt(test['max_score'])}  {test['name']}")
         if test["status"] != "passed" and test["output"]:
-            lines.extend("      " + line for line in test["output"].splitlines())
-    lines.append("")
-    lines.append(gradescope["output"])
+            if same_feedback(test, previous):
+                lines.append("      (the same as above)")
+            else:
+                lines.extend("      " + line for line in test["output"].splitlines())
+        previous = test
     return "\n".join(lines) + "\n"
 
 

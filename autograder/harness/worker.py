@@ -89,21 +89,39 @@ def _load_protocol():
 
 
 class CappedWriter:
-    """A text stream keeping the first MAX_CAPTURED_CHARS characters and counting the rest."""
+    """A text stream keeping the start and the end of what was written, MAX_CAPTURED_CHARS in all.
+
+    The first quarter is kept from the start, the rest is a rolling window on
+    the end: the feedback quotes a print flood's LAST lines (where the code
+    was when it failed), and ``getvalue`` marks the cut in the middle.
+    """
+
+    HEAD = MAX_CAPTURED_CHARS // 4
+    TAIL = MAX_CAPTURED_CHARS - HEAD
 
     def __init__(self) -> None:
-        self.parts: list[str] = []
-        self.kept = 0
+        self.head: list[str] = []
+        self.head_kept = 0
+        self.tail: list[str] = []
+        self.tail_kept = 0
         self.dropped = 0
 
     def write(self, text) -> int:
         text = str(text)
-        room = MAX_CAPTURED_CHARS - self.kept
+        written = len(text)
+        room = self.HEAD - self.head_kept
         if room > 0:
-            self.parts.append(text[:room])
-            self.kept += min(room, len(text))
-        self.dropped += max(0, len(text) - max(room, 0))
-        return len(text)
+            self.head.append(text[:room])
+            self.head_kept += min(room, len(text))
+            text = text[room:]
+        if text:
+            self.tail.append(text)
+            self.tail_kept += len(text)
+            if self.tail_kept > 2 * self.TAIL:  # trim now and then, not on every write
+                joined = "".join(self.tail)
+                self.dropped += len(joined) - self.TAIL
+                self.tail, self.tail_kept = [joined[-self.TAIL:]], self.TAIL
+        return written
 
     def flush(self) -> None:
         pass
@@ -112,7 +130,15 @@ class CappedWriter:
         return False
 
     def getvalue(self) -> str:
-        return "".join(self.parts)
+        tail = "".join(self.tail)
+        if len(tail) > self.TAIL:
+            self.dropped += len(tail) - self.TAIL
+            tail = tail[-self.TAIL:]
+            self.tail, self.tail_kept = [tail], len(tail)
+        if not self.dropped:
+            return "".join(self.head) + tail
+        cut = f"\n[... {self.dropped} characters of output cut here ...]\n"
+        return "".join(self.head) + cut + tail
 
 
 class Worker:
