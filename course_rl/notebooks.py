@@ -394,6 +394,36 @@ def collect_module_source(module: str, history) -> str:
     return "\n\n".join(latest[k].rstrip() for k in keys) + "\n"
 
 
+def _cell_spans(source: str) -> list[tuple[int, int, str]]:
+    """(first line, last line, cell label) of each marked cell in a collected module source."""
+    spans: list[tuple[int, int, str]] = []
+    lines = source.splitlines()
+    for number, line in enumerate(lines, 1):
+        match = _MARKER_RE.match(line)
+        if match:
+            if spans:
+                spans[-1] = (spans[-1][0], number - 1, spans[-1][2])
+            spans.append((number, len(lines), match["what"]))
+    return spans
+
+
+def _in_notebook_words(text: str, module: str, folder: str, source: str) -> str:
+    """The check's report with the temp file named as what it is: cells of this notebook."""
+    spans = _cell_spans(source)
+
+    def cell_line(match: re.Match) -> str:
+        line = int(match.group(2))
+        for first, last, label in spans:
+            if first <= line <= last:
+                return f"the cell '{label}', line {line - first + 1}"
+        return match.group(0)
+
+    text = text.replace(f"{folder}/{module}.py", "this notebook's code")
+    text = re.sub(rf"\b({re.escape(module)}\.py has a syntax error at) line (\d+)",
+                  lambda m: "the code has a syntax error in " + cell_line(m), text)
+    return re.sub(rf"\b({re.escape(module)}\.py),? (?:at )?line (\d+)", cell_line, text)
+
+
 def check_notebook_code(module: str, history, *, stream=None) -> bool:
     """Grade the notebook's code for ``module`` with the public tests; print the report; True if all pass.
 
@@ -408,9 +438,9 @@ def check_notebook_code(module: str, history, *, stream=None) -> bool:
             [sys.executable, "-m", "course_rl.cli", "check", module, "--path", folder],
             capture_output=True, text=True, cwd=str(PROJECT_ROOT),
         )
-    stream.write(result.stdout)
-    if result.returncode not in (0, 1) or (result.returncode and not result.stdout.strip()):
-        stream.write(result.stderr)
+        stream.write(_in_notebook_words(result.stdout, module, folder, source))
+        if result.returncode not in (0, 1) or (result.returncode and not result.stdout.strip()):
+            stream.write(_in_notebook_words(result.stderr, module, folder, source))
     if result.returncode == 0:
         stream.write(f"\nAll public tests of {module} pass on the code of this notebook.\n")
     else:
