@@ -3,7 +3,7 @@
 >>> from course_rl import envs
 >>> envs.names()                                   # the catalog
 >>> mdp = envs.make_mdp("CliffWalking-v0")         # the model (TabularMDP)
->>> mdp, policy = envs.policy_evaluation_example()  # the lecture's running example
+>>> mdp, policy = envs.policy_evaluation_example()  # a reconstruction of the lecture's example
 >>> import gymnasium as gym
 >>> env = gym.make("course_rl/CliffWalking-v0")     # TimeLimit(TabularEnv), after `import course_rl.envs`
 
@@ -17,7 +17,10 @@ Each entry's builder docstring is its full specification (description,
 states, actions, dynamics, rewards, start, episode end, source): see
 ``describe(name)`` or ``course-rl envs NAME``.  Families, one module each:
 
-* ``lecture``        PolicyEvaluation-v0, Commute-v0 (designed for the course);
+* ``lecture``        PolicyEvaluation-v0 (a reconstruction of the lecture's
+                     example), LectureCommute-v0 and TwoRoutes-v0 (the
+                     lecture's commute and routes), Commute-v0 (a commute
+                     with jams, designed for the course);
 * ``sutton_barto``   Gridworld5x5-v0 (Ex. 3.5), Gridworld4x4-v0 (Ex. 4.1),
                      RandomWalk-v0 (Ex. 6.2), CliffWalking-v0 (Ex. 6.6);
 * ``frozen_lake``    FrozenLake4x4-v0, FrozenLake8x8-v0 (Gymnasium's tables);
@@ -33,7 +36,7 @@ from typing import Any, Callable
 
 from course_rl.envs.ascii_grid import gridworld_from_ascii
 from course_rl.envs.frozen_lake import frozen_lake_4x4, frozen_lake_8x8
-from course_rl.envs.lecture import commute, policy_evaluation, policy_evaluation_example
+from course_rl.envs.lecture import commute, lecture_commute, policy_evaluation, policy_evaluation_example, two_routes
 from course_rl.envs.sutton_barto import cliff_walking, gridworld_4x4, gridworld_5x5, random_walk
 from course_rl.mdp import TabularMDP
 
@@ -59,6 +62,8 @@ _CATALOG: dict[str, _Entry] = {
     "RandomWalk-v0": _Entry(random_walk, 100),
     "CliffWalking-v0": _Entry(cliff_walking, 1000),
     "Commute-v0": _Entry(commute, 100),
+    "LectureCommute-v0": _Entry(lecture_commute, 10),
+    "TwoRoutes-v0": _Entry(two_routes, 10),
     "FrozenLake4x4-v0": _Entry(frozen_lake_4x4, 100),
     "FrozenLake8x8-v0": _Entry(frozen_lake_8x8, 200),
 }

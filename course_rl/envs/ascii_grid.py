@@ -1,8 +1,9 @@
 """Grid worlds from an ASCII map: the one place where grid dynamics are written.
 
-Every grid entry of the catalog that has ordinary grid moves (the lecture's
-policy-evaluation example, Sutton & Barto's 5x5 and 4x4 grid worlds) is built
-here, and instructors can build their own with :func:`gridworld_from_ascii`.
+Every grid entry of the catalog that has ordinary grid moves (our
+reconstruction of the lecture's policy-evaluation example, Sutton & Barto's
+5x5 and 4x4 grid worlds) is built here, and instructors can build their own
+with :func:`gridworld_from_ascii`.
 """
 
 from __future__ import annotations

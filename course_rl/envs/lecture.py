@@ -1,4 +1,19 @@
-"""The lecture's own examples: the policy-evaluation grid world and the commute."""
+"""The lecture's examples as models: the policy-evaluation grid world, the commutes, the two routes.
+
+What is the lecture's and what is ours, entry by entry:
+
+* ``PolicyEvaluation-v0``: a *reconstruction* of the lecture's "Policy
+  evaluation: example" (gamma = 0.9).  The lecture's figure is not in its
+  text; the grid, dynamics, rewards and policy are ours, after Russell &
+  Norvig's 4x3 world.
+* ``LectureCommute-v0``: the lecture's credit-assignment commute ("MC
+  inefficiency"), with the lecture's four routes and times.
+* ``TwoRoutes-v0``: the lecture's exploration example ("Exploration
+  policies"): its observed times and route 1's expected time are the
+  lecture's; the two distributions are ours (documented there).
+* ``Commute-v0``: a commute with traffic jams, designed for this course (not
+  in the lecture).
+"""
 
 from __future__ import annotations
 
@@ -27,11 +42,13 @@ POLICY_EVALUATION_EPSILON = 0.4
 
 
 def policy_evaluation(*, gamma: float = 0.9, slip: float = 0.2) -> TabularMDP:
-    """The lecture's policy-evaluation example: a 3x4 grid world with a goal and a pit.
+    """A reconstruction of the lecture's policy-evaluation example: a 3x4 grid, a goal and a pit.
 
     ## Description
-    A robot walks on a 3x4 grid (Russell & Norvig's 4x3 world, drawn with the
-    goal top right)::
+    The lecture's slides "Policy evaluation: example" (gamma = 0.9) show a
+    grid world in a figure that its text does not contain.  This is a
+    reconstruction of that example, not a copy: Russell & Norvig's 4x3 world,
+    drawn with the goal top right, and a policy of our choosing::
 
         . . . G        G  goal  +1, terminal
         . # . H        H  pit   -1, terminal
@@ -60,7 +77,7 @@ def policy_evaluation(*, gamma: float = 0.9, slip: float = 0.2) -> TabularMDP:
 
     ## Start, episode end, discount
     Start in S (bottom left).  The episode ends on entering G or H.
-    ``gamma = 0.9``.  Time limit (gymnasium.make): 100 steps.
+    ``gamma = 0.9`` (the lecture's).  Time limit (gymnasium.make): 100 steps.
 
     ## The policy to evaluate
     ``pi(a|s) = 0.7`` for the arrow below and ``0.1`` for each other action::
@@ -69,12 +86,21 @@ def policy_evaluation(*, gamma: float = 0.9, slip: float = 0.2) -> TabularMDP:
         ↑ # ↑ H
         ↑ → ↑ ←
 
-    It takes the risky route up the third column, next to the pit; it is not
-    optimal, which leaves policy improvement something to do.
+    From S its arrows lead up the left column and along the top row to G,
+    away from the pit.  The greedy policy of V* (value iteration) agrees with
+    every arrow but one: in the bottom row's second cell (row 2, column 1)
+    it goes ← (back to the left column) where the arrow goes → (towards the
+    third column, whose way up passes the pit).  The policy falls short of
+    optimal mainly because it follows its arrows with probability 0.7 only:
+    V_pi(S) = 0.327, while the arrows followed always give 0.544 and the
+    optimum is V*(S) = 0.545 (tests/test_content_claims.py computes these).
+    So policy improvement has something to do.
 
     ## Source
-    Designed for this course after Russell & Norvig, *AI: A Modern
-    Approach*, Fig. 17.1 (the 4x3 world), and Sutton & Barto (2018) Ch. 4.
+    A reconstruction for this course of the lecture's example (whose figure
+    we do not have; its text gives gamma = 0.9), after Russell & Norvig,
+    *AI: A Modern Approach*, Fig. 17.1 (the 4x3 world), and Sutton & Barto
+    (2018) Ch. 4.
     """
     return gridworld_from_ascii(
         POLICY_EVALUATION_MAP, slip=slip, step_reward=0.0, goal_reward=1.0, pit_reward=-1.0,
@@ -83,7 +109,7 @@ def policy_evaluation(*, gamma: float = 0.9, slip: float = 0.2) -> TabularMDP:
 
 
 def policy_evaluation_example(*, gamma: float = 0.9, slip: float = 0.2) -> tuple[TabularMDP, np.ndarray]:
-    """``(mdp, policy)``: the lecture's policy-evaluation grid world and the policy it evaluates.
+    """``(mdp, policy)``: our reconstruction of the lecture's policy-evaluation example and its policy.
 
     ``policy`` is (S, A) with ``pi(arrow|s) = 0.7`` and ``0.1`` for each other
     action; see ``policy_evaluation`` for the MDP and the arrows.
@@ -103,20 +129,22 @@ COMMUTE_STATES = ("home (morning)", "highway jam (morning)", "work", "highway ja
 
 
 def commute() -> TabularMDP:
-    """The lecture's commute: to work and back, routes with random travel times.
+    """A commute with traffic jams: highway or back roads, wait or exit (beyond the lecture).
 
     ## Description
-    Every day you drive to work and back home.  Each way you choose the
-    highway (usually fast, sometimes jammed) or the back roads (slow and
-    reliable); stuck in a jam you choose to wait it out or to take the exit
-    to the back roads.  The reward is minus the minutes driven, so the return
-    of a day ``R(xi) = -(total commute time)``.
+    Designed for this course; not the lecture's commute (that one is
+    ``LectureCommute-v0``).  This one adds random travel times and a choice
+    in the middle of a leg.  Every day you drive to work and back home.
+    Each way you choose the highway (usually fast, sometimes jammed) or the
+    back roads (slow and reliable); stuck in a jam you choose to wait it out
+    or to take the exit to the back roads.  The reward is minus the minutes
+    driven, so the return of a day ``R(xi) = -(total commute time)``.
 
-    It is the credit-assignment example: a bad day (a long total time) is
-    only known at the end; Monte Carlo credits every choice of the day with
-    the whole day's return, while TD credits each leg with its own time plus
-    the current estimate of the rest (compare Sutton & Barto, Example 6.1,
-    *Driving Home*).
+    Like the lecture's commute it is a credit-assignment example: a bad day
+    (a long total time) is only known at the end; Monte Carlo credits every
+    choice of the day with the whole day's return, while TD credits each leg
+    with its own time plus the current estimate of the rest (compare Sutton
+    & Barto, Example 6.1, *Driving Home*).
 
     ## States
     ``0 home (morning)``, ``1 highway jam (morning)``, ``2 work``,
@@ -153,7 +181,7 @@ def commute() -> TabularMDP:
     day with probability 1.  Time limit (gymnasium.make): 100 steps.
 
     ## Source
-    Designed for this course.
+    Designed for this course (after Sutton & Barto, Example 6.1).
     """
     n_states, n_actions = 5, 2
     P = np.zeros((n_states, n_actions, n_states))
@@ -185,4 +213,154 @@ def commute() -> TabularMDP:
         P, R, 1.0, terminal, initial, outcome_rewards=rewards, state_names=COMMUTE_STATES,
         action_names=("highway / wait", "back roads / exit"), action_arrows=("H", "B"),
         name="Commute-v0",
+    )
+
+
+# ---------------------------------------------------------------- the lecture's commute
+LECTURE_HOME_AM, LECTURE_WORK, LECTURE_HOME_PM = range(3)
+#: Minutes of each route, the lecture's: (state, action) -> (route number, minutes).
+LECTURE_ROUTES = {
+    (LECTURE_HOME_AM, 0): (1, 40), (LECTURE_HOME_AM, 1): (3, 30),
+    (LECTURE_WORK, 0): (2, 10), (LECTURE_WORK, 1): (4, 30),
+}
+
+
+def lecture_commute() -> TabularMDP:
+    """The lecture's commute: route 1 or 3 to work, route 2 or 4 home, with the lecture's times.
+
+    ## Description
+    The lecture's credit-assignment example (slide "MC inefficiency"):
+
+        Day 1: I take route 1 to work - 40 minutes; I take route 2 home - 10 minutes.
+        Day 2: I take route 3 to work - 30 minutes; I take route 4 home - 30 minutes.
+        Which route should I take to work?
+        Route 1 -> 50-minute daily commute, route 3 -> 60-minute; is route 1 better?
+
+    The lecture gives one time per route; here each route always takes that
+    time (nothing random but the policy).  The reward is minus the minutes,
+    so a day's return ``R(xi) = -(total commute time)``.  Route 3 is the
+    better way to work (30 < 40 minutes) and route 2 the better way home:
+    the best day is route 3 then route 2, 40 minutes.
+
+    Judged by whole days, the way Monte Carlo credits the morning choice
+    with the day's return, the lecture's two days rank route 1 first (-50
+    against -60): its day was short because of the route home that followed
+    it.  TD credits the morning leg with its own time plus the value of
+    arriving at work, which both days share: with V(work) from the two
+    evenings, (-10 - 30) / 2 = -20, route 1 gets -40 - 20 = -60 and route 3
+    -30 - 20 = -50, the values Q_pi(home, .) of the policy that picks
+    either route with probability 1/2 (tests/test_content_claims.py
+    computes these).  Monte Carlo gets there too, but only by averaging
+    over many days.
+
+    ## States
+    ``0 home (morning)``, ``1 work``, ``2 home (evening)`` (terminal).
+
+    ## Actions
+    Two; what they mean depends on the state: at home in the morning
+    ``0`` is route 1 and ``1`` route 3 (to work); at work ``0`` is route 2
+    and ``1`` route 4 (home).
+
+    ## Dynamics and rewards (reward = -minutes)
+    Deterministic: route 1 to work, -40; route 3 to work, -30; route 2
+    home, -10; route 4 home, -30.
+
+    ## Start, episode end, discount
+    Start at home in the morning; the episode (a day) ends on arriving home
+    in the evening, after exactly two steps.  ``gamma = 1`` (minutes add
+    up; the lecture's return has 0 <= gamma < 1, but an episode of two
+    steps has a finite return without discounting).  Time limit
+    (gymnasium.make): 10 steps.
+
+    ## Source
+    The lecture, slide "MC inefficiency" (routes and minutes); the model
+    around them (deterministic times, one day per episode) is ours.
+    """
+    P = np.zeros((3, 2, 3))
+    rewards = np.zeros((3, 2, 3))
+    for (s, a), (_, minutes) in LECTURE_ROUTES.items():
+        s_next = LECTURE_WORK if s == LECTURE_HOME_AM else LECTURE_HOME_PM
+        P[s, a, s_next] = 1.0
+        rewards[s, a, s_next] = -float(minutes)
+    P[LECTURE_HOME_PM, :, LECTURE_HOME_PM] = 1.0  # terminal: absorbing, zero reward
+    R = (P * rewards).sum(axis=2)
+    return TabularMDP(
+        P, R, 1.0, terminal=[False, False, True], initial=[1.0, 0.0, 0.0], outcome_rewards=rewards,
+        state_names=("home (morning)", "work", "home (evening)"),
+        action_names=("A: route 1 / route 2", "B: route 3 / route 4"), action_arrows=("A", "B"),
+        name="LectureCommute-v0",
+    )
+
+
+# ---------------------------------------------------------------- the lecture's two routes
+#: The lecture's observations ("Exploration policies"): three times per route, in minutes.
+LECTURE_ROUTE_OBSERVATIONS = ((40.0, 20.0, 30.0), (30.0, 25.0, 40.0))
+#: The arrival times the routes can take, in minutes: one terminal state each.
+ROUTE_MINUTES = (20.0, 25.0, 30.0, 40.0)
+#: p(minutes | route), over ROUTE_MINUTES.  Route 1: the lecture's three times, equally likely
+#: (expected 30 minutes, as the lecture supposes).  Route 2: ours (expected 26 minutes).
+ROUTE_PROBABILITIES = ((1 / 3, 0.0, 1 / 3, 1 / 3), (0.3, 0.4, 0.2, 0.1))
+
+
+def two_routes() -> TabularMDP:
+    """The lecture's exploration example: two routes to work, each drive one episode.
+
+    ## Description
+    The lecture's example (slide "Exploration policies"):
+
+        I tried route 1: {40, 20, 30}; route 2: {30, 25, 40}.
+        Suppose route 1 really has expected time 30min, should you commit to it forever?
+
+    A two-armed bandit: each episode is one drive to work by route 1 or
+    route 2; the reward is minus the minutes.  The lecture gives the
+    observations and route 1's expected time, not the distributions; ours:
+
+    =======  ==============================================  ========
+    route    minutes: probability                            expected
+    =======  ==============================================  ========
+    1        20: 1/3, 30: 1/3, 40: 1/3                       30
+    2        20: 0.3, 25: 0.4, 30: 0.2, 40: 0.1              26
+    =======  ==============================================  ========
+
+    Route 1 takes the lecture's three times, equally likely, so its mean is
+    the lecture's 30 minutes.  Route 2 is chosen so that the answer to the
+    lecture's question is no: it is the faster route (4 minutes a day on
+    average) although its first three drives, the lecture's, averaged 31.7
+    minutes, so an agent that trusts its sample means commits to route 1
+    (``course-rl demo exploration`` starts from those observations).  Each
+    of the lecture's times is one route 2 can take.
+
+    ## States
+    ``0 home``; ``1..4`` arrived after 20, 25, 30 or 40 minutes (terminal).
+
+    ## Actions
+    ``0 route 1``, ``1 route 2``.
+
+    ## Dynamics and rewards (reward = -minutes)
+    From home, route r reaches "arrived after m minutes" with the
+    probability of the table, reward -m.
+
+    ## Start, episode end, discount
+    Start at home; the episode ends after the one drive.  ``gamma = 1``
+    (one step: nothing to discount).  Time limit (gymnasium.make): 10 steps.
+
+    ## Source
+    The lecture, slide "Exploration policies" (observed times, route 1's
+    mean); route 2's distribution is ours.
+    """
+    n_states = 1 + len(ROUTE_MINUTES)
+    P = np.zeros((n_states, 2, n_states))
+    rewards = np.zeros((n_states, 2, n_states))
+    for a, probabilities in enumerate(ROUTE_PROBABILITIES):
+        for index, (minutes, prob) in enumerate(zip(ROUTE_MINUTES, probabilities)):
+            P[0, a, 1 + index] = prob
+            rewards[0, a, 1 + index] = -minutes
+    for s in range(1, n_states):
+        P[s, :, s] = 1.0  # terminal: absorbing, zero reward
+    R = (P * rewards).sum(axis=2)
+    return TabularMDP(
+        P, R, 1.0, terminal=[False] + [True] * len(ROUTE_MINUTES), initial=[1.0] + [0.0] * len(ROUTE_MINUTES),
+        outcome_rewards=rewards,
+        state_names=("home",) + tuple(f"arrived after {m:g} min" for m in ROUTE_MINUTES),
+        action_names=("route 1", "route 2"), action_arrows=("1", "2"), name="TwoRoutes-v0",
     )
