@@ -110,7 +110,10 @@ CATALOG: dict[str, Mistake] = {
     "baseline_added": Mistake("a baseline added instead of subtracted", "the weight is Psi_t - b."),
     "baseline_ignored": Mistake("the baseline ignored", "subtract b from every Psi_t."),
     "gamma_t_factor": Mistake(
-        "gamma^t factor added", "the lecture's estimate has no gamma^t in front: g = sum_t (Psi_t - b) grad log pi."),
+        "gamma^t factor added",
+        "this exercise asks for the form with no gamma^t in front: g = sum_t (Psi_t - b) grad log pi(a_t|s_t). "
+        "(With reward-to-go, gamma^t (R_>=t - b) is the unbiased form for gamma < 1, a valid choice elsewhere, "
+        "but not the one asked here.)"),
     "descent_instead_of_ascent": Mistake("descent instead of ascent", "REINFORCE maximises J: theta += learning_rate * g."),
     "global_rng": Mistake(
         "the global random generator used",
