@@ -60,7 +60,7 @@ from course_rl.envs import make_mdp, policy_evaluation_example
 def show(*blocks):
     print("\\n".join(textviz.side_by_side(blocks)))
 
-mdp, policy = policy_evaluation_example()   # the lecture's example, gamma = 0.9
+mdp, policy = policy_evaluation_example()   # a reconstruction of the lecture's example, gamma = 0.9
 show(textviz.layout_grid(mdp, "The grid world"), textviz.policy_grid(mdp, policy, "The policy pi"))""",
     "mc": """\
 import gymnasium as gym
@@ -100,8 +100,8 @@ import gymnasium as gym
 import course_rl.envs  # registers the course_rl/ environments
 from course_rl.envs import make_mdp
 
-mdp = make_mdp("Commute-v0")        # the lecture's commute: reward = -minutes
-env = gym.make("course_rl/Commute-v0")
+mdp = make_mdp("LectureCommute-v0")   # the lecture's commute: routes 1/3 to work, 2/4 home; reward = -minutes
+env = gym.make("course_rl/LectureCommute-v0")
 env.reset(seed=0)
 rng = np.random.default_rng([0, 1])""",
 }
@@ -113,7 +113,7 @@ V1 = bellman_expectation_backup(mdp, policy, np.zeros(mdp.n_states))
 show(textviz.value_grid(mdp, V1, "V_1: one sweep from V_0 = 0"))""",
     "policy_evaluation": """\
 V_pi = policy_evaluation(mdp, policy)
-show(textviz.value_grid(mdp, V_pi, "V_pi of the lecture's policy"))""",
+show(textviz.value_grid(mdp, V_pi, "V_pi of the example's policy"))""",
     "q_from_v": """\
 Q0 = q_from_v(mdp, np.zeros(mdp.n_states))   # with V = 0, Q(s, a) = r(s, a)
 print(np.round(Q0, 3))""",
@@ -171,8 +171,9 @@ print(softmax_policy(np.array([[0.0, 1.0, 1000.0], [0.0, 0.0, 0.0]])))   # no ov
     "log_policy_gradient": """\
 print(log_policy_gradient(np.zeros((2, 3)), 0, 2))   # row 0: 1[b = a] - 1/3""",
     "reinforce_gradient": """\
-g = reinforce_gradient(np.zeros((mdp.n_states, mdp.n_actions)), np.array([0, 2]), np.array([0, 1]),
-                       np.array([-20.0, -30.0]), 1.0)
+# The lecture's day 1: route 1 to work (40 minutes), route 2 home (10 minutes).
+g = reinforce_gradient(np.zeros((mdp.n_states, mdp.n_actions)), np.array([0, 1]), np.array([0, 0]),
+                       np.array([-40.0, -10.0]), 1.0)
 print(g)""",
     "reinforce": """\
 theta, returns = reinforce(env, 1.0, 0.001, 300, rng)
@@ -212,7 +213,7 @@ plt.legend(); plt.title("Online returns on the cliff (epsilon 0.1, alpha 0.5)");
 import matplotlib.pyplot as plt
 window = 20
 plt.plot(np.convolve(returns, np.ones(window) / window, mode="valid"))
-plt.xlabel("episode"); plt.ylabel("return (moving average)"); plt.title("Your REINFORCE on the commute")
+plt.xlabel("episode"); plt.ylabel("return (moving average)"); plt.title("Your REINFORCE on the lecture's commute")
 plt.show()
 print(np.round(softmax_policy(theta), 2))""",
 }

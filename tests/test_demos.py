@@ -254,7 +254,7 @@ def test_env_option_rejects_unknown_ids(capsys):
 
 
 @pytest.mark.parametrize("argv, fragment", [
-    (["exploration", "--env", "FrozenLake4x4-v0"], "does not take --env: it runs on its own 5-armed bandit"),
+    (["exploration", "--env", "FrozenLake4x4-v0"], "does not take --env: it runs on the lecture's two routes"),
     # Gridworld5x5 (S&B 3.5) has no terminal states: its episodes end only at the time limit.
     (["cliff", "--env", "Gridworld5x5-v0"], "needs an episodic model (terminal states)"),
     (["reinforce", "--env", "Gridworld5x5-v0"], "needs an episodic model (terminal states)"),

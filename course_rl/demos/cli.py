@@ -8,7 +8,7 @@ line, an option it has no use for):
   --env ID        a catalog environment (``course-rl envs`` lists them); see below
   --method M      which methods to show (policy-evaluation: dp|mc|td|all)
   --gamma G       discount in [0, 1]
-  --episodes N    episodes per run (or pulls, for the bandit)
+  --episodes N    episodes per run (drives, for exploration's two routes)
   --alpha A       step size in (0, 1]
   --runs N        independent runs to average over
   --seed S        seed of the env (env.reset(seed=S)) and of the agent's rng
@@ -28,7 +28,7 @@ Where ``--env`` makes sense (each demo's docstring says more):
   policy-iteration
   mc-vs-td           episodic models where the uniform random policy ends
   cliff, reinforce   episodic models (terminal states)
-  exploration        none: its problem is a bandit, not a catalog MDP
+  exploration        none: it runs on the lecture's two routes (TwoRoutes-v0)
 
 ``--step`` pauses after each sweep or iteration (policy-evaluation,
 value-iteration, policy-iteration) or batch of episodes (policy-evaluation's
@@ -47,12 +47,12 @@ from course_rl import impl
 #: demo name -> (module, one-line summary), in teaching order.
 DEMOS: dict[str, tuple[str, str]] = {
     "policy-evaluation": ("course_rl.demos.policy_evaluation",
-                          "V_pi of the lecture's example by DP, MC and TD(0)"),
+                          "V_pi by DP, MC and TD(0), the lecture's example (reconstructed)"),
     "value-iteration": ("course_rl.demos.value_iteration", "values and greedy policy, iteration by iteration"),
     "policy-iteration": ("course_rl.demos.policy_iteration", "evaluate, improve, until the policy is stable"),
     "mc-vs-td": ("course_rl.demos.mc_vs_td", "RMS error vs episodes, random walk (S&B Ex. 6.2)"),
     "cliff": ("course_rl.demos.cliff", "Q-learning vs SARSA, cliff walking (S&B Ex. 6.6)"),
-    "exploration": ("course_rl.demos.exploration", "epsilon-greedy vs Boltzmann on a bandit"),
+    "exploration": ("course_rl.demos.exploration", "epsilon-greedy vs Boltzmann, the lecture's two routes"),
     "reinforce": ("course_rl.demos.reinforce", "REINFORCE, with/without reward-to-go, baseline"),
 }
 

@@ -1,19 +1,33 @@
-"""``course-rl demo exploration``: epsilon-greedy vs Boltzmann exploration on a Bernoulli bandit.
+"""``course-rl demo exploration``: epsilon-greedy vs Boltzmann on the lecture's two routes.
 
-A 5-armed bandit as a one-step episodic MDP (``bandit_mdp``): from the start
-state, arm a pays 1 with probability ``ARM_PROBABILITIES[a]`` (entering a
-terminal "win" state) and 0 otherwise (a terminal "lose" state).  Each pull is
-one episode: ``env.reset()``, an action chosen by the loaded implementation's
-``epsilon_greedy(Q[start], epsilon, rng)`` or ``boltzmann(Q[start], beta, rng)``,
-``env.step``, then its ``q_learning_update`` with ``terminated=True`` (so the
-target is the reward alone: Q(a) += alpha (r - Q(a))).  Q starts at 0, so a
-greedy agent sticks to the first arm that pays.  Shown: reward per pull and the
-share of pulls of the best arm, averaged over runs.  ``--step`` pauses after each
-rule (one batch of ``--runs`` runs).
+The lecture's exploration example ("Exploration policies"): "I tried route 1:
+{40, 20, 30}; route 2: {30, 25, 40}.  Suppose route 1 really has expected time
+30min, should you commit to it forever?"  The model is ``TwoRoutes-v0``
+(``course_rl.envs.lecture.two_routes``; ``course-rl envs TwoRoutes-v0``): each
+drive to work is a one-step episode by route 1 or route 2, reward = -minutes.
+The lecture gives the six observed times and route 1's mean; the distributions
+are ours: route 1 takes 20, 30 or 40 minutes, equally likely (mean 30, as the
+lecture supposes); route 2 takes 20, 25, 30 or 40 minutes with probabilities
+0.3, 0.4, 0.2, 0.1 (mean 26).  So route 2 is in fact faster, although the
+lecture's three drives on it averaged 31.7 minutes.
 
-No ``--env``: the question here is how each rule spreads its pulls over arms
-whose payoffs it must learn; on a catalog MDP the comparison would mix in
-credit assignment over many steps, and a bandit is not in the catalog.
+Each run starts where the lecture stands: Q(route) is the mean of the lecture's
+three times (-30 and -31.7), each route counted as tried 3 times.  Each drive:
+``env.reset()``, a route chosen by the loaded implementation's
+``epsilon_greedy(Q[home], epsilon, rng)`` or ``boltzmann(Q[home], beta, rng)``,
+``env.step``, then its ``q_learning_update`` with ``terminated=True`` (the
+target is the reward alone) and step size 1/N(route): Q(route) stays the
+sample mean of all the times seen on that route, the lecture's empirical mean.
+Greedy (epsilon 0) then commits to route 1 for as long as route 1's mean stays
+below 31.7 minutes, in many runs for good.  Shown: minutes per drive, the share
+of drives on route 2 at the end, and the share of runs that never took
+route 2 again (committed to route 1 for ever), averaged over runs.  ``--step``
+pauses after each rule (one batch of ``--runs`` runs).
+
+No ``--env`` and no ``--alpha``: the question here is how each rule spreads its
+drives over routes whose times it must learn, from the lecture's starting
+point, with the lecture's sample means; on a multi-step catalog MDP the
+comparison would mix in credit assignment over many steps.
 """
 
 from __future__ import annotations
@@ -22,77 +36,71 @@ import numpy as np
 
 from course_rl import textviz
 from course_rl.demos.common import agent_rng, make_env
-from course_rl.mdp import TabularMDP
+from course_rl.envs.lecture import LECTURE_ROUTE_OBSERVATIONS, ROUTE_MINUTES, ROUTE_PROBABILITIES, two_routes
 
-OPTIONS = ("impl", "episodes", "alpha", "runs", "seed", "step", "plot")
+OPTIONS = ("impl", "episodes", "runs", "seed", "step", "plot")
 #: Why there is no --env (the CLI's one-line refusal says it).
-NO_ENV = ("it runs on its own 5-armed bandit, where each pull is a one-step episode and the share of pulls "
-          "of the best arm measures exploration")
-DEFAULTS = {"episodes": 500, "alpha": 0.1, "runs": 50, "seed": 0}
+NO_ENV = ("it runs on the lecture's two routes (TwoRoutes-v0), where each drive is a one-step episode and the "
+          "share of drives on the faster route measures exploration")
+DEFAULTS = {"episodes": 500, "runs": 50, "seed": 0}
 LIMITS = {"episodes": 100_000, "runs": 10_000}
-ARM_PROBABILITIES = (0.3, 0.4, 0.5, 0.6, 0.8)
 SETTINGS = (("epsilon_greedy", 0.0), ("epsilon_greedy", 0.01), ("epsilon_greedy", 0.1), ("epsilon_greedy", 0.3),
-            ("boltzmann", 1.0), ("boltzmann", 5.0), ("boltzmann", 20.0))
-
-
-def bandit_mdp(probabilities=ARM_PROBABILITIES) -> TabularMDP:
-    """State 0 start; 1 win (terminal, entered with reward 1); 2 lose (terminal, reward 0)."""
-    k = len(probabilities)
-    P = np.zeros((3, k, 3))
-    outcome = np.zeros((3, k, 3))
-    for a, p in enumerate(probabilities):
-        P[0, a, 1], P[0, a, 2] = p, 1 - p
-        outcome[0, a, 1] = 1.0
-    P[1, :, 1] = 1.0
-    P[2, :, 2] = 1.0
-    R = (P * outcome).sum(axis=2)
-    return TabularMDP(P, R, 1.0, terminal=[False, True, True], initial=[1.0, 0.0, 0.0], outcome_rewards=outcome,
-                      state_names=("start", "win", "lose"), action_names=tuple(f"arm {a}" for a in range(k)),
-                      name="Bandit")
+            ("boltzmann", 0.1), ("boltzmann", 0.5), ("boltzmann", 2.0))
+#: Expected minutes of each route (from the model's tables).
+ROUTE_MEANS = tuple(float(np.dot(ROUTE_MINUTES, p)) for p in ROUTE_PROBABILITIES)
 
 
 def run(args, implementation, session) -> int:
-    mdp = bandit_mdp()
+    mdp = two_routes()
+    home = int(np.flatnonzero(mdp.initial)[0])
     q_learning = implementation.module("q_learning")
-    best = int(np.argmax(ARM_PROBABILITIES))
-    session.print(textviz.rule("Exploration: epsilon-greedy vs Boltzmann on a 5-armed Bernoulli bandit"),
+    best = int(np.argmin(ROUTE_MEANS))
+    start_Q = -np.array([np.mean(times) for times in LECTURE_ROUTE_OBSERVATIONS])
+    start_N = np.array([len(times) for times in LECTURE_ROUTE_OBSERVATIONS])
+    session.print(textviz.rule("Exploration on the lecture's two routes: epsilon-greedy vs Boltzmann"),
                   f"Implementation: {implementation.describe()}",
-                  "arms pay 1 with p = " + ", ".join(f"{p:g}" for p in ARM_PROBABILITIES),
-                  f"Q = 0 at first; Q(a) += alpha (r - Q(a)) with alpha {args.alpha:g};  "
-                  f"{args.episodes} pulls x {args.runs} runs", "")
-    rewards, optimal = {}, {}
+                  "the lecture's drives: route 1 {40, 20, 30}, route 2 {30, 25, 40} (minutes)",
+                  f"true means (TwoRoutes-v0): route 1 {ROUTE_MEANS[0]:g}, route 2 {ROUTE_MEANS[1]:g} minutes",
+                  f"start: Q = -(those means) = ({start_Q[0]:.1f}, {start_Q[1]:.1f}), N = 3; "
+                  "Q(a) += (r - Q(a)) / N(a)",
+                  f"{args.episodes} drives x {args.runs} runs", "")
+    minutes, chose_best = {}, {}
     tail = max(1, args.episodes // 5)
-    headers = ["rule", "mean reward", f"last {tail} pulls", f"best arm, last {tail}"]
+    headers = ["rule", "minutes/drive", f"last {tail}", f"route 2, last {tail}", "never tried route 2"]
     rows = []
     for index, (rule, parameter) in enumerate(SETTINGS):
-        reward = np.zeros((args.runs, args.episodes))
-        chose_best = np.zeros((args.runs, args.episodes))
+        drive = np.zeros((args.runs, args.episodes))
+        on_best = np.zeros((args.runs, args.episodes))
         for r in range(args.runs):
             session.progress(f"exploration: {rule} {parameter:g}, run {r + 1}/{args.runs}", phase=index)
             env = make_env(mdp, None, args.seed + r)
             rng = agent_rng(args.seed + r)
             select = getattr(q_learning, rule)
             Q = np.zeros((mdp.n_states, mdp.n_actions))
+            Q[home] = start_Q
+            N = start_N.copy()
             for t in range(args.episodes):
                 s, _ = env.reset()
                 a = int(select(Q[s], parameter, rng))
                 s_next, r_t, terminated, _, _ = env.step(a)
-                q_learning.q_learning_update(Q, s, a, r_t, s_next, terminated, args.alpha, 1.0)
-                reward[r, t], chose_best[r, t] = r_t, a == best
+                N[a] += 1
+                q_learning.q_learning_update(Q, s, a, r_t, s_next, terminated, 1.0 / N[a], 1.0)
+                drive[r, t], on_best[r, t] = -r_t, a == best
         key = f"{'epsilon' if rule == 'epsilon_greedy' else 'beta'} {parameter:g}"
-        rewards[key], optimal[key] = reward, chose_best
-        rows.append([key.ljust(len("epsilon 0.01")), f"{reward.mean():.3f}", f"{reward[:, -tail:].mean():.3f}",
-                     f"{100 * chose_best[:, -tail:].mean():.0f}%"])
+        minutes[key], chose_best[key] = drive, on_best
+        never = np.mean(on_best.sum(axis=1) == 0)
+        rows.append([key.ljust(len("epsilon 0.01")), f"{drive.mean():.2f}", f"{drive[:, -tail:].mean():.2f}",
+                     f"{100 * on_best[:, -tail:].mean():.0f}%", f"{100 * never:.0f}%"])
         if session.step:  # one batch: this rule's runs
-            session.print(textviz.table(headers, rows[-1:], "lrrr")[0 if index == 0 else 2:])
+            session.print(textviz.table(headers, rows[-1:], "lrrrr")[0 if index == 0 else 2:])
             session.pause("next rule")
     session.end_progress()
     if not session.step:
-        session.print(textviz.table(headers, rows, "lrrr"))
-    session.print("", f"(the best arm pays {max(ARM_PROBABILITIES):g} per pull; a uniformly random choice "
-                  f"{np.mean(ARM_PROBABILITIES):g})")
+        session.print(textviz.table(headers, rows, "lrrrr"))
+    session.print("", f"(always route 2: {ROUTE_MEANS[best]:g} minutes a drive; always route 1: "
+                  f"{ROUTE_MEANS[1 - best]:g}; beta in 1/minutes)")
     if args.plot:
         from course_rl.demos import figures
-        figures.exploration_figure(args.plot, rewards, optimal, window=max(1, args.episodes // 25), runs=args.runs)
+        figures.exploration_figure(args.plot, minutes, chose_best, window=max(1, args.episodes // 25), runs=args.runs)
         session.print(f"Wrote {args.plot}")
     return 0

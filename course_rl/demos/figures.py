@@ -95,20 +95,20 @@ def cliff_figure(path, mdp, returns, paths, window: int, ylim) -> None:
         path=p))
 
 
-def exploration_figure(path, rewards, chose_best, window: int, runs: int) -> None:
-    """Reward per pull and share of pulls of the best arm, moving average, band over runs."""
-    panels = [CurvePanel(rewards, smooth=window, band="sem", xlabel="pull", ylabel=f"reward (mean of last {window})",
-                         title="Reward per pull"),
-              CurvePanel(chose_best, smooth=window, band="sem", xlabel="pull",
-                         ylabel=f"P(best arm) (mean of last {window})", title="Share of pulls of the best arm")]
+def exploration_figure(path, minutes, chose_best, window: int, runs: int) -> None:
+    """Minutes per drive and share of drives on the faster route, moving average, band over runs."""
+    panels = [CurvePanel(minutes, smooth=window, band="sem", xlabel="drive", ylabel=f"minutes (mean of last {window})",
+                         title="Minutes per drive"),
+              CurvePanel(chose_best, smooth=window, band="sem", xlabel="drive",
+                         ylabel=f"P(route 2) (mean of last {window})", title="Share of drives on route 2 (faster)")]
     write(path, lambda p: plotting.multi_panel(
-        None, (), panels, title=f"Exploration on a 5-armed bandit ({runs} runs; band: +- 1 s.e.)", path=p))
+        None, (), panels, title=f"Exploration on the lecture's two routes ({runs} runs; band: +- 1 s.e.)", path=p))
 
 
 def reinforce_figure(path, mdp, curves, policy, policy_label: str, window: int, runs: int) -> None:
     """Learning curves of the four variants; on a grid world also the final policy of one of them.
 
-    (A model without a grid, like the commute, has state names too long for a
+    (A model without a grid, like the commutes, has state names too long for a
     strip of cells: the text output prints its policy as a table instead.)
     """
     curve = CurvePanel(curves, smooth=window, band="sem", ylabel=f"return (mean of last {window} episodes)",

@@ -1,7 +1,8 @@
-"""``course-rl demo policy-evaluation``: the lecture's example, V_pi computed three ways.
+"""``course-rl demo policy-evaluation``: a reconstruction of the lecture's example, V_pi three ways.
 
-The lecture's policy-evaluation grid world (``course_rl.envs.policy_evaluation_example``,
-gamma 0.9) and the fixed policy pi it evaluates.  Its value
+A reconstruction of the lecture's policy-evaluation example (the lecture's figure is
+not in its text; ``course_rl.envs.policy_evaluation_example``, after Russell & Norvig's
+4x3 world, gamma 0.9) and the fixed policy pi it evaluates.  Its value
 
     V_pi(s) = E_pi[ sum_t gamma^t r_t | s_0 = s ]
 
@@ -47,7 +48,7 @@ from course_rl.demos.common import (DemoError, agent_rng, check_catalog_mdp, che
                                     share_cut_by_time_limit, sweeps_to_converge, time_limit)
 
 OPTIONS = ("impl", "env", "method", "gamma", "episodes", "alpha", "seed", "step", "plot")
-#: gamma None: the model's own (0.9 for the lecture's example).
+#: gamma None: the model's own (0.9 for the reconstruction of the lecture's example).
 DEFAULTS = {"env": "PolicyEvaluation-v0", "method": "all", "gamma": None, "episodes": 1000, "alpha": 0.02, "seed": 0}
 EXAMPLE = "PolicyEvaluation-v0"
 #: Above this share of episodes cut by the time limit, a note says MC's returns are truncated.
@@ -172,7 +173,7 @@ def _print_header(session, mdp, policy, implementation, args) -> None:
     else:
         arrow_note = "arrow: the most likely action(s)"
     example = mdp.name == EXAMPLE
-    title = (f"Policy evaluation: the lecture's example, gamma = {mdp.gamma:g}" if example
+    title = (f"Policy evaluation: a reconstruction of the lecture's example, gamma = {mdp.gamma:g}" if example
              else f"Policy evaluation on {mdp.name}, gamma = {mdp.gamma:g}")
     print_header(session, title, implementation, "(choose the code with --impl solutions|exercises|DIR, "
                  "the model with --env)")

@@ -2,11 +2,20 @@
 
 The loaded implementation's ``reinforce(env, gamma, learning_rate, num_episodes, rng,
 reward_to_go, baseline)`` on a small episodic MDP (default: the lecture's commute,
-reward = -minutes), in the four combinations.  Shown: the learning curve (online
-return per episode, averaged over runs) and the final policy pi_theta =
-``softmax_policy(theta)`` of the first run.  Reward-to-go and the baseline leave
-the expected gradient alone and lower its variance, which shows as faster,
-steadier learning.
+``LectureCommute-v0``: route 1 or 3 to work, route 2 or 4 home, reward = -minutes,
+gamma 1), in the four combinations.  Shown: the learning curve (online return per
+episode, averaged over runs) and the final policy pi_theta = ``softmax_policy(theta)``
+of the first run.
+
+The lecture's REINFORCE weighs every step with the whole return R(xi); reward-to-go
+(R_>=t) and the running-mean baseline are the PPO tutorial's variance-reduction
+tricks, beyond the lecture.  The baseline leaves the expected gradient unchanged for
+every gamma.  Reward-to-go without a gamma^t factor in front (as here) leaves it
+unchanged only for gamma = 1 (the default model); on a model with gamma < 1
+(``--env FrozenLake4x4-v0``, gamma 0.99; ``--env PolicyEvaluation-v0``, gamma 0.9) its
+expectation is another direction: for this tabular softmax, each state's row of the
+exact gradient scaled by a positive factor, still an ascent direction.  Both can
+lower the variance, which can show as faster, steadier learning.
 
 ``--env ID``: any episodic catalog model (terminal states), with its own discount;
 a model without terminal states (``Gridworld5x5-v0``) is refused, since its
@@ -22,7 +31,7 @@ from course_rl import textviz
 from course_rl.demos.common import agent_rng, block_edges, block_table, episodic_mdp, fail, make_env, print_header
 
 OPTIONS = ("impl", "env", "episodes", "alpha", "runs", "seed", "step", "plot")
-DEFAULTS = {"env": "Commute-v0", "episodes": 1000, "alpha": 0.002, "runs": 5, "seed": 0}
+DEFAULTS = {"env": "LectureCommute-v0", "episodes": 1000, "alpha": 0.002, "runs": 5, "seed": 0}
 LIMITS = {"episodes": 100_000, "runs": 1000}
 VARIANTS = ((False, False), (True, False), (False, True), (True, True))
 
@@ -70,6 +79,9 @@ def run(args, implementation, session) -> int:
     session.end_progress()
     if not session.step:
         session.print("Mean return per episode (averaged over runs):", block_table("variant", curves, edges))
+    if mdp.gamma < 1:  # the one case where the variants do not share their expected gradient
+        session.print(f"(gamma {mdp.gamma:g} < 1: reward-to-go without gamma^t is a biased estimate of grad J;",
+                      " the whole return is unbiased, with or without the baseline)")
     session.print("")
     label = list(policies)[-1]
     live = np.flatnonzero(~np.asarray(mdp.terminal))
