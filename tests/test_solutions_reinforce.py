@@ -1,16 +1,15 @@
 """solutions/reinforce.py against exact computations done here.
 
-The key check: on a small layered MDP (every episode ends within 3 steps) the
-*expected* REINFORCE estimate is computed exactly by enumerating every
-episode with its probability, and compared with a central finite difference
-of the exact objective J(theta) = initial @ V_pi(theta) (V_pi by linear solve).
+One-episode estimates against their definition, the softmax and its score
+against finite differences, learning on a small layered MDP against its exact
+J(theta) = initial @ V_pi(theta) (V_pi by linear solve), and runs on
+Gymnasium's own envs.
 
-* gamma = 1: both forms (reward-to-go or the whole return, with or without a
-  baseline) are unbiased: E[g] = grad J.
-* gamma < 1: the lecture's form has no gamma^t factor, so E[g] is
-  sum_s d(s) sum_a pi(a|s) Q_pi(s,a) grad log pi(a|s) with d the *undiscounted*
-  expected number of visits, while grad J has the discounted d_gamma (policy
-  gradient theorem).  Both identities are checked; they differ.
+The *expected* REINFORCE estimate against the exact gradient, for gamma = 1
+and gamma < 1 (whole return unbiased for every gamma, reward-to-go without
+gamma^t biased for gamma < 1, the biased rows scaled by d(s) / d_gamma(s)),
+is in test_content_claims.py, next to the docstring claims it checks; both
+files use the enumeration of tests/policy_gradient_exact.py.
 """
 
 from __future__ import annotations
@@ -19,9 +18,9 @@ import numpy as np
 import pytest
 import gymnasium as gym
 
-from course_rl import TabularEnv, TabularMDP
+from course_rl import TabularEnv
 from course_rl.impl import load_module
-from exact_values import policy_value
+from policy_gradient_exact import THETA, exact_J, layered_mdp
 
 rf = load_module("solutions", "reinforce")
 
@@ -38,68 +37,6 @@ def log_softmax_fd_gradient(theta, s, a, h=1e-6):
         step[index] = h
         grad[index] = (log_pi(theta + step) - log_pi(theta - step)) / (2 * h)
     return grad
-
-
-def layered_mdp(gamma):
-    """0 --> {1, 2} --> 2 --> end (state 3, terminal).  Two actions everywhere.
-
-    s0: a0 reward 1, to s1 w.p. 0.7 / s2 w.p. 0.3;  a1 reward 0, to s1 0.2 / s2 0.8.
-    s1: a0 reward 2, ends;  a1 reward 0.5, to s2 or the end w.p. 1/2 each.
-    s2: a0 reward 3, ends;  a1 reward -2, ends.
-    """
-    P = np.zeros((4, 2, 4))
-    P[0, 0, [1, 2]] = [0.7, 0.3]
-    P[0, 1, [1, 2]] = [0.2, 0.8]
-    P[1, 0, 3] = 1.0
-    P[1, 1, [2, 3]] = [0.5, 0.5]
-    P[2, :, 3] = 1.0
-    P[3, :, 3] = 1.0
-    R = np.array([[1.0, 0.0], [2.0, 0.5], [3.0, -2.0], [0.0, 0.0]])
-    return TabularMDP(P, R, gamma, [False, False, False, True], [1.0, 0.0, 0.0, 0.0])
-
-
-def exact_J(mdp, theta):
-    """J(theta) = sum_s initial(s) V_pi(s), V_pi by linear solve on the live states."""
-    pi = np.exp(theta - theta.max(axis=1, keepdims=True))
-    pi /= pi.sum(axis=1, keepdims=True)
-    return float(mdp.initial @ policy_value(mdp, pi))
-
-
-def fd_gradient_J(mdp, theta, h=1e-6):
-    grad = np.zeros_like(theta)
-    for index in np.ndindex(theta.shape):
-        step = np.zeros_like(theta)
-        step[index] = h
-        grad[index] = (exact_J(mdp, theta + step) - exact_J(mdp, theta - step)) / (2 * h)
-    return grad
-
-
-def all_episodes(mdp, theta):
-    """Every episode (states, actions, rewards) from state 0 with its probability (the MDP is layered)."""
-    pi = np.exp(theta - theta.max(axis=1, keepdims=True))
-    pi /= pi.sum(axis=1, keepdims=True)
-    finished = []
-
-    def extend(s, states, actions, rewards, prob):
-        for a in range(mdp.n_actions):
-            for s_next in np.flatnonzero(mdp.P[s, a]):
-                p = prob * pi[s, a] * mdp.P[s, a, s_next]
-                step = (states + [s], actions + [a], rewards + [mdp.R[s, a]])
-                if mdp.terminal[s_next]:
-                    finished.append((*step, p))
-                else:
-                    extend(int(s_next), *step, p)
-
-    extend(0, [], [], [], 1.0)
-    assert abs(sum(p for *_, p in finished) - 1.0) < 1e-12
-    return finished
-
-
-def expected_estimate(mdp, theta, **kwargs):
-    return sum(p * rf.reinforce_gradient(theta, s, a, r, mdp.gamma, **kwargs) for s, a, r, p in all_episodes(mdp, theta))
-
-
-THETA = np.array([[0.3, -0.2], [1.0, 0.1], [-0.5, 0.4], [0.0, 0.0]])
 
 
 # ------------------------------------------------------------------ softmax
@@ -136,36 +73,6 @@ def test_reinforce_gradient_bad_input_and_empty_episode():
     with pytest.raises(ValueError, match="one length"):
         rf.reinforce_gradient(THETA, [0, 1], [0], [1.0, 2.0], 0.9)
     np.testing.assert_array_equal(rf.reinforce_gradient(THETA, [], [], [], 0.9), np.zeros_like(THETA))
-
-
-# ------------------------------------------------------------------ expectation vs exact gradient
-@pytest.mark.parametrize("reward_to_go", [True, False])
-@pytest.mark.parametrize("baseline", [0.0, 0.7])
-def test_expected_estimate_is_the_gradient_for_gamma_one(reward_to_go, baseline):
-    mdp = layered_mdp(1.0)
-    np.testing.assert_allclose(expected_estimate(mdp, THETA, reward_to_go=reward_to_go, baseline=baseline),
-                               fd_gradient_J(mdp, THETA), atol=1e-7)
-
-
-def test_expected_estimate_without_discount_factor_for_gamma_below_one():
-    mdp = layered_mdp(0.8)
-    pi = rf.softmax_policy(THETA)
-    live = ~mdp.terminal
-    P_pi = np.einsum("sa,sat->st", pi, mdp.P)[np.ix_(live, live)]
-    V = policy_value(mdp, pi)
-    Q = mdp.R + mdp.gamma * mdp.P @ V
-    score = np.array([[rf.log_policy_gradient(THETA, s, a) for a in range(2)] for s in range(4)])  # (S, A, S, A)
-
-    def weighted(d):
-        return sum(d[s] * pi[s, a] * Q[s, a] * score[s, a] for s in range(3) for a in range(2))
-
-    visits = mdp.initial[live] @ np.linalg.inv(np.eye(live.sum()) - P_pi)                  # d(s)
-    discounted_visits = mdp.initial[live] @ np.linalg.inv(np.eye(live.sum()) - mdp.gamma * P_pi)  # d_gamma(s)
-    grad_J = fd_gradient_J(mdp, THETA)
-    np.testing.assert_allclose(weighted(discounted_visits), grad_J, atol=1e-7)  # policy gradient theorem
-    expected = expected_estimate(mdp, THETA, reward_to_go=True)
-    np.testing.assert_allclose(expected, weighted(visits), atol=1e-10)
-    assert np.max(np.abs(expected - grad_J)) > 1e-2  # the lecture's form is not grad J when gamma < 1
 
 
 # ------------------------------------------------------------------ learning

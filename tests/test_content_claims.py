@@ -1,0 +1,389 @@
+"""Every numerical claim of the course's texts, computed (issue 12).
+
+The docstrings of solutions/*.py (copied into the stubs and notebooks), of the
+lecture's models in course_rl/envs/lecture.py and of the demos make claims a
+student will take as true.  Each test below computes one group of them from
+the models' tables, independently of the text: exact linear solves, value
+iteration run here to a tolerance of 1e-12 and certified by the Bellman
+optimality residual, or the enumeration of every episode of a small MDP
+(tests/policy_gradient_exact.py).  Nothing here is statistical.
+
+The hints of the exercises (the text after ``### BEGIN SOLUTION:``, shown by
+the stubs) are checked to name the idea and the trap, not to spell the code.
+"""
+
+from __future__ import annotations
+
+import itertools
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from course_rl import TabularEnv
+from course_rl.build import find_blocks
+from course_rl.envs import make_mdp, policy_evaluation_example
+from course_rl.envs.lecture import (LECTURE_ROUTE_OBSERVATIONS, ROUTE_MINUTES, ROUTE_PROBABILITIES,
+                                    _POLICY_EVALUATION_ARROWS)
+from course_rl.impl import MODULES, load_module
+from course_rl.policies import deterministic, uniform_random
+from exact_values import policy_value
+from policy_gradient_exact import THETA, expectation, fd_gradient_J, layered_mdp, softmax, visits
+
+ROOT = Path(__file__).resolve().parent.parent
+rf = load_module("solutions", "reinforce")
+dp = load_module("solutions", "dp")
+
+
+# ------------------------------------------------------------------ helpers
+def optimal_values(mdp, tol=1e-12):
+    """(V*, Q*) by value iteration run here, certified: the greedy policy's exact V satisfies T* V = V."""
+    V = np.zeros(mdp.n_states)
+    live = ~mdp.terminal
+    for _ in range(1_000_000):
+        Q = mdp.R + mdp.gamma * mdp.P @ np.where(live, V, 0.0)
+        Q[~live] = 0.0
+        V_new = Q.max(axis=1)
+        if np.abs(V_new - V).max() < tol:
+            break
+        V = V_new
+    greedy = deterministic(np.argmax(Q, axis=1), mdp.n_actions)
+    V_greedy = policy_value(mdp, greedy)
+    Q_greedy = mdp.R + mdp.gamma * mdp.P @ V_greedy
+    Q_greedy[~live] = 0.0
+    assert np.abs(Q_greedy.max(axis=1) - V_greedy).max() < 1e-9  # Bellman optimality: V_greedy is V*
+    return V_greedy, Q_greedy
+
+
+def spectral_radius_of_uniform_policy(mdp) -> float:
+    live = ~mdp.terminal
+    P_pi = np.einsum("sa,sat->st", uniform_random(mdp.n_states, mdp.n_actions), mdp.P)[np.ix_(live, live)]
+    return float(np.max(np.abs(np.linalg.eigvals(P_pi))))
+
+
+def start_state(mdp) -> int:
+    return int(np.flatnonzero(mdp.initial)[0])
+
+
+# ================================================================== reinforce.py
+GAMMAS_BELOW_ONE = (0.8, 0.5)
+
+
+def whole_return(gamma, baseline=0.0):
+    return lambda s, a, r: rf.reinforce_gradient(THETA, s, a, r, gamma, reward_to_go=False, baseline=baseline)
+
+
+def reward_to_go(gamma, baseline=0.0):
+    return lambda s, a, r: rf.reinforce_gradient(THETA, s, a, r, gamma, reward_to_go=True, baseline=baseline)
+
+
+def reward_to_go_with_gamma_t(gamma, baseline=0.0):
+    """sum_t gamma^t (R_>=t - b) grad log pi(a_t|s_t), built from one-step calls of the reference."""
+    def estimate(s, a, r):
+        to_go = [sum(gamma ** (k - t) * r[k] for k in range(t, len(r))) for t in range(len(r))]
+        return sum(gamma ** t * (to_go[t] - baseline) * rf.log_policy_gradient(THETA, s[t], a[t]) for t in range(len(r)))
+    return estimate
+
+
+@pytest.mark.parametrize("gamma", (1.0,) + GAMMAS_BELOW_ONE)
+@pytest.mark.parametrize("baseline", [0.0, 0.7])
+def test_the_lectures_reinforce_is_unbiased_for_every_gamma(gamma, baseline):
+    """g = (R(xi) - b) sum_t grad log pi(a_t|s_t): E[g] = grad J for gamma = 1, 0.8, 0.5, with or without b."""
+    mdp = layered_mdp(gamma)
+    np.testing.assert_allclose(expectation(mdp, THETA, whole_return(gamma, baseline)), fd_gradient_J(mdp, THETA),
+                               atol=1e-7)
+
+
+@pytest.mark.parametrize("baseline", [0.0, 0.7])
+def test_reward_to_go_is_unbiased_for_gamma_one(baseline):
+    mdp = layered_mdp(1.0)
+    np.testing.assert_allclose(expectation(mdp, THETA, reward_to_go(1.0, baseline)), fd_gradient_J(mdp, THETA),
+                               atol=1e-7)
+
+
+@pytest.mark.parametrize("gamma", GAMMAS_BELOW_ONE)
+def test_reward_to_go_without_gamma_t_is_biased_below_one_and_with_it_unbiased(gamma):
+    mdp = layered_mdp(gamma)
+    grad_J = fd_gradient_J(mdp, THETA)
+    biased = expectation(mdp, THETA, reward_to_go(gamma))
+    assert np.abs(biased - grad_J).max() > 0.1  # 0.128 at gamma 0.8, 0.308 at 0.5
+    for baseline in (0.0, 0.7):
+        np.testing.assert_allclose(expectation(mdp, THETA, reward_to_go_with_gamma_t(gamma, baseline)), grad_J,
+                                   atol=1e-7)
+
+
+@pytest.mark.parametrize("gamma", (1.0,) + GAMMAS_BELOW_ONE)
+def test_a_baseline_keeps_the_expectation_for_every_gamma(gamma):
+    """E[grad log pi(a|s)] = 0 in every state, so subtracting b changes no expectation (either form)."""
+    pi = softmax(THETA)
+    for s in range(3):
+        np.testing.assert_allclose(sum(pi[s, a] * rf.log_policy_gradient(THETA, s, a) for a in range(2)), 0.0,
+                                   atol=1e-15)
+    mdp = layered_mdp(gamma)
+    for form in (whole_return, reward_to_go):
+        np.testing.assert_allclose(expectation(mdp, THETA, form(gamma, 1.3)), expectation(mdp, THETA, form(gamma)),
+                                   atol=1e-12)
+
+
+THETAS = [THETA] + [np.random.default_rng(seed).normal(scale=1.5, size=(4, 2)) for seed in range(3)]
+
+
+@pytest.mark.parametrize("gamma", GAMMAS_BELOW_ONE)
+@pytest.mark.parametrize("theta_index", range(len(THETAS)))
+def test_the_biased_rows_are_the_exact_rows_scaled_by_the_visit_ratio(gamma, theta_index):
+    """Row s of E[g_rtg] = d(s) / d_gamma(s) * row s of grad J, the ratio >= 1 and not the same in every row.
+
+    Also the closed forms: E[g_rtg] = sum_s d(s) sum_a pi Q_pi grad log pi, and grad J the same sum with
+    d_gamma (policy gradient theorem).  Hence an ascent direction (positive inner product with grad J)
+    that vanishes exactly where grad J does.
+    """
+    theta = THETAS[theta_index]
+    mdp = layered_mdp(gamma)
+    estimate = lambda s, a, r: rf.reinforce_gradient(theta, s, a, r, gamma, reward_to_go=True)
+    biased = expectation(mdp, theta, estimate)
+    grad_J = fd_gradient_J(mdp, theta)
+    d, d_gamma = visits(mdp, theta, 1.0), visits(mdp, theta, gamma)
+
+    pi = softmax(theta)
+    Q = mdp.R + gamma * mdp.P @ policy_value(mdp, pi)
+    score = lambda s, a: rf.log_policy_gradient(theta, s, a)
+    weighted = lambda weights: sum(weights[s] * pi[s, a] * Q[s, a] * score(s, a) for s in range(3) for a in range(2))
+    np.testing.assert_allclose(weighted(d_gamma), grad_J, atol=1e-7)
+    np.testing.assert_allclose(weighted(d), biased, atol=1e-10)
+
+    ratio = d[:3] / d_gamma[:3]
+    assert np.all(ratio >= 1.0) and ratio[0] == 1.0 and ratio[1] == pytest.approx(1 / gamma)
+    assert ratio[2] > ratio[1] + 1e-3  # state 2 is also reached later: a per-state factor, not a global one
+    for s in range(3):
+        np.testing.assert_allclose(biased[s], ratio[s] * grad_J[s], atol=1e-7)
+    assert np.sum(biased * grad_J) > 0
+
+
+@pytest.mark.parametrize("gamma", GAMMAS_BELOW_ONE)
+def test_with_shared_parameters_the_biased_direction_can_point_downhill(gamma):
+    """theta = THETA + w * phi (one parameter w shared by all states): E[dg/dw] > 0 while dJ/dw < 0.
+
+    phi = |b|^2 a - (a.b) b - delta b, with a = E[g_rtg] and b = grad J (not parallel), gives
+    phi.b = -delta |b|^2 < 0 and phi.a = |a|^2 |b|^2 - (a.b)^2 - delta (a.b) > 0 for a small delta.
+    """
+    mdp = layered_mdp(gamma)
+    a = expectation(mdp, THETA, reward_to_go(gamma))
+    b = fd_gradient_J(mdp, THETA)
+    delta = 0.5 * (np.sum(a * a) * np.sum(b * b) - np.sum(a * b) ** 2) / abs(np.sum(a * b))
+    phi = np.sum(b * b) * a - np.sum(a * b) * b - delta * b
+    assert np.sum(phi * a) > 0 > np.sum(phi * b)  # the estimate's expected step in w, and dJ/dw
+    # dJ/dw directly, by finite differences along phi:
+    from policy_gradient_exact import exact_J
+    h = 1e-5
+    assert exact_J(mdp, THETA + h * phi) < exact_J(mdp, THETA - h * phi)
+
+
+def test_the_reinforce_demos_gamma_below_one_examples():
+    """The reinforce demo's docstring: FrozenLake4x4-v0 has gamma 0.99, PolicyEvaluation-v0 0.9; its default 1."""
+    from course_rl.demos.reinforce import DEFAULTS
+
+    assert make_mdp("FrozenLake4x4-v0").gamma == 0.99 and make_mdp("PolicyEvaluation-v0").gamma == 0.9
+    assert DEFAULTS["env"] == "LectureCommute-v0" and make_mdp(DEFAULTS["env"]).gamma == 1.0
+
+
+# ================================================================== dp.py
+SSP_MODELS = ("Gridworld4x4-v0", "CliffWalking-v0", "Commute-v0", "LectureCommute-v0", "TwoRoutes-v0")
+
+
+@pytest.mark.parametrize("name", SSP_MODELS)
+def test_the_gamma_one_models_meet_the_stochastic_shortest_path_conditions(name):
+    """gamma = 1; every step from a live state costs (r < 0 on every outcome); a terminal state is reachable
+    from every state; the uniform random policy ends surely (spectral radius of P_pi on the live states < 1);
+    and value iteration (the reference) converges to V*, certified here."""
+    mdp = make_mdp(name)
+    live = ~mdp.terminal
+    assert mdp.gamma == 1.0
+    outcomes = mdp.reward_table()[live][mdp.P[live] > 0]
+    assert outcomes.max() < 0
+    reach = mdp.terminal.copy()
+    edges = mdp.P.sum(axis=1) > 0  # s -> s' under some action
+    while True:
+        grown = reach | (edges & reach[None, :]).any(axis=1)
+        if np.array_equal(grown, reach):
+            break
+        reach = grown
+    assert reach.all()
+    assert spectral_radius_of_uniform_policy(mdp) < 1.0
+    V_star, _ = optimal_values(mdp)
+    V, policy = dp.value_iteration(mdp)
+    np.testing.assert_allclose(V, V_star, atol=1e-6)
+    np.testing.assert_allclose(policy_value(mdp, policy), V_star, atol=1e-6)
+
+
+def test_random_walk_does_not_meet_them_but_value_iteration_from_zero_still_converges():
+    """RandomWalk-v0 (gamma 1): rewards 0 except entering the right end, so a policy can loop at value 0."""
+    mdp = make_mdp("RandomWalk-v0")
+    live = ~mdp.terminal
+    assert mdp.gamma == 1.0 and mdp.reward_table()[live][mdp.P[live] > 0].max() > 0
+    assert (mdp.reward_table()[live][mdp.P[live] > 0] == 0).any()
+    # An improper policy with a finite value: alternate between two neighbours for ever.
+    live_states = np.flatnonzero(live)
+    first, second = live_states[1], live_states[2]
+    toward = [int(np.argmax(mdp.P[first, :, second])), int(np.argmax(mdp.P[second, :, first]))]
+    assert mdp.P[first, toward[0], second] == 1.0 and mdp.P[second, toward[1], first] == 1.0
+    assert mdp.R[first, toward[0]] == 0.0 and mdp.R[second, toward[1]] == 0.0
+    V, _ = dp.value_iteration(mdp)
+    np.testing.assert_allclose(V[live], 1.0, atol=1e-8)
+
+
+def test_cliff_walkings_uniform_policy_contracts_by_0_99984():
+    """dp.py: evaluating the uniform random policy on cliff walking contracts by 0.99984 per sweep."""
+    assert round(spectral_radius_of_uniform_policy(make_mdp("CliffWalking-v0")), 5) == 0.99984
+
+
+# ================================================================== the policy-evaluation example
+def test_the_policy_evaluation_examples_policy_is_what_its_docstring_says():
+    """V_pi(S) = 0.327, the arrows always 0.544, V*(S) = 0.545; greedy in V* differs from the arrows only at
+    (row 2, column 1), ← for →; the arrows from S go up the left column and along the top row to G, away from
+    the pit, while the arrow at (2, 1) leads up the third column, past the pit."""
+    mdp, policy = policy_evaluation_example()
+    S = start_state(mdp)
+    arrows = np.argmax(policy, axis=1)
+    assert np.allclose(policy.max(axis=1), 0.7) and np.allclose(np.sort(policy, axis=1)[:, :-1], 0.1)
+    V_pi = policy_value(mdp, policy)
+    V_arrows = policy_value(mdp, deterministic(arrows, mdp.n_actions))
+    V_star, Q_star = optimal_values(mdp)
+    assert (round(V_pi[S], 3), round(V_arrows[S], 3), round(V_star[S], 3)) == (0.327, 0.544, 0.545)
+    assert V_star[S] - V_arrows[S] < 0.05 * (V_star[S] - V_pi[S])  # "mainly because of the 0.7"
+
+    cells = mdp.grid.cells
+    live = np.flatnonzero(~mdp.terminal)
+    greedy = np.argmax(Q_star, axis=1)
+    assert all(Q_star[s, greedy[s]] - np.sort(Q_star[s])[-2] > 1e-6 for s in live)  # no ties
+    differ = [cells[s] for s in live if greedy[s] != arrows[s]]
+    assert differ == [(2, 1)]
+    s21 = cells.index((2, 1))
+    assert (mdp.action_arrows[greedy[s21]], mdp.action_arrows[arrows[s21]]) == ("←", "→")
+    assert _POLICY_EVALUATION_ARROWS[2][1] == "→"
+
+    def follow(s):
+        """The cells visited following the arrows' intended moves (the most likely next state) to the end."""
+        path = [cells[s]]
+        while not mdp.terminal[s]:
+            s = int(np.argmax(mdp.P[s, arrows[s]]))
+            path.append(cells[s])
+        return path
+
+    pit = next(cell for cell, label in mdp.grid.labels.items() if label == "H")
+    next_to_pit = lambda cell: abs(cell[0] - pit[0]) + abs(cell[1] - pit[1]) == 1
+    assert follow(S) == [(2, 0), (1, 0), (0, 0), (0, 1), (0, 2), (0, 3)]
+    assert not any(next_to_pit(cell) for cell in follow(S)[:-1])  # until G, which borders it
+    assert follow(s21)[:3] == [(2, 1), (2, 2), (1, 2)] and next_to_pit((1, 2))
+
+
+# ================================================================== the lecture's commute
+def test_the_lecture_commute_has_the_lectures_times_and_its_credit_assignment_numbers():
+    """Day 1 (route 1, route 2) = 40 + 10, day 2 (route 3, route 4) = 30 + 30, through the env; MC's whole-day
+    values of the morning routes -50 and -60; TD's -40 + V(work) = -60 and -30 + V(work) = -50 with V(work) the
+    mean of the two evenings, -20, which are Q_pi(home, .) of the uniform policy; the best day, route 3 then
+    route 2, 40 minutes, unique; every day ends after exactly two steps."""
+    mdp = make_mdp("LectureCommute-v0")
+    days = {}
+    for day, actions in (("day 1", (0, 0)), ("day 2", (1, 1))):
+        env = TabularEnv(mdp)
+        env.reset(seed=0)
+        minutes = []
+        for t, a in enumerate(actions):
+            _, r, terminated, truncated, _ = env.step(a)
+            minutes.append(-r)
+            assert terminated == (t == 1) and not truncated
+        days[day] = minutes
+    assert days == {"day 1": [40.0, 10.0], "day 2": [30.0, 30.0]}
+
+    mc_route_1, mc_route_3 = -sum(days["day 1"]), -sum(days["day 2"])
+    assert (mc_route_1, mc_route_3) == (-50.0, -60.0)  # whole days: route 1 looks better
+    V_work = -(days["day 1"][1] + days["day 2"][1]) / 2
+    td_route_1, td_route_3 = -days["day 1"][0] + V_work, -days["day 2"][0] + V_work
+    assert V_work == -20.0 and (td_route_1, td_route_3) == (-60.0, -50.0)  # bootstrapped: route 3 better
+    uniform = uniform_random(mdp.n_states, mdp.n_actions)
+    Q_uniform = mdp.R + mdp.P @ policy_value(mdp, uniform)
+    assert Q_uniform[0].tolist() == [td_route_1, td_route_3]
+
+    plans = {plan: policy_value(mdp, deterministic([*plan, 0], 2))[0] for plan in itertools.product(range(2), repeat=2)}
+    best = max(plans, key=plans.get)
+    assert best == (1, 0) and plans[best] == -40.0 and sorted(plans.values())[-2] < -40.0
+
+
+def test_the_two_routes_are_the_lectures_observations_and_our_distributions():
+    """Route 1: the lecture's three times, equally likely, mean 30 (the lecture's); route 2: mean 26, 4 minutes
+    faster, each of its lecture times possible, though they average 31.7."""
+    mdp = make_mdp("TwoRoutes-v0")
+    home = start_state(mdp)
+    means = -mdp.R[home]
+    assert means.tolist() == pytest.approx([30.0, 26.0]) and means[0] - means[1] == pytest.approx(4.0)
+    for route, observed in enumerate(LECTURE_ROUTE_OBSERVATIONS):
+        possible = {m for m, p in zip(ROUTE_MINUTES, ROUTE_PROBABILITIES[route]) if p > 0}
+        assert set(observed) <= possible
+    route_1 = {m: p for m, p in zip(ROUTE_MINUTES, ROUTE_PROBABILITIES[0]) if p > 0}
+    assert set(route_1) == set(LECTURE_ROUTE_OBSERVATIONS[0]) and np.allclose(list(route_1.values()), 1 / 3)
+    assert round(np.mean(LECTURE_ROUTE_OBSERVATIONS[1]), 1) == 31.7 and np.mean(LECTURE_ROUTE_OBSERVATIONS[0]) == 30
+    # The env pays those minutes: the outcome reward of each arrival state is minus its minutes.
+    for route in range(2):
+        arrivals = np.flatnonzero(mdp.P[home, route])
+        assert sorted(-mdp.reward_table()[home, route, arrivals]) == sorted(
+            m for m, p in zip(ROUTE_MINUTES, ROUTE_PROBABILITIES[route]) if p > 0)
+
+
+# ================================================================== mc.py
+def test_every_visit_is_biased_after_one_episode_first_visit_is_not():
+    """A state that repeats itself w.p. 1/2, reward 1 per step, gamma 1: V = 2, every-visit's one-episode
+    average (K + 1) / 2 has expectation 1.5, first-visit's K has expectation 2 (K = number of visits)."""
+    k = np.arange(1, 400)
+    p = 0.5 ** k  # P(K = k): stay k - 1 times, then leave
+    assert p.sum() == pytest.approx(1.0, abs=1e-15)
+    every_visit = np.array([np.mean([kk - i for i in range(kk)]) for kk in k])  # returns K, K-1, ..., 1
+    np.testing.assert_allclose(every_visit, (k + 1) / 2)
+    assert (p @ k, p @ every_visit) == (pytest.approx(2.0), pytest.approx(1.5))
+
+
+# ================================================================== q_learning.py
+def largest_move_at_q_star(name, alpha=0.5):
+    """max over (s, a, s') possible of alpha |r + gamma max Q*(s') - Q*(s, a)|: one update started at Q*."""
+    mdp = make_mdp(name)
+    V_star, Q_star = optimal_values(mdp)
+    rewards = mdp.reward_table()
+    moves = [alpha * abs(rewards[s, a, s2] + mdp.gamma * V_star[s2] - Q_star[s, a])
+             for s in np.flatnonzero(~mdp.terminal) for a in range(mdp.n_actions) for s2 in np.flatnonzero(mdp.P[s, a])]
+    return max(moves), Q_star
+
+
+def test_a_constant_step_keeps_q_learning_moving_on_slippery_frozen_lake_only():
+    move, Q_star = largest_move_at_q_star("FrozenLake4x4-v0")
+    assert make_mdp("FrozenLake4x4-v0").gamma == 0.99
+    assert round(move, 2) == 0.26 and Q_star.min() >= 0 and Q_star.max() <= 1
+    move, _ = largest_move_at_q_star("CliffWalking-v0")
+    assert move < 1e-9
+
+
+# ================================================================== hints and words
+def _hints():
+    for module in MODULES:
+        source = (ROOT / "solutions" / f"{module}.py").read_text(encoding="utf-8")
+        for block in find_blocks(source):
+            yield f"{module}.{block.function}", block.hint
+
+
+#: What code looks like in a hint: array indexing, assignments, numpy/rng calls, einsum strings.
+CODE = re.compile(r"np\.|rng\.|mdp\.|\+=|\s=\s|==|\[|\]|einsum|\.dot\b|@|\w+\(\w+,")
+
+
+@pytest.mark.parametrize("where, hint", list(_hints()))
+def test_hints_name_the_idea_not_the_code(where, hint):
+    assert not CODE.search(hint), f"{where}: the hint spells code: {CODE.search(hint).group()!r} in {hint!r}"
+    assert "G_t" not in hint and "G[" not in hint, f"{where}: the lecture writes R_>=t, not G_t"
+
+
+@pytest.mark.parametrize("module", MODULES)
+def test_the_prose_uses_the_lectures_symbols(module):
+    import ast
+
+    tree = ast.parse((ROOT / "solutions" / f"{module}.py").read_text(encoding="utf-8"))
+    docstrings = [ast.get_docstring(node) or "" for node in ast.walk(tree)
+                  if isinstance(node, (ast.Module, ast.FunctionDef))]
+    assert not [d for d in docstrings if "G_t" in d], f"solutions/{module}.py: write R_>=t, the lecture's symbol"
