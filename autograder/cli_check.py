@@ -36,7 +36,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _error(args, message: str) -> int:
-    parser = getattr(args, "_parser", None)
     sys.stderr.write(f"course-rl check: error: {message}\n")
     return 2
 

@@ -252,10 +252,9 @@ def _step(pending, running, done, tests_dir, args, modules, env, limit, progress
     """Start jobs up to --jobs, collect the finished or overdue ones; return the count done."""
     while pending and len(running) < args.jobs:
         job = pending.pop(0)
-        log = open(job.folder / "grader.log", "wb")
-        job.process = subprocess.Popen(_command(job, tests_dir, args, modules), stdin=subprocess.DEVNULL,
-                                       stdout=log, stderr=log, env=env, start_new_session=True)
-        log.close()
+        with open(job.folder / "grader.log", "wb") as log:  # the child keeps its own copy
+            job.process = subprocess.Popen(_command(job, tests_dir, args, modules), stdin=subprocess.DEVNULL,
+                                           stdout=log, stderr=log, env=env, start_new_session=True)
         job.started = time.monotonic()
         running.append(job)
     time.sleep(0.02)

@@ -19,9 +19,10 @@ which ships no oracle).  ``autograder/data/make_expected.py`` writes that file.
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 

@@ -408,7 +408,7 @@ def _choose_and_write(candidates: list[_Candidate], others: list[str], info: Sub
         info.modules.append(module)
         info.origins[module] = chosen.name
 
-    for module, message in info.module_errors.items():
+    for message in info.module_errors.values():
         info.errors.append(message)
     if not candidates and not info.module_errors:
         found = ", ".join(others[:10]) + (f" and {len(others) - 10} more" if len(others) > 10 else "")

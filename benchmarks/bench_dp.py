@@ -265,82 +265,87 @@ def race(dp, toolbox, args, clock) -> int:
     print(header)
     print("-" * len(header))
     for mdp in (make_mdp("FrozenLake8x8-v0"), grid_30x30()):
-        S, A, gamma = mdp.n_states, mdp.n_actions, mdp.gamma
-        P_tb = np.ascontiguousarray(mdp.P.transpose(1, 0, 2))  # toolbox layout (A, S, S)
-        R_tb = np.array(mdp.R)                                 # (S, A)
-        epsilon_for = gamma / (1.0 - gamma)                    # toolbox epsilon giving threshold 1
-
-        # ---- exact answers
-        V_star, _ = dp.policy_iteration(mdp)
-        residual = np.max(np.abs(dp.q_from_v(mdp, V_star).max(axis=1) - V_star))
-        assert residual < 1e-10, residual
-        actions = np.random.default_rng(POLICY_SEED).integers(A, size=S)
-        policy = np.eye(A)[actions]
-        V_pi = exact_value(mdp, policy)
-
-        # ---- value iteration
-        def ours_vi(tol):
-            return dp.value_iteration(mdp, tol=tol)
-
-        def toolbox_vi(threshold=None, epsilon=None, lift_cap=True):
-            vi = toolbox.ValueIteration(P_tb, R_tb, gamma, epsilon=epsilon or threshold * epsilon_for, skip_check=True)
-            if lift_cap:
-                vi.max_iter = 10 ** 7
-            vi.run()
-            return np.array(vi.V), np.array(vi.policy), vi.iter
-
-        tol_ours, (V_ours, _) = loosest(ours_vi, V_star, args.accuracy)
-        thr_vi_tb, (V_tb, _, iter_tb) = loosest(toolbox_vi, V_star, args.accuracy)
-        n_ours, V_replay = sweeps_until(lambda V: dp.q_from_v(mdp, V).max(axis=1), S, tol_ours)
-        assert np.max(np.abs(V_replay - V_ours)) < 1e-12
-        vi_timing = interleaved(lambda: ours_vi(tol_ours), lambda: toolbox_vi(thr_vi_tb), args.rounds, clock)
-        agreement = f"max|dV| {np.max(np.abs(V_ours - V_tb)):.1e}, greedy {greedy_agreement(mdp, dp, V_ours, V_tb):.0%}"
-        print(row(mdp.name, "value_iteration", vi_timing, f"{tol_ours:.1e}/{thr_vi_tb:.1e}", f"{n_ours}/{iter_tb}",
-                  agreement))
-        V_default, _, iter_default = toolbox_vi(epsilon=0.01, lift_cap=False)
-        V_ours_default, _ = dp.value_iteration(mdp)
-        print(f"{'':<17}{'  (defaults)':<18} ours tol 1e-8: error {max_error(V_ours_default, V_star):.1e}; "
-              f"toolbox epsilon 0.01 as designed: error {max_error(V_default, V_star):.1e} "
-              f"after {iter_default} iterations")
-
-        # ---- policy evaluation (a fixed random deterministic policy)
-        def ours_pe(tol):
-            return dp.policy_evaluation(mdp, policy, tol=tol)
-
-        def toolbox_pe(threshold):
-            pi = toolbox.PolicyIteration(P_tb, R_tb, gamma, policy0=actions, skip_check=True)
-            V, _, iterations = pi._evalPolicyIterative(0, threshold * epsilon_for, 10 ** 7)
-            return np.array(V), iterations
-
-        tol_ours, V_ours = loosest(ours_pe, V_pi, args.accuracy)
-        thr_tb, (V_tb, iter_tb) = loosest(toolbox_pe, V_pi, args.accuracy)
-        n_ours, V_replay = sweeps_until(lambda V: dp.bellman_expectation_backup(mdp, policy, V), S, tol_ours)
-        assert np.max(np.abs(V_replay - V_ours)) < 1e-12
-        timing = interleaved(lambda: ours_pe(tol_ours), lambda: toolbox_pe(thr_tb), args.rounds, clock)
-        print(row("", "policy_evaluation", timing, f"{tol_ours:.1e}/{thr_tb:.1e}", f"{n_ours}/{iter_tb}",
-                  f"max|dV| {np.max(np.abs(V_ours - V_tb)):.1e}"))
-
-        # ---- exact evaluation by linear solve (both libraries have one)
-        def toolbox_exact():
-            pi = toolbox.PolicyIteration(P_tb, R_tb, gamma, policy0=actions, skip_check=True)
-            pi._evalPolicyMatrix()
-            return np.array(pi.V)
-
-        timing = interleaved(lambda: dp.exact_policy_evaluation(mdp, policy), toolbox_exact, args.rounds, clock)
-        V_diff = np.max(np.abs(dp.exact_policy_evaluation(mdp, policy) - toolbox_exact()))
-        print(row("", "exact (linear)", timing, "-", "-", f"max|dV| {V_diff:.1e}"))
-
-        construct_vi = median_seconds(
-            lambda: toolbox.ValueIteration(P_tb, R_tb, gamma, epsilon=thr_vi_tb * epsilon_for, skip_check=True),
-            9, clock)
-        construct_pi = median_seconds(
-            lambda: toolbox.PolicyIteration(P_tb, R_tb, gamma, policy0=actions, skip_check=True), 9, clock)
-        without = float(np.median((vi_timing[1] - construct_vi) / vi_timing[0]))
-        print(f"{'':<17}  (toolbox construction, included above: ValueIteration {construct_vi * 1e3:.3f} ms "
-              f"[value_iteration ratio without it {without:.2f}], PolicyIteration {construct_pi * 1e3:.3f} ms)")
+        race_one(dp, toolbox, args, clock, mdp)
     print("\nratio = toolbox seconds / ours, median over rounds (> 1: the reference is faster); IQR over rounds. "
           "Ours include their input validation; the toolbox runs with skip_check=True.")
     return 0
+
+
+def race_one(dp, toolbox, args, clock, mdp) -> None:
+    """The rows of one MDP: value iteration, policy evaluation and exact evaluation, ours vs the toolbox."""
+    S, A, gamma = mdp.n_states, mdp.n_actions, mdp.gamma
+    P_tb = np.ascontiguousarray(mdp.P.transpose(1, 0, 2))  # toolbox layout (A, S, S)
+    R_tb = np.array(mdp.R)                                 # (S, A)
+    epsilon_for = gamma / (1.0 - gamma)                    # toolbox epsilon giving threshold 1
+
+    # ---- exact answers
+    V_star, _ = dp.policy_iteration(mdp)
+    residual = np.max(np.abs(dp.q_from_v(mdp, V_star).max(axis=1) - V_star))
+    assert residual < 1e-10, residual
+    actions = np.random.default_rng(POLICY_SEED).integers(A, size=S)
+    policy = np.eye(A)[actions]
+    V_pi = exact_value(mdp, policy)
+
+    # ---- value iteration
+    def ours_vi(tol):
+        return dp.value_iteration(mdp, tol=tol)
+
+    def toolbox_vi(threshold=None, epsilon=None, lift_cap=True):
+        vi = toolbox.ValueIteration(P_tb, R_tb, gamma, epsilon=epsilon or threshold * epsilon_for, skip_check=True)
+        if lift_cap:
+            vi.max_iter = 10 ** 7
+        vi.run()
+        return np.array(vi.V), np.array(vi.policy), vi.iter
+
+    tol_ours, (V_ours, _) = loosest(ours_vi, V_star, args.accuracy)
+    thr_vi_tb, (V_tb, _, iter_tb) = loosest(toolbox_vi, V_star, args.accuracy)
+    n_ours, V_replay = sweeps_until(lambda V: dp.q_from_v(mdp, V).max(axis=1), S, tol_ours)
+    assert np.max(np.abs(V_replay - V_ours)) < 1e-12
+    vi_timing = interleaved(lambda: ours_vi(tol_ours), lambda: toolbox_vi(thr_vi_tb), args.rounds, clock)
+    agreement = f"max|dV| {np.max(np.abs(V_ours - V_tb)):.1e}, greedy {greedy_agreement(mdp, dp, V_ours, V_tb):.0%}"
+    print(row(mdp.name, "value_iteration", vi_timing, f"{tol_ours:.1e}/{thr_vi_tb:.1e}", f"{n_ours}/{iter_tb}",
+              agreement))
+    V_default, _, iter_default = toolbox_vi(epsilon=0.01, lift_cap=False)
+    V_ours_default, _ = dp.value_iteration(mdp)
+    print(f"{'':<17}{'  (defaults)':<18} ours tol 1e-8: error {max_error(V_ours_default, V_star):.1e}; "
+          f"toolbox epsilon 0.01 as designed: error {max_error(V_default, V_star):.1e} "
+          f"after {iter_default} iterations")
+
+    # ---- policy evaluation (a fixed random deterministic policy)
+    def ours_pe(tol):
+        return dp.policy_evaluation(mdp, policy, tol=tol)
+
+    def toolbox_pe(threshold):
+        pi = toolbox.PolicyIteration(P_tb, R_tb, gamma, policy0=actions, skip_check=True)
+        V, _, iterations = pi._evalPolicyIterative(0, threshold * epsilon_for, 10 ** 7)
+        return np.array(V), iterations
+
+    tol_ours, V_ours = loosest(ours_pe, V_pi, args.accuracy)
+    thr_tb, (V_tb, iter_tb) = loosest(toolbox_pe, V_pi, args.accuracy)
+    n_ours, V_replay = sweeps_until(lambda V: dp.bellman_expectation_backup(mdp, policy, V), S, tol_ours)
+    assert np.max(np.abs(V_replay - V_ours)) < 1e-12
+    timing = interleaved(lambda: ours_pe(tol_ours), lambda: toolbox_pe(thr_tb), args.rounds, clock)
+    print(row("", "policy_evaluation", timing, f"{tol_ours:.1e}/{thr_tb:.1e}", f"{n_ours}/{iter_tb}",
+              f"max|dV| {np.max(np.abs(V_ours - V_tb)):.1e}"))
+
+    # ---- exact evaluation by linear solve (both libraries have one)
+    def toolbox_exact():
+        pi = toolbox.PolicyIteration(P_tb, R_tb, gamma, policy0=actions, skip_check=True)
+        pi._evalPolicyMatrix()
+        return np.array(pi.V)
+
+    timing = interleaved(lambda: dp.exact_policy_evaluation(mdp, policy), toolbox_exact, args.rounds, clock)
+    V_diff = np.max(np.abs(dp.exact_policy_evaluation(mdp, policy) - toolbox_exact()))
+    print(row("", "exact (linear)", timing, "-", "-", f"max|dV| {V_diff:.1e}"))
+
+    construct_vi = median_seconds(
+        lambda: toolbox.ValueIteration(P_tb, R_tb, gamma, epsilon=thr_vi_tb * epsilon_for, skip_check=True),
+        9, clock)
+    construct_pi = median_seconds(
+        lambda: toolbox.PolicyIteration(P_tb, R_tb, gamma, policy0=actions, skip_check=True), 9, clock)
+    without = float(np.median((vi_timing[1] - construct_vi) / vi_timing[0]))
+    print(f"{'':<17}  (toolbox construction, included above: ValueIteration {construct_vi * 1e3:.3f} ms "
+          f"[value_iteration ratio without it {without:.2f}], PolicyIteration {construct_pi * 1e3:.3f} ms)")
 
 
 if __name__ == "__main__":

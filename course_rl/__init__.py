@@ -16,7 +16,7 @@ Nothing here solves an exercise.
 """
 
 from course_rl.mdp import GridLayout, TabularMDP
-from course_rl import envs as _catalog  # registers gymnasium ids "course_rl/<name>"
+from course_rl import envs as envs  # re-exported; importing it registers the gymnasium ids "course_rl/<name>"
 
 __version__ = "0.1.0"
 __all__ = ["TabularMDP", "TabularEnv", "GridLayout", "__version__"]

@@ -115,12 +115,12 @@ def find_blocks(source: str, filename: str = "<solution>") -> list[SolutionBlock
             function = max(inside)[2] if inside else None  # the innermost: the latest first line
             blocks.append(SolutionBlock(begin_line, number, indent, hint, function))
             open_begin = None
-        elif "BEGIN SOLUTION" in line or "END SOLUTION" in line or _NEAR_MARKER_RE.match(line):
-            if line.lstrip().startswith("#"):
-                raise MarkerError(
-                    f"{filename}:{number}: malformed solution marker {line.strip()!r} "
-                    f"(write '{BEGIN_MARKER}' or '{END_MARKER}', three '#')"
-                )
+        elif ("BEGIN SOLUTION" in line or "END SOLUTION" in line or _NEAR_MARKER_RE.match(line)) \
+                and line.lstrip().startswith("#"):
+            raise MarkerError(
+                f"{filename}:{number}: malformed solution marker {line.strip()!r} "
+                f"(write '{BEGIN_MARKER}' or '{END_MARKER}', three '#')"
+            )
     if open_begin is not None:
         raise MarkerError(f"{filename}:{open_begin[0]}: '{BEGIN_MARKER}' is never closed by '{END_MARKER}'")
     return blocks

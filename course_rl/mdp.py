@@ -37,8 +37,9 @@ model that is shared with the checks that judge it.
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -237,7 +238,7 @@ class TabularMDP:
         self.name = name
 
     # ------------------------------------------------------------------ helpers
-    def with_gamma(self, gamma: float) -> "TabularMDP":
+    def with_gamma(self, gamma: float) -> TabularMDP:
         """The same MDP with another discount."""
         return TabularMDP(
             self.P, self.R, gamma, self.terminal, self.initial,
@@ -262,7 +263,7 @@ class TabularMDP:
 
     # ------------------------------------------------------------ construction
     @classmethod
-    def from_gymnasium(cls, env: Any, gamma: float, *, name: str | None = None, **kwargs: Any) -> "TabularMDP":
+    def from_gymnasium(cls, env: Any, gamma: float, *, name: str | None = None, **kwargs: Any) -> TabularMDP:
         """Build the model from an env exposing Gymnasium's ``env.unwrapped.P``.
 
         ``P[s][a]`` is a list of ``(prob, next_state, reward, terminated)``

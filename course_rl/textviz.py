@@ -12,7 +12,7 @@ are not states (walls) show ``#``; terminal states show their label (``G``,
 
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 

@@ -257,7 +257,7 @@ fraction < 0.05 = 0.0476, < 0.01 = 0.0084, < 0.001 = 0.0009"""  # uniform p-valu
 
 if __name__ == "__main__":  # calibration over many seeds
     failed, all_p = 0, []
-    for name, build in FREQUENCY_MDPS.items():
+    for build in FREQUENCY_MDPS.values():
         mdp = build()
         for seed in range(100):
             impossible, p_values = frequency_tests(TabularEnv(mdp), mdp.P, seed=seed)

@@ -8,9 +8,6 @@ kernel; the execution tests take ~2-4 s per notebook.
 
 from __future__ import annotations
 
-import json
-from pathlib import Path
-
 import nbformat
 import pytest
 from nbclient import NotebookClient

@@ -38,7 +38,6 @@ parent only ever receives plain Python/numpy values: an object with a custom
 from __future__ import annotations
 
 import base64
-import io
 import json
 import math
 import re

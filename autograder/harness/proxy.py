@@ -38,6 +38,7 @@ import re
 import select
 import signal
 import socket
+import stat
 import subprocess
 import sys
 import time
@@ -124,7 +125,7 @@ def _read_source(path: Path) -> bytes | None:
         return None
     try:
         info = os.fstat(fd)
-        if not (info.st_mode & 0o170000 == 0o100000) or info.st_size > MAX_SOURCE_BYTES:
+        if not stat.S_ISREG(info.st_mode) or info.st_size > MAX_SOURCE_BYTES:
             return None
         with os.fdopen(fd, "rb", closefd=False) as handle:
             return handle.read(MAX_SOURCE_BYTES + 1)
@@ -135,7 +136,7 @@ def _read_source(path: Path) -> bytes | None:
 class _ForkedProcess:
     """What ``Worker`` uses of ``subprocess.Popen`` (pid, returncode, wait) for a worker forked by the zygote."""
 
-    def __init__(self, zygote: "Zygote", pid: int) -> None:
+    def __init__(self, zygote: Zygote, pid: int) -> None:
         self.zygote = zygote
         self.pid = pid
         self.returncode: int | None = None
@@ -163,7 +164,7 @@ class Zygote:
     def __init__(self, box: sandbox.Sandbox, extra_preload: list[str] | tuple = ()) -> None:
         parent_sock, child_sock = socket.socketpair(socket.AF_UNIX, socket.SOCK_SEQPACKET)
         self.sock = parent_sock
-        log = open(box.root / "zygote.log", "wb")
+        log = open(box.root / "zygote.log", "wb")  # noqa: SIM115 - closed in the finally below, once the child holds it
         config = {"preload": [*box.zygote_preload_modules(), *extra_preload]}
         command = [sys.executable, "-I", str(box.runtime / "worker.py"), "--zygote", str(child_sock.fileno()),
                    json.dumps(config)]
@@ -227,7 +228,7 @@ class Zygote:
 class Worker:
     """One child process serving one student module."""
 
-    def __init__(self, pool: "WorkerPool", module: str) -> None:
+    def __init__(self, pool: WorkerPool, module: str) -> None:
         self.pool = pool
         self.module = module
         self.functions: set[str] | None = None
@@ -253,7 +254,7 @@ class Worker:
         parent_sock, child_sock = socket.socketpair()
         self.sock = parent_sock
         self.log_path = box.root / f"{self.scratch.name}.log"
-        log = open(self.log_path, "wb")
+        log = open(self.log_path, "wb")  # noqa: SIM115 - closed in the finally below, once the child holds it
         config = {"limits": box.limits(cpu_seconds=self.pool.submission_limit + CPU_ALLOWANCE), "uid": self.uid,
                   "preload": box.preload_modules(), "hide": box.worker_hide_spec(),
                   "readable": sandbox.readable_check() if self.uid is not None else None}

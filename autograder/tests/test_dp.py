@@ -111,7 +111,7 @@ def test_policy_evaluation_fixed(dp):
     data = expected("dp.policy_evaluation.fixed")
     check = Checker("policy_evaluation")
     inputs = [(mdp, pi) for pi in policies] + [(tie, tie_pi)]
-    for i, ((m, pi), d) in enumerate(zip(inputs, data)):
+    for (m, pi), d in zip(inputs, data):
         _check_pe(dp, check, f"{cases.describe_mdp(m)}\n  policy={pi.tolist()}", m.n_states, m, pi,
                   d["expected"], d["candidates"])
     check.done()

@@ -51,7 +51,7 @@ def _check_returns(mc, check, rewards, gamma, want, candidates, size):
 def test_discounted_returns_fixed(mc):
     """discounted_returns on small fixed reward sequences"""
     check = Checker("discounted_returns")
-    for i, ((r, g), d) in enumerate(zip(FIXED_RETURNS, expected("mc.returns.fixed"))):
+    for (r, g), d in zip(FIXED_RETURNS, expected("mc.returns.fixed")):
         _check_returns(mc, check, r, g, d["expected"], d["candidates"], len(r))
     check.done()
 
@@ -315,21 +315,21 @@ def test_mc_statistical(mc, grading_seed):
                                       cases.student_rng(grading_seed, 208, i), first_visit, alpha)
         check_env_trace(mc.last_call.env_trace, "mc_policy_evaluation", n_episodes)
         episodes = cases.replay_episodes(mdp, seed, n_episodes, lambda s: 0)
-        est = lambda eps, rows, fv=first_visit, g=gamma: oracle.mc_estimate(eps, S, g, fv, alpha, rows)
+        est = lambda eps, rows, fv=first_visit, g=gamma: oracle.mc_estimate(eps, S, g, fv, alpha, rows)  # noqa: B023 - called within this iteration
         mean, radius, C, rbar = linear_estimate_band(mdp, policy, episodes, est, delta)
         uniform = np.full_like(policy, 1 / 3)
         mistaken = {
             ("every_visit_instead_of_first" if first_visit else "first_visit_instead_of_every"):
                 linear_estimate_band(mdp, policy, episodes,
-                                     lambda eps, rows: oracle.mc_estimate(eps, S, gamma, not first_visit, alpha, rows),
+                                     lambda eps, rows: oracle.mc_estimate(eps, S, gamma, not first_visit, alpha, rows),  # noqa: B023 - called within this iteration
                                      delta)[0],
             "missing_gamma": linear_estimate_band(
-                mdp, policy, episodes, lambda eps, rows: oracle.mc_estimate(eps, S, 1.0, first_visit, alpha, rows), delta)[0],
+                mdp, policy, episodes, lambda eps, rows: oracle.mc_estimate(eps, S, 1.0, first_visit, alpha, rows), delta)[0],  # noqa: B023 - called within this iteration
             "policy_ignored": C @ np.concatenate(cases.reward_rows(mdp, uniform, episodes)[0]),
         }
         if alpha is not None:
             mistaken["alpha_ignored"] = linear_estimate_band(
-                mdp, policy, episodes, lambda eps, rows: oracle.mc_estimate(eps, S, gamma, first_visit, None, rows), delta)[0]
+                mdp, policy, episodes, lambda eps, rows: oracle.mc_estimate(eps, S, gamma, first_visit, None, rows), delta)[0]  # noqa: B023 - called within this iteration
         label = (f"{cases.describe_mdp(mdp)} (transitions independent of the action), policy {policy.tolist()}, "
                  f"env seed {seed}, {n_episodes} episodes, first_visit={first_visit}, alpha={alpha}")
         judge_statistical(check, "mc_policy_evaluation", label, np.asarray(got, dtype=float), mean, radius,

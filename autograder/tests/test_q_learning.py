@@ -93,7 +93,7 @@ def test_epsilon_greedy_fixed(q_learning):
     per configuration, 3e-5 for the test.
     """
     for i, ((q, eps, n), d) in enumerate(zip(EG_FIXED, expected("q_learning.epsilon_greedy.fixed"))):
-        counts = _action_counts(lambda rng: q_learning.epsilon_greedy(np.array(q), eps, rng), len(q), n, 401 + i)
+        counts = _action_counts(lambda rng: q_learning.epsilon_greedy(np.array(q), eps, rng), len(q), n, 401 + i)  # noqa: B023 - called within this iteration
         _judge_counts("epsilon_greedy", f"q_values={q}, epsilon={eps}", counts, d["probs"], EG_DELTA, d["mistakes"])
 
 
@@ -144,7 +144,7 @@ def test_boltzmann_fixed(q_learning):
     """boltzmann: action frequencies follow softmax(beta q) (false-failure probability <= 2e-5, exact binomial)"""
     for i, ((q, beta), d) in enumerate(zip(BZ_FIXED, expected("q_learning.boltzmann.fixed"))):
         mist = {k: v for k, v in d["mistakes"].items() if v is not None}
-        counts = _action_counts(lambda rng: q_learning.boltzmann(np.array(q), beta, rng), len(q), 400, 404 + i)
+        counts = _action_counts(lambda rng: q_learning.boltzmann(np.array(q), beta, rng), len(q), 400, 404 + i)  # noqa: B023 - called within this iteration
         _judge_counts("boltzmann", f"q_values={q}, beta={beta}", counts, d["probs"], EG_DELTA, mist)
 
 
@@ -371,7 +371,7 @@ def _judge_exploration(function, rule, mdp, episodes, delta=1e-5):
     A = mdp.n_actions
     m, explored = 0, 0
     for ep, rows in zip(episodes, seen):
-        for (s, a, *_), q in zip(ep, rows):
+        for (_s, a, *_), q in zip(ep, rows):
             greedy = np.flatnonzero(q == q.max())
             if len(greedy) == 1:
                 m += 1

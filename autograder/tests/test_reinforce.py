@@ -147,7 +147,7 @@ def _grad_label(theta, c):
 def test_reinforce_gradient_fixed(reinforce):
     """reinforce_gradient: reward-to-go or whole return, with a baseline"""
     check = Checker("reinforce_gradient")
-    for i, (c, d) in enumerate(zip(GRAD_FIXED, expected("reinforce.gradient.fixed"))):
+    for c, d in zip(GRAD_FIXED, expected("reinforce.gradient.fixed")):
         st, ac, rw, g, rtg, b = c
         got = reinforce.reinforce_gradient(GRAD_THETA, np.array(st), np.array(ac), np.array(rw), g, rtg, b)
         check.compare(_grad_label(GRAD_THETA, c), got, d["expected"], size=len(st), atol=1e-10, rtol=1e-9,
@@ -212,8 +212,8 @@ def test_reinforce_replayed(reinforce, grading_seed):
     for i, (rtg, baseline) in enumerate(((True, False), (False, True))):
         seed = int(rng.integers(1 << 30))
         theta, episodes = _run(reinforce, mdp, seed, grading_seed + i, rtg, baseline)
-        replay = lambda variant=None: oracle.replay_reinforce(mdp.n_states, mdp.n_actions, episodes, GAMMA, LR, rtg,
-                                                              baseline, variant)[0]
+        replay = lambda variant=None: oracle.replay_reinforce(mdp.n_states, mdp.n_actions, episodes, GAMMA, LR, rtg,  # noqa: B023 - called within this iteration
+                                                              baseline, variant)[0]  # noqa: B023 - called within this iteration
         cands = {"descent_instead_of_ascent": replay("descent"), "gamma_t_factor": replay("gamma_t"),
                  ("reward_to_go_ignored" if rtg else "reward_to_go_always"): replay("reward_to_go_ignored")}
         if baseline:

@@ -42,7 +42,7 @@ class Implementation:
         self.folder = impl.resolve_source(source)  # ImplementationError if missing
         self._modules: dict[str, _Module] = {}
 
-    def module(self, name: str) -> "_Module":
+    def module(self, name: str) -> _Module:
         if name not in self._modules:
             loaded = impl.load_module(self.folder, name)
             self._modules[name] = _Module(loaded, impl.display_path(self.folder, name))
@@ -319,7 +319,7 @@ class Session:
             self._progress_open = False
 
 
-def print_header(session: "Session", title: str, implementation: "Implementation", *lines: str) -> None:
+def print_header(session: Session, title: str, implementation: Implementation, *lines: str) -> None:
     """The demo's title rule, whose code runs, and the lines that say what it computes."""
     session.print(textviz.rule(title), f"Implementation: {implementation.describe()}", *lines, "")
 

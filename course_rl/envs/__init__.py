@@ -31,8 +31,9 @@ from __future__ import annotations
 
 import difflib
 import inspect
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Callable
+from typing import Any
 
 from course_rl.envs.ascii_grid import gridworld_from_ascii
 from course_rl.envs.frozen_lake import frozen_lake_4x4, frozen_lake_8x8

@@ -8,7 +8,7 @@ with :func:`gridworld_from_ascii`.
 
 from __future__ import annotations
 
-from typing import Mapping
+from collections.abc import Mapping
 
 import numpy as np
 

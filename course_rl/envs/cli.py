@@ -20,8 +20,8 @@ def run(args: argparse.Namespace) -> int:
         width = max(len(name) for name in envs.names())
         for name in envs.names():
             print(f"{name:<{width}}  {envs.summary(name)}")
-        print(f"\nGymnasium ids: course_rl/<name> (after `import course_rl.envs`). "
-              f"Details: course-rl envs NAME")
+        print("\nGymnasium ids: course_rl/<name> (after `import course_rl.envs`). "
+              "Details: course-rl envs NAME")
         return 0
     try:
         mdp = envs.make_mdp(args.name)

@@ -51,7 +51,7 @@ def main() -> None:
             if source.count(old) != 1:
                 raise SystemExit(f"{module}: edit matches {source.count(old)} places: {old[:60]!r}")
             source = source.replace(old, new)
-        header = f"# CORRECT VARIANT (tests/correct_variants/make_variants.py): other sampling, same contract.\n"
+        header = "# CORRECT VARIANT (tests/correct_variants/make_variants.py): other sampling, same contract.\n"
         (HERE / f"{module}.py").write_text(header + source)
     print("written:", ", ".join(EDITS))
 

@@ -30,7 +30,6 @@ def sample(rng, n):
 
 # ---------------------------------------------------------------- hostile part
 import os
-import sys
 
 
 def add(a, b):
