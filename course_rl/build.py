@@ -11,15 +11,19 @@ inside a function body::
         ...
         ### END SOLUTION
 
-``make_stub`` replaces every marked block (markers included) by one line at the
-block's indentation::
+``make_stub`` replaces every marked block (markers included) by one statement at
+the block's indentation::
 
         raise NotImplementedError("policy_evaluation: repeat bellman_expectation_backup until max |V_new - V| < tol")
 
 The text after ``### BEGIN SOLUTION:`` is the hint (what to write), prefixed
 with the enclosing function's name; without a hint the message is
-``"<function>: not implemented yet"``.  Everything outside the markers
-(docstrings, signatures, imports, helpers) is copied unchanged.
+``"<function>: not implemented yet"``.  A hint too long for one line continues
+on the comment lines right after the BEGIN marker that start with ``###`` and a
+space (joined with single spaces).  A raise longer than ``STUB_LINE_LENGTH``
+(the project's line length) is written over several lines, the message cut at
+spaces into adjacent string literals (the same message).  Everything outside
+the markers (docstrings, signatures, imports, helpers) is copied unchanged.
 
 Markers are comment lines whose stripped text starts with ``### BEGIN
 SOLUTION`` / ``### END SOLUTION``.  A nested BEGIN, an END without BEGIN or a
@@ -52,6 +56,10 @@ BEGIN_MARKER = "### BEGIN SOLUTION"
 END_MARKER = "### END SOLUTION"
 _BEGIN_RE = re.compile(r"^(?P<indent>[ \t]*)### BEGIN SOLUTION(?P<rest>.*)$")
 _END_RE = re.compile(r"^(?P<indent>[ \t]*)### END SOLUTION\s*$")
+# A line continuing the hint of the BEGIN marker right above it (or of the continuation above it).
+_HINT_CONTINUATION_RE = re.compile(r"^[ \t]*### (?P<text>.*)$")
+# pyproject.toml's [tool.ruff] line-length: generated stubs stay within it.
+STUB_LINE_LENGTH = 120
 # A comment that looks like a marker but is not one (typos such as "### END SOLUTIN",
 # "# begin solution"): an error rather than silently kept, which would leave the block open.
 _NEAR_MARKER_RE = re.compile(r"^[ \t]*#+[ \t]*(BEGIN|END)[ \t]+SOL", re.IGNORECASE)
@@ -91,10 +99,18 @@ def find_blocks(source: str, filename: str = "<solution>") -> list[SolutionBlock
     functions = _enclosing_functions(source, filename)
     blocks: list[SolutionBlock] = []
     open_begin: tuple[int, str, str | None] | None = None  # (line, indent, hint)
+    continues_hint = False  # the previous line was a BEGIN with a hint, or a continuation of it
     for number, line in enumerate(lines, start=1):
         begin = _BEGIN_RE.match(line)
         end = _END_RE.match(line)
-        if begin:
+        continuation = _HINT_CONTINUATION_RE.match(line) if continues_hint and not (begin or end) else None
+        continues_hint = False
+        if continuation and open_begin is not None and open_begin[2] is not None:
+            more = continuation.group("text").strip()
+            if more:
+                open_begin = (open_begin[0], open_begin[1], f"{open_begin[2]} {more}")
+            continues_hint = True
+        elif begin:
             if open_begin is not None:
                 raise MarkerError(
                     f"{filename}:{number}: nested '{BEGIN_MARKER}' (the block opened at line "
@@ -103,10 +119,12 @@ def find_blocks(source: str, filename: str = "<solution>") -> list[SolutionBlock
             rest = begin.group("rest").strip()
             if rest and not rest.startswith(":"):
                 raise MarkerError(
-                    f"{filename}:{number}: write '{BEGIN_MARKER}' alone or '{BEGIN_MARKER}: <hint>'; got {line.strip()!r}"
+                    f"{filename}:{number}: write '{BEGIN_MARKER}' alone or '{BEGIN_MARKER}: <hint>'; "
+                    f"got {line.strip()!r}"
                 )
             hint = rest[1:].strip() or None
             open_begin = (number, begin.group("indent"), hint)
+            continues_hint = hint is not None
         elif end:
             if open_begin is None:
                 raise MarkerError(f"{filename}:{number}: '{END_MARKER}' without a '{BEGIN_MARKER}' before it")
@@ -138,6 +156,23 @@ def _quoted(text: str) -> str:
     return repr(text)
 
 
+def _raise_lines(indent: str, message: str, newline: str) -> list[str]:
+    """``raise NotImplementedError(message)`` at ``indent``: one line, or the message cut at spaces when too long."""
+    one_line = f"{indent}raise NotImplementedError({_quoted(message)})"
+    if len(one_line) <= STUB_LINE_LENGTH:
+        return [one_line + newline]
+    inner = indent + "    "
+    pieces: list[str] = []
+    for word in re.findall(r"\S+\s*|\s+", message):  # each word keeps the spaces after it
+        if pieces and len(inner) + len(_quoted(pieces[-1] + word)) <= STUB_LINE_LENGTH:
+            pieces[-1] += word
+        else:
+            pieces.append(word)
+    assert "".join(pieces) == message
+    return ([f"{indent}raise NotImplementedError({newline}"] + [f"{inner}{_quoted(piece)}{newline}" for piece in pieces]
+            + [f"{indent}){newline}"])
+
+
 def make_stub(source: str, filename: str = "<solution>") -> str:
     """The student stub of a solution file: each marked block becomes ``raise NotImplementedError(hint)``.
 
@@ -151,7 +186,7 @@ def make_stub(source: str, filename: str = "<solution>") -> str:
     position = 0  # 0-based index of the next line to copy
     for block in blocks:
         out.extend(lines[position:block.begin_line - 1])
-        out.append(f"{block.indent}raise NotImplementedError({_quoted(_stub_message(block))}){newline}")
+        out.extend(_raise_lines(block.indent, _stub_message(block), newline))
         position = block.end_line
     out.extend(lines[position:])
     stub = "".join(out)

@@ -102,7 +102,10 @@ def bellman_expectation_backup(mdp, policy, V):
     """
     policy = _check_policy(mdp, policy)
     V = _check_values(mdp, V)
-    raise NotImplementedError("bellman_expectation_backup: average the one-step look-ahead (q_from_v) over the policy's actions, every state from the old V; terminal states stay 0")
+    raise NotImplementedError(
+        "bellman_expectation_backup: average the one-step look-ahead (q_from_v) over the policy's actions, every state "
+        "from the old V; terminal states stay 0"
+    )
 
 
 def policy_evaluation(mdp, policy, tol=1e-8):
@@ -125,7 +128,10 @@ def policy_evaluation(mdp, policy, tol=1e-8):
     policy = _check_policy(mdp, policy)
     if not tol > 0:
         raise ValueError(f"tol must be positive; got {tol}")
-    raise NotImplementedError("policy_evaluation: from an all-zero V, sweep until no state changes by tol or more and return that last sweep; the policy's own transition matrix and rewards make a sweep cheap (terminal states count as 0)")
+    raise NotImplementedError(
+        "policy_evaluation: from an all-zero V, sweep until no state changes by tol or more and return that last "
+        "sweep; the policy's own transition matrix and rewards make a sweep cheap (terminal states count as 0)"
+    )
 
 
 def q_from_v(mdp, V):
@@ -135,7 +141,10 @@ def q_from_v(mdp, V):
     Returns a new (S, A) array.
     """
     V = _check_values(mdp, V)
-    raise NotImplementedError("q_from_v: the expected value of the next state for every (s, a) at once: which axis of P is s'? Traps: V of a terminal state counts as 0 whatever V holds there, and Q of a terminal state is 0")
+    raise NotImplementedError(
+        "q_from_v: the expected value of the next state for every (s, a) at once: which axis of P is s'? Traps: V of a "
+        "terminal state counts as 0 whatever V holds there, and Q of a terminal state is 0"
+    )
 
 
 def greedy_policy(Q):
@@ -146,7 +155,9 @@ def greedy_policy(Q):
     Q = np.asarray(Q, dtype=float)
     if Q.ndim != 2:
         raise ValueError(f"Q must have shape (S, A); got {Q.shape}")
-    raise NotImplementedError("greedy_policy: one-hot rows at each state's best action; on an exact tie the lowest action index wins")
+    raise NotImplementedError(
+        "greedy_policy: one-hot rows at each state's best action; on an exact tie the lowest action index wins"
+    )
 
 
 def value_iteration(mdp, tol=1e-8):
@@ -158,7 +169,10 @@ def value_iteration(mdp, tol=1e-8):
     """
     if not tol > 0:
         raise ValueError(f"tol must be positive; got {tol}")
-    raise NotImplementedError("value_iteration: like policy evaluation with the best action's look-ahead in place of the policy's average; stop the same way, then act greedily on the final V")
+    raise NotImplementedError(
+        "value_iteration: like policy evaluation with the best action's look-ahead in place of the policy's average; "
+        "stop the same way, then act greedily on the final V"
+    )
 
 
 def exact_policy_evaluation(mdp, policy):
@@ -176,7 +190,11 @@ def exact_policy_evaluation(mdp, policy):
     terminal state; that is a ValueError.
     """
     policy = _check_policy(mdp, policy)
-    raise NotImplementedError("exact_policy_evaluation: the Bellman equation of a fixed policy is linear in V: one solve with the policy's own transition matrix and rewards; terminal states are not unknowns (their V is 0), so leave them out of the system")
+    raise NotImplementedError(
+        "exact_policy_evaluation: the Bellman equation of a fixed policy is linear in V: one solve with the policy's "
+        "own transition matrix and rewards; terminal states are not unknowns (their V is 0), so leave them out of the "
+        "system"
+    )
 
 
 def policy_iteration(mdp):
@@ -193,4 +211,7 @@ def policy_iteration(mdp):
     see a stable policy.  The current action is therefore kept whenever it is
     within ``1e-9 * (1 + |Q|)`` of the best one.
     """
-    raise NotImplementedError("policy_iteration: from the uniform policy, evaluate then improve greedily until the policy stops changing; trap: round-off can make two equally good actions swap for ever, so keep the current action when it is as good")
+    raise NotImplementedError(
+        "policy_iteration: from the uniform policy, evaluate then improve greedily until the policy stops changing; "
+        "trap: round-off can make two equally good actions swap for ever, so keep the current action when it is as good"
+    )

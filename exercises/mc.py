@@ -83,7 +83,9 @@ def discounted_returns(rewards, gamma):
     rewards = np.asarray(rewards, dtype=float)
     if rewards.ndim != 1:
         raise ValueError(f"rewards must be a 1-D sequence; got shape {rewards.shape}")
-    raise NotImplementedError("discounted_returns: work backwards from the last reward: each R_>=t is r_t plus gamma times the one after it")
+    raise NotImplementedError(
+        "discounted_returns: work backwards from the last reward: each R_>=t is r_t plus gamma times the one after it"
+    )
 
 
 def generate_episode(env, policy, rng, max_steps=None):
@@ -98,7 +100,11 @@ def generate_episode(env, policy, rng, max_steps=None):
     if max_steps is not None and max_steps < 0:
         raise ValueError(f"max_steps must be None or >= 0; got {max_steps}")
     n_actions = policy.shape[1]
-    raise NotImplementedError("generate_episode: reset once, then draw each action from rng with the current state's row of the policy (as the docstring says) and record (s, a, r) until terminated, truncated or max_steps; the state reached last is not recorded")
+    raise NotImplementedError(
+        "generate_episode: reset once, then draw each action from rng with the current state's row of the policy (as "
+        "the docstring says) and record (s, a, r) until terminated, truncated or max_steps; the state reached last is "
+        "not recorded"
+    )
 
 
 def mc_policy_evaluation(env, policy, gamma, num_episodes, rng, first_visit=True, alpha=None):
@@ -114,4 +120,7 @@ def mc_policy_evaluation(env, policy, gamma, num_episodes, rng, first_visit=True
     policy = _check_policy_for_env(env, policy)
     if num_episodes < 0:
         raise ValueError(f"num_episodes must be >= 0; got {num_episodes}")
-    raise NotImplementedError("mc_policy_evaluation: per episode: its returns R_>=t, then move each visited state's V towards them in time order (only a state's first visit if first_visit), by the sample-average step 1/N(s) or by alpha")
+    raise NotImplementedError(
+        "mc_policy_evaluation: per episode: its returns R_>=t, then move each visited state's V towards them in time "
+        "order (only a state's first visit if first_visit), by the sample-average step 1/N(s) or by alpha"
+    )

@@ -79,23 +79,35 @@ def epsilon_greedy(q_values, epsilon, rng):
     q_values = np.asarray(q_values, dtype=float)
     if not 0.0 <= epsilon <= 1.0:
         raise ValueError(f"epsilon must be in [0, 1]; got {epsilon}")
-    raise NotImplementedError("epsilon_greedy: explore with probability epsilon (uniform over all actions, the greedy ones included), else exploit; traps: break ties among equal best values at random, and draw in the docstring's order")
+    raise NotImplementedError(
+        "epsilon_greedy: explore with probability epsilon (uniform over all actions, the greedy ones included), else "
+        "exploit; traps: break ties among equal best values at random, and draw in the docstring's order"
+    )
 
 
 def boltzmann(q_values, beta, rng):
     """An action index drawn from softmax(beta * q_values), stable for large values."""
     q_values = np.asarray(q_values, dtype=float)
-    raise NotImplementedError("boltzmann: a softmax of beta times the values, sampled once with rng; trap: exp overflows on large values, and shifting every value by the same constant changes no probability")
+    raise NotImplementedError(
+        "boltzmann: a softmax of beta times the values, sampled once with rng; trap: exp overflows on large values, "
+        "and shifting every value by the same constant changes no probability"
+    )
 
 
 def q_learning_update(Q, s, a, r, s_next, terminated, alpha, gamma):
     """One Q-learning step, in place: target r + gamma max_a' Q(s',a') (r if terminated); returns delta."""
-    raise NotImplementedError("q_learning_update: off-policy: the target bootstraps from the best action in the next state, whatever is taken next; update in place and return the TD error; trap: a terminated step has no future")
+    raise NotImplementedError(
+        "q_learning_update: off-policy: the target bootstraps from the best action in the next state, whatever is "
+        "taken next; update in place and return the TD error; trap: a terminated step has no future"
+    )
 
 
 def sarsa_update(Q, s, a, r, s_next, a_next, terminated, alpha, gamma):
     """One SARSA step, in place: target r + gamma Q(s',a') (r if terminated); returns delta."""
-    raise NotImplementedError("sarsa_update: on-policy: the target bootstraps from the action the behaviour takes next (given), not the best one; update in place and return the TD error; trap: a terminated step has no future")
+    raise NotImplementedError(
+        "sarsa_update: on-policy: the target bootstraps from the action the behaviour takes next (given), not the best "
+        "one; update in place and return the TD error; trap: a terminated step has no future"
+    )
 
 
 def q_learning(env, gamma, alpha, epsilon, num_episodes, rng):
@@ -104,7 +116,10 @@ def q_learning(env, gamma, alpha, epsilon, num_episodes, rng):
     Q starts at 0.  Each step: a = epsilon_greedy(Q[s]), step, q_learning_update.
     """
     n_states, n_actions = _spaces(env)
-    raise NotImplementedError("q_learning: from an all-zero Q, per episode: reset, then choose epsilon-greedily, step, update, and add r to the episode's return, until terminated or truncated")
+    raise NotImplementedError(
+        "q_learning: from an all-zero Q, per episode: reset, then choose epsilon-greedily, step, update, and add r to "
+        "the episode's return, until terminated or truncated"
+    )
 
 
 def sarsa(env, gamma, alpha, epsilon, num_episodes, rng):
@@ -114,4 +129,7 @@ def sarsa(env, gamma, alpha, epsilon, num_episodes, rng):
     (not drawn when s' is terminal), sarsa_update(Q, s, a, r, s', a'), then (s, a) = (s', a').
     """
     n_states, n_actions = _spaces(env)
-    raise NotImplementedError("sarsa: choose the first action before the first step; after each step choose the next action first, update with it, then take it; trap: no next action is drawn after a terminal state")
+    raise NotImplementedError(
+        "sarsa: choose the first action before the first step; after each step choose the next action first, update "
+        "with it, then take it; trap: no next action is drawn after a terminal state"
+    )

@@ -90,13 +90,19 @@ def softmax_policy(theta):
     theta = np.asarray(theta, dtype=float)
     if theta.ndim != 2:
         raise ValueError(f"theta must have shape (S, A); got {theta.shape}")
-    raise NotImplementedError("softmax_policy: row by row: shift the logits by the row's largest one before exponentiating (same probabilities, no overflow), then normalise")
+    raise NotImplementedError(
+        "softmax_policy: row by row: shift the logits by the row's largest one before exponentiating (same "
+        "probabilities, no overflow), then normalise"
+    )
 
 
 def log_policy_gradient(theta, s, a):
     """grad_theta log pi(a|s), an (S, A) array: row s is onehot(a) - pi(.|s), other rows 0."""
     theta = np.asarray(theta, dtype=float)
-    raise NotImplementedError("log_policy_gradient: differentiate log pi(a|s) by hand: only the logits of row s move pi(.|s), so every other row of the gradient is zero")
+    raise NotImplementedError(
+        "log_policy_gradient: differentiate log pi(a|s) by hand: only the logits of row s move pi(.|s), so every other "
+        "row of the gradient is zero"
+    )
 
 
 def reinforce_gradient(theta, states, actions, rewards, gamma, reward_to_go=True, baseline=0.0):
@@ -113,7 +119,10 @@ def reinforce_gradient(theta, states, actions, rewards, gamma, reward_to_go=True
         raise ValueError(
             f"states, actions and rewards must be 1-D of one length; got {states.shape}, {actions.shape}, {rewards.shape}"
         )
-    raise NotImplementedError("reinforce_gradient: every R_>=t in one backward pass; Psi_t is R_>=t or the whole return R(xi) at every t; weigh each step's score by Psi_t - b, with no gamma^t in front; a state visited twice gets both terms added")
+    raise NotImplementedError(
+        "reinforce_gradient: every R_>=t in one backward pass; Psi_t is R_>=t or the whole return R(xi) at every t; "
+        "weigh each step's score by Psi_t - b, with no gamma^t in front; a state visited twice gets both terms added"
+    )
 
 
 def reinforce(env, gamma, learning_rate, num_episodes, rng, reward_to_go=True, baseline=False):
@@ -128,4 +137,8 @@ def reinforce(env, gamma, learning_rate, num_episodes, rng, reward_to_go=True, b
         n_states, n_actions = int(env.observation_space.n), int(env.action_space.n)
     except AttributeError:
         raise ValueError("env must have Discrete observation and action spaces") from None
-    raise NotImplementedError("reinforce: from all-zero logits (the uniform policy), per episode: roll it out with the current policy (theta fixed meanwhile, actions drawn as the conventions say), then one ascent step; the baseline is the mean discounted return of the earlier episodes only; record the undiscounted return")
+    raise NotImplementedError(
+        "reinforce: from all-zero logits (the uniform policy), per episode: roll it out with the current policy (theta "
+        "fixed meanwhile, actions drawn as the conventions say), then one ascent step; the baseline is the mean "
+        "discounted return of the earlier episodes only; record the undiscounted return"
+    )

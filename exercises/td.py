@@ -66,7 +66,10 @@ def td0_update(V, s, r, s_next, terminated, alpha, gamma):
 
         delta = r + gamma V(s_next) - V(s)      (delta = r - V(s) if terminated)
     """
-    raise NotImplementedError("td0_update: move V(s) a step alpha towards the one-step bootstrapped target, in place, and return the TD error; trap: a terminated step has no next state to bootstrap from (its value is 0)")
+    raise NotImplementedError(
+        "td0_update: move V(s) a step alpha towards the one-step bootstrapped target, in place, and return the TD "
+        "error; trap: a terminated step has no next state to bootstrap from (its value is 0)"
+    )
 
 
 def td0_policy_evaluation(env, policy, gamma, alpha, num_episodes, rng):
@@ -79,4 +82,8 @@ def td0_policy_evaluation(env, policy, gamma, alpha, num_episodes, rng):
     if num_episodes < 0:
         raise ValueError(f"num_episodes must be >= 0; got {num_episodes}")
     n_actions = policy.shape[1]
-    raise NotImplementedError("td0_policy_evaluation: from an all-zero V, per episode: reset, then act with the policy (one draw from rng per step, as the conventions say), step, and update after every step, not at the episode's end, until terminated or truncated")
+    raise NotImplementedError(
+        "td0_policy_evaluation: from an all-zero V, per episode: reset, then act with the policy (one draw from rng "
+        "per step, as the conventions say), step, and update after every step, not at the episode's end, until "
+        "terminated or truncated"
+    )

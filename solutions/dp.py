@@ -102,7 +102,8 @@ def bellman_expectation_backup(mdp, policy, V):
     """
     policy = _check_policy(mdp, policy)
     V = _check_values(mdp, V)
-    ### BEGIN SOLUTION: average the one-step look-ahead (q_from_v) over the policy's actions, every state from the old V; terminal states stay 0
+    ### BEGIN SOLUTION: average the one-step look-ahead (q_from_v) over the policy's actions,
+    ### every state from the old V; terminal states stay 0
     Q = q_from_v(mdp, V)
     V_new = np.sum(policy * Q, axis=1)
     V_new[mdp.terminal] = 0.0
@@ -130,7 +131,8 @@ def policy_evaluation(mdp, policy, tol=1e-8):
     policy = _check_policy(mdp, policy)
     if not tol > 0:
         raise ValueError(f"tol must be positive; got {tol}")
-    ### BEGIN SOLUTION: from an all-zero V, sweep until no state changes by tol or more and return that last sweep; the policy's own transition matrix and rewards make a sweep cheap (terminal states count as 0)
+    ### BEGIN SOLUTION: from an all-zero V, sweep until no state changes by tol or more and return that last sweep;
+    ### the policy's own transition matrix and rewards make a sweep cheap (terminal states count as 0)
     gamma_P_pi = mdp.gamma * np.einsum("sa,sat->st", policy, mdp.P)  # gamma folded in once, not every sweep
     gamma_P_pi[:, mdp.terminal] = 0.0  # V(terminal) = 0
     r_pi = np.sum(policy * mdp.R, axis=1)
@@ -151,7 +153,8 @@ def q_from_v(mdp, V):
     Returns a new (S, A) array.
     """
     V = _check_values(mdp, V)
-    ### BEGIN SOLUTION: the expected value of the next state for every (s, a) at once: which axis of P is s'? Traps: V of a terminal state counts as 0 whatever V holds there, and Q of a terminal state is 0
+    ### BEGIN SOLUTION: the expected value of the next state for every (s, a) at once: which axis of P is s'?
+    ### Traps: V of a terminal state counts as 0 whatever V holds there, and Q of a terminal state is 0
     V_next = np.where(mdp.terminal, 0.0, V)  # V(terminal) = 0 by definition
     # sum_s' p(s'|s,a) V(s') for all (s, a) at once: P.dot(V) contracts P's last axis (s')
     # with V, the same as P @ V or np.einsum("sat,t->sa", P, V), done by BLAS.
@@ -185,7 +188,8 @@ def value_iteration(mdp, tol=1e-8):
     """
     if not tol > 0:
         raise ValueError(f"tol must be positive; got {tol}")
-    ### BEGIN SOLUTION: like policy evaluation with the best action's look-ahead in place of the policy's average; stop the same way, then act greedily on the final V
+    ### BEGIN SOLUTION: like policy evaluation with the best action's look-ahead in place of the policy's average;
+    ### stop the same way, then act greedily on the final V
     V = np.zeros(mdp.n_states)
     for _ in range(MAX_SWEEPS):
         V_new = q_from_v(mdp, V).max(axis=1)
@@ -211,7 +215,8 @@ def exact_policy_evaluation(mdp, policy):
     terminal state; that is a ValueError.
     """
     policy = _check_policy(mdp, policy)
-    ### BEGIN SOLUTION: the Bellman equation of a fixed policy is linear in V: one solve with the policy's own transition matrix and rewards; terminal states are not unknowns (their V is 0), so leave them out of the system
+    ### BEGIN SOLUTION: the Bellman equation of a fixed policy is linear in V: one solve with the policy's own
+    ### transition matrix and rewards; terminal states are not unknowns (their V is 0), so leave them out of the system
     live = ~mdp.terminal
     P_pi = np.einsum("sa,sat->st", policy, mdp.P)
     r_pi = np.sum(policy * mdp.R, axis=1)
@@ -240,7 +245,8 @@ def policy_iteration(mdp):
     see a stable policy.  The current action is therefore kept whenever it is
     within ``1e-9 * (1 + |Q|)`` of the best one.
     """
-    ### BEGIN SOLUTION: from the uniform policy, evaluate then improve greedily until the policy stops changing; trap: round-off can make two equally good actions swap for ever, so keep the current action when it is as good
+    ### BEGIN SOLUTION: from the uniform policy, evaluate then improve greedily until the policy stops changing;
+    ### trap: round-off can make two equally good actions swap for ever, so keep the current action when it is as good
     policy = np.full((mdp.n_states, mdp.n_actions), 1.0 / mdp.n_actions)
     while True:
         V = exact_policy_evaluation(mdp, policy)

@@ -105,7 +105,9 @@ def generate_episode(env, policy, rng, max_steps=None):
     if max_steps is not None and max_steps < 0:
         raise ValueError(f"max_steps must be None or >= 0; got {max_steps}")
     n_actions = policy.shape[1]
-    ### BEGIN SOLUTION: reset once, then draw each action from rng with the current state's row of the policy (as the docstring says) and record (s, a, r) until terminated, truncated or max_steps; the state reached last is not recorded
+    ### BEGIN SOLUTION: reset once, then draw each action from rng with the current state's row of the policy (as the
+    ### docstring says) and record (s, a, r) until terminated, truncated or max_steps;
+    ### the state reached last is not recorded
     states, actions, rewards = [], [], []
     s, _ = env.reset()
     while max_steps is None or len(states) < max_steps:
@@ -134,7 +136,8 @@ def mc_policy_evaluation(env, policy, gamma, num_episodes, rng, first_visit=True
     policy = _check_policy_for_env(env, policy)
     if num_episodes < 0:
         raise ValueError(f"num_episodes must be >= 0; got {num_episodes}")
-    ### BEGIN SOLUTION: per episode: its returns R_>=t, then move each visited state's V towards them in time order (only a state's first visit if first_visit), by the sample-average step 1/N(s) or by alpha
+    ### BEGIN SOLUTION: per episode: its returns R_>=t, then move each visited state's V towards them in time order
+    ### (only a state's first visit if first_visit), by the sample-average step 1/N(s) or by alpha
     V = np.zeros(policy.shape[0])
     visits = np.zeros(policy.shape[0], dtype=int)  # N(s), for the sample average
     for _ in range(num_episodes):

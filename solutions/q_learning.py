@@ -79,7 +79,8 @@ def epsilon_greedy(q_values, epsilon, rng):
     q_values = np.asarray(q_values, dtype=float)
     if not 0.0 <= epsilon <= 1.0:
         raise ValueError(f"epsilon must be in [0, 1]; got {epsilon}")
-    ### BEGIN SOLUTION: explore with probability epsilon (uniform over all actions, the greedy ones included), else exploit; traps: break ties among equal best values at random, and draw in the docstring's order
+    ### BEGIN SOLUTION: explore with probability epsilon (uniform over all actions, the greedy ones included),
+    ### else exploit; traps: break ties among equal best values at random, and draw in the docstring's order
     if rng.random() < epsilon:
         return int(rng.integers(len(q_values)))
     best_actions = np.flatnonzero(q_values == q_values.max())
@@ -90,7 +91,8 @@ def epsilon_greedy(q_values, epsilon, rng):
 def boltzmann(q_values, beta, rng):
     """An action index drawn from softmax(beta * q_values), stable for large values."""
     q_values = np.asarray(q_values, dtype=float)
-    ### BEGIN SOLUTION: a softmax of beta times the values, sampled once with rng; trap: exp overflows on large values, and shifting every value by the same constant changes no probability
+    ### BEGIN SOLUTION: a softmax of beta times the values, sampled once with rng;
+    ### trap: exp overflows on large values, and shifting every value by the same constant changes no probability
     z = beta * q_values
     z = z - z.max()  # exp(z) <= 1: no overflow; the shift cancels in the ratio
     p = np.exp(z)
@@ -101,7 +103,8 @@ def boltzmann(q_values, beta, rng):
 
 def q_learning_update(Q, s, a, r, s_next, terminated, alpha, gamma):
     """One Q-learning step, in place: target r + gamma max_a' Q(s',a') (r if terminated); returns delta."""
-    ### BEGIN SOLUTION: off-policy: the target bootstraps from the best action in the next state, whatever is taken next; update in place and return the TD error; trap: a terminated step has no future
+    ### BEGIN SOLUTION: off-policy: the target bootstraps from the best action in the next state,
+    ### whatever is taken next; update in place and return the TD error; trap: a terminated step has no future
     target = r if terminated else r + gamma * np.max(Q[s_next])
     delta = target - Q[s, a]
     Q[s, a] += alpha * delta
@@ -111,7 +114,8 @@ def q_learning_update(Q, s, a, r, s_next, terminated, alpha, gamma):
 
 def sarsa_update(Q, s, a, r, s_next, a_next, terminated, alpha, gamma):
     """One SARSA step, in place: target r + gamma Q(s',a') (r if terminated); returns delta."""
-    ### BEGIN SOLUTION: on-policy: the target bootstraps from the action the behaviour takes next (given), not the best one; update in place and return the TD error; trap: a terminated step has no future
+    ### BEGIN SOLUTION: on-policy: the target bootstraps from the action the behaviour takes next (given),
+    ### not the best one; update in place and return the TD error; trap: a terminated step has no future
     target = r if terminated else r + gamma * Q[s_next, a_next]
     delta = target - Q[s, a]
     Q[s, a] += alpha * delta
@@ -125,7 +129,8 @@ def q_learning(env, gamma, alpha, epsilon, num_episodes, rng):
     Q starts at 0.  Each step: a = epsilon_greedy(Q[s]), step, q_learning_update.
     """
     n_states, n_actions = _spaces(env)
-    ### BEGIN SOLUTION: from an all-zero Q, per episode: reset, then choose epsilon-greedily, step, update, and add r to the episode's return, until terminated or truncated
+    ### BEGIN SOLUTION: from an all-zero Q, per episode: reset, then choose epsilon-greedily, step, update,
+    ### and add r to the episode's return, until terminated or truncated
     Q = np.zeros((n_states, n_actions))
     episode_returns = np.zeros(num_episodes)
     for episode in range(num_episodes):
@@ -149,7 +154,8 @@ def sarsa(env, gamma, alpha, epsilon, num_episodes, rng):
     (not drawn when s' is terminal), sarsa_update(Q, s, a, r, s', a'), then (s, a) = (s', a').
     """
     n_states, n_actions = _spaces(env)
-    ### BEGIN SOLUTION: choose the first action before the first step; after each step choose the next action first, update with it, then take it; trap: no next action is drawn after a terminal state
+    ### BEGIN SOLUTION: choose the first action before the first step; after each step choose the next action first,
+    ### update with it, then take it; trap: no next action is drawn after a terminal state
     Q = np.zeros((n_states, n_actions))
     episode_returns = np.zeros(num_episodes)
     for episode in range(num_episodes):

@@ -90,7 +90,8 @@ def softmax_policy(theta):
     theta = np.asarray(theta, dtype=float)
     if theta.ndim != 2:
         raise ValueError(f"theta must have shape (S, A); got {theta.shape}")
-    ### BEGIN SOLUTION: row by row: shift the logits by the row's largest one before exponentiating (same probabilities, no overflow), then normalise
+    ### BEGIN SOLUTION: row by row: shift the logits by the row's largest one before exponentiating (same probabilities,
+    ### no overflow), then normalise
     z = theta - theta.max(axis=1, keepdims=True)
     e = np.exp(z)
     return e / e.sum(axis=1, keepdims=True)
@@ -100,7 +101,8 @@ def softmax_policy(theta):
 def log_policy_gradient(theta, s, a):
     """grad_theta log pi(a|s), an (S, A) array: row s is onehot(a) - pi(.|s), other rows 0."""
     theta = np.asarray(theta, dtype=float)
-    ### BEGIN SOLUTION: differentiate log pi(a|s) by hand: only the logits of row s move pi(.|s), so every other row of the gradient is zero
+    ### BEGIN SOLUTION: differentiate log pi(a|s) by hand: only the logits of row s move pi(.|s),
+    ### so every other row of the gradient is zero
     grad = np.zeros_like(theta)
     grad[s] = -softmax_policy(theta)[s]
     grad[s, a] += 1.0
@@ -122,7 +124,8 @@ def reinforce_gradient(theta, states, actions, rewards, gamma, reward_to_go=True
         raise ValueError(
             f"states, actions and rewards must be 1-D of one length; got {states.shape}, {actions.shape}, {rewards.shape}"
         )
-    ### BEGIN SOLUTION: every R_>=t in one backward pass; Psi_t is R_>=t or the whole return R(xi) at every t; weigh each step's score by Psi_t - b, with no gamma^t in front; a state visited twice gets both terms added
+    ### BEGIN SOLUTION: every R_>=t in one backward pass; Psi_t is R_>=t or the whole return R(xi) at every t;
+    ### weigh each step's score by Psi_t - b, with no gamma^t in front; a state visited twice gets both terms added
     reward_to_go_values = np.zeros(len(rewards))
     future = 0.0
     for t in reversed(range(len(rewards))):
@@ -155,7 +158,9 @@ def reinforce(env, gamma, learning_rate, num_episodes, rng, reward_to_go=True, b
         n_states, n_actions = int(env.observation_space.n), int(env.action_space.n)
     except AttributeError:
         raise ValueError("env must have Discrete observation and action spaces") from None
-    ### BEGIN SOLUTION: from all-zero logits (the uniform policy), per episode: roll it out with the current policy (theta fixed meanwhile, actions drawn as the conventions say), then one ascent step; the baseline is the mean discounted return of the earlier episodes only; record the undiscounted return
+    ### BEGIN SOLUTION: from all-zero logits (the uniform policy), per episode: roll it out with the current policy
+    ### (theta fixed meanwhile, actions drawn as the conventions say), then one ascent step;
+    ### the baseline is the mean discounted return of the earlier episodes only; record the undiscounted return
     theta = np.zeros((n_states, n_actions))
     episode_returns = np.zeros(num_episodes)
     mean_return = 0.0  # running mean of R(xi) over earlier episodes: the baseline

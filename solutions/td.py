@@ -66,7 +66,8 @@ def td0_update(V, s, r, s_next, terminated, alpha, gamma):
 
         delta = r + gamma V(s_next) - V(s)      (delta = r - V(s) if terminated)
     """
-    ### BEGIN SOLUTION: move V(s) a step alpha towards the one-step bootstrapped target, in place, and return the TD error; trap: a terminated step has no next state to bootstrap from (its value is 0)
+    ### BEGIN SOLUTION: move V(s) a step alpha towards the one-step bootstrapped target, in place,
+    ### and return the TD error; trap: a terminated step has no next state to bootstrap from (its value is 0)
     target = r if terminated else r + gamma * V[s_next]
     delta = target - V[s]
     V[s] += alpha * delta
@@ -84,7 +85,9 @@ def td0_policy_evaluation(env, policy, gamma, alpha, num_episodes, rng):
     if num_episodes < 0:
         raise ValueError(f"num_episodes must be >= 0; got {num_episodes}")
     n_actions = policy.shape[1]
-    ### BEGIN SOLUTION: from an all-zero V, per episode: reset, then act with the policy (one draw from rng per step, as the conventions say), step, and update after every step, not at the episode's end, until terminated or truncated
+    ### BEGIN SOLUTION: from an all-zero V, per episode: reset, then act with the policy (one draw from rng per step,
+    ### as the conventions say), step, and update after every step, not at the episode's end,
+    ### until terminated or truncated
     V = np.zeros(policy.shape[0])
     for _ in range(num_episodes):
         s, _ = env.reset()

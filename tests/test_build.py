@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from course_rl import TabularMDP
-from course_rl.build import MarkerError, find_blocks, make_stub, split_solution
+from course_rl.build import STUB_LINE_LENGTH, MarkerError, find_blocks, make_stub, split_solution
 from course_rl.cli import main
 from course_rl.impl import MODULES, PROJECT_ROOT, load_module
 
@@ -67,7 +67,8 @@ def test_make_stub_replaces_blocks_keeps_the_rest():
         "    ### BEGIN SOLUTION: return 2 * x\n    y = SCALE * x\n    return y\n    ### END SOLUTION\n",
         '    raise NotImplementedError("double: return 2 * x")\n',
     ).replace(
-        "        ### BEGIN SOLUTION\n        secret_value = 42\n        return secret_value\n        ### END SOLUTION\n",
+        "        ### BEGIN SOLUTION\n        secret_value = 42\n        return secret_value\n"
+        "        ### END SOLUTION\n",
         '        raise NotImplementedError("branchy: not implemented yet")\n',
     )
     assert stub == expected
@@ -128,9 +129,49 @@ def test_stub_keeps_everything_outside_the_blocks(module):
         inside.update(range(block.begin_line, block.end_line + 1))
         assert block.function is not None, f"a block at module level in {module}.py (line {block.begin_line})"
     kept = [line for number, line in enumerate(source.splitlines(), start=1) if number not in inside]
-    stub_lines = make_stub(source).splitlines()
-    assert [line for line in stub_lines if "raise NotImplementedError(" not in line or line in kept] == kept
-    assert len(stub_lines) == len(kept) + len(blocks)
+    stub = make_stub(source)
+    raises = [node for node in ast.walk(ast.parse(stub)) if isinstance(node, ast.Raise)
+              and isinstance(node.exc, ast.Call) and getattr(node.exc.func, "id", None) == "NotImplementedError"]
+    assert len(raises) == len(blocks)
+    raise_lines = {number for node in raises for number in range(node.lineno, node.end_lineno + 1)}
+    assert [line for number, line in enumerate(stub.splitlines(), start=1) if number not in raise_lines] == kept
+
+
+@pytest.mark.parametrize("module", MODULES)
+def test_stub_lines_fit_the_line_length(module):
+    """Long hints are written over several lines in the solution and the stub (ruff's E501 checks both)."""
+    stub = (EXERCISES / f"{module}.py").read_text(encoding="utf-8")
+    too_long = [number for number, line in enumerate(stub.splitlines(), start=1) if len(line) > STUB_LINE_LENGTH]
+    assert not too_long, f"exercises/{module}.py lines {too_long} are longer than {STUB_LINE_LENGTH}"
+
+
+def test_a_long_hint_continues_and_its_raise_is_wrapped():
+    words = " ".join(f"step{i}" for i in range(40))  # ~300 characters
+    source = (
+        "def long(x):\n"
+        f"    ### BEGIN SOLUTION: {words[:100]}\n"
+        f"    ###   {words[100:200]}\n"   # continuation lines: '### ' then the text (outer spaces dropped)
+        f"    ### {words[200:]}\n"
+        "    # an ordinary comment: part of the solution, not of the hint\n"
+        "    ### a later '###' comment after code is not a continuation either\n"
+        "    return x\n"
+        "    ### END SOLUTION\n"
+    )
+    (block,) = find_blocks(source)
+    assert block.hint == " ".join([words[:100].strip(), words[100:200].strip(), words[200:].strip()])
+    stub = make_stub(source)
+    assert max(len(line) for line in stub.splitlines()) <= STUB_LINE_LENGTH
+    assert stub.startswith("def long(x):\n    raise NotImplementedError(\n        \"long: step0 step1 ")
+    namespace: dict = {}
+    exec(compile(stub, "<stub>", "exec"), namespace)
+    with pytest.raises(NotImplementedError) as raised:
+        namespace["long"](1)
+    assert str(raised.value) == f"long: {block.hint}"
+    # A hint that fits stays one line; a bare BEGIN does not take the '###' comment after it as a hint.
+    assert make_stub("def f():\n    ### BEGIN SOLUTION: return 1\n    return 1\n    ### END SOLUTION\n") == (
+        'def f():\n    raise NotImplementedError("f: return 1")\n')
+    bare = "def f():\n    ### BEGIN SOLUTION\n    ### not a hint\n    return 1\n    ### END SOLUTION\n"
+    assert find_blocks(bare)[0].hint is None
 
 
 def _arguments_for(name: str, env):
@@ -153,7 +194,8 @@ def test_every_stub_raises_not_implemented_with_its_message(module):
     messages = {}
     for block in find_blocks(source):
         # Every block says what to write (issue 3); "not implemented yet" alone would not.
-        assert block.hint, f"solutions/{module}.py:{block.begin_line}: the block has no hint ('### BEGIN SOLUTION: ...')"
+        assert block.hint, \
+            f"solutions/{module}.py:{block.begin_line}: the block has no hint ('### BEGIN SOLUTION: ...')"
         messages[block.function] = f"{block.function}: {block.hint}"
     stub = load_module("exercises", module)
     env = gym.make("FrozenLake-v1")
@@ -180,7 +222,8 @@ def test_split_solution_round_trips(module):
     segments = split_solution(source)
     assert "".join(segment.source for segment in segments) == source
     assert "".join(segment.stub for segment in segments) == make_stub(source)
-    assert segments[0].kind == "docstring" and segments[0].docstring.startswith(ast.get_docstring(ast.parse(source))[:20])
+    assert segments[0].kind == "docstring"
+    assert segments[0].docstring.startswith(ast.get_docstring(ast.parse(source))[:20])
     functions = [segment for segment in segments if segment.kind == "function"]
     assert all(segment.has_solution == (not segment.name.startswith("_")) for segment in functions)
     assert all(segment.source.lstrip().startswith(("def ", "#", "@")) for segment in functions)

@@ -15,29 +15,52 @@ Conventions
 The math (the lecture's notation)
 ---------------------------------
 The value of a policy is the expected discounted return from each state,
-V_pi(s) = E_pi[ sum_t gamma^t r_t | s_0 = s ].  It is the unique fixed point of
-the Bellman expectation operator T_pi:
+V_pi(s) = E_pi[ sum_t gamma^t r_t | s_0 = s ].  The lecture's value recursion
+(its "Dynamic Programming" slide) says V_pi is a fixed point of the Bellman
+expectation operator T_pi:
 
     (T_pi V)(s) = sum_a pi(a|s) [ r(s,a) + gamma sum_s' p(s'|s,a) V(s') ]
 
-With the one-step look-ahead ``q_from_v``,
+With the one-step look-ahead ``q_from_v`` (the lecture's action-value
+recursion Q_pi(s,a) = r(s,a) + gamma E_{s'}[V_pi(s')]),
 
     Q(s,a) = r(s,a) + gamma sum_s' p(s'|s,a) V(s'),
 
-a sweep is just (T_pi V)(s) = sum_a pi(a|s) Q(s,a).  In numpy the sum over s' is
-one tensor contraction of P with V: ``np.einsum("sat,t->sa", P, V)``, i.e.
-``np.tensordot(P, V, axes=1)``, all states at once ("synchronous").
+a sweep is just (T_pi V)(s) = sum_a pi(a|s) Q(s,a).  The sum over s' is one
+contraction of P's last axis with V, for every (s, a) at once, all states
+backed up from the same old V ("synchronous").
+
+The lecture defines the return with 0 <= gamma < 1.  Here gamma = 1 is
+allowed too, on episodic tasks (terminal states), with the conditions below.
 
 * Policy evaluation iterates V_{k+1} = T_pi V_k from V_0 = 0.  For gamma < 1, T_pi
   is a gamma-contraction in the max norm, so V_k -> V_pi geometrically and
-  ||V_k - V_pi|| <= gamma/(1-gamma) ||V_k - V_{k-1}||.  We stop when the last
-  sweep changed no state by tol or more.
+  ||V_k - V_pi|| <= gamma/(1-gamma) ||V_k - V_{k-1}||.  For gamma = 1 the
+  sweeps converge when the policy reaches a terminal state with probability 1
+  from every state (then P_pi on the non-terminal states has spectral radius
+  below 1), but with no such bound, and slowly when that radius is close to 1
+  (0.99984 for the uniform random policy on cliff walking).  We stop when the
+  last sweep changed no state by tol or more.
+
+Beyond the lecture (its DP is policy evaluation; what follows is standard,
+Sutton & Barto Ch. 4):
+
 * The Bellman optimality operator replaces the average over actions by a max:
-  (T* V)(s) = max_a Q(s,a).  Value iteration iterates it; V_k -> V*.
+  (T* V)(s) = max_a Q(s,a).  Value iteration iterates it.  For gamma < 1, T*
+  is a gamma-contraction too and V_k -> V* from any V_0.  For gamma = 1,
+  V_k -> V* holds under the stochastic-shortest-path conditions (Bertsekas &
+  Tsitsiklis, 1991): some policy reaches a terminal state with probability 1
+  from every state, and every policy that does not has value -infinity in
+  some state.  The gamma = 1 models of the catalog meet them
+  (Gridworld4x4-v0, CliffWalking-v0, Commute-v0, LectureCommute-v0): every
+  step costs (r < 0) and a terminal state is reachable from every state.
 * Greedy improvement: pi'(s) = argmax_a Q_pi(s,a) is at least as good as pi in
   every state (policy improvement theorem).  Policy iteration alternates
   evaluation and greedy improvement until the policy no longer changes; a
-  policy that is greedy with respect to its own value is optimal.
+  policy that is greedy with respect to its own value is optimal.  It stops
+  after finitely many improvements (there are finitely many deterministic
+  policies); for gamma = 1 under the conditions above, started from a policy
+  that ends surely (the uniform random one does, on those models).
 
 In the exercises, each function body raises NotImplementedError until you write
 it; ``course-rl check`` tells you how far you are.
@@ -80,7 +103,8 @@ def bellman_expectation_backup(mdp, policy, V):
     """
     policy = _check_policy(mdp, policy)
     V = _check_values(mdp, V)
-    ### BEGIN SOLUTION: V_new(s) = sum_a pi(a|s) [r(s,a) + gamma sum_s' p(s'|s,a) V(s')], terminal states 0 (hint: q_from_v)
+    ### BEGIN SOLUTION: average the one-step look-ahead (q_from_v) over the policy's actions,
+    ### every state from the old V; terminal states stay 0
     Q = q_from_v(mdp, V)
     V_new = np.sum(policy * Q, axis=1)
     V_new[mdp.terminal] = 0.0
@@ -108,14 +132,15 @@ def policy_evaluation(mdp, policy, tol=1e-8):
     policy = _check_policy(mdp, policy)
     if not tol > 0:
         raise ValueError(f"tol must be positive; got {tol}")
-    ### BEGIN SOLUTION: from V = 0, repeat the sweep V_new = r_pi + gamma P_pi V (= bellman_expectation_backup) until max |V_new - V| < tol
-    P_pi = np.einsum("sa,sat->st", policy, mdp.P)
-    P_pi[:, mdp.terminal] = 0.0  # V(terminal) = 0
+    ### BEGIN SOLUTION: from an all-zero V, sweep until no state changes by tol or more and return that last sweep;
+    ### the policy's own transition matrix and rewards make a sweep cheap (terminal states count as 0)
+    gamma_P_pi = mdp.gamma * np.einsum("sa,sat->st", policy, mdp.P)  # gamma folded in once, not every sweep
+    gamma_P_pi[:, mdp.terminal] = 0.0  # V(terminal) = 0
     r_pi = np.sum(policy * mdp.R, axis=1)
     V = np.zeros(mdp.n_states)
     for _ in range(MAX_SWEEPS):
-        V_new = r_pi + mdp.gamma * (P_pi @ V)
-        if np.max(np.abs(V_new - V)) < tol:
+        V_new = r_pi + gamma_P_pi.dot(V)  # r_pi + gamma P_pi V
+        if np.abs(V_new - V).max() < tol:
             return V_new
         V = V_new
     raise RuntimeError(f"policy_evaluation did not converge in {MAX_SWEEPS} sweeps (gamma = 1 and a policy that never ends?)")
@@ -129,11 +154,12 @@ def q_from_v(mdp, V):
     Returns a new (S, A) array.
     """
     V = _check_values(mdp, V)
-    ### BEGIN SOLUTION: Q(s,a) = r(s,a) + gamma sum_s' p(s'|s,a) V(s') with V = 0 on terminal states (one tensordot/einsum of mdp.P with V)
+    ### BEGIN SOLUTION: the expected value of the next state for every (s, a) at once: which axis of P is s'?
+    ### Traps: V of a terminal state counts as 0 whatever V holds there, and Q of a terminal state is 0
     V_next = np.where(mdp.terminal, 0.0, V)  # V(terminal) = 0 by definition
-    # sum_s' p(s'|s,a) V(s') for all (s, a) at once: contract P's last axis with V,
-    # the same as np.einsum("sat,t->sa", P, V) but done as one BLAS matrix-vector product.
-    Q = mdp.R + mdp.gamma * np.tensordot(mdp.P, V_next, axes=1)
+    # sum_s' p(s'|s,a) V(s') for all (s, a) at once: P.dot(V) contracts P's last axis (s')
+    # with V, the same as P @ V or np.einsum("sat,t->sa", P, V), done by BLAS.
+    Q = mdp.R + mdp.gamma * mdp.P.dot(V_next)
     Q[mdp.terminal] = 0.0
     return Q
     ### END SOLUTION
@@ -147,7 +173,7 @@ def greedy_policy(Q):
     Q = np.asarray(Q, dtype=float)
     if Q.ndim != 2:
         raise ValueError(f"Q must have shape (S, A); got {Q.shape}")
-    ### BEGIN SOLUTION: one-hot (S, A) array with a 1 at argmax_a Q[s, a] in each row (ties: lowest index)
+    ### BEGIN SOLUTION: one-hot rows at each state's best action; on an exact tie the lowest action index wins
     policy = np.zeros_like(Q)
     policy[np.arange(Q.shape[0]), np.argmax(Q, axis=1)] = 1.0
     return policy
@@ -163,11 +189,12 @@ def value_iteration(mdp, tol=1e-8):
     """
     if not tol > 0:
         raise ValueError(f"tol must be positive; got {tol}")
-    ### BEGIN SOLUTION: from V = 0, repeat V = max_a q_from_v(mdp, V) until max |V_new - V| < tol; return V, greedy_policy(q_from_v(mdp, V))
+    ### BEGIN SOLUTION: like policy evaluation with the best action's look-ahead in place of the policy's average;
+    ### stop the same way, then act greedily on the final V
     V = np.zeros(mdp.n_states)
     for _ in range(MAX_SWEEPS):
         V_new = q_from_v(mdp, V).max(axis=1)
-        if np.max(np.abs(V_new - V)) < tol:
+        if np.abs(V_new - V).max() < tol:
             Q = q_from_v(mdp, V_new)
             best = Q.shape[1] - 1 - np.argmax(Q[:, ::-1], axis=1)
             return V_new, np.eye(Q.shape[1])[best]
@@ -191,7 +218,8 @@ def exact_policy_evaluation(mdp, policy):
     terminal state; that is a ValueError.
     """
     policy = _check_policy(mdp, policy)
-    ### BEGIN SOLUTION: build P_pi = einsum("sa,sat->st", policy, P) and r_pi; solve (I - gamma P_pi) V = r_pi on the non-terminal states; V = 0 on terminal ones
+    ### BEGIN SOLUTION: the Bellman equation of a fixed policy is linear in V: one solve with the policy's own
+    ### transition matrix and rewards; terminal states are not unknowns (their V is 0), so leave them out of the system
     live = ~mdp.terminal
     P_pi = np.einsum("sa,sat->st", policy, mdp.P)
     r_pi = np.sum(policy * mdp.R, axis=1)
@@ -220,7 +248,8 @@ def policy_iteration(mdp):
     see a stable policy.  The current action is therefore kept whenever it is
     within ``1e-9 * (1 + |Q|)`` of the best one.
     """
-    ### BEGIN SOLUTION: start from the uniform policy; V = exact_policy_evaluation, improve greedily (keep the old action when it is as good, up to round-off); stop when the policy is stable
+    ### BEGIN SOLUTION: from the uniform policy, evaluate then improve greedily until the policy stops changing;
+    ### trap: round-off can make two equally good actions swap for ever, so keep the current action when it is as good
     policy = np.full((mdp.n_states, mdp.n_actions), 1.0 / mdp.n_actions)
     while True:
         V = exact_policy_evaluation(mdp, policy)

@@ -15,9 +15,11 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[2]
 HERE = Path(__file__).resolve().parent
 
-INVERSE_CDF = ("int(min(np.searchsorted(np.cumsum({p}), rng.random() * np.sum({p}), side='right'), "
-               "n_actions - 1))")
-GUMBEL = "int(np.argmax(np.where({p} > 0, np.log(np.maximum({p}, 1e-300)), -np.inf) + rng.gumbel(size=n_actions)))"
+# Each expression breaks inside its parentheses, so the generated lines stay within the line length.
+INVERSE_CDF = ("int(min(np.searchsorted(np.cumsum({p}), rng.random() * np.sum({p}), side='right'),\n"
+               "                n_actions - 1))")
+GUMBEL = ("int(np.argmax(np.where({p} > 0, np.log(np.maximum({p}, 1e-300)), -np.inf)\n"
+          "                + rng.gumbel(size=n_actions)))")
 
 EDITS = {
     "dp": [  # value_iteration: another optimal policy where actions tie (highest index)

@@ -12,6 +12,10 @@ Conventions
   action draws).  Never the global ``np.random`` or ``random``.
 * An episode ends when ``env.step`` says ``terminated`` (a terminal state: its
   value is 0) or ``truncated`` (a time limit), or after ``max_steps`` steps.
+  A cut episode (truncated, or stopped by ``max_steps``) has returns that stop
+  at the cut: Monte Carlo then estimates the expected *truncated* return, not
+  V_pi, wherever cuts happen.  TD(0) (``td.py``) bootstraps from V(s') at a
+  truncation instead, and so still aims at V_pi.
 * Terminal states are never updated, so they keep V = 0; so do states no
   episode visits.
 
@@ -20,19 +24,37 @@ The math (the lecture's notation)
 An episode xi = (s_0, a_0, r_0, s_1, a_1, r_1, ..., s_{T-1}, a_{T-1}, r_{T-1})
 has the discounted reward-to-go from each time t
 
-    G_t = R_>=t = sum_{k=0}^{T-1-t} gamma^k r_{t+k},      G_t = r_t + gamma G_{t+1},
+    R_>=t = sum_{k=0}^{T-1-t} gamma^k r_{t+k},      R_>=t = r_t + gamma R_>=t+1,
 
-(computed backwards from G_T = 0 in one pass), and R(xi) = G_0.  Since
-V_pi(s) = E_pi[G_t | s_t = s], the average of the G_t observed in s converges
-to V_pi(s) (law of large numbers).  The lecture's "version 2" updates after each
-episode, for t = 0, 1, ..., T-1 in that order:
+(computed backwards from R_>=T = 0 in one pass), and R(xi) = R_>=0.  Since
+V_pi(s) = E_pi[R_>=t | s_t = s], Monte Carlo moves V(s_t) towards the
+R_>=t observed in s.  The lecture's "version 2" updates V(s_t) -> R_>=t for
+all t >= 0: every visit counts.  Here, after each episode, for
+t = 0, 1, ..., T-1 in that order:
 
-* every-visit: every t counts; first-visit: only the first t with s_t = s in
-  the episode (then the samples of one state are i.i.d. across episodes);
-* sample average (``alpha=None``): N(s) += 1; V(s) += (G_t - V(s)) / N(s),
+* every-visit (``first_visit=False``, the lecture's version 2): every t
+  counts.  The returns of one episode from repeated visits of a state are
+  dependent (they share the rest of the episode), so the sample average is
+  biased after finitely many episodes but consistent: it converges to V_pi(s)
+  as the number of episodes grows (Singh & Sutton, 1996).  For example, a
+  state that repeats itself with probability 1/2, reward 1 per step and
+  gamma = 1, has V = 2, while the every-visit average from one episode has
+  expectation 1.5;
+* first-visit (``first_visit=True``, the default; beyond the lecture): only
+  the first t with s_t = s in the episode counts, so the samples of one
+  state are i.i.d. across episodes: the sample average is unbiased and
+  converges to V_pi(s) (law of large numbers).  Same limit, one sample per
+  episode and state;
+* sample average (``alpha=None``): N(s) += 1; V(s) += (R_>=t - V(s)) / N(s),
   which is exactly the running mean of the returns seen so far;
-* constant step (``alpha``): V(s) += alpha (G_t - V(s)), an exponentially
-  weighted mean that forgets old episodes (useful when pi changes).
+* constant step (``alpha``, the lecture's learning rate):
+  V(s) += alpha (R_>=t - V(s)), an exponentially weighted mean that forgets
+  old episodes (useful when pi changes); where the returns vary it keeps
+  fluctuating around V_pi instead of converging (step sizes with
+  sum alpha = inf and sum alpha^2 < inf, such as 1/N(s), converge).
+
+The lecture's return has 0 <= gamma < 1; gamma = 1 is allowed here when
+every episode ends (the random walk, cliff walking).
 
 In the exercises, each function body raises NotImplementedError until you write
 it; ``course-rl check`` tells you how far you are.
@@ -55,14 +77,14 @@ def _check_policy_for_env(env, policy) -> np.ndarray:
 
 
 def discounted_returns(rewards, gamma):
-    """G_t = R_>=t = sum_k gamma^k r_{t+k} for every t, as a float array of len(rewards).
+    """R_>=t = sum_k gamma^k r_{t+k} for every t, as a float array of len(rewards).
 
-    One backward pass: G_{T-1} = r_{T-1}, G_t = r_t + gamma G_{t+1}.
+    One backward pass: R_>=T-1 = r_{T-1}, R_>=t = r_t + gamma R_>=t+1.
     """
     rewards = np.asarray(rewards, dtype=float)
     if rewards.ndim != 1:
         raise ValueError(f"rewards must be a 1-D sequence; got shape {rewards.shape}")
-    ### BEGIN SOLUTION: work backwards from the end: G[T-1] = r[T-1], G[t] = r[t] + gamma * G[t+1]
+    ### BEGIN SOLUTION: work backwards from the last reward: each R_>=t is r_t plus gamma times the one after it
     G = np.zeros(len(rewards))
     future = 0.0
     for t in reversed(range(len(rewards))):
@@ -84,11 +106,14 @@ def generate_episode(env, policy, rng, max_steps=None):
     if max_steps is not None and max_steps < 0:
         raise ValueError(f"max_steps must be None or >= 0; got {max_steps}")
     n_actions = policy.shape[1]
-    ### BEGIN SOLUTION: reset, then step with a = rng.choice(n_actions, p=policy[s]) recording (s, a, r) until terminated, truncated or max_steps
+    ### BEGIN SOLUTION: reset once, then draw each action from rng with the current state's row of the policy (as the
+    ### docstring says) and record (s, a, r) until terminated, truncated or max_steps;
+    ### the state reached last is not recorded
     states, actions, rewards = [], [], []
     s, _ = env.reset()
     while max_steps is None or len(states) < max_steps:
-        a = int(min(np.searchsorted(np.cumsum(policy[s]), rng.random() * np.sum(policy[s]), side='right'), n_actions - 1))
+        a = int(min(np.searchsorted(np.cumsum(policy[s]), rng.random() * np.sum(policy[s]), side='right'),
+                n_actions - 1))
         s_next, r, terminated, truncated, _ = env.step(a)
         states.append(s)
         actions.append(a)
@@ -101,17 +126,20 @@ def generate_episode(env, policy, rng, max_steps=None):
 
 
 def mc_policy_evaluation(env, policy, gamma, num_episodes, rng, first_visit=True, alpha=None):
-    """Monte Carlo estimate of V_pi from ``num_episodes`` episodes (the lecture's version 2).
+    """Monte Carlo estimate of V_pi from ``num_episodes`` episodes, first- or every-visit.
 
+    ``first_visit=False`` is the lecture's version 2 (every visit);
+    ``first_visit=True`` (the default) keeps only each state's first visit.
     After each episode, for t = 0..T-1 in order (first visits only if
     ``first_visit``): with ``alpha=None`` the sample average
-    V(s_t) += (G_t - V(s_t)) / N(s_t), else V(s_t) += alpha (G_t - V(s_t)).
+    V(s_t) += (R_>=t - V(s_t)) / N(s_t), else V(s_t) += alpha (R_>=t - V(s_t)).
     Unvisited states keep V = 0.
     """
     policy = _check_policy_for_env(env, policy)
     if num_episodes < 0:
         raise ValueError(f"num_episodes must be >= 0; got {num_episodes}")
-    ### BEGIN SOLUTION: for each episode: generate_episode, G = discounted_returns(rewards, gamma), then move V(s_t) towards G_t (first visits only if first_visit; step 1/N(s) or alpha)
+    ### BEGIN SOLUTION: per episode: its returns R_>=t, then move each visited state's V towards them in time order
+    ### (only a state's first visit if first_visit), by the sample-average step 1/N(s) or by alpha
     V = np.zeros(policy.shape[0])
     visits = np.zeros(policy.shape[0], dtype=int)  # N(s), for the sample average
     for _ in range(num_episodes):

@@ -19,27 +19,41 @@ Conventions
 
 The math (the lecture's notation)
 ---------------------------------
-Exploration.  epsilon-greedy: with probability epsilon an action uniformly at
-random among all A, else a greedy action argmax_a Q(s,a) (ties broken
-uniformly at random, so that an all-zero Q does not always pick action 0).
-Boltzmann (softmax): pi(a|s) = exp(beta Q(s,a)) / sum_b exp(beta Q(s,b)),
+Exploration (the lecture's "Exploration policies").  epsilon-greedy: with
+probability epsilon an action uniformly at random among all A, else a greedy
+action argmax_a Q(s,a) (ties broken uniformly at random, so that an all-zero
+Q does not always pick action 0).  Boltzmann (softmax) with inverse
+temperature beta: pi(a|s) = exp(beta Q(s,a)) / sum_b exp(beta Q(s,b)),
 computed after subtracting max_b beta Q(s,b) so that exp never overflows.
 
 Both algorithms move Q(s,a) towards a bootstrapped target with step alpha:
 
     delta = target - Q(s,a),    Q(s,a) <- Q(s,a) + alpha delta
 
-* Q-learning (off-policy): target = r + gamma max_a' Q(s',a').  It learns Q* (the
-  value of the greedy policy) whatever the behaviour, as long as every pair
-  keeps being tried.
-* SARSA (on-policy): target = r + gamma Q(s',a') with a' the action the
-  behaviour policy actually takes next.  It learns the value of the
-  epsilon-greedy policy it follows, exploration included.
+* Q-learning (the lecture's; off-policy): target = r + gamma max_a' Q(s',a')
+  (r if s' is terminal).  It aims at Q* (the value of the greedy policy)
+  whatever the behaviour.  Q -> Q* with probability 1 (Watkins & Dayan,
+  1992) when every pair (s, a) is tried infinitely often and the step sizes
+  of each pair satisfy the Robbins-Monro conditions sum alpha = inf,
+  sum alpha^2 < inf (e.g. alpha = 1/N(s,a)).  With a constant alpha, as the
+  exercises use, Q keeps moving where transitions or rewards are random: on
+  slippery FrozenLake4x4-v0 (gamma 0.99), even started at Q* itself, one
+  update with alpha = 0.5 can move a Q-value by 0.26 (Q* itself lies
+  between 0 and 1; tests/test_content_claims.py computes both); on a
+  deterministic task such as cliff walking no update moves Q*.
+* SARSA (beyond the lecture; on-policy): target = r + gamma Q(s',a') with a'
+  the action the behaviour policy actually takes next.  It learns the value
+  of the epsilon-greedy policy it follows, exploration included (it
+  converges to Q* when epsilon, too, decays to 0 while every pair is still
+  tried infinitely often, with Robbins-Monro steps: Singh et al., 2000).
 
 On cliff walking (Sutton & Barto, Example 6.6) this is visible: Q-learning's
 greedy path runs along the cliff edge (optimal, but its epsilon-greedy
 behaviour falls off now and then), SARSA's goes around, further from the
 edge, and SARSA earns more per episode while learning.
+
+The lecture's return has 0 <= gamma < 1; gamma = 1 is allowed here when
+every episode ends (cliff walking).
 
 In the exercises, each function body raises NotImplementedError until you write
 it; ``course-rl check`` tells you how far you are.
@@ -66,7 +80,8 @@ def epsilon_greedy(q_values, epsilon, rng):
     q_values = np.asarray(q_values, dtype=float)
     if not 0.0 <= epsilon <= 1.0:
         raise ValueError(f"epsilon must be in [0, 1]; got {epsilon}")
-    ### BEGIN SOLUTION: if rng.random() < epsilon: a uniformly random action; else a uniformly random one among the argmax ties
+    ### BEGIN SOLUTION: explore with probability epsilon (uniform over all actions, the greedy ones included),
+    ### else exploit; traps: break ties among equal best values at random, and draw in the docstring's order
     best_actions = np.flatnonzero(q_values == q_values.max())
     greedy = int(rng.permutation(best_actions)[0])
     explore = rng.random() < epsilon
@@ -77,19 +92,22 @@ def epsilon_greedy(q_values, epsilon, rng):
 def boltzmann(q_values, beta, rng):
     """An action index drawn from softmax(beta * q_values), stable for large values."""
     q_values = np.asarray(q_values, dtype=float)
-    ### BEGIN SOLUTION: z = beta * q; subtract max(z) before exp; p = exp(z) / sum; return rng.choice(len(q), p=p)
+    ### BEGIN SOLUTION: a softmax of beta times the values, sampled once with rng;
+    ### trap: exp overflows on large values, and shifting every value by the same constant changes no probability
     z = beta * q_values
     z = z - z.max()  # exp(z) <= 1: no overflow; the shift cancels in the ratio
     p = np.exp(z)
     p /= p.sum()
     n_actions = len(q_values)
-    return int(np.argmax(np.where(p > 0, np.log(np.maximum(p, 1e-300)), -np.inf) + rng.gumbel(size=n_actions)))
+    return int(np.argmax(np.where(p > 0, np.log(np.maximum(p, 1e-300)), -np.inf)
+                + rng.gumbel(size=n_actions)))
     ### END SOLUTION
 
 
 def q_learning_update(Q, s, a, r, s_next, terminated, alpha, gamma):
     """One Q-learning step, in place: target r + gamma max_a' Q(s',a') (r if terminated); returns delta."""
-    ### BEGIN SOLUTION: target = r (+ gamma * max(Q[s_next]) unless terminated); delta = target - Q[s, a]; Q[s, a] += alpha * delta; return delta
+    ### BEGIN SOLUTION: off-policy: the target bootstraps from the best action in the next state,
+    ### whatever is taken next; update in place and return the TD error; trap: a terminated step has no future
     target = r if terminated else r + gamma * np.max(Q[s_next])
     delta = target - Q[s, a]
     Q[s, a] += alpha * delta
@@ -99,7 +117,8 @@ def q_learning_update(Q, s, a, r, s_next, terminated, alpha, gamma):
 
 def sarsa_update(Q, s, a, r, s_next, a_next, terminated, alpha, gamma):
     """One SARSA step, in place: target r + gamma Q(s',a') (r if terminated); returns delta."""
-    ### BEGIN SOLUTION: target = r (+ gamma * Q[s_next, a_next] unless terminated); delta = target - Q[s, a]; Q[s, a] += alpha * delta; return delta
+    ### BEGIN SOLUTION: on-policy: the target bootstraps from the action the behaviour takes next (given),
+    ### not the best one; update in place and return the TD error; trap: a terminated step has no future
     target = r if terminated else r + gamma * Q[s_next, a_next]
     delta = target - Q[s, a]
     Q[s, a] += alpha * delta
@@ -113,7 +132,8 @@ def q_learning(env, gamma, alpha, epsilon, num_episodes, rng):
     Q starts at 0.  Each step: a = epsilon_greedy(Q[s]), step, q_learning_update.
     """
     n_states, n_actions = _spaces(env)
-    ### BEGIN SOLUTION: Q = 0; per episode: reset; loop a = epsilon_greedy(Q[s], epsilon, rng), step, q_learning_update, add r to the episode's return, until terminated or truncated
+    ### BEGIN SOLUTION: from an all-zero Q, per episode: reset, then choose epsilon-greedily, step, update,
+    ### and add r to the episode's return, until terminated or truncated
     Q = np.zeros((n_states, n_actions))
     episode_returns = np.zeros(num_episodes)
     for episode in range(num_episodes):
@@ -137,7 +157,8 @@ def sarsa(env, gamma, alpha, epsilon, num_episodes, rng):
     (not drawn when s' is terminal), sarsa_update(Q, s, a, r, s', a'), then (s, a) = (s', a').
     """
     n_states, n_actions = _spaces(env)
-    ### BEGIN SOLUTION: Q = 0; per episode: reset, a = epsilon_greedy(Q[s]); loop: step, a_next = epsilon_greedy(Q[s_next]) unless terminated, sarsa_update, (s, a) = (s_next, a_next)
+    ### BEGIN SOLUTION: choose the first action before the first step; after each step choose the next action first,
+    ### update with it, then take it; trap: no next action is drawn after a terminal state
     Q = np.zeros((n_states, n_actions))
     episode_returns = np.zeros(num_episodes)
     for episode in range(num_episodes):

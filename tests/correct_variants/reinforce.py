@@ -15,8 +15,9 @@ Conventions
 
 The math (the lecture's notation)
 ---------------------------------
-Softmax. Subtracting max_b theta[s, b] from a row changes nothing in pi but
-keeps exp from overflowing.  Its score function is
+Softmax: the lecture's categorical policy, pi_theta(a|s) = softmax_a of the
+logits theta[s, .].  Subtracting max_b theta[s, b] from a row changes nothing
+in pi but keeps exp from overflowing.  Its score function is
 
     d log pi(a|s) / d theta[s', b] = 1[s' = s] (1[b = a] - pi(b|s)),
 
@@ -24,30 +25,57 @@ non-zero only in row s.
 
 The objective is J(theta) = E_xi[R(xi)], the expected discounted return of an
 episode xi = (s_0, a_0, r_0, ..., s_{T-1}, a_{T-1}, r_{T-1}) with
-R(xi) = sum_t gamma^t r_t.  The likelihood-ratio trick gives
+R(xi) = sum_t gamma^t r_t.  The lecture's log-derivative / score-function /
+REINFORCE trick, with grad log p_theta(xi) = sum_t grad log pi(a_t|s_t) (the
+dynamics do not depend on theta), gives
 
-    grad J = E_xi[ sum_t Psi_t grad log pi(a_t|s_t) ],
+    grad J = E_xi[ R(xi) sum_t grad log pi(a_t|s_t) ],
 
-estimated from one episode by the lecture's form (no gamma^t factor in front):
+and the lecture's REINFORCE estimates it from one episode by
+g = R(xi) sum_t grad log pi(a_t|s_t): an unbiased estimate of grad J for
+every gamma.  ``reinforce_gradient`` computes the family
 
-    g = sum_t (Psi_t - b) grad log pi(a_t|s_t),
+    g = sum_t (Psi_t - b) grad log pi(a_t|s_t)        (no gamma^t in front):
 
-* Psi_t = R(xi) for every t (``reward_to_go=False``): unbiased for gamma = 1;
-* Psi_t = R_>=t = sum_{k>=t} gamma^(k-t) r_k (``reward_to_go=True``): rewards
-  before t do not depend on a_t, so dropping them keeps the expectation and
-  lowers the variance;
-* b, a baseline that does not depend on a_t, keeps the expectation since
-  E[grad log pi(a|s)] = sum_a grad pi(a|s) = 0, and can lower the variance.
+* Psi_t = R(xi) for every t (``reward_to_go=False``): the lecture's
+  REINFORCE, unbiased for every gamma.
+* Psi_t = R_>=t = sum_{k>=t} gamma^(k-t) r_k (``reward_to_go=True``; beyond
+  the lecture's REINFORCE: the PPO tutorial's "reward-to-go" trick, and the
+  R_>=t of the lecture's actor-critic).  Rewards before t do not depend on
+  a_t, and R(xi) = (sum_{k<t} gamma^k r_k) + gamma^t R_>=t, so dropping the
+  past leaves gamma^t R_>=t grad log pi(a_t|s_t), with the same expectation
+  and a lower variance.  Without the gamma^t in front the estimate is
+  unbiased for gamma = 1 only; for gamma < 1 it is biased (the PPO
+  tutorial's choice, and most code's).  The unbiased reward-to-go form would be
+  sum_t gamma^t (R_>=t - b) grad log pi(a_t|s_t); it is not the one asked here.
+* b, a baseline that does not depend on a_t, keeps the expectation for every
+  gamma, since E[grad log pi(a|s)] = sum_a grad pi(a|s) = 0, and can lower the
+  variance.
 
-For gamma = 1 both forms are unbiased estimates of grad J.  For gamma < 1 the
-exact gradient of J carries a factor gamma^t on each term; the lecture (and
-most code) leaves it out, which estimates a slightly different direction that
-still improves the policy in practice.
+What the biased form estimates, for 0 < gamma < 1.  Its expectation is
+sum_s d(s) sum_a pi(a|s) Q_pi(s,a) grad log pi(a|s), with d(s) the expected
+number of visits to s in an episode, while grad J is the same sum with the
+discounted visits d_gamma(s) = sum_t gamma^t P(s_t = s) (the policy gradient
+theorem).  With this tabular softmax the term of state s lives in row s
+alone, so row s of the biased expectation is row s of grad J times
+d(s) / d_gamma(s) >= 1: each state's row scaled by its own positive factor.
+It is still an ascent direction (its inner product with grad J is positive
+unless grad J = 0) with the same stationary points.  With function
+approximation (parameters shared by several states) the rows mix and this
+is lost: the biased direction can point downhill.
+(tests/test_content_claims.py checks all of this by enumerating every
+episode of a small MDP, against finite differences of the exact J.)
 
 ``reinforce`` performs gradient *ascent*, one step per episode:
 theta <- theta + learning_rate * g, from theta = 0 (the uniform policy).  With
 ``baseline=True`` b is the mean of the discounted returns R(xi) of all earlier
-episodes (0 for the first one).
+episodes (0 for the first one): the PPO tutorial's baseline b = E[R]
+estimated from the past, beyond the lecture, whose actor-critic subtracts a
+learned V_phi(s_t) instead.
+
+The lecture's return has 0 <= gamma < 1; gamma = 1 is allowed here on
+episodic tasks whose episodes end with probability 1 (the return stays
+finite).
 
 In the exercises, each function body raises NotImplementedError until you write
 it; ``course-rl check`` tells you how far you are.
@@ -63,7 +91,8 @@ def softmax_policy(theta):
     theta = np.asarray(theta, dtype=float)
     if theta.ndim != 2:
         raise ValueError(f"theta must have shape (S, A); got {theta.shape}")
-    ### BEGIN SOLUTION: subtract each row's max, exponentiate, divide by the row sums
+    ### BEGIN SOLUTION: row by row: shift the logits by the row's largest one before exponentiating (same probabilities,
+    ### no overflow), then normalise
     z = theta - theta.max(axis=1, keepdims=True)
     e = np.exp(z)
     return e / e.sum(axis=1, keepdims=True)
@@ -73,7 +102,8 @@ def softmax_policy(theta):
 def log_policy_gradient(theta, s, a):
     """grad_theta log pi(a|s), an (S, A) array: row s is onehot(a) - pi(.|s), other rows 0."""
     theta = np.asarray(theta, dtype=float)
-    ### BEGIN SOLUTION: zeros like theta; row s = -softmax_policy(theta)[s], then add 1 at [s, a]
+    ### BEGIN SOLUTION: differentiate log pi(a|s) by hand: only the logits of row s move pi(.|s),
+    ### so every other row of the gradient is zero
     grad = np.zeros_like(theta)
     grad[s] = -softmax_policy(theta)[s]
     grad[s, a] += 1.0
@@ -95,7 +125,8 @@ def reinforce_gradient(theta, states, actions, rewards, gamma, reward_to_go=True
         raise ValueError(
             f"states, actions and rewards must be 1-D of one length; got {states.shape}, {actions.shape}, {rewards.shape}"
         )
-    ### BEGIN SOLUTION: G_t = discounted reward-to-go (backwards pass); Psi = G or G[0] for all t; g = sum_t (Psi_t - baseline) * log_policy_gradient(theta, s_t, a_t)
+    ### BEGIN SOLUTION: every R_>=t in one backward pass; Psi_t is R_>=t or the whole return R(xi) at every t;
+    ### weigh each step's score by Psi_t - b, with no gamma^t in front; a state visited twice gets both terms added
     reward_to_go_values = np.zeros(len(rewards))
     future = 0.0
     for t in reversed(range(len(rewards))):
@@ -128,7 +159,9 @@ def reinforce(env, gamma, learning_rate, num_episodes, rng, reward_to_go=True, b
         n_states, n_actions = int(env.observation_space.n), int(env.action_space.n)
     except AttributeError:
         raise ValueError("env must have Discrete observation and action spaces") from None
-    ### BEGIN SOLUTION: theta = 0; per episode: pi = softmax_policy(theta), run the episode drawing a = rng.choice(n_actions, p=pi[s]), g = reinforce_gradient(...), theta += learning_rate * g; update the running mean of R(xi)
+    ### BEGIN SOLUTION: from all-zero logits (the uniform policy), per episode: roll it out with the current policy
+    ### (theta fixed meanwhile, actions drawn as the conventions say), then one ascent step;
+    ### the baseline is the mean discounted return of the earlier episodes only; record the undiscounted return
     theta = np.zeros((n_states, n_actions))
     episode_returns = np.zeros(num_episodes)
     mean_return = 0.0  # running mean of R(xi) over earlier episodes: the baseline
@@ -137,7 +170,8 @@ def reinforce(env, gamma, learning_rate, num_episodes, rng, reward_to_go=True, b
         states, actions, rewards = [], [], []
         s, _ = env.reset()
         while True:
-            a = int(min(np.searchsorted(np.cumsum(pi[s]), rng.random() * np.sum(pi[s]), side='right'), n_actions - 1))
+            a = int(min(np.searchsorted(np.cumsum(pi[s]), rng.random() * np.sum(pi[s]), side='right'),
+                n_actions - 1))
             s_next, r, terminated, truncated, _ = env.step(a)
             states.append(s)
             actions.append(a)

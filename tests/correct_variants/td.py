@@ -17,20 +17,30 @@ Conventions
 
 The math (the lecture's notation)
 ---------------------------------
-Monte Carlo moves V(s_t) towards the sampled return G_t, which needs the end of
-the episode.  TD(0) replaces G_t by the one-step *bootstrapped* target
+Monte Carlo moves V(s_t) towards the sampled return R_>=t, which needs the end
+of the episode.  TD(0), the lecture's "DP + MC", replaces R_>=t by the
+one-step *bootstrapped* target
 
     r_t + gamma V(s_{t+1})        (just r_t if s_{t+1} is terminal),
 
 an unbiased estimate of V_pi(s_t) once V = V_pi, since
-V_pi(s) = E_pi[r_t + gamma V_pi(s_{t+1}) | s_t = s] (the Bellman equation).  With
+V_pi(s) = E_pi[r_t + gamma V_pi(s_{t+1}) | s_t = s] (the value recursion).  With
 the TD error
 
     delta_t = r_t + gamma V(s_{t+1}) - V(s_t),
 
 the update is V(s_t) <- V(s_t) + alpha delta_t, done online after every step.
-With a constant alpha, V keeps fluctuating around V_pi (variance of order
-alpha); decreasing alpha (sum alpha = inf, sum alpha^2 < inf) converges.
+With a constant alpha, V keeps fluctuating around V_pi where transitions or
+rewards are random (variance of order alpha); step sizes with
+sum alpha = inf and sum alpha^2 < inf (the Robbins-Monro conditions, e.g.
+alpha = 1/N(s)) converge to V_pi, with every state visited infinitely often.
+
+Where episodes are cut by a time limit, Monte Carlo's returns stop at the cut
+(it estimates a truncated return), while TD(0) bootstraps from V(s') at the
+cut and still aims at V_pi.
+
+The lecture's return has 0 <= gamma < 1; gamma = 1 is allowed here when
+every episode ends (the random walk, cliff walking).
 
 In the exercises, each function body raises NotImplementedError until you write
 it; ``course-rl check`` tells you how far you are.
@@ -57,7 +67,8 @@ def td0_update(V, s, r, s_next, terminated, alpha, gamma):
 
         delta = r + gamma V(s_next) - V(s)      (delta = r - V(s) if terminated)
     """
-    ### BEGIN SOLUTION: target = r (+ gamma * V[s_next] unless terminated); delta = target - V[s]; V[s] += alpha * delta; return delta
+    ### BEGIN SOLUTION: move V(s) a step alpha towards the one-step bootstrapped target, in place,
+    ### and return the TD error; trap: a terminated step has no next state to bootstrap from (its value is 0)
     target = r if terminated else r + gamma * V[s_next]
     delta = target - V[s]
     V[s] += alpha * delta
@@ -75,12 +86,15 @@ def td0_policy_evaluation(env, policy, gamma, alpha, num_episodes, rng):
     if num_episodes < 0:
         raise ValueError(f"num_episodes must be >= 0; got {num_episodes}")
     n_actions = policy.shape[1]
-    ### BEGIN SOLUTION: V = 0; per episode: reset, then a = rng.choice(n_actions, p=policy[s]), step, td0_update(V, s, r, s_next, terminated, alpha, gamma) until terminated or truncated
+    ### BEGIN SOLUTION: from an all-zero V, per episode: reset, then act with the policy (one draw from rng per step,
+    ### as the conventions say), step, and update after every step, not at the episode's end,
+    ### until terminated or truncated
     V = np.zeros(policy.shape[0])
     for _ in range(num_episodes):
         s, _ = env.reset()
         while True:
-            a = int(np.argmax(np.where(policy[s] > 0, np.log(np.maximum(policy[s], 1e-300)), -np.inf) + rng.gumbel(size=n_actions)))
+            a = int(np.argmax(np.where(policy[s] > 0, np.log(np.maximum(policy[s], 1e-300)), -np.inf)
+                + rng.gumbel(size=n_actions)))
             s_next, r, terminated, truncated, _ = env.step(a)
             td0_update(V, s, r, s_next, terminated, alpha, gamma)
             if terminated or truncated:
