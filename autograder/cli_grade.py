@@ -57,8 +57,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", metavar="DIR", help="write <name>.json and <name>.txt per submission")
     parser.add_argument("--json", metavar="FILE", help="write the results.json of the (one) submission")
     parser.add_argument("--csv", metavar="FILE", help="write a gradebook CSV")
-    parser.add_argument("--seed", type=int, default=None, help="grading seed (default $COURSE_RL_GRADING_SEED or fixed)")
-    parser.add_argument("--tests", metavar="DIR", default=None, help="folder of grading tests (default: autograder/tests)")
+    parser.add_argument("--seed", type=int, default=None,
+                        help="grading seed (default $COURSE_RL_GRADING_SEED or fixed)")
+    parser.add_argument("--tests", metavar="DIR", default=None,
+                        help="folder of grading tests (default: autograder/tests)")
     parser.add_argument("--modules", metavar="M,M", default=None, help="grade only these modules")
     parser.add_argument("--time-limit", type=float, default=None, metavar="S", help="default per-test limit (10 s)")
     parser.add_argument("--submission-time-limit", type=float, default=DEFAULT_SUBMISSION_LIMIT, metavar="S",
@@ -118,7 +120,8 @@ def run(args: argparse.Namespace) -> int:
         return _usage("--jobs must be at least 1")
     if args.json and len(args.submissions) != 1:
         return _usage("--json takes one submission; use --out DIR for several")
-    if args.submission_time_limit <= 0 or any(v is not None and v <= 0 for v in (args.time_limit, args.import_time_limit)):
+    if args.submission_time_limit <= 0 or any(v is not None and v <= 0
+                                              for v in (args.time_limit, args.import_time_limit)):
         return _usage("time limits must be positive")
     modules = None
     if args.modules:
@@ -300,7 +303,8 @@ def _collect(job: Job, timed_out: bool) -> dict:
     if timed_out:
         reason = "not run: grading of this submission did not finish in time and was stopped"
     else:
-        reason = f"not run: the grader stopped unexpectedly (exit status {job.process.returncode}); tell your instructor"
+        reason = (f"not run: the grader stopped unexpectedly (exit status {job.process.returncode}); "
+                  "tell your instructor")
     result = R.failed_grading(tests, reason, time.monotonic() - job.started)
     if isinstance(data, dict):
         result["collection_errors"] = data.get("collection_errors", [])

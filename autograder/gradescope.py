@@ -105,7 +105,8 @@ def run(args: argparse.Namespace) -> int:
         names = build_bundle(out, seed=args.seed, time_limit=args.time_limit)
     except BundleError as error:
         return _usage_error(str(error))
-    print(f"wrote {out} ({len(names)} files, {out.stat().st_size / 1024:.0f} kB): upload it as the Gradescope autograder")
+    print(f"wrote {out} ({len(names)} files, {out.stat().st_size / 1024:.0f} kB): "
+          "upload it as the Gradescope autograder")
     return 0
 
 
@@ -145,7 +146,8 @@ def library_pyproject(project_root: Path = PROJECT_ROOT) -> str:
     text = (project_root / "pyproject.toml").read_text(encoding="utf-8")
     find = 'include = ["course_rl*", "exercises*", "solutions*", "autograder*"]'
     if find not in text:
-        raise BundleError("pyproject.toml has an unexpected [tool.setuptools.packages.find]; update autograder/gradescope.py")
+        raise BundleError("pyproject.toml has an unexpected [tool.setuptools.packages.find]; "
+                          "update autograder/gradescope.py")
     return text.replace(find, 'include = ["course_rl*"]')
 
 

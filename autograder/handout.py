@@ -216,7 +216,8 @@ def planned_files(project_root: Path = PROJECT_ROOT) -> dict[str, bytes]:
     # Stubs: generated from the solutions when they are here (never stale), else copied.
     solutions = project_root / "solutions"
     exercises = project_root / "exercises"
-    files["exercises/__init__.py"] = (exercises / "__init__.py").read_bytes() if (exercises / "__init__.py").is_file() else b""
+    init = exercises / "__init__.py"
+    files["exercises/__init__.py"] = init.read_bytes() if init.is_file() else b""
     for module in MODULES:
         if (solutions / f"{module}.py").is_file():
             source = (solutions / f"{module}.py").read_text(encoding="utf-8")
@@ -241,7 +242,8 @@ def planned_files(project_root: Path = PROJECT_ROOT) -> dict[str, bytes]:
         else:
             files[name] = path.read_bytes()
     if public_tests == 0:
-        raise HandoutError("autograder/tests holds no public (visible) test; the handout's `course-rl check` would test nothing")
+        raise HandoutError("autograder/tests holds no public (visible) test; "
+                           "the handout's `course-rl check` would test nothing")
 
     files["README.md"] = STUDENT_README.format(
         modules=", ".join(MODULES), files=", ".join(f"{m}.py" for m in MODULES)
@@ -255,7 +257,8 @@ def _student_pyproject(project_root: Path) -> str:
     text = (project_root / "pyproject.toml").read_text(encoding="utf-8")
     find = 'include = ["course_rl*", "exercises*", "solutions*", "autograder*"]'
     if find not in text:
-        raise HandoutError("pyproject.toml has an unexpected [tool.setuptools.packages.find]; update autograder/handout.py")
+        raise HandoutError("pyproject.toml has an unexpected [tool.setuptools.packages.find]; "
+                           "update autograder/handout.py")
     return text.replace(find, 'include = ["course_rl*", "exercises*", "autograder*"]')
 
 
@@ -280,7 +283,8 @@ def write_handout(out_dir: Path, *, force: bool = False, project_root: Path = PR
     if out_dir.exists() and not out_dir.is_dir():
         raise HandoutError(f"{out_dir} exists and is not a folder")
     resolved = out_dir.resolve()
-    if resolved == project_root.resolve() or project_root.resolve().is_relative_to(resolved) or (resolved / "solutions").exists():
+    if resolved == project_root.resolve() or project_root.resolve().is_relative_to(resolved) \
+            or (resolved / "solutions").exists():
         raise HandoutError(f"refusing to write a handout into a course checkout ({out_dir})")
     if out_dir.is_dir() and any(out_dir.iterdir()) and not force:
         raise HandoutError(f"{out_dir} is not empty (use --force to write into it)")

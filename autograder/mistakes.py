@@ -48,7 +48,8 @@ CATALOG: dict[str, Mistake] = {
         "the policy was never improved",
         "after evaluating, make the policy greedy in q_from_v(mdp, V) and repeat until it is stable."),
     # -- greedy choices
-    "ties_to_highest": Mistake("ties broken to the highest index", "np.argmax picks the lowest index among equal values."),
+    "ties_to_highest": Mistake(
+        "ties broken to the highest index", "np.argmax picks the lowest index among equal values."),
     "argmin": Mistake("argmin instead of argmax", "the greedy action maximises Q(s, a)."),
     "uniform_over_ties": Mistake("ties spread uniformly", "greedy_policy is one-hot: put all the mass on one action."),
     # -- returns
@@ -60,7 +61,8 @@ CATALOG: dict[str, Mistake] = {
         "the reward of step t left out of G_t", "G_t = r_t + gamma G_{t+1} includes r_t."),
     # -- Monte Carlo
     "every_visit_instead_of_first": Mistake(
-        "every-visit where first-visit is asked", "with first_visit=True, only the first time t a state appears in an episode counts."),
+        "every-visit where first-visit is asked",
+        "with first_visit=True, only the first time t a state appears in an episode counts."),
     "first_visit_instead_of_every": Mistake(
         "first-visit where every-visit is asked", "with first_visit=False, every time t counts."),
     "alpha_ignored": Mistake("alpha ignored", "move by alpha times the error: V += alpha (target - V)."),
@@ -75,10 +77,12 @@ CATALOG: dict[str, Mistake] = {
         "no bootstrap on truncation",
         "a time limit (truncated) is not a terminal state: the target still uses gamma V(s')."),
     "delta_after_update": Mistake(
-        "the TD error returned after the update", "compute delta = target - V(s) before changing V(s) and return that."),
+        "the TD error returned after the update",
+        "compute delta = target - V(s) before changing V(s) and return that."),
     "not_in_place": Mistake("the table was not updated in place", "write the new value into the array you were given."),
     "sarsa_with_max": Mistake(
-        "SARSA with a max", "SARSA's target uses Q(s', a') for the action a' actually taken next, not max_a' Q(s', a')."),
+        "SARSA with a max",
+        "SARSA's target uses Q(s', a') for the action a' actually taken next, not max_a' Q(s', a')."),
     "q_learning_with_next_action": Mistake(
         "Q-learning with SARSA's target", "Q-learning's target is r + gamma max_a' Q(s', a')."),
     # -- exploration
@@ -89,7 +93,8 @@ CATALOG: dict[str, Mistake] = {
         "exploration never picks the greedy action",
         "with probability epsilon the action is uniform over ALL actions, the greedy one included."),
     "never_explores": Mistake("never explores", "with probability epsilon pick a uniformly random action."),
-    "epsilon_inverted": Mistake("epsilon used the wrong way round", "explore with probability epsilon, exploit with 1 - epsilon."),
+    "epsilon_inverted": Mistake(
+        "epsilon used the wrong way round", "explore with probability epsilon, exploit with 1 - epsilon."),
     "softmax_overflow": Mistake(
         "softmax overflow", "subtract the maximum (of beta*q, of each row of theta) before exp: exp(1000) is inf."),
     "beta_ignored": Mistake("beta ignored", "the probabilities are softmax(beta * q)."),
@@ -98,10 +103,12 @@ CATALOG: dict[str, Mistake] = {
     "softmax_wrong_axis": Mistake("softmax over the wrong axis", "normalise each row: sum over actions (axis=1)."),
     # -- policy gradient
     "missing_minus_pi": Mistake(
-        "a missing -pi term in grad log pi", "d log pi(a|s) / d theta[s, b] = 1[b = a] - pi(b|s): subtract pi(.|s) in row s."),
+        "a missing -pi term in grad log pi",
+        "d log pi(a|s) / d theta[s, b] = 1[b = a] - pi(b|s): subtract pi(.|s) in row s."),
     "grad_pi_instead_of_log_pi": Mistake(
         "grad pi instead of grad log pi", "the score is grad log pi = grad pi / pi = onehot(a) - pi(.|s)."),
-    "score_sign_flipped": Mistake("the sign of the score flipped", "row s is onehot(a) - pi(.|s), not pi(.|s) - onehot(a)."),
+    "score_sign_flipped": Mistake(
+        "the sign of the score flipped", "row s is onehot(a) - pi(.|s), not pi(.|s) - onehot(a)."),
     "score_all_rows": Mistake("pi subtracted in every row", "only row s depends on theta[s, .]; the other rows are 0."),
     "reward_to_go_ignored": Mistake(
         "reward-to-go ignored", "with reward_to_go=True, Psi_t = R_>=t (rewards from t on), not the whole return."),
@@ -114,10 +121,12 @@ CATALOG: dict[str, Mistake] = {
         "this exercise asks for the form with no gamma^t in front: g = sum_t (Psi_t - b) grad log pi(a_t|s_t). "
         "(With reward-to-go, gamma^t (R_>=t - b) is the unbiased form for gamma < 1, a valid choice elsewhere, "
         "but not the one asked here.)"),
-    "descent_instead_of_ascent": Mistake("descent instead of ascent", "REINFORCE maximises J: theta += learning_rate * g."),
+    "descent_instead_of_ascent": Mistake(
+        "descent instead of ascent", "REINFORCE maximises J: theta += learning_rate * g."),
     "global_rng": Mistake(
         "the global random generator used",
-        "draw every random number from the rng argument (rng.random(), rng.choice(...)), never np.random.* or random.*."),
+        "draw every random number from the rng argument (rng.random(), rng.choice(...)), "
+        "never np.random.* or random.*."),
 }
 
 
@@ -204,7 +213,8 @@ def greedy_candidates(Q) -> dict[str, Any]:
     lowest_min = np.zeros_like(Q)
     lowest_min[np.arange(S), np.argmin(Q, axis=1)] = 1.0
     ties = (Q == Q.max(axis=1, keepdims=True)).astype(float)
-    return {"ties_to_highest": highest, "argmin": lowest_min, "uniform_over_ties": ties / ties.sum(axis=1, keepdims=True)}
+    return {"ties_to_highest": highest, "argmin": lowest_min,
+            "uniform_over_ties": ties / ties.sum(axis=1, keepdims=True)}
 
 
 def optimal_candidates(mdp) -> dict[str, Any]:

@@ -400,7 +400,8 @@ def _choose_and_write(candidates: list[_Candidate], others: list[str], info: Sub
             info.warnings.append(f"{chosen.name} was graded as {module}{chosen.suffix}; please use the exact name")
         try:
             data = chosen.read()
-            code = _python_source(data, chosen.name) if chosen.suffix == ".py" else _notebook_code(data, chosen.name, info)
+            code = (_python_source(data, chosen.name) if chosen.suffix == ".py"
+                    else _notebook_code(data, chosen.name, info))
         except _Unreadable as problem:
             info.module_errors[module] = str(problem)
             continue

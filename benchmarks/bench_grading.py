@@ -167,7 +167,8 @@ def main(argv: list[str] | None = None) -> int:
             kind = folder.name.split("_", 1)[1]
             kinds[kind] = kinds.get(kind, 0) + 1
         print(f"(b) {len(submissions)} submissions: " + ", ".join(f"{n} {k}" for k, n in sorted(kinds.items()))
-              + ("" if (PROJECT / "tests" / "buggy" / "make_buggy.py").is_file() else " (no tests/buggy/make_buggy.py: no buggy variants)"))
+              + ("" if (PROJECT / "tests" / "buggy" / "make_buggy.py").is_file()
+                 else " (no tests/buggy/make_buggy.py: no buggy variants)"))
         timings: dict[int, list[float]] = {1: [], 2: []}
         quiet: dict[int, list[float]] = {1: [], 2: []}  # runs during which others took < QUIET_CORES
         results: dict[int, dict] = {}

@@ -72,7 +72,8 @@ def main() -> int:
     retried = 0
     start = time.time()
     with tempfile.TemporaryDirectory() as tmp, ThreadPoolExecutor(args.jobs) as pool:
-        for done, (seed, result) in enumerate(zip(seeds, pool.map(lambda s: grade_with_retries(args.path, s, Path(tmp)), seeds)), 1):
+        results = pool.map(lambda s: grade_with_retries(args.path, s, Path(tmp)), seeds)
+        for done, (seed, result) in enumerate(zip(seeds, results), 1):
             result, attempts = result
             retried += attempts
             seed_bad = False

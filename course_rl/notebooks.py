@@ -201,7 +201,8 @@ env.reset(seed=1)
 for n in [1, 10, 100]:
     plt.plot(range(1, 6), td0_policy_evaluation(env, policy, 1.0, 0.1, n, rng)[1:6], marker="o", label=f"{n} episodes")
 plt.plot(range(1, 6), true_values[1:6], "k--", label="true")
-plt.xticks(range(1, 6), mdp.state_names[1:6]); plt.legend(); plt.title("Your TD(0) estimates (alpha 0.1)"); plt.show()""",
+plt.xticks(range(1, 6), mdp.state_names[1:6]); plt.legend()
+plt.title("Your TD(0) estimates (alpha 0.1)"); plt.show()""",
     "q_learning": """\
 import matplotlib.pyplot as plt
 window = 10
@@ -314,7 +315,8 @@ def build_notebook(module: str, *, solutions: bool = False):
 
     docstring = next((s.docstring for s in segments if s.kind == "docstring"), "") or ""
     title, _, body = docstring.partition("\n")
-    cells.append(markdown(f"# `{module}`: {title.strip() or _TITLES[module]}\n\n{_markdown_of_docstring(body.strip())}"))
+    cells.append(markdown(f"# `{module}`: {title.strip() or _TITLES[module]}\n\n"
+                          f"{_markdown_of_docstring(body.strip())}"))
     cells.append(markdown(
         "## How to work in this notebook\n\n"
         "1. Run the *given* cell (imports and helpers).\n"
@@ -326,7 +328,8 @@ def build_notebook(module: str, *, solutions: bool = False):
         "Keep the first comment line of the given and exercise cells: the check cell finds your code by it."
     ))
 
-    given = [s.source for s in segments if s.kind in ("code", "class") or (s.kind == "function" and not _is_exercise(s))]
+    given = [s.source for s in segments
+             if s.kind in ("code", "class") or (s.kind == "function" and not _is_exercise(s))]
     given_text = "".join(given).strip("\n")
     cells.append(code(f"{_marker(module, 'given code')} (imports and helpers; run it, no need to change it)\n"
                       f"{given_text}\n", ["given"], role="given", module=module))
@@ -390,7 +393,8 @@ def collect_module_source(module: str, history) -> str:
             order.append(key)
         latest[key] = cell
     if "given code" not in latest:
-        raise ValueError(f"run the given-code cell of this notebook (it starts with '{_marker(module, 'given code')}') first")
+        raise ValueError("run the given-code cell of this notebook "
+                         f"(it starts with '{_marker(module, 'given code')}') first")
     keys = ["given code"] + [k for k in order if k != "given code"]
     return "\n\n".join(latest[k].rstrip() for k in keys) + "\n"
 
@@ -452,10 +456,12 @@ def check_notebook_code(module: str, history, *, stream=None) -> bool:
 
 # ------------------------------------------------------------------ the command
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--out", metavar="DIR", default="notebooks", help="where to write <module>.ipynb (default: notebooks)")
+    parser.add_argument("--out", metavar="DIR", default="notebooks",
+                        help="where to write <module>.ipynb (default: notebooks)")
     parser.add_argument("--solutions", action="store_true",
                         help="fill in the reference solutions (course authors; needs solutions/)")
-    parser.add_argument("modules", nargs="*", metavar="MODULE", help=f"modules to build (default: all of {', '.join(MODULES)})")
+    parser.add_argument("modules", nargs="*", metavar="MODULE",
+                        help=f"modules to build (default: all of {', '.join(MODULES)})")
     parser.set_defaults(notebooks_parser=parser)
 
 

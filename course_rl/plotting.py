@@ -275,7 +275,8 @@ def _runs(values: Any, label: str) -> np.ndarray:
     try:
         array = np.asarray(values, dtype=float)
     except (TypeError, ValueError) as error:
-        raise ValueError(f"curve {label!r} must be numbers of shape (n_points,) or (n_seeds, n_points) ({error})") from None
+        raise ValueError(f"curve {label!r} must be numbers of shape (n_points,) or (n_seeds, n_points) "
+                         f"({error})") from None
     if array.ndim == 1:
         array = array[None, :]
     if array.ndim != 2 or array.shape[1] == 0:

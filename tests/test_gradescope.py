@@ -85,16 +85,19 @@ def schema_problems(results: object) -> list[str]:
         total = sum(t["score"] for t in results["tests"])
         maximum = sum(t["max_score"] for t in results["tests"])
         if abs(total - results["score"]) > 1e-6 or abs(maximum - results["max_score"]) > 1e-6:
-            problems.append(f"score {results['score']}/{results['max_score']} is not the sum of the tests {total}/{maximum}")
+            problems.append(f"score {results['score']}/{results['max_score']} "
+                            f"is not the sum of the tests {total}/{maximum}")
     return problems
 
 
 def test_the_validator_catches_broken_results():
     good = {"score": 1, "max_score": 2, "execution_time": 0.5, "output": "",
-            "tests": [{"name": "dp: a", "score": 1, "max_score": 2, "status": "failed", "output": "x", "visibility": "visible"}]}
+            "tests": [{"name": "dp: a", "score": 1, "max_score": 2, "status": "failed", "output": "x",
+                       "visibility": "visible"}]}
     assert schema_problems(good) == []
     assert schema_problems([]) == ["results is not a JSON object"]
-    assert any("missing top-level 'score'" in p for p in schema_problems({k: v for k, v in good.items() if k != "score"}))
+    without_score = {k: v for k, v in good.items() if k != "score"}
+    assert any("missing top-level 'score'" in p for p in schema_problems(without_score))
     for key, bad in (("status", "ok"), ("visibility", "secret"), ("score", 3), ("name", 7)):
         broken = json.loads(json.dumps(good))
         broken["tests"][0][key] = bad
@@ -207,7 +210,8 @@ def _student_folder(tmp_path: Path, source: str) -> Path:
 def test_the_bundle_grader_is_the_one_that_runs(bundle, tmp_path):
     root = _root_with(bundle, tmp_path, None)
     env = dict(os.environ, PYTHONPATH=str(root / "source"))
-    where = subprocess.run([sys.executable, "-c", "import autograder, course_rl; print(autograder.__file__); print(course_rl.__file__)"],
+    where = subprocess.run([sys.executable, "-c",
+                            "import autograder, course_rl; print(autograder.__file__); print(course_rl.__file__)"],
                            env=env, cwd=root / "source", capture_output=True, text=True, check=True).stdout.split()
     assert all(Path(p).resolve().is_relative_to((root / "source").resolve()) for p in where), where
 
@@ -367,7 +371,8 @@ def test_a_submission_cannot_forge_the_results(bundle, tmp_path):
         (root / "results").mkdir()
         os.chmod(root / "results", 0o777)
         results_path = root / "results" / "results.json"
-        (submission / "dp.py").write_text((PROJECT / "solutions" / "dp.py").read_text() + "\n" + HOSTILE_DP.format(results=str(results_path)))
+        (submission / "dp.py").write_text((PROJECT / "solutions" / "dp.py").read_text() + "\n"
+                                          + HOSTILE_DP.format(results=str(results_path)))
         shutil.copy(submission / "dp.py", root / "submission" / "dp.py")
         completed, results = _run_autograder(root)
         time.sleep(1.0)  # give a surviving forger time to strike

@@ -126,5 +126,6 @@ def test_committed_expected_data_is_current():
         return a == b
 
     for key in live:
-        assert same(decode(committed[key]), decode(live[key])), f"{key} is stale: run python autograder/data/make_expected.py"
+        assert same(decode(committed[key]), decode(live[key])), \
+            f"{key} is stale: run python autograder/data/make_expected.py"
 

@@ -62,7 +62,8 @@ def test_hidden_tests_are_cut_and_the_rest_is_kept():
 
 
 def test_a_file_with_only_hidden_tests_is_left_out():
-    assert public_test_source('import pytest\npytestmark = pytest.mark.visibility("hidden")\ndef test_a():\n    pass\n') is None
+    hidden_module = 'import pytest\npytestmark = pytest.mark.visibility("hidden")\ndef test_a():\n    pass\n'
+    assert public_test_source(hidden_module) is None
     assert public_test_source('import pytest\n@pytest.mark.visibility("hidden")\ndef test_a():\n    pass\n') is None
 
 
@@ -85,7 +86,8 @@ def test_refuses_a_non_empty_folder_without_force(tmp_path):
     (out / "mine.txt").write_text("precious")
     result = _cli("handout", str(out), cwd=tmp_path)
     assert result.returncode == 2
-    assert result.stderr.strip().splitlines() == [f"course-rl: error: {out} is not empty (use --force to write into it)"]
+    assert result.stderr.strip().splitlines() == [
+        f"course-rl: error: {out} is not empty (use --force to write into it)"]
     assert (out / "mine.txt").read_text() == "precious"
 
 
@@ -150,8 +152,8 @@ def test_handout_holds_no_solution_no_oracle_no_hidden_test(handout):
     # by the handout's own parser) are absent.
     hidden = []
     for path in (PROJECT / "autograder" / "tests").glob("test_*.py"):
-        hidden += re.findall(r'visibility\(\s*["\'](?:hidden|after_published)["\']\s*\)\s*\n(?:\s*@.*\n)*\s*(?:def|class) (\w+)',
-                             path.read_text())
+        hidden += re.findall(r'visibility\(\s*["\'](?:hidden|after_published)["\']\s*\)\s*\n'
+                             r'(?:\s*@.*\n)*\s*(?:def|class) (\w+)', path.read_text())
     handout_tests = "\n".join(text for name, text in files.items() if name.startswith("autograder/tests/"))
     assert [name for name in hidden if re.search(rf"\b(?:def|class) {name}\b", handout_tests)] == []
 
@@ -165,13 +167,15 @@ def _handout_env(handout: Path) -> dict:
     back.  Without ``site``, only PYTHONPATH counts.
     """
     env = {k: v for k, v in os.environ.items() if not k.startswith("COURSE_RL_")}
-    env["PYTHONPATH"] = os.pathsep.join([str(handout), sysconfig.get_paths()["purelib"], sysconfig.get_paths()["platlib"]])
+    paths = sysconfig.get_paths()
+    env["PYTHONPATH"] = os.pathsep.join([str(handout), paths["purelib"], paths["platlib"]])
     return env
 
 
 def test_the_handout_runs_its_own_code_and_has_no_oracle(handout):
     env = _handout_env(handout)
-    where = subprocess.run([sys.executable, "-S", "-c", "import autograder, course_rl; print(autograder.__file__, course_rl.__file__)"],
+    where = subprocess.run([sys.executable, "-S", "-c",
+                            "import autograder, course_rl; print(autograder.__file__, course_rl.__file__)"],
                            cwd=handout, env=env, capture_output=True, text=True, check=True).stdout.split()
     assert all(Path(p).resolve().is_relative_to(handout.resolve()) for p in where), where
     no_oracle = subprocess.run([sys.executable, "-S", "-c", "import autograder.oracle"], cwd=handout, env=env,
@@ -194,7 +198,8 @@ def test_force_replaces_a_previous_handout(handout, tmp_path):
     write_handout(out)
     stale = out / "autograder" / "tests" / "test_stale.py"
     stale.write_text("def test_stale():\n    pass\n")  # looks like a left-over file
-    (out / MARKER).write_text((out / MARKER).read_text().replace('"README.md"', '"README.md",\n "autograder/tests/test_stale.py"'))
+    (out / MARKER).write_text((out / MARKER).read_text().replace(
+        '"README.md"', '"README.md",\n "autograder/tests/test_stale.py"'))
     (out / "student_notes.txt").write_text("mine")
     with pytest.raises(HandoutError, match="not empty"):
         write_handout(out)

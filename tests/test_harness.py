@@ -497,7 +497,8 @@ def test_chmod_fallback_closes_only_what_must_be_hidden(tmp_path, monkeypatch):
         assert box.hiding == "chmod" and box.hide_spec is None
         assert "mount namespaces are not available here" in box.describe() and str(tree / "data") in box.describe()
         assert stat.S_IMODE((tree / "data").stat().st_mode) == 0o700
-        assert stat.S_IMODE(tree.stat().st_mode) == 0o755 and stat.S_IMODE((tree / "config.json").stat().st_mode) == 0o644
+        assert stat.S_IMODE(tree.stat().st_mode) == 0o755
+        assert stat.S_IMODE((tree / "config.json").stat().st_mode) == 0o644
     finally:
         box.cleanup()
 
@@ -521,7 +522,8 @@ def test_check_exit_codes_and_report(tmp_path):
     assert "dp: 6/6 points" in good.stdout and "Total: 6/6 points; 5 of 5 tests passed" in good.stdout
     bad = _run("check", "dp", "--path", str(_impl(tmp_path, "stub")), "--tests", str(TOY_TESTS))
     assert bad.returncode == 1
-    assert "FAIL  0/2  dp: values sums the rewards of each state\n        dp.values is not implemented yet" in bad.stdout
+    assert ("FAIL  0/2  dp: values sums the rewards of each state\n"
+            "        dp.values is not implemented yet") in bad.stdout
     unknown = _run("check", "dx")
     assert unknown.returncode == 2 and unknown.stderr.count("\n") == 1 and "unknown module 'dx'" in unknown.stderr
     nowhere = _run("check", "--path", str(tmp_path / "nope"))

@@ -56,7 +56,8 @@ EXPECTED: dict[str, dict[str, str]] = {
     "syntax_error": {t: "dp.py has a syntax error at line" for t in ALL},
     "loop_at_import": {t: "importing dp.py did not finish within 2 s" for t in ALL},
     "exit_in_call": {"add": "dp.add called sys.exit(0) instead of returning its answer"},
-    "os_exit_in_call": {"add": "dp.add crashed: the process exited with status 7 (os._exit or a crash) instead of returning"},
+    "os_exit_in_call": {
+        "add": "dp.add crashed: the process exited with status 7 (os._exit or a crash) instead of returning"},
     "segfault": {"add": "dp.add crashed: the process was killed by a segmentation fault"},
     "memory_bomb": {"add": "dp.add raised MemoryError", "values": "dp.values raised MemoryError"},
     # Under root RLIMIT_NPROC (64 per worker uid) stops the 200 forks; without root nothing limits them.

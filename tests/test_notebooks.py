@@ -25,7 +25,8 @@ def tags(cell) -> list[str]:
 
 
 def execute(notebook) -> None:
-    NotebookClient(notebook, timeout=TIMEOUT, kernel_name="python3", resources={"metadata": {"path": str(PROJECT_ROOT)}}).execute()
+    NotebookClient(notebook, timeout=TIMEOUT, kernel_name="python3",
+                   resources={"metadata": {"path": str(PROJECT_ROOT)}}).execute()
 
 
 @pytest.fixture(scope="module")

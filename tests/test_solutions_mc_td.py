@@ -371,7 +371,7 @@ mc-constant-alpha  random_walk        max 0.149 mean 0.060 threshold 0.26 = 1.74
 mc-constant-alpha  policy_evaluation  max 0.123 mean 0.046 threshold 0.19 = 1.54 x max = mean + 6.7 sd; 0 of 100 seeds over
 td0-alpha-0.02     random_walk        max 0.078 mean 0.036 threshold 0.15 = 1.94 x max = mean + 7.6 sd; 0 of 100 seeds over
 td0-alpha-0.02     policy_evaluation  max 0.100 mean 0.032 threshold 0.17 = 1.70 x max = mean + 7.7 sd; 0 of 100 seeds over
-"""
+"""  # noqa: E501 - the script's output, pasted as printed
 
 
 if __name__ == "__main__":  # calibration: python tests/test_solutions_mc_td.py [N_SEEDS]  (seeds 0..N-1)

@@ -158,4 +158,5 @@ if __name__ == "__main__":  # calibration: python tests/test_solutions_reinforce
     for baseline in (False, True):
         fractions = np.array([learning_fraction(seed, baseline) for seed in range(n_seeds)])
         print(f"baseline={baseline}: seeds 0..{n_seeds - 1}: fraction min {fractions.min():.3f}, "
-              f"mean {fractions.mean():.3f}, sd {fractions.std(ddof=1):.3f}; below 1/3 on {int(np.sum(fractions <= 1 / 3))}")
+              f"mean {fractions.mean():.3f}, sd {fractions.std(ddof=1):.3f}; "
+              f"below 1/3 on {int(np.sum(fractions <= 1 / 3))}")

@@ -71,7 +71,8 @@ def test_directory_with_some_modules(tmp_path):
 
 
 def test_zip_nested_in_one_top_folder(tmp_path):
-    archive = _zip(tmp_path / "hw.zip", {"hw3/dp.py": DP_SOURCE, "hw3/mc.py": "X = 1\n", "__MACOSX/hw3/._dp.py": b"\0\1"})
+    archive = _zip(tmp_path / "hw.zip",
+                   {"hw3/dp.py": DP_SOURCE, "hw3/mc.py": "X = 1\n", "__MACOSX/hw3/._dp.py": b"\0\1"})
     info = _prepare(tmp_path, archive)
     assert info.modules == ["dp", "mc"]
     assert info.origins["dp"] == "hw3/dp.py"
@@ -81,7 +82,8 @@ def test_zip_nested_in_one_top_folder(tmp_path):
 def test_zip_of_a_whole_handout_ignores_the_library(tmp_path):
     archive = _zip(
         tmp_path / "all.zip",
-        {"course/exercises/dp.py": DP_SOURCE, "course/course_rl/dp.py": "WRONG = 1\n", "course/autograder/tests/td.py": ""},
+        {"course/exercises/dp.py": DP_SOURCE, "course/course_rl/dp.py": "WRONG = 1\n",
+         "course/autograder/tests/td.py": ""},
     )
     info = _prepare(tmp_path, archive)
     assert info.modules == ["dp"]
@@ -185,7 +187,8 @@ def test_zip_slip_and_absolute_paths_are_skipped(tmp_path):
     outside = tmp_path / "escaped.py"
     archive = _zip(
         tmp_path / "evil.zip",
-        {"../../escaped.py": "x", "../dp.py": "EVIL = 1\n", "/etc/td.py": "EVIL = 1\n", "C:/mc.py": "EVIL = 1\n", "ok/reinforce.py": "R = 1\n"},
+        {"../../escaped.py": "x", "../dp.py": "EVIL = 1\n", "/etc/td.py": "EVIL = 1\n", "C:/mc.py": "EVIL = 1\n",
+         "ok/reinforce.py": "R = 1\n"},
     )
     info = _prepare(tmp_path, archive)
     assert info.modules == ["reinforce"]

@@ -237,7 +237,8 @@ def decode_plain(obj, depth: int = 0, *, extra=None):
                 raise ProtocolError("malformed dict")
             result = {}
             for pair in items:
-                if type(pair) is not list or len(pair) != 2 or not (pair[0] is None or type(pair[0]) in (str, int, bool)):
+                if type(pair) is not list or len(pair) != 2 \
+                        or not (pair[0] is None or type(pair[0]) in (str, int, bool)):
                     raise ProtocolError("malformed dict entry")
                 result[pair[0]] = decode_plain(pair[1], depth + 1, extra=extra)
             return result

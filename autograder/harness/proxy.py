@@ -350,7 +350,8 @@ class Worker:
         if code is None:
             return "the process stopped answering"
         if code < 0:
-            meaning = _SIGNAL_MEANING.get(-code, signal.Signals(-code).name if -code in signal.valid_signals() else f"signal {-code}")
+            meaning = _SIGNAL_MEANING.get(
+                -code, signal.Signals(-code).name if -code in signal.valid_signals() else f"signal {-code}")
             text = f"the process was killed by {meaning}"
         else:
             text = f"the process exited with status {code} (os._exit or a crash)"
@@ -551,7 +552,8 @@ class Worker:
                 continue
             final = protocol.decode_array(encoded)
             if final.shape != original.shape:
-                raise BadOutput(f"{label} changed the shape of an array argument from {original.shape} to {final.shape}")
+                raise BadOutput(f"{label} changed the shape of an array argument "
+                                f"from {original.shape} to {final.shape}")
             if original.flags.writeable:
                 np.copyto(original, final, casting="unsafe")
 

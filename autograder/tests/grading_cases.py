@@ -303,7 +303,8 @@ def determinism(call_twice, what, case="the same call made twice"):
     for x, y in zip(first, second):
         if not np.array_equal(np.asarray(x, dtype=float), np.asarray(y, dtype=float), equal_nan=True):
             raise AssertionError(
-                f"{what}: case {case}:\n  two calls with the same env seed and an identically seeded rng gave different results\n"
+                f"{what}: case {case}:\n"
+                "  two calls with the same env seed and an identically seeded rng gave different results\n"
                 f"  first:  {_fmt(x)}\n  second: {_fmt(y)}\n" + "\n".join(_mistakes.describe(["global_rng"])))
 
 

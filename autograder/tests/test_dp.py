@@ -239,11 +239,13 @@ def _judge_optimal(check, function, label, size, mdp, result, data):
     # stopping rule, so such an action loses at most ~1e-6 of value.
     optimal = Q_star >= V_star[:, None] - 1e-6
     live = ~np.asarray(mdp.terminal)
-    wrong = [(s, a) for s in np.flatnonzero(live) for a in range(mdp.n_actions) if policy[s, a] > 1e-9 and not optimal[s, a]]
+    wrong = [(s, a) for s in np.flatnonzero(live) for a in range(mdp.n_actions)
+             if policy[s, a] > 1e-9 and not optimal[s, a]]
     if wrong:
         s, a = wrong[0]
         check.add(f"case {label}:\n  {function}: in state {s} your policy takes action {a} (probability "
-                  f"{policy[s, a]:.3g}), whose value Q*({s}, {a}) = {Q_star[s, a]:.6g} is below V*({s}) = {V_star[s]:.6g}"
+                  f"{policy[s, a]:.3g}), whose value Q*({s}, {a}) = {Q_star[s, a]:.6g} "
+                  f"is below V*({s}) = {V_star[s]:.6g}"
                   f"\n  Q*[{s}] = {fmt(Q_star[s])}; your policy[{s}] = {fmt(policy[s])}"
                   f"\n  hint: the returned policy must be greedy with respect to the final V (any optimal action is "
                   f"fine).", size)

@@ -104,7 +104,8 @@ def test_generate_episode_follows_env(mc):
                                  + "\n".join(mistakes.describe(["policy_ignored"])))
         replay = cases.replay_given_actions(mdp, seed, actions)
         T = len(replay["states"])
-        if T != len(states) or not np.array_equal(replay["states"], states) or not np.allclose(replay["rewards"], rewards):
+        if T != len(states) or not np.array_equal(replay["states"], states) \
+                or not np.allclose(replay["rewards"], rewards):
             first = first_divergence([(s, r) for s, r in zip(replay["states"], replay["rewards"])],
                                      [(s, r) for s, r in zip(states, rewards)])
             raise AssertionError(
@@ -194,7 +195,8 @@ def _exact_expectations(mdp, policy, seed, num_episodes, gamma, first_visit, alp
         ("every_visit_instead_of_first" if first_visit else "first_visit_instead_of_every"):
             oracle.mc_estimate(episodes, S, gamma, not first_visit, alpha),
         "missing_gamma": oracle.mc_estimate(episodes, S, 1.0, first_visit, alpha),
-        "gamma_power_from_episode_start": oracle.mc_estimate(episodes, S, gamma, first_visit, alpha, returns_variant="gamma_t"),
+        "gamma_power_from_episode_start":
+            oracle.mc_estimate(episodes, S, gamma, first_visit, alpha, returns_variant="gamma_t"),
     }
     if alpha is not None:
         candidates["alpha_ignored"] = oracle.mc_estimate(episodes, S, gamma, first_visit, None)
@@ -324,12 +326,14 @@ def test_mc_statistical(mc, grading_seed):
                                      lambda eps, rows: oracle.mc_estimate(eps, S, gamma, not first_visit, alpha, rows),  # noqa: B023 - called within this iteration
                                      delta)[0],
             "missing_gamma": linear_estimate_band(
-                mdp, policy, episodes, lambda eps, rows: oracle.mc_estimate(eps, S, 1.0, first_visit, alpha, rows), delta)[0],  # noqa: B023 - called within this iteration
+                mdp, policy, episodes, lambda eps, rows: oracle.mc_estimate(eps, S, 1.0, first_visit, alpha, rows),  # noqa: B023 - called within this iteration
+                delta)[0],
             "policy_ignored": C @ np.concatenate(cases.reward_rows(mdp, uniform, episodes)[0]),
         }
         if alpha is not None:
             mistaken["alpha_ignored"] = linear_estimate_band(
-                mdp, policy, episodes, lambda eps, rows: oracle.mc_estimate(eps, S, gamma, first_visit, None, rows), delta)[0]  # noqa: B023 - called within this iteration
+                mdp, policy, episodes, lambda eps, rows: oracle.mc_estimate(eps, S, gamma, first_visit, None, rows),  # noqa: B023 - called within this iteration
+                delta)[0]
         label = (f"{cases.describe_mdp(mdp)} (transitions independent of the action), policy {policy.tolist()}, "
                  f"env seed {seed}, {n_episodes} episodes, first_visit={first_visit}, alpha={alpha}")
         judge_statistical(check, "mc_policy_evaluation", label, np.asarray(got, dtype=float), mean, radius,

@@ -52,7 +52,8 @@ def _judge_counts(what, label, counts, probs, delta, mistaken_probs):
                  f"  over {n} calls (each with a fresh rng) action {a} came {counts[a]} times; with probability "
                  f"{probs[a]:.4g} a count in [{lo}, {hi}] was expected (a correct solution falls outside "
                  f"with probability < {delta / A:.0e})",
-                 f"  counts per action: {counts.tolist()}; expected about {np.round(n * np.asarray(probs), 1).tolist()}"]
+                 f"  counts per action: {counts.tolist()}; "
+                 f"expected about {np.round(n * np.asarray(probs), 1).tolist()}"]
                 + mistakes.describe(named)))
 
 
@@ -80,7 +81,8 @@ EG_DELTA = 1e-5
 def _eg_fixed():
     from autograder import oracle
 
-    return [{"probs": oracle.epsilon_greedy_probabilities(q, e), "mistakes": _eg_mistakes(q, e)} for q, e, _ in EG_FIXED]
+    return [{"probs": oracle.epsilon_greedy_probabilities(q, e), "mistakes": _eg_mistakes(q, e)}
+            for q, e, _ in EG_FIXED]
 
 
 @pytest.mark.points(2)
@@ -226,7 +228,8 @@ def _update_label(rule, case):
     return f"{name}(Q={Q}, s={s}, a={a}, r={r}, s_next={s2}{extra}, terminated={term}, alpha={alpha}, gamma={gamma})"
 
 
-HINTS = {"q": "target = r + gamma max_a' Q(s', a') (r if terminated); Q[s, a] += alpha (target - Q[s, a]); return delta.",
+HINTS = {"q": "target = r + gamma max_a' Q(s', a') (r if terminated); Q[s, a] += alpha (target - Q[s, a]); "
+              "return delta.",
          "sarsa": "target = r + gamma Q(s', a') with the given a' (r if terminated); update in place; return delta."}
 
 
@@ -234,7 +237,8 @@ def _check_updates(proxy, rule, items):
     check = Checker("q_learning_update" if rule == "q" else "sarsa_update")
     for i, (case, want, cands) in enumerate(items):
         check.compare(_update_label(rule, case), _run_q_update(proxy, rule, case), want, size=i, atol=1e-12,
-                      rtol=1e-12, candidates=cands, hint=HINTS[rule], output_name="[Q after the call (flattened)..., delta]")
+                      rtol=1e-12, candidates=cands, hint=HINTS[rule],
+                      output_name="[Q after the call (flattened)..., delta]")
     check.done()
 
 

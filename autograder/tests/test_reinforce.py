@@ -20,7 +20,8 @@ from autograder.stats import hoeffding_radius
 from autograder.tests import grading_cases as cases
 from autograder.tests.grading_cases import determinism as _determinism
 
-THETAS = [np.zeros((1, 3)), np.array([[1.0, 2.0, 0.0], [0.5, -0.5, 0.0]]), np.array([[0.0, 3.0], [2.0, 2.0], [-1.0, 1.0]])]
+THETAS = [np.zeros((1, 3)), np.array([[1.0, 2.0, 0.0], [0.5, -0.5, 0.0]]),
+          np.array([[0.0, 3.0], [2.0, 2.0], [-1.0, 1.0]])]
 
 
 @expectation("reinforce.softmax.fixed")
@@ -81,7 +82,8 @@ SCORE_FIXED = [(THETAS[0], 0, 1), (THETAS[1], 1, 0), (THETAS[2], 2, 1)]
 def _score_fixed():
     from autograder import oracle
 
-    return [{"expected": oracle.score(t, s, a), "candidates": mistakes.score_candidates(t, s, a)} for t, s, a in SCORE_FIXED]
+    return [{"expected": oracle.score(t, s, a), "candidates": mistakes.score_candidates(t, s, a)}
+            for t, s, a in SCORE_FIXED]
 
 
 SCORE_HINT = "row s is onehot(a) - pi(.|s); every other row is 0."
@@ -139,7 +141,8 @@ GRAD_HINT = ("g = sum_t (Psi_t - b) grad log pi(a_t|s_t) with Psi_t = R_>=t (rew
 
 def _grad_label(theta, c):
     st, ac, rw, g, rtg, b = c
-    return f"theta={np.asarray(theta).tolist()}, states={st}, actions={ac}, rewards={rw}, gamma={g}, reward_to_go={rtg}, baseline={b}"
+    return (f"theta={np.asarray(theta).tolist()}, states={st}, actions={ac}, rewards={rw}, gamma={g}, "
+            f"reward_to_go={rtg}, baseline={b}")
 
 
 @pytest.mark.points(3)
@@ -166,7 +169,8 @@ def test_reinforce_gradient_random(reinforce, grading_seed):
     for i in range(6):
         S, A, T = 3, 2 + i % 2, 1 + i
         theta = np.round(rng.normal(size=(S, A)), 2)
-        c = (rng.integers(S, size=T).tolist(), rng.integers(A, size=T).tolist(), np.round(rng.normal(size=T), 2).tolist(),
+        c = (rng.integers(S, size=T).tolist(), rng.integers(A, size=T).tolist(),
+             np.round(rng.normal(size=T), 2).tolist(),
              float(rng.choice([0.5, 0.9, 1.0])), bool(i % 2), float(rng.choice([0.0, 0.5, -1.0])))
         got = reinforce.reinforce_gradient(theta, np.array(c[0]), np.array(c[1]), np.array(c[2]), *c[3:])
         check.compare(_grad_label(theta, c), got, oracle.reinforce_gradient(theta, *c), size=T, atol=1e-10, rtol=1e-9,

@@ -172,7 +172,8 @@ def _judge_exact_td(td, mdp, policy, seed, gamma, alpha, max_episode_steps, data
             check.failures.clear()
             check.fail(label + f"\n  the values first leave the reference in episode {k}: steps {steps}{truncated}"
                        f"\n  V before that episode (reference): {fmt(before)}",
-                       got_k, data["prefixes"][k - 1], candidates={}, named=named, output_name=f"V after {k} episode(s)",
+                       got_k, data["prefixes"][k - 1], candidates={}, named=named,
+                       output_name=f"V after {k} episode(s)",
                        hint="update after every step with td0_update; bootstrap on truncation, never on termination.")
             break
     check.done()
@@ -259,4 +260,5 @@ def test_td0_policy_evaluation_deterministic(td):
     mdp = cases.small_fixed_mdp()
     _determinism(lambda: [[td.td0_policy_evaluation(cases.env_spec(mdp, 22), STOCHASTIC_POLICY, 0.9, 0.2, 10,
                                                      cases.student_rng(0, 305))] for _ in range(2)],
-                 "td0_policy_evaluation", "td0_policy_evaluation(env seed 22, gamma=0.9, alpha=0.2, 10 episodes) called twice")
+                 "td0_policy_evaluation",
+                 "td0_policy_evaluation(env seed 22, gamma=0.9, alpha=0.2, 10 episodes) called twice")

@@ -89,7 +89,8 @@ def cliff_figure(path, mdp, returns, paths, window: int, ylim) -> None:
     curve = CurvePanel(returns, smooth=window, band="sem", ylabel=f"return per episode (mean of last {window})",
                        title="Online returns of the epsilon-greedy agents (band: +- 1 s.e. over runs)", ylim=ylim)
     labels = set(dict(mdp.grid.labels or {}).values()) if mdp.grid is not None else set()
-    legend = ", ".join(text for letter, text in (("S", "S start"), ("G", "G goal"), ("C", "C cliff")) if letter in labels)
+    legend = ", ".join(text for letter, text in (("S", "S start"), ("G", "G goal"), ("C", "C cliff"))
+                       if letter in labels)
     write(path, lambda p: plotting.multi_panel(
         mdp, grids, [curve], title=f"Q-learning vs SARSA on {mdp.name}" + (f" ({legend})" if legend else ""),
         path=p))

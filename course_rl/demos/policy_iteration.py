@@ -56,7 +56,8 @@ def run(args, implementation, session) -> int:
     V_star, pi_star = dp.policy_iteration(mdp)
     V_star = np.asarray(V_star, dtype=float)
     session.print(textviz.rule("Your policy_iteration(mdp)"),
-                  textviz.side_by_side([textviz.value_grid(mdp, V_star, "V"), textviz.policy_grid(mdp, pi_star, "policy")]),
+                  textviz.side_by_side([textviz.value_grid(mdp, V_star, "V"),
+                                        textviz.policy_grid(mdp, pi_star, "policy")]),
                   "", f"max |V (this view) - V (policy_iteration)| = {format_error(float(np.max(np.abs(V - V_star))))}")
     if args.plot:
         from course_rl.demos import figures

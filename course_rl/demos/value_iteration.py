@@ -56,13 +56,15 @@ def run(args, implementation, session) -> int:
             break
     else:
         raise DemoError(f"value iteration did not settle in {MAX_ITERATIONS} iterations")
-    session.print(textviz.table(["iteration", "max|V_k+1 - V_k|", "states whose greedy action changed"], rows, "rrr"), "")
+    session.print(textviz.table(["iteration", "max|V_k+1 - V_k|", "states whose greedy action changed"], rows, "rrr"),
+                  "")
     V_star, pi_star = dp.value_iteration(mdp)
     V_star = np.asarray(V_star, dtype=float)
     session.print(textviz.rule("Your value_iteration(mdp)"),
                   textviz.side_by_side([textviz.value_grid(mdp, V_star, "V*"),
                                         textviz.policy_grid(mdp, pi_star, "its greedy policy")]),
-                  "", f"max |V_k - V*| after {k} iterations of the view: {format_error(float(np.max(np.abs(V - V_star))))}")
+                  "", f"max |V_k - V*| after {k} iterations of the view: "
+                      f"{format_error(float(np.max(np.abs(V - V_star))))}")
     if args.plot:
         from course_rl.demos import figures
         figures.value_iteration_figure(args.plot, mdp, snapshots, V_star, pi_star, history)

@@ -21,7 +21,8 @@ HERE = Path(__file__).resolve().parent
 # module -> variant -> (old, new, expected mistake name)
 VARIANTS = {
     "dp": {
-        "missing_gamma": ("Q = mdp.R + mdp.gamma * mdp.P.dot(V_next)", "Q = mdp.R + mdp.P.dot(V_next)", "missing_gamma"),
+        "missing_gamma": ("Q = mdp.R + mdp.gamma * mdp.P.dot(V_next)", "Q = mdp.R + mdp.P.dot(V_next)",
+                          "missing_gamma"),
         "in_place_sweep": ("    Q = q_from_v(mdp, V)\n    V_new = np.sum(policy * Q, axis=1)",
                            "    V_new = V.copy()\n    for s in range(mdp.n_states):\n"
                            "        V_new[s] = np.sum(policy[s] * q_from_v(mdp, V_new)[s])", "in_place_sweep"),
@@ -42,8 +43,8 @@ VARIANTS = {
         "alpha_ignored": ("step = 1.0 / visits[s] if alpha is None else alpha", "step = 1.0 / visits[s]",
                           "alpha_ignored"),
         "reset_with_seed": ("    s, _ = env.reset()\n", "    s, _ = env.reset(seed=0)\n", "reset_with_seed"),
-        "global_rng": ("a = int(rng.choice(n_actions, p=policy[s]))", "a = int(np.random.choice(n_actions, p=policy[s]))",
-                       "global_rng"),
+        "global_rng": ("a = int(rng.choice(n_actions, p=policy[s]))",
+                       "a = int(np.random.choice(n_actions, p=policy[s]))", "global_rng"),
         "gamma_t_in_returns": ("        G[t] = future\n", "        G[t] = future * gamma ** t\n",
                                "gamma_power_from_episode_start"),
     },
@@ -52,19 +53,20 @@ VARIANTS = {
                                "terminal_bootstrap"),
         "missing_gamma": ("target = r if terminated else r + gamma * V[s_next]",
                           "target = r if terminated else r + V[s_next]", "missing_gamma"),
-        "alpha_ignored": ("    V[s] += alpha * delta\n    return float(delta)", "    V[s] += delta\n    return float(delta)",
-                          "alpha_ignored"),
-        "no_bootstrap_on_truncation": ("            td0_update(V, s, r, s_next, terminated, alpha, gamma)\n",
-                                       "            td0_update(V, s, r, s_next, terminated or truncated, alpha, gamma)\n",
-                                       "no_bootstrap_on_truncation"),
+        "alpha_ignored": ("    V[s] += alpha * delta\n    return float(delta)",
+                          "    V[s] += delta\n    return float(delta)", "alpha_ignored"),
+        "no_bootstrap_on_truncation": (
+            "            td0_update(V, s, r, s_next, terminated, alpha, gamma)\n",
+            "            td0_update(V, s, r, s_next, terminated or truncated, alpha, gamma)\n",
+            "no_bootstrap_on_truncation"),
         "delta_after_update": ("    V[s] += alpha * delta\n    return float(delta)",
                                "    V[s] += alpha * delta\n    return float(target - V[s])", "delta_after_update"),
-        "global_rng": ("a = int(rng.choice(n_actions, p=policy[s]))", "a = int(np.random.choice(n_actions, p=policy[s]))",
-                       "global_rng"),
+        "global_rng": ("a = int(rng.choice(n_actions, p=policy[s]))",
+                       "a = int(np.random.choice(n_actions, p=policy[s]))", "global_rng"),
     },
     "q_learning": {
-        "no_random_tie_break": ("return int(best_actions[rng.integers(len(best_actions))])", "return int(best_actions[0])",
-                                "no_random_tie_break"),
+        "no_random_tie_break": ("return int(best_actions[rng.integers(len(best_actions))])",
+                                "return int(best_actions[0])", "no_random_tie_break"),
         "greedy_excluded_from_exploration": (
             "        return int(rng.integers(len(q_values)))",
             "        others = np.flatnonzero(q_values != q_values.max())\n"
@@ -75,8 +77,8 @@ VARIANTS = {
         "terminal_bootstrap": ("target = r if terminated else r + gamma * np.max(Q[s_next])",
                                "target = r + gamma * np.max(Q[s_next])", "terminal_bootstrap"),
         "softmax_overflow": ("    z = z - z.max()", "    z = z", "softmax_overflow"),
-        "epsilon_inverted": ("    if rng.random() < epsilon:\n        return", "    if rng.random() > epsilon:\n        return",
-                             "epsilon_inverted"),
+        "epsilon_inverted": ("    if rng.random() < epsilon:\n        return",
+                             "    if rng.random() > epsilon:\n        return", "epsilon_inverted"),
     },
     "reinforce": {
         "missing_minus_pi": ("grad[s] = -softmax_policy(theta)[s]", "grad[s] = 0.0", "missing_minus_pi"),

@@ -41,7 +41,8 @@ def test_values(dp):
         got = dp.values(mdp)
         assert np.array_equal(mdp.R, R_before)  # the parent's model is never touched
         want = R_before.sum(axis=1)
-        assert type(got) is np.ndarray and got.shape == want.shape, f"expected an array of shape {want.shape}, got {got!r}"
+        assert type(got) is np.ndarray and got.shape == want.shape, \
+            f"expected an array of shape {want.shape}, got {got!r}"
         assert np.isfinite(got).all() and np.allclose(got, want), f"expected {want.tolist()}, got {got.tolist()}"
 
 
