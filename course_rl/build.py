@@ -246,7 +246,7 @@ def split_solution(source: str, filename: str = "<solution>") -> list[Segment]:
         last = (starts[index + 1][0] - 1) if index + 1 < len(starts) else len(lines)
         if index == 0:
             first = 1  # anything before the first statement (a shebang, comments) goes with it
-        if index == 0 and isinstance(node, ast.Expr) and isinstance(getattr(node, "value", None), ast.Constant) \
+        if index == 0 and isinstance(node, ast.Expr) and isinstance(node.value, ast.Constant) \
                 and isinstance(node.value.value, str):
             pieces.append(("docstring", None, first, last, ast.get_docstring(tree)))
         elif isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):

@@ -74,7 +74,7 @@ class TabularEnv(gym.Env):
         self.last_action: int | None = None
 
     # ------------------------------------------------------------------ API
-    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[int, dict[str, Any]]:
         super().reset(seed=seed)
         cumulative, starts, probs = self._initial
         # One categorical draw (none needed when the start is certain).
@@ -83,7 +83,7 @@ class TabularEnv(gym.Env):
         self.last_action = None
         return self.s, {"prob": probs[i]}
 
-    def step(self, action):
+    def step(self, action: Any) -> tuple[int, float, bool, bool, dict[str, Any]]:
         s = self.s
         if s is None:
             raise RuntimeError("call reset() before step()")
@@ -103,7 +103,7 @@ class TabularEnv(gym.Env):
         self.last_action = a
         return s_next, rewards[i], self._terminal[s_next], False, {"prob": probs[i]}
 
-    def render(self):
+    def render(self) -> str | np.ndarray | None:
         if self.render_mode is None:
             gym.logger.warn("render() called without a render_mode; pass render_mode='ansi' or 'rgb_array'")
             return None

@@ -17,6 +17,7 @@ import importlib.util
 import sys
 from pathlib import Path
 from types import ModuleType
+from typing import Any
 
 #: The exercise modules, in teaching order.
 MODULES = ("dp", "mc", "td", "q_learning", "reinforce")
@@ -90,7 +91,7 @@ def display_path(source: str | Path | None, module: str) -> str:
             return str(folder / f"{module}.py")
 
 
-def call(module: ModuleType, function: str, *args, source_label: str | None = None, **kwargs):
+def call(module: ModuleType, function: str, *args: Any, source_label: str | None = None, **kwargs: Any) -> Any:
     """Call ``module.function``; a stub's NotImplementedError becomes one clear line.
 
     Raises ``NotImplementedYet("policy_evaluation in exercises/dp.py is not
@@ -105,6 +106,7 @@ def call(module: ModuleType, function: str, *args, source_label: str | None = No
     except NotImplementedError as error:
         # Name the stub that raised (it may be a helper the called function uses).
         frame = error.__traceback__
+        assert frame is not None  # a caught exception has its traceback
         while frame.tb_next is not None:
             frame = frame.tb_next
         raised_in = frame.tb_frame.f_code.co_name

@@ -35,9 +35,16 @@ import subprocess
 import sys
 import tempfile
 import textwrap
+from collections.abc import Iterable
 from pathlib import Path
+from typing import TYPE_CHECKING, TextIO
 
 from course_rl.impl import MODULES, PROJECT_ROOT
+
+if TYPE_CHECKING:  # imported on use
+    from nbformat import NotebookNode
+
+    from course_rl.build import Segment
 
 #: Metadata key of the generated notebooks.
 META = "course_rl"
@@ -276,7 +283,8 @@ def _dependency_order(exercises):
         tree = ast.parse(textwrap.dedent(segment.source))
         called = {node.id for node in ast.walk(tree) if isinstance(node, ast.Name)}
         uses[segment.name] = (called & names) - {segment.name}
-    ordered, placed = [], set()
+    ordered: list[Segment] = []
+    placed: set[str | None] = set()
     pending = list(exercises)
     while pending:
         for segment in pending:
@@ -290,7 +298,7 @@ def _dependency_order(exercises):
     return ordered
 
 
-def build_notebook(module: str, *, solutions: bool = False):
+def build_notebook(module: str, *, solutions: bool = False) -> NotebookNode:
     """The notebook (an ``nbformat`` NotebookNode) of ``module``; stubs unless ``solutions``."""
     import nbformat
     from nbformat import v4
@@ -375,7 +383,7 @@ def notebook_for_module(module: str, *, solutions: bool = False) -> bytes:
 _MARKER_RE = re.compile(r"^# \[(?P<module>[a-z_]+)\] (?P<what>given code|exercise: (?P<name>\w+))")
 
 
-def collect_module_source(module: str, history) -> str:
+def collect_module_source(module: str, history: Iterable[str]) -> str:
     """``<module>.py`` as executed in the notebook: the last run of each marked cell, in notebook order.
 
     ``history`` is IPython's ``In`` (a list of the executed cells' sources).
@@ -429,7 +437,7 @@ def _in_notebook_words(text: str, module: str, folder: str, source: str) -> str:
     return re.sub(rf"\b({re.escape(module)}\.py),? (?:at )?line (\d+)", cell_line, text)
 
 
-def check_notebook_code(module: str, history, *, stream=None) -> bool:
+def check_notebook_code(module: str, history: Iterable[str], *, stream: TextIO | None = None) -> bool:
     """Grade the notebook's code for ``module`` with the public tests; print the report; True if all pass.
 
     The code is written to ``<tmp>/<module>.py`` and checked by the autograder

@@ -36,11 +36,16 @@ import math
 import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from course_rl.mdp import TabularMDP
+
+if TYPE_CHECKING:  # matplotlib is imported on use, not with this module
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
+    from matplotlib.image import AxesImage
 
 #: Unit vectors (dx, dy) in plot coordinates (y up) of the arrow glyphs the catalog uses.
 _ARROW_VECTORS = {"←": (-1.0, 0.0), "→": (1.0, 0.0), "↑": (0.0, 1.0), "↓": (0.0, -1.0)}
@@ -86,7 +91,7 @@ class CurvePanel:
     """
 
     curves: Mapping[str, Any]
-    x: Sequence[float] | None = None
+    x: Sequence[float] | np.ndarray | None = None
     xlabel: str = "episode"
     ylabel: str = "return"
     title: str | None = None
@@ -100,13 +105,13 @@ class CurvePanel:
 
 
 # ---------------------------------------------------------------- plumbing
-def _figure(figsize: tuple[float, float]):
+def _figure(figsize: tuple[float, float]) -> Figure:
     from matplotlib.figure import Figure
 
     return Figure(figsize=figsize, dpi=100, layout="constrained")
 
 
-def _finish(fig, path: str | os.PathLike | None):
+def _finish(fig: Figure, path: str | os.PathLike | None) -> Figure:
     if path is not None:
         fig.savefig(os.fspath(path), format="png")
     return fig
@@ -162,7 +167,7 @@ def value_range(*arrays: Any) -> tuple[float, float]:
     return low, high
 
 
-def _grid_axes(ax, mdp: TabularMDP, title: str) -> None:
+def _grid_axes(ax: Axes, mdp: TabularMDP, title: str) -> None:
     n_rows, n_cols = _cells(mdp)[:2]
     ax.set_xticks(np.arange(-0.5, n_cols, 1.0), minor=True)
     ax.set_yticks(np.arange(-0.5, n_rows, 1.0), minor=True)
@@ -179,8 +184,8 @@ def _grid_axes(ax, mdp: TabularMDP, title: str) -> None:
 
 
 # ------------------------------------------------------- axes-level drawers
-def draw_value_heatmap(ax, mdp: TabularMDP, V: Any, *, vmin: float | None = None, vmax: float | None = None,
-                       title: str | None = None, fmt: str | None = None, cmap: str = "RdYlGn"):
+def draw_value_heatmap(ax: Axes, mdp: TabularMDP, V: Any, *, vmin: float | None = None, vmax: float | None = None,
+                       title: str | None = None, fmt: str | None = None, cmap: str = "RdYlGn") -> AxesImage:
     """Draw ``V`` (shape (S,)) on ``ax`` as a heatmap with each cell's number; returns the image.
 
     Walls are dark grey; cells with a label (G, H, S, ...) show it in a
@@ -213,8 +218,8 @@ def draw_value_heatmap(ax, mdp: TabularMDP, V: Any, *, vmin: float | None = None
     return mesh
 
 
-def draw_policy_arrows(ax, mdp: TabularMDP, policy: Any, *, V: Any = None, states: Sequence[int] | None = None,
-                       title: str | None = None):
+def draw_policy_arrows(ax: Axes, mdp: TabularMDP, policy: Any, *, V: Any = None, states: Sequence[int] | None = None,
+                       title: str | None = None) -> AxesImage:
     """Draw ``policy[s, a] = pi(a|s)`` (shape (S, A)) on ``ax``; returns the image underneath.
 
     With directional actions (``mdp.action_arrows`` among ← ↓ → ↑) each action
@@ -304,7 +309,7 @@ def _check_curve_panel(panel: CurvePanel) -> None:
         raise ValueError(f"smooth must be a positive integer window; got {smooth!r}")
 
 
-def _readable_log_ticks(ax) -> None:
+def _readable_log_ticks(ax: Axes) -> None:
     """Within two decades, label 1, 2, 5 x 10^k as plain numbers (0.02, 0.05, 0.1) instead of 2x10^-2."""
     from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
 
@@ -315,7 +320,7 @@ def _readable_log_ticks(ax) -> None:
         ax.yaxis.set_minor_formatter(NullFormatter())
 
 
-def draw_curves(ax, panel: CurvePanel) -> None:
+def draw_curves(ax: Axes, panel: CurvePanel) -> None:
     """Draw a ``CurvePanel`` on ``ax``: per label the mean over seeds and its band."""
     _check_curve_panel(panel)
     for label, values in panel.curves.items():
@@ -373,7 +378,7 @@ def value_heatmap(
     fmt: str | None = None,
     cmap: str = "RdYlGn",
     path: str | os.PathLike | None = None,
-):
+) -> Figure:
     """A heatmap of ``V`` (shape (S,)) on ``mdp.grid``, each cell's number written in.
 
     Walls are dark grey; cells with a label (G, H, S, ...) show it in a
@@ -398,7 +403,7 @@ def policy_arrows(
     V: Any = None,
     title: str | None = None,
     path: str | os.PathLike | None = None,
-):
+) -> Figure:
     """Draw ``policy[s, a] = pi(a|s)`` (shape (S, A)) on the grid (see ``draw_policy_arrows``).
 
     ``V`` (optional, shape (S,)) colours the cells underneath, with a colour bar.
@@ -426,7 +431,7 @@ def learning_curves(
     ylim: tuple[float, float] | None = None,
     marker: str | None = None,
     path: str | os.PathLike | None = None,
-):
+) -> Figure:
     """Mean over seeds with a band, one labelled line per entry of ``curves``.
 
     ``curves[label]`` has shape (n_seeds, n_points) (or (n_points,) for a
@@ -455,7 +460,7 @@ def error_curves(
     logy: bool = True,
     band: str = "std",
     path: str | os.PathLike | None = None,
-):
+) -> Figure:
     """Error against iterations (or episodes), one line per method, log scale by default.
 
     ``errors[label]``: shape (n_points,) or (n_seeds, n_points), e.g. the
@@ -477,7 +482,7 @@ def multi_panel(
     cmap: str = "RdYlGn",
     colorbar_label: str = "V(s)",
     path: str | os.PathLike | None = None,
-):
+) -> Figure:
     """Grid panels of ``mdp`` side by side (wrapping when wide), then a row of curve panels.
 
     Every ``ValuePanel`` shares one colour scale (``value_range`` of all of
@@ -492,18 +497,20 @@ def multi_panel(
     for panel in grids:
         if not isinstance(panel, (ValuePanel, PolicyPanel)):
             raise ValueError(f"grid panels must be ValuePanel or PolicyPanel; got {type(panel).__name__}")
-    for panel in curves:
-        if not isinstance(panel, CurvePanel):
-            raise ValueError(f"curve panels must be CurvePanel; got {type(panel).__name__}")
-        _check_curve_panel(panel)
+    for curve in curves:
+        if not isinstance(curve, CurvePanel):
+            raise ValueError(f"curve panels must be CurvePanel; got {type(curve).__name__}")
+        _check_curve_panel(curve)
     if grids and mdp is None:
         raise ValueError("grid panels need the mdp")
 
-    value_arrays = [_state_values(p.V, mdp, f"V of panel {p.title!r}") for p in grids if isinstance(p, ValuePanel)]
+    value_arrays = [_state_values(p.V, mdp, f"V of panel {p.title!r}")
+                    for p in grids if isinstance(p, ValuePanel)] if mdp is not None else []
     low, high = value_range(*value_arrays) if value_arrays else (0.0, 1.0)
     fmt = fmt or (_auto_format(np.concatenate(value_arrays)) if value_arrays else None)
 
     if grids:
+        assert mdp is not None  # grid panels need the mdp (checked above)
         n_rows, n_cols = _cells(mdp)[:2]
         strip = _is_strip(mdp)
         cell = 0.62 if n_cols <= 8 else 0.5
@@ -519,11 +526,12 @@ def multi_panel(
     width = max(grids_width, curves_width, 4.0)
     fig = _figure((width, grids_height + curves_height + (0.4 if title else 0.0)))
     if grids and curves:
-        top, bottom = fig.subfigures(2, 1, height_ratios=[grids_height, curves_height])
+        top, bottom = fig.subfigures(2, 1, squeeze=False, height_ratios=[grids_height, curves_height])[:, 0]
     else:
         top = bottom = fig
 
     if grids:
+        assert mdp is not None
         axes = list(np.ravel(top.subplots(grid_rows, per_row, squeeze=False)))
         value_meshes = []
         for ax, panel in zip(axes, grids):
@@ -537,8 +545,8 @@ def multi_panel(
         if value_meshes and not strip:
             top.colorbar(value_meshes[0], ax=axes[: len(grids)], shrink=0.8, label=colorbar_label)
     if curves:
-        for ax, panel in zip(np.ravel(bottom.subplots(1, len(curves), squeeze=False)), curves):
-            draw_curves(ax, panel)
+        for ax, curve in zip(np.ravel(bottom.subplots(1, len(curves), squeeze=False)), curves):
+            draw_curves(ax, curve)
     if title:
         fig.suptitle(title)
     return _finish(fig, path)
@@ -553,7 +561,7 @@ def value_heatmaps(
     fmt: str | None = None,
     cmap: str = "RdYlGn",
     path: str | os.PathLike | None = None,
-):
+) -> Figure:
     """One heatmap per ``values[panel title]`` (shape (S,)) on a shared colour scale, curves below.
 
     E.g. ``value_heatmaps(mdp, {"exact": V, "MC": V_mc, "TD(0)": V_td},

@@ -197,12 +197,12 @@ def rule(title: str = "", width: int = WIDTH) -> str:
 def sparkline(values: Sequence[float], low: float | None = None, high: float | None = None) -> str:
     """A one-line chart of ``values`` with the eight block glyphs (lowest ▁ .. highest █)."""
     bars = "▁▂▃▄▅▆▇█"
-    values = np.asarray(values, dtype=float)
-    if values.size == 0:
+    array = np.asarray(values, dtype=float)
+    if array.size == 0:
         return ""
-    lo = float(np.nanmin(values)) if low is None else low
-    hi = float(np.nanmax(values)) if high is None else high
+    lo = float(np.nanmin(array)) if low is None else low
+    hi = float(np.nanmax(array)) if high is None else high
     if hi <= lo:
-        return bars[0] * values.size
-    levels = np.clip(((values - lo) / (hi - lo) * (len(bars) - 1)).round().astype(int), 0, len(bars) - 1)
+        return bars[0] * array.size
+    levels = np.clip(((array - lo) / (hi - lo) * (len(bars) - 1)).round().astype(int), 0, len(bars) - 1)
     return "".join(bars[i] for i in levels)

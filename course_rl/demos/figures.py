@@ -50,7 +50,7 @@ def policy_evaluation_figure(path, mdp, exact, results, labels, curves, exact_la
 
 def value_iteration_figure(path, mdp, snapshots, V_star, pi_star, changes) -> None:
     """V_k for a few k, V* with its greedy policy, and max |V_k+1 - V_k| against k."""
-    grids = [ValuePanel(title, V) for title, V in snapshots]
+    grids: list[ValuePanel | PolicyPanel] = [ValuePanel(title, V) for title, V in snapshots]
     grids += [ValuePanel("V* (your value_iteration)", V_star), PolicyPanel("its greedy policy", pi_star)]
     curve = CurvePanel({"max |V_k+1 - V_k|": changes}, x=np.arange(1, len(changes) + 1), xlabel="iteration k",
                        ylabel="max |V_k+1 - V_k|", title="Value iteration: change per iteration", logy=True)
@@ -61,7 +61,7 @@ def value_iteration_figure(path, mdp, snapshots, V_star, pi_star, changes) -> No
 def policy_iteration_figure(path, mdp, values, policies, start_values) -> None:
     """V of pi_0, ..., the last policy's arrows, and the start value of each pi_i."""
     shown = list(range(len(values))) if len(values) <= 4 else [0, 1, len(values) - 2, len(values) - 1]
-    grids = [ValuePanel(f"V of pi_{i}", values[i]) for i in shown]
+    grids: list[ValuePanel | PolicyPanel] = [ValuePanel(f"V of pi_{i}", values[i]) for i in shown]
     grids.append(PolicyPanel(f"pi_{len(policies) - 1} (stable)", policies[-1]))
     curve = CurvePanel({"sum_s initial(s) V_pi_i(s)": start_values}, x=np.arange(len(start_values)),
                        xlabel="improvement i", ylabel="value of pi_i from the start", marker="o",

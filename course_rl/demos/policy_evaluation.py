@@ -82,8 +82,8 @@ def problem(args, error):
         example, policy = policy_evaluation_example()
         try:
             mdp = example if args.gamma is None else example.with_gamma(args.gamma)
-        except ValueError as why:
-            error(f"--gamma {args.gamma:g} on {name}: {why}")
+        except ValueError as problem:
+            error(f"--gamma {args.gamma:g} on {name}: {problem}")
     else:
         from course_rl.policies import uniform_random
 
@@ -97,7 +97,7 @@ def problem(args, error):
     if needed > MAX_SWEEPS_ESTIMATE:
         error(f"V_pi of {_policy_name(name)} on {name} with gamma {mdp.gamma:g} takes about {needed:,.0f} sweeps "
               "to converge; give a smaller --gamma (e.g. 0.99)")
-    methods = ("dp", "mc", "td") if args.method == "all" else (args.method,)
+    methods: tuple[str, ...] = ("dp", "mc", "td") if args.method == "all" else (args.method,)
     notes = []
     if "mc" in methods and not ends:
         why = (f"under {_policy_name(name)} some episodes on {name} never end"
@@ -250,7 +250,7 @@ def _sampled(session, mdp, policy, implementation, methods, exact, non_terminal,
     rows = []
     points = checkpoints(args.episodes)
     for index, n in enumerate(points):
-        row = [n]
+        row: list[int | str] = [n]
         for method in methods:
             session.progress(f"policy-evaluation: {method.upper()} with {n} episodes "
                              f"(checkpoint {index + 1}/{len(points)})", phase="sampled")

@@ -33,13 +33,16 @@ import difflib
 import inspect
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from course_rl.envs.ascii_grid import gridworld_from_ascii
 from course_rl.envs.frozen_lake import frozen_lake_4x4, frozen_lake_8x8
 from course_rl.envs.lecture import commute, lecture_commute, policy_evaluation, policy_evaluation_example, two_routes
 from course_rl.envs.sutton_barto import cliff_walking, gridworld_4x4, gridworld_5x5, random_walk
 from course_rl.mdp import TabularMDP
+
+if TYPE_CHECKING:  # course_rl.env (gymnasium) is imported on use
+    from course_rl.env import TabularEnv
 
 __all__ = [
     "names", "make_mdp", "make_env", "describe", "summary", "register_envs", "max_episode_steps",
@@ -118,7 +121,7 @@ def max_episode_steps(name: str) -> int:
     return _entry(name).max_episode_steps
 
 
-def make_env(name: str, render_mode: str | None = None, **kwargs: Any):
+def make_env(name: str, render_mode: str | None = None, **kwargs: Any) -> TabularEnv:
     """A ``TabularEnv`` (no time limit) of entry ``name``: Gymnasium's entry point.
 
     Prefer ``gymnasium.make("course_rl/<name>", **kwargs)``, which adds the
@@ -142,7 +145,8 @@ def register_envs() -> None:
         if env_id in registry:
             continue
         register(
-            id=env_id, entry_point=make_env, kwargs={"name": name},
+            # gymnasium's EnvCreator protocol takes keywords only; it always calls make_env(name=..., ...)
+            id=env_id, entry_point=make_env, kwargs={"name": name},  # type: ignore[arg-type]
             max_episode_steps=entry.max_episode_steps,
         )
 

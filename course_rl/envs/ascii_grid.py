@@ -9,6 +9,7 @@ with :func:`gridworld_from_ascii`.
 from __future__ import annotations
 
 from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 
@@ -28,7 +29,7 @@ WALL_CHAR = "#"
 _KNOWN = FREE_CHARS + START_CHAR + GOAL_CHAR + PIT_CHARS + WALL_CHAR
 
 
-def finite_number(value, label: str) -> float:
+def finite_number(value: Any, label: str) -> float:
     """``value`` as a float, or a ValueError naming ``label`` (None, text, NaN and infinities refused)."""
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
         raise ValueError(f"{label} must be a number; got {value!r}")
@@ -37,7 +38,7 @@ def finite_number(value, label: str) -> float:
     return float(value)
 
 
-def flag(value, label: str) -> bool:
+def flag(value: Any, label: str) -> bool:
     """``value`` if it is a bool, else a ValueError (a string such as "no" would be silently true)."""
     if not isinstance(value, (bool, np.bool_)):
         raise ValueError(f"{label} must be True or False; got {value!r}")
@@ -141,15 +142,15 @@ def gridworld_from_ascii(
     teleports = dict(teleports or {})
     uniform_start, require_goal = flag(uniform_start, "uniform_start"), flag(require_goal, "require_goal")
     teleport_letters: set[str] = set()
-    for source, target in teleports.items():
+    for source, pair in teleports.items():
         if not (isinstance(source, str) and len(source) == 1 and source not in _KNOWN):
             raise ValueError(
                 f"teleport source {source!r} must be one character other than {' '.join(_KNOWN)}"
             )
-        if not (isinstance(target, tuple) and len(target) == 2 and isinstance(target[0], str)
-                and len(target[0]) == 1):
-            raise ValueError(f"teleports[{source!r}] must be (target_char, reward); got {target!r}")
-        teleport_letters.update((source, target[0]))
+        if not (isinstance(pair, tuple) and len(pair) == 2 and isinstance(pair[0], str)
+                and len(pair[0]) == 1):
+            raise ValueError(f"teleports[{source!r}] must be (target_char, reward); got {pair!r}")
+        teleport_letters.update((source, pair[0]))
 
     for r, line in enumerate(rows):
         for c, char in enumerate(line):
@@ -197,9 +198,9 @@ def gridworld_from_ascii(
             P[s, :, s] = 1.0  # absorbing, zero reward
             continue
         if s in jump:
-            target, reward = jump[s]
-            P[s, :, target] = 1.0
-            rewards[s, :, target] = reward
+            s_target, reward = jump[s]
+            P[s, :, s_target] = 1.0
+            rewards[s, :, s_target] = reward
             continue
         for a in range(n_actions):
             # intended direction, then the two perpendicular ones

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import numpy as np
+
 from course_rl.envs.ascii_grid import ACTION_ARROWS, ACTION_NAMES, flag
 from course_rl.mdp import GridLayout, TabularMDP
 
@@ -10,7 +12,7 @@ def _frozen_lake(map_name: str, gamma: float, is_slippery: bool, name: str) -> T
     from gymnasium.envs.toy_text.frozen_lake import FrozenLakeEnv
 
     env = FrozenLakeEnv(map_name=map_name, is_slippery=flag(is_slippery, "is_slippery"))
-    desc = [[ch.decode() for ch in row] for row in env.desc]
+    desc = np.asarray(env.desc).astype(str).tolist()  # a bytes array (annotated list[str]) as 1-character strings
     n_rows, n_cols = len(desc), len(desc[0])
     cells = tuple((r, c) for r in range(n_rows) for c in range(n_cols))
     labels = {(r, c): desc[r][c] for r, c in cells if desc[r][c] != "F"}

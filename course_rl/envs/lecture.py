@@ -115,7 +115,8 @@ def policy_evaluation_example(*, gamma: float = 0.9, slip: float = 0.2) -> tuple
     action; see ``policy_evaluation`` for the MDP and the arrows.
     """
     mdp = policy_evaluation(gamma=gamma, slip=slip)
-    arrow_action = {arrow: a for a, arrow in enumerate(mdp.action_arrows)}
+    assert mdp.grid is not None and mdp.action_arrows is not None  # a grid world with arrows
+    arrow_action: dict[str | None, int] = {arrow: a for a, arrow in enumerate(mdp.action_arrows)}  # None: a wall
     actions = [arrow_action[_POLICY_EVALUATION_ARROWS[r][c]] for r, c in mdp.grid.cells]
     eps = POLICY_EVALUATION_EPSILON
     policy = (1.0 - eps) * deterministic(actions, mdp.n_actions) + eps * uniform_random(mdp.n_states, mdp.n_actions)
