@@ -35,6 +35,7 @@ def check(modules=None, path: str = "exercises", *, tests: str | None = None, se
         command += ["--seed", str(int(seed))]
     process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                                env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    assert process.stdout is not None  # stdout=PIPE
     for line in process.stdout:  # stream, so a notebook shows progress
         print(line, end="")
     return process.wait()

@@ -88,13 +88,17 @@ class Job:
     source: Path
     name: str
     folder: Path
-    prepared: Path = None
     notes: list = field(default_factory=list)
     missing_reasons: dict = field(default_factory=dict)
-    process: subprocess.Popen | None = None
+    process: subprocess.Popen | None = None  # set when the job starts
     started: float = 0.0
-    results: dict | None = None
-    gradescope: dict | None = None
+    results: dict = field(default_factory=dict)     # filled when the job ends
+    gradescope: dict = field(default_factory=dict)  # filled from the results
+
+    @property
+    def prepared(self) -> Path:
+        """The folder of the submission's modules as the grader reads them."""
+        return self.folder / "modules"
 
 
 def _usage(message: str) -> int:
@@ -103,7 +107,8 @@ def _usage(message: str) -> int:
 
 
 def _names(paths: list[Path]) -> list[str]:
-    names, seen = [], {}
+    names: list[str] = []
+    seen: dict[str, int] = {}
     for path in paths:
         base = path.name if path.is_dir() else path.stem
         base = "".join(c if c.isalnum() or c in "-_." else "_" for c in base) or "submission"
@@ -174,11 +179,10 @@ def run(args: argparse.Namespace) -> int:
 def _prepare(job: Job) -> None:
     job.folder.mkdir(parents=True)
     os.chmod(job.folder, 0o700)
-    job.prepared = job.folder / "modules"
     try:
         from autograder.submission import prepare_submission
     except ImportError:  # pragma: no cover - the submission module ships with the autograder
-        prepare_submission = None
+        prepare_submission = None  # type: ignore[assignment]  # an optional import's fallback
     if prepare_submission is not None:
         info = prepare_submission(job.source, job.prepared)
         summary = info.summary()
@@ -262,6 +266,7 @@ def _step(pending, running, done, tests_dir, args, modules, env, limit, progress
         running.append(job)
     time.sleep(0.02)
     for job in list(running):
+        assert job.process is not None  # started above
         code = job.process.poll()
         overdue = time.monotonic() - job.started > limit
         if code is None and not overdue:
@@ -303,7 +308,8 @@ def _collect(job: Job, timed_out: bool) -> dict:
     if timed_out:
         reason = "not run: grading of this submission did not finish in time and was stopped"
     else:
-        reason = (f"not run: the grader stopped unexpectedly (exit status {job.process.returncode}); "
+        status = job.process.returncode if job.process is not None else None
+        reason = (f"not run: the grader stopped unexpectedly (exit status {status}); "
                   "tell your instructor")
     result = R.failed_grading(tests, reason, time.monotonic() - job.started)
     if isinstance(data, dict):

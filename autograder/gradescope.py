@@ -39,6 +39,7 @@ import tempfile
 import time
 import zipfile
 from pathlib import Path
+from typing import Any
 
 #: The folder holding course_rl/ and autograder/ (a checkout).
 PROJECT_ROOT = Path(__file__).resolve().parent.parent
@@ -232,7 +233,7 @@ def run_autograder(root: Path, *, python: str = sys.executable) -> int:
     results_path = results_dir / "results.json"
     source = root / "source"
     config_path = source / CONFIG_NAME
-    config = {"seed": None, "time_limit": DEFAULT_TIME_LIMIT}
+    config: dict[str, Any] = {"seed": None, "time_limit": DEFAULT_TIME_LIMIT}
     if config_path.is_file():
         config.update(json.loads(config_path.read_text(encoding="utf-8")))
 
@@ -291,6 +292,7 @@ def run_autograder(root: Path, *, python: str = sys.executable) -> int:
                 "The autograder failed on this submission before it could grade it "
                 f"({problem}); this is not your fault. Your instructor can see the details in the autograder log.",
                 time.monotonic() - started))
+        assert results is not None  # read above, as no problem was found
         return finish(results)
 
 

@@ -268,7 +268,7 @@ def td0_update_candidates(V, s, r, s_next, terminated, alpha, gamma) -> dict[str
     return out
 
 
-def q_update_candidates(Q, s, a, r, s_next, a_next, terminated, alpha, gamma, rule) -> dict[str, Any]:
+def q_update_candidates(Q, s, a, r, s_next, a_next, terminated, alpha, gamma, *, rule) -> dict[str, Any]:
     """Mistaken (Q_after flattened, delta) for q_learning_update (rule 'q') or sarsa_update ('sarsa')."""
     from autograder import oracle
 

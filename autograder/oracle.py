@@ -335,7 +335,7 @@ def replay_reinforce(n_states, n_actions, episodes, gamma, learning_rate, reward
     """
     theta = np.zeros((n_states, n_actions))
     pis = []
-    returns = []
+    returns: list[float] = []
     for steps in episodes:
         pis.append(softmax(theta))
         s = [x[0] for x in steps]

@@ -43,6 +43,7 @@ import re
 import stat
 import tokenize
 import zipfile
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path, PurePosixPath
 
@@ -119,7 +120,7 @@ class _Candidate:
     name: str  # path inside the submission, '/'-separated, for messages
     suffix: str  # ".py" or ".ipynb"
     depth: int
-    read: object  # () -> bytes, capped; raises _Unreadable
+    read: Callable[[], bytes]  # capped; raises _Unreadable
 
 
 class _Unreadable(Exception):
@@ -505,10 +506,10 @@ def _drop_top_level_effects(code: str) -> str | None:
         else:
             kept_lines |= span
     for statement in dropped:
-        span = range(statement.lineno, (statement.end_lineno or statement.lineno) + 1)
-        if kept_lines.intersection(span):
+        own_lines = range(statement.lineno, (statement.end_lineno or statement.lineno) + 1)
+        if kept_lines.intersection(own_lines):
             continue  # shares a line with a kept statement (a; b): keep it rather than cut code
-        for line in span:
+        for line in own_lines:
             lines[line - 1] = ""
     return "\n".join(lines)
 

@@ -87,7 +87,7 @@ _DUMP_FRAME = re.compile(r'^\s*File "([^"\n]+)", line (\d+) in (\S+)', re.MULTIL
 #: Characters of a failing call's own output quoted in its feedback.
 QUOTED_OUTPUT_CHARS = 800
 
-_SIGNAL_MEANING = {
+_SIGNAL_MEANING: dict[int, str] = {
     signal.SIGSEGV: "a segmentation fault",
     signal.SIGBUS: "a bus error",
     signal.SIGABRT: "an abort (SIGABRT)",
@@ -143,9 +143,10 @@ class _ForkedProcess:
 
     def wait(self, timeout: float | None = None) -> int:
         if self.returncode is None:
-            code = self.zygote.reap(self.pid, 5.0 if timeout is None else timeout)
+            limit = 5.0 if timeout is None else timeout
+            code = self.zygote.reap(self.pid, limit)
             if code is None:
-                raise subprocess.TimeoutExpired("course-rl worker", timeout)
+                raise subprocess.TimeoutExpired("course-rl worker", limit)
             self.returncode = code
         return self.returncode
 
@@ -259,7 +260,7 @@ class Worker:
                   "preload": box.preload_modules(), "hide": box.worker_hide_spec(),
                   "readable": sandbox.readable_check() if self.uid is not None else None}
         self.started = time.monotonic()  # the start-up limit covers waiting for the fork server too
-        self.process = None
+        self.process: subprocess.Popen | _ForkedProcess | None = None
         try:
             zygote = self.pool.zygote()
             if zygote is not None:
@@ -286,12 +287,13 @@ class Worker:
 
     def kill(self) -> None:
         """SIGKILL the worker's process group (and uid) before reaping it: nothing survives."""
-        if getattr(self, "process", None) is None:
+        process = getattr(self, "process", None)
+        if process is None:
             return
-        sandbox.kill_group(self.process.pid)
+        sandbox.kill_group(process.pid)
         sandbox.kill_uid(self.uid)
         try:
-            self.process.wait(timeout=5)
+            process.wait(timeout=5)
         except subprocess.TimeoutExpired:  # pragma: no cover - SIGKILL does not wait
             pass
         self.alive = False
@@ -345,7 +347,7 @@ class Worker:
 
     def _death_message(self) -> str:
         """Why the worker died, after kill() reaped it."""
-        code = self.process.returncode
+        code = self.process.returncode if self.process is not None else None
         tail = self._log_tail()
         if code is None:
             return "the process stopped answering"
@@ -436,6 +438,7 @@ class Worker:
         if self.functions is not None:
             return
         self._wait_ready()
+        assert self.ready_at is not None  # set by _wait_ready
         waiting_since = time.monotonic()
         deadline = self.ready_at + self.pool.import_limit
         label = f"{self.module}.py"
@@ -475,6 +478,7 @@ class Worker:
     def call(self, name: str, args: tuple, kwargs: dict) -> CallRecord:
         """Run one call; its student seconds (from ``started`` to the answer) are charged to the pool."""
         label = f"{self.module}.{name}"
+        assert self.functions is not None  # WorkerPool.worker loaded the module
         if name not in self.functions:
             raise MissingFunction(f"{self.module}.py has no function {name}")
         encoded_args, encoded_kwargs = encode_arguments(args, kwargs)

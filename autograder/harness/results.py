@@ -67,8 +67,8 @@ def module_scores(tests: list[dict]) -> dict[str, tuple[float, float]]:
         entry = scores.setdefault(test["module"], [0.0, 0.0])
         entry[0] += test["score"]
         entry[1] += test["max_score"]
-    ordered = {m: tuple(scores[m]) for m in MODULES if m in scores}
-    ordered.update({m: tuple(v) for m, v in scores.items() if m not in ordered})
+    ordered = {m: (scores[m][0], scores[m][1]) for m in MODULES if m in scores}
+    ordered.update({m: (v[0], v[1]) for m, v in scores.items() if m not in ordered})
     return ordered
 
 

@@ -514,7 +514,7 @@ def kill_uid(uid: int | None) -> None:
 
 def processes_of_uid(uid: int) -> list[int]:
     """Live (non-zombie) processes whose real uid is ``uid`` (scans /proc)."""
-    found = []
+    found: list[int] = []
     try:
         entries = os.listdir("/proc")
     except OSError:

@@ -42,6 +42,8 @@ import socket
 import sys
 import time
 import traceback
+import types
+from typing import Any
 
 #: Output kept per call (characters); the rest is counted and dropped.
 MAX_CAPTURED_CHARS = 64 * 1024
@@ -83,6 +85,7 @@ def _die_with_parent() -> None:
 def _load_protocol():
     here = os.path.dirname(os.path.abspath(__file__))
     spec = importlib.util.spec_from_file_location("_course_rl_protocol", os.path.join(here, "protocol.py"))
+    assert spec is not None and spec.loader is not None  # a .py path always has a source loader
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     return module
@@ -145,9 +148,10 @@ class Worker:
     def __init__(self, sock, protocol) -> None:
         self.sock = sock
         self.p = protocol
-        self.module = None
-        self.module_name = None
-        self.path = None
+        self.module: types.ModuleType | None = None
+        self.module_name: str | None = None
+        self.path: str | None = None
+        self._traces: list[list] = []
         # Bind what we need before student code can patch module attributes.
         self._send = protocol.send_message
         self._recv = protocol.recv_message
@@ -214,6 +218,7 @@ class Worker:
         if folder not in sys.path:
             sys.path.append(folder)  # lets td.py import a helper from dp.py of the same submission
         spec = importlib.util.spec_from_file_location(self.module_name, self.path)
+        assert spec is not None and spec.loader is not None  # a .py path always has a source loader
         module = importlib.util.module_from_spec(spec)
         sys.modules[self.module_name] = module
         capture = CappedWriter()
@@ -258,7 +263,7 @@ class Worker:
         start = self._perf()
         try:
             value = target(*args, **kwargs)
-            error_reply = None
+            error_reply: dict[str, Any] | None = None
         except NotImplementedError as error:
             error_reply = {"kind": "not_implemented", "where": self._raised_in(error, name), "message": _short(error)}
         except SystemExit as error:
@@ -288,7 +293,7 @@ class Worker:
 
     # ------------------------------------------------------------ messages
     def _student_frames(self, error) -> list:
-        frames = []
+        frames: list[list] = []
         for frame in traceback.extract_tb(error.__traceback__):
             if self.path and os.path.abspath(frame.filename) == self.path:
                 frames.append([frame.lineno, frame.name, (frame.line or "").strip()[:200]])
@@ -341,7 +346,7 @@ def _recording_wrapper(gym):
     global _WRAPPER_CLASS
     if _WRAPPER_CLASS is None:
 
-        class RecordingEnv(gym.Wrapper):
+        class RecordingEnv(gym.Wrapper):  # type: ignore[name-defined]  # gymnasium is passed in, imported on use
             def __init__(self, env, trace):
                 super().__init__(env)
                 self._course_rl_trace = trace

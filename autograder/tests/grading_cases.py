@@ -16,6 +16,8 @@ sample-based functions possible (see each test's docstring).
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from autograder import mistakes as _mistakes
@@ -23,7 +25,10 @@ from autograder.feedback import fmt as _fmt
 from autograder.stats import hoeffding_radius as _hoeffding_radius
 from course_rl import TabularMDP
 
-SEED_TAGS = {}  # documentation only: each test passes its own integer tag
+if TYPE_CHECKING:  # gymnasium is imported on use
+    import gymnasium as gym
+
+SEED_TAGS: dict[int, str] = {}  # documentation only: each test passes its own integer tag
 
 
 def case_rng(grading_seed: int, tag: int) -> np.random.Generator:
@@ -108,7 +113,7 @@ def random_mdp(rng: np.random.Generator, n_states: int, n_actions: int, gamma: f
     R = np.round(rng.uniform(-1, 1, size=(S, A)), 1)
     R[terminal] = 0.0
     mdp = TabularMDP(P, R, gamma, terminal=terminal if n_terminal else None)
-    mdp._grader_all_policies_end = bool(gamma == 1.0)
+    mdp._grader_all_policies_end = bool(gamma == 1.0)  # type: ignore[attr-defined]  # a tag mistakes.py reads
     return mdp
 
 
@@ -223,7 +228,7 @@ def replica_env(mdp, seed: int, max_episode_steps=None):
     """The env the student was given, rebuilt in the parent (reset(seed) already done)."""
     from course_rl.env import TabularEnv
 
-    env = TabularEnv(mdp)
+    env: gym.Env = TabularEnv(mdp)
     if max_episode_steps is not None:
         from gymnasium.wrappers import TimeLimit
 
@@ -243,7 +248,7 @@ def replay_episodes(mdp, seed: int, num_episodes: int, choose, max_episode_steps
     episodes = []
     for _ in range(num_episodes):
         s, _ = env.reset()
-        ep = {"states": [], "actions": [], "rewards": [], "next_states": [], "terminated": []}
+        ep: dict[str, list] = {"states": [], "actions": [], "rewards": [], "next_states": [], "terminated": []}
         for _ in range(max_steps):
             a = int(choose(s))
             s2, r, term, trunc, _ = env.step(a)
@@ -260,7 +265,7 @@ def replay_given_actions(mdp, seed: int, actions) -> dict:
     """One episode of the replica env (fresh reset) driven by a given action list."""
     env = replica_env(mdp, seed)
     s, _ = env.reset()
-    ep = {"states": [], "rewards": [], "terminated": []}
+    ep: dict[str, list] = {"states": [], "rewards": [], "terminated": []}
     for a in actions:
         ep["states"].append(s)
         s, r, term, trunc, _ = env.step(int(a))

@@ -86,7 +86,7 @@ def _pe_fixed():
     tie_pi = np.array([[0.3, 0.3, 0.4], [0.0, 1.0, 0.0], [1 / 3, 1 / 3, 1 / 3]])
     out = [{"expected": oracle.policy_values(mdp, pi), "candidates": mistakes.policy_evaluation_candidates(mdp, pi)}
            for pi in policies]
-    tie._grader_all_policies_end = True
+    tie._grader_all_policies_end = True  # type: ignore[attr-defined]  # a tag mistakes.py reads
     out.append({"expected": oracle.policy_values(tie, tie_pi),
                 "candidates": mistakes.policy_evaluation_candidates(tie, tie_pi)})
     return out
@@ -253,7 +253,7 @@ def _judge_optimal(check, function, label, size, mdp, result, data):
 
 def _optimal_fixed_inputs():
     tie = cases.tie_mdp()
-    tie._grader_all_policies_end = True
+    tie._grader_all_policies_end = True  # type: ignore[attr-defined]  # a tag mistakes.py reads
     return [("hand-written 4-state MDP\n  " + cases.describe_mdp(cases.small_fixed_mdp()), 4, cases.small_fixed_mdp()),
             ("an MDP whose actions 0 and 2 are copies (ties)\n  " + cases.describe_mdp(tie), 3, tie)]
 
