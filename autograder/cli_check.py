@@ -14,7 +14,9 @@ import os
 import sys
 import threading
 import time
+from collections.abc import Collection
 from pathlib import Path
+from typing import TextIO
 
 from autograder.harness import results as R
 from autograder.harness.results import MODULES, module_scores
@@ -162,7 +164,8 @@ def _test_lines(test: dict, previous: dict | None = None) -> list[str]:
     return lines
 
 
-def report(data: dict, impl_dir: Path, *, quiet: bool = False, out=sys.stdout, already_shown=()) -> int:
+def report(data: dict, impl_dir: Path, *, quiet: bool = False, out: TextIO = sys.stdout,
+           already_shown: Collection[str] = ()) -> int:
     if data.get("collection_errors"):
         for error in data["collection_errors"]:
             sys.stderr.write(f"course-rl check: grader configuration error: {error}\n")

@@ -42,8 +42,13 @@ import json
 import math
 import re
 import struct
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+if TYPE_CHECKING:
+    import socket
 
 #: Largest message accepted either way (an answer bigger than this is refused).
 MAX_MESSAGE_BYTES = 64 * 2**20
@@ -86,11 +91,11 @@ def parse_payload(payload: bytes) -> dict:
     return message
 
 
-def send_message(sock, message: dict) -> None:
+def send_message(sock: socket.socket, message: dict) -> None:
     sock.sendall(frame(message))
 
 
-def recv_exact(sock, n: int) -> bytes:
+def recv_exact(sock: socket.socket, n: int) -> bytes:
     chunks, got = [], 0
     while got < n:
         chunk = sock.recv(min(n - got, 1 << 20))
@@ -101,7 +106,7 @@ def recv_exact(sock, n: int) -> bytes:
     return b"".join(chunks)
 
 
-def recv_message(sock) -> dict:
+def recv_message(sock: socket.socket) -> dict:
     """Blocking read of one message (used by the worker; the parent reads with a deadline)."""
     length = parse_length(recv_exact(sock, _HEADER.size))
     return parse_payload(recv_exact(sock, length))
@@ -164,7 +169,7 @@ def decode_array(obj: dict) -> np.ndarray:
 
 
 # --------------------------------------------------------------------------- values
-def encode_plain(value, depth: int = 0, *, extra=None):
+def encode_plain(value: Any, depth: int = 0, *, extra: Callable[[Any], Any] | None = None) -> Any:
     """Encode a plain value.  ``extra(value)`` may encode other types (arguments) or return None.
 
     Only exact types pass: a subclass of float/int/list/dict/ndarray (which
@@ -207,13 +212,13 @@ def encode_plain(value, depth: int = 0, *, extra=None):
     )
 
 
-def type_name(value) -> str:
+def type_name(value: Any) -> str:
     kind = type(value)
     module = getattr(kind, "__module__", "")
     return kind.__qualname__ if module in ("builtins", "") else f"{module}.{kind.__qualname__}"
 
 
-def decode_plain(obj, depth: int = 0, *, extra=None):
+def decode_plain(obj: Any, depth: int = 0, *, extra: Callable[[str, Any, int], Any] | None = None) -> Any:
     """Decode a value strictly; ``extra(tag, obj, depth)`` may decode argument tags."""
     if depth > MAX_DEPTH:
         raise ProtocolError(f"value nested deeper than {MAX_DEPTH} levels")
@@ -272,5 +277,5 @@ def _decode_scalar(obj: dict):
         raise ProtocolError(f"malformed numpy scalar ({error})") from None
 
 
-def is_finite_number(value) -> bool:
+def is_finite_number(value: Any) -> bool:
     return isinstance(value, (int, float)) and math.isfinite(value)

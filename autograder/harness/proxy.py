@@ -42,6 +42,7 @@ import stat
 import subprocess
 import sys
 import time
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -588,7 +589,7 @@ def quote_output(stdout: str) -> str:
     return f"\n  (its output was long; its last {lines} line(s):)\n{tail}"
 
 
-def raise_failure(reply: dict, label: str, stdout: str, box) -> None:
+def raise_failure(reply: dict, label: str, stdout: str, box: sandbox.Sandbox) -> None:
     kind = reply.get("kind")
     message = str(reply.get("message", ""))[:800]
     module = label.split(".")[0]
@@ -706,7 +707,7 @@ class WorkerPool:
         if self._zygote is not None:
             self._zygote.close()
 
-    def prestart(self, modules) -> None:
+    def prestart(self, modules: Iterable[str]) -> None:
         """Record the order in which modules' tests run and start the first module's worker now.
 
         Workers start lazily after that: when a module's worker is first
@@ -797,12 +798,17 @@ class ModuleProxy:
     seconds, env_trace).  Failures raise ``StudentFailure`` subclasses.
     """
 
+    # Set through object.__setattr__ (the proxy refuses assignments); declared for readers and mypy.
+    _pool: WorkerPool
+    _module: str
+    last_call: CallRecord | None
+
     def __init__(self, pool: WorkerPool, module: str) -> None:
         object.__setattr__(self, "_pool", pool)
         object.__setattr__(self, "_module", module)
         object.__setattr__(self, "last_call", None)
 
-    def __getattr__(self, name: str):
+    def __getattr__(self, name: str) -> Callable[..., Any]:
         if name.startswith("__"):
             raise AttributeError(name)
         pool, module = self._pool, self._module
@@ -822,7 +828,8 @@ class ModuleProxy:
     def has_function(self, name: str) -> bool:
         """Whether the student's module defines ``name`` (imports the module if needed)."""
         try:
-            return name in self._pool.worker(self._module).functions
+            functions = self._pool.worker(self._module).functions  # loaded by worker()
+            return functions is not None and name in functions
         except StudentFailure:
             return False
 

@@ -27,13 +27,14 @@ import math
 import os
 import tempfile
 from pathlib import Path
+from typing import Any
 
 MODULES = ("dp", "mc", "td", "q_learning", "reinforce")
 STATUSES = ("passed", "failed")
 VISIBILITIES = ("visible", "hidden", "after_due_date", "after_published")
 
 
-def write_json_atomic(path: Path, data) -> None:
+def write_json_atomic(path: Path, data: Any) -> None:
     """Write JSON via a fresh temp file and rename: never a half-written or planted file."""
     write_text_atomic(path, json.dumps(data, indent=1, allow_nan=False, default=_default))
 
@@ -112,7 +113,7 @@ def to_gradescope(internal: dict, notes: list[str] | tuple = ()) -> dict:
     }
 
 
-def validate_gradescope(data) -> list[str]:
+def validate_gradescope(data: Any) -> list[str]:
     """Problems with a results.json (empty when it follows the schema)."""
     problems = []
     if not isinstance(data, dict):
