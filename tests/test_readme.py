@@ -29,3 +29,13 @@ def test_ci_runs_the_readme_test_command():
     assert test_command.endswith("pytest")
     ci_lines = [line.strip() for line in (ROOT / ".ci" / "run").read_text().splitlines()]
     assert test_command in ci_lines, f".ci/run does not run the README's test command {test_command!r}"
+
+
+def test_ci_runs_the_lint_commands_of_the_contributor_section():
+    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    section = readme.split("## Before you commit", 1)[1].split("\n## ", 1)[0]
+    (command,) = _bash_blocks(section)
+    ci_lines = [line.strip() for line in (ROOT / ".ci" / "run").read_text().splitlines()]
+    for tool in ("ruff check .", "mypy"):
+        assert tool in command.split(" && "), f"the README's before-you-commit line does not run {tool!r}"
+        assert f".venv/bin/{tool}" in ci_lines, f".ci/run does not run {tool!r}"
