@@ -205,7 +205,8 @@ def report(data: dict, impl_dir: Path, *, quiet: bool = False, out: TextIO = sys
     if data.get("isolation"):
         write(f"({data['isolation']})\n")
     for trace in data.get("internal_errors") or []:
-        sys.stderr.write("course-rl check: grader error (pytest INTERNALERROR, not your code):\n" + trace.rstrip() + "\n")
+        sys.stderr.write("course-rl check: grader error (pytest INTERNALERROR, not your code):\n"
+                         + trace.rstrip() + "\n")
     if data.get("internal_errors"):
         return 2
     if data.get("interrupted"):

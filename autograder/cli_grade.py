@@ -236,7 +236,8 @@ def _run_jobs(jobs: list[Job], tests_dir: Path, args, modules) -> None:
     except BaseException:  # Ctrl-C, SIGTERM, SIGHUP (see stop_signals_interrupt) or a bug: no orphan grading
         with _signals_ignored():  # a second signal must not cut the clean-up short
             for job in running:
-                _stop(job.process)
+                if job.process is not None:  # every running job has been started
+                    _stop(job.process)
         progress.finish()
         sys.stderr.write(f"course-rl grade: interrupted after {done} of {len(jobs)} submission(s); "
                          "no results written (grading processes stopped)\n")

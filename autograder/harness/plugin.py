@@ -275,7 +275,7 @@ def pytest_runtest_makereport(item, call):
         report = pytest.TestReport(item.nodeid, item.location, dict.fromkeys(item.keywords, 1), "failed", message,
                                    call.when, sections, call.duration, call.start, call.stop,
                                    user_properties=item.user_properties)
-    report.course_rl = {"kind": kind, "message": message}
+    report.course_rl = {"kind": kind, "message": message}  # type: ignore[attr-defined]  # our tag, read in logreport
     return report
 
 
