@@ -312,11 +312,12 @@ class Worker:
         submission's files is quoted; the student's code could fake or block
         it, which only changes this courtesy line, never a score.
         """
-        if getattr(self, "process", None) is None or self.process.returncode is not None:
+        process = getattr(self, "process", None)
+        if process is None or process.returncode is not None:
             return ""
         try:
             start = os.path.getsize(self.log_path)
-            os.kill(self.process.pid, STACK_DUMP_SIGNAL)
+            os.kill(process.pid, STACK_DUMP_SIGNAL)
         except OSError:
             return ""
         deadline = time.monotonic() + STACK_DUMP_WAIT

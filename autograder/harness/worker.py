@@ -506,6 +506,7 @@ def _become_worker(fd: int, config: dict) -> int:
             os._exit(71)
     # On SIGUSR1 (the parent, at a time-out) dump the stack to the log: the time-out then says where the
     # student's code was.  Written from the signal handler itself, so it works in a pure-Python loop.
+    assert sys.__stderr__ is not None  # the log the parent opened for this process
     faulthandler.register(signal.SIGUSR1, file=sys.__stderr__, all_threads=False)
     Worker(sock, protocol).serve()
     return 0
