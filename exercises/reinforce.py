@@ -117,7 +117,8 @@ def reinforce_gradient(theta, states, actions, rewards, gamma, reward_to_go=True
     rewards = np.asarray(rewards, dtype=float)
     if not (states.shape == actions.shape == rewards.shape) or states.ndim != 1:
         raise ValueError(
-            f"states, actions and rewards must be 1-D of one length; got {states.shape}, {actions.shape}, {rewards.shape}"
+            "states, actions and rewards must be 1-D of one length; "
+            f"got {states.shape}, {actions.shape}, {rewards.shape}"
         )
     raise NotImplementedError(
         "reinforce_gradient: every R_>=t in one backward pass; Psi_t is R_>=t or the whole return R(xi) at every t; "

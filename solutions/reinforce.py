@@ -122,7 +122,8 @@ def reinforce_gradient(theta, states, actions, rewards, gamma, reward_to_go=True
     rewards = np.asarray(rewards, dtype=float)
     if not (states.shape == actions.shape == rewards.shape) or states.ndim != 1:
         raise ValueError(
-            f"states, actions and rewards must be 1-D of one length; got {states.shape}, {actions.shape}, {rewards.shape}"
+            "states, actions and rewards must be 1-D of one length; "
+            f"got {states.shape}, {actions.shape}, {rewards.shape}"
         )
     ### BEGIN SOLUTION: every R_>=t in one backward pass; Psi_t is R_>=t or the whole return R(xi) at every t;
     ### weigh each step's score by Psi_t - b, with no gamma^t in front; a state visited twice gets both terms added

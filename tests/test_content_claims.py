@@ -82,7 +82,8 @@ def reward_to_go_with_gamma_t(gamma, baseline=0.0):
     """sum_t gamma^t (R_>=t - b) grad log pi(a_t|s_t), built from one-step calls of the reference."""
     def estimate(s, a, r):
         to_go = [sum(gamma ** (k - t) * r[k] for k in range(t, len(r))) for t in range(len(r))]
-        return sum(gamma ** t * (to_go[t] - baseline) * rf.log_policy_gradient(THETA, s[t], a[t]) for t in range(len(r)))
+        return sum(gamma ** t * (to_go[t] - baseline) * rf.log_policy_gradient(THETA, s[t], a[t])
+                   for t in range(len(r)))
     return estimate
 
 

@@ -143,7 +143,8 @@ def policy_evaluation(mdp, policy, tol=1e-8):
         if np.abs(V_new - V).max() < tol:
             return V_new
         V = V_new
-    raise RuntimeError(f"policy_evaluation did not converge in {MAX_SWEEPS} sweeps (gamma = 1 and a policy that never ends?)")
+    raise RuntimeError(f"policy_evaluation did not converge in {MAX_SWEEPS} sweeps "
+                       "(gamma = 1 and a policy that never ends?)")
     ### END SOLUTION
 
 
