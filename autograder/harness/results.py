@@ -150,10 +150,14 @@ def validate_gradescope(data: Any) -> list[str]:
 
 
 def same_feedback(test: dict, previous: dict | None) -> bool:
-    """Whether ``test`` failed with the very feedback of ``previous``, a test of the same module."""
+    """Whether ``test`` failed with the very feedback of ``previous``, a test of the same module, about
+    the module's file as a whole (an import failure, a missing file): said once, not once per test.
+    Feedback about one function ("td.td0_update is not implemented yet") is always repeated."""
+    module = str(test.get("name", "")).split(":")[0]
+    output = str(test.get("output") or "")
     return (previous is not None and previous.get("status") != "passed" and test.get("status") != "passed"
-            and str(test.get("name", "")).split(":")[0] == str(previous.get("name", "")).split(":")[0]
-            and bool(test.get("output")) and test.get("output") == previous.get("output"))
+            and module == str(previous.get("name", "")).split(":")[0]
+            and f"{module}.py" in output and output == previous.get("output"))
 
 
 def feedback_text(gradescope: dict, title: str = "") -> str:
