@@ -93,8 +93,61 @@ def where_differs(got, expected, atol: float, rtol: float) -> str:
 
 @dataclass
 class Failure:
+    """One failing case: its message (without mistake names and hint) and what it says about the known mistakes.
+
+    ``matches`` maps a catalogued mistake to whether the output matched that
+    mistake's answer on this case (only mistakes whose answer could be
+    computed; an answer equal to the right one counts as *not* matched, since
+    that mistake would have passed the case).  ``named`` lists mistakes the test
+    established for this case by its own means.  ``refutes_all``: the failure is
+    of a kind no catalogued mistake produces (a wrong shape, a non-numeric
+    answer), so it rules every name out.
+    """
+
     size: float
     message: str
+    hint: str = ""
+    matches: dict[str, bool] = field(default_factory=dict)
+    named: list[str] = field(default_factory=list)
+    refutes_all: bool = False
+
+
+def explained_by(failures: list[Failure]) -> list[str]:
+    """The catalogued mistakes that explain *every* failing case (catalog order).
+
+    A mistake is named only when it explains the failure: it matched at least
+    one failing case (or the test named it there), and no failing case refutes
+    it, i.e. on every failing case where its answer is known the output matched
+    that answer.  A case on which two mistakes give the same answer cannot tell
+    them apart; a second failing case that separates them decides.  So the
+    off-by-one that drops the last reward is not called "reward of step t left
+    out of G_t" because the two coincide on a one-step episode: on a longer
+    episode the output does not match the latter.
+    """
+    if not failures or any(f.refutes_all for f in failures):
+        return []
+    names = {n for f in failures for n in f.named} | {n for f in failures for n, hit in f.matches.items() if hit}
+    explained = []
+    for name in names:
+        refuted = any(f.matches.get(name) is False and name not in f.named for f in failures)
+        if not refuted:
+            explained.append(name)
+    order = list(catalog.CATALOG)
+    return sorted(explained, key=lambda n: order.index(n) if n in order else len(order))
+
+
+def case_matches(got: Any, candidates: dict[str, Any] | None, expected: Any, *, atol: float = 1e-9,
+                 rtol: float = 1e-7) -> dict[str, bool]:
+    """``{name: did got match that mistake's answer}`` for one case (None answers left out; see Failure)."""
+    out = {}
+    for name, value in (candidates or {}).items():
+        if value is None:
+            continue
+        try:
+            out[name] = bool(is_close(got, value, atol, rtol) and not is_close(value, expected, atol, rtol))
+        except (TypeError, ValueError):
+            continue
+    return out
 
 
 @dataclass
@@ -102,6 +155,8 @@ class Checker:
     """Collects failures over many cases and reports the smallest one.
 
     ``what`` names the function under test ("bellman_expectation_backup").
+    The known mistake named in the report is one that explains every failing
+    case of the test (:func:`explained_by`), not merely the smallest one.
     """
 
     what: str
@@ -122,7 +177,7 @@ class Checker:
         try:
             got_arr = as_array(got, shape, f"{self.what}: {output_name}")
         except AssertionError as error:
-            self.failures.append(Failure(size, f"case {case}:\n  {error}"))
+            self.failures.append(Failure(size, f"case {case}:\n  {error}", refutes_all=True))
             return False
         if is_close(got_arr, expected_arr, atol, rtol):
             return True
@@ -141,26 +196,39 @@ class Checker:
             lines.append(f"  {where}")
         if detail:
             lines.append(f"  {detail}")
-        named = list(named or []) + catalog.match(got, candidates or {}, expected, atol=max(atol, 1e-9),
-                                                  rtol=max(rtol, 1e-7))
-        lines.extend(catalog.describe(named))
-        if hint and not named:
-            lines.append(f"  hint: {hint}")
-        self.failures.append(Failure(size, "\n".join(lines)))
+        matches = case_matches(got, candidates, expected, atol=max(atol, 1e-9), rtol=max(rtol, 1e-7))
+        self.failures.append(Failure(size, "\n".join(lines), hint=hint, matches=matches, named=list(named or [])))
 
-    def add(self, message: str, size: float = 0) -> None:
-        """Record a failure whose message the test wrote itself."""
+    def add(self, message: str, size: float = 0, *, hint: str = "", matches: dict[str, bool] | None = None,
+            named: list[str] | None = None) -> None:
+        """Record a failure whose message the test wrote itself (``matches``/``named`` as in :class:`Failure`)."""
         self.n_cases += 1
-        self.failures.append(Failure(size, message))
+        self.failures.append(Failure(size, message, hint=hint, matches=dict(matches or {}), named=list(named or [])))
+
+    def report(self) -> str | None:
+        """The feedback for the smallest failing case (None if nothing failed)."""
+        if not self.failures:
+            return None
+        names = explained_by(self.failures)
+        # Show the smallest case that separates the named mistake(s) from the other known ones
+        # (on a case where two mistakes coincide, the student could not tell which one it is).
+        hits = lambda f: {n for n, hit in f.matches.items() if hit} | set(f.named)
+        separating = [f for f in self.failures if names and hits(f) and hits(f) <= set(names)]
+        smallest = min(separating or self.failures, key=lambda f: f.size)
+        lines = [smallest.message] + catalog.describe(names)
+        if smallest.hint and not names:
+            lines.append(f"  hint: {smallest.hint}")
+        total = max(self.n_cases, len(self.failures))
+        which = ("the smallest failing case" if smallest.size <= min(f.size for f in self.failures)
+                 else "the smallest failing case that tells the known mistakes apart")
+        head = (f"{self.what}: {len(self.failures)} of {total} case(s) wrong; {which}:"
+                if total > 1 else f"{self.what} is wrong:")
+        return head + "\n" + "\n".join(lines)
 
     def done(self) -> None:
-        if not self.failures:
-            return
-        smallest = min(self.failures, key=lambda f: f.size)
-        total = max(self.n_cases, len(self.failures))
-        head = (f"{self.what}: {len(self.failures)} of {total} case(s) wrong; the smallest failing case:"
-                if total > 1 else f"{self.what} is wrong:")
-        raise AssertionError(head + "\n" + smallest.message)
+        message = self.report()
+        if message is not None:
+            raise AssertionError(message)
 
 
 def first_divergence(expected_steps: list, got_steps: list, atol: float = 1e-8, rtol: float = 1e-8) -> int | None:

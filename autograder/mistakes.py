@@ -44,6 +44,14 @@ CATALOG: dict[str, Mistake] = {
     "q_uses_current_state": Mistake(
         "V(s) used instead of the expectation over s'",
         "Q(s,a) = r(s,a) + gamma sum_s' p(s'|s,a) V(s'): contract P with V over the next state."),
+    "terminal_states_in_solve": Mistake(
+        "the terminal states kept in the linear system",
+        "solve (I - gamma P_pi) V = r_pi on the non-terminal states only and set V = 0 on the terminal ones: "
+        "a terminal state's row of I - gamma P_pi is 1 - gamma, which is 0 when gamma = 1 (a singular system)."),
+    "transposed_transition_matrix": Mistake(
+        "P_pi transposed",
+        "P_pi[s, s'] = sum_a pi(a|s) p(s'|s,a) has the current state s in its rows: "
+        "np.einsum(\"sa,sat->st\", policy, P), and the system is (I - gamma P_pi) V = r_pi."),
     "evaluation_only": Mistake(
         "the policy was never improved",
         "after evaluating, make the policy greedy in q_from_v(mdp, V) and repeat until it is stable."),
@@ -58,6 +66,9 @@ CATALOG: dict[str, Mistake] = {
         "returns summed from the episode start", "G_t sums the rewards from t to the end (reward-to-go), not up to t."),
     "return_excludes_current_reward": Mistake(
         "the reward of step t left out of G_t", "G_t = r_t + gamma G_{t+1} includes r_t."),
+    "last_reward_dropped": Mistake(
+        "the last reward of the episode left out",
+        "the backward pass covers every step t = T-1, ..., 0 (range(T), not range(T - 1)): G_{T-1} = r_{T-1}."),
     # -- Monte Carlo
     "every_visit_instead_of_first": Mistake(
         "every-visit where first-visit is asked", "with first_visit=True, only the first time t a state appears in an episode counts."),
@@ -74,6 +85,10 @@ CATALOG: dict[str, Mistake] = {
     "no_bootstrap_on_truncation": Mistake(
         "no bootstrap on truncation",
         "a time limit (truncated) is not a terminal state: the target still uses gamma V(s')."),
+    "episode_not_ended_at_truncation": Mistake(
+        "the episode not ended at the time limit",
+        "an episode ends when the env says terminated OR truncated; after truncated=True start the next "
+        "episode with env.reset() instead of stepping on."),
     "delta_after_update": Mistake(
         "the TD error returned after the update", "compute delta = target - V(s) before changing V(s) and return that."),
     "not_in_place": Mistake("the table was not updated in place", "write the new value into the array you were given."),
@@ -111,6 +126,10 @@ CATALOG: dict[str, Mistake] = {
     "baseline_ignored": Mistake("the baseline ignored", "subtract b from every Psi_t."),
     "gamma_t_factor": Mistake(
         "gamma^t factor added", "the lecture's estimate has no gamma^t in front: g = sum_t (Psi_t - b) grad log pi."),
+    "policy_not_updated": Mistake(
+        "acting with a policy that is not updated",
+        "draw each episode's actions from softmax_policy(theta) with the theta of the start of THAT episode "
+        "(recompute pi after every update), not the initial (uniform) policy."),
     "descent_instead_of_ascent": Mistake("descent instead of ascent", "REINFORCE maximises J: theta += learning_rate * g."),
     "global_rng": Mistake(
         "the global random generator used",
@@ -180,6 +199,33 @@ def policy_evaluation_candidates(mdp, policy) -> dict[str, Any]:
     return out
 
 
+def exact_policy_evaluation_candidates(mdp, policy) -> dict[str, Any]:
+    """Mistaken answers of exact_policy_evaluation (None where the mistaken system is singular).
+
+    "terminal_states_in_solve" has no answer to compare with: terminal states
+    are absorbing with zero reward, so keeping them in the system changes
+    nothing for gamma < 1 and makes it singular for gamma = 1; the test names it
+    from the student's "singular" error on a case whose proper system is regular.
+    """
+    from autograder import oracle
+
+    policy = np.asarray(policy, dtype=float)
+    uniform = np.full_like(policy, 1.0 / mdp.n_actions)
+    P_pi, r_pi = oracle.transition_matrix(mdp, policy)
+    live = ~np.asarray(mdp.terminal)
+    transposed = np.zeros(mdp.n_states)
+    system = np.eye(int(live.sum())) - mdp.gamma * P_pi.T[np.ix_(live, live)]
+    if np.linalg.cond(system) < 1e12:
+        transposed[live] = np.linalg.solve(system, r_pi[live])
+    else:
+        transposed = None
+    return {
+        "missing_gamma": oracle.policy_values(mdp, policy, gamma=1.0),
+        "policy_ignored": oracle.policy_values(mdp, uniform),
+        "transposed_transition_matrix": transposed,
+    }
+
+
 def _all_policies_end(mdp) -> bool:
     return mdp.gamma < 1.0 or getattr(mdp, "_grader_all_policies_end", False)
 
@@ -228,6 +274,7 @@ def returns_candidates(rewards, gamma) -> dict[str, Any]:
         "gamma_power_from_episode_start": G * gamma ** np.arange(T),
         "forward_returns": forward,
         "return_excludes_current_reward": np.append(G[1:], 0.0) if T else G,
+        "last_reward_dropped": np.append(oracle.discounted_returns(r[:-1], gamma), 0.0) if T else G,
     }
 
 

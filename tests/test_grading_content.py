@@ -83,9 +83,9 @@ def graded_variants(module: str, tmp_root: Path) -> dict:
         assert proc.returncode == 0, proc.stdout + proc.stderr
         results = {}
         for variant in VARIANTS[module]:
-            found = list(out.glob(f"*{variant}*.json"))
-            assert len(found) == 1, (variant, sorted(p.name for p in out.iterdir()))
-            results[variant] = json.loads(found[0].read_text())
+            found = out / f"{variant}.json"  # grade names each result after its folder
+            assert found.is_file(), (variant, sorted(p.name for p in out.iterdir()))
+            results[variant] = json.loads(found.read_text())
         _GRADED[module] = results
     return _GRADED[module]
 

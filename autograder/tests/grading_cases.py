@@ -336,15 +336,17 @@ def judge_statistical(check, what, label, got, mean, radius, mistaken_means, del
     if not outside.any():
         return True
     s = int(np.argmax(np.abs(got - mean) - radius))
-    named = [name for name, m in mistaken_means.items()
-             if m is not None and np.all(np.abs(got - m) <= radius + 1e-12) and not np.allclose(m, mean)]
+    # A mistake is consistent with this case when the estimate lies in its band in every state
+    # (and its expectation differs from the right one); the Checker names it only if every
+    # failing case of the test is consistent with it.
+    matches = {name: bool(np.all(np.abs(got - m) <= radius + 1e-12) and not np.allclose(m, mean))
+               for name, m in mistaken_means.items() if m is not None}
     lines = [f"case {label}:",
              f"  state {s}: got {got[s]:.6g}, a correct estimate lies in [{mean[s] - radius[s]:.6g}, "
              f"{mean[s] + radius[s]:.6g}] (its expectation {mean[s]:.6g} given the visited states; "
              f"a correct solution falls outside with probability < {delta:.0e})",
              f"  all states: got {_fmt(got)}\n  expected about {_fmt(mean)} +- {_fmt(radius, 3)}"]
-    lines += _mistakes.describe(named)
-    check.add("\n".join(lines))
+    check.add("\n".join(lines), matches=matches)
     return False
 
 

@@ -1,7 +1,7 @@
 """dp: dynamic programming (20 points).
 
 Pure functions are compared with the oracle (exact linear solves, closed
-forms) to 1e-9; value_iteration and policy_iteration are judged on their own:
+forms) to 1e-9 (exact_policy_evaluation too: it solves the same system); value_iteration and policy_iteration are judged on their own:
 their V against V* and their policy by its *exact value* (any optimal policy
 passes, whatever its tie-breaking), never through the student's
 policy_evaluation.
@@ -9,11 +9,14 @@ policy_evaluation.
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 
 from autograder import mistakes
 from autograder.feedback import Checker, expectation, expected, fmt
+from autograder.harness.failures import StudentException
 from autograder.tests import grading_cases as cases
 
 TOL = 1e-9
@@ -128,6 +131,71 @@ def test_policy_evaluation_random(dp, grading_seed):
         pi = cases.random_policy(rng, mdp.n_states, mdp.n_actions)
         _check_pe(dp, check, f"{label}\n  policy={np.round(pi, 4).tolist()}", size, mdp, pi,
                   oracle.policy_values(mdp, pi), mistakes.policy_evaluation_candidates(mdp, pi))
+    check.done()
+
+
+# ------------------------------------------------------ exact_policy_evaluation
+
+EXACT_PE_HINT = ("on the non-terminal states N solve (I - gamma P_pi[N, N]) V[N] = r_pi[N], with "
+                 "P_pi[s, s'] = sum_a pi(a|s) p(s'|s,a) and r_pi(s) = sum_a pi(a|s) r(s,a); V = 0 on terminal states.")
+
+
+@expectation("dp.exact_policy_evaluation.fixed")
+def _exact_pe_fixed():
+    from autograder import oracle
+
+    return [{"expected": oracle.policy_values(m, pi), "candidates": mistakes.exact_policy_evaluation_candidates(m, pi)}
+            for _, m, pi in _exact_pe_fixed_inputs()]
+
+
+def _exact_pe_fixed_inputs():
+    mdp, policies, _ = _fixed_inputs()
+    tie = cases.tie_mdp()
+    tie_pi = np.array([[0.3, 0.3, 0.4], [0.0, 1.0, 0.0], [1 / 3, 1 / 3, 1 / 3]])
+    return [(f"{cases.describe_mdp(m)}\n  policy={pi.tolist()}", m, pi)
+            for m, pi in [(mdp, policies[0]), (mdp, policies[1]), (tie, tie_pi)]]
+
+
+_SINGULAR = re.compile(r"LinAlgError|singular", re.IGNORECASE)
+
+
+def _check_exact_pe(dp, check, label, size, mdp, pi, want, candidates):
+    """Exact to 1e-9: both sides solve the same linear system (no stopping rule)."""
+    try:
+        got = dp.exact_policy_evaluation(mdp, pi)
+    except StudentException as error:
+        # The proper system (non-terminal states) of every case here is regular; a "singular" error
+        # with gamma = 1 and terminal states comes from keeping their rows, 1 - gamma = 0.
+        if not (_SINGULAR.search(str(error)) and mdp.gamma == 1.0 and np.asarray(mdp.terminal).any()):
+            raise
+        check.add(f"case {label}:\n  {error}\n  expected V_pi: {fmt(want)} (this system, on the non-terminal "
+                  f"states, is regular)", size, named=["terminal_states_in_solve"])
+        return
+    check.compare(label, got, want, size=size, atol=TOL, rtol=TOL, candidates=candidates, output_name="V_pi",
+                  hint=EXACT_PE_HINT)
+
+
+@pytest.mark.points(1)
+@pytest.mark.visibility("visible")
+def test_exact_policy_evaluation_fixed(dp):
+    """exact_policy_evaluation: V_pi by one linear solve (terminal states, gamma = 1 included)"""
+    check = Checker("exact_policy_evaluation")
+    for i, ((label, m, pi), d) in enumerate(zip(_exact_pe_fixed_inputs(), expected("dp.exact_policy_evaluation.fixed"))):
+        _check_exact_pe(dp, check, label, m.n_states, m, pi, d["expected"], d["candidates"])
+    check.done()
+
+
+@pytest.mark.points(1)
+@pytest.mark.visibility("hidden")
+def test_exact_policy_evaluation_random(dp, grading_seed):
+    """exact_policy_evaluation on random MDPs (with and without terminal states, gamma up to 1)"""
+    from autograder import oracle
+
+    check = Checker("exact_policy_evaluation")
+    for label, size, mdp, rng in cases.dp_random_cases(grading_seed, 107):
+        pi = cases.random_policy(rng, mdp.n_states, mdp.n_actions)
+        _check_exact_pe(dp, check, f"{label}\n  policy={np.round(pi, 4).tolist()}", size, mdp, pi,
+                        oracle.policy_values(mdp, pi), mistakes.exact_policy_evaluation_candidates(mdp, pi))
     check.done()
 
 
@@ -281,7 +349,7 @@ def test_value_iteration_random(dp, grading_seed):
     check.done()
 
 
-@pytest.mark.points(2)
+@pytest.mark.points(1)
 @pytest.mark.visibility("visible")
 def test_policy_iteration_fixed(dp):
     """policy_iteration: V* and an optimal policy (judged by its value, not via your policy_evaluation)"""
@@ -291,7 +359,7 @@ def test_policy_iteration_fixed(dp):
     check.done()
 
 
-@pytest.mark.points(2)
+@pytest.mark.points(1)
 @pytest.mark.visibility("hidden")
 def test_policy_iteration_random(dp, grading_seed):
     """policy_iteration on random MDPs"""

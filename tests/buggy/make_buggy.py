@@ -34,6 +34,13 @@ VARIANTS = {
                            "        if True:\n            return V, policy", "evaluation_only"),
         "modifies_input": ("    V_new[mdp.terminal] = 0.0\n    return V_new",
                            "    V_new[mdp.terminal] = 0.0\n    V[:] = V_new\n    return V", "modified_input"),
+        # exact_policy_evaluation (its mistakes also reach policy_iteration, which calls it)
+        "exact_pe_missing_gamma": ("A = np.eye(int(live.sum())) - mdp.gamma * P_pi[np.ix_(live, live)]",
+                                   "A = np.eye(int(live.sum())) - P_pi[np.ix_(live, live)]", "missing_gamma"),
+        "exact_pe_terminal_states_in_solve": ("    live = ~mdp.terminal\n", "    live = np.ones(mdp.n_states, dtype=bool)\n",
+                                              "terminal_states_in_solve"),
+        "exact_pe_transposed": ('    P_pi = np.einsum("sa,sat->st", policy, mdp.P)',
+                                '    P_pi = np.einsum("sa,sat->ts", policy, mdp.P)', "transposed_transition_matrix"),
     },
     "mc": {
         "every_visit_always": ("            if first_visit and s in seen:\n                continue\n", "",
@@ -46,6 +53,9 @@ VARIANTS = {
                        "global_rng"),
         "gamma_t_in_returns": ("        G[t] = future\n", "        G[t] = future * gamma ** t\n",
                                "gamma_power_from_episode_start"),
+        # the off-by-one that coincides with "return_excludes_current_reward" on a one-step episode
+        "last_reward_dropped": ("    for t in reversed(range(len(rewards))):\n",
+                                "    for t in reversed(range(len(rewards) - 1)):\n", "last_reward_dropped"),
     },
     "td": {
         "terminal_bootstrap": ("target = r if terminated else r + gamma * V[s_next]", "target = r + gamma * V[s_next]",
@@ -77,6 +87,17 @@ VARIANTS = {
         "softmax_overflow": ("    z = z - z.max()", "    z = z", "softmax_overflow"),
         "epsilon_inverted": ("    if rng.random() < epsilon:\n        return", "    if rng.random() > epsilon:\n        return",
                              "epsilon_inverted"),
+        "q_truncation_as_termination": (
+            "            q_learning_update(Q, s, a, r, s_next, terminated, alpha, gamma)\n",
+            "            q_learning_update(Q, s, a, r, s_next, terminated or truncated, alpha, gamma)\n",
+            "no_bootstrap_on_truncation"),
+        "sarsa_truncation_as_termination": (
+            "            sarsa_update(Q, s, a, r, s_next, a_next, terminated, alpha, gamma)\n",
+            "            sarsa_update(Q, s, a, r, s_next, a_next, terminated or truncated, alpha, gamma)\n",
+            "no_bootstrap_on_truncation"),
+        "q_ignores_truncation": ("            if terminated or truncated:\n                break\n            s = s_next\n",
+                                 "            if terminated:\n                break\n            s = s_next\n",
+                                 "episode_not_ended_at_truncation"),
     },
     "reinforce": {
         "missing_minus_pi": ("grad[s] = -softmax_policy(theta)[s]", "grad[s] = 0.0", "missing_minus_pi"),
@@ -88,6 +109,16 @@ VARIANTS = {
                     "descent_instead_of_ascent"),
         "gamma_t_factor": ("weights = psi - baseline", "weights = (psi - baseline) * gamma ** np.arange(len(rewards))",
                            "gamma_t_factor"),
+        # acting with the wrong policy: pi computed once, before the first update
+        "policy_not_updated": ("    for episode in range(num_episodes):\n        pi = softmax_policy(theta)\n",
+                               "    pi = softmax_policy(theta)\n    for episode in range(num_episodes):\n",
+                               "policy_not_updated"),
+        "greedy_actions": ("a = int(rng.choice(n_actions, p=pi[s]))", "a = int(np.argmax(pi[s]))",
+                           "greedy_instead_of_sampling"),
+        # REINFORCE has no value to bootstrap from: at a time limit the episode just ends, so
+        # "truncation treated as termination" changes nothing; the truncation bug it can have is this one.
+        "ignores_truncation": ("            if terminated or truncated:\n                break",
+                               "            if terminated:\n                break", "episode_not_ended_at_truncation"),
     },
 }
 
