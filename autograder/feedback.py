@@ -244,12 +244,14 @@ def first_divergence(expected_steps: list, got_steps: list, atol: float = 1e-8, 
     return None
 
 
-def check_env_trace(trace, function: str, num_episodes: int | None = None) -> None:
-    """Fail (naming the mistake) if episodes were reset with a seed, or counted wrong.
+def check_env_trace(trace, function: str, num_episodes: int | None = None, max_episode_steps: int | None = None) -> None:
+    """Fail (naming the mistake) if episodes were reset with a seed, counted wrong, or run past the time limit.
 
     ``trace`` is ``proxy.last_call.env_trace``: ``(seed, steps)`` per reset,
     the first entry being the harness's own ``reset(seed=...)`` before the call,
     each later one a reset made by the student's code (seed None when plain).
+    With ``max_episode_steps`` (the env's time limit), an episode with more
+    steps than that was not ended when the env said truncated.
     """
     if not trace:
         return
@@ -264,6 +266,14 @@ def check_env_trace(trace, function: str, num_episodes: int | None = None) -> No
         raise AssertionError(
             f"{function}: asked for {num_episodes} episode(s), your code called env.reset() "
             f"{len(episodes)} time(s) (each episode starts with exactly one plain env.reset())")
+    if max_episode_steps is not None:
+        long = [(i, steps) for i, (_, steps) in enumerate(episodes) if steps > max_episode_steps]
+        if long:
+            i, steps = long[0]
+            raise AssertionError(
+                f"{function}: episode {i + 1} took {steps} steps, but the env has a time limit of {max_episode_steps} "
+                f"steps: at step {max_episode_steps} it returned truncated=True and the episode was over\n"
+                + "\n".join(catalog.describe(["episode_not_ended_at_truncation"])))
 
 
 def _trace_entry(entry) -> tuple[Any, int]:

@@ -256,6 +256,34 @@ def replay_episodes(mdp, seed: int, num_episodes: int, choose, max_episode_steps
     return episodes
 
 
+def describe_episode(ep: dict) -> str:
+    """'(s, r=..., s'=...), ...' for one replayed episode, marking termination and a cut by the time limit."""
+    steps = ", ".join(f"({int(s)}, r={r:g}, s'={int(s2)}{', terminated' if t else ''})"
+                      for s, r, s2, t in zip(ep["states"], ep["rewards"], ep["next_states"], ep["terminated"]))
+    return steps + ("" if len(ep["terminated"]) == 0 or ep["terminated"][-1] else " (cut by the time limit: truncated)")
+
+
+def first_diverging_prefix(num_episodes: int, run_prefix, want_prefixes, atol: float = 1e-9, rtol: float = 1e-9):
+    """``(k, got_k)`` for the first k in 1..n whose ``run_prefix(k)`` differs from ``want_prefixes[k - 1]``, or None.
+
+    ``run_prefix(k)`` is the student's call with the same seeds and k
+    episodes: a loop's first k episodes do not depend on how many follow, so
+    its answer after k episodes is the reference's answer on the first k
+    episodes it ran.  For feedback only (which episode first goes wrong);
+    verdicts never rest on it.
+    """
+    for k in range(1, num_episodes + 1):
+        got = run_prefix(k)
+        want = np.asarray(want_prefixes[k - 1], dtype=float)
+        try:
+            arr = np.asarray(got, dtype=float)
+        except (TypeError, ValueError):
+            return k, got
+        if arr.shape != want.shape or not np.allclose(arr, want, atol=atol, rtol=rtol):
+            return k, got
+    return None
+
+
 def replay_given_actions(mdp, seed: int, actions) -> dict:
     """One episode of the replica env (fresh reset) driven by a given action list."""
     env = replica_env(mdp, seed)

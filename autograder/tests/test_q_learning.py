@@ -7,6 +7,10 @@
 * q_learning / sarsa: on the "tree" MDP (grading_cases.tree_mdp) whose
   episode returns name every action taken, the grader replays the learning
   exactly (Q must match to 1e-9) and tests the exploration statistically.
+* q_learning / sarsa with a time limit: on a one-action MDP the trajectory is
+  fixed by the env seed whatever the agent draws, so Q is checked exactly
+  against TD(0) on the replayed episodes, which bootstraps on truncation and
+  never on termination (and no episode may run past the limit).
 """
 
 from __future__ import annotations
@@ -83,7 +87,7 @@ def _eg_fixed():
     return [{"probs": oracle.epsilon_greedy_probabilities(q, e), "mistakes": _eg_mistakes(q, e)} for q, e, _ in EG_FIXED]
 
 
-@pytest.mark.points(2)
+@pytest.mark.points(1)
 @pytest.mark.visibility("visible")
 def test_epsilon_greedy_fixed(q_learning):
     """epsilon_greedy: action frequencies (ties broken at random, exploration over all actions)
@@ -97,7 +101,7 @@ def test_epsilon_greedy_fixed(q_learning):
         _judge_counts("epsilon_greedy", f"q_values={q}, epsilon={eps}", counts, d["probs"], EG_DELTA, d["mistakes"])
 
 
-@pytest.mark.points(2)
+@pytest.mark.points(1)
 @pytest.mark.visibility("hidden")
 def test_epsilon_greedy_random(q_learning, grading_seed):
     """epsilon_greedy on random Q rows (false-failure probability <= 1e-5, exact binomial regions)"""
@@ -460,3 +464,117 @@ def test_sarsa_deterministic(q_learning):
     _determinism(lambda: [q_learning.sarsa(cases.env_spec(mdp, seed), GAMMA, ALPHA, EPSILON, 20,
                                            cases.student_rng(0, 416)) for _ in range(2)], "sarsa",
                  f"sarsa on the tree MDP, env seed {seed}, 20 episodes, called twice")
+
+
+# --------------------------------------------- learning loops with a time limit
+
+TL_EPISODES = 25
+LOOPS = ("q_learning", "sarsa")
+
+
+def _time_limit_data(mdp, seed, limit, gamma, alpha, n=TL_EPISODES):
+    """Q after each prefix of the replayed episodes, the episode returns, and mistaken final Qs.
+
+    With one action, Q-learning's max and SARSA's Q(s', a') are both Q(s', 0):
+    both loops are TD(0) on Q[:, 0], bootstrapping on truncation only.
+    """
+    from autograder import oracle
+
+    episodes = cases.replay_episodes(mdp, seed, n, lambda s: 0, limit)
+    S = mdp.n_states
+    as_q = lambda V: np.asarray(V, dtype=float)[:, None]
+    prefixes = [as_q(oracle.td0_estimate(episodes[:k], S, gamma, alpha)) for k in range(1, n + 1)]
+    candidates = {
+        "no_bootstrap_on_truncation": as_q(oracle.td0_estimate(episodes, S, gamma, alpha, bootstrap_on_truncation=False)),
+        "missing_gamma": as_q(oracle.td0_estimate(episodes, S, 1.0, alpha)),
+        "alpha_ignored": as_q(oracle.td0_estimate(episodes, S, gamma, 1.0)),
+    }
+    return {"prefixes": prefixes, "candidates": candidates,
+            "returns": np.array([float(np.sum(e["rewards"])) for e in episodes]),
+            "truncated": int(sum(not e["terminated"][-1] for e in episodes)),
+            "episodes": [{k: e[k] for k in ("states", "rewards", "next_states", "terminated")} for e in episodes]}
+
+
+def _judge_time_limit(proxy, function, check, mdp, seed, limit, gamma, alpha, epsilon, rng_seed, data):
+    n = len(data["prefixes"])
+    call = lambda k: getattr(proxy, function)(cases.env_spec(mdp, seed, limit), gamma, alpha, epsilon, k,
+                                              cases.student_rng(rng_seed, 417))
+    result = call(n)
+    check_env_trace(proxy.last_call.env_trace, function, n, max_episode_steps=limit)
+    if not isinstance(result, (tuple, list)) or len(result) != 2:
+        raise AssertionError(f"{function} should return (Q, episode_returns); got {fmt(result)}")
+    label = (f"{function} on {cases.describe_mdp(mdp)} (one action), env seed {seed}, time limit {limit} steps "
+             f"({data['truncated']} of {n} episodes truncated), gamma={gamma}, alpha={alpha}, epsilon={epsilon}")
+    hint = "bootstrap on truncation (target r + gamma Q(s', .)), never on termination (target r)."
+    if not check.compare(label, result[0], data["prefixes"][-1], atol=1e-9, rtol=1e-9, candidates=data["candidates"],
+                         output_name=f"Q after {n} episodes", hint=hint):
+        # Feedback only: the first episode after which Q leaves the reference.
+        found = cases.first_diverging_prefix(n, lambda k: call(k)[0], data["prefixes"])
+        if found is not None:
+            k, got_k = found
+            before = data["prefixes"][k - 2] if k > 1 else np.zeros_like(data["prefixes"][0])
+            failure = check.failures[-1]
+            failure.message += (f"\n  Q first leaves the reference in episode {k}: steps "
+                                f"{cases.describe_episode(data['episodes'][k - 1])}"
+                                f"\n  Q[:, 0] before it (reference): {fmt(before[:, 0])}; after it: expected "
+                                f"{fmt(data['prefixes'][k - 1][:, 0])}, got {fmt(np.asarray(got_k, dtype=float).ravel())}")
+    check.compare(label, result[1], data["returns"], atol=1e-9, rtol=1e-9, output_name="episode_returns",
+                  hint="episode_returns[i] is the undiscounted sum of the rewards of episode i.")
+
+
+TL_FIXED = dict(seed=41, limit=3, gamma=0.9, alpha=0.5, epsilon=0.3)
+
+
+def _time_limit_fixed_mdp():
+    """One action, state 3 terminal, reached with probability 0.2 per step: about half the episodes hit the limit."""
+    from course_rl import TabularMDP
+
+    P = np.zeros((4, 1, 4))
+    P[0, 0] = [0.2, 0.5, 0.1, 0.2]
+    P[1, 0] = [0.3, 0.1, 0.4, 0.2]
+    P[2, 0] = [0.4, 0.3, 0.1, 0.2]
+    P[3, 0, 3] = 1.0
+    R = np.array([[1.0], [-0.5], [0.5], [0.0]])
+    return TabularMDP(P, R, 0.9, terminal=[False, False, False, True], initial=[1.0, 0.0, 0.0, 0.0],
+                      name="grader-one-action")
+
+
+@expectation("q_learning.time_limit.fixed")
+def _time_limit_fixed():
+    c = TL_FIXED
+    return _time_limit_data(_time_limit_fixed_mdp(), c["seed"], c["limit"], c["gamma"], c["alpha"])
+
+
+@pytest.mark.points(1)
+@pytest.mark.visibility("visible")
+def test_loops_time_limit_fixed(q_learning):
+    """q_learning and sarsa with a time limit: bootstrap on truncation, never on termination
+
+    Exact (no false failures): with one action the trajectory is fixed by the env seed, whatever the
+    agent draws; both loops then are TD(0) on Q[:, 0].
+    """
+    c, data = TL_FIXED, expected("q_learning.time_limit.fixed")
+    check = Checker("q_learning / sarsa with a time limit")
+    for function in LOOPS:
+        _judge_time_limit(q_learning, function, check, _time_limit_fixed_mdp(), c["seed"], c["limit"], c["gamma"],
+                          c["alpha"], c["epsilon"], 0, data)
+    check.done()
+
+
+@pytest.mark.points(1)
+@pytest.mark.visibility("hidden")
+def test_loops_time_limit_random(q_learning, grading_seed):
+    """q_learning and sarsa with a time limit on random one-action MDPs
+
+    Exact (no false failures): with one action the trajectory is fixed by the env seed, whatever the
+    agent draws; both loops then are TD(0) on Q[:, 0].
+    """
+    check = Checker("q_learning / sarsa with a time limit")
+    for i, function in enumerate(LOOPS):
+        rng = cases.case_rng(grading_seed, 418 + i)
+        gamma, alpha = float(rng.choice([0.8, 0.9, 1.0])), float(rng.choice([0.3, 0.5]))
+        mdp = cases.random_mdp(rng, int(rng.integers(4, 7)), 1, gamma, 1, episodic=True)
+        seed, limit = int(rng.integers(1 << 30)), int(rng.integers(2, 5))
+        data = _time_limit_data(mdp, seed, limit, gamma, alpha)
+        _judge_time_limit(q_learning, function, check, mdp, seed, limit, gamma, alpha, 0.5, grading_seed, data)
+    check.done()
