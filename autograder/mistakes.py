@@ -130,6 +130,10 @@ CATALOG: dict[str, Mistake] = {
         "acting with a policy that is not updated",
         "draw each episode's actions from softmax_policy(theta) with the theta of the start of THAT episode "
         "(recompute pi after every update), not the initial (uniform) policy."),
+    "policy_one_update_late": Mistake(
+        "acting with the policy of one update earlier",
+        "update theta after the episode, then compute pi = softmax_policy(theta) for the next one: each episode "
+        "is drawn from the theta of its start."),
     "descent_instead_of_ascent": Mistake("descent instead of ascent", "REINFORCE maximises J: theta += learning_rate * g."),
     "global_rng": Mistake(
         "the global random generator used",
@@ -296,9 +300,9 @@ def td0_update_candidates(V, s, r, s_next, terminated, alpha, gamma) -> dict[str
         "alpha_ignored": pack(*oracle.td0_step(V, s, r, s_next, terminated, 1.0, gamma)),
         "not_in_place": pack(V, d_ok),
     }
-    V_after = V_ok
-    target = r + (0.0 if terminated else gamma * V_after[s_next])
-    out["delta_after_update"] = pack(V_ok, target - V_after[s])
+    # delta recomputed after the update from the same target: target - V_new(s) = (1 - alpha) delta
+    # (the target itself was computed before the update, also when s_next == s).
+    out["delta_after_update"] = pack(V_ok, d_ok * (1 - alpha))
     return out
 
 

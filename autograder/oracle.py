@@ -281,11 +281,13 @@ def reinforce_gradient(theta, states, actions, rewards, gamma, reward_to_go=True
     G = discounted_returns(rewards, gamma)
     psi = G if reward_to_go else np.full(len(rewards), G[0] if len(rewards) else 0.0)
     g = np.zeros_like(theta)
+    pi = softmax(theta)  # theta is fixed during the episode: one softmax for all its steps
+    eye = np.eye(theta.shape[1])
     for t, (s, a) in enumerate(zip(states, actions)):
         w = psi[t] - baseline
         if gamma_t_factor:
             w *= gamma ** t
-        g += w * score(theta, int(s), int(a))
+        g[int(s)] += w * (eye[int(a)] - pi[int(s)])  # w * score(theta, s, a), whose other rows are 0
     return g
 
 

@@ -128,3 +128,66 @@ def test_committed_expected_data_is_current():
     for key in live:
         assert same(decode(committed[key]), decode(live[key])), f"{key} is stale: run python autograder/data/make_expected.py"
 
+
+
+def test_last_reward_off_by_one_is_named_as_itself(tmp_path_factory):
+    """The off-by-one that drops an episode's LAST reward coincides with "reward of step t left out of G_t"
+    on a one-step episode; the feedback names only the mistake that explains every failing case."""
+    result = graded_variants("mc", tmp_path_factory.getbasetemp() / "buggy")["last_reward_dropped"]
+    feedback = "\n".join(t["output"] for t in result["tests"] if t["score"] < t["max_score"])
+    assert "[last_reward_dropped]" in feedback, feedback
+    assert "[return_excludes_current_reward]" not in feedback, feedback
+
+
+def test_a_mistake_is_named_only_when_it_explains_every_failing_case():
+    """feedback.Checker: a case where two mistakes coincide names both; a case that separates them decides."""
+    import numpy as np
+
+    from autograder import mistakes, oracle
+    from autograder.feedback import Checker
+
+    def drop_last(r, g):  # the student's off-by-one: the backward loop over range(T - 1)
+        G, future = np.zeros(len(r)), 0.0
+        for t in reversed(range(len(r) - 1)):
+            future = r[t] + g * future
+            G[t] = future
+        return G
+
+    cases = [([1.0], 0.9), ([0.0, 0.0, 1.0], 0.5), ([1.0, -1.0, 2.0, 0.5], 0.9)]
+    report = {}
+    for n in (1, 3):
+        check = Checker("discounted_returns")
+        for i, (r, g) in enumerate(cases[:n]):
+            check.compare(f"rewards={r}", drop_last(r, g), oracle.discounted_returns(r, g), size=len(r),
+                          candidates=mistakes.returns_candidates(r, g))
+        report[n] = check.report()
+    # one one-step case: both mistakes give [0] there, so both are possible
+    assert "[last_reward_dropped]" in report[1] and "[return_excludes_current_reward]" in report[1], report[1]
+    # longer cases separate them: only the off-by-one explains all, and a separating case is shown
+    assert "[last_reward_dropped]" in report[3] and "[return_excludes_current_reward]" not in report[3], report[3]
+    assert "tells the known mistakes apart" in report[3] and "rewards=[0.0, 0.0, 1.0]" in report[3], report[3]
+
+
+def test_share_of_variants_with_full_visible_marks_that_lose_hidden_points(tmp_path_factory):
+    """Issue 9 §5: a student who passes every visible test should rarely lose hidden points on a documented rule.
+
+    Of the buggy variants, the share that get full VISIBLE marks but lose hidden points; target < 10%.
+    Printed (pytest -s, or in the captured output of a failure).
+    """
+    root = tmp_path_factory.getbasetemp() / "buggy"
+    total, slipped, uncaught = 0, [], []
+    for module in VARIANTS:
+        for variant, result in graded_variants(module, root).items():
+            ours = [t for t in result["tests"] if t["name"].startswith(f"{module}:")]
+            visible_full = all(t["score"] == t["max_score"] for t in ours if t["visibility"] == "visible")
+            hidden_lost = any(t["score"] < t["max_score"] for t in ours if t["visibility"] != "visible")
+            total += 1
+            if visible_full and hidden_lost:
+                slipped.append(f"{module}/{variant}")
+            elif visible_full:
+                uncaught.append(f"{module}/{variant}")
+    share = len(slipped) / total
+    line = (f"buggy variants with full visible marks that lose hidden points: {len(slipped)}/{total} = {share:.1%} "
+            f"(target < 10%): {', '.join(slipped) or 'none'}; caught by no test: {', '.join(uncaught) or 'none'}")
+    print(line)
+    assert share < 0.10 and not uncaught, line

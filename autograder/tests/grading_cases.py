@@ -199,21 +199,100 @@ def tree_mdp(rng: np.random.Generator, gamma: float = 0.9) -> TabularMDP:
     return TabularMDP(P, R, gamma, terminal=terminal, initial=initial, name="grader-tree")
 
 
-def decode_tree_returns(mdp, returns) -> list | None:
+def decode_tree_returns(mdp, returns, max_episode_steps=None) -> list | None:
     """Episodes [(s, a, r, s_next, terminated), ...] from the undiscounted returns of the tree MDP, or None."""
-    R = np.asarray(mdp.R)
+    return decode_deterministic_returns(mdp, returns, max_episode_steps)
+
+
+def chain_mdp() -> TabularMDP:
+    """0 -> 1 -> terminal 2 whatever the actions (2 actions, deterministic, gamma 0.9).
+
+    Rewards r(0, .) = (10, 20) and r(1, .) = (4, 7): the four episodes have
+    the returns 14, 17, 24, 27 (10 and 20 when a time limit of one step cuts
+    them), so the returns name the actions.  With a large learning rate one
+    REINFORCE step makes the policy nearly deterministic in both states
+    (logit gaps >= 20), so acting with any other policy shows at once.
+    """
+    P = np.zeros((3, 2, 3))
+    P[0, :, 1] = 1.0
+    P[1, :, 2] = 1.0
+    P[2, :, 2] = 1.0
+    R = np.array([[10.0, 20.0], [4.0, 7.0], [0.0, 0.0]])
+    return TabularMDP(P, R, 0.9, terminal=[False, False, True], initial=[1.0, 0.0, 0.0], name="grader-chain")
+
+
+def deterministic_episodes(mdp, max_episode_steps=None, max_steps: int = 8) -> list:
+    """Every episode of a deterministic MDP with one initial state: lists of (s, a, r, s_next, terminated)."""
+    P, R = np.asarray(mdp.P), np.asarray(mdp.R)
+    limit = max_steps if max_episode_steps is None else min(max_steps, max_episode_steps)
+    out = []
+
+    def grow(steps, s):
+        for a in range(mdp.n_actions):
+            s2 = int(np.argmax(P[s, a]))
+            step = (s, a, float(R[s, a]), s2, bool(mdp.terminal[s2]))
+            if step[4] or len(steps) + 1 == limit:
+                out.append(steps + [step])
+            else:
+                grow(steps + [step], s2)
+
+    grow([], int(np.argmax(mdp.initial)))
+    return out
+
+
+def decode_deterministic_returns(mdp, returns, max_episode_steps=None) -> list | None:
+    """Episodes from undiscounted returns, on an MDP whose episodes all have distinct returns (None if one fits none).
+
+    The learning loops return only (Q or theta, episode_returns); on such an
+    MDP (``tree_mdp``, ``chain_mdp``) the returns name every action taken, so
+    the grader can replay the learning exactly.
+    """
+    table = deterministic_episodes(mdp, max_episode_steps)
+    sums = np.array([sum(step[2] for step in ep) for ep in table])
+    assert len(np.unique(sums)) == len(sums), "grader error: the episodes of this MDP do not have distinct returns"
     episodes = []
     for value in np.asarray(returns, dtype=float):
-        found = None
-        for a in range(mdp.n_actions):
-            for b in range(mdp.n_actions):
-                if abs(R[0, a] + R[1 + a, b] - value) < 1e-9:
-                    found = (a, b)
-        if found is None:
+        found = np.flatnonzero(np.abs(sums - value) < 1e-9)
+        if len(found) != 1:
             return None
-        a, b = found
-        episodes.append([(0, a, R[0, a], 1 + a, False), (1 + a, b, R[1 + a, b], mdp.n_states - 1, True)])
+        episodes.append(table[int(found[0])])
     return episodes
+
+
+def stable_softmax(theta) -> np.ndarray:
+    """Row-wise exp(theta - max) / sum: the policy a REINFORCE agent with logits ``theta`` acts with."""
+    theta = np.asarray(theta, dtype=float)
+    z = np.exp(theta - theta.max(axis=1, keepdims=True))
+    return z / z.sum(axis=1, keepdims=True)
+
+
+def likelihood_ratio_test(steps, delta: float):
+    """Does a sequence of choices look drawn from the stated policies?  (Ville/Markov; no false failure beyond delta.)
+
+    ``steps``: (p, alternatives) per choice, with p the probability the
+    correct agent gave the action it took and ``alternatives`` a dict
+    {mistake name: the probability that mistaken behaviour gave it}, both
+    fixed before the choice (functions of the past).  For each alternative k,
+    L_k = prod_t q_k / p is a non-negative supermartingale with mean <= 1 when
+    the actions really come from p (E[q(a)/p(a)] = sum_a q(a) <= 1), and so is
+    their average M = (1/K) sum_k L_k; Markov's inequality gives
+    P(M >= 1/delta) <= delta.  Returns (rejected, log10 of each L_k, names):
+    ``names`` are the alternatives whose own L_k >= K/delta (each alone makes the
+    observed choices far likelier than the correct policy does).
+    """
+    names = list(steps[0][1]) if steps else []
+    log_l = {k: 0.0 for k in names}
+    with np.errstate(divide="ignore"):
+        for p, alternatives in steps:
+            for k in names:
+                log_l[k] += float(np.log(alternatives[k]) - np.log(p)) if alternatives[k] > 0 else -np.inf
+    K = max(len(names), 1)
+    values = np.array(list(log_l.values()) or [-np.inf])
+    top = values.max()
+    log_m = (top + np.log(np.mean(np.exp(values - top)))) if np.isfinite(top) else top
+    rejected = bool(log_m >= np.log(1.0 / delta))
+    named = [k for k in names if log_l[k] >= np.log(K / delta)] if rejected else []
+    return rejected, {k: v / np.log(10) for k, v in log_l.items()}, named
 
 
 # --------------------------------------------------------------- replicas

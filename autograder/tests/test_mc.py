@@ -258,7 +258,7 @@ def test_mc_first_visit_exact(mc):
                     expected("mc.exact.first_visit"), _exact_label(mdp, DETERMINISTIC_POLICY, 11, 0.9, True, None))
 
 
-@pytest.mark.points(2)
+@pytest.mark.points(1)
 @pytest.mark.visibility("visible")
 def test_mc_every_visit_exact(mc):
     """mc_policy_evaluation, every-visit sample averages, on reproducible episodes
@@ -269,6 +269,24 @@ def test_mc_every_visit_exact(mc):
     mdp = cases.small_fixed_mdp()
     _judge_exact_mc(mc, "mc_policy_evaluation", mdp, DETERMINISTIC_POLICY, 12, 0.9, False, None,
                     expected("mc.exact.every_visit"), _exact_label(mdp, DETERMINISTIC_POLICY, 12, 0.9, False, None))
+
+
+@expectation("mc.exact.constant_alpha")
+def _mc_alpha():
+    return _exact_expectations(cases.small_fixed_mdp(), DETERMINISTIC_POLICY, 13, EXACT_EPISODES, 0.9, False, 0.3)
+
+
+@pytest.mark.points(1)
+@pytest.mark.visibility("visible")
+def test_mc_constant_alpha_fixed(mc):
+    """mc_policy_evaluation with a constant alpha (every-visit) on reproducible episodes
+
+    Exact (no false failures): the trajectory is fixed by the env seed and the actions taken, which the
+    grader knows; any correct way of sampling gives the same check.
+    """
+    mdp = cases.small_fixed_mdp()
+    _judge_exact_mc(mc, "mc_policy_evaluation", mdp, DETERMINISTIC_POLICY, 13, 0.9, False, 0.3,
+                    expected("mc.exact.constant_alpha"), _exact_label(mdp, DETERMINISTIC_POLICY, 13, 0.9, False, 0.3))
 
 
 @pytest.mark.points(2)

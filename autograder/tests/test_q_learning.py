@@ -324,15 +324,15 @@ def _judge_replay(function, rule, mdp, Q, episodes, label, rerun=None):
     replay = lambda eps, mistake=None: oracle.replay_control(mdp.n_states, mdp.n_actions, eps, GAMMA, ALPHA, rule,
                                                              mistake)[0]
     want = replay(episodes)
-    cands = {}
+    check = Checker(function)
+    if check.compare(label, Q, want, atol=1e-9, rtol=1e-9, output_name="Q after learning"):
+        return
+    cands = {}  # the mistaken replays, computed only to explain a failure
     for mistake in ("no_gamma", "terminal_bootstrap", "alpha_ignored",
                     "sarsa_max" if rule == "sarsa" else "q_with_next_action"):
         name = {"no_gamma": "missing_gamma", "sarsa_max": "sarsa_with_max",
                 "q_with_next_action": "q_learning_with_next_action"}.get(mistake, mistake)
         cands[name] = replay(episodes, mistake)
-    check = Checker(function)
-    if check.compare(label, Q, want, atol=1e-9, rtol=1e-9, candidates=cands, output_name="Q after learning"):
-        return
     named = mistakes.match(Q, cands, want)
     detail = ""
     if rerun is not None:

@@ -1,10 +1,18 @@
 """reinforce: policy gradient with a tabular softmax policy (20 points).
 
 softmax_policy, log_policy_gradient and reinforce_gradient are checked
-exactly.  reinforce runs on the tree MDP (grading_cases.tree_mdp) whose episode
-returns name every action taken: the grader replays the gradient-ascent steps
-exactly (theta must match), and tests that the actions were sampled from the
-current softmax policy (Azuma-Hoeffding, false-failure probability stated).
+exactly.  reinforce runs on MDPs whose episode returns name every action taken
+(grading_cases.tree_mdp, chain_mdp), so the grader checks the loop against the
+episodes it generated:
+
+* its theta is the exact replay of the gradient-ascent steps on those episodes
+  (visible: every possible pair of episodes of the chain is tabulated; hidden:
+  the oracle replays the tree runs), with and without a time limit;
+* its actions were drawn from softmax_policy(theta) of the theta at the start
+  of each episode: a likelihood-ratio test against acting with the
+  initial policy, greedily or one update late (Ville/Markov), and an
+  Azuma-Hoeffding test of the action counts (false-failure probabilities
+  stated per test).
 """
 
 from __future__ import annotations
@@ -15,7 +23,7 @@ import numpy as np
 import pytest
 
 from autograder import mistakes
-from autograder.feedback import Checker, check_env_trace, expectation, expected, fmt
+from autograder.feedback import Checker, check_env_trace, expectation, expected, fmt, is_close
 from autograder.stats import hoeffding_radius
 from autograder.tests import grading_cases as cases
 from autograder.tests.grading_cases import determinism as _determinism
@@ -30,7 +38,7 @@ def _softmax_fixed():
     return [{"expected": oracle.softmax(t), "candidates": mistakes.softmax_candidates(t)} for t in THETAS]
 
 
-@pytest.mark.points(2)
+@pytest.mark.points(1)
 @pytest.mark.visibility("visible")
 def test_softmax_policy_fixed(reinforce):
     """softmax_policy: rows exp(theta[s]) / sum exp(theta[s])"""
@@ -142,7 +150,7 @@ def _grad_label(theta, c):
     return f"theta={np.asarray(theta).tolist()}, states={st}, actions={ac}, rewards={rw}, gamma={g}, reward_to_go={rtg}, baseline={b}"
 
 
-@pytest.mark.points(3)
+@pytest.mark.points(2)
 @pytest.mark.visibility("visible")
 def test_reinforce_gradient_fixed(reinforce):
     """reinforce_gradient: reward-to-go or whole return, with a baseline"""
@@ -155,7 +163,7 @@ def test_reinforce_gradient_fixed(reinforce):
     check.done()
 
 
-@pytest.mark.points(3)
+@pytest.mark.points(2)
 @pytest.mark.visibility("hidden")
 def test_reinforce_gradient_random(reinforce, grading_seed):
     """reinforce_gradient on random episodes"""
@@ -179,17 +187,18 @@ def test_reinforce_gradient_random(reinforce, grading_seed):
 N_EPISODES, LR, GAMMA = 200, 0.02, 0.9
 
 
-def _run(reinforce, mdp, seed, rng_seed, reward_to_go, baseline, n=N_EPISODES):
-    result = reinforce.reinforce(cases.env_spec(mdp, seed), GAMMA, LR, n, cases.student_rng(rng_seed, 504),
+def _run(reinforce, mdp, seed, rng_seed, reward_to_go, baseline, n=N_EPISODES, limit=None, lr=LR, tag=504):
+    """Run reinforce on an MDP whose returns name the actions: (theta, episodes as lists of (s, a, r))."""
+    result = reinforce.reinforce(cases.env_spec(mdp, seed, limit), GAMMA, lr, n, cases.student_rng(rng_seed, tag),
                                  reward_to_go, baseline)
-    check_env_trace(reinforce.last_call.env_trace, "reinforce", n)
+    check_env_trace(reinforce.last_call.env_trace, "reinforce", n, max_episode_steps=limit)
     if not isinstance(result, (tuple, list)) or len(result) != 2:
         raise AssertionError(f"reinforce should return (theta, episode_returns); got {fmt(result)}")
     theta, returns = np.asarray(result[0], dtype=float), np.asarray(result[1], dtype=float)
     if theta.shape != (mdp.n_states, mdp.n_actions) or returns.shape != (n,):
         raise AssertionError(f"reinforce: theta should have shape {(mdp.n_states, mdp.n_actions)} and "
                              f"episode_returns ({n},); got {theta.shape} and {returns.shape}")
-    episodes = cases.decode_tree_returns(mdp, returns)
+    episodes = cases.decode_deterministic_returns(mdp, returns, limit)
     if episodes is None:
         raise AssertionError(f"reinforce: episode_returns {fmt(returns[:10])}... are not undiscounted sums of the "
                              f"rewards of one episode of this env")
@@ -199,7 +208,7 @@ def _run(reinforce, mdp, seed, rng_seed, reward_to_go, baseline, n=N_EPISODES):
 @pytest.mark.points(3)
 @pytest.mark.visibility("hidden")
 def test_reinforce_replayed(reinforce, grading_seed):
-    """reinforce: theta equals the exact replay of the gradient-ascent steps (with and without baseline)
+    """reinforce: theta equals the exact replay of the gradient-ascent steps (with and without baseline, time limit)
 
     Exact (no false failures): the trajectory is fixed by the env seed and the actions taken, which the
     grader knows; any correct way of sampling gives the same check.
@@ -209,20 +218,23 @@ def test_reinforce_replayed(reinforce, grading_seed):
     rng = cases.case_rng(grading_seed, 505)
     mdp = cases.tree_mdp(rng, GAMMA)
     check = Checker("reinforce")
-    for i, (rtg, baseline) in enumerate(((True, False), (False, True))):
+    for i, (rtg, baseline, limit) in enumerate(((True, False, None), (False, True, None), (True, True, 1))):
         seed = int(rng.integers(1 << 30))
-        theta, episodes = _run(reinforce, mdp, seed, grading_seed + i, rtg, baseline)
+        theta, episodes = _run(reinforce, mdp, seed, grading_seed + i, rtg, baseline, limit=limit)
         replay = lambda variant=None: oracle.replay_reinforce(mdp.n_states, mdp.n_actions, episodes, GAMMA, LR, rtg,
                                                               baseline, variant)[0]
-        cands = {"descent_instead_of_ascent": replay("descent"), "gamma_t_factor": replay("gamma_t"),
-                 ("reward_to_go_ignored" if rtg else "reward_to_go_always"): replay("reward_to_go_ignored")}
-        if baseline:
-            cands["baseline_added"] = replay("baseline_added")
-            cands["baseline_ignored"] = oracle.replay_reinforce(mdp.n_states, mdp.n_actions, episodes, GAMMA, LR, rtg,
-                                                                False)[0]
+        want = replay()
+        cands = None
+        if not is_close(theta, want, 1e-9, 1e-8):  # the mistaken replays are needed only to explain a failure
+            cands = {"descent_instead_of_ascent": replay("descent"), "gamma_t_factor": replay("gamma_t"),
+                     ("reward_to_go_ignored" if rtg else "reward_to_go_always"): replay("reward_to_go_ignored")}
+            if baseline:
+                cands["baseline_added"] = replay("baseline_added")
+                cands["baseline_ignored"] = oracle.replay_reinforce(mdp.n_states, mdp.n_actions, episodes, GAMMA, LR,
+                                                                    rtg, False)[0]
         check.compare(f"{cases.describe_mdp(mdp)}; gamma={GAMMA}, learning_rate={LR}, {N_EPISODES} episodes, "
-                      f"reward_to_go={rtg}, baseline={baseline} (the grader replayed your episodes, read from "
-                      f"episode_returns)", theta, replay(), size=i, atol=1e-9, rtol=1e-8, candidates=cands,
+                      f"reward_to_go={rtg}, baseline={baseline}, time limit={limit} (the grader replayed your "
+                      f"episodes, read from episode_returns)", theta, want, size=i, atol=1e-9, rtol=1e-8, candidates=cands,
                       output_name="theta after learning",
                       hint="per episode: g = reinforce_gradient(...) with theta fixed during the episode, then "
                            "theta += learning_rate * g; baseline = mean discounted return of earlier episodes.")
@@ -274,3 +286,173 @@ def test_reinforce_output(reinforce):
     """reinforce returns (theta (S, A), episode_returns (n,)), each return the undiscounted sum of one episode"""
     mdp = cases.tree_mdp(cases.case_rng(0, 508), GAMMA)
     _run(reinforce, mdp, 6, 0, True, False, 10)
+
+
+# ------------------------------------------- the loop against its own episodes
+
+#: The chain runs: (reward_to_go, baseline, time limit); a limit of one step cuts every episode
+#: after state 0 (truncated: the episode just ends, REINFORCE has nothing to bootstrap from).
+CHAIN_CONFIGS = ((True, False, None), (False, True, None), (True, True, 1))
+CHAIN_LR, CHAIN_EPISODES, CHAIN_RUNS, CHAIN_SEED = 5.0, 2, 5, 17
+ACTING_DELTA = 1e-5
+
+
+def _chain_key(episodes) -> str:
+    """'01;10': the actions of each episode (the returns name them)."""
+    return ";".join("".join(str(a) for _, a, _ in ep) for ep in episodes)
+
+
+@expectation("reinforce.chain.fixed")
+def _chain_fixed():
+    """theta after every possible pair of episodes of the chain (and what the loop's known mistakes give)."""
+    import itertools
+
+    from autograder import oracle
+
+    mdp = cases.chain_mdp()
+    out = []
+    for rtg, baseline, limit in CHAIN_CONFIGS:
+        singles = [[(s, a, r) for s, a, r, *_ in ep] for ep in cases.deterministic_episodes(mdp, limit)]
+        table = {}
+        for pair in itertools.product(singles, repeat=CHAIN_EPISODES):
+            replay = lambda variant=None, b=baseline: oracle.replay_reinforce(
+                mdp.n_states, mdp.n_actions, list(pair), GAMMA, CHAIN_LR, rtg, b, variant)[0]
+            candidates = {"descent_instead_of_ascent": replay("descent"), "gamma_t_factor": replay("gamma_t"),
+                          ("reward_to_go_ignored" if rtg else "reward_to_go_always"): replay("reward_to_go_ignored")}
+            if baseline:
+                candidates["baseline_added"] = replay("baseline_added")
+                candidates["baseline_ignored"] = replay(b=False)
+            table[_chain_key(pair)] = {"theta": replay(), "candidates": candidates}
+        out.append(table)
+    return out
+
+
+def _chain_label(rtg, baseline, limit, episodes=None):
+    text = (f"reinforce on the chain 0 -> 1 -> terminal 2 (2 actions; r(0, .) = (10, 20), r(1, .) = (4, 7)), "
+            f"gamma={GAMMA}, learning_rate={CHAIN_LR}, {CHAIN_EPISODES} episodes, reward_to_go={rtg}, "
+            f"baseline={baseline}, time limit={limit}")
+    if episodes is not None:
+        text += "\n  your episodes (read from episode_returns), (s, a, r) per step: " + "; ".join(
+            ", ".join(f"({s}, {a}, {r:g})" for s, a, r in ep) for ep in episodes)
+    return text
+
+
+def _chain_runs(reinforce, n=CHAIN_EPISODES):
+    """(config index, config, run, theta, episodes) for every chain run (fixed seeds: the visible tests)."""
+    mdp = cases.chain_mdp()
+    for i, (rtg, baseline, limit) in enumerate(CHAIN_CONFIGS):
+        for run in range(CHAIN_RUNS):
+            theta, episodes = _run(reinforce, mdp, CHAIN_SEED, run, rtg, baseline, n=n, limit=limit, lr=CHAIN_LR,
+                                   tag=509 + i)
+            yield i, (rtg, baseline, limit), run, theta, episodes
+
+
+@pytest.mark.points(1)
+@pytest.mark.visibility("visible")
+def test_reinforce_loop_fixed(reinforce):
+    """reinforce: theta after 2 episodes is the gradient ASCENT on the episodes it ran (baseline, time limit)
+
+    Exact (no false failures): the returns name the actions, and every possible pair of episodes of the
+    chain is tabulated.
+    """
+    table = expected("reinforce.chain.fixed")
+    check = Checker("reinforce")
+    for i, (rtg, baseline, limit), run, theta, episodes in _chain_runs(reinforce):
+        node = table[i][_chain_key(episodes)]
+        check.compare(_chain_label(rtg, baseline, limit, episodes) + f" (run {run})", theta, node["theta"], size=i,
+                      atol=1e-9, rtol=1e-9, candidates=node["candidates"], output_name="theta after 2 episodes",
+                      hint="per episode: sample it with pi = softmax_policy(theta), then theta += learning_rate * "
+                           "reinforce_gradient(...); baseline = mean discounted return of the earlier episodes.")
+    check.done()
+
+
+def _acting_verdict(steps, delta, what, lines, may_name=True):
+    """Fail if the likelihood-ratio test rejects; name a way of acting only when ``may_name`` (see the callers)."""
+    rejected, log10, named = cases.likelihood_ratio_test(steps, delta)
+    named = named if may_name else []
+    if rejected:
+        likelier = ", ".join(f"{k}: 10^{v:.1f}" for k, v in log10.items())
+        raise AssertionError("\n".join(
+            [f"reinforce: {what}", *lines,
+             f"  how much likelier your {len(steps)} actions are under other ways of acting than under "
+             f"softmax_policy(theta) of the current theta: {likelier}; above 1/{delta:.0e} (averaged) has "
+             f"probability < {delta:.0e} for a correct loop"]
+            + (mistakes.describe(named) if named else
+               ["  hint: draw each action with rng.choice(A, p=softmax_policy(theta)[s]), theta as updated after "
+                "the previous episode." if may_name else
+                "  hint: fix the update first (the replay test); then this test judges how the actions are drawn."])))
+
+
+@pytest.mark.points(1)
+@pytest.mark.visibility("visible")
+def test_reinforce_acts_with_current_policy_fixed(reinforce):
+    """reinforce acts with softmax_policy(theta) of the theta it has learned so far
+
+    The theta after the first episode is the loop's own (the same call with 1 episode: a loop's first
+    episodes do not depend on how many follow), so a wrong update is not counted here.  With a learning
+    rate this large one update makes the policy nearly deterministic, so acting with the initial
+    (uniform) policy or greedily shows at once.  Likelihood-ratio test (Ville/Markov): false-failure
+    probability <= 1e-5.
+    """
+    mdp = cases.chain_mdp()
+    steps = []
+    for i, (rtg, baseline, limit), run, _, episodes in _chain_runs(reinforce):
+        theta1, first = _run(reinforce, mdp, CHAIN_SEED, run, rtg, baseline, n=1, limit=limit, lr=CHAIN_LR,
+                             tag=509 + i)
+        if first[0] != episodes[0]:
+            raise AssertionError(
+                f"reinforce: {_chain_label(rtg, baseline, limit)} (run {run}):\n  with the same seeds, the first "
+                f"episode of a 2-episode run {first[0]} differs from that of a 1-episode run {episodes[0]}: draw each "
+                f"episode as it comes (the first episodes must not depend on num_episodes)")
+        if not np.isfinite(theta1).all():
+            raise AssertionError(f"reinforce: theta after one episode is not finite: {fmt(theta1)}")
+        for theta, ep in zip((np.zeros_like(theta1), theta1), episodes):
+            pi = cases.stable_softmax(theta)
+            for s, a, _ in ep:
+                greedy = np.zeros(mdp.n_actions)
+                greedy[int(np.argmax(pi[s]))] = 1.0
+                steps.append((pi[s, a], {"policy_not_updated": 1.0 / mdp.n_actions,
+                                         "greedy_instead_of_sampling": greedy[a]}))
+    _acting_verdict(steps, ACTING_DELTA, "the actions do not look drawn from softmax_policy(theta) of the current "
+                    "theta", [f"  case {_chain_label(*CHAIN_CONFIGS[0])} (and the other settings of this test), "
+                              f"{CHAIN_RUNS} runs each; the policy after the first episode is that of your own theta"])
+
+
+@pytest.mark.points(1)
+@pytest.mark.visibility("hidden")
+def test_reinforce_acts_with_current_policy(reinforce, grading_seed):
+    """reinforce acts with the current softmax policy (tree MDP, with and without a time limit)
+
+    The policies are those a correct update gives on the episodes the loop ran (replayed).  Likelihood-
+    ratio test against acting with the initial policy, greedily, or with the policy of one update
+    earlier (Ville/Markov over both runs): false-failure probability <= 1e-5.
+    """
+    from autograder import oracle
+
+    rng = cases.case_rng(grading_seed, 512)
+    mdp = cases.tree_mdp(rng, GAMMA)
+    steps, lines, learned_right = [], [], True
+    for i, (rtg, baseline, limit) in enumerate(((True, False, None), (True, True, 1))):
+        seed = int(rng.integers(1 << 30))
+        theta, episodes = _run(reinforce, mdp, seed, grading_seed + i, rtg, baseline, n=60, limit=limit, lr=0.05,
+                               tag=512)
+        replayed, pis = oracle.replay_reinforce(mdp.n_states, mdp.n_actions, episodes, GAMMA, 0.05, rtg, baseline)
+        right = bool(np.allclose(theta, replayed, atol=1e-9, rtol=1e-8))
+        learned_right &= right
+        lines.append(f"  case {cases.describe_mdp(mdp)}; env seed {seed}, 60 episodes, learning_rate=0.05, "
+                     f"reward_to_go={rtg}, baseline={baseline}, time limit={limit}"
+                     + ("" if right else "\n  (the policies here are those of a correct update on your episodes, and "
+                                         "your theta differs from that replay: a wrong update alone fails this test; "
+                                         "see the replay test)"))
+        for k, (ep, pi) in enumerate(zip(episodes, pis)):
+            late = pis[max(k - 1, 0)]
+            for s, a, _ in ep:
+                greedy = np.zeros(mdp.n_actions)
+                greedy[int(np.argmax(pi[s]))] = 1.0
+                steps.append((pi[s, a], {"policy_not_updated": 1.0 / mdp.n_actions,
+                                         "greedy_instead_of_sampling": greedy[a],
+                                         "policy_one_update_late": late[s, a]}))
+    # A mistaken way of acting is named only when the update is right: with a wrong update the
+    # reference policies are not the ones the loop had, and any alternative may fit better.
+    _acting_verdict(steps, ACTING_DELTA, "the actions do not look drawn from softmax_policy(theta) of the current "
+                    "theta", lines, may_name=learned_right)

@@ -153,7 +153,7 @@ def _judge_exact_td(td, mdp, policy, seed, gamma, alpha, max_episode_steps, data
     n = len(data["prefixes"])
     spec = lambda: cases.env_spec(mdp, seed, max_episode_steps)
     got = td.td0_policy_evaluation(spec(), policy, gamma, alpha, n, cases.student_rng(0, 302, seed))
-    check_env_trace(td.last_call.env_trace, "td0_policy_evaluation", n)
+    check_env_trace(td.last_call.env_trace, "td0_policy_evaluation", n, max_episode_steps=max_episode_steps)
     check = Checker("td0_policy_evaluation")
     if check.compare(label, got, data["prefixes"][-1], atol=1e-9, rtol=1e-9, candidates=data["candidates"],
                      output_name=f"V after {n} episodes"):
@@ -188,7 +188,7 @@ def _td_exact():
     return _td_exact_data(cases.small_fixed_mdp(), DETERMINISTIC_POLICY, 31, EXACT_EPISODES, 0.9, 0.3, None)
 
 
-@pytest.mark.points(3)
+@pytest.mark.points(2)
 @pytest.mark.visibility("visible")
 def test_td0_policy_evaluation_exact(td):
     """td0_policy_evaluation on reproducible episodes (deterministic policy)
@@ -199,6 +199,24 @@ def test_td0_policy_evaluation_exact(td):
     mdp = cases.small_fixed_mdp()
     _judge_exact_td(td, mdp, DETERMINISTIC_POLICY, 31, 0.9, 0.3, None, expected("td.exact"),
                     _td_label(mdp, DETERMINISTIC_POLICY, 31, 0.9, 0.3, None))
+
+
+@expectation("td.exact.time_limit")
+def _td_exact_limit():
+    return _td_exact_data(cases.small_fixed_mdp(), DETERMINISTIC_POLICY, 32, EXACT_EPISODES, 0.9, 0.3, 2)
+
+
+@pytest.mark.points(1)
+@pytest.mark.visibility("visible")
+def test_td0_policy_evaluation_time_limit_fixed(td):
+    """td0_policy_evaluation with a time limit of 2 steps: bootstrap on truncation, never on termination
+
+    Exact (no false failures): the trajectory is fixed by the env seed and the actions taken, which the
+    grader knows; any correct way of sampling gives the same check.
+    """
+    mdp = cases.small_fixed_mdp()
+    _judge_exact_td(td, mdp, DETERMINISTIC_POLICY, 32, 0.9, 0.3, 2, expected("td.exact.time_limit"),
+                    _td_label(mdp, DETERMINISTIC_POLICY, 32, 0.9, 0.3, 2))
 
 
 @pytest.mark.points(3)
