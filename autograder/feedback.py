@@ -4,8 +4,9 @@ A test collects its cases with a :class:`Checker`; each ``compare`` records a
 failure instead of stopping, and ``done()`` raises one ``AssertionError``
 about the *smallest* failing case (cases carry a size), saying how many
 failed, what was expected, what came back, where they differ, a hint, and the
-name of a catalogued mistake (``autograder.mistakes``) whose answer the
-student's output matches.
+name of a catalogued mistake (``autograder.mistakes``) that explains the
+failure: the output matches its answer on *every* failing case of the test
+(:func:`explained_by`), not merely on the one shown.
 
 For sequential updates, :func:`first_divergence` finds the first step at
 which a student's values leave the reference.

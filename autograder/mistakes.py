@@ -2,8 +2,11 @@
 
 A mistake is recognised by *computing the mistaken answer* (with the oracle,
 on the very inputs of the failing case) and comparing it with the student's
-output: when the output matches the mistaken answer and not the right one, the
-feedback names the mistake and gives its hint.  The functions ``*_candidates``
+output.  The feedback names a mistake (and gives its hint) only when it
+explains the failure: the output matches that mistake's answer on every
+failing case of the test where its answer is known and differs from the right
+one (``feedback.explained_by``); a case on which two mistakes coincide does not
+decide between them.  The functions ``*_candidates``
 below return ``{mistake name: mistaken answer}`` for one case; the tests pass
 them to ``feedback.Checker.compare``.  Statistical tests instead compare the
 student's estimate with the *expectation* of the mistaken estimator.
