@@ -5,7 +5,8 @@ exercises/, tests/correct_variants/ (correct code that samples differently)
 and each one-mistake variant, generated into a temp folder from today's
 references by tests/buggy/make_buggy.py (which records the catalog name each
 variant's feedback should give).  A few grading seeds only: the 200-seed calibration is
-benchmarks/calibrate_grader.py.
+benchmarks/calibrate_grader.py.  It also prints (``pytest -s``) the share of the variants that
+get full visible marks but lose hidden points (issue 9 §5: below 10%).
 """
 
 from __future__ import annotations

@@ -366,14 +366,20 @@ def test_reinforce_loop_fixed(reinforce):
     check.done()
 
 
-def _acting_verdict(steps, delta, what, lines, may_name=True):
-    """Fail if the likelihood-ratio test rejects; name a way of acting only when ``may_name`` (see the callers)."""
+def _acting_verdict(steps, where, delta, what, lines, may_name=True):
+    """Fail if the likelihood-ratio test rejects; name a way of acting only when ``may_name`` (see the callers).
+
+    ``where[i]`` says where step i was (run, episode, state, action), for the least likely action taken.
+    """
     rejected, log10, named = cases.likelihood_ratio_test(steps, delta)
     named = named if may_name else []
     if rejected:
         likelier = ", ".join(f"{k}: 10^{v:.1f}" for k, v in log10.items())
+        i = int(np.argmin([p for p, _ in steps]))
         raise AssertionError("\n".join(
             [f"reinforce: {what}", *lines,
+             f"  the least likely action taken: {where[i]}, probability {steps[i][0]:.3g} under "
+             f"softmax_policy(theta) of the theta at the start of that episode",
              f"  how much likelier your {len(steps)} actions are under other ways of acting than under "
              f"softmax_policy(theta) of the current theta: {likelier}; above 1/{delta:.0e} (averaged) has "
              f"probability < {delta:.0e} for a correct loop"]
@@ -395,7 +401,7 @@ def test_reinforce_acts_with_current_policy_fixed(reinforce):
     probability <= 1e-5.
     """
     mdp = cases.chain_mdp()
-    steps = []
+    steps, where = [], []
     for i, (rtg, baseline, limit), run, _, episodes in _chain_runs(reinforce):
         theta1, first = _run(reinforce, mdp, CHAIN_SEED, run, rtg, baseline, n=1, limit=limit, lr=CHAIN_LR,
                              tag=509 + i)
@@ -406,14 +412,16 @@ def test_reinforce_acts_with_current_policy_fixed(reinforce):
                 f"episode as it comes (the first episodes must not depend on num_episodes)")
         if not np.isfinite(theta1).all():
             raise AssertionError(f"reinforce: theta after one episode is not finite: {fmt(theta1)}")
-        for theta, ep in zip((np.zeros_like(theta1), theta1), episodes):
+        for k, (theta, ep) in enumerate(zip((np.zeros_like(theta1), theta1), episodes)):
             pi = cases.stable_softmax(theta)
             for s, a, _ in ep:
                 greedy = np.zeros(mdp.n_actions)
                 greedy[int(np.argmax(pi[s]))] = 1.0
                 steps.append((pi[s, a], {"policy_not_updated": 1.0 / mdp.n_actions,
                                          "greedy_instead_of_sampling": greedy[a]}))
-    _acting_verdict(steps, ACTING_DELTA, "the actions do not look drawn from softmax_policy(theta) of the current "
+                where.append(f"reward_to_go={rtg}, baseline={baseline}, time limit={limit}, run {run}, episode "
+                             f"{k + 1}, state {s}: action {a} (pi(.|{s}) = {fmt(pi[s], 3)})")
+    _acting_verdict(steps, where, ACTING_DELTA, "the actions do not look drawn from softmax_policy(theta) of the current "
                     "theta", [f"  case {_chain_label(*CHAIN_CONFIGS[0])} (and the other settings of this test), "
                               f"{CHAIN_RUNS} runs each; the policy after the first episode is that of your own theta"])
 
@@ -431,7 +439,7 @@ def test_reinforce_acts_with_current_policy(reinforce, grading_seed):
 
     rng = cases.case_rng(grading_seed, 512)
     mdp = cases.tree_mdp(rng, GAMMA)
-    steps, lines, learned_right = [], [], True
+    steps, where, lines, learned_right = [], [], [], True
     for i, (rtg, baseline, limit) in enumerate(((True, False, None), (True, True, 1))):
         seed = int(rng.integers(1 << 30))
         theta, episodes = _run(reinforce, mdp, seed, grading_seed + i, rtg, baseline, n=60, limit=limit, lr=0.05,
@@ -452,7 +460,9 @@ def test_reinforce_acts_with_current_policy(reinforce, grading_seed):
                 steps.append((pi[s, a], {"policy_not_updated": 1.0 / mdp.n_actions,
                                          "greedy_instead_of_sampling": greedy[a],
                                          "policy_one_update_late": late[s, a]}))
+                where.append(f"time limit={limit}, episode {k + 1}, state {s}: action {a} "
+                             f"(pi(.|{s}) = {fmt(pi[s], 3)})")
     # A mistaken way of acting is named only when the update is right: with a wrong update the
     # reference policies are not the ones the loop had, and any alternative may fit better.
-    _acting_verdict(steps, ACTING_DELTA, "the actions do not look drawn from softmax_policy(theta) of the current "
-                    "theta", lines, may_name=learned_right)
+    _acting_verdict(steps, where, ACTING_DELTA, "the actions do not look drawn from softmax_policy(theta) of the "
+                    "current theta", lines, may_name=learned_right)
