@@ -12,8 +12,8 @@ zip with, at its root,
 
 The bundle holds the library (``course_rl/``), the whole autograder
 (``autograder/``: engine, all tests including hidden ones, oracle, committed
-data), a ``pyproject.toml`` that installs only the library, and the two
-scripts.  It never holds ``solutions/`` (grading does not need them) nor
+data), a ``pyproject.toml`` that installs only the library, a
+``constraints.txt`` pinning the package versions, and the two scripts.  It never holds ``solutions/`` (grading does not need them) nor
 ``exercises/``, ``tests/``, ``benchmarks/``.
 
 ``setup.sh`` installs course_rl and its dependencies into ``$ROOT/venv`` and
@@ -25,6 +25,44 @@ submission and always leaves a valid results.json: if grading itself fails
 so instead of Gradescope's opaque "autograder failed".  The root is
 ``$COURSE_RL_AUTOGRADER_ROOT`` (default ``/autograder``) so the scripts can be
 run in a temporary folder by the tests.
+
+Pinned versions (``constraints.txt``)
+-------------------------------------
+So that a rebuild next term grades the same, setup.sh installs with
+``pip install -c constraints.txt``: an exact ``name==version`` for every
+distribution the library needs at run time (the ``[project] dependencies`` of
+pyproject.toml and everything they require, recursively, markers evaluated),
+plus pip itself, as installed in the *pinning environment*: the interpreter
+given by ``--pin-from PYTHON`` (default: the one running the command), read
+there with ``importlib.metadata``.
+
+Gradescope's default image is Ubuntu 22.04, whose ``python3`` is CPython 3.10
+(glibc 2.35): ``TARGET_PYTHON``.  A version installed under another Python may
+not exist for 3.10 (numpy >= 2.3 and matplotlib >= 3.11 need Python 3.11), and
+an environment of another Python lacks what only 3.10 needs (pytest's
+``exceptiongroup`` and ``tomli``).  So the bundle is checked at build time,
+not at the first Gradescope build: pip resolves the requirements under the
+pins for CPython 3.10 on manylinux x86_64, binary wheels only, from PyPI
+(``pip --isolated install --dry-run --report``, no download of the wheels
+themselves), which is what setup.sh will do there.
+
+* If a pinned version has no such wheel, the bundle is refused with one line
+  naming every such pin: nothing untested is substituted silently.  The fix
+  is to pin from a Python 3.10 environment with the course installed (the one
+  the test suite runs on under 3.10), ``--pin-from .venv310/bin/python``;
+  the versions are then the ones tested on 3.10.
+* Distributions the resolution adds that the pinning environment lacks (the
+  3.10-only dependencies above, when pinning from 3.11+) are pinned at the
+  version pip chose at bundle time and marked so in the file.
+* ``--no-pin-check`` (offline) writes the pins unchecked and says so in the
+  file's header and the command's output.
+
+The check ignores pip's configuration (``--isolated``: PyPI, as Gradescope
+sees it, not a local index) except a certificate bundle given by
+``$PIP_CERT``, which belongs to the local network, not to the index.  The
+build backend setuptools, fetched by pip in an isolated build environment to
+build the (pure-Python) course_rl wheel, is not pinned: it does not run at
+grading time.
 """
 
 from __future__ import annotations
@@ -32,12 +70,15 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
 import tempfile
 import time
 import zipfile
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
 from pathlib import Path
 
 #: The folder holding course_rl/ and autograder/ (a checkout).
@@ -66,6 +107,23 @@ _ZIP_DATE = (2020, 1, 1, 0, 0, 0)
 #: Leave Gradescope's default 10-minute limit some room to write our own result.
 DEFAULT_TIME_LIMIT = 540.0
 
+CONSTRAINTS_NAME = "constraints.txt"
+#: Gradescope's default base image, Ubuntu 22.04: CPython 3.10 on glibc 2.35, x86_64.
+TARGET_PYTHON = "3.10"
+TARGET_GLIBC = (2, 35)
+TARGET_DESCRIPTION = f"CPython {TARGET_PYTHON} on Linux x86_64 (Gradescope's default image, Ubuntu 22.04)"
+#: Where setup.sh's pip installs from.
+PYPI = "https://pypi.org/simple"
+#: pip options for "what pip on the target would pick": binary wheels for
+#: CPython 3.10 and every manylinux tag glibc 2.35 accepts (pip does not expand
+#: a PEP 600 tag to older glibc versions itself).
+TARGET_PIP_OPTIONS = (
+    "--python-version", TARGET_PYTHON, "--implementation", "cp", "--abi", "cp" + TARGET_PYTHON.replace(".", ""),
+    "--only-binary=:all:",
+    *[option for minor in range(TARGET_GLIBC[1], 16, -1) for option in ("--platform", f"manylinux_2_{minor}_x86_64")],
+    "--platform", "manylinux2014_x86_64", "--platform", "manylinux2010_x86_64", "--platform", "manylinux1_x86_64",
+)
+
 
 class BundleError(Exception):
     """The bundle cannot be built; the message says why in one line."""
@@ -75,7 +133,22 @@ class BundleError(Exception):
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.description = (
+        "Write the autograder zip for Gradescope. Its constraints.txt pins the package versions of the pinning "
+        f"environment (--pin-from), checked to install on {TARGET_DESCRIPTION} from PyPI; versions with no wheel "
+        f"there are refused: pin from a Python {TARGET_PYTHON} environment.")
     parser.add_argument("out", metavar="OUT.zip", help="where to write the autograder zip for Gradescope")
+    parser.add_argument(
+        "--pin-from",
+        metavar="PYTHON",
+        default=None,
+        help="interpreter whose installed versions are pinned (default: this one); e.g. .venv310/bin/python",
+    )
+    parser.add_argument(
+        "--no-pin-check",
+        action="store_true",
+        help=f"do not check the pins against PyPI for Python {TARGET_PYTHON} (offline); the file then says so",
+    )
     parser.add_argument(
         "--seed",
         type=int,
@@ -102,16 +175,220 @@ def run(args: argparse.Namespace) -> int:
     if args.time_limit <= 0:
         return _usage_error("--time-limit must be positive")
     try:
-        names = build_bundle(out, seed=args.seed, time_limit=args.time_limit)
+        requirements = runtime_requirements()
+        pins = read_pins(args.pin_from or sys.executable, requirements)
+        if not args.no_pin_check:
+            pins = check_pins(pins, requirements)
+        names = build_bundle(out, pins, seed=args.seed, time_limit=args.time_limit)
     except BundleError as error:
         return _usage_error(str(error))
     print(f"wrote {out} ({len(names)} files, {out.stat().st_size / 1024:.0f} kB): upload it as the Gradescope autograder")
+    print(pins.summary())
     return 0
 
 
 def _usage_error(message: str) -> int:
     sys.stderr.write(f"course-rl: error: {message}\n")
     return 2
+
+
+# --------------------------------------------------------------------------- pinned versions
+
+
+@dataclass(frozen=True)
+class Pins:
+    """What constraints.txt pins: canonical name -> version.
+
+    ``versions`` were read in the pinning environment (``python_version`` on
+    ``platform``); ``added`` were not installed there and were chosen by pip
+    for the target at bundle time; ``checked`` says whether the resolution for
+    the target was run.
+    """
+
+    versions: dict[str, str]
+    python_version: str
+    platform: str
+    checked: bool = False
+    added: dict[str, str] = field(default_factory=dict)
+
+    def constraints_text(self) -> str:
+        header = [
+            "# Exact versions for setup.sh (pip install -c constraints.txt), written by `course-rl gradescope-bundle`",
+            f"# from the packages installed for Python {self.python_version} ({self.platform}).",
+        ]
+        if self.checked:
+            header.append(f"# Checked at bundle time: all of them install on {TARGET_DESCRIPTION} from PyPI.")
+        else:
+            header.append(f"# NOT checked for {TARGET_DESCRIPTION} (--no-pin-check): setup.sh fails if one has no wheel there.")
+        if self.added:
+            header.append(f"# Lines marked 'resolved at bundle time' were not installed there (only Python {TARGET_PYTHON} needs them).")
+        lines = [f"{name}=={version}" for name, version in sorted(self.versions.items())]
+        lines += [f"{name}=={version}  # resolved at bundle time for Python {TARGET_PYTHON}"
+                  for name, version in sorted(self.added.items())]
+        return "\n".join(header + lines) + "\n"
+
+    def summary(self) -> str:
+        """One line for the instructor: what was pinned, from where, and what is worth knowing."""
+        text = f"{CONSTRAINTS_NAME}: {len(self.versions) + len(self.added)} pinned versions from Python {self.python_version}"
+        if not self.checked:
+            return text + f"; NOT checked for Python {TARGET_PYTHON} (--no-pin-check)"
+        text += f", checked for {TARGET_DESCRIPTION}"
+        if self.added:
+            text += f"; {len(self.added)} resolved at bundle time ({', '.join(sorted(self.added))})"
+        if not self.python_version.startswith(TARGET_PYTHON + "."):
+            text += (f". Note: tested here on Python {self.python_version}, graded on {TARGET_PYTHON}: "
+                     f"pin from a {TARGET_PYTHON} environment (--pin-from) for versions tested on {TARGET_PYTHON}")
+        return text
+
+
+def canonical_name(name: str) -> str:
+    """PEP 503 normalised name (``Farama_Notifications`` -> ``farama-notifications``)."""
+    return re.sub(r"[-_.]+", "-", name).lower()
+
+
+def runtime_requirements(project_root: Path = PROJECT_ROOT) -> list[str]:
+    """The ``[project] dependencies`` of pyproject.toml, e.g. ``["numpy>=1.24", ...]``.
+
+    Read with a pattern rather than a TOML parser: ``tomllib`` is 3.11+ and the
+    file is the project's own (a test checks the result against the installed
+    metadata).
+    """
+    text = (project_root / "pyproject.toml").read_text(encoding="utf-8")
+    match = re.search(r"^dependencies = \[(.*?)^\]", text, re.S | re.M)
+    requirements = re.findall(r'"([^"]+)"', match.group(1)) if match else []
+    if not requirements:
+        raise BundleError("pyproject.toml has no [project] dependencies list; update autograder/gradescope.py")
+    return requirements
+
+
+#: Run in the pinning interpreter (``python -I -c``): the closure of the
+#: requirements with their installed versions, markers evaluated there.
+_READ_PINS = r"""
+import json, platform, sys
+import importlib.metadata as md
+try:
+    from packaging.requirements import Requirement
+except ImportError:
+    print(json.dumps({"error": "the packaging module is not installed (pytest needs it: is the course installed there?)"}))
+    raise SystemExit(0)
+
+def canonical(name):
+    import re
+    return re.sub(r"[-_.]+", "-", name).lower()
+
+pins, problems, todo = {}, [], [Requirement(r) for r in json.loads(sys.argv[1])]
+while todo:
+    requirement = todo.pop()
+    name = canonical(requirement.name)
+    if requirement.marker is not None and not requirement.marker.evaluate({"extra": ""}):
+        continue
+    try:
+        dist = md.distribution(requirement.name)
+    except md.PackageNotFoundError:
+        problems.append(f"{requirement} is not installed")
+        continue
+    if not requirement.specifier.contains(dist.version, prereleases=True):
+        problems.append(f"{name} {dist.version} is installed, {requirement} is required")
+    if name in pins:
+        continue
+    pins[name] = dist.version
+    todo.extend(Requirement(r) for r in (dist.requires or []))
+try:
+    pins.setdefault("pip", md.version("pip"))
+except md.PackageNotFoundError:
+    pass
+print(json.dumps({"pins": pins, "problems": sorted(set(problems)), "python": platform.python_version(),
+                  "platform": f"{sys.platform}, {platform.machine()}"}))
+"""
+
+
+def read_pins(python: str, requirements: list[str]) -> Pins:
+    """The installed versions of ``requirements`` and all they need, in the interpreter ``python``.
+
+    Raises BundleError (one line) if ``python`` cannot run, or a requirement
+    is missing or unsatisfied there: a broken environment is not pinned.
+    """
+    try:
+        completed = subprocess.run([python, "-I", "-c", _READ_PINS, json.dumps(requirements)],
+                                   capture_output=True, text=True, timeout=120)
+    except (OSError, subprocess.SubprocessError) as error:
+        raise BundleError(f"--pin-from {python}: cannot run it ({error})") from None
+    try:
+        data = json.loads(completed.stdout.strip().splitlines()[-1])
+    except (ValueError, IndexError):
+        last = (completed.stderr.strip().splitlines() or ["no output"])[-1]
+        raise BundleError(f"--pin-from {python}: could not read its packages ({last})") from None
+    if "error" in data:
+        raise BundleError(f"--pin-from {python}: {data['error']}")
+    if data["problems"]:
+        raise BundleError(f"--pin-from {python} (Python {data['python']}): " + "; ".join(data["problems"])
+                          + " (install the course there first: pip install -e .)")
+    return Pins(versions=dict(sorted(data["pins"].items())), python_version=data["python"], platform=data["platform"])
+
+
+def _run_pip(command: list[str]) -> subprocess.CompletedProcess:
+    return subprocess.run(command, capture_output=True, text=True, timeout=600)
+
+
+def _target_pip(report: Path, target: Path) -> list[str]:
+    """``pip install --dry-run`` for the target, from PyPI, ignoring local pip configuration but a certificate bundle."""
+    command = [sys.executable, "-m", "pip", "--isolated", "--disable-pip-version-check", "install", "--dry-run",
+               "--ignore-installed", "--quiet", "--index-url", PYPI, "--report", str(report), "--target", str(target),
+               *TARGET_PIP_OPTIONS]
+    if os.environ.get("PIP_CERT"):
+        command += ["--cert", os.environ["PIP_CERT"]]
+    return command
+
+
+def check_pins(pins: Pins, requirements: list[str], *, run_pip=_run_pip) -> Pins:
+    """Resolve ``requirements`` under ``pins`` for the target; return the pins with what pip added.
+
+    ``run_pip(command) -> CompletedProcess`` runs pip (tests pass a fake).
+    Raises BundleError naming every pin with no wheel for the target (each
+    checked alone, in parallel, once the joint resolution has failed), or
+    saying that PyPI could not be reached.
+    """
+    with tempfile.TemporaryDirectory(prefix="course-rl-pins-") as scratch:
+        scratch = Path(scratch)
+        constraints = scratch / CONSTRAINTS_NAME
+        constraints.write_text("".join(f"{n}=={v}\n" for n, v in pins.versions.items()), encoding="utf-8")
+        report = scratch / "report.json"
+        wanted = list(requirements) + (["pip"] if "pip" in pins.versions else [])
+        completed = run_pip(_target_pip(report, scratch / "target") + ["-c", str(constraints), *wanted])
+        if completed.returncode == 0 and report.is_file():
+            installed = {canonical_name(item["metadata"]["name"]): item["metadata"]["version"]
+                         for item in json.loads(report.read_text(encoding="utf-8")).get("install", [])}
+            different = {n: v for n, v in installed.items() if n in pins.versions and pins.versions[n] != v}
+            if different:  # pip honours == constraints; a guard, not an expected path
+                raise BundleError(f"pip chose other versions than the pins for Python {TARGET_PYTHON}: {different}")
+            added = {n: v for n, v in sorted(installed.items()) if n not in pins.versions}
+            return Pins(pins.versions, pins.python_version, pins.platform, checked=True, added=added)
+
+        def alone(item: tuple[str, str]) -> bool:
+            name, version = item
+            folder = scratch / f"alone-{name}"
+            folder.mkdir()
+            return run_pip(_target_pip(folder / "report.json", folder / "target") + ["--no-deps", f"{name}=={version}"]).returncode == 0
+
+        with ThreadPoolExecutor(max_workers=8) as pool:
+            found = dict(zip(pins.versions, pool.map(alone, pins.versions.items())))
+    missing = [f"{name}=={pins.versions[name]}" for name, ok in found.items() if not ok]
+    source = f"Python {pins.python_version}"
+    if missing and len(missing) == len(found):
+        last = _last_error(completed)
+        raise BundleError(f"none of the {len(found)} pins could be found for Python {TARGET_PYTHON} on PyPI: is it "
+                          f"reachable? (pip: {last}); --no-pin-check skips this check")
+    if missing:
+        raise BundleError(f"{len(missing)} versions installed for {source} have no wheel for {TARGET_DESCRIPTION}: "
+                          f"{', '.join(missing)}; pin from a Python {TARGET_PYTHON} environment with the course installed: "
+                          f"--pin-from PATH/TO/python{TARGET_PYTHON}")
+    raise BundleError(f"pip cannot install the pins of {source} together on Python {TARGET_PYTHON}: {_last_error(completed)}")
+
+
+def _last_error(completed: subprocess.CompletedProcess) -> str:
+    lines = [line.strip() for line in (completed.stderr or "").splitlines() if line.strip()]
+    errors = [line for line in lines if line.startswith("ERROR")]
+    return (errors or lines or [f"exit status {completed.returncode}"])[-1][:300]
 
 
 # --------------------------------------------------------------------------- building the zip
@@ -149,12 +426,13 @@ def library_pyproject(project_root: Path = PROJECT_ROOT) -> str:
     return text.replace(find, 'include = ["course_rl*"]')
 
 
-def build_bundle(out: Path, *, seed: int | None = None, time_limit: float = DEFAULT_TIME_LIMIT,
+def build_bundle(out: Path, pins: Pins, *, seed: int | None = None, time_limit: float = DEFAULT_TIME_LIMIT,
                  project_root: Path = PROJECT_ROOT) -> list[str]:
-    """Write the Gradescope autograder zip to ``out``; return the names in it."""
+    """Write the Gradescope autograder zip to ``out``, with ``pins`` as its constraints.txt; return the names in it."""
     files = bundle_files(project_root)
     private = " ".join(PRIVATE_PATHS)
-    setup = (TEMPLATES / "setup.sh").read_text(encoding="utf-8").replace("@PRIVATE_PATHS@", private)
+    setup = ((TEMPLATES / "setup.sh").read_text(encoding="utf-8")
+             .replace("@PRIVATE_PATHS@", private).replace("@TARGET_PYTHON@", TARGET_PYTHON))
     runner = (TEMPLATES / "run_autograder.sh").read_text(encoding="utf-8")
     config = json.dumps({"seed": seed, "time_limit": time_limit}, indent=2) + "\n"
     readme = project_root / "README.md"
@@ -175,6 +453,7 @@ def build_bundle(out: Path, *, seed: int | None = None, time_limit: float = DEFA
         add("setup.sh", setup.encode(), 0o755)
         add("run_autograder", runner.encode(), 0o755)
         add("pyproject.toml", library_pyproject(project_root).encode())
+        add(CONSTRAINTS_NAME, pins.constraints_text().encode())
         add("README.md", readme.read_bytes() if readme.is_file() else b"# course-rl autograder\n")
         add(CONFIG_NAME, config.encode())
         for name, path in files.items():
