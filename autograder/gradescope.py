@@ -366,18 +366,20 @@ def check_pins(pins: Pins, requirements: list[str], *, run_pip=_run_pip) -> Pins
 
         def alone(item: tuple[str, str]) -> bool:
             name, version = item
-            folder = scratch / f"alone-{name}"
+            folder = scratch / f"alone-{name}{'-' + version if version else ''}"
             folder.mkdir()
-            return run_pip(_target_pip(folder / "report.json", folder / "target") + ["--no-deps", f"{name}=={version}"]).returncode == 0
+            requirement = f"{name}=={version}" if version else name
+            return run_pip(_target_pip(folder / "report.json", folder / "target") + ["--no-deps", requirement]).returncode == 0
 
         with ThreadPoolExecutor(max_workers=8) as pool:
             found = dict(zip(pins.versions, pool.map(alone, pins.versions.items())))
+        # Nothing found at all may be the network: does pip find its own latest wheel?
+        reachable = any(found.values()) or alone(("pip", ""))
     missing = [f"{name}=={pins.versions[name]}" for name, ok in found.items() if not ok]
     source = f"Python {pins.python_version}"
-    if missing and len(missing) == len(found):
-        last = _last_error(completed)
-        raise BundleError(f"none of the {len(found)} pins could be found for Python {TARGET_PYTHON} on PyPI: is it "
-                          f"reachable? (pip: {last}); --no-pin-check skips this check")
+    if not reachable:
+        raise BundleError(f"PyPI could not be reached to check the pins for Python {TARGET_PYTHON} "
+                          f"(pip: {_last_error(completed)}); --no-pin-check skips this check")
     if missing:
         raise BundleError(f"{len(missing)} versions installed for {source} have no wheel for {TARGET_DESCRIPTION}: "
                           f"{', '.join(missing)}; pin from a Python {TARGET_PYTHON} environment with the course installed: "

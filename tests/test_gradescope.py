@@ -124,9 +124,12 @@ def test_usage_errors_are_one_line_exit_2(tmp_path, args, message):
 
 @pytest.fixture(scope="module")
 def bundle(tmp_path_factory) -> Path:
+    # --no-pin-check: the run_autograder tests do not install from the pins
+    # (see the module doc); the check itself is tested below.
     out = tmp_path_factory.mktemp("bundle") / "autograder.zip"
-    result = _cli("gradescope-bundle", str(out), "--seed", "4242")
+    result = _cli("gradescope-bundle", str(out), "--seed", "4242", "--no-pin-check")
     assert result.returncode == 0, result.stderr
+    assert "NOT checked for Python 3.10 (--no-pin-check)" in result.stdout
     return out
 
 
@@ -164,8 +167,9 @@ def test_bundle_layout(bundle):
 def test_bundle_is_reproducible(tmp_path):
     # Two builds back to back (not against the fixture: files may change between).
     first, second = tmp_path / "first.zip", tmp_path / "second.zip"
-    gradescope.build_bundle(first, seed=7)
-    gradescope.build_bundle(second, seed=7)
+    pins = gradescope.Pins({"numpy": "2.2.6"}, "3.10.13", "linux, x86_64", checked=True)
+    gradescope.build_bundle(first, pins, seed=7)
+    gradescope.build_bundle(second, pins, seed=7)
     assert first.read_bytes() == second.read_bytes()
 
 
@@ -389,3 +393,195 @@ def test_the_scripts_are_valid_bash(bundle, tmp_path):
             checked = subprocess.run(["bash", "-n", str(path)], capture_output=True, text=True)
             assert checked.returncode == 0, checked.stderr
             assert path.read_text().startswith("#!/usr/bin/env bash\n")
+
+
+# --------------------------------------------------------------------------- setup.sh and the pinned versions
+
+
+def _setup_sh(bundle: Path) -> str:
+    with zipfile.ZipFile(bundle) as zf:
+        return zf.read("setup.sh").decode()
+
+
+def test_setup_sh_installs_without_recommends_and_without_python3_pip(bundle):
+    lines = [line.strip() for line in _setup_sh(bundle).splitlines() if not line.strip().startswith("#")]
+    installs = [line for line in lines if "apt-get install" in line]
+    assert installs, "setup.sh no longer installs Python with apt: update this test"
+    for line in installs:
+        assert "--no-install-recommends" in line.split(), line
+        # The venv's own pip (ensurepip, from python3-venv) is enough; python3-pip pulls build-essential.
+        assert "python3-pip" not in line.split() and "python3-venv" in line.split(), line
+
+
+def test_setup_sh_installs_every_package_under_the_constraints(bundle):
+    setup = _setup_sh(bundle)
+    assert 'CONSTRAINTS="$SOURCE/constraints.txt"' in setup
+    pip_installs = [line for line in setup.splitlines() if "-m pip install" in line and not line.strip().startswith("#")]
+    assert len(pip_installs) == 2, pip_installs  # pip itself, then the library
+    assert all('-c "$CONSTRAINTS"' in line for line in pip_installs), pip_installs
+    assert "@TARGET_PYTHON@" not in setup and f"Python {gradescope.TARGET_PYTHON}" in setup
+    with zipfile.ZipFile(bundle) as zf:
+        assert gradescope.CONSTRAINTS_NAME in zf.namelist()
+
+
+def test_the_bundle_pins_this_environment(bundle):
+    """The fixture's bundle (--no-pin-check) pins what this interpreter has installed."""
+    from importlib import metadata
+
+    with zipfile.ZipFile(bundle) as zf:
+        text = zf.read(gradescope.CONSTRAINTS_NAME).decode()
+    assert "NOT checked" in text.splitlines()[2]
+    pins = dict(line.split("==") for line in text.splitlines() if line and not line.startswith("#"))
+    for name in ("numpy", "gymnasium", "matplotlib", "nbformat", "pytest", "pip"):
+        assert pins[name] == metadata.version(name), name
+
+
+def test_runtime_requirements_are_the_installed_metadata():
+    """The pattern-read pyproject dependencies equal what pip recorded for course-rl (extras aside)."""
+    from importlib import metadata
+
+    recorded = [r for r in metadata.requires("course-rl") if "extra ==" not in r]
+    assert sorted(r.replace(" ", "") for r in gradescope.runtime_requirements()) == sorted(r.replace(" ", "") for r in recorded)
+    assert {r.split(">")[0] for r in gradescope.runtime_requirements()} == {"numpy", "gymnasium", "matplotlib", "nbformat", "pytest"}
+
+
+def test_read_pins_is_the_closure_of_the_runtime_requirements():
+    import platform
+    from importlib import metadata
+
+    from packaging.requirements import Requirement
+
+    pins = gradescope.read_pins(sys.executable, gradescope.runtime_requirements())
+    assert pins.python_version == platform.python_version() and not pins.checked and not pins.added
+    for name, version in pins.versions.items():
+        assert metadata.version(name) == version, name
+        # Closed: every requirement of a pinned distribution that applies here is pinned too.
+        if name == "pip":
+            continue
+        for text in metadata.requires(name) or []:
+            requirement = Requirement(text)
+            if requirement.marker is None or requirement.marker.evaluate({"extra": ""}):
+                assert gradescope.canonical_name(requirement.name) in pins.versions, (name, text)
+    # Installed here for the test suite (extras), never needed at grading time: not pinned.
+    for test_only in ("hypothesis", "nbclient", "ipykernel"):
+        metadata.version(test_only)  # installed, so leaving it out is a decision, not an accident
+        assert test_only not in pins.versions
+
+
+@pytest.mark.parametrize("python, requirements, message", [
+    ("/no/such/python", ["numpy"], "cannot run it"),
+    (sys.executable, ["no-such-distribution-xyz>=1"], "no-such-distribution-xyz>=1 is not installed"),
+    (sys.executable, ["numpy<0.1"], "numpy<0.1 is required"),
+])
+def test_read_pins_refuses_a_broken_environment(python, requirements, message):
+    with pytest.raises(gradescope.BundleError, match=message) as raised:
+        gradescope.read_pins(python, requirements)
+    assert "\n" not in str(raised.value)
+
+
+def test_pin_from_a_missing_interpreter_is_a_one_line_error(tmp_path):
+    result = _cli("gradescope-bundle", str(tmp_path / "out.zip"), "--pin-from", str(tmp_path / "nopython"))
+    assert result.returncode == 2 and len(result.stderr.strip().splitlines()) == 1
+    assert "cannot run it" in result.stderr and not (tmp_path / "out.zip").exists()
+
+
+def test_constraints_text_is_what_pip_reads():
+    from packaging.requirements import Requirement
+
+    pins = gradescope.Pins({"numpy": "2.2.6", "pytest": "9.2.0"}, "3.11.7", "linux, x86_64", checked=True,
+                           added={"tomli": "2.5.0"})
+    text = pins.constraints_text()
+    body = [line.split("  #")[0] for line in text.splitlines() if not line.startswith("#")]
+    assert body == ["numpy==2.2.6", "pytest==9.2.0", "tomli==2.5.0"]
+    assert all(str(Requirement(line).specifier).startswith("==") for line in body)
+    assert "tomli==2.5.0  # resolved at bundle time for Python 3.10" in text
+    assert "Checked at bundle time" in text and "Python 3.11.7" in text
+    summary = pins.summary()
+    assert "3 pinned versions from Python 3.11.7" in summary and "1 resolved at bundle time (tomli)" in summary
+    assert "pin from a 3.10 environment" in summary  # pinned from 3.11: said, since grading runs 3.10
+    unchecked = gradescope.Pins({"numpy": "2.2.6"}, "3.10.13", "linux, x86_64")
+    assert "NOT checked" in unchecked.constraints_text() and "NOT checked" in unchecked.summary()
+    assert "pin from" not in gradescope.Pins({"numpy": "2.2.6"}, "3.10.13", "linux, x86_64", checked=True).summary()
+
+
+class FakePip:
+    """Stands in for pip: records the commands; resolves when no --no-deps pin is in ``unavailable``."""
+
+    def __init__(self, installs: dict[str, str] | None, unavailable: set[str] = frozenset()):
+        self.installs, self.unavailable, self.commands, self.constraints = installs, unavailable, [], []
+
+    def __call__(self, command):
+        self.commands.append(command)
+        if "-c" in command:
+            self.constraints.append(Path(command[command.index("-c") + 1]).read_text())
+        if "--no-deps" in command:
+            ok = command[-1] not in self.unavailable
+        else:
+            ok = self.installs is not None
+            if ok:
+                report = Path(command[command.index("--report") + 1])
+                report.write_text(json.dumps({"install": [{"metadata": {"name": n, "version": v}} for n, v in self.installs.items()]}))
+        return subprocess.CompletedProcess(command, 0 if ok else 1, "", "" if ok else "ERROR: No matching distribution found for x")
+
+
+PINS = gradescope.Pins({"numpy": "2.4.6", "pytest": "9.2.0", "pip": "23.2.1"}, "3.11.7", "linux, x86_64")
+
+
+def test_check_pins_resolves_for_cpython_310_from_pypi_and_pins_what_pip_adds():
+    fake = FakePip({"numpy": "2.4.6", "pytest": "9.2.0", "pip": "23.2.1", "Tomli": "2.5.0", "exceptiongroup": "1.3.2"})
+    checked = gradescope.check_pins(PINS, ["numpy>=1.24", "pytest>=7.4"], run_pip=fake)
+    assert checked.checked and checked.versions == PINS.versions
+    assert checked.added == {"exceptiongroup": "1.3.2", "tomli": "2.5.0"}  # names normalised
+    (command,) = fake.commands
+    assert command[command.index("--python-version") + 1] == "3.10" and "--only-binary=:all:" in command
+    assert command[command.index("--abi") + 1] == "cp310" and "--dry-run" in command and "--isolated" in command
+    assert command[command.index("--index-url") + 1] == "https://pypi.org/simple"
+    platforms = {command[i + 1] for i, word in enumerate(command) if word == "--platform"}
+    assert {"manylinux_2_35_x86_64", "manylinux_2_28_x86_64", "manylinux_2_17_x86_64", "manylinux2014_x86_64"} <= platforms
+    assert not any("2_36" in p for p in platforms)  # Ubuntu 22.04's glibc is 2.35
+    assert command[-3:] == ["numpy>=1.24", "pytest>=7.4", "pip"]
+    assert fake.constraints == ["numpy==2.4.6\npytest==9.2.0\npip==23.2.1\n"]
+
+
+def test_check_pins_names_every_pin_without_a_wheel_for_310():
+    fake = FakePip(None, unavailable={"numpy==2.4.6", "pip==23.2.1"})
+    with pytest.raises(gradescope.BundleError) as raised:
+        gradescope.check_pins(PINS, ["numpy>=1.24", "pytest>=7.4"], run_pip=fake)
+    message = str(raised.value)
+    assert "numpy==2.4.6" in message and "pip==23.2.1" in message and "pytest" not in message
+    assert "Python 3.11.7" in message and "--pin-from" in message and "\n" not in message
+    assert sum("--no-deps" in c for c in fake.commands) == 3  # each pin checked alone once (no reachability probe needed)
+
+
+def test_check_pins_tells_an_unreachable_pypi_from_missing_versions():
+    everything = {"numpy==2.4.6", "pytest==9.2.0", "pip==23.2.1"}
+    # Nothing found, and pip's own latest wheel neither: the network.
+    with pytest.raises(gradescope.BundleError, match="PyPI could not be reached.*--no-pin-check"):
+        gradescope.check_pins(PINS, ["numpy"], run_pip=FakePip(None, unavailable=everything | {"pip"}))
+    # Nothing found, but PyPI answers: every pin is missing, and said so.
+    with pytest.raises(gradescope.BundleError, match="3 versions installed for Python 3.11.7 have no wheel"):
+        gradescope.check_pins(PINS, ["numpy"], run_pip=FakePip(None, unavailable=everything))
+
+
+def test_check_pins_reports_pins_that_exist_alone_but_not_together():
+    with pytest.raises(gradescope.BundleError, match="cannot install the pins of Python 3.11.7 together"):
+        gradescope.check_pins(PINS, ["numpy"], run_pip=FakePip(None))
+
+
+def _pip_resolves(requirement: str, python_version: str) -> bool:
+    command = gradescope._target_pip(Path("unused"), Path("unused"))
+    command = [word if word != gradescope.TARGET_PYTHON else python_version for word in command]
+    command[command.index("--abi") + 1] = "cp" + python_version.replace(".", "")
+    command.remove("--report"), command.remove("unused")
+    return subprocess.run(command + ["--no-deps", requirement], capture_output=True, timeout=300).returncode == 0
+
+
+def test_check_pins_against_pypi():
+    """For real, against PyPI (a few seconds): numpy 2.3.0 exists for 3.11 but not 3.10 (it needs
+    Python >= 3.11), numpy 2.2.6 for both; the check must refuse the first and accept the second."""
+    assert _pip_resolves("numpy==2.3.0", "3.11")  # it exists: what check_pins refuses below is its 3.10 wheel
+    newer = gradescope.Pins({"numpy": "2.3.0"}, "3.11.7", "linux, x86_64")
+    with pytest.raises(gradescope.BundleError, match=r"1 versions installed for Python 3.11.7 have no wheel .*: numpy==2.3.0;"):
+        gradescope.check_pins(newer, ["numpy>=1.24"])
+    fine = gradescope.check_pins(gradescope.Pins({"numpy": "2.2.6"}, "3.10.13", "linux, x86_64"), ["numpy>=1.24"])
+    assert fine.checked and fine.added == {}

@@ -11,6 +11,7 @@
 # for Python @TARGET_PYTHON@, Gradescope's Ubuntu 22.04), so a rebuild next
 # term installs the same versions and grades the same.
 set -euo pipefail
+export PIP_DISABLE_PIP_VERSION_CHECK=1
 
 ROOT="${COURSE_RL_AUTOGRADER_ROOT:-/autograder}"
 SOURCE="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
