@@ -112,6 +112,13 @@ CONSTRAINTS_NAME = "constraints.txt"
 TARGET_PYTHON = "3.10"
 TARGET_GLIBC = (2, 35)
 TARGET_DESCRIPTION = f"CPython {TARGET_PYTHON} on Linux x86_64 (Gradescope's default image, Ubuntu 22.04)"
+#: PEP 508 marker values of the target's python3 (jammy-updates ships 3.10.12).
+TARGET_MARKERS = {
+    "python_version": TARGET_PYTHON, "python_full_version": TARGET_PYTHON + ".12", "implementation_name": "cpython",
+    "implementation_version": TARGET_PYTHON + ".12", "platform_python_implementation": "CPython",
+    "sys_platform": "linux", "platform_system": "Linux", "platform_machine": "x86_64", "os_name": "posix",
+    "platform_release": "", "platform_version": "",
+}
 #: Where setup.sh's pip installs from.
 PYPI = "https://pypi.org/simple"
 #: pip options for "what pip on the target would pick": binary wheels for
@@ -341,7 +348,19 @@ def _target_pip(report: Path, target: Path) -> list[str]:
 
 
 def check_pins(pins: Pins, requirements: list[str], *, run_pip=_run_pip) -> Pins:
-    """Resolve ``requirements`` under ``pins`` for the target; return the pins with what pip added.
+    """Resolve ``requirements`` under ``pins`` for the target; return the pins with what the target adds.
+
+    pip's ``--python-version`` selects wheels and honours Requires-Python, but
+    evaluates environment markers for the interpreter running pip: from 3.11
+    it skips pytest's ``exceptiongroup; python_version < "3.11"``.  So the
+    closure is computed here from the report's ``requires_dist`` under
+    ``TARGET_MARKERS``, and any dependency the target needs that pip left
+    out is added to the requirements and resolved again (at most a few
+    rounds: each adds at least one distribution).
+
+    pip is this interpreter's (>= 22.2).  Run it from a Python 3.10 or with a
+    recent pip: pip 23.0 was seen to check Requires-Python against the
+    interpreter running it rather than ``--python-version``.
 
     ``run_pip(command) -> CompletedProcess`` runs pip (tests pass a fake).
     Raises BundleError naming every pin with no wheel for the target (each
@@ -352,17 +371,29 @@ def check_pins(pins: Pins, requirements: list[str], *, run_pip=_run_pip) -> Pins
         scratch = Path(scratch)
         constraints = scratch / CONSTRAINTS_NAME
         constraints.write_text("".join(f"{n}=={v}\n" for n, v in pins.versions.items()), encoding="utf-8")
-        report = scratch / "report.json"
         wanted = list(requirements) + (["pip"] if "pip" in pins.versions else [])
-        completed = run_pip(_target_pip(report, scratch / "target") + ["-c", str(constraints), *wanted])
-        if completed.returncode == 0 and report.is_file():
-            installed = {canonical_name(item["metadata"]["name"]): item["metadata"]["version"]
-                         for item in json.loads(report.read_text(encoding="utf-8")).get("install", [])}
-            different = {n: v for n, v in installed.items() if n in pins.versions and pins.versions[n] != v}
+        for attempt in range(10):
+            report = scratch / f"report-{attempt}.json"
+            completed = run_pip(_target_pip(report, scratch / "target") + ["-c", str(constraints), *wanted])
+            if "no such option" in (completed.stderr or ""):
+                raise BundleError(f"the pip of {sys.executable} is too old to check the pins (--dry-run --report "
+                                  "need pip >= 22.2): upgrade it, or --no-pin-check")
+            if completed.returncode != 0 or not report.is_file():
+                break
+            items = {canonical_name(item["metadata"]["name"]):
+                     (item["metadata"]["version"], item["metadata"].get("requires_dist") or [])
+                     for item in json.loads(report.read_text(encoding="utf-8")).get("install", [])}
+            closure, lacking = _target_closure(wanted, items)
+            if lacking:
+                wanted += [requirement for requirement in lacking if requirement not in wanted]
+                continue
+            different = {n: items[n][0] for n in closure if n in pins.versions and pins.versions[n] != items[n][0]}
             if different:  # pip honours == constraints; a guard, not an expected path
                 raise BundleError(f"pip chose other versions than the pins for Python {TARGET_PYTHON}: {different}")
-            added = {n: v for n, v in sorted(installed.items()) if n not in pins.versions}
+            added = {n: items[n][0] for n in sorted(closure) if n not in pins.versions}
             return Pins(pins.versions, pins.python_version, pins.platform, checked=True, added=added)
+        else:
+            raise BundleError(f"the dependencies for Python {TARGET_PYTHON} did not close after 10 rounds of pip (still lacking: {lacking})")
 
         def alone(item: tuple[str, str]) -> bool:
             name, version = item
@@ -385,6 +416,39 @@ def check_pins(pins: Pins, requirements: list[str], *, run_pip=_run_pip) -> Pins
                           f"{', '.join(missing)}; pin from a Python {TARGET_PYTHON} environment with the course installed: "
                           f"--pin-from PATH/TO/python{TARGET_PYTHON}")
     raise BundleError(f"pip cannot install the pins of {source} together on Python {TARGET_PYTHON}: {_last_error(completed)}")
+
+
+def _target_closure(wanted: list[str], items: dict[str, tuple[str, list[str]]]) -> tuple[set[str], list[str]]:
+    """The distributions of ``items`` the target needs for ``wanted``, and the requirements it needs that are not there.
+
+    ``items``: name -> (version, requires_dist) from pip's report.  Markers
+    are evaluated under ``TARGET_MARKERS``, with ``extra`` set to each extra a
+    requirement asks for.
+    """
+    from packaging.requirements import Requirement  # a dependency of pytest, so always installed
+
+    closure: set[str] = set()
+    seen: set[tuple[str, str]] = set()
+    lacking: list[str] = []
+    todo = [Requirement(text) for text in wanted]
+    while todo:
+        requirement = todo.pop()
+        name = canonical_name(requirement.name)
+        if name not in items:
+            text = f"{requirement.name}{'[' + ','.join(sorted(requirement.extras)) + ']' if requirement.extras else ''}{requirement.specifier}"
+            if text not in lacking:
+                lacking.append(text)
+            continue
+        closure.add(name)
+        for extra in ("", *sorted(requirement.extras)):
+            if (name, extra) in seen:
+                continue
+            seen.add((name, extra))
+            for text in items[name][1]:
+                dependency = Requirement(text)
+                if dependency.marker is None or dependency.marker.evaluate(dict(TARGET_MARKERS, extra=extra)):
+                    todo.append(dependency)
+    return closure, lacking
 
 
 def _last_error(completed: subprocess.CompletedProcess) -> str:

@@ -374,7 +374,7 @@ def main(argv: list[str] | None = None) -> int:
                     "echo packages installed: $(dpkg -l | grep -c '^ii'); "
                     "for p in build-essential gcc g++ make python3-pip; do "
                     "dpkg -s $p >/dev/null 2>&1 && echo \"$p: installed\" || echo \"$p: not installed\"; done; "
-                    "/autograder/venv/bin/python -m pip list --format=json > /tmp/pip-list.json",
+                    "PIP_DISABLE_PIP_VERSION_CHECK=1 /autograder/venv/bin/python -m pip list --format=json > /tmp/pip-list.json",
                     facts_log, timeout=120)
         log(f"[image] {_indent(facts_log.read_text()).strip()}")
         failures += pin_problems(zipfile.ZipFile(bundle), facts_layer / "tmp" / "pip-list.json")
@@ -418,12 +418,17 @@ def main(argv: list[str] | None = None) -> int:
         failures.append(str(error))
         log(f"FAIL: {error}")
     finally:
+        if args.keep or failures:
+            kept = f"run folder kept: {run_dir}"
+        else:
+            kept = ""
+            started = time.perf_counter()
+            shutil.rmtree(run_dir, ignore_errors=True)
+            timings.append(("cleanup", time.perf_counter() - started))
         total = time.perf_counter() - total_started
         log("\ntimings: " + ", ".join(f"{what} {seconds:.1f} s" for what, seconds in timings) + f"; total {total:.1f} s")
-        if args.keep or failures:
-            log(f"run folder kept: {run_dir}")
-        else:
-            shutil.rmtree(run_dir, ignore_errors=True)
+        if kept:
+            log(kept)
     log(f"RESULT: {'FAILED' if failures else 'OK'} ({len(failures)} problem{'s' if len(failures) != 1 else ''})")
     return 1 if failures else 0
 

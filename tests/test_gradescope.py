@@ -505,42 +505,85 @@ def test_constraints_text_is_what_pip_reads():
 
 
 class FakePip:
-    """Stands in for pip: records the commands; resolves when no --no-deps pin is in ``unavailable``."""
+    """Stands in for pip's ``install --dry-run --report``, as pip 23 behaves when run by Python 3.11.
 
-    def __init__(self, installs: dict[str, str] | None, unavailable: set[str] = frozenset()):
-        self.installs, self.unavailable, self.commands, self.constraints = installs, unavailable, [], []
+    ``catalog``: name -> (version, requires_dist) of what the index offers for
+    the target; a joint resolution follows the requirements with markers
+    evaluated for *3.11* (pip's behaviour: --python-version does not reach
+    markers) and fails if anything is not in the catalog; ``--no-deps``
+    checks fail for the ``unavailable`` pins.  Records the commands and the
+    constraints file given.
+    """
+
+    ENVIRONMENT = {"python_version": "3.11", "python_full_version": "3.11.7", "sys_platform": "linux", "extra": ""}
+
+    def __init__(self, catalog: dict | None, unavailable: set[str] = frozenset()):
+        self.catalog = None if catalog is None else {gradescope.canonical_name(n): (n, *rest) for n, rest in catalog.items()}
+        self.unavailable, self.commands, self.constraints = unavailable, [], []
 
     def __call__(self, command):
+        from packaging.requirements import Requirement
+
         self.commands.append(command)
-        if "-c" in command:
-            self.constraints.append(Path(command[command.index("-c") + 1]).read_text())
         if "--no-deps" in command:
             ok = command[-1] not in self.unavailable
-        else:
-            ok = self.installs is not None
-            if ok:
-                report = Path(command[command.index("--report") + 1])
-                report.write_text(json.dumps({"install": [{"metadata": {"name": n, "version": v}} for n, v in self.installs.items()]}))
-        return subprocess.CompletedProcess(command, 0 if ok else 1, "", "" if ok else "ERROR: No matching distribution found for x")
+            return subprocess.CompletedProcess(command, 0 if ok else 1, "", "" if ok else "ERROR: No matching distribution")
+        self.constraints.append(Path(command[command.index("-c") + 1]).read_text())
+        requirements = command[command.index("-c") + 2:]
+        todo, chosen = [Requirement(r) for r in requirements], {}
+        while todo and self.catalog is not None:
+            requirement = todo.pop()
+            name = gradescope.canonical_name(requirement.name)
+            if name not in self.catalog:
+                return subprocess.CompletedProcess(command, 1, "", f"ERROR: No matching distribution found for {requirement}")
+            if name not in chosen:
+                chosen[name] = self.catalog[name]
+                todo += [d for d in map(Requirement, self.catalog[name][2])
+                         if d.marker is None or d.marker.evaluate(self.ENVIRONMENT)]
+        if self.catalog is None:
+            return subprocess.CompletedProcess(command, 1, "", "ERROR: ResolutionImpossible")
+        report = Path(command[command.index("--report") + 1])
+        report.write_text(json.dumps({"install": [{"metadata": {"name": n, "version": v, "requires_dist": r}}
+                                                  for n, v, r in chosen.values()]}))
+        return subprocess.CompletedProcess(command, 0, "", "")
 
 
 PINS = gradescope.Pins({"numpy": "2.4.6", "pytest": "9.2.0", "pip": "23.2.1"}, "3.11.7", "linux, x86_64")
+PYTEST_REQUIRES = ['exceptiongroup>=1; python_version < "3.11"', 'tomli>=2; python_version < "3.11"',
+                   'colorama>=0.4; sys_platform == "win32"', 'hypothesis>=6.75; extra == "dev"']
+CATALOG = {"numpy": ("2.4.6", []), "pytest": ("9.2.0", PYTEST_REQUIRES), "pip": ("23.2.1", []),
+           "exceptiongroup": ("1.3.2", ['typing-extensions>=4.6.0; python_version < "3.13"']),
+           "typing-extensions": ("4.16.0", []), "Tomli": ("2.5.0", []), "colorama": ("0.4.6", []),
+           "hypothesis": ("6.1.0", [])}
 
 
-def test_check_pins_resolves_for_cpython_310_from_pypi_and_pins_what_pip_adds():
-    fake = FakePip({"numpy": "2.4.6", "pytest": "9.2.0", "pip": "23.2.1", "Tomli": "2.5.0", "exceptiongroup": "1.3.2"})
+def test_check_pins_resolves_for_cpython_310_from_pypi_and_pins_what_310_adds():
+    fake = FakePip(CATALOG)
     checked = gradescope.check_pins(PINS, ["numpy>=1.24", "pytest>=7.4"], run_pip=fake)
     assert checked.checked and checked.versions == PINS.versions
-    assert checked.added == {"exceptiongroup": "1.3.2", "tomli": "2.5.0"}  # names normalised
-    (command,) = fake.commands
-    assert command[command.index("--python-version") + 1] == "3.10" and "--only-binary=:all:" in command
-    assert command[command.index("--abi") + 1] == "cp310" and "--dry-run" in command and "--isolated" in command
-    assert command[command.index("--index-url") + 1] == "https://pypi.org/simple"
-    platforms = {command[i + 1] for i, word in enumerate(command) if word == "--platform"}
-    assert {"manylinux_2_35_x86_64", "manylinux_2_28_x86_64", "manylinux_2_17_x86_64", "manylinux2014_x86_64"} <= platforms
-    assert not any("2_36" in p for p in platforms)  # Ubuntu 22.04's glibc is 2.35
-    assert command[-3:] == ["numpy>=1.24", "pytest>=7.4", "pip"]
-    assert fake.constraints == ["numpy==2.4.6\npytest==9.2.0\npip==23.2.1\n"]
+    # What only 3.10 needs, recursively (typing-extensions for exceptiongroup), names normalised;
+    # not what another platform or an extra needs.
+    assert checked.added == {"exceptiongroup": "1.3.2", "tomli": "2.5.0", "typing-extensions": "4.16.0"}
+    first, second = fake.commands  # the first round (markers as 3.11) lacked them, the second added them
+    assert first[-3:] == ["numpy>=1.24", "pytest>=7.4", "pip"]
+    assert second[-5:] == ["numpy>=1.24", "pytest>=7.4", "pip", "tomli>=2", "exceptiongroup>=1"] or \
+        second[-5:] == ["numpy>=1.24", "pytest>=7.4", "pip", "exceptiongroup>=1", "tomli>=2"]
+    for command in fake.commands:
+        assert command[command.index("--python-version") + 1] == "3.10" and "--only-binary=:all:" in command
+        assert command[command.index("--abi") + 1] == "cp310" and "--dry-run" in command and "--isolated" in command
+        assert command[command.index("--index-url") + 1] == "https://pypi.org/simple"
+        platforms = {command[i + 1] for i, word in enumerate(command) if word == "--platform"}
+        assert {"manylinux_2_35_x86_64", "manylinux_2_28_x86_64", "manylinux_2_17_x86_64", "manylinux2014_x86_64"} <= platforms
+        assert not any("2_36" in p for p in platforms)  # Ubuntu 22.04's glibc is 2.35
+    assert fake.constraints == ["numpy==2.4.6\npytest==9.2.0\npip==23.2.1\n"] * 2
+
+
+def test_check_pins_from_a_310_environment_adds_nothing():
+    pins = gradescope.Pins(dict(PINS.versions, exceptiongroup="1.3.2", tomli="2.5.0", **{"typing-extensions": "4.16.0"}),
+                           "3.10.13", "linux, x86_64")
+    fake = FakePip(CATALOG)
+    checked = gradescope.check_pins(pins, ["numpy>=1.24", "pytest>=7.4"], run_pip=fake)
+    assert checked.checked and checked.added == {} and len(fake.commands) == 2  # pip still left them out once
 
 
 def test_check_pins_names_every_pin_without_a_wheel_for_310():
@@ -563,23 +606,35 @@ def test_check_pins_tells_an_unreachable_pypi_from_missing_versions():
         gradescope.check_pins(PINS, ["numpy"], run_pip=FakePip(None, unavailable=everything))
 
 
+def test_check_pins_says_when_pip_is_too_old():
+    def old_pip(command):
+        return subprocess.CompletedProcess(command, 2, "", "\nUsage: pip install [options]\n\nno such option: --dry-run\n")
+
+    with pytest.raises(gradescope.BundleError, match="too old.*22.2.*--no-pin-check"):
+        gradescope.check_pins(PINS, ["numpy"], run_pip=old_pip)
+
+
 def test_check_pins_reports_pins_that_exist_alone_but_not_together():
     with pytest.raises(gradescope.BundleError, match="cannot install the pins of Python 3.11.7 together"):
         gradescope.check_pins(PINS, ["numpy"], run_pip=FakePip(None))
 
 
-def _pip_resolves(requirement: str, python_version: str) -> bool:
-    command = gradescope._target_pip(Path("unused"), Path("unused"))
-    command = [word if word != gradescope.TARGET_PYTHON else python_version for word in command]
-    command[command.index("--abi") + 1] = "cp" + python_version.replace(".", "")
-    command.remove("--report"), command.remove("unused")
-    return subprocess.run(command + ["--no-deps", requirement], capture_output=True, timeout=300).returncode == 0
+def _pypi_versions(name: str, python_version: str) -> list[str]:
+    """The versions of ``name`` with a binary wheel for CPython ``python_version`` on manylinux x86_64 (``pip index``)."""
+    command = [sys.executable, "-m", "pip", "--isolated", "index", "versions", name, "--index-url", gradescope.PYPI,
+               "--python-version", python_version, "--only-binary=:all:", "--platform", "manylinux_2_17_x86_64"]
+    if os.environ.get("PIP_CERT"):
+        command += ["--cert", os.environ["PIP_CERT"]]
+    listed = subprocess.run(command, capture_output=True, text=True, timeout=300).stdout
+    return [v.strip() for line in listed.splitlines() if line.startswith("Available versions:")
+            for v in line.split(":", 1)[1].split(",")]
 
 
 def test_check_pins_against_pypi():
-    """For real, against PyPI (a few seconds): numpy 2.3.0 exists for 3.11 but not 3.10 (it needs
+    """For real, against PyPI (a few seconds): numpy 2.3.0 has wheels for 3.11 but not 3.10 (it needs
     Python >= 3.11), numpy 2.2.6 for both; the check must refuse the first and accept the second."""
-    assert _pip_resolves("numpy==2.3.0", "3.11")  # it exists: what check_pins refuses below is its 3.10 wheel
+    for_310 = _pypi_versions("numpy", "3.10")
+    assert "2.3.0" in _pypi_versions("numpy", "3.11") and "2.2.6" in for_310 and "2.3.0" not in for_310
     newer = gradescope.Pins({"numpy": "2.3.0"}, "3.11.7", "linux, x86_64")
     with pytest.raises(gradescope.BundleError, match=r"1 versions installed for Python 3.11.7 have no wheel .*: numpy==2.3.0;"):
         gradescope.check_pins(newer, ["numpy>=1.24"])
