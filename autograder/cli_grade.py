@@ -57,8 +57,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", metavar="DIR", help="write <name>.json and <name>.txt per submission")
     parser.add_argument("--json", metavar="FILE", help="write the results.json of the (one) submission")
     parser.add_argument("--csv", metavar="FILE", help="write a gradebook CSV")
-    parser.add_argument("--seed", type=int, default=None, help="grading seed (default $COURSE_RL_GRADING_SEED or fixed)")
-    parser.add_argument("--tests", metavar="DIR", default=None, help="folder of grading tests (default: autograder/tests)")
+    parser.add_argument("--seed", type=int, default=None,
+                        help="grading seed (default $COURSE_RL_GRADING_SEED or fixed)")
+    parser.add_argument("--tests", metavar="DIR", default=None,
+                        help="folder of grading tests (default: autograder/tests)")
     parser.add_argument("--modules", metavar="M,M", default=None, help="grade only these modules")
     parser.add_argument("--time-limit", type=float, default=None, metavar="S", help="default per-test limit (10 s)")
     parser.add_argument("--submission-time-limit", type=float, default=DEFAULT_SUBMISSION_LIMIT, metavar="S",
@@ -86,13 +88,17 @@ class Job:
     source: Path
     name: str
     folder: Path
-    prepared: Path = None
     notes: list = field(default_factory=list)
     missing_reasons: dict = field(default_factory=dict)
-    process: subprocess.Popen | None = None
+    process: subprocess.Popen | None = None  # set when the job starts
     started: float = 0.0
-    results: dict | None = None
-    gradescope: dict | None = None
+    results: dict = field(default_factory=dict)     # filled when the job ends
+    gradescope: dict = field(default_factory=dict)  # filled from the results
+
+    @property
+    def prepared(self) -> Path:
+        """The folder of the submission's modules as the grader reads them."""
+        return self.folder / "modules"
 
 
 def _usage(message: str) -> int:
@@ -101,7 +107,8 @@ def _usage(message: str) -> int:
 
 
 def _names(paths: list[Path]) -> list[str]:
-    names, seen = [], {}
+    names: list[str] = []
+    seen: dict[str, int] = {}
     for path in paths:
         base = path.name if path.is_dir() else path.stem
         base = "".join(c if c.isalnum() or c in "-_." else "_" for c in base) or "submission"
@@ -118,7 +125,8 @@ def run(args: argparse.Namespace) -> int:
         return _usage("--jobs must be at least 1")
     if args.json and len(args.submissions) != 1:
         return _usage("--json takes one submission; use --out DIR for several")
-    if args.submission_time_limit <= 0 or any(v is not None and v <= 0 for v in (args.time_limit, args.import_time_limit)):
+    if args.submission_time_limit <= 0 or any(v is not None and v <= 0
+                                              for v in (args.time_limit, args.import_time_limit)):
         return _usage("time limits must be positive")
     modules = None
     if args.modules:
@@ -171,11 +179,10 @@ def run(args: argparse.Namespace) -> int:
 def _prepare(job: Job) -> None:
     job.folder.mkdir(parents=True)
     os.chmod(job.folder, 0o700)
-    job.prepared = job.folder / "modules"
     try:
         from autograder.submission import prepare_submission
     except ImportError:  # pragma: no cover - the submission module ships with the autograder
-        prepare_submission = None
+        prepare_submission = None  # type: ignore[assignment]  # an optional import's fallback
     if prepare_submission is not None:
         info = prepare_submission(job.source, job.prepared)
         summary = info.summary()
@@ -229,7 +236,8 @@ def _run_jobs(jobs: list[Job], tests_dir: Path, args, modules) -> None:
     except BaseException:  # Ctrl-C, SIGTERM, SIGHUP (see stop_signals_interrupt) or a bug: no orphan grading
         with _signals_ignored():  # a second signal must not cut the clean-up short
             for job in running:
-                _stop(job.process)
+                if job.process is not None:  # every running job has been started
+                    _stop(job.process)
         progress.finish()
         sys.stderr.write(f"course-rl grade: interrupted after {done} of {len(jobs)} submission(s); "
                          "no results written (grading processes stopped)\n")
@@ -252,14 +260,14 @@ def _step(pending, running, done, tests_dir, args, modules, env, limit, progress
     """Start jobs up to --jobs, collect the finished or overdue ones; return the count done."""
     while pending and len(running) < args.jobs:
         job = pending.pop(0)
-        log = open(job.folder / "grader.log", "wb")
-        job.process = subprocess.Popen(_command(job, tests_dir, args, modules), stdin=subprocess.DEVNULL,
-                                       stdout=log, stderr=log, env=env, start_new_session=True)
-        log.close()
+        with open(job.folder / "grader.log", "wb") as log:  # the child keeps its own copy
+            job.process = subprocess.Popen(_command(job, tests_dir, args, modules), stdin=subprocess.DEVNULL,
+                                           stdout=log, stderr=log, env=env, start_new_session=True)
         job.started = time.monotonic()
         running.append(job)
     time.sleep(0.02)
     for job in list(running):
+        assert job.process is not None  # started above
         code = job.process.poll()
         overdue = time.monotonic() - job.started > limit
         if code is None and not overdue:
@@ -269,7 +277,8 @@ def _step(pending, running, done, tests_dir, args, modules, env, limit, progress
         running.remove(job)
         job.results = _collect(job, overdue and code is None)
         done += 1
-        progress.update(done, job.name, len(running))
+        # Counted as it will be a moment later: a pending submission takes the freed slot at once.
+        progress.update(done, job.name, min(len(running) + len(pending), args.jobs))
     return done
 
 
@@ -300,7 +309,9 @@ def _collect(job: Job, timed_out: bool) -> dict:
     if timed_out:
         reason = "not run: grading of this submission did not finish in time and was stopped"
     else:
-        reason = f"not run: the grader stopped unexpectedly (exit status {job.process.returncode}); tell your instructor"
+        status = job.process.returncode if job.process is not None else None
+        reason = (f"not run: the grader stopped unexpectedly (exit status {status}); "
+                  "tell your instructor")
     result = R.failed_grading(tests, reason, time.monotonic() - job.started)
     if isinstance(data, dict):
         result["collection_errors"] = data.get("collection_errors", [])
@@ -326,15 +337,66 @@ def _write_outputs(jobs: list[Job], args) -> None:
             R.write_text_atomic(out / f"{job.name}.txt",
                                 R.feedback_text(job.gradescope, title=f"Feedback for {job.name} ({job.source})"))
     if args.csv:
-        buffer = io.StringIO()
-        writer = csv.writer(buffer)
-        modules = [m for m in MODULES if any(m in R.module_scores(j.results["tests"]) for j in jobs)]
-        writer.writerow(["submission", *modules, "total", "max_score"])
-        for job in jobs:
-            scores = R.module_scores(job.results["tests"])
-            writer.writerow([job.name, *(f"{scores.get(m, (0.0, 0.0))[0]:g}" for m in modules),
-                             f"{job.gradescope['score']:g}", f"{job.gradescope['max_score']:g}"])
-        R.write_text_atomic(Path(args.csv), buffer.getvalue())
+        R.write_text_atomic(Path(args.csv), gradebook_csv(jobs))
+
+
+#: The gradebook's columns before the per-module points.
+GRADEBOOK_ID_COLUMNS = ("student_id", "student_name", "submission", "path", "status")
+
+
+def gradebook_csv(jobs: list[Job]) -> str:
+    """The gradebook: a header row, then one row per submission (UTF-8, comma-separated, RFC 4180 quoting).
+
+    Columns: ``student_id`` (the e-mail addresses, else ids, of the users in
+    Gradescope's ``submission_metadata.json`` when the submission or its
+    folder holds one, several joined by ';'; else the submission's name),
+    ``student_name``, ``submission`` (the name used for --out files: unique,
+    ``alice-2`` for the second ``alice``), ``path`` (the submission as given:
+    which file or folder the row is), ``status`` (graded, import failed, not
+    finished, grader error: the worst that happened), the points per module
+    in the course's order, ``total`` and ``max_score``.  A plain table with
+    one key column, as LMS grade imports take it (Moodle's CSV import and
+    Blackboard's map a chosen column to the user: pick ``student_id``).
+    """
+    buffer = io.StringIO()
+    writer = csv.writer(buffer)
+    modules = [m for m in MODULES if any(m in R.module_scores(j.results["tests"]) for j in jobs)]
+    writer.writerow([*GRADEBOOK_ID_COLUMNS, *modules, "total", "max_score"])
+    for job in jobs:
+        scores = R.module_scores(job.results["tests"])
+        student_id, student_name = _student_identity(job)
+        writer.writerow([student_id, student_name, job.name, str(job.source), _status(job.results),
+                         *(f"{scores.get(m, (0.0, 0.0))[0]:g}" for m in modules),
+                         f"{job.gradescope['score']:g}", f"{job.gradescope['max_score']:g}"])
+    return buffer.getvalue()
+
+
+def _status(results: dict) -> str:
+    kinds = {t.get("kind") for t in results.get("tests", [])}
+    if "grader_error" in kinds or results.get("collection_errors") or results.get("internal_errors"):
+        return "grader error"
+    if kinds & {"not_run", "not_finished"}:
+        return "not finished"
+    if "import" in kinds:
+        return "import failed"
+    return "graded"
+
+
+def _student_identity(job: Job) -> tuple[str, str]:
+    """(id, name) from Gradescope's submission_metadata.json in or beside the submission, else its name."""
+    source = Path(job.source)
+    for candidate in (source / "submission_metadata.json", source.parent / "submission_metadata.json"):
+        try:
+            if not candidate.is_file() or candidate.stat().st_size > 1 << 20:
+                continue
+            users = json.loads(candidate.read_text(encoding="utf-8")).get("users") or []
+        except (OSError, ValueError, AttributeError):
+            continue
+        ids = [str(u.get("email") or u.get("id") or "") for u in users if isinstance(u, dict)]
+        names = [str(u.get("name") or "") for u in users if isinstance(u, dict)]
+        if any(ids):
+            return ";".join(i for i in ids if i), ";".join(n for n in names if n)
+    return job.name, ""
 
 
 def _summary(jobs: list[Job], seconds: float, n_jobs: int, out) -> None:

@@ -13,8 +13,9 @@ zip with, at its root,
 The bundle holds the library (``course_rl/``), the whole autograder
 (``autograder/``: engine, all tests including hidden ones, oracle, committed
 data), a ``pyproject.toml`` that installs only the library, a
-``constraints.txt`` pinning the package versions, and the two scripts.  It never holds ``solutions/`` (grading does not need them) nor
-``exercises/``, ``tests/``, ``benchmarks/``.
+``constraints.txt`` pinning the package versions, and the two scripts.  It
+never holds ``solutions/`` (grading does not need them) nor ``exercises/``,
+``tests/``, ``benchmarks/``.
 
 ``setup.sh`` installs course_rl and its dependencies into ``$ROOT/venv`` and
 makes the grader's private files root-only; ``run_autograder`` calls
@@ -77,9 +78,11 @@ import sys
 import tempfile
 import time
 import zipfile
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 #: The folder holding course_rl/ and autograder/ (a checkout).
 PROJECT_ROOT = Path(__file__).resolve().parent.parent
@@ -189,7 +192,8 @@ def run(args: argparse.Namespace) -> int:
         names = build_bundle(out, pins, seed=args.seed, time_limit=args.time_limit)
     except BundleError as error:
         return _usage_error(str(error))
-    print(f"wrote {out} ({len(names)} files, {out.stat().st_size / 1024:.0f} kB): upload it as the Gradescope autograder")
+    print(f"wrote {out} ({len(names)} files, {out.stat().st_size / 1024:.0f} kB): "
+          "upload it as the Gradescope autograder")
     print(pins.summary())
     return 0
 
@@ -226,9 +230,11 @@ class Pins:
         if self.checked:
             header.append(f"# Checked at bundle time: all of them install on {TARGET_DESCRIPTION} from PyPI.")
         else:
-            header.append(f"# NOT checked for {TARGET_DESCRIPTION} (--no-pin-check): setup.sh fails if one has no wheel there.")
+            header.append(f"# NOT checked for {TARGET_DESCRIPTION} (--no-pin-check): "
+                          "setup.sh fails if one has no wheel there.")
         if self.added:
-            header.append(f"# Lines marked 'resolved at bundle time' were not installed there (only Python {TARGET_PYTHON} needs them).")
+            header.append("# Lines marked 'resolved at bundle time' were not installed there "
+                          f"(only Python {TARGET_PYTHON} needs them).")
         lines = [f"{name}=={version}" for name, version in sorted(self.versions.items())]
         lines += [f"{name}=={version}  # resolved at bundle time for Python {TARGET_PYTHON}"
                   for name, version in sorted(self.added.items())]
@@ -236,7 +242,8 @@ class Pins:
 
     def summary(self) -> str:
         """One line for the instructor: what was pinned, from where, and what is worth knowing."""
-        text = f"{CONSTRAINTS_NAME}: {len(self.versions) + len(self.added)} pinned versions from Python {self.python_version}"
+        count = len(self.versions) + len(self.added)
+        text = f"{CONSTRAINTS_NAME}: {count} pinned versions from Python {self.python_version}"
         if not self.checked:
             return text + f"; NOT checked for Python {TARGET_PYTHON} (--no-pin-check)"
         text += f", checked for {TARGET_DESCRIPTION}"
@@ -276,7 +283,8 @@ import importlib.metadata as md
 try:
     from packaging.requirements import Requirement
 except ImportError:
-    print(json.dumps({"error": "the packaging module is not installed (pytest needs it: is the course installed there?)"}))
+    print(json.dumps({"error": "the packaging module is not installed "
+                               "(pytest needs it: is the course installed there?)"}))
     raise SystemExit(0)
 
 def canonical(name):
@@ -338,7 +346,7 @@ def _run_pip(command: list[str]) -> subprocess.CompletedProcess:
 
 
 def _target_pip(report: Path, target: Path) -> list[str]:
-    """``pip install --dry-run`` for the target, from PyPI, ignoring local pip configuration but a certificate bundle."""
+    """``pip install --dry-run`` for the target, from PyPI; local pip configuration ignored but a certificate bundle."""
     command = [sys.executable, "-m", "pip", "--isolated", "--disable-pip-version-check", "install", "--dry-run",
                "--ignore-installed", "--quiet", "--index-url", PYPI, "--report", str(report), "--target", str(target),
                *TARGET_PIP_OPTIONS]
@@ -347,7 +355,8 @@ def _target_pip(report: Path, target: Path) -> list[str]:
     return command
 
 
-def check_pins(pins: Pins, requirements: list[str], *, run_pip=_run_pip) -> Pins:
+def check_pins(pins: Pins, requirements: list[str], *,
+               run_pip: Callable[[list[str]], subprocess.CompletedProcess] = _run_pip) -> Pins:
     """Resolve ``requirements`` under ``pins`` for the target; return the pins with what the target adds.
 
     pip's ``--python-version`` selects wheels and honours Requires-Python, but
@@ -367,8 +376,8 @@ def check_pins(pins: Pins, requirements: list[str], *, run_pip=_run_pip) -> Pins
     checked alone, in parallel, once the joint resolution has failed), or
     saying that PyPI could not be reached.
     """
-    with tempfile.TemporaryDirectory(prefix="course-rl-pins-") as scratch:
-        scratch = Path(scratch)
+    with tempfile.TemporaryDirectory(prefix="course-rl-pins-") as scratch_name:
+        scratch = Path(scratch_name)
         constraints = scratch / CONSTRAINTS_NAME
         constraints.write_text("".join(f"{n}=={v}\n" for n, v in pins.versions.items()), encoding="utf-8")
         wanted = list(requirements) + (["pip"] if "pip" in pins.versions else [])
@@ -393,14 +402,16 @@ def check_pins(pins: Pins, requirements: list[str], *, run_pip=_run_pip) -> Pins
             added = {n: items[n][0] for n in sorted(closure) if n not in pins.versions}
             return Pins(pins.versions, pins.python_version, pins.platform, checked=True, added=added)
         else:
-            raise BundleError(f"the dependencies for Python {TARGET_PYTHON} did not close after 10 rounds of pip (still lacking: {lacking})")
+            raise BundleError(f"the dependencies for Python {TARGET_PYTHON} did not close after 10 rounds of pip "
+                              f"(still lacking: {lacking})")
 
         def alone(item: tuple[str, str]) -> bool:
             name, version = item
             folder = scratch / f"alone-{name}{'-' + version if version else ''}"
             folder.mkdir()
             requirement = f"{name}=={version}" if version else name
-            return run_pip(_target_pip(folder / "report.json", folder / "target") + ["--no-deps", requirement]).returncode == 0
+            command = _target_pip(folder / "report.json", folder / "target") + ["--no-deps", requirement]
+            return run_pip(command).returncode == 0
 
         with ThreadPoolExecutor(max_workers=8) as pool:
             found = dict(zip(pins.versions, pool.map(alone, pins.versions.items())))
@@ -413,9 +424,11 @@ def check_pins(pins: Pins, requirements: list[str], *, run_pip=_run_pip) -> Pins
                           f"(pip: {_last_error(completed)}); --no-pin-check skips this check")
     if missing:
         raise BundleError(f"{len(missing)} versions installed for {source} have no wheel for {TARGET_DESCRIPTION}: "
-                          f"{', '.join(missing)}; pin from a Python {TARGET_PYTHON} environment with the course installed: "
+                          f"{', '.join(missing)}; pin from a Python {TARGET_PYTHON} environment "
+                          "with the course installed: "
                           f"--pin-from PATH/TO/python{TARGET_PYTHON}")
-    raise BundleError(f"pip cannot install the pins of {source} together on Python {TARGET_PYTHON}: {_last_error(completed)}")
+    raise BundleError(f"pip cannot install the pins of {source} together on Python {TARGET_PYTHON}: "
+                      f"{_last_error(completed)}")
 
 
 def _target_closure(wanted: list[str], items: dict[str, tuple[str, list[str]]]) -> tuple[set[str], list[str]]:
@@ -435,7 +448,8 @@ def _target_closure(wanted: list[str], items: dict[str, tuple[str, list[str]]]) 
         requirement = todo.pop()
         name = canonical_name(requirement.name)
         if name not in items:
-            text = f"{requirement.name}{'[' + ','.join(sorted(requirement.extras)) + ']' if requirement.extras else ''}{requirement.specifier}"
+            extras = f"[{','.join(sorted(requirement.extras))}]" if requirement.extras else ""
+            text = f"{requirement.name}{extras}{requirement.specifier}"
             if text not in lacking:
                 lacking.append(text)
             continue
@@ -488,7 +502,8 @@ def library_pyproject(project_root: Path = PROJECT_ROOT) -> str:
     text = (project_root / "pyproject.toml").read_text(encoding="utf-8")
     find = 'include = ["course_rl*", "exercises*", "solutions*", "autograder*"]'
     if find not in text:
-        raise BundleError("pyproject.toml has an unexpected [tool.setuptools.packages.find]; update autograder/gradescope.py")
+        raise BundleError("pyproject.toml has an unexpected [tool.setuptools.packages.find]; "
+                          "update autograder/gradescope.py")
     return text.replace(find, 'include = ["course_rl*"]')
 
 
@@ -575,7 +590,7 @@ def run_autograder(root: Path, *, python: str = sys.executable) -> int:
     results_path = results_dir / "results.json"
     source = root / "source"
     config_path = source / CONFIG_NAME
-    config = {"seed": None, "time_limit": DEFAULT_TIME_LIMIT}
+    config: dict[str, Any] = {"seed": None, "time_limit": DEFAULT_TIME_LIMIT}
     if config_path.is_file():
         config.update(json.loads(config_path.read_text(encoding="utf-8")))
 
@@ -634,6 +649,7 @@ def run_autograder(root: Path, *, python: str = sys.executable) -> int:
                 "The autograder failed on this submission before it could grade it "
                 f"({problem}); this is not your fault. Your instructor can see the details in the autograder log.",
                 time.monotonic() - started))
+        assert results is not None  # read above, as no problem was found
         return finish(results)
 
 

@@ -43,6 +43,7 @@ import re
 import stat
 import tokenize
 import zipfile
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path, PurePosixPath
 
@@ -119,7 +120,7 @@ class _Candidate:
     name: str  # path inside the submission, '/'-separated, for messages
     suffix: str  # ".py" or ".ipynb"
     depth: int
-    read: object  # () -> bytes, capped; raises _Unreadable
+    read: Callable[[], bytes]  # capped; raises _Unreadable
 
 
 class _Unreadable(Exception):
@@ -400,7 +401,8 @@ def _choose_and_write(candidates: list[_Candidate], others: list[str], info: Sub
             info.warnings.append(f"{chosen.name} was graded as {module}{chosen.suffix}; please use the exact name")
         try:
             data = chosen.read()
-            code = _python_source(data, chosen.name) if chosen.suffix == ".py" else _notebook_code(data, chosen.name, info)
+            code = (_python_source(data, chosen.name) if chosen.suffix == ".py"
+                    else _notebook_code(data, chosen.name, info))
         except _Unreadable as problem:
             info.module_errors[module] = str(problem)
             continue
@@ -408,7 +410,7 @@ def _choose_and_write(candidates: list[_Candidate], others: list[str], info: Sub
         info.modules.append(module)
         info.origins[module] = chosen.name
 
-    for module, message in info.module_errors.items():
+    for message in info.module_errors.values():
         info.errors.append(message)
     if not candidates and not info.module_errors:
         found = ", ".join(others[:10]) + (f" and {len(others) - 10} more" if len(others) > 10 else "")
@@ -504,10 +506,10 @@ def _drop_top_level_effects(code: str) -> str | None:
         else:
             kept_lines |= span
     for statement in dropped:
-        span = range(statement.lineno, (statement.end_lineno or statement.lineno) + 1)
-        if kept_lines.intersection(span):
+        own_lines = range(statement.lineno, (statement.end_lineno or statement.lineno) + 1)
+        if kept_lines.intersection(own_lines):
             continue  # shares a line with a kept statement (a; b): keep it rather than cut code
-        for line in span:
+        for line in own_lines:
             lines[line - 1] = ""
     return "\n".join(lines)
 

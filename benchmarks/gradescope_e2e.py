@@ -93,7 +93,8 @@ def log(message: str = "") -> None:
     print(message, flush=True)
 
 
-def run(command: list[str], *, log_file: Path | None = None, check: bool = True, **kwargs) -> subprocess.CompletedProcess:
+def run(command: list[str], *, log_file: Path | None = None, check: bool = True,
+        **kwargs) -> subprocess.CompletedProcess:
     if log_file is not None:
         with open(log_file, "ab") as handle:
             completed = subprocess.run(command, stdout=handle, stderr=subprocess.STDOUT, **kwargs)
@@ -144,8 +145,10 @@ def base_root(cache: Path, mirror: str, rebuild: bool) -> tuple[Path, str]:
     run(["debootstrap", "--variant=minbase", f"--keyring={keyring}", SUITE, str(partial), mirror], log_file=log_file)
     # Gradescope's image is kept up to date: the security and update pockets too.
     (partial / "etc/apt/sources.list").write_text(
-        "".join(f"deb {mirror} {pocket} main universe\n" for pocket in (SUITE, f"{SUITE}-updates", f"{SUITE}-security")))
-    (partial / ".course-rl-e2e-complete").write_text(f"debootstrap {SUITE} from {mirror}, {time.strftime('%Y-%m-%d')}\n")
+        "".join(f"deb {mirror} {pocket} main universe\n"
+                for pocket in (SUITE, f"{SUITE}-updates", f"{SUITE}-security")))
+    (partial / ".course-rl-e2e-complete").write_text(
+        f"debootstrap {SUITE} from {mirror}, {time.strftime('%Y-%m-%d')}\n")
     partial.rename(root)
     return root, f"debootstrapped from {mirror}"
 
@@ -174,7 +177,8 @@ mount -t sysfs sys {merged}/sys
 cp -L /etc/resolv.conf {merged}/etc/resolv.conf
 mount -t tmpfs tmpfs {merged}/mnt
 cp -L {HOST_CA} {merged}{CHROOT_CA}
-exec chroot {merged} /usr/bin/env -i PATH={CHROOT_PATH} HOME=/root LANG=C.UTF-8 TERM=dumb PIP_CERT={CHROOT_CA} /bin/bash -c "$0"
+exec chroot {merged} /usr/bin/env -i PATH={CHROOT_PATH} HOME=/root LANG=C.UTF-8 TERM=dumb \
+    PIP_CERT={CHROOT_CA} /bin/bash -c "$0"
 """
     started = time.perf_counter()
     with open(log_file, "ab") as handle:
@@ -211,7 +215,8 @@ def pin_problems(bundle: zipfile.ZipFile, pip_list: Path) -> list[str]:
                 for name, version in pins.items() if name in installed and installed[name] != version]
     unpinned = sorted(f"{n}=={v}" for n, v in installed.items() if n not in pins and n != "course-rl")
     not_installed = sorted(n for n in pins if n not in installed)
-    log(f"[pins] {len(pins)} pinned, {sum(1 for n in pins if installed.get(n) == pins[n])} installed at the pinned version; "
+    at_pin = sum(1 for n in pins if installed.get(n) == pins[n])
+    log(f"[pins] {len(pins)} pinned, {at_pin} installed at the pinned version; "
         f"not installed: {not_installed or 'none'}; installed but not pinned: {unpinned or 'none'}")
     if [u for u in unpinned if not u.startswith("setuptools==")]:
         problems.append(f"pins: installed but not pinned: {unpinned}")
@@ -240,9 +245,11 @@ def make_submissions(folder: Path, buggy: str) -> dict[str, Path]:
         raise Failed(f"no buggy variant {buggy} in tests/buggy/make_buggy.py")
     (made["buggy"] / f"{module}.py").write_text(sources[wanted])
     notebook = folder / "notebook"
-    completed = run([sys.executable, "-m", "course_rl.cli", "notebooks", "--solutions", "--out", str(notebook)], cwd=PROJECT)
-    if sorted(p.name for p in notebook.iterdir()) != sorted(f"{m}.ipynb" for m in MODULES):
-        raise Failed(f"course-rl notebooks --solutions wrote {sorted(p.name for p in notebook.iterdir())}: {completed.stdout}")
+    completed = run([sys.executable, "-m", "course_rl.cli", "notebooks", "--solutions", "--out", str(notebook)],
+                    cwd=PROJECT)
+    written = sorted(p.name for p in notebook.iterdir())
+    if written != sorted(f"{m}.ipynb" for m in MODULES):
+        raise Failed(f"course-rl notebooks --solutions wrote {written}: {completed.stdout}")
     made["notebook"] = notebook
     return made
 
@@ -274,21 +281,23 @@ def expectation_problems(name: str, results: dict) -> list[str]:
             problems.append(f"expected 0, got {score:g}/{maximum:g}")
         wrong = [t for t in tests if "not implemented" not in t["output"].lower()]
         if wrong:
-            problems.append(f"{len(wrong)} tests do not say 'not implemented', first: {wrong[0]['name']}: {wrong[0]['output'][:200]!r}")
-    elif name == "buggy":
-        if not score < maximum:
-            problems.append(f"expected below full marks, got {score:g}/{maximum:g}")
+            problems.append(f"{len(wrong)} tests do not say 'not implemented', "
+                            f"first: {wrong[0]['name']}: {wrong[0]['output'][:200]!r}")
+    elif name == "buggy" and not score < maximum:
+        problems.append(f"expected below full marks, got {score:g}/{maximum:g}")
     return problems
 
 
 def compare_with_host(name: str, jammy: dict, host: dict) -> list[str]:
     problems = []
     if jammy["score"] != host["score"] or jammy["max_score"] != host["max_score"]:
-        problems.append(f"score {jammy['score']:g}/{jammy['max_score']:g} on jammy, {host['score']:g}/{host['max_score']:g} on this host")
+        problems.append(f"score {jammy['score']:g}/{jammy['max_score']:g} on jammy, "
+                        f"{host['score']:g}/{host['max_score']:g} on this host")
     host_status = {t["name"]: t["status"] for t in host["tests"]}
     differ = [t["name"] for t in jammy["tests"] if host_status.get(t["name"]) != t["status"]]
     if differ or len(host_status) != len(jammy["tests"]):
-        problems.append(f"{len(differ)} test statuses differ from this host's (of {len(jammy['tests'])} vs {len(host_status)}), "
+        problems.append(f"{len(differ)} test statuses differ from this host's "
+                        f"(of {len(jammy['tests'])} vs {len(host_status)}), "
                         f"first: {differ[:1]}")
     return problems
 
@@ -306,7 +315,8 @@ def main(argv: list[str] | None = None) -> int:
                         help="passed to course-rl gradescope-bundle: the interpreter whose package versions are pinned")
     parser.add_argument("--bundle-option", action="append", default=[], metavar="OPT",
                         help="extra option for course-rl gradescope-bundle (repeatable)")
-    parser.add_argument("--seed", type=int, default=20240917, help="grading seed baked into the bundle and used on the host")
+    parser.add_argument("--seed", type=int, default=20240917,
+                        help="grading seed baked into the bundle and used on the host")
     parser.add_argument("--buggy", default="dp/missing_gamma", help="MODULE/VARIANT of tests/buggy/make_buggy.py")
     parser.add_argument("--keep", action="store_true", help="keep the run's folder (overlays, logs) for inspection")
     args = parser.parse_args(argv)
@@ -344,7 +354,8 @@ def main(argv: list[str] | None = None) -> int:
             raise Failed(f"gradescope-bundle exited {made.returncode}")
         with zipfile.ZipFile(bundle) as zf:
             if "constraints.txt" in zf.namelist():
-                pins = [line for line in zf.read("constraints.txt").decode().splitlines() if line and not line.startswith("#")]
+                lines = zf.read("constraints.txt").decode().splitlines()
+                pins = [line for line in lines if line and not line.startswith("#")]
                 log(f"[bundle] constraints.txt: {len(pins)} pins: {' '.join(pins)}")
             else:
                 log("[bundle] constraints.txt: none in this bundle")
@@ -374,7 +385,8 @@ def main(argv: list[str] | None = None) -> int:
                     "echo packages installed: $(dpkg -l | grep -c '^ii'); "
                     "for p in build-essential gcc g++ make python3-pip; do "
                     "dpkg -s $p >/dev/null 2>&1 && echo \"$p: installed\" || echo \"$p: not installed\"; done; "
-                    "PIP_DISABLE_PIP_VERSION_CHECK=1 /autograder/venv/bin/python -m pip list --format=json > /tmp/pip-list.json",
+                    "PIP_DISABLE_PIP_VERSION_CHECK=1 /autograder/venv/bin/python -m pip list --format=json "
+                    "> /tmp/pip-list.json",
                     facts_log, timeout=120)
         log(f"[image] {_indent(facts_log.read_text()).strip()}")
         failures += pin_problems(zipfile.ZipFile(bundle), facts_layer / "tmp" / "pip-list.json")
@@ -408,7 +420,8 @@ def main(argv: list[str] | None = None) -> int:
             log(f"[{name}] run_autograder exit {status} in {seconds:.1f} s: {_points(results)} "
                 f"({statuses.count('passed')} passed, {statuses.count('failed')} failed) {per_module(results)}")
             if host is not None:
-                log(f"[{name}] this host (Python {sys.version.split()[0]}) in {host_seconds:.1f} s: {host['score']:g}/{host['max_score']:g} {per_module(host)}")
+                log(f"[{name}] this host (Python {sys.version.split()[0]}) in {host_seconds:.1f} s: "
+                    f"{_points(host)} {per_module(host)}")
             head = results.get("output", "").strip().splitlines()
             log(_indent("output: " + " | ".join(head[:4])))
             for problem in problems:
@@ -426,7 +439,8 @@ def main(argv: list[str] | None = None) -> int:
             shutil.rmtree(run_dir, ignore_errors=True)
             timings.append(("cleanup", time.perf_counter() - started))
         total = time.perf_counter() - total_started
-        log("\ntimings: " + ", ".join(f"{what} {seconds:.1f} s" for what, seconds in timings) + f"; total {total:.1f} s")
+        steps = ", ".join(f"{what} {seconds:.1f} s" for what, seconds in timings)
+        log(f"\ntimings: {steps}; total {total:.1f} s")
         if kept:
             log(kept)
     log(f"RESULT: {'FAILED' if failures else 'OK'} ({len(failures)} problem{'s' if len(failures) != 1 else ''})")
@@ -445,7 +459,9 @@ def _grade_on_host(folder: Path, seed: int, out: Path) -> dict | None:
 
 def _points(results: dict) -> str:
     score, maximum = results.get("score"), results.get("max_score")
-    return f"{score:g}/{maximum:g}" if isinstance(score, (int, float)) and isinstance(maximum, (int, float)) else f"{score!r}/{maximum!r}"
+    if isinstance(score, (int, float)) and isinstance(maximum, (int, float)):
+        return f"{score:g}/{maximum:g}"
+    return f"{score!r}/{maximum!r}"
 
 
 def _tail(path: Path, lines: int) -> str:

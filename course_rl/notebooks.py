@@ -35,9 +35,16 @@ import subprocess
 import sys
 import tempfile
 import textwrap
+from collections.abc import Iterable
 from pathlib import Path
+from typing import TYPE_CHECKING, TextIO
 
 from course_rl.impl import MODULES, PROJECT_ROOT
+
+if TYPE_CHECKING:  # imported on use
+    from nbformat import NotebookNode
+
+    from course_rl.build import Segment
 
 #: Metadata key of the generated notebooks.
 META = "course_rl"
@@ -60,7 +67,7 @@ from course_rl.envs import make_mdp, policy_evaluation_example
 def show(*blocks):
     print("\\n".join(textviz.side_by_side(blocks)))
 
-mdp, policy = policy_evaluation_example()   # the lecture's example, gamma = 0.9
+mdp, policy = policy_evaluation_example()   # a reconstruction of the lecture's example, gamma = 0.9
 show(textviz.layout_grid(mdp, "The grid world"), textviz.policy_grid(mdp, policy, "The policy pi"))""",
     "mc": """\
 import gymnasium as gym
@@ -100,8 +107,8 @@ import gymnasium as gym
 import course_rl.envs  # registers the course_rl/ environments
 from course_rl.envs import make_mdp
 
-mdp = make_mdp("Commute-v0")        # the lecture's commute: reward = -minutes
-env = gym.make("course_rl/Commute-v0")
+mdp = make_mdp("LectureCommute-v0")   # the lecture's commute: routes 1/3 to work, 2/4 home; reward = -minutes
+env = gym.make("course_rl/LectureCommute-v0")
 env.reset(seed=0)
 rng = np.random.default_rng([0, 1])""",
 }
@@ -113,7 +120,7 @@ V1 = bellman_expectation_backup(mdp, policy, np.zeros(mdp.n_states))
 show(textviz.value_grid(mdp, V1, "V_1: one sweep from V_0 = 0"))""",
     "policy_evaluation": """\
 V_pi = policy_evaluation(mdp, policy)
-show(textviz.value_grid(mdp, V_pi, "V_pi of the lecture's policy"))""",
+show(textviz.value_grid(mdp, V_pi, "V_pi of the example's policy"))""",
     "q_from_v": """\
 Q0 = q_from_v(mdp, np.zeros(mdp.n_states))   # with V = 0, Q(s, a) = r(s, a)
 print(np.round(Q0, 3))""",
@@ -171,8 +178,9 @@ print(softmax_policy(np.array([[0.0, 1.0, 1000.0], [0.0, 0.0, 0.0]])))   # no ov
     "log_policy_gradient": """\
 print(log_policy_gradient(np.zeros((2, 3)), 0, 2))   # row 0: 1[b = a] - 1/3""",
     "reinforce_gradient": """\
-g = reinforce_gradient(np.zeros((mdp.n_states, mdp.n_actions)), np.array([0, 2]), np.array([0, 1]),
-                       np.array([-20.0, -30.0]), 1.0)
+# The lecture's day 1: route 1 to work (40 minutes), route 2 home (10 minutes).
+g = reinforce_gradient(np.zeros((mdp.n_states, mdp.n_actions)), np.array([0, 1]), np.array([0, 0]),
+                       np.array([-40.0, -10.0]), 1.0)
 print(g)""",
     "reinforce": """\
 theta, returns = reinforce(env, 1.0, 0.001, 300, rng)
@@ -200,7 +208,8 @@ env.reset(seed=1)
 for n in [1, 10, 100]:
     plt.plot(range(1, 6), td0_policy_evaluation(env, policy, 1.0, 0.1, n, rng)[1:6], marker="o", label=f"{n} episodes")
 plt.plot(range(1, 6), true_values[1:6], "k--", label="true")
-plt.xticks(range(1, 6), mdp.state_names[1:6]); plt.legend(); plt.title("Your TD(0) estimates (alpha 0.1)"); plt.show()""",
+plt.xticks(range(1, 6), mdp.state_names[1:6]); plt.legend()
+plt.title("Your TD(0) estimates (alpha 0.1)"); plt.show()""",
     "q_learning": """\
 import matplotlib.pyplot as plt
 window = 10
@@ -212,7 +221,7 @@ plt.legend(); plt.title("Online returns on the cliff (epsilon 0.1, alpha 0.5)");
 import matplotlib.pyplot as plt
 window = 20
 plt.plot(np.convolve(returns, np.ones(window) / window, mode="valid"))
-plt.xlabel("episode"); plt.ylabel("return (moving average)"); plt.title("Your REINFORCE on the commute")
+plt.xlabel("episode"); plt.ylabel("return (moving average)"); plt.title("Your REINFORCE on the lecture's commute")
 plt.show()
 print(np.round(softmax_policy(theta), 2))""",
 }
@@ -274,7 +283,8 @@ def _dependency_order(exercises):
         tree = ast.parse(textwrap.dedent(segment.source))
         called = {node.id for node in ast.walk(tree) if isinstance(node, ast.Name)}
         uses[segment.name] = (called & names) - {segment.name}
-    ordered, placed = [], set()
+    ordered: list[Segment] = []
+    placed: set[str | None] = set()
     pending = list(exercises)
     while pending:
         for segment in pending:
@@ -288,7 +298,7 @@ def _dependency_order(exercises):
     return ordered
 
 
-def build_notebook(module: str, *, solutions: bool = False):
+def build_notebook(module: str, *, solutions: bool = False) -> NotebookNode:
     """The notebook (an ``nbformat`` NotebookNode) of ``module``; stubs unless ``solutions``."""
     import nbformat
     from nbformat import v4
@@ -313,7 +323,8 @@ def build_notebook(module: str, *, solutions: bool = False):
 
     docstring = next((s.docstring for s in segments if s.kind == "docstring"), "") or ""
     title, _, body = docstring.partition("\n")
-    cells.append(markdown(f"# `{module}`: {title.strip() or _TITLES[module]}\n\n{_markdown_of_docstring(body.strip())}"))
+    cells.append(markdown(f"# `{module}`: {title.strip() or _TITLES[module]}\n\n"
+                          f"{_markdown_of_docstring(body.strip())}"))
     cells.append(markdown(
         "## How to work in this notebook\n\n"
         "1. Run the *given* cell (imports and helpers).\n"
@@ -325,7 +336,8 @@ def build_notebook(module: str, *, solutions: bool = False):
         "Keep the first comment line of the given and exercise cells: the check cell finds your code by it."
     ))
 
-    given = [s.source for s in segments if s.kind in ("code", "class") or (s.kind == "function" and not _is_exercise(s))]
+    given = [s.source for s in segments
+             if s.kind in ("code", "class") or (s.kind == "function" and not _is_exercise(s))]
     given_text = "".join(given).strip("\n")
     cells.append(code(f"{_marker(module, 'given code')} (imports and helpers; run it, no need to change it)\n"
                       f"{given_text}\n", ["given"], role="given", module=module))
@@ -371,7 +383,7 @@ def notebook_for_module(module: str, *, solutions: bool = False) -> bytes:
 _MARKER_RE = re.compile(r"^# \[(?P<module>[a-z_]+)\] (?P<what>given code|exercise: (?P<name>\w+))")
 
 
-def collect_module_source(module: str, history) -> str:
+def collect_module_source(module: str, history: Iterable[str]) -> str:
     """``<module>.py`` as executed in the notebook: the last run of each marked cell, in notebook order.
 
     ``history`` is IPython's ``In`` (a list of the executed cells' sources).
@@ -389,12 +401,43 @@ def collect_module_source(module: str, history) -> str:
             order.append(key)
         latest[key] = cell
     if "given code" not in latest:
-        raise ValueError(f"run the given-code cell of this notebook (it starts with '{_marker(module, 'given code')}') first")
+        raise ValueError("run the given-code cell of this notebook "
+                         f"(it starts with '{_marker(module, 'given code')}') first")
     keys = ["given code"] + [k for k in order if k != "given code"]
     return "\n\n".join(latest[k].rstrip() for k in keys) + "\n"
 
 
-def check_notebook_code(module: str, history, *, stream=None) -> bool:
+def _cell_spans(source: str) -> list[tuple[int, int, str]]:
+    """(first line, last line, cell label) of each marked cell in a collected module source."""
+    spans: list[tuple[int, int, str]] = []
+    lines = source.splitlines()
+    for number, line in enumerate(lines, 1):
+        match = _MARKER_RE.match(line)
+        if match:
+            if spans:
+                spans[-1] = (spans[-1][0], number - 1, spans[-1][2])
+            spans.append((number, len(lines), match["what"]))
+    return spans
+
+
+def _in_notebook_words(text: str, module: str, folder: str, source: str) -> str:
+    """The check's report with the temp file named as what it is: cells of this notebook."""
+    spans = _cell_spans(source)
+
+    def cell_line(match: re.Match) -> str:
+        line = int(match.group(2))
+        for first, last, label in spans:
+            if first <= line <= last:
+                return f"the cell '{label}', line {line - first + 1}"
+        return match.group(0)
+
+    text = text.replace(f"{folder}/{module}.py", "this notebook's code")
+    text = re.sub(rf"\b({re.escape(module)}\.py has a syntax error at) line (\d+)",
+                  lambda m: "the code has a syntax error in " + cell_line(m), text)
+    return re.sub(rf"\b({re.escape(module)}\.py),? (?:at )?line (\d+)", cell_line, text)
+
+
+def check_notebook_code(module: str, history: Iterable[str], *, stream: TextIO | None = None) -> bool:
     """Grade the notebook's code for ``module`` with the public tests; print the report; True if all pass.
 
     The code is written to ``<tmp>/<module>.py`` and checked by the autograder
@@ -408,9 +451,9 @@ def check_notebook_code(module: str, history, *, stream=None) -> bool:
             [sys.executable, "-m", "course_rl.cli", "check", module, "--path", folder],
             capture_output=True, text=True, cwd=str(PROJECT_ROOT),
         )
-    stream.write(result.stdout)
-    if result.returncode not in (0, 1) or (result.returncode and not result.stdout.strip()):
-        stream.write(result.stderr)
+        stream.write(_in_notebook_words(result.stdout, module, folder, source))
+        if result.returncode not in (0, 1) or (result.returncode and not result.stdout.strip()):
+            stream.write(_in_notebook_words(result.stderr, module, folder, source))
     if result.returncode == 0:
         stream.write(f"\nAll public tests of {module} pass on the code of this notebook.\n")
     else:
@@ -421,10 +464,12 @@ def check_notebook_code(module: str, history, *, stream=None) -> bool:
 
 # ------------------------------------------------------------------ the command
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--out", metavar="DIR", default="notebooks", help="where to write <module>.ipynb (default: notebooks)")
+    parser.add_argument("--out", metavar="DIR", default="notebooks",
+                        help="where to write <module>.ipynb (default: notebooks)")
     parser.add_argument("--solutions", action="store_true",
                         help="fill in the reference solutions (course authors; needs solutions/)")
-    parser.add_argument("modules", nargs="*", metavar="MODULE", help=f"modules to build (default: all of {', '.join(MODULES)})")
+    parser.add_argument("modules", nargs="*", metavar="MODULE",
+                        help=f"modules to build (default: all of {', '.join(MODULES)})")
     parser.set_defaults(notebooks_parser=parser)
 
 

@@ -85,16 +85,19 @@ def schema_problems(results: object) -> list[str]:
         total = sum(t["score"] for t in results["tests"])
         maximum = sum(t["max_score"] for t in results["tests"])
         if abs(total - results["score"]) > 1e-6 or abs(maximum - results["max_score"]) > 1e-6:
-            problems.append(f"score {results['score']}/{results['max_score']} is not the sum of the tests {total}/{maximum}")
+            problems.append(f"score {results['score']}/{results['max_score']} "
+                            f"is not the sum of the tests {total}/{maximum}")
     return problems
 
 
 def test_the_validator_catches_broken_results():
     good = {"score": 1, "max_score": 2, "execution_time": 0.5, "output": "",
-            "tests": [{"name": "dp: a", "score": 1, "max_score": 2, "status": "failed", "output": "x", "visibility": "visible"}]}
+            "tests": [{"name": "dp: a", "score": 1, "max_score": 2, "status": "failed", "output": "x",
+                       "visibility": "visible"}]}
     assert schema_problems(good) == []
     assert schema_problems([]) == ["results is not a JSON object"]
-    assert any("missing top-level 'score'" in p for p in schema_problems({k: v for k, v in good.items() if k != "score"}))
+    without_score = {k: v for k, v in good.items() if k != "score"}
+    assert any("missing top-level 'score'" in p for p in schema_problems(without_score))
     for key, bad in (("status", "ok"), ("visibility", "secret"), ("score", 3), ("name", 7)):
         broken = json.loads(json.dumps(good))
         broken["tests"][0][key] = bad
@@ -211,7 +214,8 @@ def _student_folder(tmp_path: Path, source: str) -> Path:
 def test_the_bundle_grader_is_the_one_that_runs(bundle, tmp_path):
     root = _root_with(bundle, tmp_path, None)
     env = dict(os.environ, PYTHONPATH=str(root / "source"))
-    where = subprocess.run([sys.executable, "-c", "import autograder, course_rl; print(autograder.__file__); print(course_rl.__file__)"],
+    where = subprocess.run([sys.executable, "-c",
+                            "import autograder, course_rl; print(autograder.__file__); print(course_rl.__file__)"],
                            env=env, cwd=root / "source", capture_output=True, text=True, check=True).stdout.split()
     assert all(Path(p).resolve().is_relative_to((root / "source").resolve()) for p in where), where
 
@@ -371,7 +375,8 @@ def test_a_submission_cannot_forge_the_results(bundle, tmp_path):
         (root / "results").mkdir()
         os.chmod(root / "results", 0o777)
         results_path = root / "results" / "results.json"
-        (submission / "dp.py").write_text((PROJECT / "solutions" / "dp.py").read_text() + "\n" + HOSTILE_DP.format(results=str(results_path)))
+        (submission / "dp.py").write_text((PROJECT / "solutions" / "dp.py").read_text() + "\n"
+                                          + HOSTILE_DP.format(results=str(results_path)))
         shutil.copy(submission / "dp.py", root / "submission" / "dp.py")
         completed, results = _run_autograder(root)
         time.sleep(1.0)  # give a surviving forger time to strike
@@ -416,7 +421,8 @@ def test_setup_sh_installs_without_recommends_and_without_python3_pip(bundle):
 def test_setup_sh_installs_every_package_under_the_constraints(bundle):
     setup = _setup_sh(bundle)
     assert 'CONSTRAINTS="$SOURCE/constraints.txt"' in setup
-    pip_installs = [line for line in setup.splitlines() if "-m pip install" in line and not line.strip().startswith("#")]
+    pip_installs = [line for line in setup.splitlines()
+                    if "-m pip install" in line and not line.strip().startswith("#")]
     assert len(pip_installs) == 2, pip_installs  # pip itself, then the library
     assert all('-c "$CONSTRAINTS"' in line for line in pip_installs), pip_installs
     assert "@TARGET_PYTHON@" not in setup and f"Python {gradescope.TARGET_PYTHON}" in setup
@@ -441,8 +447,9 @@ def test_runtime_requirements_are_the_installed_metadata():
     from importlib import metadata
 
     recorded = [r for r in metadata.requires("course-rl") if "extra ==" not in r]
-    assert sorted(r.replace(" ", "") for r in gradescope.runtime_requirements()) == sorted(r.replace(" ", "") for r in recorded)
-    assert {r.split(">")[0] for r in gradescope.runtime_requirements()} == {"numpy", "gymnasium", "matplotlib", "nbformat", "pytest"}
+    read = gradescope.runtime_requirements()
+    assert sorted(r.replace(" ", "") for r in read) == sorted(r.replace(" ", "") for r in recorded)
+    assert {r.split(">")[0] for r in read} == {"numpy", "gymnasium", "matplotlib", "nbformat", "pytest"}
 
 
 def test_read_pins_is_the_closure_of_the_runtime_requirements():
@@ -518,7 +525,8 @@ class FakePip:
     ENVIRONMENT = {"python_version": "3.11", "python_full_version": "3.11.7", "sys_platform": "linux", "extra": ""}
 
     def __init__(self, catalog: dict | None, unavailable: set[str] = frozenset()):
-        self.catalog = None if catalog is None else {gradescope.canonical_name(n): (n, *rest) for n, rest in catalog.items()}
+        self.catalog = None if catalog is None else {
+            gradescope.canonical_name(n): (n, *rest) for n, rest in catalog.items()}
         self.unavailable, self.commands, self.constraints = unavailable, [], []
 
     def __call__(self, command):
@@ -527,7 +535,8 @@ class FakePip:
         self.commands.append(command)
         if "--no-deps" in command:
             ok = command[-1] not in self.unavailable
-            return subprocess.CompletedProcess(command, 0 if ok else 1, "", "" if ok else "ERROR: No matching distribution")
+            error = "" if ok else "ERROR: No matching distribution"
+            return subprocess.CompletedProcess(command, 0 if ok else 1, "", error)
         self.constraints.append(Path(command[command.index("-c") + 1]).read_text())
         requirements = command[command.index("-c") + 2:]
         todo, chosen = [Requirement(r) for r in requirements], {}
@@ -535,7 +544,8 @@ class FakePip:
             requirement = todo.pop()
             name = gradescope.canonical_name(requirement.name)
             if name not in self.catalog:
-                return subprocess.CompletedProcess(command, 1, "", f"ERROR: No matching distribution found for {requirement}")
+                error = f"ERROR: No matching distribution found for {requirement}"
+                return subprocess.CompletedProcess(command, 1, "", error)
             if name not in chosen:
                 chosen[name] = self.catalog[name]
                 todo += [d for d in map(Requirement, self.catalog[name][2])
@@ -573,14 +583,15 @@ def test_check_pins_resolves_for_cpython_310_from_pypi_and_pins_what_310_adds():
         assert command[command.index("--abi") + 1] == "cp310" and "--dry-run" in command and "--isolated" in command
         assert command[command.index("--index-url") + 1] == "https://pypi.org/simple"
         platforms = {command[i + 1] for i, word in enumerate(command) if word == "--platform"}
-        assert {"manylinux_2_35_x86_64", "manylinux_2_28_x86_64", "manylinux_2_17_x86_64", "manylinux2014_x86_64"} <= platforms
+        assert {"manylinux_2_35_x86_64", "manylinux_2_28_x86_64", "manylinux_2_17_x86_64",
+                "manylinux2014_x86_64"} <= platforms
         assert not any("2_36" in p for p in platforms)  # Ubuntu 22.04's glibc is 2.35
     assert fake.constraints == ["numpy==2.4.6\npytest==9.2.0\npip==23.2.1\n"] * 2
 
 
 def test_check_pins_from_a_310_environment_adds_nothing():
-    pins = gradescope.Pins(dict(PINS.versions, exceptiongroup="1.3.2", tomli="2.5.0", **{"typing-extensions": "4.16.0"}),
-                           "3.10.13", "linux, x86_64")
+    versions = dict(PINS.versions, exceptiongroup="1.3.2", tomli="2.5.0", **{"typing-extensions": "4.16.0"})
+    pins = gradescope.Pins(versions, "3.10.13", "linux, x86_64")
     fake = FakePip(CATALOG)
     checked = gradescope.check_pins(pins, ["numpy>=1.24", "pytest>=7.4"], run_pip=fake)
     assert checked.checked and checked.added == {} and len(fake.commands) == 2  # pip still left them out once
@@ -593,7 +604,8 @@ def test_check_pins_names_every_pin_without_a_wheel_for_310():
     message = str(raised.value)
     assert "numpy==2.4.6" in message and "pip==23.2.1" in message and "pytest" not in message
     assert "Python 3.11.7" in message and "--pin-from" in message and "\n" not in message
-    assert sum("--no-deps" in c for c in fake.commands) == 3  # each pin checked alone once (no reachability probe needed)
+    # Each pin checked alone once (no reachability probe needed: some were found).
+    assert sum("--no-deps" in c for c in fake.commands) == 3
 
 
 def test_check_pins_tells_an_unreachable_pypi_from_missing_versions():
@@ -608,7 +620,8 @@ def test_check_pins_tells_an_unreachable_pypi_from_missing_versions():
 
 def test_check_pins_says_when_pip_is_too_old():
     def old_pip(command):
-        return subprocess.CompletedProcess(command, 2, "", "\nUsage: pip install [options]\n\nno such option: --dry-run\n")
+        usage = "\nUsage: pip install [options]\n\nno such option: --dry-run\n"
+        return subprocess.CompletedProcess(command, 2, "", usage)
 
     with pytest.raises(gradescope.BundleError, match="too old.*22.2.*--no-pin-check"):
         gradescope.check_pins(PINS, ["numpy"], run_pip=old_pip)
@@ -620,7 +633,7 @@ def test_check_pins_reports_pins_that_exist_alone_but_not_together():
 
 
 def _pypi_versions(name: str, python_version: str) -> list[str]:
-    """The versions of ``name`` with a binary wheel for CPython ``python_version`` on manylinux x86_64 (``pip index``)."""
+    """The versions of ``name`` with a wheel for CPython ``python_version`` on manylinux x86_64 (``pip index``)."""
     command = [sys.executable, "-m", "pip", "--isolated", "index", "versions", name, "--index-url", gradescope.PYPI,
                "--python-version", python_version, "--only-binary=:all:", "--platform", "manylinux_2_17_x86_64"]
     if os.environ.get("PIP_CERT"):
@@ -636,7 +649,8 @@ def test_check_pins_against_pypi():
     for_310 = _pypi_versions("numpy", "3.10")
     assert "2.3.0" in _pypi_versions("numpy", "3.11") and "2.2.6" in for_310 and "2.3.0" not in for_310
     newer = gradescope.Pins({"numpy": "2.3.0"}, "3.11.7", "linux, x86_64")
-    with pytest.raises(gradescope.BundleError, match=r"1 versions installed for Python 3.11.7 have no wheel .*: numpy==2.3.0;"):
+    refused = r"1 versions installed for Python 3.11.7 have no wheel .*: numpy==2.3.0;"
+    with pytest.raises(gradescope.BundleError, match=refused):
         gradescope.check_pins(newer, ["numpy>=1.24"])
     fine = gradescope.check_pins(gradescope.Pins({"numpy": "2.2.6"}, "3.10.13", "linux, x86_64"), ["numpy>=1.24"])
     assert fine.checked and fine.added == {}

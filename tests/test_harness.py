@@ -497,7 +497,8 @@ def test_chmod_fallback_closes_only_what_must_be_hidden(tmp_path, monkeypatch):
         assert box.hiding == "chmod" and box.hide_spec is None
         assert "mount namespaces are not available here" in box.describe() and str(tree / "data") in box.describe()
         assert stat.S_IMODE((tree / "data").stat().st_mode) == 0o700
-        assert stat.S_IMODE(tree.stat().st_mode) == 0o755 and stat.S_IMODE((tree / "config.json").stat().st_mode) == 0o644
+        assert stat.S_IMODE(tree.stat().st_mode) == 0o755
+        assert stat.S_IMODE((tree / "config.json").stat().st_mode) == 0o644
     finally:
         box.cleanup()
 
@@ -521,7 +522,8 @@ def test_check_exit_codes_and_report(tmp_path):
     assert "dp: 6/6 points" in good.stdout and "Total: 6/6 points; 5 of 5 tests passed" in good.stdout
     bad = _run("check", "dp", "--path", str(_impl(tmp_path, "stub")), "--tests", str(TOY_TESTS))
     assert bad.returncode == 1
-    assert "FAIL  0/2  dp: values sums the rewards of each state\n        dp.values is not implemented yet" in bad.stdout
+    assert ("FAIL  0/2  dp: values sums the rewards of each state\n"
+            "        dp.values is not implemented yet") in bad.stdout
     unknown = _run("check", "dx")
     assert unknown.returncode == 2 and unknown.stderr.count("\n") == 1 and "unknown module 'dx'" in unknown.stderr
     nowhere = _run("check", "--path", str(tmp_path / "nope"))
@@ -704,3 +706,19 @@ def _check_readable_as_nobody(tmp_path, check_readable):
     assert answers[0] == ""
     assert "cannot read the grading Python's folder" in answers[1] and str(closed / "lib") in answers[1]
     assert "cannot read" in answers[2] and "csv.py" in answers[2]
+
+
+def test_a_print_flood_is_quoted_by_its_last_lines(tmp_path):
+    """100k printed lines, then an exception: the feedback quotes the end, not the middle, and says so."""
+    folder = tmp_path / "sub"
+    folder.mkdir()
+    source = (HERE / "hostile" / "correct" / "dp.py").read_text().replace(
+        "def add(a, b):", "def add(a, b):\n    for i in range(100_000):\n        print('line', i)\n"
+        "    raise ValueError('boom')\n\n\ndef _unused_add(a, b):", 1)
+    (folder / "dp.py").write_text(source)
+    run = _run("check", "--path", str(folder), "--tests", str(TOY_TESTS))
+    feedback = run.stdout[run.stdout.index("dp: add returns the sum"):]
+    feedback = feedback[:feedback.index("PASS")]
+    assert "dp.add raised ValueError: boom" in feedback
+    assert "its output was long; its last" in feedback and "line 99999" in feedback
+    assert "line 50000\n" not in feedback and "line 4118\n" not in feedback

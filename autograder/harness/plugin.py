@@ -204,7 +204,9 @@ def pytest_collection_modifyitems(session, config, items):
             kept.append(item)
     if dropped:
         config.hook.pytest_deselected(items=dropped)
-        items[:] = kept
+    # The course's order (dp, mc, td, q_learning, reinforce), not the test files' alphabetical one.
+    rank = {module: index for index, module in enumerate(MODULES)}
+    items[:] = sorted(kept, key=lambda item: rank.get(module_of(item), len(rank)))
     state = _state(config)
     for item in items:
         module = module_of(item)
@@ -273,7 +275,7 @@ def pytest_runtest_makereport(item, call):
         report = pytest.TestReport(item.nodeid, item.location, dict.fromkeys(item.keywords, 1), "failed", message,
                                    call.when, sections, call.duration, call.start, call.stop,
                                    user_properties=item.user_properties)
-    report.course_rl = {"kind": kind, "message": message}
+    report.course_rl = {"kind": kind, "message": message}  # type: ignore[attr-defined]  # our tag, read in logreport
     return report
 
 

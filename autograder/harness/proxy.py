@@ -34,12 +34,15 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import select
 import signal
 import socket
+import stat
 import subprocess
 import sys
 import time
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -74,10 +77,18 @@ SETUP_LIMIT = 30.0
 CPU_ALLOWANCE = 30.0
 DEFAULT_TEST_LIMIT = 10.0
 DEFAULT_SUBMISSION_LIMIT = 300.0
+#: What the fork server imports when a submission mentions matplotlib (see WorkerPool._extra_preload).
+MATPLOTLIB_PRELOAD = ("matplotlib", "matplotlib.pyplot")
+#: The signal on which a worker dumps its stack (faulthandler) so a time-out can say where the code was.
+STACK_DUMP_SIGNAL = signal.SIGUSR1
+#: Seconds the parent waits for that dump before killing the worker.
+STACK_DUMP_WAIT = 0.5
+#: A frame of faulthandler's dump: '  File "/path/td.py", line 42 in td0_evaluation'.
+_DUMP_FRAME = re.compile(r'^\s*File "([^"\n]+)", line (\d+) in (\S+)', re.MULTILINE)
 #: Characters of a failing call's own output quoted in its feedback.
 QUOTED_OUTPUT_CHARS = 800
 
-_SIGNAL_MEANING = {
+_SIGNAL_MEANING: dict[int, str] = {
     signal.SIGSEGV: "a segmentation fault",
     signal.SIGBUS: "a bus error",
     signal.SIGABRT: "an abort (SIGABRT)",
@@ -115,7 +126,7 @@ def _read_source(path: Path) -> bytes | None:
         return None
     try:
         info = os.fstat(fd)
-        if not (info.st_mode & 0o170000 == 0o100000) or info.st_size > MAX_SOURCE_BYTES:
+        if not stat.S_ISREG(info.st_mode) or info.st_size > MAX_SOURCE_BYTES:
             return None
         with os.fdopen(fd, "rb", closefd=False) as handle:
             return handle.read(MAX_SOURCE_BYTES + 1)
@@ -126,16 +137,17 @@ def _read_source(path: Path) -> bytes | None:
 class _ForkedProcess:
     """What ``Worker`` uses of ``subprocess.Popen`` (pid, returncode, wait) for a worker forked by the zygote."""
 
-    def __init__(self, zygote: "Zygote", pid: int) -> None:
+    def __init__(self, zygote: Zygote, pid: int) -> None:
         self.zygote = zygote
         self.pid = pid
         self.returncode: int | None = None
 
     def wait(self, timeout: float | None = None) -> int:
         if self.returncode is None:
-            code = self.zygote.reap(self.pid, 5.0 if timeout is None else timeout)
+            limit = 5.0 if timeout is None else timeout
+            code = self.zygote.reap(self.pid, limit)
             if code is None:
-                raise subprocess.TimeoutExpired("course-rl worker", timeout)
+                raise subprocess.TimeoutExpired("course-rl worker", limit)
             self.returncode = code
         return self.returncode
 
@@ -151,11 +163,11 @@ class Zygote:
     are started directly again (``WorkerPool.zygote`` returns None).
     """
 
-    def __init__(self, box: sandbox.Sandbox) -> None:
+    def __init__(self, box: sandbox.Sandbox, extra_preload: list[str] | tuple = ()) -> None:
         parent_sock, child_sock = socket.socketpair(socket.AF_UNIX, socket.SOCK_SEQPACKET)
         self.sock = parent_sock
-        log = open(box.root / "zygote.log", "wb")
-        config = {"preload": box.zygote_preload_modules()}
+        log = open(box.root / "zygote.log", "wb")  # noqa: SIM115 - closed in the finally below, once the child holds it
+        config = {"preload": [*box.zygote_preload_modules(), *extra_preload]}
         command = [sys.executable, "-I", str(box.runtime / "worker.py"), "--zygote", str(child_sock.fileno()),
                    json.dumps(config)]
         try:
@@ -218,7 +230,7 @@ class Zygote:
 class Worker:
     """One child process serving one student module."""
 
-    def __init__(self, pool: "WorkerPool", module: str) -> None:
+    def __init__(self, pool: WorkerPool, module: str) -> None:
         self.pool = pool
         self.module = module
         self.functions: set[str] | None = None
@@ -244,12 +256,12 @@ class Worker:
         parent_sock, child_sock = socket.socketpair()
         self.sock = parent_sock
         self.log_path = box.root / f"{self.scratch.name}.log"
-        log = open(self.log_path, "wb")
+        log = open(self.log_path, "wb")  # noqa: SIM115 - closed in the finally below, once the child holds it
         config = {"limits": box.limits(cpu_seconds=self.pool.submission_limit + CPU_ALLOWANCE), "uid": self.uid,
                   "preload": box.preload_modules(), "hide": box.worker_hide_spec(),
                   "readable": sandbox.readable_check() if self.uid is not None else None}
         self.started = time.monotonic()  # the start-up limit covers waiting for the fork server too
-        self.process = None
+        self.process: subprocess.Popen | _ForkedProcess | None = None
         try:
             zygote = self.pool.zygote()
             if zygote is not None:
@@ -276,12 +288,13 @@ class Worker:
 
     def kill(self) -> None:
         """SIGKILL the worker's process group (and uid) before reaping it: nothing survives."""
-        if getattr(self, "process", None) is None:
+        process = getattr(self, "process", None)
+        if process is None:
             return
-        sandbox.kill_group(self.process.pid)
+        sandbox.kill_group(process.pid)
         sandbox.kill_uid(self.uid)
         try:
-            self.process.wait(timeout=5)
+            process.wait(timeout=5)
         except subprocess.TimeoutExpired:  # pragma: no cover - SIGKILL does not wait
             pass
         self.alive = False
@@ -289,6 +302,42 @@ class Worker:
             self.sock.close()
         except OSError:
             pass
+
+    def where_stuck(self) -> str:
+        """Where the student's code is now: '' or ' while running td.py line 42, in td0_evaluation'.
+
+        The worker registered faulthandler on SIGUSR1 (its log is its stderr):
+        the dump is written from the signal handler itself, so it comes even
+        from a pure-Python endless loop.  The innermost frame in one of the
+        submission's files is quoted; the student's code could fake or block
+        it, which only changes this courtesy line, never a score.
+        """
+        process = getattr(self, "process", None)
+        if process is None or process.returncode is not None:
+            return ""
+        try:
+            start = os.path.getsize(self.log_path)
+            os.kill(process.pid, STACK_DUMP_SIGNAL)
+        except OSError:
+            return ""
+        deadline = time.monotonic() + STACK_DUMP_WAIT
+        text = ""
+        while time.monotonic() < deadline:
+            time.sleep(0.02)
+            try:
+                with open(self.log_path, "rb") as handle:
+                    handle.seek(start)
+                    text = handle.read(64 * 1024).decode("utf-8", "replace")
+            except OSError:
+                return ""
+            if "most recent call first" in text and text.rstrip().count("\n") >= 1 and text.endswith("\n"):
+                break
+        prefix = str(self.scratch) + os.sep
+        for match in _DUMP_FRAME.finditer(text):
+            path, line, function = match.groups()
+            if path.startswith(prefix) and os.sep not in path[len(prefix):]:
+                return f" while running {os.path.basename(path)} line {line}, in {function}"
+        return ""
 
     def _log_tail(self) -> str:
         try:
@@ -300,12 +349,13 @@ class Worker:
 
     def _death_message(self) -> str:
         """Why the worker died, after kill() reaped it."""
-        code = self.process.returncode
+        code = self.process.returncode if self.process is not None else None
         tail = self._log_tail()
         if code is None:
             return "the process stopped answering"
         if code < 0:
-            meaning = _SIGNAL_MEANING.get(-code, signal.Signals(-code).name if -code in signal.valid_signals() else f"signal {-code}")
+            meaning = _SIGNAL_MEANING.get(
+                -code, signal.Signals(-code).name if -code in signal.valid_signals() else f"signal {-code}")
             text = f"the process was killed by {meaning}"
         else:
             text = f"the process exited with status {code} (os._exit or a crash)"
@@ -390,6 +440,7 @@ class Worker:
         if self.functions is not None:
             return
         self._wait_ready()
+        assert self.ready_at is not None  # set by _wait_ready
         waiting_since = time.monotonic()
         deadline = self.ready_at + self.pool.import_limit
         label = f"{self.module}.py"
@@ -397,12 +448,13 @@ class Worker:
             try:
                 reply = self._recv(deadline)
             finally:
-                self.pool.charge(time.monotonic() - max(self.ready_at, waiting_since))
+                self.pool.charge(time.monotonic() - max(self.ready_at, waiting_since), to_test=False)
         except TimeoutError:
+            where = self.where_stuck()
             self.kill()
             raise ImportFailed(
                 f"importing {label} did not finish within {self.pool.import_limit:g} s "
-                "(code at the top level of the file runs on import: an endless loop there?)"
+                "(code at the top level of the file runs on import: an endless loop there?)" + where
             ) from None
         except EOFError:
             self.kill()
@@ -428,6 +480,7 @@ class Worker:
     def call(self, name: str, args: tuple, kwargs: dict) -> CallRecord:
         """Run one call; its student seconds (from ``started`` to the answer) are charged to the pool."""
         label = f"{self.module}.{name}"
+        assert self.functions is not None  # WorkerPool.worker loaded the module
         if name not in self.functions:
             raise MissingFunction(f"{self.module}.py has no function {name}")
         encoded_args, encoded_kwargs = encode_arguments(args, kwargs)
@@ -460,8 +513,9 @@ class Worker:
                 finally:
                     self.pool.charge(time.monotonic() - started)
             except TimeoutError:
+                where = self.where_stuck()
                 self.kill()
-                raise StudentTimeout(f"{label} did not finish within {limit_text}; it was stopped") from None
+                raise StudentTimeout(f"{label} did not finish within {limit_text}; it was stopped{where}") from None
             except EOFError:
                 self.kill()
                 raise StudentCrash(f"{label} crashed: {self._death_message()} instead of returning") from None
@@ -482,9 +536,6 @@ class Worker:
             raise protocol.ProtocolError("an answer to another request")
         stdout = reply.get("stdout", "")
         record.stdout = stdout[:protocol.MAX_MESSAGE_BYTES] if isinstance(stdout, str) else ""
-        dropped = reply.get("stdout_dropped")
-        if type(dropped) is int and dropped > 0:
-            record.stdout += f"\n... ({dropped} more characters of output dropped)"
         seconds = reply.get("seconds")
         if type(seconds) is float and 0 <= seconds:
             record.seconds = seconds
@@ -507,7 +558,8 @@ class Worker:
                 continue
             final = protocol.decode_array(encoded)
             if final.shape != original.shape:
-                raise BadOutput(f"{label} changed the shape of an array argument from {original.shape} to {final.shape}")
+                raise BadOutput(f"{label} changed the shape of an array argument "
+                                f"from {original.shape} to {final.shape}")
             if original.flags.writeable:
                 np.copyto(original, final, casting="unsafe")
 
@@ -524,16 +576,27 @@ def _where(frames, label: str) -> str:
     return "".join(lines)
 
 
-def raise_failure(reply: dict, label: str, stdout: str, box) -> None:
+def quote_output(stdout: str) -> str:
+    """The end of a call's output for its feedback: its last whole lines, saying when it was cut."""
+    text = stdout.strip()
+    if not text:
+        return ""
+    if len(text) <= QUOTED_OUTPUT_CHARS:
+        return f"\n  (it printed: {text})"
+    tail = text[-QUOTED_OUTPUT_CHARS:]
+    if "\n" in tail:
+        tail = tail[tail.index("\n") + 1:]
+    lines = tail.count("\n") + 1
+    return f"\n  (its output was long; its last {lines} line(s):)\n{tail}"
+
+
+def raise_failure(reply: dict, label: str, stdout: str, box: sandbox.Sandbox) -> None:
     kind = reply.get("kind")
     message = str(reply.get("message", ""))[:800]
     module = label.split(".")[0]
     quoted = ""
     if stdout.strip():
-        text = stdout.strip()
-        if len(text) > QUOTED_OUTPUT_CHARS:
-            text = "..." + text[-QUOTED_OUTPUT_CHARS:]
-        quoted = f"\n  (it printed: {text})"
+        quoted = quote_output(stdout)
     if kind == "not_implemented":
         where = str(reply.get("where") or label.split(".", 1)[1])
         called = label.split(".", 1)[1]
@@ -593,16 +656,30 @@ class WorkerPool:
         self.crashes = 0
 
     # ------------------------------------------------------------ clocks
+    def _extra_preload(self) -> list[str]:
+        """Heavy packages the submission's files name, imported once by the fork server (grader time).
+
+        matplotlib's first import in a fresh HOME builds its font cache (~1 s,
+        several under load), which would otherwise be charged to the student's
+        import limit in every worker.
+        """
+        if any(b"matplotlib" in data for data in self.sources.values()):
+            return list(MATPLOTLIB_PRELOAD)
+        return []
+
     def start_test(self, limit: float | None = None) -> None:
         """A new test: a fresh per-test budget of student seconds."""
         self.current_test_limit = self.test_limit if limit is None else float(limit)
         self.test_used = 0.0
         self.answers = 0
 
-    def charge(self, seconds: float) -> None:
-        """Count ``seconds`` of student time against the test's and the submission's budgets."""
+    def charge(self, seconds: float, *, to_test: bool = True) -> None:
+        """Count ``seconds`` of student time against the test's (unless ``to_test`` is false) and the
+        submission's budgets.  An import is not the test's: it has its own limit, and would otherwise
+        eat the budget of whichever test happens to use the module first."""
         seconds = max(0.0, float(seconds))
-        self.test_used += seconds
+        if to_test:
+            self.test_used += seconds
         self.submission_used += seconds
 
     def budget(self) -> tuple[float, str]:
@@ -620,7 +697,7 @@ class WorkerPool:
             return None
         if self._zygote is None:
             try:
-                self._zygote = Zygote(self.sandbox)
+                self._zygote = Zygote(self.sandbox, extra_preload=self._extra_preload())
             except OSError:
                 self._zygote_usable = False
                 return None
@@ -631,7 +708,7 @@ class WorkerPool:
         if self._zygote is not None:
             self._zygote.close()
 
-    def prestart(self, modules) -> None:
+    def prestart(self, modules: Iterable[str]) -> None:
         """Record the order in which modules' tests run and start the first module's worker now.
 
         Workers start lazily after that: when a module's worker is first
@@ -722,12 +799,17 @@ class ModuleProxy:
     seconds, env_trace).  Failures raise ``StudentFailure`` subclasses.
     """
 
+    # Set through object.__setattr__ (the proxy refuses assignments); declared for readers and mypy.
+    _pool: WorkerPool
+    _module: str
+    last_call: CallRecord | None
+
     def __init__(self, pool: WorkerPool, module: str) -> None:
         object.__setattr__(self, "_pool", pool)
         object.__setattr__(self, "_module", module)
         object.__setattr__(self, "last_call", None)
 
-    def __getattr__(self, name: str):
+    def __getattr__(self, name: str) -> Callable[..., Any]:
         if name.startswith("__"):
             raise AttributeError(name)
         pool, module = self._pool, self._module
@@ -747,7 +829,8 @@ class ModuleProxy:
     def has_function(self, name: str) -> bool:
         """Whether the student's module defines ``name`` (imports the module if needed)."""
         try:
-            return name in self._pool.worker(self._module).functions
+            functions = self._pool.worker(self._module).functions  # loaded by worker()
+            return functions is not None and name in functions
         except StudentFailure:
             return False
 

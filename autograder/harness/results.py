@@ -27,13 +27,14 @@ import math
 import os
 import tempfile
 from pathlib import Path
+from typing import Any
 
 MODULES = ("dp", "mc", "td", "q_learning", "reinforce")
 STATUSES = ("passed", "failed")
 VISIBILITIES = ("visible", "hidden", "after_due_date", "after_published")
 
 
-def write_json_atomic(path: Path, data) -> None:
+def write_json_atomic(path: Path, data: Any) -> None:
     """Write JSON via a fresh temp file and rename: never a half-written or planted file."""
     write_text_atomic(path, json.dumps(data, indent=1, allow_nan=False, default=_default))
 
@@ -67,8 +68,8 @@ def module_scores(tests: list[dict]) -> dict[str, tuple[float, float]]:
         entry = scores.setdefault(test["module"], [0.0, 0.0])
         entry[0] += test["score"]
         entry[1] += test["max_score"]
-    ordered = {m: tuple(scores[m]) for m in MODULES if m in scores}
-    ordered.update({m: tuple(v) for m, v in scores.items() if m not in ordered})
+    ordered = {m: (scores[m][0], scores[m][1]) for m in MODULES if m in scores}
+    ordered.update({m: (v[0], v[1]) for m, v in scores.items() if m not in ordered})
     return ordered
 
 
@@ -112,7 +113,7 @@ def to_gradescope(internal: dict, notes: list[str] | tuple = ()) -> dict:
     }
 
 
-def validate_gradescope(data) -> list[str]:
+def validate_gradescope(data: Any) -> list[str]:
     """Problems with a results.json (empty when it follows the schema)."""
     problems = []
     if not isinstance(data, dict):
@@ -148,16 +149,32 @@ def validate_gradescope(data) -> list[str]:
     return problems
 
 
+def same_feedback(test: dict, previous: dict | None) -> bool:
+    """Whether ``test`` failed with the very feedback of ``previous``, a test of the same module, about
+    the module's file as a whole (an import failure, a missing file): said once, not once per test.
+    Feedback about one function ("td.td0_update is not implemented yet") is always repeated."""
+    module = str(test.get("name", "")).split(":")[0]
+    output = str(test.get("output") or "")
+    return (previous is not None and previous.get("status") != "passed" and test.get("status") != "passed"
+            and module == str(previous.get("name", "")).split(":")[0]
+            and f"{module}.py" in output and output == previous.get("output"))
+
+
 def feedback_text(gradescope: dict, title: str = "") -> str:
     """A plain-text report for the student (what --out writes next to the JSON)."""
     lines = [title] if title else []
+    if gradescope.get("output"):  # what was graded, and the totals, first
+        lines.extend([gradescope["output"], ""])
+    previous = None
     for test in gradescope["tests"]:
         mark = "PASS" if test["status"] == "passed" else "FAIL"
         lines.append(f"{mark}  {_fmt(test['score'])}/{_fmt(test['max_score'])}  {test['name']}")
         if test["status"] != "passed" and test["output"]:
-            lines.extend("      " + line for line in test["output"].splitlines())
-    lines.append("")
-    lines.append(gradescope["output"])
+            if same_feedback(test, previous):
+                lines.append("      (the same as above)")
+            else:
+                lines.extend("      " + line for line in test["output"].splitlines())
+        previous = test
     return "\n".join(lines) + "\n"
 
 

@@ -32,6 +32,7 @@ and enforces the time limits from outside.
 
 from __future__ import annotations
 
+import faulthandler
 import importlib.util
 import json
 import os
@@ -41,6 +42,8 @@ import socket
 import sys
 import time
 import traceback
+import types
+from typing import Any
 
 #: Output kept per call (characters); the rest is counted and dropped.
 MAX_CAPTURED_CHARS = 64 * 1024
@@ -82,27 +85,46 @@ def _die_with_parent() -> None:
 def _load_protocol():
     here = os.path.dirname(os.path.abspath(__file__))
     spec = importlib.util.spec_from_file_location("_course_rl_protocol", os.path.join(here, "protocol.py"))
+    assert spec is not None and spec.loader is not None  # a .py path always has a source loader
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     return module
 
 
 class CappedWriter:
-    """A text stream keeping the first MAX_CAPTURED_CHARS characters and counting the rest."""
+    """A text stream keeping the start and the end of what was written, MAX_CAPTURED_CHARS in all.
+
+    The first quarter is kept from the start, the rest is a rolling window on
+    the end: the feedback quotes a print flood's LAST lines (where the code
+    was when it failed), and ``getvalue`` marks the cut in the middle.
+    """
+
+    HEAD = MAX_CAPTURED_CHARS // 4
+    TAIL = MAX_CAPTURED_CHARS - HEAD
 
     def __init__(self) -> None:
-        self.parts: list[str] = []
-        self.kept = 0
+        self.head: list[str] = []
+        self.head_kept = 0
+        self.tail: list[str] = []
+        self.tail_kept = 0
         self.dropped = 0
 
     def write(self, text) -> int:
         text = str(text)
-        room = MAX_CAPTURED_CHARS - self.kept
+        written = len(text)
+        room = self.HEAD - self.head_kept
         if room > 0:
-            self.parts.append(text[:room])
-            self.kept += min(room, len(text))
-        self.dropped += max(0, len(text) - max(room, 0))
-        return len(text)
+            self.head.append(text[:room])
+            self.head_kept += min(room, len(text))
+            text = text[room:]
+        if text:
+            self.tail.append(text)
+            self.tail_kept += len(text)
+            if self.tail_kept > 2 * self.TAIL:  # trim now and then, not on every write
+                joined = "".join(self.tail)
+                self.dropped += len(joined) - self.TAIL
+                self.tail, self.tail_kept = [joined[-self.TAIL:]], self.TAIL
+        return written
 
     def flush(self) -> None:
         pass
@@ -111,16 +133,25 @@ class CappedWriter:
         return False
 
     def getvalue(self) -> str:
-        return "".join(self.parts)
+        tail = "".join(self.tail)
+        if len(tail) > self.TAIL:
+            self.dropped += len(tail) - self.TAIL
+            tail = tail[-self.TAIL:]
+            self.tail, self.tail_kept = [tail], len(tail)
+        if not self.dropped:
+            return "".join(self.head) + tail
+        cut = f"\n[... {self.dropped} characters of output cut here ...]\n"
+        return "".join(self.head) + cut + tail
 
 
 class Worker:
     def __init__(self, sock, protocol) -> None:
         self.sock = sock
         self.p = protocol
-        self.module = None
-        self.module_name = None
-        self.path = None
+        self.module: types.ModuleType | None = None
+        self.module_name: str | None = None
+        self.path: str | None = None
+        self._traces: list[list] = []
         # Bind what we need before student code can patch module attributes.
         self._send = protocol.send_message
         self._recv = protocol.recv_message
@@ -187,6 +218,7 @@ class Worker:
         if folder not in sys.path:
             sys.path.append(folder)  # lets td.py import a helper from dp.py of the same submission
         spec = importlib.util.spec_from_file_location(self.module_name, self.path)
+        assert spec is not None and spec.loader is not None  # a .py path always has a source loader
         module = importlib.util.module_from_spec(spec)
         sys.modules[self.module_name] = module
         capture = CappedWriter()
@@ -231,7 +263,7 @@ class Worker:
         start = self._perf()
         try:
             value = target(*args, **kwargs)
-            error_reply = None
+            error_reply: dict[str, Any] | None = None
         except NotImplementedError as error:
             error_reply = {"kind": "not_implemented", "where": self._raised_in(error, name), "message": _short(error)}
         except SystemExit as error:
@@ -261,7 +293,7 @@ class Worker:
 
     # ------------------------------------------------------------ messages
     def _student_frames(self, error) -> list:
-        frames = []
+        frames: list[list] = []
         for frame in traceback.extract_tb(error.__traceback__):
             if self.path and os.path.abspath(frame.filename) == self.path:
                 frames.append([frame.lineno, frame.name, (frame.line or "").strip()[:200]])
@@ -314,7 +346,7 @@ def _recording_wrapper(gym):
     global _WRAPPER_CLASS
     if _WRAPPER_CLASS is None:
 
-        class RecordingEnv(gym.Wrapper):
+        class RecordingEnv(gym.Wrapper):  # type: ignore[name-defined]  # gymnasium is passed in, imported on use
             def __init__(self, env, trace):
                 super().__init__(env)
                 self._course_rl_trace = trace
@@ -472,6 +504,10 @@ def _become_worker(fd: int, config: dict) -> int:
             sys.stderr.write(f"course-rl worker: {problem}\n")
             sys.stderr.flush()
             os._exit(71)
+    # On SIGUSR1 (the parent, at a time-out) dump the stack to the log: the time-out then says where the
+    # student's code was.  Written from the signal handler itself, so it works in a pure-Python loop.
+    assert sys.__stderr__ is not None  # the log the parent opened for this process
+    faulthandler.register(signal.SIGUSR1, file=sys.__stderr__, all_threads=False)
     Worker(sock, protocol).serve()
     return 0
 

@@ -50,7 +50,7 @@ def policy_evaluation_figure(path, mdp, exact, results, labels, curves, exact_la
 
 def value_iteration_figure(path, mdp, snapshots, V_star, pi_star, changes) -> None:
     """V_k for a few k, V* with its greedy policy, and max |V_k+1 - V_k| against k."""
-    grids = [ValuePanel(title, V) for title, V in snapshots]
+    grids: list[ValuePanel | PolicyPanel] = [ValuePanel(title, V) for title, V in snapshots]
     grids += [ValuePanel("V* (your value_iteration)", V_star), PolicyPanel("its greedy policy", pi_star)]
     curve = CurvePanel({"max |V_k+1 - V_k|": changes}, x=np.arange(1, len(changes) + 1), xlabel="iteration k",
                        ylabel="max |V_k+1 - V_k|", title="Value iteration: change per iteration", logy=True)
@@ -61,7 +61,7 @@ def value_iteration_figure(path, mdp, snapshots, V_star, pi_star, changes) -> No
 def policy_iteration_figure(path, mdp, values, policies, start_values) -> None:
     """V of pi_0, ..., the last policy's arrows, and the start value of each pi_i."""
     shown = list(range(len(values))) if len(values) <= 4 else [0, 1, len(values) - 2, len(values) - 1]
-    grids = [ValuePanel(f"V of pi_{i}", values[i]) for i in shown]
+    grids: list[ValuePanel | PolicyPanel] = [ValuePanel(f"V of pi_{i}", values[i]) for i in shown]
     grids.append(PolicyPanel(f"pi_{len(policies) - 1} (stable)", policies[-1]))
     curve = CurvePanel({"sum_s initial(s) V_pi_i(s)": start_values}, x=np.arange(len(start_values)),
                        xlabel="improvement i", ylabel="value of pi_i from the start", marker="o",
@@ -89,26 +89,27 @@ def cliff_figure(path, mdp, returns, paths, window: int, ylim) -> None:
     curve = CurvePanel(returns, smooth=window, band="sem", ylabel=f"return per episode (mean of last {window})",
                        title="Online returns of the epsilon-greedy agents (band: +- 1 s.e. over runs)", ylim=ylim)
     labels = set(dict(mdp.grid.labels or {}).values()) if mdp.grid is not None else set()
-    legend = ", ".join(text for letter, text in (("S", "S start"), ("G", "G goal"), ("C", "C cliff")) if letter in labels)
+    legend = ", ".join(text for letter, text in (("S", "S start"), ("G", "G goal"), ("C", "C cliff"))
+                       if letter in labels)
     write(path, lambda p: plotting.multi_panel(
         mdp, grids, [curve], title=f"Q-learning vs SARSA on {mdp.name}" + (f" ({legend})" if legend else ""),
         path=p))
 
 
-def exploration_figure(path, rewards, chose_best, window: int, runs: int) -> None:
-    """Reward per pull and share of pulls of the best arm, moving average, band over runs."""
-    panels = [CurvePanel(rewards, smooth=window, band="sem", xlabel="pull", ylabel=f"reward (mean of last {window})",
-                         title="Reward per pull"),
-              CurvePanel(chose_best, smooth=window, band="sem", xlabel="pull",
-                         ylabel=f"P(best arm) (mean of last {window})", title="Share of pulls of the best arm")]
+def exploration_figure(path, minutes, chose_best, window: int, runs: int) -> None:
+    """Minutes per drive and share of drives on the faster route, moving average, band over runs."""
+    panels = [CurvePanel(minutes, smooth=window, band="sem", xlabel="drive", ylabel=f"minutes (mean of last {window})",
+                         title="Minutes per drive"),
+              CurvePanel(chose_best, smooth=window, band="sem", xlabel="drive",
+                         ylabel=f"P(route 2) (mean of last {window})", title="Share of drives on route 2 (faster)")]
     write(path, lambda p: plotting.multi_panel(
-        None, (), panels, title=f"Exploration on a 5-armed bandit ({runs} runs; band: +- 1 s.e.)", path=p))
+        None, (), panels, title=f"Exploration on the lecture's two routes ({runs} runs; band: +- 1 s.e.)", path=p))
 
 
 def reinforce_figure(path, mdp, curves, policy, policy_label: str, window: int, runs: int) -> None:
     """Learning curves of the four variants; on a grid world also the final policy of one of them.
 
-    (A model without a grid, like the commute, has state names too long for a
+    (A model without a grid, like the commutes, has state names too long for a
     strip of cells: the text output prints its policy as a table instead.)
     """
     curve = CurvePanel(curves, smooth=window, band="sem", ylabel=f"return (mean of last {window} episodes)",

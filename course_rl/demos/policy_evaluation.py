@@ -1,7 +1,8 @@
-"""``course-rl demo policy-evaluation``: the lecture's example, V_pi computed three ways.
+"""``course-rl demo policy-evaluation``: a reconstruction of the lecture's example, V_pi three ways.
 
-The lecture's policy-evaluation grid world (``course_rl.envs.policy_evaluation_example``,
-gamma 0.9) and the fixed policy pi it evaluates.  Its value
+A reconstruction of the lecture's policy-evaluation example (the lecture's figure is
+not in its text; ``course_rl.envs.policy_evaluation_example``, after Russell & Norvig's
+4x3 world, gamma 0.9) and the fixed policy pi it evaluates.  Its value
 
     V_pi(s) = E_pi[ sum_t gamma^t r_t | s_0 = s ]
 
@@ -47,7 +48,7 @@ from course_rl.demos.common import (DemoError, agent_rng, check_catalog_mdp, che
                                     share_cut_by_time_limit, sweeps_to_converge, time_limit)
 
 OPTIONS = ("impl", "env", "method", "gamma", "episodes", "alpha", "seed", "step", "plot")
-#: gamma None: the model's own (0.9 for the lecture's example).
+#: gamma None: the model's own (0.9 for the reconstruction of the lecture's example).
 DEFAULTS = {"env": "PolicyEvaluation-v0", "method": "all", "gamma": None, "episodes": 1000, "alpha": 0.02, "seed": 0}
 EXAMPLE = "PolicyEvaluation-v0"
 #: Above this share of episodes cut by the time limit, a note says MC's returns are truncated.
@@ -81,8 +82,8 @@ def problem(args, error):
         example, policy = policy_evaluation_example()
         try:
             mdp = example if args.gamma is None else example.with_gamma(args.gamma)
-        except ValueError as why:
-            error(f"--gamma {args.gamma:g} on {name}: {why}")
+        except ValueError as problem:
+            error(f"--gamma {args.gamma:g} on {name}: {problem}")
     else:
         from course_rl.policies import uniform_random
 
@@ -96,7 +97,7 @@ def problem(args, error):
     if needed > MAX_SWEEPS_ESTIMATE:
         error(f"V_pi of {_policy_name(name)} on {name} with gamma {mdp.gamma:g} takes about {needed:,.0f} sweeps "
               "to converge; give a smaller --gamma (e.g. 0.99)")
-    methods = ("dp", "mc", "td") if args.method == "all" else (args.method,)
+    methods: tuple[str, ...] = ("dp", "mc", "td") if args.method == "all" else (args.method,)
     notes = []
     if "mc" in methods and not ends:
         why = (f"under {_policy_name(name)} some episodes on {name} never end"
@@ -172,7 +173,7 @@ def _print_header(session, mdp, policy, implementation, args) -> None:
     else:
         arrow_note = "arrow: the most likely action(s)"
     example = mdp.name == EXAMPLE
-    title = (f"Policy evaluation: the lecture's example, gamma = {mdp.gamma:g}" if example
+    title = (f"Policy evaluation: a reconstruction of the lecture's example, gamma = {mdp.gamma:g}" if example
              else f"Policy evaluation on {mdp.name}, gamma = {mdp.gamma:g}")
     print_header(session, title, implementation, "(choose the code with --impl solutions|exercises|DIR, "
                  "the model with --env)")
@@ -249,7 +250,7 @@ def _sampled(session, mdp, policy, implementation, methods, exact, non_terminal,
     rows = []
     points = checkpoints(args.episodes)
     for index, n in enumerate(points):
-        row = [n]
+        row: list[int | str] = [n]
         for method in methods:
             session.progress(f"policy-evaluation: {method.upper()} with {n} episodes "
                              f"(checkpoint {index + 1}/{len(points)})", phase="sampled")
