@@ -127,9 +127,12 @@ def test_usage_errors_are_one_line_exit_2(tmp_path, args, message):
 
 @pytest.fixture(scope="module")
 def bundle(tmp_path_factory) -> Path:
+    # --no-pin-check: the run_autograder tests do not install from the pins
+    # (see the module doc); the check itself is tested below.
     out = tmp_path_factory.mktemp("bundle") / "autograder.zip"
-    result = _cli("gradescope-bundle", str(out), "--seed", "4242")
+    result = _cli("gradescope-bundle", str(out), "--seed", "4242", "--no-pin-check")
     assert result.returncode == 0, result.stderr
+    assert "NOT checked for Python 3.10 (--no-pin-check)" in result.stdout
     return out
 
 
@@ -167,8 +170,9 @@ def test_bundle_layout(bundle):
 def test_bundle_is_reproducible(tmp_path):
     # Two builds back to back (not against the fixture: files may change between).
     first, second = tmp_path / "first.zip", tmp_path / "second.zip"
-    gradescope.build_bundle(first, seed=7)
-    gradescope.build_bundle(second, seed=7)
+    pins = gradescope.Pins({"numpy": "2.2.6"}, "3.10.13", "linux, x86_64", checked=True)
+    gradescope.build_bundle(first, pins, seed=7)
+    gradescope.build_bundle(second, pins, seed=7)
     assert first.read_bytes() == second.read_bytes()
 
 
@@ -394,3 +398,259 @@ def test_the_scripts_are_valid_bash(bundle, tmp_path):
             checked = subprocess.run(["bash", "-n", str(path)], capture_output=True, text=True)
             assert checked.returncode == 0, checked.stderr
             assert path.read_text().startswith("#!/usr/bin/env bash\n")
+
+
+# --------------------------------------------------------------------------- setup.sh and the pinned versions
+
+
+def _setup_sh(bundle: Path) -> str:
+    with zipfile.ZipFile(bundle) as zf:
+        return zf.read("setup.sh").decode()
+
+
+def test_setup_sh_installs_without_recommends_and_without_python3_pip(bundle):
+    lines = [line.strip() for line in _setup_sh(bundle).splitlines() if not line.strip().startswith("#")]
+    installs = [line for line in lines if "apt-get install" in line]
+    assert installs, "setup.sh no longer installs Python with apt: update this test"
+    for line in installs:
+        assert "--no-install-recommends" in line.split(), line
+        # The venv's own pip (ensurepip, from python3-venv) is enough; python3-pip pulls build-essential.
+        assert "python3-pip" not in line.split() and "python3-venv" in line.split(), line
+
+
+def test_setup_sh_installs_every_package_under_the_constraints(bundle):
+    setup = _setup_sh(bundle)
+    assert 'CONSTRAINTS="$SOURCE/constraints.txt"' in setup
+    pip_installs = [line for line in setup.splitlines()
+                    if "-m pip install" in line and not line.strip().startswith("#")]
+    assert len(pip_installs) == 2, pip_installs  # pip itself, then the library
+    assert all('-c "$CONSTRAINTS"' in line for line in pip_installs), pip_installs
+    assert "@TARGET_PYTHON@" not in setup and f"Python {gradescope.TARGET_PYTHON}" in setup
+    with zipfile.ZipFile(bundle) as zf:
+        assert gradescope.CONSTRAINTS_NAME in zf.namelist()
+
+
+def test_the_bundle_pins_this_environment(bundle):
+    """The fixture's bundle (--no-pin-check) pins what this interpreter has installed."""
+    from importlib import metadata
+
+    with zipfile.ZipFile(bundle) as zf:
+        text = zf.read(gradescope.CONSTRAINTS_NAME).decode()
+    assert "NOT checked" in text.splitlines()[2]
+    pins = dict(line.split("==") for line in text.splitlines() if line and not line.startswith("#"))
+    for name in ("numpy", "gymnasium", "matplotlib", "nbformat", "pytest", "pip"):
+        assert pins[name] == metadata.version(name), name
+
+
+def test_runtime_requirements_are_the_installed_metadata():
+    """The pattern-read pyproject dependencies equal what pip recorded for course-rl (extras aside)."""
+    from importlib import metadata
+
+    recorded = [r for r in metadata.requires("course-rl") if "extra ==" not in r]
+    read = gradescope.runtime_requirements()
+    assert sorted(r.replace(" ", "") for r in read) == sorted(r.replace(" ", "") for r in recorded)
+    assert {r.split(">")[0] for r in read} == {"numpy", "gymnasium", "matplotlib", "nbformat", "pytest"}
+
+
+def test_read_pins_is_the_closure_of_the_runtime_requirements():
+    import platform
+    from importlib import metadata
+
+    from packaging.requirements import Requirement
+
+    pins = gradescope.read_pins(sys.executable, gradescope.runtime_requirements())
+    assert pins.python_version == platform.python_version() and not pins.checked and not pins.added
+    for name, version in pins.versions.items():
+        assert metadata.version(name) == version, name
+        # Closed: every requirement of a pinned distribution that applies here is pinned too.
+        if name == "pip":
+            continue
+        for text in metadata.requires(name) or []:
+            requirement = Requirement(text)
+            if requirement.marker is None or requirement.marker.evaluate({"extra": ""}):
+                assert gradescope.canonical_name(requirement.name) in pins.versions, (name, text)
+    # Installed here for the test suite (extras), never needed at grading time: not pinned.
+    for test_only in ("hypothesis", "nbclient", "ipykernel"):
+        metadata.version(test_only)  # installed, so leaving it out is a decision, not an accident
+        assert test_only not in pins.versions
+
+
+@pytest.mark.parametrize("python, requirements, message", [
+    ("/no/such/python", ["numpy"], "cannot run it"),
+    (sys.executable, ["no-such-distribution-xyz>=1"], "no-such-distribution-xyz>=1 is not installed"),
+    (sys.executable, ["numpy<0.1"], "numpy<0.1 is required"),
+])
+def test_read_pins_refuses_a_broken_environment(python, requirements, message):
+    with pytest.raises(gradescope.BundleError, match=message) as raised:
+        gradescope.read_pins(python, requirements)
+    assert "\n" not in str(raised.value)
+
+
+def test_pin_from_a_missing_interpreter_is_a_one_line_error(tmp_path):
+    result = _cli("gradescope-bundle", str(tmp_path / "out.zip"), "--pin-from", str(tmp_path / "nopython"))
+    assert result.returncode == 2 and len(result.stderr.strip().splitlines()) == 1
+    assert "cannot run it" in result.stderr and not (tmp_path / "out.zip").exists()
+
+
+def test_constraints_text_is_what_pip_reads():
+    from packaging.requirements import Requirement
+
+    pins = gradescope.Pins({"numpy": "2.2.6", "pytest": "9.2.0"}, "3.11.7", "linux, x86_64", checked=True,
+                           added={"tomli": "2.5.0"})
+    text = pins.constraints_text()
+    body = [line.split("  #")[0] for line in text.splitlines() if not line.startswith("#")]
+    assert body == ["numpy==2.2.6", "pytest==9.2.0", "tomli==2.5.0"]
+    assert all(str(Requirement(line).specifier).startswith("==") for line in body)
+    assert "tomli==2.5.0  # resolved at bundle time for Python 3.10" in text
+    assert "Checked at bundle time" in text and "Python 3.11.7" in text
+    summary = pins.summary()
+    assert "3 pinned versions from Python 3.11.7" in summary and "1 resolved at bundle time (tomli)" in summary
+    assert "pin from a 3.10 environment" in summary  # pinned from 3.11: said, since grading runs 3.10
+    unchecked = gradescope.Pins({"numpy": "2.2.6"}, "3.10.13", "linux, x86_64")
+    assert "NOT checked" in unchecked.constraints_text() and "NOT checked" in unchecked.summary()
+    assert "pin from" not in gradescope.Pins({"numpy": "2.2.6"}, "3.10.13", "linux, x86_64", checked=True).summary()
+
+
+class FakePip:
+    """Stands in for pip's ``install --dry-run --report``, as pip 23 behaves when run by Python 3.11.
+
+    ``catalog``: name -> (version, requires_dist) of what the index offers for
+    the target; a joint resolution follows the requirements with markers
+    evaluated for *3.11* (pip's behaviour: --python-version does not reach
+    markers) and fails if anything is not in the catalog; ``--no-deps``
+    checks fail for the ``unavailable`` pins.  Records the commands and the
+    constraints file given.
+    """
+
+    ENVIRONMENT = {"python_version": "3.11", "python_full_version": "3.11.7", "sys_platform": "linux", "extra": ""}
+
+    def __init__(self, catalog: dict | None, unavailable: set[str] = frozenset()):
+        self.catalog = None if catalog is None else {
+            gradescope.canonical_name(n): (n, *rest) for n, rest in catalog.items()}
+        self.unavailable, self.commands, self.constraints = unavailable, [], []
+
+    def __call__(self, command):
+        from packaging.requirements import Requirement
+
+        self.commands.append(command)
+        if "--no-deps" in command:
+            ok = command[-1] not in self.unavailable
+            error = "" if ok else "ERROR: No matching distribution"
+            return subprocess.CompletedProcess(command, 0 if ok else 1, "", error)
+        self.constraints.append(Path(command[command.index("-c") + 1]).read_text())
+        requirements = command[command.index("-c") + 2:]
+        todo, chosen = [Requirement(r) for r in requirements], {}
+        while todo and self.catalog is not None:
+            requirement = todo.pop()
+            name = gradescope.canonical_name(requirement.name)
+            if name not in self.catalog:
+                error = f"ERROR: No matching distribution found for {requirement}"
+                return subprocess.CompletedProcess(command, 1, "", error)
+            if name not in chosen:
+                chosen[name] = self.catalog[name]
+                todo += [d for d in map(Requirement, self.catalog[name][2])
+                         if d.marker is None or d.marker.evaluate(self.ENVIRONMENT)]
+        if self.catalog is None:
+            return subprocess.CompletedProcess(command, 1, "", "ERROR: ResolutionImpossible")
+        report = Path(command[command.index("--report") + 1])
+        report.write_text(json.dumps({"install": [{"metadata": {"name": n, "version": v, "requires_dist": r}}
+                                                  for n, v, r in chosen.values()]}))
+        return subprocess.CompletedProcess(command, 0, "", "")
+
+
+PINS = gradescope.Pins({"numpy": "2.4.6", "pytest": "9.2.0", "pip": "23.2.1"}, "3.11.7", "linux, x86_64")
+PYTEST_REQUIRES = ['exceptiongroup>=1; python_version < "3.11"', 'tomli>=2; python_version < "3.11"',
+                   'colorama>=0.4; sys_platform == "win32"', 'hypothesis>=6.75; extra == "dev"']
+CATALOG = {"numpy": ("2.4.6", []), "pytest": ("9.2.0", PYTEST_REQUIRES), "pip": ("23.2.1", []),
+           "exceptiongroup": ("1.3.2", ['typing-extensions>=4.6.0; python_version < "3.13"']),
+           "typing-extensions": ("4.16.0", []), "Tomli": ("2.5.0", []), "colorama": ("0.4.6", []),
+           "hypothesis": ("6.1.0", [])}
+
+
+def test_check_pins_resolves_for_cpython_310_from_pypi_and_pins_what_310_adds():
+    fake = FakePip(CATALOG)
+    checked = gradescope.check_pins(PINS, ["numpy>=1.24", "pytest>=7.4"], run_pip=fake)
+    assert checked.checked and checked.versions == PINS.versions
+    # What only 3.10 needs, recursively (typing-extensions for exceptiongroup), names normalised;
+    # not what another platform or an extra needs.
+    assert checked.added == {"exceptiongroup": "1.3.2", "tomli": "2.5.0", "typing-extensions": "4.16.0"}
+    first, second = fake.commands  # the first round (markers as 3.11) lacked them, the second added them
+    assert first[-3:] == ["numpy>=1.24", "pytest>=7.4", "pip"]
+    assert second[-5:] == ["numpy>=1.24", "pytest>=7.4", "pip", "tomli>=2", "exceptiongroup>=1"] or \
+        second[-5:] == ["numpy>=1.24", "pytest>=7.4", "pip", "exceptiongroup>=1", "tomli>=2"]
+    for command in fake.commands:
+        assert command[command.index("--python-version") + 1] == "3.10" and "--only-binary=:all:" in command
+        assert command[command.index("--abi") + 1] == "cp310" and "--dry-run" in command and "--isolated" in command
+        assert command[command.index("--index-url") + 1] == "https://pypi.org/simple"
+        platforms = {command[i + 1] for i, word in enumerate(command) if word == "--platform"}
+        assert {"manylinux_2_35_x86_64", "manylinux_2_28_x86_64", "manylinux_2_17_x86_64",
+                "manylinux2014_x86_64"} <= platforms
+        assert not any("2_36" in p for p in platforms)  # Ubuntu 22.04's glibc is 2.35
+    assert fake.constraints == ["numpy==2.4.6\npytest==9.2.0\npip==23.2.1\n"] * 2
+
+
+def test_check_pins_from_a_310_environment_adds_nothing():
+    versions = dict(PINS.versions, exceptiongroup="1.3.2", tomli="2.5.0", **{"typing-extensions": "4.16.0"})
+    pins = gradescope.Pins(versions, "3.10.13", "linux, x86_64")
+    fake = FakePip(CATALOG)
+    checked = gradescope.check_pins(pins, ["numpy>=1.24", "pytest>=7.4"], run_pip=fake)
+    assert checked.checked and checked.added == {} and len(fake.commands) == 2  # pip still left them out once
+
+
+def test_check_pins_names_every_pin_without_a_wheel_for_310():
+    fake = FakePip(None, unavailable={"numpy==2.4.6", "pip==23.2.1"})
+    with pytest.raises(gradescope.BundleError) as raised:
+        gradescope.check_pins(PINS, ["numpy>=1.24", "pytest>=7.4"], run_pip=fake)
+    message = str(raised.value)
+    assert "numpy==2.4.6" in message and "pip==23.2.1" in message and "pytest" not in message
+    assert "Python 3.11.7" in message and "--pin-from" in message and "\n" not in message
+    # Each pin checked alone once (no reachability probe needed: some were found).
+    assert sum("--no-deps" in c for c in fake.commands) == 3
+
+
+def test_check_pins_tells_an_unreachable_pypi_from_missing_versions():
+    everything = {"numpy==2.4.6", "pytest==9.2.0", "pip==23.2.1"}
+    # Nothing found, and pip's own latest wheel neither: the network.
+    with pytest.raises(gradescope.BundleError, match="PyPI could not be reached.*--no-pin-check"):
+        gradescope.check_pins(PINS, ["numpy"], run_pip=FakePip(None, unavailable=everything | {"pip"}))
+    # Nothing found, but PyPI answers: every pin is missing, and said so.
+    with pytest.raises(gradescope.BundleError, match="3 versions installed for Python 3.11.7 have no wheel"):
+        gradescope.check_pins(PINS, ["numpy"], run_pip=FakePip(None, unavailable=everything))
+
+
+def test_check_pins_says_when_pip_is_too_old():
+    def old_pip(command):
+        usage = "\nUsage: pip install [options]\n\nno such option: --dry-run\n"
+        return subprocess.CompletedProcess(command, 2, "", usage)
+
+    with pytest.raises(gradescope.BundleError, match="too old.*22.2.*--no-pin-check"):
+        gradescope.check_pins(PINS, ["numpy"], run_pip=old_pip)
+
+
+def test_check_pins_reports_pins_that_exist_alone_but_not_together():
+    with pytest.raises(gradescope.BundleError, match="cannot install the pins of Python 3.11.7 together"):
+        gradescope.check_pins(PINS, ["numpy"], run_pip=FakePip(None))
+
+
+def _pypi_versions(name: str, python_version: str) -> list[str]:
+    """The versions of ``name`` with a wheel for CPython ``python_version`` on manylinux x86_64 (``pip index``)."""
+    command = [sys.executable, "-m", "pip", "--isolated", "index", "versions", name, "--index-url", gradescope.PYPI,
+               "--python-version", python_version, "--only-binary=:all:", "--platform", "manylinux_2_17_x86_64"]
+    if os.environ.get("PIP_CERT"):
+        command += ["--cert", os.environ["PIP_CERT"]]
+    listed = subprocess.run(command, capture_output=True, text=True, timeout=300).stdout
+    return [v.strip() for line in listed.splitlines() if line.startswith("Available versions:")
+            for v in line.split(":", 1)[1].split(",")]
+
+
+def test_check_pins_against_pypi():
+    """For real, against PyPI (a few seconds): numpy 2.3.0 has wheels for 3.11 but not 3.10 (it needs
+    Python >= 3.11), numpy 2.2.6 for both; the check must refuse the first and accept the second."""
+    for_310 = _pypi_versions("numpy", "3.10")
+    assert "2.3.0" in _pypi_versions("numpy", "3.11") and "2.2.6" in for_310 and "2.3.0" not in for_310
+    newer = gradescope.Pins({"numpy": "2.3.0"}, "3.11.7", "linux, x86_64")
+    refused = r"1 versions installed for Python 3.11.7 have no wheel .*: numpy==2.3.0;"
+    with pytest.raises(gradescope.BundleError, match=refused):
+        gradescope.check_pins(newer, ["numpy>=1.24"])
+    fine = gradescope.check_pins(gradescope.Pins({"numpy": "2.2.6"}, "3.10.13", "linux, x86_64"), ["numpy>=1.24"])
+    assert fine.checked and fine.added == {}
