@@ -22,31 +22,62 @@ in plain words for the student, and the grader turns them into a graded
 result.  Only a bad *call* (a path that does not exist, a non-empty
 destination) raises ``ValueError``: that is the instructor's mistake.
 
-Notebooks: the code comes from the code cells (read with nbformat), minus
-  * cells tagged as checks or demos (``check``, ``demo``, ``test``, ...; the
-    generated notebooks tag their cells) and nbgrader test cells;
-  * IPython magics and shell lines (``%matplotlib inline``, ``!pip ...``) and
-    whole ``%%`` cell magics;
+Which file is graded: a module may be found in several files (the
+handout's ``exercises/td.py`` next to a worked ``notebooks/td.ipynb``).  The
+grader takes the one the student worked on: the file with the fewest
+top-level functions whose body still ends in ``raise NotImplementedError``
+(as every exercise function of the handout's stubs does; the check is
+structural, so it needs neither the references nor the handout's files), then a ``.py`` over a notebook, then the
+shallowest.  Whenever several files were found, a warning at the top of the
+feedback says which one was graded and why.
+
+Helper files: the student's own ``.py`` files that the graded modules import
+(``import helper`` in ``td.py``; also helpers imported by helpers), found in
+the folder of a graded file, are written next to the modules so the imports
+work as on the student's machine: at most ``MAX_HELPER_FILES`` files of at
+most ``MAX_HELPER_BYTES`` together (beyond that none is included and a
+one-line warning says so).  A file named like a standard-library or installed
+module (``random.py``) is not included (the real module would be imported
+instead); the student is told.  ``helper_sources`` applies the same rule to a
+plain folder (``course-rl check --path DIR``).
+
+Notebooks: the module is what Jupyter runs top to bottom, as a ``.py`` file:
+  * code cells only, minus cells tagged as checks or demos (``check``,
+    ``demo``, ``test``, ...; the generated notebooks tag their cells) and
+    nbgrader test cells;
+  * IPython magics and shell lines (``%matplotlib inline``, ``!pip ...``,
+    ``x = !ls``, ``np.zeros?``) are replaced by ``pass``; a ``%%time`` or
+    ``%%capture`` cell keeps its code (Jupyter runs it), any other ``%%`` cell
+    (``%%bash``, ``%%writefile``, ...) is left out;
+  * ``from __future__`` imports from any cell are moved to the top
+    (deduplicated);
   * top-level bare expressions and asserts (``display(V)``, ``plt.show()``,
-    ``policy_evaluation(mdp, pi)``, ``assert ...``): in a notebook they show or
-    test something, in a module they would run at import, slowly or failing.
-Definitions, imports and assignments are kept, so helper functions and
-constants the student wrote keep working.
+    a trailing ``V``, ``assert ...``) are left out: in a notebook they show or
+    test something, in a module they would run at every import; imports
+    from IPython and calls of ``display``/``get_ipython`` elsewhere get a
+    do-nothing stand-in (IPython need not be installed where grading runs);
+  * a cell with a syntax error is left out with a warning naming the
+    notebook, the cell (counting every cell, markdown too, from 1) and the line.
+Definitions, imports, assignments and other statements are kept in order, so
+helper functions and constants the student wrote keep working.  A note at the
+top of the feedback says what was removed.
 """
 
 from __future__ import annotations
 
+import __future__
 import ast
+import importlib.util
 import io
+import keyword
 import os
 import re
 import stat
+import sys
 import tokenize
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path, PurePosixPath
-
-import nbformat
 
 #: The exercise modules, in teaching order (the same tuple as course_rl.impl.MODULES).
 MODULES = ("dp", "mc", "td", "q_learning", "reinforce")
@@ -58,6 +89,11 @@ MAX_DEPTH = 8  # folder nesting searched for exercise files
 MAX_DECLARED_TOTAL = 500 * 2**20  # sum of the sizes a zip claims for its members
 MAX_PY_BYTES = 2 * 2**20  # one .py file
 MAX_NOTEBOOK_BYTES = 50 * 2**20  # one .ipynb file (outputs may hold images)
+MAX_OPTIONS_PER_MODULE = 5  # files of one module read to choose the graded one
+#: The student's own .py files imported by the graded modules (helpers) are
+#: included up to this many, of at most MAX_HELPER_BYTES together.
+MAX_HELPER_FILES = 10
+MAX_HELPER_BYTES = 2**20
 
 #: Cell tags that mark code which is not the student's answer (checks, demos).
 SKIP_TAGS = frozenset(
@@ -87,7 +123,10 @@ class SubmissionInfo:
     ``errors``         problems that cost points (unreadable zip, no exercise
                        file, a file that is not text); plain words;
     ``module_errors``  module -> why its file was present but unusable, so the
-                       grader can put the reason on that module's tests.
+                       grader can put the reason on that module's tests;
+    ``helpers``        helper module name -> the file inside the submission it
+                       came from (written as ``folder/<name>.py``);
+    ``notes``          what was done to a notebook to run it as a module.
     """
 
     source: str
@@ -97,6 +136,8 @@ class SubmissionInfo:
     warnings: list[str] = field(default_factory=list)
     errors: list[str] = field(default_factory=list)
     module_errors: dict[str, str] = field(default_factory=dict)
+    helpers: dict[str, str] = field(default_factory=dict)
+    notes: list[str] = field(default_factory=list)
 
     @property
     def missing(self) -> list[str]:
@@ -108,18 +149,27 @@ class SubmissionInfo:
         lines = []
         if self.modules:
             lines.append("Graded files: " + ", ".join(f"{m}.py (from {self.origins[m]})" for m in self.modules) + ".")
+        if self.helpers:
+            lines.append("Your helper files, importable by your modules: "
+                         + ", ".join(f"{h}.py (from {o})" for h, o in self.helpers.items()) + ".")
         lines += [f"Error: {e}" for e in self.errors]
         lines += [f"Warning: {w}" for w in self.warnings]
+        lines += [f"Note: {n}" for n in self.notes]
         return "\n".join(lines)
 
 
 @dataclass
 class _Candidate:
-    module: str
+    module: str  # an exercise module, or "" for a helper file (see helper)
     name: str  # path inside the submission, '/'-separated, for messages
     suffix: str  # ".py" or ".ipynb"
     depth: int
     read: object  # () -> bytes, capped; raises _Unreadable
+    helper: str = ""  # for a helper file: the module name it is imported by (its stem)
+
+    @property
+    def folder(self) -> str:
+        return str(PurePosixPath(self.name).parent)
 
 
 class _Unreadable(Exception):
@@ -153,7 +203,7 @@ def prepare_submission(path: str | os.PathLike, dest_dir: str | os.PathLike) -> 
             raise _Rejected(f"the submission {source.name} is a symbolic link; submit the files themselves")
         if source.is_dir():
             candidates, others = _scan_directory(source, info)
-            inner_zip = _only_a_zip_inside(source, candidates, others)
+            inner_zip = _only_a_zip_inside(source, [c for c in candidates if c.module], others)
             if inner_zip is not None:
                 # Gradescope keeps an uploaded zip as it is: grade what is inside.
                 info.warnings.append(f"the files inside {inner_zip.name} were graded")
@@ -197,6 +247,14 @@ def _match(filename: str) -> tuple[str, str] | None:
     return module, suffix
 
 
+def _helper_name(filename: str) -> str:
+    """The module name a student's own ``.py`` file is imported by ("" if it cannot be imported or is an exercise)."""
+    stem, dot, suffix = filename.rpartition(".")
+    if not dot or suffix != "py" or not stem.isidentifier() or keyword.iskeyword(stem) or stem.startswith("__"):
+        return ""
+    return "" if _match(filename) else stem
+
+
 def _ignored_part(part: str) -> bool:
     return part in IGNORED_DIRS or part.startswith(".")
 
@@ -237,6 +295,9 @@ def _scan_directory(root: Path, info: SubmissionInfo):
             if matched:
                 module, suffix = matched
                 candidates.append(_Candidate(module, name, suffix, depth, _file_reader(full, name, suffix)))
+            elif _helper_name(filename) and stat.S_ISREG(mode):
+                candidates.append(_Candidate("", name, ".py", depth, _file_reader(full, name, ".py"),
+                                             helper=_helper_name(filename)))
             elif not filename.startswith("."):
                 others.append(name)
     return candidates, others
@@ -326,6 +387,9 @@ def _scan_zip(path: Path, info: SubmissionInfo):
             else:
                 reader = _zip_reader(zf, member, raw, suffix)
             candidates.append(_Candidate(module, raw, suffix, len(parts) - 1, reader))
+        elif _helper_name(parts[-1]) and not is_link and not member.flag_bits & 0x1:
+            candidates.append(_Candidate("", "/".join(parts), ".py", len(parts) - 1,
+                                         _zip_reader(zf, member, raw, ".py"), helper=_helper_name(parts[-1])))
         elif not parts[-1].startswith("."):
             others.append(raw + (" (symbolic link, skipped)" if is_link else ""))
     return candidates, others, zf
@@ -371,46 +435,78 @@ def _posix(path: Path) -> str:
 # --------------------------------------------------------------------------- choosing and converting
 
 
+@dataclass
+class _Option:
+    """One file of a module, read and converted (or why it could not be)."""
+
+    candidate: _Candidate
+    code: bytes | None = None
+    problem: str = ""  # why it is unusable (then code is None)
+    stubbed: list[str] = field(default_factory=list)  # top-level functions that still raise NotImplementedError
+    notes: list[str] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)
+
+
+def _convert(candidate: _Candidate) -> _Option:
+    option = _Option(candidate)
+    try:
+        data = candidate.read()
+        if candidate.suffix == ".py":
+            option.code = _python_source(data, candidate.name)
+        else:
+            option.code = _notebook_code(data, candidate.name, option.warnings, option.notes)
+    except _Unreadable as problem:
+        option.problem = str(problem)
+        return option
+    option.stubbed = _stubbed_functions(option.code)
+    return option
+
+
+def _usual_order(candidate: _Candidate, module: str):
+    """A .py over a notebook, then the shallowest, then the exact name, then alphabetical."""
+    return (candidate.suffix != ".py", candidate.depth, PurePosixPath(candidate.name).stem != module, candidate.name)
+
+
 def _choose_and_write(candidates: list[_Candidate], others: list[str], info: SubmissionInfo) -> None:
     by_module: dict[str, list[_Candidate]] = {}
+    helper_files: list[_Candidate] = []
     for candidate in candidates:
-        by_module.setdefault(candidate.module, []).append(candidate)
+        if candidate.module:
+            by_module.setdefault(candidate.module, []).append(candidate)
+        else:
+            helper_files.append(candidate)
 
+    chosen_files: list[_Candidate] = []
     for module in MODULES:
-        options = by_module.get(module, [])
-        if not options:
+        found = sorted(by_module.get(module, []), key=lambda c: _usual_order(c, module))
+        if not found:
             continue
-        # Prefer a .py over a notebook, then the shallowest, then the exact name, then alphabetical.
-        options.sort(key=lambda c: (c.suffix != ".py", c.depth, PurePosixPath(c.name).stem != module, c.name))
-        chosen = options[0]
-        skipped_notebooks = [c.name for c in options[1:] if c.suffix == ".ipynb" and chosen.suffix == ".py"]
-        skipped_same_kind = [c.name for c in options[1:] if c.suffix == chosen.suffix]
-        if skipped_notebooks:
-            info.warnings.append(
-                f"both {chosen.name} and {', '.join(skipped_notebooks)} were submitted; "
-                f"{chosen.name} was graded (a .py file is preferred over a notebook)"
-            )
-        if skipped_same_kind:
-            info.warnings.append(
-                f"{module} was found more than once ({', '.join([chosen.name] + skipped_same_kind)}); "
-                f"{chosen.name} was graded"
-            )
-        filename = PurePosixPath(chosen.name).name
-        if filename != module + chosen.suffix:
-            info.warnings.append(f"{chosen.name} was graded as {module}{chosen.suffix}; please use the exact name")
-        try:
-            data = chosen.read()
-            code = _python_source(data, chosen.name) if chosen.suffix == ".py" else _notebook_code(data, chosen.name, info)
-        except _Unreadable as problem:
-            info.module_errors[module] = str(problem)
+        options = [_convert(c) for c in found[:MAX_OPTIONS_PER_MODULE]]
+        # Grade what the student worked on: a readable file with the fewest stub functions left.
+        usable = [o for o in options if o.code is not None]
+        if not usable:
+            info.module_errors[module] = options[0].problem
             continue
-        (info.folder / f"{module}.py").write_bytes(code)
+        chosen = min(usable, key=lambda o: len(o.stubbed))  # min keeps the usual order among equals
+        _explain_choice(module, chosen, options, found, info)
+        filename = PurePosixPath(chosen.candidate.name).name
+        if filename != module + chosen.candidate.suffix:
+            info.warnings.append(
+                f"{chosen.candidate.name} was graded as {module}{chosen.candidate.suffix}; please use the exact name"
+            )
+        info.warnings.extend(chosen.warnings)
+        info.notes.extend(chosen.notes)
+        (info.folder / f"{module}.py").write_bytes(chosen.code)
         info.modules.append(module)
-        info.origins[module] = chosen.name
+        info.origins[module] = chosen.candidate.name
+        chosen_files.append(chosen.candidate)
+
+    _add_helpers(chosen_files, helper_files, info)
 
     for module, message in info.module_errors.items():
         info.errors.append(message)
-    if not candidates and not info.module_errors:
+    if not by_module and not info.module_errors:
+        others = others + [c.name for c in helper_files]
         found = ", ".join(others[:10]) + (f" and {len(others) - 10} more" if len(others) > 10 else "")
         info.errors.append(
             "no exercise file was found in the submission; expected any of "
@@ -418,6 +514,207 @@ def _choose_and_write(candidates: list[_Candidate], others: list[str], info: Sub
             + " (or the matching .ipynb notebooks)"
             + (f"; found: {found}" if others else "; the submission is empty")
         )
+
+
+def _functions_list(names: list[str], limit: int = 4) -> str:
+    shown = ", ".join(names[:limit]) + (f" and {len(names) - limit} more" if len(names) > limit else "")
+    return f"{len(names)} function{'s' if len(names) != 1 else ''} raising NotImplementedError ({shown})"
+
+
+def _explain_choice(module: str, chosen: _Option, options: list[_Option], found: list[_Candidate],
+                    info: SubmissionInfo) -> None:
+    """One warning saying which of several files of ``module`` was graded, and why."""
+    if len(found) == 1:
+        return
+    name = chosen.candidate.name
+    everything = ", ".join(c.name for c in found)
+    first = options[0]  # the file the usual order (.py, shallowest, exact name) would have taken
+    if first.code is None:
+        why = f"{first.candidate.name} could not be used ({first.problem})"
+    elif chosen is not first:
+        why = (f"{first.candidate.name} still has {_functions_list(first.stubbed)}, as the handout's stubs do; "
+               + (f"{name} has {len(chosen.stubbed)}" if chosen.stubbed else f"{name} has none"))
+    else:
+        left = len(chosen.stubbed)
+        why = (f"no other file has fewer functions raising NotImplementedError ({left} in {name})"
+               + (", and a .py file is preferred over a notebook"
+                  if any(o.candidate.suffix != chosen.candidate.suffix for o in options) else
+                  ", and it is the least deeply nested" if any(o.candidate.depth > chosen.candidate.depth
+                                                              for o in options) else ""))
+    left_out = f" ({len(found) - len(options)} more not looked at)" if len(found) > len(options) else ""
+    info.warnings.append(
+        f"{module} was found more than once ({everything}){left_out}; {name} was graded because {why}. "
+        "Submit only the file you want graded."
+    )
+
+
+def _stubbed_functions(code: bytes) -> list[str]:
+    """Top-level functions whose body ends in ``raise NotImplementedError(...)``: not written yet.
+
+    The last definition of a name counts (a notebook cell below may redefine a
+    stub).  Code that does not parse has none: it is something the student wrote.
+    """
+    try:
+        tree = ast.parse(code)
+    except (SyntaxError, ValueError):
+        return []
+    stubbed: dict[str, bool] = {}
+    for statement in tree.body:
+        if isinstance(statement, (ast.FunctionDef, ast.AsyncFunctionDef)):
+            stubbed.pop(statement.name, None)  # keep definition order of the last definitions
+            stubbed[statement.name] = _always_raises_not_implemented(statement.body)
+    return [name for name, is_stub in stubbed.items() if is_stub]
+
+
+def _always_raises_not_implemented(body: list[ast.stmt]) -> bool:
+    """The body ends in an unconditional ``raise NotImplementedError``: the handout's stubs (given checks may come first)."""
+    if not body or not isinstance(body[-1], ast.Raise) or body[-1].exc is None:
+        return False
+    raised = body[-1].exc.func if isinstance(body[-1].exc, ast.Call) else body[-1].exc
+    return isinstance(raised, ast.Name) and raised.id == "NotImplementedError"
+
+
+def _is_string_statement(statement: ast.stmt) -> bool:
+    return (isinstance(statement, ast.Expr) and isinstance(statement.value, ast.Constant)
+            and isinstance(statement.value.value, str))
+
+
+# --------------------------------------------------------------------------- helper files
+
+
+def _imported_names(code) -> list[str]:
+    """Top-level names ``code`` imports absolutely (``import a.b`` -> a, ``importlib.import_module("h")`` -> h)."""
+    try:
+        tree = ast.parse(code)
+    except (SyntaxError, ValueError):
+        return []
+    names: list[str] = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            names += [alias.name.split(".")[0] for alias in node.names]
+        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+            names.append(node.module.split(".")[0])
+        elif (isinstance(node, ast.Call) and node.args and isinstance(node.args[0], ast.Constant)
+              and isinstance(node.args[0].value, str)
+              and getattr(node.func, "id", getattr(node.func, "attr", None)) in ("import_module", "__import__")):
+            names.append(node.args[0].value.split(".")[0])
+    return sorted(set(names))
+
+
+def _is_installed_module(name: str) -> bool:
+    """Whether ``import name`` finds a module of Python or of the grading environment (not the student's file)."""
+    if name in sys.builtin_module_names or name in getattr(sys, "stdlib_module_names", ()):
+        return True
+    try:
+        spec = importlib.util.find_spec(name)
+    except (ImportError, ValueError):
+        return False
+    if spec is None:
+        return False
+    # Found only through the grader's current folder ('' on sys.path): not installed.
+    where = spec.origin if spec.has_location else next(iter(spec.submodule_search_locations or []), None)
+    return not (where and os.path.dirname(os.path.abspath(where)) == os.path.abspath(os.getcwd()))
+
+
+def _select_helpers(importers: list[tuple[str, bytes]], available: dict[str, dict[str, tuple[str, object]]]):
+    """The helper files the modules import, directly or through each other.
+
+    ``importers``: (folder, source) of each graded module; ``available``:
+    folder -> {module name -> (name shown to the student, reader)}.  A name is
+    looked up in the importing file's folder first (as Python does), then in
+    the other folders (in order).  Returns ({name: (shown, bytes)}, [one-line
+    warnings]).  Over the limits on count or size, none is included and one
+    warning says so.
+    """
+    selected: dict[str, tuple[str, bytes]] = {}
+    warnings: list[str] = []
+    total = 0
+    queue = [(folder, name) for folder, code in importers for name in _imported_names(code)]
+    while queue:
+        folder, name = queue.pop(0)
+        places = [folder] + [f for f in available if f != folder]
+        place = next((f for f in places if name in available.get(f, {})), None)
+        if name in MODULES or place is None:
+            continue
+        shown, read = available[place][name]
+        if name in selected:
+            if selected[name][0] != shown:
+                warnings.append(f"two helper files are both imported as {name}: {selected[name][0]} was included, "
+                                f"not {shown} (graded modules share one folder)")
+            continue
+        if _is_installed_module(name):
+            warnings.append(f"your file {shown} was not included: {name} is also the name of a Python module "
+                            f"(standard library or installed), which `import {name}` finds first; rename your file")
+            available[place].pop(name)
+            continue
+        try:
+            data = read()
+        except _Unreadable as problem:
+            warnings.append(f"your helper file could not be included: {problem}")
+            available[place].pop(name)
+            continue
+        selected[name] = (shown, data)
+        total += len(data)
+        if len(selected) > MAX_HELPER_FILES or total > MAX_HELPER_BYTES:
+            listed = ", ".join(s for s, _ in list(selected.values())[:5])
+            return {}, [
+                f"none of your own .py files imported by your modules were included ({listed}, ...): at most "
+                f"{MAX_HELPER_FILES} files of at most {_size(MAX_HELPER_BYTES)} together are accepted, and "
+                "importing them will fail; put your code in the exercise files"
+            ]
+        queue += [(place, n) for n in _imported_names(data)]
+    return selected, list(dict.fromkeys(warnings))
+
+
+def _size(n: int) -> str:
+    return f"{n / 2**20:g} MB" if n >= 2**20 else f"{n / 1024:g} kB" if n >= 1024 else f"{n} bytes"
+
+
+def _add_helpers(chosen_files: list[_Candidate], helper_files: list[_Candidate], info: SubmissionInfo) -> None:
+    """Write the helper files the graded modules import (found in the folders of the graded files)."""
+    if not chosen_files or not helper_files:
+        return
+    available: dict[str, dict[str, tuple[str, object]]] = {c.folder: {} for c in chosen_files}  # teaching order
+    for candidate in sorted(helper_files, key=lambda c: c.name):
+        if candidate.folder in available:
+            available[candidate.folder].setdefault(candidate.helper, (candidate.name, candidate.read))
+    importers = [(c.folder, (info.folder / f"{c.module}.py").read_bytes()) for c in chosen_files]
+    selected, warnings = _select_helpers(importers, available)
+    info.warnings.extend(warnings)
+    for name, (shown, data) in selected.items():
+        try:
+            code = _python_source(data, shown)
+        except _Unreadable as problem:
+            info.warnings.append(f"your helper file could not be included: {problem}")
+            continue
+        (info.folder / f"{name}.py").write_bytes(code)
+        info.helpers[name] = shown
+
+
+def helper_sources(folder: str | os.PathLike, module_sources: dict[str, bytes]) -> tuple[dict[str, bytes], list[str]]:
+    """The helper files of a plain folder of modules (``course-rl check --path DIR``; a prepared submission).
+
+    The same rule as for a submission: the ``.py`` files of ``folder`` that the
+    modules in ``module_sources`` (name -> source) import, directly or through
+    each other, within ``MAX_HELPER_FILES`` and ``MAX_HELPER_BYTES``.  Returns
+    ({module name: bytes}, [one-line warnings]); never raises.
+    """
+    folder = Path(folder)
+    available: dict[str, tuple[str, object]] = {}
+    try:
+        entries = sorted(os.listdir(folder))[:MAX_ENTRIES]
+    except OSError:
+        return {}, []
+    for filename in entries:
+        name = _helper_name(filename)
+        path = folder / filename
+        if name and not path.is_symlink() and path.is_file():
+            available[name] = (filename, _file_reader(path, filename, ".py"))
+    if not available:
+        return {}, []
+    importers = [(".", module_sources[m]) for m in MODULES if m in module_sources]
+    selected, warnings = _select_helpers(importers, {".": available})
+    return {name: data for name, (_, data) in selected.items()}, warnings
 
 
 def _decode(data: bytes, name: str) -> str:
@@ -446,11 +743,80 @@ def _python_source(data: bytes, name: str) -> bytes:
     return data
 
 
-_MAGIC_LINE = re.compile(r"^\s*[%!]")
+#: ``%%`` cell magics whose body is Python that Jupyter runs in the notebook's own namespace: the body is kept.
+_PYTHON_CELL_MAGICS = frozenset({"time", "capture"})
+#: Lines IPython rewrites before Python sees them: ``%magic``, ``!shell``, ``x = !ls``, ``t = %timeit -o f()``,
+#: ``obj?`` / ``?obj`` help.  Only a line where Python's parser stops is tested (never one inside a string).
+_IPYTHON_LINE = re.compile(r"^\s*(?:[%!]|[\w.]+(?:\s*,\s*[\w.]+)*\s*=\s*[%!]|\?+[\w.]|[\w.()\[\]]+\?{1,2}\s*$)")
+#: Names IPython provides in a notebook; a module using them gets do-nothing stand-ins.
+_IPYTHON_NAMES = ("display", "get_ipython")
+_STAND_IN = '''
+class _CourseRlIgnored:
+    """Added by the autograder: IPython's display tools show nothing here (calls do nothing)."""
+
+    def __call__(self, *args, **kwargs):
+        return None
+
+    def __getattr__(self, name):
+        if name.startswith("__"):
+            raise AttributeError(name)
+        return self
 
 
-def _notebook_code(data: bytes, name: str, info: SubmissionInfo) -> bytes:
-    """The module a notebook defines: its answer cells, minus magics, displays and checks."""
+_course_rl_ignored = _CourseRlIgnored()
+'''
+_STAND_IN_NAMES = {
+    "display": "display = _course_rl_ignored\n",
+    "get_ipython": "\n\ndef get_ipython():\n    return _course_rl_ignored\n",
+}
+
+
+class _CellProblem(Exception):
+    """A code cell that is not valid Python even without its IPython lines; the message says where."""
+
+
+@dataclass
+class _NotebookReport:
+    """What was left out of a notebook, for the note at the top of the feedback (cells numbered from 1)."""
+
+    magic_lines: list = field(default_factory=list)  # (cell, line)
+    dropped_cells: list = field(default_factory=list)  # (cell, "%%bash")
+    kept_cells: list = field(default_factory=list)  # (cell, "%%time")
+    expression_cells: list = field(default_factory=list)  # cells with top-level expressions/asserts left out
+    ipython_imports: list = field(default_factory=list)  # cells whose IPython imports got stand-ins
+    moved_futures: list = field(default_factory=list)  # cells whose from __future__ import was moved up
+
+    def text(self, name: str) -> str:
+        def listed(items, limit=4):
+            items = list(dict.fromkeys(items))
+            return ", ".join(map(str, items[:limit])) + (f" and {len(items) - limit} more" if len(items) > limit else "")
+
+        def cells(items):
+            return ("cell " if len(set(items)) == 1 else "cells ") + listed(items)
+
+        parts = []
+        if self.magic_lines:
+            parts.append("IPython magics and shell lines replaced by pass ("
+                         + listed(f"cell {c}: {line[:40]}" for c, line in self.magic_lines) + ")")
+        if self.dropped_cells:
+            parts.append("cells left out, not Python (" + listed(f"cell {c}: {m}" for c, m in self.dropped_cells) + ")")
+        if self.kept_cells:
+            parts.append("the magic line of " + listed(f"cell {c} ({m})" for c, m in self.kept_cells)
+                         + " removed, its code kept as Jupyter runs it")
+        if self.ipython_imports:
+            parts.append("imports from IPython given do-nothing stand-ins (" + cells(self.ipython_imports) + ")")
+        if self.moved_futures:
+            parts.append("from __future__ imports moved to the top (" + cells(self.moved_futures) + ")")
+        if self.expression_cells:
+            parts.append("top-level expressions and asserts left out (" + cells(self.expression_cells)
+                         + "; in a notebook they show or test a value, in a module they would run at every import)")
+        return f"{name} was run as a module: " + "; ".join(parts) if parts else ""
+
+
+def _notebook_code(data: bytes, name: str, warnings: list[str], notes: list[str]) -> bytes:
+    """The module a notebook defines (see the module doc); problems and notes go to the two lists."""
+    import nbformat  # here, not at the top: helper_sources (the grader's session) needs no nbformat
+
     try:
         text = data.decode("utf-8-sig")
     except UnicodeDecodeError:
@@ -461,7 +827,9 @@ def _notebook_code(data: bytes, name: str, info: SubmissionInfo) -> bytes:
         first_line = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
         raise _Unreadable(f"{name} is not a readable Jupyter notebook ({first_line})") from None
 
-    pieces = [f"# Code taken from the notebook {name} by the course-rl autograder.\n"]
+    report = _NotebookReport()
+    futures: list[str] = []
+    pieces: list[str] = []
     for index, cell in enumerate(notebook.get("cells", []), start=1):
         if cell.get("cell_type") != "code":
             continue
@@ -472,50 +840,142 @@ def _notebook_code(data: bytes, name: str, info: SubmissionInfo) -> bytes:
             continue
         source = cell.get("source", "")
         source = "".join(source) if isinstance(source, list) else str(source)
-        if source.lstrip().startswith("%%"):
-            continue  # a cell magic (%%time, %%capture, %%bash): not Python
-        lines = ["" if _MAGIC_LINE.match(line) else line for line in source.splitlines()]
-        code = _drop_top_level_effects("\n".join(lines))
-        if code is None:
-            info.warnings.append(
-                f"{name}: code cell {index} is not valid Python and was left out "
-                "(if your answer is in it, fix the cell and resubmit)"
+        saved = {key: list(value) for key, value in vars(report).items()}
+        try:
+            code = _cell_code(source, index, report, futures, code_before=bool(pieces))
+        except _CellProblem as problem:
+            vars(report).update(saved)  # the cell is left out: nothing of it to report but the problem
+            start = next((line.strip() for line in source.splitlines() if line.strip()), "")[:50]
+            warnings.append(
+                f"{name}: cell {index} (starting {start!r}) has a syntax error at {problem}; the cell was left "
+                "out (if your answer is in it, fix the cell and resubmit)"
             )
             continue
         if code.strip():
-            pieces.append(f"\n# --- {name}, code cell {index} ---\n{code}\n")
-    return "".join(pieces).encode("utf-8")
+            pieces.append(f"\n# --- {name}, cell {index} ---\n{code}\n")
+
+    body = "".join(pieces)
+    header = f"# Code taken from the notebook {name} by the course-rl autograder.\n"
+    if futures:
+        header += f"from __future__ import {', '.join(futures)}\n"
+    used = [n for n in _IPYTHON_NAMES if _uses_name(body, n)]
+    if used or report.ipython_imports:
+        header += _STAND_IN + "".join(_STAND_IN_NAMES[n] for n in used)
+    module = header + body
+    try:  # each cell compiled alone; together they must too (a grader bug otherwise)
+        compile(module, name, "exec", dont_inherit=True)
+    except (SyntaxError, ValueError) as error:
+        raise _Unreadable(f"{name}: the code of its cells does not compile as one module "
+                          f"({getattr(error, 'msg', error)}); tell your instructor") from None
+    note = report.text(name)
+    if note:
+        notes.append(note)
+    return module.encode("utf-8")
 
 
-def _drop_top_level_effects(code: str) -> str | None:
-    """Blank out top-level bare expressions and asserts; None if the code does not parse."""
+def _cell_code(source: str, cell: int, report: _NotebookReport, futures: list[str], *, code_before: bool) -> str:
+    """One cell as module code: IPython lines out, its __future__ imports into ``futures``, displays dropped."""
+    lines = source.splitlines()
+    first = next((i for i, line in enumerate(lines) if line.strip()), None)
+    if first is not None and lines[first].lstrip().startswith("%%"):
+        magic = "%%" + (lines[first].strip()[2:].split() or [""])[0]
+        if magic[2:] not in _PYTHON_CELL_MAGICS:
+            report.dropped_cells.append((cell, magic))
+            return ""
+        report.kept_cells.append((cell, magic))
+        lines[first] = ""
+
+    tree = None
+    for _ in range(len(lines) + 1):
+        try:
+            tree = ast.parse("\n".join(lines))
+            break
+        except SyntaxError as error:
+            at = (error.lineno or 0) - 1
+            if 0 <= at < len(lines) and _IPYTHON_LINE.match(lines[at]) and lines[at].strip() != "pass":
+                report.magic_lines.append((cell, lines[at].strip()))
+                lines[at] = lines[at][: len(lines[at]) - len(lines[at].lstrip())] + "pass"
+                continue
+            raise _CellProblem(_where(error, lines)) from None
+        except ValueError as error:  # NUL bytes
+            raise _CellProblem(f"line 1 of the cell: {error}") from None
+    if tree is None:
+        raise _CellProblem("line 1 of the cell: it could not be parsed")
+
+    spans = {id(s): range(_first_line(s), (s.end_lineno or s.lineno) + 1) for s in tree.body}
+    line_owners: dict[int, int] = {}
+    for statement in tree.body:
+        for line in spans[id(statement)]:
+            line_owners[line] = line_owners.get(line, 0) + 1
+
+    def alone(statement) -> bool:  # no other statement on its lines (a; b)
+        return all(line_owners[line] == 1 for line in spans[id(statement)])
+
+    def replace(statement, text: str) -> None:
+        span = spans[id(statement)]
+        for line in span:
+            lines[line - 1] = ""
+        lines[span[0] - 1] = text
+
+    seen_code = code_before
+    for statement in tree.body:
+        if isinstance(statement, ast.ImportFrom) and statement.module == "__future__" and alone(statement):
+            for alias in statement.names:
+                if alias.name not in __future__.all_feature_names:
+                    raise _CellProblem(f"line {statement.lineno} of the cell: future feature {alias.name} is not defined")
+                if alias.name not in futures:
+                    futures.append(alias.name)
+            if seen_code:
+                report.moved_futures.append(cell)
+            replace(statement, "")
+            continue
+        seen_code = True
+        if isinstance(statement, (ast.Expr, ast.Assert)) and alone(statement):
+            report.expression_cells.append(cell)
+            replace(statement, "")
+        elif _ipython_import(statement) is not None and alone(statement):
+            bound = _ipython_import(statement)
+            report.ipython_imports.append(cell)
+            replace(statement, " = ".join(bound + ["_course_rl_ignored"]) + "  # IPython import replaced by the autograder")
+
+    code = "\n".join(lines)
+    flags = 0
+    for feature in futures:
+        flags |= getattr(__future__, feature).compiler_flag
+    try:  # what ast.parse lets through: return/await/break outside their place, misplaced __future__
+        compile(code, f"cell {cell}", "exec", flags=flags, dont_inherit=True)
+    except SyntaxError as error:
+        raise _CellProblem(_where(error, lines)) from None
+    return code
+
+
+def _first_line(statement: ast.stmt) -> int:
+    return min([statement.lineno] + [d.lineno for d in getattr(statement, "decorator_list", [])])
+
+
+def _where(error: SyntaxError, lines: list[str]) -> str:
+    line = error.lineno or 1
+    text = lines[line - 1].strip()[:80] if 0 < line <= len(lines) else ""
+    return f"line {line} of the cell: {error.msg}" + (f": {text}" if text else "")
+
+
+def _ipython_import(statement: ast.stmt) -> list[str] | None:
+    """The names an import from IPython binds (None if ``statement`` is not one, or imports other things too)."""
+    def from_ipython(module: str | None) -> bool:
+        return bool(module) and module.split(".")[0] == "IPython"
+
+    if isinstance(statement, ast.ImportFrom) and statement.level == 0 and from_ipython(statement.module):
+        names = [alias.asname or alias.name for alias in statement.names]
+        return ["display" if n == "*" else n for n in names]
+    if isinstance(statement, ast.Import) and all(from_ipython(alias.name) for alias in statement.names):
+        return [alias.asname or alias.name.split(".")[0] for alias in statement.names]
+    return None
+
+
+def _uses_name(code: str, name: str) -> bool:
     try:
         tree = ast.parse(code)
     except (SyntaxError, ValueError):
-        return None
-    lines = code.splitlines()
-    kept_lines: set[int] = set()
-    dropped: list[ast.stmt] = []
-    for statement in tree.body:
-        first = min([statement.lineno] + [d.lineno for d in getattr(statement, "decorator_list", [])])
-        span = set(range(first, (statement.end_lineno or statement.lineno) + 1))
-        if isinstance(statement, (ast.Expr, ast.Assert)) and not _is_docstring(statement, tree):
-            dropped.append(statement)
-        else:
-            kept_lines |= span
-    for statement in dropped:
-        span = range(statement.lineno, (statement.end_lineno or statement.lineno) + 1)
-        if kept_lines.intersection(span):
-            continue  # shares a line with a kept statement (a; b): keep it rather than cut code
-        for line in span:
-            lines[line - 1] = ""
-    return "\n".join(lines)
-
-
-def _is_docstring(statement: ast.stmt, tree: ast.Module) -> bool:
-    return (
-        statement is tree.body[0]
-        and isinstance(statement, ast.Expr)
-        and isinstance(statement.value, ast.Constant)
-        and isinstance(statement.value.value, str)
-    )
+        return False
+    return any(isinstance(node, ast.Name) and node.id == name and isinstance(node.ctx, ast.Load)
+               for node in ast.walk(tree))

@@ -336,7 +336,7 @@ def test_notebook_code_cells_without_magics_checks_or_displays(tmp_path):
         [
             ("markdown", "# Dynamic programming", []),
             ("code", "%matplotlib inline\n!pip install numpy\nimport math\nGAMMA = 0.5", []),
-            ("code", "%%time\nraise SystemExit('cell magic must not run')", []),
+            ("code", "%%bash\nraise SystemExit('a %%bash cell is not Python and must not run')", []),
             ("code", "def policy_evaluation(mdp, policy, tol=1e-8):\n    return GAMMA * 2", ["exercise"]),
             ("code", "raise AssertionError('check cell must not run')", ["check"]),
             ("code", "raise AssertionError('demo cell must not run')", ["demo"]),
@@ -373,7 +373,11 @@ def test_notebook_cell_with_syntax_error_is_left_out_with_a_warning(tmp_path):
     path.write_text(text)
     info = _prepare(tmp_path, path)
     assert info.modules == ["mc"]
-    assert any("code cell 2 is not valid Python" in w for w in info.warnings)
+    assert [w for w in info.warnings if "syntax error" in w] == [
+        "mc.ipynb: cell 2 (starting 'np.zeros?') has a syntax error at line 2 of the cell: invalid syntax: for; "
+        "the cell was left out (if your answer is in it, fix the cell and resubmit)"
+    ]
+    assert info.notes == []  # nothing of the left-out cell is reported but its problem
     assert _load(info, "mc")["f"]() == 1
 
 
@@ -455,3 +459,216 @@ def test_a_folder_holding_only_a_zip_grades_the_zip(tmp_path):
     info = _prepare(tmp_path, folder)
     assert info.modules == ["dp"] and info.origins["dp"] == "hw/dp.py"
     assert any("inside hw.zip were graded" in w for w in info.warnings)
+
+
+# --------------------------------------------------------------------------- which file is graded (issue 9 §4)
+
+REPO = Path(__file__).resolve().parent.parent
+
+
+def _stub_and_worked_notebook(module: str) -> tuple[str, bytes]:
+    """The handout's stub as generated from today's reference, and the worked (reference) notebook."""
+    from course_rl import notebooks
+    from course_rl.build import make_stub
+
+    stub = make_stub((REPO / "solutions" / f"{module}.py").read_text(encoding="utf-8"))
+    return stub, notebooks.notebook_for_module(module, solutions=True)
+
+
+@pytest.mark.parametrize("module", MODULES)
+def test_the_handout_stub_never_wins_over_a_worked_notebook(tmp_path, module):
+    stub, worked = _stub_and_worked_notebook(module)
+    archive = _zip(tmp_path / "hw.zip", {f"exercises/{module}.py": stub, f"notebooks/{module}.ipynb": worked})
+    info = _prepare(tmp_path, archive)
+    assert info.origins[module] == f"notebooks/{module}.ipynb"
+    assert "raise NotImplementedError" not in (info.folder / f"{module}.py").read_text()
+    [why] = [w for w in info.warnings if "more than once" in w]
+    assert f"notebooks/{module}.ipynb was graded because exercises/{module}.py still has" in why
+    assert "raising NotImplementedError" in why and "handout's stubs" in why
+    assert why in info.summary().splitlines()[1]  # right under "Graded files", at the top of the feedback
+
+
+def test_when_both_hold_code_the_py_is_graded_and_the_reason_given(tmp_path):
+    folder = tmp_path / "sub"
+    (folder / "exercises").mkdir(parents=True)
+    (folder / "notebooks").mkdir()
+    (folder / "exercises" / "td.py").write_text("FROM = 'py'\ndef td0_update(*a):\n    return 1\n")
+    (folder / "notebooks" / "td.ipynb").write_text(_notebook([("code", "FROM = 'ipynb'\ndef td0_update(*a):\n    return 2", [])]))
+    info = _prepare(tmp_path, folder)
+    assert _load(info, "td")["FROM"] == "py"
+    [why] = [w for w in info.warnings if "more than once" in w]
+    assert "exercises/td.py was graded because no other file has fewer functions raising NotImplementedError" in why
+    assert "a .py file is preferred over a notebook" in why
+
+
+def test_the_file_with_fewer_stubs_left_is_graded(tmp_path):
+    """Structural: a function counts as unwritten while its body still ends in raise NotImplementedError
+    (given checks before it, as in the handout, do not count as written; a later redefinition does)."""
+    stubbed = "def a(x):\n    if x < 0:\n        raise ValueError(x)\n    raise NotImplementedError('a')\n"
+    written = "def a(x):\n    return x\n"
+    folder = tmp_path / "sub"
+    (folder / "old").mkdir(parents=True)
+    (folder / "mc.py").write_text(stubbed + "def b():\n    raise NotImplementedError\n")
+    (folder / "old" / "mc.py").write_text(written + "def b():\n    raise NotImplementedError\n")
+    (folder / "mc.ipynb").write_text(_notebook([("code", stubbed, []), ("code", "def b():\n    raise NotImplementedError", [])]))
+    info = _prepare(tmp_path, folder)
+    assert info.origins["mc"] == "old/mc.py"
+    assert any("mc.py still has 2 functions raising NotImplementedError (a, b)" in w and "old/mc.py has 1" in w
+               for w in info.warnings)
+    redefined = _notebook([("code", stubbed, []), ("code", written, [])])  # the student's cell below the stub
+    assert submission._stubbed_functions(submission._notebook_code(redefined.encode(), "x.ipynb", [], [])) == []
+
+
+def test_an_unreadable_file_gives_way_to_a_readable_one(tmp_path):
+    folder = tmp_path / "sub"
+    folder.mkdir()
+    (folder / "dp.py").write_bytes(b"# caf\xe9\n")
+    (folder / "dp.ipynb").write_text(_notebook([("code", "FROM = 'ipynb'", [])]))
+    info = _prepare(tmp_path, folder)
+    assert _load(info, "dp")["FROM"] == "ipynb" and "dp" not in info.module_errors
+    assert any("dp.ipynb was graded because dp.py could not be used" in w and "not valid UTF-8" in w
+               for w in info.warnings)
+
+
+# --------------------------------------------------------------------------- helper files (issue 9 §4)
+
+TD_IMPORTING_HELPERS = "import numpy as np\nimport helper\nfrom tools.more import X\n\ndef td0_update(*a):\n    return helper.H + X\n"
+
+
+def test_helper_files_the_modules_import_are_included(tmp_path):
+    archive = _zip(tmp_path / "hw.zip", {
+        "hw/td.py": TD_IMPORTING_HELPERS,
+        "hw/helper.py": "from second import S\nH = 1 + S\n",  # a helper importing a helper
+        "hw/second.py": "S = 10\n",
+        "hw/tools.py": "X = 100\n",  # `from tools.more import X` needs tools (a module here, so it fails: as at home)
+        "hw/unused.py": "raise SystemExit('never imported, never included')\n",
+        "other/dp.py": DP_SOURCE,
+        "other/second.py": "S = -1  # another folder: not where td.py looks\n",
+        "hw/._helper.py": b"\0\5\x16\7",  # a macOS resource fork: no module name, ignored
+    })
+    info = _prepare(tmp_path, archive)
+    assert info.modules == ["dp", "td"]
+    assert info.helpers == {"helper": "hw/helper.py", "second": "hw/second.py", "tools": "hw/tools.py"}
+    assert sorted(p.name for p in info.folder.iterdir()) == ["dp.py", "helper.py", "second.py", "td.py", "tools.py"]
+    assert "Your helper files, importable by your modules: helper.py (from hw/helper.py)" in info.summary()
+    assert info.warnings == [] and info.errors == []
+
+
+def test_over_the_helper_limit_none_is_included_and_one_line_says_so(tmp_path, monkeypatch):
+    count = submission.MAX_HELPER_FILES + 1
+    members = {"td.py": "".join(f"import h{i}\n" for i in range(count))}
+    members.update({f"h{i}.py": f"V = {i}\n" for i in range(count)})
+    info = _prepare(tmp_path, _zip(tmp_path / "many.zip", members))
+    assert info.helpers == {} and sorted(p.name for p in info.folder.iterdir()) == ["td.py"]
+    [line] = [w for w in info.warnings if "helper" in w or "own .py" in w]
+    assert "\n" not in line
+    assert f"at most {submission.MAX_HELPER_FILES} files of at most 1 MB together are accepted" in line
+    monkeypatch.setattr(submission, "MAX_HELPER_BYTES", 20)  # size counts too
+    info = prepare_submission(_zip(tmp_path / "big.zip", {"td.py": "import h\n", "h.py": "V = 1\n" * 5}),
+                              tmp_path / "p2")
+    assert info.helpers == {} and any("at most 20 bytes together" in w for w in info.warnings)
+
+
+def test_a_helper_named_like_a_python_module_is_not_included(tmp_path):
+    folder = tmp_path / "sub"
+    folder.mkdir()
+    (folder / "mc.py").write_text("import random, csv\nimport numpy\n")
+    (folder / "random.py").write_text("X = 1\n")
+    (folder / "numpy.py").write_text("X = 1\n")
+    info = _prepare(tmp_path, folder)
+    assert info.helpers == {}
+    assert any("random.py was not included: random is also the name of a Python module" in w for w in info.warnings)
+    assert any("numpy.py was not included" in w for w in info.warnings)
+
+
+def test_helper_sources_of_a_plain_folder(tmp_path):
+    (tmp_path / "td.py").write_text(TD_IMPORTING_HELPERS)
+    (tmp_path / "helper.py").write_text("from second import S\nH = 1\n")
+    (tmp_path / "second.py").write_text("S = 1\n")
+    (tmp_path / "__init__.py").write_text("")
+    (tmp_path / "scratch.py").write_text("")
+    helpers, warnings = submission.helper_sources(tmp_path, {"td": (tmp_path / "td.py").read_bytes()})
+    assert sorted(helpers) == ["helper", "second"] and warnings == []
+
+
+# --------------------------------------------------------------------------- notebooks as students write them (issue 11)
+
+
+def test_future_imports_from_any_cell_are_moved_to_the_top(tmp_path):
+    text = _notebook([
+        ("code", "%matplotlib inline\nimport numpy as np", []),  # a cell added above the given cell
+        ("code", "# given\nfrom __future__ import annotations\nimport math", []),
+        ("code", "from __future__ import annotations, division\ndef f(x: Undefined) -> Missing:\n    return math.pi", []),
+    ])
+    path = tmp_path / "td.ipynb"
+    path.write_text(text)
+    info = _prepare(tmp_path, path)
+    code = (info.folder / "td.py").read_text()
+    assert code.count("from __future__") == 1 and "from __future__ import annotations, division\n" in code
+    assert info.warnings == []
+    assert _load(info, "td")["f"].__annotations__ == {"x": "Undefined", "return": "Missing"}
+    [note] = info.notes
+    assert "from __future__ imports moved to the top (cells 2, 3)" in note and "cell 1: %matplotlib inline" in note
+
+
+def test_magics_and_shell_lines_anywhere_only_where_python_stops(tmp_path):
+    text = _notebook([
+        ("code", "!pip install numpy\nx = 1\n%time y = 2\nfiles = !ls\nt = %timeit -o f()\nnp.zeros?\n??math", []),
+        ("code", "def f():\n    '''%not a magic\n!nor this'''\n    for i in range(2):\n        %time i\n        !echo hi\n"
+                 "    return f.__doc__\nz = (3\n% 2)", []),
+        ("code", "%%time\ndef timed():\n    return 'kept'", []),
+        ("code", "%%capture out\nCAPTURED = 1", []),
+        ("code", "%%bash\necho not python", []),
+        ("code", "%%writefile helper.py\nraise SystemExit('not run')", []),
+        ("code", "%%timeit\nNOT_KEPT = 1", []),
+    ])
+    path = tmp_path / "dp.ipynb"
+    path.write_text(text)
+    info = _prepare(tmp_path, path)
+    assert info.warnings == []
+    namespace = _load(info, "dp")
+    assert namespace["x"] == 1 and namespace["z"] == 1 and "y" not in namespace and "files" not in namespace
+    assert namespace["f"]() == "%not a magic\n!nor this"  # lines inside a string are never touched
+    assert namespace["timed"]() == "kept" and namespace["CAPTURED"] == 1 and "NOT_KEPT" not in namespace
+    [note] = info.notes
+    assert "(cell 1: !pip install numpy, cell 1: %time y = 2, cell 1: files = !ls, cell 1: t = %timeit -o f() and 4 more)" in note
+    assert "cells left out, not Python (cell 5: %%bash, cell 6: %%writefile, cell 7: %%timeit)" in note
+    assert "the magic line of cell 3 (%%time), cell 4 (%%capture) removed, its code kept" in note
+
+
+def test_display_and_ipython_imports_get_do_nothing_stand_ins(tmp_path):
+    text = _notebook([
+        ("code", "from IPython.display import display, clear_output as clear\nimport IPython", []),
+        ("code", "def show(V):\n    display(V)\n    clear(wait=True)\n    IPython.display.display(V)\n"
+                 "    get_ipython().run_line_magic('matplotlib', 'inline')\n    return 'shown'", []),
+        ("code", "show(1)\ndisplay(2)\nV = 3\nV", []),  # the last line: a trailing bare expression
+    ])
+    path = tmp_path / "mc.ipynb"
+    path.write_text(text)
+    info = _prepare(tmp_path, path)
+    code = (info.folder / "mc.py").read_text()
+    assert "from IPython" not in code and "import IPython" not in code  # grading needs no IPython
+    namespace = _load(info, "mc")
+    assert namespace["show"](1) == "shown" and namespace["V"] == 3
+    assert "imports from IPython given do-nothing stand-ins (cell 1)" in info.notes[0]
+    assert "top-level expressions and asserts left out (cell 3;" in info.notes[0]
+
+
+def test_a_cell_python_refuses_names_the_notebook_cell_and_line(tmp_path):
+    text = _notebook([
+        ("markdown", "# title", []),
+        ("code", "def f():\n    return 1", []),
+        ("code", "x = 1\nreturn x", []),  # parses, does not compile
+        ("code", "import math\nfrom __future__ import annotations", []),
+        ("code", "def g(:\n    pass", []),
+    ])
+    path = tmp_path / "td.ipynb"
+    path.write_text(text)
+    info = _prepare(tmp_path, path)
+    assert _load(info, "td")["f"]() == 1
+    problems = [w for w in info.warnings if "syntax error" in w]
+    assert len(problems) == 2, problems
+    assert problems[0].startswith("td.ipynb: cell 3 (starting 'x = 1') has a syntax error at line 2 of the cell: "
+                                  "'return' outside function: return x")
+    assert problems[1].startswith("td.ipynb: cell 5 (starting 'def g(:') has a syntax error at line 1 of the cell")
+    assert "from __future__ imports moved to the top (cell 4)" in info.notes[0]  # moved, so not an error

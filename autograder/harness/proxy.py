@@ -233,13 +233,12 @@ class Worker:
         box = self.pool.sandbox
         self.uid = box.new_identity()
         self.scratch = box.new_scratch(self.module, self.uid)
-        for name in MODULES:  # the whole submission, so td.py may import a helper from dp.py
-            data = self.pool.sources.get(name)
-            if data is not None:
-                target = self.scratch / f"{name}.py"
-                target.write_bytes(data)
-                if self.uid is not None:
-                    os.chown(target, self.uid, self.uid)
+        # The whole submission, so td.py may import a helper from dp.py or the student's own helper.py.
+        for name, data in {**self.pool.helpers, **self.pool.sources}.items():
+            target = self.scratch / f"{name}.py"
+            target.write_bytes(data)
+            if self.uid is not None:
+                os.chown(target, self.uid, self.uid)
         self.path = str(self.scratch / f"{self.module}.py")
         parent_sock, child_sock = socket.socketpair()
         self.sock = parent_sock
@@ -421,6 +420,8 @@ class Worker:
                 line = reply.get("line") or ""
                 raise ImportFailed(f"{label} has a {message}" + (f": {line}" if line else ""))
             where = _where(reply.get("where"), label)
+            if "No module named" in message and self.pool.helper_warnings:  # say why a helper file is not there
+                where += " (" + "; ".join(self.pool.helper_warnings) + ")"
             raise ImportFailed(f"importing {label} failed: {message}{where}")
         raise ImportFailed(f"importing {label} failed: unexpected answer from the worker")
 
@@ -581,6 +582,13 @@ class WorkerPool:
                 data = _read_source(self.impl_dir / f"{name}.py")
                 if data is not None:
                     self.sources[name] = data
+        # The student's own .py files the modules import (autograder.submission: same rule and limits as grade).
+        self.helpers: dict[str, bytes] = {}
+        self.helper_warnings: list[str] = []
+        if self.impl_dir is not None and self.sources:
+            from autograder.submission import helper_sources
+
+            self.helpers, self.helper_warnings = helper_sources(self.impl_dir, self.sources)
         self.workers: dict[str, Worker] = {}
         self.import_failures: dict[str, Exception] = {}  # ImportFailed, or WorkerStartFailed
         self.order: list[str] = []  # modules in the order their tests run (prestart)
