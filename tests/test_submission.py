@@ -672,3 +672,30 @@ def test_a_cell_python_refuses_names_the_notebook_cell_and_line(tmp_path):
                                   "'return' outside function: return x")
     assert problems[1].startswith("td.ipynb: cell 5 (starting 'def g(:') has a syntax error at line 1 of the cell")
     assert "from __future__ imports moved to the top (cell 4)" in info.notes[0]  # moved, so not an error
+
+
+def test_over_the_helper_limit_grade_and_check_say_why_the_import_fails(tmp_path):
+    """End to end: the limit's one line tops grade's feedback, and check's import failure says it too."""
+    import subprocess
+    import sys
+
+    folder = tmp_path / "sub"
+    folder.mkdir()
+    count = submission.MAX_HELPER_FILES + 1
+    reference = (REPO / "solutions" / "td.py").read_text(encoding="utf-8")
+    (folder / "td.py").write_text(reference + "".join(f"\nimport h{i}" for i in range(count)) + "\n")
+    for i in range(count):
+        (folder / f"h{i}.py").write_text(f"V = {i}\n")
+    limit = f"at most {submission.MAX_HELPER_FILES} files of at most 1 MB together are accepted"
+    out = tmp_path / "out"
+    graded = subprocess.run([sys.executable, "-m", "course_rl.cli", "grade", str(folder), "--modules", "td",
+                             "--out", str(out), "-q"], capture_output=True, text=True, timeout=300)
+    assert graded.returncode == 0, graded.stderr[-2000:]
+    feedback = json.loads((out / "sub.json").read_text())
+    [line] = [x for x in feedback["output"].splitlines() if limit in x]
+    assert line.startswith("Warning: none of your own .py files imported by your modules were included")
+    assert all("No module named 'h0'" in t["output"] for t in feedback["tests"])
+    checked = subprocess.run([sys.executable, "-m", "course_rl.cli", "check", "td", "--path", str(folder)],
+                             capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    assert checked.returncode == 1
+    assert f"No module named 'h0'" in checked.stdout and limit in checked.stdout
