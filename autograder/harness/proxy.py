@@ -587,9 +587,12 @@ class WorkerPool:
         self.helpers: dict[str, bytes] = {}
         self.helper_warnings: list[str] = []
         if self.impl_dir is not None and self.sources:
-            from autograder.submission import helper_sources
-
-            self.helpers, self.helper_warnings = helper_sources(self.impl_dir, self.sources)
+            try:
+                from autograder.submission import helper_sources
+            except ImportError:  # pragma: no cover - the submission module ships with the autograder
+                helper_sources = None
+            if helper_sources is not None:
+                self.helpers, self.helper_warnings = helper_sources(self.impl_dir, self.sources)
         self.workers: dict[str, Worker] = {}
         self.import_failures: dict[str, Exception] = {}  # ImportFailed, or WorkerStartFailed
         self.order: list[str] = []  # modules in the order their tests run (prestart)
