@@ -657,7 +657,7 @@ class WorkerPool:
         several under load), which would otherwise be charged to the student's
         import limit in every worker.
         """
-        if any(b"matplotlib" in data for data in self.sources.values()):
+        if any(b"matplotlib" in data for data in [*self.sources.values(), *self.helpers.values()]):
             return list(MATPLOTLIB_PRELOAD)
         return []
 
