@@ -27,9 +27,10 @@ handout's ``exercises/td.py`` next to a worked ``notebooks/td.ipynb``).  The
 grader takes the one the student worked on: the file with the fewest
 top-level functions whose body still ends in ``raise NotImplementedError``
 (as every exercise function of the handout's stubs does; the check is
-structural, so it needs neither the references nor the handout's files), then a ``.py`` over a notebook, then the
-shallowest.  Whenever several files were found, a warning at the top of the
-feedback says which one was graded and why.
+structural, so it needs neither the references nor the handout's files),
+then a ``.py`` over a notebook, then the shallowest.  Whenever several files
+were found, a warning at the top of the feedback says which one was graded
+and why.
 
 Helper files: the student's own ``.py`` files that the graded modules import
 (``import helper`` in ``td.py``; also helpers imported by helpers), found in
@@ -46,7 +47,9 @@ Notebooks: the module is what Jupyter runs top to bottom, as a ``.py`` file:
     ``demo``, ``test``, ...; the generated notebooks tag their cells) and
     nbgrader test cells;
   * IPython magics and shell lines (``%matplotlib inline``, ``!pip ...``,
-    ``x = !ls``, ``np.zeros?``) are replaced by ``pass``; a ``%%time`` or
+    ``x = !ls``, ``np.zeros?``) are replaced by ``pass`` (only a line where
+    Python's parser stops is looked at, so a ``%`` line inside a string or a
+    bracket stays as it is); a ``%%time`` or
     ``%%capture`` cell keeps its code (Jupyter runs it), any other ``%%`` cell
     (``%%bash``, ``%%writefile``, ...) is left out;
   * ``from __future__`` imports from any cell are moved to the top
@@ -90,6 +93,9 @@ MAX_DECLARED_TOTAL = 500 * 2**20  # sum of the sizes a zip claims for its member
 MAX_PY_BYTES = 2 * 2**20  # one .py file
 MAX_NOTEBOOK_BYTES = 50 * 2**20  # one .ipynb file (outputs may hold images)
 MAX_OPTIONS_PER_MODULE = 5  # files of one module read to choose the graded one
+#: A notebook's IPython lines are found one parse of their cell at a time (so none inside a string is
+#: touched); the characters parsed again that way are bounded per notebook (a real one needs a few kB).
+MAX_REPARSED_CHARS = 20 * 2**20
 #: The student's own .py files imported by the graded modules (helpers) are
 #: included up to this many, of at most MAX_HELPER_BYTES together.
 MAX_HELPER_FILES = 10
@@ -785,6 +791,7 @@ class _NotebookReport:
     expression_cells: list = field(default_factory=list)  # cells with top-level expressions/asserts left out
     ipython_imports: list = field(default_factory=list)  # cells whose IPython imports got stand-ins
     moved_futures: list = field(default_factory=list)  # cells whose from __future__ import was moved up
+    reparsed: int = 0  # characters parsed again after removing an IPython line (bounded: MAX_REPARSED_CHARS)
 
     def text(self, name: str) -> str:
         def listed(items, limit=4):
@@ -840,7 +847,7 @@ def _notebook_code(data: bytes, name: str, warnings: list[str], notes: list[str]
             continue
         source = cell.get("source", "")
         source = "".join(source) if isinstance(source, list) else str(source)
-        saved = {key: list(value) for key, value in vars(report).items()}
+        saved = {key: list(value) if isinstance(value, list) else value for key, value in vars(report).items()}
         try:
             code = _cell_code(source, index, report, futures, code_before=bool(pieces))
         except _CellProblem as problem:
@@ -885,6 +892,10 @@ def _cell_code(source: str, cell: int, report: _NotebookReport, futures: list[st
         report.kept_cells.append((cell, magic))
         lines[first] = ""
 
+    def remove_magic(at: int) -> None:
+        report.magic_lines.append((cell, lines[at].strip()))
+        lines[at] = lines[at][: len(lines[at]) - len(lines[at].lstrip())] + "pass"
+
     tree = None
     for _ in range(len(lines) + 1):
         try:
@@ -893,8 +904,11 @@ def _cell_code(source: str, cell: int, report: _NotebookReport, futures: list[st
         except SyntaxError as error:
             at = (error.lineno or 0) - 1
             if 0 <= at < len(lines) and _IPYTHON_LINE.match(lines[at]) and lines[at].strip() != "pass":
-                report.magic_lines.append((cell, lines[at].strip()))
-                lines[at] = lines[at][: len(lines[at]) - len(lines[at].lstrip())] + "pass"
+                report.reparsed += sum(map(len, lines))
+                if report.reparsed > MAX_REPARSED_CHARS:  # bounded work on a hostile notebook
+                    raise _CellProblem(f"line {at + 1} of the cell: too many IPython magic or shell lines in "
+                                       "this notebook to take out (keep them in cells of their own)") from None
+                remove_magic(at)
                 continue
             raise _CellProblem(_where(error, lines)) from None
         except ValueError as error:  # NUL bytes

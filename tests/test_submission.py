@@ -699,3 +699,18 @@ def test_over_the_helper_limit_grade_and_check_say_why_the_import_fails(tmp_path
                              capture_output=True, text=True, timeout=300, cwd=tmp_path)
     assert checked.returncode == 1
     assert f"No module named 'h0'" in checked.stdout and limit in checked.stdout
+
+
+def test_many_magic_lines_stay_bounded_work(tmp_path, monkeypatch):
+    cell = "X = 1\n" + "!echo hi\n" * 50 + "Y = '''\n%kept in a string'''"
+    text = _notebook([("code", cell, []), ("code", "def f():\n    return 1", [])])
+    path = tmp_path / "td.ipynb"
+    path.write_text(text)
+    info = _prepare(tmp_path, path)
+    assert _load(info, "td")["Y"] == "\n%kept in a string" and info.warnings == []
+    assert "shell lines replaced by pass (cell 1: !echo hi)" in info.notes[0]  # each distinct line once
+    monkeypatch.setattr(submission, "MAX_REPARSED_CHARS", 20 * len(cell))  # budget for about 20 of the 50
+    info = prepare_submission(path, tmp_path / "p2")
+    [problem] = info.warnings
+    assert "cell 1" in problem and "too many IPython magic or shell lines" in problem
+    assert _load(info, "td")["f"]() == 1  # the other cells are graded
