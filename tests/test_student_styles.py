@@ -29,6 +29,7 @@ import shutil
 import subprocess
 import sys
 import tempfile
+import time
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -332,8 +333,10 @@ def battery(tmp_path_factory):
 
     # 1. One grading run for the whole battery, as the user running the tests (root here).
     out = base / "out"
+    started = time.monotonic()
     graded = subprocess.run([*_cli(), "grade", *map(str, paths.values()), "--jobs", "2", "--out", str(out),
                              "--seed", str(SEED), "--quiet"], capture_output=True, text=True, timeout=900, cwd=base)
+    grade_seconds = time.monotonic() - started
     root = {}
     for name in CASES:
         path = out / f"{names[name]}.json"
@@ -357,6 +360,7 @@ def battery(tmp_path_factory):
                 os.chown(home, USER, USER)
             command = _as_user([*_cli(), "check", *case.modules, "--path", str(folder), "--seed", str(SEED)], stage)
             commands[name] = (command, home)
+        started = time.monotonic()
         pending, running = list(commands), []
         while pending or running:
             while pending and len(running) < 2:
@@ -368,7 +372,8 @@ def battery(tmp_path_factory):
             name, process = running.pop(0)
             stdout, stderr = process.communicate(timeout=600)
             user[name] = {"code": process.returncode, "stdout": stdout, "stderr": stderr}
-        yield {"graded": graded, "root": root, "user": user}
+        seconds = {"grade": grade_seconds, "check": time.monotonic() - started}
+        yield {"graded": graded, "root": root, "user": user, "seconds": seconds}
     finally:
         shutil.rmtree(work, ignore_errors=True)
 
@@ -387,6 +392,8 @@ def test_the_battery_grading_run_succeeds(battery):
     graded = battery["graded"]
     assert graded.returncode == 0, graded.stderr[-3000:]
     assert f"{len(CASES)} submission(s) graded" in graded.stderr
+    print(f"{len(CASES)} cases: one grade --jobs 2 run {battery['seconds']['grade']:.1f} s, "
+          f"the checks as a user (2 at a time) {battery['seconds']['check']:.1f} s")
 
 
 @pytest.mark.parametrize("case", list(CASES))
