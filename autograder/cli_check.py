@@ -14,7 +14,9 @@ import os
 import sys
 import threading
 import time
+from collections.abc import Collection
 from pathlib import Path
+from typing import TextIO
 
 from autograder.harness import results as R
 from autograder.harness.results import MODULES, module_scores
@@ -36,7 +38,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _error(args, message: str) -> int:
-    parser = getattr(args, "_parser", None)
     sys.stderr.write(f"course-rl check: error: {message}\n")
     return 2
 
@@ -163,7 +164,8 @@ def _test_lines(test: dict, previous: dict | None = None) -> list[str]:
     return lines
 
 
-def report(data: dict, impl_dir: Path, *, quiet: bool = False, out=sys.stdout, already_shown=()) -> int:
+def report(data: dict, impl_dir: Path, *, quiet: bool = False, out: TextIO = sys.stdout,
+           already_shown: Collection[str] = ()) -> int:
     if data.get("collection_errors"):
         for error in data["collection_errors"]:
             sys.stderr.write(f"course-rl check: grader configuration error: {error}\n")
@@ -203,7 +205,8 @@ def report(data: dict, impl_dir: Path, *, quiet: bool = False, out=sys.stdout, a
     if data.get("isolation"):
         write(f"({data['isolation']})\n")
     for trace in data.get("internal_errors") or []:
-        sys.stderr.write("course-rl check: grader error (pytest INTERNALERROR, not your code):\n" + trace.rstrip() + "\n")
+        sys.stderr.write("course-rl check: grader error (pytest INTERNALERROR, not your code):\n"
+                         + trace.rstrip() + "\n")
     if data.get("internal_errors"):
         return 2
     if data.get("interrupted"):

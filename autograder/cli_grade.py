@@ -57,8 +57,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", metavar="DIR", help="write <name>.json and <name>.txt per submission")
     parser.add_argument("--json", metavar="FILE", help="write the results.json of the (one) submission")
     parser.add_argument("--csv", metavar="FILE", help="write a gradebook CSV")
-    parser.add_argument("--seed", type=int, default=None, help="grading seed (default $COURSE_RL_GRADING_SEED or fixed)")
-    parser.add_argument("--tests", metavar="DIR", default=None, help="folder of grading tests (default: autograder/tests)")
+    parser.add_argument("--seed", type=int, default=None,
+                        help="grading seed (default $COURSE_RL_GRADING_SEED or fixed)")
+    parser.add_argument("--tests", metavar="DIR", default=None,
+                        help="folder of grading tests (default: autograder/tests)")
     parser.add_argument("--modules", metavar="M,M", default=None, help="grade only these modules")
     parser.add_argument("--time-limit", type=float, default=None, metavar="S", help="default per-test limit (10 s)")
     parser.add_argument("--submission-time-limit", type=float, default=DEFAULT_SUBMISSION_LIMIT, metavar="S",
@@ -86,13 +88,17 @@ class Job:
     source: Path
     name: str
     folder: Path
-    prepared: Path = None
     notes: list = field(default_factory=list)
     missing_reasons: dict = field(default_factory=dict)
-    process: subprocess.Popen | None = None
+    process: subprocess.Popen | None = None  # set when the job starts
     started: float = 0.0
-    results: dict | None = None
-    gradescope: dict | None = None
+    results: dict = field(default_factory=dict)     # filled when the job ends
+    gradescope: dict = field(default_factory=dict)  # filled from the results
+
+    @property
+    def prepared(self) -> Path:
+        """The folder of the submission's modules as the grader reads them."""
+        return self.folder / "modules"
 
 
 def _usage(message: str) -> int:
@@ -101,7 +107,8 @@ def _usage(message: str) -> int:
 
 
 def _names(paths: list[Path]) -> list[str]:
-    names, seen = [], {}
+    names: list[str] = []
+    seen: dict[str, int] = {}
     for path in paths:
         base = path.name if path.is_dir() else path.stem
         base = "".join(c if c.isalnum() or c in "-_." else "_" for c in base) or "submission"
@@ -118,7 +125,8 @@ def run(args: argparse.Namespace) -> int:
         return _usage("--jobs must be at least 1")
     if args.json and len(args.submissions) != 1:
         return _usage("--json takes one submission; use --out DIR for several")
-    if args.submission_time_limit <= 0 or any(v is not None and v <= 0 for v in (args.time_limit, args.import_time_limit)):
+    if args.submission_time_limit <= 0 or any(v is not None and v <= 0
+                                              for v in (args.time_limit, args.import_time_limit)):
         return _usage("time limits must be positive")
     modules = None
     if args.modules:
@@ -171,11 +179,10 @@ def run(args: argparse.Namespace) -> int:
 def _prepare(job: Job) -> None:
     job.folder.mkdir(parents=True)
     os.chmod(job.folder, 0o700)
-    job.prepared = job.folder / "modules"
     try:
         from autograder.submission import prepare_submission
     except ImportError:  # pragma: no cover - the submission module ships with the autograder
-        prepare_submission = None
+        prepare_submission = None  # type: ignore[assignment]  # an optional import's fallback
     if prepare_submission is not None:
         info = prepare_submission(job.source, job.prepared)
         summary = info.summary()
@@ -229,7 +236,8 @@ def _run_jobs(jobs: list[Job], tests_dir: Path, args, modules) -> None:
     except BaseException:  # Ctrl-C, SIGTERM, SIGHUP (see stop_signals_interrupt) or a bug: no orphan grading
         with _signals_ignored():  # a second signal must not cut the clean-up short
             for job in running:
-                _stop(job.process)
+                if job.process is not None:  # every running job has been started
+                    _stop(job.process)
         progress.finish()
         sys.stderr.write(f"course-rl grade: interrupted after {done} of {len(jobs)} submission(s); "
                          "no results written (grading processes stopped)\n")
@@ -252,14 +260,14 @@ def _step(pending, running, done, tests_dir, args, modules, env, limit, progress
     """Start jobs up to --jobs, collect the finished or overdue ones; return the count done."""
     while pending and len(running) < args.jobs:
         job = pending.pop(0)
-        log = open(job.folder / "grader.log", "wb")
-        job.process = subprocess.Popen(_command(job, tests_dir, args, modules), stdin=subprocess.DEVNULL,
-                                       stdout=log, stderr=log, env=env, start_new_session=True)
-        log.close()
+        with open(job.folder / "grader.log", "wb") as log:  # the child keeps its own copy
+            job.process = subprocess.Popen(_command(job, tests_dir, args, modules), stdin=subprocess.DEVNULL,
+                                           stdout=log, stderr=log, env=env, start_new_session=True)
         job.started = time.monotonic()
         running.append(job)
     time.sleep(0.02)
     for job in list(running):
+        assert job.process is not None  # started above
         code = job.process.poll()
         overdue = time.monotonic() - job.started > limit
         if code is None and not overdue:
@@ -301,7 +309,9 @@ def _collect(job: Job, timed_out: bool) -> dict:
     if timed_out:
         reason = "not run: grading of this submission did not finish in time and was stopped"
     else:
-        reason = f"not run: the grader stopped unexpectedly (exit status {job.process.returncode}); tell your instructor"
+        status = job.process.returncode if job.process is not None else None
+        reason = (f"not run: the grader stopped unexpectedly (exit status {status}); "
+                  "tell your instructor")
     result = R.failed_grading(tests, reason, time.monotonic() - job.started)
     if isinstance(data, dict):
         result["collection_errors"] = data.get("collection_errors", [])

@@ -39,6 +39,7 @@ import tempfile
 import time
 import zipfile
 from pathlib import Path
+from typing import Any
 
 #: The folder holding course_rl/ and autograder/ (a checkout).
 PROJECT_ROOT = Path(__file__).resolve().parent.parent
@@ -105,7 +106,8 @@ def run(args: argparse.Namespace) -> int:
         names = build_bundle(out, seed=args.seed, time_limit=args.time_limit)
     except BundleError as error:
         return _usage_error(str(error))
-    print(f"wrote {out} ({len(names)} files, {out.stat().st_size / 1024:.0f} kB): upload it as the Gradescope autograder")
+    print(f"wrote {out} ({len(names)} files, {out.stat().st_size / 1024:.0f} kB): "
+          "upload it as the Gradescope autograder")
     return 0
 
 
@@ -145,7 +147,8 @@ def library_pyproject(project_root: Path = PROJECT_ROOT) -> str:
     text = (project_root / "pyproject.toml").read_text(encoding="utf-8")
     find = 'include = ["course_rl*", "exercises*", "solutions*", "autograder*"]'
     if find not in text:
-        raise BundleError("pyproject.toml has an unexpected [tool.setuptools.packages.find]; update autograder/gradescope.py")
+        raise BundleError("pyproject.toml has an unexpected [tool.setuptools.packages.find]; "
+                          "update autograder/gradescope.py")
     return text.replace(find, 'include = ["course_rl*"]')
 
 
@@ -230,7 +233,7 @@ def run_autograder(root: Path, *, python: str = sys.executable) -> int:
     results_path = results_dir / "results.json"
     source = root / "source"
     config_path = source / CONFIG_NAME
-    config = {"seed": None, "time_limit": DEFAULT_TIME_LIMIT}
+    config: dict[str, Any] = {"seed": None, "time_limit": DEFAULT_TIME_LIMIT}
     if config_path.is_file():
         config.update(json.loads(config_path.read_text(encoding="utf-8")))
 
@@ -289,6 +292,7 @@ def run_autograder(root: Path, *, python: str = sys.executable) -> int:
                 "The autograder failed on this submission before it could grade it "
                 f"({problem}); this is not your fault. Your instructor can see the details in the autograder log.",
                 time.monotonic() - started))
+        assert results is not None  # read above, as no problem was found
         return finish(results)
 
 

@@ -79,6 +79,7 @@ import stat
 import sys
 import tokenize
 import zipfile
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path, PurePosixPath
 
@@ -170,7 +171,7 @@ class _Candidate:
     name: str  # path inside the submission, '/'-separated, for messages
     suffix: str  # ".py" or ".ipynb"
     depth: int
-    read: object  # () -> bytes, capped; raises _Unreadable
+    read: Callable[[], bytes]  # capped; raises _Unreadable
     helper: str = ""  # for a helper file: the module name it is imported by (its stem)
 
     @property
@@ -509,7 +510,7 @@ def _choose_and_write(candidates: list[_Candidate], others: list[str], info: Sub
 
     _add_helpers(chosen_files, helper_files, info)
 
-    for module, message in info.module_errors.items():
+    for message in info.module_errors.values():
         info.errors.append(message)
     if not by_module and not info.module_errors:
         others = others + [c.name for c in helper_files]

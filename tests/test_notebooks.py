@@ -8,9 +8,6 @@ kernel; the execution tests take ~2-4 s per notebook.
 
 from __future__ import annotations
 
-import json
-from pathlib import Path
-
 import nbformat
 import pytest
 from nbclient import NotebookClient
@@ -28,7 +25,8 @@ def tags(cell) -> list[str]:
 
 
 def execute(notebook) -> None:
-    NotebookClient(notebook, timeout=TIMEOUT, kernel_name="python3", resources={"metadata": {"path": str(PROJECT_ROOT)}}).execute()
+    NotebookClient(notebook, timeout=TIMEOUT, kernel_name="python3",
+                   resources={"metadata": {"path": str(PROJECT_ROOT)}}).execute()
 
 
 @pytest.fixture(scope="module")

@@ -38,9 +38,11 @@ import re
 import select
 import signal
 import socket
+import stat
 import subprocess
 import sys
 import time
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -86,7 +88,7 @@ _DUMP_FRAME = re.compile(r'^\s*File "([^"\n]+)", line (\d+) in (\S+)', re.MULTIL
 #: Characters of a failing call's own output quoted in its feedback.
 QUOTED_OUTPUT_CHARS = 800
 
-_SIGNAL_MEANING = {
+_SIGNAL_MEANING: dict[int, str] = {
     signal.SIGSEGV: "a segmentation fault",
     signal.SIGBUS: "a bus error",
     signal.SIGABRT: "an abort (SIGABRT)",
@@ -124,7 +126,7 @@ def _read_source(path: Path) -> bytes | None:
         return None
     try:
         info = os.fstat(fd)
-        if not (info.st_mode & 0o170000 == 0o100000) or info.st_size > MAX_SOURCE_BYTES:
+        if not stat.S_ISREG(info.st_mode) or info.st_size > MAX_SOURCE_BYTES:
             return None
         with os.fdopen(fd, "rb", closefd=False) as handle:
             return handle.read(MAX_SOURCE_BYTES + 1)
@@ -135,16 +137,17 @@ def _read_source(path: Path) -> bytes | None:
 class _ForkedProcess:
     """What ``Worker`` uses of ``subprocess.Popen`` (pid, returncode, wait) for a worker forked by the zygote."""
 
-    def __init__(self, zygote: "Zygote", pid: int) -> None:
+    def __init__(self, zygote: Zygote, pid: int) -> None:
         self.zygote = zygote
         self.pid = pid
         self.returncode: int | None = None
 
     def wait(self, timeout: float | None = None) -> int:
         if self.returncode is None:
-            code = self.zygote.reap(self.pid, 5.0 if timeout is None else timeout)
+            limit = 5.0 if timeout is None else timeout
+            code = self.zygote.reap(self.pid, limit)
             if code is None:
-                raise subprocess.TimeoutExpired("course-rl worker", timeout)
+                raise subprocess.TimeoutExpired("course-rl worker", limit)
             self.returncode = code
         return self.returncode
 
@@ -163,7 +166,7 @@ class Zygote:
     def __init__(self, box: sandbox.Sandbox, extra_preload: list[str] | tuple = ()) -> None:
         parent_sock, child_sock = socket.socketpair(socket.AF_UNIX, socket.SOCK_SEQPACKET)
         self.sock = parent_sock
-        log = open(box.root / "zygote.log", "wb")
+        log = open(box.root / "zygote.log", "wb")  # noqa: SIM115 - closed in the finally below, once the child holds it
         config = {"preload": [*box.zygote_preload_modules(), *extra_preload]}
         command = [sys.executable, "-I", str(box.runtime / "worker.py"), "--zygote", str(child_sock.fileno()),
                    json.dumps(config)]
@@ -227,7 +230,7 @@ class Zygote:
 class Worker:
     """One child process serving one student module."""
 
-    def __init__(self, pool: "WorkerPool", module: str) -> None:
+    def __init__(self, pool: WorkerPool, module: str) -> None:
         self.pool = pool
         self.module = module
         self.functions: set[str] | None = None
@@ -252,12 +255,12 @@ class Worker:
         parent_sock, child_sock = socket.socketpair()
         self.sock = parent_sock
         self.log_path = box.root / f"{self.scratch.name}.log"
-        log = open(self.log_path, "wb")
+        log = open(self.log_path, "wb")  # noqa: SIM115 - closed in the finally below, once the child holds it
         config = {"limits": box.limits(cpu_seconds=self.pool.submission_limit + CPU_ALLOWANCE), "uid": self.uid,
                   "preload": box.preload_modules(), "hide": box.worker_hide_spec(),
                   "readable": sandbox.readable_check() if self.uid is not None else None}
         self.started = time.monotonic()  # the start-up limit covers waiting for the fork server too
-        self.process = None
+        self.process: subprocess.Popen | _ForkedProcess | None = None
         try:
             zygote = self.pool.zygote()
             if zygote is not None:
@@ -284,12 +287,13 @@ class Worker:
 
     def kill(self) -> None:
         """SIGKILL the worker's process group (and uid) before reaping it: nothing survives."""
-        if getattr(self, "process", None) is None:
+        process = getattr(self, "process", None)
+        if process is None:
             return
-        sandbox.kill_group(self.process.pid)
+        sandbox.kill_group(process.pid)
         sandbox.kill_uid(self.uid)
         try:
-            self.process.wait(timeout=5)
+            process.wait(timeout=5)
         except subprocess.TimeoutExpired:  # pragma: no cover - SIGKILL does not wait
             pass
         self.alive = False
@@ -307,11 +311,12 @@ class Worker:
         submission's files is quoted; the student's code could fake or block
         it, which only changes this courtesy line, never a score.
         """
-        if getattr(self, "process", None) is None or self.process.returncode is not None:
+        process = getattr(self, "process", None)
+        if process is None or process.returncode is not None:
             return ""
         try:
             start = os.path.getsize(self.log_path)
-            os.kill(self.process.pid, STACK_DUMP_SIGNAL)
+            os.kill(process.pid, STACK_DUMP_SIGNAL)
         except OSError:
             return ""
         deadline = time.monotonic() + STACK_DUMP_WAIT
@@ -343,12 +348,13 @@ class Worker:
 
     def _death_message(self) -> str:
         """Why the worker died, after kill() reaped it."""
-        code = self.process.returncode
+        code = self.process.returncode if self.process is not None else None
         tail = self._log_tail()
         if code is None:
             return "the process stopped answering"
         if code < 0:
-            meaning = _SIGNAL_MEANING.get(-code, signal.Signals(-code).name if -code in signal.valid_signals() else f"signal {-code}")
+            meaning = _SIGNAL_MEANING.get(
+                -code, signal.Signals(-code).name if -code in signal.valid_signals() else f"signal {-code}")
             text = f"the process was killed by {meaning}"
         else:
             text = f"the process exited with status {code} (os._exit or a crash)"
@@ -433,6 +439,7 @@ class Worker:
         if self.functions is not None:
             return
         self._wait_ready()
+        assert self.ready_at is not None  # set by _wait_ready
         waiting_since = time.monotonic()
         deadline = self.ready_at + self.pool.import_limit
         label = f"{self.module}.py"
@@ -474,6 +481,7 @@ class Worker:
     def call(self, name: str, args: tuple, kwargs: dict) -> CallRecord:
         """Run one call; its student seconds (from ``started`` to the answer) are charged to the pool."""
         label = f"{self.module}.{name}"
+        assert self.functions is not None  # WorkerPool.worker loaded the module
         if name not in self.functions:
             raise MissingFunction(f"{self.module}.py has no function {name}")
         encoded_args, encoded_kwargs = encode_arguments(args, kwargs)
@@ -551,7 +559,8 @@ class Worker:
                 continue
             final = protocol.decode_array(encoded)
             if final.shape != original.shape:
-                raise BadOutput(f"{label} changed the shape of an array argument from {original.shape} to {final.shape}")
+                raise BadOutput(f"{label} changed the shape of an array argument "
+                                f"from {original.shape} to {final.shape}")
             if original.flags.writeable:
                 np.copyto(original, final, casting="unsafe")
 
@@ -582,7 +591,7 @@ def quote_output(stdout: str) -> str:
     return f"\n  (its output was long; its last {lines} line(s):)\n{tail}"
 
 
-def raise_failure(reply: dict, label: str, stdout: str, box) -> None:
+def raise_failure(reply: dict, label: str, stdout: str, box: sandbox.Sandbox) -> None:
     kind = reply.get("kind")
     message = str(reply.get("message", ""))[:800]
     module = label.split(".")[0]
@@ -710,7 +719,7 @@ class WorkerPool:
         if self._zygote is not None:
             self._zygote.close()
 
-    def prestart(self, modules) -> None:
+    def prestart(self, modules: Iterable[str]) -> None:
         """Record the order in which modules' tests run and start the first module's worker now.
 
         Workers start lazily after that: when a module's worker is first
@@ -801,12 +810,17 @@ class ModuleProxy:
     seconds, env_trace).  Failures raise ``StudentFailure`` subclasses.
     """
 
+    # Set through object.__setattr__ (the proxy refuses assignments); declared for readers and mypy.
+    _pool: WorkerPool
+    _module: str
+    last_call: CallRecord | None
+
     def __init__(self, pool: WorkerPool, module: str) -> None:
         object.__setattr__(self, "_pool", pool)
         object.__setattr__(self, "_module", module)
         object.__setattr__(self, "last_call", None)
 
-    def __getattr__(self, name: str):
+    def __getattr__(self, name: str) -> Callable[..., Any]:
         if name.startswith("__"):
             raise AttributeError(name)
         pool, module = self._pool, self._module
@@ -826,7 +840,8 @@ class ModuleProxy:
     def has_function(self, name: str) -> bool:
         """Whether the student's module defines ``name`` (imports the module if needed)."""
         try:
-            return name in self._pool.worker(self._module).functions
+            functions = self._pool.worker(self._module).functions  # loaded by worker()
+            return functions is not None and name in functions
         except StudentFailure:
             return False
 

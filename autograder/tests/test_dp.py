@@ -86,7 +86,7 @@ def _pe_fixed():
     tie_pi = np.array([[0.3, 0.3, 0.4], [0.0, 1.0, 0.0], [1 / 3, 1 / 3, 1 / 3]])
     out = [{"expected": oracle.policy_values(mdp, pi), "candidates": mistakes.policy_evaluation_candidates(mdp, pi)}
            for pi in policies]
-    tie._grader_all_policies_end = True
+    tie._grader_all_policies_end = True  # type: ignore[attr-defined]  # a tag mistakes.py reads
     out.append({"expected": oracle.policy_values(tie, tie_pi),
                 "candidates": mistakes.policy_evaluation_candidates(tie, tie_pi)})
     return out
@@ -111,7 +111,7 @@ def test_policy_evaluation_fixed(dp):
     data = expected("dp.policy_evaluation.fixed")
     check = Checker("policy_evaluation")
     inputs = [(mdp, pi) for pi in policies] + [(tie, tie_pi)]
-    for i, ((m, pi), d) in enumerate(zip(inputs, data)):
+    for (m, pi), d in zip(inputs, data):
         _check_pe(dp, check, f"{cases.describe_mdp(m)}\n  policy={pi.tolist()}", m.n_states, m, pi,
                   d["expected"], d["candidates"])
     check.done()
@@ -239,11 +239,13 @@ def _judge_optimal(check, function, label, size, mdp, result, data):
     # stopping rule, so such an action loses at most ~1e-6 of value.
     optimal = Q_star >= V_star[:, None] - 1e-6
     live = ~np.asarray(mdp.terminal)
-    wrong = [(s, a) for s in np.flatnonzero(live) for a in range(mdp.n_actions) if policy[s, a] > 1e-9 and not optimal[s, a]]
+    wrong = [(s, a) for s in np.flatnonzero(live) for a in range(mdp.n_actions)
+             if policy[s, a] > 1e-9 and not optimal[s, a]]
     if wrong:
         s, a = wrong[0]
         check.add(f"case {label}:\n  {function}: in state {s} your policy takes action {a} (probability "
-                  f"{policy[s, a]:.3g}), whose value Q*({s}, {a}) = {Q_star[s, a]:.6g} is below V*({s}) = {V_star[s]:.6g}"
+                  f"{policy[s, a]:.3g}), whose value Q*({s}, {a}) = {Q_star[s, a]:.6g} "
+                  f"is below V*({s}) = {V_star[s]:.6g}"
                   f"\n  Q*[{s}] = {fmt(Q_star[s])}; your policy[{s}] = {fmt(policy[s])}"
                   f"\n  hint: the returned policy must be greedy with respect to the final V (any optimal action is "
                   f"fine).", size)
@@ -251,7 +253,7 @@ def _judge_optimal(check, function, label, size, mdp, result, data):
 
 def _optimal_fixed_inputs():
     tie = cases.tie_mdp()
-    tie._grader_all_policies_end = True
+    tie._grader_all_policies_end = True  # type: ignore[attr-defined]  # a tag mistakes.py reads
     return [("hand-written 4-state MDP\n  " + cases.describe_mdp(cases.small_fixed_mdp()), 4, cases.small_fixed_mdp()),
             ("an MDP whose actions 0 and 2 are copies (ties)\n  " + cases.describe_mdp(tie), 3, tie)]
 
