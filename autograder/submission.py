@@ -503,6 +503,7 @@ def _choose_and_write(candidates: list[_Candidate], others: list[str], info: Sub
             )
         info.warnings.extend(chosen.warnings)
         info.notes.extend(chosen.notes)
+        assert chosen.code is not None  # usable
         (info.folder / f"{module}.py").write_bytes(chosen.code)
         info.modules.append(module)
         info.origins[module] = chosen.candidate.name
@@ -513,13 +514,13 @@ def _choose_and_write(candidates: list[_Candidate], others: list[str], info: Sub
     for message in info.module_errors.values():
         info.errors.append(message)
     if not by_module and not info.module_errors:
-        others = others + [c.name for c in helper_files]
-        found = ", ".join(others[:10]) + (f" and {len(others) - 10} more" if len(others) > 10 else "")
+        seen = others + [c.name for c in helper_files]
+        listed = ", ".join(seen[:10]) + (f" and {len(seen) - 10} more" if len(seen) > 10 else "")
         info.errors.append(
             "no exercise file was found in the submission; expected any of "
             + ", ".join(m + ".py" for m in MODULES)
             + " (or the matching .ipynb notebooks)"
-            + (f"; found: {found}" if others else "; the submission is empty")
+            + (f"; found: {listed}" if seen else "; the submission is empty")
         )
 
 
@@ -574,7 +575,8 @@ def _stubbed_functions(code: bytes) -> list[str]:
 
 
 def _always_raises_not_implemented(body: list[ast.stmt]) -> bool:
-    """The body ends in an unconditional ``raise NotImplementedError``: the handout's stubs (given checks may come first)."""
+    """The body ends in an unconditional ``raise NotImplementedError``, as the handout's stubs do
+    (given checks may come first)."""
     if not body or not isinstance(body[-1], ast.Raise) or body[-1].exc is None:
         return False
     raised = body[-1].exc.func if isinstance(body[-1].exc, ast.Call) else body[-1].exc
@@ -623,7 +625,11 @@ def _is_installed_module(name: str) -> bool:
     return not (where and os.path.dirname(os.path.abspath(where)) == os.path.abspath(os.getcwd()))
 
 
-def _select_helpers(importers: list[tuple[str, bytes]], available: dict[str, dict[str, tuple[str, object]]]):
+#: Helper files one can import: module name -> (the file's name in the submission, its capped reader).
+_Helpers = dict[str, tuple[str, Callable[[], bytes]]]
+
+
+def _select_helpers(importers: list[tuple[str, bytes]], available: dict[str, _Helpers]):
     """The helper files the modules import, directly or through each other.
 
     ``importers``: (folder, source) of each graded module; ``available``:
@@ -681,7 +687,7 @@ def _add_helpers(chosen_files: list[_Candidate], helper_files: list[_Candidate],
     """Write the helper files the graded modules import (found in the folders of the graded files)."""
     if not chosen_files or not helper_files:
         return
-    available: dict[str, dict[str, tuple[str, object]]] = {c.folder: {} for c in chosen_files}  # teaching order
+    available: dict[str, _Helpers] = {c.folder: {} for c in chosen_files}  # in teaching order
     for candidate in sorted(helper_files, key=lambda c: c.name):
         if candidate.folder in available:
             available[candidate.folder].setdefault(candidate.helper, (candidate.name, candidate.read))
@@ -707,7 +713,7 @@ def helper_sources(folder: str | os.PathLike, module_sources: dict[str, bytes]) 
     ({module name: bytes}, [one-line warnings]); never raises.
     """
     folder = Path(folder)
-    available: dict[str, tuple[str, object]] = {}
+    available: _Helpers = {}
     try:
         entries = sorted(os.listdir(folder))[:MAX_ENTRIES]
     except OSError:
@@ -797,7 +803,8 @@ class _NotebookReport:
     def text(self, name: str) -> str:
         def listed(items, limit=4):
             items = list(dict.fromkeys(items))
-            return ", ".join(map(str, items[:limit])) + (f" and {len(items) - limit} more" if len(items) > limit else "")
+            more = f" and {len(items) - limit} more" if len(items) > limit else ""
+            return ", ".join(map(str, items[:limit])) + more
 
         def cells(items):
             return ("cell " if len(set(items)) == 1 else "cells ") + listed(items)
@@ -937,7 +944,8 @@ def _cell_code(source: str, cell: int, report: _NotebookReport, futures: list[st
         if isinstance(statement, ast.ImportFrom) and statement.module == "__future__" and alone(statement):
             for alias in statement.names:
                 if alias.name not in __future__.all_feature_names:
-                    raise _CellProblem(f"line {statement.lineno} of the cell: future feature {alias.name} is not defined")
+                    raise _CellProblem(f"line {statement.lineno} of the cell: "
+                                       f"future feature {alias.name} is not defined")
                 if alias.name not in futures:
                     futures.append(alias.name)
             if seen_code:
@@ -948,10 +956,10 @@ def _cell_code(source: str, cell: int, report: _NotebookReport, futures: list[st
         if isinstance(statement, (ast.Expr, ast.Assert)) and alone(statement):
             report.expression_cells.append(cell)
             replace(statement, "")
-        elif _ipython_import(statement) is not None and alone(statement):
-            bound = _ipython_import(statement)
+        elif (bound := _ipython_import(statement)) is not None and alone(statement):
             report.ipython_imports.append(cell)
-            replace(statement, " = ".join(bound + ["_course_rl_ignored"]) + "  # IPython import replaced by the autograder")
+            replace(statement, " = ".join([*bound, "_course_rl_ignored"])
+                    + "  # IPython import replaced by the autograder")
 
     code = "\n".join(lines)
     flags = 0
@@ -977,7 +985,7 @@ def _where(error: SyntaxError, lines: list[str]) -> str:
 def _ipython_import(statement: ast.stmt) -> list[str] | None:
     """The names an import from IPython binds (None if ``statement`` is not one, or imports other things too)."""
     def from_ipython(module: str | None) -> bool:
-        return bool(module) and module.split(".")[0] == "IPython"
+        return module is not None and module.split(".")[0] == "IPython"
 
     if isinstance(statement, ast.ImportFrom) and statement.level == 0 and from_ipython(statement.module):
         names = [alias.asname or alias.name for alias in statement.names]

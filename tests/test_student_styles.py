@@ -261,7 +261,8 @@ CASES: dict[str, Case] = {
     "windows_explorer_zip": Case(("td",), _zipped(
         lambda p, m: _zip_windows(p, m, backslashes=False), lambda: {"hw3/td.py": _crlf(_reference("td"))}),
         check_folder_itself=False),
-    "macos_finder_zip": Case(("q_learning",), _zipped(_zip_macos, lambda: {"hw3/q_learning.py": _reference("q_learning")}),
+    "macos_finder_zip": Case(("q_learning",),
+                             _zipped(_zip_macos, lambda: {"hw3/q_learning.py": _reference("q_learning")}),
                              check_folder_itself=False),
     "browser_renamed_upload": Case(("mc",), _file("mc (1).py", lambda: _reference("mc")), check_folder_itself=False),
 }
@@ -350,7 +351,8 @@ def battery(tmp_path_factory):
         for name, case in CASES.items():
             own = work / name
             own.mkdir()
-            source = paths[name] if case.check_folder_itself else prepare_submission(paths[name], base / f"{name}-prepared").folder
+            source = (paths[name] if case.check_folder_itself
+                      else prepare_submission(paths[name], base / f"{name}-prepared").folder)
             folder = _readable_copy(source, own)
             home = own / "home"
             home.mkdir()

@@ -496,7 +496,8 @@ def test_when_both_hold_code_the_py_is_graded_and_the_reason_given(tmp_path):
     (folder / "exercises").mkdir(parents=True)
     (folder / "notebooks").mkdir()
     (folder / "exercises" / "td.py").write_text("FROM = 'py'\ndef td0_update(*a):\n    return 1\n")
-    (folder / "notebooks" / "td.ipynb").write_text(_notebook([("code", "FROM = 'ipynb'\ndef td0_update(*a):\n    return 2", [])]))
+    worked = "FROM = 'ipynb'\ndef td0_update(*a):\n    return 2"
+    (folder / "notebooks" / "td.ipynb").write_text(_notebook([("code", worked, [])]))
     info = _prepare(tmp_path, folder)
     assert _load(info, "td")["FROM"] == "py"
     [why] = [w for w in info.warnings if "more than once" in w]
@@ -513,7 +514,8 @@ def test_the_file_with_fewer_stubs_left_is_graded(tmp_path):
     (folder / "old").mkdir(parents=True)
     (folder / "mc.py").write_text(stubbed + "def b():\n    raise NotImplementedError\n")
     (folder / "old" / "mc.py").write_text(written + "def b():\n    raise NotImplementedError\n")
-    (folder / "mc.ipynb").write_text(_notebook([("code", stubbed, []), ("code", "def b():\n    raise NotImplementedError", [])]))
+    stub_b = "def b():\n    raise NotImplementedError"
+    (folder / "mc.ipynb").write_text(_notebook([("code", stubbed, []), ("code", stub_b, [])]))
     info = _prepare(tmp_path, folder)
     assert info.origins["mc"] == "old/mc.py"
     assert any("mc.py still has 2 functions raising NotImplementedError (a, b)" in w and "old/mc.py has 1" in w
@@ -535,7 +537,8 @@ def test_an_unreadable_file_gives_way_to_a_readable_one(tmp_path):
 
 # --------------------------------------------------------------------------- helper files (issue 9 §4)
 
-TD_IMPORTING_HELPERS = "import numpy as np\nimport helper\nfrom tools.more import X\n\ndef td0_update(*a):\n    return helper.H + X\n"
+TD_IMPORTING_HELPERS = ("import numpy as np\nimport helper\nfrom tools.more import X\n\n"
+                        "def td0_update(*a):\n    return helper.H + X\n")
 
 
 def test_helper_files_the_modules_import_are_included(tmp_path):
@@ -594,14 +597,15 @@ def test_helper_sources_of_a_plain_folder(tmp_path):
     assert sorted(helpers) == ["helper", "second"] and warnings == []
 
 
-# --------------------------------------------------------------------------- notebooks as students write them (issue 11)
+# --------------------------------------------------------------------------- notebooks as students write them
 
 
 def test_future_imports_from_any_cell_are_moved_to_the_top(tmp_path):
     text = _notebook([
         ("code", "%matplotlib inline\nimport numpy as np", []),  # a cell added above the given cell
         ("code", "# given\nfrom __future__ import annotations\nimport math", []),
-        ("code", "from __future__ import annotations, division\ndef f(x: Undefined) -> Missing:\n    return math.pi", []),
+        ("code", "from __future__ import annotations, division\n"
+                 "def f(x: Undefined) -> Missing:\n    return math.pi", []),
     ])
     path = tmp_path / "td.ipynb"
     path.write_text(text)
@@ -617,7 +621,8 @@ def test_future_imports_from_any_cell_are_moved_to_the_top(tmp_path):
 def test_magics_and_shell_lines_anywhere_only_where_python_stops(tmp_path):
     text = _notebook([
         ("code", "!pip install numpy\nx = 1\n%time y = 2\nfiles = !ls\nt = %timeit -o f()\nnp.zeros?\n??math", []),
-        ("code", "def f():\n    '''%not a magic\n!nor this'''\n    for i in range(2):\n        %time i\n        !echo hi\n"
+        ("code", "def f():\n    '''%not a magic\n!nor this'''\n    for i in range(2):\n"
+                 "        %time i\n        !echo hi\n"
                  "    return f.__doc__\nz = (3\n% 2)", []),
         ("code", "%%time\ndef timed():\n    return 'kept'", []),
         ("code", "%%capture out\nCAPTURED = 1", []),
@@ -634,7 +639,8 @@ def test_magics_and_shell_lines_anywhere_only_where_python_stops(tmp_path):
     assert namespace["f"]() == "%not a magic\n!nor this"  # lines inside a string are never touched
     assert namespace["timed"]() == "kept" and namespace["CAPTURED"] == 1 and "NOT_KEPT" not in namespace
     [note] = info.notes
-    assert "(cell 1: !pip install numpy, cell 1: %time y = 2, cell 1: files = !ls, cell 1: t = %timeit -o f() and 4 more)" in note
+    assert ("(cell 1: !pip install numpy, cell 1: %time y = 2, cell 1: files = !ls, cell 1: t = %timeit -o f() "
+            "and 4 more)") in note
     assert "cells left out, not Python (cell 5: %%bash, cell 6: %%writefile, cell 7: %%timeit)" in note
     assert "the magic line of cell 3 (%%time), cell 4 (%%capture) removed, its code kept" in note
 
@@ -701,7 +707,7 @@ def test_over_the_helper_limit_grade_and_check_say_why_the_import_fails(tmp_path
     checked = subprocess.run([sys.executable, "-m", "course_rl.cli", "check", "td", "--path", str(folder)],
                              capture_output=True, text=True, timeout=300, cwd=tmp_path)
     assert checked.returncode == 1
-    assert f"No module named 'h0'" in checked.stdout and limit in checked.stdout
+    assert "No module named 'h0'" in checked.stdout and limit in checked.stdout
 
 
 def test_many_magic_lines_stay_bounded_work(tmp_path, monkeypatch):

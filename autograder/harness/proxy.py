@@ -651,11 +651,11 @@ class WorkerPool:
         self.helper_warnings: list[str] = []
         if self.impl_dir is not None and self.sources:
             try:
-                from autograder.submission import helper_sources
+                from autograder import submission
             except ImportError:  # pragma: no cover - the submission module ships with the autograder
-                helper_sources = None
-            if helper_sources is not None:
-                self.helpers, self.helper_warnings = helper_sources(self.impl_dir, self.sources)
+                submission = None  # type: ignore[assignment]
+            if submission is not None:
+                self.helpers, self.helper_warnings = submission.helper_sources(self.impl_dir, self.sources)
         self.workers: dict[str, Worker] = {}
         self.import_failures: dict[str, Exception] = {}  # ImportFailed, or WorkerStartFailed
         self.order: list[str] = []  # modules in the order their tests run (prestart)
