@@ -59,6 +59,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--csv", metavar="FILE", help="write a gradebook CSV")
     parser.add_argument("--seed", type=int, default=None, help="grading seed (default $COURSE_RL_GRADING_SEED or fixed)")
     parser.add_argument("--tests", metavar="DIR", default=None, help="folder of grading tests (default: autograder/tests)")
+    parser.add_argument("--course", metavar="DIR", default=None,
+                        help="the course repository whose grader and tests (hidden ones included) grade (default: "
+                             "the current directory if it is one, or a parent, else the checkout course-rl runs "
+                             "from; without one, the installed public tests, and a line says so)")
     parser.add_argument("--modules", metavar="M,M", default=None, help="grade only these modules")
     parser.add_argument("--time-limit", type=float, default=None, metavar="S", help="default per-test limit (10 s)")
     parser.add_argument("--submission-time-limit", type=float, default=DEFAULT_SUBMISSION_LIMIT, metavar="S",
@@ -126,9 +130,26 @@ def run(args: argparse.Namespace) -> int:
         bad = [m for m in modules if m not in MODULES]
         if bad:
             return _usage(f"unknown module {bad[0]!r}; choose from {', '.join(MODULES)}")
-    tests_dir = Path(args.tests) if args.tests else default_tests_dir()
+    # The course repository's grader grades (its autograder/ and course_rl/ first on the grading processes'
+    # path, as on Gradescope): its hidden tests import its oracle, which an installed wheel does not have.
+    from course_rl.impl import CourseRepositoryError, course_repository, find_course_repository
+
+    try:
+        course = course_repository(args.course) if args.course is not None else \
+            (None if args.tests else find_course_repository())
+    except CourseRepositoryError as error:
+        return _usage(str(error))
+    tests_dir = Path(args.tests) if args.tests else course / "autograder" / "tests" if course else default_tests_dir()
     if not tests_dir.is_dir():
         return _usage(f"tests folder {tests_dir} not found")
+    # --tests inside some autograder package (a repository's, a bundle's): that package grades them.
+    args.course_root = course or next((folder.parent for folder in tests_dir.resolve().parents
+                                       if folder.name == "autograder" and (folder / "__init__.py").is_file()), None)
+    from autograder.publish import PUBLIC_TESTS_NOTE
+
+    if (tests_dir / Path(PUBLIC_TESTS_NOTE).name).is_file():
+        sys.stderr.write("course-rl grade: note: grading with the public tests only (no course repository here: "
+                         "run it inside yours or pass --course DIR)\n")
     sources = [Path(s) for s in args.submissions]
     for source in sources:
         if not os.path.lexists(source):
@@ -222,6 +243,8 @@ def _run_jobs(jobs: list[Job], tests_dir: Path, args, modules) -> None:
     done = 0
     progress = _Progress(len(jobs), enabled=not args.quiet)
     env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+    if getattr(args, "course_root", None) is not None:
+        env["PYTHONPATH"] = os.pathsep.join([str(args.course_root), *filter(None, [env.get("PYTHONPATH")])])
     limit = args.submission_time_limit + GRACE_SECONDS
     try:
         while pending or running:

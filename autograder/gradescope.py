@@ -89,6 +89,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help=f"seconds before run_autograder stops grading and reports a time-out (default {DEFAULT_TIME_LIMIT:.0f}; "
         "keep it below the limit set on Gradescope)",
     )
+    parser.add_argument(
+        "--course",
+        metavar="DIR",
+        default=None,
+        help="the course repository whose library and autograder (all tests) go into the zip (default: the "
+        "current directory if it is one, or a parent, else the checkout course-rl runs from)",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -101,9 +108,11 @@ def run(args: argparse.Namespace) -> int:
         return _usage_error(f"{out} is a folder")
     if args.time_limit <= 0:
         return _usage_error("--time-limit must be positive")
+    from course_rl.impl import CourseRepositoryError, course_repository
+
     try:
-        names = build_bundle(out, seed=args.seed, time_limit=args.time_limit)
-    except BundleError as error:
+        names = build_bundle(out, seed=args.seed, time_limit=args.time_limit, project_root=course_repository(args.course))
+    except (BundleError, CourseRepositoryError) as error:
         return _usage_error(str(error))
     print(f"wrote {out} ({len(names)} files, {out.stat().st_size / 1024:.0f} kB): upload it as the Gradescope autograder")
     return 0
@@ -143,19 +152,26 @@ def bundle_files(project_root: Path = PROJECT_ROOT) -> dict[str, Path]:
 def library_pyproject(project_root: Path = PROJECT_ROOT) -> str:
     """The checkout's pyproject.toml, changed to package only course_rl (not the autograder)."""
     text = (project_root / "pyproject.toml").read_text(encoding="utf-8")
-    find = 'include = ["course_rl*", "exercises*", "solutions*", "autograder*"]'
+    find = 'include = ["course_rl*", "autograder*"]'
     if find not in text:
         raise BundleError("pyproject.toml has an unexpected [tool.setuptools.packages.find]; update autograder/gradescope.py")
     return text.replace(find, 'include = ["course_rl*"]')
 
 
 def build_bundle(out: Path, *, seed: int | None = None, time_limit: float = DEFAULT_TIME_LIMIT,
-                 project_root: Path = PROJECT_ROOT) -> list[str]:
-    """Write the Gradescope autograder zip to ``out``; return the names in it."""
+                 project_root: Path | None = None) -> list[str]:
+    """Write the Gradescope autograder zip of the course repository ``project_root`` (default: the one found)."""
+    if project_root is None:
+        from course_rl.impl import course_repository
+
+        project_root = course_repository()
     files = bundle_files(project_root)
     private = " ".join(PRIVATE_PATHS)
-    setup = (TEMPLATES / "setup.sh").read_text(encoding="utf-8").replace("@PRIVATE_PATHS@", private)
-    runner = (TEMPLATES / "run_autograder.sh").read_text(encoding="utf-8")
+    # The course repository's own scripts, which go with its autograder; the installed ones otherwise.
+    templates = project_root / "autograder" / "gradescope_files"
+    templates = templates if (templates / "setup.sh").is_file() else TEMPLATES
+    setup = (templates / "setup.sh").read_text(encoding="utf-8").replace("@PRIVATE_PATHS@", private)
+    runner = (templates / "run_autograder.sh").read_text(encoding="utf-8")
     config = json.dumps({"seed": seed, "time_limit": time_limit}, indent=2) + "\n"
     readme = project_root / "README.md"
 

@@ -10,42 +10,38 @@ Writes a folder a student can use on its own:
                     files, and the oracle, the generator of the committed
                     data, the Gradescope and handout builders stay behind;
 * ``notebooks/``    the exercise notebooks (``course_rl.notebooks``);
-* ``README.md``, ``pyproject.toml``  for students (``pip install -e .``).
+* ``README.md``, ``pyproject.toml``, ``LICENSE``  for students (``pip install -e .``
+                    installs course_rl and autograder; exercises/ stays a folder of files).
 
-Never ``solutions/``, never hidden tests, never the oracle; ``course-rl
-check`` works inside it (the public tests read their expected values from
-committed data, not from the oracle).  A marker file ``.course-rl-handout``
-lists what was written, so ``--force`` can replace a previous handout
-cleanly; without ``--force`` a non-empty OUT_DIR is refused.
+Never ``solutions/``, never hidden tests, never the oracle: the rules are
+``autograder/publish.py``'s, the same that build the wheel and the sdist;
+``course-rl check`` works inside it (the public tests read their expected
+values from committed data, not from the oracle).  A marker file
+``.course-rl-handout`` lists what was written, so ``--force`` can replace a
+previous handout cleanly; without ``--force`` a non-empty OUT_DIR is refused.
+
+Everything is read from the course repository: ``--course DIR``, else the
+current directory (or a parent), else the checkout course_rl runs from
+(``course_rl.impl.course_repository``).
 """
 
 from __future__ import annotations
 
 import argparse
-import ast
 import json
+import re
 import shutil
 import sys
 from pathlib import Path
 
-from course_rl.impl import MODULES
+from autograder import publish
+from autograder.publish import HIDDEN_VISIBILITIES, public_test_source  # noqa: F401 - part of this module's API
+from course_rl.impl import HANDOUT_MARKER, MODULES, CourseRepositoryError, course_repository
 
-#: The folder holding course_rl/, autograder/, solutions/ (a checkout).
-PROJECT_ROOT = Path(__file__).resolve().parent.parent
-MARKER = ".course-rl-handout"
+MARKER = HANDOUT_MARKER
 
-#: Paths under autograder/ that never go to students (instructor-only tools, answers).
-PRIVATE_IN_AUTOGRADER = (
-    "oracle.py",
-    "oracle",
-    "gradescope.py",
-    "gradescope_files",
-    "handout.py",
-    "cli_grade.py",
-    "data/make_expected.py",
-)
-#: Visibility values that keep a test out of the handout.
-HIDDEN_VISIBILITIES = frozenset({"hidden", "after_published", "after_due_date"})
+#: What never goes to students, relative to the course repository: the secrets and the instructor's tools.
+LEFT_OUT = publish.SECRET + publish.INSTRUCTOR_TOOLS
 
 _SKIP_PARTS = {"__pycache__", ".pytest_cache", ".hypothesis", ".ipynb_checkpoints", ".git"}
 _SKIP_SUFFIXES = (".pyc", ".pyo")
@@ -98,8 +94,9 @@ prints to a minimum.
 """
 
 
-class HandoutError(Exception):
-    """The handout cannot be written; the message says why in one line."""
+#: The handout cannot be written; the message says why in one line.  One type with publish's errors
+#: (a test file that cannot be cut), since the handout is a public copy.
+HandoutError = publish.PublicationError
 
 
 # --------------------------------------------------------------------------- the command
@@ -108,85 +105,19 @@ class HandoutError(Exception):
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("out_dir", metavar="OUT_DIR", help="the folder to write the student distribution into")
     parser.add_argument("--force", action="store_true", help="write into OUT_DIR even if it is not empty")
+    parser.add_argument("--course", metavar="DIR", default=None,
+                        help="the course repository to build it from (default: the current directory if it "
+                             "is one, or a parent, else the checkout course-rl runs from)")
 
 
 def run(args: argparse.Namespace) -> int:
     try:
-        written = write_handout(Path(args.out_dir), force=args.force)
-    except HandoutError as error:
+        written = write_handout(Path(args.out_dir), force=args.force, project_root=course_repository(args.course))
+    except (HandoutError, CourseRepositoryError) as error:
         sys.stderr.write(f"course-rl: error: {error}\n")
         return 2
     print(f"wrote the student handout to {args.out_dir} ({len(written)} files; no solutions, no hidden tests)")
     return 0
-
-
-# --------------------------------------------------------------------------- public tests
-
-
-def _visibility_of(decorators: list[ast.expr]) -> str | None:
-    """The value of a ``pytest.mark.visibility("...")`` decorator, if any."""
-    for decorator in decorators:
-        if (
-            isinstance(decorator, ast.Call)
-            and isinstance(decorator.func, ast.Attribute)
-            and decorator.func.attr == "visibility"
-            and decorator.args
-            and isinstance(decorator.args[0], ast.Constant)
-        ):
-            return str(decorator.args[0].value)
-    return None
-
-
-def _module_visibility(tree: ast.Module) -> str | None:
-    """``pytestmark = pytest.mark.visibility("hidden")`` (or a list holding it) at module level."""
-    for statement in tree.body:
-        if isinstance(statement, ast.Assign) and any(
-            isinstance(t, ast.Name) and t.id == "pytestmark" for t in statement.targets
-        ):
-            value = statement.value
-            marks = value.elts if isinstance(value, (ast.List, ast.Tuple)) else [value]
-            found = _visibility_of(marks)
-            if found is not None:
-                return found
-    return None
-
-
-def public_test_source(source: str, filename: str = "<test>") -> str | None:
-    """``source`` without its hidden tests; None if nothing public is left.
-
-    A test (function or class) is hidden when decorated with
-    ``@pytest.mark.visibility("hidden" | "after_published" | ...)``, or when the
-    file sets ``pytestmark`` to such a mark.  Hidden definitions are cut out
-    line by line (decorators included); the rest of the file is unchanged.
-    """
-    try:
-        tree = ast.parse(source, filename=filename)
-    except SyntaxError as error:
-        raise HandoutError(f"{filename} has a syntax error at line {error.lineno}: {error.msg}") from None
-    if _module_visibility(tree) in HIDDEN_VISIBILITIES:
-        return None
-    lines = source.splitlines(keepends=True)
-    cut: list[tuple[int, int]] = []
-    public_tests = 0
-    for statement in tree.body:
-        if not isinstance(statement, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
-            continue
-        is_test = statement.name.startswith(("test", "Test"))
-        if _visibility_of(statement.decorator_list) in HIDDEN_VISIBILITIES:
-            first = min([statement.lineno] + [d.lineno for d in statement.decorator_list])
-            cut.append((first, statement.end_lineno or statement.lineno))
-        elif is_test:
-            public_tests += 1
-    if public_tests == 0:
-        return None
-    for first, last in reversed(cut):
-        lines[first - 1 : last] = ["\n"] if first > 1 else []
-    text = "".join(lines)
-    try:
-        compile(text, filename, "exec")
-    except SyntaxError as error:  # cannot happen for whole top-level definitions; a guard
-        raise HandoutError(f"cutting hidden tests out of {filename} broke it (line {error.lineno})") from None
-    return text
 
 
 # --------------------------------------------------------------------------- the files
@@ -200,14 +131,11 @@ def _walk(folder: Path):
         yield relative, path
 
 
-def _is_private(relative: Path) -> bool:
-    text = relative.as_posix()
-    return any(text == p or text.startswith(p + "/") for p in PRIVATE_IN_AUTOGRADER)
-
-
-def planned_files(project_root: Path = PROJECT_ROOT) -> dict[str, bytes]:
-    """Every file of the handout: relative path -> content."""
+def planned_files(project_root: Path | None = None) -> dict[str, bytes]:
+    """Every file of the handout: relative path -> content (``project_root``: the course repository)."""
     from course_rl.build import make_stub
+
+    project_root = course_repository() if project_root is None else Path(project_root)
 
     files: dict[str, bytes] = {}
     for relative, path in _walk(project_root / "course_rl"):
@@ -226,20 +154,17 @@ def planned_files(project_root: Path = PROJECT_ROOT) -> dict[str, bytes]:
         else:
             raise HandoutError(f"neither solutions/{module}.py nor exercises/{module}.py exists")
 
-    autograder = project_root / "autograder"
     public_tests = 0
-    for relative, path in _walk(autograder):
-        if _is_private(relative):
-            continue
+    for relative, path in _walk(project_root / "autograder"):
         name = f"autograder/{relative.as_posix()}"
-        if relative.parts[0] == "tests" and relative.name.startswith("test_") and relative.suffix == ".py":
-            public = public_test_source(path.read_text(encoding="utf-8"), name)
-            if public is None:
-                continue
-            public_tests += 1
-            files[name] = public.encode("utf-8")
-        else:
-            files[name] = path.read_bytes()
+        if publish.is_within(name, LEFT_OUT):
+            continue
+        public = publish.public_copy(name, path.read_bytes())
+        if public is None:
+            continue
+        public_tests += publish.is_grading_test(name)
+        files[name] = public
+    files[publish.PUBLIC_TESTS_NOTE] = publish.PUBLIC_TESTS_NOTE_TEXT.encode("utf-8")
     if public_tests == 0:
         raise HandoutError("autograder/tests holds no public (visible) test; the handout's `course-rl check` would test nothing")
 
@@ -247,35 +172,45 @@ def planned_files(project_root: Path = PROJECT_ROOT) -> dict[str, bytes]:
         modules=", ".join(MODULES), files=", ".join(f"{m}.py" for m in MODULES)
     ).encode("utf-8")
     files["pyproject.toml"] = _student_pyproject(project_root).encode("utf-8")
-    files.update(_notebooks(files))
+    if (project_root / "LICENSE").is_file():
+        files["LICENSE"] = (project_root / "LICENSE").read_bytes()
+    files.update(_notebooks(project_root))
     return files
 
 
+#: ``include = [...]`` of [tool.setuptools.packages.find]: what ``pip install`` makes importable.
+_INCLUDE_RE = re.compile(r"^include\s*=\s*\[(?P<names>[^\]]*)\]", re.MULTILINE)
+
+
 def _student_pyproject(project_root: Path) -> str:
+    """The repository's pyproject.toml, as it is: it installs only course_rl and autograder.
+
+    In the handout there is no setup.py (its files are public already) and no
+    solutions/; exercises/ must stay the student's folder of files, never an
+    importable top-level package, so a pyproject that would install it is refused.
+    """
     text = (project_root / "pyproject.toml").read_text(encoding="utf-8")
-    find = 'include = ["course_rl*", "exercises*", "solutions*", "autograder*"]'
-    if find not in text:
-        raise HandoutError("pyproject.toml has an unexpected [tool.setuptools.packages.find]; update autograder/handout.py")
-    return text.replace(find, 'include = ["course_rl*", "exercises*", "autograder*"]')
+    match = _INCLUDE_RE.search(text)
+    names = re.findall(r"[\"']([^\"']+)[\"']", match["names"]) if match else []
+    if sorted(names) != ["autograder*", "course_rl*"]:
+        raise HandoutError("pyproject.toml's [tool.setuptools.packages.find] must include exactly course_rl* and "
+                           f"autograder* (found {names or 'no include list'}); update autograder/handout.py")
+    return text
 
 
-def _notebooks(files: dict[str, bytes]) -> dict[str, bytes]:
-    """The exercise notebooks, from course_rl.notebooks (empty if it is not there)."""
-    try:
-        from course_rl import notebooks
-    except ModuleNotFoundError:
-        return {}
-    builder = getattr(notebooks, "notebook_for_module", None) or getattr(notebooks, "build_notebook", None)
-    if builder is None:
-        return {}
-    return {f"notebooks/{module}.ipynb": builder(module) for module in MODULES}
+def _notebooks(project_root: Path) -> dict[str, bytes]:
+    """The exercise notebooks of the course repository's modules (stubs), from course_rl.notebooks."""
+    from course_rl.notebooks import notebook_for_module
+
+    return {f"notebooks/{module}.ipynb": notebook_for_module(module, course=project_root) for module in MODULES}
 
 
 # --------------------------------------------------------------------------- writing
 
 
-def write_handout(out_dir: Path, *, force: bool = False, project_root: Path = PROJECT_ROOT) -> list[str]:
-    """Write the handout into ``out_dir``; return the relative paths written."""
+def write_handout(out_dir: Path, *, force: bool = False, project_root: Path | None = None) -> list[str]:
+    """Write the handout of the course repository ``project_root`` (default: the one found) into ``out_dir``."""
+    project_root = course_repository() if project_root is None else Path(project_root)
     out_dir = Path(out_dir)
     if out_dir.exists() and not out_dir.is_dir():
         raise HandoutError(f"{out_dir} exists and is not a folder")

@@ -18,6 +18,8 @@ Nothing here solves an exercise.
 from course_rl.mdp import GridLayout, TabularMDP
 from course_rl import envs as _catalog  # registers gymnasium ids "course_rl/<name>"
 
+# The version, single source: pyproject.toml reads it (setuptools, statically), `course-rl --version`
+# prints it; a release changes it here and adds its section to CHANGELOG.md.
 __version__ = "0.1.0"
 __all__ = ["TabularMDP", "TabularEnv", "GridLayout", "__version__"]
 

@@ -32,10 +32,12 @@ builder.
 
 The command::
 
-    course-rl build [--check] [--solutions DIR] [--exercises DIR]
+    course-rl build [--check] [--course DIR] [--solutions DIR] [--exercises DIR]
 
 regenerates ``exercises/<m>.py`` for every ``solutions/<m>.py`` (not
-``__init__.py``), writing only files whose content changes.  ``--check``
+``__init__.py``) of the course repository (``--course``, else the current
+directory or a parent, else the checkout course-rl runs from), writing only
+files whose content changes.  ``--check``
 writes nothing and exits 1 listing the out-of-date files.
 """
 
@@ -234,12 +236,6 @@ def split_solution(source: str, filename: str = "<solution>") -> list[Segment]:
 
 
 # ------------------------------------------------------------------ the command
-def _default_folder(name: str) -> Path:
-    from course_rl.impl import PROJECT_ROOT
-
-    return PROJECT_ROOT / name
-
-
 def planned_stubs(solutions: Path, exercises: Path) -> dict[Path, str]:
     """exercise path -> stub text, for every solutions/*.py except ``__init__.py``."""
     planned = {}
@@ -264,9 +260,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--check", action="store_true",
                         help="write nothing; exit 1 listing the exercises that are out of date")
     parser.add_argument("--solutions", metavar="DIR", default=None,
-                        help="folder of reference solutions (default: solutions/ of this checkout)")
+                        help="folder of reference solutions (default: solutions/ of the course repository)")
     parser.add_argument("--exercises", metavar="DIR", default=None,
-                        help="folder to write the stubs to (default: exercises/ of this checkout)")
+                        help="folder to write the stubs to (default: exercises/ of the course repository)")
+    parser.add_argument("--course", metavar="DIR", default=None,
+                        help="the course repository (default: the current directory if it is one, or a parent, "
+                             "else the checkout course-rl runs from)")
 
 
 def _shown(path: Path) -> str:
@@ -277,8 +276,17 @@ def _shown(path: Path) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    solutions = Path(args.solutions) if args.solutions else _default_folder("solutions")
-    exercises = Path(args.exercises) if args.exercises else _default_folder("exercises")
+    from course_rl.impl import CourseRepositoryError, course_repository
+
+    course = None
+    if args.course is not None or not (args.solutions and args.exercises):
+        try:
+            course = course_repository(args.course)
+        except CourseRepositoryError as error:
+            sys.stderr.write(f"course-rl build: error: {error}\n")
+            return 2
+    solutions = Path(args.solutions) if args.solutions else course / "solutions"
+    exercises = Path(args.exercises) if args.exercises else course / "exercises"
     if not solutions.is_dir():
         sys.stderr.write(f"course-rl build: error: solutions folder {solutions} not found\n")
         return 2

@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import sys
+from pathlib import Path
 
 #: name -> (module, one-line help).  The grading commands live with the
 #: autograder, which ships next to the library in a checkout and a handout.
@@ -43,9 +44,11 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
         description="Interactive tabular RL exercises: demos, checks, grading, notebooks.",
         epilog="Start with:  course-rl demo policy-evaluation",
     )
-    from course_rl import __version__
+    from course_rl import __file__ as package_file, __version__
 
-    parser.add_argument("--version", action="version", version=f"course-rl {__version__}")
+    # Where it runs from tells a wheel (site-packages) from a checkout or a handout.
+    where = Path(package_file).resolve().parent
+    parser.add_argument("--version", action="version", version=f"course-rl {__version__} ({where})")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_OneLineParser)
     for name, (module_name, help_text) in COMMANDS.items():
         command_parser = sub.add_parser(name, help=help_text, description=help_text)

@@ -3,12 +3,20 @@
 Demos, notebooks and the grader never import ``solutions`` or ``exercises`` by
 name: they are given a *source* and load ``<source>/<module>.py`` from it.
 
-* ``"solutions"``  the reference solutions next to this checkout (course authors);
-* ``"exercises"``  the student stubs next to this checkout (the default in a handout);
+* ``"solutions"``  the reference solutions of the course repository (course authors);
+* ``"exercises"``  the student stubs: the handout's or checkout's this course_rl
+                    runs from, else the course repository's, else ``./exercises``;
 * any directory     a student's folder holding some of ``dp.py``, ``mc.py``, ...
 
 Each file is loaded under a private module name, so two implementations can
 be loaded side by side and neither shadows an installed package.
+
+Where the course lives is found here too (``course_repository``): an
+installed course_rl (a wheel) holds no course content, so the commands that
+need the instructor's files (build, handout, gradescope-bundle, grade,
+notebooks --solutions) read them from a *course repository*: ``--course DIR``,
+else the current directory or one of its parents, else the checkout this
+course_rl runs from (an editable install).
 """
 
 from __future__ import annotations
@@ -21,8 +29,15 @@ from types import ModuleType
 #: The exercise modules, in teaching order.
 MODULES = ("dp", "mc", "td", "q_learning", "reinforce")
 
-#: The checkout (or handout) root: the folder holding course_rl/.
+#: The folder holding course_rl/: a checkout or a handout (an editable install, or run in place),
+#: or site-packages (a wheel), which is neither: see ``local_project``.
 PROJECT_ROOT = Path(__file__).resolve().parent.parent
+
+#: The file ``course-rl handout`` writes at the root of a handout (autograder/handout.py).
+HANDOUT_MARKER = ".course-rl-handout"
+
+#: What a course repository holds, in the words of the one-line errors.
+COURSE_REPOSITORY = "a course repository (a folder with solutions/ and autograder/tests/)"
 
 
 class ImplementationError(Exception):
@@ -33,18 +48,101 @@ class NotImplementedYet(ImplementationError):
     """A stub function was called before the student wrote it."""
 
 
+class CourseRepositoryError(ImplementationError):
+    """No course repository where one is needed; the message says so in one line."""
+
+
+# --------------------------------------------------------------------------- where the course is
+
+
+def course_repository_problem(folder: str | Path) -> str | None:
+    """None if ``folder`` is a course repository, else what it lacks (a few words).
+
+    A course repository is the instructor's source of the course: the
+    reference solutions (``solutions/<module>.py``) and the grading tests
+    (``autograder/tests/``), in the layout of this project's checkout.  A
+    handout (no solutions) and an installed package (site-packages) are not.
+    """
+    folder = Path(folder)
+    if not folder.is_dir():
+        return "is not a folder"
+    solutions = folder / "solutions"
+    if not solutions.is_dir():
+        return "has no solutions/ folder"
+    if not any(path.name != "__init__.py" for path in solutions.glob("*.py")):
+        return "has no solution files (solutions/*.py)"
+    if not (folder / "autograder" / "tests").is_dir():
+        return "has no autograder/tests/ folder"
+    return None
+
+
+def is_course_repository(folder: str | Path) -> bool:
+    return course_repository_problem(folder) is None
+
+
+def local_project() -> Path | None:
+    """The checkout or handout this course_rl runs from, or None (an installed wheel: site-packages)."""
+    if is_course_repository(PROJECT_ROOT) or (PROJECT_ROOT / HANDOUT_MARKER).is_file():
+        return PROJECT_ROOT
+    return None
+
+
+def find_course_repository(cwd: str | Path | None = None) -> Path | None:
+    """The course repository in use, or None: the current directory or a parent, else this checkout."""
+    here = Path.cwd() if cwd is None else Path(cwd)
+    here = here.expanduser().resolve()
+    for folder in (here, *here.parents):
+        if is_course_repository(folder):
+            return folder
+    if is_course_repository(PROJECT_ROOT):  # course_rl runs from a checkout (an editable install)
+        return PROJECT_ROOT
+    return None
+
+
+def course_repository(explicit: str | Path | None = None, *, cwd: str | Path | None = None) -> Path:
+    """``explicit`` (``--course DIR``) if it is a course repository, else the one found; one-line errors.
+
+    Raises ``CourseRepositoryError`` when ``explicit`` is not one ("--course
+    /x has no solutions/ folder") or when none is found.
+    """
+    if explicit is not None:
+        problem = course_repository_problem(Path(explicit).expanduser())
+        if problem is not None:
+            raise CourseRepositoryError(f"--course {explicit} {problem}: it must be {COURSE_REPOSITORY}")
+        return Path(explicit).expanduser().resolve()
+    found = find_course_repository(cwd)
+    if found is None:
+        raise CourseRepositoryError(
+            f"this needs {COURSE_REPOSITORY}: run it inside one or pass --course DIR "
+            "(an installed course-rl holds no solutions)")
+    return found
+
+
+# --------------------------------------------------------------------------- implementations
+
+
 def resolve_source(source: str | Path | None) -> Path:
     """The folder named by ``source``: "solutions", "exercises", or a path.
 
-    ``None`` means the default: solutions when they are present (a checkout),
-    else the student's exercises (a handout).
+    ``None`` means the default: the course repository's solutions when there
+    is one (an instructor), else the student's exercises.  "solutions" is the
+    course repository's (or ``./solutions``); "exercises" is the stubs of the
+    handout or checkout course_rl runs from, else of the course repository,
+    else ``./exercises``.
     """
     if source is None:
-        source = "solutions" if (PROJECT_ROOT / "solutions" / "dp.py").is_file() else "exercises"
+        course = find_course_repository()
+        if course is not None:
+            return (course / "solutions").resolve()
+        source = "exercises"
     if str(source) in ("solutions", "exercises"):
-        path = PROJECT_ROOT / str(source)
-        if not path.is_dir() and Path(str(source)).is_dir():
-            path = Path(str(source))
+        name = str(source)
+        roots = [local_project(), find_course_repository()] if name == "exercises" else [find_course_repository()]
+        candidates = [root / name for root in roots if root is not None] + [Path(name)]
+        path = next((c for c in candidates if c.is_dir()), candidates[-1])
+        if not path.is_dir():
+            where = ", ".join(dict.fromkeys(str(c.resolve()) for c in candidates))
+            raise ImplementationError(f"implementation folder {name} not found (looked for {where})")
     else:
         path = Path(source)
     path = path.expanduser().resolve()

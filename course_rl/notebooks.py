@@ -37,7 +37,8 @@ import tempfile
 import textwrap
 from pathlib import Path
 
-from course_rl.impl import MODULES, PROJECT_ROOT
+from course_rl.impl import (COURSE_REPOSITORY, MODULES, PROJECT_ROOT, ImplementationError, course_repository,
+                            find_course_repository, resolve_source)
 
 #: Metadata key of the generated notebooks.
 META = "course_rl"
@@ -219,16 +220,26 @@ print(np.round(softmax_policy(theta), 2))""",
 
 
 # ------------------------------------------------------------------ building
-def source_path(module: str, solutions: bool = False) -> Path:
-    """The file a notebook is built from: solutions/<m>.py when present, else exercises/<m>.py."""
+def source_path(module: str, solutions: bool = False, course: str | Path | None = None) -> Path:
+    """The file a notebook is built from.
+
+    The course repository's ``solutions/<m>.py`` (``course``, else the one
+    found: see ``course_rl.impl.find_course_repository``); without one (a
+    handout, or a student's folder), ``exercises/<m>.py`` as it is.
+    """
     if module not in MODULES:
         raise ValueError(f"unknown exercise module {module!r}; choose from {', '.join(MODULES)}")
-    solution = PROJECT_ROOT / "solutions" / f"{module}.py"
-    if solution.is_file():
-        return solution
+    root = Path(course) if course is not None else find_course_repository()
+    if root is not None and (root / "solutions" / f"{module}.py").is_file():
+        return root / "solutions" / f"{module}.py"
     if solutions:
-        raise FileNotFoundError(f"--solutions needs {solution}, which is not there (a handout has no solutions)")
-    return PROJECT_ROOT / "exercises" / f"{module}.py"
+        raise FileNotFoundError(f"--solutions needs {COURSE_REPOSITORY} with solutions/{module}.py "
+                                "(a handout has no solutions): run it inside one or pass --course DIR")
+    try:
+        return resolve_source("exercises") / f"{module}.py"
+    except ImplementationError:
+        raise FileNotFoundError(f"nothing to build the notebooks from: no {COURSE_REPOSITORY} and no exercises/ "
+                                "here (run it in the course repository or a handout, or pass --course DIR)") from None
 
 
 def _marker(module: str, what: str) -> str:
@@ -288,14 +299,17 @@ def _dependency_order(exercises):
     return ordered
 
 
-def build_notebook(module: str, *, solutions: bool = False):
-    """The notebook (an ``nbformat`` NotebookNode) of ``module``; stubs unless ``solutions``."""
+def build_notebook(module: str, *, solutions: bool = False, course: str | Path | None = None):
+    """The notebook (an ``nbformat`` NotebookNode) of ``module``; stubs unless ``solutions``.
+
+    ``course``: the course repository to build from (default: see ``source_path``).
+    """
     import nbformat
     from nbformat import v4
 
     from course_rl.build import split_solution
 
-    path = source_path(module, solutions)
+    path = source_path(module, solutions, course)
     segments = split_solution(path.read_text(encoding="utf-8"), str(path))
     cells = []
 
@@ -360,11 +374,11 @@ def build_notebook(module: str, *, solutions: bool = False):
     return notebook
 
 
-def notebook_for_module(module: str, *, solutions: bool = False) -> bytes:
+def notebook_for_module(module: str, *, solutions: bool = False, course: str | Path | None = None) -> bytes:
     """The notebook file of ``module`` as bytes (what ``course-rl handout`` writes)."""
     import nbformat
 
-    return (nbformat.writes(build_notebook(module, solutions=solutions)) + "\n").encode("utf-8")
+    return (nbformat.writes(build_notebook(module, solutions=solutions, course=course)) + "\n").encode("utf-8")
 
 
 # ------------------------------------------------------------------ checking
@@ -453,7 +467,11 @@ def check_notebook_code(module: str, history, *, stream=None) -> bool:
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", metavar="DIR", default="notebooks", help="where to write <module>.ipynb (default: notebooks)")
     parser.add_argument("--solutions", action="store_true",
-                        help="fill in the reference solutions (course authors; needs solutions/)")
+                        help="fill in the reference solutions (course authors; needs the course repository)")
+    parser.add_argument("--course", metavar="DIR", default=None,
+                        help="the course repository whose solutions/ the notebooks are built from (default: the "
+                             "current directory if it is one, or a parent, else the checkout course-rl runs from; "
+                             "without one, from exercises/)")
     parser.add_argument("modules", nargs="*", metavar="MODULE", help=f"modules to build (default: all of {', '.join(MODULES)})")
     parser.set_defaults(notebooks_parser=parser)
 
@@ -463,8 +481,15 @@ def run(args: argparse.Namespace) -> int:
     unknown = [m for m in args.modules if m not in MODULES]
     if unknown:
         parser.error(f"unknown module {unknown[0]!r}; choose from {', '.join(MODULES)}")
-    if args.solutions and not (PROJECT_ROOT / "solutions" / "dp.py").is_file():
-        parser.error("--solutions needs the solutions/ folder, which this installation does not have")
+    try:
+        course = course_repository(args.course) if args.course is not None or args.solutions else None
+        sources = {module: source_path(module, args.solutions, course) for module in args.modules or MODULES}
+    except (ImplementationError, FileNotFoundError) as problem:
+        parser.error(str(problem))
+    missing = [path for path in sources.values() if not path.is_file()]
+    if missing:
+        parser.error(f"{missing[0]} not found: no solutions or exercises to build the notebooks from "
+                     "(run this in the course repository or a handout, or pass --course DIR)")
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         parser.error(f"--out {out} exists and is not a folder")
@@ -472,13 +497,12 @@ def run(args: argparse.Namespace) -> int:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as problem:  # e.g. under /proc, or a read-only place
         parser.error(f"--out {out}: cannot create the folder ({problem.strerror or problem})")
-    for module in args.modules or MODULES:
+    for module, path in sources.items():
         target = out / f"{module}.ipynb"
         try:
-            target.write_bytes(notebook_for_module(module, solutions=args.solutions))
+            target.write_bytes(notebook_for_module(module, solutions=args.solutions, course=course))
         except OSError as problem:
             parser.error(f"--out {out}: cannot write {target.name} ({problem.strerror or problem})")
-        built_from = source_path(module).relative_to(PROJECT_ROOT)
-        print(f"wrote {target}  ({'solutions' if args.solutions else 'stubs'}, from {built_from})")
+        print(f"wrote {target}  ({'solutions' if args.solutions else 'stubs'}, from {path.parent.name}/{path.name})")
     return 0
 
