@@ -38,6 +38,18 @@ class _OneLineParser(argparse.ArgumentParser):
         self.exit(2, f"course-rl: error: {message} (see '{self.prog} --help')\n")
 
 
+class _PrintAndExit(argparse.Action):
+    """``--version``: one line as it is (argparse's version action wraps it at the terminal's width)."""
+
+    def __init__(self, option_strings, dest, text: str, help: str | None = None):  # noqa: A002 - argparse API
+        super().__init__(option_strings, dest, nargs=0, default=argparse.SUPPRESS, help=help)
+        self.text = text
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        sys.stdout.write(self.text + "\n")
+        parser.exit(0)
+
+
 def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     parser = _OneLineParser(
         prog="course-rl",
@@ -48,7 +60,8 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
 
     # Where it runs from tells a wheel (site-packages) from a checkout or a handout.
     where = Path(package_file).resolve().parent
-    parser.add_argument("--version", action="version", version=f"course-rl {__version__} ({where})")
+    parser.add_argument("--version", action=_PrintAndExit, text=f"course-rl {__version__} ({where})",
+                        help="print the version and where course_rl runs from, and exit")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_OneLineParser)
     for name, (module_name, help_text) in COMMANDS.items():
         command_parser = sub.add_parser(name, help=help_text, description=help_text)
