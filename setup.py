@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import importlib.util
 import os
+import shutil
 from pathlib import Path
 
 from setuptools import setup
@@ -63,6 +64,10 @@ class PublicBuildPy(build_py):
         return outfile, True
 
     def run(self):
+        if not self.editable_mode:
+            # From an empty folder: a stale build/lib (an older build's solutions/ or exercises/, as
+            # `pip install .` builds in the tree) would otherwise go into the wheel as it is.
+            shutil.rmtree(self.build_lib, ignore_errors=True)
         super().run()
         if self.editable_mode:
             return

@@ -136,6 +136,9 @@ def wheel(tmp_path_factory) -> Path:
         shutil.copytree(PROJECT / name, tree / name, ignore=ignore)
     for name in ("pyproject.toml", "setup.py", "MANIFEST.in", "README.md", "LICENSE"):
         shutil.copy(PROJECT / name, tree / name)
+    for stale in ("solutions/dp.py", "exercises/dp.py"):  # an older build's left-overs: pip builds in the tree
+        (tree / "build" / "lib" / stale).parent.mkdir(parents=True, exist_ok=True)
+        (tree / "build" / "lib" / stale).write_text("LEFT_OVER = 1\n")
     out = tmp_path_factory.mktemp("wheel")
     result = subprocess.run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "-w", str(out), str(tree)],
                             capture_output=True, text=True, timeout=300)
