@@ -116,7 +116,8 @@ def leaks(files: dict[str, bytes], lines: dict[str, str], hidden: dict[str, list
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="release_scan.py")
-    parser.add_argument("--course", required=True, type=Path, help="the course repository (solutions/, autograder/tests/)")
+    parser.add_argument("--course", required=True, type=Path,
+                        help="the course repository (solutions/, autograder/tests/)")
     parser.add_argument("--secret-free", action="store_true", help="fail if a target holds a secret")
     parser.add_argument("targets", nargs="+", type=Path)
     args = parser.parse_args(argv)

@@ -111,7 +111,8 @@ def run(args: argparse.Namespace) -> int:
     from course_rl.impl import CourseRepositoryError, course_repository
 
     try:
-        names = build_bundle(out, seed=args.seed, time_limit=args.time_limit, project_root=course_repository(args.course))
+        names = build_bundle(out, seed=args.seed, time_limit=args.time_limit,
+                             project_root=course_repository(args.course))
     except (BundleError, CourseRepositoryError) as error:
         return _usage_error(str(error))
     print(f"wrote {out} ({len(names)} files, {out.stat().st_size / 1024:.0f} kB): upload it as the Gradescope autograder")

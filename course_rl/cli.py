@@ -41,7 +41,7 @@ class _OneLineParser(argparse.ArgumentParser):
 class _PrintAndExit(argparse.Action):
     """``--version``: one line as it is (argparse's version action wraps it at the terminal's width)."""
 
-    def __init__(self, option_strings, dest, text: str, help: str | None = None):  # noqa: A002 - argparse API
+    def __init__(self, option_strings, dest, text: str, help: str | None = None):
         super().__init__(option_strings, dest, nargs=0, default=argparse.SUPPRESS, help=help)
         self.text = text
 

@@ -119,7 +119,8 @@ def _all_text(folder: Path) -> dict[str, str]:
 def test_handout_holds_library_stubs_public_tests_readme(handout):
     assert (handout / "course_rl" / "__init__.py").is_file()
     assert (handout / "README.md").read_text().startswith("# course-rl")
-    assert 'include = ["course_rl*", "autograder*"]' in (handout / "pyproject.toml").read_text()  # exercises/ stays files
+    # exercises/ stays a folder of files, never an importable package
+    assert 'include = ["course_rl*", "autograder*"]' in (handout / "pyproject.toml").read_text()
     for module in MODULES:
         stub = (handout / "exercises" / f"{module}.py").read_text()
         assert "NotImplementedError" in stub

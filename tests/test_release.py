@@ -195,7 +195,8 @@ def installed(tmp_path, monkeypatch) -> Path:
 
 def _course(folder: Path) -> Path:
     (folder / "solutions").mkdir(parents=True)
-    (folder / "solutions" / "dp.py").write_text("def f():\n    ### BEGIN SOLUTION\n    return 1\n    ### END SOLUTION\n")
+    (folder / "solutions" / "dp.py").write_text("def f():\n    ### BEGIN SOLUTION\n    return 1\n"
+                                                "    ### END SOLUTION\n")
     (folder / "autograder" / "tests").mkdir(parents=True)
     return folder
 
