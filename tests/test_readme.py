@@ -39,3 +39,24 @@ def test_ci_runs_the_lint_commands_of_the_contributor_section():
     for tool in ("ruff check .", "mypy"):
         assert tool in command.split(" && "), f"the README's before-you-commit line does not run {tool!r}"
         assert f".venv/bin/{tool}" in ci_lines, f".ci/run does not run {tool!r}"
+
+
+def test_ci_takes_only_a_python310_that_really_runs(tmp_path):
+    """A python3.10 on PATH that fails (pyenv's shim when 3.10 is not selected) is skipped, not run."""
+    import subprocess
+
+    script = (ROOT / ".ci" / "run").read_text()
+    snippet = script[script.index('py310=""'):script.index('if [ -n "$py310" ]')]
+    fake = tmp_path / "bin"
+    fake.mkdir()
+    shim = fake / "python3.10"
+    shim.write_text("#!/bin/sh\necho 'pyenv: python3.10: command not found' >&2\nexit 127\n")
+    shim.chmod(0o755)
+    run = subprocess.run(["bash", "-c", snippet + 'echo "found=$py310"'], capture_output=True, text=True,
+                         env={"PATH": f"{fake}:/usr/bin:/bin"}, timeout=60)
+    found = run.stdout.strip().split("found=")[-1]
+    assert found != "python3.10", run.stdout + run.stderr
+    if found:  # e.g. /usr/bin/python3.10 on a machine that has one: it must really be 3.10
+        check = subprocess.run([found, "-c", "import sys; print(sys.version_info[:2])"], capture_output=True,
+                               text=True, timeout=60)
+        assert check.stdout.strip() == "(3, 10)"
