@@ -30,7 +30,12 @@ class ImplementationError(Exception):
 
 
 class NotImplementedYet(ImplementationError):
-    """A stub function was called before the student wrote it."""
+    """Code that is not written yet: a stub called before the student wrote it, or a missing file or function.
+
+    Demos show what is written and say in one line what is not yet (not an
+    error); every other ``ImplementationError`` (a syntax error, an import
+    that fails) is a failure of the code.
+    """
 
 
 def resolve_source(source: str | Path | None) -> Path:
@@ -60,7 +65,7 @@ def load_module(source: str | Path | None, module: str) -> ModuleType:
     folder = resolve_source(source)
     path = folder / f"{module}.py"
     if not path.is_file():
-        raise ImplementationError(f"{path} not found: the implementation has no {module}.py")
+        raise NotImplementedYet(f"{path} not found: the implementation has no {module}.py")
     unique = f"_course_rl_impl_{abs(hash(str(path)))}_{module}"
     spec = importlib.util.spec_from_file_location(unique, path)
     if spec is None or spec.loader is None:
@@ -99,7 +104,7 @@ def call(module: ModuleType, function: str, *args, source_label: str | None = No
     label = source_label or getattr(module, "__file__", module.__name__)
     target = getattr(module, function, None)
     if target is None:
-        raise ImplementationError(f"{label} has no function {function}")
+        raise NotImplementedYet(f"{label} has no function {function}")
     try:
         return target(*args, **kwargs)
     except NotImplementedError as error:

@@ -46,6 +46,11 @@ _ARROW_VECTORS = {"←": (-1.0, 0.0), "→": (1.0, 0.0), "↑": (0.0, 1.0), "↓
 #: Widest a multi-panel figure gets before its grid panels wrap to another row (inches).
 _MAX_WIDTH = 15.0
 _BANDS = ("std", "sem", "minmax", "none")
+_LEGENDS = ("best", "outside", "none")
+#: Light grey, hatched: a terminal cell whose value is 0 by definition (its label written in, not "0.00").
+_TERMINAL_FACE = (0.86, 0.86, 0.86)
+#: Font sizes: numbers in cells, cell labels (S, A...), state names under a strip.
+_CELL_FONT, _LABEL_FONT, _TICK_FONT = 9, 8, 9
 
 
 # ------------------------------------------------------------------ panels
@@ -81,7 +86,12 @@ class CurvePanel:
     must be non-negative; zeros are drawn at the bottom of the axis (a tenth
     of the smallest positive value), not dropped.  ``ylim`` (low, high) clips
     the view (e.g. a cliff's rare -100 episodes).  ``linestyles[label]``
-    (``"-"``, ``"--"``, ``":"``...) tells families of curves apart.
+    (``"-"``, ``"--"``, ``":"``...) and ``colors[label]`` (any matplotlib
+    colour) tell families of curves apart.  ``legend``: ``"best"`` (inside,
+    where it covers the least), ``"outside"`` (right of the axes: for many
+    curves with bands, which leave no free corner) or ``"none"``; a panel with
+    a single curve has no legend (its title and axis labels name it).  When
+    every curve has the same number of seeds, the legend's title says so once.
     """
 
     curves: Mapping[str, Any]
@@ -96,6 +106,8 @@ class CurvePanel:
     ylim: tuple[float, float] | None = None
     marker: str | None = None
     linestyles: Mapping[str, str] | None = None
+    colors: Mapping[str, Any] | None = None
+    legend: str = "best"
 
 
 # ---------------------------------------------------------------- plumbing
@@ -162,19 +174,35 @@ def value_range(*arrays: Any) -> tuple[float, float]:
 
 
 def _grid_axes(ax, mdp: TabularMDP, title: str) -> None:
+    """White lines between cells; no row/column indices (they name nothing); a strip's cells carry state names."""
     n_rows, n_cols = _cells(mdp)[:2]
     ax.set_xticks(np.arange(-0.5, n_cols, 1.0), minor=True)
     ax.set_yticks(np.arange(-0.5, n_rows, 1.0), minor=True)
     ax.grid(which="minor", color="white", linewidth=2)
-    ax.tick_params(which="both", length=0)
-    if mdp.grid is None:
-        ax.set_xticks(range(n_cols), [str(name) for name in mdp.state_names], rotation=30, ha="right")
-        ax.set_yticks([])
-    else:
-        ax.set_xticks(range(n_cols))
-        ax.set_yticks(range(n_rows))
-        ax.tick_params(labelsize=7)
+    ax.tick_params(which="both", length=0, labelleft=False, labelbottom=mdp.grid is None)
+    if mdp.grid is None:  # a row of states without a layout: name each cell
+        ax.set_xticks(range(n_cols), [str(name) for name in mdp.state_names], rotation=30, ha="right",
+                      fontsize=_TICK_FONT)
     ax.set_title(title, fontsize=10)
+
+
+def _marked_terminal(mdp: TabularMDP, values: np.ndarray) -> np.ndarray:
+    """(S,) bool: terminal states drawn as such (grey, hatched, their label) instead of as a number.
+
+    Only where the value is 0, as the conventions make it: a non-zero value on
+    a terminal state (a bug, or numbers that are not values) is drawn as a
+    number, so that it shows.
+    """
+    return np.asarray(mdp.terminal, dtype=bool) & (np.abs(values) < 1e-12)
+
+
+def _draw_terminal_cell(ax, row: int, col: int, label: str | None) -> None:
+    from matplotlib.patches import Rectangle
+
+    ax.add_patch(Rectangle((col - 0.5, row - 0.5), 1.0, 1.0, facecolor=_TERMINAL_FACE, edgecolor=(0.6, 0.6, 0.6),
+                           hatch="//", linewidth=0))
+    ax.text(col, row, label or "end", ha="center", va="center", fontsize=11 if label else _CELL_FONT,
+            fontweight="bold", color=(0.25, 0.25, 0.25))
 
 
 # ------------------------------------------------------- axes-level drawers
@@ -182,31 +210,40 @@ def draw_value_heatmap(ax, mdp: TabularMDP, V: Any, *, vmin: float | None = None
                        title: str | None = None, fmt: str | None = None, cmap: str = "RdYlGn"):
     """Draw ``V`` (shape (S,)) on ``ax`` as a heatmap with each cell's number; returns the image.
 
-    Walls are dark grey; cells with a label (G, H, S, ...) show it in a
-    corner.  ``vmin``/``vmax`` fix the colour scale (to share it between
-    panels, see ``value_range``); by default it is V's own, centred on 0 for
-    mixed signs.  ``fmt`` (e.g. ``"{:.2f}"``): default two decimals, fewer for
-    large numbers.
+    Walls are dark grey; cells with a label (S, A, ...) show it in a
+    corner.  Terminal states (value 0 by definition) are light grey and
+    hatched, with their label (G, H, ...) or "end" written in instead of a
+    number, and do not count for the colour scale; a terminal state with a
+    non-zero value is drawn as a number, so that it shows.
+    ``vmin``/``vmax`` fix the colour scale (to share it between panels, see
+    ``value_range``); by default it is V's own, centred on 0 for mixed signs.
+    ``fmt`` (e.g. ``"{:.2f}"``): default two decimals, fewer for large
+    numbers.
     """
     values = _state_values(V, mdp, "V")
-    low, high = value_range(values)
+    marked = _marked_terminal(mdp, values)
+    low, high = value_range(np.where(marked, np.nan, values))
     low, high = (low if vmin is None else float(vmin)), (high if vmax is None else float(vmax))
     if not high > low:
         raise ValueError(f"vmax must be above vmin; got vmin {low}, vmax {high}")
-    fmt = fmt or _auto_format(values)
+    fmt = fmt or _auto_format(np.where(marked, np.nan, values))
     n_rows, n_cols, cells, walls, labels = _cells(mdp)
     image = np.full((n_rows, n_cols), np.nan)
     for s, (row, col) in enumerate(cells):
-        image[row, col] = values[s]
+        if not marked[s]:
+            image[row, col] = values[s]
     ax.set_facecolor((0.25, 0.25, 0.25))  # walls and unplaced cells
     mesh = ax.imshow(np.ma.masked_invalid(image), cmap=cmap, vmin=low, vmax=high)
-    size = 9 if n_cols <= 8 else 7
+    size = _CELL_FONT if n_cols <= 8 else _CELL_FONT - 1
     for s, (row, col) in enumerate(cells):
+        if marked[s]:
+            _draw_terminal_cell(ax, row, col, labels.get((row, col)))
+            continue
         level = (values[s] - low) / (high - low) if np.isfinite(values[s]) else 0.5
         colour = "white" if abs(level - 0.5) > 0.38 else "black"  # dark ends of RdYlGn
         ax.text(col, row, _format(fmt, values[s]), ha="center", va="center", fontsize=size, color=colour)
         if (row, col) in labels:
-            ax.text(col - 0.44, row - 0.44, labels[(row, col)], ha="left", va="top", fontsize=7,
+            ax.text(col - 0.45, row - 0.45, labels[(row, col)], ha="left", va="top", fontsize=_LABEL_FONT,
                     color=colour, fontweight="bold")
     _grid_axes(ax, mdp, title if title is not None else f"{mdp.name}: V(s)")
     return mesh
@@ -219,9 +256,9 @@ def draw_policy_arrows(ax, mdp: TabularMDP, policy: Any, *, V: Any = None, state
     With directional actions (``mdp.action_arrows`` among ← ↓ → ↑) each action
     is an arrow from the cell centre as long as its probability; otherwise the
     most probable action's glyph (or name) is written in.  Terminal states get
-    no arrows, nor do states outside ``states`` (when given).  ``V`` (optional,
-    shape (S,)) colours the cells underneath; otherwise terminal cells are a
-    darker grey than the others.
+    no arrows, nor do states outside ``states`` (when given); terminal cells
+    are light grey and hatched with their label (G, H...) or "end".  ``V``
+    (optional, shape (S,)) colours the other cells underneath.
     """
     from course_rl.policies import validate_policy
 
@@ -233,22 +270,27 @@ def draw_policy_arrows(ax, mdp: TabularMDP, policy: Any, *, V: Any = None, state
     shown = set(range(mdp.n_states)) if states is None else {int(s) for s in states}
 
     ax.set_facecolor((0.25, 0.25, 0.25))
+    terminal = np.asarray(mdp.terminal, dtype=bool) if values is None else _marked_terminal(mdp, values)
     image = np.full((n_rows, n_cols), np.nan)
     for s, (row, col) in enumerate(cells):
-        image[row, col] = values[s] if values is not None else (0.7 if mdp.terminal[s] else 0.94)
+        if not terminal[s]:
+            image[row, col] = values[s] if values is not None else 0.94
     if values is not None:
-        low, high = value_range(values)
+        low, high = value_range(np.where(terminal, np.nan, values))
         mesh = ax.imshow(np.ma.masked_invalid(image), cmap="RdYlGn", vmin=low, vmax=high)
     else:
         mesh = ax.imshow(np.ma.masked_invalid(image), cmap="Greys_r", vmin=0.0, vmax=1.0)
     for s, (row, col) in enumerate(cells):
+        if terminal[s]:
+            _draw_terminal_cell(ax, row, col, labels.get((row, col)))
+            continue
         without_arrows = bool(mdp.terminal[s]) or s not in shown
         if (row, col) in labels:
-            if without_arrows:  # G, H, the cliff's C...: the cell's own name, in the middle
+            if without_arrows:  # the cliff's C, a cell off the path: the cell's own name, in the middle
                 ax.text(col, row, labels[(row, col)], ha="center", va="center", fontsize=10,
                         fontweight="bold", color=(0.3, 0.3, 0.3))
             else:
-                ax.text(col - 0.44, row - 0.44, labels[(row, col)], ha="left", va="top", fontsize=7,
+                ax.text(col - 0.45, row - 0.45, labels[(row, col)], ha="left", va="top", fontsize=_LABEL_FONT,
                         fontweight="bold")
         if without_arrows:
             continue
@@ -297,6 +339,8 @@ def _check_curve_panel(panel: CurvePanel) -> None:
         raise ValueError("curves must be a non-empty mapping {label: array (n_seeds, n_points)}")
     if panel.band not in _BANDS:
         raise ValueError(f"band must be 'std', 'sem', 'minmax' or 'none'; got {panel.band!r}")
+    if panel.legend not in _LEGENDS:
+        raise ValueError(f"legend must be 'best', 'outside' or 'none'; got {panel.legend!r}")
     smooth = panel.smooth
     if isinstance(smooth, bool) or not isinstance(smooth, (int, np.integer)) or smooth < 1:
         raise ValueError(f"smooth must be a positive integer window; got {smooth!r}")
@@ -316,6 +360,9 @@ def _readable_log_ticks(ax) -> None:
 def draw_curves(ax, panel: CurvePanel) -> None:
     """Draw a ``CurvePanel`` on ``ax``: per label the mean over seeds and its band."""
     _check_curve_panel(panel)
+    seeds = {_runs(values, label).shape[0] for label, values in panel.curves.items()}
+    # The same number of seeds everywhere: said once, in the legend's title, not after every label.
+    common_seeds = seeds.pop() if len(seeds) == 1 else None
     for label, values in panel.curves.items():
         runs = _smooth(_runs(values, label), int(panel.smooth))
         if panel.logy:
@@ -329,8 +376,9 @@ def draw_curves(ax, panel: CurvePanel) -> None:
             raise ValueError(f"x has {xs.shape[0] if xs.ndim else 0} values but curve {label!r} has {n_points} points")
         mean = runs.mean(axis=0)
         style = (panel.linestyles or {}).get(label, "-")
-        (line,) = ax.plot(xs, mean, marker=panel.marker, markersize=4, linestyle=style,
-                          label=f"{label}" + (f" ({n_seeds} seeds)" if n_seeds > 1 else ""))
+        colour = (panel.colors or {}).get(label)
+        (line,) = ax.plot(xs, mean, marker=panel.marker, markersize=4, linestyle=style, color=colour,
+                          label=f"{label}" + (f" ({n_seeds} seeds)" if n_seeds > 1 and common_seeds is None else ""))
         if n_seeds > 1 and panel.band != "none":
             if panel.band == "minmax":
                 lower, upper = runs.min(axis=0), runs.max(axis=0)
@@ -351,14 +399,20 @@ def draw_curves(ax, panel: CurvePanel) -> None:
         from matplotlib.ticker import MaxNLocator
 
         if not panel.logx:  # sweeps, improvements: no "0.2 of an iteration"
-            ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+            ax.xaxis.set_major_locator(MaxNLocator(integer=True, steps=[1, 2, 5, 10]))
     if panel.ylim is not None:
         ax.set_ylim(*panel.ylim)
     ax.set_xlabel(panel.xlabel)
     ax.set_ylabel(panel.ylabel)
     if panel.title is not None:
         ax.set_title(panel.title, fontsize=10)
-    ax.legend(fontsize=8)
+    if len(panel.curves) > 1 and panel.legend != "none":
+        title = f"mean of {common_seeds} seeds" if common_seeds and common_seeds > 1 else None
+        if panel.legend == "outside":
+            ax.legend(fontsize=8, title=title, title_fontsize=8, loc="upper left", bbox_to_anchor=(1.02, 1.0),
+                      borderaxespad=0.0)
+        else:
+            ax.legend(fontsize=8, title=title, title_fontsize=8)
     ax.grid(alpha=0.3, which="both" if (panel.logx or panel.logy) else "major")
 
 
@@ -498,8 +552,10 @@ def multi_panel(
         raise ValueError("grid panels need the mdp")
 
     value_arrays = [_state_values(p.V, mdp, f"V of panel {p.title!r}") for p in grids if isinstance(p, ValuePanel)]
-    low, high = value_range(*value_arrays) if value_arrays else (0.0, 1.0)
-    fmt = fmt or (_auto_format(np.concatenate(value_arrays)) if value_arrays else None)
+    # Terminal cells drawn as such (value 0 by definition) do not stretch the shared scale.
+    scaled = [np.where(_marked_terminal(mdp, V), np.nan, V) for V in value_arrays]
+    low, high = value_range(*scaled) if value_arrays else (0.0, 1.0)
+    fmt = fmt or (_auto_format(np.concatenate(scaled)) if value_arrays else None)
 
     if grids:
         n_rows, n_cols = _cells(mdp)[:2]
@@ -513,7 +569,9 @@ def multi_panel(
         grids_height = grid_rows * panel_height
     else:
         grids_width = grids_height = 0.0
-    curves_width, curves_height = (min(_MAX_WIDTH, 5.2 * len(curves)), 3.6) if curves else (0.0, 0.0)
+    # A legend outside its axes needs room of its own (about 2.4 in for labels like "TD alpha 0.15").
+    extra = sum(2.4 for panel in curves if panel.legend == "outside" and len(panel.curves) > 1)
+    curves_width, curves_height = (min(_MAX_WIDTH, 5.2 * len(curves) + extra), 3.6) if curves else (0.0, 0.0)
     width = max(grids_width, curves_width, 4.0)
     fig = _figure((width, grids_height + curves_height + (0.4 if title else 0.0)))
     if grids and curves:

@@ -70,9 +70,15 @@ def value_grid(mdp, V, title: str = "", decimals: int | None = None, width: int 
         if mdp.terminal[s] and (row, col) in labels:
             table[row][col] = labels[(row, col)].rjust(cell_width)  # V = 0 there by definition
         else:
-            table[row][col] = f"{V[s]:{cell_width}.{decimals}f}"
+            table[row][col] = _number(V[s], decimals).rjust(cell_width)
     lines = [" ".join(row) for row in table]
     return _with_title(lines, title)
+
+
+def _number(value: float, decimals: int) -> str:
+    """``value`` with ``decimals`` decimals; "-0.00" (a value that rounds to zero) reads as a bug: "0.00"."""
+    text = f"{value:.{decimals}f}"
+    return text[1:] if text.startswith("-") and text.strip("-0.") == "" else text
 
 
 def arrow_for(mdp, policy_row: np.ndarray, tol: float = 1e-9) -> str:

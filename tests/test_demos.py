@@ -105,24 +105,100 @@ def test_front_door_single_method_shows_only_it(capsys):
     assert "MC, 30 episodes" in out and "TD(0)" not in out and "sweep by sweep" not in out
 
 
-def test_front_door_stub_gives_one_line_and_exit_1(capsys):
+def test_front_door_on_stubs_says_one_line_per_part_and_exits_1(capsys):
+    """Nothing written: each part (the exact values, DP, MC, TD) says so in one line; exit 1, first reason on stderr."""
     code, out, err = run_demo(capsys, "policy-evaluation", "--impl", "exercises")
     assert code == 1
     assert err == "policy_evaluation in exercises/dp.py is not implemented yet\n"
     assert "Traceback" not in out + err
+    for what, function, module in (("Exact V_pi", "policy_evaluation", "dp"),
+                                   ("DP", "bellman_expectation_backup", "dp"),
+                                   ("MC", "mc_policy_evaluation", "mc"), ("TD(0)", "td0_policy_evaluation", "td")):
+        line = f"{what} not shown: {function} in exercises/{module}.py is not implemented yet"
+        assert out.splitlines().count(line) == 1, (line, out)
 
 
-def test_front_door_names_the_first_missing_function_of_a_student_folder(capsys, tmp_path):
-    """dp written, mc still a stub: the demo runs DP and stops at mc_policy_evaluation, naming the file."""
-    shutil.copy(ROOT / "solutions" / "dp.py", tmp_path / "dp.py")
-    for module in ("mc", "td"):
-        shutil.copy(ROOT / "exercises" / f"{module}.py", tmp_path / f"{module}.py")
-    code, out, err = run_demo(capsys, "policy-evaluation", "--impl", str(tmp_path))
-    assert code == 1
-    assert "Converged after" in out
-    lines = err.splitlines()
-    assert len(lines) == 1 and lines[0].startswith("mc_policy_evaluation in ")
-    assert lines[0].endswith("mc.py is not implemented yet")
+def mixed_folder(folder: Path, written: tuple[str, ...], stubs: tuple[str, ...] = ()) -> Path:
+    """A student's folder: the reference solution of each module in ``written``, the stub of each in ``stubs``."""
+    for module in written:
+        shutil.copy(ROOT / "solutions" / f"{module}.py", folder / f"{module}.py")
+    for module in stubs:
+        shutil.copy(ROOT / "exercises" / f"{module}.py", folder / f"{module}.py")
+    return folder
+
+
+def test_front_door_shows_what_is_written_when_mc_is_not(capsys, tmp_path):
+    """DP and TD written, MC a stub: DP and TD shown, one line for MC, the summary and the plot still there."""
+    folder = mixed_folder(tmp_path, written=("dp", "td"), stubs=("mc",))
+    target = tmp_path / "pe.png"
+    code, out, err = run_demo(capsys, "policy-evaluation", "--impl", str(folder), "--plot", str(target))
+    assert code == 0, err
+    assert "Converged after" in out and "TD RMS" in out and "MC RMS" not in out
+    missing = [line for line in out.splitlines() if "not shown" in line]
+    assert missing == [f"MC not shown: mc_policy_evaluation in {folder / 'mc.py'} is not implemented yet"], missing
+    summary = out.split("V_pi side by side", 1)[1]
+    assert "DP, 52 sweeps" in summary and "TD(0), 1000 ep., alpha 0.02" in summary and "MC," not in summary
+    assert "RMS error" in summary  # the error table of what is shown
+    assert target.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_front_door_without_policy_evaluation_shows_the_estimates_without_errors(capsys, tmp_path):
+    """dp a stub (no exact V_pi): MC and TD estimates are still shown, with no error columns, and plotted."""
+    folder = mixed_folder(tmp_path, written=("mc", "td"), stubs=("dp",))
+    target = tmp_path / "pe.png"
+    code, out, err = run_demo(capsys, "policy-evaluation", "--impl", str(folder), "--episodes", "30",
+                              "--plot", str(target))
+    assert code == 0, err
+    assert f"Exact V_pi not shown: policy_evaluation in {folder / 'dp.py'} is not implemented yet" in out
+    assert "MC, 30 episodes" in out and "TD(0), 30 ep., alpha 0.02" in out
+    assert "RMS" not in out and target.is_file()
+
+
+def test_front_door_code_that_raises_is_left_out_the_others_shown_exit_1(capsys, tmp_path):
+    """An exception in MC is the code's failure: TD still shown, exit 1, the failure once on stderr."""
+    folder = mixed_folder(tmp_path, written=("dp", "td"))
+    (folder / "mc.py").write_text("def mc_policy_evaluation(env, policy, gamma, num_episodes, rng, **kw):\n"
+                                  "    raise KeyError('oops')\n")
+    code, out, err = run_demo(capsys, "policy-evaluation", "--impl", str(folder), "--episodes", "10")
+    assert code == 1 and "Traceback" not in err
+    assert "TD RMS" in out and "V_pi side by side" in out
+    assert err == f"mc_policy_evaluation in {folder / 'mc.py'} raised KeyError: 'oops' (at line 2)\n"
+
+
+# The modules each demo shows, and so needs: a folder with only those runs the whole demo.
+NEEDS = {
+    "policy-evaluation": ("dp", "mc", "td"),
+    "value-iteration": ("dp",),
+    "policy-iteration": ("dp",),
+    "mc-vs-td": ("mc", "td"),  # the random walk's true values are the book's k/6: no DP needed
+    "cliff": ("q_learning",),  # greedy paths from its own epsilon_greedy(Q[s], 0): no dp.greedy_policy
+    "exploration": ("q_learning",),
+    "reinforce": ("reinforce",),
+}
+
+
+@pytest.mark.parametrize("name", list(NEEDS))
+def test_a_demo_needs_only_the_modules_it_shows(capsys, tmp_path, name):
+    folder = mixed_folder(tmp_path, written=NEEDS[name])
+    target = tmp_path / f"{name}.png"
+    code, out, err = run_demo(capsys, name, *SMALL.get(name, ["--episodes", "30"]), "--impl", str(folder),
+                              "--plot", str(target))
+    assert code == 0, err
+    assert "not shown" not in out and target.is_file()
+
+
+def test_cliff_shows_q_learning_and_its_greedy_path_when_dp_and_sarsa_are_stubs(capsys, tmp_path):
+    folder = mixed_folder(tmp_path, written=(), stubs=("dp",))
+    source = (ROOT / "solutions" / "q_learning.py").read_text()
+    # SARSA not written yet (the stub's body), everything else written.
+    start = source.index("def sarsa(env")
+    stub = (ROOT / "exercises" / "q_learning.py").read_text()
+    (folder / "q_learning.py").write_text(source[:start] + stub[stub.index("def sarsa(env"):])
+    code, out, err = run_demo(capsys, "cliff", "--episodes", "200", "--runs", "1", "--impl", str(folder))
+    assert code == 0, err
+    assert [line for line in out.splitlines() if "not shown" in line] == [
+        f"SARSA not shown: sarsa in {folder / 'q_learning.py'} is not implemented yet"]
+    assert "Q-learning" in out and "Greedy paths of the learned Q" in out and "steps" in out
 
 
 @pytest.mark.parametrize("argv, fragment", [
@@ -144,7 +220,17 @@ def test_front_door_bad_option_is_one_line_exit_2(capsys, argv, fragment):
     assert out == ""
 
 
-def test_step_pauses_after_each_shown_sweep_and_eof_ends_stepping(capsys, monkeypatch):
+def test_step_pauses_after_every_sweep_and_every_checkpoint(capsys, monkeypatch):
+    """--step really steps: a pause after each of the N sweeps, then after MC/TD at 1, 3 and 10 episodes."""
+    code, out, err = run_demo(capsys, "policy-evaluation", "--step", "--episodes", "10",
+                              stdin="\n" * 1000, monkeypatch=monkeypatch)
+    assert code == 0
+    sweeps = int(re.search(r"Converged after (\d+) sweeps", out).group(1))
+    assert [int(k) for k in re.findall(r"^sweep (\d+): max change", out, re.M)] == list(range(1, sweeps + 1))
+    assert err.count("[Enter: next sweep") == sweeps and err.count("[Enter: more episodes") == 3
+
+
+def test_step_eof_ends_stepping(capsys, monkeypatch):
     code, out, err = run_demo(capsys, "policy-evaluation", "--step", "--episodes", "10",
                               stdin="\n\n", monkeypatch=monkeypatch)
     assert code == 0
@@ -152,6 +238,18 @@ def test_step_pauses_after_each_shown_sweep_and_eof_ends_stepping(capsys, monkey
     assert err.count("[Enter:") == 3
     assert "sweep 1: max change" in out and "sweep 3: max change" in out
     assert "V_pi side by side" in out
+
+
+@pytest.mark.parametrize("name, count", [
+    ("value-iteration", lambda out: int(re.findall(r"^\s*(\d+)\s", out.split("iteration  max|", 1)[1], re.M)[-1])),
+    ("policy-iteration", lambda out: int(re.search(r"Stable after (\d+) improvement", out).group(1)) + 1),
+])
+def test_step_pauses_after_every_iteration(capsys, monkeypatch, name, count):
+    """value-iteration: one pause per iteration (the table's last row is the last one); policy-iteration: per
+    evaluation-and-improvement (the improvements plus the final, stable one)."""
+    code, out, err = run_demo(capsys, name, "--step", stdin="\n" * 1000, monkeypatch=monkeypatch)
+    assert code == 0
+    assert err.count("[Enter:") == count(out) > 1
 
 
 def test_plot_writes_a_png(capsys, tmp_path):
@@ -209,15 +307,17 @@ def test_other_demos_run_in_80_columns(capsys, name, tmp_path):
 
 @pytest.mark.parametrize("name, first", [
     ("value-iteration", "q_from_v"), ("policy-iteration", "policy_evaluation"),
-    ("mc-vs-td", "policy_evaluation"), ("cliff", "q_learning"),
+    ("mc-vs-td", "td0_policy_evaluation"), ("cliff", "q_learning"),
     ("exploration", "epsilon_greedy"), ("reinforce", "reinforce"),
 ])
 def test_other_demos_on_stubs_give_one_line(capsys, name, first):
+    """Nothing to show: each part says so on stdout, exit 1 with the first reason as the one line on stderr."""
     code, out, err = run_demo(capsys, name, *SMALL[name], "--impl", "exercises")
     # Off a terminal, progress lines ("cliff: q_learning run 1/1") may precede the one error line.
     assert code == 1 and "Traceback" not in err
     last = err.strip().splitlines()[-1]
     assert last.startswith(f"{first} in exercises/") and last.endswith("is not implemented yet"), err
+    assert f"not shown: {last}" in out
 
 
 def test_value_iteration_matches_sutton_barto_figure_3_5(capsys):

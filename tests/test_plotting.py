@@ -44,11 +44,17 @@ def test_value_heatmap_and_policy_arrows_write_pngs(tmp_path, name):
     assert isinstance(fig, Figure) and _is_png(tmp_path / "p.png")
 
 
+def arrows(ax) -> list:
+    from matplotlib.patches import FancyArrow
+
+    return [patch for patch in ax.patches if isinstance(patch, FancyArrow)]
+
+
 def test_policy_arrows_draw_one_arrow_per_positive_probability():
     mdp, policy = catalog.policy_evaluation_example()
     fig = plotting.policy_arrows(mdp, policy)
     live = int((~mdp.terminal).sum())
-    assert len(fig.axes[0].patches) == live * mdp.n_actions  # every action has probability > 0
+    assert len(arrows(fig.axes[0])) == live * mdp.n_actions  # every action has probability > 0
 
 
 def test_learning_and_error_curves_write_pngs(tmp_path):
@@ -109,7 +115,7 @@ def test_policy_panel_states_limits_the_arrows():
     path = [8, 4, 0, 1]  # any non-terminal states of the example
     assert not mdp.terminal[path].any()
     fig = plotting.multi_panel(mdp, [plotting.PolicyPanel("path", policy, states=path)])
-    assert len(fig.axes[0].patches) == len(path) * mdp.n_actions
+    assert len(arrows(fig.axes[0])) == len(path) * mdp.n_actions
 
 
 def test_value_heatmaps_is_a_panel_per_entry():

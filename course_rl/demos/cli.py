@@ -13,7 +13,7 @@ line, an option it has no use for):
   --runs N        independent runs to average over
   --seed S        seed of the env (env.reset(seed=S)) and of the agent's rng
                   (default_rng([S, 1]): a stream independent of the env's)
-  --step          pause after each sweep / batch of episodes (Enter goes on)
+  --step          pause after every sweep / iteration / batch of episodes (Enter goes on)
   --plot FILE     also write a PNG
 
 ``course-rl demo`` alone lists the demos.
@@ -30,10 +30,20 @@ Where ``--env`` makes sense (each demo's docstring says more):
   cliff, reinforce   episodic models (terminal states)
   exploration        none: its problem is a bandit, not a catalog MDP
 
-``--step`` pauses after each sweep or iteration (policy-evaluation,
-value-iteration, policy-iteration) or batch of episodes (policy-evaluation's
-checkpoints, mc-vs-td's step sizes, cliff's blocks of episodes, exploration's
-rules, reinforce's variants).  Runs of many episodes show progress on stderr.
+``--step`` pauses after *every* sweep (policy-evaluation's DP), iteration
+(value-iteration), evaluation-and-improvement (policy-iteration) and batch of
+episodes: policy-evaluation's MC/TD checkpoints (1, 3, 10, 30, ... episodes and
+the last), mc-vs-td's step sizes, cliff's five blocks of episodes,
+exploration's rules, reinforce's variants.  Without ``--step`` the tables show
+a fixed set of checkpoints: sweeps 1, 2, 3, 5, 10, 20, 50, 100, ... and the last
+(policy-evaluation), iterations 1, 2, 3, 4, 5, 10, 20, 50, ... and the last
+(value-iteration).  Runs of many episodes show progress on stderr.
+
+A demo shows what is written: each method (or other part) whose code is not
+written yet is left out with one line saying so, and the demo still prints
+its summary of the rest and writes its plot (exit 0; exit 1 when nothing could
+be shown, or when some code raised or returned a wrong shape).  A demo calls
+only the exercise modules it shows.
 """
 
 from __future__ import annotations
@@ -77,7 +87,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--runs", type=int, default=None, help="independent runs to average over")
     parser.add_argument("--seed", type=int, default=None, help="seed of the env and of the agent's rng (default 0)")
     parser.add_argument("--step", action="store_true", default=None,
-                        help="pause after each sweep, iteration or batch of episodes (Enter goes on; "
+                        help="pause after every sweep, iteration or batch of episodes (Enter goes on; "
                              "Ctrl-D runs to the end)")
     parser.add_argument("--plot", metavar="FILE", default=None, help="also write a PNG figure")
     # run() needs the parser to report a bad value as a one-line usage error.
@@ -176,7 +186,10 @@ def run(args: argparse.Namespace) -> int:
     session = Session(step=bool(args.step))
     try:
         implementation = Implementation(args.impl)
-        return int(demo.run(args, implementation, session) or 0)
+        status = int(demo.run(args, implementation, session) or 0)
+        session.end_progress()
+        # Parts left out (not written yet, or failed) said so in place; the status sums them up.
+        return max(status, session.exit_status())
     except (impl.ImplementationError, DemoError) as problem:
         # One clear line, no traceback: "policy_evaluation in exercises/dp.py is not implemented yet".
         session.end_progress()

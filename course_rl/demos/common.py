@@ -5,6 +5,17 @@ exercise defines (a backup, a value function, a greedy policy, an update...)
 comes from the *loaded implementation* (``solutions/``, ``exercises/`` or a
 student's folder, see ``course_rl.impl``) through :class:`Implementation`; the
 demo only schedules the calls, measures errors and draws the results.
+
+A demo shows what is written.  Each thing it shows that needs the student's
+code (a method, a greedy path, a final policy...) runs as a *part*
+(:meth:`Session.part`): a part whose code is not written yet (a stub, a
+missing file or function) or fails (an exception, an answer of the wrong
+shape) is left out with one line saying why, and the demo goes on to the
+others, prints its summary of what it could show and writes its plot.  The
+exit status (:meth:`Session.exit_status`) is 0 when everything not shown is
+merely not written yet and something was shown; 1 when some code failed
+(each failure repeated on stderr) or nothing could be shown at all.  A demo
+calls only the functions of the exercise modules it shows.
 """
 
 from __future__ import annotations
@@ -21,6 +32,44 @@ from course_rl import impl, textviz
 
 class DemoError(Exception):
     """A problem the user can fix, reported as one line on stderr (exit 1)."""
+
+
+@dataclass(frozen=True)
+class NotShown:
+    """A part of a demo left out: ``what`` (e.g. "MC"), the one-line ``reason``, and whether the code ``failed``.
+
+    ``failed`` is False when the code is merely not written yet
+    (``impl.NotImplementedYet``), True for an exception, a failed import or a
+    wrong answer.
+    """
+
+    what: str
+    reason: str
+    failed: bool
+
+
+class Part:
+    """``with session.part("MC") as mc: ...``: run one part; if the code is not there or fails, say so and go on.
+
+    Catches ``impl.ImplementationError`` and ``DemoError`` only (a bug of the
+    demo itself still raises); afterwards ``mc.ok`` says whether the part ran.
+    """
+
+    def __init__(self, session: "Session", what: str, note: str | None = None) -> None:
+        self.session, self.what, self.note, self.ok = session, what, note, True
+
+    def __enter__(self) -> "Part":
+        return self
+
+    def __exit__(self, kind, error, traceback) -> bool:
+        if error is None:
+            self.session.shown += 1
+            return False
+        if isinstance(error, (impl.ImplementationError, DemoError)):
+            self.ok = False
+            self.session.leave_out(self.what, error, self.note)
+            return True
+        return False
 
 
 def fail(message: str):
@@ -43,9 +92,9 @@ class Implementation:
         self._modules: dict[str, _Module] = {}
 
     def module(self, name: str) -> "_Module":
+        """The module ``name`` (loaded on its first call, so a missing or broken file fails that call)."""
         if name not in self._modules:
-            loaded = impl.load_module(self.folder, name)
-            self._modules[name] = _Module(loaded, impl.display_path(self.folder, name))
+            self._modules[name] = _Module(self.folder, name)
         return self._modules[name]
 
     def describe(self) -> str:
@@ -57,21 +106,43 @@ class Implementation:
 
 
 class _Module:
-    """Attribute access returns a caller that goes through ``impl.call``."""
+    """Attribute access returns a caller that goes through ``impl.call``.
 
-    def __init__(self, module, label: str) -> None:
-        self._module = module
-        self._label = label
+    The file is imported on the first call, not before: a demo part that
+    needs a module which is missing or does not import fails alone (see
+    :class:`Part`), and the other parts still run.
+    """
+
+    def __init__(self, folder, name: str) -> None:
+        self._folder, self._name = folder, name
+        self._label = impl.display_path(folder, name)
+        self._loaded = None
+        self._load_error: impl.ImplementationError | None = None
+
+    def _load(self):
+        if self._loaded is None:
+            if self._load_error is not None:  # tried before: the same one line, without importing again
+                raise self._load_error
+            try:
+                self._loaded = impl.load_module(self._folder, self._name)
+            except impl.ImplementationError as error:
+                self._load_error = error
+                raise
+        return self._loaded
 
     def __getattr__(self, function: str):
+        if function.startswith("_"):
+            raise AttributeError(function)
+
         def caller(*args, **kwargs):
+            module = self._load()
             try:
-                return impl.call(self._module, function, *args, source_label=self._label, **kwargs)
+                return impl.call(module, function, *args, source_label=self._label, **kwargs)
             except impl.ImplementationError:
                 raise
             except Exception as error:  # the implementation's own failure: one line naming where
                 raise DemoError(f"{function} in {self._label} raised {type(error).__name__}: {error}"
-                                f"{_where(error, self._module)}") from None
+                                f"{_where(error, module)}") from None
 
         caller.__name__ = function
         return caller
@@ -272,6 +343,9 @@ class Session:
     err: IO[str] = field(default_factory=lambda: sys.stderr)
     stdin: IO[str] = field(default_factory=lambda: sys.stdin)
     step: bool = False
+    #: The parts left out so far, and how many parts ran (see :meth:`part`).
+    not_shown: list = field(default_factory=list)
+    shown: int = 0
     _progress_open: bool = False
     _started: float = field(default_factory=time.monotonic)
 
@@ -284,6 +358,29 @@ class Session:
             else:
                 self.out.write(f"{line}\n")
         self.out.flush()
+
+    def part(self, what: str, note: str | None = None) -> Part:
+        """A context in which one part of the demo runs (see :class:`Part`); ``note``: printed if it is left out."""
+        return Part(self, what, note)
+
+    def leave_out(self, what: str, error: BaseException, note: str | None = None) -> None:
+        """Record and print, in one line, that ``what`` is not shown and why (then ``note``, if given)."""
+        entry = NotShown(what, str(error), failed=not isinstance(error, impl.NotImplementedYet))
+        self.not_shown.append(entry)
+        self.print(f"{what} not shown: {entry.reason}", *([note] if note else []), "")
+
+    def exit_status(self) -> int:
+        """0, or 1 with the reasons on stderr: some code failed, or nothing at all could be shown."""
+        failures = [entry for entry in self.not_shown if entry.failed]
+        if failures:
+            for entry in failures:
+                self.err.write(f"{entry.reason}\n")
+        elif self.not_shown and not self.shown:
+            self.err.write(f"{self.not_shown[0].reason}\n")
+        else:
+            return 0
+        self.err.flush()
+        return 1
 
     def pause(self, what: str = "next step") -> None:
         if not self.step:
@@ -329,6 +426,11 @@ def _is_tty(stream) -> bool:
         return stream.isatty()
     except (AttributeError, ValueError):
         return False
+
+
+def plural(n: int, noun: str) -> str:
+    """``"1 episode"``, ``"3 episodes"``."""
+    return f"{n} {noun}" if n == 1 else f"{n} {noun}s"
 
 
 def format_error(value: float) -> str:

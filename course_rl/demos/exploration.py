@@ -21,7 +21,7 @@ from __future__ import annotations
 import numpy as np
 
 from course_rl import textviz
-from course_rl.demos.common import agent_rng, make_env
+from course_rl.demos.common import DemoError, agent_rng, make_env
 from course_rl.mdp import TabularMDP
 
 OPTIONS = ("impl", "episodes", "alpha", "runs", "seed", "step", "plot")
@@ -51,6 +51,17 @@ def bandit_mdp(probabilities=ARM_PROBABILITIES) -> TabularMDP:
                       name="Bandit")
 
 
+def _action(value, rule: str, n_actions: int) -> int:
+    """The rule's answer as an action index, or a one-line DemoError naming what came back."""
+    try:
+        action = int(value)
+    except (TypeError, ValueError):
+        action = -1
+    if not 0 <= action < n_actions:
+        raise DemoError(f"{rule} returned {value!r}; expected an action index in 0..{n_actions - 1}")
+    return action
+
+
 def run(args, implementation, session) -> int:
     mdp = bandit_mdp()
     q_learning = implementation.module("q_learning")
@@ -63,30 +74,38 @@ def run(args, implementation, session) -> int:
     rewards, optimal = {}, {}
     tail = max(1, args.episodes // 5)
     headers = ["rule", "mean reward", f"last {tail} pulls", f"best arm, last {tail}"]
-    rows = []
+    rows, failed = [], set()
     for index, (rule, parameter) in enumerate(SETTINGS):
+        if rule in failed:  # not written (or failed): said once, at its first setting
+            continue
         reward = np.zeros((args.runs, args.episodes))
         chose_best = np.zeros((args.runs, args.episodes))
-        for r in range(args.runs):
-            session.progress(f"exploration: {rule} {parameter:g}, run {r + 1}/{args.runs}", phase=index)
-            env = make_env(mdp, None, args.seed + r)
-            rng = agent_rng(args.seed + r)
-            select = getattr(q_learning, rule)
-            Q = np.zeros((mdp.n_states, mdp.n_actions))
-            for t in range(args.episodes):
-                s, _ = env.reset()
-                a = int(select(Q[s], parameter, rng))
-                s_next, r_t, terminated, _, _ = env.step(a)
-                q_learning.q_learning_update(Q, s, a, r_t, s_next, terminated, args.alpha, 1.0)
-                reward[r, t], chose_best[r, t] = r_t, a == best
+        with session.part("epsilon-greedy" if rule == "epsilon_greedy" else "Boltzmann") as part:
+            for r in range(args.runs):
+                session.progress(f"exploration: {rule} {parameter:g}, run {r + 1}/{args.runs}", phase=index)
+                env = make_env(mdp, None, args.seed + r)
+                rng = agent_rng(args.seed + r)
+                select = getattr(q_learning, rule)
+                Q = np.zeros((mdp.n_states, mdp.n_actions))
+                for t in range(args.episodes):
+                    s, _ = env.reset()
+                    a = _action(select(Q[s], parameter, rng), rule, mdp.n_actions)
+                    s_next, r_t, terminated, _, _ = env.step(a)
+                    q_learning.q_learning_update(Q, s, a, r_t, s_next, terminated, args.alpha, 1.0)
+                    reward[r, t], chose_best[r, t] = r_t, a == best
+        if not part.ok:
+            failed.add(rule)
+            continue
         key = f"{'epsilon' if rule == 'epsilon_greedy' else 'beta'} {parameter:g}"
         rewards[key], optimal[key] = reward, chose_best
         rows.append([key.ljust(len("epsilon 0.01")), f"{reward.mean():.3f}", f"{reward[:, -tail:].mean():.3f}",
                      f"{100 * chose_best[:, -tail:].mean():.0f}%"])
         if session.step:  # one batch: this rule's runs
-            session.print(textviz.table(headers, rows[-1:], "lrrr")[0 if index == 0 else 2:])
+            session.print(textviz.table(headers, rows[-1:], "lrrr")[0 if len(rows) == 1 else 2:])
             session.pause("next rule")
     session.end_progress()
+    if not rows:
+        return 0
     if not session.step:
         session.print(textviz.table(headers, rows, "lrrr"))
     session.print("", f"(the best arm pays {max(ARM_PROBABILITIES):g} per pull; a uniformly random choice "

@@ -9,6 +9,7 @@ drawing itself (heatmaps, arrows, curves with bands over runs) lives in
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -27,12 +28,32 @@ def write(path, figure_of_path) -> None:
         raise DemoError(f"--plot {path}: {problem.strerror or problem}") from None
 
 
+def family_colours(labels, families: dict[str, str], key=None) -> dict[str, Any]:
+    """A colour per label: each family (labels starting with a key of ``families``) in shades of its colour map.
+
+    E.g. ``{"TD": "Blues", "MC": "Oranges"}``: the TD curves light to dark
+    blue, the MC ones orange; lighter to darker in the order of ``key(label)``
+    (default: the order given).
+    """
+    from matplotlib import colormaps
+
+    colours = {}
+    for prefix, cmap in families.items():
+        members = sorted((label for label in labels if label.startswith(prefix)), key=key)
+        for i, label in enumerate(members):
+            colours[label] = colormaps[cmap](0.45 + 0.5 * i / max(1, len(members) - 1))
+    return colours
+
+
 def policy_evaluation_figure(path, mdp, exact, results, labels, curves, exact_label: str) -> None:
     """Top: value heatmaps (exact and each method); bottom: error against sweeps / episodes.
 
     ``curves[method] = (x, RMS errors)``: sweeps for ``"dp"``, episodes for ``"mc"``/``"td"``.
+    ``exact`` may be None (the implementation's policy_evaluation not written):
+    then the estimates alone, and no error curves.
     """
-    grids = [ValuePanel(exact_label, exact)] + [ValuePanel(labels[m], V) for m, V in results.items()]
+    grids = ([ValuePanel(exact_label, exact)] if exact is not None else []) + \
+        [ValuePanel(labels[m], V) for m, V in results.items()]
     below = []
     if "dp" in curves:
         sweeps, errors = curves["dp"]
@@ -49,45 +70,77 @@ def policy_evaluation_figure(path, mdp, exact, results, labels, curves, exact_la
 
 
 def value_iteration_figure(path, mdp, snapshots, V_star, pi_star, changes) -> None:
-    """V_k for a few k, V* with its greedy policy, and max |V_k+1 - V_k| against k."""
+    """V_k for a few k, V* with its greedy policy, and max |V_k+1 - V_k| against k.
+
+    What a part of the demo could not compute is left out: no ``snapshots``
+    and ``changes`` without the view, no ``V_star``/``pi_star`` (None) without
+    the implementation's value_iteration.
+    """
     grids = [ValuePanel(title, V) for title, V in snapshots]
-    grids += [ValuePanel("V* (your value_iteration)", V_star), PolicyPanel("its greedy policy", pi_star)]
-    curve = CurvePanel({"max |V_k+1 - V_k|": changes}, x=np.arange(1, len(changes) + 1), xlabel="iteration k",
-                       ylabel="max |V_k+1 - V_k|", title="Value iteration: change per iteration", logy=True)
+    if V_star is not None:
+        grids += [ValuePanel("V* (your value_iteration)", V_star), PolicyPanel("its greedy policy", pi_star)]
+    curves = [CurvePanel({"max |V_k+1 - V_k|": changes}, x=np.arange(1, len(changes) + 1), xlabel="iteration k",
+                         ylabel="max |V_k+1 - V_k|", title="Value iteration: change per iteration", logy=True)
+              ] if len(changes) else []
     write(path, lambda p: plotting.multi_panel(
-        mdp, grids, [curve], title=f"Value iteration on {mdp.name}, gamma {mdp.gamma:g}", path=p))
+        mdp, grids, curves, title=f"Value iteration on {mdp.name}, gamma {mdp.gamma:g}", path=p))
 
 
-def policy_iteration_figure(path, mdp, values, policies, start_values) -> None:
-    """V of pi_0, ..., the last policy's arrows, and the start value of each pi_i."""
+def policy_iteration_figure(path, mdp, values, policies, start_values, V_star=None, pi_star=None) -> None:
+    """V of pi_0, ..., the last policy's arrows, and the start value of each pi_i.
+
+    Without the view (``values`` empty: its code not written yet), the
+    implementation's ``policy_iteration`` result (``V_star``, ``pi_star``) instead.
+    """
     shown = list(range(len(values))) if len(values) <= 4 else [0, 1, len(values) - 2, len(values) - 1]
     grids = [ValuePanel(f"V of pi_{i}", values[i]) for i in shown]
-    grids.append(PolicyPanel(f"pi_{len(policies) - 1} (stable)", policies[-1]))
-    curve = CurvePanel({"sum_s initial(s) V_pi_i(s)": start_values}, x=np.arange(len(start_values)),
-                       xlabel="improvement i", ylabel="value of pi_i from the start", marker="o",
-                       title="Policy iteration: each improvement is at least as good")
+    curves = []
+    if values:
+        grids.append(PolicyPanel(f"pi_{len(policies) - 1} (stable)", policies[-1]))
+        curves.append(CurvePanel({"sum_s initial(s) V_pi_i(s)": start_values}, x=np.arange(len(start_values)),
+                                 xlabel="improvement i", ylabel="value of pi_i from the start", marker="o",
+                                 title="Policy iteration: each improvement is at least as good"))
+    elif V_star is not None:
+        grids += [ValuePanel("V (your policy_iteration)", V_star), PolicyPanel("its policy", pi_star)]
     write(path, lambda p: plotting.multi_panel(
-        mdp, grids, [curve], title=f"Policy iteration on {mdp.name}, gamma {mdp.gamma:g}", path=p))
+        mdp, grids, curves, title=f"Policy iteration on {mdp.name}, gamma {mdp.gamma:g}", path=p))
 
 
-def mc_vs_td_figure(path, env_name: str, points, errors, runs: int) -> None:
-    """RMS error against episodes, mean over runs +- one standard error, one line per method and alpha.
+def _last_number(label: str) -> float:
+    """The parameter at the end of a label such as "TD alpha 0.15" or "epsilon 0.1"."""
+    return float(label.split()[-1])
 
-    ``errors[label]`` (runs, checkpoints); labels starting "MC" are dashed, TD solid.
+
+def mc_vs_td_figure(path, env_name: str, points, errors, runs: int, reference: str) -> None:
+    """RMS error against episodes, mean over runs ± one standard error, one line per method and alpha.
+
+    ``errors[label]`` (runs, checkpoints); labels starting "MC" are dashed and
+    orange, TD solid and blue (darker: larger alpha within each family).  The
+    legend sits outside the axes: seven curves with bands leave no free corner.
     """
     styles = {label: "--" if label.startswith("MC") else "-" for label in errors}
-    panel = CurvePanel(errors, x=points, band="sem", xlabel="episodes", ylabel="RMS error over the non-terminal states",
-                       title=f"{env_name}: MC (dashed) vs TD(0) (solid), mean over {runs} runs (band: +- 1 s.e.)",
-                       linestyles=styles)
-    write(path, lambda p: plotting.multi_panel(None, (), [panel], path=p))
+    panel = CurvePanel(errors, x=points, band="sem", xlabel="episodes", ylabel="RMS error of V (non-terminal states)",
+                       title=f"TD(0) solid, constant-alpha MC dashed; V_pi: {reference}", linestyles=styles,
+                       colors=family_colours(errors, {"TD": "Blues", "MC": "Oranges"}, key=_last_number),
+                       legend="outside")
+    write(path, lambda p: plotting.multi_panel(
+        None, (), [panel], title=f"MC vs TD(0) on {env_name}: mean of {runs} runs (band: ± 1 s.e.)", path=p))
 
 
 def cliff_figure(path, mdp, returns, paths, window: int, ylim) -> None:
-    """Greedy paths of the learned Q on the grid, and the online returns (moving average, band over runs)."""
-    grids = [PolicyPanel(f"{label}: greedy path ({len(states) - 1} steps)", greedy, states=states)
-             for label, (greedy, states) in paths.items()]
+    """Greedy paths of the learned Q on the grid, and the online returns (moving average, band over runs).
+
+    ``paths[label] = (states, {state: action})``, the actions the
+    implementation chose along the path; drawn as arrows on those states only.
+    """
+    grids = []
+    for label, (states, actions) in paths.items():
+        arrows = np.full((mdp.n_states, mdp.n_actions), 1.0 / mdp.n_actions)  # off the path: not drawn
+        for s, a in actions.items():
+            arrows[s] = np.eye(mdp.n_actions)[a]
+        grids.append(PolicyPanel(f"{label}: greedy path ({len(states) - 1} steps)", arrows, states=list(actions)))
     curve = CurvePanel(returns, smooth=window, band="sem", ylabel=f"return per episode (mean of last {window})",
-                       title="Online returns of the epsilon-greedy agents (band: +- 1 s.e. over runs)", ylim=ylim)
+                       title="Online returns of the epsilon-greedy agents (band: ± 1 s.e. over runs)", ylim=ylim)
     labels = set(dict(mdp.grid.labels or {}).values()) if mdp.grid is not None else set()
     legend = ", ".join(text for letter, text in (("S", "S start"), ("G", "G goal"), ("C", "C cliff")) if letter in labels)
     write(path, lambda p: plotting.multi_panel(
@@ -96,13 +149,20 @@ def cliff_figure(path, mdp, returns, paths, window: int, ylim) -> None:
 
 
 def exploration_figure(path, rewards, chose_best, window: int, runs: int) -> None:
-    """Reward per pull and share of pulls of the best arm, moving average, band over runs."""
+    """Reward per pull and share of pulls of the best arm, moving average, band over runs.
+
+    Both panels draw the same rules in the same colours (epsilon-greedy blue,
+    Boltzmann dashed red), so one legend, outside the right panel, serves both.
+    """
+    colours = family_colours(rewards, {"epsilon": "Blues", "beta": "Reds"}, key=_last_number)
+    styles = {label: "--" if label.startswith("beta") else "-" for label in rewards}
     panels = [CurvePanel(rewards, smooth=window, band="sem", xlabel="pull", ylabel=f"reward (mean of last {window})",
-                         title="Reward per pull"),
+                         title="Reward per pull", colors=colours, linestyles=styles, legend="none"),
               CurvePanel(chose_best, smooth=window, band="sem", xlabel="pull",
-                         ylabel=f"P(best arm) (mean of last {window})", title="Share of pulls of the best arm")]
+                         ylabel=f"P(best arm) (mean of last {window})", title="Share of pulls of the best arm",
+                         colors=colours, linestyles=styles, legend="outside")]
     write(path, lambda p: plotting.multi_panel(
-        None, (), panels, title=f"Exploration on a 5-armed bandit ({runs} runs; band: +- 1 s.e.)", path=p))
+        None, (), panels, title=f"Exploration on a 5-armed bandit ({runs} runs; band: ± 1 s.e.)", path=p))
 
 
 def reinforce_figure(path, mdp, curves, policy, policy_label: str, window: int, runs: int) -> None:
@@ -112,6 +172,7 @@ def reinforce_figure(path, mdp, curves, policy, policy_label: str, window: int, 
     strip of cells: the text output prints its policy as a table instead.)
     """
     curve = CurvePanel(curves, smooth=window, band="sem", ylabel=f"return (mean of last {window} episodes)",
-                       title=f"Online returns, {runs} runs (band: +- 1 s.e.)")
-    grids = [PolicyPanel(f"final pi_theta, run 1, {policy_label}", policy)] if mdp.grid is not None else []
+                       title=f"Online returns, {runs} runs (band: ± 1 s.e.)", legend="outside")
+    grids = ([PolicyPanel(f"final pi_theta, run 1, {policy_label}", policy)]
+             if mdp.grid is not None and policy is not None else [])
     write(path, lambda p: plotting.multi_panel(mdp, grids, [curve], title=f"REINFORCE on {mdp.name}", path=p))

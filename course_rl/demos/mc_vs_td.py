@@ -1,9 +1,14 @@
 """``course-rl demo mc-vs-td``: RMS error against episodes on the random walk (Sutton & Barto, Example 6.2).
 
-The 5-state random walk under the uniform policy (true values 1/6..5/6; here the
-"exact" column is the loaded implementation's ``policy_evaluation`` with tol 1e-10).
-For each step size, the implementation's ``td0_policy_evaluation`` and constant-alpha
-every-visit ``mc_policy_evaluation`` are run; the RMS error over the non-terminal
+The 5-state random walk under the uniform policy.  Its true values are the
+book's, V(A..E) = 1/6, ..., 5/6: with gamma 1 and reward 1 only on reaching the
+right end, V(k) is the chance of ending right from k steps along, which solves
+V(k) = (V(k-1) + V(k+1)) / 2 with V(0) = 0, V(6) = 1, so V(k) = k/6 (a known
+answer, not a computation; the demo needs only the MC and TD code it shows).
+On another ``--env`` the reference is the loaded implementation's
+``policy_evaluation`` with tol 1e-10.  For each step size, the implementation's
+``td0_policy_evaluation`` and constant-alpha every-visit
+``mc_policy_evaluation`` are run; the RMS error over the non-terminal
 states after n episodes is averaged over ``--runs`` independent runs (run r: env
 seed ``seed + r``, agent rng ``agent_rng(seed + r)``).  A run of n episodes replays
 the first n episodes of a longer run with the same seeds, so the checkpoints are
@@ -26,15 +31,17 @@ from __future__ import annotations
 import numpy as np
 
 from course_rl import textviz
-from course_rl.demos.common import (agent_rng, check_catalog_mdp, episodes_end_surely, fail, format_error, make_env,
-                                    normalise_env_name, print_header, rms_and_max, share_cut_by_time_limit,
-                                    time_limit)
+from course_rl.demos.common import (DemoError, agent_rng, check_catalog_mdp, episodes_end_surely, fail, format_error,
+                                    make_env, normalise_env_name, print_header, rms_and_max,
+                                    share_cut_by_time_limit, time_limit)
 
 OPTIONS = ("impl", "env", "episodes", "runs", "seed", "step", "plot")
 DEFAULTS = {"env": "RandomWalk-v0", "episodes": 100, "runs": 10, "seed": 0}
 LIMITS = {"episodes": 100_000, "runs": 10_000}
 SETTINGS = (("TD", 0.15), ("TD", 0.1), ("TD", 0.05), ("MC", 0.01), ("MC", 0.02), ("MC", 0.03), ("MC", 0.04))
 EXAMPLE = "RandomWalk-v0"
+#: The random walk's true values (Sutton & Barto, Example 6.2; derived in the module docstring), ends 0.
+BOOK_VALUES = np.array([0, 1, 2, 3, 4, 5, 0]) / 6
 
 
 def _checkpoints(total: int) -> list[int]:
@@ -60,62 +67,86 @@ def validate(args, error) -> None:
     problem(args, error)
 
 
+def _reference(session, implementation, mdp, policy, name):
+    """(V_pi, its name, a short name for the figure): the book's values on the random walk, else the implementation's."""
+    if name == EXAMPLE:
+        return BOOK_VALUES, "the true values k/6 (S&B Ex. 6.2)", "k/6 (the book's)"
+    V = None
+    with session.part("Exact V_pi", "(the errors are measured against it: without it this demo has nothing to show)"):
+        V = np.asarray(implementation.module("dp").policy_evaluation(mdp, policy, tol=1e-10), dtype=float)
+        if V.shape != (mdp.n_states,):
+            raise DemoError(f"policy_evaluation returned shape {V.shape}; expected ({mdp.n_states},)")
+    return V, "your policy_evaluation (tol 1e-10)", "your policy_evaluation"
+
+
 def run(args, implementation, session) -> int:
     mdp, policy = problem(args, fail)
     name = normalise_env_name(args.env)
-    dp, mc, td = (implementation.module(m) for m in ("dp", "mc", "td"))
-    exact = np.asarray(dp.policy_evaluation(mdp, policy, tol=1e-10), dtype=float)
+    mc, td = (implementation.module(m) for m in ("mc", "td"))
     live = ~np.asarray(mdp.terminal)
     title = ("MC vs TD(0) on the random walk (Sutton & Barto, Example 6.2)" if name == EXAMPLE
              else f"MC vs TD(0) on {name}, uniform random policy, gamma = {mdp.gamma:g}")
     lines = [f"{args.runs} runs of {args.episodes} episodes, seeds {args.seed}..{args.seed + args.runs - 1}"]
-    exact_line = ("exact V (DP, tol 1e-10): "
-                  + "  ".join(f"{mdp.state_names[s]} {exact[s]:.3f}" for s in np.flatnonzero(live)))
-    lines.append(exact_line if len(exact_line) <= textviz.WIDTH else "exact V: your policy_evaluation with tol 1e-10")
     cut = share_cut_by_time_limit(mdp, policy, time_limit(name))
     if cut > 0.01:
         lines.append(f"Note: the time limit ({time_limit(name)} steps) cuts {cut:.0%} of the episodes (MC biased).")
     print_header(session, title, implementation, *lines)
+    exact, reference, short = _reference(session, implementation, mdp, policy, name)
+    if exact is None:
+        return 0
+    values = "  ".join(f"{mdp.state_names[s]} {exact[s]:.3f}" for s in np.flatnonzero(live))
+    session.print(f"Errors against V_pi: {reference}", *([values] if len(values) <= textviz.WIDTH else []), "")
 
     points = _checkpoints(args.episodes)
     headers = ["method"] + [f"{n} ep" for n in points if n]
-    curves, rows = {}, []
+    # Labels padded to one width, so that the rows printed one by one under --step line up.
+    label_width = max(len(f"{m} alpha {a:g}") for m, a in SETTINGS)
+    curves, rows, failed = {}, [], set()
     if session.step:
         session.print("Empirical RMS error over the non-terminal states, averaged over runs:")
     for index, (method, alpha) in enumerate(SETTINGS):
+        if method in failed:  # not written (or failed): said once, at its first step size
+            continue
         errors = np.zeros((args.runs, len(points)))
-        for r in range(args.runs):
-            session.progress(f"mc-vs-td: {method} alpha {alpha} ({index + 1}/{len(SETTINGS)}), run {r + 1}/{args.runs}",
-                             phase=index)
-            for j, n in enumerate(points):
-                if n == 0:
-                    errors[r, j] = rms_and_max(np.zeros(mdp.n_states), exact, live)[0]
-                    continue
-                env = make_env(mdp, name, args.seed + r)
-                rng = agent_rng(args.seed + r)
-                if method == "TD":
-                    V = td.td0_policy_evaluation(env, policy, mdp.gamma, alpha, n, rng)
-                else:
-                    V = mc.mc_policy_evaluation(env, policy, mdp.gamma, n, rng, first_visit=False, alpha=alpha)
-                errors[r, j] = rms_and_max(np.asarray(V, dtype=float), exact, live)[0]
+        with session.part(method) as part:
+            for r in range(args.runs):
+                session.progress(f"mc-vs-td: {method} alpha {alpha} ({index + 1}/{len(SETTINGS)}), "
+                                 f"run {r + 1}/{args.runs}", phase=index)
+                for j, n in enumerate(points):
+                    if n == 0:
+                        errors[r, j] = rms_and_max(np.zeros(mdp.n_states), exact, live)[0]
+                        continue
+                    env = make_env(mdp, name, args.seed + r)
+                    rng = agent_rng(args.seed + r)
+                    if method == "TD":
+                        V = td.td0_policy_evaluation(env, policy, mdp.gamma, alpha, n, rng)
+                    else:
+                        V = mc.mc_policy_evaluation(env, policy, mdp.gamma, n, rng, first_visit=False, alpha=alpha)
+                    V = np.asarray(V, dtype=float)
+                    if V.shape != (mdp.n_states,):
+                        raise DemoError(f"the {method} estimate has shape {V.shape}; expected ({mdp.n_states},)")
+                    errors[r, j] = rms_and_max(V, exact, live)[0]
+        if not part.ok:
+            failed.add(method)
+            continue
         curves[(method, alpha)] = errors
-        # Labels padded to one width, so that the rows printed one by one under --step line up.
-        label_width = max(len(f"{m} alpha {a:g}") for m, a in SETTINGS)
         rows.append([f"{method} alpha {alpha:g}".ljust(label_width)] + [f"{e:.3f}" for e in errors.mean(axis=0)[1:]])
         if session.step:
-            session.print(textviz.table(headers, rows[-1:])[0 if index == 0 else 2:])
+            session.print(textviz.table(headers, rows[-1:])[0 if len(rows) == 1 else 2:])
             session.pause("next step size")
     session.end_progress()
+    if not curves:
+        return 0
     if not session.step:
         session.print("Empirical RMS error over the non-terminal states, averaged over runs:",
                       textviz.table(headers, rows))
     session.print("")
-    best = min(SETTINGS, key=lambda s: curves[s].mean(axis=0)[-1])
+    best = min(curves, key=lambda s: curves[s].mean(axis=0)[-1])
     session.print(f"Lowest error after {args.episodes} episodes: {best[0]} alpha {best[1]:g} "
                   f"({format_error(float(curves[best].mean(axis=0)[-1]))}).")
     if args.plot:
         from course_rl.demos import figures
-        figures.mc_vs_td_figure(args.plot, name, points,
-                                {f"{m} alpha {a:g}": curves[(m, a)] for m, a in SETTINGS}, args.runs)
+        figures.mc_vs_td_figure(args.plot, name, points, {f"{m} alpha {a:g}": curves[(m, a)] for m, a in curves},
+                                args.runs, short)
         session.print(f"Wrote {args.plot}")
     return 0

@@ -33,6 +33,18 @@ given.  Refused in one line: gamma = 1 when some episodes under pi never end
 (e.g. ``Gridworld5x5-v0``, no terminal states) ``--method mc`` is refused and
 ``all`` leaves MC out, saying why; where the time limit cuts more than 1% of
 the episodes, a note says that MC's returns are truncated (biased).
+
+Checkpoints: without ``--step`` the DP table has a row at sweeps 1, 2, 3, 5,
+10, 20, 50, 100, ... (``SHOWN_SWEEPS``) and the last, and sweeps 1-3 are drawn;
+MC and TD are tabulated after 1, 3, 10, 30, ... episodes and ``--episodes``.
+``--step`` draws *every* sweep and pauses after it, then pauses after each
+MC/TD checkpoint.
+
+Each method is a part of its own (``common.Part``): with DP and TD written
+and MC not, DP and TD are shown, MC is one line saying it is not implemented
+yet, and the comparison and the plot hold DP and TD.  Without the
+implementation's ``policy_evaluation`` (nor ``exact_policy_evaluation``) there
+is no exact V_pi: the estimates are shown without errors.
 """
 
 from __future__ import annotations
@@ -43,7 +55,7 @@ import numpy as np
 
 from course_rl import textviz
 from course_rl.demos.common import (DemoError, agent_rng, check_catalog_mdp, checkpoints, episodes_end_surely, fail,
-                                    format_error, make_env, normalise_env_name, print_header, rms_and_max,
+                                    format_error, make_env, normalise_env_name, plural, print_header, rms_and_max,
                                     share_cut_by_time_limit, sweeps_to_converge, time_limit)
 
 OPTIONS = ("impl", "env", "method", "gamma", "episodes", "alpha", "seed", "step", "plot")
@@ -131,31 +143,60 @@ def run(args, implementation, session) -> int:
     if notes:
         session.print(*[textwrap.fill(note, textviz.WIDTH) for note in notes], "")
 
-    exact = np.asarray(dp.policy_evaluation(mdp, policy, tol=EXACT_TOL), dtype=float)
-    decimals = textviz.fitting_decimals(mdp, exact)
+    # Each part runs on its own: a method not written yet is one line, the others still show.
+    exact, exact_label = None, EXACT_LABEL
+    with session.part("Exact V_pi", "(the errors of the methods are measured against it: below, only estimates)"):
+        exact, exact_label = _exact(dp, mdp, policy)
+    # Without the exact values the grids pick their own decimals.
+    decimals = textviz.fitting_decimals(mdp, exact) if exact is not None else None
     results: dict[str, np.ndarray] = {}
     curves: dict[str, tuple[list[int], list[float]]] = {}
     labels: dict[str, str] = {}
 
     if "dp" in methods:
-        V, sweeps, errors = _dp_sweeps(session, mdp, policy, dp, exact, non_terminal, decimals)
-        results["dp"], curves["dp"] = V, (list(range(1, sweeps + 1)), errors)
-        labels["dp"] = f"DP, {sweeps} sweeps"
+        with session.part("DP"):
+            V, sweeps, errors = _dp_sweeps(session, mdp, policy, dp, exact, non_terminal, decimals)
+            results["dp"] = V
+            labels["dp"] = f"DP, {sweeps} sweeps"
+            if exact is not None:
+                curves["dp"] = (list(range(1, sweeps + 1)), errors)
     sampled = [m for m in methods if m in ("mc", "td")]
     if sampled:
-        estimates, table_rows = _sampled(session, mdp, policy, implementation, sampled, exact, non_terminal, args)
-        for method in sampled:
-            points = [n for n, _ in estimates[method]]
-            results[method] = estimates[method][-1][1]
-            curves[method] = (points, [rms_and_max(V, exact, non_terminal)[0] for _, V in estimates[method]])
-        labels["mc"] = f"MC, {args.episodes} episodes"
-        labels["td"] = f"TD(0), {args.episodes} ep., alpha {args.alpha:g}"
+        estimates = _sampled(session, mdp, policy, implementation, sampled, exact, non_terminal, args)
+        for method, points in estimates.items():
+            # The last estimate it gave (fewer episodes if it failed at a later checkpoint).
+            n, results[method] = points[-1]
+            labels[method] = (f"MC, {plural(n, 'episode')}" if method == "mc"
+                              else f"TD(0), {n} ep., alpha {args.alpha:g}")
+            if exact is not None:
+                curves[method] = ([n for n, _ in points], [rms_and_max(V, exact, non_terminal)[0] for _, V in points])
 
-    _print_comparison(session, mdp, exact, results, labels, non_terminal)
-    if args.plot:
-        _plot(args.plot, mdp, exact, results, labels, curves)
+    if exact is not None or results:
+        _print_comparison(session, mdp, exact, exact_label, results, labels, non_terminal)
+    if args.plot and (exact is not None or results):
+        _plot(args.plot, mdp, exact, exact_label, results, labels, curves)
         session.print("", f"Wrote {args.plot}")
     return 0
+
+
+EXACT_LABEL = f"exact (DP, tol {EXACT_TOL:g})"
+
+
+def _exact(dp, mdp, policy):
+    """(V_pi, label) from the implementation: its policy_evaluation (tol 1e-10), else its exact_policy_evaluation."""
+    from course_rl.impl import NotImplementedYet
+
+    try:
+        V, label = dp.policy_evaluation(mdp, policy, tol=EXACT_TOL), EXACT_LABEL
+    except NotImplementedYet as first:
+        try:
+            V, label = dp.exact_policy_evaluation(mdp, policy), "exact (your exact_policy_evaluation)"
+        except NotImplementedYet:
+            raise first from None
+    V = np.asarray(V, dtype=float)
+    if V.shape != (mdp.n_states,):
+        raise DemoError(f"policy_evaluation returned shape {V.shape}; expected ({mdp.n_states},)")
+    return V, label
 
 
 # ---------------------------------------------------------------- printing
@@ -190,14 +231,21 @@ def _print_header(session, mdp, policy, implementation, args) -> None:
 
 
 def _dp_sweeps(session, mdp, policy, dp, exact, non_terminal, decimals):
-    """Sweeps V_{k+1} = backup(V_k) from V_0 = 0 until max |V_{k+1} - V_k| < SWEEP_TOL."""
+    """Sweeps V_{k+1} = backup(V_k) from V_0 = 0 until max |V_{k+1} - V_k| < SWEEP_TOL.
+
+    The table has a row at the sweeps in SHOWN_SWEEPS and the last; the grids
+    of DRAWN_SWEEPS are drawn.  With ``--step`` every sweep is shown (its
+    grid and errors) and followed by a pause.  Without ``exact`` (the
+    implementation's policy_evaluation not written yet) there are no error
+    columns.
+    """
     session.print(
         textviz.rule("DP: iterative policy evaluation, sweep by sweep"),
         "V_k+1(s) = sum_a pi(a|s) [r(s,a) + gamma sum_s' p(s'|s,a) V_k(s')],  V_0 = 0",
         "(each sweep: one call of your bellman_expectation_backup)",
         "",
     )
-    width = max(textviz.number_width(exact, decimals), 5)
+    width = max(textviz.number_width(exact, decimals), 5) if exact is not None else None
     V = np.zeros(mdp.n_states)
     errors: list[float] = []
     rows = []
@@ -207,34 +255,46 @@ def _dp_sweeps(session, mdp, policy, dp, exact, non_terminal, decimals):
         if V_new.shape != (mdp.n_states,):
             raise DemoError(f"bellman_expectation_backup returned shape {V_new.shape}; expected ({mdp.n_states},)")
         change = float(np.max(np.abs(V_new - V)))
-        rms, worst = rms_and_max(V_new, exact, non_terminal)
-        errors.append(rms)
         V = V_new
+        row = [sweep, format_error(change)]
+        if exact is not None:
+            rms, worst = rms_and_max(V_new, exact, non_terminal)
+            errors.append(rms)
+            row += [format_error(rms), format_error(worst)]
         converged = change < SWEEP_TOL
         if sweep in SHOWN_SWEEPS or converged:
-            rows.append([sweep, format_error(change), format_error(rms), format_error(worst)])
-            if session.step:
-                session.print(f"sweep {sweep}: max change {format_error(change)}, "
-                              f"RMS error {format_error(rms)}, max error {format_error(worst)}")
-                session.print(textviz.value_grid(mdp, V, decimals=decimals, width=width), "")
-                session.pause("next sweep")
-            elif sweep in DRAWN_SWEEPS:
-                drawn.append(textviz.value_grid(mdp, V, f"V_{sweep}", decimals=decimals, width=width))
+            rows.append(row)
+        if session.step:  # every sweep, then a pause
+            errors_text = (f", RMS error {row[2]}, max error {row[3]}" if exact is not None else "")
+            session.print(f"sweep {sweep}: max change {row[1]}{errors_text}",
+                          textviz.value_grid(mdp, V, decimals=decimals, width=width), "")
+            session.pause("next sweep")
+        elif sweep in DRAWN_SWEEPS:
+            drawn.append(textviz.value_grid(mdp, V, f"V_{sweep}", decimals=decimals, width=width))
         if converged:
             break
     else:
         raise DemoError(f"the sweeps did not settle in {MAX_SWEEPS} (gamma = 1 and a policy that never ends?)")
     if drawn:
         session.print(textviz.side_by_side(drawn), "")
-    session.print(textviz.table(["sweep", "max|V_k+1 - V_k|", "RMS error", "max error"], rows, "rrrr"))
-    session.print(f"Converged after {sweep} sweeps (max change < {SWEEP_TOL:g}); "
-                  f"errors against the exact V_pi.", "")
+    headers = ["sweep", "max|V_k+1 - V_k|"] + (["RMS error", "max error"] if exact is not None else [])
+    session.print(textviz.table(headers, rows, "r" * len(headers)))
+    session.print(f"Converged after {sweep} sweeps (max change < {SWEEP_TOL:g})"
+                  + ("; errors against the exact V_pi." if exact is not None else "."), "")
     return V, sweep, errors
 
 
 def _sampled(session, mdp, policy, implementation, methods, exact, non_terminal, args):
-    """MC and/or TD(0) estimates after 1, 3, 10, ... episodes (see the module docstring)."""
+    """MC and/or TD(0) estimates after 1, 3, 10, ... episodes (see the module docstring).
+
+    Returns ``{method: [(episodes, V), ...]}`` for the methods that gave at
+    least one estimate.  A method whose code is not written (or fails) is
+    left out in one line and the others go on; one that fails at a later
+    checkpoint keeps its earlier estimates ("-" in the table after that).
+    ``--step`` pauses after every checkpoint.
+    """
     names = {"mc": "MC (first-visit, sample averages)", "td": f"TD(0) (alpha {args.alpha:g})"}
+    titles = {"mc": "MC", "td": "TD(0)"}
     session.print(
         textviz.rule("From episodes: " + ", ".join(names[m] for m in methods)),
         "MC:  V(s_t) <- average of the returns R_>=t seen from s_t (first visits)" if "mc" in methods else "",
@@ -243,45 +303,71 @@ def _sampled(session, mdp, policy, implementation, methods, exact, non_terminal,
         "",
     )
     estimates: dict[str, list[tuple[int, np.ndarray]]] = {m: [] for m in methods}
-    headers = ["episodes"]
-    for m in methods:
-        headers += [f"{m.upper()} RMS", f"{m.upper()} max"]
+    alive = list(methods)
+    columns: list[str] = []
     rows = []
     points = checkpoints(args.episodes)
     for index, n in enumerate(points):
-        row = [n]
-        for method in methods:
+        values: dict[str, np.ndarray] = {}
+        for method in list(alive):
             session.progress(f"policy-evaluation: {method.upper()} with {n} episodes "
                              f"(checkpoint {index + 1}/{len(points)})", phase="sampled")
-            env = make_env(mdp, args.env, args.seed)
-            rng = agent_rng(args.seed)
-            if method == "mc":
-                V = implementation.module("mc").mc_policy_evaluation(env, policy, mdp.gamma, n, rng)
-            else:
-                V = implementation.module("td").td0_policy_evaluation(env, policy, mdp.gamma, args.alpha, n, rng)
-            V = np.asarray(V, dtype=float)
-            if V.shape != (mdp.n_states,):
-                raise DemoError(f"the {method} estimate has shape {V.shape}; expected ({mdp.n_states},)")
+            with session.part(titles[method]) as part:
+                values[method] = _estimate(implementation, method, mdp, policy, n, args)
+            if not part.ok:
+                alive.remove(method)
+        if index == 0:
+            columns = [m for m in methods if m in values]
+            if not columns:
+                return {}
+            headers = ["episodes"] + [f"{m.upper()} {what}" for m in columns for what in ("RMS", "max")]
+        for method, V in values.items():
             estimates[method].append((n, V))
-            rms, worst = rms_and_max(V, exact, non_terminal)
-            row += [format_error(rms), format_error(worst)]
-        rows.append(row)
+        if exact is not None:
+            row = [n]
+            for method in columns:
+                row += (list(map(format_error, rms_and_max(values[method], exact, non_terminal)))
+                        if method in values else ["-", "-"])
+            rows.append(row)
         if session.step:
-            session.print(textviz.table(headers, [row], "r" * len(headers))[2 if len(rows) > 1 else 0:])
+            if exact is not None:
+                session.print(textviz.table(headers, [row], "r" * len(headers))[2 if len(rows) > 1 else 0:])
+            else:  # no errors to tabulate: the estimates themselves
+                session.print(textviz.side_by_side([textviz.value_grid(mdp, V, f"{titles[m]}, {plural(n, 'episode')}")
+                                                    for m, V in values.items()]), "")
             session.pause("more episodes")
-    if not session.step:
-        session.print(textviz.table(headers, rows, "r" * len(headers)))
-    session.print("")
-    return estimates, rows
+    if exact is not None:
+        if not session.step:
+            session.print(textviz.table(headers, rows, "r" * len(headers)))
+        session.print("")
+    return {m: points_ for m, points_ in estimates.items() if points_}
 
 
-def _print_comparison(session, mdp, exact, results, labels, non_terminal) -> None:
-    decimals = textviz.fitting_decimals(mdp, exact, *results.values())
-    width = max([textviz.number_width(V, decimals) for V in [exact, *results.values()]] + [5])
-    blocks = [textviz.value_grid(mdp, exact, f"exact (DP, tol {EXACT_TOL:g})", decimals=decimals, width=width)]
+def _estimate(implementation, method, mdp, policy, n, args) -> np.ndarray:
+    """The implementation's MC or TD(0) estimate after ``n`` episodes (env and rng seeded afresh)."""
+    env = make_env(mdp, args.env, args.seed)
+    rng = agent_rng(args.seed)
+    if method == "mc":
+        V = implementation.module("mc").mc_policy_evaluation(env, policy, mdp.gamma, n, rng)
+    else:
+        V = implementation.module("td").td0_policy_evaluation(env, policy, mdp.gamma, args.alpha, n, rng)
+    V = np.asarray(V, dtype=float)
+    if V.shape != (mdp.n_states,):
+        function = "mc_policy_evaluation" if method == "mc" else "td0_policy_evaluation"
+        raise DemoError(f"{function} returned shape {V.shape}; expected ({mdp.n_states},)")
+    return V
+
+
+def _print_comparison(session, mdp, exact, exact_label, results, labels, non_terminal) -> None:
+    shown = ([exact] if exact is not None else []) + list(results.values())
+    decimals = textviz.fitting_decimals(mdp, *shown)
+    width = max([textviz.number_width(V, decimals) for V in shown] + [5])
+    blocks = [textviz.value_grid(mdp, exact, exact_label, decimals=decimals, width=width)] if exact is not None else []
     for method, V in results.items():
         blocks.append(textviz.value_grid(mdp, V, labels[method], decimals=decimals, width=width))
     session.print(textviz.rule("V_pi side by side"), textviz.side_by_side(blocks), "")
+    if exact is None or not results:
+        return
     rows = []
     for method, V in results.items():
         rms, worst = rms_and_max(V, exact, non_terminal)
@@ -290,7 +376,7 @@ def _print_comparison(session, mdp, exact, results, labels, non_terminal) -> Non
     session.print("(errors over the non-terminal states, against the exact column)")
 
 
-def _plot(path, mdp, exact, results, labels, curves) -> None:
+def _plot(path, mdp, exact, exact_label, results, labels, curves) -> None:
     from course_rl.demos.figures import policy_evaluation_figure
 
-    policy_evaluation_figure(path, mdp, exact, results, labels, curves, f"exact (DP, tol {EXACT_TOL:g})")
+    policy_evaluation_figure(path, mdp, exact, results, labels, curves, exact_label)

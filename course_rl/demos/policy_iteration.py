@@ -5,7 +5,10 @@ loaded implementation's), Q_i = q_from_v(mdp, V_i), pi_{i+1} = greedy_policy(Q_i
 The view stops when pi_{i+1} = pi_i, or when the greedy policy no longer improves
 any state by more than 1e-9 (two equally good actions may swap from one exact-ish
 evaluation to the next); then the implementation's own ``policy_iteration`` is
-called and compared.
+called and compared.  ``--step`` pauses after each evaluation and improvement
+(the last one included: it shows that the policy is stable).  The view and
+``policy_iteration`` are two parts: one not written yet is left out in one
+line, the other still runs.
 """
 
 from __future__ import annotations
@@ -25,18 +28,20 @@ IMPROVEMENT_TOL = 1e-9
 validate = check_catalog_mdp
 
 
-def run(args, implementation, session) -> int:
-    mdp = check_catalog_mdp(args, fail)
-    dp = implementation.module("dp")
-    print_header(session, f"Policy iteration on {args.env}, gamma = {mdp.gamma:g}", implementation,
-                 "evaluate: V_i = V_pi_i (your policy_evaluation)",
-                 "improve:  pi_i+1 = greedy in Q_i (your q_from_v, greedy_policy)", "pi_0 = uniform random")
+def _view(session, mdp, dp):
+    """Evaluate and improve from the uniform policy; returns (values, policies, start values)."""
     policy = np.full((mdp.n_states, mdp.n_actions), 1.0 / mdp.n_actions)
     values_at_start, values, policies = [], [], []
     for i in range(MAX_ITERATIONS):
         V = np.asarray(dp.policy_evaluation(mdp, policy), dtype=float)
+        if V.shape != (mdp.n_states,):
+            raise DemoError(f"policy_evaluation returned shape {V.shape}; expected ({mdp.n_states},)")
         Q = np.asarray(dp.q_from_v(mdp, V), dtype=float)
+        if Q.shape != (mdp.n_states, mdp.n_actions):
+            raise DemoError(f"q_from_v returned shape {Q.shape}; expected ({mdp.n_states}, {mdp.n_actions})")
         improved = np.asarray(dp.greedy_policy(Q), dtype=float)
+        if improved.shape != Q.shape:
+            raise DemoError(f"greedy_policy returned shape {improved.shape}; expected {Q.shape}")
         gain = float(np.max(np.sum(improved * Q, axis=1) - V))
         values_at_start.append(float(np.dot(mdp.initial, V)))
         values.append(V)
@@ -45,21 +50,41 @@ def run(args, implementation, session) -> int:
                                             textviz.policy_grid(mdp, policy, f"pi_{i}"),
                                             textviz.policy_grid(mdp, improved, f"pi_{i + 1} = greedy")]),
                       f"largest improvement max_s [max_a Q_{i}(s,a) - V_{i}(s)] = {format_error(gain)}", "")
+        session.pause("next improvement")
         stable = np.array_equal(improved, policy) or gain <= IMPROVEMENT_TOL * (1 + np.max(np.abs(V)))
         if stable:
             break
-        session.pause("next improvement")
         policy = improved
     else:
         raise DemoError(f"policy iteration did not settle in {MAX_ITERATIONS} iterations")
     session.print(f"Stable after {i} improvement(s): pi_{i} is greedy in its own value, hence optimal.", "")
-    V_star, pi_star = dp.policy_iteration(mdp)
-    V_star = np.asarray(V_star, dtype=float)
-    session.print(textviz.rule("Your policy_iteration(mdp)"),
-                  textviz.side_by_side([textviz.value_grid(mdp, V_star, "V"), textviz.policy_grid(mdp, pi_star, "policy")]),
-                  "", f"max |V (this view) - V (policy_iteration)| = {format_error(float(np.max(np.abs(V - V_star))))}")
-    if args.plot:
+    return values, policies, values_at_start
+
+
+def run(args, implementation, session) -> int:
+    mdp = check_catalog_mdp(args, fail)
+    dp = implementation.module("dp")
+    print_header(session, f"Policy iteration on {args.env}, gamma = {mdp.gamma:g}", implementation,
+                 "evaluate: V_i = V_pi_i (your policy_evaluation)",
+                 "improve:  pi_i+1 = greedy in Q_i (your q_from_v, greedy_policy)", "pi_0 = uniform random")
+    values, policies, values_at_start = [], [], []
+    with session.part("The iterations"):
+        values, policies, values_at_start = _view(session, mdp, dp)
+    V_star = pi_star = None
+    session.print(textviz.rule("Your policy_iteration(mdp)"))
+    with session.part("policy_iteration"):
+        V_star, pi_star = dp.policy_iteration(mdp)
+        V_star, pi_star = np.asarray(V_star, dtype=float), np.asarray(pi_star, dtype=float)
+        if V_star.shape != (mdp.n_states,) or pi_star.shape != (mdp.n_states, mdp.n_actions):
+            raise DemoError(f"policy_iteration returned shapes {V_star.shape}, {pi_star.shape}; expected "
+                            f"({mdp.n_states},), ({mdp.n_states}, {mdp.n_actions})")
+        session.print(textviz.side_by_side([textviz.value_grid(mdp, V_star, "V"),
+                                            textviz.policy_grid(mdp, pi_star, "policy")]))
+        if values:
+            session.print("", f"max |V (this view) - V (policy_iteration)| = "
+                              f"{format_error(float(np.max(np.abs(values[-1] - V_star))))}")
+    if args.plot and (values or V_star is not None):
         from course_rl.demos import figures
-        figures.policy_iteration_figure(args.plot, mdp, values, policies, values_at_start)
+        figures.policy_iteration_figure(args.plot, mdp, values, policies, values_at_start, V_star, pi_star)
         session.print(f"Wrote {args.plot}")
     return 0

@@ -19,7 +19,8 @@ from __future__ import annotations
 import numpy as np
 
 from course_rl import textviz
-from course_rl.demos.common import agent_rng, block_edges, block_table, episodic_mdp, fail, make_env, print_header
+from course_rl.demos.common import (DemoError, agent_rng, block_edges, block_table, episodic_mdp, fail, make_env,
+                                    print_header)
 
 OPTIONS = ("impl", "env", "episodes", "alpha", "runs", "seed", "step", "plot")
 DEFAULTS = {"env": "Commute-v0", "episodes": 1000, "alpha": 0.002, "runs": 5, "seed": 0}
@@ -49,18 +50,22 @@ def run(args, implementation, session) -> int:
     edges = block_edges(args.episodes)
     if session.step:
         session.print("Mean return per episode (averaged over runs):")
-    curves, policies = {}, {}
+    curves, thetas = {}, {}
     for index, (reward_to_go, baseline) in enumerate(VARIANTS):
         label = _label(reward_to_go, baseline)
         runs = []
-        for r in range(args.runs):
-            session.progress(f"reinforce: {label}, run {r + 1}/{args.runs}", phase=index)
-            env = make_env(mdp, args.env, args.seed + r)
-            theta, returns = reinforce.reinforce(env, mdp.gamma, args.alpha, args.episodes, agent_rng(args.seed + r),
-                                                 reward_to_go=reward_to_go, baseline=baseline)
-            runs.append(np.asarray(returns, dtype=float))
-            if r == 0:
-                policies[label] = np.asarray(reinforce.softmax_policy(np.asarray(theta, dtype=float)))
+        with session.part(f"REINFORCE ({label})") as part:
+            for r in range(args.runs):
+                session.progress(f"reinforce: {label}, run {r + 1}/{args.runs}", phase=index)
+                env = make_env(mdp, args.env, args.seed + r)
+                theta, returns = reinforce.reinforce(env, mdp.gamma, args.alpha, args.episodes,
+                                                     agent_rng(args.seed + r), reward_to_go=reward_to_go,
+                                                     baseline=baseline)
+                runs.append(np.asarray(returns, dtype=float))
+                if r == 0:
+                    thetas[label] = np.asarray(theta, dtype=float)
+        if not part.ok:  # every variant calls the same function: the first one's line says it all
+            break
         curves[label] = np.array(runs)
         if session.step:  # one batch: this variant's runs
             # Padded to the longest label, so that the rows printed one by one line up.
@@ -68,21 +73,28 @@ def run(args, implementation, session) -> int:
             session.print(block_table("variant", {padded: curves[label]}, edges)[0 if index == 0 else 2:])
             session.pause("next variant")
     session.end_progress()
+    if not curves:
+        return 0
     if not session.step:
         session.print("Mean return per episode (averaged over runs):", block_table("variant", curves, edges))
     session.print("")
-    label = list(policies)[-1]
-    live = np.flatnonzero(~np.asarray(mdp.terminal))
-    if mdp.grid is not None:  # a grid world: the most likely action(s) per cell
-        session.print(f"Final policy pi_theta, run 1, {label}: most likely action(s)",
-                      textviz.policy_grid(mdp, policies[label]))
-    else:
-        session.print(f"Final policy pi_theta(a|s), run 1, {label}:",
-                      textviz.table(["state"] + list(mdp.action_names),
-                                    [[mdp.state_names[s]] + [f"{p:.2f}" for p in policies[label][s]] for s in live]))
+    label = list(curves)[-1]
+    policy = None
+    with session.part("The final policy", "(pi_theta = your softmax_policy(theta))"):
+        policy = np.asarray(reinforce.softmax_policy(thetas[label]), dtype=float)
+        if policy.shape != (mdp.n_states, mdp.n_actions):
+            raise DemoError(f"softmax_policy returned shape {policy.shape}; expected ({mdp.n_states}, {mdp.n_actions})")
+        live = np.flatnonzero(~np.asarray(mdp.terminal))
+        if mdp.grid is not None:  # a grid world: the most likely action(s) per cell
+            session.print(f"Final policy pi_theta, run 1, {label}: most likely action(s)",
+                          textviz.policy_grid(mdp, policy))
+        else:
+            session.print(f"Final policy pi_theta(a|s), run 1, {label}:",
+                          textviz.table(["state"] + list(mdp.action_names),
+                                        [[mdp.state_names[s]] + [f"{p:.2f}" for p in policy[s]] for s in live]))
     if args.plot:
         from course_rl.demos import figures
-        figures.reinforce_figure(args.plot, mdp, curves, policies[label], label,
+        figures.reinforce_figure(args.plot, mdp, curves, policy, label,
                                  window=max(1, args.episodes // 30), runs=args.runs)
         session.print("", f"Wrote {args.plot}")
     return 0

@@ -5,6 +5,11 @@ from V_0 = 0.  Each iteration of the view calls the loaded implementation's
 ``q_from_v`` and ``greedy_policy``; V_{k+1} is the value of the greedy action,
 sum_a pi_k(a|s) Q_k(s, a) with pi_k = greedy(Q_k), i.e. max_a Q_k(s, a).  At the
 end the implementation's own ``value_iteration`` is called and compared.
+
+The table has a row at iterations 1, 2, 3, 4, 5, 10, 20, 50, 100, 200, 500,
+1000 and the last (``SHOWN``); iterations 1-3 are drawn.  ``--step`` draws every
+iteration and pauses after each.  The view and ``value_iteration`` are two
+parts: one not written yet is left out in one line, the other still runs.
 """
 
 from __future__ import annotations
@@ -26,18 +31,18 @@ SHOWN = (1, 2, 3, 4, 5, 10, 20, 50, 100, 200, 500, 1000)
 validate = check_catalog_mdp
 
 
-def run(args, implementation, session) -> int:
-    mdp = check_catalog_mdp(args, fail)
-    dp = implementation.module("dp")
-    print_header(session, f"Value iteration on {args.env}, gamma = {mdp.gamma:g}", implementation,
-                 "V_k+1(s) = max_a [r(s,a) + gamma sum_s' p(s'|s,a) V_k(s')],  V_0 = 0",
-                 "(each iteration: your q_from_v and greedy_policy)")
+def _view(session, mdp, dp):
+    """The iterations V_k+1 = sum_a greedy(Q_k) Q_k from V_0 = 0; returns (V, k, changes, snapshots)."""
     V = np.zeros(mdp.n_states)
     previous = None
     rows, history, snapshots = [], [], []
     for k in range(1, MAX_ITERATIONS + 1):
         Q = np.asarray(dp.q_from_v(mdp, V), dtype=float)
+        if Q.shape != (mdp.n_states, mdp.n_actions):
+            raise DemoError(f"q_from_v returned shape {Q.shape}; expected ({mdp.n_states}, {mdp.n_actions})")
         greedy = np.asarray(dp.greedy_policy(Q), dtype=float)
+        if greedy.shape != Q.shape:
+            raise DemoError(f"greedy_policy returned shape {greedy.shape}; expected {Q.shape}")
         V_new = np.sum(greedy * Q, axis=1)
         change = float(np.max(np.abs(V_new - V)))
         changed = "-" if previous is None else int(np.sum(np.any(greedy != previous, axis=1)))
@@ -48,22 +53,42 @@ def run(args, implementation, session) -> int:
             snapshots.append((f"V_{k}", V))
         if k in SHOWN or done:
             rows.append([k, format_error(change), changed])
-            if k in DRAWN or session.step:
-                session.print(textviz.side_by_side([textviz.value_grid(mdp, V, f"V_{k}"),
-                                                    textviz.policy_grid(mdp, greedy, f"greedy in Q_{k - 1}")]), "")
-                session.pause("next iteration")
+        if k in DRAWN or session.step:
+            session.print(textviz.side_by_side([textviz.value_grid(mdp, V, f"V_{k}"),
+                                                textviz.policy_grid(mdp, greedy, f"greedy in Q_{k - 1}")]),
+                          *([f"max|V_k+1 - V_k| = {format_error(change)}"] if session.step else []), "")
+            session.pause("next iteration")
         if done:
             break
     else:
         raise DemoError(f"value iteration did not settle in {MAX_ITERATIONS} iterations")
     session.print(textviz.table(["iteration", "max|V_k+1 - V_k|", "states whose greedy action changed"], rows, "rrr"), "")
-    V_star, pi_star = dp.value_iteration(mdp)
-    V_star = np.asarray(V_star, dtype=float)
-    session.print(textviz.rule("Your value_iteration(mdp)"),
-                  textviz.side_by_side([textviz.value_grid(mdp, V_star, "V*"),
-                                        textviz.policy_grid(mdp, pi_star, "its greedy policy")]),
-                  "", f"max |V_k - V*| after {k} iterations of the view: {format_error(float(np.max(np.abs(V - V_star))))}")
-    if args.plot:
+    return V, k, history, snapshots
+
+
+def run(args, implementation, session) -> int:
+    mdp = check_catalog_mdp(args, fail)
+    dp = implementation.module("dp")
+    print_header(session, f"Value iteration on {args.env}, gamma = {mdp.gamma:g}", implementation,
+                 "V_k+1(s) = max_a [r(s,a) + gamma sum_s' p(s'|s,a) V_k(s')],  V_0 = 0",
+                 "(each iteration: your q_from_v and greedy_policy)")
+    V, history, snapshots = None, [], []
+    with session.part("The iterations"):
+        V, k, history, snapshots = _view(session, mdp, dp)
+    V_star = pi_star = None
+    session.print(textviz.rule("Your value_iteration(mdp)"))
+    with session.part("value_iteration"):
+        V_star, pi_star = dp.value_iteration(mdp)
+        V_star, pi_star = np.asarray(V_star, dtype=float), np.asarray(pi_star, dtype=float)
+        if V_star.shape != (mdp.n_states,) or pi_star.shape != (mdp.n_states, mdp.n_actions):
+            raise DemoError(f"value_iteration returned shapes {V_star.shape}, {pi_star.shape}; expected "
+                            f"({mdp.n_states},), ({mdp.n_states}, {mdp.n_actions})")
+        session.print(textviz.side_by_side([textviz.value_grid(mdp, V_star, "V*"),
+                                            textviz.policy_grid(mdp, pi_star, "its greedy policy")]))
+        if V is not None:
+            session.print("", f"max |V_k - V*| after {k} iterations of the view: "
+                              f"{format_error(float(np.max(np.abs(V - V_star))))}")
+    if args.plot and (snapshots or V_star is not None):
         from course_rl.demos import figures
         figures.value_iteration_figure(args.plot, mdp, snapshots, V_star, pi_star, history)
         session.print(f"Wrote {args.plot}")
