@@ -32,8 +32,10 @@ mdp, policy)``, ``draw_curves(ax, CurvePanel(...))``.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
+import textwrap
 from dataclasses import dataclass
 from typing import Any, Mapping, Sequence
 
@@ -89,8 +91,8 @@ class CurvePanel:
     (``"-"``, ``"--"``, ``":"``...) and ``colors[label]`` (any matplotlib
     colour) tell families of curves apart.  ``legend``: ``"best"`` (inside,
     where it covers the least), ``"outside"`` (right of the axes: for many
-    curves with bands, which leave no free corner) or ``"none"``; a panel with
-    a single curve has no legend (its title and axis labels name it).  When
+    curves with bands, which leave no free corner) or ``"none"`` (e.g. a
+    single curve that the title or axis label names).  When
     every curve has the same number of seeds, the legend's title says so once.
     """
 
@@ -129,6 +131,27 @@ def _cells(mdp: TabularMDP):
         return 1, mdp.n_states, [(0, s) for s in range(mdp.n_states)], frozenset(), {}
     grid = mdp.grid
     return grid.n_rows, grid.n_cols, list(grid.cells), grid.walls, dict(grid.labels or {})
+
+
+#: Inches per character of the state names under a strip (font _TICK_FONT - 1), and per line of them.
+_NAME_CHAR, _NAME_LINE = 0.075, 0.16
+
+
+def _state_name_labels(mdp: TabularMDP) -> tuple[list[str], float, int]:
+    """The state names of a grid-less MDP, wrapped at spaces: (labels, cell width in inches, lines).
+
+    Names such as "highway jam (morning)" do not fit a cell on one line, and
+    rotated they run into the panel below; wrapped to the longest word, each
+    sits under its own cell, which is made wide enough for that word.
+    """
+    import textwrap
+
+    names = [str(name) for name in mdp.state_names]
+    longest_word = max((len(word) for name in names for word in name.split()), default=1)
+    wrap = max(8, longest_word)
+    labels = [textwrap.fill(name, wrap) for name in names]
+    lines = max(label.count("\n") + 1 for label in labels)
+    return labels, max(0.62, _NAME_CHAR * wrap + 0.15), lines
 
 
 def _is_strip(mdp: TabularMDP) -> bool:
@@ -179,10 +202,15 @@ def _grid_axes(ax, mdp: TabularMDP, title: str) -> None:
     ax.set_xticks(np.arange(-0.5, n_cols, 1.0), minor=True)
     ax.set_yticks(np.arange(-0.5, n_rows, 1.0), minor=True)
     ax.grid(which="minor", color="white", linewidth=2)
+    ax.set_axisbelow(False)  # the white lines over the (hatched) terminal cells too: each cell its own
     ax.tick_params(which="both", length=0, labelleft=False, labelbottom=mdp.grid is None)
+    # Major ticks at the cell centres, unlabelled: automatic ones could fall on the cell edges,
+    # and matplotlib drops minor ticks (the white lines) where a major tick is.
+    ax.set_yticks(range(n_rows))
     if mdp.grid is None:  # a row of states without a layout: name each cell
-        ax.set_xticks(range(n_cols), [str(name) for name in mdp.state_names], rotation=30, ha="right",
-                      fontsize=_TICK_FONT)
+        ax.set_xticks(range(n_cols), _state_name_labels(mdp)[0], fontsize=_TICK_FONT - 1)
+    else:
+        ax.set_xticks(range(n_cols))
     ax.set_title(title, fontsize=10)
 
 
@@ -254,8 +282,10 @@ def draw_policy_arrows(ax, mdp: TabularMDP, policy: Any, *, V: Any = None, state
     """Draw ``policy[s, a] = pi(a|s)`` (shape (S, A)) on ``ax``; returns the image underneath.
 
     With directional actions (``mdp.action_arrows`` among ← ↓ → ↑) each action
-    is an arrow from the cell centre as long as its probability; otherwise the
-    most probable action's glyph (or name) is written in.  Terminal states get
+    is an arrow from the cell centre as long as its probability (a sure
+    action's arrow centred in its cell); otherwise the most probable action's
+    glyph (or name) and its probability are written in (all of them, when
+    several are equally likely).  Terminal states get
     no arrows, nor do states outside ``states`` (when given); terminal cells
     are light grey and hatched with their label (G, H...) or "end".  ``V``
     (optional, shape (S,)) colours the other cells underneath.
@@ -274,7 +304,7 @@ def draw_policy_arrows(ax, mdp: TabularMDP, policy: Any, *, V: Any = None, state
     image = np.full((n_rows, n_cols), np.nan)
     for s, (row, col) in enumerate(cells):
         if not terminal[s]:
-            image[row, col] = values[s] if values is not None else 0.94
+            image[row, col] = values[s] if values is not None else 0.92
     if values is not None:
         low, high = value_range(np.where(terminal, np.nan, values))
         mesh = ax.imshow(np.ma.masked_invalid(image), cmap="RdYlGn", vmin=low, vmax=high)
@@ -295,18 +325,25 @@ def draw_policy_arrows(ax, mdp: TabularMDP, policy: Any, *, V: Any = None, state
         if without_arrows:
             continue
         if directional:
+            # One sure action: its arrow centred in the cell (from the centre, the arrows of two
+            # neighbours pointing at each other would meet at their common edge, "→←").
+            single = int(np.sum(pi[s] > 1e-9)) == 1
             for a, glyph in enumerate(glyphs):
                 if pi[s, a] <= 1e-9:
                     continue
                 dx, dy = _ARROW_VECTORS[glyph]
                 # A floor on the length keeps the four arrows of a near-uniform policy apart.
                 length = 0.12 + 0.3 * pi[s, a]
-                ax.arrow(col, row, dx * length, -dy * length, width=0.015 + 0.035 * pi[s, a],
+                x0, y0 = (col - dx * length / 2, row + dy * length / 2) if single else (col, row)
+                ax.arrow(x0, y0, dx * length, -dy * length, width=0.015 + 0.035 * pi[s, a],
                          head_width=0.06 + 0.14 * pi[s, a], head_length=min(0.45 * length, 0.05 + 0.1 * pi[s, a]),
                          length_includes_head=True, color="black")
         else:
             best = int(np.argmax(pi[s]))
-            text = glyphs[best] if pi[s, best] > 0.999 else f"{glyphs[best]}\n{pi[s, best]:.2f}"
+            # Several equally likely actions: all of them ("H/B 0.50 each"), not the first alone.
+            tied = [glyphs[a] for a in range(mdp.n_actions) if pi[s, a] >= pi[s, best] - 1e-9]
+            text = (glyphs[best] if pi[s, best] > 0.999 else
+                    f"{'/'.join(tied)}\n{pi[s, best]:.2f}" + (" each" if len(tied) > 1 else ""))
             ax.text(col, row, text, ha="center", va="center", fontsize=9)
     _grid_axes(ax, mdp, title if title is not None else f"{mdp.name}: pi(a|s)")
     return mesh
@@ -378,7 +415,7 @@ def draw_curves(ax, panel: CurvePanel) -> None:
         style = (panel.linestyles or {}).get(label, "-")
         colour = (panel.colors or {}).get(label)
         (line,) = ax.plot(xs, mean, marker=panel.marker, markersize=4, linestyle=style, color=colour,
-                          label=f"{label}" + (f" ({n_seeds} seeds)" if n_seeds > 1 and common_seeds is None else ""))
+                          label=f"{label}" + (f" ({n_seeds} runs)" if n_seeds > 1 and common_seeds is None else ""))
         if n_seeds > 1 and panel.band != "none":
             if panel.band == "minmax":
                 lower, upper = runs.min(axis=0), runs.max(axis=0)
@@ -406,8 +443,8 @@ def draw_curves(ax, panel: CurvePanel) -> None:
     ax.set_ylabel(panel.ylabel)
     if panel.title is not None:
         ax.set_title(panel.title, fontsize=10)
-    if len(panel.curves) > 1 and panel.legend != "none":
-        title = f"mean of {common_seeds} seeds" if common_seeds and common_seeds > 1 else None
+    if panel.legend != "none":
+        title = f"mean of {common_seeds} runs" if common_seeds and common_seeds > 1 else None
         if panel.legend == "outside":
             ax.legend(fontsize=8, title=title, title_fontsize=8, loc="upper left", bbox_to_anchor=(1.02, 1.0),
                       borderaxespad=0.0)
@@ -417,6 +454,17 @@ def draw_curves(ax, panel: CurvePanel) -> None:
 
 
 # ------------------------------------------------------------------ figures
+def _single_panel_size(mdp: TabularMDP, cell: float, colorbar: bool) -> tuple[float, float]:
+    """(width, height) in inches of a figure with one grid panel of ``cell``-inch cells (and a colour bar)."""
+    n_rows, n_cols = _cells(mdp)[:2]
+    names = 0.0
+    if mdp.grid is None:
+        _, name_cell, lines = _state_name_labels(mdp)
+        cell, names = max(cell, name_cell + 0.1), _NAME_LINE * lines
+    width = max(3.0, cell * n_cols + (1.5 if colorbar else 0.5))
+    return width, max(1.6, (0.9 if n_rows == 1 else 0.9 * n_rows) + 0.9 + names)
+
+
 def value_heatmap(
     mdp: TabularMDP,
     V: Any,
@@ -435,7 +483,7 @@ def value_heatmap(
     values = _state_values(V, mdp, "V")
     n_rows, n_cols = _cells(mdp)[:2]
     strip = _is_strip(mdp)
-    fig = _figure((max(3.0, 1.1 * n_cols + 1.5), 2.4 if strip else 0.9 * n_rows + 0.9))
+    fig = _figure(_single_panel_size(mdp, 1.1, colorbar=not strip))
     ax = fig.add_subplot()
     mesh = draw_value_heatmap(ax, mdp, values, title=title, fmt=fmt, cmap=cmap)
     if not strip:
@@ -455,8 +503,7 @@ def policy_arrows(
 
     ``V`` (optional, shape (S,)) colours the cells underneath, with a colour bar.
     """
-    n_rows, n_cols = _cells(mdp)[:2]
-    fig = _figure((max(3.0, 1.0 * n_cols + 1.0), max(1.6, 0.9 * n_rows + 0.9)))
+    fig = _figure(_single_panel_size(mdp, 1.0, colorbar=V is not None))
     ax = fig.add_subplot()
     mesh = draw_policy_arrows(ax, mdp, policy, V=V, title=title)
     if V is not None:
@@ -561,8 +608,16 @@ def multi_panel(
         n_rows, n_cols = _cells(mdp)[:2]
         strip = _is_strip(mdp)
         cell = 0.62 if n_cols <= 8 else 0.5
+        names = 0.0  # the height of the state names under a grid-less strip
+        if mdp.grid is None:
+            _, name_cell, lines = _state_name_labels(mdp)
+            cell, names = max(cell, name_cell), _NAME_LINE * lines + 0.1
         panel_width = cell * n_cols + 0.6
-        panel_height = (0.9 if strip else cell * n_rows) + 0.6
+        # Titles wrapped to the panel's width (about 0.08 in per character at size 10).
+        titles = [textwrap.fill(panel.title, max(12, int(panel_width / 0.08))) for panel in grids]
+        title_lines = max(t.count("\n") for t in titles)
+        # A strip: one row of cells, its title (and the names under it); a grid: its rows and title.
+        panel_height = ((cell + 0.45 + names) if strip else cell * n_rows + 0.6) + 0.17 * title_lines
         per_row = max(1, min(len(grids), int((_MAX_WIDTH - 1.0) // panel_width)))
         grid_rows = math.ceil(len(grids) / per_row)
         grids_width = per_row * panel_width + (0.0 if strip or not value_arrays else 1.3)
@@ -570,10 +625,17 @@ def multi_panel(
     else:
         grids_width = grids_height = 0.0
     # A legend outside its axes needs room of its own (about 2.4 in for labels like "TD alpha 0.15").
-    extra = sum(2.4 for panel in curves if panel.legend == "outside" and len(panel.curves) > 1)
+    extra = sum(2.4 for panel in curves if panel.legend == "outside")
     curves_width, curves_height = (min(_MAX_WIDTH, 5.2 * len(curves) + extra), 3.6) if curves else (0.0, 0.0)
     width = max(grids_width, curves_width, 4.0)
-    fig = _figure((width, grids_height + curves_height + (0.4 if title else 0.0)))
+    # Titles wrapped to what they span (about 0.08 in per character at size 10, 0.1 at the title's 12),
+    # so that none runs off the figure.
+    curves = [dataclasses.replace(panel, title=textwrap.fill(panel.title, max(12, int(
+        (width / len(curves) - (2.4 if panel.legend == "outside" else 0.0)) / 0.08))))
+        if panel.title else panel for panel in curves]
+    curves_height += 0.17 * max([panel.title.count("\n") for panel in curves if panel.title] + [0])
+    title = textwrap.fill(title, max(20, int(width / 0.1))) if title else title
+    fig = _figure((width, grids_height + curves_height + (0.2 + 0.2 * (title.count("\n") + 1) if title else 0.0)))
     if grids and curves:
         top, bottom = fig.subfigures(2, 1, height_ratios=[grids_height, curves_height])
     else:
@@ -582,12 +644,12 @@ def multi_panel(
     if grids:
         axes = list(np.ravel(top.subplots(grid_rows, per_row, squeeze=False)))
         value_meshes = []
-        for ax, panel in zip(axes, grids):
+        for ax, panel, panel_title in zip(axes, grids, titles):
             if isinstance(panel, ValuePanel):
-                value_meshes.append(draw_value_heatmap(ax, mdp, panel.V, vmin=low, vmax=high, title=panel.title,
+                value_meshes.append(draw_value_heatmap(ax, mdp, panel.V, vmin=low, vmax=high, title=panel_title,
                                                        fmt=fmt, cmap=cmap))
             else:
-                draw_policy_arrows(ax, mdp, panel.policy, states=panel.states, title=panel.title)
+                draw_policy_arrows(ax, mdp, panel.policy, states=panel.states, title=panel_title)
         for ax in axes[len(grids):]:
             ax.set_visible(False)
         if value_meshes and not strip:

@@ -467,3 +467,52 @@ def test_agent_rng_is_not_the_env_stream():
     assert np.array_equal(env_draws, np.random.default_rng(7).random(8))  # the premise
     assert not np.allclose(agent_rng(7).random(8), env_draws)
     assert np.array_equal(agent_rng(7).random(8), np.random.default_rng([7, 1]).random(8))
+
+
+# ------------------------------------------------------------- the figures
+# Each demo's --plot figure, rendered and checked for what a reader would stumble on
+# (tests/figure_checks.py: text off the canvas, texts over each other, a legend over data).
+# Default runs where the figure is the README's or the issue's (policy-evaluation, mc-vs-td,
+# cliff); smaller ones elsewhere: the layout, not the amount of data, is under test.
+FIGURES = [
+    ["policy-evaluation"], ["mc-vs-td"], ["cliff"], ["value-iteration"], ["policy-iteration"],
+    ["exploration", "--runs", "10"], ["reinforce", "--episodes", "300"],
+    ["policy-evaluation", "--env", "RandomWalk-v0", "--episodes", "100"],
+    ["policy-evaluation", "--env", "Commute-v0", "--episodes", "100"],  # long state names under a strip
+    ["value-iteration", "--env", "CliffWalking-v0"], ["value-iteration", "--env", "FrozenLake8x8-v0"],
+    ["cliff", "--env", "FrozenLake4x4-v0", "--episodes", "100", "--runs", "2"],  # a looping path's long title
+    ["reinforce", "--env", "Gridworld4x4-v0", "--episodes", "100", "--runs", "2"],
+    ["mc-vs-td", "--env", "Commute-v0", "--runs", "2"],
+]
+
+
+@pytest.fixture
+def drawn_figures(monkeypatch):
+    """Every Figure that course_rl.plotting finishes (and writes) during the test."""
+    from course_rl import plotting
+
+    figures, finish = [], plotting._finish
+    monkeypatch.setattr(plotting, "_finish", lambda fig, path: (figures.append(fig), finish(fig, path))[1])
+    return figures
+
+
+@pytest.mark.parametrize("argv", FIGURES, ids=" ".join)
+def test_demo_figures_keep_their_text_on_the_canvas_and_legends_off_the_data(capsys, tmp_path, drawn_figures, argv):
+    import figure_checks
+
+    code, _, err = run_demo(capsys, *argv, "--plot", str(tmp_path / "figure.png"))
+    assert code == 0, err
+    assert len(drawn_figures) == 1
+    assert figure_checks.problems(drawn_figures[0]) == []
+
+
+def test_demo_figures_of_a_half_written_folder_pass_the_checks_too(capsys, tmp_path, drawn_figures):
+    """MC a stub, no dp at all for the cliff: the figures of what is shown are fine figures too."""
+    import figure_checks
+
+    folder = mixed_folder(tmp_path, written=("dp", "td", "q_learning"), stubs=("mc",))
+    for argv in (["policy-evaluation", "--episodes", "100"], ["mc-vs-td", "--runs", "2"]):
+        code, _, err = run_demo(capsys, *argv, "--impl", str(folder), "--plot", str(tmp_path / "f.png"))
+        assert code == 0, err
+    assert len(drawn_figures) == 2
+    assert [figure_checks.problems(fig) for fig in drawn_figures] == [[], []]

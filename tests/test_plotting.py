@@ -138,3 +138,67 @@ def test_draw_value_heatmap_on_a_pyplot_axes_formats_large_numbers_shorter():
     plotting.draw_value_heatmap(ax, mdp, np.full(16, -123.456), vmin=-200, vmax=0)
     assert "-123" in [t.get_text() for t in ax.texts]  # "{:.0f}" past 100: fits a cell
     assert ax.images[0].get_clim() == (-200.0, 0.0)
+
+
+# ------------------------------------------------------------------ what a reader sees
+FIGURE_MODELS = list(catalog.names())
+KINDS = ("value_heatmap", "policy_arrows", "policy_arrows with V", "value_heatmaps with curves")
+
+
+def _figure(kind: str, name: str | None):
+    """A figure of one plotting function (on catalog model ``name`` where it takes one), with long titles."""
+    rng = np.random.default_rng(0)
+    if name is None:
+        if kind == "seven curves, legend outside":
+            seven = {f"{'TD' if i < 3 else 'MC'} alpha {a:g}": 0.5 * np.exp(-np.linspace(0, 3, 10) * a * 20)
+                     + 0.02 * rng.normal(size=(10, 10)) for i, a in enumerate((0.15, 0.1, 0.05, 0.01, 0.02, 0.03, 0.04))}
+            return plotting.multi_panel(None, (), [plotting.CurvePanel(
+                seven, x=np.arange(10) * 10, band="sem", legend="outside", xlabel="episodes", ylabel="RMS error",
+                title="MC (dashed) vs TD(0) (solid): a title long enough to need a second line at this width")],
+                title="RandomWalk-v0: MC vs TD(0), mean over 10 runs (band: ± 1 s.e.), a long figure title")
+        if kind == "learning_curves":
+            return plotting.learning_curves({"a": rng.normal(size=(5, 40)), "b": rng.normal(size=40)}, smooth=3,
+                                            title="two curves")
+        return plotting.error_curves({"DP": 0.9 ** np.arange(50)}, title="DP: error against sweeps")
+    mdp = catalog.make_mdp(name)
+    V = np.where(mdp.terminal, 0.0, rng.normal(size=mdp.n_states) * 10)
+    pi = uniform_random(mdp.n_states, mdp.n_actions)
+    if kind == "value_heatmap":
+        return plotting.value_heatmap(mdp, V)
+    if kind == "policy_arrows":
+        return plotting.policy_arrows(mdp, pi)
+    if kind == "policy_arrows with V":
+        return plotting.policy_arrows(mdp, pi, V=V)
+    return plotting.value_heatmaps(
+        mdp, {"exact (DP, tol 1e-10)": V, "MC, 1000 episodes": V + 0.1, "TD(0), 1000 ep., alpha 0.02": V - 0.1},
+        curves=[plotting.CurvePanel({"MC": np.abs(rng.normal(size=(3, 7))), "TD(0)": np.abs(rng.normal(size=(3, 7)))},
+                                    x=[1, 3, 10, 30, 100, 300, 1000], logx=True, logy=True, band="sem",
+                                    xlabel="episodes", ylabel="RMS error", title="error against episodes")],
+        title=f"Policy evaluation on {name}: a long title that says what the panels show")
+
+
+@pytest.mark.parametrize("kind, name", [(k, n) for k in KINDS for n in FIGURE_MODELS]
+                         + [(k, None) for k in ("seven curves, legend outside", "learning_curves", "error_curves")])
+def test_every_figure_keeps_its_text_on_the_canvas(kind, name):
+    """No text leaves the canvas or runs into another; no legend over the data (tests/figure_checks.py)."""
+    import figure_checks
+
+    assert figure_checks.problems(_figure(kind, name)) == []
+
+
+def test_terminal_cells_show_their_label_not_a_zero():
+    """G and H of the lecture's grid: grey, hatched, labelled; not '0.00' coloured like a value."""
+    mdp, _ = catalog.policy_evaluation_example()
+    V = np.where(mdp.terminal, 0.0, 0.5)
+    ax = plotting.value_heatmap(mdp, V).axes[0]
+    texts = [t.get_text() for t in ax.texts]
+    assert texts.count("0.50") == int((~mdp.terminal).sum()) and "0.00" not in texts
+    assert {"G", "H"} <= set(texts)
+    hatched = [p for p in ax.patches if p.get_hatch()]
+    assert len(hatched) == int(mdp.terminal.sum())
+    # A non-zero value on a terminal state (a bug in V) is drawn as a number, so that it shows.
+    V_bad = V.copy()
+    V_bad[np.flatnonzero(mdp.terminal)[0]] = 0.25
+    ax = plotting.value_heatmap(mdp, V_bad).axes[0]
+    assert "0.25" in [t.get_text() for t in ax.texts]
+    assert len([p for p in ax.patches if p.get_hatch()]) == int(mdp.terminal.sum()) - 1

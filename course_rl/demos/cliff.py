@@ -31,7 +31,7 @@ import numpy as np
 
 from course_rl import textviz
 from course_rl.demos.common import (DemoError, agent_rng, block_edges, block_table, episodic_mdp, fail, make_env,
-                                    normalise_env_name, print_header)
+                                    normalise_env_name, plural, print_header)
 
 OPTIONS = ("impl", "env", "episodes", "alpha", "runs", "seed", "step", "plot")
 DEFAULTS = {"env": "CliffWalking-v0", "episodes": 500, "alpha": 0.5, "runs": 5, "seed": 0}
@@ -84,7 +84,7 @@ def path_picture(mdp, path, actions, title: str) -> list[str]:
     arrows = mdp.action_arrows or tuple("0123456789")
     marks = {s: arrows[a] for s, a in actions.items()}
     reached = mdp.terminal[path[-1]]
-    return textviz.layout_grid(mdp, title, marks) + [f"{len(path) - 1} steps" + ("" if reached else " (no goal)")]
+    return textviz.layout_grid(mdp, title, marks) + [plural(len(path) - 1, "step") + ("" if reached else " (no goal)")]
 
 
 def _learn(q_learning, method: str, mdp, args, run: int, episodes: int):

@@ -9,12 +9,12 @@ drawing itself (heatmaps, arrows, curves with bands over runs) lives in
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import Any, Sequence
 
 import numpy as np
 
 from course_rl import plotting
-from course_rl.demos.common import DemoError
+from course_rl.demos.common import DemoError, plural
 from course_rl.plotting import CurvePanel, PolicyPanel, ValuePanel
 
 
@@ -28,20 +28,23 @@ def write(path, figure_of_path) -> None:
         raise DemoError(f"--plot {path}: {problem.strerror or problem}") from None
 
 
-def family_colours(labels, families: dict[str, str], key=None) -> dict[str, Any]:
-    """A colour per label: each family (labels starting with a key of ``families``) in shades of its colour map.
+#: Distinct hues per family: cool for the first (TD, epsilon-greedy), warm for the second (MC, Boltzmann).
+COOL = ("tab:blue", "tab:cyan", "tab:green", "tab:purple", "tab:olive")
+WARM = ("tab:orange", "tab:red", "tab:brown", "tab:pink", "gold")
 
-    E.g. ``{"TD": "Blues", "MC": "Oranges"}``: the TD curves light to dark
-    blue, the MC ones orange; lighter to darker in the order of ``key(label)``
-    (default: the order given).
+
+def family_colours(labels, families: dict[str, Sequence[str]], key=None) -> dict[str, Any]:
+    """A colour per label: each family (labels starting with a key of ``families``) in its own palette.
+
+    E.g. ``{"TD": COOL, "MC": WARM}``: the TD curves in cool hues, the MC ones
+    in warm hues, each curve a hue of its own (shades of one hue are too alike
+    to tell four curves apart), in the order of ``key(label)`` (default: as given).
     """
-    from matplotlib import colormaps
-
     colours = {}
-    for prefix, cmap in families.items():
+    for prefix, palette in families.items():
         members = sorted((label for label in labels if label.startswith(prefix)), key=key)
         for i, label in enumerate(members):
-            colours[label] = colormaps[cmap](0.45 + 0.5 * i / max(1, len(members) - 1))
+            colours[label] = palette[i % len(palette)]
     return colours
 
 
@@ -58,7 +61,7 @@ def policy_evaluation_figure(path, mdp, exact, results, labels, curves, exact_la
     if "dp" in curves:
         sweeps, errors = curves["dp"]
         below.append(CurvePanel({"DP": errors}, x=sweeps, xlabel="sweep k", ylabel="RMS error of V_k",
-                                title="DP: error against sweeps", logy=True, marker="."))
+                                title="DP: error against sweeps", logy=True, marker=".", legend="none"))
     sampled = [m for m in ("mc", "td") if m in curves]
     if sampled:
         episodes = curves[sampled[0]][0]
@@ -80,7 +83,8 @@ def value_iteration_figure(path, mdp, snapshots, V_star, pi_star, changes) -> No
     if V_star is not None:
         grids += [ValuePanel("V* (your value_iteration)", V_star), PolicyPanel("its greedy policy", pi_star)]
     curves = [CurvePanel({"max |V_k+1 - V_k|": changes}, x=np.arange(1, len(changes) + 1), xlabel="iteration k",
-                         ylabel="max |V_k+1 - V_k|", title="Value iteration: change per iteration", logy=True)
+                         ylabel="max |V_k+1 - V_k|", title="Value iteration: change per iteration", logy=True,
+                         legend="none")
               ] if len(changes) else []
     write(path, lambda p: plotting.multi_panel(
         mdp, grids, curves, title=f"Value iteration on {mdp.name}, gamma {mdp.gamma:g}", path=p))
@@ -99,7 +103,7 @@ def policy_iteration_figure(path, mdp, values, policies, start_values, V_star=No
         grids.append(PolicyPanel(f"pi_{len(policies) - 1} (stable)", policies[-1]))
         curves.append(CurvePanel({"sum_s initial(s) V_pi_i(s)": start_values}, x=np.arange(len(start_values)),
                                  xlabel="improvement i", ylabel="value of pi_i from the start", marker="o",
-                                 title="Policy iteration: each improvement is at least as good"))
+                                 title="Policy iteration: each improvement is at least as good", legend="none"))
     elif V_star is not None:
         grids += [ValuePanel("V (your policy_iteration)", V_star), PolicyPanel("its policy", pi_star)]
     write(path, lambda p: plotting.multi_panel(
@@ -114,14 +118,14 @@ def _last_number(label: str) -> float:
 def mc_vs_td_figure(path, env_name: str, points, errors, runs: int, reference: str) -> None:
     """RMS error against episodes, mean over runs ± one standard error, one line per method and alpha.
 
-    ``errors[label]`` (runs, checkpoints); labels starting "MC" are dashed and
-    orange, TD solid and blue (darker: larger alpha within each family).  The
-    legend sits outside the axes: seven curves with bands leave no free corner.
+    ``errors[label]`` (runs, checkpoints); labels starting "MC" are dashed in
+    warm hues, TD solid in cool hues.  The legend sits outside the axes: seven
+    curves with bands leave no free corner.
     """
     styles = {label: "--" if label.startswith("MC") else "-" for label in errors}
     panel = CurvePanel(errors, x=points, band="sem", xlabel="episodes", ylabel="RMS error of V (non-terminal states)",
                        title=f"TD(0) solid, constant-alpha MC dashed; V_pi: {reference}", linestyles=styles,
-                       colors=family_colours(errors, {"TD": "Blues", "MC": "Oranges"}, key=_last_number),
+                       colors=family_colours(errors, {"TD": COOL, "MC": WARM}, key=_last_number),
                        legend="outside")
     write(path, lambda p: plotting.multi_panel(
         None, (), [panel], title=f"MC vs TD(0) on {env_name}: mean of {runs} runs (band: ± 1 s.e.)", path=p))
@@ -138,10 +142,12 @@ def cliff_figure(path, mdp, returns, paths, window: int, ylim) -> None:
         arrows = np.full((mdp.n_states, mdp.n_actions), 1.0 / mdp.n_actions)  # off the path: not drawn
         for s, a in actions.items():
             arrows[s] = np.eye(mdp.n_actions)[a]
-        grids.append(PolicyPanel(f"{label}: greedy path ({len(states) - 1} steps)", arrows, states=list(actions)))
+        steps = plural(len(states) - 1, "step") + ("" if mdp.terminal[states[-1]] else ", no goal: a loop")
+        grids.append(PolicyPanel(f"{label}: greedy path ({steps})", arrows, states=list(actions)))
     curve = CurvePanel(returns, smooth=window, band="sem", ylabel=f"return per episode (mean of last {window})",
                        title="Online returns of the epsilon-greedy agents (band: ± 1 s.e. over runs)", ylim=ylim)
-    labels = set(dict(mdp.grid.labels or {}).values()) if mdp.grid is not None else set()
+    # The letters on the grid, explained (when there is a grid panel to read them on).
+    labels = set(dict(mdp.grid.labels or {}).values()) if mdp.grid is not None and grids else set()
     legend = ", ".join(text for letter, text in (("S", "S start"), ("G", "G goal"), ("C", "C cliff")) if letter in labels)
     write(path, lambda p: plotting.multi_panel(
         mdp, grids, [curve], title=f"Q-learning vs SARSA on {mdp.name}" + (f" ({legend})" if legend else ""),
@@ -151,10 +157,11 @@ def cliff_figure(path, mdp, returns, paths, window: int, ylim) -> None:
 def exploration_figure(path, rewards, chose_best, window: int, runs: int) -> None:
     """Reward per pull and share of pulls of the best arm, moving average, band over runs.
 
-    Both panels draw the same rules in the same colours (epsilon-greedy blue,
-    Boltzmann dashed red), so one legend, outside the right panel, serves both.
+    Both panels draw the same rules in the same colours (epsilon-greedy solid
+    in cool hues, Boltzmann dashed in warm hues), so one legend, outside the
+    right panel, serves both.
     """
-    colours = family_colours(rewards, {"epsilon": "Blues", "beta": "Reds"}, key=_last_number)
+    colours = family_colours(rewards, {"epsilon": COOL, "beta": WARM}, key=_last_number)
     styles = {label: "--" if label.startswith("beta") else "-" for label in rewards}
     panels = [CurvePanel(rewards, smooth=window, band="sem", xlabel="pull", ylabel=f"reward (mean of last {window})",
                          title="Reward per pull", colors=colours, linestyles=styles, legend="none"),
