@@ -10,6 +10,9 @@ Writes a folder a student can use on its own:
                     files, and the oracle, the generator of the committed
                     data, the Gradescope and handout builders stay behind;
 * ``notebooks/``    the exercise notebooks (``course_rl.notebooks``);
+* ``.course-rl/stubs/``  the stubs once more, as handed out: ``course-rl
+                    notebooks`` rebuilds the notebooks from them (never from
+                    ``exercises/``, where the student's code goes);
 * ``README.md``, ``pyproject.toml``  for students (``pip install -e .``).
 
 Never ``solutions/``, never hidden tests, never the oracle; ``course-rl
@@ -64,7 +67,9 @@ python3 -m venv .venv && . .venv/bin/activate && pip install -e .
 ```
 
 (Python >= 3.10.  Without installing: run the commands below as
-`python -m course_rl.cli ...` from this folder.)
+`python -m course_rl.cli ...` from this folder.)  To work in the notebooks,
+install Jupyter with the notebook extra, `pip install -e ".[notebook]"`, then
+run `jupyter notebook notebooks/`.
 
 ## What to do
 
@@ -82,7 +87,12 @@ python3 -m venv .venv && . .venv/bin/activate && pip install -e .
    Each public test prints pass/fail, its points and, when it fails, the
    smallest failing case, expected vs got, and a hint.
 3. Watch your own code at work: `course-rl demo` lists the demos;
-   `course-rl demo policy-evaluation --impl exercises` runs one on your code.
+   `course-rl demo policy-evaluation --impl exercises` runs one on your code
+   (`--method dp`, `mc` or `td` shows one method; a method you have not
+   written yet is one line, the others still run; `--step` pauses after
+   every sweep or batch of episodes).
+4. `course-rl notebooks` rebuilds a notebook you deleted; it never
+   overwrites one you edited (it says so; `--force` replaces it).
 
 ## Submitting
 
@@ -225,6 +235,9 @@ def planned_files(project_root: Path = PROJECT_ROOT) -> dict[str, bytes]:
             files[f"exercises/{module}.py"] = (exercises / f"{module}.py").read_bytes()
         else:
             raise HandoutError(f"neither solutions/{module}.py nor exercises/{module}.py exists")
+        # The stubs as handed out, apart from exercises/ (which the student edits): what
+        # `course-rl notebooks` builds the exercise cells from in a handout (course_rl.notebooks).
+        files[f".course-rl/stubs/{module}.py"] = files[f"exercises/{module}.py"]
 
     autograder = project_root / "autograder"
     public_tests = 0

@@ -1,9 +1,21 @@
-"""``course-rl notebooks [--out DIR] [--solutions]``: one Jupyter notebook per exercise module.
+"""``course-rl notebooks [--out DIR] [--solutions] [--force]``: one Jupyter notebook per exercise module.
 
 Built from the single source the stubs come from: ``solutions/<m>.py`` cut by
 ``course_rl.build.split_solution`` (each function with a ``### BEGIN SOLUTION``
-block becomes a stub cell, or keeps its solution with ``--solutions``); when
-``solutions/`` is absent (a handout), from ``exercises/<m>.py`` as it is.
+block becomes a stub cell, or keeps its solution with ``--solutions``).  A
+handout has no ``solutions/``: there the stubs *as handed out* are kept in
+``.course-rl/stubs/<m>.py`` (written by ``course-rl handout``) and the
+notebooks are built from them; never from ``exercises/``, which holds the
+student's own code once they start (its written functions would no longer
+look like exercises, and the notebook would lose their cells).
+
+A notebook the student edited is never overwritten.  Each generated notebook
+carries in its metadata (``course_rl.generated_sha256``) the SHA-256 of its
+cells as generated (each cell's type and source; outputs, execution counts
+and cell ids do not count, so running a notebook is not editing it).  On a
+rebuild, a target whose cells no longer match the hash it carries (or that
+carries none, or is not a readable notebook) is left alone with one line
+naming it, and the exit status is 1; ``--force`` replaces it.
 
 A notebook holds, in order:
 
@@ -189,38 +201,51 @@ display(plotting.value_heatmaps(mdp, {"V_pi (your policy_evaluation)": V_pi, "V*
     "mc": """\
 import matplotlib.pyplot as plt
 env.reset(seed=1)
-counts = [1, 10, 100, 1000]
-for n in counts:
-    plt.plot(range(1, 6), mc_policy_evaluation(env, policy, 1.0, n, rng)[1:6], marker="o", label=f"{n} episodes")
-plt.plot(range(1, 6), true_values[1:6], "k--", label="true")
-plt.xticks(range(1, 6), mdp.state_names[1:6]); plt.legend(); plt.title("Your MC estimates"); plt.show()""",
+for n in [1, 10, 100, 1000]:
+    V = mc_policy_evaluation(env, policy, 1.0, n, rng)
+    plt.plot(range(1, 6), V[1:6], marker="o", label=f"after {n} episode{'s' if n > 1 else ''}")
+plt.plot(range(1, 6), true_values[1:6], "k--", label="true V (1/6 ... 5/6)")
+plt.xticks(range(1, 6), mdp.state_names[1:6]); plt.xlabel("state"); plt.ylabel("V(s), estimated")
+plt.legend(); plt.title("Your MC estimates on the random walk"); plt.show()""",
     "td": """\
 import matplotlib.pyplot as plt
 env.reset(seed=1)
 for n in [1, 10, 100]:
-    plt.plot(range(1, 6), td0_policy_evaluation(env, policy, 1.0, 0.1, n, rng)[1:6], marker="o", label=f"{n} episodes")
-plt.plot(range(1, 6), true_values[1:6], "k--", label="true")
-plt.xticks(range(1, 6), mdp.state_names[1:6]); plt.legend(); plt.title("Your TD(0) estimates (alpha 0.1)"); plt.show()""",
+    V = td0_policy_evaluation(env, policy, 1.0, 0.1, n, rng)
+    plt.plot(range(1, 6), V[1:6], marker="o", label=f"after {n} episode{'s' if n > 1 else ''}")
+plt.plot(range(1, 6), true_values[1:6], "k--", label="true V (1/6 ... 5/6)")
+plt.xticks(range(1, 6), mdp.state_names[1:6]); plt.xlabel("state"); plt.ylabel("V(s), estimated")
+plt.legend(); plt.title("Your TD(0) estimates on the random walk (alpha 0.1)"); plt.show()""",
     "q_learning": """\
 import matplotlib.pyplot as plt
-window = 10
+window = 10   # each point: the mean return of the `window` episodes ending there
 smooth = lambda x: np.convolve(x, np.ones(window) / window, mode="valid")
-plt.plot(smooth(returns_s), label="SARSA"); plt.plot(smooth(returns_q), label="Q-learning")
-plt.ylim(-150, 0); plt.xlabel("episode"); plt.ylabel("return (moving average)")
+episodes = np.arange(window, len(returns_q) + 1)
+plt.plot(episodes, smooth(returns_s), label="SARSA"); plt.plot(episodes, smooth(returns_q), label="Q-learning")
+plt.ylim(-150, 0); plt.xlabel("episode"); plt.ylabel(f"return (mean of the last {window} episodes)")
 plt.legend(); plt.title("Online returns on the cliff (epsilon 0.1, alpha 0.5)"); plt.show()""",
     "reinforce": """\
 import matplotlib.pyplot as plt
-window = 20
-plt.plot(np.convolve(returns, np.ones(window) / window, mode="valid"))
-plt.xlabel("episode"); plt.ylabel("return (moving average)"); plt.title("Your REINFORCE on the commute")
+window = 20   # each point: the mean return of the `window` episodes ending there
+plt.plot(np.arange(window, len(returns) + 1), np.convolve(returns, np.ones(window) / window, mode="valid"))
+plt.xlabel("episode"); plt.ylabel(f"return (mean of the last {window} episodes)")
+plt.title("Your REINFORCE on the commute")
 plt.show()
 print(np.round(softmax_policy(theta), 2))""",
 }
 
 
 # ------------------------------------------------------------------ building
+#: In a handout: the stubs as handed out, apart from exercises/ (which the student edits).
+HANDOUT_STUBS = Path(".course-rl") / "stubs"
+
+
 def source_path(module: str, solutions: bool = False) -> Path:
-    """The file a notebook is built from: solutions/<m>.py when present, else exercises/<m>.py."""
+    """The file a notebook is built from: solutions/<m>.py, else (a handout) .course-rl/stubs/<m>.py.
+
+    Never exercises/<m>.py: the student's own code lives there.  Raises
+    FileNotFoundError (one line) when neither source is there.
+    """
     if module not in MODULES:
         raise ValueError(f"unknown exercise module {module!r}; choose from {', '.join(MODULES)}")
     solution = PROJECT_ROOT / "solutions" / f"{module}.py"
@@ -228,7 +253,20 @@ def source_path(module: str, solutions: bool = False) -> Path:
         return solution
     if solutions:
         raise FileNotFoundError(f"--solutions needs {solution}, which is not there (a handout has no solutions)")
-    return PROJECT_ROOT / "exercises" / f"{module}.py"
+    pristine = PROJECT_ROOT / HANDOUT_STUBS / f"{module}.py"
+    if pristine.is_file():
+        return pristine
+    raise FileNotFoundError(f"no source for the {module} notebook: neither solutions/{module}.py nor "
+                            f"{HANDOUT_STUBS.as_posix()}/{module}.py is here (exercises/{module}.py holds your own "
+                            "code, so it is not used)")
+
+
+def _display_source(path: Path) -> str:
+    """``solutions/dp.py`` or ``.course-rl/stubs/dp.py``: the source as named from the project root."""
+    try:
+        return path.relative_to(PROJECT_ROOT).as_posix()
+    except ValueError:
+        return str(path)
 
 
 def _marker(module: str, what: str) -> str:
@@ -355,9 +393,34 @@ def build_notebook(module: str, *, solutions: bool = False):
     notebook.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3", "language": "python"}
     notebook.metadata["language_info"] = {"name": "python"}
     notebook.metadata[META] = {"module": module, "solutions": bool(solutions and path.parent.name == "solutions"),
-                               "built_from": f"{path.parent.name}/{path.name}"}
+                               "built_from": _display_source(path), "generated_sha256": cells_digest(notebook)}
     nbformat.validate(notebook)
     return notebook
+
+
+def cells_digest(notebook) -> str:
+    """SHA-256 of the notebook's cells: each cell's type and source, in order (not outputs, counts, ids)."""
+    import hashlib
+    import json
+
+    cells = [[cell.cell_type, cell.source] for cell in notebook.cells]
+    return hashlib.sha256(json.dumps(cells, ensure_ascii=False).encode("utf-8")).hexdigest()
+
+
+def edited_since_built(path: Path) -> str | None:
+    """Why the notebook at ``path`` must not be overwritten (edited, or not one of ours), or None if it may be."""
+    import nbformat
+
+    try:
+        notebook = nbformat.read(str(path), as_version=4)
+    except Exception:  # not JSON, not a notebook: someone's file, not ours to replace
+        return "it is not a notebook this command wrote (it cannot be read as one)"
+    stored = dict(notebook.metadata.get(META) or {}).get("generated_sha256")
+    if stored is None:
+        return "it does not carry the fingerprint of a generated notebook (written by hand or by an older version)"
+    if stored != cells_digest(notebook):
+        return "you edited it since it was built"
+    return None
 
 
 def notebook_for_module(module: str, *, solutions: bool = False) -> bytes:
@@ -424,6 +487,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", metavar="DIR", default="notebooks", help="where to write <module>.ipynb (default: notebooks)")
     parser.add_argument("--solutions", action="store_true",
                         help="fill in the reference solutions (course authors; needs solutions/)")
+    parser.add_argument("--force", action="store_true",
+                        help="replace notebooks even if they were edited since they were built (their edits are lost)")
     parser.add_argument("modules", nargs="*", metavar="MODULE", help=f"modules to build (default: all of {', '.join(MODULES)})")
     parser.set_defaults(notebooks_parser=parser)
 
@@ -442,13 +507,26 @@ def run(args: argparse.Namespace) -> int:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as problem:  # e.g. under /proc, or a read-only place
         parser.error(f"--out {out}: cannot create the folder ({problem.strerror or problem})")
+    status = 0
     for module in args.modules or MODULES:
         target = out / f"{module}.ipynb"
+        why = edited_since_built(target) if target.exists() and not args.force else None
+        if why is not None:
+            sys.stderr.write(f"not overwritten: {target} ({why}; --force replaces it, --out DIR writes elsewhere)\n")
+            status = 1
+            continue
         try:
-            target.write_bytes(notebook_for_module(module, solutions=args.solutions))
+            built_from = _display_source(source_path(module, args.solutions))
+            data = notebook_for_module(module, solutions=args.solutions)
+        except FileNotFoundError as problem:
+            sys.stderr.write(f"course-rl notebooks: {problem}\n")
+            return 2
+        try:
+            target.write_bytes(data)
         except OSError as problem:
             parser.error(f"--out {out}: cannot write {target.name} ({problem.strerror or problem})")
-        built_from = source_path(module).relative_to(PROJECT_ROOT)
-        print(f"wrote {target}  ({'solutions' if args.solutions else 'stubs'}, from {built_from})")
-    return 0
+        # What the exercise cells hold: the references' solutions, or stubs to fill in.
+        kind = "solutions filled in" if args.solutions else "stubs to fill in"
+        print(f"wrote {target}  ({kind}, built from {built_from})")
+    return status
 

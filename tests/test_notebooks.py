@@ -9,6 +9,7 @@ kernel; the execution tests take ~2-4 s per notebook.
 from __future__ import annotations
 
 import json
+import shutil
 from pathlib import Path
 
 import nbformat
@@ -116,3 +117,185 @@ def test_notebooks_command_unwritable_out_is_one_line_exit_2(capsys, out, words)
     assert exit_.value.code == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and f"--out {out}" in err and words in err, err
+
+
+# ------------------------------------------------------------------ rebuilding: never over the student's edits
+def _notebooks_cli(capsys, *argv):
+    try:
+        code = cli.main(["notebooks", *argv])
+    except SystemExit as exit_:
+        code = exit_.code
+    captured = capsys.readouterr()
+    return code, captured.out, captured.err
+
+
+def test_rebuild_never_overwrites_an_edited_notebook(capsys, tmp_path):
+    out = tmp_path / "nb"
+    assert _notebooks_cli(capsys, "--out", str(out))[0] == 0
+    # Running a notebook (outputs, execution counts) is not editing it: those are rebuilt.
+    ran = nbformat.read(out / "td.ipynb", as_version=4)
+    for cell in ran.cells:
+        if cell.cell_type == "code":
+            cell.execution_count = 1
+            cell.outputs = [nbformat.v4.new_output("stream", name="stdout", text="hello\n")]
+    nbformat.write(ran, out / "td.ipynb")
+    # An edited exercise cell is the student's work.
+    edited = nbformat.read(out / "dp.ipynb", as_version=4)
+    cell = next(c for c in edited.cells if "exercise" in tags(c))
+    cell.source = cell.source.replace("raise NotImplementedError(", "return None  # mine (")
+    nbformat.write(edited, out / "dp.ipynb")
+    mine = (out / "dp.ipynb").read_bytes()
+    (out / "mc.ipynb").write_text("my notes, not a notebook")
+
+    code, stdout, stderr = _notebooks_cli(capsys, "--out", str(out))
+    assert code == 1
+    assert stderr.splitlines() == [
+        f"not overwritten: {out / name} ({why}; --force replaces it, --out DIR writes elsewhere)"
+        for name, why in (("dp.ipynb", "you edited it since it was built"),
+                          ("mc.ipynb", "it is not a notebook this command wrote (it cannot be read as one)"))]
+    assert (out / "dp.ipynb").read_bytes() == mine and (out / "mc.ipynb").read_text() == "my notes, not a notebook"
+    assert f"wrote {out / 'td.ipynb'}" in stdout and not nbformat.read(out / "td.ipynb", as_version=4).cells[3].get(
+        "outputs")  # rebuilt: fresh, no outputs
+    # --force replaces them with the fresh build.
+    assert _notebooks_cli(capsys, "--out", str(out), "--force", "dp", "mc")[0] == 0
+    rebuilt = nbformat.read(out / "dp.ipynb", as_version=4)
+    assert notebooks.cells_digest(rebuilt) == notebooks.cells_digest(notebooks.build_notebook("dp"))  # (ids are random)
+    assert notebooks.edited_since_built(out / "dp.ipynb") is None
+
+
+def test_the_fingerprint_is_of_the_cells_as_generated():
+    notebook = notebooks.build_notebook("td")
+    stored = notebook.metadata["course_rl"]["generated_sha256"]
+    assert stored == notebooks.cells_digest(notebook)
+    notebook.cells[0].source += " "
+    assert notebooks.cells_digest(notebook) != stored
+
+
+def test_the_cli_says_what_the_cells_hold_and_where_they_come_from(capsys, tmp_path):
+    code, stdout, _ = _notebooks_cli(capsys, "--out", str(tmp_path / "s"), "dp")
+    assert code == 0 and stdout == f"wrote {tmp_path / 's' / 'dp.ipynb'}  (stubs to fill in, built from solutions/dp.py)\n"
+    code, stdout, _ = _notebooks_cli(capsys, "--out", str(tmp_path / "r"), "--solutions", "dp")
+    assert code == 0 and "(solutions filled in, built from solutions/dp.py)" in stdout
+
+
+@pytest.fixture(scope="module")
+def handout(tmp_path_factory):
+    from autograder.handout import write_handout
+
+    out = tmp_path_factory.mktemp("handout") / "course"
+    write_handout(out)
+    return out
+
+
+def _in_handout(handout: Path, *argv: str):
+    """``python -S -m course_rl.cli ...`` inside the handout: its own course_rl, no checkout behind it."""
+    import os
+    import subprocess
+    import sys
+    import sysconfig
+
+    env = {k: v for k, v in os.environ.items() if not k.startswith("COURSE_RL_")}
+    env["PYTHONPATH"] = os.pathsep.join([str(handout), sysconfig.get_paths()["purelib"],
+                                         sysconfig.get_paths()["platlib"]])
+    return subprocess.run([sys.executable, "-S", "-m", "course_rl.cli", *argv], cwd=handout, env=env,
+                          capture_output=True, text=True, timeout=120)
+
+
+def test_in_a_handout_the_exercise_cells_come_from_the_stubs_as_handed_out(handout, tmp_path):
+    """The student wrote exercises/dp.py: a rebuilt notebook still has every exercise cell, as a stub."""
+    shutil.copy(PROJECT_ROOT / "solutions" / "dp.py", handout / "exercises" / "dp.py")
+    result = _in_handout(handout, "notebooks", "--out", str(tmp_path / "fresh"), "dp")
+    assert result.returncode == 0, result.stderr
+    assert result.stdout == (f"wrote {tmp_path / 'fresh' / 'dp.ipynb'}  "
+                             "(stubs to fill in, built from .course-rl/stubs/dp.py)\n")
+    notebook = nbformat.read(tmp_path / "fresh" / "dp.ipynb", as_version=4)
+    expected = {s.name for s in split_solution((PROJECT_ROOT / "solutions" / "dp.py").read_text()) if s.has_solution}
+    cells = [c for c in notebook.cells if "exercise" in tags(c)]
+    assert {c.metadata["course_rl"]["function"] for c in cells} == expected
+    assert all("raise NotImplementedError(" in c.source for c in cells)
+
+
+def test_in_a_handout_the_shipped_notebooks_are_rebuilt_unless_edited(handout):
+    """The handout's own notebooks/ carry the fingerprint: an untouched one is rebuilt, an edited one kept."""
+    path = handout / "notebooks" / "mc.ipynb"
+    notebook = nbformat.read(path, as_version=4)
+    notebook.cells.append(nbformat.v4.new_markdown_cell("my notes"))
+    nbformat.write(notebook, path)
+    result = _in_handout(handout, "notebooks", "mc", "td")
+    assert result.returncode == 1
+    assert result.stderr == (f"not overwritten: notebooks/mc.ipynb (you edited it since it was built; "
+                             "--force replaces it, --out DIR writes elsewhere)\n")
+    assert "my notes" in path.read_text() and "wrote notebooks/td.ipynb" in result.stdout
+
+
+def test_without_a_source_the_notebooks_command_says_so_in_one_line(handout, tmp_path):
+    """No solutions/ and no .course-rl/stubs/: one line (exercises/ is the student's code, never the source)."""
+    bare = tmp_path / "bare"
+    shutil.copytree(handout, bare, ignore=shutil.ignore_patterns(".course-rl"))
+    result = _in_handout(bare, "notebooks", "--out", str(tmp_path / "x"), "td")
+    assert result.returncode == 2 and result.stdout == ""
+    assert result.stderr.count("\n") == 1 and "no source for the td notebook" in result.stderr
+    assert "exercises/td.py holds your own code, so it is not used" in result.stderr
+
+
+# ------------------------------------------------------------------ the demo cells' figures
+def _demo_figures(module: str) -> list:
+    """The figures of the solution notebook's cells, run in this process (pyplot's Agg backend).
+
+    Every code cell but the check cell (which runs the grader in a subprocess);
+    IPython magics dropped; ``plt.show()`` and ``display(fig)`` collect the figure.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    figures = []
+
+    def show(*args, **kwargs):
+        figures.append(plt.gcf())
+        plt.figure()
+
+    namespace = {"__name__": "__main__", "display": figures.append}
+    original = plt.show
+    plt.show = show
+    try:
+        for cell in notebooks.build_notebook(module, solutions=True).cells:
+            if cell.cell_type != "code" or "check" in tags(cell):
+                continue
+            code = "\n".join(line for line in cell.source.splitlines() if not line.lstrip().startswith("%"))
+            exec(compile(code, f"<{module}.ipynb cell>", "exec"), namespace)
+    finally:
+        plt.show = original
+        plt.close("all")
+    return figures
+
+
+@pytest.mark.parametrize("module", MODULES)
+def test_demo_cell_figures_are_labelled_and_keep_their_text_on_the_canvas(module, capsys):
+    import figure_checks
+
+    figures = _demo_figures(module)
+    capsys.readouterr()  # the try-it cells' prints
+    assert len(figures) == 1
+    fig = figures[0]
+    assert figure_checks.problems(fig) == []
+    for ax in fig.axes:
+        if ax.get_lines():  # a curve panel: both axes named, no "1 episodes"
+            assert ax.get_xlabel() and ax.get_ylabel(), module
+            legend = ax.get_legend()
+            labels = [t.get_text() for t in legend.get_texts()] if legend else []
+            assert not [label for label in labels if label.startswith("after 1 episodes")], labels
+
+
+def test_the_handout_readme_says_how_to_get_jupyter_and_the_extra_exists(handout):
+    """`jupyter notebook` is not a dependency: the README points to the extra that installs it."""
+    readme = (handout / "README.md").read_text()
+    assert 'pip install -e ".[notebook]"' in readme and "jupyter notebook" in readme
+    assert "--method" in readme  # where the demo is introduced
+    pyproject = (PROJECT_ROOT / "pyproject.toml").read_text()
+    extras = pyproject.split("[project.optional-dependencies]", 1)[1].split("\n[", 1)[0]
+    notebook = extras.split("notebook = [", 1)[1].split("]", 1)[0]
+    assert '"notebook>=7"' in notebook and '"ipykernel' in notebook
+    # The handout's own pyproject (the student installs that one) has the extra too.
+    assert "notebook = [" in (handout / "pyproject.toml").read_text()

@@ -98,11 +98,16 @@ class Implementation:
         return self._modules[name]
 
     def describe(self) -> str:
-        """The folder, as a user would name it (``solutions/``, ``exercises/``, a path)."""
+        """The folder, as a user would name it (``solutions/``, ``exercises/``, a path, relative when below here)."""
+        from pathlib import Path
+
         for name in ("solutions", "exercises"):
             if self.folder == (impl.PROJECT_ROOT / name).resolve():
                 return f"{name}/"
-        return str(self.folder)
+        try:
+            return f"{self.folder.relative_to(Path.cwd().resolve())}/"
+        except ValueError:
+            return str(self.folder)
 
 
 class _Module:

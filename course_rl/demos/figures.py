@@ -145,7 +145,8 @@ def cliff_figure(path, mdp, returns, paths, window: int, ylim) -> None:
         steps = plural(len(states) - 1, "step") + ("" if mdp.terminal[states[-1]] else ", no goal: a loop")
         grids.append(PolicyPanel(f"{label}: greedy path ({steps})", arrows, states=list(actions)))
     curve = CurvePanel(returns, smooth=window, band="sem", ylabel=f"return per episode (mean of last {window})",
-                       title="Online returns of the epsilon-greedy agents (band: ± 1 s.e. over runs)", ylim=ylim)
+                       title="Online returns of the epsilon-greedy agents (band: ± 1 s.e. over runs)", ylim=ylim,
+                       legend="outside")  # noisy returns with bands fill every corner (FrozenLake)
     # The letters on the grid, explained (when there is a grid panel to read them on).
     labels = set(dict(mdp.grid.labels or {}).values()) if mdp.grid is not None and grids else set()
     legend = ", ".join(text for letter, text in (("S", "S start"), ("G", "G goal"), ("C", "C cliff")) if letter in labels)
