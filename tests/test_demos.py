@@ -516,3 +516,40 @@ def test_demo_figures_of_a_half_written_folder_pass_the_checks_too(capsys, tmp_p
         assert code == 0, err
     assert len(drawn_figures) == 2
     assert [figure_checks.problems(fig) for fig in drawn_figures] == [[], []]
+
+
+def _with_stubs(module: str, functions: tuple[str, ...]) -> str:
+    """``solutions/<module>.py`` with the named functions replaced by their stubs from ``exercises/``."""
+    solution = (ROOT / "solutions" / f"{module}.py").read_text()
+    stub = (ROOT / "exercises" / f"{module}.py").read_text()
+
+    def function(text: str, name: str) -> str:
+        start = text.index(f"def {name}(")
+        end = text.find("\ndef ", start + 1)
+        return text[start:end if end > 0 else len(text)]
+
+    for name in functions:
+        solution = solution.replace(function(solution, name), function(stub, name))
+    return solution
+
+
+@pytest.mark.parametrize("name, last", [("value-iteration", "value_iteration"), ("policy-iteration", "policy_iteration")])
+def test_dp_demos_show_the_iterations_when_only_the_final_function_is_a_stub(capsys, tmp_path, name, last):
+    (tmp_path / "dp.py").write_text(_with_stubs("dp", ("value_iteration", "policy_iteration")))
+    code, out, err = run_demo(capsys, name, "--impl", str(tmp_path), "--plot", str(tmp_path / "f.png"))
+    assert code == 0, err
+    assert [line for line in out.splitlines() if "not shown" in line] == [
+        f"{last} not shown: {last} in {tmp_path / 'dp.py'} is not implemented yet"]
+    assert ("iteration  max|V_k+1 - V_k|" in out) if name == "value-iteration" else ("Stable after" in out)
+    assert (tmp_path / "f.png").is_file()
+
+
+def test_mc_vs_td_reference_is_the_random_walks_true_value():
+    """The demo's k/6 (S&B Ex. 6.2, written in, so the demo needs no DP) is V_pi by the linear solve."""
+    from course_rl.demos.mc_vs_td import BOOK_VALUES
+    from course_rl.envs import make_mdp
+    from course_rl.policies import uniform_random
+
+    walk = make_mdp("RandomWalk-v0")
+    np.testing.assert_allclose(BOOK_VALUES, exact_v_pi(walk, uniform_random(walk.n_states, walk.n_actions)),
+                               atol=1e-12)
