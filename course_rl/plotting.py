@@ -32,8 +32,10 @@ mdp, policy)``, ``draw_curves(ax, CurvePanel(...))``.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
+import textwrap
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
@@ -52,6 +54,11 @@ _ARROW_VECTORS = {"←": (-1.0, 0.0), "→": (1.0, 0.0), "↑": (0.0, 1.0), "↓
 #: Widest a multi-panel figure gets before its grid panels wrap to another row (inches).
 _MAX_WIDTH = 15.0
 _BANDS = ("std", "sem", "minmax", "none")
+_LEGENDS = ("best", "outside", "none")
+#: Light grey, hatched: a terminal cell whose value is 0 by definition (its label written in, not "0.00").
+_TERMINAL_FACE = (0.86, 0.86, 0.86)
+#: Font sizes: numbers in cells, cell labels (S, A...), state names under a strip.
+_CELL_FONT, _LABEL_FONT, _TICK_FONT = 9, 8, 9
 
 
 # ------------------------------------------------------------------ panels
@@ -87,7 +94,12 @@ class CurvePanel:
     must be non-negative; zeros are drawn at the bottom of the axis (a tenth
     of the smallest positive value), not dropped.  ``ylim`` (low, high) clips
     the view (e.g. a cliff's rare -100 episodes).  ``linestyles[label]``
-    (``"-"``, ``"--"``, ``":"``...) tells families of curves apart.
+    (``"-"``, ``"--"``, ``":"``...) and ``colors[label]`` (any matplotlib
+    colour) tell families of curves apart.  ``legend``: ``"best"`` (inside,
+    where it covers the least), ``"outside"`` (right of the axes: for many
+    curves with bands, which leave no free corner) or ``"none"`` (e.g. a
+    single curve that the title or axis label names).  When
+    every curve has the same number of seeds, the legend's title says so once.
     """
 
     curves: Mapping[str, Any]
@@ -102,6 +114,8 @@ class CurvePanel:
     ylim: tuple[float, float] | None = None
     marker: str | None = None
     linestyles: Mapping[str, str] | None = None
+    colors: Mapping[str, Any] | None = None
+    legend: str = "best"
 
 
 # ---------------------------------------------------------------- plumbing
@@ -123,6 +137,27 @@ def _cells(mdp: TabularMDP):
         return 1, mdp.n_states, [(0, s) for s in range(mdp.n_states)], frozenset(), {}
     grid = mdp.grid
     return grid.n_rows, grid.n_cols, list(grid.cells), grid.walls, dict(grid.labels or {})
+
+
+#: Inches per character of the state names under a strip (font _TICK_FONT - 1), and per line of them.
+_NAME_CHAR, _NAME_LINE = 0.075, 0.16
+
+
+def _state_name_labels(mdp: TabularMDP) -> tuple[list[str], float, int]:
+    """The state names of a grid-less MDP, wrapped at spaces: (labels, cell width in inches, lines).
+
+    Names such as "highway jam (morning)" do not fit a cell on one line, and
+    rotated they run into the panel below; wrapped to the longest word, each
+    sits under its own cell, which is made wide enough for that word.
+    """
+    import textwrap
+
+    names = [str(name) for name in mdp.state_names]
+    longest_word = max((len(word) for name in names for word in name.split()), default=1)
+    wrap = max(8, longest_word)
+    labels = [textwrap.fill(name, wrap) for name in names]
+    lines = max(label.count("\n") + 1 for label in labels)
+    return labels, max(0.62, _NAME_CHAR * wrap + 0.15), lines
 
 
 def _is_strip(mdp: TabularMDP) -> bool:
@@ -168,19 +203,40 @@ def value_range(*arrays: Any) -> tuple[float, float]:
 
 
 def _grid_axes(ax: Axes, mdp: TabularMDP, title: str) -> None:
+    """White lines between cells; no row/column indices (they name nothing); a strip's cells carry state names."""
     n_rows, n_cols = _cells(mdp)[:2]
     ax.set_xticks(np.arange(-0.5, n_cols, 1.0), minor=True)
     ax.set_yticks(np.arange(-0.5, n_rows, 1.0), minor=True)
     ax.grid(which="minor", color="white", linewidth=2)
-    ax.tick_params(which="both", length=0)
-    if mdp.grid is None:
-        ax.set_xticks(range(n_cols), [str(name) for name in mdp.state_names], rotation=30, ha="right")
-        ax.set_yticks([])
+    ax.set_axisbelow(False)  # the white lines over the (hatched) terminal cells too: each cell its own
+    ax.tick_params(which="both", length=0, labelleft=False, labelbottom=mdp.grid is None)
+    # Major ticks at the cell centres, unlabelled: automatic ones could fall on the cell edges,
+    # and matplotlib drops minor ticks (the white lines) where a major tick is.
+    ax.set_yticks(range(n_rows))
+    if mdp.grid is None:  # a row of states without a layout: name each cell
+        ax.set_xticks(range(n_cols), _state_name_labels(mdp)[0], fontsize=_TICK_FONT - 1)
     else:
         ax.set_xticks(range(n_cols))
-        ax.set_yticks(range(n_rows))
-        ax.tick_params(labelsize=7)
     ax.set_title(title, fontsize=10)
+
+
+def _marked_terminal(mdp: TabularMDP, values: np.ndarray) -> np.ndarray:
+    """(S,) bool: terminal states drawn as such (grey, hatched, their label) instead of as a number.
+
+    Only where the value is 0, as the conventions make it: a non-zero value on
+    a terminal state (a bug, or numbers that are not values) is drawn as a
+    number, so that it shows.
+    """
+    return np.asarray(mdp.terminal, dtype=bool) & (np.abs(values) < 1e-12)
+
+
+def _draw_terminal_cell(ax, row: int, col: int, label: str | None) -> None:
+    from matplotlib.patches import Rectangle
+
+    ax.add_patch(Rectangle((col - 0.5, row - 0.5), 1.0, 1.0, facecolor=_TERMINAL_FACE, edgecolor=(0.6, 0.6, 0.6),
+                           hatch="//", linewidth=0))
+    ax.text(col, row, label or "end", ha="center", va="center", fontsize=11 if label else _CELL_FONT,
+            fontweight="bold", color=(0.25, 0.25, 0.25))
 
 
 # ------------------------------------------------------- axes-level drawers
@@ -188,31 +244,40 @@ def draw_value_heatmap(ax: Axes, mdp: TabularMDP, V: Any, *, vmin: float | None 
                        title: str | None = None, fmt: str | None = None, cmap: str = "RdYlGn") -> AxesImage:
     """Draw ``V`` (shape (S,)) on ``ax`` as a heatmap with each cell's number; returns the image.
 
-    Walls are dark grey; cells with a label (G, H, S, ...) show it in a
-    corner.  ``vmin``/``vmax`` fix the colour scale (to share it between
-    panels, see ``value_range``); by default it is V's own, centred on 0 for
-    mixed signs.  ``fmt`` (e.g. ``"{:.2f}"``): default two decimals, fewer for
-    large numbers.
+    Walls are dark grey; cells with a label (S, A, ...) show it in a
+    corner.  Terminal states (value 0 by definition) are light grey and
+    hatched, with their label (G, H, ...) or "end" written in instead of a
+    number, and do not count for the colour scale; a terminal state with a
+    non-zero value is drawn as a number, so that it shows.
+    ``vmin``/``vmax`` fix the colour scale (to share it between panels, see
+    ``value_range``); by default it is V's own, centred on 0 for mixed signs.
+    ``fmt`` (e.g. ``"{:.2f}"``): default two decimals, fewer for large
+    numbers.
     """
     values = _state_values(V, mdp, "V")
-    low, high = value_range(values)
+    marked = _marked_terminal(mdp, values)
+    low, high = value_range(np.where(marked, np.nan, values))
     low, high = (low if vmin is None else float(vmin)), (high if vmax is None else float(vmax))
     if not high > low:
         raise ValueError(f"vmax must be above vmin; got vmin {low}, vmax {high}")
-    fmt = fmt or _auto_format(values)
+    fmt = fmt or _auto_format(np.where(marked, np.nan, values))
     n_rows, n_cols, cells, walls, labels = _cells(mdp)
     image = np.full((n_rows, n_cols), np.nan)
     for s, (row, col) in enumerate(cells):
-        image[row, col] = values[s]
+        if not marked[s]:
+            image[row, col] = values[s]
     ax.set_facecolor((0.25, 0.25, 0.25))  # walls and unplaced cells
     mesh = ax.imshow(np.ma.masked_invalid(image), cmap=cmap, vmin=low, vmax=high)
-    size = 9 if n_cols <= 8 else 7
+    size = _CELL_FONT if n_cols <= 8 else _CELL_FONT - 1
     for s, (row, col) in enumerate(cells):
+        if marked[s]:
+            _draw_terminal_cell(ax, row, col, labels.get((row, col)))
+            continue
         level = (values[s] - low) / (high - low) if np.isfinite(values[s]) else 0.5
         colour = "white" if abs(level - 0.5) > 0.38 else "black"  # dark ends of RdYlGn
         ax.text(col, row, _format(fmt, values[s]), ha="center", va="center", fontsize=size, color=colour)
         if (row, col) in labels:
-            ax.text(col - 0.44, row - 0.44, labels[(row, col)], ha="left", va="top", fontsize=7,
+            ax.text(col - 0.45, row - 0.45, labels[(row, col)], ha="left", va="top", fontsize=_LABEL_FONT,
                     color=colour, fontweight="bold")
     _grid_axes(ax, mdp, title if title is not None else f"{mdp.name}: V(s)")
     return mesh
@@ -223,11 +288,13 @@ def draw_policy_arrows(ax: Axes, mdp: TabularMDP, policy: Any, *, V: Any = None,
     """Draw ``policy[s, a] = pi(a|s)`` (shape (S, A)) on ``ax``; returns the image underneath.
 
     With directional actions (``mdp.action_arrows`` among ← ↓ → ↑) each action
-    is an arrow from the cell centre as long as its probability; otherwise the
-    most probable action's glyph (or name) is written in.  Terminal states get
-    no arrows, nor do states outside ``states`` (when given).  ``V`` (optional,
-    shape (S,)) colours the cells underneath; otherwise terminal cells are a
-    darker grey than the others.
+    is an arrow from the cell centre as long as its probability (a sure
+    action's arrow centred in its cell); otherwise the most probable action's
+    glyph (or name) and its probability are written in (all of them, when
+    several are equally likely).  Terminal states get
+    no arrows, nor do states outside ``states`` (when given); terminal cells
+    are light grey and hatched with their label (G, H...) or "end".  ``V``
+    (optional, shape (S,)) colours the other cells underneath.
     """
     from course_rl.policies import validate_policy
 
@@ -239,38 +306,50 @@ def draw_policy_arrows(ax: Axes, mdp: TabularMDP, policy: Any, *, V: Any = None,
     shown = set(range(mdp.n_states)) if states is None else {int(s) for s in states}
 
     ax.set_facecolor((0.25, 0.25, 0.25))
+    terminal = np.asarray(mdp.terminal, dtype=bool) if values is None else _marked_terminal(mdp, values)
     image = np.full((n_rows, n_cols), np.nan)
     for s, (row, col) in enumerate(cells):
-        image[row, col] = values[s] if values is not None else (0.7 if mdp.terminal[s] else 0.94)
+        if not terminal[s]:
+            image[row, col] = values[s] if values is not None else 0.92
     if values is not None:
-        low, high = value_range(values)
+        low, high = value_range(np.where(terminal, np.nan, values))
         mesh = ax.imshow(np.ma.masked_invalid(image), cmap="RdYlGn", vmin=low, vmax=high)
     else:
         mesh = ax.imshow(np.ma.masked_invalid(image), cmap="Greys_r", vmin=0.0, vmax=1.0)
     for s, (row, col) in enumerate(cells):
+        if terminal[s]:
+            _draw_terminal_cell(ax, row, col, labels.get((row, col)))
+            continue
         without_arrows = bool(mdp.terminal[s]) or s not in shown
         if (row, col) in labels:
-            if without_arrows:  # G, H, the cliff's C...: the cell's own name, in the middle
+            if without_arrows:  # the cliff's C, a cell off the path: the cell's own name, in the middle
                 ax.text(col, row, labels[(row, col)], ha="center", va="center", fontsize=10,
                         fontweight="bold", color=(0.3, 0.3, 0.3))
             else:
-                ax.text(col - 0.44, row - 0.44, labels[(row, col)], ha="left", va="top", fontsize=7,
+                ax.text(col - 0.45, row - 0.45, labels[(row, col)], ha="left", va="top", fontsize=_LABEL_FONT,
                         fontweight="bold")
         if without_arrows:
             continue
         if directional:
+            # One sure action: its arrow centred in the cell (from the centre, the arrows of two
+            # neighbours pointing at each other would meet at their common edge, "→←").
+            single = int(np.sum(pi[s] > 1e-9)) == 1
             for a, glyph in enumerate(glyphs):
                 if pi[s, a] <= 1e-9:
                     continue
                 dx, dy = _ARROW_VECTORS[glyph]
                 # A floor on the length keeps the four arrows of a near-uniform policy apart.
                 length = 0.12 + 0.3 * pi[s, a]
-                ax.arrow(col, row, dx * length, -dy * length, width=0.015 + 0.035 * pi[s, a],
+                x0, y0 = (col - dx * length / 2, row + dy * length / 2) if single else (col, row)
+                ax.arrow(x0, y0, dx * length, -dy * length, width=0.015 + 0.035 * pi[s, a],
                          head_width=0.06 + 0.14 * pi[s, a], head_length=min(0.45 * length, 0.05 + 0.1 * pi[s, a]),
                          length_includes_head=True, color="black")
         else:
             best = int(np.argmax(pi[s]))
-            text = glyphs[best] if pi[s, best] > 0.999 else f"{glyphs[best]}\n{pi[s, best]:.2f}"
+            # Several equally likely actions: all of them ("H/B 0.50 each"), not the first alone.
+            tied = [glyphs[a] for a in range(mdp.n_actions) if pi[s, a] >= pi[s, best] - 1e-9]
+            text = (glyphs[best] if pi[s, best] > 0.999 else
+                    f"{'/'.join(tied)}\n{pi[s, best]:.2f}" + (" each" if len(tied) > 1 else ""))
             ax.text(col, row, text, ha="center", va="center", fontsize=9)
     _grid_axes(ax, mdp, title if title is not None else f"{mdp.name}: pi(a|s)")
     return mesh
@@ -304,6 +383,8 @@ def _check_curve_panel(panel: CurvePanel) -> None:
         raise ValueError("curves must be a non-empty mapping {label: array (n_seeds, n_points)}")
     if panel.band not in _BANDS:
         raise ValueError(f"band must be 'std', 'sem', 'minmax' or 'none'; got {panel.band!r}")
+    if panel.legend not in _LEGENDS:
+        raise ValueError(f"legend must be 'best', 'outside' or 'none'; got {panel.legend!r}")
     smooth = panel.smooth
     if isinstance(smooth, bool) or not isinstance(smooth, (int, np.integer)) or smooth < 1:
         raise ValueError(f"smooth must be a positive integer window; got {smooth!r}")
@@ -323,6 +404,9 @@ def _readable_log_ticks(ax: Axes) -> None:
 def draw_curves(ax: Axes, panel: CurvePanel) -> None:
     """Draw a ``CurvePanel`` on ``ax``: per label the mean over seeds and its band."""
     _check_curve_panel(panel)
+    seeds = {_runs(values, label).shape[0] for label, values in panel.curves.items()}
+    # The same number of seeds everywhere: said once, in the legend's title, not after every label.
+    common_seeds = seeds.pop() if len(seeds) == 1 else None
     for label, values in panel.curves.items():
         runs = _smooth(_runs(values, label), int(panel.smooth))
         if panel.logy:
@@ -336,8 +420,9 @@ def draw_curves(ax: Axes, panel: CurvePanel) -> None:
             raise ValueError(f"x has {xs.shape[0] if xs.ndim else 0} values but curve {label!r} has {n_points} points")
         mean = runs.mean(axis=0)
         style = (panel.linestyles or {}).get(label, "-")
-        (line,) = ax.plot(xs, mean, marker=panel.marker, markersize=4, linestyle=style,
-                          label=f"{label}" + (f" ({n_seeds} seeds)" if n_seeds > 1 else ""))
+        colour = (panel.colors or {}).get(label)
+        (line,) = ax.plot(xs, mean, marker=panel.marker, markersize=4, linestyle=style, color=colour,
+                          label=f"{label}" + (f" ({n_seeds} runs)" if n_seeds > 1 and common_seeds is None else ""))
         if n_seeds > 1 and panel.band != "none":
             if panel.band == "minmax":
                 lower, upper = runs.min(axis=0), runs.max(axis=0)
@@ -358,18 +443,35 @@ def draw_curves(ax: Axes, panel: CurvePanel) -> None:
         from matplotlib.ticker import MaxNLocator
 
         if not panel.logx:  # sweeps, improvements: no "0.2 of an iteration"
-            ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+            ax.xaxis.set_major_locator(MaxNLocator(integer=True, steps=[1, 2, 5, 10]))
     if panel.ylim is not None:
         ax.set_ylim(*panel.ylim)
     ax.set_xlabel(panel.xlabel)
     ax.set_ylabel(panel.ylabel)
     if panel.title is not None:
         ax.set_title(panel.title, fontsize=10)
-    ax.legend(fontsize=8)
+    if panel.legend != "none":
+        title = f"mean of {common_seeds} runs" if common_seeds and common_seeds > 1 else None
+        if panel.legend == "outside":
+            ax.legend(fontsize=8, title=title, title_fontsize=8, loc="upper left", bbox_to_anchor=(1.02, 1.0),
+                      borderaxespad=0.0)
+        else:
+            ax.legend(fontsize=8, title=title, title_fontsize=8)
     ax.grid(alpha=0.3, which="both" if (panel.logx or panel.logy) else "major")
 
 
 # ------------------------------------------------------------------ figures
+def _single_panel_size(mdp: TabularMDP, cell: float, colorbar: bool) -> tuple[float, float]:
+    """(width, height) in inches of a figure with one grid panel of ``cell``-inch cells (and a colour bar)."""
+    n_rows, n_cols = _cells(mdp)[:2]
+    names = 0.0
+    if mdp.grid is None:
+        _, name_cell, lines = _state_name_labels(mdp)
+        cell, names = max(cell, name_cell + 0.1), _NAME_LINE * lines
+    width = max(3.0, cell * n_cols + (1.5 if colorbar else 0.5))
+    return width, max(1.6, (0.9 if n_rows == 1 else 0.9 * n_rows) + 0.9 + names)
+
+
 def value_heatmap(
     mdp: TabularMDP,
     V: Any,
@@ -388,7 +490,7 @@ def value_heatmap(
     values = _state_values(V, mdp, "V")
     n_rows, n_cols = _cells(mdp)[:2]
     strip = _is_strip(mdp)
-    fig = _figure((max(3.0, 1.1 * n_cols + 1.5), 2.4 if strip else 0.9 * n_rows + 0.9))
+    fig = _figure(_single_panel_size(mdp, 1.1, colorbar=not strip))
     ax = fig.add_subplot()
     mesh = draw_value_heatmap(ax, mdp, values, title=title, fmt=fmt, cmap=cmap)
     if not strip:
@@ -408,8 +510,7 @@ def policy_arrows(
 
     ``V`` (optional, shape (S,)) colours the cells underneath, with a colour bar.
     """
-    n_rows, n_cols = _cells(mdp)[:2]
-    fig = _figure((max(3.0, 1.0 * n_cols + 1.0), max(1.6, 0.9 * n_rows + 0.9)))
+    fig = _figure(_single_panel_size(mdp, 1.0, colorbar=V is not None))
     ax = fig.add_subplot()
     mesh = draw_policy_arrows(ax, mdp, policy, V=V, title=title)
     if V is not None:
@@ -506,25 +607,44 @@ def multi_panel(
 
     value_arrays = [_state_values(p.V, mdp, f"V of panel {p.title!r}")
                     for p in grids if isinstance(p, ValuePanel)] if mdp is not None else []
-    low, high = value_range(*value_arrays) if value_arrays else (0.0, 1.0)
-    fmt = fmt or (_auto_format(np.concatenate(value_arrays)) if value_arrays else None)
+    # Terminal cells drawn as such (value 0 by definition) do not stretch the shared scale.
+    scaled = [np.where(_marked_terminal(mdp, V), np.nan, V) for V in value_arrays] if mdp is not None else []
+    low, high = value_range(*scaled) if value_arrays else (0.0, 1.0)
+    fmt = fmt or (_auto_format(np.concatenate(scaled)) if value_arrays else None)
 
     if grids:
         assert mdp is not None  # grid panels need the mdp (checked above)
         n_rows, n_cols = _cells(mdp)[:2]
         strip = _is_strip(mdp)
         cell = 0.62 if n_cols <= 8 else 0.5
+        names = 0.0  # the height of the state names under a grid-less strip
+        if mdp.grid is None:
+            _, name_cell, lines = _state_name_labels(mdp)
+            cell, names = max(cell, name_cell), _NAME_LINE * lines + 0.1
         panel_width = cell * n_cols + 0.6
-        panel_height = (0.9 if strip else cell * n_rows) + 0.6
+        # Titles wrapped to the panel's width (about 0.08 in per character at size 10).
+        titles = [textwrap.fill(panel.title, max(12, int(panel_width / 0.08))) for panel in grids]
+        title_lines = max(t.count("\n") for t in titles)
+        # A strip: one row of cells, its title (and the names under it); a grid: its rows and title.
+        panel_height = ((cell + 0.45 + names) if strip else cell * n_rows + 0.6) + 0.17 * title_lines
         per_row = max(1, min(len(grids), int((_MAX_WIDTH - 1.0) // panel_width)))
         grid_rows = math.ceil(len(grids) / per_row)
         grids_width = per_row * panel_width + (0.0 if strip or not value_arrays else 1.3)
         grids_height = grid_rows * panel_height
     else:
         grids_width = grids_height = 0.0
-    curves_width, curves_height = (min(_MAX_WIDTH, 5.2 * len(curves)), 3.6) if curves else (0.0, 0.0)
+    # A legend outside its axes needs room of its own (about 2.4 in for labels like "TD alpha 0.15").
+    extra = sum(2.4 for panel in curves if panel.legend == "outside")
+    curves_width, curves_height = (min(_MAX_WIDTH, 5.2 * len(curves) + extra), 3.6) if curves else (0.0, 0.0)
     width = max(grids_width, curves_width, 4.0)
-    fig = _figure((width, grids_height + curves_height + (0.4 if title else 0.0)))
+    # Titles wrapped to what they span (about 0.08 in per character at size 10, 0.1 at the title's 12),
+    # so that none runs off the figure.
+    curves = [dataclasses.replace(panel, title=textwrap.fill(panel.title, max(12, int(
+        (width / len(curves) - (2.4 if panel.legend == "outside" else 0.0)) / 0.08))))
+        if panel.title else panel for panel in curves]
+    curves_height += 0.17 * max([panel.title.count("\n") for panel in curves if panel.title] + [0])
+    title = textwrap.fill(title, max(20, int(width / 0.1))) if title else title
+    fig = _figure((width, grids_height + curves_height + (0.2 + 0.2 * (title.count("\n") + 1) if title else 0.0)))
     if grids and curves:
         top, bottom = fig.subfigures(2, 1, squeeze=False, height_ratios=[grids_height, curves_height])[:, 0]
     else:
@@ -534,12 +654,12 @@ def multi_panel(
         assert mdp is not None
         axes = list(np.ravel(top.subplots(grid_rows, per_row, squeeze=False)))
         value_meshes = []
-        for ax, panel in zip(axes, grids):
+        for ax, panel, panel_title in zip(axes, grids, titles):
             if isinstance(panel, ValuePanel):
-                value_meshes.append(draw_value_heatmap(ax, mdp, panel.V, vmin=low, vmax=high, title=panel.title,
+                value_meshes.append(draw_value_heatmap(ax, mdp, panel.V, vmin=low, vmax=high, title=panel_title,
                                                        fmt=fmt, cmap=cmap))
             else:
-                draw_policy_arrows(ax, mdp, panel.policy, states=panel.states, title=panel.title)
+                draw_policy_arrows(ax, mdp, panel.policy, states=panel.states, title=panel_title)
         for ax in axes[len(grids):]:
             ax.set_visible(False)
         if value_meshes and not strip:

@@ -35,7 +35,7 @@ from __future__ import annotations
 import numpy as np
 
 from course_rl import textviz
-from course_rl.demos.common import agent_rng, make_env
+from course_rl.demos.common import DemoError, agent_rng, make_env
 from course_rl.envs.lecture import LECTURE_ROUTE_OBSERVATIONS, ROUTE_MINUTES, ROUTE_PROBABILITIES, two_routes
 
 OPTIONS = ("impl", "episodes", "runs", "seed", "step", "plot")
@@ -48,6 +48,17 @@ SETTINGS = (("epsilon_greedy", 0.0), ("epsilon_greedy", 0.01), ("epsilon_greedy"
             ("boltzmann", 0.1), ("boltzmann", 0.5), ("boltzmann", 2.0))
 #: Expected minutes of each route (from the model's tables).
 ROUTE_MEANS = tuple(float(np.dot(ROUTE_MINUTES, p)) for p in ROUTE_PROBABILITIES)
+
+
+def _action(value, rule: str, n_actions: int) -> int:
+    """The rule's answer as an action index, or a one-line DemoError naming what came back."""
+    try:
+        action = int(value)
+    except (TypeError, ValueError):
+        action = -1
+    if not 0 <= action < n_actions:
+        raise DemoError(f"{rule} returned {value!r}; expected an action index in 0..{n_actions - 1}")
+    return action
 
 
 def run(args, implementation, session) -> int:
@@ -67,34 +78,42 @@ def run(args, implementation, session) -> int:
     minutes, chose_best = {}, {}
     tail = max(1, args.episodes // 5)
     headers = ["rule", "minutes/drive", f"last {tail}", f"route 2, last {tail}", "never tried route 2"]
-    rows = []
+    rows, failed = [], set()
     for index, (rule, parameter) in enumerate(SETTINGS):
+        if rule in failed:  # not written (or failed): said once, at its first setting
+            continue
         drive = np.zeros((args.runs, args.episodes))
         on_best = np.zeros((args.runs, args.episodes))
-        for r in range(args.runs):
-            session.progress(f"exploration: {rule} {parameter:g}, run {r + 1}/{args.runs}", phase=index)
-            env = make_env(mdp, None, args.seed + r)
-            rng = agent_rng(args.seed + r)
-            select = getattr(q_learning, rule)
-            Q = np.zeros((mdp.n_states, mdp.n_actions))
-            Q[home] = start_Q
-            N = start_N.copy()
-            for t in range(args.episodes):
-                s, _ = env.reset()
-                a = int(select(Q[s], parameter, rng))
-                s_next, r_t, terminated, _, _ = env.step(a)
-                N[a] += 1
-                q_learning.q_learning_update(Q, s, a, r_t, s_next, terminated, 1.0 / N[a], 1.0)
-                drive[r, t], on_best[r, t] = -r_t, a == best
+        with session.part("epsilon-greedy" if rule == "epsilon_greedy" else "Boltzmann") as part:
+            for r in range(args.runs):
+                session.progress(f"exploration: {rule} {parameter:g}, run {r + 1}/{args.runs}", phase=index)
+                env = make_env(mdp, None, args.seed + r)
+                rng = agent_rng(args.seed + r)
+                select = getattr(q_learning, rule)
+                Q = np.zeros((mdp.n_states, mdp.n_actions))
+                Q[home] = start_Q
+                N = start_N.copy()
+                for t in range(args.episodes):
+                    s, _ = env.reset()
+                    a = _action(select(Q[s], parameter, rng), rule, mdp.n_actions)
+                    s_next, r_t, terminated, _, _ = env.step(a)
+                    N[a] += 1
+                    q_learning.q_learning_update(Q, s, a, r_t, s_next, terminated, 1.0 / N[a], 1.0)
+                    drive[r, t], on_best[r, t] = -r_t, a == best
+        if not part.ok:
+            failed.add(rule)
+            continue
         key = f"{'epsilon' if rule == 'epsilon_greedy' else 'beta'} {parameter:g}"
         minutes[key], chose_best[key] = drive, on_best
         never = np.mean(on_best.sum(axis=1) == 0)
         rows.append([key.ljust(len("epsilon 0.01")), f"{drive.mean():.2f}", f"{drive[:, -tail:].mean():.2f}",
                      f"{100 * on_best[:, -tail:].mean():.0f}%", f"{100 * never:.0f}%"])
         if session.step:  # one batch: this rule's runs
-            session.print(textviz.table(headers, rows[-1:], "lrrrr")[0 if index == 0 else 2:])
+            session.print(textviz.table(headers, rows[-1:], "lrrrr")[0 if len(rows) == 1 else 2:])
             session.pause("next rule")
     session.end_progress()
+    if not rows:
+        return 0
     if not session.step:
         session.print(textviz.table(headers, rows, "lrrrr"))
     session.print("", f"(always route 2: {ROUTE_MEANS[best]:g} minutes a drive; always route 1: "
