@@ -11,6 +11,13 @@ one worker per module); ``--jobs N`` runs N of them at once.
                    (the feedback as text) per submission;
 * ``--csv FILE``   a gradebook: a row per submission, a column per module, the total.
 
+A chosen seed (``--seed K`` or $COURSE_RL_GRADING_SEED) is checked first
+(``autograder.seed_check``): the reference and the correct variants are
+graded at K, and K is refused in one line (exit 2, nothing graded) if any of
+them loses a point; ``--force`` grades with K unchecked.  Where there are no
+reference solutions (a Gradescope bundle) one line says the check cannot run
+and grading goes on.
+
 Progress goes to stderr, then a summary table (mean per module, how many
 submissions timed out or crashed, and how many tests failed because of a
 grader error: a grading test that broke by itself, e.g. missing data; those
@@ -57,7 +64,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", metavar="DIR", help="write <name>.json and <name>.txt per submission")
     parser.add_argument("--json", metavar="FILE", help="write the results.json of the (one) submission")
     parser.add_argument("--csv", metavar="FILE", help="write a gradebook CSV")
-    parser.add_argument("--seed", type=int, default=None, help="grading seed (default $COURSE_RL_GRADING_SEED or fixed)")
+    parser.add_argument("--seed", type=int, default=None,
+                        help="grading seed (default $COURSE_RL_GRADING_SEED or fixed); a chosen seed is checked "
+                             "first: refused if a correct implementation loses a point at it (see --force)")
+    parser.add_argument("--force", action="store_true",
+                        help="grade with the chosen seed without checking it first")
     parser.add_argument("--tests", metavar="DIR", default=None, help="folder of grading tests (default: autograder/tests)")
     parser.add_argument("--modules", metavar="M,M", default=None, help="grade only these modules")
     parser.add_argument("--time-limit", type=float, default=None, metavar="S", help="default per-test limit (10 s)")
@@ -134,6 +145,11 @@ def run(args: argparse.Namespace) -> int:
         if not os.path.lexists(source):
             return _usage(f"submission {source} does not exist")
     names = _names(sources)
+    from autograder.seed_check import gate
+
+    refused = gate("grade", args.seed, force=args.force, tests_dir=tests_dir, modules=modules)
+    if refused is not None:
+        return refused
 
     started = time.monotonic()
     work = Path(tempfile.mkdtemp(prefix="course-rl-grade-"))

@@ -89,6 +89,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help=f"seconds before run_autograder stops grading and reports a time-out (default {DEFAULT_TIME_LIMIT:.0f}; "
         "keep it below the limit set on Gradescope)",
     )
+    parser.add_argument(
+        "--force",
+        action="store_true",
+        help="bake --seed in without checking it first (by default the reference and the correct variants are "
+        "graded at it, and a seed at which one of them loses a point is refused; see autograder/seed_check.py)",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -99,6 +105,12 @@ def run(args: argparse.Namespace) -> int:
         return _usage_error(f"folder {out.parent} does not exist")
     if out.is_dir():
         return _usage_error(f"{out} is a folder")
+    if args.seed is not None and args.time_limit > 0:  # (a bad --time-limit is reported first, below)
+        from autograder.seed_check import gate
+
+        refused = gate("gradescope-bundle", args.seed, force=args.force)
+        if refused is not None:
+            return refused
     if args.time_limit <= 0:
         return _usage_error("--time-limit must be positive")
     try:
