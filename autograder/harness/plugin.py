@@ -87,6 +87,8 @@ def pytest_configure(config):
     config.addinivalue_line("markers", "visibility(v): visible (default), hidden or after_published")
     config.addinivalue_line("markers", "time_limit(seconds): per-test time limit for student calls")
     config.addinivalue_line("markers", "module(name): the exercise module this test grades")
+    config.addinivalue_line("markers", "false_failure(delta): a statistical test's false-failure probability "
+                                       "(autograder/stats.py)")
     _CONFIG["config"] = config
     config.stash[_STATE] = {"records": {}, "order": [], "collection_errors": [], "pool": None,
                             "started": time.monotonic(), "skipped": [], "internal_errors": [],
