@@ -47,8 +47,8 @@ The bounds
   benchmark.
 
 Recording.  Inside ``with recording() as records:`` every region built by
-``binomial_band`` and ``freedman_radius`` (and every band passed to
-``record``) is appended to ``records`` as ``Region(level, real, kind)``: its
+``binomial_band``, ``hoeffding_radius`` and ``freedman_radius`` (unless
+called with ``record=False``), and every band passed to ``record``, is appended to ``records`` as ``Region(level, real, kind)``: its
 nominal level and its real false-failure probability (None when unknown).
 The budget benchmark and test run the grading tests in-process with the
 reference and add them up per test.  Outside ``recording()`` nothing is kept.
@@ -118,8 +118,17 @@ def recording():
         _RECORDS = previous
 
 
+def recording_active() -> bool:
+    """True inside ``recording()`` (lets a caller skip computing a real rate nobody collects)."""
+    return _RECORDS is not None
+
+
 def record(level: float, real: float | None, kind: str) -> None:
-    """Note a region (no-op outside ``recording()``)."""
+    """Note an acceptance region built without the functions here (no-op outside ``recording()``)."""
+    _record(level, real, kind)
+
+
+def _record(level: float, real: float | None, kind: str) -> None:
     if _RECORDS is not None:
         _RECORDS.append(Region(float(level), None if real is None else float(real), kind))
 
@@ -134,20 +143,16 @@ def _log_pmf(n: int, p: float) -> np.ndarray:
         return log_binom + k * np.log(p) + (n - k) * np.log1p(-p)
 
 
-def binomial_band(n: int, p: float, delta: float) -> tuple[int, int]:
+def binomial_band(n: int, p: float, delta: float, *, record: bool = True) -> tuple[int, int]:
     """Smallest-ish [lo, hi] with P(X < lo) <= delta/2 and P(X > hi) <= delta/2, X ~ Bin(n, p).
 
-    Recorded (see ``recording``) with its exact outside mass P(X < lo) + P(X > hi).
-    Call it for acceptance regions; for naming mistakes use ``binomial_band_unrecorded``.
+    An acceptance region: recorded (see ``recording``) with its exact outside
+    mass P(X < lo) + P(X > hi).  ``record=False`` for other uses (the bands of
+    known mistakes).
     """
     lo, hi, outside = _binomial_band(n, p, delta)
-    record(delta, outside, "binomial (exact)")
-    return lo, hi
-
-
-def binomial_band_unrecorded(n: int, p: float, delta: float) -> tuple[int, int]:
-    """``binomial_band`` without recording (for the bands of known mistakes, not acceptance regions)."""
-    lo, hi, _ = _binomial_band(n, p, delta)
+    if record:
+        _record(delta, outside, "binomial (exact)")
     return lo, hi
 
 
@@ -170,8 +175,14 @@ def _binomial_band(n: int, p: float, delta: float) -> tuple[int, int, float]:
 # --------------------------------------------------------------------------- Hoeffding
 
 
-def hoeffding_radius(sum_sq_ranges: float, delta: float) -> float:
-    """x with 2 exp(-2 x^2 / sum c_i^2) = delta."""
+def hoeffding_radius(sum_sq_ranges: float, delta: float, *, record: bool = True) -> float:
+    """x with 2 exp(-2 x^2 / sum c_i^2) = delta.
+
+    Recorded at level delta with no real rate (``record=False`` when the caller
+    records the band itself, with a tighter real rate: linear_tail_bound).
+    """
+    if record:
+        _record(delta, None, "Hoeffding (bound)")
     return math.sqrt(max(sum_sq_ranges, 0.0) * math.log(2.0 / delta) / 2.0)
 
 
@@ -190,11 +201,11 @@ def linear_tail_bound(coef, values, probs, x: float) -> float:
     mean = np.sum(values * probs, axis=1)
     dev = coef[:, None] * (values - mean[:, None])  # (T, K) centred contributions
     keep = probs > 0
+    spread = float(np.sum((np.where(keep, dev, 0).max(axis=1) - np.where(keep, dev, 0).min(axis=1)) ** 2))
+    if spread == 0.0:  # S is constant: it never leaves its expectation
+        return 0.0
     if x <= 0:
         return 1.0
-    spread = float(np.sum((np.where(keep, dev, 0).max(axis=1) - np.where(keep, dev, 0).min(axis=1)) ** 2))
-    if spread == 0.0:
-        return 0.0
     with np.errstate(divide="ignore"):
         log_p = np.where(keep, np.log(np.where(keep, probs, 1.0)), -np.inf)
 
@@ -265,5 +276,5 @@ def freedman_radius(variance: float, delta: float, *, max_variance: float, bound
     levels = 1 + max(0, math.ceil(math.log(max(max_variance, min_variance) / min_variance) / math.log(ratio) - 1e-12))
     k = max(0, math.ceil(math.log(max(variance, min_variance) / min_variance) / math.log(ratio) - 1e-12))
     v_k = min_variance * ratio ** min(k, levels - 1)
-    record(delta, None, "Freedman (bound)")
+    _record(delta, None, "Freedman (bound)")
     return bennett_radius(v_k, math.log(2 * levels / delta), bound)

@@ -31,7 +31,7 @@ import numpy as np
 import pytest
 
 from autograder.harness import EnvSpec
-from autograder.stats import binomial_band_unrecorded
+from autograder.stats import binomial_band
 from autograder.tests.grading_cases import action_independent_mdp, case_rng
 
 POLICY = np.full((4, 2), 0.5)
@@ -44,7 +44,7 @@ def fragile_mdp():
 
 def judge(actions):
     n, count = len(actions), int(np.sum(np.asarray(actions) == 0))
-    lo, hi = binomial_band_unrecorded(n, 0.5, LEVEL)
+    lo, hi = binomial_band(n, 0.5, LEVEL, record=False)
     return lo <= count <= hi, f"action 0 taken {count} times in {n} steps; a count in [{lo}, {hi}] was expected"
 
 

@@ -6,12 +6,17 @@ always gives the same cases.
 
 Env replicas.  The student's code gets ``EnvSpec(mdp, seed)``: the child
 builds ``TabularEnv(mdp)`` and calls ``env.reset(seed=seed)`` before the
-call.  ``TabularEnv`` draws exactly one uniform number per ``reset`` and one
-per ``step`` whatever the action, so the parent can rebuild the same env and,
-given the actions the student took, the exact same trajectory.  When the
-policy is deterministic, or the transitions do not depend on the action, the
-state trajectory is known in advance: that is what makes exact checks of the
-sample-based functions possible (see each test's docstring).
+call.  ``TabularEnv`` draws its randomness from its own generator: one
+uniform number per ``reset`` and per ``step``, except where the outcome is
+certain (a single possible start state, or a row P(.|s, a) with a single
+possible next state, draws nothing: course_rl/env.py).  How many numbers a
+step draws thus depends on the action taken, but only through the action:
+the parent can rebuild the same env and, given the actions the student took,
+in order, the exact same trajectory.  When the policy is deterministic, or
+the transitions do not depend on the action (every action's row the same, so
+the same draws whatever the action), the state trajectory is known in
+advance: that is what makes exact checks of the sample-based functions
+possible (see each test's docstring).
 """
 
 from __future__ import annotations
@@ -20,6 +25,7 @@ import numpy as np
 
 from autograder import mistakes as _mistakes
 from autograder.feedback import fmt as _fmt
+from autograder import stats as _stats
 from autograder.stats import hoeffding_radius as _hoeffding_radius
 from course_rl import TabularMDP
 
@@ -307,14 +313,7 @@ def determinism(call_twice, what, case="the same call made twice"):
                 f"  first:  {_fmt(x)}\n  second: {_fmt(y)}\n" + "\n".join(_mistakes.describe(["global_rng"])))
 
 
-def linear_estimate_band(mdp, policy, episodes, estimator, delta):
-    """Expectation and Hoeffding radius per state of an estimator linear in the rewards.
-
-    ``estimator(episodes, reward_rows)`` returns (S, K) coefficients when fed
-    identity reward rows.  With rewards independent given the states,
-    V_hat(s) = sum_t C[s,t] r_t, so P(|V_hat(s) - E| >= x_s) <= delta / S with
-    x_s = _hoeffding_radius(sum_t C[s,t]^2 range_t^2, delta / S).
-    """
+def _linear_coefficients(mdp, policy, episodes, estimator):
     total = sum(len(e["states"]) for e in episodes)
     eye = np.eye(total)
     rows, start = [], 0
@@ -323,11 +322,38 @@ def linear_estimate_band(mdp, policy, episodes, estimator, delta):
         start += len(e["states"])
     C = estimator(episodes, rows)
     rbar, ranges = reward_rows(mdp, policy, episodes)
-    rbar, ranges = np.concatenate(rbar), np.concatenate(ranges)
+    return C, np.concatenate(rbar), np.concatenate(ranges)
+
+
+def linear_estimate_band(mdp, policy, episodes, estimator, delta):
+    """Expectation and Hoeffding radius per state of an estimator linear in the rewards: an acceptance band.
+
+    ``estimator(episodes, reward_rows)`` returns (S, K) coefficients when fed
+    identity reward rows.  With rewards independent given the states,
+    V_hat(s) = sum_t C[s,t] r_t, so P(|V_hat(s) - E| >= x_s) <= delta / S with
+    x_s = _hoeffding_radius(sum_t C[s,t]^2 range_t^2, delta / S).  Each state's
+    band is recorded (autograder.stats.recording) with its real rate bounded
+    by the exact-MGF Chernoff bound of the rewards' actual law.  For the
+    expectation of a mistaken estimator use ``linear_estimate_mean``.
+    """
+    C, rbar, ranges = _linear_coefficients(mdp, policy, episodes, estimator)
     mean = C @ rbar
-    radius = np.array([_hoeffding_radius(float(np.sum(C[s] ** 2 * ranges ** 2)), delta / mdp.n_states)
+    level = delta / mdp.n_states
+    radius = np.array([_hoeffding_radius(float(np.sum(C[s] ** 2 * ranges ** 2)), level, record=False)
                        for s in range(mdp.n_states)])
+    if _stats.recording_active():
+        R, policy = np.asarray(mdp.R), np.asarray(policy)
+        states = np.concatenate([np.asarray(e["states"], dtype=int) for e in episodes])
+        for s in range(mdp.n_states):
+            real = _stats.linear_tail_bound(C[s], R[states], policy[states], float(radius[s]) + 1e-12)
+            _stats.record(level, real, "Hoeffding, linear in the rewards (Chernoff bound)")
     return mean, radius, C, rbar
+
+
+def linear_estimate_mean(mdp, policy, episodes, estimator):
+    """The expectation per state of an estimator linear in the rewards (no band: for known mistakes)."""
+    C, rbar, _ = _linear_coefficients(mdp, policy, episodes, estimator)
+    return C @ rbar
 
 
 def judge_statistical(check, what, label, got, mean, radius, mistaken_means, delta):

@@ -27,7 +27,7 @@ from autograder.feedback import Checker, check_env_trace, expectation, expected,
 from autograder.stats import binomial_band
 from autograder.tests import grading_cases as cases
 from autograder.tests.grading_cases import DETERMINISTIC_POLICY, STOCHASTIC_POLICY, determinism as _determinism, \
-    judge_statistical, linear_estimate_band
+    judge_statistical, linear_estimate_band, linear_estimate_mean
 
 FIXED_RETURNS = [([1.0], 0.9), ([0.0, 0.0, 1.0], 0.5), ([1.0, -1.0, 2.0, 0.5], 0.9), ([3.0, 1.0], 1.0), ([], 0.9)]
 
@@ -320,16 +320,15 @@ def test_mc_statistical(mc, grading_seed):
         uniform = np.full_like(policy, 1 / 3)
         mistaken = {
             ("every_visit_instead_of_first" if first_visit else "first_visit_instead_of_every"):
-                linear_estimate_band(mdp, policy, episodes,
-                                     lambda eps, rows: oracle.mc_estimate(eps, S, gamma, not first_visit, alpha, rows),
-                                     delta)[0],
-            "missing_gamma": linear_estimate_band(
-                mdp, policy, episodes, lambda eps, rows: oracle.mc_estimate(eps, S, 1.0, first_visit, alpha, rows), delta)[0],
+                linear_estimate_mean(mdp, policy, episodes,
+                                     lambda eps, rows: oracle.mc_estimate(eps, S, gamma, not first_visit, alpha, rows)),
+            "missing_gamma": linear_estimate_mean(
+                mdp, policy, episodes, lambda eps, rows: oracle.mc_estimate(eps, S, 1.0, first_visit, alpha, rows)),
             "policy_ignored": C @ np.concatenate(cases.reward_rows(mdp, uniform, episodes)[0]),
         }
         if alpha is not None:
-            mistaken["alpha_ignored"] = linear_estimate_band(
-                mdp, policy, episodes, lambda eps, rows: oracle.mc_estimate(eps, S, gamma, first_visit, None, rows), delta)[0]
+            mistaken["alpha_ignored"] = linear_estimate_mean(
+                mdp, policy, episodes, lambda eps, rows: oracle.mc_estimate(eps, S, gamma, first_visit, None, rows))
         label = (f"{cases.describe_mdp(mdp)} (transitions independent of the action), policy {policy.tolist()}, "
                  f"env seed {seed}, {n_episodes} episodes, first_visit={first_visit}, alpha={alpha}")
         judge_statistical(check, "mc_policy_evaluation", label, np.asarray(got, dtype=float), mean, radius,

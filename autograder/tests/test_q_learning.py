@@ -44,8 +44,8 @@ def _judge_counts(what, label, counts, probs, delta, mistaken_probs):
         if not lo <= counts[a] <= hi:
             named = []
             for name, p in mistaken_probs.items():
-                if all(binomial_band(n, p[b], delta / A)[0] <= counts[b] <= binomial_band(n, p[b], delta / A)[1]
-                       for b in range(A)):
+                if all(binomial_band(n, p[b], delta / A, record=False)[0] <= counts[b]
+                       <= binomial_band(n, p[b], delta / A, record=False)[1] for b in range(A)):
                     named.append(name)
             raise AssertionError("\n".join(
                 [f"{what}: {label}",

@@ -17,7 +17,7 @@ from autograder import mistakes
 from autograder.feedback import Checker, check_env_trace, expectation, expected, fmt
 from autograder.tests import grading_cases as cases
 from autograder.tests.grading_cases import DETERMINISTIC_POLICY, STOCHASTIC_POLICY, determinism as _determinism, \
-    judge_statistical, linear_estimate_band
+    judge_statistical, linear_estimate_band, linear_estimate_mean
 
 HINT = "delta = r + gamma V(s') - V(s) (r - V(s) if terminated); V[s] += alpha * delta in place; return delta."
 
@@ -241,8 +241,8 @@ def test_td0_policy_evaluation_statistical(td, grading_seed):
     est = lambda g, a: (lambda eps, rows: oracle.td0_estimate(eps, S, g, a, rows))
     mean, radius, C, _ = linear_estimate_band(mdp, policy, episodes, est(gamma, alpha), delta)
     uniform = np.full_like(policy, 1 / 3)
-    mistaken = {"missing_gamma": linear_estimate_band(mdp, policy, episodes, est(1.0, alpha), delta)[0],
-                "alpha_ignored": linear_estimate_band(mdp, policy, episodes, est(gamma, 1.0), delta)[0],
+    mistaken = {"missing_gamma": linear_estimate_mean(mdp, policy, episodes, est(1.0, alpha)),
+                "alpha_ignored": linear_estimate_mean(mdp, policy, episodes, est(gamma, 1.0)),
                 "policy_ignored": C @ np.concatenate(cases.reward_rows(mdp, uniform, episodes)[0])}
     check = Checker("td0_policy_evaluation")
     judge_statistical(check, "td0_policy_evaluation",
