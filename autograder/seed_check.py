@@ -165,7 +165,8 @@ def check_seed(seed: int, *, tests_dir=None, modules=None, jobs: int = 2,
             for test in graded.get("tests", []):
                 module = test["name"].split(":", 1)[0]
                 if module in held and test["score"] < test["max_score"]:
-                    first = next((line.strip() for line in str(test.get("output", "")).splitlines() if line.strip()), "")
+                    lines = [line.strip() for line in str(test.get("output", "")).splitlines() if line.strip()]
+                    first = lines[0] if lines else ""
                     result.losses.append(Loss(name, test["name"], float(test["score"]), float(test["max_score"]),
                                               first[:160]))
         result.seconds = time.monotonic() - started

@@ -48,8 +48,8 @@ The bounds
 
 Recording.  Inside ``with recording() as records:`` every region built by
 ``binomial_band``, ``hoeffding_radius`` and ``freedman_radius`` (unless
-called with ``record=False``), and every band passed to ``record``, is appended to ``records`` as ``Region(level, real, kind)``: its
-nominal level and its real false-failure probability (None when unknown).
+called with ``record=False``), and every band passed to ``record``, is
+appended to ``records`` as ``Region(level, real, kind)``: its nominal level and its real false-failure probability (None when unknown).
 The budget benchmark and test run the grading tests in-process with the
 reference and add them up per test.  Outside ``recording()`` nothing is kept.
 """
@@ -241,7 +241,9 @@ def _bennett_h(u: float) -> float:
 
 
 def bennett_radius(variance: float, log_inverse_level: float, bound: float = 1.0) -> float:
-    """Smallest x with (v / c^2) h(c x / v) >= L, h(u) = (1 + u) log(1 + u) - u (v = variance, c = bound, L = log 1/level).
+    """Smallest x with (v / c^2) h(c x / v) >= L, h(u) = (1 + u) log(1 + u) - u.
+
+    v = variance, c = bound, L = log(1 / level).
 
     Freedman's inequality: for martingale differences X_t <= c,
     P(M >= x and V <= v) <= exp(-(v / c^2) h(c x / v)).

@@ -221,13 +221,15 @@ def print_budget(table: dict, seeds, out=sys.stdout) -> None:
     total_declared = sum(r["declared"] or 0.0 for r in statistical.values())
     total_spent = sum(r["spent_max"] for r in statistical.values())
     total_real = sum(r["real"] for r in statistical.values())
-    write(f"  {'per submission (sum over the tests)':<58}{stats.fmt_delta(total_declared) if total_declared else '0':>10}"
+    shown = stats.fmt_delta(total_declared) if total_declared else "0"
+    write(f"  {'per submission (sum over the tests)':<58}{shown:>10}"
           f"{stats.fmt_delta(total_spent):>10}{stats.fmt_delta(total_real):>10}\n")
     undeclared = [t for t, r in statistical.items() if r["declared"] is None]
-    over = [t for t, r in statistical.items() if r["declared"] is not None and r["spent_max"] > r["declared"] * (1 + 1e-9)]
+    over = [t for t, r in statistical.items()
+            if r["declared"] is not None and r["spent_max"] > r["declared"] * (1 + 1e-9)]
     failed = [t for t, r in table.items() if r["outcomes"] != ["passed"]]
     write(f"declared total {stats.fmt_delta(total_declared) if total_declared else 0} "
-          f"{'<=' if total_declared <= stats.SUBMISSION_BUDGET else '> (OVER BUDGET)'} budget "
+          f"{'<=' if total_declared <= stats.SUBMISSION_BUDGET * (1 + 1e-9) else '> (OVER BUDGET)'} budget "
           f"{stats.fmt_delta(stats.SUBMISSION_BUDGET)}; real total {stats.fmt_delta(total_real)} per submission\n")
     write(f"undeclared statistical tests: {undeclared or 'none'}\n")
     write(f"tests spending more than they declare: {over or 'none'}\n")

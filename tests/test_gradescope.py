@@ -125,7 +125,7 @@ def test_usage_errors_are_one_line_exit_2(tmp_path, args, message):
 @pytest.fixture(scope="module")
 def bundle(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("bundle") / "autograder.zip"
-    result = _cli("gradescope-bundle", str(out), "--seed", "4242")
+    result = _cli("gradescope-bundle", str(out), "--seed", "4242", "--force")  # check: test_seed_check
     assert result.returncode == 0, result.stderr
     return out
 

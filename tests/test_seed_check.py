@@ -90,8 +90,8 @@ def test_refused_seed_names_the_test_and_grades_nothing(fragile, tmp_path):
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1, proc.stderr
     line = lines[0]
-    assert line.startswith(f"course-rl grade: error: seed {bad} refused: the correct implementation 'reference' loses 1 "
-                           f"point(s) at it in 'mc: generate_episode takes action 0 about half the time"), line
+    assert line.startswith(f"course-rl grade: error: seed {bad} refused: the correct implementation 'reference' "
+                           f"loses 1 point(s) at it in 'mc: generate_episode takes action 0 about half the time"), line
     assert "action 0 taken" in line and "--force" in line and " s" in line, line
     assert not out.exists() and proc.stdout == ""
 

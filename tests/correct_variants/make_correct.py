@@ -147,7 +147,8 @@ VARIANTS = {
                     "    draws = _CvUniforms(rng)\n    s, _ = env.reset()\n    while max_steps is None"),
                    (MC_TD_DRAW, "a = _cv_inverse_cdf(policy[s], draws.next())")],
             "td": [("    V = np.zeros(policy.shape[0])\n    for _ in range(num_episodes):",
-                    "    draws = _CvUniforms(rng)\n    V = np.zeros(policy.shape[0])\n    for _ in range(num_episodes):"),
+                    "    draws = _CvUniforms(rng)\n    V = np.zeros(policy.shape[0])\n"
+                    "    for _ in range(num_episodes):"),
                    (MC_TD_DRAW, "a = _cv_inverse_cdf(policy[s], draws.next())")],
             "reinforce": [("    theta = np.zeros((n_states, n_actions))\n",
                            "    draws = _CvUniforms(rng)\n    theta = np.zeros((n_states, n_actions))\n"),
@@ -178,7 +179,8 @@ def variant_sources(folder: Path, project_root: Path = ROOT) -> dict[Path, str]:
                 count = source.count(old)
                 if count != 1:
                     raise StaleEdit(f"correct variant {name}/{module}: an edit matches {count} places in "
-                                    f"solutions/{module}.py (update tests/correct_variants/make_correct.py): {old[:50]!r}")
+                                    f"solutions/{module}.py (update tests/correct_variants/make_correct.py): "
+                                    f"{old[:50]!r}")
                 source = source.replace(old, new)
             header = f"# CORRECT VARIANT (tests/correct_variants/make_correct.py): {name}: {what}.\n"
             sources[Path(folder) / name / f"{module}.py"] = header + source + HELPERS
