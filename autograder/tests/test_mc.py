@@ -24,7 +24,7 @@ import pytest
 
 from autograder import mistakes
 from autograder.feedback import Checker, check_env_trace, expectation, expected, first_divergence, fmt
-from autograder.stats import binomial_band
+from autograder.stats import binomial_band, declared_delta, fmt_delta
 from autograder.tests import grading_cases as cases
 from autograder.tests.grading_cases import DETERMINISTIC_POLICY, STOCHASTIC_POLICY, determinism as _determinism, \
     judge_statistical, linear_estimate_band, linear_estimate_mean
@@ -135,16 +135,17 @@ def test_generate_episode_max_steps(mc):
 
 @pytest.mark.points(2)
 @pytest.mark.visibility("hidden")
-def test_generate_episode_samples_policy(mc, grading_seed):
+@pytest.mark.false_failure(1e-6)
+def test_generate_episode_samples_policy(mc, grading_seed, request):
     """generate_episode draws a_t from pi(.|s_t)
 
     Statistics: on an MDP whose transitions do not depend on the action, the
     number of visits n_s of each state is independent of the actions, and the
     actions taken at the visits of s are i.i.d. pi(.|s); so the count of a in s
     is exactly Binomial(n_s, pi(a|s)) given n_s.  Each (s, a) count is tested
-    against its exact central binomial region at level 1e-5 / (S*A):
-    false-failure probability <= 1e-5 (Bonferroni), whatever the student's
-    sampling method.
+    against its exact central binomial region at level delta / (S*A):
+    false-failure probability <= delta = 1e-6 (Bonferroni), whatever the
+    student's sampling method.
     """
     rng = cases.case_rng(grading_seed, 204)
     S, A = 4, 3
@@ -156,7 +157,7 @@ def test_generate_episode_samples_policy(mc, grading_seed):
             cases.env_spec(mdp, 1000 + i + 17 * grading_seed % 100000), policy,
             cases.student_rng(grading_seed, 204, i), 100))
         np.add.at(counts, (states.astype(int), actions.astype(int)), 1)
-    delta = 1e-5 / (S * A)
+    delta = declared_delta(request) / (S * A)
     for s in range(S):
         n = int(counts[s].sum())
         for a in range(A):
@@ -165,7 +166,8 @@ def test_generate_episode_samples_policy(mc, grading_seed):
                 raise AssertionError(
                     f"generate_episode: in state {s} (visited {n} times) action {a} was taken {counts[s, a]} times; "
                     f"with pi(a|s) = {policy[s, a]} a count in [{lo}, {hi}] was expected (a correct sampler falls "
-                    f"outside with probability < {delta:.1e}). Counts per action in state {s}: {counts[s].tolist()}. "
+                    f"outside with probability < {fmt_delta(delta)}). "
+                    f"Counts per action in state {s}: {counts[s].tolist()}. "
                     f"Draw a_t with rng.choice(A, p=policy[s_t]).")
 
 
@@ -291,10 +293,11 @@ def test_mc_constant_alpha_exact(mc, grading_seed):
 
 @pytest.mark.points(3)
 @pytest.mark.visibility("hidden")
-def test_mc_statistical(mc, grading_seed):
+@pytest.mark.false_failure(1e-6)
+def test_mc_statistical(mc, grading_seed, request):
     """mc_policy_evaluation with a stochastic policy: estimates within a Hoeffding band
 
-    False-failure probability <= 1e-5 per configuration (2 configurations):
+    False-failure probability <= 1e-6, half for each of the 2 configurations:
     the states are fixed by the env seed (transitions do not depend on the
     action), the rewards r(s_t, a_t) are independent given them, and the
     estimate is linear in the rewards, so Hoeffding's inequality applies per
@@ -305,7 +308,7 @@ def test_mc_statistical(mc, grading_seed):
 
     rng = cases.case_rng(grading_seed, 208)
     check = Checker("mc_policy_evaluation")
-    delta = 1e-5
+    delta = declared_delta(request) / 2  # per configuration
     for i, (first_visit, alpha) in enumerate(((True, None), (False, 0.2))):
         S = 5
         mdp = cases.action_independent_mdp(rng, S, 3, stop=0.25)

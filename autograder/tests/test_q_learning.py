@@ -16,7 +16,7 @@ import pytest
 
 from autograder import mistakes
 from autograder.feedback import Checker, check_env_trace, expectation, expected, fmt
-from autograder.stats import binomial_band
+from autograder.stats import binomial_band, declared_delta, fmt_delta
 from autograder.tests import grading_cases as cases
 from autograder.tests.grading_cases import determinism as _determinism
 
@@ -51,7 +51,7 @@ def _judge_counts(what, label, counts, probs, delta, mistaken_probs):
                 [f"{what}: {label}",
                  f"  over {n} calls (each with a fresh rng) action {a} came {counts[a]} times; with probability "
                  f"{probs[a]:.4g} a count in [{lo}, {hi}] was expected (a correct solution falls outside "
-                 f"with probability < {delta / A:.0e})",
+                 f"with probability < {fmt_delta(delta / A)})",
                  f"  counts per action: {counts.tolist()}; expected about {np.round(n * np.asarray(probs), 1).tolist()}"]
                 + mistakes.describe(named)))
 
@@ -73,7 +73,6 @@ def _eg_mistakes(q, eps):
 
 
 EG_FIXED = [([0.0, 2.0, 2.0, 1.0], 0.6, 600), ([1.0, 0.0, 0.5], 0.2, 400), ([0.0, 0.0], 0.0, 100)]
-EG_DELTA = 1e-5
 
 
 @expectation("q_learning.epsilon_greedy.fixed")
@@ -85,22 +84,25 @@ def _eg_fixed():
 
 @pytest.mark.points(2)
 @pytest.mark.visibility("visible")
-def test_epsilon_greedy_fixed(q_learning):
+@pytest.mark.false_failure(1e-6)
+def test_epsilon_greedy_fixed(q_learning, request):
     """epsilon_greedy: action frequencies (ties broken at random, exploration over all actions)
 
     Each configuration's counts are tested per action against exact binomial
-    regions at level 1e-5 / A (Bonferroni): false-failure probability <= 1e-5
-    per configuration, 3e-5 for the test.
+    regions at level delta / (3 A) (Bonferroni over the 3 configurations and
+    the actions): false-failure probability <= delta = 1e-6 for the test.
     """
+    delta = declared_delta(request) / len(EG_FIXED)
     for i, ((q, eps, n), d) in enumerate(zip(EG_FIXED, expected("q_learning.epsilon_greedy.fixed"))):
         counts = _action_counts(lambda rng: q_learning.epsilon_greedy(np.array(q), eps, rng), len(q), n, 401 + i)
-        _judge_counts("epsilon_greedy", f"q_values={q}, epsilon={eps}", counts, d["probs"], EG_DELTA, d["mistakes"])
+        _judge_counts("epsilon_greedy", f"q_values={q}, epsilon={eps}", counts, d["probs"], delta, d["mistakes"])
 
 
 @pytest.mark.points(2)
 @pytest.mark.visibility("hidden")
-def test_epsilon_greedy_random(q_learning, grading_seed):
-    """epsilon_greedy on random Q rows (false-failure probability <= 1e-5, exact binomial regions)"""
+@pytest.mark.false_failure(1e-6)
+def test_epsilon_greedy_random(q_learning, grading_seed, request):
+    """epsilon_greedy on random Q rows (false-failure probability <= 1e-6, exact binomial regions)"""
     from autograder import oracle
 
     rng = cases.case_rng(grading_seed, 402)
@@ -108,7 +110,7 @@ def test_epsilon_greedy_random(q_learning, grading_seed):
     eps = float(rng.choice([0.3, 0.5]))
     counts = _action_counts(lambda r: q_learning.epsilon_greedy(q, eps, r), len(q), 500, 402, grading_seed)
     _judge_counts("epsilon_greedy", f"q_values={q.tolist()}, epsilon={eps}", counts,
-                  oracle.epsilon_greedy_probabilities(q, eps), EG_DELTA, _eg_mistakes(q, eps))
+                  oracle.epsilon_greedy_probabilities(q, eps), declared_delta(request), _eg_mistakes(q, eps))
 
 
 @pytest.mark.points(1)
@@ -140,20 +142,23 @@ def _bz_fixed():
 
 @pytest.mark.points(1)
 @pytest.mark.visibility("visible")
-def test_boltzmann_fixed(q_learning):
-    """boltzmann: action frequencies follow softmax(beta q) (false-failure probability <= 2e-5, exact binomial)"""
+@pytest.mark.false_failure(1e-6)
+def test_boltzmann_fixed(q_learning, request):
+    """boltzmann: action frequencies follow softmax(beta q) (false-failure probability <= 1e-6, exact binomial)"""
+    delta = declared_delta(request) / len(BZ_FIXED)
     for i, ((q, beta), d) in enumerate(zip(BZ_FIXED, expected("q_learning.boltzmann.fixed"))):
         mist = {k: v for k, v in d["mistakes"].items() if v is not None}
         counts = _action_counts(lambda rng: q_learning.boltzmann(np.array(q), beta, rng), len(q), 400, 404 + i)
-        _judge_counts("boltzmann", f"q_values={q}, beta={beta}", counts, d["probs"], EG_DELTA, mist)
+        _judge_counts("boltzmann", f"q_values={q}, beta={beta}", counts, d["probs"], delta, mist)
 
 
 @pytest.mark.points(1)
 @pytest.mark.visibility("visible")
-def test_boltzmann_large_values(q_learning):
+@pytest.mark.false_failure(1e-6)
+def test_boltzmann_large_values(q_learning, request):
     """boltzmann is stable for large values (no overflow): q = [1000, 1001, 999]
 
-    Exact binomial regions at level 1e-5 / 3 per action: false-failure probability <= 1e-5.
+    Exact binomial regions at level delta / 3 per action: false-failure probability <= delta = 1e-6.
     """
     q = np.array([1000.0, 1001.0, 999.0])
     z = np.exp(q - q.max())
@@ -166,7 +171,7 @@ def test_boltzmann_large_values(q_learning):
         raise AssertionError(f"boltzmann: case q_values=[1000, 1001, 999], beta=1 failed:\n  {error}\n"
                              + "\n".join(mistakes.describe(["softmax_overflow"]))) from None
     _judge_counts("boltzmann", "q_values=[1000, 1001, 999], beta=1 (exp(1000) overflows: subtract the max first)",
-                  counts, probs, EG_DELTA, {})
+                  counts, probs, declared_delta(request), {})
 
 
 @pytest.mark.points(1)
@@ -357,33 +362,52 @@ def _judge_replay(function, rule, mdp, Q, episodes, label, rerun=None):
     check.done()
 
 
-def _judge_exploration(function, rule, mdp, episodes, delta=1e-5):
-    """Non-greedy choices at steps with a unique greedy action are i.i.d. Bernoulli(eps (A-1)/A).
+#: Episodes of the exploration tests (2 steps each on the tree MDP): enough calls to see an exploration rate
+#: 20% off (benchmarks/bench_false_failure_budget.py --power).
+EXPLORE_EPISODES = 1000
+#: The share of the steps the main band is built on (a correct agent meets a tie only in its first few steps).
+EXPLORE_SHARE = 0.95
+
+
+def _judge_exploration(function, rule, mdp, episodes, delta):
+    """Non-greedy choices at steps with a unique greedy action are i.i.d. Bernoulli(p = eps (A-1)/A).
 
     The steps are selected by a rule known before each choice (|greedy set| = 1
-    under the replayed Q), so by optional skipping the selected indicators are
-    i.i.d.; their number m is random, so the band is taken at level delta / M
-    for every possible m <= M (union bound): false-failure probability <= delta.
+    under the replayed Q), so by optional skipping the selected indicators, in
+    order, are i.i.d. Bernoulli(p): the count among the first m0 of them is
+    exactly Binomial(m0, p), whatever their random number m.  With m0 fixed in
+    advance (95% of the M steps; a correct agent meets ties only while Q is
+    still 0, at most 8 of 2000 steps over 40 seeds): if m >= m0, the count of
+    the first m0 is tested at level 0.9 delta; else (never for a correct agent
+    in practice) the count of all m at level 0.1 delta / m0, a union over the
+    values m < m0 can take.  False-failure probability <= delta.
     """
     from autograder import oracle
 
     _, seen = oracle.replay_control(mdp.n_states, mdp.n_actions, episodes, GAMMA, ALPHA, rule)
     A = mdp.n_actions
-    m, explored = 0, 0
+    explored = []  # 1 if the step took a non-greedy action, for the steps with a unique greedy action
     for ep, rows in zip(episodes, seen):
         for (s, a, *_), q in zip(ep, rows):
             greedy = np.flatnonzero(q == q.max())
             if len(greedy) == 1:
-                m += 1
-                explored += int(a != greedy[0])
+                explored.append(int(a != greedy[0]))
     M = sum(len(ep) for ep in episodes)
+    m0 = max(1, int(EXPLORE_SHARE * M))
     p = EPSILON * (A - 1) / A
-    lo, hi = binomial_band(m, p, delta / M)
-    if not lo <= explored <= hi:
+    if len(explored) >= m0:
+        m, level = m0, 0.9 * delta
+        which = f"the first {m0} of the {len(explored)} steps with a unique greedy action"
+    else:
+        m, level = len(explored), 0.1 * delta / m0
+        which = f"the {m} steps with a unique greedy action"
+    count = int(np.sum(explored[:m]))
+    lo, hi = binomial_band(m, p, level)
+    if not lo <= count <= hi:
         raise AssertionError(
-            f"{function}: at {m} steps with a unique greedy action, a non-greedy action was taken {explored} times; "
+            f"{function}: at {which}, a non-greedy action was taken {count} times; "
             f"epsilon-greedy with epsilon={EPSILON} over {A} actions takes one with probability {p:.3g}, so a count "
-            f"in [{lo}, {hi}] was expected (false-failure probability < {delta:.0e}). "
+            f"in [{lo}, {hi}] was expected (a correct solution falls outside with probability < {fmt_delta(delta)}). "
             f"Choose every action with epsilon_greedy(Q[s], epsilon, rng) on the current Q.")
 
 
@@ -410,11 +434,12 @@ def test_q_learning_replayed(q_learning, grading_seed):
 
 @pytest.mark.points(1)
 @pytest.mark.visibility("hidden")
-def test_q_learning_explores(q_learning, grading_seed):
-    """q_learning explores epsilon-greedily (false-failure probability <= 1e-5, exact binomial + union bound)"""
+@pytest.mark.false_failure(1e-6)
+def test_q_learning_explores(q_learning, grading_seed, request):
+    """q_learning explores epsilon-greedily (false-failure probability <= 1e-6, exact binomial)"""
     mdp, seed = _tree(grading_seed, 412)
-    _, _, episodes = _run_loop(q_learning, "q_learning", mdp, seed, grading_seed)
-    _judge_exploration("q_learning", "q_learning", mdp, episodes)
+    _, _, episodes = _run_loop(q_learning, "q_learning", mdp, seed, grading_seed, EXPLORE_EPISODES)
+    _judge_exploration("q_learning", "q_learning", mdp, episodes, declared_delta(request))
 
 
 @pytest.mark.points(1)
@@ -445,11 +470,12 @@ def test_sarsa_replayed(q_learning, grading_seed):
 
 @pytest.mark.points(1)
 @pytest.mark.visibility("hidden")
-def test_sarsa_explores(q_learning, grading_seed):
-    """sarsa explores epsilon-greedily (false-failure probability <= 1e-5, exact binomial + union bound)"""
+@pytest.mark.false_failure(1e-6)
+def test_sarsa_explores(q_learning, grading_seed, request):
+    """sarsa explores epsilon-greedily (false-failure probability <= 1e-6, exact binomial)"""
     mdp, seed = _tree(grading_seed, 415)
-    _, _, episodes = _run_loop(q_learning, "sarsa", mdp, seed, grading_seed)
-    _judge_exploration("sarsa", "sarsa", mdp, episodes)
+    _, _, episodes = _run_loop(q_learning, "sarsa", mdp, seed, grading_seed, EXPLORE_EPISODES)
+    _judge_exploration("sarsa", "sarsa", mdp, episodes, declared_delta(request))
 
 
 @pytest.mark.points(1)

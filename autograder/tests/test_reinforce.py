@@ -4,7 +4,7 @@ softmax_policy, log_policy_gradient and reinforce_gradient are checked
 exactly.  reinforce runs on the tree MDP (grading_cases.tree_mdp) whose episode
 returns name every action taken: the grader replays the gradient-ascent steps
 exactly (theta must match), and tests that the actions were sampled from the
-current softmax policy (Azuma-Hoeffding, false-failure probability stated).
+current softmax policy (Freedman's inequality per state and action, false-failure probability stated).
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ import pytest
 
 from autograder import mistakes
 from autograder.feedback import Checker, check_env_trace, expectation, expected, fmt
-from autograder.stats import hoeffding_radius
+from autograder.stats import declared_delta, fmt_delta, freedman_radius
 from autograder.tests import grading_cases as cases
 from autograder.tests.grading_cases import determinism as _determinism
 
@@ -229,33 +229,65 @@ def test_reinforce_replayed(reinforce, grading_seed):
     check.done()
 
 
+#: Episodes of the sampling test (2 steps each on the tree MDP): enough to catch a softmax at temperature 2
+#: on most seeds (benchmarks/bench_false_failure_budget.py --power).
+SAMPLING_EPISODES = 600
+
+
+def _judge_sampling(mdp, episodes, pis, delta):
+    """Actions drawn from the policies pis[i] (replayed), tested per (state, action) with Freedman's inequality.
+
+    For a state s and an action b, M = sum over the visits t of s of
+    (1[a_t = b] - pi_t(b|s)) is a martingale (pi_t is fixed before a_t is
+    drawn) with increments in [-1, 1] and predictable variance
+    V = sum pi_t(b|s) (1 - pi_t(b|s)) <= n / 4 (n steps in all).  Freedman's
+    bound adapts to V (autograder.stats.freedman_radius): where the policy is
+    sure of itself V is small and so is the band, which a sampler ignoring the
+    policy leaves.  Each of the (non-terminal state, action) pairs is tested at
+    level delta / pairs: false-failure probability <= delta.
+    """
+    n = sum(len(ep) for ep in episodes)
+    states = [s for s in range(mdp.n_states) if not mdp.terminal[s]]
+    pairs = len(states) * mdp.n_actions
+    M = np.zeros((mdp.n_states, mdp.n_actions))
+    V = np.zeros((mdp.n_states, mdp.n_actions))
+    visits = np.zeros(mdp.n_states, dtype=int)
+    taken = np.zeros((mdp.n_states, mdp.n_actions), dtype=int)
+    for ep, pi in zip(episodes, pis):
+        for s, a, _ in ep:
+            M[s] += (np.arange(mdp.n_actions) == a) - pi[s]
+            V[s] += pi[s] * (1.0 - pi[s])
+            visits[s] += 1
+            taken[s, a] += 1
+    for s in states:
+        for b in range(mdp.n_actions):
+            x = freedman_radius(V[s, b], delta / pairs, max_variance=n / 4)
+            if abs(M[s, b]) > x:
+                raise AssertionError(
+                    f"reinforce: in state {s} (visited {visits[s]} times) action {b} was taken {taken[s, b]} times, "
+                    f"while the policies you were following (replayed) give it {taken[s, b] - M[s, b]:.1f} in "
+                    f"expectation; a difference above {x:.1f} has probability < {fmt_delta(delta / pairs)} for a "
+                    f"correct sampler. Draw a_t with rng.choice(A, p=softmax_policy(theta)[s_t]) with the theta of "
+                    f"the current episode.")
+
+
 @pytest.mark.points(1)
 @pytest.mark.visibility("hidden")
-def test_reinforce_samples_policy(reinforce, grading_seed):
+@pytest.mark.false_failure(1e-6)
+def test_reinforce_samples_policy(reinforce, grading_seed, request):
     """reinforce draws actions from the current softmax policy
 
-    For each action b, M_n = sum_t (1[a_t = b] - pi_t(b|s_t)) over all steps
-    is a martingale with increments in intervals of length 1, so
-    P(|M_n| >= x) <= 2 exp(-2 x^2 / n) (Azuma-Hoeffding); tested at level
-    1e-5 / A per action: false-failure probability <= 1e-5.
+    Per (state, action), the count of the action against its expectation under
+    the replayed policies, with Freedman's inequality (see _judge_sampling):
+    false-failure probability <= 1e-6.
     """
     from autograder import oracle
 
     rng = cases.case_rng(grading_seed, 506)
     mdp = cases.tree_mdp(rng, GAMMA)
-    _, episodes = _run(reinforce, mdp, int(rng.integers(1 << 30)), grading_seed, True, False, 300)
+    _, episodes = _run(reinforce, mdp, int(rng.integers(1 << 30)), grading_seed, True, False, SAMPLING_EPISODES)
     _, pis = oracle.replay_reinforce(mdp.n_states, mdp.n_actions, episodes, GAMMA, LR, True, False)
-    A, delta = mdp.n_actions, 1e-5
-    n = sum(len(ep) for ep in episodes)
-    for b in range(A):
-        M = sum(float(a == b) - pi[s, b] for ep, pi in zip(episodes, pis) for s, a, _ in ep)
-        x = hoeffding_radius(n, delta / A)
-        if abs(M) > x:
-            taken = sum(a == b for ep in episodes for _, a, _ in ep)
-            raise AssertionError(
-                f"reinforce: action {b} was taken {taken} times in {n} steps, while the policies you were following "
-                f"(replayed) give it {taken - M:.1f} in expectation; a difference above {x:.1f} has probability "
-                f"< {delta / A:.0e} for a correct sampler. Draw a_t with rng.choice(A, p=softmax_policy(theta)[s_t]).")
+    _judge_sampling(mdp, episodes, pis, declared_delta(request))
 
 
 @pytest.mark.points(1)

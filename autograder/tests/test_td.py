@@ -15,6 +15,7 @@ import pytest
 
 from autograder import mistakes
 from autograder.feedback import Checker, check_env_trace, expectation, expected, fmt
+from autograder.stats import declared_delta
 from autograder.tests import grading_cases as cases
 from autograder.tests.grading_cases import DETERMINISTIC_POLICY, STOCHASTIC_POLICY, determinism as _determinism, \
     judge_statistical, linear_estimate_band, linear_estimate_mean
@@ -219,10 +220,11 @@ def test_td0_policy_evaluation_truncation(td, grading_seed):
 
 @pytest.mark.points(4)
 @pytest.mark.visibility("hidden")
-def test_td0_policy_evaluation_statistical(td, grading_seed):
+@pytest.mark.false_failure(1e-6)
+def test_td0_policy_evaluation_statistical(td, grading_seed, request):
     """td0_policy_evaluation with a stochastic policy: estimate within a Hoeffding band
 
-    False-failure probability <= 1e-5: on an MDP whose transitions do not
+    False-failure probability <= 1e-6: on an MDP whose transitions do not
     depend on the action, the visited states are fixed by the env seed and the
     TD(0) estimate is linear in the rewards r(s_t, a_t), which are independent
     given the states; Hoeffding per state, Bonferroni over the states.
@@ -233,7 +235,7 @@ def test_td0_policy_evaluation_statistical(td, grading_seed):
     S = 5
     mdp = cases.action_independent_mdp(rng, S, 3, stop=0.25)
     policy = np.array([[0.8, 0.1, 0.1], [0.1, 0.1, 0.8], [0.2, 0.6, 0.2], [0.5, 0.0, 0.5], [1 / 3, 1 / 3, 1 / 3]])
-    seed, n, gamma, alpha, delta = int(rng.integers(1 << 30)), 200, 0.6, 0.1, 1e-5
+    seed, n, gamma, alpha, delta = int(rng.integers(1 << 30)), 200, 0.6, 0.1, declared_delta(request)
     got = td.td0_policy_evaluation(cases.env_spec(mdp, seed), policy, gamma, alpha, n,
                                    cases.student_rng(grading_seed, 304))
     check_env_trace(td.last_call.env_trace, "td0_policy_evaluation", n)
