@@ -104,7 +104,7 @@ def graded():
         process = subprocess.run(
             [sys.executable, "-m", "course_rl.cli", "grade", *paths, "--tests", str(GRADER_TESTS),
              "--out", str(out), "--csv", str(out / "gradebook.csv"), "--jobs", "2",
-             "--import-time-limit", "2", "--submission-time-limit", "60", "--seed", "11"],
+             "--import-time-limit", "2", "--submission-time-limit", "60", "--seed", "11", "--force"],
             capture_output=True, text=True, timeout=600,
         )
         elapsed = time.monotonic() - started
