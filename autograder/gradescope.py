@@ -179,6 +179,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="the course repository whose library and autograder (all tests) go into the zip (default: the "
         "current directory if it is one, or a parent, else the checkout course-rl runs from)",
     )
+    parser.add_argument(
+        "--force",
+        action="store_true",
+        help="bake --seed in without checking it first (by default the reference and the correct variants are "
+        "graded at it, and a seed at which one of them loses a point is refused; see autograder/seed_check.py)",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -194,13 +200,22 @@ def run(args: argparse.Namespace) -> int:
     from course_rl.impl import CourseRepositoryError, course_repository
 
     try:
-        course = course_repository(args.course)  # first: a missing course is a one-line error, before any pip work
+        course = course_repository(args.course)  # first: a missing course is a one-line error, before any work
+    except CourseRepositoryError as error:
+        return _usage_error(str(error))
+    if args.seed is not None:
+        from autograder.seed_check import gate
+
+        refused = gate("gradescope-bundle", args.seed, force=args.force, project_root=course)
+        if refused is not None:
+            return refused
+    try:
         requirements = runtime_requirements()
         pins = read_pins(args.pin_from or sys.executable, requirements)
         if not args.no_pin_check:
             pins = check_pins(pins, requirements)
         names = build_bundle(out, pins, seed=args.seed, time_limit=args.time_limit, project_root=course)
-    except (BundleError, CourseRepositoryError) as error:
+    except BundleError as error:
         return _usage_error(str(error))
     print(f"wrote {out} ({len(names)} files, {out.stat().st_size / 1024:.0f} kB): "
           "upload it as the Gradescope autograder")

@@ -130,7 +130,8 @@ def bundle(tmp_path_factory) -> Path:
     # --no-pin-check: the run_autograder tests do not install from the pins
     # (see the module doc); the check itself is tested below.
     out = tmp_path_factory.mktemp("bundle") / "autograder.zip"
-    result = _cli("gradescope-bundle", str(out), "--seed", "4242", "--no-pin-check")
+    # --force: the seed check has its own tests (test_seed_check)
+    result = _cli("gradescope-bundle", str(out), "--seed", "4242", "--no-pin-check", "--force")
     assert result.returncode == 0, result.stderr
     assert "NOT checked for Python 3.10 (--no-pin-check)" in result.stdout
     return out

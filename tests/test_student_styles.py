@@ -336,7 +336,8 @@ def battery(tmp_path_factory):
     out = base / "out"
     started = time.monotonic()
     graded = subprocess.run([*_cli(), "grade", *map(str, paths.values()), "--jobs", "2", "--out", str(out),
-                             "--seed", str(SEED), "--quiet"], capture_output=True, text=True, timeout=900, cwd=base)
+                             "--seed", str(SEED), "--force",  # the seed check has its own tests
+                             "--quiet"], capture_output=True, text=True, timeout=900, cwd=base)
     grade_seconds = time.monotonic() - started
     root = {}
     for name in CASES:
