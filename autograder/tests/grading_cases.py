@@ -148,11 +148,17 @@ def dp_random_cases(grading_seed: int, tag: int, count: int = 6):
 
 
 def describe_mdp(mdp) -> str:
+    """The MDP of a failing case for the feedback: sizes, and for a small one p(.|s,a) and r(s,a), one
+    indented line per (s, a) (numpy's rendering of a 3-d array breaks lines and indentation)."""
     text = (f"MDP with S={mdp.n_states}, A={mdp.n_actions}, gamma={mdp.gamma}, "
             f"terminal={np.flatnonzero(mdp.terminal).tolist()}")
     if mdp.n_states <= 4:
-        text += f"\n  P={np.array2string(np.asarray(mdp.P), precision=3, separator=',')}"
-        text += f"\n  R={np.array2string(np.asarray(mdp.R), precision=3, separator=',')}"
+        P, R = np.asarray(mdp.P, dtype=float), np.asarray(mdp.R, dtype=float)
+        for s in range(mdp.n_states):
+            for a in range(mdp.n_actions):
+                row = np.array2string(P[s, a], precision=3, separator=", ", suppress_small=True,
+                                      max_line_width=10_000)
+                text += f"\n  s={s}, a={a}: p(s'|s,a) = {row}, r(s,a) = {R[s, a]:.4g}"
     return text
 
 
