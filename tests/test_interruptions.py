@@ -81,17 +81,24 @@ def _assert_nothing_left(worker_pid: int, scratch: Path) -> None:
     assert left == [], f"scratch left behind: {left}"
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM, signal.SIGHUP], ids=["ctrl-c", "sigterm", "sighup"])
-def test_check_stopped_mid_test_shows_it_not_finished_and_leaves_nothing(tmp_path, signum, marker):
+def _stopped_mid_test(command, extra, tmp_path, marker, signum):
+    """Run ``course-rl COMMAND <hanging submission> ...EXTRA``, send ``signum`` once the hanging test runs;
+    (stdout, stderr, the worker's pid, the private TMPDIR) after it exited 130."""
     scratch = tmp_path / "tmp"
     scratch.mkdir()
     folder = _hanging_module(tmp_path / "sub", marker)
-    process = _start(["check", "--path", str(folder), "--tests", str(TOY_TESTS), "--time-limit", "120"], scratch)
+    process = _start([*command, str(folder), "--tests", str(TOY_TESTS), "--time-limit", "120", *extra], scratch)
     worker = _wait_for(marker, process)
     process.send_signal(signum)
     out, err = process.communicate(timeout=60)
     assert process.returncode == 130, (out, err)
+    return out, err, worker, scratch
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM, signal.SIGHUP], ids=["ctrl-c", "sigterm", "sighup"])
+def test_check_stopped_mid_test_shows_it_not_finished_and_leaves_nothing(tmp_path, signum, marker):
+    out, err, worker, scratch = _stopped_mid_test(["check", "--path"], [], tmp_path, marker, signum)
     line = next(line for line in out.splitlines() if "values sums the rewards" in line)
     assert line.strip().startswith("FAIL  0/2"), out  # the interrupted test: never PASS
     assert "not finished: grading stopped during this test" in out
@@ -103,16 +110,8 @@ def test_check_stopped_mid_test_shows_it_not_finished_and_leaves_nothing(tmp_pat
 @pytest.mark.slow
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM, signal.SIGHUP], ids=["ctrl-c", "sigterm", "sighup"])
 def test_grade_stopped_stops_every_grading_process_and_writes_nothing(tmp_path, signum, marker):
-    scratch = tmp_path / "tmp"
-    scratch.mkdir()
-    folder = _hanging_module(tmp_path / "sub", marker)
     gradebook = tmp_path / "gradebook.csv"
-    process = _start(["grade", str(folder), "--tests", str(TOY_TESTS), "--time-limit", "120",
-                      "--csv", str(gradebook)], scratch)
-    worker = _wait_for(marker, process)
-    process.send_signal(signum)
-    out, err = process.communicate(timeout=60)
-    assert process.returncode == 130, (out, err)
+    out, err, worker, scratch = _stopped_mid_test(["grade"], ["--csv", str(gradebook)], tmp_path, marker, signum)
     assert "interrupted after 0 of 1 submission(s)" in err
     assert not gradebook.exists()  # no half gradebook that looks complete
     _assert_nothing_left(worker, scratch)
