@@ -136,9 +136,9 @@ def mc_policy_evaluation(env, policy, gamma, num_episodes, rng, first_visit=True
     The order is part of the contract: with a constant ``alpha`` and
     every-visit updates, a state met twice in one episode ends with another
     value if its updates run backwards, t = T-1..0, as in Sutton & Barto's
-    pseudocode (whose loop runs backwards to accumulate G).  Compute all the
-    G_t first (``discounted_returns``), then update forwards; the grader
-    checks this order exactly.
+    pseudocode (whose loop runs backwards to accumulate the return).  Compute
+    all the R_>=t first (``discounted_returns``), then update forwards; the
+    grader checks this order exactly.
     """
     policy = _check_policy_for_env(env, policy)
     if num_episodes < 0:
