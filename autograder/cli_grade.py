@@ -1,7 +1,7 @@
 """``course-rl grade SUBMISSION ... [--jobs N] [--out DIR] [--json FILE] [--csv FILE] [--seed N]``.
 
 For instructors.  A submission is a folder, a .zip, or a .py/.ipynb file
-holding any subset of dp, mc, td, q_learning, reinforce
+holding any subset of the exercise modules (``course_rl.registry``)
 (``autograder.submission.prepare_submission`` turns it into a folder of
 modules).  Each submission is graded by its own process (one pytest session,
 one worker per module); ``--jobs N`` runs N of them at once.

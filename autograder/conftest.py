@@ -1,7 +1,7 @@
 """Lets a plain ``pytest autograder/tests`` run the grading tests while writing them.
 
-It loads the grading plugin (fixtures ``dp``, ``mc``, ``td``, ``q_learning``,
-``reinforce``, ``grading_seed``; markers ``points``, ``visibility``,
+It loads the grading plugin (one fixture per exercise module of
+``course_rl.registry``, ``dp`` ..., and ``grading_seed``; markers ``points``, ``visibility``,
 ``time_limit``, ``module``).  The implementation graded is ``--impl DIR`` or
 $COURSE_RL_IMPL, else solutions/ in a checkout, else exercises/.
 

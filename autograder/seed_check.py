@@ -45,10 +45,12 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from course_rl import registry
+
 #: The checkout: the folder holding autograder/ (and, for an instructor, solutions/ and tests/).
 PROJECT_ROOT = Path(__file__).resolve().parent.parent
 VARIANTS_MAKER = Path("tests") / "correct_variants" / "make_correct.py"
-MODULES = ("dp", "mc", "td", "q_learning", "reinforce")
+MODULES = registry.MODULES  # the exercise modules, in teaching order
 
 #: Generous limits inside the check: a loaded machine must not make a correct implementation "lose" a point.
 _LIMITS = ["--time-limit", "60", "--import-time-limit", "60", "--submission-time-limit", "900"]

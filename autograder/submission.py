@@ -4,9 +4,9 @@ A submission arrives in many shapes: a folder (Gradescope's
 ``/autograder/submission``), a ``.zip`` (often with everything inside one top
 folder, as students zip), a single file, ``.py`` modules or the exercise
 notebooks (``dp.ipynb``) instead.  ``prepare_submission(path, dest_dir)``
-finds the exercise modules (``dp``, ``mc``, ``td``, ``q_learning``,
-``reinforce``) in it and writes ``dest_dir/<module>.py`` for each one it can
-use, so the grader only ever loads a flat folder of plain Python files.
+finds the exercise modules (``course_rl.registry.MODULES``) in it and
+writes ``dest_dir/<module>.py`` for each one it can use, so the grader
+only ever loads a flat folder of plain Python files.
 
 The submission is untrusted, so this module never extracts an archive: it
 reads the names, picks the few members it needs, reads each with a byte cap
@@ -83,8 +83,10 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path, PurePosixPath
 
-#: The exercise modules, in teaching order (the same tuple as course_rl.impl.MODULES).
-MODULES = ("dp", "mc", "td", "q_learning", "reinforce")
+from course_rl import registry as _registry
+
+#: The exercise modules, in teaching order (from the registry, their one list).
+MODULES = _registry.MODULES
 
 # Caps against hostile or accidental giant submissions.  They are far above a
 # real submission (five files of a few kB; notebooks with plots of a few MB).
@@ -111,9 +113,13 @@ SKIP_TAGS = frozenset(
 #: library's own packages (a student who zips a whole handout).
 IGNORED_DIRS = frozenset({"__MACOSX", "__pycache__", ".ipynb_checkpoints", "course_rl", "autograder", "node_modules"})
 
-# "dp.py", "DP.py", "01_dp.ipynb", "q-learning.py", "td (1).py", "mc copy.py".
+# "dp.py", "DP.py", "01_dp.ipynb", "q-learning.py", "td (1).py", "mc copy.py": a module's name with each
+# "_" loosened to an optional " ", "_" or "-" (q_learning: "q[ _-]?learning"), longest names first.
+_LOOSE = {m.replace("_", ""): m for m in MODULES}  # "qlearning" -> "q_learning"
 _NAME = re.compile(
-    r"^(?:\d+[ _.-]*)?(?P<module>dp|mc|td|q[ _-]?learning|reinforce)(?:[ _-]*\(\d+\)|[ _-]copy)?$",
+    r"^(?:\d+[ _.-]*)?(?P<module>"
+    + "|".join("[ _-]?".join(map(re.escape, m.split("_"))) for m in sorted(MODULES, key=len, reverse=True))
+    + r")(?:[ _-]*\(\d+\)|[ _-]copy)?$",
     re.IGNORECASE,
 )
 _SUFFIXES = (".py", ".ipynb")
@@ -249,8 +255,7 @@ def _match(filename: str) -> tuple[str, str] | None:
     found = _NAME.match(stem.strip())
     if not found:
         return None
-    module = re.sub(r"[ -]", "_", found.group("module").lower())
-    module = "q_learning" if module.startswith("q") else module
+    module = _LOOSE[re.sub(r"[ _-]", "", found.group("module").lower())]
     return module, suffix
 
 

@@ -41,8 +41,9 @@ import tempfile
 import time
 from pathlib import Path
 
+from course_rl.registry import MODULES
+
 PROJECT = Path(__file__).resolve().parent.parent
-MODULES = ("dp", "mc", "td", "q_learning", "reinforce")
 #: A run is "quiet" when all other processes together used less than this many cores meanwhile.
 QUIET_CORES = 0.25
 

@@ -66,9 +66,9 @@ from pathlib import Path
 PROJECT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(PROJECT))
 
+from course_rl.registry import MODULES  # noqa: E402
 from tests.test_gradescope import schema_problems  # noqa: E402  (the independent validator)
 
-MODULES = ("dp", "mc", "td", "q_learning", "reinforce")
 SUITE = "jammy"
 DEFAULT_MIRROR = "http://archive.ubuntu.com/ubuntu"
 #: The Ubuntu Archive Automatic Signing Key (2018), which signs jammy's Release.

@@ -27,8 +27,10 @@ from pathlib import Path
 from types import ModuleType
 from typing import Any
 
-#: The exercise modules, in teaching order.
-MODULES = ("dp", "mc", "td", "q_learning", "reinforce")
+from course_rl import registry as _registry
+
+#: The exercise modules, in teaching order (re-exported from the registry, their one list).
+MODULES = _registry.MODULES
 
 #: The folder holding course_rl/: a checkout or a handout (an editable install, or run in place),
 #: or site-packages (a wheel), which is neither: see ``local_project``.

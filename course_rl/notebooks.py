@@ -53,6 +53,7 @@ from typing import TYPE_CHECKING, TextIO
 
 from course_rl.impl import (COURSE_REPOSITORY, MODULES, PROJECT_ROOT, ImplementationError, course_repository,
                             find_course_repository)
+from course_rl.registry import TITLES
 
 if TYPE_CHECKING:  # imported on use
     from nbformat import NotebookNode
@@ -62,16 +63,9 @@ if TYPE_CHECKING:  # imported on use
 #: Metadata key of the generated notebooks.
 META = "course_rl"
 
-_TITLES = {
-    "dp": "Dynamic programming",
-    "mc": "Monte Carlo policy evaluation",
-    "td": "Temporal-difference learning: TD(0)",
-    "q_learning": "Control: Q-learning and SARSA",
-    "reinforce": "Policy gradient: REINFORCE",
-}
-
 # ------------------------------------------------------------------ demo code
-# Setup of the try-it and demo cells of each module (tagged "demo").
+# Setup of the try-it and demo cells of each module (tagged "demo"); a module without an entry here
+# (or in _DEMO) gets no such cell.
 _SETUP = {
     "dp": """\
 from course_rl import textviz
@@ -367,7 +361,7 @@ def build_notebook(module: str, *, solutions: bool = False, course: str | Path |
 
     docstring = next((s.docstring for s in segments if s.kind == "docstring"), "") or ""
     title, _, body = docstring.partition("\n")
-    cells.append(markdown(f"# `{module}`: {title.strip() or _TITLES[module]}\n\n"
+    cells.append(markdown(f"# `{module}`: {title.strip() or TITLES[module]}\n\n"
                           f"{_markdown_of_docstring(body.strip())}"))
     cells.append(markdown(
         "## How to work in this notebook\n\n"
@@ -376,7 +370,7 @@ def build_notebook(module: str, *, solutions: bool = False, course: str | Path |
         "`raise NotImplementedError(...)` line. The cell below each one tries it on a small example.\n"
         f"3. Run the **check** cell: it runs the course's public tests on the code you executed here "
         f"(the same tests as `course-rl check {module}`).\n"
-        "4. The demo cells at the end use *your* functions.\n\n"
+        + ("4. The demo cells at the end use *your* functions.\n\n" if module in _DEMO else "\n") +
         "Keep the first comment line of the given and exercise cells: the check cell finds your code by it."
     ))
 
@@ -385,7 +379,8 @@ def build_notebook(module: str, *, solutions: bool = False, course: str | Path |
     given_text = "".join(given).strip("\n")
     cells.append(code(f"{_marker(module, 'given code')} (imports and helpers; run it, no need to change it)\n"
                       f"{given_text}\n", ["given"], role="given", module=module))
-    cells.append(code(_SETUP[module], ["demo"], role="setup", module=module))
+    if module in _SETUP:
+        cells.append(code(_SETUP[module], ["demo"], role="setup", module=module))
 
     exercises = _dependency_order([s for s in segments if _is_exercise(s)])
     for segment in exercises:
@@ -404,8 +399,9 @@ def build_notebook(module: str, *, solutions: bool = False, course: str | Path |
     cells.append(code(
         "from course_rl.notebooks import check_notebook_code\n"
         f"passed = check_notebook_code({module!r}, In)", ["check"], role="check", module=module))
-    cells.append(markdown("## Demo: your code at work"))
-    cells.append(code(_DEMO[module], ["demo"], role="demo", module=module))
+    if module in _DEMO:
+        cells.append(markdown("## Demo: your code at work"))
+        cells.append(code(_DEMO[module], ["demo"], role="demo", module=module))
 
     notebook = v4.new_notebook(cells=cells)
     notebook.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3", "language": "python"}

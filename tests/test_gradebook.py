@@ -44,7 +44,7 @@ def test_gradebook_identifies_each_row_and_says_what_happened(tmp_path):
 
 
 def test_tests_come_in_the_courses_order(tmp_path):
-    """dp, mc, td, q_learning, reinforce: not the test files' alphabetical order (td last)."""
+    """The registry's teaching order (dp, mc, td, ...): not the test files' alphabetical order (td last)."""
     from autograder.harness.results import MODULES
 
     results = tmp_path / "r.json"

@@ -20,6 +20,8 @@ from pathlib import Path
 
 import pytest
 
+from course_rl import registry
+
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests" / "buggy"))
 from make_buggy import VARIANTS, variant_sources  # noqa: E402  (variants generated from today's references)
@@ -29,7 +31,7 @@ from make_correct import VARIANTS as CORRECT_VARIANTS  # noqa: E402
 
 VARIANT_NAMES = list(CORRECT_VARIANTS)
 
-MODULES = ("dp", "mc", "td", "q_learning", "reinforce")
+MODULES = registry.MODULES
 COURSE_RL = str(Path(sys.executable).with_name("course-rl"))
 
 
@@ -72,7 +74,7 @@ def test_correct_variants_get_full_marks():
 
 def test_stubs_get_zero_and_say_not_implemented():
     code, out = check("exercises")
-    assert all(a == 0 for a, _ in points(out).values()) and len(points(out)) == 5, out
+    assert all(a == 0 for a, _ in points(out).values()) and len(points(out)) == len(MODULES), out
     fails = re.findall(r"^\s+FAIL\s+0/\d+\s+\w+: .*\n\s+(.*)$", out, re.M)
     assert fails and all("not implemented" in line for line in fails), out
     assert not re.search(r"^\s+PASS", out, re.M), out

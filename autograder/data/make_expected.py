@@ -15,8 +15,10 @@ import json
 from pathlib import Path
 
 from autograder import feedback
+from course_rl.registry import MODULES
 
-TEST_MODULES = ["test_dp", "test_mc", "test_td", "test_q_learning", "test_reinforce"]
+#: The grading-test modules whose functions register expected data: one per exercise module.
+TEST_MODULES = [f"test_{module}" for module in MODULES]
 
 
 def compute() -> dict:

@@ -45,6 +45,7 @@ from autograder.harness.proxy import (
     WorkerPool,
 )
 from autograder.harness.sandbox import Sandbox
+from course_rl import registry
 
 try:  # a builtin from Python 3.11; pytest depends on the backport before that
     _EXCEPTION_GROUPS: tuple[type[BaseException], ...] = (BaseExceptionGroup,)  # type: ignore[name-defined]
@@ -59,14 +60,14 @@ __all__ = [
     "pytest_addoption", "pytest_configure", "pytest_collection_modifyitems", "pytest_collection_finish",
     "pytest_collectreport", "pytest_runtest_setup", "pytest_runtest_makereport", "pytest_runtest_logreport",
     "pytest_sessionfinish", "pytest_internalerror", "pytest_keyboard_interrupt", "grading_seed",
-    "dp", "mc", "td", "q_learning", "reinforce",
+    *MODULES,  # one fixture per exercise module, made at the end of this file
 ]
 
 DEFAULT_SEED = 20240601
 VISIBILITIES = ("visible", "hidden", "after_due_date", "after_published")
 _STATE = pytest.StashKey[dict]()
 _CONFIG: dict = {}  # the current session's config (hooks such as pytest_collectreport get no config)
-_FILE_MODULE = re.compile(r"^test_(dp|mc|td|q_learning|reinforce)(?:_.*)?\.py$")
+_FILE_MODULE = re.compile(rf"^test_({registry.alternation()})(?:_.*)?\.py$")
 
 
 def pytest_addoption(parser):
@@ -206,7 +207,7 @@ def pytest_collection_modifyitems(session, config, items):
             kept.append(item)
     if dropped:
         config.hook.pytest_deselected(items=dropped)
-    # The course's order (dp, mc, td, q_learning, reinforce), not the test files' alphabetical one.
+    # The course's order (the registry's), not the test files' alphabetical one.
     rank = {module: index for index, module in enumerate(MODULES)}
     items[:] = sorted(kept, key=lambda item: rank.get(module_of(item), len(rank)))
     state = _state(config)
@@ -480,8 +481,8 @@ def _module_fixture(module: str):
     return fixture
 
 
-dp = _module_fixture("dp")
-mc = _module_fixture("mc")
-td = _module_fixture("td")
-q_learning = _module_fixture("q_learning")
-reinforce = _module_fixture("reinforce")
+# One module-level fixture per exercise module, named as the module (pytest finds fixtures by the
+# plugin module's attributes): ``def test_x(dp): dp.policy_evaluation(...)``.
+for _module in MODULES:
+    globals()[_module] = _module_fixture(_module)
+del _module

@@ -63,8 +63,9 @@ from autograder.harness.failures import (
     StudentFailure,
     StudentTimeout,
 )
+from course_rl import registry
 
-MODULES = ("dp", "mc", "td", "q_learning", "reinforce")
+MODULES = registry.MODULES  # the exercise modules, in teaching order
 #: Largest student source file copied into a worker's scratch folder.
 MAX_SOURCE_BYTES = 2 * 2**20
 #: Seconds the import of the student's module may take, counted from the worker's ``ready``.

@@ -29,7 +29,9 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
-MODULES = ("dp", "mc", "td", "q_learning", "reinforce")
+from course_rl import registry
+
+MODULES = registry.MODULES  # the exercise modules, in teaching order
 STATUSES = ("passed", "failed")
 VISIBILITIES = ("visible", "hidden", "after_due_date", "after_published")
 

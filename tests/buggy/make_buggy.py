@@ -15,6 +15,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from course_rl.registry import MODULES
+
 ROOT = Path(__file__).resolve().parents[2]
 HERE = Path(__file__).resolve().parent
 
@@ -129,6 +131,9 @@ VARIANTS = {
 
 def variant_sources(folder: Path) -> dict[Path, str]:
     """``folder/<module>/<variant>.py`` -> its text: the current reference with its one edit."""
+    unknown = sorted(set(VARIANTS) - set(MODULES))
+    if unknown:
+        raise SystemExit(f"tests/buggy/make_buggy.py: {unknown[0]!r} is not an exercise module (course_rl/registry.py)")
     sources = {}
     for module, variants in VARIANTS.items():
         source = (ROOT / "solutions" / f"{module}.py").read_text()

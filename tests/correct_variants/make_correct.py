@@ -32,6 +32,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from course_rl.registry import MODULES
+
 ROOT = Path(__file__).resolve().parents[2]
 
 # The samplers, appended to every edited module (names prefixed _cv_ so they never clash).
@@ -173,6 +175,9 @@ def variant_sources(folder: Path, project_root: Path = ROOT) -> dict[Path, str]:
     """``folder/<variant>/<module>.py`` -> its text: today's reference with the variant's edits and the samplers."""
     sources = {}
     for name, (what, edits) in VARIANTS.items():
+        unknown = sorted(set(edits) - set(MODULES))
+        if unknown:
+            raise StaleEdit(f"correct variant {name}: {unknown[0]!r} is not an exercise module (course_rl/registry.py)")
         for module, items in edits.items():
             source = (Path(project_root) / "solutions" / f"{module}.py").read_text()
             for old, new in items:
