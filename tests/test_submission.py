@@ -63,7 +63,7 @@ def test_directory_with_some_modules(tmp_path):
     (folder / "notes.txt").write_text("hello")
     info = _prepare(tmp_path, folder)
     assert info.modules == ["dp", "td"]
-    assert info.missing == ["mc", "q_learning", "reinforce"]
+    assert info.missing == [m for m in MODULES if m not in ("dp", "td")]  # the others, in the registry's order
     assert info.errors == [] and info.warnings == []
     assert sorted(p.name for p in info.folder.iterdir()) == ["dp.py", "td.py"]
     assert (info.folder / "dp.py").read_text() == DP_SOURCE
