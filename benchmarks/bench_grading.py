@@ -41,9 +41,10 @@ import tempfile
 import time
 from pathlib import Path
 
-from course_rl.registry import MODULES
-
 PROJECT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(PROJECT))  # course_rl from this checkout, as the `python -m course_rl.cli` runs below
+
+from course_rl.registry import MODULES  # noqa: E402
 #: A run is "quiet" when all other processes together used less than this many cores meanwhile.
 QUIET_CORES = 0.25
 
