@@ -210,7 +210,7 @@ def run(args: argparse.Namespace) -> int:
         if refused is not None:
             return refused
     try:
-        requirements = runtime_requirements()
+        requirements = runtime_requirements(course)  # the course repository's pyproject, which the bundle installs
         pins = read_pins(args.pin_from or sys.executable, requirements)
         if not args.no_pin_check:
             pins = check_pins(pins, requirements)
