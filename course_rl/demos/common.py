@@ -445,3 +445,16 @@ def format_error(value: float) -> str:
     if abs(value) < 1e-3:
         return f"{value:.1e}"
     return f"{value:.4f}"
+
+
+def value_and_policy(result, mdp, function: str) -> tuple[np.ndarray, np.ndarray]:
+    """A solver's ``(V, policy)`` as float arrays of shapes (S,) and (S, A), or a one-line DemoError."""
+    try:
+        V, policy = result
+        V, policy = np.asarray(V, dtype=float), np.asarray(policy, dtype=float)
+    except (TypeError, ValueError):
+        raise DemoError(f"{function} returned {type(result).__name__}; expected (V, policy) arrays") from None
+    if V.shape != (mdp.n_states,) or policy.shape != (mdp.n_states, mdp.n_actions):
+        raise DemoError(f"{function} returned shapes {V.shape}, {policy.shape}; expected "
+                        f"({mdp.n_states},), ({mdp.n_states}, {mdp.n_actions})")
+    return V, policy

@@ -16,7 +16,8 @@ from __future__ import annotations
 import numpy as np
 
 from course_rl import textviz
-from course_rl.demos.common import DemoError, check_catalog_mdp, fail, format_error, print_header
+from course_rl.demos.common import (DemoError, check_catalog_mdp, fail, format_error, print_header,
+                                    value_and_policy)
 
 OPTIONS = ("impl", "env", "gamma", "step", "plot")
 DEFAULTS = {"env": "Gridworld4x4-v0"}
@@ -73,11 +74,7 @@ def run(args, implementation, session) -> int:
     V_star = pi_star = None
     session.print(textviz.rule("Your policy_iteration(mdp)"))
     with session.part("policy_iteration"):
-        V_star, pi_star = dp.policy_iteration(mdp)
-        V_star, pi_star = np.asarray(V_star, dtype=float), np.asarray(pi_star, dtype=float)
-        if V_star.shape != (mdp.n_states,) or pi_star.shape != (mdp.n_states, mdp.n_actions):
-            raise DemoError(f"policy_iteration returned shapes {V_star.shape}, {pi_star.shape}; expected "
-                            f"({mdp.n_states},), ({mdp.n_states}, {mdp.n_actions})")
+        V_star, pi_star = value_and_policy(dp.policy_iteration(mdp), mdp, "policy_iteration")
         session.print(textviz.side_by_side([textviz.value_grid(mdp, V_star, "V"),
                                             textviz.policy_grid(mdp, pi_star, "policy")]))
         if values:
