@@ -128,11 +128,17 @@ def test_policy_evaluation_random(dp, grading_seed):
     from autograder import oracle
 
     check = Checker("policy_evaluation")
-    for label, size, mdp, rng in cases.dp_random_cases(grading_seed, 102):
-        pi = cases.random_policy(rng, mdp.n_states, mdp.n_actions)
-        _check_pe(dp, check, f"{label}\n  policy={np.round(pi, 4).tolist()}", size, mdp, pi,
-                  oracle.policy_values(mdp, pi), mistakes.policy_evaluation_candidates(mdp, pi))
+    for label, size, mdp, pi in _random_policy_cases(grading_seed, 102):
+        _check_pe(dp, check, label, size, mdp, pi, oracle.policy_values(mdp, pi),
+                  mistakes.policy_evaluation_candidates(mdp, pi))
     check.done()
+
+
+def _random_policy_cases(grading_seed: int, salt: int):
+    """(label with the policy, size, mdp, pi) for each random DP case, pi a random stochastic policy."""
+    for label, size, mdp, rng in cases.dp_random_cases(grading_seed, salt):
+        pi = cases.random_policy(rng, mdp.n_states, mdp.n_actions)
+        yield f"{label}\n  policy={np.round(pi, 4).tolist()}", size, mdp, pi
 
 
 # ------------------------------------------------------ exact_policy_evaluation
@@ -193,10 +199,9 @@ def test_exact_policy_evaluation_random(dp, grading_seed):
     from autograder import oracle
 
     check = Checker("exact_policy_evaluation")
-    for label, size, mdp, rng in cases.dp_random_cases(grading_seed, 107):
-        pi = cases.random_policy(rng, mdp.n_states, mdp.n_actions)
-        _check_exact_pe(dp, check, f"{label}\n  policy={np.round(pi, 4).tolist()}", size, mdp, pi,
-                        oracle.policy_values(mdp, pi), mistakes.exact_policy_evaluation_candidates(mdp, pi))
+    for label, size, mdp, pi in _random_policy_cases(grading_seed, 107):
+        _check_exact_pe(dp, check, label, size, mdp, pi, oracle.policy_values(mdp, pi),
+                        mistakes.exact_policy_evaluation_candidates(mdp, pi))
     check.done()
 
 
