@@ -7,7 +7,9 @@ Each sub-command lives in its own module, imported only when it runs (so
     run(args: argparse.Namespace) -> int          # the exit code
 
 Usage errors (an unknown command or option, a bad value) print one line
-``course-rl: error: ...`` and exit 2.
+``course-rl: error: ...`` and exit 2; so does a course whose exercise modules
+cannot be discovered (``course_rl.registry.RegistryError``: a malformed
+``EXERCISE`` in a grading-test file).
 """
 
 from __future__ import annotations
@@ -88,14 +90,19 @@ def main(argv: list[str] | None = None) -> int:
             f"course-rl: error: unknown command {command!r}; choose from {', '.join(COMMANDS)}\n"
         )
         return 2
-    parser = build_parser(command)
-    args = parser.parse_args(argv)
-    if args.command is None:
-        parser.print_help()
-        return 0
-    module_name = COMMANDS[args.command][0]
+    from course_rl.registry import RegistryError  # free: the modules are discovered on first use
+
     try:
+        parser = build_parser(command)
+        args = parser.parse_args(argv)
+        if args.command is None:
+            parser.print_help()
+            return 0
+        module_name = COMMANDS[args.command][0]
         return int(_load(module_name).run(args) or 0)
+    except RegistryError as error:  # a grading-test file's EXERCISE is malformed: the course cannot be read
+        sys.stderr.write(f"course-rl: error: {error}\n")
+        return 2
     except KeyboardInterrupt:
         sys.stderr.write("course-rl: interrupted\n")
         return 130

@@ -14,6 +14,7 @@ import pytest
 
 from autograder.handout import MARKER, HandoutError, public_test_source, write_handout
 from course_rl.build import find_blocks
+from course_rl import registry
 from course_rl.impl import MODULES
 
 PROJECT = Path(__file__).resolve().parent.parent
@@ -127,6 +128,9 @@ def test_handout_holds_library_stubs_public_tests_readme(handout):
         stub = (handout / "exercises" / f"{module}.py").read_text()
         assert "NotImplementedError" in stub
     assert list((handout / "autograder" / "tests").glob("test_*.py"))
+    # Its public tests keep each module's EXERCISE: the handout's course_rl discovers every module.
+    assert [(e.name, e.order, e.title) for e in registry.discover(handout / "autograder" / "tests")] == \
+        [(e.name, e.order, e.title) for e in registry.EXERCISES]
     for module in MODULES:
         assert (handout / "notebooks" / f"{module}.ipynb").is_file()
 

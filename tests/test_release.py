@@ -19,7 +19,7 @@ import pytest
 
 import course_rl
 from autograder import publish
-from course_rl import impl
+from course_rl import impl, registry
 from course_rl.cli import main
 
 try:
@@ -165,6 +165,14 @@ def test_the_wheel_holds_the_library_the_engine_and_the_public_tests_only(wheel)
             text = archive.read(name).decode("utf-8")
             assert [t for t in hidden if re.search(rf"(?:def|class) {t}\b", text)] == []
             assert "def test_" in text
+    # The public copies keep each module's EXERCISE: an installed wheel discovers every module.
+    public_tests = wheel.parent / "public_tests"
+    public_tests.mkdir(exist_ok=True)
+    for name in shipped:
+        if name.startswith("autograder/tests/test_"):
+            (public_tests / name.rsplit("/", 1)[1]).write_bytes(archive.read(name))
+    assert [(e.name, e.order, e.title) for e in registry.discover(public_tests)] == \
+        [(e.name, e.order, e.title) for e in registry.EXERCISES]
 
 
 def test_the_wheel_metadata(wheel):

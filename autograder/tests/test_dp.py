@@ -20,6 +20,9 @@ from autograder.feedback import Checker, expectation, expected, fmt
 from autograder.harness.failures import StudentException
 from autograder.tests import grading_cases as cases
 
+# The exercise this file grades (course_rl/registry.py reads it with ast; docs/ADDING_AN_EXERCISE.md).
+EXERCISE = {"order": 10, "title": "Dynamic programming"}
+
 TOL = 1e-9
 
 

@@ -29,6 +29,9 @@ from autograder.tests import grading_cases as cases
 from autograder.tests.grading_cases import DETERMINISTIC_POLICY, STOCHASTIC_POLICY, determinism as _determinism, \
     judge_statistical, linear_estimate_band, linear_estimate_mean
 
+# The exercise this file grades (course_rl/registry.py reads it with ast; docs/ADDING_AN_EXERCISE.md).
+EXERCISE = {"order": 20, "title": "Monte Carlo policy evaluation"}
+
 FIXED_RETURNS = [([1.0], 0.9), ([0.0, 0.0, 1.0], 0.5), ([1.0, -1.0, 2.0, 0.5], 0.9), ([3.0, 1.0], 1.0), ([], 0.9)]
 
 

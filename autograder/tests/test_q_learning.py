@@ -24,6 +24,9 @@ from autograder.stats import binomial_band, declared_delta, fmt_delta
 from autograder.tests import grading_cases as cases
 from autograder.tests.grading_cases import determinism as _determinism
 
+# The exercise this file grades (course_rl/registry.py reads it with ast; docs/ADDING_AN_EXERCISE.md).
+EXERCISE = {"order": 40, "title": "Control: Q-learning and SARSA"}
+
 
 def _action_counts(call, n_actions, n_calls, tag, grading_seed=0):
     counts = np.zeros(n_actions, dtype=int)

@@ -28,6 +28,9 @@ from autograder.stats import declared_delta, fmt_delta, freedman_radius
 from autograder.tests import grading_cases as cases
 from autograder.tests.grading_cases import determinism as _determinism
 
+# The exercise this file grades (course_rl/registry.py reads it with ast; docs/ADDING_AN_EXERCISE.md).
+EXERCISE = {"order": 50, "title": "Policy gradient: REINFORCE"}
+
 THETAS = [np.zeros((1, 3)), np.array([[1.0, 2.0, 0.0], [0.5, -0.5, 0.0]]),
           np.array([[0.0, 3.0], [2.0, 2.0], [-1.0, 1.0]])]
 

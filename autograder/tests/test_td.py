@@ -20,6 +20,9 @@ from autograder.tests import grading_cases as cases
 from autograder.tests.grading_cases import DETERMINISTIC_POLICY, STOCHASTIC_POLICY, determinism as _determinism, \
     judge_statistical, linear_estimate_band, linear_estimate_mean
 
+# The exercise this file grades (course_rl/registry.py reads it with ast; docs/ADDING_AN_EXERCISE.md).
+EXERCISE = {"order": 30, "title": "Temporal-difference learning: TD(0)"}
+
 HINT = "delta = r + gamma V(s') - V(s) (r - V(s) if terminated); V[s] += alpha * delta in place; return delta."
 
 # (V, s, r, s_next, terminated, alpha, gamma): small and readable
