@@ -1,0 +1,230 @@
+"""Adding an exercise module is adding two files (issue 16's "done when").
+
+A copy of the project (the files ``git ls-files`` lists, committed to a fresh
+git repository) gets a toy module ``toy``: its solution ``solutions/toy.py``
+(with solution markers) and its grading-test file
+``autograder/tests/test_toy.py`` (EXERCISE, one visible and one hidden test),
+nothing else.  The copy's own commands (``python -m course_rl.cli`` with the
+copy as the current directory and the only source of course_rl and
+autograder, so its registry discovers the toy) then take it through
+``build``, ``check``, ``grade``, ``handout``, ``notebooks`` and
+``gradescope-bundle``, and ``git status`` shows that only the two files and
+what ``build`` generates from them are new.  Every output other than the
+stubs goes outside the copy.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import shutil
+import subprocess
+import sys
+import sysconfig
+import zipfile
+from pathlib import Path
+
+import pytest
+
+from course_rl import registry
+
+ROOT = Path(__file__).resolve().parents[1]
+
+#: The toy's reference solution: one function, one marked block with its hint.
+TOY_SOLUTION = '''\
+"""A toy exercise: the discounted return.
+
+The return of an episode with rewards r_0, ..., r_{T-1} is
+
+    G = r_0 + gamma r_1 + gamma^2 r_2 + ... = sum_t gamma^t r_t.
+"""
+
+from __future__ import annotations
+
+
+def discounted_return(rewards: list[float], gamma: float) -> float:
+    """G = sum_t gamma^t r_t of the rewards of one episode (0.0 for no reward)."""
+    ### BEGIN SOLUTION: add up gamma**t * rewards[t]
+    return float(sum(gamma**t * r for t, r in enumerate(rewards)))
+    ### END SOLUTION
+'''
+
+TOY_TITLE = "A toy: the discounted return"
+TOY_ORDER = 60
+
+#: The toy's grading tests: 1 visible point, 2 hidden ones.
+TOY_TESTS = f'''\
+"""toy: the discounted return (3 points)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+EXERCISE = {{"order": {TOY_ORDER}, "title": "{TOY_TITLE}"}}
+
+
+def _expected(rewards, gamma):
+    """Backwards, G_t = r_t + gamma G_(t+1): not the forward sum the reference writes."""
+    G = 0.0
+    for r in reversed(rewards):
+        G = r + gamma * G
+    return G
+
+
+@pytest.mark.points(1)
+def test_discounted_return(toy):
+    """discounted_return on a fixed episode"""
+    rewards, gamma = [1.0, 2.0, 3.0], 0.5
+    got = toy.discounted_return(rewards, gamma)
+    assert np.isclose(got, _expected(rewards, gamma)), \\
+        f"discounted_return({{rewards}}, {{gamma}}): expected {{_expected(rewards, gamma)}}, got {{got}}"
+
+
+@pytest.mark.points(2)
+@pytest.mark.visibility("hidden")
+def test_discounted_return_random(toy, grading_seed):
+    """discounted_return on random episodes"""
+    rng = np.random.default_rng(grading_seed)
+    for _ in range(5):
+        rewards, gamma = rng.normal(size=int(rng.integers(0, 8))).tolist(), float(rng.uniform(0, 1))
+        got = toy.discounted_return(rewards, gamma)
+        assert np.isclose(got, _expected(rewards, gamma)), \\
+            f"discounted_return({{rewards}}, {{gamma}}): expected {{_expected(rewards, gamma)}}, got {{got}}"
+'''
+
+ADDED = {"solutions/toy.py": TOY_SOLUTION, "autograder/tests/test_toy.py": TOY_TESTS}
+#: What the commands may generate inside the copy: the stub (every other output goes elsewhere).
+GENERATED = {"exercises/toy.py"}
+
+_GIT = ["git", "-c", "user.name=course-rl test", "-c", "user.email=test@example.invalid",
+        "-c", "commit.gpgsign=false", "-c", "init.defaultBranch=main"]
+
+
+def _git(*args: str, cwd: Path) -> str:
+    return subprocess.run([*_GIT, *args], cwd=cwd, capture_output=True, text=True, check=True).stdout
+
+
+def _env(*pythonpath: Path) -> dict[str, str]:
+    """Only ``pythonpath`` and the installed packages: run with ``python -S``, the editable install's
+    import hook (a .pth file, processed by ``site``) cannot bring this checkout's course_rl back."""
+    env = {k: v for k, v in os.environ.items() if not k.startswith("COURSE_RL_")}
+    paths = sysconfig.get_paths()
+    env["PYTHONPATH"] = os.pathsep.join([*map(str, pythonpath), paths["purelib"], paths["platlib"]])
+    return env
+
+
+def _cli(*args: str | Path, cwd: Path, expect: int = 0) -> str:
+    """``course-rl ARGS`` as the copy (or handout) at ``cwd`` runs it; its output, after checking its exit status."""
+    result = subprocess.run([sys.executable, "-S", "-m", "course_rl.cli", *map(str, args)], cwd=cwd, env=_env(cwd),
+                            capture_output=True, text=True, timeout=900)  # a guard against a hang, not a limit
+    output = result.stdout + result.stderr
+    assert result.returncode == expect, f"course-rl {' '.join(map(str, args))}: exit {result.returncode}\n{output}"
+    assert "Traceback" not in output, output
+    return output
+
+
+@pytest.fixture(scope="module")
+def course(tmp_path_factory) -> Path:
+    """The copy of the project with the toy's two files added (after a commit of the rest) and built."""
+    listed = subprocess.run(["git", "ls-files", "-z"], cwd=ROOT, capture_output=True, text=True)
+    if listed.returncode != 0:
+        pytest.fail(f"this test copies the files git tracks; {ROOT} is no git checkout: {listed.stderr.strip()}")
+    copy = tmp_path_factory.mktemp("new_exercise") / "course"
+    for name in listed.stdout.split("\0"):
+        if name and (ROOT / name).is_file():  # a tracked file deleted in the work tree is not copied
+            (copy / name).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(ROOT / name, copy / name)
+    assert not (copy / "solutions" / "toy.py").exists() and "toy" not in registry.MODULES
+    _git("init", "-q", cwd=copy)
+    _git("add", "-A", cwd=copy)
+    _git("commit", "-q", "-m", "the course", cwd=copy)
+    for name, text in ADDED.items():
+        (copy / name).write_text(text, encoding="utf-8")
+    output = _cli("build", cwd=copy)
+    assert "wrote exercises/toy.py" in output and "1 written" in output, output
+    return copy
+
+
+def test_build_writes_the_stub(course):
+    stub = (course / "exercises" / "toy.py").read_text(encoding="utf-8")
+    assert 'raise NotImplementedError("discounted_return: add up gamma**t * rewards[t]")' in stub
+    assert "enumerate(rewards)" not in stub and "BEGIN SOLUTION" not in stub
+    assert _cli("build", "--check", cwd=course)  # and it is up to date
+
+
+def test_the_copy_discovers_the_toy_in_its_place(course):
+    result = subprocess.run([sys.executable, "-S", "-c", "from course_rl import registry; "
+                             "print(*registry.MODULES); print(registry.TITLES['toy']); print(registry.__file__)"],
+                            cwd=course, env=_env(course), capture_output=True, text=True, check=True)
+    modules, title, where = result.stdout.splitlines()
+    ordered = sorted([*((e.order, e.name) for e in registry.EXERCISES), (TOY_ORDER, "toy")])
+    assert modules.split() == [name for _, name in ordered]
+    assert title == TOY_TITLE and Path(where).is_relative_to(course)
+
+
+def test_check_passes_the_reference_and_fails_the_stub(course):
+    output = _cli("check", "toy", "--path", "solutions", cwd=course)
+    assert "toy: 3/3 points" in output and "FAIL" not in output, output
+    output = _cli("check", "toy", cwd=course, expect=1)
+    assert "toy: 0/3 points" in output and "toy.discounted_return is not implemented yet" in output, output
+
+
+def test_grade_gives_the_reference_full_marks_and_a_toy_column(course, tmp_path):
+    submission = tmp_path / "alice"
+    submission.mkdir()
+    shutil.copy(course / "solutions" / "toy.py", submission / "toy.py")
+    out = tmp_path / "graded"
+    _cli("grade", submission, "--out", out, "--csv", out / "gradebook.csv", "--json", out / "results.json", cwd=course)
+    (row,) = list(csv.DictReader((out / "gradebook.csv").open(encoding="utf-8")))
+    assert row["toy"] == "3" and row["total"] == "3" and row["status"] == "graded", row
+    assert list(row).index("toy") == list(row).index("total") - 1  # order 60: after every module of today
+    results = json.loads((out / "results.json").read_text(encoding="utf-8"))
+    toy_tests = {t["name"]: (t["score"], t["max_score"], t["visibility"]) for t in results["tests"]
+                 if t["name"].startswith("toy: ")}
+    assert toy_tests == {"toy: discounted_return on a fixed episode": (1.0, 1.0, "visible"),
+                         "toy: discounted_return on random episodes": (2.0, 2.0, "hidden")}
+    assert results["score"] == 3.0
+
+
+def test_handout_holds_the_toy_without_its_hidden_test(course, tmp_path):
+    handout = tmp_path / "handout"
+    _cli("handout", handout, cwd=course)
+    assert "NotImplementedError" in (handout / "exercises" / "toy.py").read_text(encoding="utf-8")
+    assert (handout / "notebooks" / "toy.ipynb").is_file()
+    public = (handout / "autograder" / "tests" / "test_toy.py").read_text(encoding="utf-8")
+    assert "def test_discounted_return(" in public and "test_discounted_return_random" not in public
+    assert f'EXERCISE = {{"order": {TOY_ORDER}, "title": "{TOY_TITLE}"}}' in public
+    assert not (handout / "solutions").exists()
+    # The handout's own course_rl discovers the toy, and its public test passes the reference there.
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    shutil.copy(course / "solutions" / "toy.py", mine / "toy.py")
+    output = _cli("check", "toy", "--path", mine, cwd=handout)
+    assert "toy: 1/1 points" in output, output
+
+
+def test_notebooks_builds_the_toy_notebook(course, tmp_path):
+    out = tmp_path / "notebooks"
+    _cli("notebooks", "--out", out, "toy", cwd=course)
+    assert sorted(p.name for p in out.iterdir()) == ["toy.ipynb"]
+    cells = json.loads((out / "toy.ipynb").read_text(encoding="utf-8"))["cells"]
+    sources = ["".join(c["source"]) if isinstance(c["source"], list) else c["source"] for c in cells]
+    assert sources[0].startswith("# `toy`: A toy exercise: the discounted return.")
+    exercise = [s for s, c in zip(sources, cells) if c["metadata"].get("course_rl", {}).get("role") == "exercise"]
+    assert len(exercise) == 1 and 'raise NotImplementedError("discounted_return: ' in exercise[0]
+
+
+def test_gradescope_bundle_holds_the_whole_toy_test_file(course, tmp_path):
+    bundle = tmp_path / "autograder.zip"
+    _cli("gradescope-bundle", bundle, "--no-pin-check", "--force", cwd=course)
+    archive = zipfile.ZipFile(bundle)
+    assert archive.read("autograder/tests/test_toy.py").decode("utf-8") == TOY_TESTS  # hidden test included
+    assert not [name for name in archive.namelist() if name.startswith(("solutions/", "exercises/"))]
+
+
+def test_nothing_but_the_two_files_and_the_stub_changed(course):
+    """Runs last: the commands above write nothing else into the copy (their outputs go elsewhere)."""
+    status = _git("status", "--porcelain", "--untracked-files=all", cwd=course).splitlines()
+    assert sorted(status) == sorted(f"?? {name}" for name in {*ADDED, *GENERATED}), status
