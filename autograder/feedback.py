@@ -1,28 +1,37 @@
 """Assertion helpers whose messages teach: smallest failing case, expected vs got, hint, named mistake.
 
-A test collects its cases with a :class:`Checker`; each ``compare`` records a
-failure instead of stopping, and ``done()`` raises one ``AssertionError``
-about the *smallest* failing case (cases carry a size), saying how many
-failed, what was expected, what came back, where they differ, a hint, and the
-name of a catalogued mistake (``autograder.mistakes``) that explains the
-failure: the output matches its answer on *every* failing case of the test
-(:func:`explained_by`), not merely on the one shown.
+A grading test compares the student's answers with the right ones case by
+case.  For one case, :func:`assert_close` raises the ``AssertionError`` at
+once (it fits ``pytest.mark.parametrize``).  For many cases of one test,
+:class:`Cases` records each comparison (``compare``) and ``done()`` raises one
+``AssertionError`` about the *smallest* failing case (cases carry an
+``order``): how many failed, what was expected, what came back, where they
+differ, a hint, and the name of a catalogued mistake (``autograder.mistakes``)
+that explains the failure: the output matches that mistake's answer on
+*every* failing case of the test (:func:`explained_by`), not merely on the one
+shown.  A test gives the known mistakes' answers for a case as
+``mistaken_answers={catalog name: answer}``.
 
-For sequential updates, :func:`first_divergence` finds the first step at
-which a student's values leave the reference.
+Expected data of *visible* tests comes through the ``expected_data`` fixture
+(:func:`expected_for`): built by the test file's ``expected_<test name>()``
+function (in its oracle region) when the file has it (the course repository,
+the Gradescope bundle), else read from ``autograder/data/expected.json``
+under ``"<module>::<test name>"`` (a public copy: the wheel, the student
+handout, whose test files have no oracle region).
+``autograder/data/make_expected.py`` writes that file.
 
-Expected values of *visible* tests go through :func:`expected`: computed by
-``autograder.oracle`` when it is present (a checkout, the grader bundle), read
-from ``autograder/data/expected.json`` when it is not (the student handout,
-which ships no oracle).  ``autograder/data/make_expected.py`` writes that file.
+This module imports the catalog (``autograder.mistakes``); the catalog imports
+nothing of the grader.
 """
 
 from __future__ import annotations
 
+import functools
 import json
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from types import ModuleType
 from typing import Any
 
 import numpy as np
@@ -97,20 +106,22 @@ def where_differs(got, expected, atol: float, rtol: float) -> str:
 class Failure:
     """One failing case: its message (without mistake names and hint) and what it says about the known mistakes.
 
-    ``matches`` maps a catalogued mistake to whether the output matched that
-    mistake's answer on this case (only mistakes whose answer could be
-    computed; an answer equal to the right one counts as *not* matched, since
-    that mistake would have passed the case).  ``named`` lists mistakes the test
-    established for this case by its own means.  ``refutes_all``: the failure is
-    of a kind no catalogued mistake produces (a wrong shape, a non-numeric
-    answer), so it rules every name out.
+    ``order`` ranks the cases: the report shows the failing case of lowest
+    order (the smallest input, the earliest step).  ``matches`` maps a
+    catalogued mistake to whether the output matched that mistake's answer on
+    this case (only mistakes whose answer could be computed; an answer equal to
+    the right one counts as *not* matched, since that mistake would have passed
+    the case).  ``known_mistakes`` lists mistakes the test established for this
+    case by its own means.  ``refutes_all``: the failure is of a kind no
+    catalogued mistake produces (a wrong shape, a non-numeric answer), so it
+    rules every name out.
     """
 
-    size: float
+    order: float
     message: str
     hint: str = ""
     matches: dict[str, bool] = field(default_factory=dict)
-    named: list[str] = field(default_factory=list)
+    known_mistakes: list[str] = field(default_factory=list)
     refutes_all: bool = False
 
 
@@ -128,21 +139,22 @@ def explained_by(failures: list[Failure]) -> list[str]:
     """
     if not failures or any(f.refutes_all for f in failures):
         return []
-    names = {n for f in failures for n in f.named} | {n for f in failures for n, hit in f.matches.items() if hit}
+    names = ({n for f in failures for n in f.known_mistakes}
+             | {n for f in failures for n, hit in f.matches.items() if hit})
     explained = []
     for name in names:
-        refuted = any(f.matches.get(name) is False and name not in f.named for f in failures)
+        refuted = any(f.matches.get(name) is False and name not in f.known_mistakes for f in failures)
         if not refuted:
             explained.append(name)
     order = list(catalog.CATALOG)
     return sorted(explained, key=lambda n: order.index(n) if n in order else len(order))
 
 
-def case_matches(got: Any, candidates: dict[str, Any] | None, expected: Any, *, atol: float = 1e-9,
+def case_matches(got: Any, mistaken_answers: dict[str, Any] | None, expected: Any, *, atol: float = 1e-9,
                  rtol: float = 1e-7) -> dict[str, bool]:
     """``{name: did got match that mistake's answer}`` for one case (None answers left out; see Failure)."""
     out = {}
-    for name, value in (candidates or {}).items():
+    for name, value in (mistaken_answers or {}).items():
         if value is None:
             continue
         try:
@@ -153,59 +165,76 @@ def case_matches(got: Any, candidates: dict[str, Any] | None, expected: Any, *, 
 
 
 @dataclass
-class Checker:
-    """Collects failures over many cases and reports the smallest one.
+class Cases:
+    """The cases of one grading test of ``function``: each compared, one report about the smallest failing one.
 
-    ``what`` names the function under test ("bellman_expectation_backup").
-    The known mistake named in the report is one that explains every failing
-    case of the test (:func:`explained_by`), not merely the smallest one.
+    ``function`` names what is tested ("bellman_expectation_backup"), as the
+    report's first words.  The known mistake the report names is one that
+    explains every failing case of the test (:func:`explained_by`), not
+    merely the smallest one.
     """
 
-    what: str
+    function: str
     failures: list[Failure] = field(default_factory=list)
     n_cases: int = 0
 
-    def compare(self, case: str, got: Any, expected: Any, *, size: float = 0, atol: float = 1e-8,
-                rtol: float = 1e-8, hint: str = "", candidates: dict[str, Any] | None = None,
-                shape: tuple[int, ...] | None = None, output_name: str = "the result") -> bool:
-        """Record whether ``got`` matches ``expected``; on a mismatch, build the feedback.
+    def compare(self, case: str, got: Any, expected: Any, *, order: float = 0, atol: float = 1e-8,
+                rtol: float = 1e-8, hint: str = "", mistaken_answers: dict[str, Any] | None = None,
+                shape: tuple[int, ...] | None = None, output: str = "the result") -> bool:
+        """Record whether ``got`` matches ``expected`` (within ``atol + rtol |expected|``); True if it does.
 
-        ``candidates`` maps mistake names (keys of ``mistakes.CATALOG``) to
-        the answer that mistake would give on this case.
+        ``case`` describes the inputs ("policy_evaluation(mdp=..., tol=1e-10)");
+        ``output`` names what is compared ("V after the call"); ``shape`` the
+        shape the answer must have (default: the expected one's);
+        ``mistaken_answers`` maps mistake names (keys of
+        ``mistakes.CATALOG``) to the answer that mistake gives on this case.
         """
         self.n_cases += 1
         expected_arr = np.asarray(expected, dtype=float)
         shape = expected_arr.shape if shape is None else shape
         try:
-            got_arr = as_array(got, shape, f"{self.what}: {output_name}")
+            got_arr = as_array(got, shape, f"{self.function}: {output}")
         except AssertionError as error:
-            self.failures.append(Failure(size, f"case {case}:\n  {error}", refutes_all=True))
+            self.failures.append(Failure(order, f"case {case}:\n  {error}", refutes_all=True))
             return False
         if is_close(got_arr, expected_arr, atol, rtol):
             return True
-        self.fail(case, got_arr, expected_arr, size=size, atol=atol, rtol=rtol, hint=hint,
-                  candidates=candidates, output_name=output_name)
+        self.fail(case, got_arr, expected_arr, order=order, atol=atol, rtol=rtol, hint=hint,
+                  mistaken_answers=mistaken_answers, output=output)
         return False
 
-    def fail(self, case: str, got: Any, expected: Any, *, size: float = 0, atol: float = 1e-8, rtol: float = 1e-8,
-             hint: str = "", candidates: dict[str, Any] | None = None, output_name: str = "the result",
-             detail: str = "", named: list[str] | None = None) -> None:
+    def fail(self, case: str, got: Any, expected: Any, *, order: float = 0, atol: float = 1e-8, rtol: float = 1e-8,
+             hint: str = "", mistaken_answers: dict[str, Any] | None = None, output: str = "the result",
+             detail: str = "", known_mistakes: list[str] | None = None) -> None:
+        """Record a failing case whose answer ``got`` differs from ``expected`` (the test compared them itself)."""
         lines = [f"case {case}:",
-                 f"  expected {output_name}: {fmt(expected)}",
+                 f"  expected {output}: {fmt(expected)}",
                  f"  got:      {fmt(got)}"]
         where = where_differs(got, expected, atol, rtol)
         if where:
             lines.append(f"  {where}")
         if detail:
             lines.append(f"  {detail}")
-        matches = case_matches(got, candidates, expected, atol=max(atol, 1e-9), rtol=max(rtol, 1e-7))
-        self.failures.append(Failure(size, "\n".join(lines), hint=hint, matches=matches, named=list(named or [])))
+        matches = case_matches(got, mistaken_answers, expected, atol=max(atol, 1e-9), rtol=max(rtol, 1e-7))
+        self.failures.append(Failure(order, "\n".join(lines), hint=hint, matches=matches,
+                                     known_mistakes=list(known_mistakes or [])))
 
-    def add(self, message: str, size: float = 0, *, hint: str = "", matches: dict[str, bool] | None = None,
-            named: list[str] | None = None) -> None:
-        """Record a failure whose message the test wrote itself (``matches``/``named`` as in :class:`Failure`)."""
+    def add(self, message: str, order: float = 0, *, hint: str = "", matches: dict[str, bool] | None = None,
+            known_mistakes: list[str] | None = None) -> None:
+        """Record a failure whose message the test wrote itself (``matches``/``known_mistakes`` as in Failure)."""
         self.n_cases += 1
-        self.failures.append(Failure(size, message, hint=hint, matches=dict(matches or {}), named=list(named or [])))
+        self.failures.append(Failure(order, message, hint=hint, matches=dict(matches or {}),
+                                     known_mistakes=list(known_mistakes or [])))
+
+    def replace_failures(self, case: str, got: Any, expected: Any, **fail_arguments: Any) -> None:
+        """Report this one failure instead of those recorded so far: a finer diagnosis of the same wrong answer.
+
+        E.g. a sample-based function whose final answer is wrong, shown at the
+        first episode where it leaves the reference
+        (``grading_cases.first_diverging_prefix``).  Arguments as :meth:`fail`.
+        """
+        self.failures.clear()
+        self.fail(case, got, expected, **fail_arguments)
 
     def report(self) -> str | None:
         """The feedback for the smallest failing case (None if nothing failed)."""
@@ -214,23 +243,43 @@ class Checker:
         names = explained_by(self.failures)
         # Show the smallest case that separates the named mistake(s) from the other known ones
         # (on a case where two mistakes coincide, the student could not tell which one it is).
-        hits = lambda f: {n for n, hit in f.matches.items() if hit} | set(f.named)
+        hits = lambda f: {n for n, hit in f.matches.items() if hit} | set(f.known_mistakes)
         separating = [f for f in self.failures if names and hits(f) and hits(f) <= set(names)]
-        smallest = min(separating or self.failures, key=lambda f: f.size)
+        smallest = min(separating or self.failures, key=lambda f: f.order)
         lines = [smallest.message] + catalog.describe(names)
         if smallest.hint and not names:
             lines.append(f"  hint: {smallest.hint}")
         total = max(self.n_cases, len(self.failures))
-        which = ("the smallest failing case" if smallest.size <= min(f.size for f in self.failures)
+        which = ("the smallest failing case" if smallest.order <= min(f.order for f in self.failures)
                  else "the smallest failing case that tells the known mistakes apart")
-        head = (f"{self.what}: {len(self.failures)} of {total} case(s) wrong; {which}:"
-                if total > 1 else f"{self.what} is wrong:")
+        head = (f"{self.function}: {len(self.failures)} of {total} case(s) wrong; {which}:"
+                if total > 1 else f"{self.function} is wrong:")
         return head + "\n" + "\n".join(lines)
 
     def done(self) -> None:
+        """Raise the report as an AssertionError if any case failed."""
         message = self.report()
         if message is not None:
             raise AssertionError(message)
+
+
+def assert_close(got: Any, expected: Any, *, function: str, case: str, **compare_arguments: Any) -> None:
+    """One case: an AssertionError with the teaching message unless ``got`` matches ``expected``.
+
+    For a test parametrized over its cases (``pytest.mark.parametrize``);
+    arguments as :meth:`Cases.compare`.
+    """
+    cases = Cases(function)
+    cases.compare(case, got, expected, **compare_arguments)
+    cases.done()
+
+
+def matching_mistakes(got: Any, mistaken_answers: dict[str, Any], expected: Any, *, atol: float = 1e-9,
+                      rtol: float = 1e-7) -> list[str]:
+    """Names of the catalogued mistakes whose answer ``got`` matches (and the right answer does not)."""
+    if is_close(got, expected, atol, rtol):
+        return []
+    return [name for name, hit in case_matches(got, mistaken_answers, expected, atol=atol, rtol=rtol).items() if hit]
 
 
 def first_divergence(expected_steps: list, got_steps: list, atol: float = 1e-8, rtol: float = 1e-8) -> int | None:
@@ -292,7 +341,7 @@ _REGISTRY: dict[str, Callable[[], Any]] = {}
 
 
 def expectation(key: str):
-    """Register a zero-argument function computing (with the oracle) the data of a visible test."""
+    """Register a zero-argument function computing (with the oracle) the data of a visible test (old style)."""
     def decorator(function):
         _REGISTRY[key] = function
         return function
@@ -308,15 +357,60 @@ def oracle_available() -> bool:
 
 
 def expected(key: str) -> Any:
-    """The registered data for ``key``: live from the oracle, else from the committed file."""
+    """The registered data for ``key``: live from the oracle, else from the committed file (old style)."""
     if oracle_available():
         return _REGISTRY[key]()
-    with open(DATA_FILE) as handle:
-        return decode(json.load(handle)[key])
+    return decode(_committed_data()[key])
 
 
 def registry() -> dict[str, Callable[[], Any]]:
     return dict(_REGISTRY)
+
+
+#: The prefix of a test file's functions that build a visible test's expected data.
+EXPECTED_PREFIX = "expected_"
+
+
+def data_key(test_module: ModuleType | str, test_name: str) -> str:
+    """The key of ``test_name``'s data in expected.json: ``"td::test_td0_update_fixed"``.
+
+    ``test_module``: the test file's module (or its file name) ``test_<m>.py``.
+    """
+    filename = test_module if isinstance(test_module, str) else str(test_module.__file__)
+    stem = Path(filename).stem
+    return f"{stem[len('test_'):] if stem.startswith('test_') else stem}::{test_name}"
+
+
+def expected_builders(test_module: ModuleType) -> dict[str, Callable[[], Any]]:
+    """``{data key: builder}`` of a test file's ``expected_<test name>()`` functions (none in a public copy)."""
+    return {data_key(test_module, name[len(EXPECTED_PREFIX):]): function
+            for name, function in sorted(vars(test_module).items())
+            if name.startswith(EXPECTED_PREFIX + "test") and callable(function)}
+
+
+def expected_for(test_module: ModuleType, test_name: str) -> Any:
+    """The expected data of the visible test ``test_name``: live from its builder, else the committed data.
+
+    The builder is ``expected_<test_name>()`` in the test file's oracle region:
+    present in the course repository and the Gradescope bundle, cut from every
+    public copy, which reads ``autograder/data/expected.json`` instead.
+    """
+    builder = getattr(test_module, EXPECTED_PREFIX + test_name, None)
+    if builder is not None:
+        return builder()
+    key = data_key(test_module, test_name)
+    data = _committed_data()
+    if key not in data:
+        raise LookupError(f"no expected data for {key} in {DATA_FILE.name} (regenerate it: "
+                          "python autograder/data/make_expected.py)")
+    return decode(data[key])
+
+
+@functools.lru_cache(maxsize=1)
+def _committed_data() -> dict[str, Any]:
+    """autograder/data/expected.json, read once per process (a read-only file that ships with the grader)."""
+    with open(DATA_FILE) as handle:
+        return json.load(handle)
 
 
 def encode(value: Any) -> Any:

@@ -156,24 +156,6 @@ CATALOG: dict[str, Mistake] = {
 }
 
 
-def match(got: Any, candidates: dict[str, Any], expected: Any, *, atol: float = 1e-9, rtol: float = 1e-7) -> list[str]:
-    """Names of the catalogued mistakes whose answer ``got`` matches (and the right answer does not)."""
-    from autograder.feedback import is_close
-
-    if is_close(got, expected, atol, rtol):
-        return []
-    names = []
-    for name, value in candidates.items():
-        if value is None:
-            continue
-        try:
-            if is_close(got, value, atol, rtol) and not is_close(value, expected, atol, rtol):
-                names.append(name)
-        except (TypeError, ValueError):
-            continue
-    return names
-
-
 def describe(names: list[str]) -> list[str]:
     """Feedback lines naming each mistake and its hint."""
     lines = []

@@ -18,8 +18,13 @@ A course repository (the instructor's checkout) holds three kinds of files:
   commands read (``--course DIR``), and go only into the Gradescope bundle,
   where the grader runs them root-only.
 
-A test file is made public by cutting its hidden tests out
-(``public_test_source``); a test file with no public test left is left out.
+A test file is made public by cutting out its hidden tests and its oracle
+(``public_test_source``): the code between ``### BEGIN ORACLE`` and
+``### END ORACLE`` lines (the right answers, the known mistakes' answers and
+the builders of the visible tests' expected data, which the public copy reads
+from ``autograder/data/expected.json`` instead).  A public copy that would
+still use a name defined only in a cut part is refused; a test file with no
+public test left is left out.
 
 This module imports nothing but the standard library and nothing of the
 project: ``setup.py`` loads it by path when it builds the wheel and the sdist,
@@ -29,6 +34,8 @@ where numpy and course_rl are not installed.
 from __future__ import annotations
 
 import ast
+import builtins
+import symtable
 
 #: Visibility values that keep a test out of every public copy.
 HIDDEN_VISIBILITIES = frozenset({"hidden", "after_published", "after_due_date"})
@@ -140,37 +147,132 @@ def hidden_test_names(source: str, filename: str = "<test>") -> list[str]:
     ]
 
 
+#: The lines that open and close a test file's oracle region (at the start of a line, nothing after them).
+ORACLE_BEGIN = "### BEGIN ORACLE"
+ORACLE_END = "### END ORACLE"
+
+#: What a public copy holds where the oracle region was.
+ORACLE_CUT_NOTE = "# (The oracle is not in this public copy: the visible tests read autograder/data/expected.json.)\n"
+
+
+def oracle_regions(source: str, filename: str = "<test>") -> list[tuple[int, int]]:
+    """(first, last) line numbers (1-based, markers included) of each oracle region of a test file.
+
+    A region opens with a line ``### BEGIN ORACLE`` and closes with the next
+    ``### END ORACLE``, both at the start of the line (module level).  An
+    unclosed, unopened or nested region, or an indented marker, is a
+    PublicationError naming the line.
+    """
+    regions: list[tuple[int, int]] = []
+    start: int | None = None
+    for number, line in enumerate(source.splitlines(), 1):
+        stripped = line.strip()
+        if stripped not in (ORACLE_BEGIN, ORACLE_END):
+            continue
+        if line.rstrip() != stripped:
+            raise PublicationError(f"{filename} line {number}: {stripped!r} must start its line (module level)")
+        if stripped == ORACLE_BEGIN:
+            if start is not None:
+                raise PublicationError(f"{filename} line {number}: {ORACLE_BEGIN} inside the region opened at "
+                                       f"line {start} (close it first with {ORACLE_END})")
+            start = number
+        else:
+            if start is None:
+                raise PublicationError(f"{filename} line {number}: {ORACLE_END} without a {ORACLE_BEGIN} before it")
+            regions.append((start, number))
+            start = None
+    if start is not None:
+        raise PublicationError(f"{filename} line {start}: {ORACLE_BEGIN} is never closed by {ORACLE_END}")
+    return regions
+
+
 def public_test_source(source: str, filename: str = "<test>") -> str | None:
-    """``source`` without its hidden tests; None if nothing public is left.
+    """``source`` without its hidden tests and its oracle regions; None if nothing public is left.
 
     A test (function or class) is hidden when decorated with
     ``@pytest.mark.visibility("hidden" | "after_published" | ...)``, or when the
     file sets ``pytestmark`` to such a mark.  Hidden definitions are cut out
-    line by line (decorators included); the rest of the file is unchanged, so
-    the cut is idempotent (a public file comes back as it is).
+    line by line (decorators included), and each oracle region
+    (:func:`oracle_regions`) is replaced by one comment line; the rest of the
+    file is unchanged, so the cut is idempotent (a public file comes back as it
+    is).  A region must hold whole top-level statements, and the public part
+    must not use a name that only a cut part defines
+    (:func:`undefined_names`): either is a PublicationError.
     """
     tree = _parse(source, filename)
     if _module_visibility(tree) in HIDDEN_VISIBILITIES:
         return None
     lines = source.splitlines(keepends=True)
-    cut: list[tuple[int, int]] = []
+    cut: list[tuple[int, int, list[str]]] = []
+    for first, last in oracle_regions(source, filename):
+        for statement in tree.body:
+            end = statement.end_lineno or statement.lineno
+            starts = min([statement.lineno] + [d.lineno for d in getattr(statement, "decorator_list", [])])
+            if starts < first <= end or starts <= last < end:
+                raise PublicationError(f"{filename} lines {first}-{last}: the oracle region cuts through the "
+                                       f"statement of lines {starts}-{end} (a region holds whole statements)")
+        cut.append((first, last, [ORACLE_CUT_NOTE]))
     public_tests = 0
     for statement in tree.body:
         if not isinstance(statement, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
             continue
+        first = min([statement.lineno] + [d.lineno for d in statement.decorator_list])
+        if any(a <= first <= b for a, b, _ in cut):
+            continue  # inside an oracle region: cut with it
         is_test = statement.name.startswith(("test", "Test"))
         if _visibility_of(statement.decorator_list) in HIDDEN_VISIBILITIES:
-            first = min([statement.lineno] + [d.lineno for d in statement.decorator_list])
-            cut.append((first, statement.end_lineno or statement.lineno))
+            cut.append((first, statement.end_lineno or statement.lineno, ["\n"] if first > 1 else []))
         elif is_test:
             public_tests += 1
     if public_tests == 0:
         return None
-    for first, last in reversed(cut):
-        lines[first - 1 : last] = ["\n"] if first > 1 else []
+    for first, last, replacement in sorted(cut, reverse=True):
+        lines[first - 1 : last] = replacement
     text = "".join(lines)
     try:
         compile(text, filename, "exec")
     except SyntaxError as error:  # cannot happen for whole top-level definitions; a guard
         raise PublicationError(f"cutting hidden tests out of {filename} broke it (line {error.lineno})") from None
+    missing = undefined_names(text, filename)
+    if missing:
+        name, line = missing[0]
+        raise PublicationError(
+            f"{filename}: its public copy uses {name!r} (line {line} of the public copy) but only a hidden test or "
+            f"the oracle region defines it; a visible test gets the oracle's answers through the expected_data "
+            f"fixture (an expected_<test name>() function in the oracle region)")
     return text
+
+
+def undefined_names(source: str, filename: str = "<test>") -> list[tuple[str, int]]:
+    """Global names that ``source`` reads but neither defines at module level nor has as builtins.
+
+    (name, first line that reads it), in order of appearance: each one would
+    be a NameError when that code runs.  Names bound by ``global`` statements
+    in functions, and dunder names a module always has, count as defined.
+    """
+    table = symtable.symtable(source, filename, "exec")
+    defined = set(dir(builtins)) | {"__file__", "__name__", "__doc__", "__spec__", "__loader__", "__package__",
+                                    "__builtins__", "__path__", "__annotations__"}
+    for symbol in table.get_symbols():
+        if symbol.is_assigned() or symbol.is_imported() or symbol.is_namespace():
+            defined.add(symbol.get_name())
+    used: set[str] = set()
+
+    def walk(scope: symtable.SymbolTable) -> None:
+        for symbol in scope.get_symbols():
+            if symbol.is_referenced() and (scope is table or symbol.is_global()):
+                used.add(symbol.get_name())
+            if scope is not table and symbol.is_declared_global() and symbol.is_assigned():
+                defined.add(symbol.get_name())
+        for child in scope.get_children():
+            walk(child)
+
+    walk(table)
+    missing = used - defined
+    if not missing:
+        return []
+    first_use: dict[str, int] = {}
+    for node in ast.walk(ast.parse(source, filename=filename)):
+        if isinstance(node, ast.Name) and node.id in missing:
+            first_use[node.id] = min(first_use.get(node.id, node.lineno), node.lineno)
+    return sorted(first_use.items(), key=lambda item: (item[1], item[0]))

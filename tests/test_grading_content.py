@@ -159,11 +159,11 @@ def test_last_reward_off_by_one_is_named_as_itself(tmp_path_factory):
 
 
 def test_a_mistake_is_named_only_when_it_explains_every_failing_case():
-    """feedback.Checker: a case where two mistakes coincide names both; a case that separates them decides."""
+    """feedback.Cases: a case where two mistakes coincide names both; a case that separates them decides."""
     import numpy as np
 
     from autograder import mistakes, oracle
-    from autograder.feedback import Checker
+    from autograder.feedback import Cases
 
     def drop_last(r, g):  # the student's off-by-one: the backward loop over range(T - 1)
         G, future = np.zeros(len(r)), 0.0
@@ -175,10 +175,10 @@ def test_a_mistake_is_named_only_when_it_explains_every_failing_case():
     cases = [([1.0], 0.9), ([0.0, 0.0, 1.0], 0.5), ([1.0, -1.0, 2.0, 0.5], 0.9)]
     report = {}
     for n in (1, 3):
-        check = Checker("discounted_returns")
+        check = Cases("discounted_returns")
         for r, g in cases[:n]:
-            check.compare(f"rewards={r}", drop_last(r, g), oracle.discounted_returns(r, g), size=len(r),
-                          candidates=mistakes.returns_candidates(r, g))
+            check.compare(f"rewards={r}", drop_last(r, g), oracle.discounted_returns(r, g), order=len(r),
+                          mistaken_answers=mistakes.returns_candidates(r, g))
         report[n] = check.report()
     # one one-step case: both mistakes give [0] there, so both are possible
     assert "[last_reward_dropped]" in report[1] and "[return_excludes_current_reward]" in report[1], report[1]

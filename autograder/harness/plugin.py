@@ -60,6 +60,7 @@ __all__ = [
     "pytest_addoption", "pytest_configure", "pytest_collection_modifyitems", "pytest_collection_finish",
     "pytest_collectreport", "pytest_runtest_setup", "pytest_runtest_makereport", "pytest_runtest_logreport",
     "pytest_sessionfinish", "pytest_internalerror", "pytest_keyboard_interrupt", "grading_seed",
+    "expected_data",
     *MODULES,  # one fixture per exercise module, made at the end of this file
 ]
 
@@ -470,6 +471,19 @@ def _write_results(config, final: bool) -> None:
 def grading_seed(request) -> int:
     """The seed of every randomly generated case (--grading-seed / $COURSE_RL_GRADING_SEED)."""
     return _seed(request.config)
+
+
+@pytest.fixture
+def expected_data(request):
+    """The expected data of the requesting visible test (see ``autograder.feedback.expected_for``).
+
+    Built live by the test file's ``expected_<test name>()`` (its oracle
+    region) where the file has it, else read from the committed
+    ``autograder/data/expected.json`` (public copies: the oracle is cut out).
+    """
+    from autograder.feedback import expected_for
+
+    return expected_for(request.module, request.function.__name__)
 
 
 def _module_fixture(module: str):

@@ -482,7 +482,7 @@ def judge_statistical(check, what, label, got, mean, radius, mistaken_means, del
         return True
     s = int(np.argmax(np.abs(got - mean) - radius))
     # A mistake is consistent with this case when the estimate lies in its band in every state
-    # (and its expectation differs from the right one); the Checker names it only if every
+    # (and its expectation differs from the right one); the Cases names it only if every
     # failing case of the test is consistent with it.
     matches = {name: bool(np.all(np.abs(got - m) <= radius + 1e-12) and not np.allclose(m, mean))
                for name, m in mistaken_means.items() if m is not None}

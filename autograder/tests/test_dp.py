@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from autograder import mistakes
-from autograder.feedback import Checker, expectation, expected, fmt
+from autograder.feedback import Cases, expectation, expected, fmt
 from autograder.harness.failures import StudentException
 from autograder.tests import grading_cases as cases
 
@@ -43,10 +43,10 @@ def _check_backup(dp, check, label, size, mdp, policy, V, want, candidates):
     V_in = np.array(V, dtype=float)
     got = dp.bellman_expectation_backup(mdp, policy, V_in)
     if not np.array_equal(V_in, V):
-        check.fail(label, V_in, V, size=size, output_name="V after the call (must be unchanged)",
-                   candidates={}, named=["modified_input"])
+        check.fail(label, V_in, V, order=size, output="V after the call (must be unchanged)",
+                   mistaken_answers={}, known_mistakes=["modified_input"])
         return
-    check.compare(label, got, want, size=size, atol=TOL, rtol=TOL, candidates=candidates,
+    check.compare(label, got, want, order=size, atol=TOL, rtol=TOL, mistaken_answers=candidates,
                   hint="V_new(s) = sum_a pi(a|s) [r(s,a) + gamma sum_s' p(s'|s,a) V(s')], all states from the old V.")
 
 
@@ -56,7 +56,7 @@ def test_backup_fixed(dp):
     """bellman_expectation_backup on a hand-written 4-state MDP"""
     mdp, policies, values = _fixed_inputs()
     data = expected("dp.backup.fixed")
-    check = Checker("bellman_expectation_backup")
+    check = Cases("bellman_expectation_backup")
     i = 0
     for pi in policies:
         for V in values:
@@ -72,7 +72,7 @@ def test_backup_random(dp, grading_seed):
     """bellman_expectation_backup on random MDPs (with and without terminal states, gamma up to 1)"""
     from autograder import oracle
 
-    check = Checker("bellman_expectation_backup")
+    check = Cases("bellman_expectation_backup")
     for label, size, mdp, rng in cases.dp_random_cases(grading_seed, 101):
         pi = cases.random_policy(rng, mdp.n_states, mdp.n_actions)
         V = np.where(mdp.terminal, 0.0, np.round(rng.normal(size=mdp.n_states), 2))
@@ -101,7 +101,7 @@ def _check_pe(dp, check, label, size, mdp, pi, want, candidates):
     # gamma < 1 (here <= 1e-9), and of the same order on our gamma = 1 cases, whose
     # policies end with probability >= 0.2 per step; 1e-6 leaves a wide margin.
     got = dp.policy_evaluation(mdp, pi, 1e-10)
-    check.compare(label, got, want, size=size, atol=1e-6, rtol=0, candidates=candidates,
+    check.compare(label, got, want, order=size, atol=1e-6, rtol=0, mistaken_answers=candidates,
                   hint="repeat synchronous backups from V = 0 until the largest change is below tol.")
 
 
@@ -113,7 +113,7 @@ def test_policy_evaluation_fixed(dp):
     tie = cases.tie_mdp()
     tie_pi = np.array([[0.3, 0.3, 0.4], [0.0, 1.0, 0.0], [1 / 3, 1 / 3, 1 / 3]])
     data = expected("dp.policy_evaluation.fixed")
-    check = Checker("policy_evaluation")
+    check = Cases("policy_evaluation")
     inputs = [(mdp, pi) for pi in policies] + [(tie, tie_pi)]
     for (m, pi), d in zip(inputs, data):
         _check_pe(dp, check, f"{cases.describe_mdp(m)}\n  policy={pi.tolist()}", m.n_states, m, pi,
@@ -127,7 +127,7 @@ def test_policy_evaluation_random(dp, grading_seed):
     """policy_evaluation on random MDPs against an exact linear solve"""
     from autograder import oracle
 
-    check = Checker("policy_evaluation")
+    check = Cases("policy_evaluation")
     for label, size, mdp, pi in _random_policy_cases(grading_seed, 102):
         _check_pe(dp, check, label, size, mdp, pi, oracle.policy_values(mdp, pi),
                   mistakes.policy_evaluation_candidates(mdp, pi))
@@ -176,9 +176,9 @@ def _check_exact_pe(dp, check, label, size, mdp, pi, want, candidates):
         if not (_SINGULAR.search(str(error)) and mdp.gamma == 1.0 and np.asarray(mdp.terminal).any()):
             raise
         check.add(f"case {label}:\n  {error}\n  expected V_pi: {fmt(want)} (this system, on the non-terminal "
-                  f"states, is regular)", size, named=["terminal_states_in_solve"])
+                  f"states, is regular)", size, known_mistakes=["terminal_states_in_solve"])
         return
-    check.compare(label, got, want, size=size, atol=TOL, rtol=TOL, candidates=candidates, output_name="V_pi",
+    check.compare(label, got, want, order=size, atol=TOL, rtol=TOL, mistaken_answers=candidates, output="V_pi",
                   hint=EXACT_PE_HINT)
 
 
@@ -186,7 +186,7 @@ def _check_exact_pe(dp, check, label, size, mdp, pi, want, candidates):
 @pytest.mark.visibility("visible")
 def test_exact_policy_evaluation_fixed(dp):
     """exact_policy_evaluation: V_pi by one linear solve (terminal states, gamma = 1 included)"""
-    check = Checker("exact_policy_evaluation")
+    check = Cases("exact_policy_evaluation")
     for (label, m, pi), d in zip(_exact_pe_fixed_inputs(), expected("dp.exact_policy_evaluation.fixed")):
         _check_exact_pe(dp, check, label, m.n_states, m, pi, d["expected"], d["candidates"])
     check.done()
@@ -198,7 +198,7 @@ def test_exact_policy_evaluation_random(dp, grading_seed):
     """exact_policy_evaluation on random MDPs (with and without terminal states, gamma up to 1)"""
     from autograder import oracle
 
-    check = Checker("exact_policy_evaluation")
+    check = Cases("exact_policy_evaluation")
     for label, size, mdp, pi in _random_policy_cases(grading_seed, 107):
         _check_exact_pe(dp, check, label, size, mdp, pi, oracle.policy_values(mdp, pi),
                         mistakes.exact_policy_evaluation_candidates(mdp, pi))
@@ -219,10 +219,10 @@ def test_q_from_v_fixed(dp):
     """q_from_v on a hand-written MDP"""
     mdp, _, values = _fixed_inputs()
     data = expected("dp.q_from_v.fixed")
-    check = Checker("q_from_v")
+    check = Cases("q_from_v")
     for i, (V, d) in enumerate(zip(values, data)):
-        check.compare(f"{cases.describe_mdp(mdp)}\n  V={V.tolist()}", dp.q_from_v(mdp, V), d["expected"], size=i,
-                      atol=TOL, rtol=TOL, candidates=d["candidates"],
+        check.compare(f"{cases.describe_mdp(mdp)}\n  V={V.tolist()}", dp.q_from_v(mdp, V), d["expected"], order=i,
+                      atol=TOL, rtol=TOL, mistaken_answers=d["candidates"],
                       hint="Q(s,a) = r(s,a) + gamma sum_s' p(s'|s,a) V(s'); Q(terminal, .) = 0.")
     check.done()
 
@@ -233,11 +233,11 @@ def test_q_from_v_random(dp, grading_seed):
     """q_from_v on random MDPs"""
     from autograder import oracle
 
-    check = Checker("q_from_v")
+    check = Cases("q_from_v")
     for label, size, mdp, rng in cases.dp_random_cases(grading_seed, 103):
         V = np.where(mdp.terminal, 0.0, np.round(rng.normal(size=mdp.n_states), 2))
-        check.compare(f"{label}\n  V={V.tolist()}", dp.q_from_v(mdp, V), oracle.q_from_v(mdp, V), size=size,
-                      atol=TOL, rtol=TOL, candidates=mistakes.q_from_v_candidates(mdp, V),
+        check.compare(f"{label}\n  V={V.tolist()}", dp.q_from_v(mdp, V), oracle.q_from_v(mdp, V), order=size,
+                      atol=TOL, rtol=TOL, mistaken_answers=mistakes.q_from_v_candidates(mdp, V),
                       hint="Q(s,a) = r(s,a) + gamma sum_s' p(s'|s,a) V(s').")
     check.done()
 
@@ -246,8 +246,8 @@ def _greedy_check(dp, check, label, size, Q):
     from_oracle = np.zeros_like(Q)
     for s in range(Q.shape[0]):  # the first index of the maximum (the contract's tie rule)
         from_oracle[s, int(np.flatnonzero(Q[s] == Q[s].max())[0])] = 1.0
-    check.compare(label, dp.greedy_policy(Q), from_oracle, size=size, atol=0, rtol=0,
-                  candidates=mistakes.greedy_candidates(Q),
+    check.compare(label, dp.greedy_policy(Q), from_oracle, order=size, atol=0, rtol=0,
+                  mistaken_answers=mistakes.greedy_candidates(Q),
                   hint="a one-hot row per state on argmax_a Q(s,a); ties go to the lowest action index.")
 
 
@@ -255,7 +255,7 @@ def _greedy_check(dp, check, label, size, Q):
 @pytest.mark.visibility("visible")
 def test_greedy_policy_fixed(dp):
     """greedy_policy with ties (ties go to the lowest index)"""
-    check = Checker("greedy_policy")
+    check = Cases("greedy_policy")
     Qs = [np.array([[1.0, 2.0]]), np.array([[0.0, 0.0, 0.0], [1.0, 3.0, 3.0], [-1.0, -2.0, -1.0], [5.0, 4.0, 0.0]])]
     for i, Q in enumerate(Qs):
         _greedy_check(dp, check, f"Q={Q.tolist()}", i, Q)
@@ -267,7 +267,7 @@ def test_greedy_policy_fixed(dp):
 def test_greedy_policy_random(dp, grading_seed):
     """greedy_policy on random Q tables with many ties"""
     rng = cases.case_rng(grading_seed, 104)
-    check = Checker("greedy_policy")
+    check = Cases("greedy_policy")
     for i in range(5):
         Q = rng.integers(-2, 3, size=(2 + i, 2 + i % 3)).astype(float)
         _greedy_check(dp, check, f"Q={Q.tolist()}", Q.size, Q)
@@ -295,8 +295,8 @@ def _judge_optimal(check, function, label, size, mdp, result, data):
         return
     V, policy = result
     wanted = "evaluation_only" if function == "policy_iteration" else "expectation_instead_of_max"
-    if not check.compare(label, V, V_star, size=size, atol=1e-5, rtol=0, output_name="V (should be V*)",
-                         candidates={k: v for k, v in data["candidates"].items() if k == wanted},
+    if not check.compare(label, V, V_star, order=size, atol=1e-5, rtol=0, output="V (should be V*)",
+                         mistaken_answers={k: v for k, v in data["candidates"].items() if k == wanted},
                          hint="V* satisfies V*(s) = max_a [r(s,a) + gamma sum_s' p(s'|s,a) V*(s')]."):
         return
     try:
@@ -341,7 +341,7 @@ def _optimal_fixed():
 @pytest.mark.visibility("visible")
 def test_value_iteration_fixed(dp):
     """value_iteration: V* and an optimal policy (any optimal policy passes)"""
-    check = Checker("value_iteration")
+    check = Cases("value_iteration")
     for (label, size, mdp), data in zip(_optimal_fixed_inputs(), expected("dp.optimal.fixed")):
         _judge_optimal(check, "value_iteration", label, size, mdp, dp.value_iteration(mdp, 1e-10), data)
     check.done()
@@ -351,7 +351,7 @@ def test_value_iteration_fixed(dp):
 @pytest.mark.visibility("hidden")
 def test_value_iteration_random(dp, grading_seed):
     """value_iteration on random MDPs"""
-    check = Checker("value_iteration")
+    check = Cases("value_iteration")
     for label, size, mdp, _ in cases.dp_random_cases(grading_seed, 105):
         _judge_optimal(check, "value_iteration", label, size, mdp, dp.value_iteration(mdp, 1e-10), _optimal_data(mdp))
     check.done()
@@ -361,7 +361,7 @@ def test_value_iteration_random(dp, grading_seed):
 @pytest.mark.visibility("visible")
 def test_policy_iteration_fixed(dp):
     """policy_iteration: V* and an optimal policy (judged by its value, not via your policy_evaluation)"""
-    check = Checker("policy_iteration")
+    check = Cases("policy_iteration")
     for (label, size, mdp), data in zip(_optimal_fixed_inputs(), expected("dp.optimal.fixed")):
         _judge_optimal(check, "policy_iteration", label, size, mdp, dp.policy_iteration(mdp), data)
     check.done()
@@ -371,7 +371,7 @@ def test_policy_iteration_fixed(dp):
 @pytest.mark.visibility("hidden")
 def test_policy_iteration_random(dp, grading_seed):
     """policy_iteration on random MDPs"""
-    check = Checker("policy_iteration")
+    check = Cases("policy_iteration")
     for label, size, mdp, _ in cases.dp_random_cases(grading_seed, 106):
         _judge_optimal(check, "policy_iteration", label, size, mdp, dp.policy_iteration(mdp), _optimal_data(mdp))
     check.done()

@@ -23,7 +23,7 @@ import numpy as np
 import pytest
 
 from autograder import mistakes
-from autograder.feedback import Checker, check_env_trace, expectation, expected, first_divergence, fmt
+from autograder.feedback import matching_mistakes, Cases, check_env_trace, expectation, expected, first_divergence, fmt
 from autograder.stats import binomial_band, declared_delta, fmt_delta
 from autograder.tests import grading_cases as cases
 from autograder.tests.grading_cases import DETERMINISTIC_POLICY, STOCHASTIC_POLICY, determinism as _determinism, \
@@ -42,15 +42,15 @@ def _returns_fixed():
 
 def _check_returns(mc, check, rewards, gamma, want, candidates, size):
     got = mc.discounted_returns(np.array(rewards, dtype=float), gamma)
-    check.compare(f"rewards={list(rewards)}, gamma={gamma}", got, want, size=size, atol=1e-10, rtol=1e-10,
-                  candidates=candidates, hint="G_t = r_t + gamma G_{t+1}, computed backwards from the end.")
+    check.compare(f"rewards={list(rewards)}, gamma={gamma}", got, want, order=size, atol=1e-10, rtol=1e-10,
+                  mistaken_answers=candidates, hint="G_t = r_t + gamma G_{t+1}, computed backwards from the end.")
 
 
 @pytest.mark.points(2)
 @pytest.mark.visibility("visible")
 def test_discounted_returns_fixed(mc):
     """discounted_returns on small fixed reward sequences"""
-    check = Checker("discounted_returns")
+    check = Cases("discounted_returns")
     for (r, g), d in zip(FIXED_RETURNS, expected("mc.returns.fixed")):
         _check_returns(mc, check, r, g, d["expected"], d["candidates"], len(r))
     check.done()
@@ -63,7 +63,7 @@ def test_discounted_returns_random(mc, grading_seed):
     from autograder import oracle
 
     rng = cases.case_rng(grading_seed, 201)
-    check = Checker("discounted_returns")
+    check = Cases("discounted_returns")
     for i in range(6):
         r = np.round(rng.normal(size=1 + 2 * i), 2).tolist()
         g = float(rng.choice([0.0, 0.5, 0.9, 1.0]))
@@ -211,11 +211,11 @@ def _judge_exact_mc(mc, what, mdp, policy, seed, gamma, first_visit, alpha, data
     got = mc.mc_policy_evaluation(cases.env_spec(mdp, seed), policy, gamma, num, cases.student_rng(0, 206, seed),
                                   first_visit, alpha)
     check_env_trace(mc.last_call.env_trace, what, num)
-    check = Checker(what)
-    if check.compare(label, got, data["prefixes"][-1], atol=1e-9, rtol=1e-9, candidates=data["candidates"],
-                     output_name=f"V after {num} episodes"):
+    check = Cases(what)
+    if check.compare(label, got, data["prefixes"][-1], atol=1e-9, rtol=1e-9, mistaken_answers=data["candidates"],
+                     output=f"V after {num} episodes"):
         return
-    named = mistakes.match(got, data["candidates"], data["prefixes"][-1])
+    named = matching_mistakes(got, data["candidates"], data["prefixes"][-1])
     # Find the first episode after which the values leave the reference.
     for k in range(1, num + 1):
         got_k = mc.mc_policy_evaluation(cases.env_spec(mdp, seed), policy, gamma, k, cases.student_rng(0, 206, seed),
@@ -223,12 +223,11 @@ def _judge_exact_mc(mc, what, mdp, policy, seed, gamma, first_visit, alpha, data
         if not np.allclose(np.asarray(got_k, dtype=float), data["prefixes"][k - 1], atol=1e-9, rtol=1e-9):
             ep = data["episodes"][k - 1]
             before = data["prefixes"][k - 2] if k > 1 else np.zeros(mdp.n_states)
-            check.failures.clear()
-            check.fail(label + f"\n  the values first leave the reference after episode {k}: "
+            check.replace_failures(label + f"\n  the values first leave the reference after episode {k}: "
                        f"states {np.asarray(ep['states']).tolist()}, rewards {np.asarray(ep['rewards']).tolist()}"
                        f"\n  V before that episode (reference): {fmt(before)}",
                        np.asarray(got_k, dtype=float), data["prefixes"][k - 1], atol=1e-9, rtol=1e-9,
-                       candidates={}, named=named, output_name=f"V after {k} episode(s)",
+                       mistaken_answers={}, known_mistakes=named, output=f"V after {k} episode(s)",
                        hint="after each episode, for t = 0..T-1 in order, move V(s_t) towards G_t "
                             "(first visits only if first_visit; step 1/N(s) or alpha).")
             break
@@ -327,7 +326,7 @@ def test_mc_statistical(mc, grading_seed, request):
     from autograder import oracle
 
     rng = cases.case_rng(grading_seed, 208)
-    check = Checker("mc_policy_evaluation")
+    check = Cases("mc_policy_evaluation")
     delta = declared_delta(request) / 2  # per configuration
     for i, (first_visit, alpha) in enumerate(((True, None), (False, 0.2))):
         S = 5

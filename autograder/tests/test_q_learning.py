@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 from autograder import mistakes
-from autograder.feedback import Checker, check_env_trace, expectation, expected, fmt
+from autograder.feedback import matching_mistakes, Cases, check_env_trace, expectation, expected, fmt
 from autograder.stats import binomial_band, declared_delta, fmt_delta
 from autograder.tests import grading_cases as cases
 from autograder.tests.grading_cases import determinism as _determinism
@@ -243,11 +243,11 @@ HINTS = {"q": "target = r + gamma max_a' Q(s', a') (r if terminated); Q[s, a] +=
 
 
 def _check_updates(proxy, rule, items):
-    check = Checker("q_learning_update" if rule == "q" else "sarsa_update")
+    check = Cases("q_learning_update" if rule == "q" else "sarsa_update")
     for i, (case, want, cands) in enumerate(items):
-        check.compare(_update_label(rule, case), _run_q_update(proxy, rule, case), want, size=i, atol=1e-12,
-                      rtol=1e-12, candidates=cands, hint=HINTS[rule],
-                      output_name="[Q after the call (flattened)..., delta]")
+        check.compare(_update_label(rule, case), _run_q_update(proxy, rule, case), want, order=i, atol=1e-12,
+                      rtol=1e-12, mistaken_answers=cands, hint=HINTS[rule],
+                      output="[Q after the call (flattened)..., delta]")
     check.done()
 
 
@@ -333,8 +333,8 @@ def _judge_replay(function, rule, mdp, Q, episodes, label, rerun=None):
     replay = lambda eps, mistake=None: oracle.replay_control(mdp.n_states, mdp.n_actions, eps, GAMMA, ALPHA, rule,
                                                              mistake)[0]
     want = replay(episodes)
-    check = Checker(function)
-    if check.compare(label, Q, want, atol=1e-9, rtol=1e-9, output_name="Q after learning"):
+    check = Cases(function)
+    if check.compare(label, Q, want, atol=1e-9, rtol=1e-9, output="Q after learning"):
         return
     cands = {}  # the mistaken replays, computed only to explain a failure
     for mistake in ("no_gamma", "terminal_bootstrap", "alpha_ignored",
@@ -342,7 +342,7 @@ def _judge_replay(function, rule, mdp, Q, episodes, label, rerun=None):
         name = {"no_gamma": "missing_gamma", "sarsa_max": "sarsa_with_max",
                 "q_with_next_action": "q_learning_with_next_action"}.get(mistake, mistake)
         cands[name] = replay(episodes, mistake)
-    named = mistakes.match(Q, cands, want)
+    named = matching_mistakes(Q, cands, want)
     detail = ""
     if rerun is not None:
         def wrong(k):
@@ -363,10 +363,10 @@ def _judge_replay(function, rule, mdp, Q, episodes, label, rerun=None):
             detail = (f"\n  your Q first leaves the reference after episode {hi}: {steps}"
                       f"\n  Q before it (reference): {fmt(before)}"
                       f"\n  after it, expected {fmt(replay(eps_k))}\n  got {fmt(Q_k)}")
-    check.failures.clear()
-    check.fail(label + f"\n  (the grader replayed your {len(episodes)} episodes, read from episode_returns){detail}",
-               Q, want, atol=1e-9, rtol=1e-9, candidates={}, named=named, output_name="Q after learning (replayed)",
-               hint=HINTS[rule])
+    check.replace_failures(
+        label + f"\n  (the grader replayed your {len(episodes)} episodes, read from episode_returns){detail}",
+        Q, want, atol=1e-9, rtol=1e-9, mistaken_answers={}, known_mistakes=named, output="Q after learning (replayed)",
+        hint=HINTS[rule])
     check.done()
 
 
@@ -537,8 +537,8 @@ def _judge_time_limit(proxy, function, check, mdp, seed, limit, gamma, alpha, ep
     label = (f"{function} on {cases.describe_mdp(mdp)} (one action), env seed {seed}, time limit {limit} steps "
              f"({data['truncated']} of {n} episodes truncated), gamma={gamma}, alpha={alpha}, epsilon={epsilon}")
     hint = "bootstrap on truncation (target r + gamma Q(s', .)), never on termination (target r)."
-    if not check.compare(label, result[0], data["prefixes"][-1], atol=1e-9, rtol=1e-9, candidates=data["candidates"],
-                         output_name=f"Q after {n} episodes", hint=hint):
+    if not check.compare(label, result[0], data["prefixes"][-1], atol=1e-9, rtol=1e-9,
+                         mistaken_answers=data["candidates"], output=f"Q after {n} episodes", hint=hint):
         # Feedback only: the first episode after which Q leaves the reference.
         found = cases.first_diverging_prefix(n, lambda k: call(k)[0], data["prefixes"])
         if found is not None:
@@ -550,7 +550,7 @@ def _judge_time_limit(proxy, function, check, mdp, seed, limit, gamma, alpha, ep
                                 f"\n  Q[:, 0] before it (reference): {fmt(before[:, 0])}; after it: expected "
                                 f"{fmt(data['prefixes'][k - 1][:, 0])}, "
                                 f"got {fmt(np.asarray(got_k, dtype=float).ravel())}")
-    check.compare(label, result[1], data["returns"], atol=1e-9, rtol=1e-9, output_name="episode_returns",
+    check.compare(label, result[1], data["returns"], atol=1e-9, rtol=1e-9, output="episode_returns",
                   hint="episode_returns[i] is the undiscounted sum of the rewards of episode i.")
 
 
@@ -586,7 +586,7 @@ def test_loops_time_limit_fixed(q_learning):
     agent draws; both loops then are TD(0) on Q[:, 0].
     """
     c, data = TL_FIXED, expected("q_learning.time_limit.fixed")
-    check = Checker("q_learning / sarsa with a time limit")
+    check = Cases("q_learning / sarsa with a time limit")
     for function in LOOPS:
         _judge_time_limit(q_learning, function, check, _time_limit_fixed_mdp(), c["seed"], c["limit"], c["gamma"],
                           c["alpha"], c["epsilon"], 0, data)
@@ -601,7 +601,7 @@ def test_loops_time_limit_random(q_learning, grading_seed):
     Exact (no false failures): with one action the trajectory is fixed by the env seed, whatever the
     agent draws; both loops then are TD(0) on Q[:, 0].
     """
-    check = Checker("q_learning / sarsa with a time limit")
+    check = Cases("q_learning / sarsa with a time limit")
     for i, function in enumerate(LOOPS):
         rng = cases.case_rng(grading_seed, 418 + i)
         gamma, alpha = float(rng.choice([0.8, 0.9, 1.0])), float(rng.choice([0.3, 0.5]))

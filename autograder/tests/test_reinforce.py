@@ -23,7 +23,7 @@ import numpy as np
 import pytest
 
 from autograder import mistakes
-from autograder.feedback import Checker, check_env_trace, expectation, expected, fmt, is_close
+from autograder.feedback import Cases, check_env_trace, expectation, expected, fmt, is_close
 from autograder.stats import declared_delta, fmt_delta, freedman_radius
 from autograder.tests import grading_cases as cases
 from autograder.tests.grading_cases import determinism as _determinism
@@ -43,10 +43,10 @@ def _softmax_fixed():
 @pytest.mark.visibility("visible")
 def test_softmax_policy_fixed(reinforce):
     """softmax_policy: rows exp(theta[s]) / sum exp(theta[s])"""
-    check = Checker("softmax_policy")
+    check = Cases("softmax_policy")
     for i, (t, d) in enumerate(zip(THETAS, expected("reinforce.softmax.fixed"))):
-        check.compare(f"theta={t.tolist()}", reinforce.softmax_policy(t), d["expected"], size=i, atol=1e-12,
-                      rtol=1e-10, candidates=d["candidates"], hint="normalise each row over the actions.")
+        check.compare(f"theta={t.tolist()}", reinforce.softmax_policy(t), d["expected"], order=i, atol=1e-12,
+                      rtol=1e-10, mistaken_answers=d["candidates"], hint="normalise each row over the actions.")
     check.done()
 
 
@@ -58,7 +58,7 @@ def test_softmax_policy_large_logits(reinforce):
     want = np.array([[1 / (1 + math.e), math.e / (1 + math.e)], [math.exp(-1000.0), 1.0]])  # closed form
     got = reinforce.softmax_policy(theta)
     arr = np.asarray(got, dtype=float) if np.shape(got) == (2, 2) else None
-    check = Checker("softmax_policy")
+    check = Cases("softmax_policy")
     if arr is not None and not np.isfinite(arr).all():
         check.add(f"case theta={theta.tolist()}:\n  got {fmt(got)} (not finite)\n"
                   + "\n".join(mistakes.describe(["softmax_overflow"])))
@@ -75,11 +75,11 @@ def test_softmax_policy_random(reinforce, grading_seed):
     from autograder import oracle
 
     rng = cases.case_rng(grading_seed, 501)
-    check = Checker("softmax_policy")
+    check = Cases("softmax_policy")
     for i in range(4):
         t = np.round(rng.normal(scale=3, size=(2 + i, 2 + i % 3)), 2)
-        check.compare(f"theta={t.tolist()}", reinforce.softmax_policy(t), oracle.softmax(t), size=i, atol=1e-12,
-                      rtol=1e-10, candidates=mistakes.softmax_candidates(t))
+        check.compare(f"theta={t.tolist()}", reinforce.softmax_policy(t), oracle.softmax(t), order=i, atol=1e-12,
+                      rtol=1e-10, mistaken_answers=mistakes.softmax_candidates(t))
     check.done()
 
 
@@ -101,10 +101,10 @@ SCORE_HINT = "row s is onehot(a) - pi(.|s); every other row is 0."
 @pytest.mark.visibility("visible")
 def test_log_policy_gradient_fixed(reinforce):
     """log_policy_gradient: the score function of the softmax policy"""
-    check = Checker("log_policy_gradient")
+    check = Cases("log_policy_gradient")
     for i, ((t, s, a), d) in enumerate(zip(SCORE_FIXED, expected("reinforce.score.fixed"))):
         check.compare(f"theta={t.tolist()}, s={s}, a={a}", reinforce.log_policy_gradient(t, s, a), d["expected"],
-                      size=i, atol=1e-12, rtol=1e-10, candidates=d["candidates"], hint=SCORE_HINT)
+                      order=i, atol=1e-12, rtol=1e-10, mistaken_answers=d["candidates"], hint=SCORE_HINT)
     check.done()
 
 
@@ -115,13 +115,13 @@ def test_log_policy_gradient_random(reinforce, grading_seed):
     from autograder import oracle
 
     rng = cases.case_rng(grading_seed, 502)
-    check = Checker("log_policy_gradient")
+    check = Cases("log_policy_gradient")
     for i in range(5):
         t = np.round(rng.normal(scale=2, size=(2 + i % 3, 2 + i % 2)), 2)
         s, a = int(rng.integers(t.shape[0])), int(rng.integers(t.shape[1]))
         check.compare(f"theta={t.tolist()}, s={s}, a={a}", reinforce.log_policy_gradient(t, s, a),
-                      oracle.score(t, s, a), size=i, atol=1e-12, rtol=1e-10,
-                      candidates=mistakes.score_candidates(t, s, a), hint=SCORE_HINT)
+                      oracle.score(t, s, a), order=i, atol=1e-12, rtol=1e-10,
+                      mistaken_answers=mistakes.score_candidates(t, s, a), hint=SCORE_HINT)
     check.done()
 
 
@@ -157,12 +157,12 @@ def _grad_label(theta, c):
 @pytest.mark.visibility("visible")
 def test_reinforce_gradient_fixed(reinforce):
     """reinforce_gradient: reward-to-go or whole return, with a baseline"""
-    check = Checker("reinforce_gradient")
+    check = Cases("reinforce_gradient")
     for c, d in zip(GRAD_FIXED, expected("reinforce.gradient.fixed")):
         st, ac, rw, g, rtg, b = c
         got = reinforce.reinforce_gradient(GRAD_THETA, np.array(st), np.array(ac), np.array(rw), g, rtg, b)
-        check.compare(_grad_label(GRAD_THETA, c), got, d["expected"], size=len(st), atol=1e-10, rtol=1e-9,
-                      candidates=d["candidates"], hint=GRAD_HINT)
+        check.compare(_grad_label(GRAD_THETA, c), got, d["expected"], order=len(st), atol=1e-10, rtol=1e-9,
+                      mistaken_answers=d["candidates"], hint=GRAD_HINT)
     check.done()
 
 
@@ -173,7 +173,7 @@ def test_reinforce_gradient_random(reinforce, grading_seed):
     from autograder import oracle
 
     rng = cases.case_rng(grading_seed, 503)
-    check = Checker("reinforce_gradient")
+    check = Cases("reinforce_gradient")
     for i in range(6):
         S, A, T = 3, 2 + i % 2, 1 + i
         theta = np.round(rng.normal(size=(S, A)), 2)
@@ -181,8 +181,8 @@ def test_reinforce_gradient_random(reinforce, grading_seed):
              np.round(rng.normal(size=T), 2).tolist(),
              float(rng.choice([0.5, 0.9, 1.0])), bool(i % 2), float(rng.choice([0.0, 0.5, -1.0])))
         got = reinforce.reinforce_gradient(theta, np.array(c[0]), np.array(c[1]), np.array(c[2]), *c[3:])
-        check.compare(_grad_label(theta, c), got, oracle.reinforce_gradient(theta, *c), size=T, atol=1e-10, rtol=1e-9,
-                      candidates=mistakes.reinforce_gradient_candidates(theta, *c), hint=GRAD_HINT)
+        check.compare(_grad_label(theta, c), got, oracle.reinforce_gradient(theta, *c), order=T, atol=1e-10, rtol=1e-9,
+                      mistaken_answers=mistakes.reinforce_gradient_candidates(theta, *c), hint=GRAD_HINT)
     check.done()
 
 
@@ -221,7 +221,7 @@ def test_reinforce_replayed(reinforce, grading_seed):
 
     rng = cases.case_rng(grading_seed, 505)
     mdp = cases.tree_mdp(rng, GAMMA)
-    check = Checker("reinforce")
+    check = Cases("reinforce")
     for i, (rtg, baseline, limit) in enumerate(((True, False, None), (False, True, None), (True, True, 1))):
         seed = int(rng.integers(1 << 30))
         theta, episodes = _run(reinforce, mdp, seed, grading_seed + i, rtg, baseline, limit=limit)
@@ -238,9 +238,9 @@ def test_reinforce_replayed(reinforce, grading_seed):
                                                                     rtg, False)[0]
         check.compare(f"{cases.describe_mdp(mdp)}; gamma={GAMMA}, learning_rate={LR}, {N_EPISODES} episodes, "
                       f"reward_to_go={rtg}, baseline={baseline}, time limit={limit} (the grader replayed your "
-                      f"episodes, read from episode_returns)", theta, want, size=i, atol=1e-9, rtol=1e-8,
-                      candidates=cands,
-                      output_name="theta after learning",
+                      f"episodes, read from episode_returns)", theta, want, order=i, atol=1e-9, rtol=1e-8,
+                      mistaken_answers=cands,
+                      output="theta after learning",
                       hint="per episode: g = reinforce_gradient(...) with theta fixed during the episode, then "
                            "theta += learning_rate * g; baseline = mean discounted return of earlier episodes.")
     check.done()
@@ -393,11 +393,11 @@ def test_reinforce_loop_fixed(reinforce):
     chain is tabulated.
     """
     table = expected("reinforce.chain.fixed")
-    check = Checker("reinforce")
+    check = Cases("reinforce")
     for i, (rtg, baseline, limit), run, theta, episodes in _chain_runs(reinforce):
         node = table[i][_chain_key(episodes)]
-        check.compare(_chain_label(rtg, baseline, limit, episodes) + f" (run {run})", theta, node["theta"], size=i,
-                      atol=1e-9, rtol=1e-9, candidates=node["candidates"], output_name="theta after 2 episodes",
+        check.compare(_chain_label(rtg, baseline, limit, episodes) + f" (run {run})", theta, node["theta"], order=i,
+                      atol=1e-9, rtol=1e-9, mistaken_answers=node["candidates"], output="theta after 2 episodes",
                       hint="per episode: sample it with pi = softmax_policy(theta), then theta += learning_rate * "
                            "reinforce_gradient(...); baseline = mean discounted return of the earlier episodes.")
     check.done()

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from autograder import mistakes
-from autograder.feedback import Checker, check_env_trace, expectation, expected, fmt
+from autograder.feedback import matching_mistakes, Cases, check_env_trace, expectation, expected, fmt
 from autograder.stats import declared_delta
 from autograder.tests import grading_cases as cases
 from autograder.tests.grading_cases import DETERMINISTIC_POLICY, STOCHASTIC_POLICY, determinism as _determinism, \
@@ -58,10 +58,10 @@ def _label(case):
 @pytest.mark.visibility("visible")
 def test_td0_update_fixed(td):
     """td0_update: V updated in place and the TD error returned"""
-    check = Checker("td0_update")
+    check = Cases("td0_update")
     for i, (case, d) in enumerate(zip(FIXED_UPDATES, expected("td.update.fixed"))):
-        check.compare(_label(case), _run_update(td, *case), d["expected"], size=i, atol=1e-12, rtol=1e-12,
-                      candidates=d["candidates"], hint=HINT, output_name="[V after the call..., returned delta]")
+        check.compare(_label(case), _run_update(td, *case), d["expected"], order=i, atol=1e-12, rtol=1e-12,
+                      mistaken_answers=d["candidates"], hint=HINT, output="[V after the call..., returned delta]")
     check.done()
 
 
@@ -72,15 +72,15 @@ def test_td0_update_random(td, grading_seed):
     from autograder import oracle
 
     rng = cases.case_rng(grading_seed, 301)
-    check = Checker("td0_update")
+    check = Cases("td0_update")
     for i in range(8):
         S = 2 + i // 2
         case = (np.round(rng.normal(size=S), 2).tolist(), int(rng.integers(S)), float(np.round(rng.normal(), 2)),
                 int(rng.integers(S)), bool(rng.random() < 0.4), float(rng.choice([0.1, 0.5, 0.9])),
                 float(rng.choice([0.5, 0.9, 1.0])))
-        check.compare(_label(case), _run_update(td, *case), np.append(*oracle.td0_step(*case)), size=i,
-                      atol=1e-12, rtol=1e-12, candidates=mistakes.td0_update_candidates(*case), hint=HINT,
-                      output_name="[V after the call..., returned delta]")
+        check.compare(_label(case), _run_update(td, *case), np.append(*oracle.td0_step(*case)), order=i,
+                      atol=1e-12, rtol=1e-12, mistaken_answers=mistakes.td0_update_candidates(*case), hint=HINT,
+                      output="[V after the call..., returned delta]")
     check.done()
 
 
@@ -113,12 +113,12 @@ def test_td0_update_sequence(td):
             from autograder import mistakes as m
 
             cands = m.td0_update_candidates(before, s, r, s2, term, 0.5, 0.9) if _has_oracle() else {}
-            check = Checker("td0_update (scripted sequence, alpha=0.5, gamma=0.9)")
+            check = Cases("td0_update (scripted sequence, alpha=0.5, gamma=0.9)")
             check.fail(f"step {i} of the script (the first one that leaves the reference): "
                        f"V={before.tolist()}, s={s}, r={r}, s_next={s2}, terminated={term}",
-                       np.append(V, 0.0), np.append(want[i], 0.0), candidates={k: np.append(v[:-1], 0.0)
+                       np.append(V, 0.0), np.append(want[i], 0.0), mistaken_answers={k: np.append(v[:-1], 0.0)
                                                                                for k, v in cands.items()},
-                       output_name="[V after this step..., 0]", hint=HINT)
+                       output="[V after this step..., 0]", hint=HINT)
             check.done()
 
 
@@ -155,11 +155,11 @@ def _judge_exact_td(td, mdp, policy, seed, gamma, alpha, max_episode_steps, data
     spec = lambda: cases.env_spec(mdp, seed, max_episode_steps)
     got = td.td0_policy_evaluation(spec(), policy, gamma, alpha, n, cases.student_rng(0, 302, seed))
     check_env_trace(td.last_call.env_trace, "td0_policy_evaluation", n, max_episode_steps=max_episode_steps)
-    check = Checker("td0_policy_evaluation")
-    if check.compare(label, got, data["prefixes"][-1], atol=1e-9, rtol=1e-9, candidates=data["candidates"],
-                     output_name=f"V after {n} episodes"):
+    check = Cases("td0_policy_evaluation")
+    if check.compare(label, got, data["prefixes"][-1], atol=1e-9, rtol=1e-9, mistaken_answers=data["candidates"],
+                     output=f"V after {n} episodes"):
         return
-    named = mistakes.match(got, data["candidates"], data["prefixes"][-1])
+    named = matching_mistakes(got, data["candidates"], data["prefixes"][-1])
     for k in range(1, n + 1):
         got_k = np.asarray(td.td0_policy_evaluation(spec(), policy, gamma, alpha, k, cases.student_rng(0, 302, seed)),
                            dtype=float)
@@ -170,11 +170,11 @@ def _judge_exact_td(td, mdp, policy, seed, gamma, alpha, max_episode_steps, data
             steps = ", ".join(f"({int(s)}, r={r:g}, s'={int(s2)}{', terminated' if t else ''})"
                               for s, r, s2, t in zip(ep["states"], ep["rewards"], ep["next_states"], ep["terminated"]))
             truncated = "" if ep["terminated"][-1] else " (cut by the time limit: truncated)"
-            check.failures.clear()
-            check.fail(label + f"\n  the values first leave the reference in episode {k}: steps {steps}{truncated}"
+            check.replace_failures(
+                       label + f"\n  the values first leave the reference in episode {k}: steps {steps}{truncated}"
                        f"\n  V before that episode (reference): {fmt(before)}",
-                       got_k, data["prefixes"][k - 1], candidates={}, named=named,
-                       output_name=f"V after {k} episode(s)",
+                       got_k, data["prefixes"][k - 1], mistaken_answers={}, known_mistakes=named,
+                       output=f"V after {k} episode(s)",
                        hint="update after every step with td0_update; bootstrap on truncation, never on termination.")
             break
     check.done()
@@ -265,7 +265,7 @@ def test_td0_policy_evaluation_statistical(td, grading_seed, request):
     mistaken = {"missing_gamma": linear_estimate_mean(mdp, policy, episodes, est(1.0, alpha)),
                 "alpha_ignored": linear_estimate_mean(mdp, policy, episodes, est(gamma, 1.0)),
                 "policy_ignored": C @ np.concatenate(cases.reward_rows(mdp, uniform, episodes)[0])}
-    check = Checker("td0_policy_evaluation")
+    check = Cases("td0_policy_evaluation")
     judge_statistical(check, "td0_policy_evaluation",
                       f"{cases.describe_mdp(mdp)} (transitions independent of the action), policy {policy.tolist()}, "
                       f"env seed {seed}, {n} episodes, gamma={gamma}, alpha={alpha}",
