@@ -88,8 +88,11 @@ def is_close(got, expected, atol: float, rtol: float) -> bool:
 
 def where_differs(got, expected, atol: float, rtol: float) -> str:
     """'at index (2, 1): expected 0.5, got 0.45' for the largest difference."""
-    got = np.asarray(got, dtype=float)
-    expected = np.asarray(expected, dtype=float)
+    try:
+        got = np.asarray(got, dtype=float)
+        expected = np.asarray(expected, dtype=float)
+    except (TypeError, ValueError):  # not numbers: the message shows what came back
+        return ""
     if got.shape != expected.shape or got.ndim == 0:
         return ""
     gap = np.abs(got - expected) - rtol * np.abs(expected)

@@ -294,13 +294,69 @@ def test_public_copy_rules():
     assert publish.public_copy("autograder/tests/test_x.py", hidden_only) is None
 
 
-def test_cutting_is_idempotent_and_cuts_exactly_the_hidden_tests():
+def test_cutting_is_idempotent_and_cuts_exactly_the_hidden_tests_and_the_oracle():
     for test_file in sorted((PROJECT / "autograder" / "tests").glob("test_*.py")):
         source = test_file.read_text(encoding="utf-8")
         public = publish.public_test_source(source, test_file.name)
         assert public is not None
         assert publish.public_test_source(public, test_file.name) == public
-        assert publish.hidden_test_names(public) == []
-        kept = {n.name for n in ast.parse(public).body if isinstance(n, (ast.FunctionDef, ast.ClassDef))}
-        every = {n.name for n in ast.parse(source).body if isinstance(n, (ast.FunctionDef, ast.ClassDef))}
-        assert every - kept == set(publish.hidden_test_names(source))
+        assert publish.hidden_test_names(public) == [] and publish.oracle_regions(public) == []
+        assert publish.ORACLE_BEGIN not in public and publish.ORACLE_END not in public
+        definitions = (ast.FunctionDef, ast.ClassDef)
+        kept = {n.name for n in ast.parse(public).body if isinstance(n, definitions)}
+        every = {n.name for n in ast.parse(source).body if isinstance(n, definitions)}
+        in_oracle = {n.name for n in ast.parse(source).body if isinstance(n, definitions)
+                     and any(a < n.lineno < b for a, b in publish.oracle_regions(source))}
+        assert every - kept == set(publish.hidden_test_names(source)) | in_oracle
+        assert not [n for n in kept if n.startswith("expected_test")], "an expected-data builder survived the cut"
+
+
+ORACLE_EXAMPLE = '''import pytest
+
+### BEGIN ORACLE
+def right(x):
+    return x + 1
+
+
+def expected_test_a():
+    return right(1)
+### END ORACLE
+
+
+def test_a(expected_data):
+    assert expected_data == 2
+
+
+@pytest.mark.visibility("hidden")
+def test_b():
+    assert right(2) == 3
+'''
+
+
+def test_the_oracle_region_is_cut_and_a_public_copy_never_needs_it():
+    public = publish.public_test_source(ORACLE_EXAMPLE, "test_x.py")
+    assert "def right" not in public and "expected_test_a" not in public and "def test_b" not in public
+    assert publish.ORACLE_CUT_NOTE in public and "def test_a(expected_data)" in public
+    compile(public, "test_x.py", "exec")
+    # A visible test that calls the oracle directly would be a NameError in every public copy: refused.
+    uses_oracle = ORACLE_EXAMPLE.replace("assert expected_data == 2", "assert right(1) == 2")
+    with pytest.raises(publish.PublicationError, match=r"uses 'right' \(line \d+ of the public copy\)"):
+        publish.public_test_source(uses_oracle, "test_x.py")
+
+
+@pytest.mark.parametrize("broken, problem", [
+    (ORACLE_EXAMPLE.replace("### END ORACLE\n", ""), "is never closed"),
+    (ORACLE_EXAMPLE.replace("### BEGIN ORACLE\n", ""), "without a ### BEGIN ORACLE"),
+    (ORACLE_EXAMPLE.replace("### BEGIN ORACLE", "    ### BEGIN ORACLE"), "must start its line"),
+    (ORACLE_EXAMPLE.replace("### END ORACLE", "### BEGIN ORACLE\n### END ORACLE"), "inside the region"),
+])
+def test_a_malformed_oracle_region_is_one_clear_error(broken, problem):
+    with pytest.raises(publish.PublicationError, match=problem):
+        publish.public_test_source(broken, "test_x.py")
+
+
+def test_an_oracle_region_cutting_through_a_statement_is_refused():
+    broken = ORACLE_EXAMPLE.replace("def right(x):\n    return x + 1", "def right(x):\n### END ORACLE\n    return x + 1")
+    broken = broken.replace("    return right(1)\n### END ORACLE", "    return right(1)")
+    with pytest.raises(publish.PublicationError):
+        publish.public_test_source(broken, "test_x.py")

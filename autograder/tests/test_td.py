@@ -6,6 +6,11 @@ td0_policy_evaluation is checked exactly on reproducible episodes
 (deterministic policy; with and without a time limit, which must be
 bootstrapped) and statistically with a stochastic policy (Hoeffding band of
 the TD estimate, which is linear in the rewards given the visited states).
+
+The file reads top to bottom: the cases, the oracle (the right answers, the
+known mistakes' answers and the visible tests' expected data, between the
+ORACLE markers: public copies of the course leave it out and read
+autograder/data/expected.json instead), then the tests.
 """
 
 from __future__ import annotations
@@ -13,16 +18,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from autograder import mistakes
-from autograder.feedback import matching_mistakes, Cases, check_env_trace, expectation, expected, fmt
+from autograder.feedback import Cases, check_env_trace, fmt, matching_mistakes
 from autograder.stats import declared_delta
 from autograder.tests import grading_cases as cases
-from autograder.tests.grading_cases import DETERMINISTIC_POLICY, STOCHASTIC_POLICY, determinism as _determinism, \
+from autograder.tests.grading_cases import DETERMINISTIC_POLICY, STOCHASTIC_POLICY, determinism, \
     judge_statistical, linear_estimate_band, linear_estimate_mean
 
 HINT = "delta = r + gamma V(s') - V(s) (r - V(s) if terminated); V[s] += alpha * delta in place; return delta."
 
-# (V, s, r, s_next, terminated, alpha, gamma): small and readable
+# td0_update's cases (V, s, r, s_next, terminated, alpha, gamma): small and readable
 FIXED_UPDATES = [
     ([0.0, 0.0, 0.0], 0, 1.0, 1, False, 0.5, 0.9),
     ([0.5, 2.0, 0.0], 0, 1.0, 1, False, 0.5, 0.9),
@@ -30,38 +34,144 @@ FIXED_UPDATES = [
     ([1.0, 0.0, 0.0], 0, 0.0, 0, False, 0.2, 0.5),
 ]
 
+# A scripted sequence of updates (s, r, s_next, terminated) on one V of 4 states, alpha 0.5, gamma 0.9.
+SCRIPT = [(0, 0.0, 1, False), (1, 1.0, 2, False), (2, 0.0, 3, True), (0, 0.5, 1, False), (1, 1.0, 2, False),
+          (2, -1.0, 0, False), (0, 0.0, 1, False), (1, 2.0, 3, True)]
 
-def _run_update(td, V, s, r, s2, term, alpha, gamma):
-    arr = np.array(V, dtype=float)
-    delta = td.td0_update(arr, s, r, s2, term, alpha, gamma)
+# td0_policy_evaluation's exact cases on grading_cases.small_fixed_mdp with DETERMINISTIC_POLICY:
+# (env seed, episodes, gamma, alpha, time limit).
+EXACT_EPISODES = 12
+EXACT_CASE = (31, EXACT_EPISODES, 0.9, 0.3, None)
+TIME_LIMIT_CASE = (32, EXACT_EPISODES, 0.9, 0.3, 2)
+
+### BEGIN ORACLE
+# The right answers, from the lecture's definitions (written apart from solutions/td.py).
+
+
+def td0_step(V, s, r, s_next, terminated, alpha, gamma):
+    """One TD(0) update on a copy: (V_new, delta) with delta = r + gamma V(s') - V(s) (r - V(s) if terminated)."""
+    V = np.array(V, dtype=float)
+    target = r + (0.0 if terminated else gamma * V[s_next])
+    delta = target - V[s]
+    V[s] += alpha * delta
+    return V, float(delta)
+
+
+def td0_estimate(episodes, n_states, gamma, alpha, reward_rows=None):
+    """TD(0) replayed on recorded episodes (online, in order), bootstrapping on truncation, never on termination.
+
+    Each episode dict has ``states`` (T,), ``rewards`` (T,), ``next_states``
+    (T,) and ``terminated`` (T,) bool (True where s_{t+1} is terminal; an
+    episode cut by the time limit ends with False).  Rewards may be rows
+    (T, K) through ``reward_rows``: V is then (S, K), the coefficients of the
+    estimate as a linear function of the rewards (for the Hoeffding band).
+    """
+    V = np.zeros(n_states) if reward_rows is None else np.zeros((n_states, reward_rows[0].shape[1]))
+    for i, ep in enumerate(episodes):
+        rows = np.asarray(ep["rewards"] if reward_rows is None else reward_rows[i], dtype=float)
+        for t, (s, s2, terminated) in enumerate(zip(ep["states"], ep["next_states"], ep["terminated"])):
+            target = rows[t] + (0.0 if terminated else gamma * V[int(s2)])
+            V[int(s)] = V[int(s)] + alpha * (target - V[int(s)])
+    return V
+
+
+# The known mistakes' answers on the same inputs: {catalog name (autograder.mistakes): answer}.
+
+
+def mistaken_updates(V, s, r, s_next, terminated, alpha, gamma) -> dict:
+    """td0_update's mistaken (V after the call, delta) pairs, each flattened as one vector [V..., delta]."""
+    pack = np.append
+    V = np.asarray(V, dtype=float)
+    V_ok, delta = td0_step(V, s, r, s_next, terminated, alpha, gamma)
+    return {
+        "terminal_bootstrap": pack(*td0_step(V, s, r, s_next, False, alpha, gamma)),
+        "missing_gamma": pack(*td0_step(V, s, r, s_next, terminated, alpha, 1.0)),
+        "alpha_ignored": pack(*td0_step(V, s, r, s_next, terminated, 1.0, gamma)),
+        "not_in_place": pack(V, delta),
+        # delta recomputed after the update from the same target: target - V_new(s) = (1 - alpha) delta
+        # (the target itself was computed before the update, also when s_next == s).
+        "delta_after_update": pack(V_ok, delta * (1 - alpha)),
+    }
+
+
+def truncation_as_termination(episodes) -> list:
+    """The episodes as a loop that treats the time limit as termination sees them (its last step terminal)."""
+    return [dict(ep, terminated=np.append(ep["terminated"][:-1], True)) for ep in episodes]
+
+
+def mistaken_estimates(episodes, n_states, gamma, alpha, time_limit) -> dict:
+    """td0_policy_evaluation's mistaken final V on the replayed episodes."""
+    out = {"missing_gamma": td0_estimate(episodes, n_states, 1.0, alpha),
+           "alpha_ignored": td0_estimate(episodes, n_states, gamma, 1.0)}
+    if time_limit is not None:
+        out["no_bootstrap_on_truncation"] = td0_estimate(truncation_as_termination(episodes), n_states, gamma, alpha)
+    return out
+
+
+def exact_data(mdp, policy, seed, n, gamma, alpha, time_limit) -> dict:
+    """What the exact tests compare with: V after each prefix of the replayed episodes, and the mistakes' V."""
+    episodes = cases.replay_episodes(mdp, seed, n, lambda s: int(np.argmax(policy[s])), time_limit)
+    S = mdp.n_states
+    return {"prefixes": [td0_estimate(episodes[:k], S, gamma, alpha) for k in range(1, n + 1)],
+            "mistaken_answers": mistaken_estimates(episodes, S, gamma, alpha, time_limit),
+            "episodes": [{k: e[k] for k in ("states", "rewards", "next_states", "terminated")} for e in episodes]}
+
+
+# The visible tests' expected data (``expected_<test>``, read through the ``expected_data`` fixture).
+
+
+def expected_test_td0_update_fixed():
+    return [{"expected": np.append(*td0_step(*case)), "mistaken_answers": mistaken_updates(*case)}
+            for case in FIXED_UPDATES]
+
+
+def expected_test_td0_update_sequence():
+    """V after each step of the script, and the mistakes' answers for that step from the right V before it."""
+    V, steps = np.zeros(4), []
+    for s, r, s2, term in SCRIPT:
+        mistaken = mistaken_updates(V, s, r, s2, term, 0.5, 0.9)
+        V, _ = td0_step(V, s, r, s2, term, 0.5, 0.9)
+        steps.append({"V": V, "mistaken_answers": mistaken})
+    return steps
+
+
+def expected_test_td0_policy_evaluation_exact():
+    return exact_data(cases.small_fixed_mdp(), DETERMINISTIC_POLICY, *EXACT_CASE)
+
+
+def expected_test_td0_policy_evaluation_time_limit_fixed():
+    return exact_data(cases.small_fixed_mdp(), DETERMINISTIC_POLICY, *TIME_LIMIT_CASE)
+### END ORACLE
+
+
+# ------------------------------------------------------------------ td0_update
+
+
+def _update(td, V, s, r, s_next, terminated, alpha, gamma):
+    """td0_update's effect as one vector [V after the call..., returned delta] (delta NaN if not a number)."""
+    V = np.array(V, dtype=float)
+    delta = td.td0_update(V, s, r, s_next, terminated, alpha, gamma)
     try:
         delta = float(delta)
     except (TypeError, ValueError):
         delta = np.nan
-    return np.append(arr, delta)
+    return np.append(V, delta)
 
 
-@expectation("td.update.fixed")
-def _update_fixed():
-    from autograder import oracle
-
-    return [{"expected": np.append(*oracle.td0_step(*case)), "candidates": mistakes.td0_update_candidates(*case)}
-            for case in FIXED_UPDATES]
-
-
-def _label(case):
-    V, s, r, s2, term, alpha, gamma = case
-    return f"td0_update(V={list(V)}, s={s}, r={r}, s_next={s2}, terminated={term}, alpha={alpha}, gamma={gamma})"
+def _update_label(V, s, r, s_next, terminated, alpha, gamma):
+    return (f"td0_update(V={list(V)}, s={s}, r={r}, s_next={s_next}, terminated={terminated}, alpha={alpha}, "
+            f"gamma={gamma})")
 
 
 @pytest.mark.points(3)
 @pytest.mark.visibility("visible")
-def test_td0_update_fixed(td):
+def test_td0_update_fixed(td, expected_data):
     """td0_update: V updated in place and the TD error returned"""
     check = Cases("td0_update")
-    for i, (case, d) in enumerate(zip(FIXED_UPDATES, expected("td.update.fixed"))):
-        check.compare(_label(case), _run_update(td, *case), d["expected"], order=i, atol=1e-12, rtol=1e-12,
-                      mistaken_answers=d["candidates"], hint=HINT, output="[V after the call..., returned delta]")
+    for i, (case, want) in enumerate(zip(FIXED_UPDATES, expected_data)):
+        check.compare(_update_label(*case), _update(td, *case), want["expected"], order=i, atol=1e-12, rtol=1e-12,
+                      mistaken_answers=want["mistaken_answers"], hint=HINT,
+                      output="[V after the call..., returned delta]")
     check.done()
 
 
@@ -69,8 +179,6 @@ def test_td0_update_fixed(td):
 @pytest.mark.visibility("hidden")
 def test_td0_update_random(td, grading_seed):
     """td0_update on random inputs"""
-    from autograder import oracle
-
     rng = cases.case_rng(grading_seed, 301)
     check = Cases("td0_update")
     for i in range(8):
@@ -78,147 +186,84 @@ def test_td0_update_random(td, grading_seed):
         case = (np.round(rng.normal(size=S), 2).tolist(), int(rng.integers(S)), float(np.round(rng.normal(), 2)),
                 int(rng.integers(S)), bool(rng.random() < 0.4), float(rng.choice([0.1, 0.5, 0.9])),
                 float(rng.choice([0.5, 0.9, 1.0])))
-        check.compare(_label(case), _run_update(td, *case), np.append(*oracle.td0_step(*case)), order=i,
-                      atol=1e-12, rtol=1e-12, mistaken_answers=mistakes.td0_update_candidates(*case), hint=HINT,
+        check.compare(_update_label(*case), _update(td, *case), np.append(*td0_step(*case)), order=i,
+                      atol=1e-12, rtol=1e-12, mistaken_answers=mistaken_updates(*case), hint=HINT,
                       output="[V after the call..., returned delta]")
     check.done()
 
 
-SCRIPT = [(0, 0.0, 1, False), (1, 1.0, 2, False), (2, 0.0, 3, True), (0, 0.5, 1, False), (1, 1.0, 2, False),
-          (2, -1.0, 0, False), (0, 0.0, 1, False), (1, 2.0, 3, True)]
-
-
-@expectation("td.update.script")
-def _update_script():
-    from autograder import oracle
-
-    V = np.zeros(4)
-    states = []
-    for s, r, s2, term in SCRIPT:
-        V, _ = oracle.td0_step(V, s, r, s2, term, 0.5, 0.9)
-        states.append(V)
-    return states
-
-
 @pytest.mark.points(2)
 @pytest.mark.visibility("visible")
-def test_td0_update_sequence(td):
+def test_td0_update_sequence(td, expected_data):
     """td0_update: a scripted sequence of 8 updates on one V (feedback: the first step that goes wrong)"""
-    want = expected("td.update.script")
     V = np.zeros(4)
-    for i, (s, r, s2, term) in enumerate(SCRIPT):
+    for i, ((s, r, s2, term), want) in enumerate(zip(SCRIPT, expected_data)):
         before = V.copy()
         td.td0_update(V, s, r, s2, term, 0.5, 0.9)
-        if not np.allclose(V, want[i], atol=1e-12, rtol=1e-12):
-            from autograder import mistakes as m
-
-            cands = m.td0_update_candidates(before, s, r, s2, term, 0.5, 0.9) if _has_oracle() else {}
+        if not np.allclose(V, want["V"], atol=1e-12, rtol=1e-12):
+            # The mistakes' answers are (V, delta) vectors; only V is compared here (its delta slot set to 0).
             check = Cases("td0_update (scripted sequence, alpha=0.5, gamma=0.9)")
             check.fail(f"step {i} of the script (the first one that leaves the reference): "
                        f"V={before.tolist()}, s={s}, r={r}, s_next={s2}, terminated={term}",
-                       np.append(V, 0.0), np.append(want[i], 0.0), mistaken_answers={k: np.append(v[:-1], 0.0)
-                                                                               for k, v in cands.items()},
+                       np.append(V, 0.0), np.append(want["V"], 0.0),
+                       mistaken_answers={k: np.append(v[:-1], 0.0) for k, v in want["mistaken_answers"].items()},
                        output="[V after this step..., 0]", hint=HINT)
             check.done()
 
 
-def _has_oracle():
-    from autograder.feedback import oracle_available
-
-    return oracle_available()
+# ------------------------------------------------------- td0_policy_evaluation
 
 
-# ------------------------------------------------- td0_policy_evaluation
+def _judge_exact(td, mdp, policy, seed, n, gamma, alpha, time_limit, data):
+    """td0_policy_evaluation on the replayable episodes of ``data`` (see ``exact_data``); exact, no false failure.
 
-EXACT_EPISODES = 12
-
-
-def _td_exact_data(mdp, policy, seed, n, gamma, alpha, max_episode_steps):
-    from autograder import oracle
-
-    episodes = cases.replay_episodes(mdp, seed, n, lambda s: int(np.argmax(policy[s])), max_episode_steps)
-    S = mdp.n_states
-    prefixes = [oracle.td0_estimate(episodes[:k], S, gamma, alpha) for k in range(1, n + 1)]
-    candidates = {
-        "missing_gamma": oracle.td0_estimate(episodes, S, 1.0, alpha),
-        "alpha_ignored": oracle.td0_estimate(episodes, S, gamma, 1.0),
-    }
-    if max_episode_steps is not None:
-        candidates["no_bootstrap_on_truncation"] = oracle.td0_estimate(episodes, S, gamma, alpha,
-                                                                       bootstrap_on_truncation=False)
-    return {"prefixes": prefixes, "candidates": candidates,
-            "episodes": [{k: e[k] for k in ("states", "rewards", "next_states", "terminated")} for e in episodes]}
-
-
-def _judge_exact_td(td, mdp, policy, seed, gamma, alpha, max_episode_steps, data, label):
-    n = len(data["prefixes"])
-    spec = lambda: cases.env_spec(mdp, seed, max_episode_steps)
-    got = td.td0_policy_evaluation(spec(), policy, gamma, alpha, n, cases.student_rng(0, 302, seed))
-    check_env_trace(td.last_call.env_trace, "td0_policy_evaluation", n, max_episode_steps=max_episode_steps)
+    A wrong final V is shown at the first episode after which the student's V
+    leaves the reference (``grading_cases.first_diverging_prefix``).
+    """
+    label = (f"{cases.describe_mdp(mdp)}\n  deterministic policy {policy.tolist()}, env seed {seed}, gamma={gamma}, "
+             f"alpha={alpha}, time limit={time_limit}")
+    run = lambda k: td.td0_policy_evaluation(cases.env_spec(mdp, seed, time_limit), policy, gamma, alpha, k,
+                                             cases.student_rng(0, 302, seed))
+    got = run(n)
+    check_env_trace(td.last_call.env_trace, "td0_policy_evaluation", n, max_episode_steps=time_limit)
+    want = data["prefixes"][-1]
     check = Cases("td0_policy_evaluation")
-    if check.compare(label, got, data["prefixes"][-1], atol=1e-9, rtol=1e-9, mistaken_answers=data["candidates"],
+    if check.compare(label, got, want, atol=1e-9, rtol=1e-9, mistaken_answers=data["mistaken_answers"],
                      output=f"V after {n} episodes"):
         return
-    named = matching_mistakes(got, data["candidates"], data["prefixes"][-1])
-    for k in range(1, n + 1):
-        got_k = np.asarray(td.td0_policy_evaluation(spec(), policy, gamma, alpha, k, cases.student_rng(0, 302, seed)),
-                           dtype=float)
-        if got_k.shape != data["prefixes"][0].shape or not np.allclose(got_k, data["prefixes"][k - 1], atol=1e-9,
-                                                                        rtol=1e-9):
-            ep = data["episodes"][k - 1]
-            before = data["prefixes"][k - 2] if k > 1 else np.zeros(mdp.n_states)
-            steps = ", ".join(f"({int(s)}, r={r:g}, s'={int(s2)}{', terminated' if t else ''})"
-                              for s, r, s2, t in zip(ep["states"], ep["rewards"], ep["next_states"], ep["terminated"]))
-            truncated = "" if ep["terminated"][-1] else " (cut by the time limit: truncated)"
-            check.replace_failures(
-                       label + f"\n  the values first leave the reference in episode {k}: steps {steps}{truncated}"
-                       f"\n  V before that episode (reference): {fmt(before)}",
-                       got_k, data["prefixes"][k - 1], mistaken_answers={}, known_mistakes=named,
-                       output=f"V after {k} episode(s)",
-                       hint="update after every step with td0_update; bootstrap on truncation, never on termination.")
-            break
+    diverging = cases.first_diverging_prefix(n, run, data["prefixes"])
+    if diverging is not None:
+        k, got_k = diverging
+        before = data["prefixes"][k - 2] if k > 1 else np.zeros(mdp.n_states)
+        check.replace_failures(
+            label + f"\n  the values first leave the reference in episode {k}: steps "
+            f"{cases.describe_episode(data['episodes'][k - 1])}\n  V before that episode (reference): {fmt(before)}",
+            got_k, data["prefixes"][k - 1], output=f"V after {k} episode(s)",
+            known_mistakes=matching_mistakes(got, data["mistaken_answers"], want),
+            hint="update after every step with td0_update; bootstrap on truncation, never on termination.")
     check.done()
-
-
-def _td_label(mdp, policy, seed, gamma, alpha, limit):
-    return (f"{cases.describe_mdp(mdp)}\n  deterministic policy {policy.tolist()}, env seed {seed}, gamma={gamma}, "
-            f"alpha={alpha}, time limit={limit}")
-
-
-@expectation("td.exact")
-def _td_exact():
-    return _td_exact_data(cases.small_fixed_mdp(), DETERMINISTIC_POLICY, 31, EXACT_EPISODES, 0.9, 0.3, None)
 
 
 @pytest.mark.points(2)
 @pytest.mark.visibility("visible")
-def test_td0_policy_evaluation_exact(td):
+def test_td0_policy_evaluation_exact(td, expected_data):
     """td0_policy_evaluation on reproducible episodes (deterministic policy)
 
     Exact (no false failures): the trajectory is fixed by the env seed and the actions taken, which the
     grader knows; any correct way of sampling gives the same check.
     """
-    mdp = cases.small_fixed_mdp()
-    _judge_exact_td(td, mdp, DETERMINISTIC_POLICY, 31, 0.9, 0.3, None, expected("td.exact"),
-                    _td_label(mdp, DETERMINISTIC_POLICY, 31, 0.9, 0.3, None))
-
-
-@expectation("td.exact.time_limit")
-def _td_exact_limit():
-    return _td_exact_data(cases.small_fixed_mdp(), DETERMINISTIC_POLICY, 32, EXACT_EPISODES, 0.9, 0.3, 2)
+    _judge_exact(td, cases.small_fixed_mdp(), DETERMINISTIC_POLICY, *EXACT_CASE, expected_data)
 
 
 @pytest.mark.points(1)
 @pytest.mark.visibility("visible")
-def test_td0_policy_evaluation_time_limit_fixed(td):
+def test_td0_policy_evaluation_time_limit_fixed(td, expected_data):
     """td0_policy_evaluation with a time limit of 2 steps: bootstrap on truncation, never on termination
 
     Exact (no false failures): the trajectory is fixed by the env seed and the actions taken, which the
     grader knows; any correct way of sampling gives the same check.
     """
-    mdp = cases.small_fixed_mdp()
-    _judge_exact_td(td, mdp, DETERMINISTIC_POLICY, 32, 0.9, 0.3, 2, expected("td.exact.time_limit"),
-                    _td_label(mdp, DETERMINISTIC_POLICY, 32, 0.9, 0.3, 2))
+    _judge_exact(td, cases.small_fixed_mdp(), DETERMINISTIC_POLICY, *TIME_LIMIT_CASE, expected_data)
 
 
 @pytest.mark.points(3)
@@ -232,9 +277,9 @@ def test_td0_policy_evaluation_truncation(td, grading_seed):
     rng = cases.case_rng(grading_seed, 303)
     mdp = cases.random_mdp(rng, 5, 2, 0.9, 1, episodic=True)
     policy = np.eye(2)[rng.integers(2, size=5)]
-    seed, limit = int(rng.integers(1 << 30)), 3
-    data = _td_exact_data(mdp, policy, seed, EXACT_EPISODES, 0.9, 0.4, limit)
-    _judge_exact_td(td, mdp, policy, seed, 0.9, 0.4, limit, data, _td_label(mdp, policy, seed, 0.9, 0.4, limit))
+    seed, time_limit = int(rng.integers(1 << 30)), 3
+    case = (seed, EXACT_EPISODES, 0.9, 0.4, time_limit)
+    _judge_exact(td, mdp, policy, *case, exact_data(mdp, policy, *case))
 
 
 @pytest.mark.points(4)
@@ -248,8 +293,6 @@ def test_td0_policy_evaluation_statistical(td, grading_seed, request):
     TD(0) estimate is linear in the rewards r(s_t, a_t), which are independent
     given the states; Hoeffding per state, Bonferroni over the states.
     """
-    from autograder import oracle
-
     rng = cases.case_rng(grading_seed, 304)
     S = 5
     mdp = cases.action_independent_mdp(rng, S, 3, stop=0.25)
@@ -259,17 +302,17 @@ def test_td0_policy_evaluation_statistical(td, grading_seed, request):
                                    cases.student_rng(grading_seed, 304))
     check_env_trace(td.last_call.env_trace, "td0_policy_evaluation", n)
     episodes = cases.replay_episodes(mdp, seed, n, lambda s: 0)
-    est = lambda g, a: (lambda eps, rows: oracle.td0_estimate(eps, S, g, a, rows))
-    mean, radius, C, _ = linear_estimate_band(mdp, policy, episodes, est(gamma, alpha), delta)
+    estimator = lambda g, a: (lambda eps, rows: td0_estimate(eps, S, g, a, rows))
+    mean, radius, C, _ = linear_estimate_band(mdp, policy, episodes, estimator(gamma, alpha), delta)
     uniform = np.full_like(policy, 1 / 3)
-    mistaken = {"missing_gamma": linear_estimate_mean(mdp, policy, episodes, est(1.0, alpha)),
-                "alpha_ignored": linear_estimate_mean(mdp, policy, episodes, est(gamma, 1.0)),
-                "policy_ignored": C @ np.concatenate(cases.reward_rows(mdp, uniform, episodes)[0])}
+    mistaken_means = {"missing_gamma": linear_estimate_mean(mdp, policy, episodes, estimator(1.0, alpha)),
+                      "alpha_ignored": linear_estimate_mean(mdp, policy, episodes, estimator(gamma, 1.0)),
+                      "policy_ignored": C @ np.concatenate(cases.reward_rows(mdp, uniform, episodes)[0])}
     check = Cases("td0_policy_evaluation")
     judge_statistical(check, "td0_policy_evaluation",
                       f"{cases.describe_mdp(mdp)} (transitions independent of the action), policy {policy.tolist()}, "
                       f"env seed {seed}, {n} episodes, gamma={gamma}, alpha={alpha}",
-                      np.asarray(got, dtype=float), mean, radius, mistaken, delta)
+                      np.asarray(got, dtype=float), mean, radius, mistaken_means, delta)
     check.done()
 
 
@@ -278,7 +321,7 @@ def test_td0_policy_evaluation_statistical(td, grading_seed, request):
 def test_td0_policy_evaluation_deterministic(td):
     """td0_policy_evaluation is reproducible: same seeds, same estimate"""
     mdp = cases.small_fixed_mdp()
-    _determinism(lambda: [[td.td0_policy_evaluation(cases.env_spec(mdp, 22), STOCHASTIC_POLICY, 0.9, 0.2, 10,
-                                                     cases.student_rng(0, 305))] for _ in range(2)],
-                 "td0_policy_evaluation",
-                 "td0_policy_evaluation(env seed 22, gamma=0.9, alpha=0.2, 10 episodes) called twice")
+    determinism(lambda: [[td.td0_policy_evaluation(cases.env_spec(mdp, 22), STOCHASTIC_POLICY, 0.9, 0.2, 10,
+                                                    cases.student_rng(0, 305))] for _ in range(2)],
+                "td0_policy_evaluation",
+                "td0_policy_evaluation(env seed 22, gamma=0.9, alpha=0.2, 10 episodes) called twice")
