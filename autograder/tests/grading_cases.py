@@ -34,10 +34,8 @@ from course_rl import TabularMDP
 if TYPE_CHECKING:  # gymnasium is imported on use
     import gymnasium as gym
 
-SEED_TAGS: dict[int, str] = {}  # documentation only: each test passes its own integer tag
-
-
 def case_rng(grading_seed: int, tag: int) -> np.random.Generator:
+    """The generator of one test's random cases; ``tag``: an integer of the test's own (distinct per test)."""
     return np.random.default_rng([int(grading_seed), int(tag)])
 
 
