@@ -34,10 +34,8 @@ from course_rl import TabularMDP
 if TYPE_CHECKING:  # gymnasium is imported on use
     import gymnasium as gym
 
-SEED_TAGS: dict[int, str] = {}  # documentation only: each test passes its own integer tag
-
-
 def case_rng(grading_seed: int, tag: int) -> np.random.Generator:
+    """The generator of one test's random cases; ``tag``: an integer of the test's own (distinct per test)."""
     return np.random.default_rng([int(grading_seed), int(tag)])
 
 
@@ -482,7 +480,7 @@ def judge_statistical(check, what, label, got, mean, radius, mistaken_means, del
         return True
     s = int(np.argmax(np.abs(got - mean) - radius))
     # A mistake is consistent with this case when the estimate lies in its band in every state
-    # (and its expectation differs from the right one); the Checker names it only if every
+    # (and its expectation differs from the right one); the Cases names it only if every
     # failing case of the test is consistent with it.
     matches = {name: bool(np.all(np.abs(got - m) <= radius + 1e-12) and not np.allclose(m, mean))
                for name, m in mistaken_means.items() if m is not None}
