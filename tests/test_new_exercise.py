@@ -7,10 +7,17 @@ git repository) gets a toy module ``toy``: its solution ``solutions/toy.py``
 nothing else.  The copy's own commands (``python -m course_rl.cli`` with the
 copy as the current directory and the only source of course_rl and
 autograder, so its registry discovers the toy) then take it through
-``build``, ``check``, ``grade``, ``handout``, ``notebooks`` and
+``build`` and ``autograder/data/make_expected.py`` (the author's two
+generating steps), then ``check``, ``grade``, ``handout``, ``notebooks`` and
 ``gradescope-bundle``, and ``git status`` shows that only the two files and
-what ``build`` generates from them are new.  Every output other than the
-stubs goes outside the copy.
+what those two steps generate from them changed.  Every other output goes
+outside the copy.
+
+The toy's test file is written as docs/ADDING_AN_EXERCISE.md says: EXERCISE,
+an ORACLE region with the right answer, the known mistakes' answers and the
+visible test's ``expected_test_...`` builder, a visible test reading
+``expected_data`` through ``Cases``, a hidden parametrized one with
+``assert_close``.
 """
 
 from __future__ import annotations
@@ -53,7 +60,8 @@ def discounted_return(rewards: list[float], gamma: float) -> float:
 TOY_TITLE = "A toy: the discounted return"
 TOY_ORDER = 60
 
-#: The toy's grading tests: 1 visible point, 2 hidden ones.
+#: The toy's grading tests: 1 visible point (its data from the ORACLE region, or expected.json where the
+#: region is cut), 2 hidden ones (one per parameter), two known mistakes by their catalog names.
 TOY_TESTS = f'''\
 """toy: the discounted return (3 points)."""
 
@@ -62,10 +70,19 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from autograder.feedback import Cases, assert_close
+from autograder.tests.grading_cases import case_rng
+
 EXERCISE = {{"order": {TOY_ORDER}, "title": "{TOY_TITLE}"}}
 
+HINT = "G = sum_t gamma**t * rewards[t]; 0.0 for no reward."
 
-def _expected(rewards, gamma):
+FIXED = [([1.0, 2.0, 3.0], 0.5), ([], 0.9), ([0.0, 0.0, 1.0], 0.9)]
+
+### BEGIN ORACLE
+
+
+def discounted_return(rewards, gamma):
     """Backwards, G_t = r_t + gamma G_(t+1): not the forward sum the reference writes."""
     G = 0.0
     for r in reversed(rewards):
@@ -73,30 +90,43 @@ def _expected(rewards, gamma):
     return G
 
 
+def mistaken_answers(rewards, gamma):
+    return {{"missing_gamma": float(sum(rewards)), "last_reward_dropped": discounted_return(rewards[:-1], gamma)}}
+
+
+def expected_test_discounted_return():
+    return [{{"G": discounted_return(r, g), "mistaken_answers": mistaken_answers(r, g)}} for r, g in FIXED]
+### END ORACLE
+
+
 @pytest.mark.points(1)
-def test_discounted_return(toy):
-    """discounted_return on a fixed episode"""
-    rewards, gamma = [1.0, 2.0, 3.0], 0.5
-    got = toy.discounted_return(rewards, gamma)
-    assert np.isclose(got, _expected(rewards, gamma)), \\
-        f"discounted_return({{rewards}}, {{gamma}}): expected {{_expected(rewards, gamma)}}, got {{got}}"
+def test_discounted_return(toy, expected_data):
+    """discounted_return on fixed episodes"""
+    check = Cases("discounted_return")
+    for (rewards, gamma), want in zip(FIXED, expected_data):
+        check.compare(f"discounted_return({{rewards}}, gamma={{gamma}})", toy.discounted_return(rewards, gamma),
+                      want["G"], order=len(rewards), mistaken_answers=want["mistaken_answers"], hint=HINT,
+                      output="G")
+    check.done()
 
 
-@pytest.mark.points(2)
+@pytest.mark.points(1)
 @pytest.mark.visibility("hidden")
-def test_discounted_return_random(toy, grading_seed):
-    """discounted_return on random episodes"""
-    rng = np.random.default_rng(grading_seed)
-    for _ in range(5):
-        rewards, gamma = rng.normal(size=int(rng.integers(0, 8))).tolist(), float(rng.uniform(0, 1))
-        got = toy.discounted_return(rewards, gamma)
-        assert np.isclose(got, _expected(rewards, gamma)), \\
-            f"discounted_return({{rewards}}, {{gamma}}): expected {{_expected(rewards, gamma)}}, got {{got}}"
+@pytest.mark.parametrize("length", [1, 6])
+def test_discounted_return_random(toy, grading_seed, length):
+    """discounted_return on a random episode"""
+    rng = case_rng(grading_seed, 600 + length)
+    rewards, gamma = np.round(rng.normal(size=length), 2).tolist(), float(rng.choice([0.5, 0.9, 1.0]))
+    assert_close(toy.discounted_return(rewards, gamma), discounted_return(rewards, gamma),
+                 function="discounted_return", case=f"discounted_return({{rewards}}, gamma={{gamma}})",
+                 mistaken_answers=mistaken_answers(rewards, gamma), hint=HINT, output="G")
 '''
 
 ADDED = {"solutions/toy.py": TOY_SOLUTION, "autograder/tests/test_toy.py": TOY_TESTS}
-#: What the commands may generate inside the copy: the stub (every other output goes elsewhere).
-GENERATED = {"exercises/toy.py"}
+#: What the author's commands generate inside the copy: the stub (``build``), and the toy's visible test's data
+#: added to expected.json (``make_expected.py``).  Every other output goes elsewhere.
+GENERATED = {"?? exercises/toy.py", " M autograder/data/expected.json"}
+EXPECTED_JSON = "autograder/data/expected.json"
 
 _GIT = ["git", "-c", "user.name=course-rl test", "-c", "user.email=test@example.invalid",
         "-c", "commit.gpgsign=false", "-c", "init.defaultBranch=main"]
@@ -144,6 +174,9 @@ def course(tmp_path_factory) -> Path:
         (copy / name).write_text(text, encoding="utf-8")
     output = _cli("build", cwd=copy)
     assert "wrote exercises/toy.py" in output and "1 written" in output, output
+    made = subprocess.run([sys.executable, "-S", "autograder/data/make_expected.py"], cwd=copy, env=_env(copy),
+                          capture_output=True, text=True, timeout=900)
+    assert made.returncode == 0 and made.stdout.startswith("wrote "), made.stdout + made.stderr
     return copy
 
 
@@ -162,6 +195,15 @@ def test_the_copy_discovers_the_toy_in_its_place(course):
     ordered = sorted([*((e.order, e.name) for e in registry.EXERCISES), (TOY_ORDER, "toy")])
     assert modules.split() == [name for _, name in ordered]
     assert title == TOY_TITLE and Path(where).is_relative_to(course)
+
+
+def test_make_expected_adds_the_toys_visible_data_and_changes_nothing_else(course):
+    before = json.loads((ROOT / EXPECTED_JSON).read_text(encoding="utf-8"))
+    after = json.loads((course / EXPECTED_JSON).read_text(encoding="utf-8"))
+    assert sorted(set(after) - set(before)) == ["toy::test_discounted_return"]
+    assert {key: after[key] for key in before} == before
+    G = [entry["G"] for entry in after["toy::test_discounted_return"]]
+    assert G == pytest.approx([1 + 2 * 0.5 + 3 * 0.25, 0.0, 0.81], abs=1e-15)  # by hand
 
 
 def test_check_passes_the_reference_and_fails_the_stub(course):
@@ -183,8 +225,9 @@ def test_grade_gives_the_reference_full_marks_and_a_toy_column(course, tmp_path)
     results = json.loads((out / "results.json").read_text(encoding="utf-8"))
     toy_tests = {t["name"]: (t["score"], t["max_score"], t["visibility"]) for t in results["tests"]
                  if t["name"].startswith("toy: ")}
-    assert toy_tests == {"toy: discounted_return on a fixed episode": (1.0, 1.0, "visible"),
-                         "toy: discounted_return on random episodes": (2.0, 2.0, "hidden")}
+    assert toy_tests == {"toy: discounted_return on fixed episodes": (1.0, 1.0, "visible"),
+                         "toy: discounted_return on a random episode [1]": (1.0, 1.0, "hidden"),
+                         "toy: discounted_return on a random episode [6]": (1.0, 1.0, "hidden")}
     assert results["score"] == 3.0
 
 
@@ -195,9 +238,11 @@ def test_handout_holds_the_toy_without_its_hidden_test(course, tmp_path):
     assert (handout / "notebooks" / "toy.ipynb").is_file()
     public = (handout / "autograder" / "tests" / "test_toy.py").read_text(encoding="utf-8")
     assert "def test_discounted_return(" in public and "test_discounted_return_random" not in public
+    assert "ORACLE" not in public.replace("(The oracle", "") and "def discounted_return" not in public
     assert f'EXERCISE = {{"order": {TOY_ORDER}, "title": "{TOY_TITLE}"}}' in public
     assert not (handout / "solutions").exists()
-    # The handout's own course_rl discovers the toy, and its public test passes the reference there.
+    # The handout's own course_rl discovers the toy, and its public test passes the reference there (reading
+    # its expected data from expected.json: the oracle region is cut).
     mine = tmp_path / "mine"
     mine.mkdir()
     shutil.copy(course / "solutions" / "toy.py", mine / "toy.py")
@@ -227,4 +272,4 @@ def test_gradescope_bundle_holds_the_whole_toy_test_file(course, tmp_path):
 def test_nothing_but_the_two_files_and_the_stub_changed(course):
     """Runs last: the commands above write nothing else into the copy (their outputs go elsewhere)."""
     status = _git("status", "--porcelain", "--untracked-files=all", cwd=course).splitlines()
-    assert sorted(status) == sorted(f"?? {name}" for name in {*ADDED, *GENERATED}), status
+    assert sorted(status) == sorted({*(f"?? {name}" for name in ADDED), *GENERATED}), status
