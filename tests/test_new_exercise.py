@@ -112,11 +112,11 @@ def test_discounted_return(toy, expected_data):
 
 @pytest.mark.points(1)
 @pytest.mark.visibility("hidden")
-@pytest.mark.parametrize("length", [1, 6])
+@pytest.mark.parametrize("length", [2, 6])
 def test_discounted_return_random(toy, grading_seed, length):
     """discounted_return on a random episode"""
     rng = case_rng(grading_seed, 600 + length)
-    rewards, gamma = np.round(rng.normal(size=length), 2).tolist(), float(rng.choice([0.5, 0.9, 1.0]))
+    rewards, gamma = np.round(rng.normal(size=length), 2).tolist(), float(rng.choice([0.5, 0.9]))
     assert_close(toy.discounted_return(rewards, gamma), discounted_return(rewards, gamma),
                  function="discounted_return", case=f"discounted_return({{rewards}}, gamma={{gamma}})",
                  mistaken_answers=mistaken_answers(rewards, gamma), hint=HINT, output="G")
@@ -206,11 +206,18 @@ def test_make_expected_adds_the_toys_visible_data_and_changes_nothing_else(cours
     assert G == pytest.approx([1 + 2 * 0.5 + 3 * 0.25, 0.0, 0.81], abs=1e-15)  # by hand
 
 
-def test_check_passes_the_reference_and_fails_the_stub(course):
+def test_check_passes_the_reference_fails_the_stub_and_names_a_known_mistake(course, tmp_path):
     output = _cli("check", "toy", "--path", "solutions", cwd=course)
     assert "toy: 3/3 points" in output and "FAIL" not in output, output
     output = _cli("check", "toy", cwd=course, expect=1)
     assert "toy: 0/3 points" in output and "toy.discounted_return is not implemented yet" in output, output
+    (tmp_path / "toy.py").write_text("def discounted_return(rewards, gamma):\n    return float(sum(rewards))\n")
+    output = _cli("check", "toy", "--path", tmp_path, cwd=course, expect=1)
+    visible = output[output.index("toy: discounted_return on fixed episodes"):]
+    assert visible.startswith("toy: discounted_return on fixed episodes\n        discounted_return: 2 of 3 case(s) "
+                              "wrong"), output
+    assert "this looks like a known mistake: a missing gamma [missing_gamma]" in visible, output
+    assert "toy: 0/3 points" in output, output  # the hidden tests catch it too
 
 
 def test_grade_gives_the_reference_full_marks_and_a_toy_column(course, tmp_path):
@@ -226,7 +233,7 @@ def test_grade_gives_the_reference_full_marks_and_a_toy_column(course, tmp_path)
     toy_tests = {t["name"]: (t["score"], t["max_score"], t["visibility"]) for t in results["tests"]
                  if t["name"].startswith("toy: ")}
     assert toy_tests == {"toy: discounted_return on fixed episodes": (1.0, 1.0, "visible"),
-                         "toy: discounted_return on a random episode [1]": (1.0, 1.0, "hidden"),
+                         "toy: discounted_return on a random episode [2]": (1.0, 1.0, "hidden"),
                          "toy: discounted_return on a random episode [6]": (1.0, 1.0, "hidden")}
     assert results["score"] == 3.0
 
