@@ -126,7 +126,7 @@ def test_the_parts_read_the_registry():
 
     for part in (impl, submission, proxy, results):
         assert part.MODULES == registry.MODULES, part.__name__
-    assert make_expected.TEST_MODULES == [f"test_{m}" for m in registry.MODULES]
+    assert make_expected.test_modules() == [f"test_{m}" for m in registry.MODULES]  # no test_<m>_*.py today
     for m in registry.MODULES:
         assert m in plugin.__all__ and callable(getattr(plugin, m))
         assert plugin._FILE_MODULE.match(f"test_{m}.py").group(1) == m
