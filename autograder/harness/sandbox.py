@@ -20,14 +20,17 @@ Design (why it holds)
   - file isolation: the worker can write only its scratch directory (and
     world-writable places like /tmp, which the grader never reads from), and
     read nothing that ``protect()`` hides: the grader's package, tests,
-    committed data and solutions (see ``protected_paths``).  Preferred, and
-    non-invasive: each worker gets a private mount namespace in which those
-    paths are covered by empty read-only mounts (``worker.hide_paths``), so
-    the files keep their permissions and every other process sees them as
-    before.  Only where the kernel refuses mount namespaces (a container
-    without CAP_SYS_ADMIN) does ``protect()`` fall back to removing
-    group/other permissions, and then only from what must be hidden
-    (``chmod_protected_paths``); ``describe()`` says which.
+    committed data and solutions.  One list says what that is
+    (``protected``), with, per entry, what each of the two ways of hiding
+    closes.  Preferred, and non-invasive: each worker gets a private mount
+    namespace in which those paths are covered by empty read-only mounts
+    (``worker.hide_paths``), so the files keep their permissions and every
+    other process sees them as before.  Only where the kernel refuses mount
+    namespaces (a container without CAP_SYS_ADMIN, or with
+    COURSE_RL_NO_MOUNT_NAMESPACE=1) does ``protect()`` fall back to removing
+    group/other permissions, and then only from what must be hidden (a
+    checkout's secret entries, not the whole checkout); ``describe()`` says
+    which.
   The worker never needs the autograder package: it runs from a private
   runtime copy of ``worker.py`` and ``protocol.py``; it needs only the
   Python installation, numpy, gymnasium and ``course_rl``.
@@ -98,7 +101,7 @@ class Sandbox:
     runtime: Path = field(init=False)
     protected: list[Path] = field(default_factory=list)
     #: None: hide with mount namespaces when the kernel allows it (probed once), else chmod;
-    #: False: chmod only (also with COURSE_RL_NO_MOUNT_NAMESPACE=1).
+    #: True: namespaces without the probe; False: chmod only (so does COURSE_RL_NO_MOUNT_NAMESPACE=1).
     namespaces: bool | None = None
     #: After protect(): "namespace", "chmod" or "none".
     hiding: str = "none"
@@ -190,11 +193,13 @@ class Sandbox:
     def protect(self, extra: list[Path] | tuple = ()) -> list[Path]:
         """Hide the grader's files from the workers' uids (root only; idempotent).
 
-        With mount namespaces (the default where the kernel allows them):
-        nothing is changed on disk; every worker covers ``protected_paths(extra)``
-        in its own namespace before any student code runs.  Otherwise (or
-        with ``namespaces=False``): removes group/other permissions from
-        ``chmod_protected_paths(extra)``.  Returns what is hidden.
+        Both ways hide ``protected(extra)``.  With mount namespaces (the
+        default where the kernel allows them): nothing is changed on disk;
+        every worker covers ``protected_paths(extra)`` in its own namespace
+        before any student code runs.  Otherwise (``namespaces=False`` or
+        COURSE_RL_NO_MOUNT_NAMESPACE=1 too): removes group/other permissions
+        (not undone) from ``chmod_protected_paths(extra)``, skipping symlinks
+        and what does not exist.  Returns what is hidden.
         """
         if not self.privilege_drop:
             return []
@@ -368,8 +373,8 @@ def readable_check() -> dict:
     """What a worker checks after dropping privileges, before it says ready (see worker.check_readable).
 
     ``folders``: the interpreter's folders (must be listable and passable);
-    ``files``: a standard module that is never preloaded (``csv.py``), so the
-    check proves that a student's ``import csv`` will work, not only that the
+    ``files``: standard modules that are never preloaded (``csv.py``,
+    ``gzip.py``), so the check proves that a student's ``import csv`` will work, not only that the
     folder opens.
     """
     stdlib = Path(os.__file__).resolve().parent
@@ -378,7 +383,9 @@ def readable_check() -> dict:
 
 
 def keep_paths(sandbox_root: Path) -> list[Path]:
-    """Folders a worker needs even when they lie inside a hidden one: course_rl, Python, its scratch."""
+    """Folders a worker needs even when they lie inside a hidden one: course_rl, the interpreter's
+    prefixes, numpy's and gymnasium's site-packages, the virtual environments at the top of the
+    folder holding course_rl/, and the sandbox root (its scratch folders and blank file)."""
     import importlib.util
 
     from course_rl.impl import PROJECT_ROOT
@@ -396,28 +403,74 @@ def keep_paths(sandbox_root: Path) -> list[Path]:
     return sorted(keep)
 
 
-def chmod_protected_paths(extra=(), project_root: Path | None = None) -> list[Path]:
-    """What the chmod fallback closes (no mount namespaces): only what must be hidden.
+#: The entries of a checkout the chmod fallback closes (besides the autograder package): .git (whose
+#: history holds the solutions), the solutions, the project's tests (buggy variants, hostile cases)
+#: and the benchmarks.  The rest of the checkout (course_rl/ above all) must stay readable.
+CHECKOUT_SECRETS = (".git", "solutions", "tests", "benchmarks")
 
-    The ``autograder`` package (tests, oracle, mistakes catalog, committed
-    data) and ``solutions`` wherever they are installed; in a checkout (the
-    folder holding ``course_rl/`` has a pyproject.toml or .git) its ``.git``
-    (whose history holds the solutions), ``solutions/``, ``tests/`` (the
-    project's tests: buggy variants, hostile cases) and ``benchmarks/``;
-    ``extra`` (the tests folder in use, ``--protect``) and ``COURSE_RL_PROTECT``
-    entries.  Everything else keeps its permissions.
+
+@dataclass(frozen=True)
+class Protected:
+    """One thing the workers must not see, and how each way of hiding closes it.
+
+    ``path`` is what a worker's mount namespace covers (``worker.hide_paths``:
+    the whole folder or file, with ``keep_paths`` bound back inside);
+    ``chmod`` is what the fallback without namespaces makes root-only
+    instead: ``(path,)``, except for a checkout, where only its
+    ``CHECKOUT_SECRETS`` are closed (the workers need its ``course_rl/``,
+    and a chmod cannot bind anything back).
+    """
+
+    path: Path
+    chmod: tuple[Path, ...]
+
+
+def is_checkout(root: Path) -> bool:
+    """Whether the folder holding ``course_rl/`` is a project folder to hide, not site-packages.
+
+    A checkout, a handout and an unpacked Gradescope bundle (``$ROOT/source``
+    on ``PYTHONPATH``) have a pyproject.toml; a clone has .git even without
+    it.  Deliberately not ``course_rl.impl.local_project()``: that answers
+    "where are this project's exercises" and says None for the bundle (no
+    solutions/, no handout marker) and for a clone whose solutions/ is
+    absent, whose .git history still holds the solutions: hiding must not
+    depend on the solutions being there.
+    """
+    return (root / "pyproject.toml").exists() or (root / ".git").exists()
+
+
+def protected(extra=(), project_root: Path | None = None) -> list[Protected]:
+    """The one list of what workers must not see, under root (``Sandbox.protect`` hides it one way or the other).
+
+    * the ``autograder`` package (tests, oracle, mistakes catalog, committed data)
+      and ``solutions`` wherever they are installed;
+    * a checkout (``is_checkout``: the folder holding ``course_rl/``,
+      ``project_root`` in tests): with mount namespaces the whole folder (the
+      worker sees only ``course_rl/`` and virtual environments inside it, see
+      ``keep_paths``; the folder itself becomes passable but not listable);
+      with chmod its ``CHECKOUT_SECRETS`` (.git, solutions/, tests/,
+      benchmarks/) only;
+    * ``extra`` (the tests folder in use, ``--protect``) and the
+      ``COURSE_RL_PROTECT`` entries (the Gradescope results folder and script).
     """
     from course_rl.impl import PROJECT_ROOT
 
-    paths = _grader_paths()
+    whole = _grader_paths()
     root = PROJECT_ROOT if project_root is None else Path(project_root)
-    if (root / "pyproject.toml").exists() or (root / ".git").exists():
-        paths.extend(root / name for name in CHECKOUT_SECRETS)
-    return _unique(paths + [Path(p) for p in extra] + _environment_paths())
+    checkout = [Protected(root, tuple(root / name for name in CHECKOUT_SECRETS))] if is_checkout(root) else []
+    return ([Protected(p, (p,)) for p in whole] + checkout
+            + [Protected(p, (p,)) for p in [*(Path(p) for p in extra), *_environment_paths()]])
 
 
-#: The entries of a checkout the chmod fallback closes (besides the autograder package).
-CHECKOUT_SECRETS = (".git", "solutions", "tests", "benchmarks")
+def protected_paths(extra=(), project_root: Path | None = None) -> list[Path]:
+    """What each worker covers in its mount namespace (nothing changes on disk): ``protected``'s paths."""
+    return _unique(entry.path for entry in protected(extra, project_root))
+
+
+def chmod_protected_paths(extra=(), project_root: Path | None = None) -> list[Path]:
+    """What the chmod fallback (no mount namespaces) closes: only what must be hidden (``protected``'s
+    ``chmod`` paths); everything else keeps its permissions."""
+    return _unique(path for entry in protected(extra, project_root) for path in entry.chmod)
 
 
 def _grader_paths() -> list[Path]:
@@ -446,28 +499,6 @@ def _unique(paths) -> list[Path]:
             seen.add(p)
             unique.append(p)
     return unique
-
-
-def protected_paths(extra=()) -> list[Path]:
-    """What workers must not see, under root (hidden by mount namespaces: nothing changes on disk).
-
-    * the ``autograder`` package (tests, oracle, mistakes catalog, committed data)
-      and ``solutions`` wherever they are installed;
-    * in a checkout (the folder holding ``course_rl/`` has a pyproject.toml or
-      .git): the whole folder (the worker sees only ``course_rl/`` and virtual
-      environments inside it, see ``keep_paths``; the folder itself becomes
-      passable but not listable) -- .git (whose history holds the solutions),
-      tests/, benchmarks/, pyproject.toml and the rest;
-    * ``extra``: e.g. the tests folder in use; COURSE_RL_PROTECT entries (the
-      Gradescope results folder and scripts).
-    """
-    from course_rl.impl import PROJECT_ROOT
-
-    paths = _grader_paths()
-    root = PROJECT_ROOT
-    if (root / "pyproject.toml").exists() or (root / ".git").exists():
-        paths.append(root)
-    return _unique(paths + [Path(p) for p in extra] + _environment_paths())
 
 
 def _is_within(inner: Path, outer: Path) -> bool:
