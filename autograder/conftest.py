@@ -1,9 +1,10 @@
 """Lets a plain ``pytest autograder/tests`` run the grading tests while writing them.
 
 It loads the grading plugin (one fixture per exercise module of
-``course_rl.registry``, ``dp`` ..., and ``grading_seed``; markers ``points``, ``visibility``,
-``time_limit``, ``module``).  The implementation graded is ``--impl DIR`` or
-$COURSE_RL_IMPL, else solutions/ in a checkout, else exercises/.
+``course_rl.registry``, ``dp`` ..., ``grading_seed`` and ``expected_data``; markers
+``points``, ``visibility``, ``time_limit``, ``module``, ``false_failure``).  The
+implementation graded is ``--impl DIR`` or $COURSE_RL_IMPL, else the course
+repository's solutions/, else exercises/.
 
 ``course-rl check`` and ``grade`` do not use this file: they load
 ``autograder.harness.plugin`` explicitly (and keep this file out with

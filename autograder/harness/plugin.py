@@ -6,8 +6,8 @@ and, for a plain ``pytest autograder/tests`` while writing tests, by
 
 Options (all optional):
 
-``--impl DIR``                 the implementation folder (default: $COURSE_RL_IMPL,
-                               else solutions/ in a checkout, else exercises/)
+``--impl DIR``                 the implementation folder (default: $COURSE_RL_IMPL, else the
+                               course repository's solutions/, else exercises/: ``course_rl.impl.resolve_source``)
 ``--grading-seed N``           seed of the random cases (default $COURSE_RL_GRADING_SEED or 20240601)
 ``--time-limit S``             default per-test limit in seconds (marker ``time_limit`` overrides)
 ``--submission-time-limit S``  total budget of the submission
@@ -15,11 +15,19 @@ Options (all optional):
 ``--grading-modules a,b``      grade only these modules' tests
 ``--grading-results FILE``     write the results (internal JSON, see results.py) there
 ``--grading-context FILE``     JSON {"missing_reasons": {module: text}, "notes": [...]}
-``--protect PATH``             (repeatable) also close PATH to the workers (root only)
+``--protect PATH``             (repeatable) also close PATH to the workers (root only; the tests
+                               folder, pytest's rootdir, is always closed)
 
-Markers: ``points(n)`` (default 1), ``visibility("visible"|"hidden"|"after_published")``,
-``time_limit(seconds)``, ``module("td")`` (default: from the file name ``test_<module>*.py``,
-else the one module fixture the test uses).
+Markers: ``points(n)`` (default 1), ``visibility(v)`` with v one of ``VISIBILITIES``
+("visible", the default, "hidden", "after_due_date", "after_published"; Gradescope's
+values), ``time_limit(seconds)`` (default ``--time-limit``, 10 s), ``module("td")``
+(default: from the file name ``test_<module>.py`` or ``test_<module>_<anything>.py``, else
+the one module fixture the test uses, else "other"), ``false_failure(delta)`` (read by
+``autograder.stats``).  A bad ``points``, ``visibility`` or ``time_limit`` value is a
+configuration error (pytest's UsageError: exit 2) before anything is graded.
+
+Fixtures: one per exercise module of the registry, named as the module (session-scoped
+``ModuleProxy``), ``grading_seed`` and ``expected_data`` (see each).
 """
 
 from __future__ import annotations
@@ -60,14 +68,14 @@ __all__ = [
     "pytest_addoption", "pytest_configure", "pytest_collection_modifyitems", "pytest_collection_finish",
     "pytest_collectreport", "pytest_runtest_setup", "pytest_runtest_makereport", "pytest_runtest_logreport",
     "pytest_sessionfinish", "pytest_internalerror", "pytest_keyboard_interrupt", "grading_seed",
-    *MODULES,  # one fixture per exercise module, made at the end of this file
+    "expected_data", *MODULES,  # one fixture per exercise module, made at the end of this file
 ]
 
 DEFAULT_SEED = 20240601
-VISIBILITIES = ("visible", "hidden", "after_due_date", "after_published")
+VISIBILITIES = results_mod.VISIBILITIES  # Gradescope's values, checked again in results.validate_gradescope
 _STATE = pytest.StashKey[dict]()
 _CONFIG: dict = {}  # the current session's config (hooks such as pytest_collectreport get no config)
-_FILE_MODULE = re.compile(rf"^test_({registry.alternation()})(?:_.*)?\.py$")
+_FILE_MODULE = re.compile(rf"^test_({registry.alternation(MODULES)})(?:_.*)?\.py$")
 
 
 def pytest_addoption(parser):
@@ -85,7 +93,7 @@ def pytest_addoption(parser):
 
 def pytest_configure(config):
     config.addinivalue_line("markers", "points(n): points this test is worth (default 1)")
-    config.addinivalue_line("markers", "visibility(v): visible (default), hidden or after_published")
+    config.addinivalue_line("markers", f"visibility(v): one of {', '.join(VISIBILITIES)} (default visible)")
     config.addinivalue_line("markers", "time_limit(seconds): per-test time limit for student calls")
     config.addinivalue_line("markers", "module(name): the exercise module this test grades")
     config.addinivalue_line("markers", "false_failure(delta): a statistical test's false-failure probability "
@@ -470,6 +478,62 @@ def _write_results(config, final: bool) -> None:
 def grading_seed(request) -> int:
     """The seed of every randomly generated case (--grading-seed / $COURSE_RL_GRADING_SEED)."""
     return _seed(request.config)
+
+
+#: The prefix of the functions of a grading-test file's ORACLE region that build a visible test's data.
+EXPECTED_PREFIX = "expected_"
+#: Where a public copy (wheel, handout: the ORACLE region cut) reads them, relative to the test file.
+EXPECTED_FILE = Path("..") / "data" / "expected.json"
+_EXPECTED_CACHE: dict[tuple[str, int, int], dict] = {}
+
+
+def expected_data_key(module: str, test: str) -> str:
+    """The key of test ``test`` (a function name) of ``module`` in expected.json: ``"td::test_x"``."""
+    return f"{module}::{test}"
+
+
+@pytest.fixture
+def expected_data(request):
+    """The expected data of this visible test ``test_x``: live from ``expected_test_x()`` of the test's file.
+
+    ``expected_test_x`` (no decorator, no key) lives in the file's ORACLE
+    region, which the course repository and the Gradescope bundle keep.  A
+    public copy (wheel, handout) has the region cut out, so the function is
+    absent there: the value is then read from the data file next to the
+    tests (``autograder/data/expected.json`` for the grading tests, written
+    by ``autograder/data/make_expected.py``) under ``expected_data_key(module,
+    "test_x")``, and decoded by ``autograder.feedback.decode``.  A file that
+    has other ``expected_test_*`` functions but not this one, or data that
+    lacks the key, is the grader's fault (a grader error naming what is
+    missing), never a silent fallback.
+    """
+    test = request.function.__name__
+    module_object = request.module
+    builder = getattr(module_object, EXPECTED_PREFIX + test, None)
+    if callable(builder):
+        return builder()
+    filename = Path(request.path).name
+    others = sorted(name for name in vars(module_object) if name.startswith(EXPECTED_PREFIX + "test_"))
+    if others:
+        raise HarnessError(f"{filename} has no {EXPECTED_PREFIX}{test}() in its ORACLE region "
+                           f"(it has {', '.join(others)}); {test} asks for expected_data")
+    key = expected_data_key(module_of(request.node), test)
+    path = (Path(request.path).parent / EXPECTED_FILE).resolve()
+    try:
+        info = path.stat()
+        cache_key = (str(path), info.st_mtime_ns, info.st_size)
+        if cache_key not in _EXPECTED_CACHE:
+            with open(path, encoding="utf-8") as handle:
+                _EXPECTED_CACHE[cache_key] = json.load(handle)
+        data = _EXPECTED_CACHE[cache_key]
+    except (OSError, ValueError) as error:
+        raise HarnessError(f"{filename} has no ORACLE region here and its data file {path} cannot be read "
+                           f"({type(error).__name__}: {error})") from None
+    if not isinstance(data, dict) or key not in data:
+        raise HarnessError(f"{path} has no entry {key!r} (regenerate it: python autograder/data/make_expected.py)")
+    from autograder.feedback import decode  # the codec make_expected.py writes with (feedback.encode)
+
+    return decode(data[key])
 
 
 def _module_fixture(module: str):
