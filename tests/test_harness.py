@@ -502,6 +502,63 @@ def test_chmod_fallback_closes_only_what_must_be_hidden(tmp_path, monkeypatch):
     finally:
         box.cleanup()
 
+def _within(path: Path, outer: Path) -> bool:
+    return path == outer or path.is_relative_to(outer)
+
+
+def test_one_list_says_what_is_protected_and_how(tmp_path, monkeypatch):
+    """Both ways of hiding read sandbox.protected: the same entries; chmod closes only parts of what is covered."""
+    fake = tmp_path / "checkout"
+    for name in (".git", "solutions", "tests", "course_rl"):
+        (fake / name).mkdir(parents=True)
+    (fake / "pyproject.toml").write_text("[project]\n")
+    monkeypatch.setenv("COURSE_RL_PROTECT", os.pathsep.join([str(tmp_path / "results"), str(tmp_path / "run")]))
+    entries = sandbox.protected(["/somewhere/tests"], project_root=fake)
+    covered = sandbox.protected_paths(["/somewhere/tests"], project_root=fake)
+    closed = sandbox.chmod_protected_paths(["/somewhere/tests"], project_root=fake)
+    assert covered == [e.path for e in entries]  # (no duplicates here)
+    assert covered == [sandbox.HARNESS_DIR.parent, *covered[1:-4], fake, Path("/somewhere/tests"),
+                       tmp_path / "results", tmp_path / "run"]
+    checkout = next(e for e in entries if e.path == fake)
+    assert checkout.chmod == tuple(fake / n for n in sandbox.CHECKOUT_SECRETS)  # not the whole checkout
+    assert fake not in closed and fake / "course_rl" not in closed
+    assert [e for e in entries if e.path != fake and e.chmod != (e.path,)] == []
+    # Nothing the fallback closes is left visible by the namespaces, nor the other way round.
+    assert all(any(_within(c, p) for p in covered) for c in closed)
+    assert all(any(_within(c, p) for c in closed) for p in covered if p != fake)
+
+
+def test_what_counts_as_a_checkout_to_hide(tmp_path):
+    """A folder holding course_rl/ is hidden when it has a pyproject.toml or .git: a course repository,
+    a handout, an unpacked Gradescope bundle, a clone without solutions/; site-packages is not.
+    (course_rl.impl.local_project says None for the bundle and the clone: the wrong test for hiding.)"""
+    from course_rl import impl
+
+    def folder(name, *entries):
+        root = tmp_path / name
+        (root / "course_rl").mkdir(parents=True)
+        for entry in entries:
+            if entry.endswith("/"):
+                (root / entry).mkdir(parents=True)
+            else:
+                (root / entry).parent.mkdir(parents=True, exist_ok=True)
+                (root / entry).write_text("x")
+        return root
+
+    repository = folder("repository", "pyproject.toml", ".git/", "solutions/dp.py", "autograder/tests/")
+    handout = folder("handout", "pyproject.toml", impl.HANDOUT_MARKER, "exercises/", "autograder/tests/")
+    bundle = folder("bundle", "pyproject.toml", "setup.sh", "run_autograder", "autograder/tests/")
+    clone = folder("clone", ".git/", "autograder/tests/", "tests/")
+    site_packages = folder("site-packages", "autograder/tests/", "numpy/")
+    assert [sandbox.is_checkout(r) for r in (repository, handout, bundle, clone, site_packages)] == [
+        True, True, True, True, False]
+    assert not impl.is_course_repository(bundle) and not (bundle / impl.HANDOUT_MARKER).exists()
+    assert not impl.is_course_repository(clone)
+    assert bundle in sandbox.protected_paths(project_root=bundle)
+    assert clone / ".git" in sandbox.chmod_protected_paths(project_root=clone)
+    assert not any(_within(p, site_packages) for p in sandbox.protected_paths(project_root=site_packages))
+
+
 # --------------------------------------------------------------------------- sessions and commands
 def _run(*args, cwd=None):
     return subprocess.run([sys.executable, "-m", "course_rl.cli", *args], capture_output=True, text=True,
@@ -621,6 +678,97 @@ def test_grader_errors_are_not_the_students_fault(tmp_path):
     assert "GRADER ERRORS: 4 test(s) in 1 submission(s) failed because of the grader itself" in result.stderr
     clean = _run("grade", str(_impl(tmp_path, "stub")), "--tests", str(TOY_TESTS), "-q")
     assert clean.returncode == 0 and "grader errors: none" in clean.stderr
+
+EXPECTED_ORACLE = """
+### BEGIN ORACLE
+def expected_test_values():
+    return {"V": np.arange(3.0), "n": 2}
+
+
+def expected_test_cases():
+    return [np.eye(2), 1.5]
+### END ORACLE
+"""
+
+EXPECTED_TESTS = """
+import numpy as np
+import pytest
+{oracle}
+
+def test_values(dp, expected_data):
+    assert dp.add(1, 2) == 3
+    assert type(expected_data["V"]) is np.ndarray and expected_data["V"].tolist() == [0.0, 1.0, 2.0]
+    assert expected_data["n"] == 2
+
+
+@pytest.mark.parametrize("k", [0, 1])
+def test_cases(dp, expected_data, k):
+    assert dp.add(k, 0) == k
+    assert np.array_equal(expected_data[0], np.eye(2)) and expected_data[1] == 1.5
+    expected_data[0][0, 0] = 7.0  # each test gets its own copy: the next case must not see this
+
+
+def test_no_data(dp, expected_data):
+    assert dp.add(1, 2) == 3
+"""
+
+
+def test_expected_data_is_live_with_the_oracle_and_committed_without(tmp_path):
+    """expected_data: expected_test_x() of the file's ORACLE region when it is there, else data/expected.json
+    under "dp::test_x" (a public copy); a missing builder or entry is a grader error naming it."""
+    from autograder import feedback
+    from autograder.harness.plugin import expected_data_key
+    from autograder.harness.run import run_session
+
+    live, public = tmp_path / "live" / "tests", tmp_path / "public" / "tests"
+    (public / "sub").mkdir(parents=True)
+    live.mkdir(parents=True)
+    (live / "test_dp_live.py").write_text(EXPECTED_TESTS.format(oracle=EXPECTED_ORACLE))
+    (public / "test_dp_public.py").write_text(EXPECTED_TESTS.format(oracle=""))
+    (public / "sub" / "test_dp_no_file.py").write_text("def test_alone(dp, expected_data):\n    pass\n")
+    region = {"np": np}
+    exec(EXPECTED_ORACLE, region)  # the committed data is the live data, as make_expected.py writes it
+    data = {expected_data_key("dp", name): feedback.encode(region["expected_" + name]())
+            for name in ("test_values", "test_cases")}
+    (tmp_path / "public" / "data").mkdir()
+    (tmp_path / "public" / "data" / "expected.json").write_text(json.dumps(data))
+    impl = _impl(tmp_path, "correct")
+    for tests, missing in [(live, "test_dp_live.py has no expected_test_no_data() in its ORACLE region"),
+                           (public, "has no entry 'dp::test_no_data' (regenerate it")]:
+        records = {t["nodeid"].split("::", 1)[1]: t for t in run_session(tests, impl)["tests"]}
+        statuses = [records[n]["status"] for n in ("test_values", "test_cases[0]", "test_cases[1]")]
+        assert statuses == ["passed"] * 3, records
+        assert records["test_no_data"]["kind"] == "grader_error", records["test_no_data"]
+        assert missing in records["test_no_data"]["output"], records["test_no_data"]["output"]
+    alone = records["test_alone"]
+    assert alone["kind"] == "grader_error", alone
+    assert "its data file" in alone["output"] and "cannot be read" in alone["output"], alone["output"]
+
+
+def test_a_new_module_gets_its_fixture_with_no_edit(tmp_path):
+    """Nothing in the harness names a module: one the registry adds (here at run time) gets its fixture,
+    its tests (by file name), a worker and its results."""
+    impl, tests = tmp_path / "impl", tmp_path / "tests"
+    impl.mkdir()
+    tests.mkdir()
+    (impl / "toy_extra.py").write_text("def twice(x):\n    return 2 * x\n")
+    (tests / "test_toy_extra.py").write_text('def test_twice(toy_extra):\n    """twice doubles"""\n'
+                                             "    assert toy_extra.twice(21) == 42\n")
+    script = textwrap.dedent(f"""
+        import json
+        from course_rl import registry
+        registry.MODULES = (*registry.MODULES, "toy_extra")
+        from autograder.harness import plugin
+        from autograder.harness.run import run_session
+        assert "toy_extra" in plugin.__all__ and callable(plugin.toy_extra)
+        print(json.dumps(run_session({str(tests)!r}, {str(impl)!r})["tests"]))
+    """)
+    run = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr
+    (test,) = json.loads(run.stdout.strip().splitlines()[-1])
+    assert (test["module"], test["name"], test["status"], test["score"]) == (
+        "toy_extra", "toy_extra: twice doubles", "passed", 1.0), test
+
 
 def test_same_seed_same_results(tmp_path):
     from autograder.harness.run import run_session
