@@ -588,11 +588,6 @@ def _always_raises_not_implemented(body: list[ast.stmt]) -> bool:
     return isinstance(raised, ast.Name) and raised.id == "NotImplementedError"
 
 
-def _is_string_statement(statement: ast.stmt) -> bool:
-    return (isinstance(statement, ast.Expr) and isinstance(statement.value, ast.Constant)
-            and isinstance(statement.value.value, str))
-
-
 # --------------------------------------------------------------------------- helper files
 
 

@@ -8,8 +8,10 @@ Public names (what tests of student code use):
   ``ImportFailed``, ``BadOutput`` (tests do not catch them);
 * ``ModuleProxy`` / ``CallRecord`` (what the ``dp``... fixtures return / ``last_call``).
 
-The pieces: ``protocol`` (wire format), ``worker`` (the child), ``proxy``
-(workers, pool, proxies), ``sandbox`` (limits, uids, protected paths, kills),
+The pieces: ``protocol`` (wire format), ``envspec`` (``EnvSpec`` and the
+encoding of arguments), ``failures`` (the exceptions), ``worker`` (the child
+and the fork server it is forked from), ``proxy`` (workers, fork server,
+pool, proxies), ``sandbox`` (limits, uids, protected paths, kills),
 ``plugin`` (pytest fixtures, markers, results), ``results`` (Gradescope
 schema, feedback, gradebook), ``run`` (one grading session).
 """

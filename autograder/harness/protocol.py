@@ -19,20 +19,26 @@ json writes them), str and lists.  Everything else is a tagged object
 * ``tuple``    ``{"items": [...]}``
 * ``dict``     ``{"items": [[key, value], ...]}`` (keys: str, int, bool, None)
 * ``nd``       a numpy array of a bool/int/uint/float/complex dtype: ``{"npy":
-               base64 of numpy.save(..., allow_pickle=False)}``;
-* ``np``       a numpy scalar of such a dtype: ``{"dtype": "float64", "v": value}``;
+               base64 of its .npy bytes}`` (the format numpy.save writes with
+               allow_pickle=False, written and parsed here: ``encode_array``,
+               ``decode_array``);
+* ``np``       a numpy scalar of such a dtype: ``{"dtype": "<f8", "v": value}``
+               (a complex value as ``[real, imag]``);
 
-and, for arguments only (parent -> child):
+and, for arguments only (parent -> child; encoded by ``envspec``, decoded by the
+worker's ``extra`` hook):
 
-* ``mdp``      a ``TabularMDP``, rebuilt in the child (a copy; arrays read-only);
+* ``mdp``      a ``TabularMDP``: ``{"fields": ...}``, rebuilt in the child (a copy; arrays read-only);
 * ``rng``      a ``numpy.random.Generator``: ``{"bitgen": "PCG64", "state": ...}``;
-* ``env``      an ``EnvSpec``: built, reset with its seed, wrapped in a recorder.
+* ``env``      an ``EnvSpec``: ``{"spec": ...}``, built, reset with its seed, wrapped in a recorder.
 
-``decode_value`` is strict: an unknown tag, an object dtype, a pickled array,
-a nesting deeper than ``MAX_DEPTH`` or a message above ``MAX_MESSAGE_BYTES``
-raises ``ProtocolError``.  Nothing from the child is ever unpickled, and the
-parent only ever receives plain Python/numpy values: an object with a custom
-``__eq__`` cannot travel.
+Decoding is strict: ``parse_length``/``parse_payload`` refuse a message above
+``MAX_MESSAGE_BYTES`` or one that is not a JSON object, and ``decode_plain``
+(with ``decode_array``) refuses an unknown tag, an object dtype, a pickled or
+malformed array, a JSON value of an unexpected type and a nesting deeper than
+``MAX_DEPTH``: each raises ``ProtocolError``.  Nothing from the child is ever
+unpickled, and the parent only ever receives plain Python/numpy values: an
+object with a custom ``__eq__`` cannot travel.
 """
 
 from __future__ import annotations
@@ -173,7 +179,8 @@ def encode_plain(value: Any, depth: int = 0, *, extra: Callable[[Any], Any] | No
     """Encode a plain value.  ``extra(value)`` may encode other types (arguments) or return None.
 
     Only exact types pass: a subclass of float/int/list/dict/ndarray (which
-    could carry a custom ``__eq__``) is refused with a ProtocolError.
+    could carry a custom ``__eq__``) is refused with a ProtocolError unless
+    ``extra`` encodes it (the parent's arguments: ``envspec``).
     """
     if depth > MAX_DEPTH:
         raise ProtocolError(f"value nested deeper than {MAX_DEPTH} levels")
@@ -276,6 +283,3 @@ def _decode_scalar(obj: dict):
     except (OverflowError, ValueError, TypeError) as error:
         raise ProtocolError(f"malformed numpy scalar ({error})") from None
 
-
-def is_finite_number(value: Any) -> bool:
-    return isinstance(value, (int, float)) and math.isfinite(value)

@@ -157,7 +157,7 @@ class Zygote:
     """The session's fork server (``worker.zygote``): one interpreter start-up and preload for all workers.
 
     Starting a worker as a fresh ``python -I worker.py`` costs ~0.3 s of CPU
-    (interpreter, numpy, gymnasium, course_rl), five times per submission;
+    (interpreter, numpy, gymnasium, course_rl), once per module of a submission;
     forking it from this process costs a few milliseconds.  The forked
     worker is set up exactly as a started one (session, stdio, cwd,
     environment, limits, hidden files, uid).  If the zygote fails, workers
@@ -808,7 +808,8 @@ class ModuleProxy:
     """The student's module as tests see it: ``dp.policy_evaluation(mdp, policy)`` runs in the dp worker.
 
     ``last_call`` is the ``CallRecord`` of the latest call (value, stdout,
-    seconds, env_trace).  Failures raise ``StudentFailure`` subclasses.
+    seconds, env_trace), None after a call that failed.  Failures raise
+    ``StudentFailure`` subclasses.
     """
 
     # Set through object.__setattr__ (the proxy refuses assignments); declared for readers and mypy.

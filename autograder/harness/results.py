@@ -4,13 +4,16 @@ Internal record (written by the plugin, read by check/grade)::
 
     {"version": 1, "final": bool, "seed": int, "execution_time": s, "isolation": str,
      "timeouts": n, "crashes": n, "grader_errors": n, "collection_errors": [str],
+     "interrupted": bool, "internal_errors": [str],
      "tests": [{"nodeid", "module", "name", "score", "max_score", "status": "passed"|"failed",
                 "kind", "output", "visibility", "seconds"}]}
 
-``kind`` refines a failure: failed (wrong answer), not_implemented, timeout,
-crash, exception, import, missing, bad_output, test_error, grader_error,
-skipped, not_run, not_finished (set up, then the run stopped: Ctrl-C,
-SIGTERM, a grader crash).  ``interrupted`` (bool) says the run was stopped
+(``run.run_session`` adds ``pytest_exit_code``.)  ``kind`` is "passed" for a
+passed test and refines a failure: failed (wrong answer), not_implemented,
+timeout, crash, exception, import, missing, bad_output (the
+``StudentFailure`` kinds), test_error, grader_error, skipped, not_run,
+not_finished (set up, then the run stopped: Ctrl-C, SIGTERM, a grader
+crash).  ``interrupted`` (bool) says the run was stopped
 by Ctrl-C/SIGTERM/SIGHUP; ``internal_errors`` holds pytest INTERNALERROR
 tracebacks (a grader bug: the tests it left unfinished are grader errors).
 

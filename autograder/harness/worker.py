@@ -1,28 +1,44 @@
 """The worker: the child process that imports one student module and serves calls.
 
-Started by the parent (``autograder.harness.proxy.Worker``) as
+Run from a private runtime copy of this file and ``protocol.py``
+(``Sandbox.runtime``, so it never reads the autograder package), with a
+clean environment, its own session (process group), a scratch directory as
+cwd, and under root an unprivileged uid of its own.  It starts one of two
+ways (``proxy.Worker._start``):
 
-    python -I <runtime>/worker.py <socket fd> <limits json>
+* forked by the grading session's fork server (``zygote``: started once by
+  ``proxy.Zygote`` as ``python -I <runtime>/worker.py --zygote <control fd>
+  <config json>`` with the grader's privileges, it imports numpy, gymnasium,
+  course_rl and common standard modules once; ``_forked_worker`` then gives the child its
+  own session, stdio, cwd and environment), so a worker costs milliseconds;
+* directly, as ``python -I <runtime>/worker.py <socket fd> <config json>``
+  (``main``), when the fork server is off (not Linux, ``fork_server=False``)
+  or failed.
 
-from a private runtime copy of this file and ``protocol.py`` (so it never
-reads the autograder package), with a clean environment, its own session
-(process group), a scratch directory as cwd, and under root an unprivileged
-uid of its own.  It
+Either way it then becomes a worker the same way (``_become_worker``):
 
 1. applies the resource limits (address space, CPU time, file size, number of
    processes, open files, no core dumps) before any student code runs and,
-   under root, hides the grader's files in a private mount namespace
-   (``hide_paths``);
-2. says ``ready`` (with its monotonic clock: start-up is the grader's time);
+   when given a hide spec (under root, with mount namespaces), hides the
+   grader's files in a private mount namespace (``hide_paths``; if it
+   cannot, it exits before ready: fail closed);
+2. imports the trusted preload (numpy & co.; already loaded when forked),
+   then, under root, drops to its uid, re-arms the parent-death signal and
+   checks that the uid can read the Python installation (``check_readable``;
+   if not, it exits before ready);
+3. says ``ready`` (with its monotonic clock: start-up is the grader's time);
    on ``load`` imports ``<scratch>/<module>.py`` and answers with the names
    of its functions (or why the import failed);
-3. on each ``call`` rebuilds the arguments (a fresh read-only TabularMDP, an
+4. on each ``call`` rebuilds the arguments (a fresh read-only TabularMDP, an
    honest Generator from a bit-generator state, an env built and reset by the
    harness and wrapped in a recorder), says ``started`` (the student's clock
    starts), calls the student's function with its
    prints captured (size-capped), and answers with the return value encoded as
    plain data, the final contents of the array arguments (in-place updates),
    the captured output, the time taken and the env traces.
+
+On SIGUSR1 it writes its stack to its log (faulthandler), so a time-out can
+say where the student's code was.
 
 The worker is the student's process: anything here can be subverted by the
 student's code.  That is fine, because the parent trusts nothing it says
@@ -53,7 +69,7 @@ def _apply_limits(limits: dict) -> None:
     def limit(kind, value):
         if value is None:
             return
-        soft, hard = resource.getrlimit(kind)
+        hard = resource.getrlimit(kind)[1]
         value = int(value)
         if hard != resource.RLIM_INFINITY:
             value = min(value, hard)
@@ -379,8 +395,9 @@ def hide_paths(spec: dict) -> None:
     hidden folder is covered by an empty read-only tmpfs (mode 0000, or 0711
     when a kept folder inside must stay reachable: it is bind-mounted back at
     its place, passable but not listable), each hidden file by the blank
-    file.  The files themselves, and what every other process sees, are
-    untouched.  Raises OSError if the kernel refuses (the caller then fails
+    file; a path that is gone (inside a folder covered before) or a symlink
+    (its target is listed itself) is skipped.  The files themselves, and what
+    every other process sees, are untouched.  Raises OSError if the kernel refuses (the caller then fails
     closed).  Also used by ``sandbox.mount_namespaces_work`` to probe.
     """
     import ctypes
@@ -515,15 +532,17 @@ def _become_worker(fd: int, config: dict) -> int:
 def zygote(control_fd: int, config: dict) -> int:
     """The fork server of one grading session: pay the interpreter start-up and preload once.
 
-    Started by ``proxy.Zygote`` (as root, clean environment, no student code
-    ever runs in it).  On a SOCK_SEQPACKET control socket it takes
-    ``{"op": "spawn", "config", "cwd", "env"}`` with two file descriptors
-    (the new worker's socket and log file) and answers ``{"pid": n}``; the
-    forked child becomes a worker exactly as ``main`` would make one (own
-    session, stdio to the log, cwd, environment, limits, hiding, privilege
-    drop).  ``{"op": "reap", "pid", "timeout"}`` waits for a worker the parent
-    has killed and answers its exit code (negative: the signal), as
-    subprocess does.  It exits when the parent closes the socket.
+    Started by ``proxy.Zygote`` (with the grader's privileges, root under
+    root; clean environment; no student code ever runs in it).  On a
+    SOCK_SEQPACKET control socket it takes ``{"op": "spawn", "config", "cwd",
+    "env"}`` with two file descriptors (the new worker's socket and log file)
+    and answers ``{"op": "spawned", "pid": n}``; the forked child becomes a
+    worker exactly as ``main`` would make one (own session, stdio to the log,
+    cwd, environment, limits, hiding, privilege drop).  ``{"op": "reap",
+    "pid", "timeout"}`` waits for a worker the parent has killed and answers
+    ``{"op": "reaped", "code": c}``, its exit code (negative: the signal, as
+    subprocess gives it; None if it did not end in time).  Anything else is
+    answered ``{"op": "error"}``.  It exits when the parent closes the socket.
     """
     _die_with_parent()
     signal.signal(signal.SIGINT, signal.SIG_IGN)
