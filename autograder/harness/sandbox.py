@@ -2,7 +2,8 @@
 
 Design (why it holds)
 ---------------------
-* Every worker starts in its own session (``start_new_session=True``), so its
+* Every worker starts in its own session (``setsid()`` in the fork server's
+  child, ``start_new_session=True`` when started directly), so its
   pid is its process-group id: ``killpg(pid, SIGKILL)`` kills the worker and
   every process it forked that stayed in the group, SIGTERM handlers or not.
   The group is killed *before* the worker is reaped, so its pid (and group
