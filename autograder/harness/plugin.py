@@ -68,7 +68,8 @@ __all__ = [
     "pytest_addoption", "pytest_configure", "pytest_collection_modifyitems", "pytest_collection_finish",
     "pytest_collectreport", "pytest_runtest_setup", "pytest_runtest_makereport", "pytest_runtest_logreport",
     "pytest_sessionfinish", "pytest_internalerror", "pytest_keyboard_interrupt", "grading_seed",
-    "expected_data", *MODULES,  # one fixture per exercise module, made at the end of this file
+    "expected_data",
+    *MODULES,  # one fixture per exercise module, made at the end of this file
 ]
 
 DEFAULT_SEED = 20240601
@@ -480,60 +481,17 @@ def grading_seed(request) -> int:
     return _seed(request.config)
 
 
-#: The prefix of the functions of a grading-test file's ORACLE region that build a visible test's data.
-EXPECTED_PREFIX = "expected_"
-#: Where a public copy (wheel, handout: the ORACLE region cut) reads them, relative to the test file.
-EXPECTED_FILE = Path("..") / "data" / "expected.json"
-_EXPECTED_CACHE: dict[tuple[str, int, int], dict] = {}
-
-
-def expected_data_key(module: str, test: str) -> str:
-    """The key of test ``test`` (a function name) of ``module`` in expected.json: ``"td::test_x"``."""
-    return f"{module}::{test}"
-
-
 @pytest.fixture
 def expected_data(request):
-    """The expected data of this visible test ``test_x``: live from ``expected_test_x()`` of the test's file.
+    """The expected data of the requesting visible test (see ``autograder.feedback.expected_for``).
 
-    ``expected_test_x`` (no decorator, no key) lives in the file's ORACLE
-    region, which the course repository and the Gradescope bundle keep.  A
-    public copy (wheel, handout) has the region cut out, so the function is
-    absent there: the value is then read from the data file next to the
-    tests (``autograder/data/expected.json`` for the grading tests, written
-    by ``autograder/data/make_expected.py``) under ``expected_data_key(module,
-    "test_x")``, and decoded by ``autograder.feedback.decode``.  A file that
-    has other ``expected_test_*`` functions but not this one, or data that
-    lacks the key, is the grader's fault (a grader error naming what is
-    missing), never a silent fallback.
+    Built live by the test file's ``expected_<test name>()`` (its oracle
+    region) where the file has it, else read from the committed
+    ``autograder/data/expected.json`` (public copies: the oracle is cut out).
     """
-    test = request.function.__name__
-    module_object = request.module
-    builder = getattr(module_object, EXPECTED_PREFIX + test, None)
-    if callable(builder):
-        return builder()
-    filename = Path(request.path).name
-    others = sorted(name for name in vars(module_object) if name.startswith(EXPECTED_PREFIX + "test_"))
-    if others:
-        raise HarnessError(f"{filename} has no {EXPECTED_PREFIX}{test}() in its ORACLE region "
-                           f"(it has {', '.join(others)}); {test} asks for expected_data")
-    key = expected_data_key(module_of(request.node), test)
-    path = (Path(request.path).parent / EXPECTED_FILE).resolve()
-    try:
-        info = path.stat()
-        cache_key = (str(path), info.st_mtime_ns, info.st_size)
-        if cache_key not in _EXPECTED_CACHE:
-            with open(path, encoding="utf-8") as handle:
-                _EXPECTED_CACHE[cache_key] = json.load(handle)
-        data = _EXPECTED_CACHE[cache_key]
-    except (OSError, ValueError) as error:
-        raise HarnessError(f"{filename} has no ORACLE region here and its data file {path} cannot be read "
-                           f"({type(error).__name__}: {error})") from None
-    if not isinstance(data, dict) or key not in data:
-        raise HarnessError(f"{path} has no entry {key!r} (regenerate it: python autograder/data/make_expected.py)")
-    from autograder.feedback import decode  # the codec make_expected.py writes with (feedback.encode)
+    from autograder.feedback import expected_for
 
-    return decode(data[key])
+    return expected_for(request.module, request.function.__name__)
 
 
 def _module_fixture(module: str):
