@@ -402,6 +402,9 @@ def expected_for(test_module: ModuleType, test_name: str) -> Any:
     if builder is not None:
         return builder()
     key = data_key(test_module, test_name)
+    if expected_builders(test_module):  # the file has its oracle region, but no builder for this test
+        raise LookupError(f"{key}: the test asks for expected_data but its file has no "
+                          f"{EXPECTED_PREFIX}{test_name}() in its oracle region")
     data = _committed_data()
     if key not in data:
         raise LookupError(f"no expected data for {key} in {DATA_FILE.name} (regenerate it: "

@@ -502,6 +502,63 @@ def test_chmod_fallback_closes_only_what_must_be_hidden(tmp_path, monkeypatch):
     finally:
         box.cleanup()
 
+def _within(path: Path, outer: Path) -> bool:
+    return path == outer or path.is_relative_to(outer)
+
+
+def test_one_list_says_what_is_protected_and_how(tmp_path, monkeypatch):
+    """Both ways of hiding read sandbox.protected: the same entries; chmod closes only parts of what is covered."""
+    fake = tmp_path / "checkout"
+    for name in (".git", "solutions", "tests", "course_rl"):
+        (fake / name).mkdir(parents=True)
+    (fake / "pyproject.toml").write_text("[project]\n")
+    monkeypatch.setenv("COURSE_RL_PROTECT", os.pathsep.join([str(tmp_path / "results"), str(tmp_path / "run")]))
+    entries = sandbox.protected(["/somewhere/tests"], project_root=fake)
+    covered = sandbox.protected_paths(["/somewhere/tests"], project_root=fake)
+    closed = sandbox.chmod_protected_paths(["/somewhere/tests"], project_root=fake)
+    assert covered == [e.path for e in entries]  # (no duplicates here)
+    assert covered == [sandbox.HARNESS_DIR.parent, *covered[1:-4], fake, Path("/somewhere/tests"),
+                       tmp_path / "results", tmp_path / "run"]
+    checkout = next(e for e in entries if e.path == fake)
+    assert checkout.chmod == tuple(fake / n for n in sandbox.CHECKOUT_SECRETS)  # not the whole checkout
+    assert fake not in closed and fake / "course_rl" not in closed
+    assert [e for e in entries if e.path != fake and e.chmod != (e.path,)] == []
+    # Nothing the fallback closes is left visible by the namespaces, nor the other way round.
+    assert all(any(_within(c, p) for p in covered) for c in closed)
+    assert all(any(_within(c, p) for c in closed) for p in covered if p != fake)
+
+
+def test_what_counts_as_a_checkout_to_hide(tmp_path):
+    """A folder holding course_rl/ is hidden when it has a pyproject.toml or .git: a course repository,
+    a handout, an unpacked Gradescope bundle, a clone without solutions/; site-packages is not.
+    (course_rl.impl.local_project says None for the bundle and the clone: the wrong test for hiding.)"""
+    from course_rl import impl
+
+    def folder(name, *entries):
+        root = tmp_path / name
+        (root / "course_rl").mkdir(parents=True)
+        for entry in entries:
+            if entry.endswith("/"):
+                (root / entry).mkdir(parents=True)
+            else:
+                (root / entry).parent.mkdir(parents=True, exist_ok=True)
+                (root / entry).write_text("x")
+        return root
+
+    repository = folder("repository", "pyproject.toml", ".git/", "solutions/dp.py", "autograder/tests/")
+    handout = folder("handout", "pyproject.toml", impl.HANDOUT_MARKER, "exercises/", "autograder/tests/")
+    bundle = folder("bundle", "pyproject.toml", "setup.sh", "run_autograder", "autograder/tests/")
+    clone = folder("clone", ".git/", "autograder/tests/", "tests/")
+    site_packages = folder("site-packages", "autograder/tests/", "numpy/")
+    assert [sandbox.is_checkout(r) for r in (repository, handout, bundle, clone, site_packages)] == [
+        True, True, True, True, False]
+    assert not impl.is_course_repository(bundle) and not (bundle / impl.HANDOUT_MARKER).exists()
+    assert not impl.is_course_repository(clone)
+    assert bundle in sandbox.protected_paths(project_root=bundle)
+    assert clone / ".git" in sandbox.chmod_protected_paths(project_root=clone)
+    assert not any(_within(p, site_packages) for p in sandbox.protected_paths(project_root=site_packages))
+
+
 # --------------------------------------------------------------------------- sessions and commands
 def _run(*args, cwd=None):
     return subprocess.run([sys.executable, "-m", "course_rl.cli", *args], capture_output=True, text=True,
@@ -621,6 +678,31 @@ def test_grader_errors_are_not_the_students_fault(tmp_path):
     assert "GRADER ERRORS: 4 test(s) in 1 submission(s) failed because of the grader itself" in result.stderr
     clean = _run("grade", str(_impl(tmp_path, "stub")), "--tests", str(TOY_TESTS), "-q")
     assert clean.returncode == 0 and "grader errors: none" in clean.stderr
+
+def test_a_new_module_gets_its_fixture_with_no_edit(tmp_path):
+    """Nothing in the harness names a module: one the registry adds (here at run time) gets its fixture,
+    its tests (by file name), a worker and its results."""
+    impl, tests = tmp_path / "impl", tmp_path / "tests"
+    impl.mkdir()
+    tests.mkdir()
+    (impl / "toy_extra.py").write_text("def twice(x):\n    return 2 * x\n")
+    (tests / "test_toy_extra.py").write_text('def test_twice(toy_extra):\n    """twice doubles"""\n'
+                                             "    assert toy_extra.twice(21) == 42\n")
+    script = textwrap.dedent(f"""
+        import json
+        from course_rl import registry
+        registry.MODULES = (*registry.MODULES, "toy_extra")
+        from autograder.harness import plugin
+        from autograder.harness.run import run_session
+        assert "toy_extra" in plugin.__all__ and callable(plugin.toy_extra)
+        print(json.dumps(run_session({str(tests)!r}, {str(impl)!r})["tests"]))
+    """)
+    run = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr
+    (test,) = json.loads(run.stdout.strip().splitlines()[-1])
+    assert (test["module"], test["name"], test["status"], test["score"]) == (
+        "toy_extra", "toy_extra: twice doubles", "passed", 1.0), test
+
 
 def test_same_seed_same_results(tmp_path):
     from autograder.harness.run import run_session

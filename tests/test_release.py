@@ -356,7 +356,8 @@ def test_a_malformed_oracle_region_is_one_clear_error(broken, problem):
 
 
 def test_an_oracle_region_cutting_through_a_statement_is_refused():
-    broken = ORACLE_EXAMPLE.replace("def right(x):\n    return x + 1", "def right(x):\n### END ORACLE\n    return x + 1")
+    broken = ORACLE_EXAMPLE.replace("def right(x):\n    return x + 1",
+                                    "def right(x):\n### END ORACLE\n    return x + 1")
     broken = broken.replace("    return right(1)\n### END ORACLE", "    return right(1)")
     with pytest.raises(publish.PublicationError):
         publish.public_test_source(broken, "test_x.py")
