@@ -6,8 +6,8 @@ and, for a plain ``pytest autograder/tests`` while writing tests, by
 
 Options (all optional):
 
-``--impl DIR``                 the implementation folder (default: $COURSE_RL_IMPL,
-                               else solutions/ in a checkout, else exercises/)
+``--impl DIR``                 the implementation folder (default: $COURSE_RL_IMPL, else the
+                               course repository's solutions/, else exercises/: ``course_rl.impl.resolve_source``)
 ``--grading-seed N``           seed of the random cases (default $COURSE_RL_GRADING_SEED or 20240601)
 ``--time-limit S``             default per-test limit in seconds (marker ``time_limit`` overrides)
 ``--submission-time-limit S``  total budget of the submission
@@ -15,11 +15,19 @@ Options (all optional):
 ``--grading-modules a,b``      grade only these modules' tests
 ``--grading-results FILE``     write the results (internal JSON, see results.py) there
 ``--grading-context FILE``     JSON {"missing_reasons": {module: text}, "notes": [...]}
-``--protect PATH``             (repeatable) also close PATH to the workers (root only)
+``--protect PATH``             (repeatable) also close PATH to the workers (root only; the tests
+                               folder, pytest's rootdir, is always closed)
 
-Markers: ``points(n)`` (default 1), ``visibility("visible"|"hidden"|"after_published")``,
-``time_limit(seconds)``, ``module("td")`` (default: from the file name ``test_<module>*.py``,
-else the one module fixture the test uses).
+Markers: ``points(n)`` (default 1), ``visibility(v)`` with v one of ``VISIBILITIES``
+("visible", the default, "hidden", "after_due_date", "after_published"; Gradescope's
+values), ``time_limit(seconds)`` (default ``--time-limit``, 10 s), ``module("td")``
+(default: from the file name ``test_<module>.py`` or ``test_<module>_<anything>.py``, else
+the one module fixture the test uses, else "other"), ``false_failure(delta)`` (read by
+``autograder.stats``).  A bad ``points``, ``visibility`` or ``time_limit`` value is a
+configuration error (pytest's UsageError: exit 2) before anything is graded.
+
+Fixtures: one per exercise module of the registry, named as the module (session-scoped
+``ModuleProxy``), ``grading_seed`` and ``expected_data`` (see each).
 """
 
 from __future__ import annotations
@@ -65,10 +73,10 @@ __all__ = [
 ]
 
 DEFAULT_SEED = 20240601
-VISIBILITIES = ("visible", "hidden", "after_due_date", "after_published")
+VISIBILITIES = results_mod.VISIBILITIES  # Gradescope's values, checked again in results.validate_gradescope
 _STATE = pytest.StashKey[dict]()
 _CONFIG: dict = {}  # the current session's config (hooks such as pytest_collectreport get no config)
-_FILE_MODULE = re.compile(rf"^test_({registry.alternation()})(?:_.*)?\.py$")
+_FILE_MODULE = re.compile(rf"^test_({registry.alternation(MODULES)})(?:_.*)?\.py$")
 
 
 def pytest_addoption(parser):
@@ -86,7 +94,7 @@ def pytest_addoption(parser):
 
 def pytest_configure(config):
     config.addinivalue_line("markers", "points(n): points this test is worth (default 1)")
-    config.addinivalue_line("markers", "visibility(v): visible (default), hidden or after_published")
+    config.addinivalue_line("markers", f"visibility(v): one of {', '.join(VISIBILITIES)} (default visible)")
     config.addinivalue_line("markers", "time_limit(seconds): per-test time limit for student calls")
     config.addinivalue_line("markers", "module(name): the exercise module this test grades")
     config.addinivalue_line("markers", "false_failure(delta): a statistical test's false-failure probability "
