@@ -90,12 +90,12 @@ def discounted_return(rewards, gamma):
     return G
 
 
-def mistaken_answers(rewards, gamma):
+def mistaken_returns(rewards, gamma):
     return {{"missing_gamma": float(sum(rewards)), "last_reward_dropped": discounted_return(rewards[:-1], gamma)}}
 
 
 def expected_test_discounted_return():
-    return [{{"G": discounted_return(r, g), "mistaken_answers": mistaken_answers(r, g)}} for r, g in FIXED]
+    return [{{"G": discounted_return(r, g), "mistaken_answers": mistaken_returns(r, g)}} for r, g in FIXED]
 ### END ORACLE
 
 
@@ -119,7 +119,7 @@ def test_discounted_return_random(toy, grading_seed, length):
     rewards, gamma = np.round(rng.normal(size=length), 2).tolist(), float(rng.choice([0.5, 0.9]))
     assert_close(toy.discounted_return(rewards, gamma), discounted_return(rewards, gamma),
                  function="discounted_return", case=f"discounted_return({{rewards}}, gamma={{gamma}})",
-                 mistaken_answers=mistaken_answers(rewards, gamma), hint=HINT, output="G")
+                 mistaken_answers=mistaken_returns(rewards, gamma), hint=HINT, output="G")
 '''
 
 ADDED = {"solutions/toy.py": TOY_SOLUTION, "autograder/tests/test_toy.py": TOY_TESTS}
