@@ -118,9 +118,7 @@ def random_mdp(rng: np.random.Generator, n_states: int, n_actions: int, gamma: f
             P[s, a] = w
     R = np.round(rng.uniform(-1, 1, size=(S, A)), 1)
     R[terminal] = 0.0
-    mdp = TabularMDP(P, R, gamma, terminal=terminal if n_terminal else None)
-    mdp._grader_all_policies_end = bool(gamma == 1.0)  # type: ignore[attr-defined]  # a tag mistakes.py reads
-    return mdp
+    return TabularMDP(P, R, gamma, terminal=terminal if n_terminal else None)
 
 
 def random_policy(rng: np.random.Generator, n_states: int, n_actions: int) -> np.ndarray:
