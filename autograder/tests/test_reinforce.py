@@ -10,43 +10,252 @@ episodes it generated:
   the oracle replays the tree runs), with and without a time limit;
 * its actions were drawn from softmax_policy(theta) of the theta at the start
   of each episode: a likelihood-ratio test against acting with the
-  initial policy, greedily or one update late (Ville/Markov), and an
+  initial policy, greedily or one update late (Ville/Markov), and a
   test of the action counts per state and action by Freedman's inequality
   (false-failure probabilities stated per test).
+
+The file reads top to bottom: the cases, the oracle (the right answers, the
+known mistakes' answers and the visible tests' expected data, between the
+ORACLE markers: public copies of the course leave it out and read
+autograder/data/expected.json instead), then the tests.
 """
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
 import pytest
 
 from autograder import mistakes
-from autograder.feedback import Cases, check_env_trace, expectation, expected, fmt, is_close
+from autograder.feedback import Cases, check_env_trace, fmt, is_close
 from autograder.stats import declared_delta, fmt_delta, freedman_radius
 from autograder.tests import grading_cases as cases
-from autograder.tests.grading_cases import determinism as _determinism
+from autograder.tests.grading_cases import determinism
 
+# softmax_policy's cases (theta) and log_policy_gradient's (theta, s, a)
 THETAS = [np.zeros((1, 3)), np.array([[1.0, 2.0, 0.0], [0.5, -0.5, 0.0]]),
           np.array([[0.0, 3.0], [2.0, 2.0], [-1.0, 1.0]])]
+SCORE_FIXED = [(THETAS[0], 0, 1), (THETAS[1], 1, 0), (THETAS[2], 2, 1)]
+SCORE_HINT = "row s is onehot(a) - pi(.|s); every other row is 0."
+
+# reinforce_gradient's cases: one theta, episodes (states, actions, rewards, gamma, reward_to_go, baseline)
+GRAD_THETA = np.array([[0.5, -0.5, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
+GRAD_FIXED = [
+    ([0], [1], [1.0], 0.9, True, 0.0),
+    ([0, 1, 2], [0, 2, 1], [1.0, 0.0, 2.0], 0.9, True, 0.0),
+    ([0, 1, 2], [0, 2, 1], [1.0, 0.0, 2.0], 0.9, False, 0.0),
+    ([0, 1, 0], [1, 1, 2], [0.0, 1.0, -1.0], 0.5, True, 0.7),
+    ([2, 0, 1, 0], [0, 1, 2, 0], [1.0, 1.0, 0.0, 3.0], 1.0, False, 1.5),
+]
+GRAD_HINT = ("g = sum_t (Psi_t - b) grad log pi(a_t|s_t) with Psi_t = R_>=t (reward_to_go) or R(xi); "
+             "no gamma^t factor.")
+
+# The loop on the tree MDP (hidden tests): gamma, learning rate and episodes per run.
+N_EPISODES, LR, GAMMA = 200, 0.02, 0.9
+
+#: Episodes of the sampling test (2 steps each on the tree MDP): enough to catch a softmax at temperature 2
+#: on most seeds (benchmarks/bench_false_failure_budget.py --power).
+SAMPLING_EPISODES = 600
+
+#: The loop's settings in the replay tests: (reward_to_go, baseline, time limit); a limit of one step cuts
+#: every episode after state 0 (truncated: the episode just ends, REINFORCE has nothing to bootstrap from).
+LOOP_SETTINGS = ((True, False, None), (False, True, None), (True, True, 1))
+
+# The loop on the chain (visible tests): every pair of its episodes is tabulated.
+CHAIN_LR, CHAIN_EPISODES, CHAIN_RUNS, CHAIN_SEED = 5.0, 2, 5, 17
+ACTING_DELTA = 1e-5
 
 
-@expectation("reinforce.softmax.fixed")
-def _softmax_fixed():
-    from autograder import oracle
+def _chain_key(episodes) -> str:
+    """'01;10': the actions of each episode (the returns name them)."""
+    return ";".join("".join(str(a) for _, a, _ in ep) for ep in episodes)
 
-    return [{"expected": oracle.softmax(t), "candidates": mistakes.softmax_candidates(t)} for t in THETAS]
+
+### BEGIN ORACLE
+# The right answers, from the lecture's definitions (written apart from solutions/reinforce.py).
+
+
+def softmax(theta):
+    """Row-wise softmax via log-sum-exp: pi(a|s) = exp(theta[s, a] - log sum_b exp(theta[s, b]))."""
+    theta = np.asarray(theta, dtype=float)
+    m = theta.max(axis=1, keepdims=True)
+    log_z = m + np.log(np.exp(theta - m).sum(axis=1, keepdims=True))
+    return np.exp(theta - log_z)
+
+
+def score(theta, s, a):
+    """grad_theta log pi(a|s): row s = onehot(a) - pi(.|s), zeros elsewhere."""
+    theta = np.asarray(theta, dtype=float)
+    g = np.zeros_like(theta)
+    g[s] = np.eye(theta.shape[1])[a] - softmax(theta)[s]
+    return g
+
+
+def discounted_returns(rewards, gamma):
+    """G_t = sum_k gamma^k r_{t+k} (the reward-to-go), as a matrix product (not a backward loop)."""
+    r = np.asarray(rewards, dtype=float)
+    k = np.arange(len(r))
+    exponent = k[None, :] - k[:, None]  # k - t
+    return np.where(exponent >= 0, float(gamma) ** np.clip(exponent, 0, None), 0.0) @ r
+
+
+def psi(rewards, gamma, reward_to_go):
+    """Psi_t: the reward-to-go G_t (``reward_to_go``) or the whole discounted return G_0 at every step."""
+    G = discounted_returns(rewards, gamma)
+    return G if reward_to_go else np.full(len(G), G[0] if len(G) else 0.0)
+
+
+def weighted_scores(theta, states, actions, weights):
+    """sum_t weights[t] grad log pi(a_t|s_t), theta fixed during the episode (one softmax for all its steps)."""
+    theta = np.asarray(theta, dtype=float)
+    g = np.zeros_like(theta)
+    pi = softmax(theta)
+    eye = np.eye(theta.shape[1])
+    for w, s, a in zip(weights, states, actions):
+        g[int(s)] += w * (eye[int(a)] - pi[int(s)])  # w * score(theta, s, a), whose other rows are 0
+    return g
+
+
+def reinforce_gradient(theta, states, actions, rewards, gamma, reward_to_go=True, baseline=0.0):
+    """g = sum_t (Psi_t - b) grad log pi(a_t|s_t): the form the exercise asks for (no gamma^t factor)."""
+    return weighted_scores(theta, states, actions, psi(rewards, gamma, reward_to_go) - baseline)
+
+
+def replay_reinforce(n_states, n_actions, episodes, gamma, learning_rate, reward_to_go=True, baseline=False,
+                     gradient=reinforce_gradient):
+    """REINFORCE replayed on recorded episodes (lists of (s, a, r)): (theta, the policy of each episode).
+
+    Episode i is drawn from pis[i] = softmax(theta) of the theta at its start;
+    then theta += learning_rate * g, with g = ``gradient(theta, states,
+    actions, rewards, gamma, reward_to_go, b)`` and b the mean discounted
+    return of the earlier episodes (``baseline``; else 0).  A mistaken loop is
+    this replay on changed inputs (``mistaken_replays``).
+    """
+    theta = np.zeros((n_states, n_actions))
+    pis, returns = [], []
+    for steps in episodes:
+        pis.append(softmax(theta))
+        states, actions = [s for s, _, _ in steps], [a for _, a, _ in steps]
+        rewards = np.array([r for _, _, r in steps], dtype=float)
+        b = float(np.mean(returns)) if (baseline and returns) else 0.0
+        theta = theta + learning_rate * gradient(theta, states, actions, rewards, gamma, reward_to_go, b)
+        returns.append(float(np.sum(rewards * gamma ** np.arange(len(rewards)))))
+    return theta, pis
+
+
+# The known mistakes' answers on the same inputs: {catalog name (autograder.mistakes): answer}.
+
+
+def mistaken_softmax(theta) -> dict:
+    """softmax_policy normalised over the states (each column) instead of the actions."""
+    theta = np.asarray(theta, dtype=float)
+    with np.errstate(over="ignore", invalid="ignore"):
+        e = np.exp(theta)
+        cols = e / e.sum(axis=0, keepdims=True)
+        z = np.exp(theta - theta.max(axis=0, keepdims=True))
+        cols_stable = z / z.sum(axis=0, keepdims=True)
+    return {"softmax_wrong_axis": cols if np.isfinite(cols).all() else cols_stable}
+
+
+def mistaken_scores(theta, s, a) -> dict:
+    """log_policy_gradient's mistaken answers."""
+    theta = np.asarray(theta, dtype=float)
+    pi = softmax(theta)
+    onehot = np.zeros_like(theta)
+    onehot[s, a] = 1.0
+    right = score(theta, s, a)
+    return {
+        "missing_minus_pi": onehot,
+        "score_sign_flipped": -right,
+        "grad_pi_instead_of_log_pi": pi[s, a] * right,
+        "score_all_rows": onehot - pi,
+    }
+
+
+def gradient_with_gamma_t(theta, states, actions, rewards, gamma, reward_to_go, baseline):
+    """The gradient with gamma^t in front of each term: sum_t gamma^t (Psi_t - b) grad log pi(a_t|s_t)."""
+    weights = psi(rewards, gamma, reward_to_go) - baseline
+    return weighted_scores(theta, states, actions, weights * gamma ** np.arange(len(weights)))
+
+
+def gradient_with_baseline_added(theta, states, actions, rewards, gamma, reward_to_go, baseline):
+    """The gradient with the baseline added instead of subtracted: weights Psi_t + b."""
+    return reinforce_gradient(theta, states, actions, rewards, gamma, reward_to_go, -baseline)
+
+
+def mistaken_gradients(theta, states, actions, rewards, gamma, reward_to_go, baseline) -> dict:
+    """reinforce_gradient's mistaken answers (None where the mistake changes nothing: no baseline)."""
+    episode = (theta, states, actions, rewards)
+    return {
+        "baseline_added": gradient_with_baseline_added(*episode, gamma, reward_to_go, baseline) if baseline else None,
+        "baseline_ignored": reinforce_gradient(*episode, gamma, reward_to_go, 0.0) if baseline else None,
+        "gamma_t_factor": gradient_with_gamma_t(*episode, gamma, reward_to_go, baseline),
+        "missing_gamma": reinforce_gradient(*episode, 1.0, reward_to_go, baseline),
+        "descent_instead_of_ascent": -reinforce_gradient(*episode, gamma, reward_to_go, baseline),
+        ("reward_to_go_ignored" if reward_to_go else "reward_to_go_always"):
+            reinforce_gradient(*episode, gamma, not reward_to_go, baseline),
+    }
+
+
+def mistaken_replays(n_states, n_actions, episodes, gamma, learning_rate, reward_to_go, baseline) -> dict:
+    """The loop's mistaken theta on the same episodes (arguments as ``replay_reinforce``)."""
+    def theta(lr=learning_rate, rtg=reward_to_go, use_baseline=baseline, gradient=reinforce_gradient):
+        return replay_reinforce(n_states, n_actions, episodes, gamma, lr, rtg, use_baseline, gradient)[0]
+
+    out = {"descent_instead_of_ascent": theta(lr=-learning_rate),  # theta -= learning_rate * g
+           "gamma_t_factor": theta(gradient=gradient_with_gamma_t),
+           ("reward_to_go_ignored" if reward_to_go else "reward_to_go_always"): theta(rtg=not reward_to_go)}
+    if baseline:
+        out["baseline_added"] = theta(gradient=gradient_with_baseline_added)
+        out["baseline_ignored"] = theta(use_baseline=False)
+    return out
+
+
+# The visible tests' expected data (``expected_<test>``, read through the ``expected_data`` fixture).
+
+
+def expected_test_softmax_policy_fixed():
+    return [{"expected": softmax(t), "mistaken_answers": mistaken_softmax(t)} for t in THETAS]
+
+
+def expected_test_log_policy_gradient_fixed():
+    return [{"expected": score(t, s, a), "mistaken_answers": mistaken_scores(t, s, a)} for t, s, a in SCORE_FIXED]
+
+
+def expected_test_reinforce_gradient_fixed():
+    return [{"expected": reinforce_gradient(GRAD_THETA, *c), "mistaken_answers": mistaken_gradients(GRAD_THETA, *c)}
+            for c in GRAD_FIXED]
+
+
+def expected_test_reinforce_loop_fixed():
+    """Per setting: {_chain_key(episodes): theta and the mistakes' theta} for every possible pair of chain episodes."""
+    mdp = cases.chain_mdp()
+    tables = []
+    for rtg, baseline, limit in LOOP_SETTINGS:
+        singles = [[(s, a, r) for s, a, r, *_ in ep] for ep in cases.deterministic_episodes(mdp, limit)]
+        table = {}
+        for pair in itertools.product(singles, repeat=CHAIN_EPISODES):
+            run = (mdp.n_states, mdp.n_actions, list(pair), GAMMA, CHAIN_LR, rtg, baseline)
+            table[_chain_key(pair)] = {"theta": replay_reinforce(*run)[0], "mistaken_answers": mistaken_replays(*run)}
+        tables.append(table)
+    return tables
+### END ORACLE
+
+
+# ------------------------------------------------------------ softmax_policy
 
 
 @pytest.mark.points(1)
 @pytest.mark.visibility("visible")
-def test_softmax_policy_fixed(reinforce):
+def test_softmax_policy_fixed(reinforce, expected_data):
     """softmax_policy: rows exp(theta[s]) / sum exp(theta[s])"""
     check = Cases("softmax_policy")
-    for i, (t, d) in enumerate(zip(THETAS, expected("reinforce.softmax.fixed"))):
-        check.compare(f"theta={t.tolist()}", reinforce.softmax_policy(t), d["expected"], order=i, atol=1e-12,
-                      rtol=1e-10, mistaken_answers=d["candidates"], hint="normalise each row over the actions.")
+    for i, (theta, want) in enumerate(zip(THETAS, expected_data)):
+        check.compare(f"theta={theta.tolist()}", reinforce.softmax_policy(theta), want["expected"], order=i,
+                      atol=1e-12, rtol=1e-10, mistaken_answers=want["mistaken_answers"],
+                      hint="normalise each row over the actions.")
     check.done()
 
 
@@ -72,39 +281,27 @@ def test_softmax_policy_large_logits(reinforce):
 @pytest.mark.visibility("hidden")
 def test_softmax_policy_random(reinforce, grading_seed):
     """softmax_policy on random logits"""
-    from autograder import oracle
-
     rng = cases.case_rng(grading_seed, 501)
     check = Cases("softmax_policy")
     for i in range(4):
-        t = np.round(rng.normal(scale=3, size=(2 + i, 2 + i % 3)), 2)
-        check.compare(f"theta={t.tolist()}", reinforce.softmax_policy(t), oracle.softmax(t), order=i, atol=1e-12,
-                      rtol=1e-10, mistaken_answers=mistakes.softmax_candidates(t))
+        theta = np.round(rng.normal(scale=3, size=(2 + i, 2 + i % 3)), 2)
+        check.compare(f"theta={theta.tolist()}", reinforce.softmax_policy(theta), softmax(theta), order=i,
+                      atol=1e-12, rtol=1e-10, mistaken_answers=mistaken_softmax(theta))
     check.done()
 
 
-SCORE_FIXED = [(THETAS[0], 0, 1), (THETAS[1], 1, 0), (THETAS[2], 2, 1)]
-
-
-@expectation("reinforce.score.fixed")
-def _score_fixed():
-    from autograder import oracle
-
-    return [{"expected": oracle.score(t, s, a), "candidates": mistakes.score_candidates(t, s, a)}
-            for t, s, a in SCORE_FIXED]
-
-
-SCORE_HINT = "row s is onehot(a) - pi(.|s); every other row is 0."
+# ------------------------------------------------------- log_policy_gradient
 
 
 @pytest.mark.points(2)
 @pytest.mark.visibility("visible")
-def test_log_policy_gradient_fixed(reinforce):
+def test_log_policy_gradient_fixed(reinforce, expected_data):
     """log_policy_gradient: the score function of the softmax policy"""
     check = Cases("log_policy_gradient")
-    for i, ((t, s, a), d) in enumerate(zip(SCORE_FIXED, expected("reinforce.score.fixed"))):
-        check.compare(f"theta={t.tolist()}, s={s}, a={a}", reinforce.log_policy_gradient(t, s, a), d["expected"],
-                      order=i, atol=1e-12, rtol=1e-10, mistaken_answers=d["candidates"], hint=SCORE_HINT)
+    for i, ((theta, s, a), want) in enumerate(zip(SCORE_FIXED, expected_data)):
+        check.compare(f"theta={theta.tolist()}, s={s}, a={a}", reinforce.log_policy_gradient(theta, s, a),
+                      want["expected"], order=i, atol=1e-12, rtol=1e-10, mistaken_answers=want["mistaken_answers"],
+                      hint=SCORE_HINT)
     check.done()
 
 
@@ -112,57 +309,42 @@ def test_log_policy_gradient_fixed(reinforce):
 @pytest.mark.visibility("hidden")
 def test_log_policy_gradient_random(reinforce, grading_seed):
     """log_policy_gradient on random logits"""
-    from autograder import oracle
-
     rng = cases.case_rng(grading_seed, 502)
     check = Cases("log_policy_gradient")
     for i in range(5):
-        t = np.round(rng.normal(scale=2, size=(2 + i % 3, 2 + i % 2)), 2)
-        s, a = int(rng.integers(t.shape[0])), int(rng.integers(t.shape[1]))
-        check.compare(f"theta={t.tolist()}, s={s}, a={a}", reinforce.log_policy_gradient(t, s, a),
-                      oracle.score(t, s, a), order=i, atol=1e-12, rtol=1e-10,
-                      mistaken_answers=mistakes.score_candidates(t, s, a), hint=SCORE_HINT)
+        theta = np.round(rng.normal(scale=2, size=(2 + i % 3, 2 + i % 2)), 2)
+        s, a = int(rng.integers(theta.shape[0])), int(rng.integers(theta.shape[1]))
+        check.compare(f"theta={theta.tolist()}, s={s}, a={a}", reinforce.log_policy_gradient(theta, s, a),
+                      score(theta, s, a), order=i, atol=1e-12, rtol=1e-10,
+                      mistaken_answers=mistaken_scores(theta, s, a), hint=SCORE_HINT)
     check.done()
 
 
-GRAD_THETA = np.array([[0.5, -0.5, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
-GRAD_FIXED = [  # (states, actions, rewards, gamma, reward_to_go, baseline)
-    ([0], [1], [1.0], 0.9, True, 0.0),
-    ([0, 1, 2], [0, 2, 1], [1.0, 0.0, 2.0], 0.9, True, 0.0),
-    ([0, 1, 2], [0, 2, 1], [1.0, 0.0, 2.0], 0.9, False, 0.0),
-    ([0, 1, 0], [1, 1, 2], [0.0, 1.0, -1.0], 0.5, True, 0.7),
-    ([2, 0, 1, 0], [0, 1, 2, 0], [1.0, 1.0, 0.0, 3.0], 1.0, False, 1.5),
-]
+# -------------------------------------------------------- reinforce_gradient
 
 
-@expectation("reinforce.gradient.fixed")
-def _grad_fixed():
-    from autograder import oracle
-
-    return [{"expected": oracle.reinforce_gradient(GRAD_THETA, *c),
-             "candidates": mistakes.reinforce_gradient_candidates(GRAD_THETA, *c)} for c in GRAD_FIXED]
-
-
-GRAD_HINT = ("g = sum_t (Psi_t - b) grad log pi(a_t|s_t) with Psi_t = R_>=t (reward_to_go) or R(xi); "
-             "no gamma^t factor.")
+def _gradient(reinforce, theta, episode):
+    """The student's reinforce_gradient on one episode case (its steps as numpy arrays, as the loop has them)."""
+    states, actions, rewards, gamma, reward_to_go, baseline = episode
+    return reinforce.reinforce_gradient(theta, np.array(states), np.array(actions), np.array(rewards), gamma,
+                                        reward_to_go, baseline)
 
 
-def _grad_label(theta, c):
-    st, ac, rw, g, rtg, b = c
-    return (f"theta={np.asarray(theta).tolist()}, states={st}, actions={ac}, rewards={rw}, gamma={g}, "
-            f"reward_to_go={rtg}, baseline={b}")
+def _gradient_case(theta, episode):
+    states, actions, rewards, gamma, reward_to_go, baseline = episode
+    return (f"theta={np.asarray(theta).tolist()}, states={states}, actions={actions}, rewards={rewards}, "
+            f"gamma={gamma}, reward_to_go={reward_to_go}, baseline={baseline}")
 
 
 @pytest.mark.points(2)
 @pytest.mark.visibility("visible")
-def test_reinforce_gradient_fixed(reinforce):
+def test_reinforce_gradient_fixed(reinforce, expected_data):
     """reinforce_gradient: reward-to-go or whole return, with a baseline"""
     check = Cases("reinforce_gradient")
-    for c, d in zip(GRAD_FIXED, expected("reinforce.gradient.fixed")):
-        st, ac, rw, g, rtg, b = c
-        got = reinforce.reinforce_gradient(GRAD_THETA, np.array(st), np.array(ac), np.array(rw), g, rtg, b)
-        check.compare(_grad_label(GRAD_THETA, c), got, d["expected"], order=len(st), atol=1e-10, rtol=1e-9,
-                      mistaken_answers=d["candidates"], hint=GRAD_HINT)
+    for episode, want in zip(GRAD_FIXED, expected_data):
+        check.compare(_gradient_case(GRAD_THETA, episode), _gradient(reinforce, GRAD_THETA, episode), want["expected"],
+                      order=len(episode[0]), atol=1e-10, rtol=1e-9, mistaken_answers=want["mistaken_answers"],
+                      hint=GRAD_HINT)
     check.done()
 
 
@@ -170,28 +352,25 @@ def test_reinforce_gradient_fixed(reinforce):
 @pytest.mark.visibility("hidden")
 def test_reinforce_gradient_random(reinforce, grading_seed):
     """reinforce_gradient on random episodes"""
-    from autograder import oracle
-
     rng = cases.case_rng(grading_seed, 503)
     check = Cases("reinforce_gradient")
     for i in range(6):
         S, A, T = 3, 2 + i % 2, 1 + i
         theta = np.round(rng.normal(size=(S, A)), 2)
-        c = (rng.integers(S, size=T).tolist(), rng.integers(A, size=T).tolist(),
-             np.round(rng.normal(size=T), 2).tolist(),
-             float(rng.choice([0.5, 0.9, 1.0])), bool(i % 2), float(rng.choice([0.0, 0.5, -1.0])))
-        got = reinforce.reinforce_gradient(theta, np.array(c[0]), np.array(c[1]), np.array(c[2]), *c[3:])
-        check.compare(_grad_label(theta, c), got, oracle.reinforce_gradient(theta, *c), order=T, atol=1e-10, rtol=1e-9,
-                      mistaken_answers=mistakes.reinforce_gradient_candidates(theta, *c), hint=GRAD_HINT)
+        episode = (rng.integers(S, size=T).tolist(), rng.integers(A, size=T).tolist(),
+                   np.round(rng.normal(size=T), 2).tolist(),
+                   float(rng.choice([0.5, 0.9, 1.0])), bool(i % 2), float(rng.choice([0.0, 0.5, -1.0])))
+        check.compare(_gradient_case(theta, episode), _gradient(reinforce, theta, episode),
+                      reinforce_gradient(theta, *episode), order=T, atol=1e-10, rtol=1e-9,
+                      mistaken_answers=mistaken_gradients(theta, *episode), hint=GRAD_HINT)
     check.done()
 
 
 # ------------------------------------------------------------- the loop
 
-N_EPISODES, LR, GAMMA = 200, 0.02, 0.9
 
-
-def _run(reinforce, mdp, seed, rng_seed, reward_to_go, baseline, n=N_EPISODES, limit=None, lr=LR, tag=504):
+def _run_reinforce(reinforce, mdp, seed, rng_seed, reward_to_go, baseline, n=N_EPISODES, limit=None, lr=LR,
+                   tag=504):
     """Run reinforce on an MDP whose returns name the actions: (theta, episodes as lists of (s, a, r))."""
     result = reinforce.reinforce(cases.env_spec(mdp, seed, limit), GAMMA, lr, n, cases.student_rng(rng_seed, tag),
                                  reward_to_go, baseline)
@@ -217,38 +396,23 @@ def test_reinforce_replayed(reinforce, grading_seed):
     Exact (no false failures): the trajectory is fixed by the env seed and the actions taken, which the
     grader knows; any correct way of sampling gives the same check.
     """
-    from autograder import oracle
-
     rng = cases.case_rng(grading_seed, 505)
     mdp = cases.tree_mdp(rng, GAMMA)
     check = Cases("reinforce")
-    for i, (rtg, baseline, limit) in enumerate(((True, False, None), (False, True, None), (True, True, 1))):
+    for i, (rtg, baseline, limit) in enumerate(LOOP_SETTINGS):
         seed = int(rng.integers(1 << 30))
-        theta, episodes = _run(reinforce, mdp, seed, grading_seed + i, rtg, baseline, limit=limit)
-        replay = lambda variant=None: oracle.replay_reinforce(mdp.n_states, mdp.n_actions, episodes, GAMMA, LR, rtg,  # noqa: B023 - called within this iteration
-                                                              baseline, variant)[0]  # noqa: B023 - called within this iteration
-        want = replay()
-        cands = None
-        if not is_close(theta, want, 1e-9, 1e-8):  # the mistaken replays are needed only to explain a failure
-            cands = {"descent_instead_of_ascent": replay("descent"), "gamma_t_factor": replay("gamma_t"),
-                     ("reward_to_go_ignored" if rtg else "reward_to_go_always"): replay("reward_to_go_ignored")}
-            if baseline:
-                cands["baseline_added"] = replay("baseline_added")
-                cands["baseline_ignored"] = oracle.replay_reinforce(mdp.n_states, mdp.n_actions, episodes, GAMMA, LR,
-                                                                    rtg, False)[0]
+        theta, episodes = _run_reinforce(reinforce, mdp, seed, grading_seed + i, rtg, baseline, limit=limit)
+        replay = (mdp.n_states, mdp.n_actions, episodes, GAMMA, LR, rtg, baseline)
+        want = replay_reinforce(*replay)[0]
+        # the mistaken replays are needed only to explain a failure
+        mistaken = None if is_close(theta, want, 1e-9, 1e-8) else mistaken_replays(*replay)
         check.compare(f"{cases.describe_mdp(mdp)}; gamma={GAMMA}, learning_rate={LR}, {N_EPISODES} episodes, "
                       f"reward_to_go={rtg}, baseline={baseline}, time limit={limit} (the grader replayed your "
                       f"episodes, read from episode_returns)", theta, want, order=i, atol=1e-9, rtol=1e-8,
-                      mistaken_answers=cands,
-                      output="theta after learning",
+                      mistaken_answers=mistaken, output="theta after learning",
                       hint="per episode: g = reinforce_gradient(...) with theta fixed during the episode, then "
                            "theta += learning_rate * g; baseline = mean discounted return of earlier episodes.")
     check.done()
-
-
-#: Episodes of the sampling test (2 steps each on the tree MDP): enough to catch a softmax at temperature 2
-#: on most seeds (benchmarks/bench_false_failure_budget.py --power).
-SAMPLING_EPISODES = 600
 
 
 def _judge_sampling(mdp, episodes, pis, delta):
@@ -298,12 +462,11 @@ def test_reinforce_samples_policy(reinforce, grading_seed, request):
     the replayed policies, with Freedman's inequality (see _judge_sampling):
     false-failure probability <= 1e-6.
     """
-    from autograder import oracle
-
     rng = cases.case_rng(grading_seed, 506)
     mdp = cases.tree_mdp(rng, GAMMA)
-    _, episodes = _run(reinforce, mdp, int(rng.integers(1 << 30)), grading_seed, True, False, SAMPLING_EPISODES)
-    _, pis = oracle.replay_reinforce(mdp.n_states, mdp.n_actions, episodes, GAMMA, LR, True, False)
+    _, episodes = _run_reinforce(reinforce, mdp, int(rng.integers(1 << 30)), grading_seed, True, False,
+                                 SAMPLING_EPISODES)
+    _, pis = replay_reinforce(mdp.n_states, mdp.n_actions, episodes, GAMMA, LR, True, False)
     _judge_sampling(mdp, episodes, pis, declared_delta(request))
 
 
@@ -312,9 +475,9 @@ def test_reinforce_samples_policy(reinforce, grading_seed, request):
 def test_reinforce_deterministic(reinforce):
     """reinforce is reproducible: same seeds, same theta and returns"""
     mdp = cases.tree_mdp(cases.case_rng(0, 507), GAMMA)
-    _determinism(lambda: [reinforce.reinforce(cases.env_spec(mdp, 5), GAMMA, LR, 20, cases.student_rng(0, 507))
-                          for _ in range(2)], "reinforce",
-                 "reinforce on the tree MDP, env seed 5, 20 episodes, called twice")
+    determinism(lambda: [reinforce.reinforce(cases.env_spec(mdp, 5), GAMMA, LR, 20, cases.student_rng(0, 507))
+                         for _ in range(2)], "reinforce",
+                "reinforce on the tree MDP, env seed 5, 20 episodes, called twice")
 
 
 @pytest.mark.points(1)
@@ -322,46 +485,10 @@ def test_reinforce_deterministic(reinforce):
 def test_reinforce_output(reinforce):
     """reinforce returns (theta (S, A), episode_returns (n,)), each return the undiscounted sum of one episode"""
     mdp = cases.tree_mdp(cases.case_rng(0, 508), GAMMA)
-    _run(reinforce, mdp, 6, 0, True, False, 10)
+    _run_reinforce(reinforce, mdp, 6, 0, True, False, 10)
 
 
 # ------------------------------------------- the loop against its own episodes
-
-#: The chain runs: (reward_to_go, baseline, time limit); a limit of one step cuts every episode
-#: after state 0 (truncated: the episode just ends, REINFORCE has nothing to bootstrap from).
-CHAIN_CONFIGS = ((True, False, None), (False, True, None), (True, True, 1))
-CHAIN_LR, CHAIN_EPISODES, CHAIN_RUNS, CHAIN_SEED = 5.0, 2, 5, 17
-ACTING_DELTA = 1e-5
-
-
-def _chain_key(episodes) -> str:
-    """'01;10': the actions of each episode (the returns name them)."""
-    return ";".join("".join(str(a) for _, a, _ in ep) for ep in episodes)
-
-
-@expectation("reinforce.chain.fixed")
-def _chain_fixed():
-    """theta after every possible pair of episodes of the chain (and what the loop's known mistakes give)."""
-    import itertools
-
-    from autograder import oracle
-
-    mdp = cases.chain_mdp()
-    out = []
-    for rtg, baseline, limit in CHAIN_CONFIGS:
-        singles = [[(s, a, r) for s, a, r, *_ in ep] for ep in cases.deterministic_episodes(mdp, limit)]
-        table = {}
-        for pair in itertools.product(singles, repeat=CHAIN_EPISODES):
-            replay = lambda variant=None, b=baseline, episodes=list(pair), rtg=rtg: oracle.replay_reinforce(
-                mdp.n_states, mdp.n_actions, episodes, GAMMA, CHAIN_LR, rtg, b, variant)[0]
-            candidates = {"descent_instead_of_ascent": replay("descent"), "gamma_t_factor": replay("gamma_t"),
-                          ("reward_to_go_ignored" if rtg else "reward_to_go_always"): replay("reward_to_go_ignored")}
-            if baseline:
-                candidates["baseline_added"] = replay("baseline_added")
-                candidates["baseline_ignored"] = replay(b=False)
-            table[_chain_key(pair)] = {"theta": replay(), "candidates": candidates}
-        out.append(table)
-    return out
 
 
 def _chain_label(rtg, baseline, limit, episodes=None):
@@ -374,33 +501,42 @@ def _chain_label(rtg, baseline, limit, episodes=None):
     return text
 
 
-def _chain_runs(reinforce, n=CHAIN_EPISODES):
-    """(config index, config, run, theta, episodes) for every chain run (fixed seeds: the visible tests)."""
-    mdp = cases.chain_mdp()
-    for i, (rtg, baseline, limit) in enumerate(CHAIN_CONFIGS):
+def _run_on_chain(reinforce, i, run, n=CHAIN_EPISODES):
+    """Run number ``run`` of the loop setting ``LOOP_SETTINGS[i]`` on the chain (fixed seeds): (theta, episodes)."""
+    rtg, baseline, limit = LOOP_SETTINGS[i]
+    return _run_reinforce(reinforce, cases.chain_mdp(), CHAIN_SEED, run, rtg, baseline, n=n, limit=limit, lr=CHAIN_LR,
+                          tag=509 + i)
+
+
+def _chain_runs(reinforce):
+    """(setting index, setting, run, theta, episodes) for every chain run of the visible tests."""
+    for i, setting in enumerate(LOOP_SETTINGS):
         for run in range(CHAIN_RUNS):
-            theta, episodes = _run(reinforce, mdp, CHAIN_SEED, run, rtg, baseline, n=n, limit=limit, lr=CHAIN_LR,
-                                   tag=509 + i)
-            yield i, (rtg, baseline, limit), run, theta, episodes
+            yield i, setting, run, *_run_on_chain(reinforce, i, run)
 
 
 @pytest.mark.points(1)
 @pytest.mark.visibility("visible")
-def test_reinforce_loop_fixed(reinforce):
+def test_reinforce_loop_fixed(reinforce, expected_data):
     """reinforce: theta after 2 episodes is the gradient ASCENT on the episodes it ran (baseline, time limit)
 
     Exact (no false failures): the returns name the actions, and every possible pair of episodes of the
     chain is tabulated.
     """
-    table = expected("reinforce.chain.fixed")
     check = Cases("reinforce")
     for i, (rtg, baseline, limit), run, theta, episodes in _chain_runs(reinforce):
-        node = table[i][_chain_key(episodes)]
-        check.compare(_chain_label(rtg, baseline, limit, episodes) + f" (run {run})", theta, node["theta"], order=i,
-                      atol=1e-9, rtol=1e-9, mistaken_answers=node["candidates"], output="theta after 2 episodes",
+        want = expected_data[i][_chain_key(episodes)]
+        check.compare(_chain_label(rtg, baseline, limit, episodes) + f" (run {run})", theta, want["theta"], order=i,
+                      atol=1e-9, rtol=1e-9, mistaken_answers=want["mistaken_answers"], output="theta after 2 episodes",
                       hint="per episode: sample it with pi = softmax_policy(theta), then theta += learning_rate * "
                            "reinforce_gradient(...); baseline = mean discounted return of the earlier episodes.")
     check.done()
+
+
+def _acting_step(pi, s, a, **other_ways):
+    """(pi(a|s), {way of acting: the probability it gives a}) for one step (``cases.likelihood_ratio_test``)."""
+    greedy = float(int(np.argmax(pi[s])) == a)
+    return pi[s, a], {"policy_not_updated": 1.0 / pi.shape[1], "greedy_instead_of_sampling": greedy, **other_ways}
 
 
 def _acting_verdict(steps, where, delta, what, lines, may_name=True):
@@ -437,11 +573,9 @@ def test_reinforce_acts_with_current_policy_fixed(reinforce):
     (uniform) policy or greedily shows at once.  Likelihood-ratio test (Ville/Markov): false-failure
     probability <= 1e-5.
     """
-    mdp = cases.chain_mdp()
     steps, where = [], []
     for i, (rtg, baseline, limit), run, _, episodes in _chain_runs(reinforce):
-        theta1, first = _run(reinforce, mdp, CHAIN_SEED, run, rtg, baseline, n=1, limit=limit, lr=CHAIN_LR,
-                             tag=509 + i)
+        theta1, first = _run_on_chain(reinforce, i, run, n=1)
         if first[0] != episodes[0]:
             raise AssertionError(
                 f"reinforce: {_chain_label(rtg, baseline, limit)} (run {run}):\n  with the same seeds, the first "
@@ -452,15 +586,12 @@ def test_reinforce_acts_with_current_policy_fixed(reinforce):
         for k, (theta, ep) in enumerate(zip((np.zeros_like(theta1), theta1), episodes)):
             pi = cases.stable_softmax(theta)
             for s, a, _ in ep:
-                greedy = np.zeros(mdp.n_actions)
-                greedy[int(np.argmax(pi[s]))] = 1.0
-                steps.append((pi[s, a], {"policy_not_updated": 1.0 / mdp.n_actions,
-                                         "greedy_instead_of_sampling": greedy[a]}))
+                steps.append(_acting_step(pi, s, a))
                 where.append(f"reward_to_go={rtg}, baseline={baseline}, time limit={limit}, run {run}, episode "
                              f"{k + 1}, state {s}: action {a} (pi(.|{s}) = {fmt(pi[s], 3)})")
     _acting_verdict(steps, where, ACTING_DELTA, "the actions do not look drawn from softmax_policy(theta) of "
                     "the current theta",
-                    [f"  case {_chain_label(*CHAIN_CONFIGS[0])} (and the other settings of this test), "
+                    [f"  case {_chain_label(*LOOP_SETTINGS[0])} (and the other settings of this test), "
                      f"{CHAIN_RUNS} runs each; the policy after the first episode is that of your own theta"])
 
 
@@ -473,16 +604,14 @@ def test_reinforce_acts_with_current_policy(reinforce, grading_seed):
     ratio test against acting with the initial policy, greedily, or with the policy of one update
     earlier (Ville/Markov over both runs): false-failure probability <= 1e-5.
     """
-    from autograder import oracle
-
     rng = cases.case_rng(grading_seed, 512)
     mdp = cases.tree_mdp(rng, GAMMA)
     steps, where, lines, learned_right = [], [], [], True
     for i, (rtg, baseline, limit) in enumerate(((True, False, None), (True, True, 1))):
         seed = int(rng.integers(1 << 30))
-        theta, episodes = _run(reinforce, mdp, seed, grading_seed + i, rtg, baseline, n=60, limit=limit, lr=0.05,
-                               tag=512)
-        replayed, pis = oracle.replay_reinforce(mdp.n_states, mdp.n_actions, episodes, GAMMA, 0.05, rtg, baseline)
+        theta, episodes = _run_reinforce(reinforce, mdp, seed, grading_seed + i, rtg, baseline, n=60, limit=limit,
+                                         lr=0.05, tag=512)
+        replayed, pis = replay_reinforce(mdp.n_states, mdp.n_actions, episodes, GAMMA, 0.05, rtg, baseline)
         right = bool(np.allclose(theta, replayed, atol=1e-9, rtol=1e-8))
         learned_right &= right
         lines.append(f"  case {cases.describe_mdp(mdp)}; env seed {seed}, 60 episodes, learning_rate=0.05, "
@@ -493,11 +622,7 @@ def test_reinforce_acts_with_current_policy(reinforce, grading_seed):
         for k, (ep, pi) in enumerate(zip(episodes, pis)):
             late = pis[max(k - 1, 0)]
             for s, a, _ in ep:
-                greedy = np.zeros(mdp.n_actions)
-                greedy[int(np.argmax(pi[s]))] = 1.0
-                steps.append((pi[s, a], {"policy_not_updated": 1.0 / mdp.n_actions,
-                                         "greedy_instead_of_sampling": greedy[a],
-                                         "policy_one_update_late": late[s, a]}))
+                steps.append(_acting_step(pi, s, a, policy_one_update_late=late[s, a]))
                 where.append(f"time limit={limit}, episode {k + 1}, state {s}: action {a} "
                              f"(pi(.|{s}) = {fmt(pi[s], 3)})")
     # A mistaken way of acting is named only when the update is right: with a wrong update the
