@@ -134,7 +134,8 @@ def replay_reinforce(n_states, n_actions, episodes, gamma, learning_rate, reward
     this replay on changed inputs (``mistaken_replays``).
     """
     theta = np.zeros((n_states, n_actions))
-    pis, returns = [], []
+    pis: list[np.ndarray] = []
+    returns: list[float] = []  # the discounted return of each episode so far
     for steps in episodes:
         pis.append(softmax(theta))
         states, actions = [s for s, _, _ in steps], [a for _, a, _ in steps]
