@@ -162,8 +162,8 @@ def test_a_mistake_is_named_only_when_it_explains_every_failing_case():
     """feedback.Cases: a case where two mistakes coincide names both; a case that separates them decides."""
     import numpy as np
 
-    from autograder import mistakes, oracle
     from autograder.feedback import Cases
+    from autograder.tests.test_mc import discounted_returns, mistaken_returns
 
     def drop_last(r, g):  # the student's off-by-one: the backward loop over range(T - 1)
         G, future = np.zeros(len(r)), 0.0
@@ -177,8 +177,8 @@ def test_a_mistake_is_named_only_when_it_explains_every_failing_case():
     for n in (1, 3):
         check = Cases("discounted_returns")
         for r, g in cases[:n]:
-            check.compare(f"rewards={r}", drop_last(r, g), oracle.discounted_returns(r, g), order=len(r),
-                          mistaken_answers=mistakes.returns_candidates(r, g))
+            check.compare(f"rewards={r}", drop_last(r, g), discounted_returns(r, g), order=len(r),
+                          mistaken_answers=mistaken_returns(r, g))
         report[n] = check.report()
     # one one-step case: both mistakes give [0] there, so both are possible
     assert "[last_reward_dropped]" in report[1] and "[return_excludes_current_reward]" in report[1], report[1]

@@ -15,6 +15,11 @@ How the sample-based functions are judged (see grading_cases for the replica):
 
 mc_policy_evaluation is judged on its estimates only: nothing here depends on
 the output of the student's discounted_returns or generate_episode.
+
+The file reads top to bottom: the cases, the oracle (the right answers, the
+known mistakes' answers and the visible tests' expected data, between the
+ORACLE markers: public copies of the course leave it out and read
+autograder/data/expected.json instead), then the tests.
 """
 
 from __future__ import annotations
@@ -23,36 +28,198 @@ import numpy as np
 import pytest
 
 from autograder import mistakes
-from autograder.feedback import matching_mistakes, Cases, check_env_trace, expectation, expected, first_divergence, fmt
+from autograder.feedback import Cases, check_env_trace, first_divergence, fmt, matching_mistakes
 from autograder.stats import binomial_band, declared_delta, fmt_delta
 from autograder.tests import grading_cases as cases
-from autograder.tests.grading_cases import DETERMINISTIC_POLICY, STOCHASTIC_POLICY, determinism as _determinism, \
+from autograder.tests.grading_cases import DETERMINISTIC_POLICY, STOCHASTIC_POLICY, determinism, \
     judge_statistical, linear_estimate_band, linear_estimate_mean
 
+RETURNS_HINT = "G_t = r_t + gamma G_{t+1}, computed backwards from the end."
+ESTIMATE_HINT = ("after each episode, for t = 0..T-1 in order, move V(s_t) towards G_t "
+                 "(first visits only if first_visit; step 1/N(s) or alpha).")
+
+# discounted_returns' cases (rewards, gamma): small and readable, the empty episode included.
 FIXED_RETURNS = [([1.0], 0.9), ([0.0, 0.0, 1.0], 0.5), ([1.0, -1.0, 2.0, 0.5], 0.9), ([3.0, 1.0], 1.0), ([], 0.9)]
 
+# mc_policy_evaluation's exact cases on grading_cases.small_fixed_mdp with DETERMINISTIC_POLICY:
+# (env seed, episodes, gamma, first_visit, alpha).
+EXACT_EPISODES = 12
+FIRST_VISIT_CASE = (11, EXACT_EPISODES, 0.9, True, None)
+EVERY_VISIT_CASE = (12, EXACT_EPISODES, 0.9, False, None)
+CONSTANT_ALPHA_CASE = (13, EXACT_EPISODES, 0.9, False, 0.3)
 
-@expectation("mc.returns.fixed")
-def _returns_fixed():
-    from autograder import oracle
+### BEGIN ORACLE
+# The right answers, from the lecture's definitions (written apart from solutions/mc.py).
 
-    return [{"expected": oracle.discounted_returns(r, g), "candidates": mistakes.returns_candidates(r, g)}
+
+def discounted_returns(rewards, gamma):
+    """G_t = sum_k gamma^k r_{t+k}, as a matrix product (not a backward loop)."""
+    r = np.asarray(rewards, dtype=float)
+    T = len(r)
+    if T == 0:
+        return np.zeros(0)
+    k = np.arange(T)
+    exponent = k[None, :] - k[:, None]  # k - t
+    weights = np.where(exponent >= 0, float(gamma) ** np.clip(exponent, 0, None), 0.0)
+    return weights @ r
+
+
+def discounted_returns_of_rows(rows, gamma):
+    """G (T, K) for rewards given as rows (T, K): G_t = r_t + gamma G_{t+1}, column by column."""
+    rows = np.asarray(rows, dtype=float)
+    G = np.zeros_like(rows)
+    future = np.zeros(rows.shape[1:])
+    for t in range(len(rows) - 1, -1, -1):
+        future = rows[t] + gamma * future
+        G[t] = future
+    return G
+
+
+def mc_estimate(episodes, n_states, gamma, first_visit=True, alpha=None, reward_rows=None):
+    """The lecture's MC version 2 replayed on recorded episodes.
+
+    After each episode, for t = 0..T-1 in order (first visits of s_t only if
+    ``first_visit``), V(s_t) += step (G_t - V(s_t)) with step 1/N(s_t) (the
+    sample average) or the constant ``alpha``.  ``episodes``: dicts with
+    ``states`` (T,) (the visited s_t, the terminal state excluded) and
+    ``rewards`` (T,).  Rewards may be rows (T, K) through ``reward_rows`` (one
+    array per episode): V is then (S, K), the coefficients of the estimate as a
+    linear function of the rewards (for the Hoeffding band).
+    """
+    K = None if reward_rows is None else reward_rows[0].shape[1]
+    V = np.zeros(n_states) if K is None else np.zeros((n_states, K))
+    N = np.zeros(n_states)
+    for i, ep in enumerate(episodes):
+        rows = (np.asarray(ep["rewards"], dtype=float)[:, None] if reward_rows is None
+                else np.asarray(reward_rows[i], dtype=float))
+        G = discounted_returns_of_rows(rows, gamma)
+        if K is None:
+            G = G[:, 0]
+        seen = set()
+        for t, s in enumerate(np.asarray(ep["states"], dtype=int)):
+            if first_visit and s in seen:
+                continue
+            seen.add(int(s))
+            N[s] += 1
+            step = 1.0 / N[s] if alpha is None else alpha
+            V[s] = V[s] + step * (G[t] - V[s])
+    return V
+
+
+def estimator(n_states, gamma, first_visit, alpha):
+    """mc_estimate as a function of (episodes, reward rows): the form grading_cases' linear bands take."""
+    return lambda episodes, rows: mc_estimate(episodes, n_states, gamma, first_visit, alpha, rows)
+
+
+# The known mistakes' answers on the same inputs: {catalog name (autograder.mistakes): answer}.
+
+
+def mistaken_returns(rewards, gamma) -> dict:
+    """discounted_returns' mistaken answers."""
+    r = np.asarray(rewards, dtype=float)
+    T = len(r)
+    G = discounted_returns(r, gamma)
+    forward = np.array([sum(gamma ** k * r[k] for k in range(t + 1)) for t in range(T)])
+    return {
+        "missing_gamma": discounted_returns(r, 1.0),
+        "gamma_power_from_episode_start": G * gamma ** np.arange(T),
+        "forward_returns": forward,
+        "return_excludes_current_reward": np.append(G[1:], 0.0) if T else G,
+        "last_reward_dropped": np.append(discounted_returns(r[:-1], gamma), 0.0) if T else G,
+    }
+
+
+def discounted_from_episode_start(episodes, gamma) -> list:
+    """The episodes with r_t replaced by gamma^t r_t.
+
+    Their undiscounted returns sum_{k>=t} gamma^k r_k = gamma^t G_t are the
+    returns of a loop that counts the discount from the episode's start.
+    """
+    return [dict(ep, rewards=np.asarray(ep["rewards"], dtype=float) * gamma ** np.arange(len(ep["rewards"])))
+            for ep in episodes]
+
+
+def other_visit_rule(first_visit) -> str:
+    """The catalog name of the mistake that uses the other visit rule."""
+    return "every_visit_instead_of_first" if first_visit else "first_visit_instead_of_every"
+
+
+def mistaken_estimates(episodes, n_states, gamma, first_visit, alpha) -> dict:
+    """mc_policy_evaluation's mistaken final V on the replayed episodes."""
+    out = {other_visit_rule(first_visit): mc_estimate(episodes, n_states, gamma, not first_visit, alpha),
+           "missing_gamma": mc_estimate(episodes, n_states, 1.0, first_visit, alpha),
+           "gamma_power_from_episode_start":
+               mc_estimate(discounted_from_episode_start(episodes, gamma), n_states, 1.0, first_visit, alpha)}
+    if alpha is not None:
+        out["alpha_ignored"] = mc_estimate(episodes, n_states, gamma, first_visit, None)
+    return out
+
+
+def mistaken_estimate_means(mdp, policy, episodes, gamma, first_visit, alpha, coefficients) -> dict:
+    """The mistaken estimators' expectations given the visited states (the statistical test's known mistakes).
+
+    ``coefficients``: the right estimate's coefficients on the rewards (from
+    ``linear_estimate_band``); a sampler that ignores the policy draws its
+    actions uniformly, so its expectation is those coefficients times the
+    uniform policy's mean rewards.
+    """
+    mean = lambda g, fv, a: linear_estimate_mean(mdp, policy, episodes, estimator(mdp.n_states, g, fv, a))
+    uniform = np.full_like(policy, 1 / policy.shape[1])
+    out = {other_visit_rule(first_visit): mean(gamma, not first_visit, alpha),
+           "missing_gamma": mean(1.0, first_visit, alpha),
+           "policy_ignored": coefficients @ np.concatenate(cases.reward_rows(mdp, uniform, episodes)[0])}
+    if alpha is not None:
+        out["alpha_ignored"] = mean(gamma, first_visit, None)
+    return out
+
+
+def exact_data(mdp, policy, seed, n, gamma, first_visit, alpha) -> dict:
+    """What the exact tests compare with: V after each prefix of the replayed episodes, and the mistakes' V."""
+    episodes = cases.replay_episodes(mdp, seed, n, lambda s: int(np.argmax(policy[s])))
+    S = mdp.n_states
+    return {"prefixes": [mc_estimate(episodes[:k], S, gamma, first_visit, alpha) for k in range(1, n + 1)],
+            "mistaken_answers": mistaken_estimates(episodes, S, gamma, first_visit, alpha),
+            "episodes": [{"states": e["states"], "rewards": e["rewards"]} for e in episodes]}
+
+
+# The visible tests' expected data (``expected_<test>``, read through the ``expected_data`` fixture).
+
+
+def expected_test_discounted_returns_fixed():
+    return [{"expected": discounted_returns(r, g), "mistaken_answers": mistaken_returns(r, g)}
             for r, g in FIXED_RETURNS]
 
 
-def _check_returns(mc, check, rewards, gamma, want, candidates, size):
+def expected_test_mc_first_visit_exact():
+    return exact_data(cases.small_fixed_mdp(), DETERMINISTIC_POLICY, *FIRST_VISIT_CASE)
+
+
+def expected_test_mc_every_visit_exact():
+    return exact_data(cases.small_fixed_mdp(), DETERMINISTIC_POLICY, *EVERY_VISIT_CASE)
+
+
+def expected_test_mc_constant_alpha_fixed():
+    return exact_data(cases.small_fixed_mdp(), DETERMINISTIC_POLICY, *CONSTANT_ALPHA_CASE)
+### END ORACLE
+
+
+# ---------------------------------------------------------- discounted_returns
+
+
+def _check_returns(mc, check, rewards, gamma, want, mistaken_answers):
+    """One case of discounted_returns (the cases ordered by the episode's length)."""
     got = mc.discounted_returns(np.array(rewards, dtype=float), gamma)
-    check.compare(f"rewards={list(rewards)}, gamma={gamma}", got, want, order=size, atol=1e-10, rtol=1e-10,
-                  mistaken_answers=candidates, hint="G_t = r_t + gamma G_{t+1}, computed backwards from the end.")
+    check.compare(f"rewards={list(rewards)}, gamma={gamma}", got, want, order=len(rewards), atol=1e-10, rtol=1e-10,
+                  mistaken_answers=mistaken_answers, hint=RETURNS_HINT)
 
 
 @pytest.mark.points(2)
 @pytest.mark.visibility("visible")
-def test_discounted_returns_fixed(mc):
+def test_discounted_returns_fixed(mc, expected_data):
     """discounted_returns on small fixed reward sequences"""
     check = Cases("discounted_returns")
-    for (r, g), d in zip(FIXED_RETURNS, expected("mc.returns.fixed")):
-        _check_returns(mc, check, r, g, d["expected"], d["candidates"], len(r))
+    for (r, g), want in zip(FIXED_RETURNS, expected_data):
+        _check_returns(mc, check, r, g, want["expected"], want["mistaken_answers"])
     check.done()
 
 
@@ -60,22 +227,20 @@ def test_discounted_returns_fixed(mc):
 @pytest.mark.visibility("hidden")
 def test_discounted_returns_random(mc, grading_seed):
     """discounted_returns on random reward sequences"""
-    from autograder import oracle
-
     rng = cases.case_rng(grading_seed, 201)
     check = Cases("discounted_returns")
     for i in range(6):
         r = np.round(rng.normal(size=1 + 2 * i), 2).tolist()
         g = float(rng.choice([0.0, 0.5, 0.9, 1.0]))
-        _check_returns(mc, check, r, g, oracle.discounted_returns(r, g), mistakes.returns_candidates(r, g), len(r))
+        _check_returns(mc, check, r, g, discounted_returns(r, g), mistaken_returns(r, g))
     check.done()
 
 
 # ------------------------------------------------------------ generate_episode
 
 
-
 def _episode_arrays(result, what="generate_episode"):
+    """generate_episode's answer as (states, actions, rewards) arrays, or an AssertionError saying what came back."""
     if not isinstance(result, (tuple, list)) or len(result) != 3:
         raise AssertionError(f"{what} should return (states, actions, rewards); got {fmt(result)}")
     arrays = [np.asarray(x) for x in result]
@@ -83,6 +248,32 @@ def _episode_arrays(result, what="generate_episode"):
         raise AssertionError(f"{what}: states, actions, rewards should be 1-D arrays of one length T; "
                              f"got shapes {[a.shape for a in arrays]}")
     return arrays
+
+
+def _assert_actions_possible(states, actions, policy):
+    """Every recorded action has probability > 0 under the policy in its state."""
+    bad = [t for t in range(len(actions)) if policy[int(states[t]), int(actions[t])] == 0]
+    if bad:
+        t = bad[0]
+        raise AssertionError(f"generate_episode: at t={t} in state {states[t]} the action {actions[t]} has "
+                             f"probability 0 under the policy {policy.tolist()}\n"
+                             + "\n".join(mistakes.describe(["policy_ignored"])))
+
+
+def _assert_recorded_what_the_env_did(mdp, seed, states, actions, rewards):
+    """The env, replayed with the recorded actions, gives the recorded states and rewards (and the same length)."""
+    replay = cases.replay_given_actions(mdp, seed, actions)
+    if len(replay["states"]) == len(states) and np.array_equal(replay["states"], states) \
+            and np.allclose(replay["rewards"], rewards):
+        return
+    first = first_divergence(list(zip(replay["states"], replay["rewards"])), list(zip(states, rewards)))
+    raise AssertionError(
+        f"generate_episode (env seed {seed}): with your actions {actions.tolist()} the env gives\n"
+        f"  states  {replay['states'].tolist()}\n  rewards {replay['rewards'].tolist()}\n"
+        f"  yours:  states {states.tolist()}\n          rewards {np.asarray(rewards).tolist()}\n"
+        f"  first difference at t={first}. Record (s_t, a_t, r_t) with s_t the state the action was "
+        f"taken in, start from env.reset(), and stop when terminated or truncated (the terminal state "
+        f"itself is not recorded).")
 
 
 @pytest.mark.points(2)
@@ -96,25 +287,8 @@ def test_generate_episode_follows_env(mc):
         check_env_trace(mc.last_call.env_trace, "generate_episode", 1)
         if len(states) == 0:
             raise AssertionError("generate_episode returned an empty episode (the episode has at least one step)")
-        bad = [t for t in range(len(actions)) if STOCHASTIC_POLICY[int(states[t]), int(actions[t])] == 0]
-        if bad:
-            t = bad[0]
-            raise AssertionError(f"generate_episode: at t={t} in state {states[t]} the action {actions[t]} has "
-                                 f"probability 0 under the policy {STOCHASTIC_POLICY.tolist()}\n"
-                                 + "\n".join(mistakes.describe(["policy_ignored"])))
-        replay = cases.replay_given_actions(mdp, seed, actions)
-        T = len(replay["states"])
-        if T != len(states) or not np.array_equal(replay["states"], states) \
-                or not np.allclose(replay["rewards"], rewards):
-            first = first_divergence([(s, r) for s, r in zip(replay["states"], replay["rewards"])],
-                                     [(s, r) for s, r in zip(states, rewards)])
-            raise AssertionError(
-                f"generate_episode (env seed {seed}): with your actions {actions.tolist()} the env gives\n"
-                f"  states  {replay['states'].tolist()}\n  rewards {replay['rewards'].tolist()}\n"
-                f"  yours:  states {states.tolist()}\n          rewards {np.asarray(rewards).tolist()}\n"
-                f"  first difference at t={first}. Record (s_t, a_t, r_t) with s_t the state the action was "
-                f"taken in, start from env.reset(), and stop when terminated or truncated (the terminal state "
-                f"itself is not recorded).")
+        _assert_actions_possible(states, actions, STOCHASTIC_POLICY)
+        _assert_recorded_what_the_env_did(mdp, seed, states, actions, rewards)
 
 
 @pytest.mark.points(1)
@@ -177,119 +351,74 @@ def test_generate_episode_samples_policy(mc, grading_seed, request):
 def test_generate_episode_deterministic(mc):
     """generate_episode is reproducible: its only randomness is rng (and the seeded env)"""
     mdp = cases.small_fixed_mdp()
-    _determinism(lambda: [mc.generate_episode(cases.env_spec(mdp, 9), STOCHASTIC_POLICY, cases.student_rng(0, 205))
-                          for _ in range(2)], "generate_episode")
+    determinism(lambda: [mc.generate_episode(cases.env_spec(mdp, 9), STOCHASTIC_POLICY, cases.student_rng(0, 205))
+                         for _ in range(2)], "generate_episode")
 
 
 # -------------------------------------------------------- mc_policy_evaluation
 
-EXACT_EPISODES = 12
 
+def _judge_exact(mc, mdp, policy, seed, n, gamma, first_visit, alpha, data):
+    """mc_policy_evaluation on the replayable episodes of ``data`` (see ``exact_data``); exact, no false failure.
 
-def _exact_expectations(mdp, policy, seed, num_episodes, gamma, first_visit, alpha, max_episode_steps=None):
-    """Per-prefix oracle answers and the mistaken answers for the final one."""
-    from autograder import oracle
-
-    episodes = cases.replay_episodes(mdp, seed, num_episodes, lambda s: int(np.argmax(policy[s])), max_episode_steps)
-    S = mdp.n_states
-    prefixes = [oracle.mc_estimate(episodes[:k], S, gamma, first_visit, alpha) for k in range(1, num_episodes + 1)]
-    candidates = {
-        ("every_visit_instead_of_first" if first_visit else "first_visit_instead_of_every"):
-            oracle.mc_estimate(episodes, S, gamma, not first_visit, alpha),
-        "missing_gamma": oracle.mc_estimate(episodes, S, 1.0, first_visit, alpha),
-        "gamma_power_from_episode_start":
-            oracle.mc_estimate(episodes, S, gamma, first_visit, alpha, returns_variant="gamma_t"),
-    }
-    if alpha is not None:
-        candidates["alpha_ignored"] = oracle.mc_estimate(episodes, S, gamma, first_visit, None)
-    return {"prefixes": prefixes, "candidates": candidates,
-            "episodes": [{"states": e["states"], "rewards": e["rewards"]} for e in episodes]}
-
-
-def _judge_exact_mc(mc, what, mdp, policy, seed, gamma, first_visit, alpha, data, label):
-    num = len(data["prefixes"])
-    got = mc.mc_policy_evaluation(cases.env_spec(mdp, seed), policy, gamma, num, cases.student_rng(0, 206, seed),
-                                  first_visit, alpha)
-    check_env_trace(mc.last_call.env_trace, what, num)
-    check = Cases(what)
-    if check.compare(label, got, data["prefixes"][-1], atol=1e-9, rtol=1e-9, mistaken_answers=data["candidates"],
-                     output=f"V after {num} episodes"):
+    A wrong final V is shown at the first episode after which the student's V
+    leaves the reference (``grading_cases.first_diverging_prefix``).
+    """
+    label = (f"{cases.describe_mdp(mdp)}\n  deterministic policy {policy.tolist()}, env seed {seed}, gamma={gamma}, "
+             f"first_visit={first_visit}, alpha={alpha}")
+    run = lambda k: mc.mc_policy_evaluation(cases.env_spec(mdp, seed), policy, gamma, k,
+                                            cases.student_rng(0, 206, seed), first_visit, alpha)
+    got = run(n)
+    check_env_trace(mc.last_call.env_trace, "mc_policy_evaluation", n)
+    want = data["prefixes"][-1]
+    check = Cases("mc_policy_evaluation")
+    if check.compare(label, got, want, atol=1e-9, rtol=1e-9, mistaken_answers=data["mistaken_answers"],
+                     output=f"V after {n} episodes"):
         return
-    named = matching_mistakes(got, data["candidates"], data["prefixes"][-1])
-    # Find the first episode after which the values leave the reference.
-    for k in range(1, num + 1):
-        got_k = mc.mc_policy_evaluation(cases.env_spec(mdp, seed), policy, gamma, k, cases.student_rng(0, 206, seed),
-                                        first_visit, alpha)
-        if not np.allclose(np.asarray(got_k, dtype=float), data["prefixes"][k - 1], atol=1e-9, rtol=1e-9):
-            ep = data["episodes"][k - 1]
-            before = data["prefixes"][k - 2] if k > 1 else np.zeros(mdp.n_states)
-            check.replace_failures(label + f"\n  the values first leave the reference after episode {k}: "
-                       f"states {np.asarray(ep['states']).tolist()}, rewards {np.asarray(ep['rewards']).tolist()}"
-                       f"\n  V before that episode (reference): {fmt(before)}",
-                       np.asarray(got_k, dtype=float), data["prefixes"][k - 1], atol=1e-9, rtol=1e-9,
-                       mistaken_answers={}, known_mistakes=named, output=f"V after {k} episode(s)",
-                       hint="after each episode, for t = 0..T-1 in order, move V(s_t) towards G_t "
-                            "(first visits only if first_visit; step 1/N(s) or alpha).")
-            break
+    diverging = cases.first_diverging_prefix(n, run, data["prefixes"])
+    if diverging is not None:
+        k, got_k = diverging
+        episode = data["episodes"][k - 1]
+        before = data["prefixes"][k - 2] if k > 1 else np.zeros(mdp.n_states)
+        check.replace_failures(
+            label + f"\n  the values first leave the reference after episode {k}: "
+            f"states {np.asarray(episode['states']).tolist()}, rewards {np.asarray(episode['rewards']).tolist()}"
+            f"\n  V before that episode (reference): {fmt(before)}",
+            got_k, data["prefixes"][k - 1], atol=1e-9, rtol=1e-9, output=f"V after {k} episode(s)",
+            known_mistakes=matching_mistakes(got, data["mistaken_answers"], want), hint=ESTIMATE_HINT)
     check.done()
-
-
-def _exact_label(mdp, policy, seed, gamma, first_visit, alpha):
-    return (f"{cases.describe_mdp(mdp)}\n  deterministic policy {policy.tolist()}, env seed {seed}, gamma={gamma}, "
-            f"first_visit={first_visit}, alpha={alpha}")
-
-
-@expectation("mc.exact.first_visit")
-def _mc_first():
-    return _exact_expectations(cases.small_fixed_mdp(), DETERMINISTIC_POLICY, 11, EXACT_EPISODES, 0.9, True, None)
-
-
-@expectation("mc.exact.every_visit")
-def _mc_every():
-    return _exact_expectations(cases.small_fixed_mdp(), DETERMINISTIC_POLICY, 12, EXACT_EPISODES, 0.9, False, None)
 
 
 @pytest.mark.points(2)
 @pytest.mark.visibility("visible")
-def test_mc_first_visit_exact(mc):
+def test_mc_first_visit_exact(mc, expected_data):
     """mc_policy_evaluation, first-visit sample averages, on reproducible episodes
 
     Exact: the policy is deterministic, so the episodes are fixed by the env seed.
     """
-    mdp = cases.small_fixed_mdp()
-    _judge_exact_mc(mc, "mc_policy_evaluation", mdp, DETERMINISTIC_POLICY, 11, 0.9, True, None,
-                    expected("mc.exact.first_visit"), _exact_label(mdp, DETERMINISTIC_POLICY, 11, 0.9, True, None))
+    _judge_exact(mc, cases.small_fixed_mdp(), DETERMINISTIC_POLICY, *FIRST_VISIT_CASE, expected_data)
 
 
 @pytest.mark.points(1)
 @pytest.mark.visibility("visible")
-def test_mc_every_visit_exact(mc):
+def test_mc_every_visit_exact(mc, expected_data):
     """mc_policy_evaluation, every-visit sample averages, on reproducible episodes
 
     Exact (no false failures): the trajectory is fixed by the env seed and the actions taken, which the
     grader knows; any correct way of sampling gives the same check.
     """
-    mdp = cases.small_fixed_mdp()
-    _judge_exact_mc(mc, "mc_policy_evaluation", mdp, DETERMINISTIC_POLICY, 12, 0.9, False, None,
-                    expected("mc.exact.every_visit"), _exact_label(mdp, DETERMINISTIC_POLICY, 12, 0.9, False, None))
-
-
-@expectation("mc.exact.constant_alpha")
-def _mc_alpha():
-    return _exact_expectations(cases.small_fixed_mdp(), DETERMINISTIC_POLICY, 13, EXACT_EPISODES, 0.9, False, 0.3)
+    _judge_exact(mc, cases.small_fixed_mdp(), DETERMINISTIC_POLICY, *EVERY_VISIT_CASE, expected_data)
 
 
 @pytest.mark.points(1)
 @pytest.mark.visibility("visible")
-def test_mc_constant_alpha_fixed(mc):
+def test_mc_constant_alpha_fixed(mc, expected_data):
     """mc_policy_evaluation with a constant alpha (every-visit) on reproducible episodes
 
     Exact (no false failures): the trajectory is fixed by the env seed and the actions taken, which the
     grader knows; any correct way of sampling gives the same check.
     """
-    mdp = cases.small_fixed_mdp()
-    _judge_exact_mc(mc, "mc_policy_evaluation", mdp, DETERMINISTIC_POLICY, 13, 0.9, False, 0.3,
-                    expected("mc.exact.constant_alpha"), _exact_label(mdp, DETERMINISTIC_POLICY, 13, 0.9, False, 0.3))
+    _judge_exact(mc, cases.small_fixed_mdp(), DETERMINISTIC_POLICY, *CONSTANT_ALPHA_CASE, expected_data)
 
 
 @pytest.mark.points(2)
@@ -305,9 +434,8 @@ def test_mc_constant_alpha_exact(mc, grading_seed):
         mdp = cases.random_mdp(rng, 4 + i, 2, 0.9, 1, episodic=True)
         policy = np.eye(2)[rng.integers(2, size=mdp.n_states)]
         seed, alpha = int(rng.integers(1 << 30)), float(rng.choice([0.1, 0.3, 0.5]))
-        data = _exact_expectations(mdp, policy, seed, EXACT_EPISODES, 0.9, first_visit, alpha)
-        _judge_exact_mc(mc, "mc_policy_evaluation", mdp, policy, seed, 0.9, first_visit, alpha, data,
-                        _exact_label(mdp, policy, seed, 0.9, first_visit, alpha))
+        case = (seed, EXACT_EPISODES, 0.9, first_visit, alpha)
+        _judge_exact(mc, mdp, policy, *case, exact_data(mdp, policy, *case))
 
 
 @pytest.mark.points(3)
@@ -323,8 +451,6 @@ def test_mc_statistical(mc, grading_seed, request):
     state (Bonferroni over the states).  Derived, not tuned; calibrated in
     benchmarks/calibrate_grader.py.
     """
-    from autograder import oracle
-
     rng = cases.case_rng(grading_seed, 208)
     check = Cases("mc_policy_evaluation")
     delta = declared_delta(request) / 2  # per configuration
@@ -337,24 +463,12 @@ def test_mc_statistical(mc, grading_seed, request):
                                       cases.student_rng(grading_seed, 208, i), first_visit, alpha)
         check_env_trace(mc.last_call.env_trace, "mc_policy_evaluation", n_episodes)
         episodes = cases.replay_episodes(mdp, seed, n_episodes, lambda s: 0)
-        est = lambda eps, rows, fv=first_visit, g=gamma: oracle.mc_estimate(eps, S, g, fv, alpha, rows)  # noqa: B023 - called within this iteration
-        mean, radius, C, rbar = linear_estimate_band(mdp, policy, episodes, est, delta)
-        uniform = np.full_like(policy, 1 / 3)
-        mistaken = {
-            ("every_visit_instead_of_first" if first_visit else "first_visit_instead_of_every"):
-                linear_estimate_mean(mdp, policy, episodes,
-                                     lambda eps, rows: oracle.mc_estimate(eps, S, gamma, not first_visit, alpha, rows)),  # noqa: B023 - called within this iteration
-            "missing_gamma": linear_estimate_mean(
-                mdp, policy, episodes, lambda eps, rows: oracle.mc_estimate(eps, S, 1.0, first_visit, alpha, rows)),  # noqa: B023 - called within this iteration
-            "policy_ignored": C @ np.concatenate(cases.reward_rows(mdp, uniform, episodes)[0]),
-        }
-        if alpha is not None:
-            mistaken["alpha_ignored"] = linear_estimate_mean(
-                mdp, policy, episodes, lambda eps, rows: oracle.mc_estimate(eps, S, gamma, first_visit, None, rows))  # noqa: B023 - called within this iteration
+        mean, radius, C, _ = linear_estimate_band(mdp, policy, episodes, estimator(S, gamma, first_visit, alpha),
+                                                  delta)
         label = (f"{cases.describe_mdp(mdp)} (transitions independent of the action), policy {policy.tolist()}, "
                  f"env seed {seed}, {n_episodes} episodes, first_visit={first_visit}, alpha={alpha}")
         judge_statistical(check, "mc_policy_evaluation", label, np.asarray(got, dtype=float), mean, radius,
-                          mistaken, delta)
+                          mistaken_estimate_means(mdp, policy, episodes, gamma, first_visit, alpha, C), delta)
     check.done()
 
 
@@ -363,6 +477,6 @@ def test_mc_statistical(mc, grading_seed, request):
 def test_mc_deterministic(mc):
     """mc_policy_evaluation is reproducible: same seeds, same estimate"""
     mdp = cases.small_fixed_mdp()
-    _determinism(lambda: [[mc.mc_policy_evaluation(cases.env_spec(mdp, 21), STOCHASTIC_POLICY, 0.9, 10,
-                                                    cases.student_rng(0, 209))] for _ in range(2)],
-                 "mc_policy_evaluation", "mc_policy_evaluation(env seed 21, gamma=0.9, 10 episodes) called twice")
+    determinism(lambda: [[mc.mc_policy_evaluation(cases.env_spec(mdp, 21), STOCHASTIC_POLICY, 0.9, 10,
+                                                   cases.student_rng(0, 209))] for _ in range(2)],
+                "mc_policy_evaluation", "mc_policy_evaluation(env seed 21, gamma=0.9, 10 episodes) called twice")
