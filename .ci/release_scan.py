@@ -12,6 +12,10 @@ each it prints its top-level names, file count and size.  With
   the module's stub (``make_stub``) does not contain;
 * a hidden grading test of ``REPO/autograder/tests`` (``def``/``class`` of
   the name ``autograder.publish.hidden_test_names`` lists);
+* the oracle: a ``def``/``class`` of the oracle region of a grading-test file
+  (``autograder.publish.oracle_regions``) in a file under
+  ``autograder/tests/`` of the target (elsewhere such names are legitimate:
+  ``def q_from_v`` is a stub in exercises/dp.py), or an oracle marker line;
 * a secret path (``autograder.publish.SECRET``: solutions/, the oracle, the
   expected-data generator).
 
@@ -95,15 +99,39 @@ def hidden_tests(tests: Path) -> dict[str, list[str]]:
             for path in sorted(tests.rglob("test_*.py"))}
 
 
+def oracle_definitions(tests: Path) -> dict[str, list[str]]:
+    """Test file name -> the top-level definitions inside its oracle region(s)."""
+    import ast
+
+    found: dict[str, list[str]] = {}
+    for path in sorted(tests.rglob("test_*.py")):
+        source = path.read_text(encoding="utf-8")
+        regions = publish.oracle_regions(source, str(path))
+        found[path.name] = [node.name for node in ast.parse(source).body
+                            if isinstance(node, (ast.FunctionDef, ast.ClassDef))
+                            and any(first < node.lineno < last for first, last in regions)]
+    return found
+
+
 def describe(target: Path, files: dict[str, bytes]) -> str:
     tops = sorted({name.split("/")[0] for name in files})
     size = target.stat().st_size if target.is_file() else sum(len(d) for d in files.values())
     return f"{target.name}: {len(files)} files, {size / 1024:.0f} kB; top level: {', '.join(tops)}"
 
 
-def leaks(files: dict[str, bytes], lines: dict[str, str], hidden: dict[str, list[str]]) -> list[str]:
+def leaks(files: dict[str, bytes], lines: dict[str, str], hidden: dict[str, list[str]],
+          oracle: dict[str, list[str]] | None = None) -> list[str]:
     texts = {name: as_text(name, data) for name, data in files.items()}
     found = [f"secret file {name}" for name in files if publish.is_secret(name)]
+    grading_tests = {name: text for name, text in texts.items()
+                     if name.endswith(".py") and "autograder/tests/" in f"/{name}"}
+    for test_file, names in (oracle or {}).items():
+        for definition in names:
+            pattern = re.compile(rf"^(?:async\s+)?(?:def|class)\s+{re.escape(definition)}\b", re.MULTILINE)
+            found += [f"oracle function {definition} ({test_file}) in {name}" for name, text in grading_tests.items()
+                      if pattern.search(text)]
+    found += [f"an oracle region in {name}" for name, text in grading_tests.items()
+              if re.search(rf"^{re.escape(publish.ORACLE_BEGIN)}\s*$", text, re.MULTILINE)]
     for function, line in lines.items():
         found += [f"{function}'s line {line!r} in {name}" for name, text in texts.items() if line in text]
     for test_file, names in hidden.items():
@@ -124,30 +152,34 @@ def main(argv: list[str] | None = None) -> int:
 
     lines = distinctive_lines(args.course / "solutions")
     hidden = hidden_tests(args.course / "autograder" / "tests")
+    oracle = oracle_definitions(args.course / "autograder" / "tests")
     control = {"solutions": members(args.course / "solutions"), "tests": members(args.course / "autograder" / "tests")}
     missed = [f for f, line in lines.items() if not any(line in as_text(n, d) for n, d in control["solutions"].items())]
     missed += [t for names in hidden.values() for t in names
                if not any(re.search(rf"(?:def|class)\s+{re.escape(t)}\b", as_text(n, d))
                           for n, d in control["tests"].items())]
-    if not lines or not any(hidden.values()) or missed:
+    missed += [o for names in oracle.values() for o in names
+               if not any(re.search(rf"(?:def|class)\s+{re.escape(o)}\b", as_text(n, d))
+                          for n, d in control["tests"].items())]
+    if not lines or not any(hidden.values()) or not any(oracle.values()) or missed:
         print(f"release-scan: the search is broken (nothing to look for, or not found at the source: {missed[:3]})")
         return 1
     if args.secret_free:
         print(f"release-scan: looking for {len(lines)} reference functions' distinctive lines and "
-              f"{sum(map(len, hidden.values()))} hidden tests")
+              f"{sum(map(len, hidden.values()))} hidden tests and {sum(map(len, oracle.values()))} oracle functions")
     status = 0
     for target in args.targets:
         files = members(target)
         print("  " + describe(target, files))
         if args.secret_free:
-            found = leaks(files, lines, hidden)
+            found = leaks(files, lines, hidden, oracle)
             for problem in found[:10]:
                 print(f"    LEAK: {problem}")
             if found:
                 status = 1
                 print(f"    {len(found)} leak(s) in {target.name}")
             else:
-                print("    no solution line, no hidden test, no secret file")
+                print("    no solution line, no hidden test, no oracle, no secret file")
     return status
 
 
