@@ -249,8 +249,9 @@ def test_reading_is_cheap_the_files_are_parsed_only_up_to_their_declaration(monk
     found = registry.discover(TESTS)
     assert len(parsed) == len(found)
     for exercise, lines in zip(found, parsed):
-        total = exercise.source.read_text(encoding="utf-8").count("\n")
-        assert lines < 60 < total, (exercise.name, lines, total)
+        source = exercise.source.read_text(encoding="utf-8")
+        (line,) = [n for n, text in enumerate(source.splitlines(), 1) if text.startswith("EXERCISE = ")]
+        assert lines == line < source.count("\n") // 2, (exercise.name, lines, line)  # through its line, no further
 
 
 def _run(argv: list[str], *, cwd: Path, pythonpath: list[Path]) -> subprocess.CompletedProcess:
