@@ -248,7 +248,7 @@ def test_reading_is_cheap_the_files_are_parsed_only_up_to_their_declaration(monk
                         real_parse(text, *a, **k))
     found = registry.discover(TESTS)
     assert len(parsed) == len(found)
-    for exercise, lines in zip(found, parsed):
+    for exercise, lines in zip(sorted(found, key=lambda e: e.source), parsed):  # files are read in name order
         source = exercise.source.read_text(encoding="utf-8")
         (line,) = [n for n, text in enumerate(source.splitlines(), 1) if text.startswith("EXERCISE = ")]
         assert lines == line < source.count("\n") // 2, (exercise.name, lines, line)  # through its line, no further
