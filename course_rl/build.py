@@ -31,8 +31,11 @@ BEGIN never closed raises ``MarkerError`` (a ValueError) naming the file and
 line; so does a stub that would not compile.
 
 ``split_solution`` cuts a solution file into top-level segments (module
-docstring, code between definitions, each function or class) for the notebook
-builder.
+docstring, code between definitions, each function or class, and the trailing
+``if __name__ == "__main__":`` block that holds the notebook's set-up, try-it
+and demo cells, see ``course_rl.notebooks``) for the notebook builder.  The
+stub keeps that block as it is: ``python exercises/<m>.py`` tries the
+student's functions and stops at the first one not written yet.
 
 The command::
 
@@ -207,7 +210,9 @@ class Segment:
     """A top-level piece of a solution file, in file order.
 
     kind          "docstring" (the module docstring), "code" (imports, constants,
-                  statements between definitions), "function" or "class"
+                  statements between definitions), "function", "class" or "main"
+                  (an ``if __name__ == "__main__":`` statement: run as a script,
+                  never on import; not given code)
     name          the function/class name; None for "docstring" and "code"
     source        the solution text of the segment, lines as in the file (the
                   comment lines right above a definition belong to it)
@@ -227,6 +232,14 @@ class Segment:
     has_solution: bool
     first_line: int
     docstring: str | None
+
+
+def is_main_block(node: ast.stmt) -> bool:
+    """Whether ``node`` is ``if __name__ == "__main__":`` (the script part of a module)."""
+    test = node.test if isinstance(node, ast.If) else None
+    return (isinstance(test, ast.Compare) and isinstance(test.left, ast.Name) and test.left.id == "__name__"
+            and len(test.ops) == 1 and isinstance(test.ops[0], ast.Eq)
+            and isinstance(test.comparators[0], ast.Constant) and test.comparators[0].value == "__main__")
 
 
 def split_solution(source: str, filename: str = "<solution>") -> list[Segment]:
@@ -254,6 +267,8 @@ def split_solution(source: str, filename: str = "<solution>") -> list[Segment]:
         elif isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
             kind = "class" if isinstance(node, ast.ClassDef) else "function"
             pieces.append((kind, node.name, first, last, ast.get_docstring(node)))
+        elif is_main_block(node):
+            pieces.append(("main", None, first, last, None))
         elif pieces and pieces[-1][0] == "code":
             kind, name, first0, _, doc = pieces[-1]
             pieces[-1] = (kind, name, first0, last, doc)  # consecutive statements: one code segment

@@ -241,6 +241,29 @@ def test_split_solution_segments_of_the_example():
     assert "import numpy" in segments[1].source and "SCALE = 2" in segments[1].source
 
 
+def test_the_main_block_is_a_segment_of_its_own_and_the_stub_keeps_it():
+    """``if __name__ == "__main__":`` (with its comment lines) is kind "main": not code, kept as is in the stub."""
+    source = EXAMPLE + '\n\n# Try it.\nif __name__ == "__main__":\n    # %% try double\n    print(double(2))\n'
+    segments = split_solution(source)
+    assert [s.kind for s in segments][-2:] == ["function", "main"]
+    assert segments[-1].source == '# Try it.\nif __name__ == "__main__":\n    # %% try double\n    print(double(2))\n'
+    assert not segments[-1].has_solution and segments[-1].stub == segments[-1].source
+    assert make_stub(source).endswith(segments[-1].source)
+    # Other ifs, and a main block in the other spelling or with extra conditions, stay code.
+    for other in ('if __name__ != "__main__":\n    pass\n', 'if __name__ == "__main__" and X:\n    pass\n',
+                  "if DEBUG:\n    pass\n"):
+        assert split_solution(EXAMPLE + "\n" + other)[-1].kind == "code"
+
+
+@pytest.mark.parametrize("module", MODULES)
+def test_every_solution_ends_in_a_main_block_that_its_stub_keeps(module):
+    source = (SOLUTIONS / f"{module}.py").read_text(encoding="utf-8")
+    segments = split_solution(source)
+    assert [s.kind for s in segments].count("main") == 1 and segments[-1].kind == "main"
+    stub = (SOLUTIONS.parent / "exercises" / f"{module}.py").read_text(encoding="utf-8")
+    assert stub.endswith(segments[-1].source)
+
+
 # ------------------------------------------------------------------ the command
 def _write(folder: Path, name: str, text: str) -> Path:
     folder.mkdir(parents=True, exist_ok=True)
