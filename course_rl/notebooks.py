@@ -19,16 +19,28 @@ naming it, and the exit status is 1; ``--force`` replaces it.
 
 A notebook holds, in order:
 
-* markdown: the module docstring (the lecture's math) and each function's
-  docstring above its cell;
+* markdown: the module docstring (its first line is the title; the lecture's
+  math) and each function's docstring above its cell;
 * the *given* code (imports, constants, helpers), tagged ``given``;
+* the *set-up* cell (tagged ``demo``, role ``setup``): the example the try-it
+  cells use;
 * one cell per function to write, tagged ``exercise`` (metadata
-  ``course_rl.function``), each followed by a short *try it* cell (tagged
-  ``demo``) that calls it on a small example, so a stub notebook stops at the
-  first unwritten function with its NotImplementedError message;
+  ``course_rl.function``), in file order except that a function comes after
+  the exercises it calls; each followed by its *try it* cell (tagged ``demo``,
+  role ``try``) that calls it on a small example, so a stub notebook stops at
+  the first unwritten function with its NotImplementedError message;
 * a cell tagged ``check`` that runs the autograder's public tests on the code
   *as executed in this notebook* (see :func:`check_notebook_code`);
-* demo/plot cells (tagged ``demo``) that use the student's functions.
+* the demo/plot cell (tagged ``demo``, role ``demo``) that uses the student's
+  functions.
+
+The set-up, try-it and demo cells are course content, so they live in the
+solution file, not here: its trailing ``if __name__ == "__main__":`` block,
+cut at ``# %% setup`` / ``# %% try <function>`` / ``# %% demo`` lines (see
+:func:`notebook_sections`).  The stub keeps the block, so ``python
+exercises/<m>.py`` runs the same cells as a script on the student's code.  A
+file without the block gets a notebook without those cells.  This module
+names no exercise module and holds no course content.
 
 Each given/exercise cell starts with a marker comment (``# [dp] exercise:
 policy_evaluation``); the check cell collects the last executed version of
@@ -42,12 +54,15 @@ from __future__ import annotations
 
 import argparse
 import ast
+import io
 import re
 import subprocess
 import sys
 import tempfile
 import textwrap
+import tokenize
 from collections.abc import Iterable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, TextIO
 
@@ -63,179 +78,132 @@ if TYPE_CHECKING:  # imported on use
 #: Metadata key of the generated notebooks.
 META = "course_rl"
 
-# ------------------------------------------------------------------ demo code
-# Setup of the try-it and demo cells of each module (tagged "demo"); a module without an entry here
-# (or in _DEMO) gets no such cell.
-_SETUP = {
-    "dp": """\
-from course_rl import textviz
-from course_rl.envs import make_mdp, policy_evaluation_example
+# ------------------------------------------------------------------ the cells of the __main__ block
+#: A section line of the ``__main__`` block, at the block's indentation.
+_SECTION_RE = re.compile(r"^#\s*%%(?P<rest>.*)$")
+_SECTION_FORMS = "'# %% setup', '# %% try <function>' or '# %% demo'"
 
-def show(*blocks):
-    print("\\n".join(textviz.side_by_side(blocks)))
 
-mdp, policy = policy_evaluation_example()   # a reconstruction of the lecture's example, gamma = 0.9
-show(textviz.layout_grid(mdp, "The grid world"), textviz.policy_grid(mdp, policy, "The policy pi"))""",
-    "mc": """\
-import gymnasium as gym
-import course_rl.envs  # registers the course_rl/ environments
-from course_rl.envs import make_mdp
-from course_rl.policies import uniform_random
+class NotebookSourceError(ValueError):
+    """A solution file whose ``__main__`` block cannot be cut into cells; the message names file and line."""
 
-mdp = make_mdp("RandomWalk-v0")     # Sutton & Barto Example 6.2: states A..E between two ends
-policy = uniform_random(mdp.n_states, mdp.n_actions)
-# The true values under the uniform policy are 1/6, ..., 5/6 for A..E (Sutton & Barto, Example 6.2).
-true_values = np.array([0, 1, 2, 3, 4, 5, 0]) / 6
-env = gym.make("course_rl/RandomWalk-v0")
-env.reset(seed=0)                   # the caller seeds the env once
-rng = np.random.default_rng([0, 1]) # the agent's own stream (not the env's seed)""",
-    "td": """\
-import gymnasium as gym
-import course_rl.envs  # registers the course_rl/ environments
-from course_rl.envs import make_mdp
-from course_rl.policies import uniform_random
 
-mdp = make_mdp("RandomWalk-v0")     # Sutton & Barto Example 6.2: states A..E between two ends
-policy = uniform_random(mdp.n_states, mdp.n_actions)
-# The true values under the uniform policy are 1/6, ..., 5/6 for A..E (Sutton & Barto, Example 6.2).
-true_values = np.array([0, 1, 2, 3, 4, 5, 0]) / 6
-env = gym.make("course_rl/RandomWalk-v0")
-env.reset(seed=0)
-rng = np.random.default_rng([0, 1])""",
-    "q_learning": """\
-import gymnasium as gym
-import course_rl.envs  # registers the course_rl/ environments
+@dataclass(frozen=True)
+class Section:
+    """One ``# %%`` section of the ``__main__`` block: a cell of the notebook.
 
-env = gym.make("course_rl/CliffWalking-v0")   # Sutton & Barto Example 6.6
-env.reset(seed=0)
-rng = np.random.default_rng([0, 1])""",
-    "reinforce": """\
-import gymnasium as gym
-import course_rl.envs  # registers the course_rl/ environments
-from course_rl.envs import make_mdp
+    kind      "setup", "try" or "demo"
+    function  the function tried (kind "try"), else None
+    source    the section's code, dedented by the block's indentation, without
+              leading and trailing blank lines
+    line      1-based line of its ``# %%`` line in the file
+    """
 
-mdp = make_mdp("LectureCommute-v0")   # the lecture's commute: routes 1/3 to work, 2/4 home; reward = -minutes
-env = gym.make("course_rl/LectureCommute-v0")
-env.reset(seed=0)
-rng = np.random.default_rng([0, 1])""",
-}
+    kind: str
+    function: str | None
+    source: str
+    line: int
 
-# One small call per function, run right after its cell (tagged "demo").
-_TRY = {
-    "bellman_expectation_backup": """\
-V1 = bellman_expectation_backup(mdp, policy, np.zeros(mdp.n_states))
-show(textviz.value_grid(mdp, V1, "V_1: one sweep from V_0 = 0"))""",
-    "policy_evaluation": """\
-V_pi = policy_evaluation(mdp, policy)
-show(textviz.value_grid(mdp, V_pi, "V_pi of the example's policy"))""",
-    "q_from_v": """\
-Q0 = q_from_v(mdp, np.zeros(mdp.n_states))   # with V = 0, Q(s, a) = r(s, a)
-print(np.round(Q0, 3))""",
-    "greedy_policy": """\
-improved = greedy_policy(q_from_v(mdp, V_pi))
-show(textviz.policy_grid(mdp, policy, "pi"), textviz.policy_grid(mdp, improved, "greedy in Q_pi"))""",
-    "value_iteration": """\
-V_star, pi_star = value_iteration(mdp)
-show(textviz.value_grid(mdp, V_star, "V*"), textviz.policy_grid(mdp, pi_star, "an optimal policy"))""",
-    "exact_policy_evaluation": """\
-print(np.round(exact_policy_evaluation(mdp, policy), 4))""",
-    "policy_iteration": """\
-V_pi_star, pi_pi_star = policy_iteration(mdp)
-show(textviz.value_grid(mdp, V_pi_star, "V from policy iteration"),
-     textviz.policy_grid(mdp, pi_pi_star, "its policy"))""",
-    "discounted_returns": """\
-print(discounted_returns(np.array([0.0, 0.0, 1.0]), 0.9))   # by hand: [0.81, 0.9, 1.0]""",
-    "generate_episode": """\
-states, actions, rewards = generate_episode(env, policy, rng)
-print("states ", [mdp.state_names[s] for s in states])
-print("actions", [mdp.action_names[a] for a in actions])
-print("rewards", rewards)""",
-    "mc_policy_evaluation": """\
-V_mc = mc_policy_evaluation(env, policy, 1.0, 300, rng)
-for s in range(1, 6):
-    print(f"{mdp.state_names[s]}: MC {V_mc[s]:.3f}   true {true_values[s]:.3f}")""",
-    "td0_update": """\
-V = np.zeros(3)
-delta = td0_update(V, 0, 1.0, 1, False, 0.5, 0.9)   # target 1 + 0.9 * 0, so delta = 1 and V[0] = 0.5
-print(delta, V)""",
-    "td0_policy_evaluation": """\
-V_td = td0_policy_evaluation(env, policy, 1.0, 0.1, 300, rng)
-for s in range(1, 6):
-    print(f"{mdp.state_names[s]}: TD(0) {V_td[s]:.3f}   true {true_values[s]:.3f}")""",
-    "epsilon_greedy": """\
-draws = [epsilon_greedy(np.array([1.0, 2.0, 2.0, 0.0]), 0.1, rng) for _ in range(2000)]
-print("action counts (two greedy actions, epsilon 0.1):", np.bincount(draws, minlength=4))""",
-    "boltzmann": """\
-draws = [boltzmann(np.array([1000.0, 1001.0]), 1.0, rng) for _ in range(2000)]
-print("counts for Q = [1000, 1001], beta 1:", np.bincount(draws, minlength=2), "(expect about 27% / 73%)")""",
-    "q_learning_update": """\
-Q = np.zeros((2, 2))
-print(q_learning_update(Q, 0, 1, -1.0, 1, False, 0.5, 1.0), Q)""",
-    "sarsa_update": """\
-Q = np.zeros((2, 2))
-print(sarsa_update(Q, 0, 1, -1.0, 1, 0, False, 0.5, 1.0), Q)""",
-    "q_learning": """\
-Q_q, returns_q = q_learning(env, 1.0, 0.5, 0.1, 300, rng)
-print("Q-learning, mean return of the last 50 episodes:", np.mean(returns_q[-50:]))""",
-    "sarsa": """\
-Q_s, returns_s = sarsa(env, 1.0, 0.5, 0.1, 300, rng)
-print("SARSA, mean return of the last 50 episodes:", np.mean(returns_s[-50:]))""",
-    "softmax_policy": """\
-print(softmax_policy(np.array([[0.0, 1.0, 1000.0], [0.0, 0.0, 0.0]])))   # no overflow""",
-    "log_policy_gradient": """\
-print(log_policy_gradient(np.zeros((2, 3)), 0, 2))   # row 0: 1[b = a] - 1/3""",
-    "reinforce_gradient": """\
-# The lecture's day 1: route 1 to work (40 minutes), route 2 home (10 minutes).
-g = reinforce_gradient(np.zeros((mdp.n_states, mdp.n_actions)), np.array([0, 1]), np.array([0, 0]),
-                       np.array([-40.0, -10.0]), 1.0)
-print(g)""",
-    "reinforce": """\
-theta, returns = reinforce(env, 1.0, 0.001, 300, rng)
-print("mean return, first / last 50 episodes:", np.mean(returns[:50]), np.mean(returns[-50:]))""",
-}
 
-# The closing demo/plot cell of each module (tagged "demo").
-_DEMO = {
-    "dp": """\
-%matplotlib inline
-from course_rl import plotting
-# One colour scale for both panels: equal colours mean equal values.
-display(plotting.value_heatmaps(mdp, {"V_pi (your policy_evaluation)": V_pi, "V* (your value_iteration)": V_star}))""",
-    "mc": """\
-import matplotlib.pyplot as plt
-env.reset(seed=1)
-for n in [1, 10, 100, 1000]:
-    V = mc_policy_evaluation(env, policy, 1.0, n, rng)
-    plt.plot(range(1, 6), V[1:6], marker="o", label=f"after {n} episode{'s' if n > 1 else ''}")
-plt.plot(range(1, 6), true_values[1:6], "k--", label="true V (1/6 ... 5/6)")
-plt.xticks(range(1, 6), mdp.state_names[1:6]); plt.xlabel("state"); plt.ylabel("V(s), estimated")
-plt.legend(); plt.title("Your MC estimates on the random walk"); plt.show()""",
-    "td": """\
-import matplotlib.pyplot as plt
-env.reset(seed=1)
-for n in [1, 10, 100]:
-    V = td0_policy_evaluation(env, policy, 1.0, 0.1, n, rng)
-    plt.plot(range(1, 6), V[1:6], marker="o", label=f"after {n} episode{'s' if n > 1 else ''}")
-plt.plot(range(1, 6), true_values[1:6], "k--", label="true V (1/6 ... 5/6)")
-plt.xticks(range(1, 6), mdp.state_names[1:6]); plt.xlabel("state"); plt.ylabel("V(s), estimated")
-plt.legend(); plt.title("Your TD(0) estimates on the random walk (alpha 0.1)"); plt.show()""",
-    "q_learning": """\
-import matplotlib.pyplot as plt
-window = 10   # each point: the mean return of the `window` episodes ending there
-smooth = lambda x: np.convolve(x, np.ones(window) / window, mode="valid")
-episodes = np.arange(window, len(returns_q) + 1)
-plt.plot(episodes, smooth(returns_s), label="SARSA"); plt.plot(episodes, smooth(returns_q), label="Q-learning")
-plt.ylim(-150, 0); plt.xlabel("episode"); plt.ylabel(f"return (mean of the last {window} episodes)")
-plt.legend(); plt.title("Online returns on the cliff (epsilon 0.1, alpha 0.5)"); plt.show()""",
-    "reinforce": """\
-import matplotlib.pyplot as plt
-window = 20   # each point: the mean return of the `window` episodes ending there
-plt.plot(np.arange(window, len(returns) + 1), np.convolve(returns, np.ones(window) / window, mode="valid"))
-plt.xlabel("episode"); plt.ylabel(f"return (mean of the last {window} episodes)")
-plt.title("Your REINFORCE on the lecture's commute")
-plt.show()
-print(np.round(softmax_policy(theta), 2))""",
-}
+def notebook_sections(segments: list[Segment], exercises: Iterable[str], filename: str) -> list[Section]:
+    """The set-up, try-it and demo cells of a solution file, from its trailing ``__main__`` block.
+
+    The block (``if __name__ == "__main__":``, the file's last statement) is
+    cut at its ``# %%`` lines, written at the block's indentation::
+
+        if __name__ == "__main__":
+            # %% setup                     (at most one; the first section)
+            ...
+            # %% try td0_update            (at most one per exercise function)
+            ...
+            # %% demo                      (at most one; the last section)
+            ...
+
+    So the same code runs as a script (``python exercises/td.py`` tries the
+    student's functions) and as the notebook's cells.  No block: no
+    sections.  Raises NotebookSourceError (one line, ``file:line: ...``) for
+    an unknown section, a ``try`` of a name that is not one of
+    ``exercises``, a section given twice or empty, code before the first
+    section, or a block that is not the file's last statement.
+    """
+    mains = [segment for segment in segments if segment.kind == "main"]
+    if not mains:
+        return []
+    main = mains[0]
+
+    def error(line: int, what: str) -> NotebookSourceError:
+        return NotebookSourceError(f"{filename}:{line}: {what}")
+
+    if len(mains) > 1:
+        raise error(mains[1].first_line, 'a second if __name__ == "__main__": block (the notebook\'s cells are '
+                                         "in one, the file's last statement)")
+    later = [s for s in segments[segments.index(main) + 1:] if s.source.strip()]
+    if later:
+        raise error(later[0].first_line, 'code after the if __name__ == "__main__": block (the block holding '
+                                         "the notebook's cells must be the file's last statement)")
+    tree = ast.parse(main.source)
+    node = next(n for n in tree.body if isinstance(n, ast.If))
+    offset = main.first_line - 1  # segment line + offset = file line
+    if node.orelse:
+        raise error(node.orelse[0].lineno + offset, 'the if __name__ == "__main__": block has an else part')
+    lines = main.source.splitlines(keepends=True)
+    indent = lines[node.body[0].lineno - 1][:node.body[0].col_offset]
+    comments = [(token.start[0], token.start[1], token.string)
+                for token in tokenize.generate_tokens(io.StringIO(main.source).readline)
+                if token.type == tokenize.COMMENT and token.start[0] > node.lineno]
+    headers: list[tuple[int, str, str | None]] = []  # (segment line, kind, function)
+    for row, col, text in comments:
+        match = _SECTION_RE.match(text)
+        if match is None:
+            continue
+        if lines[row - 1][:col].strip():
+            raise error(row + offset, f"{text.strip()!r} after code: write each '# %%' line on a line of its own")
+        if lines[row - 1][:col] != indent:
+            raise error(row + offset, f"{text.strip()!r} is not at the block's indentation (each '# %%' line "
+                                      "starts a cell: write it at the indentation of the block's body)")
+        words = match["rest"].split()
+        if text.startswith("# %% ") and words in (["setup"], ["demo"]):
+            headers.append((row, words[0], None))
+        elif text.startswith("# %% ") and len(words) == 2 and words[0] == "try" and words[1].isidentifier():
+            headers.append((row, "try", words[1]))
+        else:
+            raise error(row + offset, f"unknown notebook section {text.strip()!r}: write {_SECTION_FORMS}")
+    first_code = node.body[0].lineno
+    if not headers or first_code < headers[0][0]:
+        raise error(first_code + offset, f"code before the first '# %%' line of the __main__ block: start it with "
+                                         f"{_SECTION_FORMS}")
+    exercises = list(exercises)
+    sections: list[Section] = []
+    seen: dict[tuple[str, str | None], int] = {}
+    for index, (row, kind, function) in enumerate(headers):
+        label = f"'# %% {kind}{' ' + function if function else ''}'"
+        if (kind, function) in seen:
+            raise error(row + offset, f"{label} given twice (first at line {seen[kind, function] + offset})")
+        seen[kind, function] = row
+        if kind == "try" and function not in exercises:
+            raise error(row + offset, f"{label}: {function} is not an exercise function of this file "
+                                      f"(those are: {', '.join(exercises) or 'none'})")
+        if kind == "setup" and index > 0:
+            raise error(row + offset, f"{label} must be the first section (the notebook runs it before the rest)")
+        if kind == "demo" and index < len(headers) - 1:
+            raise error(row + offset, f"{label} must be the last section (the notebook runs it at the end)")
+        stop = min(headers[index + 1][0] - 1 if index + 1 < len(headers) else len(lines), node.end_lineno or 0)
+        body = []
+        for number in range(row + 1, stop + 1):
+            line = lines[number - 1]
+            if line.startswith(indent):
+                body.append(line[len(indent):])
+            elif not line.strip():
+                body.append("\n")
+            else:
+                raise error(number + offset, "a line less indented than the __main__ block's body (the cell "
+                                             "would not be the block's code dedented)")
+        source = "".join(body).strip("\n").rstrip()
+        if not source:
+            raise error(row + offset, f"{label} is empty")
+        sections.append(Section(kind, function, source, row + offset))
+    return sections
+
 
 
 # ------------------------------------------------------------------ building
@@ -359,38 +327,45 @@ def build_notebook(module: str, *, solutions: bool = False, course: str | Path |
             cell.metadata[META] = meta
         return cell
 
+    exercises = _dependency_order([s for s in segments if _is_exercise(s)])
+    sections = notebook_sections(segments, [s.name for s in exercises if s.name], str(path))
+    setup = next((section for section in sections if section.kind == "setup"), None)
+    demo = next((section for section in sections if section.kind == "demo"), None)
+    tries = {section.function: section for section in sections if section.kind == "try"}
+
     docstring = next((s.docstring for s in segments if s.kind == "docstring"), "") or ""
     title, _, body = docstring.partition("\n")
-    cells.append(markdown(f"# `{module}`: {title.strip() or TITLES[module]}\n\n"
+    cells.append(markdown(f"# `{module}`: {title.strip() or TITLES.get(module, module)}\n\n"
                           f"{_markdown_of_docstring(body.strip())}"))
     cells.append(markdown(
         "## How to work in this notebook\n\n"
         "1. Run the *given* cell (imports and helpers).\n"
         "2. Write each function in its cell (tagged `exercise`): replace the "
-        "`raise NotImplementedError(...)` line. The cell below each one tries it on a small example.\n"
+        "`raise NotImplementedError(...)` line."
+        + (" The cell below each one tries it on a small example." if tries else "") + "\n"
         f"3. Run the **check** cell: it runs the course's public tests on the code you executed here "
         f"(the same tests as `course-rl check {module}`).\n"
-        + ("4. The demo cells at the end use *your* functions.\n\n" if module in _DEMO else "\n") +
+        + ("4. The demo cells at the end use *your* functions.\n\n" if demo else "\n") +
         "Keep the first comment line of the given and exercise cells: the check cell finds your code by it."
     ))
 
-    given = [s.source for s in segments
+    given = [s.source for s in segments  # not the "main" block: its sections are the cells above and below
              if s.kind in ("code", "class") or (s.kind == "function" and not _is_exercise(s))]
     given_text = "".join(given).strip("\n")
     cells.append(code(f"{_marker(module, 'given code')} (imports and helpers; run it, no need to change it)\n"
                       f"{given_text}\n", ["given"], role="given", module=module))
-    if module in _SETUP:
-        cells.append(code(_SETUP[module], ["demo"], role="setup", module=module))
+    if setup is not None:
+        cells.append(code(setup.source, ["demo"], role="setup", module=module))
 
-    exercises = _dependency_order([s for s in segments if _is_exercise(s)])
     for segment in exercises:
         body_text = (segment.source if solutions else segment.stub).strip("\n")
         cells.append(markdown(f"## `{_signature(segment.source, segment.name)}`\n\n"
                               f"{_markdown_of_docstring(segment.docstring or '')}"))
         cells.append(code(f"{_marker(module, 'exercise: ' + segment.name)}\n{body_text}\n", ["exercise"],
                           role="exercise", module=module, function=segment.name))
-        if segment.name in _TRY:
-            cells.append(code(_TRY[segment.name], ["demo"], role="try", module=module, function=segment.name))
+        if segment.name in tries:
+            cells.append(code(tries[segment.name].source, ["demo"], role="try", module=module,
+                              function=segment.name))
 
     cells.append(markdown(
         f"## Check your code\n\nRuns the public tests of `{module}` on the given cell and your exercise "
@@ -399,9 +374,9 @@ def build_notebook(module: str, *, solutions: bool = False, course: str | Path |
     cells.append(code(
         "from course_rl.notebooks import check_notebook_code\n"
         f"passed = check_notebook_code({module!r}, In)", ["check"], role="check", module=module))
-    if module in _DEMO:
+    if demo is not None:
         cells.append(markdown("## Demo: your code at work"))
-        cells.append(code(_DEMO[module], ["demo"], role="demo", module=module))
+        cells.append(code(demo.source, ["demo"], role="demo", module=module))
 
     notebook = v4.new_notebook(cells=cells)
     notebook.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3", "language": "python"}
@@ -574,7 +549,11 @@ def run(args: argparse.Namespace) -> int:
             status = 1
             continue
         try:
-            target.write_bytes(notebook_for_module(module, solutions=args.solutions, course=course))
+            content = notebook_for_module(module, solutions=args.solutions, course=course)
+        except ValueError as problem:  # NotebookSourceError, MarkerError: file:line and what, one line
+            parser.error(str(problem))
+        try:
+            target.write_bytes(content)
         except OSError as problem:
             parser.error(f"--out {out}: cannot write {target.name} ({problem.strerror or problem})")
         # What the exercise cells hold: the references' solutions, or stubs to fill in.

@@ -215,3 +215,58 @@ def policy_iteration(mdp):
         "policy_iteration: from the uniform policy, evaluate then improve greedily until the policy stops changing; "
         "trap: round-off can make two equally good actions swap for ever, so keep the current action when it is as good"
     )
+
+
+# The notebook's cells around the functions: `course-rl notebooks` cuts this block at its "# %%" lines
+# (the set-up after the given code, each "try NAME" right after NAME's cell, the demo at the end).
+# As a script it runs them in the same order, on your functions: it stops at the first one not written yet.
+if __name__ == "__main__":  # try it: `python exercises/dp.py`
+    # %% setup
+    from course_rl import textviz
+    from course_rl.envs import policy_evaluation_example
+
+    def show(*blocks):
+        print("\n".join(textviz.side_by_side(blocks)))
+
+    mdp, policy = policy_evaluation_example()   # a reconstruction of the lecture's example, gamma = 0.9
+    show(textviz.layout_grid(mdp, "The grid world"), textviz.policy_grid(mdp, policy, "The policy pi"))
+
+    # %% try policy_evaluation
+    V_pi = policy_evaluation(mdp, policy)
+    show(textviz.value_grid(mdp, V_pi, "V_pi of the example's policy"))
+
+    # %% try q_from_v
+    Q0 = q_from_v(mdp, np.zeros(mdp.n_states))   # with V = 0, Q(s, a) = r(s, a)
+    print(np.round(Q0, 3))
+
+    # %% try bellman_expectation_backup
+    V1 = bellman_expectation_backup(mdp, policy, np.zeros(mdp.n_states))
+    show(textviz.value_grid(mdp, V1, "V_1: one sweep from V_0 = 0"))
+
+    # %% try greedy_policy
+    improved = greedy_policy(q_from_v(mdp, V_pi))
+    show(textviz.policy_grid(mdp, policy, "pi"), textviz.policy_grid(mdp, improved, "greedy in Q_pi"))
+
+    # %% try value_iteration
+    V_star, pi_star = value_iteration(mdp)
+    show(textviz.value_grid(mdp, V_star, "V*"), textviz.policy_grid(mdp, pi_star, "an optimal policy"))
+
+    # %% try exact_policy_evaluation
+    print(np.round(exact_policy_evaluation(mdp, policy), 4))
+
+    # %% try policy_iteration
+    V_pi_star, pi_pi_star = policy_iteration(mdp)
+    show(textviz.value_grid(mdp, V_pi_star, "V from policy iteration"),
+         textviz.policy_grid(mdp, pi_pi_star, "its policy"))
+
+    # %% demo
+    import matplotlib.pyplot as plt
+    from course_rl import plotting
+    panels = {"V_pi (your policy_evaluation)": V_pi, "V* (your value_iteration)": V_star}
+    # One colour scale for both panels: equal colours mean equal values.
+    low, high = plotting.value_range(*panels.values())
+    fig, axes = plt.subplots(1, len(panels), figsize=(7.5, 2.5), layout="constrained")
+    for ax, (title, V) in zip(axes, panels.items()):
+        image = plotting.draw_value_heatmap(ax, mdp, V, vmin=low, vmax=high, title=title)
+    fig.colorbar(image, ax=axes, shrink=0.8, label="V(s)")
+    plt.show()

@@ -160,3 +160,50 @@ def mc_policy_evaluation(env, policy, gamma, num_episodes, rng, first_visit=True
             V[s] += step * (G[t] - V[s])
     return V
     ### END SOLUTION
+
+
+# The notebook's cells around the functions: `course-rl notebooks` cuts this block at its "# %%" lines
+# (the set-up after the given code, each "try NAME" right after NAME's cell, the demo at the end).
+# As a script it runs them in the same order, on your functions: it stops at the first one not written yet.
+if __name__ == "__main__":  # try it: `python exercises/mc.py`
+    # %% setup
+    import gymnasium as gym
+    import course_rl.envs  # noqa: F401 (importing it registers the course_rl/ environments)
+    from course_rl.envs import make_mdp
+    from course_rl.policies import uniform_random
+
+    mdp = make_mdp("RandomWalk-v0")     # Sutton & Barto Example 6.2: states A..E between two ends
+    policy = uniform_random(mdp.n_states, mdp.n_actions)
+    # The true values under the uniform policy are 1/6, ..., 5/6 for A..E (Sutton & Barto, Example 6.2).
+    true_values = np.array([0, 1, 2, 3, 4, 5, 0]) / 6
+    env = gym.make("course_rl/RandomWalk-v0")
+    env.reset(seed=0)                   # the caller seeds the env once
+    rng = np.random.default_rng([0, 1]) # the agent's own stream (not the env's seed)
+
+    # %% try discounted_returns
+    print(discounted_returns(np.array([0.0, 0.0, 1.0]), 0.9))   # by hand: [0.81, 0.9, 1.0]
+
+    # %% try generate_episode
+    states, actions, rewards = generate_episode(env, policy, rng)
+    print("states ", [mdp.state_names[s] for s in states])
+    print("actions", [mdp.action_names[a] for a in actions])
+    print("rewards", rewards)
+
+    # %% try mc_policy_evaluation
+    V_mc = mc_policy_evaluation(env, policy, 1.0, 300, rng)
+    for s in range(1, 6):
+        print(f"{mdp.state_names[s]}: MC {V_mc[s]:.3f}   true {true_values[s]:.3f}")
+
+    # %% demo
+    import matplotlib.pyplot as plt
+    env.reset(seed=1)
+    for n in [1, 10, 100, 1000]:
+        V = mc_policy_evaluation(env, policy, 1.0, n, rng)
+        plt.plot(range(1, 6), V[1:6], marker="o", label=f"after {n} episode{'s' if n > 1 else ''}")
+    plt.plot(range(1, 6), true_values[1:6], "k--", label="true V (1/6 ... 5/6)")
+    plt.xticks(range(1, 6), mdp.state_names[1:6])
+    plt.xlabel("state")
+    plt.ylabel("V(s), estimated")
+    plt.legend()
+    plt.title("Your MC estimates on the random walk")
+    plt.show()

@@ -172,3 +172,54 @@ def sarsa(env, gamma, alpha, epsilon, num_episodes, rng):
             s, a = s_next, a_next
     return Q, episode_returns
     ### END SOLUTION
+
+
+# The notebook's cells around the functions: `course-rl notebooks` cuts this block at its "# %%" lines
+# (the set-up after the given code, each "try NAME" right after NAME's cell, the demo at the end).
+# As a script it runs them in the same order, on your functions: it stops at the first one not written yet.
+if __name__ == "__main__":  # try it: `python exercises/q_learning.py`
+    # %% setup
+    import gymnasium as gym
+    import course_rl.envs  # noqa: F401 (importing it registers the course_rl/ environments)
+
+    env = gym.make("course_rl/CliffWalking-v0")   # Sutton & Barto Example 6.6
+    env.reset(seed=0)
+    rng = np.random.default_rng([0, 1])
+
+    # %% try epsilon_greedy
+    draws = [epsilon_greedy(np.array([1.0, 2.0, 2.0, 0.0]), 0.1, rng) for _ in range(2000)]
+    print("action counts (two greedy actions, epsilon 0.1):", np.bincount(draws, minlength=4))
+
+    # %% try boltzmann
+    draws = [boltzmann(np.array([1000.0, 1001.0]), 1.0, rng) for _ in range(2000)]
+    print("counts for Q = [1000, 1001], beta 1:", np.bincount(draws, minlength=2), "(expect about 27% / 73%)")
+
+    # %% try q_learning_update
+    Q = np.zeros((2, 2))
+    print(q_learning_update(Q, 0, 1, -1.0, 1, False, 0.5, 1.0), Q)
+
+    # %% try sarsa_update
+    Q = np.zeros((2, 2))
+    print(sarsa_update(Q, 0, 1, -1.0, 1, 0, False, 0.5, 1.0), Q)
+
+    # %% try q_learning
+    Q_q, returns_q = q_learning(env, 1.0, 0.5, 0.1, 300, rng)
+    print("Q-learning, mean return of the last 50 episodes:", np.mean(returns_q[-50:]))
+
+    # %% try sarsa
+    Q_s, returns_s = sarsa(env, 1.0, 0.5, 0.1, 300, rng)
+    print("SARSA, mean return of the last 50 episodes:", np.mean(returns_s[-50:]))
+
+    # %% demo
+    import matplotlib.pyplot as plt
+    window = 10   # each point: the mean return of the `window` episodes ending there
+    smooth = lambda x: np.convolve(x, np.ones(window) / window, mode="valid")
+    episodes = np.arange(window, len(returns_q) + 1)
+    plt.plot(episodes, smooth(returns_s), label="SARSA")
+    plt.plot(episodes, smooth(returns_q), label="Q-learning")
+    plt.ylim(-150, 0)
+    plt.xlabel("episode")
+    plt.ylabel(f"return (mean of the last {window} episodes)")
+    plt.legend()
+    plt.title("Online returns on the cliff (epsilon 0.1, alpha 0.5)")
+    plt.show()

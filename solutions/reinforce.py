@@ -185,3 +185,44 @@ def reinforce(env, gamma, learning_rate, num_episodes, rng, reward_to_go=True, b
         mean_return += (discounted_return - mean_return) / (episode + 1)
     return theta, episode_returns
     ### END SOLUTION
+
+
+# The notebook's cells around the functions: `course-rl notebooks` cuts this block at its "# %%" lines
+# (the set-up after the given code, each "try NAME" right after NAME's cell, the demo at the end).
+# As a script it runs them in the same order, on your functions: it stops at the first one not written yet.
+if __name__ == "__main__":  # try it: `python exercises/reinforce.py`
+    # %% setup
+    import gymnasium as gym
+    import course_rl.envs  # noqa: F401 (importing it registers the course_rl/ environments)
+    from course_rl.envs import make_mdp
+
+    mdp = make_mdp("LectureCommute-v0")   # the lecture's commute: routes 1/3 to work, 2/4 home; reward = -minutes
+    env = gym.make("course_rl/LectureCommute-v0")
+    env.reset(seed=0)
+    rng = np.random.default_rng([0, 1])
+
+    # %% try softmax_policy
+    print(softmax_policy(np.array([[0.0, 1.0, 1000.0], [0.0, 0.0, 0.0]])))   # no overflow
+
+    # %% try log_policy_gradient
+    print(log_policy_gradient(np.zeros((2, 3)), 0, 2))   # row 0: 1[b = a] - 1/3
+
+    # %% try reinforce_gradient
+    # The lecture's day 1: route 1 to work (40 minutes), route 2 home (10 minutes).
+    g = reinforce_gradient(np.zeros((mdp.n_states, mdp.n_actions)), np.array([0, 1]), np.array([0, 0]),
+                           np.array([-40.0, -10.0]), 1.0)
+    print(g)
+
+    # %% try reinforce
+    theta, returns = reinforce(env, 1.0, 0.001, 300, rng)
+    print("mean return, first / last 50 episodes:", np.mean(returns[:50]), np.mean(returns[-50:]))
+
+    # %% demo
+    import matplotlib.pyplot as plt
+    window = 20   # each point: the mean return of the `window` episodes ending there
+    plt.plot(np.arange(window, len(returns) + 1), np.convolve(returns, np.ones(window) / window, mode="valid"))
+    plt.xlabel("episode")
+    plt.ylabel(f"return (mean of the last {window} episodes)")
+    plt.title("Your REINFORCE on the lecture's commute")
+    plt.show()
+    print(np.round(softmax_policy(theta), 2))

@@ -100,3 +100,46 @@ def td0_policy_evaluation(env, policy, gamma, alpha, num_episodes, rng):
             s = s_next
     return V
     ### END SOLUTION
+
+
+# The notebook's cells around the functions: `course-rl notebooks` cuts this block at its "# %%" lines
+# (the set-up after the given code, each "try NAME" right after NAME's cell, the demo at the end).
+# As a script it runs them in the same order, on your functions: it stops at the first one not written yet.
+if __name__ == "__main__":  # try it: `python exercises/td.py`
+    # %% setup
+    import gymnasium as gym
+    import course_rl.envs  # noqa: F401 (importing it registers the course_rl/ environments)
+    from course_rl.envs import make_mdp
+    from course_rl.policies import uniform_random
+
+    mdp = make_mdp("RandomWalk-v0")     # Sutton & Barto Example 6.2: states A..E between two ends
+    policy = uniform_random(mdp.n_states, mdp.n_actions)
+    # The true values under the uniform policy are 1/6, ..., 5/6 for A..E (Sutton & Barto, Example 6.2).
+    true_values = np.array([0, 1, 2, 3, 4, 5, 0]) / 6
+    env = gym.make("course_rl/RandomWalk-v0")
+    env.reset(seed=0)
+    rng = np.random.default_rng([0, 1])
+
+    # %% try td0_update
+    V = np.zeros(3)
+    delta = td0_update(V, 0, 1.0, 1, False, 0.5, 0.9)   # target 1 + 0.9 * 0, so delta = 1 and V[0] = 0.5
+    print(delta, V)
+
+    # %% try td0_policy_evaluation
+    V_td = td0_policy_evaluation(env, policy, 1.0, 0.1, 300, rng)
+    for s in range(1, 6):
+        print(f"{mdp.state_names[s]}: TD(0) {V_td[s]:.3f}   true {true_values[s]:.3f}")
+
+    # %% demo
+    import matplotlib.pyplot as plt
+    env.reset(seed=1)
+    for n in [1, 10, 100]:
+        V = td0_policy_evaluation(env, policy, 1.0, 0.1, n, rng)
+        plt.plot(range(1, 6), V[1:6], marker="o", label=f"after {n} episode{'s' if n > 1 else ''}")
+    plt.plot(range(1, 6), true_values[1:6], "k--", label="true V (1/6 ... 5/6)")
+    plt.xticks(range(1, 6), mdp.state_names[1:6])
+    plt.xlabel("state")
+    plt.ylabel("V(s), estimated")
+    plt.legend()
+    plt.title("Your TD(0) estimates on the random walk (alpha 0.1)")
+    plt.show()

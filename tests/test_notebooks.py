@@ -243,8 +243,9 @@ def test_without_a_source_the_notebooks_command_says_so_in_one_line(handout, tmp
 def _demo_figures(module: str) -> list:
     """The figures of the solution notebook's cells, run in this process (pyplot's Agg backend).
 
-    Every code cell but the check cell (which runs the grader in a subprocess);
-    IPython magics dropped; ``plt.show()`` and ``display(fig)`` collect the figure.
+    Every code cell but the check cell (which runs the grader in a subprocess),
+    as plain Python (the cells are the solution file's ``__main__`` block: no
+    magics, no ``display``); ``plt.show()`` collects the figure.
     """
     import matplotlib
 
@@ -257,15 +258,14 @@ def _demo_figures(module: str) -> list:
         figures.append(plt.gcf())
         plt.figure()
 
-    namespace = {"__name__": "__main__", "display": figures.append}
+    namespace = {"__name__": "__main__"}
     original = plt.show
     plt.show = show
     try:
         for cell in notebooks.build_notebook(module, solutions=True).cells:
             if cell.cell_type != "code" or "check" in tags(cell):
                 continue
-            code = "\n".join(line for line in cell.source.splitlines() if not line.lstrip().startswith("%"))
-            exec(compile(code, f"<{module}.ipynb cell>", "exec"), namespace)
+            exec(compile(cell.source, f"<{module}.ipynb cell>", "exec"), namespace)
     finally:
         plt.show = original
         plt.close("all")
@@ -300,3 +300,167 @@ def test_the_handout_readme_says_how_to_get_jupyter_and_the_extra_exists(handout
     assert '"notebook>=7"' in notebook and '"ipykernel' in notebook
     # The handout's own pyproject (the student installs that one) has the extra too.
     assert "notebook = [" in (handout / "pyproject.toml").read_text()
+
+
+# ------------------------------------------------------------------ the cells' source: the __main__ block
+def _roles(notebook) -> list[tuple[str | None, str | None]]:
+    """(role, function) of each code cell, in order."""
+    return [(c.metadata.get("course_rl", {}).get("role"), c.metadata.get("course_rl", {}).get("function"))
+            for c in notebook.cells if c.cell_type == "code"]
+
+
+@pytest.mark.parametrize("solutions", [False, True])
+@pytest.mark.parametrize("module", MODULES)
+def test_each_exercise_cell_is_followed_by_its_one_try_cell(module, solutions):
+    """Given, set-up, then (exercise f, try f) pairs, the check, the demo: one try cell per exercise, right after it."""
+    roles = _roles(notebooks.build_notebook(module, solutions=solutions))
+    assert roles[:2] == [("given", None), ("setup", None)] and roles[-2:] == [("check", None), ("demo", None)]
+    pairs = roles[2:-2]
+    exercises = [function for role, function in pairs[0::2]]
+    assert pairs == [pair for name in exercises for pair in (("exercise", name), ("try", name))]
+    source = (PROJECT_ROOT / "solutions" / f"{module}.py").read_text()
+    assert sorted(exercises) == sorted(s.name for s in split_solution(source) if s.has_solution)
+
+
+@pytest.mark.parametrize("module", MODULES)
+def test_the_block_runs_its_sections_in_the_notebooks_order(module):
+    """The script (``python solutions/<m>.py``) and the notebook run the same cells in the same order."""
+    path = PROJECT_ROOT / "solutions" / f"{module}.py"
+    segments = split_solution(path.read_text(), str(path))
+    exercises = [s.name for s in segments if s.has_solution]
+    sections = notebooks.notebook_sections(segments, exercises, str(path))
+    in_block = [(s.kind, s.function) for s in sections]
+    in_notebook = [(role, function) for role, function in _roles(notebooks.build_notebook(module, solutions=True))
+                   if role in ("setup", "try", "demo")]
+    assert in_block == in_notebook
+    # Each cell is its section of the block, dedented: it compiles as a module of its own.
+    cells = {(role, function): c.source for c, (role, function)
+             in zip([c for c in notebooks.build_notebook(module).cells if c.cell_type == "code"],
+                    _roles(notebooks.build_notebook(module)))}
+    for section in sections:
+        assert cells[section.kind, section.function] == section.source
+        compile(section.source, f"{module} {section.kind}", "exec")
+        assert not section.source.startswith((" ", "\n")) and not section.source.endswith("\n")
+
+
+@pytest.mark.parametrize("module", MODULES)
+def test_the_solution_and_the_stub_run_as_scripts(module):
+    """``python solutions/<m>.py`` runs set-up, try-its and demo (exit 0); the stub stops at its first function.
+
+    ``MPLBACKEND=Agg``: the demo's ``plt.show()`` draws nowhere.  A guard
+    timeout only (each run takes well under a second on an idle machine).
+    """
+    import os
+    import subprocess
+    import sys
+
+    env = {**os.environ, "MPLBACKEND": "Agg"}
+    ran = subprocess.run([sys.executable, str(PROJECT_ROOT / "solutions" / f"{module}.py")], capture_output=True,
+                         text=True, env=env, cwd=PROJECT_ROOT, timeout=120)
+    assert ran.returncode == 0 and ran.stderr == "", ran.stderr
+    tries = [f for role, f in _roles(notebooks.build_notebook(module, solutions=True)) if role == "try"]
+    assert len(ran.stdout.splitlines()) >= len(tries), ran.stdout  # every try-it prints (one line at least)
+    stub = subprocess.run([sys.executable, str(PROJECT_ROOT / "exercises" / f"{module}.py")], capture_output=True,
+                          text=True, env=env, cwd=PROJECT_ROOT, timeout=120)
+    last = stub.stderr.strip().splitlines()[-1]
+    assert stub.returncode == 1 and last.startswith(f"NotImplementedError: {tries[0]}: "), stub.stderr
+
+
+def _course_with(tmp_path: Path, module: str, source: str) -> Path:
+    """A course repository in ``tmp_path`` whose solutions/<module>.py is ``source`` (the grader's tests beside)."""
+    course = tmp_path / "course"
+    (course / "solutions").mkdir(parents=True)
+    (course / "autograder" / "tests").mkdir(parents=True)
+    (course / "solutions" / f"{module}.py").write_text(source)
+    return course
+
+
+def _without_block(source: str) -> str:
+    main = next(s for s in split_solution(source) if s.kind == "main")
+    return source[:source.index(main.source)].rstrip("\n") + "\n"
+
+
+def test_a_module_without_the_block_gets_no_setup_try_or_demo_cells(tmp_path):
+    """A new module need not write notebook cells: without the __main__ block its notebook simply has none."""
+    module = MODULES[0]
+    source = _without_block((PROJECT_ROOT / "solutions" / f"{module}.py").read_text())
+    notebook = notebooks.build_notebook(module, course=_course_with(tmp_path, module, source))
+    roles = [role for role, _ in _roles(notebook)]
+    assert roles[0] == "given" and roles[-1] == "check" and set(roles) == {"given", "exercise", "check"}
+    how = notebook.cells[1].source
+    assert "tries it" not in how and "4. The demo cells" not in how and "3. Run the **check** cell" in how
+    # The rest is the notebook with the block, less those cells.
+    full = notebooks.build_notebook(module)
+    kept = [c.source for c in full.cells if c.metadata.get("course_rl", {}).get("role") not in ("setup", "try", "demo")
+            and c.source != "## Demo: your code at work"]
+    assert [c.source for c in notebook.cells][2:] == kept[2:]
+
+
+def test_the_title_is_the_docstrings_first_line():
+    for module in MODULES:
+        source = (PROJECT_ROOT / "solutions" / f"{module}.py").read_text()
+        first_line = split_solution(source)[0].docstring.splitlines()[0]
+        assert notebooks.build_notebook(module).cells[0].source.startswith(f"# `{module}`: {first_line}\n\n")
+
+
+_TD = (PROJECT_ROOT / "solutions" / "td.py").read_text()
+_TD_BLOCK = next(s for s in split_solution(_TD) if s.kind == "main")
+
+
+# (old text, new text) of td.py; the line the error names: the last line starting with `at` in the edited file.
+@pytest.mark.parametrize("edit, at, words", [
+    (("# %% try td0_update", "# %% tri td0_update"), "# %% tri", "unknown notebook section '# %% tri td0_update'"),
+    (("# %% demo", "# %% demo please"), "# %% demo please", "unknown notebook section"),
+    (("# %% try td0_update", "# %% try _check_policy_for_env"), "# %% try _check",
+     "_check_policy_for_env is not an exercise function of this file (those are: td0_update, td0_policy_evaluation)"),
+    (("# %% try td0_policy_evaluation", "# %% try td0_update"), "# %% try td0_update",
+     "'# %% try td0_update' given twice (first at line"),
+    (("    # %% try td0_update\n", "    # %% setup\n"), "# %% setup", "'# %% setup' given twice"),
+    (("    # %% setup\n", "    # %% try td0_update\n    V = 0\n    # %% setup\n"), "# %% setup",
+     "'# %% setup' must be the first section"),
+    (("    # %% demo\n", "    # %% setup\n"), "# %% setup", "'# %% setup' given twice"),
+    (("    # %% try td0_policy_evaluation\n", "    # %% demo\n    x = 1\n    # %% try td0_policy_evaluation\n"),
+     "x = 1", "'# %% demo' must be the last section"),
+    (("    # %% setup\n", "    import os\n    # %% setup\n"), "import os", "code before the first '# %%' line"),
+    (("    # %% try td0_update\n", "    # %% try td0_update\n    # %% try td0_policy_evaluation\n"),
+     "# %% try td0_update", "'# %% try td0_update' is empty"),
+    (("    # %% demo\n", "    if True:\n        # %% demo\n        pass\n"), "# %% demo",
+     "'# %% demo' is not at the block's indentation"),
+    (("    # %% demo\n", "    pass  # %% demo\n"), "pass  # %% demo", "after code"),
+    ((_TD_BLOCK.source, _TD_BLOCK.source + "\nx = 1\n"), "x = 1", "code after the if __name__"),
+    ((_TD_BLOCK.source, _TD_BLOCK.source + '\nif __name__ == "__main__":\n    pass\n'), 'if __name__ == "__main__"',
+     "a second if __name__"),
+])
+def test_a_bad_block_is_a_one_line_error_naming_file_and_line(tmp_path, capsys, edit, at, words):
+    old, new = edit
+    assert _TD.count(old) == 1
+    source = _TD.replace(old, new)
+    course = _course_with(tmp_path, "td", source)
+    path = course / "solutions" / "td.py"
+    line = [n for n, text in enumerate(source.splitlines(), 1) if text.strip().startswith(at)][-1]
+    if "must be the last" in words:
+        line -= 1  # the inserted demo's own '# %%' line, just above its code
+    with pytest.raises(notebooks.NotebookSourceError) as error:
+        notebooks.build_notebook("td", course=course)
+    message = str(error.value)
+    assert message.startswith(f"{path}:{line}: ") and words in message and "\n" not in message, message
+    # The command says it in one line (exit 2) and writes nothing.
+    code, stdout, stderr = _notebooks_cli(capsys, "--course", str(course), "--out", str(tmp_path / "nb"), "td")
+    assert code == 2 and stdout == "" and stderr.count("\n") == 1 and message in stderr, stderr
+    assert not (tmp_path / "nb" / "td.ipynb").exists()
+
+
+def test_the_grader_reads_a_py_with_the_block_without_running_it(tmp_path):
+    """The block runs as a script only: importing the module (as the grader does) runs none of it."""
+    from autograder.submission import prepare_submission
+
+    (tmp_path / "sub").mkdir()
+    bomb = _TD.replace("    # %% setup\n", "    # %% setup\n    raise SystemExit('the block ran on import')\n")
+    assert bomb.count("the block ran on import") == 1
+    (tmp_path / "sub" / "td.py").write_text(bomb)
+    info = prepare_submission(tmp_path / "sub", tmp_path / "out")
+    assert info.modules == ["td"] and not info.errors
+    from course_rl.impl import load_module
+
+    td = load_module(str(tmp_path / "out"), "td")
+    assert td.td0_update.__name__ == "td0_update"

@@ -127,15 +127,3 @@ def test_a_bad_registry_is_refused_in_one_line(bad):
     with pytest.raises(ValueError, match="distinct identifiers"):
         registry._check(tuple(registry.Exercise(name, "t") for name in bad))
 
-
-def test_a_module_without_notebook_content_still_builds(monkeypatch):
-    """A new module need not add set-up or demo cells to course_rl/notebooks.py: its notebook simply has none."""
-    pytest.importorskip("nbformat")
-    from course_rl import notebooks
-
-    module = registry.MODULES[0]
-    monkeypatch.delitem(notebooks._SETUP, module)
-    monkeypatch.delitem(notebooks._DEMO, module)
-    roles = [cell.metadata.get(notebooks.META, {}).get("role") for cell in notebooks.build_notebook(module).cells]
-    assert "setup" not in roles and "demo" not in roles
-    assert {"given", "exercise", "check"} <= set(roles)
