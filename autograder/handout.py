@@ -72,7 +72,9 @@ run `jupyter notebook notebooks/`.
 1. Open `exercises/<module>.py` ({modules}), or the notebook of the same
    name in `notebooks/`. Each function's docstring gives the math in the
    lecture's notation; replace each `raise NotImplementedError(...)` with
-   your code.
+   your code. `python exercises/td.py` tries your functions on small
+   examples (the notebook's try-it cells; it stops at the first one not
+   written yet).
 2. Check yourself as often as you like:
 
    ```bash
@@ -215,9 +217,12 @@ def _student_pyproject(project_root: Path) -> str:
 
 def _notebooks(project_root: Path) -> dict[str, bytes]:
     """The exercise notebooks of the course repository's modules (stubs), from course_rl.notebooks."""
-    from course_rl.notebooks import notebook_for_module
+    from course_rl.notebooks import NotebookSourceError, notebook_for_module
 
-    return {f"notebooks/{module}.ipynb": notebook_for_module(module, course=project_root) for module in MODULES}
+    try:
+        return {f"notebooks/{module}.ipynb": notebook_for_module(module, course=project_root) for module in MODULES}
+    except NotebookSourceError as error:  # a malformed __main__ block of a solution file: nothing written yet
+        raise HandoutError(str(error)) from None
 
 
 # --------------------------------------------------------------------------- writing

@@ -91,6 +91,23 @@ def test_refuses_a_non_empty_folder_without_force(tmp_path):
     assert (out / "mine.txt").read_text() == "precious"
 
 
+def test_a_malformed_notebook_block_is_one_line_and_writes_nothing(tmp_path, monkeypatch, capsys):
+    import argparse
+
+    from autograder import handout
+    from course_rl import notebooks
+
+    def broken(module, **_):
+        raise notebooks.NotebookSourceError(f"solutions/{module}.py line 9: unknown section '# %% tryit'")
+
+    monkeypatch.setattr(notebooks, "notebook_for_module", broken)
+    out = tmp_path / "handout"
+    status = handout.run(argparse.Namespace(out_dir=str(out), force=False, course=None))
+    err = capsys.readouterr().err
+    assert status == 2 and err.count("\n") == 1 and "unknown section" in err and "Traceback" not in err
+    assert not out.exists() or not any(out.iterdir())
+
+
 def test_refuses_to_write_into_the_checkout(tmp_path):
     with pytest.raises(HandoutError, match="checkout"):
         write_handout(PROJECT, force=True)
