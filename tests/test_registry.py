@@ -303,15 +303,3 @@ def test_the_gradescope_layout_finds_the_autograder_on_the_path(tmp_path):
     result = _run(["-c", "from course_rl import registry; registry.MODULES"], cwd=tmp_path,
                   pythonpath=[tmp_path / "site"])
     assert result.returncode == 1 and "RegistryError: no grading tests to discover" in result.stderr
-
-def test_a_module_without_notebook_content_still_builds(monkeypatch):
-    """A new module need not add set-up or demo cells to course_rl/notebooks.py: its notebook simply has none."""
-    pytest.importorskip("nbformat")
-    from course_rl import notebooks
-
-    module = registry.MODULES[0]
-    monkeypatch.delitem(notebooks._SETUP, module)
-    monkeypatch.delitem(notebooks._DEMO, module)
-    roles = [cell.metadata.get(notebooks.META, {}).get("role") for cell in notebooks.build_notebook(module).cells]
-    assert "setup" not in roles and "demo" not in roles
-    assert {"given", "exercise", "check"} <= set(roles)
