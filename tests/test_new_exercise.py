@@ -13,7 +13,9 @@ generating steps), then ``check``, ``grade``, ``handout``, ``notebooks`` and
 what those two steps generate from them changed.  Every other output goes
 outside the copy.
 
-The toy's test file is written as docs/ADDING_AN_EXERCISE.md says: EXERCISE,
+The toy's solution ends with the notebook's set-up, try-it and demo cells in
+its ``if __name__ == "__main__":`` block.  Its test file is written as
+docs/ADDING_AN_EXERCISE.md says: EXERCISE,
 an ORACLE region with the right answer, the known mistakes' answers and the
 visible test's ``expected_test_...`` builder, a visible test reading
 ``expected_data`` through ``Cases``, a hidden parametrized one with
@@ -55,6 +57,18 @@ def discounted_return(rewards: list[float], gamma: float) -> float:
     ### BEGIN SOLUTION: add up gamma**t * rewards[t]
     return float(sum(gamma**t * r for t, r in enumerate(rewards)))
     ### END SOLUTION
+
+
+if __name__ == "__main__":  # try it: `python exercises/toy.py`
+    # %% setup
+    rewards = [1.0, 2.0, 3.0]
+
+    # %% try discounted_return
+    print("G =", discounted_return(rewards, 0.5))   # by hand: 1 + 2 * 0.5 + 3 * 0.25 = 2.75
+
+    # %% demo
+    for gamma in (0.0, 0.5, 0.9, 1.0):
+        print(f"gamma {gamma}: G = {discounted_return(rewards, gamma):.3f}")
 '''
 
 TOY_TITLE = "A toy: the discounted return"
@@ -180,11 +194,19 @@ def course(tmp_path_factory) -> Path:
     return copy
 
 
-def test_build_writes_the_stub(course):
+def test_build_writes_the_stub_which_runs_its_try_it_cells_as_a_script(course):
     stub = (course / "exercises" / "toy.py").read_text(encoding="utf-8")
     assert 'raise NotImplementedError("discounted_return: add up gamma**t * rewards[t]")' in stub
     assert "enumerate(rewards)" not in stub and "BEGIN SOLUTION" not in stub
     assert _cli("build", "--check", cwd=course)  # and it is up to date
+    # `python solutions/toy.py` runs the notebook's cells; on the stub they stop at the unwritten function.
+    run = lambda path: subprocess.run([sys.executable, "-S", path], cwd=course, env=_env(course),
+                                      capture_output=True, text=True, timeout=900)
+    reference, stub_run = run("solutions/toy.py"), run("exercises/toy.py")
+    assert reference.returncode == 0 and reference.stdout.startswith("G = 2.75\n"), reference.stderr
+    assert "gamma 0.9: G = 5.230" in reference.stdout, reference.stdout  # 1 + 1.8 + 2.43
+    assert stub_run.returncode == 1 and stub_run.stdout == "", stub_run.stdout
+    assert stub_run.stderr.rstrip().endswith("NotImplementedError: discounted_return: add up gamma**t * rewards[t]")
 
 
 def test_the_copy_discovers_the_toy_in_its_place(course):
@@ -264,8 +286,15 @@ def test_notebooks_builds_the_toy_notebook(course, tmp_path):
     cells = json.loads((out / "toy.ipynb").read_text(encoding="utf-8"))["cells"]
     sources = ["".join(c["source"]) if isinstance(c["source"], list) else c["source"] for c in cells]
     assert sources[0].startswith("# `toy`: A toy exercise: the discounted return.")
-    exercise = [s for s, c in zip(sources, cells) if c["metadata"].get("course_rl", {}).get("role") == "exercise"]
-    assert len(exercise) == 1 and 'raise NotImplementedError("discounted_return: ' in exercise[0]
+    roles = [c["metadata"].get("course_rl", {}).get("role") for c in cells]
+    code = {role: source for role, source in zip(roles, sources) if role}
+    assert 'raise NotImplementedError("discounted_return: ' in code["exercise"]
+    # The set-up, try-it and demo cells come from the solution's __main__ block, in their places.
+    assert [r for r in roles if r in ("setup", "exercise", "try", "check", "demo")] == \
+        ["setup", "exercise", "try", "check", "demo"]
+    assert "rewards = [1.0, 2.0, 3.0]" in code["setup"]
+    assert 'print("G =", discounted_return(rewards, 0.5))' in code["try"]
+    assert "for gamma in (0.0, 0.5, 0.9, 1.0):" in code["demo"]
 
 
 def test_gradescope_bundle_holds_the_whole_toy_test_file(course, tmp_path):
