@@ -294,3 +294,13 @@ def alternation(modules: tuple[str, ...] | None = None) -> str:
     """
     names = __getattr__("MODULES") if modules is None else modules  # a global look-up here would skip __getattr__
     return "|".join(re.escape(m) for m in sorted(names, key=len, reverse=True))
+
+
+def module_of_test_file(filename: str, modules: tuple[str, ...] | None = None) -> str | None:
+    """The exercise module a grading-test file belongs to: ``test_<m>.py`` or ``test_<m>_*.py``, else None.
+
+    The longest matching name wins (``test_q_learning.py`` is q_learning's
+    even if a module ``q`` exists).
+    """
+    match = re.match(rf"^test_({alternation(modules)})(?:_.*)?\.py$", Path(filename).name)
+    return match.group(1) if match else None

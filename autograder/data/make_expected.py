@@ -19,18 +19,15 @@ import json
 from pathlib import Path
 
 from autograder import feedback
-from course_rl.registry import MODULES
+from course_rl.registry import MODULES, module_of_test_file
 
 TESTS_DIR = Path(__file__).resolve().parent.parent / "tests"
 
 
 def test_modules() -> list[str]:
-    """The grading-test modules of every exercise module: ``test_<m>.py`` and any ``test_<m>_*.py``."""
-    names = []
-    for module in MODULES:
-        names += sorted(path.stem for path in TESTS_DIR.glob(f"test_{module}*.py")
-                        if path.stem == f"test_{module}" or path.stem.startswith(f"test_{module}_"))
-    return names
+    """The grading-test modules of every exercise module, in teaching order: ``test_<m>.py``, ``test_<m>_*.py``."""
+    files = sorted(TESTS_DIR.glob("test_*.py"))
+    return [path.stem for module in MODULES for path in files if module_of_test_file(path.name) == module]
 
 
 def compute() -> dict:

@@ -34,7 +34,6 @@ from __future__ import annotations
 
 import json
 import os
-import re
 import signal
 import threading
 import time
@@ -76,7 +75,6 @@ DEFAULT_SEED = 20240601
 VISIBILITIES = results_mod.VISIBILITIES  # Gradescope's values, checked again in results.validate_gradescope
 _STATE = pytest.StashKey[dict]()
 _CONFIG: dict = {}  # the current session's config (hooks such as pytest_collectreport get no config)
-_FILE_MODULE = re.compile(rf"^test_({registry.alternation(MODULES)})(?:_.*)?\.py$")
 
 
 def pytest_addoption(parser):
@@ -159,9 +157,9 @@ def module_of(item) -> str:
     marker = item.get_closest_marker("module")
     if marker is not None and marker.args:
         return str(marker.args[0])
-    match = _FILE_MODULE.match(item.path.name)
-    if match:
-        return match.group(1)
+    owner = registry.module_of_test_file(item.path.name, MODULES)
+    if owner is not None:
+        return owner
     used = [m for m in MODULES if m in getattr(item, "fixturenames", ())]
     return used[0] if len(used) == 1 else "other"
 
