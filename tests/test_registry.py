@@ -129,11 +129,15 @@ def test_the_parts_read_the_registry():
     assert make_expected.test_modules() == [f"test_{m}" for m in registry.MODULES]  # no test_<m>_*.py today
     for m in registry.MODULES:
         assert m in plugin.__all__ and callable(getattr(plugin, m))
-        assert plugin._FILE_MODULE.match(f"test_{m}.py").group(1) == m
-        assert plugin._FILE_MODULE.match(f"test_{m}_extra.py").group(1) == m
+        assert registry.module_of_test_file(f"test_{m}.py") == m
+        assert registry.module_of_test_file(f"test_{m}_extra.py") == m
         assert submission._match(f"{m}.py") == (m, ".py")
         assert submission._match(f"01_{m.replace('_', '-').upper()} (2).ipynb") == (m, ".ipynb")
     assert notebooks.TITLES is registry.TITLES
+    # The longest name wins: a module q would not take q_learning's files.
+    assert registry.module_of_test_file("test_q_learning.py", ("q", "q_learning")) == "q_learning"
+    assert registry.module_of_test_file("test_q_x.py", ("q", "q_learning")) == "q"
+    assert registry.module_of_test_file("grading_cases.py") is None
 
 
 def _folder(tmp_path: Path, files: dict[str, str]) -> Path:
