@@ -183,14 +183,16 @@ class Cases:
 
     def compare(self, case: str, got: Any, expected: Any, *, order: float = 0, atol: float = 1e-8,
                 rtol: float = 1e-8, hint: str = "", mistaken_answers: dict[str, Any] | None = None,
-                shape: tuple[int, ...] | None = None, output: str = "the result") -> bool:
+                shape: tuple[int, ...] | None = None, output: str = "the result", detail: str = "") -> bool:
         """Record whether ``got`` matches ``expected`` (within ``atol + rtol |expected|``); True if it does.
 
         ``case`` describes the inputs ("policy_evaluation(mdp=..., tol=1e-10)");
         ``output`` names what is compared ("V after the call"); ``shape`` the
         shape the answer must have (default: the expected one's);
         ``mistaken_answers`` maps mistake names (keys of
-        ``mistakes.CATALOG``) to the answer that mistake gives on this case.
+        ``mistakes.CATALOG``) to the answer that mistake gives on this case;
+        ``detail``: more lines for the report if the case fails (e.g. the
+        episode where a sample-based answer first goes wrong).
         """
         self.n_cases += 1
         expected_arr = np.asarray(expected, dtype=float)
@@ -198,12 +200,13 @@ class Cases:
         try:
             got_arr = as_array(got, shape, f"{self.function}: {output}")
         except AssertionError as error:
-            self.failures.append(Failure(order, f"case {case}:\n  {error}", refutes_all=True))
+            message = f"case {case}:\n  {error}" + (f"\n  {detail}" if detail else "")
+            self.failures.append(Failure(order, message, refutes_all=True))
             return False
         if is_close(got_arr, expected_arr, atol, rtol):
             return True
         self.fail(case, got_arr, expected_arr, order=order, atol=atol, rtol=rtol, hint=hint,
-                  mistaken_answers=mistaken_answers, output=output)
+                  mistaken_answers=mistaken_answers, output=output, detail=detail)
         return False
 
     def fail(self, case: str, got: Any, expected: Any, *, order: float = 0, atol: float = 1e-8, rtol: float = 1e-8,

@@ -11,21 +11,319 @@
   fixed by the env seed whatever the agent draws, so Q is checked exactly
   against TD(0) on the replayed episodes, which bootstraps on truncation and
   never on termination (and no episode may run past the limit).
+
+The file reads top to bottom: the cases, the oracle (the right answers, the
+known mistakes' answers and the visible tests' expected data, between the
+ORACLE markers: public copies of the course leave it out and read
+autograder/data/expected.json instead), then the tests.
 """
 
 from __future__ import annotations
+
+from functools import partial
 
 import numpy as np
 import pytest
 
 from autograder import mistakes
-from autograder.feedback import matching_mistakes, Cases, check_env_trace, expectation, expected, fmt
+from autograder.feedback import Cases, check_env_trace, fmt, is_close, matching_mistakes
+from autograder.harness.failures import StudentException
 from autograder.stats import binomial_band, declared_delta, fmt_delta
 from autograder.tests import grading_cases as cases
-from autograder.tests.grading_cases import determinism as _determinism
+from autograder.tests.grading_cases import determinism
+from course_rl import TabularMDP
+
+# epsilon_greedy's fixed cases (q_values, epsilon, number of calls) and boltzmann's (q_values, beta)
+EG_FIXED = [([0.0, 2.0, 2.0, 1.0], 0.6, 600), ([1.0, 0.0, 0.5], 0.2, 400), ([0.0, 0.0], 0.0, 100)]
+BZ_FIXED = [([1.0, 2.0, 0.0], 1.0), ([0.0, 1.0, 0.5], 3.0)]
+BZ_LARGE = [1000.0, 1001.0, 999.0]  # exp(1000) overflows: a stable softmax subtracts the max first
+
+# The updates' fixed cases (Q, s, a, r, s_next, a_next, terminated, alpha, gamma); q_learning_update ignores a_next.
+Q0 = [[0.0, 1.0], [2.0, -1.0], [0.5, 0.5]]
+UPDATE_FIXED = [
+    (Q0, 0, 0, 1.0, 1, 1, False, 0.5, 0.9),
+    (Q0, 1, 1, -1.0, 2, 0, True, 0.5, 0.9),
+    (Q0, 2, 0, 0.0, 2, 1, False, 0.1, 0.5),
+]
+Q_LEARNING_HINT = ("target = r + gamma max_a' Q(s', a') (r if terminated); Q[s, a] += alpha (target - Q[s, a]); "
+                   "return delta.")
+SARSA_HINT = "target = r + gamma Q(s', a') with the given a' (r if terminated); update in place; return delta."
+
+# The learning loops on the tree MDP (grading_cases.tree_mdp).
+N_EPISODES, EPSILON, ALPHA, GAMMA = 300, 0.5, 0.5, 0.9
+#: Episodes of the exploration tests (2 steps each on the tree MDP): enough calls to see an exploration rate
+#: 20% off (benchmarks/bench_false_failure_budget.py --power).
+EXPLORE_EPISODES = 1000
+#: The share of the steps the main band is built on (a correct agent meets a tie only in its first few steps).
+EXPLORE_SHARE = 0.95
+
+# The learning loops with a time limit, on one-action MDPs.
+TL_EPISODES = 25
+LOOPS = ("q_learning", "sarsa")
+TL_FIXED = dict(seed=41, limit=3, gamma=0.9, alpha=0.5, epsilon=0.3)
+TIME_LIMIT_HINT = "bootstrap on truncation (target r + gamma Q(s', .)), never on termination (target r)."
+
+
+def time_limit_fixed_mdp():
+    """One action, state 3 terminal, reached with probability 0.2 per step: about half the episodes hit the limit."""
+    P = np.zeros((4, 1, 4))
+    P[0, 0] = [0.2, 0.5, 0.1, 0.2]
+    P[1, 0] = [0.3, 0.1, 0.4, 0.2]
+    P[2, 0] = [0.4, 0.3, 0.1, 0.2]
+    P[3, 0, 3] = 1.0
+    R = np.array([[1.0], [-0.5], [0.5], [0.0]])
+    return TabularMDP(P, R, 0.9, terminal=[False, False, False, True], initial=[1.0, 0.0, 0.0, 0.0],
+                      name="grader-one-action")
+
+
+### BEGIN ORACLE
+# The right answers, from the lecture's definitions (written apart from solutions/q_learning.py).
+
+
+def epsilon_greedy_probabilities(q_values, epsilon):
+    """P(a) = epsilon/A + (1 - epsilon) 1[a greedy] / |greedy set|."""
+    q = np.asarray(q_values, dtype=float)
+    greedy = q == q.max()
+    return epsilon / len(q) + (1.0 - epsilon) * greedy / greedy.sum()
+
+
+def boltzmann_probabilities(q_values, beta):
+    """softmax(beta q) computed in log space."""
+    z = beta * np.asarray(q_values, dtype=float)
+    z = z - np.max(z)
+    w = np.exp(z)
+    return w / w.sum()
+
+
+def q_learning_step(Q, s, a, r, s_next, terminated, alpha, gamma):
+    """One Q-learning update on a copy: (Q_new, delta), target r + gamma max_a' Q(s', a') (r if terminated)."""
+    Q = np.array(Q, dtype=float)
+    target = r + (0.0 if terminated else gamma * Q[s_next].max())
+    delta = target - Q[s, a]
+    Q[s, a] += alpha * delta
+    return Q, float(delta)
+
+
+def sarsa_step(Q, s, a, r, s_next, a_next, terminated, alpha, gamma):
+    """One SARSA update on a copy: (Q_new, delta), target r + gamma Q(s', a') (r if terminated)."""
+    Q = np.array(Q, dtype=float)
+    target = r + (0.0 if terminated else gamma * Q[s_next, a_next])
+    delta = target - Q[s, a]
+    Q[s, a] += alpha * delta
+    return Q, float(delta)
+
+
+def q_learning_answer(Q, s, a, r, s_next, a_next, terminated, alpha, gamma):
+    """q_learning_update's effect on an update case as one vector [Q after the call (flattened)..., delta]."""
+    Q_new, delta = q_learning_step(Q, s, a, r, s_next, terminated, alpha, gamma)
+    return np.append(Q_new.ravel(), delta)
+
+
+def sarsa_answer(Q, s, a, r, s_next, a_next, terminated, alpha, gamma):
+    """sarsa_update's effect on an update case as one vector [Q after the call (flattened)..., delta]."""
+    Q_new, delta = sarsa_step(Q, s, a, r, s_next, a_next, terminated, alpha, gamma)
+    return np.append(Q_new.ravel(), delta)
+
+
+def q_learning_rule(gamma, alpha):
+    """Q-learning's update as a replay step ``(Q, s, a, r, s_next, a_next, terminated) -> (Q_new, delta)``."""
+    return lambda Q, s, a, r, s_next, a_next, terminated: q_learning_step(Q, s, a, r, s_next, terminated, alpha,
+                                                                          gamma)
+
+
+def sarsa_rule(gamma, alpha):
+    """SARSA's update as a replay step ``(Q, s, a, r, s_next, a_next, terminated) -> (Q_new, delta)``."""
+    return lambda Q, s, a, r, s_next, a_next, terminated: sarsa_step(Q, s, a, r, s_next, a_next, terminated, alpha,
+                                                                     gamma)
+
+
+RULES = {"q_learning": q_learning_rule, "sarsa": sarsa_rule}
+
+
+def replay(n_states, n_actions, episodes, rule):
+    """A tabular agent's learning replayed on the episodes it ran: (Q after each episode, the rows it acted on).
+
+    ``episodes``: lists of steps (s, a, r, s_next, terminated); Q starts at 0
+    and each step applies ``rule`` (``q_learning_rule``, ``sarsa_rule``),
+    whose ``a_next`` is the action of the episode's next step (SARSA's a'; on
+    a last step that was not terminal, the greedy one).  ``rows[i][t]`` is the
+    row Q[s_t] the behaviour policy saw when choosing a_t (for the
+    exploration tests).
+    """
+    Q = np.zeros((n_states, n_actions))
+    after, rows = [], []
+    for steps in episodes:
+        seen = []
+        # SARSA chooses a' before updating Q(s, a); on the tree MDP s' != s, so the order does not change what
+        # the behaviour saw.
+        for t, (s, a, r, s_next, terminated) in enumerate(steps):
+            seen.append(Q[s].copy())
+            a_next = steps[t + 1][1] if t + 1 < len(steps) else int(np.argmax(Q[s_next]))
+            Q, _ = rule(Q, s, a, r, s_next, a_next, terminated)  # a new array: ``after`` keeps each episode's Q
+        after.append(Q)
+        rows.append(seen)
+    return after, rows
+
+
+def replayed_q(algorithm, mdp, episodes):
+    """Q after each episode of ``algorithm`` ("q_learning" or "sarsa") on the tree MDP's episodes it ran."""
+    return replay(mdp.n_states, mdp.n_actions, episodes, RULES[algorithm](GAMMA, ALPHA))[0]
+
+
+def rows_seen(algorithm, mdp, episodes):
+    """The rows Q[s_t] ``algorithm`` chose each a_t from (see ``replay``)."""
+    return replay(mdp.n_states, mdp.n_actions, episodes, RULES[algorithm](GAMMA, ALPHA))[1]
+
+
+def steps_of(episode) -> list:
+    """A replayed episode (grading_cases.replay_episodes) as ``replay``'s steps (s, a, r, s_next, terminated)."""
+    return list(zip(episode["states"], episode["actions"], episode["rewards"], episode["next_states"],
+                    episode["terminated"]))
+
+
+def one_action_replay(n_states, episodes, gamma, alpha):
+    """Q (S, 1) after each replayed episode of a one-action MDP (grading_cases.replay_episodes).
+
+    With one action, Q-learning's max and SARSA's Q(s', a') are both Q(s', 0):
+    both loops are TD(0) on Q[:, 0], bootstrapping on truncation only.
+    """
+    return replay(n_states, 1, [steps_of(e) for e in episodes], q_learning_rule(gamma, alpha))[0]
+
+
+def time_limit_data(mdp, seed, limit, gamma, alpha, n=TL_EPISODES) -> dict:
+    """What the time-limit tests compare with: Q after each of the replayed episodes, the returns, the mistakes' Q."""
+    episodes = cases.replay_episodes(mdp, seed, n, lambda s: 0, limit)
+    return {"prefixes": one_action_replay(mdp.n_states, episodes, gamma, alpha),
+            "mistaken_answers": mistaken_time_limit_q(mdp.n_states, episodes, gamma, alpha),
+            "returns": np.array([float(np.sum(e["rewards"])) for e in episodes]),
+            "truncated": int(sum(not e["terminated"][-1] for e in episodes)),
+            "episodes": [{k: e[k] for k in ("states", "rewards", "next_states", "terminated")} for e in episodes]}
+
+
+# The known mistakes' answers on the same inputs: {catalog name (autograder.mistakes): answer}.
+
+
+def mistaken_epsilon_greedy_probabilities(q_values, epsilon) -> dict:
+    """epsilon_greedy's mistaken action probabilities."""
+    q = np.asarray(q_values, dtype=float)
+    A = len(q)
+    greedy = q == q.max()
+    first = np.zeros(A)
+    first[int(np.argmax(q))] = 1.0
+    out = {"no_random_tie_break": epsilon / A + (1 - epsilon) * first,
+           "never_explores": epsilon_greedy_probabilities(q, 0.0),
+           "epsilon_inverted": epsilon_greedy_probabilities(q, 1 - epsilon)}
+    if not greedy.all():
+        out["greedy_excluded_from_exploration"] = (epsilon * (~greedy) / (~greedy).sum()
+                                                   + (1 - epsilon) * greedy / greedy.sum())
+    return out
+
+
+def mistaken_boltzmann_probabilities(q_values, beta) -> dict:
+    """boltzmann's mistaken action probabilities (beta ignored: only where beta != 1 tells it apart)."""
+    greedy = np.zeros(len(q_values))
+    greedy[int(np.argmax(q_values))] = 1.0
+    out = {"beta_ignored": boltzmann_probabilities(q_values, 1.0)} if beta != 1 else {}
+    out["greedy_instead_of_sampling"] = greedy
+    return out
+
+
+def mistaken_updates(answer, Q, s, a, r, s_next, a_next, terminated, alpha, gamma) -> dict:
+    """The mistakes both updates can make, each as the right ``answer`` (q_learning_answer, ...) on changed inputs."""
+    right = answer(Q, s, a, r, s_next, a_next, terminated, alpha, gamma)
+    return {
+        "terminal_bootstrap": answer(Q, s, a, r, s_next, a_next, False, alpha, gamma),
+        "missing_gamma": answer(Q, s, a, r, s_next, a_next, terminated, alpha, 1.0),
+        "alpha_ignored": answer(Q, s, a, r, s_next, a_next, terminated, 1.0, gamma),
+        "not_in_place": np.append(np.asarray(Q, dtype=float).ravel(), right[-1]),
+        # delta recomputed after the update from the same target: target - Q_new(s, a) = (1 - alpha) delta
+        "delta_after_update": np.append(right[:-1], right[-1] * (1 - alpha)),
+    }
+
+
+def mistaken_q_learning_updates(*case) -> dict:
+    """q_learning_update's mistaken [Q after..., delta] on an update case (SARSA's target: the given a')."""
+    return {**mistaken_updates(q_learning_answer, *case), "q_learning_with_next_action": sarsa_answer(*case)}
+
+
+def mistaken_sarsa_updates(*case) -> dict:
+    """sarsa_update's mistaken [Q after..., delta] on an update case (Q-learning's target: a max)."""
+    return {**mistaken_updates(sarsa_answer, *case), "sarsa_with_max": q_learning_answer(*case)}
+
+
+def bootstrapping_from_terminal(rule):
+    """``rule`` as a loop that ignores termination applies it (the terminal_bootstrap mistake)."""
+    return lambda Q, s, a, r, s_next, a_next, terminated: rule(Q, s, a, r, s_next, a_next, False)
+
+
+def mistaken_replays(algorithm, mdp, episodes) -> dict:
+    """``algorithm``'s mistaken final Q on the tree MDP's episodes it ran (computed only to explain a failure)."""
+    right = RULES[algorithm]
+    final = lambda rule: replay(mdp.n_states, mdp.n_actions, episodes, rule)[0][-1]
+    out = {"missing_gamma": final(right(1.0, ALPHA)),
+           "terminal_bootstrap": final(bootstrapping_from_terminal(right(GAMMA, ALPHA))),
+           "alpha_ignored": final(right(GAMMA, 1.0))}
+    if algorithm == "sarsa":
+        out["sarsa_with_max"] = final(q_learning_rule(GAMMA, ALPHA))
+    else:
+        out["q_learning_with_next_action"] = final(sarsa_rule(GAMMA, ALPHA))
+    return out
+
+
+def truncation_as_termination(episodes) -> list:
+    """The episodes as a loop that treats the time limit as termination sees them (its last step terminal)."""
+    return [dict(ep, terminated=np.append(ep["terminated"][:-1], True)) for ep in episodes]
+
+
+def mistaken_time_limit_q(n_states, episodes, gamma, alpha) -> dict:
+    """The loops' mistaken final Q on the one-action episodes."""
+    return {"no_bootstrap_on_truncation": one_action_replay(n_states, truncation_as_termination(episodes), gamma,
+                                                            alpha)[-1],
+            "missing_gamma": one_action_replay(n_states, episodes, 1.0, alpha)[-1],
+            "alpha_ignored": one_action_replay(n_states, episodes, gamma, 1.0)[-1]}
+
+
+def update_data(answer, mistaken, update_cases) -> list:
+    """Per update case: the right effect and the mistakes' ({"expected", "mistaken_answers"})."""
+    return [{"expected": answer(*case), "mistaken_answers": mistaken(*case)} for case in update_cases]
+
+
+# The visible tests' expected data (``expected_<test>``, read through the ``expected_data`` fixture).
+
+
+def expected_test_epsilon_greedy_fixed():
+    return [{"probabilities": epsilon_greedy_probabilities(q, eps),
+             "mistaken_probabilities": mistaken_epsilon_greedy_probabilities(q, eps)} for q, eps, _ in EG_FIXED]
+
+
+def expected_test_boltzmann_fixed():
+    return [{"probabilities": boltzmann_probabilities(q, beta),
+             "mistaken_probabilities": mistaken_boltzmann_probabilities(q, beta)} for q, beta in BZ_FIXED]
+
+
+def expected_test_boltzmann_large_values():
+    return boltzmann_probabilities(BZ_LARGE, 1.0)
+
+
+def expected_test_q_learning_update_fixed():
+    return update_data(q_learning_answer, mistaken_q_learning_updates, UPDATE_FIXED)
+
+
+def expected_test_sarsa_update_fixed():
+    return update_data(sarsa_answer, mistaken_sarsa_updates, UPDATE_FIXED)
+
+
+def expected_test_loops_time_limit_fixed():
+    c = TL_FIXED
+    return time_limit_data(time_limit_fixed_mdp(), c["seed"], c["limit"], c["gamma"], c["alpha"])
+### END ORACLE
+
+
+# ------------------------------------------------------------ exploration
 
 
 def _action_counts(call, n_actions, n_calls, tag, grading_seed=0):
+    """How often each action came back from ``call(rng)`` over ``n_calls`` calls, each with a fresh rng."""
     counts = np.zeros(n_actions, dtype=int)
     for i in range(n_calls):
         a = call(cases.student_rng(grading_seed, tag, i))
@@ -35,63 +333,41 @@ def _action_counts(call, n_actions, n_calls, tag, grading_seed=0):
             ok = False
         if not ok:
             raise AssertionError(f"should return an action index in 0..{n_actions - 1}; got {fmt(a)}")
-        a = int(a)
-        counts[a] += 1
+        counts[int(a)] += 1
     return counts
 
 
-def _judge_counts(what, label, counts, probs, delta, mistaken_probs):
+def _mistakes_fitting(counts, mistaken_probabilities, level):
+    """The known mistakes whose probabilities put every action's count inside its binomial region."""
     n = int(counts.sum())
-    A = len(probs)
+
+    def fits(probabilities):
+        bands = [binomial_band(n, p, level, record=False) for p in probabilities]
+        return all(lo <= c <= hi for c, (lo, hi) in zip(counts, bands))
+
+    return [name for name, probabilities in mistaken_probabilities.items() if fits(probabilities)]
+
+
+def _judge_counts(function, label, counts, probabilities, delta, mistaken_probabilities):
+    """Each action's count against its exact binomial region at level delta / A (Bonferroni over the actions)."""
+    n, A = int(counts.sum()), len(probabilities)
     for a in range(A):
-        lo, hi = binomial_band(n, probs[a], delta / A)
+        lo, hi = binomial_band(n, probabilities[a], delta / A)
         if not lo <= counts[a] <= hi:
-            named = []
-            for name, p in mistaken_probs.items():
-                if all(binomial_band(n, p[b], delta / A, record=False)[0] <= counts[b]
-                       <= binomial_band(n, p[b], delta / A, record=False)[1] for b in range(A)):
-                    named.append(name)
             raise AssertionError("\n".join(
-                [f"{what}: {label}",
+                [f"{function}: {label}",
                  f"  over {n} calls (each with a fresh rng) action {a} came {counts[a]} times; with probability "
-                 f"{probs[a]:.4g} a count in [{lo}, {hi}] was expected (a correct solution falls outside "
+                 f"{probabilities[a]:.4g} a count in [{lo}, {hi}] was expected (a correct solution falls outside "
                  f"with probability < {fmt_delta(delta / A)})",
                  f"  counts per action: {counts.tolist()}; "
-                 f"expected about {np.round(n * np.asarray(probs), 1).tolist()}"]
-                + mistakes.describe(named)))
-
-
-def _eg_mistakes(q, eps):
-    from autograder import oracle
-
-    q = np.asarray(q, dtype=float)
-    A = len(q)
-    greedy = q == q.max()
-    first = np.zeros(A)
-    first[int(np.argmax(q))] = 1.0
-    out = {"no_random_tie_break": eps / A + (1 - eps) * first,
-           "never_explores": oracle.epsilon_greedy_probabilities(q, 0.0),
-           "epsilon_inverted": oracle.epsilon_greedy_probabilities(q, 1 - eps)}
-    if not greedy.all():
-        out["greedy_excluded_from_exploration"] = eps * (~greedy) / (~greedy).sum() + (1 - eps) * greedy / greedy.sum()
-    return out
-
-
-EG_FIXED = [([0.0, 2.0, 2.0, 1.0], 0.6, 600), ([1.0, 0.0, 0.5], 0.2, 400), ([0.0, 0.0], 0.0, 100)]
-
-
-@expectation("q_learning.epsilon_greedy.fixed")
-def _eg_fixed():
-    from autograder import oracle
-
-    return [{"probs": oracle.epsilon_greedy_probabilities(q, e), "mistakes": _eg_mistakes(q, e)}
-            for q, e, _ in EG_FIXED]
+                 f"expected about {np.round(n * np.asarray(probabilities), 1).tolist()}"]
+                + mistakes.describe(_mistakes_fitting(counts, mistaken_probabilities, delta / A))))
 
 
 @pytest.mark.points(1)
 @pytest.mark.visibility("visible")
 @pytest.mark.false_failure(1e-6)
-def test_epsilon_greedy_fixed(q_learning, request):
+def test_epsilon_greedy_fixed(q_learning, request, expected_data):
     """epsilon_greedy: action frequencies (ties broken at random, exploration over all actions)
 
     Each configuration's counts are tested per action against exact binomial
@@ -99,9 +375,10 @@ def test_epsilon_greedy_fixed(q_learning, request):
     the actions): false-failure probability <= delta = 1e-6 for the test.
     """
     delta = declared_delta(request) / len(EG_FIXED)
-    for i, ((q, eps, n), d) in enumerate(zip(EG_FIXED, expected("q_learning.epsilon_greedy.fixed"))):
+    for i, ((q, eps, n), want) in enumerate(zip(EG_FIXED, expected_data)):
         counts = _action_counts(lambda rng: q_learning.epsilon_greedy(np.array(q), eps, rng), len(q), n, 401 + i)  # noqa: B023 - called within this iteration
-        _judge_counts("epsilon_greedy", f"q_values={q}, epsilon={eps}", counts, d["probs"], delta, d["mistakes"])
+        _judge_counts("epsilon_greedy", f"q_values={q}, epsilon={eps}", counts, want["probabilities"], delta,
+                      want["mistaken_probabilities"])
 
 
 @pytest.mark.points(1)
@@ -109,14 +386,13 @@ def test_epsilon_greedy_fixed(q_learning, request):
 @pytest.mark.false_failure(1e-6)
 def test_epsilon_greedy_random(q_learning, grading_seed, request):
     """epsilon_greedy on random Q rows (false-failure probability <= 1e-6, exact binomial regions)"""
-    from autograder import oracle
-
     rng = cases.case_rng(grading_seed, 402)
     q = rng.integers(0, 3, size=int(rng.integers(3, 6))).astype(float)
     eps = float(rng.choice([0.3, 0.5]))
     counts = _action_counts(lambda r: q_learning.epsilon_greedy(q, eps, r), len(q), 500, 402, grading_seed)
     _judge_counts("epsilon_greedy", f"q_values={q.tolist()}, epsilon={eps}", counts,
-                  oracle.epsilon_greedy_probabilities(q, eps), declared_delta(request), _eg_mistakes(q, eps))
+                  epsilon_greedy_probabilities(q, eps), declared_delta(request),
+                  mistaken_epsilon_greedy_probabilities(q, eps))
 
 
 @pytest.mark.points(1)
@@ -124,60 +400,39 @@ def test_epsilon_greedy_random(q_learning, grading_seed, request):
 def test_epsilon_greedy_deterministic(q_learning):
     """epsilon_greedy is reproducible: the same rng seed gives the same action"""
     q = np.array([0.0, 1.0, 1.0, 0.0])
-    _determinism(lambda: [[q_learning.epsilon_greedy(q, 0.5, cases.student_rng(0, 403, i)) for i in range(30)]
-                          for _ in range(2)], "epsilon_greedy",
-                 "30 calls epsilon_greedy(q=[0, 1, 1, 0], epsilon=0.5, rng seeded 0..29), repeated")
-
-
-BZ_FIXED = [([1.0, 2.0, 0.0], 1.0), ([0.0, 1.0, 0.5], 3.0)]
-
-
-@expectation("q_learning.boltzmann.fixed")
-def _bz_fixed():
-    from autograder import oracle
-
-    out = []
-    for q, beta in BZ_FIXED:
-        greedy = np.zeros(len(q))
-        greedy[int(np.argmax(q))] = 1.0
-        out.append({"probs": oracle.boltzmann_probabilities(q, beta),
-                    "mistakes": {"beta_ignored": oracle.boltzmann_probabilities(q, 1.0) if beta != 1 else None,
-                                 "greedy_instead_of_sampling": greedy}})
-    return out
+    determinism(lambda: [[q_learning.epsilon_greedy(q, 0.5, cases.student_rng(0, 403, i)) for i in range(30)]
+                         for _ in range(2)], "epsilon_greedy",
+                "30 calls epsilon_greedy(q=[0, 1, 1, 0], epsilon=0.5, rng seeded 0..29), repeated")
 
 
 @pytest.mark.points(1)
 @pytest.mark.visibility("visible")
 @pytest.mark.false_failure(1e-6)
-def test_boltzmann_fixed(q_learning, request):
+def test_boltzmann_fixed(q_learning, request, expected_data):
     """boltzmann: action frequencies follow softmax(beta q) (false-failure probability <= 1e-6, exact binomial)"""
     delta = declared_delta(request) / len(BZ_FIXED)
-    for i, ((q, beta), d) in enumerate(zip(BZ_FIXED, expected("q_learning.boltzmann.fixed"))):
-        mist = {k: v for k, v in d["mistakes"].items() if v is not None}
+    for i, ((q, beta), want) in enumerate(zip(BZ_FIXED, expected_data)):
         counts = _action_counts(lambda rng: q_learning.boltzmann(np.array(q), beta, rng), len(q), 400, 404 + i)  # noqa: B023 - called within this iteration
-        _judge_counts("boltzmann", f"q_values={q}, beta={beta}", counts, d["probs"], delta, mist)
+        _judge_counts("boltzmann", f"q_values={q}, beta={beta}", counts, want["probabilities"], delta,
+                      want["mistaken_probabilities"])
 
 
 @pytest.mark.points(1)
 @pytest.mark.visibility("visible")
 @pytest.mark.false_failure(1e-6)
-def test_boltzmann_large_values(q_learning, request):
+def test_boltzmann_large_values(q_learning, request, expected_data):
     """boltzmann is stable for large values (no overflow): q = [1000, 1001, 999]
 
     Exact binomial regions at level delta / 3 per action: false-failure probability <= delta = 1e-6.
     """
-    q = np.array([1000.0, 1001.0, 999.0])
-    z = np.exp(q - q.max())
-    probs = z / z.sum()  # the softmax of these values, computed stably
-    from autograder.harness.failures import StudentException
-
+    q = np.array(BZ_LARGE)
     try:
         counts = _action_counts(lambda rng: q_learning.boltzmann(q, 1.0, rng), 3, 300, 406)
     except StudentException as error:  # re-raised with the mistake named (overflow -> NaN probabilities)
         raise AssertionError(f"boltzmann: case q_values=[1000, 1001, 999], beta=1 failed:\n  {error}\n"
                              + "\n".join(mistakes.describe(["softmax_overflow"]))) from None
     _judge_counts("boltzmann", "q_values=[1000, 1001, 999], beta=1 (exp(1000) overflows: subtract the max first)",
-                  counts, probs, declared_delta(request), {})
+                  counts, expected_data, declared_delta(request), {})
 
 
 @pytest.mark.points(1)
@@ -185,86 +440,47 @@ def test_boltzmann_large_values(q_learning, request):
 def test_boltzmann_deterministic(q_learning):
     """boltzmann is reproducible: the same rng seed gives the same action"""
     q = np.array([0.0, 0.5, 1.0])
-    _determinism(lambda: [[q_learning.boltzmann(q, 2.0, cases.student_rng(0, 407, i)) for i in range(30)]
-                          for _ in range(2)], "boltzmann",
-                 "30 calls boltzmann(q=[0, 0.5, 1], beta=2, rng seeded 0..29), repeated")
+    determinism(lambda: [[q_learning.boltzmann(q, 2.0, cases.student_rng(0, 407, i)) for i in range(30)]
+                         for _ in range(2)], "boltzmann",
+                "30 calls boltzmann(q=[0, 0.5, 1], beta=2, rng seeded 0..29), repeated")
 
 
 # ----------------------------------------------------------------- updates
 
-Q0 = [[0.0, 1.0], [2.0, -1.0], [0.5, 0.5]]
-UPDATE_FIXED = [  # (Q, s, a, r, s_next, a_next, terminated, alpha, gamma)
-    (Q0, 0, 0, 1.0, 1, 1, False, 0.5, 0.9),
-    (Q0, 1, 1, -1.0, 2, 0, True, 0.5, 0.9),
-    (Q0, 2, 0, 0.0, 2, 1, False, 0.1, 0.5),
-]
 
-
-def _run_q_update(proxy, rule, case):
-    Q, s, a, r, s2, a2, term, alpha, gamma = case
-    arr = np.array(Q, dtype=float)
-    if rule == "q":
-        delta = proxy.q_learning_update(arr, s, a, r, s2, term, alpha, gamma)
-    else:
-        delta = proxy.sarsa_update(arr, s, a, r, s2, a2, term, alpha, gamma)
+def _effect(Q, delta):
+    """An update's effect as one vector [Q after the call (flattened)..., returned delta] (delta NaN if no number)."""
     try:
         delta = float(delta)
     except (TypeError, ValueError):
         delta = np.nan
-    return np.append(arr.ravel(), delta)
+    return np.append(Q.ravel(), delta)
 
 
-def _oracle_q(rule, case):
-    from autograder import oracle
-
-    Q, s, a, r, s2, a2, term, alpha, gamma = case
-    if rule == "q":
-        return np.append(*(lambda q, d: (q.ravel(), d))(*oracle.q_learning_step(Q, s, a, r, s2, term, alpha, gamma)))
-    return np.append(*(lambda q, d: (q.ravel(), d))(*oracle.sarsa_step(Q, s, a, r, s2, a2, term, alpha, gamma)))
+def _q_learning_update(q_learning, Q, s, a, r, s_next, a_next, terminated, alpha, gamma):
+    Q = np.array(Q, dtype=float)
+    return _effect(Q, q_learning.q_learning_update(Q, s, a, r, s_next, terminated, alpha, gamma))
 
 
-@expectation("q_learning.updates.fixed")
-def _updates_fixed():
-    return {rule: [{"expected": _oracle_q(rule, c),
-                    "candidates": mistakes.q_update_candidates(*c, rule=rule)} for c in UPDATE_FIXED]
-            for rule in ("q", "sarsa")}
+def _sarsa_update(q_learning, Q, s, a, r, s_next, a_next, terminated, alpha, gamma):
+    Q = np.array(Q, dtype=float)
+    return _effect(Q, q_learning.sarsa_update(Q, s, a, r, s_next, a_next, terminated, alpha, gamma))
 
 
-def _update_label(rule, case):
-    Q, s, a, r, s2, a2, term, alpha, gamma = case
-    extra = "" if rule == "q" else f", a_next={a2}"
-    name = "q_learning_update" if rule == "q" else "sarsa_update"
-    return f"{name}(Q={Q}, s={s}, a={a}, r={r}, s_next={s2}{extra}, terminated={term}, alpha={alpha}, gamma={gamma})"
+def _update_label(function, Q, s, a, r, s_next, a_next, terminated, alpha, gamma):
+    next_action = f", a_next={a_next}" if function == "sarsa_update" else ""
+    return (f"{function}(Q={Q}, s={s}, a={a}, r={r}, s_next={s_next}{next_action}, terminated={terminated}, "
+            f"alpha={alpha}, gamma={gamma})")
 
 
-HINTS = {"q": "target = r + gamma max_a' Q(s', a') (r if terminated); Q[s, a] += alpha (target - Q[s, a]); "
-              "return delta.",
-         "sarsa": "target = r + gamma Q(s', a') with the given a' (r if terminated); update in place; return delta."}
-
-
-def _check_updates(proxy, rule, items):
-    check = Cases("q_learning_update" if rule == "q" else "sarsa_update")
-    for i, (case, want, cands) in enumerate(items):
-        check.compare(_update_label(rule, case), _run_q_update(proxy, rule, case), want, order=i, atol=1e-12,
-                      rtol=1e-12, mistaken_answers=cands, hint=HINTS[rule],
+def _check_updates(function, run, update_cases, data, hint):
+    """``run(*case)`` (the student's update's effect) on each case against its ``data`` (see ``update_data``)."""
+    check = Cases(function)
+    for i, (case, want) in enumerate(zip(update_cases, data)):
+        check.compare(_update_label(function, *case), run(*case), want["expected"], order=i, atol=1e-12,
+                      rtol=1e-12, mistaken_answers=want["mistaken_answers"], hint=hint,
                       output="[Q after the call (flattened)..., delta]")
     check.done()
-
-
-@pytest.mark.points(1)
-@pytest.mark.visibility("visible")
-def test_q_learning_update_fixed(q_learning):
-    """q_learning_update: Q updated in place and delta returned"""
-    d = expected("q_learning.updates.fixed")["q"]
-    _check_updates(q_learning, "q", [(c, x["expected"], x["candidates"]) for c, x in zip(UPDATE_FIXED, d)])
-
-
-@pytest.mark.points(1)
-@pytest.mark.visibility("visible")
-def test_sarsa_update_fixed(q_learning):
-    """sarsa_update: Q updated in place towards r + gamma Q(s', a')"""
-    d = expected("q_learning.updates.fixed")["sarsa"]
-    _check_updates(q_learning, "sarsa", [(c, x["expected"], x["candidates"]) for c, x in zip(UPDATE_FIXED, d)])
 
 
 def _random_updates(grading_seed, tag):
@@ -280,28 +496,48 @@ def _random_updates(grading_seed, tag):
 
 
 @pytest.mark.points(1)
+@pytest.mark.visibility("visible")
+def test_q_learning_update_fixed(q_learning, expected_data):
+    """q_learning_update: Q updated in place and delta returned"""
+    _check_updates("q_learning_update", partial(_q_learning_update, q_learning), UPDATE_FIXED, expected_data,
+                   Q_LEARNING_HINT)
+
+
+@pytest.mark.points(1)
+@pytest.mark.visibility("visible")
+def test_sarsa_update_fixed(q_learning, expected_data):
+    """sarsa_update: Q updated in place towards r + gamma Q(s', a')"""
+    _check_updates("sarsa_update", partial(_sarsa_update, q_learning), UPDATE_FIXED, expected_data, SARSA_HINT)
+
+
+@pytest.mark.points(1)
 @pytest.mark.visibility("hidden")
 def test_q_learning_update_random(q_learning, grading_seed):
     """q_learning_update on random inputs"""
-    cs = _random_updates(grading_seed, 408)
-    _check_updates(q_learning, "q", [(c, _oracle_q("q", c), mistakes.q_update_candidates(*c, rule="q")) for c in cs])
+    update_cases = _random_updates(grading_seed, 408)
+    _check_updates("q_learning_update", partial(_q_learning_update, q_learning), update_cases,
+                   update_data(q_learning_answer, mistaken_q_learning_updates, update_cases), Q_LEARNING_HINT)
 
 
 @pytest.mark.points(1)
 @pytest.mark.visibility("hidden")
 def test_sarsa_update_random(q_learning, grading_seed):
     """sarsa_update on random inputs"""
-    cs = _random_updates(grading_seed, 409)
-    _check_updates(q_learning, "sarsa",
-                   [(c, _oracle_q("sarsa", c), mistakes.q_update_candidates(*c, rule="sarsa")) for c in cs])
+    update_cases = _random_updates(grading_seed, 409)
+    _check_updates("sarsa_update", partial(_sarsa_update, q_learning), update_cases,
+                   update_data(sarsa_answer, mistaken_sarsa_updates, update_cases), SARSA_HINT)
 
 
 # ------------------------------------------------------- learning loops
 
-N_EPISODES, EPSILON, ALPHA, GAMMA = 300, 0.5, 0.5, 0.9
+
+def _tree(grading_seed, tag):
+    rng = cases.case_rng(grading_seed, tag)
+    return cases.tree_mdp(rng, GAMMA), int(rng.integers(1 << 30))
 
 
 def _run_loop(proxy, function, mdp, seed, rng_seed, n=N_EPISODES):
+    """The student's ``function`` on the tree MDP: (Q, episode_returns, the episodes read from the returns)."""
     result = getattr(proxy, function)(cases.env_spec(mdp, seed), GAMMA, ALPHA, EPSILON, n,
                                       cases.student_rng(rng_seed, 410))
     check_env_trace(proxy.last_call.env_trace, function, n)
@@ -321,66 +557,58 @@ def _run_loop(proxy, function, mdp, seed, rng_seed, n=N_EPISODES):
     return Q, returns, episodes
 
 
-def _judge_replay(function, rule, mdp, Q, episodes, label, rerun=None):
-    """Q must equal the oracle's replay of ``rule`` on the episodes the agent ran.
+def _describe_steps(steps) -> str:
+    return ", ".join(f"(s={s}, a={a}, r={r:g}, s'={s2}{', terminated' if t else ''})" for s, a, r, s2, t in steps)
 
-    On a mismatch, ``rerun(k)`` (the same call with k episodes: with the same
-    seeds its first k episodes are the same) locates by bisection the first
-    episode after which the student's Q leaves the replay.
+
+def _first_wrong_episode(run, episodes, prefixes) -> str:
+    """Feedback only: the first episode after which the student's Q leaves the replay ("" if none is found).
+
+    ``run(k)`` is the student's call with k episodes: with the same seeds its
+    first k episodes are those of the full run (``grading_cases.first_diverging_prefix``).
     """
-    from autograder import oracle
+    def rerun(k):
+        Q_k, _, episodes_k = run(k)
+        return Q_k if episodes_k == episodes[:k] else None  # None: not the same episodes, nothing to compare
 
-    replay = lambda eps, mistake=None: oracle.replay_control(mdp.n_states, mdp.n_actions, eps, GAMMA, ALPHA, rule,
-                                                             mistake)[0]
-    want = replay(episodes)
+    found = cases.first_diverging_prefix(len(episodes), rerun, prefixes)
+    if found is None or found[1] is None:
+        return ""
+    k, Q_k = found
+    before = prefixes[k - 2] if k > 1 else np.zeros_like(prefixes[0])
+    return (f"\n  your Q first leaves the reference after episode {k}: {_describe_steps(episodes[k - 1])}"
+            f"\n  Q before it (reference): {fmt(before)}"
+            f"\n  after it, expected {fmt(prefixes[k - 1])}\n  got {fmt(Q_k)}")
+
+
+def _judge_replay(function, mdp, run, replayed, mistaken, hint):
+    """Q must equal the replay of ``function``'s learning rule on the episodes it ran.
+
+    ``run(k)``: the student's call with k episodes (``_run_loop``);
+    ``replayed(episodes)``: the right Q after each episode; ``mistaken(episodes)``:
+    the known mistakes' final Q, computed only to explain a failure.
+    """
+    Q, _, episodes = run(N_EPISODES)
+    label = f"{cases.describe_mdp(mdp)}; gamma={GAMMA}, alpha={ALPHA}, epsilon={EPSILON}, {N_EPISODES} episodes"
+    prefixes = replayed(episodes)
+    want = prefixes[-1]
     check = Cases(function)
     if check.compare(label, Q, want, atol=1e-9, rtol=1e-9, output="Q after learning"):
         return
-    cands = {}  # the mistaken replays, computed only to explain a failure
-    for mistake in ("no_gamma", "terminal_bootstrap", "alpha_ignored",
-                    "sarsa_max" if rule == "sarsa" else "q_with_next_action"):
-        name = {"no_gamma": "missing_gamma", "sarsa_max": "sarsa_with_max",
-                "q_with_next_action": "q_learning_with_next_action"}.get(mistake, mistake)
-        cands[name] = replay(episodes, mistake)
-    named = matching_mistakes(Q, cands, want)
-    detail = ""
-    if rerun is not None:
-        def wrong(k):
-            Q_k, eps_k = rerun(k)
-            return eps_k is None or not np.allclose(Q_k, replay(eps_k), atol=1e-9, rtol=1e-9), Q_k, eps_k
-        lo, hi = 1, len(episodes)  # invariant: episode hi is wrong
-        while lo < hi:
-            mid = (lo + hi) // 2
-            if wrong(mid)[0]:
-                hi = mid
-            else:
-                lo = mid + 1
-        bad, Q_k, eps_k = wrong(hi)
-        if bad and eps_k is not None:
-            steps = ", ".join(f"(s={s}, a={a}, r={r:g}, s'={s2}{', terminated' if t else ''})"
-                              for s, a, r, s2, t in eps_k[-1])
-            before = replay(eps_k[:-1])
-            detail = (f"\n  your Q first leaves the reference after episode {hi}: {steps}"
-                      f"\n  Q before it (reference): {fmt(before)}"
-                      f"\n  after it, expected {fmt(replay(eps_k))}\n  got {fmt(Q_k)}")
     check.replace_failures(
-        label + f"\n  (the grader replayed your {len(episodes)} episodes, read from episode_returns){detail}",
-        Q, want, atol=1e-9, rtol=1e-9, mistaken_answers={}, known_mistakes=named, output="Q after learning (replayed)",
-        hint=HINTS[rule])
+        label + f"\n  (the grader replayed your {len(episodes)} episodes, read from episode_returns)"
+        + _first_wrong_episode(run, episodes, prefixes),
+        Q, want, atol=1e-9, rtol=1e-9, mistaken_answers={},
+        known_mistakes=matching_mistakes(Q, mistaken(episodes), want), output="Q after learning (replayed)",
+        hint=hint)
     check.done()
 
 
-#: Episodes of the exploration tests (2 steps each on the tree MDP): enough calls to see an exploration rate
-#: 20% off (benchmarks/bench_false_failure_budget.py --power).
-EXPLORE_EPISODES = 1000
-#: The share of the steps the main band is built on (a correct agent meets a tie only in its first few steps).
-EXPLORE_SHARE = 0.95
-
-
-def _judge_exploration(function, rule, mdp, episodes, delta):
+def _judge_exploration(function, mdp, episodes, rows, delta):
     """Non-greedy choices at steps with a unique greedy action are i.i.d. Bernoulli(p = eps (A-1)/A).
 
-    The steps are selected by a rule known before each choice (|greedy set| = 1
+    ``rows[i][t]``: the row Q[s_t] of the replayed Q when a_t was chosen.  The
+    steps are selected by a rule known before each choice (|greedy set| = 1
     under the replayed Q), so by optional skipping the selected indicators, in
     order, are i.i.d. Bernoulli(p): the count among the first m0 of them is
     exactly Binomial(m0, p), whatever their random number m.  With m0 fixed in
@@ -390,13 +618,10 @@ def _judge_exploration(function, rule, mdp, episodes, delta):
     in practice) the count of all m at level 0.1 delta / m0, a union over the
     values m < m0 can take.  False-failure probability <= delta.
     """
-    from autograder import oracle
-
-    _, seen = oracle.replay_control(mdp.n_states, mdp.n_actions, episodes, GAMMA, ALPHA, rule)
     A = mdp.n_actions
     explored = []  # 1 if the step took a non-greedy action, for the steps with a unique greedy action
-    for ep, rows in zip(episodes, seen):
-        for (_s, a, *_), q in zip(ep, rows):
+    for ep, rows_ep in zip(episodes, rows):
+        for (_s, a, *_), q in zip(ep, rows_ep):
             greedy = np.flatnonzero(q == q.max())
             if len(greedy) == 1:
                 explored.append(int(a != greedy[0]))
@@ -419,11 +644,6 @@ def _judge_exploration(function, rule, mdp, episodes, delta):
             f"Choose every action with epsilon_greedy(Q[s], epsilon, rng) on the current Q.")
 
 
-def _tree(grading_seed, tag):
-    rng = cases.case_rng(grading_seed, tag)
-    return cases.tree_mdp(rng, GAMMA), int(rng.integers(1 << 30))
-
-
 @pytest.mark.points(2)
 @pytest.mark.visibility("hidden")
 def test_q_learning_replayed(q_learning, grading_seed):
@@ -433,11 +653,9 @@ def test_q_learning_replayed(q_learning, grading_seed):
     grader knows; any correct way of sampling gives the same check.
     """
     mdp, seed = _tree(grading_seed, 411)
-    Q, _, episodes = _run_loop(q_learning, "q_learning", mdp, seed, grading_seed)
-    rerun = lambda k: (lambda out: (out[0], out[2]))(_run_loop(q_learning, "q_learning", mdp, seed, grading_seed, k))
-    _judge_replay("q_learning", "q_learning", mdp, Q, episodes,
-                  f"{cases.describe_mdp(mdp)}; gamma={GAMMA}, alpha={ALPHA}, epsilon={EPSILON}, {N_EPISODES} episodes",
-                  rerun)
+    _judge_replay("q_learning", mdp, lambda k: _run_loop(q_learning, "q_learning", mdp, seed, grading_seed, k),
+                  partial(replayed_q, "q_learning", mdp), partial(mistaken_replays, "q_learning", mdp),
+                  Q_LEARNING_HINT)
 
 
 @pytest.mark.points(1)
@@ -447,7 +665,7 @@ def test_q_learning_explores(q_learning, grading_seed, request):
     """q_learning explores epsilon-greedily (false-failure probability <= 1e-6, exact binomial)"""
     mdp, seed = _tree(grading_seed, 412)
     _, _, episodes = _run_loop(q_learning, "q_learning", mdp, seed, grading_seed, EXPLORE_EPISODES)
-    _judge_exploration("q_learning", "q_learning", mdp, episodes, declared_delta(request))
+    _judge_exploration("q_learning", mdp, episodes, rows_seen("q_learning", mdp, episodes), declared_delta(request))
 
 
 @pytest.mark.points(1)
@@ -455,9 +673,9 @@ def test_q_learning_explores(q_learning, grading_seed, request):
 def test_q_learning_deterministic(q_learning):
     """q_learning is reproducible: same seeds, same Q and returns"""
     mdp, seed = _tree(0, 413)
-    _determinism(lambda: [q_learning.q_learning(cases.env_spec(mdp, seed), GAMMA, ALPHA, EPSILON, 20,
-                                                cases.student_rng(0, 413)) for _ in range(2)], "q_learning",
-                 f"q_learning on the tree MDP, env seed {seed}, 20 episodes, called twice")
+    determinism(lambda: [q_learning.q_learning(cases.env_spec(mdp, seed), GAMMA, ALPHA, EPSILON, 20,
+                                               cases.student_rng(0, 413)) for _ in range(2)], "q_learning",
+                f"q_learning on the tree MDP, env seed {seed}, 20 episodes, called twice")
 
 
 @pytest.mark.points(2)
@@ -469,11 +687,8 @@ def test_sarsa_replayed(q_learning, grading_seed):
     grader knows; any correct way of sampling gives the same check.
     """
     mdp, seed = _tree(grading_seed, 414)
-    Q, _, episodes = _run_loop(q_learning, "sarsa", mdp, seed, grading_seed)
-    rerun = lambda k: (lambda out: (out[0], out[2]))(_run_loop(q_learning, "sarsa", mdp, seed, grading_seed, k))
-    _judge_replay("sarsa", "sarsa", mdp, Q, episodes,
-                  f"{cases.describe_mdp(mdp)}; gamma={GAMMA}, alpha={ALPHA}, epsilon={EPSILON}, {N_EPISODES} episodes",
-                  rerun)
+    _judge_replay("sarsa", mdp, lambda k: _run_loop(q_learning, "sarsa", mdp, seed, grading_seed, k),
+                  partial(replayed_q, "sarsa", mdp), partial(mistaken_replays, "sarsa", mdp), SARSA_HINT)
 
 
 @pytest.mark.points(1)
@@ -483,7 +698,7 @@ def test_sarsa_explores(q_learning, grading_seed, request):
     """sarsa explores epsilon-greedily (false-failure probability <= 1e-6, exact binomial)"""
     mdp, seed = _tree(grading_seed, 415)
     _, _, episodes = _run_loop(q_learning, "sarsa", mdp, seed, grading_seed, EXPLORE_EPISODES)
-    _judge_exploration("sarsa", "sarsa", mdp, episodes, declared_delta(request))
+    _judge_exploration("sarsa", mdp, episodes, rows_seen("sarsa", mdp, episodes), declared_delta(request))
 
 
 @pytest.mark.points(1)
@@ -491,42 +706,36 @@ def test_sarsa_explores(q_learning, grading_seed, request):
 def test_sarsa_deterministic(q_learning):
     """sarsa is reproducible: same seeds, same Q and returns"""
     mdp, seed = _tree(0, 416)
-    _determinism(lambda: [q_learning.sarsa(cases.env_spec(mdp, seed), GAMMA, ALPHA, EPSILON, 20,
-                                           cases.student_rng(0, 416)) for _ in range(2)], "sarsa",
-                 f"sarsa on the tree MDP, env seed {seed}, 20 episodes, called twice")
+    determinism(lambda: [q_learning.sarsa(cases.env_spec(mdp, seed), GAMMA, ALPHA, EPSILON, 20,
+                                          cases.student_rng(0, 416)) for _ in range(2)], "sarsa",
+                f"sarsa on the tree MDP, env seed {seed}, 20 episodes, called twice")
 
 
 # --------------------------------------------- learning loops with a time limit
 
-TL_EPISODES = 25
-LOOPS = ("q_learning", "sarsa")
+
+def _close(got, want, atol=1e-9, rtol=1e-9) -> bool:
+    try:
+        return is_close(got, want, atol, rtol)
+    except (TypeError, ValueError):  # not numbers
+        return False
 
 
-def _time_limit_data(mdp, seed, limit, gamma, alpha, n=TL_EPISODES):
-    """Q after each prefix of the replayed episodes, the episode returns, and mistaken final Qs.
-
-    With one action, Q-learning's max and SARSA's Q(s', a') are both Q(s', 0):
-    both loops are TD(0) on Q[:, 0], bootstrapping on truncation only.
-    """
-    from autograder import oracle
-
-    episodes = cases.replay_episodes(mdp, seed, n, lambda s: 0, limit)
-    S = mdp.n_states
-    as_q = lambda V: np.asarray(V, dtype=float)[:, None]
-    prefixes = [as_q(oracle.td0_estimate(episodes[:k], S, gamma, alpha)) for k in range(1, n + 1)]
-    candidates = {
-        "no_bootstrap_on_truncation": as_q(oracle.td0_estimate(episodes, S, gamma, alpha,
-                                                                bootstrap_on_truncation=False)),
-        "missing_gamma": as_q(oracle.td0_estimate(episodes, S, 1.0, alpha)),
-        "alpha_ignored": as_q(oracle.td0_estimate(episodes, S, gamma, 1.0)),
-    }
-    return {"prefixes": prefixes, "candidates": candidates,
-            "returns": np.array([float(np.sum(e["rewards"])) for e in episodes]),
-            "truncated": int(sum(not e["terminated"][-1] for e in episodes)),
-            "episodes": [{k: e[k] for k in ("states", "rewards", "next_states", "terminated")} for e in episodes]}
+def _first_wrong_time_limit_episode(run_q, data) -> str:
+    """Feedback only: the first episode after which Q leaves the reference ("" if none is found)."""
+    found = cases.first_diverging_prefix(len(data["prefixes"]), run_q, data["prefixes"])
+    if found is None:
+        return ""
+    k, got_k = found
+    prefixes = data["prefixes"]
+    before = prefixes[k - 2] if k > 1 else np.zeros_like(prefixes[0])
+    return (f"Q first leaves the reference in episode {k}: steps {cases.describe_episode(data['episodes'][k - 1])}"
+            f"\n  Q[:, 0] before it (reference): {fmt(before[:, 0])}; after it: expected "
+            f"{fmt(prefixes[k - 1][:, 0])}, got {fmt(np.asarray(got_k, dtype=float).ravel())}")
 
 
 def _judge_time_limit(proxy, function, check, mdp, seed, limit, gamma, alpha, epsilon, rng_seed, data):
+    """``function`` on a one-action MDP with a time limit: Q and episode_returns against ``time_limit_data``."""
     n = len(data["prefixes"])
     call = lambda k: getattr(proxy, function)(cases.env_spec(mdp, seed, limit), gamma, alpha, epsilon, k,
                                               cases.student_rng(rng_seed, 417))
@@ -536,60 +745,27 @@ def _judge_time_limit(proxy, function, check, mdp, seed, limit, gamma, alpha, ep
         raise AssertionError(f"{function} should return (Q, episode_returns); got {fmt(result)}")
     label = (f"{function} on {cases.describe_mdp(mdp)} (one action), env seed {seed}, time limit {limit} steps "
              f"({data['truncated']} of {n} episodes truncated), gamma={gamma}, alpha={alpha}, epsilon={epsilon}")
-    hint = "bootstrap on truncation (target r + gamma Q(s', .)), never on termination (target r)."
-    if not check.compare(label, result[0], data["prefixes"][-1], atol=1e-9, rtol=1e-9,
-                         mistaken_answers=data["candidates"], output=f"Q after {n} episodes", hint=hint):
-        # Feedback only: the first episode after which Q leaves the reference.
-        found = cases.first_diverging_prefix(n, lambda k: call(k)[0], data["prefixes"])
-        if found is not None:
-            k, got_k = found
-            before = data["prefixes"][k - 2] if k > 1 else np.zeros_like(data["prefixes"][0])
-            failure = check.failures[-1]
-            failure.message += (f"\n  Q first leaves the reference in episode {k}: steps "
-                                f"{cases.describe_episode(data['episodes'][k - 1])}"
-                                f"\n  Q[:, 0] before it (reference): {fmt(before[:, 0])}; after it: expected "
-                                f"{fmt(data['prefixes'][k - 1][:, 0])}, "
-                                f"got {fmt(np.asarray(got_k, dtype=float).ravel())}")
+    want = data["prefixes"][-1]
+    wrong_episode = "" if _close(result[0], want) else _first_wrong_time_limit_episode(lambda k: call(k)[0], data)
+    check.compare(label, result[0], want, atol=1e-9, rtol=1e-9, mistaken_answers=data["mistaken_answers"],
+                  output=f"Q after {n} episodes", hint=TIME_LIMIT_HINT, detail=wrong_episode)
     check.compare(label, result[1], data["returns"], atol=1e-9, rtol=1e-9, output="episode_returns",
                   hint="episode_returns[i] is the undiscounted sum of the rewards of episode i.")
 
 
-TL_FIXED = dict(seed=41, limit=3, gamma=0.9, alpha=0.5, epsilon=0.3)
-
-
-def _time_limit_fixed_mdp():
-    """One action, state 3 terminal, reached with probability 0.2 per step: about half the episodes hit the limit."""
-    from course_rl import TabularMDP
-
-    P = np.zeros((4, 1, 4))
-    P[0, 0] = [0.2, 0.5, 0.1, 0.2]
-    P[1, 0] = [0.3, 0.1, 0.4, 0.2]
-    P[2, 0] = [0.4, 0.3, 0.1, 0.2]
-    P[3, 0, 3] = 1.0
-    R = np.array([[1.0], [-0.5], [0.5], [0.0]])
-    return TabularMDP(P, R, 0.9, terminal=[False, False, False, True], initial=[1.0, 0.0, 0.0, 0.0],
-                      name="grader-one-action")
-
-
-@expectation("q_learning.time_limit.fixed")
-def _time_limit_fixed():
-    c = TL_FIXED
-    return _time_limit_data(_time_limit_fixed_mdp(), c["seed"], c["limit"], c["gamma"], c["alpha"])
-
-
 @pytest.mark.points(1)
 @pytest.mark.visibility("visible")
-def test_loops_time_limit_fixed(q_learning):
+def test_loops_time_limit_fixed(q_learning, expected_data):
     """q_learning and sarsa with a time limit: bootstrap on truncation, never on termination
 
     Exact (no false failures): with one action the trajectory is fixed by the env seed, whatever the
     agent draws; both loops then are TD(0) on Q[:, 0].
     """
-    c, data = TL_FIXED, expected("q_learning.time_limit.fixed")
+    c = TL_FIXED
     check = Cases("q_learning / sarsa with a time limit")
     for function in LOOPS:
-        _judge_time_limit(q_learning, function, check, _time_limit_fixed_mdp(), c["seed"], c["limit"], c["gamma"],
-                          c["alpha"], c["epsilon"], 0, data)
+        _judge_time_limit(q_learning, function, check, time_limit_fixed_mdp(), c["seed"], c["limit"], c["gamma"],
+                          c["alpha"], c["epsilon"], 0, expected_data)
     check.done()
 
 
@@ -607,6 +783,6 @@ def test_loops_time_limit_random(q_learning, grading_seed):
         gamma, alpha = float(rng.choice([0.8, 0.9, 1.0])), float(rng.choice([0.3, 0.5]))
         mdp = cases.random_mdp(rng, int(rng.integers(4, 7)), 1, gamma, 1, episodic=True)
         seed, limit = int(rng.integers(1 << 30)), int(rng.integers(2, 5))
-        data = _time_limit_data(mdp, seed, limit, gamma, alpha)
-        _judge_time_limit(q_learning, function, check, mdp, seed, limit, gamma, alpha, 0.5, grading_seed, data)
+        _judge_time_limit(q_learning, function, check, mdp, seed, limit, gamma, alpha, 0.5, grading_seed,
+                          time_limit_data(mdp, seed, limit, gamma, alpha))
     check.done()
