@@ -95,8 +95,14 @@ def boltzmann_probabilities(q_values, beta):
     return w / w.sum()
 
 
-def q_learning_step(Q, s, a, r, s_next, terminated, alpha, gamma):
-    """One Q-learning update on a copy: (Q_new, delta), target r + gamma max_a' Q(s', a') (r if terminated)."""
+# An update case is (Q, s, a, r, s_next, a_next, terminated, alpha, gamma), as the tests' cases are.
+
+
+def q_learning_step(Q, s, a, r, s_next, a_next, terminated, alpha, gamma):
+    """One Q-learning update on a copy: (Q_new, delta), target r + gamma max_a' Q(s', a') (r if terminated).
+
+    ``a_next`` (SARSA's a') is not used: Q-learning bootstraps from the best action, whatever is taken next.
+    """
     Q = np.array(Q, dtype=float)
     target = r + (0.0 if terminated else gamma * Q[s_next].max())
     delta = target - Q[s, a]
@@ -113,42 +119,23 @@ def sarsa_step(Q, s, a, r, s_next, a_next, terminated, alpha, gamma):
     return Q, float(delta)
 
 
-def q_learning_answer(Q, s, a, r, s_next, a_next, terminated, alpha, gamma):
-    """q_learning_update's effect on an update case as one vector [Q after the call (flattened)..., delta]."""
-    Q_new, delta = q_learning_step(Q, s, a, r, s_next, terminated, alpha, gamma)
+STEPS = {"q_learning": q_learning_step, "sarsa": sarsa_step}
+
+
+def effect(step, *case):
+    """An update's effect on an update case as one vector: [Q after the call (flattened)..., delta]."""
+    Q_new, delta = step(*case)
     return np.append(Q_new.ravel(), delta)
 
 
-def sarsa_answer(Q, s, a, r, s_next, a_next, terminated, alpha, gamma):
-    """sarsa_update's effect on an update case as one vector [Q after the call (flattened)..., delta]."""
-    Q_new, delta = sarsa_step(Q, s, a, r, s_next, a_next, terminated, alpha, gamma)
-    return np.append(Q_new.ravel(), delta)
-
-
-def q_learning_rule(gamma, alpha):
-    """Q-learning's update as a replay step ``(Q, s, a, r, s_next, a_next, terminated) -> (Q_new, delta)``."""
-    return lambda Q, s, a, r, s_next, a_next, terminated: q_learning_step(Q, s, a, r, s_next, terminated, alpha,
-                                                                          gamma)
-
-
-def sarsa_rule(gamma, alpha):
-    """SARSA's update as a replay step ``(Q, s, a, r, s_next, a_next, terminated) -> (Q_new, delta)``."""
-    return lambda Q, s, a, r, s_next, a_next, terminated: sarsa_step(Q, s, a, r, s_next, a_next, terminated, alpha,
-                                                                     gamma)
-
-
-RULES = {"q_learning": q_learning_rule, "sarsa": sarsa_rule}
-
-
-def replay(n_states, n_actions, episodes, rule):
+def replay(n_states, n_actions, episodes, step, gamma, alpha):
     """A tabular agent's learning replayed on the episodes it ran: (Q after each episode, the rows it acted on).
 
     ``episodes``: lists of steps (s, a, r, s_next, terminated); Q starts at 0
-    and each step applies ``rule`` (``q_learning_rule``, ``sarsa_rule``),
-    whose ``a_next`` is the action of the episode's next step (SARSA's a'; on
-    a last step that was not terminal, the greedy one).  ``rows[i][t]`` is the
-    row Q[s_t] the behaviour policy saw when choosing a_t (for the
-    exploration tests).
+    and each step applies ``step`` (``q_learning_step``, ``sarsa_step``) with
+    a' the action of the episode's next step (on a last step that was not
+    terminal, the greedy one).  ``rows[i][t]`` is the row Q[s_t] the
+    behaviour policy saw when choosing a_t (for the exploration tests).
     """
     Q = np.zeros((n_states, n_actions))
     after, rows = [], []
@@ -159,7 +146,7 @@ def replay(n_states, n_actions, episodes, rule):
         for t, (s, a, r, s_next, terminated) in enumerate(steps):
             seen.append(Q[s].copy())
             a_next = steps[t + 1][1] if t + 1 < len(steps) else int(np.argmax(Q[s_next]))
-            Q, _ = rule(Q, s, a, r, s_next, a_next, terminated)  # a new array: ``after`` keeps each episode's Q
+            Q, _ = step(Q, s, a, r, s_next, a_next, terminated, alpha, gamma)  # a copy: ``after`` keeps each Q
         after.append(Q)
         rows.append(seen)
     return after, rows
@@ -167,12 +154,12 @@ def replay(n_states, n_actions, episodes, rule):
 
 def replayed_q(algorithm, mdp, episodes):
     """Q after each episode of ``algorithm`` ("q_learning" or "sarsa") on the tree MDP's episodes it ran."""
-    return replay(mdp.n_states, mdp.n_actions, episodes, RULES[algorithm](GAMMA, ALPHA))[0]
+    return replay(mdp.n_states, mdp.n_actions, episodes, STEPS[algorithm], GAMMA, ALPHA)[0]
 
 
 def rows_seen(algorithm, mdp, episodes):
     """The rows Q[s_t] ``algorithm`` chose each a_t from (see ``replay``)."""
-    return replay(mdp.n_states, mdp.n_actions, episodes, RULES[algorithm](GAMMA, ALPHA))[1]
+    return replay(mdp.n_states, mdp.n_actions, episodes, STEPS[algorithm], GAMMA, ALPHA)[1]
 
 
 def steps_of(episode) -> list:
@@ -187,7 +174,7 @@ def one_action_replay(n_states, episodes, gamma, alpha):
     With one action, Q-learning's max and SARSA's Q(s', a') are both Q(s', 0):
     both loops are TD(0) on Q[:, 0], bootstrapping on truncation only.
     """
-    return replay(n_states, 1, [steps_of(e) for e in episodes], q_learning_rule(gamma, alpha))[0]
+    return replay(n_states, 1, [steps_of(e) for e in episodes], q_learning_step, gamma, alpha)[0]
 
 
 def time_limit_data(mdp, seed, limit, gamma, alpha, n=TL_EPISODES) -> dict:
@@ -228,13 +215,13 @@ def mistaken_boltzmann_probabilities(q_values, beta) -> dict:
     return out
 
 
-def mistaken_updates(answer, Q, s, a, r, s_next, a_next, terminated, alpha, gamma) -> dict:
-    """The mistakes both updates can make, each as the right ``answer`` (q_learning_answer, ...) on changed inputs."""
-    right = answer(Q, s, a, r, s_next, a_next, terminated, alpha, gamma)
+def mistaken_updates(step, Q, s, a, r, s_next, a_next, terminated, alpha, gamma) -> dict:
+    """The mistakes both updates can make, each the right ``step`` (q_learning_step, sarsa_step) on changed inputs."""
+    right = effect(step, Q, s, a, r, s_next, a_next, terminated, alpha, gamma)
     return {
-        "terminal_bootstrap": answer(Q, s, a, r, s_next, a_next, False, alpha, gamma),
-        "missing_gamma": answer(Q, s, a, r, s_next, a_next, terminated, alpha, 1.0),
-        "alpha_ignored": answer(Q, s, a, r, s_next, a_next, terminated, 1.0, gamma),
+        "terminal_bootstrap": effect(step, Q, s, a, r, s_next, a_next, False, alpha, gamma),
+        "missing_gamma": effect(step, Q, s, a, r, s_next, a_next, terminated, alpha, 1.0),
+        "alpha_ignored": effect(step, Q, s, a, r, s_next, a_next, terminated, 1.0, gamma),
         "not_in_place": np.append(np.asarray(Q, dtype=float).ravel(), right[-1]),
         # delta recomputed after the update from the same target: target - Q_new(s, a) = (1 - alpha) delta
         "delta_after_update": np.append(right[:-1], right[-1] * (1 - alpha)),
@@ -243,30 +230,32 @@ def mistaken_updates(answer, Q, s, a, r, s_next, a_next, terminated, alpha, gamm
 
 def mistaken_q_learning_updates(*case) -> dict:
     """q_learning_update's mistaken [Q after..., delta] on an update case (SARSA's target: the given a')."""
-    return {**mistaken_updates(q_learning_answer, *case), "q_learning_with_next_action": sarsa_answer(*case)}
+    return {**mistaken_updates(q_learning_step, *case), "q_learning_with_next_action": effect(sarsa_step, *case)}
 
 
 def mistaken_sarsa_updates(*case) -> dict:
     """sarsa_update's mistaken [Q after..., delta] on an update case (Q-learning's target: a max)."""
-    return {**mistaken_updates(sarsa_answer, *case), "sarsa_with_max": q_learning_answer(*case)}
+    return {**mistaken_updates(sarsa_step, *case), "sarsa_with_max": effect(q_learning_step, *case)}
 
 
-def bootstrapping_from_terminal(rule):
-    """``rule`` as a loop that ignores termination applies it (the terminal_bootstrap mistake)."""
-    return lambda Q, s, a, r, s_next, a_next, terminated: rule(Q, s, a, r, s_next, a_next, False)
+def ignoring_termination(step):
+    """``step`` as a loop that bootstraps from terminal states applies it (the terminal_bootstrap mistake)."""
+    return lambda Q, s, a, r, s_next, a_next, terminated, alpha, gamma: step(Q, s, a, r, s_next, a_next, False,
+                                                                             alpha, gamma)
 
 
 def mistaken_replays(algorithm, mdp, episodes) -> dict:
     """``algorithm``'s mistaken final Q on the tree MDP's episodes it ran (computed only to explain a failure)."""
-    right = RULES[algorithm]
-    final = lambda rule: replay(mdp.n_states, mdp.n_actions, episodes, rule)[0][-1]
-    out = {"missing_gamma": final(right(1.0, ALPHA)),
-           "terminal_bootstrap": final(bootstrapping_from_terminal(right(GAMMA, ALPHA))),
-           "alpha_ignored": final(right(GAMMA, 1.0))}
+    step = STEPS[algorithm]
+    final = lambda step, gamma=GAMMA, alpha=ALPHA: replay(mdp.n_states, mdp.n_actions, episodes, step, gamma,
+                                                          alpha)[0][-1]
+    out = {"missing_gamma": final(step, gamma=1.0),
+           "terminal_bootstrap": final(ignoring_termination(step)),
+           "alpha_ignored": final(step, alpha=1.0)}
     if algorithm == "sarsa":
-        out["sarsa_with_max"] = final(q_learning_rule(GAMMA, ALPHA))
+        out["sarsa_with_max"] = final(q_learning_step)
     else:
-        out["q_learning_with_next_action"] = final(sarsa_rule(GAMMA, ALPHA))
+        out["q_learning_with_next_action"] = final(sarsa_step)
     return out
 
 
@@ -283,9 +272,9 @@ def mistaken_time_limit_q(n_states, episodes, gamma, alpha) -> dict:
             "alpha_ignored": one_action_replay(n_states, episodes, gamma, 1.0)[-1]}
 
 
-def update_data(answer, mistaken, update_cases) -> list:
+def update_data(step, mistaken, update_cases) -> list:
     """Per update case: the right effect and the mistakes' ({"expected", "mistaken_answers"})."""
-    return [{"expected": answer(*case), "mistaken_answers": mistaken(*case)} for case in update_cases]
+    return [{"expected": effect(step, *case), "mistaken_answers": mistaken(*case)} for case in update_cases]
 
 
 # The visible tests' expected data (``expected_<test>``, read through the ``expected_data`` fixture).
@@ -306,11 +295,11 @@ def expected_test_boltzmann_large_values():
 
 
 def expected_test_q_learning_update_fixed():
-    return update_data(q_learning_answer, mistaken_q_learning_updates, UPDATE_FIXED)
+    return update_data(q_learning_step, mistaken_q_learning_updates, UPDATE_FIXED)
 
 
 def expected_test_sarsa_update_fixed():
-    return update_data(sarsa_answer, mistaken_sarsa_updates, UPDATE_FIXED)
+    return update_data(sarsa_step, mistaken_sarsa_updates, UPDATE_FIXED)
 
 
 def expected_test_loops_time_limit_fixed():
@@ -516,7 +505,7 @@ def test_q_learning_update_random(q_learning, grading_seed):
     """q_learning_update on random inputs"""
     update_cases = _random_updates(grading_seed, 408)
     _check_updates("q_learning_update", partial(_q_learning_update, q_learning), update_cases,
-                   update_data(q_learning_answer, mistaken_q_learning_updates, update_cases), Q_LEARNING_HINT)
+                   update_data(q_learning_step, mistaken_q_learning_updates, update_cases), Q_LEARNING_HINT)
 
 
 @pytest.mark.points(1)
@@ -525,7 +514,7 @@ def test_sarsa_update_random(q_learning, grading_seed):
     """sarsa_update on random inputs"""
     update_cases = _random_updates(grading_seed, 409)
     _check_updates("sarsa_update", partial(_sarsa_update, q_learning), update_cases,
-                   update_data(sarsa_answer, mistaken_sarsa_updates, update_cases), SARSA_HINT)
+                   update_data(sarsa_step, mistaken_sarsa_updates, update_cases), SARSA_HINT)
 
 
 # ------------------------------------------------------- learning loops
