@@ -133,9 +133,11 @@ def replay(n_states, n_actions, episodes, step, gamma, alpha):
 
     ``episodes``: lists of steps (s, a, r, s_next, terminated); Q starts at 0
     and each step applies ``step`` (``q_learning_step``, ``sarsa_step``) with
-    a' the action of the episode's next step (on a last step that was not
-    terminal, the greedy one).  ``rows[i][t]`` is the row Q[s_t] the
-    behaviour policy saw when choosing a_t (for the exploration tests).
+    a' the action of the episode's next step (on a last step cut by a time
+    limit, the greedy one; after termination there is none, and any a' gives
+    the same target, since no step starts in a terminal state and its row of
+    Q stays 0).  ``rows[i][t]`` is the row Q[s_t] the behaviour policy saw
+    when choosing a_t (for the exploration tests).
     """
     Q = np.zeros((n_states, n_actions))
     after, rows = [], []
@@ -145,7 +147,10 @@ def replay(n_states, n_actions, episodes, step, gamma, alpha):
         # the behaviour saw.
         for t, (s, a, r, s_next, terminated) in enumerate(steps):
             seen.append(Q[s].copy())
-            a_next = steps[t + 1][1] if t + 1 < len(steps) else int(np.argmax(Q[s_next]))
+            if t + 1 < len(steps):
+                a_next = steps[t + 1][1]
+            else:
+                a_next = 0 if terminated else int(np.argmax(Q[s_next]))
             Q, _ = step(Q, s, a, r, s_next, a_next, terminated, alpha, gamma)  # a copy: ``after`` keeps each Q
         after.append(Q)
         rows.append(seen)
