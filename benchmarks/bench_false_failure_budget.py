@@ -47,7 +47,7 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from autograder import stats  # noqa: E402
+from autograder import feedback, stats  # noqa: E402
 from autograder.harness import EnvSpec  # noqa: E402
 from autograder.harness.failures import StudentException  # noqa: E402
 from course_rl.impl import MODULES, load_module  # noqa: E402
@@ -161,6 +161,8 @@ def run_test(function, marks, params, impl: dict, grading_seed: int, test_id: st
             kwargs[name] = params[name]
         elif name in fixtures:
             kwargs[name] = fixtures[name]
+        elif name == "expected_data":  # as the plugin's fixture: the test file's expected_<test>() (live)
+            kwargs[name] = feedback.expected_for(sys.modules[function.__module__], function.__name__)
         else:
             return f"error: no in-process fixture {name!r}", []
     with stats.recording() as regions:
