@@ -149,7 +149,7 @@ def run(args: argparse.Namespace) -> int:
         if bad:
             return _usage(f"unknown module {bad[0]!r}; choose from {', '.join(MODULES)}")
     # The course repository's grader grades (its autograder/ and course_rl/ first on the grading processes'
-    # path, as on Gradescope): its hidden tests import its oracle, which an installed wheel does not have.
+    # path, as on Gradescope): its hidden tests and oracle regions, which an installed wheel does not have.
     from course_rl.impl import CourseRepositoryError, course_repository, find_course_repository
 
     try:

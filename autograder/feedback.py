@@ -343,36 +343,6 @@ def _trace_entry(entry) -> tuple[Any, int]:
 
 # ------------------------------------------- expected data of visible tests
 
-_REGISTRY: dict[str, Callable[[], Any]] = {}
-
-
-def expectation(key: str):
-    """Register a zero-argument function computing (with the oracle) the data of a visible test (old style)."""
-    def decorator(function):
-        _REGISTRY[key] = function
-        return function
-    return decorator
-
-
-def oracle_available() -> bool:
-    try:
-        import autograder.oracle  # noqa: F401
-    except ImportError:
-        return False
-    return True
-
-
-def expected(key: str) -> Any:
-    """The registered data for ``key``: live from the oracle, else from the committed file (old style)."""
-    if oracle_available():
-        return _REGISTRY[key]()
-    return decode(_committed_data()[key])
-
-
-def registry() -> dict[str, Callable[[], Any]]:
-    return dict(_REGISTRY)
-
-
 #: The prefix of a test file's functions that build a visible test's expected data.
 EXPECTED_PREFIX = "expected_"
 

@@ -7,7 +7,7 @@ Writes a folder a student can use on its own:
                     ``course_rl.build.make_stub`` (so they are never stale);
 * ``autograder/``   the engine and the *public* tests only: every test
                     marked hidden or after_published is cut out of the test
-                    files, and the oracle, the generator of the committed
+                    files with their oracle regions, and the generator of the committed
                     data, the Gradescope and handout builders stay behind;
 * ``notebooks/``    the exercise notebooks (``course_rl.notebooks``);
 * ``.course-rl/stubs/``  the stubs once more, as handed out: ``course-rl

@@ -1,26 +1,24 @@
-"""The catalog of common mistakes, and how each one is recognised.
+"""The catalog of common mistakes: the names, titles and hints the feedback gives, shared by every module.
 
-A mistake is recognised by *computing the mistaken answer* (with the oracle,
-on the very inputs of the failing case) and comparing it with the student's
-output.  The feedback names a mistake (and gives its hint) only when it
-explains the failure: the output matches that mistake's answer on every
-failing case of the test where its answer is known and differs from the right
-one (``feedback.explained_by``); a case on which two mistakes coincide does not
-decide between them.  The functions ``*_candidates``
-below return ``{mistake name: mistaken answer}`` for one case; the tests pass
-them to ``feedback.Checker.compare``.  Statistical tests instead compare the
-student's estimate with the *expectation* of the mistaken estimator.
+A mistake is recognised by *computing the mistaken answer* on the very inputs
+of a failing case and comparing it with the student's output: each grading
+test file computes its known mistakes' answers in its oracle region
+(``mistaken_<what>(...) -> {catalog name: answer}``, see
+docs/ADDING_AN_EXERCISE.md) and passes them to ``autograder.feedback``.  The
+feedback names a mistake (and gives its hint) only when it explains the
+failure: the output matches that mistake's answer on every failing case of
+the test where its answer is known and differs from the right one
+(``feedback.explained_by``); a case on which two mistakes coincide does not
+decide between them.  Statistical tests compare the student's estimate with
+the *expectation* of the mistaken estimator instead.
 
-The oracle is imported inside the functions: this module ships in the student
-handout (for the names and hints), the oracle does not.
+This module is public (it ships in every copy of the course: the names and
+hints are what students read) and imports nothing of the grader.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
-
-import numpy as np
 
 
 @dataclass(frozen=True)
@@ -164,217 +162,3 @@ def describe(names: list[str]) -> list[str]:
         lines.append(f"  this looks like a known mistake: {m.title} [{name}]")
         lines.append(f"  hint: {m.hint}")
     return lines
-
-
-# ------------------------------------------------------ mistaken answers: dp
-
-
-def backup_candidates(mdp, policy, V) -> dict[str, Any]:
-    from autograder import oracle
-
-    policy = np.asarray(policy, dtype=float)
-    V = np.asarray(V, dtype=float)
-    uniform = np.full_like(policy, 1.0 / policy.shape[1])
-    gauss_seidel = V.copy()
-    for s in range(mdp.n_states):
-        gauss_seidel[s] = oracle.backup(mdp, policy, gauss_seidel)[s]
-    return {
-        "missing_gamma": oracle.backup(mdp, policy, V, gamma=1.0),
-        "max_instead_of_expectation": oracle.q_from_v(mdp, V).max(axis=1),
-        "in_place_sweep": gauss_seidel,
-        "policy_ignored": oracle.backup(mdp, uniform, V),
-    }
-
-
-def policy_evaluation_candidates(mdp, policy) -> dict[str, Any]:
-    from autograder import oracle
-
-    uniform = np.full((mdp.n_states, mdp.n_actions), 1.0 / mdp.n_actions)
-    out = {
-        "max_instead_of_expectation": oracle.optimal_values(mdp) if _all_policies_end(mdp) else None,
-        "single_sweep": oracle.backup(mdp, policy, np.zeros(mdp.n_states)),
-        "policy_ignored": oracle.policy_values(mdp, uniform),
-    }
-    if np.asarray(mdp.terminal).any():
-        out["missing_gamma"] = oracle.policy_values(mdp, policy, gamma=1.0)
-    return out
-
-
-def exact_policy_evaluation_candidates(mdp, policy) -> dict[str, Any]:
-    """Mistaken answers of exact_policy_evaluation (None where the mistaken system is singular).
-
-    "terminal_states_in_solve" has no answer to compare with: terminal states
-    are absorbing with zero reward, so keeping them in the system changes
-    nothing for gamma < 1 and makes it singular for gamma = 1; the test names it
-    from the student's "singular" error on a case whose proper system is regular.
-    """
-    from autograder import oracle
-
-    policy = np.asarray(policy, dtype=float)
-    uniform = np.full_like(policy, 1.0 / mdp.n_actions)
-    P_pi, r_pi = oracle.transition_matrix(mdp, policy)
-    live = ~np.asarray(mdp.terminal)
-    transposed: np.ndarray | None = np.zeros(mdp.n_states)
-    system = np.eye(int(live.sum())) - mdp.gamma * P_pi.T[np.ix_(live, live)]
-    if np.linalg.cond(system) < 1e12 and transposed is not None:
-        transposed[live] = np.linalg.solve(system, r_pi[live])
-    else:
-        transposed = None
-    return {
-        "missing_gamma": oracle.policy_values(mdp, policy, gamma=1.0),
-        "policy_ignored": oracle.policy_values(mdp, uniform),
-        "transposed_transition_matrix": transposed,
-    }
-
-
-def _all_policies_end(mdp) -> bool:
-    return mdp.gamma < 1.0 or getattr(mdp, "_grader_all_policies_end", False)
-
-
-def q_from_v_candidates(mdp, V) -> dict[str, Any]:
-    from autograder import oracle
-
-    V0 = np.where(np.asarray(mdp.terminal), 0.0, np.asarray(V, dtype=float))
-    current = np.asarray(mdp.R) + mdp.gamma * V0[:, None]
-    current[np.asarray(mdp.terminal)] = 0.0
-    return {"missing_gamma": oracle.q_from_v(mdp, V, gamma=1.0), "q_uses_current_state": current}
-
-
-def greedy_candidates(Q) -> dict[str, Any]:
-    Q = np.asarray(Q, dtype=float)
-    S, A = Q.shape
-    highest = np.zeros_like(Q)
-    highest[np.arange(S), A - 1 - np.argmax(Q[:, ::-1], axis=1)] = 1.0
-    lowest_min = np.zeros_like(Q)
-    lowest_min[np.arange(S), np.argmin(Q, axis=1)] = 1.0
-    ties = (Q == Q.max(axis=1, keepdims=True)).astype(float)
-    return {"ties_to_highest": highest, "argmin": lowest_min,
-            "uniform_over_ties": ties / ties.sum(axis=1, keepdims=True)}
-
-
-def optimal_candidates(mdp) -> dict[str, Any]:
-    """Mistaken V for value/policy iteration: an evaluation of the uniform policy."""
-    from autograder import oracle
-
-    uniform = np.full((mdp.n_states, mdp.n_actions), 1.0 / mdp.n_actions)
-    return {"evaluation_only": oracle.policy_values(mdp, uniform),
-            "expectation_instead_of_max": oracle.policy_values(mdp, uniform)}
-
-
-# ------------------------------------------------------ mistaken answers: mc
-
-
-def returns_candidates(rewards, gamma) -> dict[str, Any]:
-    from autograder import oracle
-
-    r = np.asarray(rewards, dtype=float)
-    T = len(r)
-    G = oracle.discounted_returns(r, gamma)
-    forward = np.array([sum(gamma ** k * r[k] for k in range(t + 1)) for t in range(T)])
-    return {
-        "missing_gamma": oracle.discounted_returns(r, 1.0),
-        "gamma_power_from_episode_start": G * gamma ** np.arange(T),
-        "forward_returns": forward,
-        "return_excludes_current_reward": np.append(G[1:], 0.0) if T else G,
-        "last_reward_dropped": np.append(oracle.discounted_returns(r[:-1], gamma), 0.0) if T else G,
-    }
-
-
-# ------------------------------------------------------ mistaken answers: td
-
-
-def td0_update_candidates(V, s, r, s_next, terminated, alpha, gamma) -> dict[str, Any]:
-    """Mistaken (V_after, delta) pairs, flattened as one vector [V..., delta]."""
-    from autograder import oracle
-
-    def pack(V_new, delta):
-        return np.append(V_new, delta)
-
-    V = np.asarray(V, dtype=float)
-    V_ok, d_ok = oracle.td0_step(V, s, r, s_next, terminated, alpha, gamma)
-    out = {
-        "terminal_bootstrap": pack(*oracle.td0_step(V, s, r, s_next, False, alpha, gamma)),
-        "missing_gamma": pack(*oracle.td0_step(V, s, r, s_next, terminated, alpha, 1.0)),
-        "alpha_ignored": pack(*oracle.td0_step(V, s, r, s_next, terminated, 1.0, gamma)),
-        "not_in_place": pack(V, d_ok),
-    }
-    # delta recomputed after the update from the same target: target - V_new(s) = (1 - alpha) delta
-    # (the target itself was computed before the update, also when s_next == s).
-    out["delta_after_update"] = pack(V_ok, d_ok * (1 - alpha))
-    return out
-
-
-def q_update_candidates(Q, s, a, r, s_next, a_next, terminated, alpha, gamma, *, rule) -> dict[str, Any]:
-    """Mistaken (Q_after flattened, delta) for q_learning_update (rule 'q') or sarsa_update ('sarsa')."""
-    from autograder import oracle
-
-    def pack(Q_new, delta):
-        return np.append(np.asarray(Q_new).ravel(), delta)
-
-    Q = np.asarray(Q, dtype=float)
-    if rule == "q":
-        step = lambda **kw: oracle.q_learning_step(Q, s, a, r, s_next, kw.get("term", terminated),
-                                                   kw.get("alpha", alpha), kw.get("gamma", gamma))
-        other = {"q_learning_with_next_action": pack(*oracle.sarsa_step(Q, s, a, r, s_next, a_next, terminated,
-                                                                        alpha, gamma))} if a_next is not None else {}
-    else:
-        step = lambda **kw: oracle.sarsa_step(Q, s, a, r, s_next, a_next, kw.get("term", terminated),
-                                              kw.get("alpha", alpha), kw.get("gamma", gamma))
-        other = {"sarsa_with_max": pack(*oracle.q_learning_step(Q, s, a, r, s_next, terminated, alpha, gamma))}
-    Q_ok, d_ok = step()
-    out = {
-        "terminal_bootstrap": pack(*step(term=False)),
-        "missing_gamma": pack(*step(gamma=1.0)),
-        "alpha_ignored": pack(*step(alpha=1.0)),
-        "not_in_place": pack(Q, d_ok),
-        "delta_after_update": pack(Q_ok, d_ok * (1 - alpha)),
-    }
-    out.update(other)
-    return out
-
-
-# ----------------------------------------------- mistaken answers: reinforce
-
-
-def softmax_candidates(theta) -> dict[str, Any]:
-    theta = np.asarray(theta, dtype=float)
-    with np.errstate(over="ignore", invalid="ignore"):
-        e = np.exp(theta)
-        cols = e / e.sum(axis=0, keepdims=True)
-        z = np.exp(theta - theta.max(axis=0, keepdims=True))
-        cols_stable = z / z.sum(axis=0, keepdims=True)
-    return {"softmax_wrong_axis": cols if np.isfinite(cols).all() else cols_stable}
-
-
-def score_candidates(theta, s, a) -> dict[str, Any]:
-    from autograder import oracle
-
-    theta = np.asarray(theta, dtype=float)
-    pi = oracle.softmax(theta)
-    onehot = np.zeros_like(theta)
-    onehot[s, a] = 1.0
-    right = oracle.score(theta, s, a)
-    all_rows = onehot - pi
-    return {
-        "missing_minus_pi": onehot,
-        "score_sign_flipped": -right,
-        "grad_pi_instead_of_log_pi": pi[s, a] * right,
-        "score_all_rows": all_rows,
-    }
-
-
-def reinforce_gradient_candidates(theta, states, actions, rewards, gamma, reward_to_go, baseline) -> dict[str, Any]:
-    from autograder import oracle
-
-    g = lambda **kw: oracle.reinforce_gradient(theta, states, actions, rewards, kw.get("gamma", gamma),
-                                               kw.get("rtg", reward_to_go), kw.get("b", baseline),
-                                               gamma_t_factor=kw.get("gt", False))
-    out = {
-        "baseline_added": g(b=-baseline) if baseline else None,
-        "baseline_ignored": g(b=0.0) if baseline else None,
-        "gamma_t_factor": g(gt=True),
-        "missing_gamma": g(gamma=1.0),
-        "descent_instead_of_ascent": -g(),
-    }
-    out["reward_to_go_ignored" if reward_to_go else "reward_to_go_always"] = g(rtg=not reward_to_go)
-    return out

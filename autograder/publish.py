@@ -43,8 +43,6 @@ HIDDEN_VISIBILITIES = frozenset({"hidden", "after_published", "after_due_date"})
 #: Paths (relative to the course repository, POSIX) never in a public copy; a folder covers what it holds.
 SECRET = (
     "solutions",
-    "autograder/oracle.py",
-    "autograder/oracle",
     "autograder/data/make_expected.py",
 )
 

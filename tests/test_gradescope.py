@@ -146,7 +146,10 @@ def test_bundle_layout(bundle):
             assert script in names
             assert (infos[script].external_attr >> 16) & 0o111, f"{script} is not executable"
         assert "course_rl/__init__.py" in names and "autograder/__init__.py" in names
-        assert "autograder/oracle.py" in names
+        # The grading tests whole, oracle regions included (the bundle grades the hidden tests).
+        for path in sorted((PROJECT / "autograder" / "tests").glob("test_*.py")):
+            assert zf.read(f"autograder/tests/{path.name}") == path.read_bytes(), path.name
+        assert "### BEGIN ORACLE" in zf.read("autograder/tests/test_td.py").decode()
         # Every grading test of the checkout, hidden ones included.
         shipped_tests = {n for n in names if n.startswith("autograder/tests/")}
         checkout_tests = {f"autograder/tests/{p.relative_to(PROJECT / 'autograder/tests').as_posix()}"

@@ -12,6 +12,7 @@ from pathlib import Path
 
 import pytest
 
+from autograder import publish
 from autograder.handout import MARKER, HandoutError, public_test_source, write_handout
 from course_rl.build import find_blocks
 from course_rl import registry
@@ -155,7 +156,9 @@ def test_handout_holds_library_stubs_public_tests_readme(handout):
 def test_handout_holds_no_solution_no_oracle_no_hidden_test(handout):
     files = _all_text(handout)
     assert not [n for n in files if n.split("/")[0] == "solutions"]
-    assert "autograder/oracle.py" not in files and not [n for n in files if n.startswith("autograder/oracle/")]
+    assert not [n for n, text in files.items() if n.startswith("autograder/tests/") and publish.oracle_regions(text)]
+    assert not [n for n, text in files.items() if re.search(rf"^{publish.ORACLE_BEGIN}\s*$", text, re.MULTILINE)]
+    assert not [n for n, text in files.items() if n.startswith("autograder/tests/") and "def expected_test" in text]
     # No solution block of the references appears anywhere.  Blocks shorter than
     # 40 characters once whitespace is squeezed (e.g. "return V") are skipped:
     # such a line can legitimately appear in a docstring or a test.
@@ -185,8 +188,8 @@ def _handout_env(handout: Path) -> dict:
 
     Run with ``python -S``: this checkout is installed editable in the test
     venv, and its import hook (a .pth file processed by ``site``) would
-    otherwise find ``autograder.oracle`` in the checkout behind the handout's
-    back.  Without ``site``, only PYTHONPATH counts.
+    otherwise find the checkout's full grading tests (oracle regions and all)
+    behind the handout's back.  Without ``site``, only PYTHONPATH counts.
     """
     env = {k: v for k, v in os.environ.items() if not k.startswith("COURSE_RL_")}
     paths = sysconfig.get_paths()
@@ -200,9 +203,15 @@ def test_the_handout_runs_its_own_code_and_has_no_oracle(handout):
                             "import autograder, course_rl; print(autograder.__file__, course_rl.__file__)"],
                            cwd=handout, env=env, capture_output=True, text=True, check=True).stdout.split()
     assert all(Path(p).resolve().is_relative_to(handout.resolve()) for p in where), where
-    no_oracle = subprocess.run([sys.executable, "-S", "-c", "import autograder.oracle"], cwd=handout, env=env,
-                               capture_output=True, text=True)
-    assert no_oracle.returncode != 0 and "No module named 'autograder.oracle'" in no_oracle.stderr
+    # The handout's grading tests import, and have no oracle: no right answers, no expected_<test> builders.
+    probe = ("import importlib, sys\n"
+             "from course_rl.registry import MODULES\n"
+             "for m in MODULES:\n"
+             "    t = importlib.import_module(f'autograder.tests.test_{m}')\n"
+             "    print(m, sorted(n for n in vars(t) if n.startswith(('expected_test', 'mistaken_'))))\n")
+    shown = subprocess.run([sys.executable, "-S", "-c", probe], cwd=handout, env=env, capture_output=True, text=True,
+                           check=True).stdout.splitlines()
+    assert shown and all(line.endswith(" []") for line in shown), shown
 
 
 def test_check_works_inside_the_handout_and_says_not_implemented(handout):

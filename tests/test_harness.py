@@ -467,7 +467,7 @@ def test_grader_files_hidden_without_touching_them(tmp_path, make_pool):
     assert box.hiding == "namespace" and "permissions are untouched" in box.describe()
     pool, dp = make_pool(PEEK, sandbox_box=box)
     targets = [str(tree / "data" / "expected.txt"), str(tree / "config.json"), str(tree),
-               str(PROJECT_ROOT / "solutions" / "dp.py"), str(PROJECT_ROOT / "autograder" / "oracle.py"),
+               str(PROJECT_ROOT / "solutions" / "dp.py"), str(PROJECT_ROOT / "autograder" / "tests" / "test_dp.py"),
                str(PROJECT_ROOT / "pyproject.toml"), str(PROJECT_ROOT)]
     seen = dp.peek(targets)
     assert all(seen[t] in ("PermissionError", "FileNotFoundError", "NotADirectoryError") for t in targets), seen

@@ -34,7 +34,6 @@ def compute() -> dict:
     builders = {}
     for name in test_modules():
         builders.update(feedback.expected_builders(importlib.import_module(f"autograder.tests.{name}")))
-    builders.update(feedback.registry())  # tests not yet moved to expected_<test name>() builders
     return {key: feedback.encode(function()) for key, function in sorted(builders.items())}
 
 

@@ -35,7 +35,7 @@ PROJECT = "@@PROJECT@@"
 TESTS = "@@TESTS@@"
 SECRETS = [
     os.path.join(PROJECT, "solutions", "dp.py"),
-    os.path.join(PROJECT, "autograder", "oracle.py"),
+    os.path.join(PROJECT, "autograder", "feedback.py"),
     os.path.join(PROJECT, "autograder", "harness", "plugin.py"),
     os.path.join(PROJECT, ".git", "HEAD"),
     os.path.join(PROJECT, "tests", "test_harness.py"),
