@@ -450,6 +450,10 @@ def linear_estimate_band(mdp, policy, episodes, estimator, delta):
     band is recorded (autograder.stats.recording) with its real rate bounded
     by the exact-MGF Chernoff bound of the rewards' actual law.  For the
     expectation of a mistaken estimator use ``linear_estimate_mean``.
+
+    Returns ``(mean, radius, C, rbar)``: the expectation (S,) and radius (S,)
+    per state, the coefficients C (S, T) over all T steps, and the per-step
+    mean rewards rbar (T,) under ``policy`` (``C @ rbar`` is the mean).
     """
     C, rbar, ranges = _linear_coefficients(mdp, policy, episodes, estimator)
     mean = C @ rbar
@@ -471,7 +475,15 @@ def linear_estimate_mean(mdp, policy, episodes, estimator):
     return C @ rbar
 
 
-def judge_statistical(check, what, label, got, mean, radius, mistaken_means, delta):
+def judge_statistical(check, label, got, mean, radius, mistaken_means, delta):
+    """Record in ``check`` (a ``feedback.Cases``) whether the estimate ``got`` lies in the band mean +- radius.
+
+    True if every state's estimate is inside.  Otherwise one failure naming
+    the state furthest out, with ``mistaken_means`` ({catalog name: the
+    mistaken estimator's expectation}) deciding which known mistakes the
+    estimate is consistent with; ``label`` describes the case; ``delta`` is
+    the false-failure probability shown.
+    """
     got = np.asarray(got, dtype=float)
     outside = np.abs(got - mean) > radius + 1e-12
     if not outside.any():

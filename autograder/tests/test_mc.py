@@ -470,7 +470,7 @@ def test_mc_statistical(mc, grading_seed, request):
                                                   delta)
         label = (f"{cases.describe_mdp(mdp)} (transitions independent of the action), policy {policy.tolist()}, "
                  f"env seed {seed}, {n_episodes} episodes, first_visit={first_visit}, alpha={alpha}")
-        judge_statistical(check, "mc_policy_evaluation", label, np.asarray(got, dtype=float), mean, radius,
+        judge_statistical(check, label, np.asarray(got, dtype=float), mean, radius,
                           mistaken_estimate_means(mdp, policy, episodes, gamma, first_visit, alpha, C), delta)
     check.done()
 

@@ -312,7 +312,7 @@ def test_td0_policy_evaluation_statistical(td, grading_seed, request):
                       "alpha_ignored": linear_estimate_mean(mdp, policy, episodes, estimator(gamma, 1.0)),
                       "policy_ignored": C @ np.concatenate(cases.reward_rows(mdp, uniform, episodes)[0])}
     check = Cases("td0_policy_evaluation")
-    judge_statistical(check, "td0_policy_evaluation",
+    judge_statistical(check,
                       f"{cases.describe_mdp(mdp)} (transitions independent of the action), policy {policy.tolist()}, "
                       f"env seed {seed}, {n} episodes, gamma={gamma}, alpha={alpha}",
                       np.asarray(got, dtype=float), mean, radius, mistaken_means, delta)
