@@ -804,3 +804,22 @@ def test_a_print_flood_is_quoted_by_its_last_lines(tmp_path):
     assert "dp.add raised ValueError: boom" in feedback
     assert "its output was long; its last" in feedback and "line 99999" in feedback
     assert "line 50000\n" not in feedback and "line 4118\n" not in feedback
+
+
+def test_matplotlib_is_preloaded_only_for_code_that_runs_at_import():
+    """A solution's or stub's ``__main__`` block (the notebook's try-it and demo cells) plots with matplotlib,
+    but the grader imports the module without running it: no preload (~0.5 s per check) for that."""
+    from autograder.harness.proxy import _mentions_at_import
+    from course_rl.impl import PROJECT_ROOT
+    from course_rl.registry import MODULES
+
+    block = (b'import numpy as np\n\ndef f():\n    return 1\n\n\n'
+             b'if __name__ == "__main__":\n    import matplotlib.pyplot as plt\n')
+    assert not _mentions_at_import(block, b"matplotlib")
+    assert _mentions_at_import(b"import matplotlib.pyplot as plt\n" + block, b"matplotlib")
+    assert _mentions_at_import(b"def plot():\n    import matplotlib\n", b"matplotlib")  # runs when called
+    assert _mentions_at_import(b'if __name__ != "__main__":\n    import matplotlib\n', b"matplotlib")
+    assert _mentions_at_import(b"def broken(:\n    import matplotlib\n", b"matplotlib")  # unparsable: all bytes
+    assert not _mentions_at_import(b"import numpy\n", b"matplotlib")
+    for module in MODULES:  # today's references: their only matplotlib is in the block
+        assert not _mentions_at_import((PROJECT_ROOT / "solutions" / f"{module}.py").read_bytes(), b"matplotlib")

@@ -32,6 +32,7 @@ code, never for the grader's overhead:
 
 from __future__ import annotations
 
+import ast
 import json
 import os
 import re
@@ -625,6 +626,32 @@ def raise_failure(reply: dict, label: str, stdout: str, box: sandbox.Sandbox) ->
     raise HarnessError(f"{label}: {message}")
 
 
+def _mentions_at_import(data: bytes, name: bytes) -> bool:
+    """Whether a module's source names ``name`` outside its top-level ``if __name__ == "__main__":`` blocks.
+
+    Such a block does not run when the grader imports the module (the
+    solutions' and the stubs' try-it and demo cells live there, plotting with
+    matplotlib), so it must not make the fork server preload anything.  A file
+    that does not parse is judged by all its bytes.
+    """
+    if name not in data:
+        return False
+    try:
+        tree = ast.parse(data)
+    except (SyntaxError, ValueError):
+        return True
+    lines = data.splitlines(keepends=True)
+    for node in tree.body:
+        test = node.test if isinstance(node, ast.If) else None
+        if (isinstance(test, ast.Compare) and isinstance(test.left, ast.Name) and test.left.id == "__name__"
+                and len(test.ops) == 1 and isinstance(test.ops[0], ast.Eq)
+                and len(test.comparators) == 1 and isinstance(test.comparators[0], ast.Constant)
+                and test.comparators[0].value == "__main__"):
+            for number in range(node.lineno - 1, node.end_lineno or node.lineno):
+                lines[number] = b"\n"
+    return name in b"".join(lines)
+
+
 class WorkerPool:
     """The workers of one grading session and its clocks (per test and per submission)."""
 
@@ -675,7 +702,7 @@ class WorkerPool:
         several under load), which would otherwise be charged to the student's
         import limit in every worker.
         """
-        if any(b"matplotlib" in data for data in [*self.sources.values(), *self.helpers.values()]):
+        if any(_mentions_at_import(data, b"matplotlib") for data in [*self.sources.values(), *self.helpers.values()]):
             return list(MATPLOTLIB_PRELOAD)
         return []
 
