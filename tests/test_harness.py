@@ -19,6 +19,7 @@ import pytest
 from autograder.harness import (
     BadOutput,
     EnvSpec,
+    HarnessError,
     ImportFailed,
     MissingFunction,
     ModuleProxy,
@@ -27,6 +28,7 @@ from autograder.harness import (
     StudentException,
     StudentTimeout,
     WorkerPool,
+    call_batch,
     protocol,
     results as R,
     sandbox,
@@ -823,3 +825,143 @@ def test_matplotlib_is_preloaded_only_for_code_that_runs_at_import():
     assert not _mentions_at_import(b"import numpy\n", b"matplotlib")
     for module in MODULES:  # today's references: their only matplotlib is in the block
         assert not _mentions_at_import((PROJECT_ROOT / "solutions" / f"{module}.py").read_bytes(), b"matplotlib")
+
+
+# --------------------------------------------------------------------------- call_batch
+BATCH_STUDENT = STUDENT + """
+def pick(q, eps, rng):
+    if rng.random() < eps:
+        return int(rng.integers(len(q)))
+    best = np.flatnonzero(q == q.max())
+    return int(rng.choice(best))
+
+def shout(i):
+    print("call", i)
+    if i == 3:
+        raise ValueError("three")
+    return i
+
+def spend(i, seconds):
+    import time
+    time.sleep(seconds)
+    return i
+
+def die_at(i, k):
+    import os
+    if i == k:
+        os._exit(5)
+    return i
+
+def weird(i):
+    return object() if i == 2 else i
+
+def shift(q):
+    q -= q.max()          # in place: the caller's array changes, and so what the next call gets
+    q[0] += 1.0
+    return float(q.sum())
+"""
+
+
+def _batch(pairs):
+    return [(tuple(args), {}) for args in pairs]
+
+
+def test_batch_values_are_those_of_single_calls(make_pool):
+    pool, dp = make_pool(BATCH_STUDENT)
+    q = np.array([0.0, 2.0, 2.0, 1.0])
+    rngs = [np.random.default_rng([7, i]) for i in range(500)]
+    one = [dp.pick(np.array(q), 0.6, rng) for rng in rngs]
+    answers = pool.answers
+    many = call_batch(dp, "pick", _batch((np.array(q), 0.6, rng) for rng in rngs))
+    assert many == one and len(set(one)) == 4 and pool.answers == answers + 500
+    assert all(rng.random() == np.random.default_rng([7, i]).random() for i, rng in enumerate(rngs))  # not advanced
+    assert dp.last_call.value == one[-1] and dp.last_call.function == "dp.pick"
+    assert call_batch(dp, "pick", []) == []
+
+
+def test_batch_output_and_first_failure(make_pool):
+    pool, dp = make_pool(BATCH_STUDENT)
+    assert call_batch(dp, "shout", _batch([(0,), (1,)])) == [0, 1]
+    assert dp.last_call.stdout == "call 0\ncall 1\n"  # the whole batch's prints
+    with pytest.raises(StudentException) as alone:
+        dp.shout(3)
+    with pytest.raises(StudentException) as batched:
+        call_batch(dp, "shout", _batch([(1,), (3,), (4,)]))
+    assert str(batched.value) == str(alone.value) and "call 3" in str(alone.value)  # its own output, quoted
+    assert batched.value.stdout == alone.value.stdout == "call 3\n"
+    assert batched.value.batch_values == [1] and dp.last_call is None
+    # no later call ran: a batch stopping at 3 would otherwise have printed "call 4" into the next answer
+    assert call_batch(dp, "shout", _batch([(5,)])) == [5] and dp.last_call.stdout == "call 5\n"
+    with pytest.raises(BadOutput) as alone_bad:
+        dp.weird(2)
+    with pytest.raises(BadOutput) as batched_bad:
+        call_batch(dp, "weird", _batch([(0,), (2,), (3,)]))
+    assert str(batched_bad.value) == str(alone_bad.value) and batched_bad.value.batch_values == [0]
+    with pytest.raises(MissingFunction, match="dp.py has no function nothing"):
+        call_batch(dp, "nothing", _batch([(1,)]))
+
+
+def test_batch_crash_is_the_single_calls(make_pool):
+    pool, dp = make_pool(BATCH_STUDENT)
+    with pytest.raises(StudentCrash) as alone:
+        dp.die_at(2, 2)
+    with pytest.raises(StudentCrash) as batched:
+        call_batch(dp, "die_at", _batch([(0, 2), (1, 2), (2, 2), (3, 2)]))
+    assert str(batched.value) == str(alone.value) and "exited with status 5" in str(alone.value)
+    assert batched.value.batch_values == [0, 1] and pool.crashes == 2
+    assert call_batch(dp, "die_at", _batch([(0, 9)])) == [0]  # a fresh worker
+
+
+def test_batch_time_counts_like_its_calls(make_pool):
+    pool, dp = make_pool(BATCH_STUDENT, test_limit=5.0)
+    before = pool.test_used
+    assert call_batch(dp, "spend", _batch([(i, 0.05) for i in range(6)])) == list(range(6))
+    assert 0.3 <= pool.test_used - before < 3.0 and pool.submission_used >= 0.3  # the sum of the sleeps, + overhead
+    pool.start_test(1.0)
+    started = time.monotonic()
+    with pytest.raises(StudentTimeout, match=r"^dp.spend did not finish within this test's time limit of 1 s; "
+                                             r"it was stopped while running dp.py line \d+, in spend") as stopped:
+        call_batch(dp, "spend", _batch([(i, 0.3) for i in range(10)]))  # 3 s in all: stopped at 1 s
+    assert time.monotonic() - started < 4 and pool.timeouts == 1
+    done = stopped.value.batch_values  # the calls that ended within the second: at most 3 of 0.3 s
+    assert 1 <= len(done) <= 3 and done == list(range(len(done)))
+    with pytest.raises(StudentTimeout, match="dp.spend was not run: earlier calls used up this test's time limit"):
+        call_batch(dp, "spend", _batch([(0, 0.0)]))
+
+
+def test_batch_submission_budget(make_pool):
+    pool, dp = make_pool(BATCH_STUDENT, submission_limit=1.0)
+    with pytest.raises(StudentTimeout, match="did not finish within the submission's total time budget of 1 s"):
+        call_batch(dp, "spend", _batch([(i, 0.4) for i in range(5)]))
+    with pytest.raises(StudentTimeout, match="was not run: the submission used up its total time budget"):
+        call_batch(dp, "talk", [((), {})])
+
+
+def test_batch_in_place_changes_reach_later_calls_as_one_by_one(make_pool):
+    pool, dp = make_pool(BATCH_STUDENT)
+    shared = np.array([1.0, 3.0, 2.0])
+    one = [dp.shift(shared) for _ in range(3)]
+    one_final = shared.tolist()
+    shared = np.array([1.0, 3.0, 2.0])
+    fresh = np.array([1.0, 3.0, 2.0])
+    many = call_batch(dp, "shift", [((shared,), {}), ((shared,), {}), ((fresh,), {}), ((shared,), {})])
+    assert many[:2] + many[3:] == one and shared.tolist() == one_final
+    assert many[2] == one[0] and fresh.tolist() == [-1.0, 0.0, -1.0]
+    assert len(set(one)) == 3  # each call saw the array the one before left
+    with pytest.raises(BadOutput, match=r"changed the shape of an array argument from \(3,\) to \(3, 1\)"):
+        call_batch(dp, "reshape", [((np.zeros(3),), {})])
+
+
+def test_batch_refuses_what_it_does_not_support(make_pool, monkeypatch):
+    pool, dp = make_pool(BATCH_STUDENT)
+    with pytest.raises(HarnessError, match="call_batch does not take EnvSpec arguments"):
+        call_batch(dp, "run", [((EnvSpec("FrozenLake-v1", seed=1), 1), {})])
+    with pytest.raises(HarnessError, match="at most 10000 per batch"):
+        call_batch(dp, "talk", [((), {})] * 10_001)
+    with pytest.raises(HarnessError, match=r"each call must be an \(args tuple, kwargs dict\) pair"):
+        call_batch(dp, "talk", [()])
+    monkeypatch.setattr(protocol, "MAX_MESSAGE_BYTES", 2**20)  # (the parent's: the worker has its own copy)
+    with pytest.raises(HarnessError, match="a batch of 2 calls is too large to send"):
+        call_batch(dp, "talk", [((np.zeros(2**16),), {})] * 2)  # 2 x 512 KiB of floats, base64: > 1 MiB
+    monkeypatch.undo()
+    assert pool.answers == 0 and call_batch(dp, "shout", _batch([(1,)])) == [1]  # nothing was sent

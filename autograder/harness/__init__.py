@@ -6,7 +6,8 @@ Public names (what tests of student code use):
 * ``StudentFailure`` and its subclasses ``NotImplementedByStudent``,
   ``StudentException``, ``StudentTimeout``, ``StudentCrash``, ``MissingFunction``,
   ``ImportFailed``, ``BadOutput`` (tests do not catch them);
-* ``ModuleProxy`` / ``CallRecord`` (what the ``dp``... fixtures return / ``last_call``).
+* ``ModuleProxy`` / ``CallRecord`` (what the ``dp``... fixtures return / ``last_call``);
+* ``call_batch(proxy, name, [(args, kwargs), ...])`` many calls of one function in one request.
 
 The pieces: ``protocol`` (wire format), ``envspec`` (``EnvSpec`` and the
 encoding of arguments), ``failures`` (the exceptions), ``worker`` (the child
@@ -28,10 +29,10 @@ from autograder.harness.failures import (
     StudentFailure,
     StudentTimeout,
 )
-from autograder.harness.proxy import CallRecord, ModuleProxy, WorkerPool
+from autograder.harness.proxy import CallRecord, ModuleProxy, WorkerPool, call_batch
 
 __all__ = [
     "EnvSpec", "StudentFailure", "NotImplementedByStudent", "StudentException", "StudentTimeout",
     "StudentCrash", "MissingFunction", "ImportFailed", "BadOutput", "HarnessError",
-    "CallRecord", "ModuleProxy", "WorkerPool",
+    "CallRecord", "ModuleProxy", "WorkerPool", "call_batch",
 ]

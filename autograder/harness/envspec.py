@@ -79,10 +79,22 @@ def _encode_argument(value):
     return None
 
 
-def encode_arguments(args: tuple, kwargs: dict) -> tuple[list, dict]:
+def _encode_batch_argument(value):
+    """``_encode_argument`` for a batched call: an EnvSpec is refused (its env trace is per call)."""
+    if isinstance(value, EnvSpec):
+        from autograder.harness.failures import HarnessError
+
+        raise HarnessError("call_batch does not take EnvSpec arguments (each env's trace is per call): "
+                           "make those calls one by one")
+    return _encode_argument(value)
+
+
+def encode_arguments(args: tuple, kwargs: dict, *, batch: bool = False) -> tuple[list, dict]:
+    """A call's arguments as protocol values; ``batch``: for ``call_batch``, which refuses EnvSpecs."""
+    extra = _encode_batch_argument if batch else _encode_argument
     try:
-        encoded_args = [protocol.encode_plain(a, extra=_encode_argument) for a in args]
-        encoded_kwargs = {str(k): protocol.encode_plain(v, extra=_encode_argument) for k, v in kwargs.items()}
+        encoded_args = [protocol.encode_plain(a, extra=extra) for a in args]
+        encoded_kwargs = {str(k): protocol.encode_plain(v, extra=extra) for k, v in kwargs.items()}
     except protocol.ProtocolError as error:
         from autograder.harness.failures import HarnessError
 

@@ -12,6 +12,8 @@ class StudentFailure(Exception):
     """Base class: the student's code failed in a way that is not a wrong answer.
 
     ``kind`` is a short tag used in summaries ("timeout", "crash", ...).
+    ``batch_values``: raised by ``call_batch``, the values of the calls that
+    returned before the failing one (empty otherwise).
     """
 
     kind = "error"
@@ -20,6 +22,7 @@ class StudentFailure(Exception):
         super().__init__(message)
         self.message = message
         self.stdout = stdout
+        self.batch_values: list = []
 
     def __str__(self) -> str:  # the feedback shown to the student
         return self.message

@@ -89,6 +89,8 @@ STACK_DUMP_WAIT = 0.5
 _DUMP_FRAME = re.compile(r'^\s*File "([^"\n]+)", line (\d+) in (\S+)', re.MULTILINE)
 #: Characters of a failing call's own output quoted in its feedback.
 QUOTED_OUTPUT_CHARS = 800
+#: Most calls one ``call_batch`` may carry (its request is also bounded by protocol.MAX_MESSAGE_BYTES).
+MAX_BATCH_CALLS = 10_000
 
 _SIGNAL_MEANING: dict[int, str] = {
     signal.SIGSEGV: "a segmentation fault",
@@ -366,7 +368,9 @@ class Worker:
 
     # ------------------------------------------------------------ messages
     def _send(self, message: dict, deadline: float | None = None) -> None:
-        data = protocol.frame(message)
+        self._send_frame(protocol.frame(message), deadline)
+
+    def _send_frame(self, data: bytes, deadline: float | None = None) -> None:
         self.sock.settimeout(30 if deadline is None else max(0.05, deadline - time.monotonic()))
         try:
             self.sock.sendall(data)
@@ -491,9 +495,83 @@ class Worker:
         call_id = self.calls
         self._send({"op": "call", "id": call_id, "name": name, "args": encoded_args, "kwargs": encoded_kwargs},
                    time.monotonic() + SETUP_LIMIT)
-        # 1. the worker rebuilds the arguments (grader work, its own limit), then says "started".
+        reply = self._wait_started(label)
+        started = time.monotonic()
+        if reply.get("op") == "started" and reply.get("id") == call_id:
+            reply, _ = self._wait_answer(label, started)
+        record = CallRecord(function=label, seconds=time.monotonic() - started)
         try:
-            reply = self._recv(time.monotonic() + SETUP_LIMIT)
+            self._fill_record(record, reply, call_id, args, kwargs)
+        except protocol.ProtocolError as error:
+            self.kill()  # the stream can no longer be trusted
+            raise BadOutput(f"{label} returned something the grader cannot read: {error}") from None
+        return record
+
+    def call_batch(self, name: str, calls: list[tuple[tuple, dict]]) -> list[CallRecord]:
+        """Run ``calls`` of one function in order, one request, one answer per call (``call_batch``).
+
+        Each record is what ``call`` would have returned for that call; the
+        first failure raises as ``call`` would (the worker runs no later
+        call; the values of the calls before it are its ``batch_values``).
+        A call that changed an array argument in place ends the worker's
+        batch: its copy-back is done here, and the remaining calls are sent
+        again, encoded from the updated arrays, exactly as separate calls
+        would see them.
+        """
+        label = f"{self.module}.{name}"
+        assert self.functions is not None  # WorkerPool.worker loaded the module
+        if name not in self.functions:
+            raise MissingFunction(f"{self.module}.py has no function {name}")
+        records: list[CallRecord] = []
+        try:
+            self._run_batch(label, name, calls, records)
+        except StudentFailure as failure:
+            failure.batch_values = [record.value for record in records]
+            raise
+        return records
+
+    def _run_batch(self, label: str, name: str, calls: list[tuple[tuple, dict]], records: list[CallRecord]) -> None:
+        while len(records) < len(calls):
+            if records:  # resumed after an in-place change: the check a separate call would make first
+                seconds_left, limit_text = self.pool.budget()
+                if seconds_left <= 0:
+                    raise StudentTimeout(f"{label} was not run: earlier calls used up {limit_text}")
+            rest = calls[len(records):]
+            encoded = [list(encode_arguments(args, kwargs, batch=True)) for args, kwargs in rest]
+            self.calls += 1
+            call_id = self.calls
+            try:
+                data = protocol.frame({"op": "batch", "id": call_id, "name": name, "calls": encoded})
+            except protocol.ProtocolError as error:
+                raise HarnessError(f"{label}: a batch of {len(rest)} calls is too large to send ({error}); "
+                                   "make smaller batches") from None
+            self._send_frame(data, time.monotonic() + SETUP_LIMIT)
+            reply = self._wait_started(label)
+            since = time.monotonic()
+            started = reply.get("op") == "started" and reply.get("id") == call_id
+            for index, (args, kwargs) in enumerate(rest):
+                if started:
+                    reply, arrived = self._wait_answer(label, since)
+                else:
+                    arrived = time.monotonic()
+                record = CallRecord(function=label, seconds=arrived - since)
+                since = arrived
+                try:
+                    if reply.get("index") != index:
+                        raise protocol.ProtocolError("an answer out of order")
+                    self._fill_record(record, reply, call_id, args, kwargs)
+                except protocol.ProtocolError as error:
+                    self.kill()  # the stream can no longer be trusted
+                    raise BadOutput(f"{label} returned something the grader cannot read: {error}") from None
+                records.append(record)
+                self.pool.answers += 1
+                if reply.get("inplace"):
+                    break  # the worker stopped after this call: send the rest again
+
+    def _wait_started(self, label: str) -> dict:
+        """The worker's first reply to a call: ``started`` once it has rebuilt the arguments (grader work)."""
+        try:
+            return self._recv(time.monotonic() + SETUP_LIMIT)
         except TimeoutError:
             self.kill()
             raise HarnessError(
@@ -506,32 +584,27 @@ class Worker:
         except protocol.ProtocolError as error:
             self.kill()
             raise BadOutput(f"{label}: the answer could not be read ({error})") from None
-        started = time.monotonic()
-        if reply.get("op") == "started" and reply.get("id") == call_id:
-            # 2. the student's function runs: only this is the student's time.
-            seconds_left, limit_text = self.pool.budget()
-            try:
-                try:
-                    reply = self._recv(started + seconds_left)
-                finally:
-                    self.pool.charge(time.monotonic() - started)
-            except TimeoutError:
-                where = self.where_stuck()
-                self.kill()
-                raise StudentTimeout(f"{label} did not finish within {limit_text}; it was stopped{where}") from None
-            except EOFError:
-                self.kill()
-                raise StudentCrash(f"{label} crashed: {self._death_message()} instead of returning") from None
-            except protocol.ProtocolError as error:
-                self.kill()
-                raise BadOutput(f"{label}: the answer could not be read ({error})") from None
-        record = CallRecord(function=label, seconds=time.monotonic() - started)
+
+    def _wait_answer(self, label: str, since: float) -> tuple[dict, float]:
+        """A call's answer while the student's code runs; (reply, when), the seconds since ``since`` charged."""
+        seconds_left, limit_text = self.pool.budget()
         try:
-            self._fill_record(record, reply, call_id, args, kwargs)
+            try:
+                reply = self._recv(since + seconds_left)
+            finally:
+                arrived = time.monotonic()
+                self.pool.charge(arrived - since)
+        except TimeoutError:
+            where = self.where_stuck()
+            self.kill()
+            raise StudentTimeout(f"{label} did not finish within {limit_text}; it was stopped{where}") from None
+        except EOFError:
+            self.kill()
+            raise StudentCrash(f"{label} crashed: {self._death_message()} instead of returning") from None
         except protocol.ProtocolError as error:
-            self.kill()  # the stream can no longer be trusted
-            raise BadOutput(f"{label} returned something the grader cannot read: {error}") from None
-        return record
+            self.kill()
+            raise BadOutput(f"{label}: the answer could not be read ({error})") from None
+        return reply, arrived
 
     def _fill_record(self, record: CallRecord, reply: dict, call_id: int, args: tuple, kwargs: dict) -> None:
         label = record.function
@@ -818,6 +891,29 @@ class WorkerPool:
             self.crashes += 1
             raise
 
+    def call_batch(self, module: str, name: str, calls: list[tuple[tuple, dict]]) -> list[CallRecord]:
+        """``call`` for many calls of one function at once (see ``call_batch`` at the end of this file)."""
+        if not calls:
+            return []
+        if self.submission_used >= self.submission_limit:
+            raise StudentTimeout(
+                f"{module}.{name} was not run: the submission used up its total time budget of "
+                f"{self.submission_limit:g} s"
+            )
+        worker = self.worker(module)
+        seconds_left, limit_text = self.budget()
+        if seconds_left <= 0:
+            self.timeouts += 1
+            raise StudentTimeout(f"{module}.{name} was not run: earlier calls used up {limit_text}")
+        try:
+            return worker.call_batch(name, calls)  # (it counts self.answers itself, call by call)
+        except StudentTimeout:
+            self.timeouts += 1
+            raise
+        except StudentCrash:
+            self.crashes += 1
+            raise
+
     def close(self) -> None:
         for worker in self.workers.values():
             worker.kill()  # (reaped through the zygote: before it goes)
@@ -879,3 +975,49 @@ class ModuleProxy:
 
     def __repr__(self) -> str:
         return f"<student module {self._module} (runs in a worker process)>"
+
+
+def call_batch(proxy: ModuleProxy, name: str, calls: Iterable[tuple[tuple, dict]]) -> list:
+    """The values of ``getattr(proxy, name)(*args, **kwargs)`` for each ``(args, kwargs)`` of ``calls``, in order.
+
+    Exactly what the same calls made one by one would return, but in one
+    request to the worker, which rebuilds every call's arguments (a Generator
+    travels as its own state per call) and runs the calls in order in the
+    same process: thousands of tiny calls (epsilon_greedy on 500 fresh rngs)
+    cost one round trip instead of one each.  A plain function, not a method
+    of the proxy, so it can never hide a student's function of that name.
+
+    The same rules as single calls: the student seconds of all the calls count
+    against the test's and the submission's limits (a batch running past the
+    limit is stopped there: ``StudentTimeout`` naming where it was); the first
+    call that fails raises the ``StudentFailure`` it would raise alone (no
+    later call runs; the values of the calls before it are the failure's
+    ``batch_values``, for a caller that checks them in order); an array
+    argument changed in place is copied back, and the later calls see the
+    change.  ``proxy.last_call`` is then the record of
+    the last call, its ``stdout`` the prints of the whole batch (capped like a
+    single call's); None after a failure.  ``EnvSpec`` arguments are refused
+    (``HarnessError``), as are more than ``MAX_BATCH_CALLS`` calls.
+    """
+    calls = list(calls)
+    label = f"{proxy._module}.{name}"
+    if len(calls) > MAX_BATCH_CALLS:
+        raise HarnessError(f"call_batch({label}): {len(calls)} calls; at most {MAX_BATCH_CALLS} per batch")
+    for item in calls:
+        if not (isinstance(item, tuple) and len(item) == 2 and isinstance(item[0], tuple)
+                and isinstance(item[1], dict)):
+            raise HarnessError(f"call_batch({label}): each call must be an (args tuple, kwargs dict) pair; "
+                               f"got {type(item).__name__}")
+    object.__setattr__(proxy, "last_call", None)
+    records = proxy._pool.call_batch(proxy._module, name, calls)
+    if records:
+        from autograder.harness.worker import CappedWriter  # the worker's own cap, for the joined output
+
+        joined = CappedWriter()
+        for record in records:
+            joined.write(record.stdout)
+        last = records[-1]
+        object.__setattr__(proxy, "last_call", CallRecord(function=last.function, value=last.value,
+                                                          stdout=joined.getvalue(), seconds=last.seconds,
+                                                          env_traces=last.env_traces))
+    return [record.value for record in records]

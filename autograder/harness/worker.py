@@ -273,6 +273,62 @@ class Worker:
             return {"op": "error", "id": call_id, "kind": "harness", "message": f"{type(error).__name__}: {error}"}
         # The arguments are ready (envs built, gymnasium imported): the student's time starts now.
         self._send(self.sock, {"op": "started", "id": call_id})
+        return self._run(call_id, target, name, args, kwargs)
+
+    def batch(self, message) -> dict | None:
+        """Many calls of one function, answered one message per call (``proxy.call_batch``).
+
+        All the calls' arguments are rebuilt first (grader time), then
+        ``started``, then the calls run in order, each answered as ``call``
+        would answer it, plus its ``index``.  The batch stops after the first
+        call that fails, and after the first call that changed one of its
+        array arguments in place (the parent copies it back and sends the
+        remaining calls again, so they see the change as one-by-one calls
+        would).  No EnvSpec arguments (the parent refuses them).
+        """
+        call_id = message.get("id")
+        name = str(message["name"])
+        self._traces = []
+        target = getattr(self.module, name, None) if self.module is not None else None
+        if target is None or not callable(target):
+            return {"op": "error", "id": call_id, "index": 0, "kind": "missing", "message": f"no function {name}"}
+        try:
+            encoded_calls = message["calls"]
+            if type(encoded_calls) is not list or not all(type(c) is list and len(c) == 2 for c in encoded_calls):
+                raise self.p.ProtocolError("malformed batch")
+            calls = [(self.p.decode_plain(args, extra=self._decode_arg),
+                      {str(k): self.p.decode_plain(v, extra=self._decode_arg) for k, v in kwargs.items()})
+                     for args, kwargs in encoded_calls]
+        except Exception as error:  # noqa: BLE001 - a harness bug, reported as such
+            return {"op": "error", "id": call_id, "index": 0, "kind": "harness",
+                    "message": f"{type(error).__name__}: {error}"}
+        self._send(self.sock, {"op": "started", "id": call_id})
+        for index, (args, kwargs) in enumerate(calls):
+            self._traces = []
+            reply = self._run(call_id, target, name, args, kwargs)
+            reply["index"] = index
+            changed = False
+            if reply["op"] == "result":
+                sent = encoded_calls[index]
+                originals = {str(i): a for i, a in enumerate(sent[0])}
+                originals.update(sent[1])
+                # Only the arrays the call changed travel back (an unchanged one's copy-back is a no-op).
+                reply["inplace"] = {key: final for key, final in reply["inplace"].items()
+                                    if not isinstance(originals.get(key), dict)
+                                    or originals[key].get("npy") != final.get("npy")}
+                changed = bool(reply["inplace"])
+            try:
+                self._send(self.sock, reply)
+            except self.p.ProtocolError as error:  # e.g. an answer above the size limit
+                self._send(self.sock, {"op": "error", "id": call_id, "index": index, "kind": "bad_output",
+                                       "message": str(error)})
+                return None
+            if reply["op"] == "error" or changed:
+                return None
+        return None
+
+    def _run(self, call_id, target, name: str, args, kwargs) -> dict:
+        """Call the student's function with its prints captured; the answer (value, arrays, output, time)."""
         capture = CappedWriter()
         old = sys.stdout, sys.stderr
         sys.stdout = sys.stderr = capture
@@ -338,6 +394,10 @@ class Worker:
                 reply = self.load(message)
             elif op == "call":
                 reply = self.call(message)
+            elif op == "batch":
+                reply = self.batch(message)  # (it sent its answers itself; None unless it failed first)
+                if reply is None:
+                    continue
             elif op == "exit":
                 return
             else:

@@ -27,7 +27,8 @@ import pytest
 
 from autograder import mistakes
 from autograder.feedback import Cases, check_env_trace, fmt, is_close, matching_mistakes
-from autograder.harness.failures import StudentException
+from autograder.harness import call_batch
+from autograder.harness.failures import StudentException, StudentFailure
 from autograder.stats import binomial_band, declared_delta, fmt_delta
 from autograder.tests import grading_cases as cases
 from autograder.tests.grading_cases import determinism
@@ -319,11 +320,16 @@ def expected_test_loops_time_limit_fixed():
 EXERCISE = {"order": 40, "title": "Control: Q-learning and SARSA"}
 
 
-def _action_counts(call, n_actions, n_calls, tag, grading_seed=0):
-    """How often each action came back from ``call(rng)`` over ``n_calls`` calls, each with a fresh rng."""
+def _action_counts(q_learning, function, make_args, n_actions, n_calls, tag, grading_seed=0):
+    """How often each action came back from ``function(*make_args(rng))`` over ``n_calls`` calls, each with a
+    fresh rng (one batch: ``call_batch``; checked in call order, as if the calls were made one by one)."""
+    calls = [(make_args(cases.student_rng(grading_seed, tag, i)), {}) for i in range(n_calls)]
+    try:
+        actions, failure = call_batch(q_learning, function, calls), None
+    except StudentFailure as error:  # a value before the failing call that is no action fails first
+        actions, failure = error.batch_values, error
     counts = np.zeros(n_actions, dtype=int)
-    for i in range(n_calls):
-        a = call(cases.student_rng(grading_seed, tag, i))
+    for a in actions:
         try:
             ok = float(a) == int(a) and 0 <= int(a) < n_actions
         except (TypeError, ValueError):
@@ -331,6 +337,8 @@ def _action_counts(call, n_actions, n_calls, tag, grading_seed=0):
         if not ok:
             raise AssertionError(f"should return an action index in 0..{n_actions - 1}; got {fmt(a)}")
         counts[int(a)] += 1
+    if failure is not None:
+        raise failure
     return counts
 
 
@@ -373,7 +381,7 @@ def test_epsilon_greedy_fixed(q_learning, request, expected_data):
     """
     delta = declared_delta(request) / len(EG_FIXED)
     for i, ((q, eps, n), want) in enumerate(zip(EG_FIXED, expected_data)):
-        counts = _action_counts(lambda rng: q_learning.epsilon_greedy(np.array(q), eps, rng), len(q), n, 401 + i)  # noqa: B023 - called within this iteration
+        counts = _action_counts(q_learning, "epsilon_greedy", lambda rng: (np.array(q), eps, rng), len(q), n, 401 + i)  # noqa: B023 - called within this iteration
         _judge_counts("epsilon_greedy", f"q_values={q}, epsilon={eps}", counts, want["probabilities"], delta,
                       want["mistaken_probabilities"])
 
@@ -386,7 +394,7 @@ def test_epsilon_greedy_random(q_learning, grading_seed, request):
     rng = cases.case_rng(grading_seed, 402)
     q = rng.integers(0, 3, size=int(rng.integers(3, 6))).astype(float)
     eps = float(rng.choice([0.3, 0.5]))
-    counts = _action_counts(lambda r: q_learning.epsilon_greedy(q, eps, r), len(q), 500, 402, grading_seed)
+    counts = _action_counts(q_learning, "epsilon_greedy", lambda r: (q, eps, r), len(q), 500, 402, grading_seed)
     _judge_counts("epsilon_greedy", f"q_values={q.tolist()}, epsilon={eps}", counts,
                   epsilon_greedy_probabilities(q, eps), declared_delta(request),
                   mistaken_epsilon_greedy_probabilities(q, eps))
@@ -397,8 +405,9 @@ def test_epsilon_greedy_random(q_learning, grading_seed, request):
 def test_epsilon_greedy_deterministic(q_learning):
     """epsilon_greedy is reproducible: the same rng seed gives the same action"""
     q = np.array([0.0, 1.0, 1.0, 0.0])
-    determinism(lambda: [[q_learning.epsilon_greedy(q, 0.5, cases.student_rng(0, 403, i)) for i in range(30)]
-                         for _ in range(2)], "epsilon_greedy",
+    determinism(lambda: [call_batch(q_learning, "epsilon_greedy", [((q, 0.5, cases.student_rng(0, 403, i)), {})
+                                                               for i in range(30)]) for _ in range(2)],
+                "epsilon_greedy",
                 "30 calls epsilon_greedy(q=[0, 1, 1, 0], epsilon=0.5, rng seeded 0..29), repeated")
 
 
@@ -409,7 +418,7 @@ def test_boltzmann_fixed(q_learning, request, expected_data):
     """boltzmann: action frequencies follow softmax(beta q) (false-failure probability <= 1e-6, exact binomial)"""
     delta = declared_delta(request) / len(BZ_FIXED)
     for i, ((q, beta), want) in enumerate(zip(BZ_FIXED, expected_data)):
-        counts = _action_counts(lambda rng: q_learning.boltzmann(np.array(q), beta, rng), len(q), 400, 404 + i)  # noqa: B023 - called within this iteration
+        counts = _action_counts(q_learning, "boltzmann", lambda rng: (np.array(q), beta, rng), len(q), 400, 404 + i)  # noqa: B023 - called within this iteration
         _judge_counts("boltzmann", f"q_values={q}, beta={beta}", counts, want["probabilities"], delta,
                       want["mistaken_probabilities"])
 
@@ -424,7 +433,7 @@ def test_boltzmann_large_values(q_learning, request, expected_data):
     """
     q = np.array(BZ_LARGE)
     try:
-        counts = _action_counts(lambda rng: q_learning.boltzmann(q, 1.0, rng), 3, 300, 406)
+        counts = _action_counts(q_learning, "boltzmann", lambda rng: (q, 1.0, rng), 3, 300, 406)
     except StudentException as error:  # re-raised with the mistake named (overflow -> NaN probabilities)
         raise AssertionError(f"boltzmann: case q_values=[1000, 1001, 999], beta=1 failed:\n  {error}\n"
                              + "\n".join(mistakes.describe(["softmax_overflow"]))) from None
@@ -437,8 +446,9 @@ def test_boltzmann_large_values(q_learning, request, expected_data):
 def test_boltzmann_deterministic(q_learning):
     """boltzmann is reproducible: the same rng seed gives the same action"""
     q = np.array([0.0, 0.5, 1.0])
-    determinism(lambda: [[q_learning.boltzmann(q, 2.0, cases.student_rng(0, 407, i)) for i in range(30)]
-                         for _ in range(2)], "boltzmann",
+    determinism(lambda: [call_batch(q_learning, "boltzmann", [((q, 2.0, cases.student_rng(0, 407, i)), {})
+                                                          for i in range(30)]) for _ in range(2)],
+                "boltzmann",
                 "30 calls boltzmann(q=[0, 0.5, 1], beta=2, rng seeded 0..29), repeated")
 
 
