@@ -390,18 +390,19 @@ class Worker:
             except EOFError:
                 return
             op = message.get("op")
+            reply: dict | None
             if op == "load":
                 reply = self.load(message)
             elif op == "call":
                 reply = self.call(message)
             elif op == "batch":
                 reply = self.batch(message)  # (it sent its answers itself; None unless it failed first)
-                if reply is None:
-                    continue
             elif op == "exit":
                 return
             else:
                 reply = {"op": "error", "kind": "harness", "message": f"unknown op {op!r}"}
+            if reply is None:
+                continue
             try:
                 self._send(self.sock, reply)
             except self.p.ProtocolError as error:  # e.g. an answer above the size limit
