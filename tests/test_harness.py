@@ -965,3 +965,16 @@ def test_batch_refuses_what_it_does_not_support(make_pool, monkeypatch):
         call_batch(dp, "talk", [((np.zeros(2**16),), {})] * 2)  # 2 x 512 KiB of floats, base64: > 1 MiB
     monkeypatch.undo()
     assert pool.answers == 0 and call_batch(dp, "shout", _batch([(1,)])) == [1]  # nothing was sent
+
+
+def test_batch_of_another_proxy_calls_it_once_per_call():
+    class Doubles:  # like the budget benchmark's in-process proxy
+        def twice(self, x):
+            if x < 0:
+                raise StudentException(f"twice raised ValueError: {x}")
+            return 2 * x
+
+    assert call_batch(Doubles(), "twice", _batch([(1,), (2,)])) == [2, 4]
+    with pytest.raises(StudentException, match="twice raised ValueError: -1") as failure:
+        call_batch(Doubles(), "twice", _batch([(1,), (-1,), (3,)]))
+    assert failure.value.batch_values == [2]

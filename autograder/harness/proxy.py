@@ -997,9 +997,21 @@ def call_batch(proxy: ModuleProxy, name: str, calls: Iterable[tuple[tuple, dict]
     change.  ``proxy.last_call`` is then the record of
     the last call, its ``stdout`` the prints of the whole batch (capped like a
     single call's); None after a failure.  ``EnvSpec`` arguments are refused
-    (``HarnessError``), as are more than ``MAX_BATCH_CALLS`` calls.
+    (``HarnessError``), as are more than ``MAX_BATCH_CALLS`` calls.  Any
+    other proxy-like object (the budget benchmark's in-process one) is simply
+    called once per call.
     """
     calls = list(calls)
+    if not isinstance(proxy, ModuleProxy):  # e.g. the budget benchmark's in-process proxy: one call at a time
+        values: list = []
+        function = getattr(proxy, name)
+        try:
+            for args, kwargs in calls:
+                values.append(function(*args, **kwargs))
+        except StudentFailure as failure:
+            failure.batch_values = values
+            raise
+        return values
     label = f"{proxy._module}.{name}"
     if len(calls) > MAX_BATCH_CALLS:
         raise HarnessError(f"call_batch({label}): {len(calls)} calls; at most {MAX_BATCH_CALLS} per batch")
