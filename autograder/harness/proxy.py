@@ -512,44 +512,30 @@ class Worker:
 
         Each record is what ``call`` would have returned for that call; the
         first failure raises as ``call`` would (the worker runs no later
-        call; the values of the calls before it are its ``batch_values``).
-        A call that changed an array argument in place ends the worker's
-        batch: its copy-back is done here, and the remaining calls are sent
-        again, encoded from the updated arrays, exactly as separate calls
-        would see them.
+        call).  A call that changed an array argument in place ends the
+        batch after its copy-back: fewer records come back, and the caller
+        (``WorkerPool.call_batch``) makes the remaining calls one by one, so
+        they see the change as separate calls would.
         """
         label = f"{self.module}.{name}"
         assert self.functions is not None  # WorkerPool.worker loaded the module
         if name not in self.functions:
             raise MissingFunction(f"{self.module}.py has no function {name}")
         records: list[CallRecord] = []
+        encoded = [list(encode_arguments(args, kwargs, batch=True)) for args, kwargs in calls]
+        self.calls += 1
+        call_id = self.calls
         try:
-            self._run_batch(label, name, calls, records)
-        except StudentFailure as failure:
-            failure.batch_values = [record.value for record in records]
-            raise
-        return records
-
-    def _run_batch(self, label: str, name: str, calls: list[tuple[tuple, dict]], records: list[CallRecord]) -> None:
-        while len(records) < len(calls):
-            if records:  # resumed after an in-place change: the check a separate call would make first
-                seconds_left, limit_text = self.pool.budget()
-                if seconds_left <= 0:
-                    raise StudentTimeout(f"{label} was not run: earlier calls used up {limit_text}")
-            rest = calls[len(records):]
-            encoded = [list(encode_arguments(args, kwargs, batch=True)) for args, kwargs in rest]
-            self.calls += 1
-            call_id = self.calls
-            try:
-                data = protocol.frame({"op": "batch", "id": call_id, "name": name, "calls": encoded})
-            except protocol.ProtocolError as error:
-                raise HarnessError(f"{label}: a batch of {len(rest)} calls is too large to send ({error}); "
-                                   "make smaller batches") from None
-            self._send_frame(data, time.monotonic() + SETUP_LIMIT)
-            reply = self._wait_started(label)
-            since = time.monotonic()
-            started = reply.get("op") == "started" and reply.get("id") == call_id
-            for index, (args, kwargs) in enumerate(rest):
+            data = protocol.frame({"op": "batch", "id": call_id, "name": name, "calls": encoded})
+        except protocol.ProtocolError as error:
+            raise HarnessError(f"{label}: a batch of {len(calls)} calls is too large to send ({error}); "
+                               "make smaller batches") from None
+        self._send_frame(data, time.monotonic() + SETUP_LIMIT)
+        reply = self._wait_started(label)
+        since = time.monotonic()
+        started = reply.get("op") == "started" and reply.get("id") == call_id
+        try:
+            for index, (args, kwargs) in enumerate(calls):
                 if started:
                     reply, arrived = self._wait_answer(label, since)
                 else:
@@ -566,7 +552,11 @@ class Worker:
                 records.append(record)
                 self.pool.answers += 1
                 if reply.get("inplace"):
-                    break  # the worker stopped after this call: send the rest again
+                    break  # the worker stopped after this call
+        except StudentFailure as failure:
+            failure.batch_values = [r.value for r in records]
+            raise
+        return records
 
     def _wait_started(self, label: str) -> dict:
         """The worker's first reply to a call: ``started`` once it has rebuilt the arguments (grader work)."""
@@ -906,13 +896,23 @@ class WorkerPool:
             self.timeouts += 1
             raise StudentTimeout(f"{module}.{name} was not run: earlier calls used up {limit_text}")
         try:
-            return worker.call_batch(name, calls)  # (it counts self.answers itself, call by call)
+            records = worker.call_batch(name, calls)  # (it counts self.answers itself, call by call)
         except StudentTimeout:
             self.timeouts += 1
             raise
         except StudentCrash:
             self.crashes += 1
             raise
+        # Stopped early by an in-place change of an array argument: the rest one by one, from the updated
+        # arrays (re-sending them as one batch after each change would cost n^2 encodings for a function
+        # that changes its argument on every call).
+        try:
+            for args, kwargs in calls[len(records):]:
+                records.append(self.call(module, name, args, kwargs))
+        except StudentFailure as failure:
+            failure.batch_values = [r.value for r in records]
+            raise
+        return records
 
     def close(self) -> None:
         for worker in self.workers.values():

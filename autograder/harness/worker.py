@@ -282,9 +282,8 @@ class Worker:
         ``started``, then the calls run in order, each answered as ``call``
         would answer it, plus its ``index``.  The batch stops after the first
         call that fails, and after the first call that changed one of its
-        array arguments in place (the parent copies it back and sends the
-        remaining calls again, so they see the change as one-by-one calls
-        would).  No EnvSpec arguments (the parent refuses them).
+        array arguments in place (the parent copies it back and makes the
+        remaining calls one by one, so they see the change as they would).  No EnvSpec arguments (the parent refuses them).
         """
         call_id = message.get("id")
         name = str(message["name"])
