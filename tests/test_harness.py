@@ -978,3 +978,25 @@ def test_batch_of_another_proxy_calls_it_once_per_call():
     with pytest.raises(StudentException, match="twice raised ValueError: -1") as failure:
         call_batch(Doubles(), "twice", _batch([(1,), (-1,), (3,)]))
     assert failure.value.batch_values == [2]
+
+
+def test_batch_stops_after_the_first_value_that_is_no_action(make_pool):
+    pool, dp = make_pool(BATCH_STUDENT + """
+COUNT = [0]
+
+def counted(value):
+    COUNT[0] += 1
+    return value
+
+def count():
+    return COUNT[0]
+""")
+    values = [0, 1, 2.0, 7, 1, 0]
+    assert call_batch(dp, "counted", _batch((v,) for v in values), actions_below=3) == [0, 1, 2.0, 7]
+    assert dp.count() == 4  # the calls after the bad value were not made
+    assert call_batch(dp, "counted", _batch((v,) for v in [1, float("inf"), 2]), actions_below=3)[-1] == float("inf")
+    assert call_batch(dp, "counted", _batch([(1,), (2,)]), actions_below=3) == [1, 2] and dp.count() == 8
+    shared = np.array([1.0, 3.0, 2.0])  # in-place changes: the one-by-one rest stops by the same rule
+    assert len(call_batch(dp, "shift", [((shared,), {})] * 5, actions_below=1)) == 1  # -2.0 is no action
+    with pytest.raises(HarnessError, match="actions_below must be an int"):
+        call_batch(dp, "counted", _batch([(1,)]), actions_below=2.5)

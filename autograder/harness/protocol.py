@@ -118,6 +118,20 @@ def recv_message(sock: socket.socket) -> dict:
     return parse_payload(recv_exact(sock, length))
 
 
+def is_action(value: Any, actions_below: int | None) -> bool:
+    """Whether ``value`` is an action index in 0..actions_below-1 (always true when ``actions_below`` is None).
+
+    The stop rule of a batch (``proxy.call_batch``), evaluated alike by the
+    worker (on the student's value) and the parent (on the decoded value).
+    """
+    if actions_below is None:
+        return True
+    try:
+        return bool(float(value) == int(value) and 0 <= int(value) < actions_below)
+    except Exception:  # noqa: BLE001 - TypeError, ValueError, OverflowError, or a student object's own error
+        return False
+
+
 # --------------------------------------------------------------------------- arrays
 # The .npy format (version 1.0, as numpy.save writes it), written and parsed here
 # directly: numpy.load parses every header with ast.literal_eval, ~0.2 ms an array,

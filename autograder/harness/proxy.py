@@ -507,7 +507,8 @@ class Worker:
             raise BadOutput(f"{label} returned something the grader cannot read: {error}") from None
         return record
 
-    def call_batch(self, name: str, calls: list[tuple[tuple, dict]]) -> list[CallRecord]:
+    def call_batch(self, name: str, calls: list[tuple[tuple, dict]],
+                   actions_below: int | None = None) -> list[CallRecord]:
         """Run ``calls`` of one function in order, one request, one answer per call (``call_batch``).
 
         Each record is what ``call`` would have returned for that call; the
@@ -526,7 +527,8 @@ class Worker:
         self.calls += 1
         call_id = self.calls
         try:
-            data = protocol.frame({"op": "batch", "id": call_id, "name": name, "calls": encoded})
+            data = protocol.frame({"op": "batch", "id": call_id, "name": name, "calls": encoded,
+                                   "actions_below": actions_below})
         except protocol.ProtocolError as error:
             raise HarnessError(f"{label}: a batch of {len(calls)} calls is too large to send ({error}); "
                                "make smaller batches") from None
@@ -551,7 +553,7 @@ class Worker:
                     raise BadOutput(f"{label} returned something the grader cannot read: {error}") from None
                 records.append(record)
                 self.pool.answers += 1
-                if reply.get("inplace"):
+                if reply.get("inplace") or not is_action(record.value, actions_below):
                     break  # the worker stopped after this call
         except StudentFailure as failure:
             failure.batch_values = [r.value for r in records]
@@ -881,7 +883,8 @@ class WorkerPool:
             self.crashes += 1
             raise
 
-    def call_batch(self, module: str, name: str, calls: list[tuple[tuple, dict]]) -> list[CallRecord]:
+    def call_batch(self, module: str, name: str, calls: list[tuple[tuple, dict]],
+                   actions_below: int | None = None) -> list[CallRecord]:
         """``call`` for many calls of one function at once (see ``call_batch`` at the end of this file)."""
         if not calls:
             return []
@@ -896,7 +899,7 @@ class WorkerPool:
             self.timeouts += 1
             raise StudentTimeout(f"{module}.{name} was not run: earlier calls used up {limit_text}")
         try:
-            records = worker.call_batch(name, calls)  # (it counts self.answers itself, call by call)
+            records = worker.call_batch(name, calls, actions_below)  # (it counts self.answers, call by call)
         except StudentTimeout:
             self.timeouts += 1
             raise
@@ -908,6 +911,8 @@ class WorkerPool:
         # that changes its argument on every call).
         try:
             for args, kwargs in calls[len(records):]:
+                if records and not is_action(records[-1].value, actions_below):
+                    break  # stopped by the check, not by an in-place change
                 records.append(self.call(module, name, args, kwargs))
         except StudentFailure as failure:
             failure.batch_values = [r.value for r in records]
@@ -977,7 +982,16 @@ class ModuleProxy:
         return f"<student module {self._module} (runs in a worker process)>"
 
 
-def call_batch(proxy: ModuleProxy, name: str, calls: Iterable[tuple[tuple, dict]]) -> list:
+def is_action(value: Any, actions_below: int | None) -> bool:
+    """Whether ``value`` is an action index in 0..actions_below-1 (always true without a bound).
+
+    The check of ``call_batch(..., actions_below=n)``; the worker makes the same one (protocol.py's copy).
+    """
+    return protocol.is_action(value, actions_below)
+
+
+def call_batch(proxy: ModuleProxy, name: str, calls: Iterable[tuple[tuple, dict]], *,
+               actions_below: int | None = None) -> list:
     """The values of ``getattr(proxy, name)(*args, **kwargs)`` for each ``(args, kwargs)`` of ``calls``, in order.
 
     Exactly what the same calls made one by one would return, but in one
@@ -997,7 +1011,12 @@ def call_batch(proxy: ModuleProxy, name: str, calls: Iterable[tuple[tuple, dict]
     change.  ``proxy.last_call`` is then the record of
     the last call, its ``stdout`` the prints of the whole batch (capped like a
     single call's); None after a failure.  ``EnvSpec`` arguments are refused
-    (``HarnessError``), as are more than ``MAX_BATCH_CALLS`` calls.  Any
+    (``HarnessError``), as are more than ``MAX_BATCH_CALLS`` calls.
+
+    ``actions_below=n``: the caller checks each value for an action index in
+    0..n-1 and stops at the first that is not; the batch stops right after
+    it too (its value is the last one returned), so no call runs that
+    one-by-one calls checked in order would not have made.  Any
     other proxy-like object (the budget benchmark's in-process one) is simply
     called once per call.
     """
@@ -1007,6 +1026,8 @@ def call_batch(proxy: ModuleProxy, name: str, calls: Iterable[tuple[tuple, dict]
         function = getattr(proxy, name)
         try:
             for args, kwargs in calls:
+                if values and not is_action(values[-1], actions_below):
+                    break
                 values.append(function(*args, **kwargs))
         except StudentFailure as failure:
             failure.batch_values = values
@@ -1021,7 +1042,9 @@ def call_batch(proxy: ModuleProxy, name: str, calls: Iterable[tuple[tuple, dict]
             raise HarnessError(f"call_batch({label}): each call must be an (args tuple, kwargs dict) pair; "
                                f"got {type(item).__name__}")
     object.__setattr__(proxy, "last_call", None)
-    records = proxy._pool.call_batch(proxy._module, name, calls)
+    if actions_below is not None and type(actions_below) is not int:
+        raise HarnessError(f"call_batch({label}): actions_below must be an int; got {actions_below!r}")
+    records = proxy._pool.call_batch(proxy._module, name, calls, actions_below)
     if records:
         from autograder.harness.worker import CappedWriter  # the worker's own cap, for the joined output
 

@@ -168,6 +168,7 @@ class Worker:
         self.module_name: str | None = None
         self.path: str | None = None
         self._traces: list[list] = []
+        self._last_value: Any = None  # the latest call's value, for a batch's stop rule
         # Bind what we need before student code can patch module attributes.
         self._send = protocol.send_message
         self._recv = protocol.recv_message
@@ -283,7 +284,10 @@ class Worker:
         would answer it, plus its ``index``.  The batch stops after the first
         call that fails, and after the first call that changed one of its
         array arguments in place (the parent copies it back and makes the
-        remaining calls one by one, so they see the change as they would).  No EnvSpec arguments (the parent refuses them).
+        remaining calls one by one, so they see the change as they would),
+        and, with ``actions_below`` n, after the first value that is no action
+        index in 0..n-1 (``protocol.is_action``: the caller stops there).
+        No EnvSpec arguments (the parent refuses them).
         """
         call_id = message.get("id")
         name = str(message["name"])
@@ -293,6 +297,9 @@ class Worker:
             return {"op": "error", "id": call_id, "index": 0, "kind": "missing", "message": f"no function {name}"}
         try:
             encoded_calls = message["calls"]
+            actions_below = message.get("actions_below")
+            if actions_below is not None and type(actions_below) is not int:
+                raise self.p.ProtocolError("malformed batch bound")
             if type(encoded_calls) is not list or not all(type(c) is list and len(c) == 2 for c in encoded_calls):
                 raise self.p.ProtocolError("malformed batch")
             calls = [(self.p.decode_plain(args, extra=self._decode_arg),
@@ -322,7 +329,7 @@ class Worker:
                 self._send(self.sock, {"op": "error", "id": call_id, "index": index, "kind": "bad_output",
                                        "message": str(error)})
                 return None
-            if reply["op"] == "error" or changed:
+            if reply["op"] == "error" or changed or not self.p.is_action(self._last_value, actions_below):
                 return None
         return None
 
@@ -332,8 +339,10 @@ class Worker:
         old = sys.stdout, sys.stderr
         sys.stdout = sys.stderr = capture
         start = self._perf()
+        self._last_value = None
         try:
             value = target(*args, **kwargs)
+            self._last_value = value
             error_reply: dict[str, Any] | None = None
         except NotImplementedError as error:
             error_reply = {"kind": "not_implemented", "where": self._raised_in(error, name), "message": _short(error)}

@@ -322,10 +322,11 @@ EXERCISE = {"order": 40, "title": "Control: Q-learning and SARSA"}
 
 def _action_counts(q_learning, function, make_args, n_actions, n_calls, tag, grading_seed=0):
     """How often each action came back from ``function(*make_args(rng))`` over ``n_calls`` calls, each with a
-    fresh rng (one batch: ``call_batch``; checked in call order, as if the calls were made one by one)."""
+    fresh rng (one batch: ``call_batch``, which stops after the first value that is no action, as these calls
+    made and checked one by one would)."""
     calls: list[tuple[tuple, dict]] = [(make_args(cases.student_rng(grading_seed, tag, i)), {}) for i in range(n_calls)]
     try:
-        actions, failure = call_batch(q_learning, function, calls), None
+        actions, failure = call_batch(q_learning, function, calls, actions_below=n_actions), None
     except StudentFailure as error:  # a value before the failing call that is no action fails first
         actions, failure = error.batch_values, error
     counts = np.zeros(n_actions, dtype=int)
