@@ -168,6 +168,7 @@ class Worker:
         self.module_name: str | None = None
         self.path: str | None = None
         self._traces: list[list] = []
+        self._last_value: Any = None  # the latest call's value, for a batch's stop rule
         # Bind what we need before student code can patch module attributes.
         self._send = protocol.send_message
         self._recv = protocol.recv_message
@@ -273,12 +274,75 @@ class Worker:
             return {"op": "error", "id": call_id, "kind": "harness", "message": f"{type(error).__name__}: {error}"}
         # The arguments are ready (envs built, gymnasium imported): the student's time starts now.
         self._send(self.sock, {"op": "started", "id": call_id})
+        return self._run(call_id, target, name, args, kwargs)
+
+    def batch(self, message) -> dict | None:
+        """Many calls of one function, answered one message per call (``proxy.call_batch``).
+
+        All the calls' arguments are rebuilt first (grader time), then
+        ``started``, then the calls run in order, each answered as ``call``
+        would answer it, plus its ``index``.  The batch stops after the first
+        call that fails, and after the first call that changed one of its
+        array arguments in place (the parent copies it back and makes the
+        remaining calls one by one, so they see the change as they would),
+        and, with ``actions_below`` n, after the first value that is no action
+        index in 0..n-1 (``protocol.is_action``: the caller stops there).
+        No EnvSpec arguments (the parent refuses them).
+        """
+        call_id = message.get("id")
+        name = str(message["name"])
+        self._traces = []
+        target = getattr(self.module, name, None) if self.module is not None else None
+        if target is None or not callable(target):
+            return {"op": "error", "id": call_id, "index": 0, "kind": "missing", "message": f"no function {name}"}
+        try:
+            encoded_calls = message["calls"]
+            actions_below = message.get("actions_below")
+            if actions_below is not None and type(actions_below) is not int:
+                raise self.p.ProtocolError("malformed batch bound")
+            if type(encoded_calls) is not list or not all(type(c) is list and len(c) == 2 for c in encoded_calls):
+                raise self.p.ProtocolError("malformed batch")
+            calls = [(self.p.decode_plain(args, extra=self._decode_arg),
+                      {str(k): self.p.decode_plain(v, extra=self._decode_arg) for k, v in kwargs.items()})
+                     for args, kwargs in encoded_calls]
+        except Exception as error:  # noqa: BLE001 - a harness bug, reported as such
+            return {"op": "error", "id": call_id, "index": 0, "kind": "harness",
+                    "message": f"{type(error).__name__}: {error}"}
+        self._send(self.sock, {"op": "started", "id": call_id})
+        for index, (args, kwargs) in enumerate(calls):
+            self._traces = []
+            reply = self._run(call_id, target, name, args, kwargs)
+            reply["index"] = index
+            changed = False
+            if reply["op"] == "result":
+                sent = encoded_calls[index]
+                originals = {str(i): a for i, a in enumerate(sent[0])}
+                originals.update(sent[1])
+                # Only the arrays the call changed travel back (an unchanged one's copy-back is a no-op).
+                reply["inplace"] = {key: final for key, final in reply["inplace"].items()
+                                    if not isinstance(originals.get(key), dict)
+                                    or originals[key].get("npy") != final.get("npy")}
+                changed = bool(reply["inplace"])
+            try:
+                self._send(self.sock, reply)
+            except self.p.ProtocolError as error:  # e.g. an answer above the size limit
+                self._send(self.sock, {"op": "error", "id": call_id, "index": index, "kind": "bad_output",
+                                       "message": str(error)})
+                return None
+            if reply["op"] == "error" or changed or not self.p.is_action(self._last_value, actions_below):
+                return None
+        return None
+
+    def _run(self, call_id, target, name: str, args, kwargs) -> dict:
+        """Call the student's function with its prints captured; the answer (value, arrays, output, time)."""
         capture = CappedWriter()
         old = sys.stdout, sys.stderr
         sys.stdout = sys.stderr = capture
         start = self._perf()
+        self._last_value = None
         try:
             value = target(*args, **kwargs)
+            self._last_value = value
             error_reply: dict[str, Any] | None = None
         except NotImplementedError as error:
             error_reply = {"kind": "not_implemented", "where": self._raised_in(error, name), "message": _short(error)}
@@ -334,14 +398,19 @@ class Worker:
             except EOFError:
                 return
             op = message.get("op")
+            reply: dict | None
             if op == "load":
                 reply = self.load(message)
             elif op == "call":
                 reply = self.call(message)
+            elif op == "batch":
+                reply = self.batch(message)  # (it sent its answers itself; None unless it failed first)
             elif op == "exit":
                 return
             else:
                 reply = {"op": "error", "kind": "harness", "message": f"unknown op {op!r}"}
+            if reply is None:
+                continue
             try:
                 self._send(self.sock, reply)
             except self.p.ProtocolError as error:  # e.g. an answer above the size limit
