@@ -861,7 +861,8 @@ class WorkerPool:
             raise
         return worker
 
-    def call(self, module: str, name: str, args: tuple, kwargs: dict) -> CallRecord:
+    def _worker_with_time_left(self, module: str, name: str) -> Worker:
+        """The module's worker, or StudentTimeout when the submission's or the test's budget is used up."""
         if self.submission_used >= self.submission_limit:
             raise StudentTimeout(
                 f"{module}.{name} was not run: the submission used up its total time budget of "
@@ -872,6 +873,10 @@ class WorkerPool:
         if seconds_left <= 0:
             self.timeouts += 1
             raise StudentTimeout(f"{module}.{name} was not run: earlier calls used up {limit_text}")
+        return worker
+
+    def call(self, module: str, name: str, args: tuple, kwargs: dict) -> CallRecord:
+        worker = self._worker_with_time_left(module, name)
         try:
             record = worker.call(name, args, kwargs)
             self.answers += 1
@@ -888,16 +893,7 @@ class WorkerPool:
         """``call`` for many calls of one function at once (see ``call_batch`` at the end of this file)."""
         if not calls:
             return []
-        if self.submission_used >= self.submission_limit:
-            raise StudentTimeout(
-                f"{module}.{name} was not run: the submission used up its total time budget of "
-                f"{self.submission_limit:g} s"
-            )
-        worker = self.worker(module)
-        seconds_left, limit_text = self.budget()
-        if seconds_left <= 0:
-            self.timeouts += 1
-            raise StudentTimeout(f"{module}.{name} was not run: earlier calls used up {limit_text}")
+        worker = self._worker_with_time_left(module, name)
         try:
             records = worker.call_batch(name, calls, actions_below)  # (it counts self.answers, call by call)
         except StudentTimeout:
