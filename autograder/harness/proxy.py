@@ -33,6 +33,7 @@ code, never for the grader's overhead:
 from __future__ import annotations
 
 import ast
+import contextlib
 import json
 import os
 import re
@@ -875,12 +876,11 @@ class WorkerPool:
             raise StudentTimeout(f"{module}.{name} was not run: earlier calls used up {limit_text}")
         return worker
 
-    def call(self, module: str, name: str, args: tuple, kwargs: dict) -> CallRecord:
-        worker = self._worker_with_time_left(module, name)
+    @contextlib.contextmanager
+    def _counting_failures(self):
+        """Count a time-out or crash of the calls inside (plugin.classify reads the counts), and re-raise it."""
         try:
-            record = worker.call(name, args, kwargs)
-            self.answers += 1
-            return record
+            yield
         except StudentTimeout:
             self.timeouts += 1
             raise
@@ -888,20 +888,21 @@ class WorkerPool:
             self.crashes += 1
             raise
 
+    def call(self, module: str, name: str, args: tuple, kwargs: dict) -> CallRecord:
+        worker = self._worker_with_time_left(module, name)
+        with self._counting_failures():
+            record = worker.call(name, args, kwargs)
+        self.answers += 1
+        return record
+
     def call_batch(self, module: str, name: str, calls: list[tuple[tuple, dict]],
                    actions_below: int | None = None) -> list[CallRecord]:
         """``call`` for many calls of one function at once (see ``call_batch`` at the end of this file)."""
         if not calls:
             return []
         worker = self._worker_with_time_left(module, name)
-        try:
+        with self._counting_failures():
             records = worker.call_batch(name, calls, actions_below)  # (it counts self.answers, call by call)
-        except StudentTimeout:
-            self.timeouts += 1
-            raise
-        except StudentCrash:
-            self.crashes += 1
-            raise
         # Stopped early by an in-place change of an array argument: the rest one by one, from the updated
         # arrays (re-sending them as one batch after each change would cost n^2 encodings for a function
         # that changes its argument on every call).
