@@ -149,7 +149,7 @@ def explained_by(failures: list[Failure]) -> list[str]:
         refuted = any(f.matches.get(name) is False and name not in f.known_mistakes for f in failures)
         if not refuted:
             explained.append(name)
-    order = list(catalog.CATALOG)
+    order = list(catalog.catalog())
     return sorted(explained, key=lambda n: order.index(n) if n in order else len(order))
 
 
@@ -190,7 +190,7 @@ class Cases:
         ``output`` names what is compared ("V after the call"); ``shape`` the
         shape the answer must have (default: the expected one's);
         ``mistaken_answers`` maps mistake names (keys of
-        ``mistakes.CATALOG``) to the answer that mistake gives on this case;
+        ``mistakes.catalog()``) to the answer that mistake gives on this case;
         ``detail``: more lines for the report if the case fails (e.g. the
         episode where a sample-based answer first goes wrong).
         """

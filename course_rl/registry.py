@@ -52,8 +52,11 @@ TESTS_FOLDER = Path("autograder") / "tests"
 
 _HERE = Path(__file__).resolve().parent.parent  # the folder holding course_rl/ (course_rl.impl.PROJECT_ROOT)
 
-# A candidate statement: ``EXERCISE =`` (or ``EXERCISE: dict =``) at column 0, not ``==``.
-_CANDIDATE = re.compile(r"^EXERCISE[ \t]*(?::[^=\n]*)?=(?!=)", re.MULTILINE)
+
+
+def _candidates(name: str) -> re.Pattern[str]:
+    """A candidate statement: ``NAME =`` (or ``NAME: dict =``) at column 0, not ``==``."""
+    return re.compile(rf"^{re.escape(name)}[ \t]*(?::[^=\n]*)?=(?!=)", re.MULTILINE)
 
 
 class RegistryError(ValueError):
@@ -108,8 +111,8 @@ def _statement(source: str, start: int) -> ast.stmt | None:
     return None
 
 
-def _declarations(body: list[ast.stmt]) -> list[ast.Assign | ast.AnnAssign]:
-    """The statements of ``body`` that assign EXERCISE (alone or among other targets)."""
+def _declarations(body: list[ast.stmt], name: str = "EXERCISE") -> list[ast.Assign | ast.AnnAssign]:
+    """The statements of ``body`` that assign ``name`` (alone or among other targets)."""
     found: list[ast.Assign | ast.AnnAssign] = []
     for statement in body:
         targets: list[ast.expr]
@@ -119,37 +122,39 @@ def _declarations(body: list[ast.stmt]) -> list[ast.Assign | ast.AnnAssign]:
             targets = [statement.target]
         else:
             continue
-        if any(isinstance(t, ast.Name) and t.id == "EXERCISE" for t in targets):
+        if any(isinstance(t, ast.Name) and t.id == name for t in targets):
             found.append(statement)
     return found
 
 
-def declaration(source: str, filename: str = "<test>") -> ast.Assign | ast.AnnAssign | None:
-    """The top-level ``EXERCISE = ...`` statement of a grading-test file's ``source``, or None.
+def declaration(source: str, filename: str = "<test>", name: str = "EXERCISE") -> ast.Assign | ast.AnnAssign | None:
+    """The top-level ``EXERCISE = ...`` statement (or ``name = ...``) of a grading-test file's ``source``, or None.
 
     Cheap: a file with no ``EXERCISE =`` at the start of a line is not
     parsed at all, and one with a single such line is parsed only up to it.
     Anything unusual (two candidates, a candidate inside a string) falls back
-    to parsing the whole file.  Raises ``RegistryError`` if EXERCISE is
+    to parsing the whole file.  Raises ``RegistryError`` if the name is
     assigned twice at top level or the file needed to be parsed and does not.
+    ``autograder.mistakes`` reads a module's ``MISTAKES`` the same way.
     """
-    candidates = list(_CANDIDATE.finditer(source))
+    candidates = list(_candidates(name).finditer(source))
     if not candidates:
         return None
     if len(candidates) == 1:
         statement = _statement(source, candidates[0].start())
-        found = _declarations([statement]) if statement is not None else []
+        found = _declarations([statement], name) if statement is not None else []
         if found:
             return found[0]
     try:
         tree = ast.parse(source, filename=filename)
     except SyntaxError as error:
-        raise RegistryError(f"{filename}: cannot read its EXERCISE: syntax error at line {error.lineno}: "
+        raise RegistryError(f"{filename}: cannot read its {name}: syntax error at line {error.lineno}: "
                             f"{error.msg}") from None
-    found = _declarations(tree.body)
+    found = _declarations(tree.body, name)
     if len(found) > 1:
-        raise RegistryError(f"{filename}: EXERCISE is assigned {len(found)} times (lines "
-                            f"{', '.join(str(s.lineno) for s in found)}); declare it once: {DECLARATION}")
+        raise RegistryError(f"{filename}: {name} is assigned {len(found)} times (lines "
+                            f"{', '.join(str(s.lineno) for s in found)}); declare it once"
+                            + (f": {DECLARATION}" if name == "EXERCISE" else ""))
     return found[0] if found else None
 
 

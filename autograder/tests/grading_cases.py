@@ -479,7 +479,7 @@ def judge_statistical(check, label, got, mean, radius, mistaken_means, delta):
     """Record in ``check`` (a ``feedback.Cases``) whether the estimate ``got`` lies in the band mean +- radius.
 
     True if every state's estimate is inside.  Otherwise one failure naming
-    the state furthest out, with ``mistaken_means`` ({catalog name: the
+    the state furthest out, with ``mistaken_means`` ({mistake name: the
     mistaken estimator's expectation}) deciding which known mistakes the
     estimate is consistent with; ``label`` describes the case; ``delta`` is
     the false-failure probability shown.

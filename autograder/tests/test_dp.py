@@ -28,6 +28,38 @@ from autograder.tests import grading_cases as cases
 # The exercise this file grades (course_rl/registry.py reads it with ast; docs/ADDING_AN_EXERCISE.md).
 EXERCISE = {"order": 10, "title": "Dynamic programming"}
 
+# This module's own known mistakes, name -> (title, hint), read with ast (autograder/mistakes.py;
+# the mistakes several modules share are in its CATALOG).
+MISTAKES = {
+    "max_instead_of_expectation": (
+        "max instead of expectation in evaluation",
+        "evaluating a policy averages over its actions, sum_a pi(a|s) [...]; max_a belongs to value iteration."),
+    "expectation_instead_of_max": (
+        "expectation instead of max",
+        "value iteration backs up max_a Q(s,a), not the average under a policy."),
+    "in_place_sweep": (
+        "an in-place (Gauss-Seidel) sweep where a synchronous one is asked",
+        "compute every V_new(s) from the OLD V: write into a new array, do not update V while sweeping."),
+    "single_sweep": ("only one sweep", "repeat the backup until the largest change is below tol."),
+    "q_uses_current_state": (
+        "V(s) used instead of the expectation over s'",
+        "Q(s,a) = r(s,a) + gamma sum_s' p(s'|s,a) V(s'): contract P with V over the next state."),
+    "terminal_states_in_solve": (
+        "the terminal states kept in the linear system",
+        "solve (I - gamma P_pi) V = r_pi on the non-terminal states only and set V = 0 on the terminal ones: a "
+        "terminal state's row of I - gamma P_pi is 1 - gamma, which is 0 when gamma = 1 (a singular system)."),
+    "transposed_transition_matrix": (
+        "P_pi transposed",
+        "P_pi[s, s'] = sum_a pi(a|s) p(s'|s,a) has the current state s in its rows: np.einsum(\"sa,sat->st\", "
+        "policy, P), and the system is (I - gamma P_pi) V = r_pi."),
+    "evaluation_only": (
+        "the policy was never improved",
+        "after evaluating, make the policy greedy in q_from_v(mdp, V) and repeat until it is stable."),
+    "ties_to_highest": ("ties broken to the highest index", "np.argmax picks the lowest index among equal values."),
+    "argmin": ("argmin instead of argmax", "the greedy action maximises Q(s, a)."),
+    "uniform_over_ties": ("ties spread uniformly", "greedy_policy is one-hot: put all the mass on one action."),
+}
+
 TOL = 1e-9
 
 
@@ -144,7 +176,7 @@ def optimal_values(mdp):
     raise RuntimeError("oracle policy iteration did not converge")
 
 
-# The known mistakes' answers on the same inputs: {catalog name (autograder.mistakes): answer}.
+# The known mistakes' answers on the same inputs: {mistake name (MISTAKES, or the shared CATALOG): answer}..
 
 
 def undiscounted(mdp):

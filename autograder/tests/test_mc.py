@@ -37,6 +37,29 @@ from autograder.tests.grading_cases import DETERMINISTIC_POLICY, STOCHASTIC_POLI
 # The exercise this file grades (course_rl/registry.py reads it with ast; docs/ADDING_AN_EXERCISE.md).
 EXERCISE = {"order": 20, "title": "Monte Carlo policy evaluation"}
 
+# This module's own known mistakes, name -> (title, hint), read with ast (autograder/mistakes.py;
+# the mistakes several modules share are in its CATALOG).
+MISTAKES = {
+    "gamma_power_from_episode_start": (
+        "gamma^t factor added",
+        "G_t = sum_k gamma^k r_{t+k}: the discount restarts at 1 at time t."),
+    "forward_returns": (
+        "returns summed from the episode start",
+        "G_t sums the rewards from t to the end (reward-to-go), not up to t."),
+    "return_excludes_current_reward": (
+        "the reward of step t left out of G_t",
+        "G_t = r_t + gamma G_{t+1} includes r_t."),
+    "last_reward_dropped": (
+        "the last reward of the episode left out",
+        "the backward pass covers every step t = T-1, ..., 0 (range(T), not range(T - 1)): G_{T-1} = r_{T-1}."),
+    "every_visit_instead_of_first": (
+        "every-visit where first-visit is asked",
+        "with first_visit=True, only the first time t a state appears in an episode counts."),
+    "first_visit_instead_of_every": (
+        "first-visit where every-visit is asked",
+        "with first_visit=False, every time t counts."),
+}
+
 RETURNS_HINT = "G_t = r_t + gamma G_{t+1}, computed backwards from the end."
 ESTIMATE_HINT = ("after each episode, for t = 0..T-1 in order, move V(s_t) towards G_t "
                  "(first visits only if first_visit; step 1/N(s) or alpha).")
@@ -114,7 +137,7 @@ def estimator(n_states, gamma, first_visit, alpha):
     return lambda episodes, rows: mc_estimate(episodes, n_states, gamma, first_visit, alpha, rows)
 
 
-# The known mistakes' answers on the same inputs: {catalog name (autograder.mistakes): answer}.
+# The known mistakes' answers on the same inputs: {mistake name (MISTAKES, or the shared CATALOG): answer}..
 
 
 def mistaken_returns(rewards, gamma) -> dict:

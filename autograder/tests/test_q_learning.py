@@ -34,6 +34,31 @@ from autograder.tests import grading_cases as cases
 from autograder.tests.grading_cases import determinism
 from course_rl import TabularMDP
 
+# The exercise this file grades (course_rl/registry.py reads it with ast; docs/ADDING_AN_EXERCISE.md).
+EXERCISE = {"order": 40, "title": "Control: Q-learning and SARSA"}
+
+# This module's own known mistakes, name -> (title, hint), read with ast (autograder/mistakes.py;
+# the mistakes several modules share are in its CATALOG).
+MISTAKES = {
+    "sarsa_with_max": (
+        "SARSA with a max",
+        "SARSA's target uses Q(s', a') for the action a' actually taken next, not max_a' Q(s', a')."),
+    "q_learning_with_next_action": (
+        "Q-learning with SARSA's target",
+        "Q-learning's target is r + gamma max_a' Q(s', a')."),
+    "no_random_tie_break": (
+        "epsilon-greedy without random tie-breaking",
+        "among equal greedy values pick one uniformly at random (np.argmax always picks the first)."),
+    "greedy_excluded_from_exploration": (
+        "exploration never picks the greedy action",
+        "with probability epsilon the action is uniform over ALL actions, the greedy one included."),
+    "never_explores": ("never explores", "with probability epsilon pick a uniformly random action."),
+    "epsilon_inverted": (
+        "epsilon used the wrong way round",
+        "explore with probability epsilon, exploit with 1 - epsilon."),
+    "beta_ignored": ("beta ignored", "the probabilities are softmax(beta * q)."),
+}
+
 # epsilon_greedy's fixed cases (q_values, epsilon, number of calls) and boltzmann's (q_values, beta)
 EG_FIXED = [([0.0, 2.0, 2.0, 1.0], 0.6, 600), ([1.0, 0.0, 0.5], 0.2, 400), ([0.0, 0.0], 0.0, 100)]
 BZ_FIXED = [([1.0, 2.0, 0.0], 1.0), ([0.0, 1.0, 0.5], 3.0)]
@@ -193,7 +218,7 @@ def time_limit_data(mdp, seed, limit, gamma, alpha, n=TL_EPISODES) -> dict:
             "episodes": [{k: e[k] for k in ("states", "rewards", "next_states", "terminated")} for e in episodes]}
 
 
-# The known mistakes' answers on the same inputs: {catalog name (autograder.mistakes): answer}.
+# The known mistakes' answers on the same inputs: {mistake name (MISTAKES, or the shared CATALOG): answer}..
 
 
 def mistaken_epsilon_greedy_probabilities(q_values, epsilon) -> dict:
@@ -315,9 +340,6 @@ def expected_test_loops_time_limit_fixed():
 
 
 # ------------------------------------------------------------ exploration
-
-# The exercise this file grades (course_rl/registry.py reads it with ast; docs/ADDING_AN_EXERCISE.md).
-EXERCISE = {"order": 40, "title": "Control: Q-learning and SARSA"}
 
 
 def _action_counts(q_learning, function, make_args, n_actions, n_calls, tag, grading_seed=0):

@@ -37,6 +37,42 @@ from autograder.tests.grading_cases import determinism
 # The exercise this file grades (course_rl/registry.py reads it with ast; docs/ADDING_AN_EXERCISE.md).
 EXERCISE = {"order": 50, "title": "Policy gradient: REINFORCE"}
 
+# This module's own known mistakes, name -> (title, hint), read with ast (autograder/mistakes.py;
+# the mistakes several modules share are in its CATALOG).
+MISTAKES = {
+    "softmax_wrong_axis": ("softmax over the wrong axis", "normalise each row: sum over actions (axis=1)."),
+    "missing_minus_pi": (
+        "a missing -pi term in grad log pi",
+        "d log pi(a|s) / d theta[s, b] = 1[b = a] - pi(b|s): subtract pi(.|s) in row s."),
+    "grad_pi_instead_of_log_pi": (
+        "grad pi instead of grad log pi",
+        "the score is grad log pi = grad pi / pi = onehot(a) - pi(.|s)."),
+    "score_sign_flipped": ("the sign of the score flipped", "row s is onehot(a) - pi(.|s), not pi(.|s) - onehot(a)."),
+    "score_all_rows": ("pi subtracted in every row", "only row s depends on theta[s, .]; the other rows are 0."),
+    "reward_to_go_ignored": (
+        "reward-to-go ignored",
+        "with reward_to_go=True, Psi_t = R_>=t (rewards from t on), not the whole return."),
+    "reward_to_go_always": (
+        "reward-to-go used where the whole return is asked",
+        "with reward_to_go=False, Psi_t = R(xi) for every t."),
+    "baseline_added": ("a baseline added instead of subtracted", "the weight is Psi_t - b."),
+    "baseline_ignored": ("the baseline ignored", "subtract b from every Psi_t."),
+    "gamma_t_factor": (
+        "gamma^t factor added",
+        "this exercise asks for the form with no gamma^t in front: g = sum_t (Psi_t - b) grad log pi(a_t|s_t). "
+        "(With reward-to-go, gamma^t (R_>=t - b) is the unbiased form for gamma < 1, a valid choice elsewhere, "
+        "but not the one asked here.)"),
+    "policy_not_updated": (
+        "acting with a policy that is not updated",
+        "draw each episode's actions from softmax_policy(theta) with the theta of the start of THAT episode "
+        "(recompute pi after every update), not the initial (uniform) policy."),
+    "policy_one_update_late": (
+        "acting with the policy of one update earlier",
+        "update theta after the episode, then compute pi = softmax_policy(theta) for the next one: each episode "
+        "is drawn from the theta of its start."),
+    "descent_instead_of_ascent": ("descent instead of ascent", "REINFORCE maximises J: theta += learning_rate * g."),
+}
+
 # softmax_policy's cases (theta) and log_policy_gradient's (theta, s, a)
 THETAS = [np.zeros((1, 3)), np.array([[1.0, 2.0, 0.0], [0.5, -0.5, 0.0]]),
           np.array([[0.0, 3.0], [2.0, 2.0], [-1.0, 1.0]])]
@@ -149,7 +185,7 @@ def replay_reinforce(n_states, n_actions, episodes, gamma, learning_rate, reward
     return theta, pis
 
 
-# The known mistakes' answers on the same inputs: {catalog name (autograder.mistakes): answer}.
+# The known mistakes' answers on the same inputs: {mistake name (MISTAKES, or the shared CATALOG): answer}..
 
 
 def mistaken_softmax(theta) -> dict:

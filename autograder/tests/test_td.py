@@ -78,7 +78,7 @@ def td0_estimate(episodes, n_states, gamma, alpha, reward_rows=None):
     return V
 
 
-# The known mistakes' answers on the same inputs: {catalog name (autograder.mistakes): answer}.
+# The known mistakes' answers on the same inputs: {mistake name (MISTAKES, or the shared CATALOG): answer}..
 
 
 def mistaken_updates(V, s, r, s_next, terminated, alpha, gamma) -> dict:

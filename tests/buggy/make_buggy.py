@@ -2,8 +2,8 @@
 
 Each variant is one textual edit of ``solutions/<module>.py`` (asserted to
 apply exactly once), so every file is a full module differing from the
-reference in one place.  ``EXPECTED_NAME`` is the catalog name
-(autograder/mistakes.py) the feedback should give, or None when the mistake
+reference in one place.  ``EXPECTED_NAME`` is the mistake name (its module's
+MISTAKES, or autograder/mistakes.py's shared CATALOG) the feedback should give, or None when the mistake
 is only expected to lose points.  The variants are generated from today's references whenever they are needed
 (tests/test_grading_content.py, benchmarks/bench_grading.py), so they cannot
 go stale and are not committed as copies. To read them:
