@@ -51,6 +51,13 @@ class Mistake:
 CATALOG: dict[str, Mistake] = {
     # -- values and backups
     "missing_gamma": Mistake("a missing gamma", "the future value is discounted: multiply it by gamma."),
+    "single_sweep": Mistake("only one sweep", "repeat the backup until the largest change is below tol."),
+    "terminal_value_used": Mistake(
+        "V of a terminal state used as given",
+        "a terminal state's value counts as 0 whatever the input V holds there: mask it before the look-ahead."),
+    "prior_ignored": Mistake(
+        "the prior policy ignored (uniform used)",
+        "weight each action by the prior pi_0(a|s) you were given; None alone means uniform."),
     "modified_input": Mistake("the input array was modified", "return a new array and leave the argument unchanged."),
     "policy_ignored": Mistake("the policy is ignored (uniform actions)",
                               "weight each action by pi(a|s) = policy[s, a]."),
@@ -77,6 +84,7 @@ CATALOG: dict[str, Mistake] = {
     # -- exploration
     "softmax_overflow": Mistake(
         "softmax overflow", "subtract the maximum (of beta*q, of each row of theta) before exp: exp(1000) is inf."),
+    "softmax_wrong_axis": Mistake("softmax over the wrong axis", "normalise each row: sum over actions (axis=1)."),
     "greedy_instead_of_sampling": Mistake("the most likely action instead of a sample",
                                           "draw the action with rng.choice(A, p=probabilities)."),
     # -- policy gradient

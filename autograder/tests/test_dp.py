@@ -40,7 +40,6 @@ MISTAKES = {
     "in_place_sweep": (
         "an in-place (Gauss-Seidel) sweep where a synchronous one is asked",
         "compute every V_new(s) from the OLD V: write into a new array, do not update V while sweeping."),
-    "single_sweep": ("only one sweep", "repeat the backup until the largest change is below tol."),
     "q_uses_current_state": (
         "V(s) used instead of the expectation over s'",
         "Q(s,a) = r(s,a) + gamma sum_s' p(s'|s,a) V(s'): contract P with V over the next state."),

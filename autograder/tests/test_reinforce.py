@@ -40,7 +40,6 @@ EXERCISE = {"order": 50, "title": "Policy gradient: REINFORCE"}
 # This module's own known mistakes, name -> (title, hint), read with ast (autograder/mistakes.py;
 # the mistakes several modules share are in its CATALOG).
 MISTAKES = {
-    "softmax_wrong_axis": ("softmax over the wrong axis", "normalise each row: sum over actions (axis=1)."),
     "missing_minus_pi": (
         "a missing -pi term in grad log pi",
         "d log pi(a|s) / d theta[s, b] = 1[b = a] - pi(b|s): subtract pi(.|s) in row s."),
