@@ -76,7 +76,8 @@ LEANING_PRIOR = [[0.8, 0.2], [1.0, 0.0], [0.5, 0.5]]
 BACKUP_FIXED = [([0.0, 0.0, 0.0], 1.0, None), ([1.0, -2.0, 5.0], 0.5, None), ([1.0, -2.0, 5.0], 2.0, LEANING_PRIOR),
                 ([3.0, 1.0, 0.0], 0.01, None)]
 #: soft_policy's fixed cases: (Q, tau, prior).
-POLICY_FIXED = [([[1.0, 2.0, 0.0], [0.0, 0.0, 0.0]], 1.0, None), ([[1.0, 2.0], [3.0, -1.0]], 0.5, [[0.9, 0.1], [0.0, 1.0]]),
+POLICY_FIXED = [([[1.0, 2.0, 0.0], [0.0, 0.0, 0.0]], 1.0, None),
+                ([[1.0, 2.0], [3.0, -1.0]], 0.5, [[0.9, 0.1], [0.0, 1.0]]),
                 ([[1000.0, 1001.0], [-1000.0, 0.0]], 1.0, None)]
 #: soft_value_iteration's fixed cases: (tau, prior).
 VI_FIXED = [(1.0, None), (0.2, LEANING_PRIOR), (5.0, None)]
