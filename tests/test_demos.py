@@ -174,6 +174,7 @@ NEEDS = {
     "cliff": ("q_learning",),  # greedy paths from its own epsilon_greedy(Q[s], 0): no dp.greedy_policy
     "exploration": ("q_learning",),
     "reinforce": ("reinforce",),
+    "soft": ("soft",),
 }
 
 
@@ -293,6 +294,7 @@ SMALL = {
     "cliff": ["--episodes", "60", "--runs", "1"],
     "exploration": ["--episodes", "30", "--runs", "2"],
     "reinforce": ["--episodes", "20", "--runs", "1"],
+    "soft": ["--episodes", "10", "--runs", "1"],
 }
 
 
@@ -308,7 +310,7 @@ def test_other_demos_run_in_80_columns(capsys, name, tmp_path):
 @pytest.mark.parametrize("name, first", [
     ("value-iteration", "q_from_v"), ("policy-iteration", "policy_evaluation"),
     ("mc-vs-td", "td0_policy_evaluation"), ("cliff", "q_learning"),
-    ("exploration", "epsilon_greedy"), ("reinforce", "reinforce"),
+    ("exploration", "epsilon_greedy"), ("reinforce", "reinforce"), ("soft", "soft_value_iteration"),
 ])
 def test_other_demos_on_stubs_give_one_line(capsys, name, first):
     """Nothing to show: each part says so on stdout, exit 1 with the first reason as the one line on stderr."""

@@ -186,3 +186,22 @@ def reinforce_figure(path, mdp, curves, policy, policy_label: str, window: int, 
     grids = ([PolicyPanel(f"final pi_theta, run 1, {policy_label}", policy)]
              if mdp.grid is not None and policy is not None else [])
     write(path, lambda p: plotting.multi_panel(mdp, grids, [curve], title=f"REINFORCE on {mdp.name}", path=p))
+
+
+def soft_figure(path, mdp, policies, taus, values, limits, learning, window: int) -> None:
+    """The soft-optimal policies per tau (arrows as long as their probabilities), V(start) against tau, learning."""
+    grids = [PolicyPanel(f"soft-optimal, tau {tau:g}", policy) for tau, policy in policies.items()] \
+        if mdp.grid is not None else []
+    curves = []
+    if values is not None:
+        lines = {"V(start), your soft_value_iteration": np.asarray(values)}
+        if limits is not None:
+            lines["tau 0.001: the optimizer (V*)"] = np.full(len(taus), limits[0])
+            lines["tau 100000: the prior's value"] = np.full(len(taus), limits[1])
+        curves.append(CurvePanel(lines, x=np.asarray(taus), logx=True, xlabel="tau (= 1/beta)", ylabel="V(start)",
+                                 title="From the prior (large tau) to the optimizer (small tau)", band="none"))
+    if learning is not None:
+        curves.append(CurvePanel({"soft Q-learning, tau 1": learning}, smooth=window, band="sem",
+                                 ylabel=f"return (mean of last {window} episodes)",
+                                 title=f"Online returns, {len(learning)} runs (band: ± 1 s.e.)"))
+    write(path, lambda p: plotting.multi_panel(mdp, grids, curves, title=f"Bounded optimality on {mdp.name}", path=p))

@@ -145,8 +145,8 @@ VARIANTS = {
                                       "    if False:\n        target = r\n", "terminal_bootstrap"),
         "update_hard_max": ("target = r + gamma * tau * (m + np.log(np.exp(z - m).sum()))",
                             "target = r + gamma * np.max(Q[s_next])", "max_instead_of_soft_max"),
-        "greedy_acting": ("a = int(rng.choice(n_actions, p=soft_policy(Q, tau, prior)[s]))",
-                          "a = int(np.argmax(soft_policy(Q, tau, prior)[s]))", "greedy_instead_of_sampling"),
+        "greedy_acting": ("a = int(rng.choice(n_actions, p=soft_policy(Q[s:s + 1], tau, prior[s:s + 1])[0]))",
+                          "a = int(np.argmax(Q[s]))", "greedy_instead_of_sampling"),
         "truncation_as_termination": (
             "soft_q_learning_update(Q, s, a, r, s_next, terminated, alpha, gamma, tau, prior)",
             "soft_q_learning_update(Q, s, a, r, s_next, terminated or truncated, alpha, gamma, tau, prior)",
