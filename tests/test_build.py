@@ -3,18 +3,18 @@
 from __future__ import annotations
 
 import ast
-import inspect
+import contextlib
+import copy
+import io
 import re
 from pathlib import Path
 
-import gymnasium as gym
-import numpy as np
 import pytest
 
-from course_rl import TabularMDP
 from course_rl.build import STUB_LINE_LENGTH, MarkerError, find_blocks, make_stub, split_solution
 from course_rl.cli import main
 from course_rl.impl import MODULES, PROJECT_ROOT, load_module
+from course_rl.notebooks import notebook_sections
 
 SOLUTIONS = PROJECT_ROOT / "solutions"
 EXERCISES = PROJECT_ROOT / "exercises"
@@ -174,38 +174,74 @@ def test_a_long_hint_continues_and_its_raise_is_wrapped():
     assert find_blocks(bare)[0].hint is None
 
 
-def _arguments_for(name: str, env):
-    """A plausible value for each parameter name of the exercise API (enough to reach the stub's raise)."""
-    mdp = TabularMDP.from_gymnasium(env, 0.9)
-    S, A = mdp.n_states, mdp.n_actions
-    table = {
-        "mdp": mdp, "policy": np.full((S, A), 1.0 / A), "V": np.zeros(S), "Q": np.zeros((S, A)),
-        "env": env, "rng": np.random.default_rng(0), "rewards": np.array([1.0, 0.0]), "gamma": 0.9,
-        "theta": np.zeros((S, A)), "states": np.array([0, 1]), "actions": np.array([0, 1]),
-        "s": 0, "a": 0, "r": 0.0, "s_next": 1, "a_next": 0, "terminated": False, "alpha": 0.1,
-        "epsilon": 0.1, "beta": 1.0, "q_values": np.zeros(A), "num_episodes": 1, "learning_rate": 0.1,
-    }
-    return table[name]
+class _EveryFunctionCalled(Exception):
+    """Raised by the recorder once each exercise function has been called: the rest of the block is not needed."""
+
+
+def _try_it_calls(module: str) -> dict[str, tuple[tuple, dict]]:
+    """The arguments of each exercise function's first call in the solution's try-it block: {function: (args, kwargs)}.
+
+    The module itself says how its functions are called: the set-up and
+    ``# %% try <function>`` cells of ``solutions/<m>.py``'s ``__main__`` block
+    (course_rl.notebooks.notebook_sections; the demo cell is not run) run on
+    the reference with every exercise function wrapped by a recorder, so a
+    new parameter name needs no table here.  Each argument is recorded as a
+    deep copy (an in-place update must not change what the stub gets), or
+    as is when it cannot be copied.
+    """
+    source = (SOLUTIONS / f"{module}.py").read_text(encoding="utf-8")
+    segments = split_solution(source)
+    exercises = [segment.name for segment in segments if segment.kind == "function" and segment.has_solution]
+    sections = notebook_sections(segments, exercises, f"solutions/{module}.py")
+    reference = load_module("solutions", module)
+    namespace = dict(vars(reference))  # the cells' globals; the reference's own functions keep theirs
+    calls: dict[str, tuple[tuple, dict]] = {}
+
+    def snapshot(value):
+        try:
+            return copy.deepcopy(value)
+        except Exception:  # an object that cannot be copied (an env holding a renderer, ...): passed as is
+            return value
+
+    def recorder(name: str, function):
+        def record(*args, **kwargs):
+            if name not in calls:
+                calls[name] = (tuple(map(snapshot, args)), {k: snapshot(v) for k, v in kwargs.items()})
+                if len(calls) == len(exercises):
+                    raise _EveryFunctionCalled
+            return function(*args, **kwargs)
+        return record
+
+    namespace.update({name: recorder(name, getattr(reference, name)) for name in exercises})
+    try:
+        with contextlib.redirect_stdout(io.StringIO()):
+            for section in sections:
+                if section.kind in ("setup", "try"):
+                    exec(compile(section.source, f"solutions/{module}.py:{section.line}", "exec"), namespace)
+    except _EveryFunctionCalled:
+        pass
+    return calls
 
 
 @pytest.mark.parametrize("module", MODULES)
 def test_every_stub_raises_not_implemented_with_its_message(module):
+    """Each stub, called as the module's own try-it block calls its function, raises its block's hint."""
     source = (SOLUTIONS / f"{module}.py").read_text(encoding="utf-8")
     messages = {}
     for block in find_blocks(source):
-        # Every block says what to write (issue 3); "not implemented yet" alone would not.
+        # Every block says what to write; "not implemented yet" alone would not.
         assert block.hint, \
             f"solutions/{module}.py:{block.begin_line}: the block has no hint ('### BEGIN SOLUTION: ...')"
         messages[block.function] = f"{block.function}: {block.hint}"
+    calls = _try_it_calls(module)
+    uncalled = [function for function in messages if function not in calls]
+    assert not uncalled, (f"solutions/{module}.py: the try-it block never calls {', '.join(uncalled)}: give each "
+                          "exercise function a '# %% try <function>' cell that calls it (docs/ADDING_AN_EXERCISE.md)")
     stub = load_module("exercises", module)
-    env = gym.make("FrozenLake-v1")
-    env.reset(seed=0)
     for function, message in messages.items():
-        target = getattr(stub, function)
-        parameters = [p for p in inspect.signature(target).parameters.values() if p.default is inspect.Parameter.empty]
-        arguments = [_arguments_for(p.name, env) for p in parameters]
+        args, kwargs = calls[function]
         with pytest.raises(NotImplementedError, match="^" + re.escape(message) + "$"):
-            target(*arguments)
+            getattr(stub, function)(*args, **kwargs)
 
 
 @pytest.mark.parametrize("module", MODULES)
