@@ -26,7 +26,10 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from autograder import mistakes as _mistakes
+from autograder.feedback import Cases as _Cases
+from autograder.feedback import check_env_trace as _check_env_trace
 from autograder.feedback import fmt as _fmt
+from autograder.feedback import matching_mistakes as _matching_mistakes
 from autograder import stats as _stats
 from autograder.stats import hoeffding_radius as _hoeffding_radius
 from course_rl import TabularMDP
@@ -503,3 +506,69 @@ def judge_statistical(check, label, got, mean, radius, mistaken_means, delta):
     return False
 
 
+
+
+# ------------------------------------------------------ exact replay judging
+
+
+def diverging_episode(num_episodes: int, run_prefix, want_prefixes, atol: float = 1e-9, rtol: float = 1e-9):
+    """``(k, got_k, before)`` for the first episode k after which the student's answer leaves the reference, or None.
+
+    ``first_diverging_prefix`` plus the reference's answer before episode k
+    (``want_prefixes[k - 2]``, zeros for k = 1): what the feedback shows.
+    For feedback only; verdicts never rest on it.
+    """
+    found = first_diverging_prefix(num_episodes, run_prefix, want_prefixes, atol, rtol)
+    if found is None:
+        return None
+    k, got_k = found
+    before = want_prefixes[k - 2] if k > 1 else np.zeros_like(np.asarray(want_prefixes[0], dtype=float))
+    return k, got_k, before
+
+
+def run_checked(proxy, function: str, run, num_episodes: int, max_episode_steps=None):
+    """``run(num_episodes)`` (the student's call), then its env use checked (``feedback.check_env_trace``)."""
+    result = run(num_episodes)
+    _check_env_trace(proxy.last_call.env_trace, function, num_episodes, max_episode_steps=max_episode_steps)
+    return result
+
+
+def judge_exact_replay(proxy, function: str, label: str, run, data: dict, *, episode_text, hint: str,
+                       value: str = "V", max_episode_steps=None, atol: float = 1e-9, rtol: float = 1e-9) -> None:
+    """Judge a sample-based loop exactly on episodes the grader can replay; raise with feedback if it is wrong.
+
+    The idiom of every exact test of a learning loop (td, mc, q_learning):
+
+    * ``run(k)`` is the student's call with the same seeds and k episodes
+      (``proxy.<function>(cases.env_spec(mdp, seed, limit), ..., k, rng)``);
+    * ``data`` holds ``"prefixes"`` (the reference's answer after each of the
+      n episodes, the last one the verdict), ``"mistaken_answers"`` ({mistake
+      name: its final answer}) and whatever ``episode_text`` reads;
+    * the call runs once with n episodes and its env use is checked
+      (``run_checked``); the answer is compared with ``prefixes[-1]``;
+    * a wrong answer is shown at the first episode after which it leaves the
+      reference (``diverging_episode``), with the reference's ``value``
+      before that episode; the known mistakes are still those the final
+      answer matches (``feedback.matching_mistakes``).
+
+    ``episode_text(k)`` says where the values leave the reference, e.g.
+    ``f"in episode {k}: steps {describe_episode(data['episodes'][k - 1])}"``.
+    Exact: no false failure (the trajectory is fixed by the env seed and the
+    actions taken, which the grader knows).
+    """
+    n = len(data["prefixes"])
+    got = run_checked(proxy, function, run, n, max_episode_steps)
+    want = data["prefixes"][-1]
+    check = _Cases(function)
+    if check.compare(label, got, want, atol=atol, rtol=rtol, mistaken_answers=data["mistaken_answers"],
+                     output=f"{value} after {n} episodes"):
+        return
+    diverging = diverging_episode(n, run, data["prefixes"], atol, rtol)
+    if diverging is not None:
+        k, got_k, before = diverging
+        check.replace_failures(
+            label + f"\n  the values first leave the reference {episode_text(k)}"
+            f"\n  {value} before that episode (reference): {_fmt(before)}",
+            got_k, data["prefixes"][k - 1], atol=atol, rtol=rtol, output=f"{value} after {k} episode(s)",
+            known_mistakes=_matching_mistakes(got, data["mistaken_answers"], want), hint=hint)
+    check.done()

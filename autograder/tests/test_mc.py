@@ -28,7 +28,7 @@ import numpy as np
 import pytest
 
 from autograder import mistakes
-from autograder.feedback import Cases, check_env_trace, first_divergence, fmt, matching_mistakes
+from autograder.feedback import Cases, check_env_trace, first_divergence, fmt
 from autograder.stats import binomial_band, declared_delta, fmt_delta
 from autograder.tests import grading_cases as cases
 from autograder.tests.grading_cases import DETERMINISTIC_POLICY, STOCHASTIC_POLICY, determinism, \
@@ -364,32 +364,22 @@ def test_generate_episode_deterministic(mc):
 def _judge_exact(mc, mdp, policy, seed, n, gamma, first_visit, alpha, data):
     """mc_policy_evaluation on the replayable episodes of ``data`` (see ``exact_data``); exact, no false failure.
 
-    A wrong final V is shown at the first episode after which the student's V
-    leaves the reference (``grading_cases.first_diverging_prefix``).
+    ``grading_cases.judge_exact_replay``: a wrong final V is shown at the
+    first episode after which the student's V leaves the reference.
     """
     label = (f"{cases.describe_mdp(mdp)}\n  deterministic policy {policy.tolist()}, env seed {seed}, gamma={gamma}, "
              f"first_visit={first_visit}, alpha={alpha}")
     run = lambda k: mc.mc_policy_evaluation(cases.env_spec(mdp, seed), policy, gamma, k,
                                             cases.student_rng(0, 206, seed), first_visit, alpha)
-    got = run(n)
-    check_env_trace(mc.last_call.env_trace, "mc_policy_evaluation", n)
-    want = data["prefixes"][-1]
-    check = Cases("mc_policy_evaluation")
-    if check.compare(label, got, want, atol=1e-9, rtol=1e-9, mistaken_answers=data["mistaken_answers"],
-                     output=f"V after {n} episodes"):
-        return
-    diverging = cases.first_diverging_prefix(n, run, data["prefixes"])
-    if diverging is not None:
-        k, got_k = diverging
+
+    def episode_text(k):
         episode = data["episodes"][k - 1]
-        before = data["prefixes"][k - 2] if k > 1 else np.zeros(mdp.n_states)
-        check.replace_failures(
-            label + f"\n  the values first leave the reference after episode {k}: "
-            f"states {np.asarray(episode['states']).tolist()}, rewards {np.asarray(episode['rewards']).tolist()}"
-            f"\n  V before that episode (reference): {fmt(before)}",
-            got_k, data["prefixes"][k - 1], atol=1e-9, rtol=1e-9, output=f"V after {k} episode(s)",
-            known_mistakes=matching_mistakes(got, data["mistaken_answers"], want), hint=ESTIMATE_HINT)
-    check.done()
+        return (f"after episode {k}: states {np.asarray(episode['states']).tolist()}, "
+                f"rewards {np.asarray(episode['rewards']).tolist()}")
+
+    assert len(data["prefixes"]) == n
+    cases.judge_exact_replay(mc, "mc_policy_evaluation", label, run, data, episode_text=episode_text,
+                             hint=ESTIMATE_HINT)
 
 
 @pytest.mark.points(2)

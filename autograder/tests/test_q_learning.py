@@ -26,7 +26,7 @@ import numpy as np
 import pytest
 
 from autograder import mistakes
-from autograder.feedback import Cases, check_env_trace, fmt, is_close, matching_mistakes
+from autograder.feedback import Cases, fmt, is_close, matching_mistakes
 from autograder.harness import call_batch
 from autograder.harness.failures import StudentException, StudentFailure
 from autograder.stats import binomial_band, declared_delta, fmt_delta
@@ -546,9 +546,8 @@ def _tree(grading_seed, tag):
 
 def _run_loop(proxy, function, mdp, seed, rng_seed, n=N_EPISODES):
     """The student's ``function`` on the tree MDP: (Q, episode_returns, the episodes read from the returns)."""
-    result = getattr(proxy, function)(cases.env_spec(mdp, seed), GAMMA, ALPHA, EPSILON, n,
-                                      cases.student_rng(rng_seed, 410))
-    check_env_trace(proxy.last_call.env_trace, function, n)
+    result = cases.run_checked(proxy, function, lambda k: getattr(proxy, function)(
+        cases.env_spec(mdp, seed), GAMMA, ALPHA, EPSILON, k, cases.student_rng(rng_seed, 410)), n)
     if not isinstance(result, (tuple, list)) or len(result) != 2:
         raise AssertionError(f"{function} should return (Q, episode_returns); got {fmt(result)}")
     Q = np.asarray(result[0], dtype=float)
@@ -573,17 +572,16 @@ def _first_wrong_episode(run, episodes, prefixes) -> str:
     """Feedback only: the first episode after which the student's Q leaves the replay ("" if none is found).
 
     ``run(k)`` is the student's call with k episodes: with the same seeds its
-    first k episodes are those of the full run (``grading_cases.first_diverging_prefix``).
+    first k episodes are those of the full run (``grading_cases.diverging_episode``).
     """
     def rerun(k):
         Q_k, _, episodes_k = run(k)
         return Q_k if episodes_k == episodes[:k] else None  # None: not the same episodes, nothing to compare
 
-    found = cases.first_diverging_prefix(len(episodes), rerun, prefixes)
+    found = cases.diverging_episode(len(episodes), rerun, prefixes)
     if found is None or found[1] is None:
         return ""
-    k, Q_k = found
-    before = prefixes[k - 2] if k > 1 else np.zeros_like(prefixes[0])
+    k, Q_k, before = found
     return (f"\n  your Q first leaves the reference after episode {k}: {_describe_steps(episodes[k - 1])}"
             f"\n  Q before it (reference): {fmt(before)}"
             f"\n  after it, expected {fmt(prefixes[k - 1])}\n  got {fmt(Q_k)}")
@@ -731,12 +729,11 @@ def _close(got, want, atol=1e-9, rtol=1e-9) -> bool:
 
 def _first_wrong_time_limit_episode(run_q, data) -> str:
     """Feedback only: the first episode after which Q leaves the reference ("" if none is found)."""
-    found = cases.first_diverging_prefix(len(data["prefixes"]), run_q, data["prefixes"])
+    found = cases.diverging_episode(len(data["prefixes"]), run_q, data["prefixes"])
     if found is None:
         return ""
-    k, got_k = found
+    k, got_k, before = found
     prefixes = data["prefixes"]
-    before = prefixes[k - 2] if k > 1 else np.zeros_like(prefixes[0])
     return (f"Q first leaves the reference in episode {k}: steps {cases.describe_episode(data['episodes'][k - 1])}"
             f"\n  Q[:, 0] before it (reference): {fmt(before[:, 0])}; after it: expected "
             f"{fmt(prefixes[k - 1][:, 0])}, got {fmt(np.asarray(got_k, dtype=float).ravel())}")
@@ -747,8 +744,7 @@ def _judge_time_limit(proxy, function, check, mdp, seed, limit, gamma, alpha, ep
     n = len(data["prefixes"])
     call = lambda k: getattr(proxy, function)(cases.env_spec(mdp, seed, limit), gamma, alpha, epsilon, k,
                                               cases.student_rng(rng_seed, 417))
-    result = call(n)
-    check_env_trace(proxy.last_call.env_trace, function, n, max_episode_steps=limit)
+    result = cases.run_checked(proxy, function, call, n, max_episode_steps=limit)
     if not isinstance(result, (tuple, list)) or len(result) != 2:
         raise AssertionError(f"{function} should return (Q, episode_returns); got {fmt(result)}")
     label = (f"{function} on {cases.describe_mdp(mdp)} (one action), env seed {seed}, time limit {limit} steps "

@@ -18,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from autograder.feedback import Cases, check_env_trace, fmt, matching_mistakes
+from autograder.feedback import Cases, check_env_trace
 from autograder.stats import declared_delta
 from autograder.tests import grading_cases as cases
 from autograder.tests.grading_cases import DETERMINISTIC_POLICY, STOCHASTIC_POLICY, determinism, \
@@ -220,31 +220,18 @@ def test_td0_update_sequence(td, expected_data):
 def _judge_exact(td, mdp, policy, seed, n, gamma, alpha, time_limit, data):
     """td0_policy_evaluation on the replayable episodes of ``data`` (see ``exact_data``); exact, no false failure.
 
-    A wrong final V is shown at the first episode after which the student's V
-    leaves the reference (``grading_cases.first_diverging_prefix``).
+    ``grading_cases.judge_exact_replay``: a wrong final V is shown at the
+    first episode after which the student's V leaves the reference.
     """
     label = (f"{cases.describe_mdp(mdp)}\n  deterministic policy {policy.tolist()}, env seed {seed}, gamma={gamma}, "
              f"alpha={alpha}, time limit={time_limit}")
     run = lambda k: td.td0_policy_evaluation(cases.env_spec(mdp, seed, time_limit), policy, gamma, alpha, k,
                                              cases.student_rng(0, 302, seed))
-    got = run(n)
-    check_env_trace(td.last_call.env_trace, "td0_policy_evaluation", n, max_episode_steps=time_limit)
-    want = data["prefixes"][-1]
-    check = Cases("td0_policy_evaluation")
-    if check.compare(label, got, want, atol=1e-9, rtol=1e-9, mistaken_answers=data["mistaken_answers"],
-                     output=f"V after {n} episodes"):
-        return
-    diverging = cases.first_diverging_prefix(n, run, data["prefixes"])
-    if diverging is not None:
-        k, got_k = diverging
-        before = data["prefixes"][k - 2] if k > 1 else np.zeros(mdp.n_states)
-        check.replace_failures(
-            label + f"\n  the values first leave the reference in episode {k}: steps "
-            f"{cases.describe_episode(data['episodes'][k - 1])}\n  V before that episode (reference): {fmt(before)}",
-            got_k, data["prefixes"][k - 1], output=f"V after {k} episode(s)",
-            known_mistakes=matching_mistakes(got, data["mistaken_answers"], want),
-            hint="update after every step with td0_update; bootstrap on truncation, never on termination.")
-    check.done()
+    assert len(data["prefixes"]) == n
+    cases.judge_exact_replay(
+        td, "td0_policy_evaluation", label, run, data, max_episode_steps=time_limit,
+        episode_text=lambda k: f"in episode {k}: steps {cases.describe_episode(data['episodes'][k - 1])}",
+        hint="update after every step with td0_update; bootstrap on truncation, never on termination.")
 
 
 @pytest.mark.points(2)
