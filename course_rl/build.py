@@ -43,9 +43,10 @@ The command::
 
 regenerates ``exercises/<m>.py`` for every ``solutions/<m>.py`` (not
 ``__init__.py``) of the course repository (``--course``, else the current
-directory or a parent, else the checkout course-rl runs from), writing only
-files whose content changes.  ``--check``
-writes nothing and exits 1 listing the out-of-date files.
+directory or a parent, else the checkout course-rl runs from), and the
+generated parts of its ``README.md`` (the modules table and list, from the
+course's own registry: ``readme_parts``), writing only files whose content
+changes.  ``--check`` writes nothing and exits 1 listing the out-of-date files.
 """
 
 from __future__ import annotations
@@ -56,6 +57,8 @@ import re
 import sys
 from dataclasses import dataclass
 from pathlib import Path
+
+from course_rl.registry import RegistryError
 
 BEGIN_MARKER = "### BEGIN SOLUTION"
 END_MARKER = "### END SOLUTION"
@@ -306,6 +309,57 @@ def out_of_date(planned: dict[Path, str]) -> list[Path]:
     return stale
 
 
+# ------------------------------------------------------------------ the README's generated parts
+#: A part of a course repository's README that ``course-rl build`` writes from the registry: the text between
+#: ``<!-- generated: NAME ... -->`` and ``<!-- end generated: NAME -->`` (NAME one of ``readme_parts``' keys).
+_GENERATED_RE = re.compile(r"(?P<open><!-- generated: (?P<name>[\w-]+)[^>]*-->)(?P<body>.*?)"
+                           r"(?P<close><!-- end generated: (?P=name) -->)", re.DOTALL)
+
+
+def readme_parts(exercises, solutions: Path) -> dict[str, str]:
+    """The README's generated parts for the modules ``exercises`` (``registry.discover``'s, in teaching order).
+
+    ``modules-table``  a table: each module, its topic (its EXERCISE title) and
+                       the functions the student writes (those with a solution
+                       block in ``solutions/<m>.py``, in file order);
+    ``module-list``    the module names, as code, comma-separated.
+    """
+    rows = ["", "| module | topic | what the student writes |", "| --- | --- | --- |"]
+    for exercise in exercises:
+        path = solutions / f"{exercise.name}.py"
+        source = path.read_text(encoding="utf-8") if path.is_file() else ""
+        functions = dict.fromkeys(block.function for block in find_blocks(source, str(path)) if block.function)
+        rows.append(f"| `{exercise.name}` | {exercise.title} | {', '.join(f'`{f}`' for f in functions)} |")
+    return {"modules-table": "\n".join(rows) + "\n",
+            "module-list": ", ".join(f"`{exercise.name}`" for exercise in exercises)}
+
+
+def generated_readme(text: str, parts: dict[str, str], filename: str = "README.md") -> str:
+    """``text`` with each generated part's body replaced by ``parts[name]``; MarkerError for an unknown NAME."""
+    def body(match: re.Match) -> str:
+        name = match["name"]
+        if name not in parts:
+            line = text.count("\n", 0, match.start()) + 1
+            raise MarkerError(f"{filename}:{line}: unknown generated part {name!r} (known: {', '.join(parts)})")
+        return match["open"] + parts[name] + match["close"]
+
+    return _GENERATED_RE.sub(body, text)
+
+
+def planned_readme(course: Path, solutions: Path) -> dict[Path, str]:
+    """{README path: its text with the generated parts current}, or {} if the course's README has none."""
+    from course_rl import registry
+
+    readme = course / "README.md"
+    tests = course / registry.TESTS_FOLDER
+    if not readme.is_file() or not tests.is_dir():
+        return {}
+    text = readme.read_text(encoding="utf-8")
+    if not _GENERATED_RE.search(text):
+        return {}
+    return {readme: generated_readme(text, readme_parts(registry.discover(tests), solutions), str(readme))}
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--check", action="store_true",
                         help="write nothing; exit 1 listing the exercises that are out of date")
@@ -346,24 +400,29 @@ def run(args: argparse.Namespace) -> int:
         return 2
     try:
         planned = planned_stubs(solutions, exercises)
+        readme = planned_readme(course, solutions) if course is not None and planned else {}
     except MarkerError as error:
         sys.stderr.write(f"course-rl build: error: {error}\n")
         return 2
     except (OSError, UnicodeDecodeError) as error:
         sys.stderr.write(f"course-rl build: error: cannot read the solutions: {error}\n")
         return 2
+    except RegistryError as error:
+        sys.stderr.write(f"course-rl build: error: {error}\n")
+        return 2
     if not planned:
         sys.stderr.write(f"course-rl build: error: no solution files (*.py) in {solutions}\n")
         return 2
-    stale = out_of_date(planned)
+    stale = out_of_date(planned) + out_of_date(readme)
     if args.check:
         if stale:
-            print(f"{len(stale)} exercise file(s) out of date (run 'course-rl build'):")
+            print(f"{len(stale)} generated file(s) out of date (run 'course-rl build'):")
             for path in stale:
                 print(f"  {_shown(path)}")
             return 1
-        print(f"exercises up to date ({len(planned)} files)")
+        print(f"exercises up to date ({len(planned)} files)" + (", and the README's module lists" if readme else ""))
         return 0
+    planned.update(readme)
     try:
         exercises.mkdir(parents=True, exist_ok=True)
         for path in stale:

@@ -60,3 +60,37 @@ def test_ci_takes_only_a_python310_that_really_runs(tmp_path):
         check = subprocess.run([found, "-c", "import sys; print(sys.version_info[:2])"], capture_output=True,
                                text=True, timeout=60)
         assert check.stdout.strip() == "(3, 10)"
+
+
+def test_the_readmes_module_lists_are_generated_from_the_registry():
+    """The modules table and "what a submission may contain" are `course-rl build`'s (course_rl.build.readme_parts)."""
+    from course_rl import registry
+    from course_rl.build import generated_readme, planned_readme, readme_parts
+
+    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    parts = readme_parts(registry.EXERCISES, ROOT / "solutions")
+    assert planned_readme(ROOT, ROOT / "solutions") == {ROOT / "README.md": generated_readme(readme, parts)}
+    assert generated_readme(readme, parts) == readme, "README.md's module lists are stale: run `course-rl build`"
+    for name, body in parts.items():
+        assert f"<!-- generated: {name}" in readme and f"-->{body}<!-- end generated: {name} -->" in readme
+    table = [line for line in parts["modules-table"].splitlines() if line.startswith("| `")]
+    assert [line.split("`")[1] for line in table] == list(registry.MODULES)
+    assert parts["module-list"] == ", ".join(f"`{m}`" for m in registry.MODULES)
+
+
+def test_a_generated_part_is_replaced_and_an_unknown_one_is_named(tmp_path):
+    import pytest
+
+    from course_rl.build import MarkerError, generated_readme, readme_parts
+    from course_rl.registry import Exercise
+
+    solutions = tmp_path / "solutions"
+    solutions.mkdir()
+    (solutions / "alpha.py").write_text("def f():\n    ### BEGIN SOLUTION: one\n    return 1\n    ### END SOLUTION\n"
+                                        "def g():\n    ### BEGIN SOLUTION: two\n    return 2\n    ### END SOLUTION\n")
+    parts = readme_parts([Exercise("alpha", "Alpha things", 10, tmp_path / "test_alpha.py")], solutions)
+    assert parts["modules-table"].splitlines()[-1] == "| `alpha` | Alpha things | `f`, `g` |"
+    text = "a <!-- generated: module-list -->old<!-- end generated: module-list --> b\n"
+    assert generated_readme(text, parts) == text.replace("old", "`alpha`")
+    with pytest.raises(MarkerError, match=r"^README\.md:2: unknown generated part 'tabel'"):
+        generated_readme("x\n<!-- generated: tabel -->\n<!-- end generated: tabel -->\n", parts)
