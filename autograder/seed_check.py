@@ -2,11 +2,11 @@
 
 ``course-rl grade --seed K`` and ``course-rl gradescope-bundle --seed K``
 first grade, at K and with the tests that will grade the class, the
-reference solutions and the correct variants of
-``tests/correct_variants/make_correct.py`` (the references drawing their
-random numbers differently: inverse CDF, Gumbel-max, rng.uniform
-comparisons, pre-drawn batches), all in one ``course-rl grade --jobs 2``
-call.  If any of them loses a point, K is refused in one line naming the
+reference solutions and the course's correct variants (the references
+drawing their random numbers differently: inverse CDF, Gumbel-max,
+rng.uniform comparisons, pre-drawn batches; each module declares its own in
+its grading-test file, ``autograder/correct_variants.py``), all in one
+``course-rl grade --jobs 2`` call.  If any of them loses a point, K is refused in one line naming the
 implementation and the test, and nothing is graded (exit 2); ``--force``
 grades with K without checking it.
 
@@ -17,13 +17,15 @@ removes that correlated risk for them; for students who sample differently
 the statistical tests' own budget applies (autograder/stats.py: <= 1e-5 per
 submission).
 
-Where it runs: in the instructor's checkout, where ``solutions/`` exists
-(and ``tests/correct_variants/``).  Where the references are absent (a
-Gradescope bundle grading a submission, a copy without solutions/) the check
-cannot run: ``grade --seed K`` says so in one line and grades (the bundle's
-seed was checked when ``gradescope-bundle --seed K`` built it, in the
-checkout).  Without ``tests/correct_variants/`` only the reference is
-graded, and the line says so.  The seed is checked whenever it is chosen:
+Where it runs: in the instructor's course repository, where ``solutions/``
+exists.  Where the references are absent (a Gradescope bundle grading a
+submission, a copy without solutions/) the check cannot run: ``grade --seed
+K`` says so in one line and grades (the bundle's seed was checked when
+``gradescope-bundle --seed K`` built it, in the checkout).  A course whose
+modules declare no correct variants has only the reference graded, and the
+line says so.  The modules and their variants are the course repository's
+own (``registry.discover`` of its ``autograder/tests``), and nothing of the
+project's tests/ is imported.  The seed is checked whenever it is chosen:
 ``--seed K`` or ``$COURSE_RL_GRADING_SEED``; the default seed is checked by
 the project's own tests (tests/test_grading_content.py).
 
@@ -34,7 +36,6 @@ printed.
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import os
 import shutil
@@ -45,11 +46,11 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from autograder import correct_variants
 from course_rl import registry
 
 #: The checkout: the folder holding autograder/ (and, for an instructor, solutions/ and tests/).
 PROJECT_ROOT = Path(__file__).resolve().parent.parent
-VARIANTS_MAKER = Path("tests") / "correct_variants" / "make_correct.py"
 MODULES = registry.MODULES  # the exercise modules, in teaching order
 
 #: Generous limits inside the check: a loaded machine must not make a correct implementation "lose" a point.
@@ -109,7 +110,9 @@ def implementations(work: Path, modules=None, project_root: Path = PROJECT_ROOT)
     """
     project_root = Path(project_root)
     solutions = project_root / "solutions"
-    wanted = list(modules or MODULES)
+    tests = project_root / registry.TESTS_FOLDER  # the course's own modules, not the running package's
+    wanted = list(modules) if modules else [e.name for e in registry.discover(tests)] if tests.is_dir() \
+        else list(MODULES)
     missing = [m for m in wanted if not (solutions / f"{m}.py").is_file()]
     if missing:
         raise SeedCheckUnavailable(
@@ -119,18 +122,12 @@ def implementations(work: Path, modules=None, project_root: Path = PROJECT_ROOT)
     found["reference"].mkdir(parents=True)
     for module in wanted:
         shutil.copyfile(solutions / f"{module}.py", found["reference"] / f"{module}.py")
-    maker = project_root / VARIANTS_MAKER
-    if not maker.is_file():
-        return found, f" (no {VARIANTS_MAKER}: the reference only)"
-    spec = importlib.util.spec_from_file_location("_course_rl_make_correct", maker)
-    if spec is None or spec.loader is None:
-        return found, f" ({VARIANTS_MAKER} cannot be loaded: the reference only)"
-    make_correct = importlib.util.module_from_spec(spec)
     try:
-        spec.loader.exec_module(make_correct)
-        written = make_correct.write_variants(work / "variants", project_root)
-    except Exception as error:  # a stale edit (StaleEdit) or a broken maker: the check cannot be done
+        written = correct_variants.write_variants(work / "variants", project_root, wanted)
+    except (correct_variants.StaleEdit, registry.RegistryError, OSError) as error:  # the check cannot be done
         raise SeedCheckError(f"the correct variants could not be built: {error}") from None
+    if not written:
+        return found, " (no module declares correct variants: the reference only)"
     for name, folder in written.items():
         for path in list(folder.glob("*.py")):
             if path.stem not in wanted:

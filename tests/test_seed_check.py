@@ -167,3 +167,51 @@ def test_bundle_refuses_a_refused_seed(tmp_path, monkeypatch):
         "course-rl gradescope-bundle: error: seed 13 refused: the correct implementation 'gumbel' loses 2 point(s) "
         "at it in 'td: a test': state 1: got 0.5; choose another seed, or add --force to use it anyway "
         "(2 correct implementation(s) (reference, gumbel) graded at it in 9.5 s)\n")
+
+
+def test_the_variants_are_the_courses_own_and_nothing_of_tests_is_imported(tmp_path):
+    """A course repository without the project's tests/ still has its correct variants (its modules declare them)."""
+    import shutil
+
+    course = tmp_path / "course"
+    shutil.copytree(ROOT / "solutions", course / "solutions")
+    shutil.copytree(ROOT / "autograder" / "tests", course / "autograder" / "tests",
+                    ignore=shutil.ignore_patterns("__pycache__"))
+    script = ("import sys; from pathlib import Path; from autograder import seed_check; "
+              f"found, note = seed_check.implementations(Path({str(tmp_path / 'work')!r}), "
+              f"project_root=Path({str(course)!r})); "
+              "print(*found); print(repr(note)); "
+              "print([m for m, v in sys.modules.items() if 'make_correct' in m or "
+              "str(getattr(v, '__file__', '') or '').startswith(" + repr(str(ROOT / "tests")) + ")])")
+    run = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, cwd=tmp_path, timeout=600)
+    assert run.returncode == 0, run.stderr
+    names, note, imported = run.stdout.splitlines()
+    sys.path.insert(0, str(ROOT / "tests" / "correct_variants"))
+    try:
+        import make_correct
+    finally:
+        sys.path.pop(0)
+    assert names.split() == ["reference", *make_correct.VARIANTS] and note == "''"
+    assert imported == "[]"
+    written = sorted(p.relative_to(tmp_path / "work").as_posix() for p in (tmp_path / "work").rglob("*.py"))
+    assert "variants/gumbel/td.py" in written and "reference/td.py" in written
+    assert not (course / "tests").exists()
+
+
+def test_a_declaration_is_checked_where_and_how_it_is_written(tmp_path):
+    from autograder.correct_variants import StaleEdit, declared, variant_sources
+
+    test_file = tmp_path / "test_m.py"
+    entry = '{"v": ("draws another way", [("a = 1", "a = 2")])}'
+    test_file.write_text(f"### BEGIN ORACLE\nCORRECT_VARIANTS = {entry}\n### END ORACLE\n")
+    assert declared(test_file) == {"v": ("draws another way", [("a = 1", "a = 2")])}
+    test_file.write_text(f"CORRECT_VARIANTS = {entry}\n")  # public: it would ship the solution's lines
+    with pytest.raises(StaleEdit, match="inside an ORACLE region"):
+        declared(test_file)
+    test_file.write_text('### BEGIN ORACLE\nCORRECT_VARIANTS = {"v": "inverse"}\n### END ORACLE\n')
+    with pytest.raises(StaleEdit, match=r'must be \{"variant": \("what it does"'):
+        declared(test_file)
+    (tmp_path / "solutions").mkdir()
+    (tmp_path / "solutions" / "m.py").write_text("a = 3\n")
+    with pytest.raises(StaleEdit, match=r"correct variant v/m: an edit matches 0 places in solutions/m\.py"):
+        variant_sources(tmp_path / "out", tmp_path, {"v": ("x", {"m": [("a = 1", "a = 2")]})})

@@ -562,3 +562,22 @@ def test_policy_iteration_random(dp, grading_seed):
         _judge_optimal(check, "policy_iteration", case, order, mdp, dp.policy_iteration(mdp),
                        optimal_answers(mdp, mistaken_policy_iterations))
     check.done()
+
+
+### BEGIN ORACLE
+# This module's correct variants (autograder/correct_variants.py): the reference drawing its randomness
+# another way, with the same law; the seed check grades them with the reference. Here, in an oracle
+# region, because the edits quote the solution.
+CORRECT_VARIANTS = {
+    "inverse_cdf": (
+        ("inverse CDF on rng.random(); epsilon_greedy reuses its exploration uniform for "
+         "the action; value_iteration breaks ties to the highest action"),
+        [
+            ("            return V_new, greedy_policy(q_from_v(mdp, V_new))",
+             ("            Q = q_from_v(mdp, V_new)\n"
+              "            best = Q.shape[1] - 1 - np.argmax(Q[:, ::-1], axis=1)\n"
+              "            return V_new, np.eye(Q.shape[1])[best]")),
+        ],
+    ),
+}
+### END ORACLE

@@ -473,3 +473,48 @@ def test_mc_deterministic(mc):
     determinism(lambda: [[mc.mc_policy_evaluation(cases.env_spec(mdp, 21), STOCHASTIC_POLICY, 0.9, 10,
                                                    cases.student_rng(0, 209))] for _ in range(2)],
                 "mc_policy_evaluation", "mc_policy_evaluation(env seed 21, gamma=0.9, 10 episodes) called twice")
+
+
+### BEGIN ORACLE
+# This module's correct variants (autograder/correct_variants.py): the reference drawing its randomness
+# another way, with the same law; the seed check grades them with the reference. Here, in an oracle
+# region, because the edits quote the solution.
+CORRECT_VARIANTS = {
+    "inverse_cdf": (
+        ("inverse CDF on rng.random(); epsilon_greedy reuses its exploration uniform for "
+         "the action; value_iteration breaks ties to the highest action"),
+        [
+            ("a = int(rng.choice(n_actions, p=policy[s]))",
+             "a = _cv_inverse_cdf(policy[s], rng.random())"),
+        ],
+    ),
+    "gumbel": (
+        "Gumbel-max; epsilon_greedy draws its tie-break first (a permutation), then explore/exploit",
+        [
+            ("a = int(rng.choice(n_actions, p=policy[s]))",
+             "a = _cv_gumbel(policy[s], rng)"),
+        ],
+    ),
+    "sequential_uniform": (
+        ("one rng.uniform() comparison per action; epsilon_greedy as one rng.choice over "
+         "its explicit distribution"),
+        [
+            ("a = int(rng.choice(n_actions, p=policy[s]))",
+             "a = _cv_sequential(policy[s], rng)"),
+        ],
+    ),
+    "predrawn": (
+        ("uniforms pre-drawn in batches (per call) and located in the cumulative "
+         "distribution; epsilon_greedy and boltzmann draw their uniforms as one array"),
+        [
+            (("    s, _ = env.reset()\n"
+              "    while max_steps is None"),
+             ("    draws = _CvUniforms(rng)\n"
+              "    s, _ = env.reset()\n"
+              "    while max_steps is None")),
+            ("a = int(rng.choice(n_actions, p=policy[s]))",
+             "a = _cv_inverse_cdf(policy[s], draws.next())"),
+        ],
+    ),
+}
+### END ORACLE

@@ -790,3 +790,76 @@ def test_loops_time_limit_random(q_learning, grading_seed):
         _judge_time_limit(q_learning, function, check, mdp, seed, limit, gamma, alpha, 0.5, grading_seed,
                           time_limit_data(mdp, seed, limit, gamma, alpha))
     check.done()
+
+
+### BEGIN ORACLE
+# This module's correct variants (autograder/correct_variants.py): the reference drawing its randomness
+# another way, with the same law; the seed check grades them with the reference. Here, in an oracle
+# region, because the edits quote the solution.
+CORRECT_VARIANTS = {
+    "inverse_cdf": (
+        ("inverse CDF on rng.random(); epsilon_greedy reuses its exploration uniform for "
+         "the action; value_iteration breaks ties to the highest action"),
+        [
+            ("return int(rng.choice(len(q_values), p=p))",
+             "return _cv_inverse_cdf(p, rng.random())"),
+            (("    if rng.random() < epsilon:\n"
+              "        return int(rng.integers(len(q_values)))\n"
+              "    best_actions = np.flatnonzero(q_values == q_values.max())\n"
+              "    return int(best_actions[rng.integers(len(best_actions))])"),
+             ("    u = rng.random()\n"
+              "    if u < epsilon:  # given u < epsilon, u / epsilon is uniform on [0, 1)\n"
+              "        return min(int(u / epsilon * len(q_values)), len(q_values) - 1)\n"
+              "    best_actions = np.flatnonzero(q_values == q_values.max())\n"
+              "    return int(best_actions[min(int(rng.random() * len(best_actions)), len(best_actions) - 1)])")),
+        ],
+    ),
+    "gumbel": (
+        "Gumbel-max; epsilon_greedy draws its tie-break first (a permutation), then explore/exploit",
+        [
+            ("return int(rng.choice(len(q_values), p=p))",
+             "return _cv_gumbel(p, rng)"),
+            (("    if rng.random() < epsilon:\n"
+              "        return int(rng.integers(len(q_values)))\n"
+              "    best_actions = np.flatnonzero(q_values == q_values.max())\n"
+              "    return int(best_actions[rng.integers(len(best_actions))])"),
+             ("    best_actions = np.flatnonzero(q_values == q_values.max())\n"
+              "    greedy = int(rng.permutation(best_actions)[0])\n"
+              "    explore = rng.random() < epsilon\n"
+              "    return int(rng.choice(len(q_values))) if explore else greedy")),
+        ],
+    ),
+    "sequential_uniform": (
+        ("one rng.uniform() comparison per action; epsilon_greedy as one rng.choice over "
+         "its explicit distribution"),
+        [
+            ("return int(rng.choice(len(q_values), p=p))",
+             "return _cv_sequential(p, rng)"),
+            (("    if rng.random() < epsilon:\n"
+              "        return int(rng.integers(len(q_values)))\n"
+              "    best_actions = np.flatnonzero(q_values == q_values.max())\n"
+              "    return int(best_actions[rng.integers(len(best_actions))])"),
+             ("    greedy = (q_values == q_values.max()).astype(float)\n"
+              "    probs = epsilon / len(q_values) + (1.0 - epsilon) * greedy / greedy.sum()\n"
+              "    return int(rng.choice(len(q_values), p=probs / probs.sum()))")),
+        ],
+    ),
+    "predrawn": (
+        ("uniforms pre-drawn in batches (per call) and located in the cumulative "
+         "distribution; epsilon_greedy and boltzmann draw their uniforms as one array"),
+        [
+            (("    if rng.random() < epsilon:\n"
+              "        return int(rng.integers(len(q_values)))\n"
+              "    best_actions = np.flatnonzero(q_values == q_values.max())\n"
+              "    return int(best_actions[rng.integers(len(best_actions))])"),
+             ("    u = rng.random(3)  # explore?, which action if so, which greedy tie\n"
+              "    if u[0] < epsilon:\n"
+              "        return min(int(u[1] * len(q_values)), len(q_values) - 1)\n"
+              "    best_actions = np.flatnonzero(q_values == q_values.max())\n"
+              "    return int(best_actions[min(int(u[2] * len(best_actions)), len(best_actions) - 1)])")),
+            ("return int(rng.choice(len(q_values), p=p))",
+             "return _cv_inverse_cdf(p, rng.random(2)[1])"),
+        ],
+    ),
+}
+### END ORACLE

@@ -633,3 +633,46 @@ def test_reinforce_acts_with_current_policy(reinforce, grading_seed):
     # reference policies are not the ones the loop had, and any alternative may fit better.
     _acting_verdict(steps, where, ACTING_DELTA, "the actions do not look drawn from softmax_policy(theta) of the "
                     "current theta", lines, may_name=learned_right)
+
+
+### BEGIN ORACLE
+# This module's correct variants (autograder/correct_variants.py): the reference drawing its randomness
+# another way, with the same law; the seed check grades them with the reference. Here, in an oracle
+# region, because the edits quote the solution.
+CORRECT_VARIANTS = {
+    "inverse_cdf": (
+        ("inverse CDF on rng.random(); epsilon_greedy reuses its exploration uniform for "
+         "the action; value_iteration breaks ties to the highest action"),
+        [
+            ("a = int(rng.choice(n_actions, p=pi[s]))",
+             "a = _cv_inverse_cdf(pi[s], rng.random())"),
+        ],
+    ),
+    "gumbel": (
+        "Gumbel-max; epsilon_greedy draws its tie-break first (a permutation), then explore/exploit",
+        [
+            ("a = int(rng.choice(n_actions, p=pi[s]))",
+             "a = _cv_gumbel(pi[s], rng)"),
+        ],
+    ),
+    "sequential_uniform": (
+        ("one rng.uniform() comparison per action; epsilon_greedy as one rng.choice over "
+         "its explicit distribution"),
+        [
+            ("a = int(rng.choice(n_actions, p=pi[s]))",
+             "a = _cv_sequential(pi[s], rng)"),
+        ],
+    ),
+    "predrawn": (
+        ("uniforms pre-drawn in batches (per call) and located in the cumulative "
+         "distribution; epsilon_greedy and boltzmann draw their uniforms as one array"),
+        [
+            ("    theta = np.zeros((n_states, n_actions))\n",
+             ("    draws = _CvUniforms(rng)\n"
+              "    theta = np.zeros((n_states, n_actions))\n")),
+            ("a = int(rng.choice(n_actions, p=pi[s]))",
+             "a = _cv_inverse_cdf(pi[s], draws.next())"),
+        ],
+    ),
+}
+### END ORACLE

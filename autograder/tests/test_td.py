@@ -315,3 +315,48 @@ def test_td0_policy_evaluation_deterministic(td):
                                                     cases.student_rng(0, 305))] for _ in range(2)],
                 "td0_policy_evaluation",
                 "td0_policy_evaluation(env seed 22, gamma=0.9, alpha=0.2, 10 episodes) called twice")
+
+
+### BEGIN ORACLE
+# This module's correct variants (autograder/correct_variants.py): the reference drawing its randomness
+# another way, with the same law; the seed check grades them with the reference. Here, in an oracle
+# region, because the edits quote the solution.
+CORRECT_VARIANTS = {
+    "inverse_cdf": (
+        ("inverse CDF on rng.random(); epsilon_greedy reuses its exploration uniform for "
+         "the action; value_iteration breaks ties to the highest action"),
+        [
+            ("a = int(rng.choice(n_actions, p=policy[s]))",
+             "a = _cv_inverse_cdf(policy[s], rng.random())"),
+        ],
+    ),
+    "gumbel": (
+        "Gumbel-max; epsilon_greedy draws its tie-break first (a permutation), then explore/exploit",
+        [
+            ("a = int(rng.choice(n_actions, p=policy[s]))",
+             "a = _cv_gumbel(policy[s], rng)"),
+        ],
+    ),
+    "sequential_uniform": (
+        ("one rng.uniform() comparison per action; epsilon_greedy as one rng.choice over "
+         "its explicit distribution"),
+        [
+            ("a = int(rng.choice(n_actions, p=policy[s]))",
+             "a = _cv_sequential(policy[s], rng)"),
+        ],
+    ),
+    "predrawn": (
+        ("uniforms pre-drawn in batches (per call) and located in the cumulative "
+         "distribution; epsilon_greedy and boltzmann draw their uniforms as one array"),
+        [
+            (("    V = np.zeros(policy.shape[0])\n"
+              "    for _ in range(num_episodes):"),
+             ("    draws = _CvUniforms(rng)\n"
+              "    V = np.zeros(policy.shape[0])\n"
+              "    for _ in range(num_episodes):")),
+            ("a = int(rng.choice(n_actions, p=policy[s]))",
+             "a = _cv_inverse_cdf(policy[s], draws.next())"),
+        ],
+    ),
+}
+### END ORACLE
