@@ -25,7 +25,10 @@ previous handout cleanly; without ``--force`` a non-empty OUT_DIR is refused.
 
 Everything is read from the course repository: ``--course DIR``, else the
 current directory (or a parent), else the checkout course_rl runs from
-(``course_rl.impl.course_repository``).
+(``course_rl.impl.course_repository``); its modules are its own
+(``course_rl.impl.course_exercises``: ``registry.discover`` of its
+autograder/tests), not the running package's, and the README lists their
+topics (each module's EXERCISE title).
 """
 
 from __future__ import annotations
@@ -39,7 +42,7 @@ from pathlib import Path
 
 from autograder import publish
 from autograder.publish import HIDDEN_VISIBILITIES, public_test_source  # noqa: F401 - part of this module's API
-from course_rl.impl import HANDOUT_MARKER, MODULES, CourseRepositoryError, course_repository
+from course_rl.impl import HANDOUT_MARKER, CourseRepositoryError, course_exercises, course_repository
 
 MARKER = HANDOUT_MARKER
 
@@ -52,9 +55,10 @@ _SKIP_SUFFIXES = (".pyc", ".pyo")
 STUDENT_README = """\
 # course-rl: tabular reinforcement learning exercises
 
-Your workbook for the exercises of "RL in a nutshell": dynamic programming,
-Monte Carlo, TD(0), Q-learning and SARSA, and REINFORCE, on small MDPs you
-can watch.
+Your workbook for the exercises of "RL in a nutshell", on small MDPs you can
+watch:
+
+{topics}
 
 ## Set up (once)
 
@@ -148,6 +152,8 @@ def planned_files(project_root: Path | None = None) -> dict[str, bytes]:
     from course_rl.build import make_stub
 
     project_root = course_repository() if project_root is None else Path(project_root)
+    exercises_of_course = course_exercises(project_root)  # the course's own modules, not the running package's
+    modules = [exercise.name for exercise in exercises_of_course]
 
     files: dict[str, bytes] = {}
     for relative, path in _walk(project_root / "course_rl"):
@@ -158,7 +164,7 @@ def planned_files(project_root: Path | None = None) -> dict[str, bytes]:
     exercises = project_root / "exercises"
     init = exercises / "__init__.py"
     files["exercises/__init__.py"] = init.read_bytes() if init.is_file() else b""
-    for module in MODULES:
+    for module in modules:
         if (solutions / f"{module}.py").is_file():
             source = (solutions / f"{module}.py").read_text(encoding="utf-8")
             files[f"exercises/{module}.py"] = make_stub(source, f"solutions/{module}.py").encode("utf-8")
@@ -186,12 +192,13 @@ def planned_files(project_root: Path | None = None) -> dict[str, bytes]:
                            "the handout's `course-rl check` would test nothing")
 
     files["README.md"] = STUDENT_README.format(
-        modules=", ".join(MODULES), files=", ".join(f"{m}.py" for m in MODULES)
+        topics="\n".join(f"* `{e.name}`: {e.title}" for e in exercises_of_course),
+        modules=", ".join(modules), files=", ".join(f"{m}.py" for m in modules)
     ).encode("utf-8")
     files["pyproject.toml"] = _student_pyproject(project_root).encode("utf-8")
     if (project_root / "LICENSE").is_file():
         files["LICENSE"] = (project_root / "LICENSE").read_bytes()
-    files.update(_notebooks(project_root))
+    files.update(_notebooks(project_root, modules))
     return files
 
 
@@ -215,12 +222,12 @@ def _student_pyproject(project_root: Path) -> str:
     return text
 
 
-def _notebooks(project_root: Path) -> dict[str, bytes]:
+def _notebooks(project_root: Path, modules: list[str]) -> dict[str, bytes]:
     """The exercise notebooks of the course repository's modules (stubs), from course_rl.notebooks."""
     from course_rl.notebooks import NotebookSourceError, notebook_for_module
 
     try:
-        return {f"notebooks/{module}.ipynb": notebook_for_module(module, course=project_root) for module in MODULES}
+        return {f"notebooks/{module}.ipynb": notebook_for_module(module, course=project_root) for module in modules}
     except NotebookSourceError as error:  # a malformed __main__ block of a solution file: nothing written yet
         raise HandoutError(str(error)) from None
 

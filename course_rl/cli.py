@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 from pathlib import Path
 
@@ -90,8 +91,12 @@ def main(argv: list[str] | None = None) -> int:
             f"course-rl: error: unknown command {command!r}; choose from {', '.join(COMMANDS)}\n"
         )
         return 2
-    from course_rl.registry import RegistryError  # free: the modules are discovered on first use
+    from course_rl.registry import FOLDER_VARIABLE, RegistryError  # free: the modules are discovered on first use
 
+    served = _served_tests_folder(argv)
+    previous = os.environ.get(FOLDER_VARIABLE)
+    if served is not None and previous is None:
+        os.environ[FOLDER_VARIABLE] = str(served)
     try:
         parser = build_parser(command)
         args = parser.parse_args(argv)
@@ -108,6 +113,31 @@ def main(argv: list[str] | None = None) -> int:
         return 130
     except BrokenPipeError:
         return 0
+    finally:  # main() called in-process (tests) leaves the environment as it found it
+        if served is not None and previous is None:
+            os.environ.pop(FOLDER_VARIABLE, None)
+
+
+def _option(argv: list[str], name: str) -> str | None:
+    """The value of ``--name VALUE`` or ``--name=VALUE`` in ``argv`` (the last one given), else None."""
+    value = None
+    for index, word in enumerate(argv):
+        if word == name and index + 1 < len(argv):
+            value = argv[index + 1]
+        elif word.startswith(name + "="):
+            value = word[len(name) + 1:]
+    return value
+
+
+def _served_tests_folder(argv: list[str]) -> Path | None:
+    """The grading-test folder of the course a command is told to serve (``--tests DIR``, else ``--course DIR``'s
+    autograder/tests), or None: that course's modules are then the registry of this run and of the processes it
+    starts (``course_rl.registry.FOLDER_VARIABLE``), not the running package's."""
+    from course_rl.registry import TESTS_FOLDER
+
+    tests, course = _option(argv, "--tests"), _option(argv, "--course")
+    folder = Path(tests) if tests else Path(course) / TESTS_FOLDER if course else None
+    return folder.resolve() if folder is not None and folder.is_dir() else None
 
 
 if __name__ == "__main__":

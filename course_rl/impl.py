@@ -63,6 +63,16 @@ class CourseRepositoryError(ImplementationError):
 # --------------------------------------------------------------------------- where the course is
 
 
+def course_exercises(course: str | Path | None = None) -> tuple[_registry.Exercise, ...]:
+    """The exercise modules of the course repository ``course``: its own ``autograder/tests`` (``registry.discover``),
+    not the running package's; the registry's (``registry.EXERCISES``) when ``course`` is None or has none."""
+    if course is not None:
+        tests = Path(course) / _registry.TESTS_FOLDER
+        if tests.is_dir():
+            return _registry.discover(tests)
+    return _registry.EXERCISES
+
+
 def course_repository_problem(folder: str | Path) -> str | None:
     """None if ``folder`` is a course repository, else what it lacks (a few words).
 

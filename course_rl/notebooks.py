@@ -66,8 +66,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, TextIO
 
-from course_rl.impl import (COURSE_REPOSITORY, MODULES, PROJECT_ROOT, ImplementationError, course_repository,
-                            find_course_repository)
+from course_rl.impl import (COURSE_REPOSITORY, MODULES, PROJECT_ROOT, ImplementationError, course_exercises,
+                            course_repository, find_course_repository)
 from course_rl.registry import TITLES
 
 if TYPE_CHECKING:  # imported on use
@@ -220,9 +220,10 @@ def source_path(module: str, solutions: bool = False, course: str | Path | None 
     ``exercises/<m>.py``: the student's own code lives there.  Raises
     FileNotFoundError (one line) when there is no source.
     """
-    if module not in MODULES:
-        raise ValueError(f"unknown exercise module {module!r}; choose from {', '.join(MODULES)}")
     root = Path(course) if course is not None else find_course_repository()
+    known = [e.name for e in course_exercises(course)]  # the course's own modules when it is named
+    if module not in known:
+        raise ValueError(f"unknown exercise module {module!r}; choose from {', '.join(known)}")
     if root is not None and (root / "solutions" / f"{module}.py").is_file():
         return root / "solutions" / f"{module}.py"
     if solutions:

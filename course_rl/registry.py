@@ -22,8 +22,12 @@ that no source spells the list out).
 The folder read is ``autograder/tests/`` beside ``course_rl/`` (a checkout, a
 handout, a wheel), else the one of the importable ``autograder`` package (the
 Gradescope bundle installs course_rl alone and runs the autograder from its
-own folder).  Public copies keep the EXERCISE line (only hidden tests and the
-oracle are cut), so they discover the same modules.
+own folder).  A command told to serve another course (``--course DIR``,
+``--tests DIR``) names that course's folder in ``$COURSE_RL_TESTS`` before
+anything reads the registry (``course_rl.cli``), so it and the processes it
+starts discover the course's modules, not the running package's.  Public
+copies keep the EXERCISE line (only hidden tests and the oracle are cut), so
+they discover the same modules.
 
 The files are read as text, never imported; only the few lines up to the
 EXERCISE statement are parsed (``ast``), so discovery costs well under a
@@ -36,6 +40,7 @@ from __future__ import annotations
 
 import ast
 import keyword
+import os
 import re
 from dataclasses import dataclass
 from pathlib import Path
@@ -244,8 +249,19 @@ def discover(folder: Path) -> tuple[Exercise, ...]:
     return tuple(sorted(declared, key=lambda e: e.order))
 
 
+#: The environment variable naming the grading-test folder this process (and the processes it starts) discovers
+#: the modules from: set by a command told to serve a course (``--course DIR``, ``--tests DIR``: course_rl.cli).
+FOLDER_VARIABLE = "COURSE_RL_TESTS"
+
+
 def tests_folder() -> Path:
-    """The grading-test folder of the installed autograder (see the module docstring)."""
+    """The grading-test folder of the course this process serves: ``$COURSE_RL_TESTS`` when set, else the one of
+    the installed autograder (see the module docstring)."""
+    chosen = os.environ.get(FOLDER_VARIABLE)
+    if chosen:
+        if not Path(chosen).is_dir():
+            raise RegistryError(f"${FOLDER_VARIABLE} names {chosen}, which is no folder of grading tests")
+        return Path(chosen)
     beside = _HERE / TESTS_FOLDER
     if beside.is_dir():
         return beside

@@ -139,7 +139,11 @@ def _all_text(folder: Path) -> dict[str, str]:
 
 def test_handout_holds_library_stubs_public_tests_readme(handout):
     assert (handout / "course_rl" / "__init__.py").is_file()
-    assert (handout / "README.md").read_text().startswith("# course-rl")
+    readme = (handout / "README.md").read_text()
+    assert readme.startswith("# course-rl")
+    # The topics are the registry's (each module's EXERCISE title), in teaching order, not prose.
+    topics = [f"* `{e.name}`: {e.title}" for e in registry.EXERCISES]
+    assert [line for line in readme.splitlines() if line.startswith("* `")] == topics
     # exercises/ stays a folder of files, never an importable package
     assert 'include = ["course_rl*", "autograder*"]' in (handout / "pyproject.toml").read_text()
     for module in MODULES:
