@@ -132,12 +132,20 @@ def _option(argv: list[str], name: str) -> str | None:
 def _served_tests_folder(argv: list[str]) -> Path | None:
     """The grading-test folder of the course a command is told to serve (``--tests DIR``, else ``--course DIR``'s
     autograder/tests), or None: that course's modules are then the registry of this run and of the processes it
-    starts (``course_rl.registry.FOLDER_VARIABLE``), not the running package's."""
-    from course_rl.registry import TESTS_FOLDER
+    starts (``course_rl.registry.FOLDER_VARIABLE``), not the running package's.  A ``--tests`` folder that
+    declares no modules (no EXERCISE: a bare suite of grading tests) leaves the package's registry in place."""
+    from course_rl.registry import TESTS_FOLDER, RegistryError, discover
 
     tests, course = _option(argv, "--tests"), _option(argv, "--course")
     folder = Path(tests) if tests else Path(course) / TESTS_FOLDER if course else None
-    return folder.resolve() if folder is not None and folder.is_dir() else None
+    if folder is None or not folder.is_dir():
+        return None  # the command itself says what is wrong with it
+    if tests:
+        try:  # a bare suite of grading tests that declares no module (a test's toy suite) keeps the package's
+            discover(folder)
+        except RegistryError:
+            return None
+    return folder.resolve()  # a course's: its malformed declaration is the command's one-line error
 
 
 if __name__ == "__main__":

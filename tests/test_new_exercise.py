@@ -1,15 +1,19 @@
 """Adding an exercise module is adding two files (issue 16's "done when").
 
-A copy of the project (the files ``git ls-files`` lists, committed to a fresh
-git repository) gets a toy module ``toy``: its solution ``solutions/toy.py``
-(with solution markers) and its grading-test file
-``autograder/tests/test_toy.py`` (EXERCISE, one visible and one hidden test),
+A copy of the project's working tree (the files git tracks and the new ones it
+does not ignore, staged or not: an author's work in progress, committed to a
+fresh git repository) gets a toy module ``toy``: its solution
+``solutions/toy.py`` (with solution markers, and a parameter name no other
+module uses) and its grading-test file ``autograder/tests/test_toy.py``
+(EXERCISE, a mistake of its own in MISTAKES, one visible and one hidden test),
 nothing else.  The copy's own commands (``python -m course_rl.cli`` with the
 copy as the current directory and the only source of course_rl and
 autograder, so its registry discovers the toy) then take it through
 ``build`` and ``autograder/data/make_expected.py`` (the author's two
 generating steps), then ``check``, ``grade``, ``handout``, ``notebooks`` and
-``gradescope-bundle``, and ``git status`` shows that only the two files and
+``gradescope-bundle``; the suite's own tests that depend on the registry
+(every test parametrized by module, and the registry-wide checks) then pass on
+the copy, toy included; and ``git status`` shows that only the two files and
 what those two steps generate from them changed.  Every other output goes
 outside the copy.
 
@@ -52,10 +56,10 @@ The return of an episode with rewards r_0, ..., r_{T-1} is
 from __future__ import annotations
 
 
-def discounted_return(rewards: list[float], gamma: float) -> float:
+def discounted_return(episode_rewards: list[float], gamma: float) -> float:
     """G = sum_t gamma^t r_t of the rewards of one episode (0.0 for no reward)."""
-    ### BEGIN SOLUTION: add up gamma**t * rewards[t]
-    return float(sum(gamma**t * r for t, r in enumerate(rewards)))
+    ### BEGIN SOLUTION: add up the rewards, step t's discounted by gamma to the power t
+    return float(sum(gamma**t * r for t, r in enumerate(episode_rewards)))
     ### END SOLUTION
 
 
@@ -67,15 +71,26 @@ if __name__ == "__main__":  # try it: `python exercises/toy.py`
     print("G =", discounted_return(rewards, 0.5))   # by hand: 1 + 2 * 0.5 + 3 * 0.25 = 2.75
 
     # %% demo
+    import matplotlib.pyplot as plt
     for gamma in (0.0, 0.5, 0.9, 1.0):
         print(f"gamma {gamma}: G = {discounted_return(rewards, gamma):.3f}")
+    gammas = [g / 20 for g in range(21)]
+    plt.plot(gammas, [discounted_return(rewards, g) for g in gammas], marker="o")
+    plt.xlabel("gamma")
+    plt.ylabel("G, the discounted return")
+    plt.title("The return of the rewards 1, 2, 3 as gamma grows")
+    plt.show()
 '''
 
 TOY_TITLE = "A toy: the discounted return"
-TOY_ORDER = 60
+TOY_ORDER = 1000  # after every module, the new ones' orders included (coordination board: 1000+)
+HINT_MESSAGE = "discounted_return: add up the rewards, step t's discounted by gamma to the power t"
+#: The toy's own mistake (its MISTAKES), and its title as the feedback shows it.
+OWN_MISTAKE, OWN_MISTAKE_TITLE = "discount_from_the_end", "the discount counted from the end of the episode"
 
 #: The toy's grading tests: 1 visible point (its data from the ORACLE region, or expected.json where the
-#: region is cut), 2 hidden ones (one per parameter), two known mistakes by their catalog names.
+#: region is cut), 2 hidden ones (one per parameter), two known mistakes: a shared one (missing_gamma) and
+#: one of its own, declared in its MISTAKES.
 TOY_TESTS = f'''\
 """toy: the discounted return (3 points)."""
 
@@ -88,6 +103,10 @@ from autograder.feedback import Cases, assert_close
 from autograder.tests.grading_cases import case_rng
 
 EXERCISE = {{"order": {TOY_ORDER}, "title": "{TOY_TITLE}"}}
+MISTAKES = {{
+    "{OWN_MISTAKE}": ("{OWN_MISTAKE_TITLE}",
+                      "gamma's power is the step's distance from the start of the episode, not from its end"),
+}}
 
 HINT = "G = sum_t gamma**t * rewards[t]; 0.0 for no reward."
 
@@ -105,7 +124,8 @@ def discounted_return(rewards, gamma):
 
 
 def mistaken_returns(rewards, gamma):
-    return {{"missing_gamma": float(sum(rewards)), "last_reward_dropped": discounted_return(rewards[:-1], gamma)}}
+    return {{"missing_gamma": float(sum(rewards)),
+            "{OWN_MISTAKE}": discounted_return(list(reversed(rewards)), gamma)}}
 
 
 def expected_test_discounted_return():
@@ -129,7 +149,7 @@ def test_discounted_return(toy, expected_data):
 @pytest.mark.parametrize("length", [2, 6])
 def test_discounted_return_random(toy, grading_seed, length):
     """discounted_return on a random episode"""
-    rng = case_rng(grading_seed, 600 + length)
+    rng = case_rng(grading_seed, 9000 + length)
     rewards, gamma = np.round(rng.normal(size=length), 2).tolist(), float(rng.choice([0.5, 0.9]))
     assert_close(toy.discounted_return(rewards, gamma), discounted_return(rewards, gamma),
                  function="discounted_return", case=f"discounted_return({{rewards}}, gamma={{gamma}})",
@@ -137,9 +157,9 @@ def test_discounted_return_random(toy, grading_seed, length):
 '''
 
 ADDED = {"solutions/toy.py": TOY_SOLUTION, "autograder/tests/test_toy.py": TOY_TESTS}
-#: What the author's commands generate inside the copy: the stub (``build``), and the toy's visible test's data
-#: added to expected.json (``make_expected.py``).  Every other output goes elsewhere.
-GENERATED = {"?? exercises/toy.py", " M autograder/data/expected.json"}
+#: What the author's commands generate inside the copy: the stub and the README's module lists (``build``), and
+#: the toy's visible test's data added to expected.json (``make_expected.py``).  Every other output goes elsewhere.
+GENERATED = {"?? exercises/toy.py", " M autograder/data/expected.json", " M README.md"}
 EXPECTED_JSON = "autograder/data/expected.json"
 
 _GIT = ["git", "-c", "user.name=course-rl test", "-c", "user.email=test@example.invalid",
@@ -171,12 +191,17 @@ def _cli(*args: str | Path, cwd: Path, expect: int = 0) -> str:
 
 @pytest.fixture(scope="module")
 def course(tmp_path_factory) -> Path:
-    """The copy of the project with the toy's two files added (after a commit of the rest) and built."""
-    listed = subprocess.run(["git", "ls-files", "-z"], cwd=ROOT, capture_output=True, text=True)
+    """The copy of the project with the toy's two files added (after a commit of the rest) and built.
+
+    The copy is of the working tree as git sees it: tracked files and untracked ones it does not ignore (an
+    author's new, unstaged files come along; venvs, caches and build output, which .gitignore names, do not).
+    """
+    listed = subprocess.run(["git", "ls-files", "-z", "--cached", "--others", "--exclude-standard"], cwd=ROOT,
+                            capture_output=True, text=True)
     if listed.returncode != 0:
-        pytest.fail(f"this test copies the files git tracks; {ROOT} is no git checkout: {listed.stderr.strip()}")
+        pytest.fail(f"this test copies the files git sees; {ROOT} is no git checkout: {listed.stderr.strip()}")
     copy = tmp_path_factory.mktemp("new_exercise") / "course"
-    for name in listed.stdout.split("\0"):
+    for name in dict.fromkeys(listed.stdout.split("\0")):
         if name and (ROOT / name).is_file():  # a tracked file deleted in the work tree is not copied
             (copy / name).parent.mkdir(parents=True, exist_ok=True)
             shutil.copy2(ROOT / name, copy / name)
@@ -187,7 +212,7 @@ def course(tmp_path_factory) -> Path:
     for name, text in ADDED.items():
         (copy / name).write_text(text, encoding="utf-8")
     output = _cli("build", cwd=copy)
-    assert "wrote exercises/toy.py" in output and "1 written" in output, output
+    assert "wrote exercises/toy.py" in output and "wrote README.md" in output and "2 written" in output, output
     made = subprocess.run([sys.executable, "-S", "autograder/data/make_expected.py"], cwd=copy, env=_env(copy),
                           capture_output=True, text=True, timeout=900)
     assert made.returncode == 0 and made.stdout.startswith("wrote "), made.stdout + made.stderr
@@ -196,8 +221,8 @@ def course(tmp_path_factory) -> Path:
 
 def test_build_writes_the_stub_which_runs_its_try_it_cells_as_a_script(course):
     stub = (course / "exercises" / "toy.py").read_text(encoding="utf-8")
-    assert 'raise NotImplementedError("discounted_return: add up gamma**t * rewards[t]")' in stub
-    assert "enumerate(rewards)" not in stub and "BEGIN SOLUTION" not in stub
+    assert f'raise NotImplementedError("{HINT_MESSAGE}")' in stub
+    assert "enumerate(episode_rewards)" not in stub and "BEGIN SOLUTION" not in stub
     assert _cli("build", "--check", cwd=course)  # and it is up to date
     # `python solutions/toy.py` runs the notebook's cells; on the stub they stop at the unwritten function.
     run = lambda path: subprocess.run([sys.executable, "-S", path], cwd=course, env=_env(course),
@@ -206,7 +231,7 @@ def test_build_writes_the_stub_which_runs_its_try_it_cells_as_a_script(course):
     assert reference.returncode == 0 and reference.stdout.startswith("G = 2.75\n"), reference.stderr
     assert "gamma 0.9: G = 5.230" in reference.stdout, reference.stdout  # 1 + 1.8 + 2.43
     assert stub_run.returncode == 1 and stub_run.stdout == "", stub_run.stdout
-    assert stub_run.stderr.rstrip().endswith("NotImplementedError: discounted_return: add up gamma**t * rewards[t]")
+    assert stub_run.stderr.rstrip().endswith(f"NotImplementedError: {HINT_MESSAGE}")
 
 
 def test_the_copy_discovers_the_toy_in_its_place(course):
@@ -240,6 +265,14 @@ def test_check_passes_the_reference_fails_the_stub_and_names_a_known_mistake(cou
                               "wrong"), output
     assert "this looks like a known mistake: a missing gamma [missing_gamma]" in visible, output
     assert "toy: 0/3 points" in output, output  # the hidden tests catch it too
+    # The toy's own mistake, declared in its MISTAKES only, is named with its title and hint.
+    (tmp_path / "toy.py").write_text("def discounted_return(episode_rewards, gamma):\n"
+                                     "    T = len(episode_rewards)\n"
+                                     "    return float(sum(gamma ** (T - 1 - t) * r\n"
+                                     "                     for t, r in enumerate(episode_rewards)))\n")
+    output = _cli("check", "toy", "--path", tmp_path, cwd=course, expect=1)
+    assert f"this looks like a known mistake: {OWN_MISTAKE_TITLE} [{OWN_MISTAKE}]" in output, output
+    assert "gamma's power is the step's distance from the start of the episode" in output, output
 
 
 def test_grade_gives_the_reference_full_marks_and_a_toy_column(course, tmp_path):
@@ -250,7 +283,7 @@ def test_grade_gives_the_reference_full_marks_and_a_toy_column(course, tmp_path)
     _cli("grade", submission, "--out", out, "--csv", out / "gradebook.csv", "--json", out / "results.json", cwd=course)
     (row,) = list(csv.DictReader((out / "gradebook.csv").open(encoding="utf-8")))
     assert row["toy"] == "3" and row["total"] == "3" and row["status"] == "graded", row
-    assert list(row).index("toy") == list(row).index("total") - 1  # order 60: after every module of today
+    assert list(row).index("toy") == list(row).index("total") - 1  # order 1000: after every module
     results = json.loads((out / "results.json").read_text(encoding="utf-8"))
     toy_tests = {t["name"]: (t["score"], t["max_score"], t["visibility"]) for t in results["tests"]
                  if t["name"].startswith("toy: ")}
@@ -305,7 +338,118 @@ def test_gradescope_bundle_holds_the_whole_toy_test_file(course, tmp_path):
     assert not [name for name in archive.namelist() if name.startswith(("solutions/", "exercises/"))]
 
 
+@pytest.fixture(scope="module")
+def installed_wheel(tmp_path_factory) -> Path:
+    """A site-packages holding only course-rl installed from a wheel of this checkout (so without the toy)."""
+    tree = tmp_path_factory.mktemp("wheel_tree")
+    ignore = shutil.ignore_patterns("__pycache__", "*.pyc", "*.egg-info")
+    for name in ("course_rl", "autograder", "solutions"):
+        shutil.copytree(ROOT / name, tree / name, ignore=ignore)
+    for name in ("pyproject.toml", "setup.py", "MANIFEST.in", "README.md", "LICENSE"):
+        shutil.copy(ROOT / name, tree / name)
+    out, site = tmp_path_factory.mktemp("wheel"), tmp_path_factory.mktemp("site")
+    built = subprocess.run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "-w", str(out), str(tree)],
+                           capture_output=True, text=True, timeout=900)
+    assert built.returncode == 0, built.stderr[-3000:]
+    (wheel,) = out.glob("*.whl")
+    installed = subprocess.run([sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--target", str(site),
+                                str(wheel)], capture_output=True, text=True, timeout=900)
+    assert installed.returncode == 0, installed.stderr[-3000:]
+    return site
+
+
+def test_an_installed_wheel_grades_and_hands_out_a_course_with_a_sixth_module(course, installed_wheel, tmp_path):
+    """``grade --course DIR`` and ``handout --course DIR`` read DIR's modules (registry.discover), not the wheel's."""
+    run = lambda *args: subprocess.run([sys.executable, "-S", "-m", "course_rl.cli", *map(str, args)], cwd=tmp_path,
+                                       env=_env(installed_wheel), capture_output=True, text=True, timeout=900)
+    alone = subprocess.run([sys.executable, "-S", "-c", "import course_rl.registry as r; print(r.__file__); "
+                            "print(*r.MODULES)"], cwd=tmp_path, env=_env(installed_wheel), capture_output=True,
+                           text=True, timeout=900)
+    where, modules = alone.stdout.splitlines()
+    assert Path(where).is_relative_to(installed_wheel) and "toy" not in modules.split(), alone.stdout + alone.stderr
+    submission = tmp_path / "alice"
+    submission.mkdir()
+    shutil.copy(course / "solutions" / "toy.py", submission / "toy.py")
+    shutil.copy(course / "solutions" / "td.py", submission / "td.py")
+    graded = run("grade", submission, "--course", course, "--out", tmp_path / "out", "--csv", tmp_path / "book.csv")
+    assert graded.returncode == 0 and "Traceback" not in graded.stdout + graded.stderr, graded.stdout + graded.stderr
+    (row,) = list(csv.DictReader((tmp_path / "book.csv").open(encoding="utf-8")))
+    assert row["toy"] == "3" and row["td"] == "20" and row["total"] == "23", row
+    # --tests DIR likewise: the course's grading tests name the modules.
+    graded = run("grade", submission, "--tests", course / "autograder" / "tests", "--modules", "toy",
+                 "--json", tmp_path / "toy.json", "--quiet")
+    assert graded.returncode == 0, graded.stdout + graded.stderr
+    assert json.loads((tmp_path / "toy.json").read_text(encoding="utf-8"))["score"] == 3.0
+    handed = run("handout", tmp_path / "handout", "--course", course)
+    assert handed.returncode == 0, handed.stdout + handed.stderr
+    assert "NotImplementedError" in (tmp_path / "handout" / "exercises" / "toy.py").read_text(encoding="utf-8")
+    assert (tmp_path / "handout" / "notebooks" / "toy.ipynb").is_file()
+    readme = (tmp_path / "handout" / "README.md").read_text(encoding="utf-8")
+    assert f"* `toy`: {TOY_TITLE}" in readme and "toy.py" in readme, readme
+
+
+#: The suite's tests that depend on the registry: every case parametrized by module (the toy's, selected by its
+#: name) and the checks over all modules.  Run on the copy, they hold for the toy with nothing else edited.
+REGISTRY_DEPENDENT = ["tests/test_build.py", "tests/test_content_claims.py", "tests/test_notebooks.py",
+                      "tests/test_submission.py", "tests/test_registry.py", "tests/test_case_tags.py",
+                      "tests/test_readme.py", "tests/test_grading_content.py"]
+REGISTRY_WIDE = ["test_registry", "test_case_tags", "test_readme", "committed_expected_data"]
+
+
+def _suite_env(course: Path) -> dict[str, str]:
+    """The venv as it is (pytest's subprocesses need its site), with the copy first on the path: the copy's
+    course_rl and autograder are found before the editable install's (its finder comes after the path)."""
+    env = {k: v for k, v in os.environ.items() if not k.startswith("COURSE_RL_")}
+    env["PYTHONPATH"] = str(course)
+    return env
+
+
+def test_the_suites_registry_dependent_tests_pass_on_the_copy(course):
+    selection = " or ".join(["toy", *REGISTRY_WIDE])
+    result = subprocess.run([sys.executable, "-m", "pytest", "-p", "no:cacheprovider", "-o", "addopts=",
+                             "-q", "-rfE", *REGISTRY_DEPENDENT, "-k", selection], cwd=course, env=_suite_env(course),
+                            capture_output=True, text=True, timeout=1800)  # a guard against a hang, not a limit
+    output = result.stdout + result.stderr
+    assert result.returncode == 0, output[-6000:]
+    counts = output.strip().splitlines()[-1]
+    assert " passed" in counts and "failed" not in counts and "error" not in counts, counts
+    # The toy's cases really ran (its stub's message, its hint, its notebook's cells, its submission names).
+    listed = subprocess.run([sys.executable, "-m", "pytest", "-p", "no:cacheprovider", "-o", "addopts=", "-q",
+                             "--collect-only", *REGISTRY_DEPENDENT, "-k", "toy"], cwd=course, env=_suite_env(course),
+                            capture_output=True, text=True, timeout=1800).stdout
+    for test in ("test_build.py::test_every_stub_raises_not_implemented_with_its_message[toy]",
+                 "test_content_claims.py::test_hints_name_the_idea_not_the_code[toy.discounted_return",
+                 "test_build.py::test_exercises_are_up_to_date[toy]"):
+        assert test in listed, listed[-3000:]
+
+
 def test_nothing_but_the_two_files_and_the_stub_changed(course):
     """Runs last: the commands above write nothing else into the copy (their outputs go elsewhere)."""
     status = _git("status", "--porcelain", "--untracked-files=all", cwd=course).splitlines()
     assert sorted(status) == sorted({*(f"?? {name}" for name in ADDED), *GENERATED}), status
+
+
+def test_a_command_serves_the_course_it_is_told_to(tmp_path, monkeypatch, capsys):
+    """``--tests DIR`` / ``--course DIR`` name the registry's folder ($COURSE_RL_TESTS) for the run, then it is gone."""
+    from course_rl import cli
+
+    course = tmp_path / "course"
+    tests = course / "autograder" / "tests"
+    tests.mkdir(parents=True)
+    (tests / "test_alpha.py").write_text('EXERCISE = {"order": 10, "title": "Alpha"}\n', encoding="utf-8")
+    bare = tmp_path / "bare"
+    bare.mkdir()
+    (bare / "test_dp.py").write_text("def test_x(dp):\n    pass\n", encoding="utf-8")
+    assert cli._served_tests_folder(["grade", "s", "--tests", str(tests)]) == tests.resolve()
+    assert cli._served_tests_folder(["grade", "s", f"--course={course}"]) == tests.resolve()
+    assert cli._served_tests_folder(["grade", "s", "--tests", str(bare)]) is None  # declares no module: as before
+    assert cli._served_tests_folder(["grade", "s", "--tests", str(tmp_path / "nowhere")]) is None
+    assert cli._served_tests_folder(["grade", "s"]) is None
+    monkeypatch.delenv(registry.FOLDER_VARIABLE, raising=False)
+    seen = []
+    monkeypatch.setattr(cli, "_load", lambda name: type("Command", (), {"run": staticmethod(
+        lambda args: seen.append(os.environ.get(registry.FOLDER_VARIABLE)) or 0)}))
+    monkeypatch.setattr(cli, "build_parser", lambda command: type("Parser", (), {"parse_args": staticmethod(
+        lambda argv: type("Args", (), {"command": "grade"})())})())
+    assert cli.main(["grade", "s", "--course", str(course)]) == 0
+    assert seen == [str(tests.resolve())] and registry.FOLDER_VARIABLE not in os.environ
