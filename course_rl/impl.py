@@ -65,10 +65,11 @@ class CourseRepositoryError(ImplementationError):
 
 def course_exercises(course: str | Path | None = None) -> tuple[_registry.Exercise, ...]:
     """The exercise modules of the course repository ``course``: its own ``autograder/tests`` (``registry.discover``),
-    not the running package's; the registry's (``registry.EXERCISES``) when ``course`` is None or has none."""
+    not the running package's; the registry's (``registry.EXERCISES``) when ``course`` is None or has no grading
+    tests."""
     if course is not None:
         tests = Path(course) / _registry.TESTS_FOLDER
-        if tests.is_dir():
+        if tests.is_dir() and any(tests.glob("test_*.py")):
             return _registry.discover(tests)
     return _registry.EXERCISES
 
