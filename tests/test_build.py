@@ -178,7 +178,7 @@ class _EveryFunctionCalled(Exception):
     """Raised by the recorder once each exercise function has been called: the rest of the block is not needed."""
 
 
-def _try_it_calls(module: str) -> dict[str, tuple[tuple, dict]]:
+def _try_it_calls(module: str, solutions: Path = SOLUTIONS) -> dict[str, tuple[tuple, dict]]:
     """The arguments of each exercise function's first call in the solution's try-it block: {function: (args, kwargs)}.
 
     The module itself says how its functions are called: the set-up and
@@ -189,11 +189,11 @@ def _try_it_calls(module: str) -> dict[str, tuple[tuple, dict]]:
     deep copy (an in-place update must not change what the stub gets), or
     as is when it cannot be copied.
     """
-    source = (SOLUTIONS / f"{module}.py").read_text(encoding="utf-8")
+    source = (solutions / f"{module}.py").read_text(encoding="utf-8")
     segments = split_solution(source)
     exercises = [segment.name for segment in segments if segment.kind == "function" and segment.has_solution]
     sections = notebook_sections(segments, exercises, f"solutions/{module}.py")
-    reference = load_module("solutions", module)
+    reference = load_module(solutions, module)
     namespace = dict(vars(reference))  # the cells' globals; the reference's own functions keep theirs
     calls: dict[str, tuple[tuple, dict]] = {}
 
@@ -242,6 +242,20 @@ def test_every_stub_raises_not_implemented_with_its_message(module):
         args, kwargs = calls[function]
         with pytest.raises(NotImplementedError, match="^" + re.escape(message) + "$"):
             getattr(stub, function)(*args, **kwargs)
+
+
+def test_the_try_it_block_gives_the_arguments_whatever_their_names(tmp_path):
+    """Any parameter name works (no table); an in-place update does not change what was recorded; and a function
+    no cell calls is missing from the record (the test above then names it)."""
+    module = MODULES[0]  # any registered name: the file is this test's own
+    (tmp_path / f"{module}.py").write_text(
+        "def scale(next_values, n):\n    ### BEGIN SOLUTION: multiply\n    next_values[0] = n\n"
+        "    return next_values\n    ### END SOLUTION\n\n\n"
+        "def unused(x):\n    ### BEGIN SOLUTION: return x\n    return x\n    ### END SOLUTION\n\n\n"
+        'if __name__ == "__main__":\n    # %% setup\n    values = [1.0, 2.0]\n'
+        "    # %% try scale\n    print(scale(values, 3))\n", encoding="utf-8")
+    calls = _try_it_calls(module, tmp_path)
+    assert calls == {"scale": (([1.0, 2.0], 3), {})}
 
 
 @pytest.mark.parametrize("module", MODULES)
