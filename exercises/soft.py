@@ -94,9 +94,12 @@ def _prior(prior, n_states: int, n_actions: int) -> np.ndarray:
     if prior is None:
         return np.full((n_states, n_actions), 1.0 / n_actions)
     prior = np.asarray(prior, dtype=float)
+    if prior.shape == (n_states, n_actions) and 0.0 <= prior.min() and abs(prior.sum() - n_states) <= 1e-8 * n_states \
+            and np.abs(prior.sum(axis=1) - 1.0).max() <= 1e-8:  # the common case, in two passes (called every step)
+        return prior
     if prior.shape != (n_states, n_actions):
         raise ValueError(f"prior must have shape (S, A) = {(n_states, n_actions)}; got {prior.shape}")
-    if not np.all(np.isfinite(prior)) or (prior < 0).any() or not np.allclose(prior.sum(axis=1), 1.0, atol=1e-8):
+    if not (np.isfinite(prior).all() and (prior >= 0).all() and np.abs(prior.sum(axis=1) - 1.0).max() <= 1e-8):
         raise ValueError("prior rows must be probability distributions pi_0(.|s) (non-negative, summing to 1)")
     return prior
 
@@ -191,9 +194,10 @@ def soft_q_learning(env, gamma, alpha, tau, num_episodes, rng, prior=None):
     """Soft Q-learning acting with its own soft-greedy policy: ``(Q, episode_returns)``.
 
     Q starts at 0.  Each step: a = ``rng.choice(A, p=soft_policy(Q, tau, prior)[s])``
-    (one draw per step), step, ``soft_q_learning_update`` (bootstrap on
-    truncation, never on termination), add r to the episode's return
-    (undiscounted), until terminated or truncated.
+    (one draw per step; ``soft_policy(Q[s:s+1], tau, prior[s:s+1])[0]``, the
+    row of s alone, gives the same numbers), step, ``soft_q_learning_update``
+    (bootstrap on truncation, never on termination), add r to the episode's
+    return (undiscounted), until terminated or truncated.
     """
     n_states, n_actions = _spaces(env)
     tau = _check_tau(tau)

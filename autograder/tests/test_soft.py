@@ -680,3 +680,42 @@ def test_soft_q_learning_acts_soft_greedily(soft, grading_seed, request):
                     f"difference above {x:.1f} has probability < {fmt_delta(delta / pairs)} for a correct sampler.\n"
                     + ("\n".join(mistakes.describe(named)) if named else
                        "  hint: draw a_t with rng.choice(A, p=...) from the soft-greedy policy of the current Q."))
+
+
+### BEGIN ORACLE
+# This module's correct variants (autograder/correct_variants.py): the reference drawing its randomness
+# another way, with the same law; the seed check grades them with the reference. Here, in an oracle
+# region, because the edits quote the solution.
+CORRECT_VARIANTS = {
+    "inverse_cdf": (
+        "inverse CDF on rng.random()",
+        [
+            ("a = int(rng.choice(n_actions, p=soft_policy(Q[s:s + 1], tau, prior[s:s + 1])[0]))",
+             "a = _cv_inverse_cdf(soft_policy(Q, tau, prior)[s], rng.random())"),
+        ],
+    ),
+    "gumbel": (
+        "Gumbel-max",
+        [
+            ("a = int(rng.choice(n_actions, p=soft_policy(Q[s:s + 1], tau, prior[s:s + 1])[0]))",
+             "a = _cv_gumbel(soft_policy(Q, tau, prior)[s], rng)"),
+        ],
+    ),
+    "sequential_uniform": (
+        "one rng.uniform() comparison per action",
+        [
+            ("a = int(rng.choice(n_actions, p=soft_policy(Q[s:s + 1], tau, prior[s:s + 1])[0]))",
+             "a = _cv_sequential(soft_policy(Q, tau, prior)[s], rng)"),
+        ],
+    ),
+    "predrawn": (
+        "uniforms pre-drawn in batches (per call) and located in the cumulative distribution",
+        [
+            ("    Q = np.zeros((n_states, n_actions))\n    episode_returns",
+             "    draws = _CvUniforms(rng)\n    Q = np.zeros((n_states, n_actions))\n    episode_returns"),
+            ("a = int(rng.choice(n_actions, p=soft_policy(Q[s:s + 1], tau, prior[s:s + 1])[0]))",
+             "a = _cv_inverse_cdf(soft_policy(Q, tau, prior)[s], draws.next())"),
+        ],
+    ),
+}
+### END ORACLE
