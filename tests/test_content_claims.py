@@ -388,3 +388,119 @@ def test_the_prose_uses_the_lectures_symbols(module):
     docstrings = [ast.get_docstring(node) or "" for node in ast.walk(tree)
                   if isinstance(node, (ast.Module, ast.FunctionDef))]
     assert not [d for d in docstrings if "G_t" in d], f"solutions/{module}.py: write R_>=t, the lecture's symbol"
+
+
+# ================================================================== the mc-vs-td demo (S&B Example 6.2)
+def random_walk_rms_curves(start_value, runs, episodes, seed, alphas_td=(0.15, 0.1, 0.05),
+                           alphas_mc=(0.01, 0.02, 0.03, 0.04), max_steps=100):
+    """RMS error over A..E after 0..episodes episodes, per run, for TD(0) and constant-alpha every-visit MC.
+
+    Written here, vectorised over runs and settings, independently of solutions/ and of the env: the walk
+    starts in C (index 3), moves -1 or +1 with probability 1/2, ends at 0 (reward 0) or 6 (reward 1), gamma 1,
+    every estimate starts at ``start_value``; MC updates t = 0..T-1 forwards with R_>=t (1 if the walk ends
+    right, else 0).  Every setting sees the same episodes.  Returns {"TD 0.15": (runs, episodes + 1), ...}.
+    """
+    rng = np.random.default_rng(seed)
+    true = np.arange(1, 6) / 6
+    alphas = np.array(alphas_td + alphas_mc)[:, None]
+    td, mc = slice(0, len(alphas_td)), slice(len(alphas_td), len(alphas))
+    V = np.full((len(alphas), runs, 7), float(start_value))
+    V[:, :, [0, 6]] = 0.0
+    errors = np.zeros((len(alphas), runs, episodes + 1))
+    errors[:, :, 0] = np.sqrt(np.mean((V[:, :, 1:6] - true) ** 2, axis=2))
+    run = np.arange(runs)
+    for episode in range(episodes):
+        path = 3 + np.cumsum(np.concatenate([np.zeros((runs, 1), int), rng.choice((-1, 1), size=(runs, max_steps))],
+                                            axis=1), axis=1)
+        ended = (path == 0) | (path == 6)
+        T = np.where(ended.any(axis=1), ended.argmax(axis=1), max_steps)  # steps taken (cut at max_steps)
+        path = np.clip(path, 0, 6)  # past T a path is never used (masked) but must stay an index
+        right = (path[run, T] == 6).astype(float)  # R_>=t for every t of the episode
+        for t in range(int(T.max())):
+            on = run[t < T]
+            s, s_next = path[on, t], path[on, t + 1]
+            terminal = (s_next == 0) | (s_next == 6)
+            target = (s_next == 6) + np.where(terminal, 0.0, V[td, on, s_next])
+            V[td, on, s] += alphas[td] * (target - V[td, on, s])
+        for t in range(int(T.max())):
+            on = run[t < T]
+            s = path[on, t]
+            V[mc, on, s] += alphas[mc] * (right[on] - V[mc, on, s])
+        errors[:, :, episode + 1] = np.sqrt(np.mean((V[:, :, 1:6] - true) ** 2, axis=2))
+    labels = [f"TD {a:g}" for a in alphas_td] + [f"MC {a:g}" for a in alphas_mc]
+    return dict(zip(labels, errors))
+
+
+def test_mc_vs_td_starts_at_the_books_rms():
+    """From V = 0.5 the RMS error over A..E is sqrt(10/180) = 0.236 (the book's start); from 0, 0.553."""
+    from course_rl.demos.mc_vs_td import BOOK_START, BOOK_VALUES
+
+    assert BOOK_START == 0.5
+    assert round(float(np.sqrt(np.mean((0.5 - BOOK_VALUES[1:6]) ** 2))), 3) == 0.236
+    assert round(float(np.sqrt(np.mean(BOOK_VALUES[1:6] ** 2))), 3) == 0.553
+    curves = random_walk_rms_curves(0.5, 2, 0, seed=0)
+    assert all(round(float(c[0, 0]), 3) == 0.236 for c in curves.values())
+
+
+def test_mc_vs_td_from_the_books_start_every_td_curve_is_below_every_mc_curve_from_20_episodes_on():
+    """The demo's claim, measured: 1000 runs from V = 0.5; at every n = 20..100 episodes the highest mean TD
+    curve lies below the lowest mean MC curve, by at least 5 standard errors of the paired difference (its runs
+    share their episodes), so the ordering is not an accident of this seed: under a normal approximation a
+    fresh set of 1000 runs reverses it at one n with probability below 3e-7 (the margins measured here are
+    10 standard errors and more).  Before 20 episodes the curves are close: at 10, TD 0.05 and MC 0.04 are
+    within 0.01 of each other."""
+    curves = random_walk_rms_curves(0.5, 1000, 100, seed=2026)
+    td = [c for label, c in curves.items() if label.startswith("TD")]
+    mc = [c for label, c in curves.items() if label.startswith("MC")]
+    for n in range(20, 101):
+        worst_td = max(td, key=lambda c: c[:, n].mean())
+        best_mc = min(mc, key=lambda c: c[:, n].mean())
+        difference = best_mc[:, n] - worst_td[:, n]
+        standard_error = difference.std(ddof=1) / np.sqrt(len(difference))
+        assert difference.mean() > 5 * standard_error, (n, difference.mean(), standard_error)
+    assert abs(curves["TD 0.05"][:, 10].mean() - curves["MC 0.04"][:, 10].mean()) < 0.01
+    means = {label: round(float(c[:, 100].mean()), 3) for label, c in curves.items()}
+    assert max(means[k] for k in means if k.startswith("TD")) < min(means[k] for k in means if k.startswith("MC"))
+
+
+def test_mc_vs_td_runs_the_books_start_through_code_that_starts_at_zero():
+    """StartShift: the solutions' TD(0) and every-visit MC from V = 0 on the shifted env, plus 0.5, are the same
+    updates started at V = 0.5 on the plain env (same env seed, same agent stream), written here with the
+    one-step pieces."""
+    from course_rl.demos.common import agent_rng, make_env
+    from course_rl.demos.mc_vs_td import StartShift
+
+    td, mc = load_module("solutions", "td"), load_module("solutions", "mc")
+    mdp = make_mdp("RandomWalk-v0")
+    policy = uniform_random(mdp.n_states, mdp.n_actions)
+    live = ~mdp.terminal
+    for seed in range(5):
+        shifted = td.td0_policy_evaluation(StartShift(make_env(mdp, "RandomWalk-v0", seed), 0.5), policy, 1.0, 0.1,
+                                           30, agent_rng(seed)) + 0.5 * live
+        env, rng, V = make_env(mdp, "RandomWalk-v0", seed), agent_rng(seed), 0.5 * live
+        for _ in range(30):
+            s, _ = env.reset()
+            while True:
+                s_next, r, terminated, truncated, _ = env.step(int(rng.choice(2, p=policy[s])))
+                td.td0_update(V, s, r, s_next, terminated, 0.1, 1.0)
+                if terminated or truncated:
+                    break
+                s = s_next
+        np.testing.assert_allclose(shifted, V, atol=1e-12)
+
+        shifted = mc.mc_policy_evaluation(StartShift(make_env(mdp, "RandomWalk-v0", seed), 0.5), policy, 1.0, 30,
+                                          agent_rng(seed), first_visit=False, alpha=0.03) + 0.5 * live
+        env, rng, V = make_env(mdp, "RandomWalk-v0", seed), agent_rng(seed), 0.5 * live
+        for _ in range(30):
+            states, _, rewards = mc.generate_episode(env, policy, rng)
+            for s, R in zip(states, mc.discounted_returns(rewards, 1.0)):
+                V[s] += 0.03 * (R - V[s])
+        np.testing.assert_allclose(shifted, V, atol=1e-12)
+
+
+def test_the_random_walks_time_limit_cuts_under_one_episode_in_a_million():
+    from course_rl.demos.common import share_cut_by_time_limit, time_limit
+
+    mdp = make_mdp("RandomWalk-v0")
+    cut = share_cut_by_time_limit(mdp, uniform_random(mdp.n_states, mdp.n_actions), time_limit("RandomWalk-v0"))
+    assert 0 < cut < 1e-6

@@ -14,8 +14,17 @@ seed ``seed + r``, agent rng ``agent_rng(seed + r)``).  A run of n episodes repl
 the first n episodes of a longer run with the same seeds, so the checkpoints are
 one learning curve per run.
 
-Unlike the book (which starts from V = 0.5), the exercises start from V = 0, so the
-curves start at RMS 0.55 rather than 0.24; the ordering of the methods is the same.
+The book starts every estimate at V = 0.5; the exercises' functions start at V = 0.
+On the random walk the demo runs the book's start through the loaded code unchanged:
+with gamma 1, starting at V_0 = c on the non-terminal states is the same as starting
+at 0 on the rewards r - c 1[s' terminal] and adding c afterwards.  (Write U = V - c:
+a TD target r + V(s') - V(s) and an MC difference R_>=t - V(s_t) become the same
+expressions in U and the lowered rewards; exact for every episode that ends, so for
+all but the few the time limit cuts, under 1 in a million.)  From V_0 = 0.5 the curves
+start at RMS 0.236, and, averaged over many runs, from 20 episodes on every TD curve
+lies below every MC curve, as in the book's Figure 6.2; the default 10 runs are noisier
+(``--runs 100`` is steadier).  tests/test_content_claims.py measures both, over 1000
+runs.  On another ``--env`` the estimates start at 0, as the exercises do.
 
 ``--env ID`` runs the same comparison on another catalog model under its uniform
 random policy, with the model's own discount.  It needs episodes that end (Monte
@@ -28,6 +37,7 @@ step size (one batch of ``--runs`` runs).
 
 from __future__ import annotations
 
+import gymnasium as gym
 import numpy as np
 
 from course_rl import textviz
@@ -42,6 +52,25 @@ SETTINGS = (("TD", 0.15), ("TD", 0.1), ("TD", 0.05), ("MC", 0.01), ("MC", 0.02),
 EXAMPLE = "RandomWalk-v0"
 #: The random walk's true values (Sutton & Barto, Example 6.2; derived in the module docstring), ends 0.
 BOOK_VALUES = np.array([0, 1, 2, 3, 4, 5, 0]) / 6
+#: The book's initial estimate on the random walk's non-terminal states (Example 6.2).
+BOOK_START = 0.5
+
+
+class StartShift(gym.Wrapper):
+    """The env with ``shift`` taken off the reward of every step that ends an episode (terminated).
+
+    With gamma 1, the loaded TD(0) or constant-alpha MC code started at V = 0 on this
+    env, plus ``shift`` on the non-terminal states, is that code started at V = ``shift``
+    on the unwrapped env (the module docstring says why).
+    """
+
+    def __init__(self, env, shift: float) -> None:
+        super().__init__(env)
+        self.shift = float(shift)
+
+    def step(self, action):
+        state, reward, terminated, truncated, info = self.env.step(action)
+        return state, (float(reward) - self.shift if terminated else reward), terminated, truncated, info
 
 
 def _checkpoints(total: int) -> list[int]:
@@ -91,6 +120,10 @@ def run(args, implementation, session) -> int:
     cut = share_cut_by_time_limit(mdp, policy, time_limit(name))
     if cut > 0.01:
         lines.append(f"Note: the time limit ({time_limit(name)} steps) cuts {cut:.0%} of the episodes (MC biased).")
+    start = BOOK_START if name == EXAMPLE else 0.0
+    if start:
+        lines += [f"V_0 = {start:g} as in the book: your code (which starts at 0) runs on rewards lowered",
+                  f"by {start:g} on the step that ends an episode, and {start:g} is added back"]
     print_header(session, title, implementation, *lines)
     exact, reference, short = _reference(session, implementation, mdp, policy, name)
     if exact is None:
@@ -115,9 +148,11 @@ def run(args, implementation, session) -> int:
                                  f"run {r + 1}/{args.runs}", phase=index)
                 for j, n in enumerate(points):
                     if n == 0:
-                        errors[r, j] = rms_and_max(np.zeros(mdp.n_states), exact, live)[0]
+                        errors[r, j] = rms_and_max(start * live, exact, live)[0]
                         continue
                     env = make_env(mdp, name, args.seed + r)
+                    if start:
+                        env = StartShift(env, start)
                     rng = agent_rng(args.seed + r)
                     if method == "TD":
                         V = td.td0_policy_evaluation(env, policy, mdp.gamma, alpha, n, rng)
@@ -126,6 +161,7 @@ def run(args, implementation, session) -> int:
                     V = np.asarray(V, dtype=float)
                     if V.shape != (mdp.n_states,):
                         raise DemoError(f"the {method} estimate has shape {V.shape}; expected ({mdp.n_states},)")
+                    V = V + start * live
                     errors[r, j] = rms_and_max(V, exact, live)[0]
         if not part.ok:
             failed.add(method)
