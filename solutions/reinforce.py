@@ -10,7 +10,8 @@ Conventions
   action draws a_t = ``rng.choice(A, p=pi_theta(.|s_t))``).
 * ``states, actions, rewards`` are one episode, arrays of one length T
   (as returned by ``mc.generate_episode``).
-* ``episode_returns[i]`` is the undiscounted sum of the rewards of episode i.
+* ``episode_returns[i]`` is the undiscounted sum of the rewards of episode i
+  (what the agent earned while learning), not the lecture's discounted R(xi).
 
 The math (the lecture's notation)
 ---------------------------------
@@ -24,7 +25,8 @@ non-zero only in row s.
 
 The objective is J(theta) = E_xi[R(xi)], the expected discounted return of an
 episode xi = (s_0, a_0, r_0, ..., s_{T-1}, a_{T-1}, r_{T-1}) with
-R(xi) = sum_t gamma^t r_t.  The lecture's log-derivative / score-function /
+R(xi) = sum_t gamma^t r_t (the lecture's return; the PPO tutorial writes
+R(tau) = sum_t r_t, undiscounted: the two agree at gamma = 1).  The lecture's log-derivative / score-function /
 REINFORCE trick, with grad log p_theta(xi) = sum_t grad log pi(a_t|s_t) (the
 dynamics do not depend on theta), gives
 
@@ -36,19 +38,28 @@ every gamma.  ``reinforce_gradient`` computes the family
 
     g = sum_t (Psi_t - b) grad log pi(a_t|s_t)        (no gamma^t in front):
 
-* Psi_t = R(xi) for every t (``reward_to_go=False``): the lecture's
-  REINFORCE, unbiased for every gamma.
-* Psi_t = R_>=t = sum_{k>=t} gamma^(k-t) r_k (``reward_to_go=True``; beyond
-  the lecture's REINFORCE: the PPO tutorial's "reward-to-go" trick, and the
-  R_>=t of the lecture's actor-critic).  Rewards before t do not depend on
-  a_t, and R(xi) = (sum_{k<t} gamma^k r_k) + gamma^t R_>=t, so dropping the
-  past leaves gamma^t R_>=t grad log pi(a_t|s_t), with the same expectation
-  and a lower variance.  Without the gamma^t in front the estimate is
-  unbiased for gamma = 1 only; for gamma < 1 it is biased (the PPO
-  tutorial's choice, and most code's).  The unbiased reward-to-go form would be
-  sum_t gamma^t (R_>=t - b) grad log pi(a_t|s_t); it is not the one asked here.
-* b, a baseline that does not depend on a_t, keeps the expectation for every
-  gamma, since E[grad log pi(a|s)] = sum_a grad pi(a|s) = 0, and can lower the
+* Psi_t = R(xi) for every t (``reward_to_go=False``, the default): the
+  lecture's REINFORCE, unbiased for every gamma.
+* Psi_t = R_>=t = sum_{k>=t} gamma^(k-t) r_k (``reward_to_go=True``).  The
+  lecture's REINFORCE slide does not use it, but its advantage actor-critic
+  slide does: step t weighed by R_>=t(xi) - V_phi(s_t), with no gamma^t in
+  front and 0 <= gamma < 1, which is the biased form described here; the PPO
+  tutorial's "reward-to-go" trick (its Trick 2) is the same weight.  Rewards
+  before t do not depend on a_t, and
+  R(xi) = (sum_{k<t} gamma^k r_k) + gamma^t R_>=t, so dropping the past
+  leaves gamma^t R_>=t grad log pi(a_t|s_t), with the same expectation and
+  usually, not always, a lower variance.  (Not always: two steps, gamma = 1,
+  the uniform policy, r_0 = 5 a_0 and r_1 = -5 a_0 + a_1 with actions 0 or 1;
+  the total variance of g, summed over its entries, is 0.44 with the whole
+  return and 5.44 with reward-to-go, because R(xi) = a_1 is small while
+  r_1 alone is not.)  Without the gamma^t in front the estimate is unbiased
+  for gamma = 1 only; for gamma < 1 it is biased (the lecture's actor-critic
+  slide, the PPO tutorial, and most code).  The unbiased reward-to-go form
+  would be sum_t gamma^t (R_>=t - b) grad log pi(a_t|s_t); it is not the one
+  asked here.
+* b, a baseline that does not depend on a_t or on anything after it (it may
+  depend on s_t and on the past), keeps the expectation for every gamma,
+  since E[grad log pi(a|s)] = sum_a grad pi(a|s) = 0, and can lower the
   variance.
 
 What the biased form estimates, for 0 < gamma < 1.  Its expectation is
@@ -61,16 +72,20 @@ d(s) / d_gamma(s) >= 1: each state's row scaled by its own positive factor.
 It is still an ascent direction (its inner product with grad J is positive
 unless grad J = 0) with the same stationary points.  With function
 approximation (parameters shared by several states) the rows mix and this
-is lost: the biased direction can point downhill.
-(tests/test_content_claims.py checks all of this by enumerating every
-episode of a small MDP, against finite differences of the exact J.)
+is lost: the biased direction can point downhill.  (The course's own tests
+check all of this by enumerating every episode of a small MDP, against
+finite differences of the exact J.)
 
 ``reinforce`` performs gradient *ascent*, one step per episode:
 theta <- theta + learning_rate * g, from theta = 0 (the uniform policy).  With
 ``baseline=True`` b is the mean of the discounted returns R(xi) of all earlier
-episodes (0 for the first one): the PPO tutorial's baseline b = E[R]
-estimated from the past, beyond the lecture, whose actor-critic subtracts a
-learned V_phi(s_t) instead.
+episodes (0 for the first one): the PPO tutorial's baseline b = E[R(tau)]
+estimated from the past (with the discounted R(xi) here), beyond the
+lecture, whose actor-critic subtracts a learned V_phi(s_t) instead.
+
+Why the defaults are ``reward_to_go=False`` and ``baseline=False``: called
+with its defaults, ``reinforce`` is the lecture's REINFORCE,
+g = R(xi) sum_t grad log pi(a_t|s_t); each trick is a switch you turn on.
 
 The lecture's return has 0 <= gamma < 1; gamma = 1 is allowed here on
 episodic tasks whose episodes end with probability 1 (the return stays
@@ -110,11 +125,12 @@ def log_policy_gradient(theta, s, a):
     ### END SOLUTION
 
 
-def reinforce_gradient(theta, states, actions, rewards, gamma, reward_to_go=True, baseline=0.0):
+def reinforce_gradient(theta, states, actions, rewards, gamma, reward_to_go=False, baseline=0.0):
     """One-episode estimate g = sum_t (Psi_t - b) grad log pi(a_t|s_t), shape (S, A).
 
-    Psi_t = R_>=t (discounted reward-to-go) if ``reward_to_go`` else R(xi) for
-    every t; b = ``baseline``; no gamma^t factor.
+    Psi_t = R(xi) for every t (the default: the lecture's REINFORCE), or
+    R_>=t (the discounted reward-to-go) if ``reward_to_go``; b = ``baseline``;
+    no gamma^t factor.
     """
     theta = np.asarray(theta, dtype=float)
     states = np.asarray(states, dtype=int)
@@ -147,7 +163,7 @@ def reinforce_gradient(theta, states, actions, rewards, gamma, reward_to_go=True
     ### END SOLUTION
 
 
-def reinforce(env, gamma, learning_rate, num_episodes, rng, reward_to_go=True, baseline=False):
+def reinforce(env, gamma, learning_rate, num_episodes, rng, reward_to_go=False, baseline=False):
     """REINFORCE: ``(theta, episode_returns)`` after ``num_episodes`` gradient-ascent steps.
 
     theta starts at 0.  Per episode: sample it with pi_theta (theta fixed during

@@ -188,6 +188,35 @@ def test_the_reinforce_demos_gamma_below_one_examples():
     assert DEFAULTS["env"] == "LectureCommute-v0" and make_mdp(DEFAULTS["env"]).gamma == 1.0
 
 
+def test_reward_to_go_can_raise_the_variance():
+    """reinforce.py: two steps, gamma 1, uniform policy (theta = 0), r_0 = 5 a_0, r_1 = -5 a_0 + a_1 (the second
+    state remembers a_0, so r_1 = r(s_1, a_1)).  Over the four equally likely episodes, both estimates have the
+    same mean, and the total variance (the sum over the entries of g of their variances) is 0.44 with the whole
+    return and 5.44 with reward-to-go."""
+    theta = np.zeros((3, 2))  # states: start, after a_0 = 0, after a_0 = 1
+    variances, means = {}, {}
+    for rtg in (False, True):
+        gs = np.array([rf.reinforce_gradient(theta, [0, 1 + a0], [a0, a1], [5.0 * a0, -5.0 * a0 + a1], 1.0,
+                                             reward_to_go=rtg) for a0 in (0, 1) for a1 in (0, 1)])
+        means[rtg], variances[rtg] = gs.mean(axis=0), float(gs.var(axis=0).sum())  # each episode has p = 1/4
+    np.testing.assert_allclose(means[True], means[False], atol=1e-15)
+    assert (round(variances[False], 2), round(variances[True], 2)) == (0.44, 5.44)
+    assert variances[True] > 10 * variances[False]
+
+
+def test_reinforce_defaults_are_the_lectures_reinforce():
+    """Called with its defaults, reinforce_gradient weighs every step by the whole return R(xi), as the lecture's
+    REINFORCE does, and reinforce runs with reward_to_go=False and baseline=False."""
+    import inspect
+
+    states, actions, rewards = [0, 1, 2], [1, 0, 1], [1.0, -2.0, 0.5]
+    np.testing.assert_array_equal(rf.reinforce_gradient(THETA, states, actions, rewards, 0.9),
+                                  whole_return(0.9)(states, actions, rewards))
+    defaults = {name: p.default for name, p in inspect.signature(rf.reinforce).parameters.items()
+                if p.default is not inspect.Parameter.empty}
+    assert defaults == {"reward_to_go": False, "baseline": False}
+
+
 # ================================================================== dp.py
 SSP_MODELS = ("Gridworld4x4-v0", "CliffWalking-v0", "Commute-v0", "LectureCommute-v0", "TwoRoutes-v0")
 

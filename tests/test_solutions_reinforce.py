@@ -104,7 +104,7 @@ def test_baseline_is_the_running_mean_of_earlier_returns():
     mdp = layered_mdp(0.9)
     env = TabularEnv(mdp)
     env.reset(seed=4)
-    theta, returns = rf.reinforce(env, 0.9, 0.2, 20, np.random.default_rng(5), baseline=True)
+    theta, returns = rf.reinforce(env, 0.9, 0.2, 20, np.random.default_rng(5), reward_to_go=True, baseline=True)
     # Replay: the same draws give the same episodes while theta is rebuilt by hand.
     env = TabularEnv(mdp)
     env.reset(seed=4)
@@ -147,7 +147,8 @@ def learning_fraction(seed, baseline):
     J_star = max(exact_J(mdp, 50.0 * np.eye(2)[list(actions) + [0]]) for actions in np.ndindex(2, 2, 2))
     env = TabularEnv(mdp)
     env.reset(seed=seed)
-    theta, _ = rf.reinforce(env, 1.0, 0.1, 300, np.random.default_rng([seed, 3]), baseline=baseline)
+    theta, _ = rf.reinforce(env, 1.0, 0.1, 300, np.random.default_rng([seed, 3]), reward_to_go=True,
+                            baseline=baseline)
     return (exact_J(mdp, theta) - J0) / (J_star - J0)
 
 

@@ -7,15 +7,19 @@ gamma 1), in the four combinations.  Shown: the learning curve (online return pe
 episode, averaged over runs) and the final policy pi_theta = ``softmax_policy(theta)``
 of the first run.
 
-The lecture's REINFORCE weighs every step with the whole return R(xi); reward-to-go
-(R_>=t) and the running-mean baseline are the PPO tutorial's variance-reduction
-tricks, beyond the lecture.  The baseline leaves the expected gradient unchanged for
-every gamma.  Reward-to-go without a gamma^t factor in front (as here) leaves it
-unchanged only for gamma = 1 (the default model); on a model with gamma < 1
+The lecture's REINFORCE weighs every step with the whole return R(xi).  Reward-to-go
+(R_>=t) is the weight of the lecture's advantage actor-critic slide, R_>=t - V_phi(s_t),
+and the PPO tutorial's Trick 2; the running-mean baseline is the tutorial's Trick 1
+(b = E[R], estimated from the earlier episodes), beyond the lecture.  The baseline
+leaves the expected gradient unchanged for every gamma.  Reward-to-go without a
+gamma^t factor in front (as here, and on the lecture's slide, whose gamma is below 1)
+leaves it unchanged only for gamma = 1 (the default model); on a model with gamma < 1
 (``--env FrozenLake4x4-v0``, gamma 0.99; ``--env PolicyEvaluation-v0``, gamma 0.9) its
 expectation is another direction: for this tabular softmax, each state's row of the
-exact gradient scaled by a positive factor, still an ascent direction.  Both can
-lower the variance, which can show as faster, steadier learning.
+exact gradient scaled by a positive factor, still an ascent direction.  Both usually
+lower the variance (reward-to-go not always), which can show as faster, steadier
+learning.  "Return" on screen is the undiscounted sum of an episode's rewards (the
+exercise's ``episode_returns``), the same as R(xi) at gamma 1.
 
 ``--env ID``: any episodic catalog model (terminal states), with its own discount;
 a model without terminal states (``Gridworld5x5-v0``) is refused, since its
