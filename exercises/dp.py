@@ -38,8 +38,9 @@ allowed too, on episodic tasks (terminal states), with the conditions below.
   sweeps converge when the policy reaches a terminal state with probability 1
   from every state (then P_pi on the non-terminal states has spectral radius
   below 1), but with no such bound, and slowly when that radius is close to 1
-  (0.99984 for the uniform random policy on cliff walking).  We stop when the
-  last sweep changed no state by tol or more.
+  (0.99984 for the uniform random policy on cliff walking, which takes about
+  133,000 sweeps at the default tol 1e-8).  We stop when the last sweep
+  changed no state by tol or more.
 
 Beyond the lecture (its DP is policy evaluation; what follows is standard,
 Sutton & Barto Ch. 4):
@@ -50,9 +51,13 @@ Sutton & Barto Ch. 4):
   V_k -> V* holds under the stochastic-shortest-path conditions (Bertsekas &
   Tsitsiklis, 1991): some policy reaches a terminal state with probability 1
   from every state, and every policy that does not has value -infinity in
-  some state.  The gamma = 1 models of the catalog meet them
-  (Gridworld4x4-v0, CliffWalking-v0, Commute-v0, LectureCommute-v0): every
-  step costs (r < 0) and a terminal state is reachable from every state.
+  some state.  Of the gamma = 1 models of the catalog, Gridworld4x4-v0,
+  CliffWalking-v0, Commute-v0, LectureCommute-v0 and TwoRoutes-v0 meet them:
+  every step costs (r < 0) and a terminal state is reachable from every
+  state.  RandomWalk-v0 does not: its steps cost nothing, so a policy that
+  loops for ever between two states has value 0, not -infinity (value
+  iteration from V = 0 still converges there, to V* = 1 in every live
+  state).
 * Greedy improvement: pi'(s) = argmax_a Q_pi(s,a) is at least as good as pi in
   every state (policy improvement theorem).  Policy iteration alternates
   evaluation and greedy improvement until the policy no longer changes; a
@@ -72,7 +77,9 @@ import numpy as np
 #: Safety net for policy_evaluation / value_iteration: with gamma = 1 a policy
 #: that never reaches a terminal state can have infinite value, and the sweeps
 #: would never settle.  Past this many sweeps we stop with an error instead.
-MAX_SWEEPS = 100_000
+#: (Well above the slowest catalog case: the uniform random policy on cliff
+#: walking settles after about 133,000 sweeps at tol 1e-8.)
+MAX_SWEEPS = 1_000_000
 
 
 def _check_policy(mdp, policy) -> np.ndarray:
@@ -122,8 +129,11 @@ def policy_evaluation(mdp, policy, tol=1e-8):
     which is A times cheaper than recomputing Q.  Zeroing the columns of the
     terminal states in P_pi is the "V(terminal) = 0" mask.
 
-    Raises RuntimeError if the sweeps have not settled after MAX_SWEEPS (with
-    gamma = 1: a policy that does not reach a terminal state).
+    Raises RuntimeError if the sweeps have not settled after MAX_SWEEPS: with
+    gamma = 1, a policy that can go on for ever while its rewards add up (its
+    value is infinite), or one that ends so rarely that its sweeps contract
+    too slowly for ``tol`` (``exact_policy_evaluation`` solves such a policy
+    at once).
     """
     policy = _check_policy(mdp, policy)
     if not tol > 0:
@@ -185,9 +195,15 @@ def exact_policy_evaluation(mdp, policy):
 
     One ``np.linalg.solve`` (cost ~S^3) instead of many sweeps: much faster when
     gamma P_pi contracts slowly (gamma = 1 and long episodes, as for the random
-    policy on cliff walking, whose sweeps need ~2e5 iterations).  With gamma = 1
-    the system is singular when the policy can loop forever without reaching a
-    terminal state; that is a ValueError.
+    policy on cliff walking, whose sweeps take about 133,000 iterations at
+    tol 1e-8).
+
+    Call it on a policy that ends (reaches a terminal state with probability
+    1 from every state) or with gamma < 1.  With gamma = 1 and a policy that
+    can loop for ever, V_pi is not finite and the system is singular; this
+    function is not asked to detect that (in floating point
+    ``np.linalg.solve`` often does not even raise then: it returns huge,
+    meaningless values).
     """
     policy = _check_policy(mdp, policy)
     raise NotImplementedError(
@@ -203,8 +219,8 @@ def policy_iteration(mdp):
     Repeat: V = V_pi (``exact_policy_evaluation``); policy' = greedy in
     q_from_v(mdp, V); until policy' == policy (the policy is stable).  Returns
     the last V and the (deterministic, one-hot) policy.  (Iterative
-    ``policy_evaluation`` works too, but can need 1e5+ sweeps for the uniform
-    policy when gamma = 1.)
+    ``policy_evaluation`` works too, but the uniform policy's first evaluation
+    can be slow with gamma = 1: about 133,000 sweeps on cliff walking.)
 
     Why the tie rule below: V carries round-off, so two equally good actions
     can swap order from one evaluation to the next and the loop would never

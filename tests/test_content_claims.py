@@ -267,6 +267,104 @@ def test_cliff_walkings_uniform_policy_contracts_by_0_99984():
     assert round(spectral_radius_of_uniform_policy(make_mdp("CliffWalking-v0")), 5) == 0.99984
 
 
+def sweeps_until_settled(mdp, policy, tol, block=100):
+    """The number of sweeps V <- r_pi + gamma P_pi V from 0 until no state changes by tol (policy_evaluation's rule).
+
+    Sweep k changes V by M^(k-1) r_pi, M = gamma P_pi (terminal columns 0): the changes are iterated ``block``
+    sweeps at a time with M^block, then one by one inside the block where the change first drops below tol
+    (the changes of these models shrink monotonically).
+    """
+    M = mdp.gamma * np.einsum("sa,sat->st", policy, mdp.P)
+    M[:, mdp.terminal] = 0.0
+    M_block = np.linalg.matrix_power(M, block)
+    change, sweeps = np.sum(policy * mdp.R, axis=1), 1  # the first sweep's change
+    while np.abs(M_block @ change).max() >= tol:
+        change, sweeps = M_block @ change, sweeps + block
+    while np.abs(change).max() >= tol:
+        change, sweeps = M @ change, sweeps + 1
+    return sweeps
+
+
+def test_cliff_walkings_uniform_policy_takes_about_133000_sweeps_and_max_sweeps_allows_it():
+    """dp.py and the demos: about 133,000 sweeps at the default tol 1e-8 (160,000 at 1e-10), below MAX_SWEEPS;
+    the demos' estimate (common.sweeps_to_converge) is within 1% of both counts.  Counted here on the exact
+    changes M^(k-1) r_pi; a loop on V's own differences stops a few sweeps later at 1e-8 (V is about -65,000 there,
+    so its round-off is 1e-11) and about 0.2% later at 1e-10, hence 160,000 to two figures."""
+    from course_rl.demos.common import sweeps_to_converge
+
+    mdp = make_mdp("CliffWalking-v0")
+    uniform = uniform_random(mdp.n_states, mdp.n_actions)
+    counts = {tol: sweeps_until_settled(mdp, uniform, tol) for tol in (1e-8, 1e-10)}
+    assert (round(counts[1e-8], -3), round(counts[1e-10], -4)) == (133_000, 160_000)
+    assert counts[1e-8] < counts[1e-10] < dp.MAX_SWEEPS
+    for tol, count in counts.items():
+        assert abs(sweeps_to_converge(mdp, uniform, tol) - count) < 0.01 * count
+    for where in ("solutions/dp.py", "course_rl/demos/policy_iteration.py", "course_rl/demos/policy_evaluation.py"):
+        text = (ROOT / where).read_text(encoding="utf-8")
+        assert "133,000" in text and not re.search(r"~\s*[12]e5|1e5\+|150,000", text), where
+
+
+def test_the_singular_system_does_not_reliably_raise():
+    """exact_policy_evaluation's docstring: with gamma 1 and a policy that can loop for ever, np.linalg.solve often
+    does not raise but returns huge values.  200 random models whose states 0, 1 form a closed class under the
+    uniform policy: over a quarter of the solves return, every one of those with max |V| above 1e10."""
+    from course_rl import TabularMDP
+
+    returned = []
+    for seed in range(200):
+        rng = np.random.default_rng(seed)
+        P = rng.random((6, 2, 6))
+        P[:2, :, 2:] = 0.0  # 0 and 1 never leave {0, 1}
+        P[5] = 0.0
+        P[5, :, 5] = 1.0
+        P /= P.sum(axis=2, keepdims=True)
+        R = rng.normal(size=(6, 2))
+        R[5] = 0.0
+        mdp = TabularMDP(P, R, 1.0, [False] * 5 + [True])
+        try:
+            returned.append(np.abs(dp.exact_policy_evaluation(mdp, np.full((6, 2), 0.5))).max())
+        except np.linalg.LinAlgError:
+            pass
+    assert len(returned) > 50 and min(returned) > 1e10
+
+
+def _named_after(text, phrase):
+    """The catalog names (``Name-v0``) in the sentence of ``text`` that contains ``phrase``."""
+    flat = " ".join(text.split())
+    sentence = next(part for part in flat.split(". ") if phrase in part)
+    return set(re.findall(r"\b[A-Z][A-Za-z0-9]*-v\d\b", sentence))
+
+
+def test_dps_docstring_lists_exactly_the_gamma_one_models_that_meet_the_ssp_conditions():
+    """Every gamma = 1 catalog model is either in dp.py's list (and meets the conditions: the test above) or
+    named as not meeting them (RandomWalk-v0: the test above shows its value-0 loop)."""
+    from course_rl.envs import names
+
+    text = dp.__doc__
+    listed = _named_after(text, "meet them:")
+    not_meeting = _named_after(text, "does not:")
+    gamma_one = {name for name in names() if make_mdp(name).gamma == 1.0}
+    assert listed == set(SSP_MODELS) and not_meeting == {"RandomWalk-v0"}
+    assert listed | not_meeting == gamma_one, "a gamma = 1 model is missing from dp.py's list (or its exception)"
+
+
+def test_the_policy_iteration_demos_tie_on_gridworld4x4():
+    """The demo's screen, its steps run here with the reference: greedy_policy on Q_1 differs from pi_1 at (2,1)
+    only, where the two actions' exact Q_1 are equal (a tie, -3 each), so pi_1 is greedy too and the demo stops
+    after 1 improvement.  (pi_1 comes from policy_evaluation at tol 1e-8, whose round-off breaks the uniform
+    policy's ties among equally good first steps: which of them pi_1 holds is not a claim.)"""
+    mdp = make_mdp("Gridworld4x4-v0")
+    uniform = uniform_random(mdp.n_states, mdp.n_actions)
+    pi_1 = dp.greedy_policy(dp.q_from_v(mdp, dp.policy_evaluation(mdp, uniform)))
+    Q_1 = dp.q_from_v(mdp, policy_value(mdp, pi_1))
+    pi_2 = dp.greedy_policy(dp.q_from_v(mdp, dp.policy_evaluation(mdp, pi_1)))
+    differ = [mdp.grid.cells[s] for s in np.flatnonzero((pi_2 != pi_1).any(axis=1))]
+    assert differ == [(2, 1)]
+    s = mdp.grid.cells.index((2, 1))
+    assert Q_1[s, np.argmax(pi_1[s])] == pytest.approx(-3.0) == Q_1[s, np.argmax(pi_2[s])] == Q_1[s].max()
+    assert np.allclose(np.sum(pi_1 * Q_1, axis=1), Q_1.max(axis=1))  # pi_1 greedy in its own value
+
+
 # ================================================================== the policy-evaluation example
 def test_the_policy_evaluation_examples_policy_is_what_its_docstring_says():
     """V_pi(S) = 0.327, the arrows always 0.544, V*(S) = 0.545; greedy in V* differs from the arrows only at

@@ -20,6 +20,7 @@ import pytest
 
 from course_rl import cli
 from course_rl.demos.cli import DEMOS
+from course_rl.envs import names as catalog_names
 from course_rl.envs import policy_evaluation_example
 from exact_values import policy_value as exact_v_pi  # (I - gamma P_pi) V = r_pi on the live states
 
@@ -340,6 +341,27 @@ def test_policy_iteration_starts_from_the_random_policy_of_sutton_barto_4_1(caps
     lines = out.splitlines()
     top = lines[lines.index(next(line for line in lines if line.startswith("V of pi_0"))) + 1]
     assert top.split()[:4] == ["G", "-14.00", "-20.00", "-22.00"]
+
+
+def test_policy_iteration_says_its_stable_policy_differs_from_the_greedy_one_only_at_a_tie(capsys):
+    """Gridworld4x4-v0: pi_2 = greedy differs from pi_1 at (2,1), an exact tie (tests/test_content_claims.py)."""
+    code, out, _ = run_demo(capsys, "policy-iteration")
+    assert code == 0
+    assert "pi_2 differs from pi_1 only where two actions tie" in out and "in 1 state: (2,1); so pi_1 is greedy" in out
+    assert "Stable after 1 improvement(s)" in out
+
+
+@pytest.mark.parametrize("env", catalog_names())
+def test_policy_iteration_runs_on_every_catalog_model(capsys, env):
+    """Each catalog model runs to a stable policy (CliffWalking-v0's first evaluation: about 133,000 sweeps, below
+    dp.MAX_SWEEPS; it ended in RuntimeError at 100,000), within 1e-6 of the reference's policy_iteration."""
+    code, out, err = run_demo(capsys, "policy-iteration", "--env", env)
+    assert code == 0, err
+    assert "Stable after" in out and "RuntimeError" not in out + err
+    gap = re.search(r"max \|V \(this view\) - V \(policy_iteration\)\| = (\S+)", out).group(1)
+    assert float(gap) < 1e-6
+    if env == "CliffWalking-v0":
+        assert "(evaluating pi_0: about 133,000 sweeps, each contracting by 0.99984)" in out
 
 
 def test_cliff_draws_both_greedy_paths(capsys):

@@ -75,7 +75,8 @@ SWEEP_TOL = 1e-8
 #: Give up on the sweep view after this many sweeps (gamma = 1 and a policy that never ends).
 MAX_SWEEPS = 100_000
 #: Refuse a model and policy whose sweeps would take longer than this to reach EXACT_TOL
-#: (cliff walking under the uniform policy with gamma 1 needs ~150,000).
+#: (cliff walking under the uniform policy with gamma 1: about 160,000 at tol 1e-10, 133,000 at
+#: policy_evaluation's default 1e-8).
 MAX_SWEEPS_ESTIMATE = 20_000
 #: Sweeps that get a row in the table (plus the last one).
 SHOWN_SWEEPS = (1, 2, 3, 5, 10, 20, 50, 100, 200, 500, 1000, 2000, 5000, 10000)
@@ -107,8 +108,8 @@ def problem(args, error):
               "(give --gamma below 1)")
     needed = sweeps_to_converge(mdp, policy, EXACT_TOL)
     if needed > MAX_SWEEPS_ESTIMATE:
-        error(f"V_pi of {_policy_name(name)} on {name} with gamma {mdp.gamma:g} takes about {needed:,.0f} sweeps "
-              "to converge; give a smaller --gamma (e.g. 0.99)")
+        error(f"V_pi of {_policy_name(name)} on {name} with gamma {mdp.gamma:g} takes about "
+              f"{round(needed, -3):,.0f} sweeps to converge; give a smaller --gamma (e.g. 0.99)")
     methods: tuple[str, ...] = ("dp", "mc", "td") if args.method == "all" else (args.method,)
     notes = []
     if "mc" in methods and not ends:
@@ -275,7 +276,8 @@ def _dp_sweeps(session, mdp, policy, dp, exact, non_terminal, decimals):
         if converged:
             break
     else:
-        raise DemoError(f"the sweeps did not settle in {MAX_SWEEPS} (gamma = 1 and a policy that never ends?)")
+        raise DemoError(f"the sweeps did not settle in {MAX_SWEEPS}: with gamma = 1, a policy that can go on for ever "
+                        "(infinite value), or one that ends too rarely")
     if drawn:
         session.print(textviz.side_by_side(drawn), "")
     headers = ["sweep", "max|V_k+1 - V_k|"] + (["RMS error", "max error"] if exact is not None else [])

@@ -3,9 +3,16 @@
 From the uniform random policy pi_0: V_i = policy_evaluation(mdp, pi_i) (the
 loaded implementation's), Q_i = q_from_v(mdp, V_i), pi_{i+1} = greedy_policy(Q_i).
 The view stops when pi_{i+1} = pi_i, or when the greedy policy no longer improves
-any state by more than 1e-9 (two equally good actions may swap from one exact-ish
-evaluation to the next); then the implementation's own ``policy_iteration`` is
-called and compared.  ``--step`` pauses after each evaluation and improvement
+any state by more than 1e-9: then pi_{i+1} may still differ from pi_i where two
+actions are equally good (greedy_policy breaks the tie towards the lowest action
+index, pi_i may hold the other), and the screen says so, naming those states (on
+Gridworld4x4-v0 one cell, (2,1), where → and ← tie).  Then the implementation's
+own ``policy_iteration`` is called and compared.
+
+The first evaluation, of the uniform random policy, is the slow one: on
+CliffWalking-v0 (gamma 1) it takes about 133,000 sweeps at policy_evaluation's
+default tol 1e-8 (contraction 0.99984 per sweep), a few seconds, and the screen
+says so before it starts.  ``--step`` pauses after each evaluation and improvement
 (the last one included: it shows that the policy is stable).  The view and
 ``policy_iteration`` are two parts: one not written yet is left out in one
 line, the other still runs.
@@ -16,12 +23,14 @@ from __future__ import annotations
 import numpy as np
 
 from course_rl import textviz
-from course_rl.demos.common import (DemoError, check_catalog_mdp, fail, format_error, print_header,
-                                    value_and_policy)
+from course_rl.demos.common import (DemoError, check_catalog_mdp, fail, format_error, plural, print_header,
+                                    contraction, sweeps_to_converge, value_and_policy)
 
 OPTIONS = ("impl", "env", "gamma", "step", "plot")
 DEFAULTS = {"env": "Gridworld4x4-v0"}
 MAX_ITERATIONS = 1000
+#: Above this many sweeps (estimated) for evaluating pi_0, the header says it takes a while.
+SLOW_SWEEPS = 10_000
 IMPROVEMENT_TOL = 1e-9
 
 
@@ -54,6 +63,11 @@ def _view(session, mdp, dp):
         session.pause("next improvement")
         stable = np.array_equal(improved, policy) or gain <= IMPROVEMENT_TOL * (1 + np.max(np.abs(V)))
         if stable:
+            differ = np.flatnonzero(np.any(improved != policy, axis=1))
+            if differ.size:  # greedy_policy broke a tie another way: pi_i is greedy as well
+                names = ", ".join(mdp.state_names[s] for s in differ[:6]) + (", ..." if differ.size > 6 else "")
+                session.print(f"pi_{i + 1} differs from pi_{i} only where two actions tie (Q_{i} equal within 1e-9),",
+                              f"in {plural(differ.size, 'state')}: {names}; so pi_{i} is greedy too.", "")
             break
         policy = improved
     else:
@@ -65,9 +79,14 @@ def _view(session, mdp, dp):
 def run(args, implementation, session) -> int:
     mdp = check_catalog_mdp(args, fail)
     dp = implementation.module("dp")
-    print_header(session, f"Policy iteration on {args.env}, gamma = {mdp.gamma:g}", implementation,
-                 "evaluate: V_i = V_pi_i (your policy_evaluation)",
-                 "improve:  pi_i+1 = greedy in Q_i (your q_from_v, greedy_policy)", "pi_0 = uniform random")
+    lines = ["evaluate: V_i = V_pi_i (your policy_evaluation)",
+             "improve:  pi_i+1 = greedy in Q_i (your q_from_v, greedy_policy)", "pi_0 = uniform random"]
+    uniform = np.full((mdp.n_states, mdp.n_actions), 1.0 / mdp.n_actions)
+    needed = sweeps_to_converge(mdp, uniform, 1e-8)
+    if needed > SLOW_SWEEPS:
+        lines.append(f"(evaluating pi_0: about {round(needed, -3):,.0f} sweeps, each contracting by "
+                     f"{contraction(mdp, uniform):.5f})")
+    print_header(session, f"Policy iteration on {args.env}, gamma = {mdp.gamma:g}", implementation, *lines)
     values, policies, values_at_start = [], [], []
     with session.part("The iterations"):
         values, policies, values_at_start = _view(session, mdp, dp)
