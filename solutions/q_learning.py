@@ -30,16 +30,22 @@ Both algorithms move Q(s,a) towards a bootstrapped target with step alpha:
     delta = target - Q(s,a),    Q(s,a) <- Q(s,a) + alpha delta
 
 * Q-learning (the lecture's; off-policy): target = r + gamma max_a' Q(s',a')
-  (r if s' is terminal).  It aims at Q* (the value of the greedy policy)
-  whatever the behaviour.  Q -> Q* with probability 1 (Watkins & Dayan,
-  1992) when every pair (s, a) is tried infinitely often and the step sizes
-  of each pair satisfy the Robbins-Monro conditions sum alpha = inf,
-  sum alpha^2 < inf (e.g. alpha = 1/N(s,a)).  With a constant alpha, as the
-  exercises use, Q keeps moving where transitions or rewards are random: on
-  slippery FrozenLake4x4-v0 (gamma 0.99), even started at Q* itself, one
-  update with alpha = 0.5 can move a Q-value by 0.26 (Q* itself lies
-  between 0 and 1; tests/test_content_claims.py computes both); on a
-  deterministic task such as cliff walking no update moves Q*.
+  (r if s' is terminal).  It aims at Q*, the optimal action-value function
+  (Q*(s,a) = max over policies of Q_pi(s,a)), whatever the behaviour; a
+  policy greedy in Q* is optimal.  For gamma < 1 and bounded rewards,
+  Q -> Q* with probability 1 (Watkins & Dayan, 1992) when every pair (s, a)
+  is tried infinitely often and the step sizes of each pair satisfy the
+  Robbins-Monro conditions sum alpha = inf, sum alpha^2 < inf (e.g.
+  alpha = 1/N(s,a)).  At gamma = 1, as on cliff walking, the
+  stochastic-shortest-path version applies instead (Tsitsiklis, 1994; Yu &
+  Bertsekas, 2013): it also needs a proper policy (one that ends with
+  probability 1 from every state) and every improper one to have value
+  -infinity somewhere, which holds there since every step costs.  With a
+  constant alpha, as the exercises use, Q keeps moving where transitions or
+  rewards are random: on slippery FrozenLake4x4-v0 (gamma 0.99), even
+  started at Q* itself, one update with alpha = 0.5 can move a Q-value by
+  0.26 (Q* itself lies between 0 and 1); on a deterministic task such as
+  cliff walking no update moves Q*.
 * SARSA (beyond the lecture; on-policy): target = r + gamma Q(s',a') with a'
   the action the behaviour policy actually takes next.  It learns the value
   of the epsilon-greedy policy it follows, exploration included (it
