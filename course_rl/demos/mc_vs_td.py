@@ -23,8 +23,8 @@ expressions in U and the lowered rewards; exact for every episode that ends, so 
 all but the few the time limit cuts, under 1 in a million.)  From V_0 = 0.5 the curves
 start at RMS 0.236, and, averaged over many runs, from 20 episodes on every TD curve
 lies below every MC curve, as in the book's Figure 6.2; the default 10 runs are noisier
-(``--runs 100`` is steadier).  tests/test_content_claims.py measures both, over 1000
-runs.  On another ``--env`` the estimates start at 0, as the exercises do.
+(``--runs 100`` is steadier).  The course's own tests measure both, over 1000 runs.
+On another ``--env`` the estimates start at 0, as the exercises do.
 
 ``--env ID`` runs the same comparison on another catalog model under its uniform
 random policy, with the model's own discount.  It needs episodes that end (Monte

@@ -93,7 +93,7 @@ def policy_evaluation(*, gamma: float = 0.9, slip: float = 0.2) -> TabularMDP:
     third column, whose way up passes the pit).  The policy falls short of
     optimal mainly because it follows its arrows with probability 0.7 only:
     V_pi(S) = 0.327, while the arrows followed always give 0.544 and the
-    optimum is V*(S) = 0.545 (tests/test_content_claims.py computes these).
+    optimum is V*(S) = 0.545 (computed exactly by the course's own tests).
     So policy improvement has something to do.
 
     ## Source
@@ -250,8 +250,8 @@ def lecture_commute() -> TabularMDP:
     arriving at work, which both days share: with V(work) from the two
     evenings, (-10 - 30) / 2 = -20, route 1 gets -40 - 20 = -60 and route 3
     -30 - 20 = -50, the values Q_pi(home, .) of the policy that picks
-    either route with probability 1/2 (tests/test_content_claims.py
-    computes these).  Monte Carlo gets there too, but only by averaging
+    either route with probability 1/2 (computed by the course's own
+    tests).  Monte Carlo gets there too, but only by averaging
     over many days.
 
     ## States
