@@ -94,8 +94,11 @@ run `jupyter notebook notebooks/`.
 
 ## Submitting
 
-Upload your `.py` files ({files}), or the notebooks if you worked in them
-(a `.py` file wins over a notebook of the same name). A zip of them is fine.
+Upload your `.py` files ({files}), or the notebooks if you worked in them.
+A zip of them is fine. If you hand in one module twice (its `.py` file and
+its notebook), the file with fewer functions still raising
+`NotImplementedError` is graded, and on a tie the `.py` file; the feedback
+says at its top which file was graded and why.
 The grader runs these public tests and more hidden ones, on fresh random
 cases: passing `course-rl check` is necessary, not sufficient. Write code
 that is right for any MDP, not for the cases you see.
@@ -199,12 +202,38 @@ def planned_files(project_root: Path | None = None) -> dict[str, bytes]:
 _INCLUDE_RE = re.compile(r"^include\s*=\s*\[(?P<names>[^\]]*)\]", re.MULTILINE)
 
 
+#: The top of the handout's pyproject.toml, in place of the repository's comments (which speak to its authors).
+STUDENT_PYPROJECT_NOTE = ("# course-rl for your exercises: `pip install -e .` installs course_rl and autograder "
+                          "(README.md says what to do).\n\n")
+
+
+def _without_comments(toml: str) -> str:
+    """``toml`` without its comments: whole comment lines, and a ``#`` outside quotes to the end of its line."""
+    lines = []
+    for line in toml.splitlines():
+        quote, cut = None, len(line)
+        for i, char in enumerate(line):
+            if quote is None and char in "\"'":
+                quote = char
+            elif char == quote and (quote == "'" or line[i - 1] != "\\"):
+                quote = None
+            elif quote is None and char == "#":
+                cut = i
+                break
+        kept = line[:cut].rstrip()
+        if kept or cut == len(line):  # a comment line goes, an empty line stays
+            lines.append(kept)
+    return "\n".join(lines).strip("\n") + "\n"
+
+
 def _student_pyproject(project_root: Path) -> str:
-    """The repository's pyproject.toml, as it is: it installs only course_rl and autograder.
+    """The repository's pyproject.toml without its comments: it installs only course_rl and autograder.
 
     In the handout there is no setup.py (its files are public already) and no
     solutions/; exercises/ must stay the student's folder of files, never an
     importable top-level package, so a pyproject that would install it is refused.
+    The comments speak to the project's authors (CI, benchmarks, solutions/):
+    they are left out, the settings are the same.
     """
     text = (project_root / "pyproject.toml").read_text(encoding="utf-8")
     match = _INCLUDE_RE.search(text)
@@ -212,7 +241,7 @@ def _student_pyproject(project_root: Path) -> str:
     if sorted(names) != ["autograder*", "course_rl*"]:
         raise HandoutError("pyproject.toml's [tool.setuptools.packages.find] must include exactly course_rl* and "
                            f"autograder* (found {names or 'no include list'}); update autograder/handout.py")
-    return text
+    return STUDENT_PYPROJECT_NOTE + _without_comments(text)
 
 
 def _notebooks(project_root: Path) -> dict[str, bytes]:

@@ -33,6 +33,11 @@ COMMANDS: dict[str, tuple[str, str]] = {
 }
 
 
+#: The commands of instructors and course authors: they need the course repository (solutions/ and all), so a
+#: student's copy (a handout, an installed wheel) leaves them out of ``--help`` (they still say what they need).
+INSTRUCTOR_COMMANDS = ("grade", "build", "gradescope-bundle", "handout")
+
+
 class _OneLineParser(argparse.ArgumentParser):
     """argparse, but a usage error is a single line on stderr and exit 2."""
 
@@ -53,10 +58,15 @@ class _PrintAndExit(argparse.Action):
 
 
 def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    from course_rl.impl import find_course_repository
+
+    for_student = find_course_repository() is None  # a handout or a wheel: no solutions/ to build or grade from
     parser = _OneLineParser(
         prog="course-rl",
-        description="Interactive tabular RL exercises: demos, checks, grading, notebooks.",
-        epilog="Start with:  course-rl demo policy-evaluation",
+        description=("Tabular RL exercises: watch your code in demos, check it, work in notebooks."
+                     if for_student else "Interactive tabular RL exercises: demos, checks, grading, notebooks."),
+        epilog=("Start with:  course-rl demo policy-evaluation   then, once you have written code:  course-rl check"
+                if for_student else "Start with:  course-rl demo policy-evaluation"),
     )
     from course_rl import __file__ as package_file, __version__
 
@@ -66,7 +76,10 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
                         help="print the version and where course_rl runs from, and exit")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_OneLineParser)
     for name, (module_name, help_text) in COMMANDS.items():
-        command_parser = sub.add_parser(name, help=help_text, description=help_text)
+        if for_student and name in INSTRUCTOR_COMMANDS:  # a sub-parser added without help= is not listed
+            command_parser = sub.add_parser(name, description=help_text)
+        else:
+            command_parser = sub.add_parser(name, help=help_text, description=help_text)
         if name == command:
             _load(module_name).add_arguments(command_parser)
     return parser

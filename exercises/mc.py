@@ -43,8 +43,11 @@ t = 0, 1, ..., T-1 in that order:
   the first t with s_t = s in the episode counts, so the samples of one
   state are i.i.d. across episodes: the sample average is unbiased and
   converges to V_pi(s) (law of large numbers).  Same limit, one sample per
-  episode and state;
-* sample average (``alpha=None``): N(s) += 1; V(s) += (R_>=t - V(s)) / N(s),
+  episode and state.  The lecture's "the MC estimator is unbiased" is about
+  R(xi) as an estimate of J_pi or V_pi(s_0), one return per episode from its
+  start: the first visit of s_0, which first-visit MC extends to every state;
+* sample average (``alpha=None``, the default; beyond the lecture, whose MC
+  rule is the constant step below): N(s) += 1; V(s) += (R_>=t - V(s)) / N(s),
   which is exactly the running mean of the returns seen so far;
 * constant step (``alpha``, the lecture's learning rate):
   V(s) += alpha (R_>=t - V(s)), an exponentially weighted mean that forgets

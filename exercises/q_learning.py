@@ -14,7 +14,8 @@ Conventions
   terminal (its value is 0, the target is r alone); ``truncated`` (a time
   limit) does not, and the target still uses Q(s', .).
 * ``episode_returns[i]`` is the undiscounted sum of the rewards of episode i
-  (what the agent earned while learning, "online" performance).
+  (what the agent earned while learning, "online" performance), not the
+  lecture's discounted return R(xi).
 
 The math (the lecture's notation)
 ---------------------------------

@@ -43,7 +43,8 @@ allowed too, on episodic tasks (terminal states), with the conditions below.
   changed no state by tol or more.
 
 Beyond the lecture (its DP is policy evaluation; what follows is standard,
-Sutton & Barto Ch. 4):
+Sutton & Barto Ch. 4; the book writes the reward of step t as R_{t+1}, while
+the exercises, like the slides, write r_t = r(s_t, a_t)):
 
 * The Bellman optimality operator replaces the average over actions by a max:
   (T* V)(s) = max_a Q(s,a).  Value iteration iterates it.  For gamma < 1, T*
@@ -97,6 +98,24 @@ def _check_values(mdp, V) -> np.ndarray:
     if V.shape != (mdp.n_states,):
         raise ValueError(f"V must have shape (S,) = ({mdp.n_states},); got {V.shape}")
     return V
+
+
+def q_from_v(mdp, V):
+    """One-step look-ahead: Q(s,a) = r(s,a) + gamma sum_s' p(s'|s,a) V(s').
+
+    Terminal states count as 0 in ``V``; Q(t, a) = 0 for a terminal state t.
+    Returns a new (S, A) array.
+    """
+    V = _check_values(mdp, V)
+    ### BEGIN SOLUTION: the expected value of the next state for every (s, a) at once: which axis of P is s'?
+    ### Traps: V of a terminal state counts as 0 whatever V holds there, and Q of a terminal state is 0
+    V_next = np.where(mdp.terminal, 0.0, V)  # V(terminal) = 0 by definition
+    # sum_s' p(s'|s,a) V(s') for all (s, a) at once: P.dot(V) contracts P's last axis (s')
+    # with V, the same as P @ V or np.einsum("sat,t->sa", P, V), done by BLAS.
+    Q = mdp.R + mdp.gamma * mdp.P.dot(V_next)
+    Q[mdp.terminal] = 0.0
+    return Q
+    ### END SOLUTION
 
 
 def bellman_expectation_backup(mdp, policy, V):
@@ -154,24 +173,6 @@ def policy_evaluation(mdp, policy, tol=1e-8):
         V = V_new
     raise RuntimeError(f"policy_evaluation did not converge in {MAX_SWEEPS} sweeps: with gamma = 1, a policy "
                        "that can go on for ever (infinite value), or one that ends too rarely for this tol")
-    ### END SOLUTION
-
-
-def q_from_v(mdp, V):
-    """One-step look-ahead: Q(s,a) = r(s,a) + gamma sum_s' p(s'|s,a) V(s').
-
-    Terminal states count as 0 in ``V``; Q(t, a) = 0 for a terminal state t.
-    Returns a new (S, A) array.
-    """
-    V = _check_values(mdp, V)
-    ### BEGIN SOLUTION: the expected value of the next state for every (s, a) at once: which axis of P is s'?
-    ### Traps: V of a terminal state counts as 0 whatever V holds there, and Q of a terminal state is 0
-    V_next = np.where(mdp.terminal, 0.0, V)  # V(terminal) = 0 by definition
-    # sum_s' p(s'|s,a) V(s') for all (s, a) at once: P.dot(V) contracts P's last axis (s')
-    # with V, the same as P @ V or np.einsum("sat,t->sa", P, V), done by BLAS.
-    Q = mdp.R + mdp.gamma * mdp.P.dot(V_next)
-    Q[mdp.terminal] = 0.0
-    return Q
     ### END SOLUTION
 
 
@@ -291,10 +292,6 @@ if __name__ == "__main__":  # try it: `python exercises/dp.py`
     mdp, policy = policy_evaluation_example()   # a reconstruction of the lecture's example, gamma = 0.9
     show(textviz.layout_grid(mdp, "The grid world"), textviz.policy_grid(mdp, policy, "The policy pi"))
 
-    # %% try policy_evaluation
-    V_pi = policy_evaluation(mdp, policy)
-    show(textviz.value_grid(mdp, V_pi, "V_pi of the example's policy"))
-
     # %% try q_from_v
     Q0 = q_from_v(mdp, np.zeros(mdp.n_states))   # with V = 0, Q(s, a) = r(s, a)
     print(np.round(Q0, 3))
@@ -302,6 +299,10 @@ if __name__ == "__main__":  # try it: `python exercises/dp.py`
     # %% try bellman_expectation_backup
     V1 = bellman_expectation_backup(mdp, policy, np.zeros(mdp.n_states))
     show(textviz.value_grid(mdp, V1, "V_1: one sweep from V_0 = 0"))
+
+    # %% try policy_evaluation
+    V_pi = policy_evaluation(mdp, policy)
+    show(textviz.value_grid(mdp, V_pi, "V_pi of the example's policy"))
 
     # %% try greedy_policy
     improved = greedy_policy(q_from_v(mdp, V_pi))

@@ -252,3 +252,28 @@ def test_reference_solutions_pass_every_public_test_inside_the_handout(handout, 
                             capture_output=True, text=True, cwd=handout, env=_handout_env(handout), timeout=300)
     failures = [line.strip() for line in result.stdout.splitlines() if line.strip().startswith("FAIL")]
     assert result.returncode == 0 and failures == [], "\n".join(failures[:10]) + result.stderr[-2000:]
+
+
+def test_the_handout_speaks_to_a_student(handout):
+    """Its pyproject.toml keeps the settings but not the authors' comments (CI, benchmarks, solutions/); its
+    `course-rl --help` lists the student's commands only; its README says which of two files of a module is
+    graded as the grader does (fewer unwritten functions first, then the .py file)."""
+    try:
+        import tomllib
+    except ModuleNotFoundError:  # Python 3.10
+        tomllib = None
+    pyproject = (handout / "pyproject.toml").read_text(encoding="utf-8")
+    assert not [line for line in pyproject.splitlines() if "#" in line and not line.startswith("# course-rl for")]
+    if tomllib is not None:
+        assert tomllib.loads(pyproject) == tomllib.loads((PROJECT / "pyproject.toml").read_text(encoding="utf-8"))
+    shown = subprocess.run([sys.executable, "-S", "-m", "course_rl.cli", "--help"], cwd=handout,
+                           env=_handout_env(handout), capture_output=True, text=True, check=True).stdout
+    for student in ("demo", "check", "notebooks", "envs"):
+        assert f"    {student} " in shown, shown
+    for instructor in ("grade", "build", "gradescope-bundle", "handout"):
+        assert f"    {instructor}" not in shown, shown
+    assert "solutions" not in shown and "instructor" not in shown, shown
+    readme = " ".join((handout / "README.md").read_text(encoding="utf-8").split())
+    assert "wins over a notebook" not in readme
+    assert ("the file with fewer functions still raising `NotImplementedError` is graded, and on a tie the `.py` "
+            "file") in readme

@@ -464,3 +464,48 @@ def test_the_grader_reads_a_py_with_the_block_without_running_it(tmp_path):
 
     td = load_module(str(tmp_path / "out"), "td")
     assert td.td0_update.__name__ == "td0_update"
+
+
+def _with_reference_pasted(notebook, module: str):
+    """The notebook with each exercise cell's stub replaced by the reference function (its marker line kept) and
+    the check cell left out (test_solution_notebooks_execute_and_their_check_cells_pass runs those)."""
+    functions = {s.name: s.source.strip("\n")
+                 for s in split_solution((PROJECT_ROOT / "solutions" / f"{module}.py").read_text(encoding="utf-8"))
+                 if s.has_solution}
+    cells = []
+    for cell in notebook.cells:
+        if "check" in tags(cell):
+            continue
+        if "exercise" in tags(cell):
+            marker = cell.source.splitlines()[0]
+            cell.source = f"{marker}\n{functions[cell.metadata['course_rl']['function']]}\n"
+        cells.append(cell)
+    notebook.cells = cells
+    return notebook
+
+
+def _exercise_order(notebook) -> list[str]:
+    return [c.metadata["course_rl"]["function"] for c in notebook.cells if "exercise" in tags(c)]
+
+
+def test_stub_notebooks_run_top_to_bottom_once_written(built):
+    """A student who writes every function in its cell and runs the notebook top to bottom meets no NameError:
+    each try-it cell comes after every function it needs (dp: q_from_v before bellman_expectation_backup, whose
+    hint says to use it).  The stub notebooks as shipped, with the reference pasted into each exercise cell."""
+    for module in MODULES:
+        notebook = nbformat.read(built / "stubs" / f"{module}.ipynb", as_version=4)
+        if module == "dp":
+            order = _exercise_order(notebook)
+            assert order.index("q_from_v") < order.index("bellman_expectation_backup"), order
+        execute(_with_reference_pasted(notebook, module))  # raises CellExecutionError on the first failing cell
+
+
+def test_notebooks_rebuilt_in_a_handout_keep_the_shipped_order(built, handout, monkeypatch):
+    """`course-rl notebooks` in a handout builds from the stubs as handed out, whose bodies call nothing, so the
+    order there is the file's own: it must be the order of the shipped notebooks (which the test above runs)."""
+    monkeypatch.chdir(handout)
+    for module in MODULES:
+        rebuilt = nbformat.reads(notebooks.notebook_for_module(module, course=handout).decode("utf-8"), as_version=4)
+        assert rebuilt.metadata["course_rl"]["built_from"].startswith(".course-rl/stubs"), rebuilt.metadata
+        shipped = nbformat.read(built / "stubs" / f"{module}.ipynb", as_version=4)
+        assert _exercise_order(rebuilt) == _exercise_order(shipped), module

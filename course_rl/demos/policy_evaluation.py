@@ -13,7 +13,8 @@ is computed by the loaded implementation in three ways:
   shown sweep by sweep (each sweep is one call of the implementation's
   ``bellman_expectation_backup``);
 * Monte Carlo (from episodes): ``mc_policy_evaluation``, first-visit, sample averages of
-  the returns R_>=t;
+  the returns R_>=t (both beyond the lecture, whose MC updates every visit with a
+  constant step alpha; the exercise's defaults, and the lowest-variance choice here);
 * TD(0) (from transitions): ``td0_policy_evaluation`` with constant step size alpha,
   V(s) += alpha [r + gamma V(s') - V(s)].
 
@@ -300,7 +301,8 @@ def _sampled(session, mdp, policy, implementation, methods, exact, non_terminal,
     titles = {"mc": "MC", "td": "TD(0)"}
     session.print(
         textviz.rule("From episodes: " + ", ".join(names[m] for m in methods)),
-        "MC:  V(s_t) <- average of the returns R_>=t seen from s_t (first visits)" if "mc" in methods else "",
+        *(["MC:  V(s_t) <- average of the returns R_>=t seen from s_t (first visits;",
+            "     beyond the lecture, whose MC steps by a constant alpha at every visit)"] if "mc" in methods else []),
         "TD:  V(s) += alpha [r + gamma V(s') - V(s)]" if "td" in methods else "",
         f"(seed {args.seed}: env.reset(seed={args.seed}), rng = np.random.default_rng([{args.seed}, 1]))",
         "",
