@@ -501,10 +501,52 @@ def _hints():
 CODE = re.compile(r"np\.|rng\.|mdp\.|\+=|\s=\s|==|\[|\]|einsum|\.dot\b|@|\w+\(\w+,")
 
 
-@pytest.mark.parametrize("where, hint", list(_hints()))
+def _strings(node) -> list[str]:
+    """The text of a string expression: a constant, an f-string's literal parts, a + or a conditional of them."""
+    import ast
+
+    if isinstance(node, ast.Constant) and isinstance(node.value, str):
+        return [node.value]
+    if isinstance(node, ast.JoinedStr):
+        return ["".join(v.value if isinstance(v, ast.Constant) else "{...}" for v in node.values)]
+    if isinstance(node, ast.BinOp):
+        return _strings(node.left) + _strings(node.right)
+    if isinstance(node, ast.IfExp):
+        return _strings(node.body) + _strings(node.orelse)
+    return []
+
+
+def _feedback_hints():
+    """Every hint a failing grading test can show: ``hint=`` arguments, the ``*HINT`` constants, the
+    ``"  hint: ..."`` lines a test writes itself, of every grading-test file (hidden tests too: their feedback
+    reaches the student after grading)."""
+    import ast
+
+    for path in sorted((ROOT / "autograder" / "tests").glob("test_*.py")):
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            found = []
+            if isinstance(node, ast.Call):
+                found += [text for kw in node.keywords if kw.arg == "hint" for text in _strings(kw.value)]
+            elif isinstance(node, ast.Assign) and any(isinstance(t, ast.Name) and t.id.endswith("HINT")
+                                                      for t in node.targets):
+                found += _strings(node.value)
+            elif isinstance(node, (ast.Constant, ast.JoinedStr)):
+                found += [text for text in _strings(node) if text.lstrip().startswith("hint:")]
+            for text in found:
+                yield f"{path.name}:{node.lineno}", text
+
+
+@pytest.mark.parametrize("where, hint", list(_hints()) + list(_feedback_hints()))
 def test_hints_name_the_idea_not_the_code(where, hint):
+    """The stubs' hints (also the notebooks': the same cells) and the feedback's."""
     assert not CODE.search(hint), f"{where}: the hint spells code: {CODE.search(hint).group()!r} in {hint!r}"
     assert "G_t" not in hint and "G[" not in hint, f"{where}: the lecture writes R_>=t, not G_t"
+
+
+def test_the_feedback_hints_are_found():
+    """The collection above is not empty by accident: each module's file gives some."""
+    files = {where.split(":")[0] for where, _ in _feedback_hints()}
+    assert {f"test_{module}.py" for module in MODULES} <= files, files
 
 
 @pytest.mark.parametrize("module", MODULES)

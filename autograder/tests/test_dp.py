@@ -302,7 +302,7 @@ def _check_backup(dp, check, case, order, mdp, policy, V, want):
         return
     check.compare(case, got, want["expected"], order=order, atol=TOL, rtol=TOL,
                   mistaken_answers=want["mistaken_answers"],
-                  hint="V_new(s) = sum_a pi(a|s) [r(s,a) + gamma sum_s' p(s'|s,a) V(s')], all states from the old V.")
+                  hint="average the one-step look-ahead over the policy's actions, every state from the old V.")
 
 
 @pytest.mark.points(2)
@@ -339,7 +339,7 @@ def _check_policy_evaluation(dp, check, case, order, mdp, pi, want):
     got = dp.policy_evaluation(mdp, pi, 1e-10)
     check.compare(case, got, want["expected"], order=order, atol=1e-6, rtol=0,
                   mistaken_answers=want["mistaken_answers"],
-                  hint="repeat synchronous backups from V = 0 until the largest change is below tol.")
+                  hint="repeat synchronous backups from an all-zero V until no state changes by tol or more.")
 
 
 @pytest.mark.points(2)
@@ -366,8 +366,8 @@ def test_policy_evaluation_random(dp, grading_seed):
 
 # ------------------------------------------------------ exact_policy_evaluation
 
-EXACT_PE_HINT = ("on the non-terminal states N solve (I - gamma P_pi[N, N]) V[N] = r_pi[N], with "
-                 "P_pi[s, s'] = sum_a pi(a|s) p(s'|s,a) and r_pi(s) = sum_a pi(a|s) r(s,a); V = 0 on terminal states.")
+EXACT_PE_HINT = ("one linear solve of the policy's Bellman equation, with its own transition matrix and rewards "
+                 "(averaged over its actions); the trap: terminal states are no unknowns, their V is 0.")
 
 _SINGULAR = re.compile(r"LinAlgError|singular", re.IGNORECASE)
 
@@ -425,7 +425,8 @@ def test_q_from_v_fixed(dp, expected_data):
     check = Cases("q_from_v")
     for order, ((mdp, V), want) in enumerate(zip(Q_FROM_V_CASES, expected_data)):
         _check_q_from_v(dp, check, cases.describe_mdp(mdp), order, mdp, V, want,
-                        hint="Q(s,a) = r(s,a) + gamma sum_s' p(s'|s,a) V(s'); Q(terminal, .) = 0.")
+                        hint="the reward plus gamma times the next state's value expected under p(s'|s,a); "
+                             "the trap: a terminal state's V counts as 0 and its Q is 0.")
     check.done()
 
 
@@ -437,7 +438,7 @@ def test_q_from_v_random(dp, grading_seed):
     for case, order, mdp, rng in cases.dp_random_cases(grading_seed, 103):
         V = _random_values(rng, mdp)
         _check_q_from_v(dp, check, case, order, mdp, V, answers(q_from_v, mistaken_q_tables, mdp, V),
-                        hint="Q(s,a) = r(s,a) + gamma sum_s' p(s'|s,a) V(s').")
+                        hint="the reward plus gamma times the next state's value expected under p(s'|s,a).")
     check.done()
 
 
@@ -447,7 +448,7 @@ def test_q_from_v_random(dp, grading_seed):
 def _check_greedy(dp, check, order, Q, want):
     check.compare(f"Q={Q.tolist()}", dp.greedy_policy(Q), want["expected"], order=order, atol=0, rtol=0,
                   mistaken_answers=want["mistaken_answers"],
-                  hint="a one-hot row per state on argmax_a Q(s,a); ties go to the lowest action index.")
+                  hint="a one-hot row per state at its best action; the trap: an exact tie goes to the lowest index.")
 
 
 @pytest.mark.points(1)
@@ -490,7 +491,8 @@ def _judge_optimal(check, function, case, order, mdp, result, want):
     V, policy = result
     if not check.compare(case, V, V_star, order=order, atol=1e-5, rtol=0, output="V (should be V*)",
                          mistaken_answers=want["mistaken_answers"],
-                         hint="V* satisfies V*(s) = max_a [r(s,a) + gamma sum_s' p(s'|s,a) V*(s')]."):
+                         hint="sweep the best action's one-step look-ahead from an all-zero V until nothing changes "
+                              "by tol."):
         return
     try:
         policy = np.asarray(policy, dtype=float)

@@ -37,9 +37,10 @@ from autograder.tests.grading_cases import DETERMINISTIC_POLICY, STOCHASTIC_POLI
 # The exercise this file grades (course_rl/registry.py reads it with ast; docs/ADDING_AN_EXERCISE.md).
 EXERCISE = {"order": 20, "title": "Monte Carlo policy evaluation"}
 
-RETURNS_HINT = "G_t = r_t + gamma G_{t+1}, computed backwards from the end."
-ESTIMATE_HINT = ("after each episode, for t = 0..T-1 in order, move V(s_t) towards G_t "
-                 "(first visits only if first_visit; step 1/N(s) or alpha).")
+RETURNS_HINT = ("work backwards from the last reward: each R_>=t is r_t plus gamma times the one after it; "
+                "the trap: r_t itself belongs to R_>=t.")
+ESTIMATE_HINT = ("after each episode, in time order, move each visited state's V towards the return R_>=t seen "
+                 "from it (its first visit only if first_visit), by the step 1/N(s) or by alpha.")
 
 # discounted_returns' cases (rewards, gamma): small and readable, the empty episode included.
 FIXED_RETURNS = [([1.0], 0.9), ([0.0, 0.0, 1.0], 0.5), ([1.0, -1.0, 2.0, 0.5], 0.9), ([3.0, 1.0], 1.0), ([], 0.9)]
@@ -275,7 +276,7 @@ def _assert_recorded_what_the_env_did(mdp, seed, states, actions, rewards):
         f"  states  {replay['states'].tolist()}\n  rewards {replay['rewards'].tolist()}\n"
         f"  yours:  states {states.tolist()}\n          rewards {np.asarray(rewards).tolist()}\n"
         f"  first difference at t={first}. Record (s_t, a_t, r_t) with s_t the state the action was "
-        f"taken in, start from env.reset(), and stop when terminated or truncated (the terminal state "
+        f"taken in, start with one plain reset of the env, and stop when terminated or truncated (the terminal state "
         f"itself is not recorded).")
 
 
@@ -346,7 +347,8 @@ def test_generate_episode_samples_policy(mc, grading_seed, request):
                     f"with pi(a|s) = {policy[s, a]} a count in [{lo}, {hi}] was expected (a correct sampler falls "
                     f"outside with probability < {fmt_delta(delta)}). "
                     f"Counts per action in state {s}: {counts[s].tolist()}. "
-                    f"Draw a_t with rng.choice(A, p=policy[s_t]).")
+                    f"Draw each action from the policy's row of the current state, with the one draw the docstring "
+                    f"names.")
 
 
 @pytest.mark.points(1)

@@ -46,9 +46,11 @@ UPDATE_FIXED = [
     (Q0, 1, 1, -1.0, 2, 0, True, 0.5, 0.9),
     (Q0, 2, 0, 0.0, 2, 1, False, 0.1, 0.5),
 ]
-Q_LEARNING_HINT = ("target = r + gamma max_a' Q(s', a') (r if terminated); Q[s, a] += alpha (target - Q[s, a]); "
-                   "return delta.")
-SARSA_HINT = "target = r + gamma Q(s', a') with the given a' (r if terminated); update in place; return delta."
+Q_LEARNING_HINT = ("off-policy: the target bootstraps from the best action in the next state, whatever comes next; "
+                   "move the pair a step alpha towards it, in place, and return the TD error; the trap: a "
+                   "terminated step has no future.")
+SARSA_HINT = ("on-policy: the target bootstraps from the next action given, not the best one; move the pair a step "
+              "alpha towards it, in place, and return the TD error; the trap: a terminated step has no future.")
 
 # The learning loops on the tree MDP (grading_cases.tree_mdp).
 N_EPISODES, EPSILON, ALPHA, GAMMA = 300, 0.5, 0.5, 0.9
@@ -758,7 +760,7 @@ def _judge_time_limit(proxy, function, check, mdp, seed, limit, gamma, alpha, ep
     check.compare(label, result[0], want, atol=1e-9, rtol=1e-9, mistaken_answers=data["mistaken_answers"],
                   output=f"Q after {n} episodes", hint=TIME_LIMIT_HINT, detail=wrong_episode)
     check.compare(label, result[1], data["returns"], atol=1e-9, rtol=1e-9, output="episode_returns",
-                  hint="episode_returns[i] is the undiscounted sum of the rewards of episode i.")
+                  hint="each entry of episode_returns is the undiscounted sum of one episode's rewards.")
 
 
 @pytest.mark.points(1)

@@ -52,8 +52,8 @@ GRAD_FIXED = [
     ([0, 1, 0], [1, 1, 2], [0.0, 1.0, -1.0], 0.5, True, 0.7),
     ([2, 0, 1, 0], [0, 1, 2, 0], [1.0, 1.0, 0.0, 3.0], 1.0, False, 1.5),
 ]
-GRAD_HINT = ("g = sum_t (Psi_t - b) grad log pi(a_t|s_t) with Psi_t = R_>=t (reward_to_go) or R(xi); "
-             "no gamma^t factor.")
+GRAD_HINT = ("weigh each step's score by Psi_t - b, Psi_t the reward-to-go R_>=t or the whole return R(xi) at "
+             "every step; the traps: no gamma^t in front, and a state visited twice gets both terms.")
 
 # The loop on the tree MDP (hidden tests): gamma, learning rate and episodes per run.
 N_EPISODES, LR, GAMMA = 200, 0.02, 0.9
@@ -414,8 +414,8 @@ def test_reinforce_replayed(reinforce, grading_seed):
                       f"reward_to_go={rtg}, baseline={baseline}, time limit={limit} (the grader replayed your "
                       f"episodes, read from episode_returns)", theta, want, order=i, atol=1e-9, rtol=1e-8,
                       mistaken_answers=mistaken, output="theta after learning",
-                      hint="per episode: g = reinforce_gradient(...) with theta fixed during the episode, then "
-                           "theta += learning_rate * g; baseline = mean discounted return of earlier episodes.")
+                      hint="per episode: one ascent step with that episode's gradient, theta fixed while it is "
+                           "drawn; the baseline is the mean discounted return of the earlier episodes only.")
     check.done()
 
 
@@ -452,8 +452,8 @@ def _judge_sampling(mdp, episodes, pis, delta):
                     f"reinforce: in state {s} (visited {visits[s]} times) action {b} was taken {taken[s, b]} times, "
                     f"while the policies you were following (replayed) give it {taken[s, b] - M[s, b]:.1f} in "
                     f"expectation; a difference above {x:.1f} has probability < {fmt_delta(delta / pairs)} for a "
-                    f"correct sampler. Draw a_t with rng.choice(A, p=softmax_policy(theta)[s_t]) with the theta of "
-                    f"the current episode.")
+                    f"correct sampler. Draw each action from the policy of the current episode's theta, with the "
+                    f"one draw the module's conventions name.")
 
 
 @pytest.mark.points(1)
@@ -532,8 +532,8 @@ def test_reinforce_loop_fixed(reinforce, expected_data):
         want = expected_data[i][_chain_key(episodes)]
         check.compare(_chain_label(rtg, baseline, limit, episodes) + f" (run {run})", theta, want["theta"], order=i,
                       atol=1e-9, rtol=1e-9, mistaken_answers=want["mistaken_answers"], output="theta after 2 episodes",
-                      hint="per episode: sample it with pi = softmax_policy(theta), then theta += learning_rate * "
-                           "reinforce_gradient(...); baseline = mean discounted return of the earlier episodes.")
+                      hint="per episode: draw it with the current policy, then one ascent step with its gradient; "
+                           "the baseline is the mean discounted return of the earlier episodes only.")
     check.done()
 
 
@@ -561,8 +561,8 @@ def _acting_verdict(steps, where, delta, what, lines, may_name=True):
              f"softmax_policy(theta) of the current theta: {likelier}; above 1/{delta:.0e} (averaged) has "
              f"probability < {delta:.0e} for a correct loop"]
             + (mistakes.describe(named) if named else
-               ["  hint: draw each action with rng.choice(A, p=softmax_policy(theta)[s]), theta as updated after "
-                "the previous episode." if may_name else
+               ["  hint: draw each action from the policy of theta as updated after the previous episode, with the "
+                "one draw the module's conventions name." if may_name else
                 "  hint: fix the update first (the replay test); then this test judges how the actions are drawn."])))
 
 

@@ -27,7 +27,8 @@ from autograder.tests.grading_cases import DETERMINISTIC_POLICY, STOCHASTIC_POLI
 # The exercise this file grades (course_rl/registry.py reads it with ast; docs/ADDING_AN_EXERCISE.md).
 EXERCISE = {"order": 30, "title": "Temporal-difference learning: TD(0)"}
 
-HINT = "delta = r + gamma V(s') - V(s) (r - V(s) if terminated); V[s] += alpha * delta in place; return delta."
+HINT = ("move V(s) a step alpha towards the one-step bootstrapped target, in place, and return the TD error; "
+        "the trap: a terminated step has no next state to bootstrap from.")
 
 # td0_update's cases (V, s, r, s_next, terminated, alpha, gamma): small and readable
 FIXED_UPDATES = [
