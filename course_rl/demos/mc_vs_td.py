@@ -100,7 +100,7 @@ def _reference(session, implementation, mdp, policy, name):
     """(V_pi, its name, a short name for the figure): the book's values on the random walk, else the
     implementation's."""
     if name == EXAMPLE:
-        return BOOK_VALUES, "the true values k/6 (S&B Ex. 6.2)", "k/6 (the book's)"
+        return BOOK_VALUES, "the true values k/6 (S&B Ex. 6.2)", "k/6; estimates from V_0 = 0.5, as in the book"
     V = None
     with session.part("Exact V_pi", "(the errors are measured against it: without it this demo has nothing to show)"):
         V = np.asarray(implementation.module("dp").policy_evaluation(mdp, policy, tol=1e-10), dtype=float)
