@@ -65,7 +65,7 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
         prog="course-rl",
         description=("Tabular RL exercises: watch your code in demos, check it, work in notebooks."
                      if for_student else "Interactive tabular RL exercises: demos, checks, grading, notebooks."),
-        epilog=("Start with:  course-rl demo policy-evaluation   then, once you have written code:  course-rl check"
+        epilog=("Start with:  course-rl demo policy-evaluation;  then:  course-rl check"
                 if for_student else "Start with:  course-rl demo policy-evaluation"),
     )
     from course_rl import __file__ as package_file, __version__

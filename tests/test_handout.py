@@ -268,10 +268,8 @@ def test_the_handout_speaks_to_a_student(handout):
         assert tomllib.loads(pyproject) == tomllib.loads((PROJECT / "pyproject.toml").read_text(encoding="utf-8"))
     shown = subprocess.run([sys.executable, "-S", "-m", "course_rl.cli", "--help"], cwd=handout,
                            env=_handout_env(handout), capture_output=True, text=True, check=True).stdout
-    for student in ("demo", "check", "notebooks", "envs"):
-        assert f"    {student} " in shown, shown
-    for instructor in ("grade", "build", "gradescope-bundle", "handout"):
-        assert f"    {instructor}" not in shown, shown
+    listed = re.findall(r"^    (\S+)", shown.split("positional arguments:")[1].split("options:")[0], re.M)
+    assert listed == ["demo", "check", "notebooks", "envs"], shown
     assert "solutions" not in shown and "instructor" not in shown, shown
     readme = " ".join((handout / "README.md").read_text(encoding="utf-8").split())
     assert "wins over a notebook" not in readme
