@@ -57,10 +57,19 @@ class _PrintAndExit(argparse.Action):
         parser.exit(0)
 
 
-def build_parser(command: str | None = None) -> argparse.ArgumentParser:
-    from course_rl.impl import find_course_repository
+def _for_student() -> bool:
+    """No course repository at hand (a handout, a wheel): nothing to build or grade from."""
+    from course_rl.registry import RegistryError
 
-    for_student = find_course_repository() is None  # a handout or a wheel: no solutions/ to build or grade from
+    try:
+        from course_rl.impl import find_course_repository  # reads the registry
+    except RegistryError:  # a course repository whose grading tests are malformed: an author's, not a student's
+        return False
+    return find_course_repository() is None
+
+
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    for_student = _for_student()
     parser = _OneLineParser(
         prog="course-rl",
         description=("Tabular RL exercises: watch your code in demos, check it, work in notebooks."
