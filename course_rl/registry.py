@@ -22,8 +22,12 @@ that no source spells the list out).
 The folder read is ``autograder/tests/`` beside ``course_rl/`` (a checkout, a
 handout, a wheel), else the one of the importable ``autograder`` package (the
 Gradescope bundle installs course_rl alone and runs the autograder from its
-own folder).  Public copies keep the EXERCISE line (only hidden tests and the
-oracle are cut), so they discover the same modules.
+own folder).  A command told to serve another course (``--course DIR``,
+``--tests DIR``) names that course's folder in ``$COURSE_RL_TESTS`` before
+anything reads the registry (``course_rl.cli``), so it and the processes it
+starts discover the course's modules, not the running package's.  Public
+copies keep the EXERCISE line (only hidden tests and the oracle are cut), so
+they discover the same modules.
 
 The files are read as text, never imported; only the few lines up to the
 EXERCISE statement are parsed (``ast``), so discovery costs well under a
@@ -36,6 +40,7 @@ from __future__ import annotations
 
 import ast
 import keyword
+import os
 import re
 from dataclasses import dataclass
 from pathlib import Path
@@ -52,8 +57,11 @@ TESTS_FOLDER = Path("autograder") / "tests"
 
 _HERE = Path(__file__).resolve().parent.parent  # the folder holding course_rl/ (course_rl.impl.PROJECT_ROOT)
 
-# A candidate statement: ``EXERCISE =`` (or ``EXERCISE: dict =``) at column 0, not ``==``.
-_CANDIDATE = re.compile(r"^EXERCISE[ \t]*(?::[^=\n]*)?=(?!=)", re.MULTILINE)
+
+
+def _candidates(name: str) -> re.Pattern[str]:
+    """A candidate statement: ``NAME =`` (or ``NAME: dict =``) at column 0, not ``==``."""
+    return re.compile(rf"^{re.escape(name)}[ \t]*(?::[^=\n]*)?=(?!=)", re.MULTILINE)
 
 
 class RegistryError(ValueError):
@@ -108,8 +116,8 @@ def _statement(source: str, start: int) -> ast.stmt | None:
     return None
 
 
-def _declarations(body: list[ast.stmt]) -> list[ast.Assign | ast.AnnAssign]:
-    """The statements of ``body`` that assign EXERCISE (alone or among other targets)."""
+def _declarations(body: list[ast.stmt], name: str = "EXERCISE") -> list[ast.Assign | ast.AnnAssign]:
+    """The statements of ``body`` that assign ``name`` (alone or among other targets)."""
     found: list[ast.Assign | ast.AnnAssign] = []
     for statement in body:
         targets: list[ast.expr]
@@ -119,37 +127,39 @@ def _declarations(body: list[ast.stmt]) -> list[ast.Assign | ast.AnnAssign]:
             targets = [statement.target]
         else:
             continue
-        if any(isinstance(t, ast.Name) and t.id == "EXERCISE" for t in targets):
+        if any(isinstance(t, ast.Name) and t.id == name for t in targets):
             found.append(statement)
     return found
 
 
-def declaration(source: str, filename: str = "<test>") -> ast.Assign | ast.AnnAssign | None:
-    """The top-level ``EXERCISE = ...`` statement of a grading-test file's ``source``, or None.
+def declaration(source: str, filename: str = "<test>", name: str = "EXERCISE") -> ast.Assign | ast.AnnAssign | None:
+    """The top-level ``EXERCISE = ...`` statement (or ``name = ...``) of a grading-test file's ``source``, or None.
 
     Cheap: a file with no ``EXERCISE =`` at the start of a line is not
     parsed at all, and one with a single such line is parsed only up to it.
     Anything unusual (two candidates, a candidate inside a string) falls back
-    to parsing the whole file.  Raises ``RegistryError`` if EXERCISE is
+    to parsing the whole file.  Raises ``RegistryError`` if the name is
     assigned twice at top level or the file needed to be parsed and does not.
+    ``autograder.mistakes`` reads a module's ``MISTAKES`` the same way.
     """
-    candidates = list(_CANDIDATE.finditer(source))
+    candidates = list(_candidates(name).finditer(source))
     if not candidates:
         return None
     if len(candidates) == 1:
         statement = _statement(source, candidates[0].start())
-        found = _declarations([statement]) if statement is not None else []
+        found = _declarations([statement], name) if statement is not None else []
         if found:
             return found[0]
     try:
         tree = ast.parse(source, filename=filename)
     except SyntaxError as error:
-        raise RegistryError(f"{filename}: cannot read its EXERCISE: syntax error at line {error.lineno}: "
+        raise RegistryError(f"{filename}: cannot read its {name}: syntax error at line {error.lineno}: "
                             f"{error.msg}") from None
-    found = _declarations(tree.body)
+    found = _declarations(tree.body, name)
     if len(found) > 1:
-        raise RegistryError(f"{filename}: EXERCISE is assigned {len(found)} times (lines "
-                            f"{', '.join(str(s.lineno) for s in found)}); declare it once: {DECLARATION}")
+        raise RegistryError(f"{filename}: {name} is assigned {len(found)} times (lines "
+                            f"{', '.join(str(s.lineno) for s in found)}); declare it once"
+                            + (f": {DECLARATION}" if name == "EXERCISE" else ""))
     return found[0] if found else None
 
 
@@ -244,8 +254,19 @@ def discover(folder: Path) -> tuple[Exercise, ...]:
     return tuple(sorted(declared, key=lambda e: e.order))
 
 
+#: The environment variable naming the grading-test folder this process (and the processes it starts) discovers
+#: the modules from: set by a command told to serve a course (``--course DIR``, ``--tests DIR``: course_rl.cli).
+FOLDER_VARIABLE = "COURSE_RL_TESTS"
+
+
 def tests_folder() -> Path:
-    """The grading-test folder of the installed autograder (see the module docstring)."""
+    """The grading-test folder of the course this process serves: ``$COURSE_RL_TESTS`` when set, else the one of
+    the installed autograder (see the module docstring)."""
+    chosen = os.environ.get(FOLDER_VARIABLE)
+    if chosen:
+        if not Path(chosen).is_dir():
+            raise RegistryError(f"${FOLDER_VARIABLE} names {chosen}, which is no folder of grading tests")
+        return Path(chosen)
     beside = _HERE / TESTS_FOLDER
     if beside.is_dir():
         return beside

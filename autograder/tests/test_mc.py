@@ -28,7 +28,7 @@ import numpy as np
 import pytest
 
 from autograder import mistakes
-from autograder.feedback import Cases, check_env_trace, first_divergence, fmt, matching_mistakes
+from autograder.feedback import Cases, check_env_trace, first_divergence, fmt
 from autograder.stats import binomial_band, declared_delta, fmt_delta
 from autograder.tests import grading_cases as cases
 from autograder.tests.grading_cases import DETERMINISTIC_POLICY, STOCHASTIC_POLICY, determinism, \
@@ -36,6 +36,29 @@ from autograder.tests.grading_cases import DETERMINISTIC_POLICY, STOCHASTIC_POLI
 
 # The exercise this file grades (course_rl/registry.py reads it with ast; docs/ADDING_AN_EXERCISE.md).
 EXERCISE = {"order": 20, "title": "Monte Carlo policy evaluation"}
+
+# This module's own known mistakes, name -> (title, hint), read with ast (autograder/mistakes.py;
+# the mistakes several modules share are in its CATALOG).
+MISTAKES = {
+    "gamma_power_from_episode_start": (
+        "gamma^t factor added",
+        "G_t = sum_k gamma^k r_{t+k}: the discount restarts at 1 at time t."),
+    "forward_returns": (
+        "returns summed from the episode start",
+        "G_t sums the rewards from t to the end (reward-to-go), not up to t."),
+    "return_excludes_current_reward": (
+        "the reward of step t left out of G_t",
+        "G_t = r_t + gamma G_{t+1} includes r_t."),
+    "last_reward_dropped": (
+        "the last reward of the episode left out",
+        "the backward pass covers every step t = T-1, ..., 0 (range(T), not range(T - 1)): G_{T-1} = r_{T-1}."),
+    "every_visit_instead_of_first": (
+        "every-visit where first-visit is asked",
+        "with first_visit=True, only the first time t a state appears in an episode counts."),
+    "first_visit_instead_of_every": (
+        "first-visit where every-visit is asked",
+        "with first_visit=False, every time t counts."),
+}
 
 RETURNS_HINT = ("work backwards from the last reward: each R_>=t is r_t plus gamma times the one after it; "
                 "the trap: r_t itself belongs to R_>=t.")
@@ -115,7 +138,7 @@ def estimator(n_states, gamma, first_visit, alpha):
     return lambda episodes, rows: mc_estimate(episodes, n_states, gamma, first_visit, alpha, rows)
 
 
-# The known mistakes' answers on the same inputs: {catalog name (autograder.mistakes): answer}.
+# The known mistakes' answers on the same inputs: {mistake name (MISTAKES, or the shared CATALOG): answer}..
 
 
 def mistaken_returns(rewards, gamma) -> dict:
@@ -366,32 +389,22 @@ def test_generate_episode_deterministic(mc):
 def _judge_exact(mc, mdp, policy, seed, n, gamma, first_visit, alpha, data):
     """mc_policy_evaluation on the replayable episodes of ``data`` (see ``exact_data``); exact, no false failure.
 
-    A wrong final V is shown at the first episode after which the student's V
-    leaves the reference (``grading_cases.first_diverging_prefix``).
+    ``grading_cases.judge_exact_replay``: a wrong final V is shown at the
+    first episode after which the student's V leaves the reference.
     """
     label = (f"{cases.describe_mdp(mdp)}\n  deterministic policy {policy.tolist()}, env seed {seed}, gamma={gamma}, "
              f"first_visit={first_visit}, alpha={alpha}")
     run = lambda k: mc.mc_policy_evaluation(cases.env_spec(mdp, seed), policy, gamma, k,
                                             cases.student_rng(0, 206, seed), first_visit, alpha)
-    got = run(n)
-    check_env_trace(mc.last_call.env_trace, "mc_policy_evaluation", n)
-    want = data["prefixes"][-1]
-    check = Cases("mc_policy_evaluation")
-    if check.compare(label, got, want, atol=1e-9, rtol=1e-9, mistaken_answers=data["mistaken_answers"],
-                     output=f"V after {n} episodes"):
-        return
-    diverging = cases.first_diverging_prefix(n, run, data["prefixes"])
-    if diverging is not None:
-        k, got_k = diverging
+
+    def episode_text(k):
         episode = data["episodes"][k - 1]
-        before = data["prefixes"][k - 2] if k > 1 else np.zeros(mdp.n_states)
-        check.replace_failures(
-            label + f"\n  the values first leave the reference after episode {k}: "
-            f"states {np.asarray(episode['states']).tolist()}, rewards {np.asarray(episode['rewards']).tolist()}"
-            f"\n  V before that episode (reference): {fmt(before)}",
-            got_k, data["prefixes"][k - 1], atol=1e-9, rtol=1e-9, output=f"V after {k} episode(s)",
-            known_mistakes=matching_mistakes(got, data["mistaken_answers"], want), hint=ESTIMATE_HINT)
-    check.done()
+        return (f"after episode {k}: states {np.asarray(episode['states']).tolist()}, "
+                f"rewards {np.asarray(episode['rewards']).tolist()}")
+
+    assert len(data["prefixes"]) == n
+    cases.judge_exact_replay(mc, "mc_policy_evaluation", label, run, data, episode_text=episode_text,
+                             hint=ESTIMATE_HINT)
 
 
 @pytest.mark.points(2)
@@ -485,3 +498,48 @@ def test_mc_deterministic(mc):
     determinism(lambda: [[mc.mc_policy_evaluation(cases.env_spec(mdp, 21), STOCHASTIC_POLICY, 0.9, 10,
                                                    cases.student_rng(0, 209))] for _ in range(2)],
                 "mc_policy_evaluation", "mc_policy_evaluation(env seed 21, gamma=0.9, 10 episodes) called twice")
+
+
+### BEGIN ORACLE
+# This module's correct variants (autograder/correct_variants.py): the reference drawing its randomness
+# another way, with the same law; the seed check grades them with the reference. Here, in an oracle
+# region, because the edits quote the solution.
+CORRECT_VARIANTS = {
+    "inverse_cdf": (
+        ("inverse CDF on rng.random(); epsilon_greedy reuses its exploration uniform for "
+         "the action; value_iteration breaks ties to the highest action"),
+        [
+            ("a = int(rng.choice(n_actions, p=policy[s]))",
+             "a = _cv_inverse_cdf(policy[s], rng.random())"),
+        ],
+    ),
+    "gumbel": (
+        "Gumbel-max; epsilon_greedy draws its tie-break first (a permutation), then explore/exploit",
+        [
+            ("a = int(rng.choice(n_actions, p=policy[s]))",
+             "a = _cv_gumbel(policy[s], rng)"),
+        ],
+    ),
+    "sequential_uniform": (
+        ("one rng.uniform() comparison per action; epsilon_greedy as one rng.choice over "
+         "its explicit distribution"),
+        [
+            ("a = int(rng.choice(n_actions, p=policy[s]))",
+             "a = _cv_sequential(policy[s], rng)"),
+        ],
+    ),
+    "predrawn": (
+        ("uniforms pre-drawn in batches (per call) and located in the cumulative "
+         "distribution; epsilon_greedy and boltzmann draw their uniforms as one array"),
+        [
+            (("    s, _ = env.reset()\n"
+              "    while max_steps is None"),
+             ("    draws = _CvUniforms(rng)\n"
+              "    s, _ = env.reset()\n"
+              "    while max_steps is None")),
+            ("a = int(rng.choice(n_actions, p=policy[s]))",
+             "a = _cv_inverse_cdf(policy[s], draws.next())"),
+        ],
+    ),
+}
+### END ORACLE
