@@ -52,38 +52,43 @@ CATALOG: dict[str, Mistake] = {
     # -- values and backups
     "missing_gamma": Mistake("a missing gamma", "the future value is discounted: multiply it by gamma."),
     "modified_input": Mistake("the input array was modified", "return a new array and leave the argument unchanged."),
-    "policy_ignored": Mistake("the policy is ignored (uniform actions)",
-                              "weight each action by pi(a|s) = policy[s, a]."),
+    "policy_ignored": Mistake(
+        "the policy is ignored (uniform actions)",
+        "weight each action by its probability pi(a|s) under the policy."),
     # -- Monte Carlo
-    "alpha_ignored": Mistake("alpha ignored", "move by alpha times the error: V += alpha (target - V)."),
+    "alpha_ignored": Mistake("alpha ignored", "move a step alpha of the way towards the target, not all the way."),
     "reset_with_seed": Mistake(
         "resetting the env with the same seed every episode",
-        "the caller seeds the env once; each episode starts with a plain env.reset() (no seed), "
-        "otherwise every episode is the same."),
+        "the caller seeds the env once; each episode starts with a plain reset, without a seed, else every episode "
+        "repeats the first."),
     # -- TD and control
     "terminal_bootstrap": Mistake(
-        "bootstrapping from a terminal state", "when terminated is True the target is r alone: V(terminal) = 0."),
+        "bootstrapping from a terminal state",
+        "a terminated step has no future: its target is the reward alone (a terminal state's value is 0)."),
     "no_bootstrap_on_truncation": Mistake(
         "no bootstrap on truncation",
         "a time limit (truncated) is not a terminal state: the target still uses gamma V(s')."),
     "episode_not_ended_at_truncation": Mistake(
         "the episode not ended at the time limit",
-        "an episode ends when the env says terminated OR truncated; after truncated=True start the next "
-        "episode with env.reset() instead of stepping on."),
+        "an episode ends when the env says terminated or truncated; after a truncation start the next episode with a "
+        "reset instead of stepping on."),
     "delta_after_update": Mistake(
         "the TD error returned after the update",
-        "compute delta = target - V(s) before changing V(s) and return that."),
+        "take the TD error before you change the value, and return that one."),
     "not_in_place": Mistake("the table was not updated in place", "write the new value into the array you were given."),
     # -- exploration
     "softmax_overflow": Mistake(
-        "softmax overflow", "subtract the maximum (of beta*q, of each row of theta) before exp: exp(1000) is inf."),
-    "greedy_instead_of_sampling": Mistake("the most likely action instead of a sample",
-                                          "draw the action with rng.choice(A, p=probabilities)."),
+        "softmax overflow",
+        "shift the values by their maximum before exponentiating (the probabilities stay the same): exp of 1000 "
+        "overflows to inf."),
+    "greedy_instead_of_sampling": Mistake(
+        "the most likely action instead of a sample",
+        "draw the action at random from its probabilities, with the rng you were given, instead of taking the most "
+        "likely one."),
     # -- policy gradient
     "global_rng": Mistake(
         "the global random generator used",
-        "draw every random number from the rng argument (rng.random(), rng.choice(...)), "
-        "never np.random.* or random.*."),
+        "draw every random number from the rng argument, never from numpy's or Python's global generator."),
 }
 
 

@@ -673,3 +673,38 @@ def test_the_random_walks_time_limit_cuts_under_one_episode_in_a_million():
     mdp = make_mdp("RandomWalk-v0")
     cut = share_cut_by_time_limit(mdp, uniform_random(mdp.n_states, mdp.n_actions), time_limit("RandomWalk-v0"))
     assert 0 < cut < 1e-6
+
+
+def _catalog_entries():
+    """Every mistake the feedback can name: the shared CATALOG and each module's MISTAKES (mistakes.catalog())."""
+    from autograder import mistakes
+
+    return [(name, m.title, m.hint) for name, m in mistakes.catalog().items()]
+
+
+@pytest.mark.parametrize("name, title, hint", _catalog_entries())
+def test_the_mistake_catalogs_hints_name_the_idea_not_the_code(name, title, hint):
+    """The hints shown after "this looks like a known mistake", wherever the mistake is declared."""
+    assert not CODE.search(hint), f"[{name}]: the hint spells code: {CODE.search(hint).group()!r} in {hint!r}"
+    assert not READS_G_T.search(title + " " + hint), f"[{name}]: the lecture writes R_>=t, not G_t"
+
+
+#: The book's and the tutorial's symbol for the reward-to-go, which the lecture writes R_>=t.
+READS_G_T = re.compile(r"\bG_t\b|\bG_\{|\bG_0\b|\bG_\(")
+
+
+def test_one_symbol_for_the_reward_to_go_in_what_a_student_reads():
+    """The stubs (and so the notebooks' cells), the public copies of the grading tests (their docstrings, hints
+    and messages), the mistake catalog and the demos' texts write R_>=t, never G_t."""
+    from autograder import publish
+
+    texts = {f"exercises/{m}.py": (ROOT / "exercises" / f"{m}.py").read_text(encoding="utf-8") for m in MODULES}
+    for path in sorted((ROOT / "autograder" / "tests").glob("test_*.py")):
+        public = publish.public_copy(f"autograder/tests/{path.name}", path.read_bytes())
+        if public is not None:
+            texts[f"autograder/tests/{path.name} (public copy)"] = public.decode("utf-8")
+    texts["the mistake catalog"] = "\n".join(f"{t} {h}" for _, t, h in _catalog_entries())
+    for path in sorted((ROOT / "course_rl" / "demos").glob("*.py")):
+        texts[f"course_rl/demos/{path.name}"] = path.read_text(encoding="utf-8")
+    found = {where: READS_G_T.search(text).group() for where, text in texts.items() if READS_G_T.search(text)}
+    assert not found, found

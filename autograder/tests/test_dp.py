@@ -33,30 +33,35 @@ EXERCISE = {"order": 10, "title": "Dynamic programming"}
 MISTAKES = {
     "max_instead_of_expectation": (
         "max instead of expectation in evaluation",
-        "evaluating a policy averages over its actions, sum_a pi(a|s) [...]; max_a belongs to value iteration."),
+        "evaluating a policy averages its actions' look-aheads, weighted by pi(a|s); the max belongs to value "
+        "iteration."),
     "expectation_instead_of_max": (
         "expectation instead of max",
-        "value iteration backs up max_a Q(s,a), not the average under a policy."),
+        "value iteration backs up the best action's look-ahead, not the average under a policy."),
     "in_place_sweep": (
         "an in-place (Gauss-Seidel) sweep where a synchronous one is asked",
         "compute every V_new(s) from the OLD V: write into a new array, do not update V while sweeping."),
     "single_sweep": ("only one sweep", "repeat the backup until the largest change is below tol."),
     "q_uses_current_state": (
         "V(s) used instead of the expectation over s'",
-        "Q(s,a) = r(s,a) + gamma sum_s' p(s'|s,a) V(s'): contract P with V over the next state."),
+        "the look-ahead averages the NEXT state's value over p(s'|s,a): contract P with V along its last axis, the "
+        "next state, not with V of the current state."),
     "terminal_states_in_solve": (
         "the terminal states kept in the linear system",
-        "solve (I - gamma P_pi) V = r_pi on the non-terminal states only and set V = 0 on the terminal ones: a "
-        "terminal state's row of I - gamma P_pi is 1 - gamma, which is 0 when gamma = 1 (a singular system)."),
+        "solve for the non-terminal states only, with V 0 on the terminal ones: kept in the system, a terminal "
+        "state's equation has the coefficient 1 - gamma, which is 0 when gamma is 1 (a singular system)."),
     "transposed_transition_matrix": (
         "P_pi transposed",
-        "P_pi[s, s'] = sum_a pi(a|s) p(s'|s,a) has the current state s in its rows: np.einsum(\"sa,sat->st\", "
-        "policy, P), and the system is (I - gamma P_pi) V = r_pi."),
+        "the policy's transition matrix has the current state in its rows and the next state in its columns: for "
+        "each s, average p(s'|s,a) over the policy's actions; its transpose solves another system."),
     "evaluation_only": (
         "the policy was never improved",
-        "after evaluating, make the policy greedy in q_from_v(mdp, V) and repeat until it is stable."),
-    "ties_to_highest": ("ties broken to the highest index", "np.argmax picks the lowest index among equal values."),
-    "argmin": ("argmin instead of argmax", "the greedy action maximises Q(s, a)."),
+        "after each evaluation make the policy greedy in its own look-ahead values, and repeat until it no longer "
+        "changes."),
+    "ties_to_highest": ("ties broken to the highest index", "on an exact tie the lowest action index wins."),
+    "argmin": (
+        "argmin instead of argmax",
+        "the greedy action is the one with the largest look-ahead value, not the smallest."),
     "uniform_over_ties": ("ties spread uniformly", "greedy_policy is one-hot: put all the mass on one action."),
 }
 

@@ -42,22 +42,23 @@ EXERCISE = {"order": 20, "title": "Monte Carlo policy evaluation"}
 MISTAKES = {
     "gamma_power_from_episode_start": (
         "gamma^t factor added",
-        "G_t = sum_k gamma^k r_{t+k}: the discount restarts at 1 at time t."),
+        "each R_>=t discounts from its own time t: its first reward counts in full, not gamma^t times."),
     "forward_returns": (
         "returns summed from the episode start",
-        "G_t sums the rewards from t to the end (reward-to-go), not up to t."),
+        "R_>=t sums the rewards from t to the end (the reward-to-go), not those up to t."),
     "return_excludes_current_reward": (
-        "the reward of step t left out of G_t",
-        "G_t = r_t + gamma G_{t+1} includes r_t."),
+        "the reward of step t left out of R_>=t",
+        "R_>=t includes the reward of step t itself."),
     "last_reward_dropped": (
         "the last reward of the episode left out",
-        "the backward pass covers every step t = T-1, ..., 0 (range(T), not range(T - 1)): G_{T-1} = r_{T-1}."),
+        "the backward pass covers every step, the last one included: the last return is the last reward alone; an "
+        "off-by-one loop bound drops it."),
     "every_visit_instead_of_first": (
         "every-visit where first-visit is asked",
-        "with first_visit=True, only the first time t a state appears in an episode counts."),
+        "with first_visit on, only the first time a state appears in an episode counts."),
     "first_visit_instead_of_every": (
         "first-visit where every-visit is asked",
-        "with first_visit=False, every time t counts."),
+        "with first_visit off, every visit counts."),
 }
 
 RETURNS_HINT = ("work backwards from the last reward: each R_>=t is r_t plus gamma times the one after it; "

@@ -42,13 +42,13 @@ EXERCISE = {"order": 40, "title": "Control: Q-learning and SARSA"}
 MISTAKES = {
     "sarsa_with_max": (
         "SARSA with a max",
-        "SARSA's target uses Q(s', a') for the action a' actually taken next, not max_a' Q(s', a')."),
+        "SARSA's target bootstraps from the action actually taken next, not from the best one."),
     "q_learning_with_next_action": (
         "Q-learning with SARSA's target",
-        "Q-learning's target is r + gamma max_a' Q(s', a')."),
+        "Q-learning's target bootstraps from the best action in the next state, whatever is taken next."),
     "no_random_tie_break": (
         "epsilon-greedy without random tie-breaking",
-        "among equal greedy values pick one uniformly at random (np.argmax always picks the first)."),
+        "among equal best values pick one uniformly at random; an argmax always picks the first."),
     "greedy_excluded_from_exploration": (
         "exploration never picks the greedy action",
         "with probability epsilon the action is uniform over ALL actions, the greedy one included."),
@@ -56,7 +56,7 @@ MISTAKES = {
     "epsilon_inverted": (
         "epsilon used the wrong way round",
         "explore with probability epsilon, exploit with 1 - epsilon."),
-    "beta_ignored": ("beta ignored", "the probabilities are softmax(beta * q)."),
+    "beta_ignored": ("beta ignored", "the inverse temperature beta multiplies the values before the softmax."),
 }
 
 # epsilon_greedy's fixed cases (q_values, epsilon, number of calls) and boltzmann's (q_values, beta)
@@ -89,7 +89,8 @@ EXPLORE_SHARE = 0.95
 TL_EPISODES = 25
 LOOPS = ("q_learning", "sarsa")
 TL_FIXED = dict(seed=41, limit=3, gamma=0.9, alpha=0.5, epsilon=0.3)
-TIME_LIMIT_HINT = "bootstrap on truncation (target r + gamma Q(s', .)), never on termination (target r)."
+TIME_LIMIT_HINT = ("bootstrap on truncation (a time limit is no terminal state: the next state's values still count), "
+                   "never on termination (the reward alone).")
 
 
 def time_limit_fixed_mdp():

@@ -40,44 +40,56 @@ EXERCISE = {"order": 50, "title": "Policy gradient: REINFORCE"}
 # This module's own known mistakes, name -> (title, hint), read with ast (autograder/mistakes.py;
 # the mistakes several modules share are in its CATALOG).
 MISTAKES = {
-    "softmax_wrong_axis": ("softmax over the wrong axis", "normalise each row: sum over actions (axis=1)."),
+    "softmax_wrong_axis": (
+        "softmax over the wrong axis",
+        "normalise each state's row over its actions, not each action over the states."),
     "missing_minus_pi": (
         "a missing -pi term in grad log pi",
-        "d log pi(a|s) / d theta[s, b] = 1[b = a] - pi(b|s): subtract pi(.|s) in row s."),
+        "the score of a softmax has two parts: the one-hot of the action taken, minus the policy's own probabilities "
+        "in that state's row."),
     "grad_pi_instead_of_log_pi": (
         "grad pi instead of grad log pi",
-        "the score is grad log pi = grad pi / pi = onehot(a) - pi(.|s)."),
-    "score_sign_flipped": ("the sign of the score flipped", "row s is onehot(a) - pi(.|s), not pi(.|s) - onehot(a)."),
-    "score_all_rows": ("pi subtracted in every row", "only row s depends on theta[s, .]; the other rows are 0."),
+        "the score is the gradient of log pi: the gradient of pi divided by pi."),
+    "score_sign_flipped": (
+        "the sign of the score flipped",
+        "the score is the one-hot of the action minus pi, not the other way round."),
+    "score_all_rows": (
+        "pi subtracted in every row",
+        "only the logits of state s move pi(.|s): every other row of the score is zero."),
     "reward_to_go_ignored": (
         "reward-to-go ignored",
-        "with reward_to_go=True, Psi_t = R_>=t (rewards from t on), not the whole return."),
+        "with reward_to_go on, each step's weight is the reward-to-go R_>=t (the rewards from t on), not the whole "
+        "return."),
     "reward_to_go_always": (
         "reward-to-go used where the whole return is asked",
-        "with reward_to_go=False, Psi_t = R(xi) for every t."),
-    "baseline_added": ("a baseline added instead of subtracted", "the weight is Psi_t - b."),
+        "with reward_to_go off, every step is weighted by the whole return R(xi)."),
+    "baseline_added": (
+        "a baseline added instead of subtracted",
+        "subtract the baseline from each step's weight; do not add it."),
     "baseline_ignored": ("the baseline ignored", "subtract b from every Psi_t."),
     "gamma_t_factor": (
         "gamma^t factor added",
-        "this exercise asks for the form with no gamma^t in front: g = sum_t (Psi_t - b) grad log pi(a_t|s_t). "
-        "(With reward-to-go, gamma^t (R_>=t - b) is the unbiased form for gamma < 1, a valid choice elsewhere, "
-        "but not the one asked here.)"),
+        "this exercise asks for the form without gamma^t in front of each step (with reward-to-go the gamma^t form "
+        "is the unbiased one for gamma < 1, a valid choice elsewhere, but not the one asked here)."),
     "policy_not_updated": (
         "acting with a policy that is not updated",
-        "draw each episode's actions from softmax_policy(theta) with the theta of the start of THAT episode "
-        "(recompute pi after every update), not the initial (uniform) policy."),
+        "draw each episode's actions from the policy of theta as it is at the start of THAT episode (recompute it "
+        "after every update), not from the initial uniform policy."),
     "policy_one_update_late": (
         "acting with the policy of one update earlier",
-        "update theta after the episode, then compute pi = softmax_policy(theta) for the next one: each episode "
-        "is drawn from the theta of its start."),
-    "descent_instead_of_ascent": ("descent instead of ascent", "REINFORCE maximises J: theta += learning_rate * g."),
+        "update theta after the episode, then recompute the policy before the next one: each episode is drawn from "
+        "the theta of its start."),
+    "descent_instead_of_ascent": (
+        "descent instead of ascent",
+        "REINFORCE maximises J: step along the gradient estimate, not against it."),
 }
 
 # softmax_policy's cases (theta) and log_policy_gradient's (theta, s, a)
 THETAS = [np.zeros((1, 3)), np.array([[1.0, 2.0, 0.0], [0.5, -0.5, 0.0]]),
           np.array([[0.0, 3.0], [2.0, 2.0], [-1.0, 1.0]])]
 SCORE_FIXED = [(THETAS[0], 0, 1), (THETAS[1], 1, 0), (THETAS[2], 2, 1)]
-SCORE_HINT = "row s is onehot(a) - pi(.|s); every other row is 0."
+SCORE_HINT = ("only state s's row moves: the one-hot of the action taken minus the policy's own probabilities "
+              "there; the trap: every other row is zero.")
 
 # reinforce_gradient's cases: one theta, episodes (states, actions, rewards, gamma, reward_to_go, baseline)
 GRAD_THETA = np.array([[0.5, -0.5, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
