@@ -108,7 +108,7 @@ MISTAKES = {{
                       "gamma's power is the step's distance from the start of the episode, not from its end"),
 }}
 
-HINT = "G = sum_t gamma**t * rewards[t]; 0.0 for no reward."
+HINT = "add the rewards, each discounted by gamma to the power of its step; the trap: an empty episode returns 0.0."
 
 FIXED = [([1.0, 2.0, 3.0], 0.5), ([], 0.9), ([0.0, 0.0, 1.0], 0.9)]
 
