@@ -33,29 +33,34 @@ EXERCISE = {"order": 10, "title": "Dynamic programming"}
 MISTAKES = {
     "max_instead_of_expectation": (
         "max instead of expectation in evaluation",
-        "evaluating a policy averages over its actions, sum_a pi(a|s) [...]; max_a belongs to value iteration."),
+        "evaluating a policy averages its actions' look-aheads, weighted by pi(a|s); the max belongs to value "
+        "iteration."),
     "expectation_instead_of_max": (
         "expectation instead of max",
-        "value iteration backs up max_a Q(s,a), not the average under a policy."),
+        "value iteration backs up the best action's look-ahead, not the average under a policy."),
     "in_place_sweep": (
         "an in-place (Gauss-Seidel) sweep where a synchronous one is asked",
         "compute every V_new(s) from the OLD V: write into a new array, do not update V while sweeping."),
     "q_uses_current_state": (
         "V(s) used instead of the expectation over s'",
-        "Q(s,a) = r(s,a) + gamma sum_s' p(s'|s,a) V(s'): contract P with V over the next state."),
+        "the look-ahead averages the NEXT state's value over p(s'|s,a): contract P with V along its last axis, the "
+        "next state, not with V of the current state."),
     "terminal_states_in_solve": (
         "the terminal states kept in the linear system",
-        "solve (I - gamma P_pi) V = r_pi on the non-terminal states only and set V = 0 on the terminal ones: a "
-        "terminal state's row of I - gamma P_pi is 1 - gamma, which is 0 when gamma = 1 (a singular system)."),
+        "solve for the non-terminal states only, with V 0 on the terminal ones: kept in the system, a terminal "
+        "state's equation has the coefficient 1 - gamma, which is 0 when gamma is 1 (a singular system)."),
     "transposed_transition_matrix": (
         "P_pi transposed",
-        "P_pi[s, s'] = sum_a pi(a|s) p(s'|s,a) has the current state s in its rows: np.einsum(\"sa,sat->st\", "
-        "policy, P), and the system is (I - gamma P_pi) V = r_pi."),
+        "the policy's transition matrix has the current state in its rows and the next state in its columns: for "
+        "each s, average p(s'|s,a) over the policy's actions; its transpose solves another system."),
     "evaluation_only": (
         "the policy was never improved",
-        "after evaluating, make the policy greedy in q_from_v(mdp, V) and repeat until it is stable."),
-    "ties_to_highest": ("ties broken to the highest index", "np.argmax picks the lowest index among equal values."),
-    "argmin": ("argmin instead of argmax", "the greedy action maximises Q(s, a)."),
+        "after each evaluation make the policy greedy in its own look-ahead values, and repeat until it no longer "
+        "changes."),
+    "ties_to_highest": ("ties broken to the highest index", "on an exact tie the lowest action index wins."),
+    "argmin": (
+        "argmin instead of argmax",
+        "the greedy action is the one with the largest look-ahead value, not the smallest."),
     "uniform_over_ties": ("ties spread uniformly", "greedy_policy is one-hot: put all the mass on one action."),
 }
 
@@ -333,7 +338,7 @@ def _check_backup(dp, check, case, order, mdp, policy, V, want):
         return
     check.compare(case, got, want["expected"], order=order, atol=TOL, rtol=TOL,
                   mistaken_answers=want["mistaken_answers"],
-                  hint="V_new(s) = sum_a pi(a|s) [r(s,a) + gamma sum_s' p(s'|s,a) V(s')], all states from the old V.")
+                  hint="average the one-step look-ahead over the policy's actions, every state from the old V.")
 
 
 @pytest.mark.points(2)
@@ -370,7 +375,7 @@ def _check_policy_evaluation(dp, check, case, order, mdp, pi, want):
     got = dp.policy_evaluation(mdp, pi, 1e-10)
     check.compare(case, got, want["expected"], order=order, atol=1e-6, rtol=0,
                   mistaken_answers=want["mistaken_answers"],
-                  hint="repeat synchronous backups from V = 0 until the largest change is below tol.")
+                  hint="repeat synchronous backups from an all-zero V until no state changes by tol or more.")
 
 
 @pytest.mark.points(2)
@@ -397,8 +402,8 @@ def test_policy_evaluation_random(dp, grading_seed):
 
 # ------------------------------------------------------ exact_policy_evaluation
 
-EXACT_PE_HINT = ("on the non-terminal states N solve (I - gamma P_pi[N, N]) V[N] = r_pi[N], with "
-                 "P_pi[s, s'] = sum_a pi(a|s) p(s'|s,a) and r_pi(s) = sum_a pi(a|s) r(s,a); V = 0 on terminal states.")
+EXACT_PE_HINT = ("one linear solve of the policy's Bellman equation, with its own transition matrix and rewards "
+                 "(averaged over its actions); the trap: terminal states are no unknowns, their V is 0.")
 
 _SINGULAR = re.compile(r"LinAlgError|singular", re.IGNORECASE)
 
@@ -456,7 +461,8 @@ def test_q_from_v_fixed(dp, expected_data):
     check = Cases("q_from_v")
     for order, ((mdp, V), want) in enumerate(zip(Q_FROM_V_CASES, expected_data)):
         _check_q_from_v(dp, check, cases.describe_mdp(mdp), order, mdp, V, want,
-                        hint="Q(s,a) = r(s,a) + gamma sum_s' p(s'|s,a) V(s'); Q(terminal, .) = 0.")
+                        hint="the reward plus gamma times the next state's value expected under p(s'|s,a); "
+                             "the trap: a terminal state's V counts as 0 and its Q is 0.")
     check.done()
 
 
@@ -468,7 +474,7 @@ def test_q_from_v_random(dp, grading_seed):
     for case, order, mdp, rng in cases.dp_random_cases(grading_seed, 103):
         V = _random_values(rng, mdp)
         _check_q_from_v(dp, check, case, order, mdp, V, answers(q_from_v, mistaken_q_tables, mdp, V),
-                        hint="Q(s,a) = r(s,a) + gamma sum_s' p(s'|s,a) V(s').")
+                        hint="the reward plus gamma times the next state's value expected under p(s'|s,a).")
     check.done()
 
 
@@ -478,7 +484,7 @@ def test_q_from_v_random(dp, grading_seed):
 def _check_greedy(dp, check, order, Q, want):
     check.compare(f"Q={Q.tolist()}", dp.greedy_policy(Q), want["expected"], order=order, atol=0, rtol=0,
                   mistaken_answers=want["mistaken_answers"],
-                  hint="a one-hot row per state on argmax_a Q(s,a); ties go to the lowest action index.")
+                  hint="a one-hot row per state at its best action; the trap: an exact tie goes to the lowest index.")
 
 
 @pytest.mark.points(1)
@@ -521,7 +527,8 @@ def _judge_optimal(check, function, case, order, mdp, result, want):
     V, policy = result
     if not check.compare(case, V, V_star, order=order, atol=1e-5, rtol=0, output="V (should be V*)",
                          mistaken_answers=want["mistaken_answers"],
-                         hint="V* satisfies V*(s) = max_a [r(s,a) + gamma sum_s' p(s'|s,a) V*(s')]."):
+                         hint="sweep the best action's one-step look-ahead from an all-zero V until nothing changes "
+                              "by tol."):
         return
     try:
         policy = np.asarray(policy, dtype=float)

@@ -42,13 +42,13 @@ EXERCISE = {"order": 40, "title": "Control: Q-learning and SARSA"}
 MISTAKES = {
     "sarsa_with_max": (
         "SARSA with a max",
-        "SARSA's target uses Q(s', a') for the action a' actually taken next, not max_a' Q(s', a')."),
+        "SARSA's target bootstraps from the action actually taken next, not from the best one."),
     "q_learning_with_next_action": (
         "Q-learning with SARSA's target",
-        "Q-learning's target is r + gamma max_a' Q(s', a')."),
+        "Q-learning's target bootstraps from the best action in the next state, whatever is taken next."),
     "no_random_tie_break": (
         "epsilon-greedy without random tie-breaking",
-        "among equal greedy values pick one uniformly at random (np.argmax always picks the first)."),
+        "among equal best values pick one uniformly at random; an argmax always picks the first."),
     "greedy_excluded_from_exploration": (
         "exploration never picks the greedy action",
         "with probability epsilon the action is uniform over ALL actions, the greedy one included."),
@@ -56,7 +56,7 @@ MISTAKES = {
     "epsilon_inverted": (
         "epsilon used the wrong way round",
         "explore with probability epsilon, exploit with 1 - epsilon."),
-    "beta_ignored": ("beta ignored", "the probabilities are softmax(beta * q)."),
+    "beta_ignored": ("beta ignored", "the inverse temperature beta multiplies the values before the softmax."),
 }
 
 # epsilon_greedy's fixed cases (q_values, epsilon, number of calls) and boltzmann's (q_values, beta)
@@ -71,9 +71,11 @@ UPDATE_FIXED = [
     (Q0, 1, 1, -1.0, 2, 0, True, 0.5, 0.9),
     (Q0, 2, 0, 0.0, 2, 1, False, 0.1, 0.5),
 ]
-Q_LEARNING_HINT = ("target = r + gamma max_a' Q(s', a') (r if terminated); Q[s, a] += alpha (target - Q[s, a]); "
-                   "return delta.")
-SARSA_HINT = "target = r + gamma Q(s', a') with the given a' (r if terminated); update in place; return delta."
+Q_LEARNING_HINT = ("off-policy: the target bootstraps from the best action in the next state, whatever comes next; "
+                   "move the pair a step alpha towards it, in place, and return the TD error; the trap: a "
+                   "terminated step has no future.")
+SARSA_HINT = ("on-policy: the target bootstraps from the next action given, not the best one; move the pair a step "
+              "alpha towards it, in place, and return the TD error; the trap: a terminated step has no future.")
 
 # The learning loops on the tree MDP (grading_cases.tree_mdp).
 N_EPISODES, EPSILON, ALPHA, GAMMA = 300, 0.5, 0.5, 0.9
@@ -87,7 +89,8 @@ EXPLORE_SHARE = 0.95
 TL_EPISODES = 25
 LOOPS = ("q_learning", "sarsa")
 TL_FIXED = dict(seed=41, limit=3, gamma=0.9, alpha=0.5, epsilon=0.3)
-TIME_LIMIT_HINT = "bootstrap on truncation (target r + gamma Q(s', .)), never on termination (target r)."
+TIME_LIMIT_HINT = ("bootstrap on truncation (a time limit is no terminal state: the next state's values still count), "
+                   "never on termination (the reward alone).")
 
 
 def time_limit_fixed_mdp():
@@ -776,7 +779,7 @@ def _judge_time_limit(proxy, function, check, mdp, seed, limit, gamma, alpha, ep
     check.compare(label, result[0], want, atol=1e-9, rtol=1e-9, mistaken_answers=data["mistaken_answers"],
                   output=f"Q after {n} episodes", hint=TIME_LIMIT_HINT, detail=wrong_episode)
     check.compare(label, result[1], data["returns"], atol=1e-9, rtol=1e-9, output="episode_returns",
-                  hint="episode_returns[i] is the undiscounted sum of the rewards of episode i.")
+                  hint="each entry of episode_returns is the undiscounted sum of one episode's rewards.")
 
 
 @pytest.mark.points(1)

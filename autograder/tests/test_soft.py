@@ -42,16 +42,18 @@ MISTAKES = {
         "prior-weighted sum of exp(Q/tau)."),
     "tau_inverted": (
         "tau and beta swapped",
-        "tau = 1/beta is a temperature: Q is divided by tau inside exp, and the log is multiplied by tau."),
+        "tau, the inverse of beta, is a temperature: Q is divided by tau inside the exponential, and the log is "
+        "multiplied by tau."),
     "outer_tau_dropped": (
         "the factor tau in front of the log left out",
-        "V = tau log Z: without the factor the value is in units of 1/tau (wrong unless tau = 1)."),
+        "the value is tau times log Z: without the factor it is in units of 1/tau (wrong unless tau is 1)."),
     "greedy_instead_of_soft": (
         "a greedy (one-hot) policy where the soft-greedy one is asked",
         "the bounded optimizer keeps every action the prior allows, weighted by pi_0 exp(Q/tau)."),
 }
 
-HINT = "V_new(s) = tau log sum_a pi_0(a|s) exp(Q(s,a)/tau), Q from the old V with V(terminal) = 0; 0 at terminals."
+HINT = ("the soft maximum over the actions: tau times the log of the prior-weighted sum of exp(Q/tau), Q from the "
+        "old V; traps: a terminal state's V counts as 0, and the backup is 0 there.")
 POLICY_HINT = "pi(a|s) is the prior tilted by exp(Q/tau), normalised over the actions of each state."
 UPDATE_HINT = "the target is r plus gamma times the soft value of s' (r alone if terminated); return the error."
 LOOP_HINT = ("per step: draw a from the soft-greedy policy of the current Q, step, update with the soft target "
@@ -475,7 +477,8 @@ def test_soft_value_iteration_fixed(soft, expected_data):
         check.compare(f"{cases.describe_mdp(mdp)}\n  soft_value_iteration(mdp, tau={tau}, prior={prior})",
                       _value_iteration(soft, mdp, tau, prior), want["expected"], order=i, atol=1e-7, rtol=1e-7,
                       mistaken_answers=want["mistaken_answers"], output="[V..., policy (row by row)...]",
-                      hint="repeat soft_backup from V = 0 until no state changes by tol, then soft_policy of its Q.")
+                      hint="repeat the soft backup from an all-zero V until no state changes by tol, then the "
+                           "soft policy of its Q.")
     check.done()
 
 
@@ -679,7 +682,8 @@ def test_soft_q_learning_acts_soft_greedily(soft, grading_seed, request):
                     f"policies of your Q (replayed, tau={TAU}) give it {taken[s, b] - M[s, b]:.1f} in expectation; a "
                     f"difference above {x:.1f} has probability < {fmt_delta(delta / pairs)} for a correct sampler.\n"
                     + ("\n".join(mistakes.describe(named)) if named else
-                       "  hint: draw a_t with rng.choice(A, p=...) from the soft-greedy policy of the current Q."))
+                       "  hint: draw each action at random, with the rng you were given, from the soft-greedy "
+                       "policy of the current Q."))
 
 
 ### BEGIN ORACLE

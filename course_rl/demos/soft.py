@@ -118,7 +118,8 @@ def run(args, implementation, session) -> int:
             runs.append(np.asarray(returns, dtype=float))
         session.end_progress()
         learning = np.array(runs)
-        session.print(f"Online return per episode, tau {LEARNING_TAU:g}, alpha {args.alpha:g}, mean of {args.runs} runs:",
+        session.print(f"Online return per episode, tau {LEARNING_TAU:g}, alpha {args.alpha:g}, "
+                      f"mean of {args.runs} runs:",
                       block_table("agent", {"soft Q-learning": learning}, block_edges(args.episodes)))
 
     if args.plot and (policies or curve is not None or learning is not None):
