@@ -15,7 +15,6 @@ import numpy as np
 import pytest
 
 from course_rl import TabularMDP
-from course_rl.envs import make_mdp
 from course_rl.impl import load_module
 from exact_values import policy_value
 
