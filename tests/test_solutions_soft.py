@@ -134,7 +134,7 @@ def test_small_tau_tends_to_the_optimizer_large_tau_to_the_prior(capsys):
         assert np.all(V >= V_prior - 1e-9)  # the prior itself is a candidate with no divergence
         rows.append((tau, V[0], np.abs(pi - uniform).max()))
     with capsys.disabled():
-        print("\n  tau       V(s0)    max |pi - pi_0|   (V*(s0) = %.4f, V_pi0(s0) = %.4f)" % (V_star[0], V_prior[0]))
+        print(f"\n  tau       V(s0)    max |pi - pi_0|   (V*(s0) = {V_star[0]:.4f}, V_pi0(s0) = {V_prior[0]:.4f})")
         for tau, v, gap in rows:
             print(f"  {tau:8g} {v:9.4f} {gap:12.2e}")
     # as tau grows the policy falls back to the prior and V to V_pi0
@@ -163,9 +163,9 @@ def test_a_prior_pulls_the_soft_policy_towards_it():
 def test_soft_q_learning_converges_to_the_soft_value_iteration_q():
     """On a 4-state MDP, 1500 episodes at alpha 0.05: max |Q - Q_soft*| on the live pairs below BOUND on 5 seeds.
 
-    Calibration (CALIBRATION below): over 40 other seeds (1000..1039) the largest error was CAL_MAX = 0.213; the bound is
-    twice the largest, so a correct implementation fails it on none of them (constant alpha leaves a fluctuation
-    of order alpha around Q_soft*).
+    Calibration (CAL_MAX above): over 40 other seeds (1000..1039) the largest error was 0.213; the bound is twice
+    the largest, so a correct implementation fails it on none of them (constant alpha leaves a fluctuation of
+    order alpha around Q_soft*).
     """
     rng = np.random.default_rng(11)
     mdp = random_mdp(rng, S=4, A=2, gamma=0.8)
