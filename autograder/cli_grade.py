@@ -221,15 +221,26 @@ def _prepare(job: Job) -> None:
     except ImportError:  # pragma: no cover - the submission module ships with the autograder
         prepare_submission = None  # type: ignore[assignment]  # an optional import's fallback
     if prepare_submission is not None:
-        info = prepare_submission(job.source, job.prepared)
+        try:
+            info = prepare_submission(job.source, job.prepared)
+        except Exception as error:  # noqa: BLE001 - one submission must never sink the batch
+            # (prepare_submission reports bad files itself; this is the last line of defence.)
+            shutil.rmtree(job.prepared, ignore_errors=True)
+            job.prepared.mkdir()
+            reason = f"the submission could not be read by the grader ({type(error).__name__})"
+            job.notes.append(f"Error: {reason}; tell your instructor if you think it is fine.")
+            for module in MODULES:
+                job.missing_reasons[module] = f"{reason}: its tests score 0"
+            return
         summary = info.summary()
         if summary:
             job.notes.append(summary)
+        unmatched = f" (not taken as exercise files: {info.unmatched_text()})" if info.unmatched else ""
         for module in info.missing:
             reason = info.module_errors.get(module)
             job.missing_reasons[module] = (
                 f"{module}.py could not be used: {reason}; its tests score 0" if reason
-                else f"the submission has no {module}.py: its tests score 0"
+                else f"the submission has no {module}.py{unmatched}: its tests score 0"
             )
     else:
         job.prepared.mkdir()
@@ -387,8 +398,9 @@ def gradebook_csv(jobs: list[Job]) -> str:
     """The gradebook: a header row, then one row per submission (UTF-8, comma-separated, RFC 4180 quoting).
 
     Columns: ``student_id`` (the e-mail addresses, else ids, of the users in
-    Gradescope's ``submission_metadata.json`` when the submission or its
-    folder holds one, several joined by ';'; else the submission's name),
+    the platform's ``submission_metadata.json``: the one Gradescope puts
+    beside the submission, never one inside it, which the student wrote;
+    several joined by ';'; else the submission's name),
     ``student_name``, ``submission`` (the name used for --out files: unique,
     ``alice-2`` for the second ``alice``), ``path`` (the submission as given:
     which file or folder the row is), ``status`` (graded, import failed, not
@@ -396,15 +408,20 @@ def gradebook_csv(jobs: list[Job]) -> str:
     in the course's order, ``total`` and ``max_score``.  A plain table with
     one key column, as LMS grade imports take it (Moodle's CSV import and
     Blackboard's map a chosen column to the user: pick ``student_id``).
+    A text cell that a spreadsheet would read as a formula (starting with
+    ``=``, ``+``, ``-``, ``@``, a tab or a carriage return) is written with a
+    leading ``'``, which spreadsheets show as text (``as_text_cell``).
     """
     buffer = io.StringIO()
     writer = csv.writer(buffer)
     modules = [m for m in MODULES if any(m in R.module_scores(j.results["tests"]) for j in jobs)]
     writer.writerow([*GRADEBOOK_ID_COLUMNS, *modules, "total", "max_score"])
+    beside = _platform_metadata_folders(jobs)
     for job in jobs:
         scores = R.module_scores(job.results["tests"])
-        student_id, student_name = _student_identity(job)
-        writer.writerow([student_id, student_name, job.name, str(job.source), _status(job.results),
+        student_id, student_name = _student_identity(job, beside)
+        writer.writerow([*map(as_text_cell, (student_id, student_name, job.name, str(job.source),
+                                             _status(job.results))),
                          *(f"{scores.get(m, (0.0, 0.0))[0]:g}" for m in modules),
                          f"{job.gradescope['score']:g}", f"{job.gradescope['max_score']:g}"])
     return buffer.getvalue()
@@ -421,15 +438,47 @@ def _status(results: dict) -> str:
     return "graded"
 
 
-def _student_identity(job: Job) -> tuple[str, str]:
-    """(id, name) from Gradescope's submission_metadata.json in or beside the submission, else its name."""
-    source = Path(job.source)
-    for candidate in (source / "submission_metadata.json", source.parent / "submission_metadata.json"):
+#: First characters with which a spreadsheet (Excel, LibreOffice, Google Sheets) reads a cell as a formula.
+FORMULA_STARTS = ("=", "+", "-", "@", "\t", "\r")
+
+
+def as_text_cell(value: str) -> str:
+    """``value`` for a CSV cell that spreadsheets show as text: a leading ``'`` before a formula's start
+    (``=HYPERLINK(...)`` is shown, never evaluated; OWASP's advice on CSV injection)."""
+    value = str(value)
+    return "'" + value if value.startswith(FORMULA_STARTS) else value
+
+
+def _platform_metadata_folders(jobs: list[Job]) -> set[Path]:
+    """Folders whose submission_metadata.json is the platform's for a submission of this batch: the folder
+    holding the submission, when it holds no other submission of the batch (Gradescope's
+    /autograder/submission_metadata.json beside /autograder/submission/; a copy of that layout).  A folder
+    shared by several submissions names none of them."""
+    parents: dict[Path, int] = {}
+    for job in jobs:
+        parent = Path(os.path.abspath(job.source)).parent
+        parents[parent] = parents.get(parent, 0) + 1
+    return {parent for parent, count in parents.items() if count == 1}
+
+
+def _student_identity(job: Job, beside: set[Path] | None = None) -> tuple[str, str]:
+    """(id, name) from the platform's submission_metadata.json beside the submission, else its name.
+
+    Only the file beside the submission counts: one inside it is the student's
+    own (anyone can write one naming someone else).  ``beside``: the folders
+    whose metadata may be used (``_platform_metadata_folders``; default: this
+    submission's folder).
+    """
+    parent = Path(os.path.abspath(job.source)).parent
+    candidates = [parent / "submission_metadata.json"] if beside is None or parent in beside else []
+    for candidate in candidates:
         try:
             if not candidate.is_file() or candidate.stat().st_size > 1 << 20:
                 continue
             users = json.loads(candidate.read_text(encoding="utf-8")).get("users") or []
-        except (OSError, ValueError, AttributeError):
+        except (OSError, ValueError, AttributeError, RecursionError):
+            continue
+        if not isinstance(users, list):
             continue
         ids = [str(u.get("email") or u.get("id") or "") for u in users if isinstance(u, dict)]
         names = [str(u.get("name") or "") for u in users if isinstance(u, dict)]

@@ -113,15 +113,33 @@ SKIP_TAGS = frozenset(
 #: library's own packages (a student who zips a whole handout).
 IGNORED_DIRS = frozenset({"__MACOSX", "__pycache__", ".ipynb_checkpoints", "course_rl", "autograder", "node_modules"})
 
-# "dp.py", "DP.py", "01_dp.ipynb", "q-learning.py", "td (1).py", "mc copy.py": a module's name with each
-# "_" loosened to an optional " ", "_" or "-" (q_learning: "q[ _-]?learning"), longest names first.
-_LOOSE = {m.replace("_", ""): m for m in MODULES}  # "qlearning" -> "q_learning"
-_NAME = re.compile(
-    r"^(?:\d+[ _.-]*)?(?P<module>"
-    + "|".join("[ _-]?".join(map(re.escape, m.split("_"))) for m in sorted(MODULES, key=len, reverse=True))
-    + r")(?:[ _-]*\(\d+\)|[ _-]copy)?$",
-    re.IGNORECASE,
-)
+# "dp.py", "DP.py", "01_dp.ipynb", "q-learning.py", "QLearning.py", "td (1).py", "mc copy.py": a file is an
+# exercise file when its stem, less a leading number, a trailing " (1)" or " copy", and every separator (" ", "_",
+# "-", "."), is a module's name less its "_"s, in ASCII letters compared without case (``_match``).  Two modules
+# whose names differ only in separators (``nstep`` and ``n_step``) stay distinct: then a name must spell the
+# separators as the module does (``n-step`` -> ``n_step``, ``nstep`` -> ``nstep``).
+_DECORATIONS = re.compile(r"^(?:\d+[ _.-]*)?(?P<core>.*?)(?:[ _-]*\(\d+\)|[ _-]copy)?$", re.IGNORECASE | re.DOTALL)
+_SEPARATORS = re.compile(r"[ _.-]+")
+
+
+def _loose_key(name: str) -> str:
+    return _SEPARATORS.sub("", name)
+
+
+def _exact_key(name: str) -> str:
+    return _SEPARATORS.sub("_", name).strip("_")
+
+
+def _module_keys(modules) -> tuple[dict[str, str], dict[str, str]]:
+    """(loose key -> module for the keys only one module has, exact key -> module)."""
+    loose: dict[str, list[str]] = {}
+    for module in modules:
+        loose.setdefault(_loose_key(module), []).append(module)
+    return ({key: found[0] for key, found in loose.items() if len(found) == 1},
+            {_exact_key(module): module for module in modules})
+
+
+_LOOSE, _EXACT = _module_keys(MODULES)
 _SUFFIXES = (".py", ".ipynb")
 
 
@@ -139,7 +157,10 @@ class SubmissionInfo:
                        grader can put the reason on that module's tests;
     ``helpers``        helper module name -> the file inside the submission it
                        came from (written as ``folder/<name>.py``);
-    ``notes``          what was done to a notebook to run it as a module.
+    ``notes``          what was done to a notebook to run it as a module;
+    ``unmatched``      the .py and .ipynb files of the submission that were neither graded
+                       nor included as helpers (a name that matches no exercise module:
+                       ``reınforce.py``, ``td_v2.py``), so the feedback can name them.
     """
 
     source: str
@@ -151,6 +172,7 @@ class SubmissionInfo:
     module_errors: dict[str, str] = field(default_factory=dict)
     helpers: dict[str, str] = field(default_factory=dict)
     notes: list[str] = field(default_factory=list)
+    unmatched: list[str] = field(default_factory=list)
 
     @property
     def missing(self) -> list[str]:
@@ -168,7 +190,14 @@ class SubmissionInfo:
         lines += [f"Error: {e}" for e in self.errors]
         lines += [f"Warning: {w}" for w in self.warnings]
         lines += [f"Note: {n}" for n in self.notes]
+        if self.unmatched and self.modules:
+            lines.append(f"Note: not graded (their names match no exercise file): {self.unmatched_text()}.")
         return "\n".join(lines)
+
+    def unmatched_text(self, limit: int = 10) -> str:
+        """The unmatched files, for a line of feedback: 'a.py, b.ipynb and 3 more'."""
+        shown = ", ".join(self.unmatched[:limit])
+        return shown + (f" and {len(self.unmatched) - limit} more" if len(self.unmatched) > limit else "")
 
 
 @dataclass
@@ -237,6 +266,8 @@ def prepare_submission(path: str | os.PathLike, dest_dir: str | os.PathLike) -> 
         info.errors.append(str(rejected))
     except (zipfile.BadZipFile, zipfile.LargeZipFile, EOFError, OSError) as error:
         info.errors.append(f"the submission could not be read ({type(error).__name__}: {error})")
+    except Exception as error:  # noqa: BLE001 - never raise on a bad submission: that student gets the reason
+        info.errors.append(_could_not_read("the submission", error))
     finally:
         if zf is not None:
             zf.close()
@@ -246,17 +277,22 @@ def prepare_submission(path: str | os.PathLike, dest_dir: str | os.PathLike) -> 
 # --------------------------------------------------------------------------- scanning
 
 
-def _match(filename: str) -> tuple[str, str] | None:
-    """(module, suffix) if ``filename`` names an exercise file, else None."""
+def _match(filename: str, keys: tuple[dict[str, str], dict[str, str]] | None = None) -> tuple[str, str] | None:
+    """(module, suffix) if ``filename`` names an exercise file, else None (never raises, whatever the name).
+
+    Only ASCII letters are folded (``DP`` is ``dp``; a Turkish dotless ``ı`` is no ``i``): a name that needs
+    Unicode case folding to match is not matched, and the feedback names it among the files not graded.
+    ``keys``: ``_module_keys`` of another module list (tests); default the course's modules.
+    """
+    loose, exact = keys if keys is not None else (_LOOSE, _EXACT)
     stem, dot, suffix = filename.rpartition(".")
     suffix = "." + suffix.lower()
-    if not dot or suffix not in _SUFFIXES:
+    if not dot or suffix not in _SUFFIXES or not stem.isascii():
         return None
-    found = _NAME.match(stem.strip())
-    if not found:
-        return None
-    module = _LOOSE[re.sub(r"[ _-]", "", found.group("module").lower())]
-    return module, suffix
+    found = _DECORATIONS.match(stem.strip())
+    core = (found.group("core") if found else stem).lower()
+    module = exact.get(_exact_key(core)) or loose.get(_loose_key(core))
+    return (module, suffix) if module else None
 
 
 def _helper_name(filename: str) -> str:
@@ -470,8 +506,19 @@ def _convert(candidate: _Candidate) -> _Option:
     except _Unreadable as problem:
         option.problem = str(problem)
         return option
+    except Exception as error:  # noqa: BLE001 - one file must never sink a batch (RecursionError, MemoryError, ...)
+        option.code = None
+        option.problem = _could_not_read(candidate.name, error)
+        return option
     option.stubbed = _stubbed_functions(option.code)
     return option
+
+
+def _could_not_read(name: str, error: BaseException) -> str:
+    """The one line a student reads when reading or converting their file failed in an unforeseen way."""
+    detail = str(error).strip().splitlines()[0][:200] if str(error).strip() else ""
+    return (f"{name} could not be read by the grader ({type(error).__name__}" + (f": {detail}" if detail else "")
+            + "); save it again as a plain UTF-8 file and resubmit")
 
 
 def _usual_order(candidate: _Candidate, module: str):
@@ -515,6 +562,9 @@ def _choose_and_write(candidates: list[_Candidate], others: list[str], info: Sub
         chosen_files.append(chosen.candidate)
 
     _add_helpers(chosen_files, helper_files, info)
+    included = set(info.helpers.values())
+    info.unmatched = [name for name in others if name.lower().endswith(_SUFFIXES)] + \
+        [c.name for c in helper_files if c.name not in included]
 
     for message in info.module_errors.values():
         info.errors.append(message)
@@ -568,8 +618,8 @@ def _stubbed_functions(code: bytes) -> list[str]:
     stub).  Code that does not parse has none: it is something the student wrote.
     """
     try:
-        tree = ast.parse(code)
-    except (SyntaxError, ValueError):
+        tree = parse_untrusted(code)
+    except SyntaxError:
         return []
     stubbed: dict[str, bool] = {}
     for statement in tree.body:
@@ -594,8 +644,8 @@ def _always_raises_not_implemented(body: list[ast.stmt]) -> bool:
 def _imported_names(code) -> list[str]:
     """Top-level names ``code`` imports absolutely (``import a.b`` -> a, ``importlib.import_module("h")`` -> h)."""
     try:
-        tree = ast.parse(code)
-    except (SyntaxError, ValueError):
+        tree = parse_untrusted(code)
+    except SyntaxError:
         return []
     names: list[str] = []
     for node in ast.walk(tree):
@@ -726,8 +776,73 @@ def helper_sources(folder: str | os.PathLike, module_sources: dict[str, bytes]) 
     if not available:
         return {}, []
     importers = [(".", module_sources[m]) for m in MODULES if m in module_sources]
-    selected, warnings = _select_helpers(importers, {".": available})
+    try:
+        selected, warnings = _select_helpers(importers, {".": available})
+    except Exception as error:  # noqa: BLE001 - never raises: no helpers, and the reason, rather than a crash
+        return {}, [f"your helper files could not be included ({_could_not_read('one of them', error)})"]
     return {name: data for name, (_, data) in selected.items()}, warnings
+
+
+#: Source above this many characters is first parsed in a forked child (``parse_untrusted``): CPython 3.10's
+#: parser overflows the C stack (SIGSEGV, not RecursionError) on an expression nested ~150,000 deep, which
+#: takes at least ~300 kB of source; below the bound nothing can nest deep enough.
+SAFE_PARSE_CHARS = 64 * 1024
+
+
+def parse_untrusted(source: str | bytes, filename: str = "<unknown>") -> ast.Module:
+    """``ast.parse`` of a student's code that never takes the grader down: anything that cannot be parsed
+    raises ``SyntaxError`` (a pathologically deep expression's RecursionError or MemoryError, and a source
+    that would crash the parser, found by parsing it first in a forked child, included)."""
+    if len(source) > SAFE_PARSE_CHARS and not _parses_in_child(source, filename):
+        raise SyntaxError("too deeply nested to be parsed (the parser crashed on it)")
+    try:
+        return ast.parse(source, filename=filename)
+    except SyntaxError:
+        raise
+    except ValueError as error:  # NUL bytes
+        raise SyntaxError(str(error)) from None
+    except (RecursionError, MemoryError):
+        raise SyntaxError("too deeply nested to be parsed (an expression or block nested too deep)") from None
+
+
+def compile_untrusted(source: str, filename: str, flags: int = 0) -> None:
+    """``compile(source, filename, "exec", flags)`` for a check only (see ``parse_untrusted``): SyntaxError."""
+    if len(source) > SAFE_PARSE_CHARS and not _parses_in_child(source, filename, flags):
+        raise SyntaxError("too deeply nested to be compiled (the compiler crashed on it)")
+    try:
+        compile(source, filename, "exec", flags=flags, dont_inherit=True)
+    except SyntaxError:
+        raise
+    except ValueError as error:
+        raise SyntaxError(str(error)) from None
+    except (RecursionError, MemoryError):
+        raise SyntaxError("too deeply nested to be compiled (an expression or block nested too deep)") from None
+
+
+def _parses_in_child(source: str | bytes, filename: str, flags: int = 0) -> bool:
+    """Whether parsing and compiling ``source`` ends without killing the process (a forked child tries it).
+
+    True where there is no fork (the parse then runs in this process, as before)."""
+    if not hasattr(os, "fork"):
+        return True
+    try:
+        pid = os.fork()
+    except OSError:
+        return False
+    if pid == 0:  # the child: only parse, then _exit (no clean-up of the parent's state)
+        code = 0
+        try:
+            compile(ast.parse(source, filename=filename), filename, "exec", flags=flags, dont_inherit=True)
+        except BaseException:  # noqa: BLE001 - an exception is fine; only a crash is the question
+            code = 1
+        os._exit(code)
+    while True:
+        try:
+            _, status = os.waitpid(pid, 0)
+            break
+        except InterruptedError:  # pragma: no cover - retried by Python itself since 3.5
+            continue
+    return not os.WIFSIGNALED(status)
 
 
 def _decode(data: bytes, name: str) -> str:
@@ -742,6 +857,9 @@ def _decode(data: bytes, name: str) -> str:
         encoding = "utf-8"  # no usable cookie and not UTF-8: the decode below says where
     try:
         return data.decode(encoding)
+    except LookupError as error:  # a codec that is not a text encoding ("# coding: rot13")
+        raise _Unreadable(f"{name} declares the encoding {encoding!r}, which is not a text encoding ({error}); "
+                          "save it as UTF-8") from None
     except UnicodeDecodeError as error:
         line = data[: error.start].count(b"\n") + 1
         raise _Unreadable(
@@ -845,16 +963,21 @@ def _notebook_code(data: bytes, name: str, warnings: list[str], notes: list[str]
     report = _NotebookReport()
     futures: list[str] = []
     pieces: list[str] = []
-    for index, cell in enumerate(notebook.get("cells", []), start=1):
-        if cell.get("cell_type") != "code":
+    cells = notebook.get("cells") if isinstance(notebook, dict) else None
+    # nbformat does not always validate: every field is checked for its type here (a wrong one counts as absent).
+    for index, cell in enumerate(cells if isinstance(cells, list) else [], start=1):
+        if not isinstance(cell, dict) or cell.get("cell_type") != "code":
             continue
-        metadata = cell.get("metadata", {}) or {}
-        tags = {str(t).lower() for t in (metadata.get("tags") or [])}
-        nbgrader = metadata.get("nbgrader") or {}
+        metadata = cell.get("metadata")
+        metadata = metadata if isinstance(metadata, dict) else {}
+        tags_value = metadata.get("tags")
+        tags = {str(t).lower() for t in tags_value} if isinstance(tags_value, list) else set()
+        nbgrader = metadata.get("nbgrader")
+        nbgrader = nbgrader if isinstance(nbgrader, dict) else {}
         if tags & SKIP_TAGS or (nbgrader.get("grade") and not nbgrader.get("solution")):
             continue
         source = cell.get("source", "")
-        source = "".join(source) if isinstance(source, list) else str(source)
+        source = "".join(map(str, source)) if isinstance(source, list) else str(source)
         saved = {key: list(value) if isinstance(value, list) else value for key, value in vars(report).items()}
         try:
             code = _cell_code(source, index, report, futures, code_before=bool(pieces))
@@ -878,8 +1001,8 @@ def _notebook_code(data: bytes, name: str, warnings: list[str], notes: list[str]
         header += _STAND_IN + "".join(_STAND_IN_NAMES[n] for n in used)
     module = header + body
     try:  # each cell compiled alone; together they must too (a grader bug otherwise)
-        compile(module, name, "exec", dont_inherit=True)
-    except (SyntaxError, ValueError) as error:
+        compile_untrusted(module, name)
+    except SyntaxError as error:
         raise _Unreadable(f"{name}: the code of its cells does not compile as one module "
                           f"({getattr(error, 'msg', error)}); tell your instructor") from None
     note = report.text(name)
@@ -907,7 +1030,7 @@ def _cell_code(source: str, cell: int, report: _NotebookReport, futures: list[st
     tree = None
     for _ in range(len(lines) + 1):
         try:
-            tree = ast.parse("\n".join(lines))
+            tree = parse_untrusted("\n".join(lines))
             break
         except SyntaxError as error:
             at = (error.lineno or 0) - 1
@@ -919,8 +1042,6 @@ def _cell_code(source: str, cell: int, report: _NotebookReport, futures: list[st
                 remove_magic(at)
                 continue
             raise _CellProblem(_where(error, lines)) from None
-        except ValueError as error:  # NUL bytes
-            raise _CellProblem(f"line 1 of the cell: {error}") from None
     if tree is None:
         raise _CellProblem("line 1 of the cell: it could not be parsed")
 
@@ -966,7 +1087,7 @@ def _cell_code(source: str, cell: int, report: _NotebookReport, futures: list[st
     for feature in futures:
         flags |= getattr(__future__, feature).compiler_flag
     try:  # what ast.parse lets through: return/await/break outside their place, misplaced __future__
-        compile(code, f"cell {cell}", "exec", flags=flags, dont_inherit=True)
+        compile_untrusted(code, f"cell {cell}", flags)
     except SyntaxError as error:
         raise _CellProblem(_where(error, lines)) from None
     return code
@@ -997,8 +1118,8 @@ def _ipython_import(statement: ast.stmt) -> list[str] | None:
 
 def _uses_name(code: str, name: str) -> bool:
     try:
-        tree = ast.parse(code)
-    except (SyntaxError, ValueError):
+        tree = parse_untrusted(code)
+    except SyntaxError:
         return False
     return any(isinstance(node, ast.Name) and node.id == name and isinstance(node.ctx, ast.Load)
                for node in ast.walk(tree))

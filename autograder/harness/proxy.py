@@ -702,9 +702,11 @@ def _mentions_at_import(data: bytes, name: bytes) -> bool:
     """
     if name not in data:
         return False
+    from autograder.submission import parse_untrusted  # (never takes the grader down on a hostile file)
+
     try:
-        tree = ast.parse(data)
-    except (SyntaxError, ValueError):
+        tree = parse_untrusted(data)
+    except SyntaxError:
         return True
     lines = data.splitlines(keepends=True)
     for node in tree.body:
