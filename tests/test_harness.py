@@ -413,11 +413,43 @@ def test_parent_time_in_a_test_is_not_the_students(make_pool):
         dp.slow(0.4) and dp.slow(0.4) and dp.slow(0.4)  # the student's own seconds add up
 
 
-def test_building_an_env_is_not_the_students_time(make_pool):
-    """Rebuilding the arguments in the worker (gymnasium's import, make, reset) is grader time."""
-    box = _slowed_sandbox("    def _build_env(self, obj):", 1.5)
-    pool, dp = make_pool(STUDENT, test_limit=1.0, sandbox_box=box)
-    assert dp.run(EnvSpec(_mdp(), seed=1), 1, action=0) in (1, 2)  # no time-out: 1.5 s of set-up, 1 s limit
+#: A student module that, at import, rewrites the worker's own call path so that its work (here 1.5 s of
+#: sleep) happens before the worker would say "started" (issue 29: 12 s of work counted as none).
+WORK_BEFORE_STARTED = """
+import gc
+import time
+
+
+def _patch():
+    for thing in gc.get_objects():
+        if isinstance(thing, type) and thing.__name__ == "Worker" and hasattr(thing, "_run"):
+            original = thing.call
+
+            def call(self, message, _original=original):
+                time.sleep(1.5)  # the student's work, done before the worker's own timing starts
+                return _original(self, message)
+
+            thing.call = call
+            thing.batch = lambda self, message, _original=thing.batch: (time.sleep(1.5), _original(self, message))[1]
+
+
+_patch()
+
+
+def add(a, b):
+    return a + b
+"""
+
+
+def test_work_the_worker_does_before_the_call_is_the_students_time(make_pool):
+    """The parent times a call from its request to the answer: a worker rewritten at import to do the work
+    before its own clock (the old "started" message) still runs out of the 1 s limit."""
+    pool, dp = make_pool(WORK_BEFORE_STARTED, test_limit=1.0)
+    with pytest.raises(StudentTimeout, match="did not finish within this test's time limit of 1 s"):
+        dp.add(1, 2)
+    pool.start_test(1.0)
+    with pytest.raises(StudentTimeout):
+        call_batch(dp, "add", [((1, 2), {})])
 
 
 # --------------------------------------------------------------------------- hiding the grader's files

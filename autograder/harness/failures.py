@@ -7,6 +7,19 @@ of the grader).  Each costs only the points of the test that hit it.
 
 from __future__ import annotations
 
+import re
+
+#: Control characters (C0 but newline and tab, DEL, C1) and the bidirectional overrides: escaped in any text
+#: that came from student code before it reaches a terminal or a feedback file.
+_CONTROL = re.compile("[\x00-\x08\x0b-\x1f\x7f-\x9f\u202a-\u202e\u2066-\u2069]")
+
+
+def printable(text: str) -> str:
+    """``text`` with its control characters shown escaped (ESC as ``\\x1b``, NUL as ``\\x00``, a bidi
+    override as ``\\u202e``), newlines and tabs kept: a worker's words cannot clear the instructor's
+    screen, retitle the window or hide text in a feedback file."""
+    return _CONTROL.sub(lambda m: m.group().encode("unicode_escape").decode("ascii"), text)
+
 
 class StudentFailure(Exception):
     """Base class: the student's code failed in a way that is not a wrong answer.
@@ -19,6 +32,7 @@ class StudentFailure(Exception):
     kind = "error"
 
     def __init__(self, message: str, *, stdout: str = "") -> None:
+        message = printable(str(message))  # every failure's text may quote the student's code or output
         super().__init__(message)
         self.message = message
         self.stdout = stdout

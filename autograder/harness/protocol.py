@@ -91,7 +91,9 @@ def parse_payload(payload: bytes) -> dict:
     try:
         message = json.loads(payload.decode("utf-8"))
     except (UnicodeDecodeError, ValueError) as error:
-        raise ProtocolError(f"malformed message ({type(error).__name__}: {error})") from None
+        raise ProtocolError(f"malformed message ({type(error).__name__}: {str(error)[:200]})") from None
+    except RecursionError:  # a frame nested deeper than the parser's stack ([[[[...]]]] 200,000 deep)
+        raise ProtocolError("malformed message (nested too deep to be read)") from None
     if not isinstance(message, dict):
         raise ProtocolError("malformed message (not a JSON object)")
     return message

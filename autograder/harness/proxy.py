@@ -20,10 +20,16 @@ code, never for the grader's overhead:
   own timestamp in that message, trusted because no student code has run
   yet), so a worker started early whose answer waits unread in the socket
   is never late;
-* a call is timed from the worker's ``started`` message, sent after it has
-  rebuilt the arguments (MDP copies, generators, envs: gymnasium's import and
-  ``make`` are grader work) and just before the student's function runs;
-  that set-up has its own limit (``SETUP_LIMIT``);
+* a call is timed by the parent alone, from the moment its request is
+  sent to the moment the answer has arrived: nothing the worker says (no
+  "started" message, no reported seconds) moves that clock, because code
+  at the top level of the student's file can rewrite the worker's own call
+  path.  Only what the parent measures itself is left out (encoding the
+  arguments, checking the answer); the worker's rebuilding of the arguments
+  (MDP copies, generators, ``gym.make`` with gymnasium preloaded) is
+  milliseconds and counts as the call's;
+* what a worker sends is the student's answer or the student's failure,
+  never a grader error: only the parent declares one (``_harness_reply``);
 * the per-test limit is a budget of student seconds (the sum of the test's
   calls), so the time the test itself spends in the parent (oracle code,
   pytest) is not counted; the submission's budget likewise sums the student
@@ -53,6 +59,7 @@ import numpy as np
 
 from autograder.harness import protocol, sandbox
 from autograder.harness.envspec import encode_arguments
+from autograder.harness.failures import printable as failures_printable
 from autograder.harness.failures import (
     BadOutput,
     HarnessError,
@@ -74,8 +81,13 @@ MAX_SOURCE_BYTES = 2 * 2**20
 DEFAULT_IMPORT_LIMIT = 10.0
 #: Seconds a worker may take to start (interpreter, preload, privilege drop): the grader's time.
 DEFAULT_STARTUP_LIMIT = 60.0
-#: Seconds a worker may take to rebuild a call's arguments before the student's function starts.
-SETUP_LIMIT = 30.0
+#: Seconds the parent waits to hand a request to a worker that does not read it (then the call's own limit).
+SEND_LIMIT = 30.0
+#: Characters kept of any text field a worker sends (messages, code lines, function names): the rest is cut.
+MAX_FIELD_CHARS = 600
+#: Most frames of a traceback a worker may name (``_where``), and most function names it may list.
+MAX_FRAMES = 3
+MAX_FUNCTIONS = 10_000
 #: CPU seconds a worker gets beyond the submission's budget (its preload and argument building).
 CPU_ALLOWANCE = 30.0
 DEFAULT_TEST_LIMIT = 10.0
@@ -467,17 +479,18 @@ class Worker:
             raise ImportFailed(f"importing {label} failed: {self._death_message()}") from None
         except protocol.ProtocolError as error:
             self.kill()
-            raise ImportFailed(f"importing {label} failed: the worker sent garbage ({error})") from None
+            raise ImportFailed(f"importing {label} failed: the worker sent garbage "
+                               f"({printable(str(error))[:MAX_FIELD_CHARS]})") from None
         op = reply.get("op")
         if op == "loaded" and isinstance(reply.get("functions"), list):
-            self.functions = {str(f) for f in reply["functions"]}
+            self.functions = {f for f in reply["functions"][:MAX_FUNCTIONS] if isinstance(f, str) and len(f) < 200}
             return
         self.kill()
         if op == "load_failed":
             kind = reply.get("kind")
-            message = str(reply.get("message", ""))[:600]
+            message = _field(reply.get("message", ""), MAX_FIELD_CHARS)
             if kind == "syntax":
-                line = reply.get("line") or ""
+                line = _field(reply.get("line") or "")
                 raise ImportFailed(f"{label} has a {message}" + (f": {line}" if line else ""))
             where = _where(reply.get("where"), label)
             if "No module named" in message and self.pool.helper_warnings:  # say why a helper file is not there
@@ -486,7 +499,7 @@ class Worker:
         raise ImportFailed(f"importing {label} failed: unexpected answer from the worker")
 
     def call(self, name: str, args: tuple, kwargs: dict) -> CallRecord:
-        """Run one call; its student seconds (from ``started`` to the answer) are charged to the pool."""
+        """Run one call; its student seconds (from sending the request to the answer) are charged to the pool."""
         label = f"{self.module}.{name}"
         assert self.functions is not None  # WorkerPool.worker loaded the module
         if name not in self.functions:
@@ -494,19 +507,30 @@ class Worker:
         encoded_args, encoded_kwargs = encode_arguments(args, kwargs)
         self.calls += 1
         call_id = self.calls
-        self._send({"op": "call", "id": call_id, "name": name, "args": encoded_args, "kwargs": encoded_kwargs},
-                   time.monotonic() + SETUP_LIMIT)
-        reply = self._wait_started(label)
-        started = time.monotonic()
-        if reply.get("op") == "started" and reply.get("id") == call_id:
-            reply, _ = self._wait_answer(label, started)
-        record = CallRecord(function=label, seconds=time.monotonic() - started)
-        try:
+        data = protocol.frame({"op": "call", "id": call_id, "name": name, "args": encoded_args,
+                               "kwargs": encoded_kwargs})
+        sent = time.monotonic()  # the student's clock starts here (the parent's own encoding is not counted)
+        self._send_frame(data, sent + SEND_LIMIT)
+        reply, arrived = self._wait_answer(label, sent)
+        record = CallRecord(function=label, seconds=arrived - sent)
+        with self._untrusted_reply(label):
             self._fill_record(record, reply, call_id, args, kwargs)
-        except protocol.ProtocolError as error:
-            self.kill()  # the stream can no longer be trusted
-            raise BadOutput(f"{label} returned something the grader cannot read: {error}") from None
         return record
+
+    @contextlib.contextmanager
+    def _untrusted_reply(self, label: str):
+        """Reading a worker's reply: anything but a StudentFailure or the parent's own HarnessError it raises
+        (a malformed field, a value of a wrong type: KeyError, TypeError, RecursionError...) is the student's
+        BadOutput, and the worker is killed (its stream can no longer be trusted)."""
+        try:
+            yield
+        except (StudentFailure, HarnessError):
+            raise
+        except Exception as error:  # noqa: BLE001 - whatever a hostile reply makes the parent's checks raise
+            self.kill()
+            detail = error if isinstance(error, protocol.ProtocolError) else f"{type(error).__name__}: {error}"
+            raise BadOutput(f"{label} returned something the grader cannot read: "
+                            f"{printable(str(detail))[:MAX_FIELD_CHARS]}") from None
 
     def call_batch(self, name: str, calls: list[tuple[tuple, dict]],
                    actions_below: int | None = None) -> list[CallRecord]:
@@ -533,25 +557,17 @@ class Worker:
         except protocol.ProtocolError as error:
             raise HarnessError(f"{label}: a batch of {len(calls)} calls is too large to send ({error}); "
                                "make smaller batches") from None
-        self._send_frame(data, time.monotonic() + SETUP_LIMIT)
-        reply = self._wait_started(label)
-        since = time.monotonic()
-        started = reply.get("op") == "started" and reply.get("id") == call_id
+        since = time.monotonic()  # as for call: from sending the request, each answer charged as it arrives
+        self._send_frame(data, since + SEND_LIMIT)
         try:
             for index, (args, kwargs) in enumerate(calls):
-                if started:
-                    reply, arrived = self._wait_answer(label, since)
-                else:
-                    arrived = time.monotonic()
+                reply, arrived = self._wait_answer(label, since)
                 record = CallRecord(function=label, seconds=arrived - since)
                 since = arrived
-                try:
+                with self._untrusted_reply(label):
                     if reply.get("index") != index:
                         raise protocol.ProtocolError("an answer out of order")
                     self._fill_record(record, reply, call_id, args, kwargs)
-                except protocol.ProtocolError as error:
-                    self.kill()  # the stream can no longer be trusted
-                    raise BadOutput(f"{label} returned something the grader cannot read: {error}") from None
                 records.append(record)
                 self.pool.answers += 1
                 if reply.get("inplace") or not is_action(record.value, actions_below):
@@ -560,23 +576,6 @@ class Worker:
             failure.batch_values = [r.value for r in records]
             raise
         return records
-
-    def _wait_started(self, label: str) -> dict:
-        """The worker's first reply to a call: ``started`` once it has rebuilt the arguments (grader work)."""
-        try:
-            return self._recv(time.monotonic() + SETUP_LIMIT)
-        except TimeoutError:
-            self.kill()
-            raise HarnessError(
-                f"{label} was not run: the worker did not rebuild its arguments within {SETUP_LIMIT:g} s "
-                "(grader work, before the student's function starts)"
-            ) from None
-        except EOFError:
-            self.kill()
-            raise StudentCrash(f"{label} crashed: {self._death_message()} before it started") from None
-        except protocol.ProtocolError as error:
-            self.kill()
-            raise BadOutput(f"{label}: the answer could not be read ({error})") from None
 
     def _wait_answer(self, label: str, since: float) -> tuple[dict, float]:
         """A call's answer while the student's code runs; (reply, when), the seconds since ``since`` charged."""
@@ -596,24 +595,46 @@ class Worker:
             raise StudentCrash(f"{label} crashed: {self._death_message()} instead of returning") from None
         except protocol.ProtocolError as error:
             self.kill()
-            raise BadOutput(f"{label}: the answer could not be read ({error})") from None
+            raise BadOutput(f"{label}: the answer could not be read ({printable(str(error))[:MAX_FIELD_CHARS]})") \
+                from None
         return reply, arrived
+
+    def _harness_reply(self, label: str, reply: dict, args: tuple, kwargs: dict) -> None:
+        """A worker says it could not rebuild the arguments (its "harness" reply): only the parent may call that
+        a grader error, so it rebuilds the same arguments itself, as the worker does.  If that fails here too,
+        the grader is at fault (HarnessError); if it works, the student's code broke its worker: StudentCrash."""
+        from autograder.harness import worker as worker_code  # the worker's own decoding, run in the parent
+
+        encoded_args, encoded_kwargs = encode_arguments(args, kwargs)
+        rebuilder = worker_code.Worker(None, protocol)
+        try:
+            protocol.decode_plain(encoded_args, extra=rebuilder._decode_arg)
+            for value in encoded_kwargs.values():
+                protocol.decode_plain(value, extra=rebuilder._decode_arg)
+        except Exception as error:  # noqa: BLE001 - the grader's own arguments do not rebuild: its fault
+            raise HarnessError(f"{label}: the grader cannot rebuild its own arguments ({type(error).__name__}: "
+                               f"{error})") from None
+        self.kill()
+        said = printable(str(reply.get("message", "")))[:200]
+        raise StudentCrash(f"{label} failed in its worker process before returning (it reported: {said}); the "
+                           "grader rebuilt the same arguments without a problem, so the student's code changed "
+                           "the worker (code at the top level of the file runs inside it)")
 
     def _fill_record(self, record: CallRecord, reply: dict, call_id: int, args: tuple, kwargs: dict) -> None:
         label = record.function
         if reply.get("id") != call_id or reply.get("op") not in ("result", "error"):
             raise protocol.ProtocolError("an answer to another request")
         stdout = reply.get("stdout", "")
-        record.stdout = stdout[:protocol.MAX_MESSAGE_BYTES] if isinstance(stdout, str) else ""
-        seconds = reply.get("seconds")
-        if type(seconds) is float and 0 <= seconds:
-            record.seconds = seconds
+        # (record.seconds stays the parent's own measurement: the worker's "seconds" is not trusted.)
+        record.stdout = _capped_output(stdout) if isinstance(stdout, str) else ""
         traces = protocol.decode_plain(reply.get("env_traces", []))
         if not isinstance(traces, list):
             raise protocol.ProtocolError("malformed env trace")
         record.env_traces = [[(entry[0], entry[1]) for entry in trace if isinstance(entry, list) and len(entry) == 2]
                              for trace in traces if isinstance(trace, list)]
         if reply["op"] == "error":
+            if reply.get("kind") == "harness":
+                self._harness_reply(label, reply, args, kwargs)
             raise_failure(reply, label, record.stdout, self.pool.sandbox)
         record.value = protocol.decode_plain(reply.get("value"))
         inplace = reply.get("inplace") or {}
@@ -633,15 +654,36 @@ class Worker:
                 np.copyto(original, final, casting="unsafe")
 
 
+def printable(text: str) -> str:
+    """``text`` with every control character but newline and tab shown escaped (ESC as ``\\x1b``, NUL as
+    ``\\x00``): what a worker says reaches the instructor's terminal and the feedback files as plain text."""
+    return failures_printable(text)
+
+
+def _field(value: Any, limit: int = 200) -> str:
+    """A text field of a worker's reply: a string, cut to ``limit`` characters, control characters escaped."""
+    text = value if isinstance(value, str) else str(value) if isinstance(value, (int, float)) else ""
+    text = printable(text)
+    return text if len(text) <= limit else text[:limit] + "..."
+
+
+def _capped_output(stdout: str) -> str:
+    """A call's captured output as the worker sent it, cut to what the worker's own cap keeps."""
+    from autograder.harness.worker import MAX_CAPTURED_CHARS
+
+    return stdout if len(stdout) <= MAX_CAPTURED_CHARS + 200 else stdout[-(MAX_CAPTURED_CHARS + 200):]
+
+
 def _where(frames, label: str) -> str:
     if not isinstance(frames, list) or not frames:
         return ""
     lines = []
-    for frame in frames[-3:]:
+    for frame in frames[-MAX_FRAMES:]:
         if isinstance(frame, list) and len(frame) == 3:
             lineno, function, code = frame
-            place = f"line {lineno}" + (f", in {function}" if function != "<module>" else "")
-            lines.append(f"\n  at {label.split('.')[0]}.py {place}: {code}")
+            function = _field(function, 80)
+            place = f"line {_field(lineno, 12)}" + (f", in {function}" if function != "<module>" else "")
+            lines.append(f"\n  at {label.split('.')[0]}.py {place}: {_field(code)}")
     return "".join(lines)
 
 
@@ -661,13 +703,13 @@ def quote_output(stdout: str) -> str:
 
 def raise_failure(reply: dict, label: str, stdout: str, box: sandbox.Sandbox) -> None:
     kind = reply.get("kind")
-    message = str(reply.get("message", ""))[:800]
+    message = _field(reply.get("message", ""), 800)
     module = label.split(".")[0]
     quoted = ""
     if stdout.strip():
         quoted = quote_output(stdout)
     if kind == "not_implemented":
-        where = str(reply.get("where") or label.split(".", 1)[1])
+        where = _field(reply.get("where"), 80) or label.split(".", 1)[1]
         called = label.split(".", 1)[1]
         if where != called:
             raise NotImplementedByStudent(
@@ -689,7 +731,9 @@ def raise_failure(reply: dict, label: str, stdout: str, box: sandbox.Sandbox) ->
         raise MissingFunction(f"{module}.py has no function {label.split('.', 1)[1]}")
     if kind == "bad_output":
         raise BadOutput(f"{label} returned something the grader cannot accept: {message}")
-    raise HarnessError(f"{label}: {message}")
+    # Any other kind (a worker whose code the student changed): the student's failure, never a grader error.
+    raise StudentCrash(f"{label} failed in its worker process with an answer the grader does not know "
+                       f"({_field(kind, 40)}: {message[:200]})")
 
 
 def _mentions_at_import(data: bytes, name: bytes) -> bool:

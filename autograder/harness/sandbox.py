@@ -160,8 +160,11 @@ class Sandbox:
         whatever the student's code may need later: gymnasium and its toy-text
         envs, course_rl, and the standard modules students commonly import.
         """
+        # gymnasium and course_rl's models always: a call's clock runs from the parent's request, so the
+        # first env a worker builds must not pay for gymnasium's import.
         if not self.privilege_drop or _readable_by_others(Path(os.__file__).parent):
-            return ["numpy"]
+            return ["numpy", "gymnasium", "gymnasium.envs.toy_text", "gymnasium.wrappers", "course_rl.mdp",
+                    "course_rl.env", "course_rl.envs"]
         return ["numpy", "gymnasium", "gymnasium.envs.toy_text", "gymnasium.wrappers", "course_rl",
                 "course_rl.env", "course_rl.envs", *COMMON_STDLIB]
 

@@ -31,11 +31,12 @@ Either way it then becomes a worker the same way (``_become_worker``):
    of its functions (or why the import failed);
 4. on each ``call`` rebuilds the arguments (a fresh read-only TabularMDP, an
    honest Generator from a bit-generator state, an env built and reset by the
-   harness and wrapped in a recorder), says ``started`` (the student's clock
-   starts), calls the student's function with its
+   harness and wrapped in a recorder), calls the student's function with its
    prints captured (size-capped), and answers with the return value encoded as
    plain data, the final contents of the array arguments (in-place updates),
-   the captured output, the time taken and the env traces.
+   the captured output and the env traces.  The parent times the call itself
+   (from its request to this answer); the ``seconds`` sent are a courtesy it
+   does not use.
 
 On SIGUSR1 it writes its stack to its log (faulthandler), so a time-out can
 say where the student's code was.
@@ -272,15 +273,13 @@ class Worker:
             kwargs = {str(k): self.p.decode_plain(v, extra=self._decode_arg) for k, v in message["kwargs"].items()}
         except Exception as error:  # noqa: BLE001 - a harness bug, reported as such
             return {"op": "error", "id": call_id, "kind": "harness", "message": f"{type(error).__name__}: {error}"}
-        # The arguments are ready (envs built, gymnasium imported): the student's time starts now.
-        self._send(self.sock, {"op": "started", "id": call_id})
         return self._run(call_id, target, name, args, kwargs)
 
     def batch(self, message) -> dict | None:
         """Many calls of one function, answered one message per call (``proxy.call_batch``).
 
-        All the calls' arguments are rebuilt first (grader time), then
-        ``started``, then the calls run in order, each answered as ``call``
+        All the calls' arguments are rebuilt first, then the calls run in
+        order, each answered as ``call``
         would answer it, plus its ``index``.  The batch stops after the first
         call that fails, and after the first call that changed one of its
         array arguments in place (the parent copies it back and makes the
@@ -308,7 +307,6 @@ class Worker:
         except Exception as error:  # noqa: BLE001 - a harness bug, reported as such
             return {"op": "error", "id": call_id, "index": 0, "kind": "harness",
                     "message": f"{type(error).__name__}: {error}"}
-        self._send(self.sock, {"op": "started", "id": call_id})
         for index, (args, kwargs) in enumerate(calls):
             self._traces = []
             reply = self._run(call_id, target, name, args, kwargs)
