@@ -48,6 +48,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from autograder.harness import results as R
+from autograder.harness.failures import printable
 from autograder.harness.proxy import DEFAULT_SUBMISSION_LIMIT
 from autograder.harness.results import MODULES
 from autograder.harness.run import STOP_SIGNALS, stop_signals_interrupt
@@ -173,6 +174,7 @@ def run(args: argparse.Namespace) -> int:
         if not os.path.lexists(source):
             return _usage(f"submission {source} does not exist")
     names = _names(sources)
+    args.all_sources = [str(s) for s in sources]
     from autograder.seed_check import gate
 
     refused = gate("grade", args.seed, force=args.force, tests_dir=tests_dir, modules=modules,
@@ -227,10 +229,10 @@ def _prepare(job: Job) -> None:
             # (prepare_submission reports bad files itself; this is the last line of defence.)
             shutil.rmtree(job.prepared, ignore_errors=True)
             job.prepared.mkdir()
-            reason = f"the submission could not be read by the grader ({type(error).__name__})"
-            job.notes.append(f"Error: {reason}; tell your instructor if you think it is fine.")
+            unreadable = f"the submission could not be read by the grader ({type(error).__name__})"
+            job.notes.append(f"Error: {unreadable}; tell your instructor if you think it is fine.")
             for module in MODULES:
-                job.missing_reasons[module] = f"{reason}: its tests score 0"
+                job.missing_reasons[module] = f"{unreadable}: its tests score 0"
             return
         summary = info.summary()
         if summary:
@@ -254,7 +256,10 @@ def _prepare(job: Job) -> None:
 
 def _command(job: Job, tests_dir: Path, args, modules) -> list[str]:
     context = job.folder / "context.json"
-    context.write_text(json.dumps({"missing_reasons": job.missing_reasons, "notes": job.notes}))
+    # Hidden from every worker (sandbox.protected: each submission of the batch, the output files): in a
+    # file of the 0700 job folder, not on a command line any process can read in /proc.
+    protect = [str(Path(os.path.abspath(j))) for j in [*getattr(args, "all_sources", []), *_output_paths(args)]]
+    context.write_text(json.dumps({"missing_reasons": job.missing_reasons, "notes": job.notes, "protect": protect}))
     command = [sys.executable, "-m", "autograder.harness.run", "--tests", str(tests_dir),
                "--impl", str(job.prepared), "--results", str(job.folder / "results.json"),
                "--context", str(context), "--submission-time-limit", str(args.submission_time_limit)]
@@ -269,6 +274,11 @@ def _command(job: Job, tests_dir: Path, args, modules) -> list[str]:
     for path in args.protect:
         command += ["--protect", str(path)]
     return command
+
+
+def _output_paths(args) -> list[str]:
+    """What grade writes for the instructor (--out folder, --csv, --json): no worker may read an earlier run's."""
+    return [path for path in (args.out, args.csv, args.json) if path]
 
 
 def _run_jobs(jobs: list[Job], tests_dir: Path, args, modules) -> None:
@@ -519,14 +529,14 @@ def _summary(jobs: list[Job], seconds: float, n_jobs: int, out) -> None:
         job, test = broken[0]
         out.write(f"  GRADER ERRORS: {len(broken)} test(s) in {count} submission(s) failed because of the grader "
                   f"itself, not the students (scored 0; fix the grader and regrade). First: {job.name} / "
-                  f"{test['name']}: {test['output'][:300]}\n")
+                  f"{test['name']}: {printable(test['output'][:300])}\n")
     else:
         out.write("  grader errors: none\n")
     crashed = [job for job in jobs if job.results.get("internal_errors")]
     for job in crashed:
         out.write(f"  GRADER CRASH (pytest INTERNALERROR) grading {job.name}:\n")
         for line in str(job.results["internal_errors"][-1]).rstrip().splitlines()[-40:]:
-            out.write(f"    {line}\n")
+            out.write(f"    {printable(line)}\n")
     notes = {j.results.get("isolation") for j in jobs if j.results.get("isolation")}
     for note in notes:
         out.write(f"  ({note})\n")

@@ -138,9 +138,11 @@ def _pool(config) -> WorkerPool:
     state = _state(config)
     if state["pool"] is None:
         box = Sandbox()
-        box.protect(config.getoption("--protect") + [str(config.rootpath)])
-        state["sandbox_note"] = box.describe()
         context = _context(config)
+        # (the context's "protect": grade's submissions and output files, kept off any command line)
+        extra = [str(p) for p in context.get("protect", []) if isinstance(p, str)]
+        box.protect(config.getoption("--protect") + [str(config.rootpath)] + extra)
+        state["sandbox_note"] = box.describe()
         state["pool"] = WorkerPool(
             _impl_dir(config),
             test_limit=config.getoption("--time-limit") or DEFAULT_TEST_LIMIT,
@@ -251,7 +253,56 @@ def pytest_collection_finish(session):
             _pool(config).prestart(modules)
         except HarnessError as error:
             state["collection_errors"].append(f"grader: {error}")
+    freeze_shared_arrays(Path(str(config.rootpath)))
     _write_results(config, final=False)
+
+
+def freeze_shared_arrays(tests_dir: Path) -> int:
+    """Make read-only every numpy array the grading tests share between tests: those held (directly or in
+    lists, tuples, dicts and sets, a few levels deep) by the globals of modules loaded from ``tests_dir``
+    (the test files and their helpers, e.g. grading_cases.py).  Returns how many were frozen.
+
+    A call's array arguments are copied back after the call only when they are writeable
+    (``proxy.Worker._fill_record``): a student's function that changes a shared constant in place would
+    otherwise change it for every later test of every module (issue 29: an mc that rewrote a policy the
+    td tests share).  Arrays a test makes for its call stay writeable and come back.
+    Module- and session-scoped fixture values are frozen as they are made (``pytest_fixture_setup``).
+    """
+    import sys
+
+    import numpy as np
+
+    root = os.path.realpath(tests_dir) + os.sep
+    count = 0
+    for module in list(sys.modules.values()):
+        filename = getattr(module, "__file__", None)
+        if not filename or not os.path.realpath(filename).startswith(root):
+            continue
+        for value in list(vars(module).values()):
+            count += _freeze(value, np)
+    return count
+
+
+def _freeze(value, np, depth: int = 0) -> int:
+    if type(value) is np.ndarray:
+        if value.flags.writeable:
+            value.flags.writeable = False
+            return 1
+        return 0
+    if depth >= 4 or not isinstance(value, (list, tuple, dict, set, frozenset)):
+        return 0
+    items = value.values() if isinstance(value, dict) else value
+    return sum(_freeze(item, np, depth + 1) for item in list(items))
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_fixture_setup(fixturedef, request):
+    """A fixture value shared by several tests (module or session scope): its arrays are made read-only."""
+    outcome = yield
+    if fixturedef.scope != "function" and outcome.excinfo is None:
+        import numpy as np
+
+        _freeze(outcome.get_result(), np)
 
 
 # --------------------------------------------------------------------------- running
@@ -389,7 +440,9 @@ def pytest_runtest_logreport(report):
             info = {"kind": "test_error", "message": (report.longreprtext or "error")[-1500:]}
         if report.when == "teardown" and info["kind"] != "grader_error":
             info = {"kind": "test_error", "message": "error after the test: " + info["message"]}
-        record.update(status="failed", kind=info["kind"], output=info["message"], score=0.0)
+        record.update(status="failed", kind=info["kind"], output=results_mod.capped(info["message"],
+                                                                                  results_mod.MAX_TEST_OUTPUT),
+                      score=0.0)
     elif report.when == "call" and report.passed and record["kind"] == "not_finished":
         record.update(status="passed", kind="passed", output="", score=record["max_score"])
 

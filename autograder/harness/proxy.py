@@ -183,7 +183,7 @@ class Zygote:
     def __init__(self, box: sandbox.Sandbox, extra_preload: list[str] | tuple = ()) -> None:
         parent_sock, child_sock = socket.socketpair(socket.AF_UNIX, socket.SOCK_SEQPACKET)
         self.sock = parent_sock
-        log = open(box.root / "zygote.log", "wb")  # noqa: SIM115 - closed in the finally below, once the child holds it
+        log = sandbox.private_log(box.root / "zygote.log")  # closed in the finally below, once the child holds it
         config = {"preload": [*box.zygote_preload_modules(), *extra_preload]}
         command = [sys.executable, "-I", str(box.runtime / "worker.py"), "--zygote", str(child_sock.fileno()),
                    json.dumps(config)]
@@ -272,7 +272,7 @@ class Worker:
         parent_sock, child_sock = socket.socketpair()
         self.sock = parent_sock
         self.log_path = box.root / f"{self.scratch.name}.log"
-        log = open(self.log_path, "wb")  # noqa: SIM115 - closed in the finally below, once the child holds it
+        log = sandbox.private_log(self.log_path)  # closed in the finally below, once the child holds it
         config = {"limits": box.limits(cpu_seconds=self.pool.submission_limit + CPU_ALLOWANCE), "uid": self.uid,
                   "preload": box.preload_modules(), "hide": box.worker_hide_spec(),
                   "readable": sandbox.readable_check() if self.uid is not None else None}

@@ -32,26 +32,42 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
+from autograder.harness.failures import printable
 from course_rl import registry
 
 MODULES = registry.MODULES  # the exercise modules, in teaching order
 STATUSES = ("passed", "failed")
 VISIBILITIES = ("visible", "hidden", "after_due_date", "after_published")
+#: Characters kept of one test's output, and of the notes at the top of a results file.
+MAX_TEST_OUTPUT = 8000
+MAX_TOP_OUTPUT = 64 * 1024
+#: Characters of all the tests' outputs of one results file together: beyond it each is cut further.
+MAX_RESULTS_OUTPUT = 2 * 2**20
+
+
+def capped(text: str, limit: int) -> str:
+    """``text`` with control characters escaped (``failures.printable``), cut to ``limit`` characters."""
+    text = str(text)
+    cut = len(text) - limit
+    text = printable(text[:limit])[:limit]  # (escaping may lengthen it: cut again)
+    return text + f"\n[... {cut} characters cut ...]" if cut > 0 else text
 
 
 def write_json_atomic(path: Path, data: Any) -> None:
-    """Write JSON via a fresh temp file and rename: never a half-written or planted file."""
+    """Write JSON via a fresh temp file and rename: never a half-written or planted file (mode 0600)."""
     write_text_atomic(path, json.dumps(data, indent=1, allow_nan=False, default=_default))
 
 
 def write_text_atomic(path: Path, text: str) -> None:
+    """Write ``text`` via a fresh temp file and rename, readable by its owner only (0600): results,
+    feedback and gradebooks are about students, and a student's code runs as another user."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, temp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
     try:
         with os.fdopen(fd, "w", encoding="utf-8") as handle:
             handle.write(text)
-        os.chmod(temp, 0o644)
+        os.chmod(temp, 0o600)
         os.replace(temp, path)  # replaces a planted file or symlink itself, never writes through it
     except BaseException:
         try:
@@ -79,15 +95,21 @@ def module_scores(tests: list[dict]) -> dict[str, tuple[float, float]]:
 
 
 def to_gradescope(internal: dict, notes: list[str] | tuple = ()) -> dict:
-    """Gradescope's results.json from the plugin's record (plus notes for the top output)."""
+    """Gradescope's results.json from the plugin's record (plus notes for the top output).
+
+    Every text is shown with its control characters escaped and capped (``MAX_TEST_OUTPUT`` per test,
+    ``MAX_RESULTS_OUTPUT`` for all of them, ``MAX_TOP_OUTPUT`` for the notes): whatever a submission
+    prints or is named, its results file stays small and plain."""
     tests = []
-    for test in internal.get("tests", []):
+    records = internal.get("tests", [])
+    per_test = max(200, min(MAX_TEST_OUTPUT, MAX_RESULTS_OUTPUT // max(1, len(records))))
+    for test in records:
         tests.append({
-            "name": str(test["name"]),
+            "name": capped(test["name"], 300),
             "score": float(test["score"]),
             "max_score": float(test["max_score"]),
             "status": "passed" if test["status"] == "passed" else "failed",
-            "output": str(test.get("output") or ""),
+            "output": capped(test.get("output") or "", per_test),
             "visibility": test.get("visibility", "visible"),
         })
     score = sum(t["score"] for t in tests)
@@ -112,7 +134,7 @@ def to_gradescope(internal: dict, notes: list[str] | tuple = ()) -> dict:
         "score": round(score, 6),
         "max_score": round(max_score, 6),
         "execution_time": round(float(internal.get("execution_time", 0.0)), 3),
-        "output": "\n".join(lines),
+        "output": capped("\n".join(lines), MAX_TOP_OUTPUT),
         "visibility": "visible",
         "tests": tests,
     }
@@ -166,8 +188,8 @@ def same_feedback(test: dict, previous: dict | None) -> bool:
 
 
 def feedback_text(gradescope: dict, title: str = "") -> str:
-    """A plain-text report for the student (what --out writes next to the JSON)."""
-    lines = [title] if title else []
+    """A plain-text report for the student (what --out writes next to the JSON); control characters escaped."""
+    lines = [printable(title)] if title else []
     if gradescope.get("output"):  # what was graded, and the totals, first
         lines.extend([gradescope["output"], ""])
     previous = None
@@ -180,7 +202,7 @@ def feedback_text(gradescope: dict, title: str = "") -> str:
             else:
                 lines.extend("      " + line for line in test["output"].splitlines())
         previous = test
-    return "\n".join(lines) + "\n"
+    return printable("\n".join(lines)) + "\n"
 
 
 def failed_grading(tests: list[dict], reason: str, execution_time: float = 0.0) -> dict:

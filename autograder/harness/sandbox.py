@@ -255,8 +255,11 @@ class Sandbox:
         if not blank.exists():
             blank.touch(mode=0o000)
             os.chmod(blank, 0o000)
+        features = isolation_features()
         return {"paths": paths, "keep": sorted({str(p) for p in [*keep, *interpreter_paths()]}),
-                "blank_file": str(blank)}
+                "blank_file": str(blank), "network": features["network"], "proc": features["proc"],
+                "private_temp": [d for d in PRIVATE_TEMP_DIRS if os.path.isdir(d)] if features["private_temp"] else [],
+                "private_temp_size": PRIVATE_TEMP_SIZE}
 
     def worker_hide_spec(self) -> dict | None:
         """What each worker covers: the protected paths after ``protect()``; before it (or without
@@ -266,7 +269,7 @@ class Sandbox:
         if not self._namespaces_wanted():
             return None
         spec = self._namespace_spec([])
-        return spec if spec["paths"] else None
+        return spec if spec["paths"] or spec["network"] or spec["proc"] or spec["private_temp"] else None
 
     def describe(self) -> str:
         if self.privilege_drop:
@@ -289,6 +292,52 @@ class Sandbox:
 
     def cleanup(self) -> None:
         shutil.rmtree(self.root, ignore_errors=True)
+
+
+def private_log(path: Path):
+    """A worker's log file, opened for writing, readable by the grader only (0600, root's under root): the
+    worker writes it through the descriptor it inherits, and no other worker can read one student's output."""
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | getattr(os, "O_NOFOLLOW", 0), 0o600)
+    os.fchmod(fd, 0o600)
+    return os.fdopen(fd, "wb")
+
+
+#: Folders every process may write, given each worker as a fresh empty tmpfs of its own (namespace mode):
+#: what one worker leaves there is gone when it ends, and no other worker sees it.
+PRIVATE_TEMP_DIRS = ("/tmp", "/var/tmp", "/dev/shm")
+#: Size of each private temp folder (tmpfs pages are memory: the address-space limit does not count them).
+PRIVATE_TEMP_SIZE = 64 * 2**20
+
+
+def isolation_features() -> dict:
+    """Which extra isolation this kernel gives a worker beyond hidden paths (probed once, root only):
+    ``network`` (an empty network namespace: no interface but a down loopback), ``proc`` (a /proc of its
+    own mounted with hidepid=2, so no other user's processes, and so no grader command line, can be seen),
+    ``private_temp`` (fresh /tmp, /var/tmp, /dev/shm).  Each is tried in a forked child."""
+    global _FEATURES
+    if _FEATURES is not None:
+        return _FEATURES
+    _FEATURES = {"network": False, "proc": False, "private_temp": False}
+    if not is_root() or not sys.platform.startswith("linux"):
+        return _FEATURES
+    from autograder.harness.worker import hide_paths
+
+    for feature in list(_FEATURES):
+        pid = os.fork()
+        if pid == 0:  # the probe: only ours, exits at once
+            code = 1
+            try:
+                hide_paths({feature: True} if feature != "private_temp" else {"private_temp": ["/tmp"]})
+                code = 0
+            except BaseException:  # noqa: BLE001
+                code = 1
+            os._exit(code)
+        _, status = os.waitpid(pid, 0)
+        _FEATURES[feature] = os.waitstatus_to_exitcode(status) == 0
+    return _FEATURES
+
+
+_FEATURES: dict | None = None
 
 
 def mount_namespaces_work() -> bool:

@@ -448,6 +448,7 @@ def _recording_wrapper(gym):
 
 # Linux mount(2)/unshare(2) flags (<sys/mount.h>, <sched.h>).
 CLONE_NEWNS = 0x00020000
+CLONE_NEWNET = 0x40000000
 MS_RDONLY, MS_NOSUID, MS_NODEV, MS_NOEXEC = 1, 2, 4, 8
 MS_REMOUNT, MS_BIND, MS_REC, MS_PRIVATE = 32, 4096, 16384, 1 << 18
 
@@ -465,7 +466,14 @@ def hide_paths(spec: dict) -> None:
     file; a path that is gone (inside a folder covered before) or a symlink
     (its target is listed itself) is skipped.  The files themselves, and what
     every other process sees, are untouched.  Raises OSError if the kernel refuses (the caller then fails
-    closed).  Also used by ``sandbox.mount_namespaces_work`` to probe.
+    closed).  Also used by ``sandbox.mount_namespaces_work`` and ``sandbox.isolation_features`` to probe.
+
+    Optional keys (``sandbox.isolation_features`` says which work here): ``network`` (also a network
+    namespace of its own: no interface up, no connection even to 127.0.0.1), ``proc`` (/proc mounted
+    again with hidepid=2: after the privilege drop no other user's process, so no grader command line,
+    is visible), ``private_temp`` (folders such as /tmp given a fresh writable tmpfs of
+    ``private_temp_size`` bytes, kept folders inside bound back: nothing another worker left there is
+    seen, nothing left there outlives the worker).
     """
     import ctypes
 
@@ -478,12 +486,34 @@ def hide_paths(spec: dict) -> None:
             errno = ctypes.get_errno()
             raise OSError(errno, f"{what}: {os.strerror(errno)}")
 
-    check(libc.unshare(CLONE_NEWNS), "unshare(CLONE_NEWNS)")
+    # An empty network namespace (only a loopback that is down): no connection anywhere, 127.0.0.1 included.
+    check(libc.unshare(CLONE_NEWNS | (CLONE_NEWNET if spec.get("network") else 0)), "unshare")
     check(libc.mount(b"none", b"/", None, MS_REC | MS_PRIVATE, None), "making the mount tree private")
     keeps = [os.path.realpath(k) for k in spec.get("keep", [])]
-    blank = os.fsencode(spec["blank_file"])
+    blank = os.fsencode(spec.get("blank_file", ""))
     old_umask = os.umask(0o022)
+
+    def bring_back(handles) -> None:
+        for kept, handle in handles:
+            os.makedirs(kept, mode=0o711, exist_ok=True)
+            check(libc.mount(f"/proc/self/fd/{handle}".encode(), os.fsencode(kept), None, MS_BIND | MS_REC, None),
+                  f"bringing back {kept}")
+
     try:
+        if spec.get("proc"):  # a /proc of its own where, after the privilege drop, only its own uid's processes show
+            check(libc.mount(b"proc", b"/proc", b"proc", MS_NOSUID | MS_NODEV | MS_NOEXEC, b"hidepid=2"),
+                  "mounting /proc with hidepid=2")
+        size = int(spec.get("private_temp_size", 64 * 2**20))
+        for folder in spec.get("private_temp", []):  # fresh, writable, empty: nothing of anyone else's
+            inside = [k for k in keeps if (k + "/").startswith(folder.rstrip("/") + "/") and os.path.isdir(k)]
+            handles = [(k, os.open(k, os.O_PATH | os.O_DIRECTORY)) for k in inside]
+            try:
+                check(libc.mount(b"tmpfs", os.fsencode(folder), b"tmpfs", MS_NOSUID | MS_NODEV,
+                                 f"size={size},mode=1777".encode()), f"a private {folder}")
+                bring_back(handles)
+            finally:
+                for _, handle in handles:
+                    os.close(handle)
         for target in spec.get("paths", []):
             if not os.path.lexists(target) or os.path.islink(target):
                 continue  # gone already (inside a folder hidden before) or a link (its target is listed itself)
@@ -497,10 +527,7 @@ def hide_paths(spec: dict) -> None:
             try:
                 check(libc.mount(b"tmpfs", encoded, b"tmpfs", MS_NOSUID | MS_NODEV | MS_NOEXEC,
                                  b"size=64k,mode=" + mode), f"covering {target}")
-                for kept, handle in handles:
-                    os.makedirs(kept, mode=0o711, exist_ok=True)
-                    check(libc.mount(f"/proc/self/fd/{handle}".encode(), os.fsencode(kept), None, MS_BIND | MS_REC,
-                                     None), f"bringing back {kept}")
+                bring_back(handles)
             finally:
                 for _, handle in handles:
                     os.close(handle)
