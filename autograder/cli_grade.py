@@ -93,7 +93,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "refuses mount namespaces (a container without CAP_SYS_ADMIN; or COURSE_RL_NO_MOUNT_NAMESPACE=1) "
         "the grader instead removes group/other permissions (chmod go-rwx, not undone afterwards) from "
         "the autograder package, solutions, the checkout's .git/, solutions/, tests/, benchmarks/, the "
-        "--tests folder and the --protect/$COURSE_RL_PROTECT paths, and the summary says so."
+        "--tests folder and the --protect/$COURSE_RL_PROTECT paths, and the summary says so. Every submission "
+        "of the batch and the --out/--csv/--json paths are hidden the same way. With namespaces each worker "
+        "also gets no network, a private /tmp, /var/tmp and /dev/shm, and a /proc showing only its own "
+        "processes; without them it has none of these (see the README)."
     )
 
 

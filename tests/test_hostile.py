@@ -27,6 +27,7 @@ from pathlib import Path
 import pytest
 
 from autograder.harness import results as R
+from autograder.harness import sandbox
 from autograder.harness.sandbox import is_root
 
 HERE = Path(__file__).resolve().parent
@@ -80,15 +81,28 @@ EXPECTED: dict[str, dict[str, str]] = {
 }
 
 
-def _world_writable_dir() -> Path:
+def _world_writable_dir(outside_temp: bool = False) -> Path:
+    """A folder anyone may write (the worst case: student processes may create files here too).
+    ``outside_temp``: not in /tmp, /var/tmp or /dev/shm, which workers get private copies of (where
+    namespaces work), so that what they write there is seen by this test (the fork bomb's pids)."""
+    parents = ("/var/lib", "/srv", "/opt", "/mnt") if outside_temp else ()
+    for parent in parents:
+        try:
+            path = Path(tempfile.mkdtemp(prefix="course-rl-hostile-", dir=parent))
+        except OSError:
+            continue
+        os.chmod(path, 0o1777)
+        if not sandbox.impassable_ancestors([path / "x"]):
+            return path
+        shutil.rmtree(path, ignore_errors=True)
     path = Path(tempfile.mkdtemp(prefix="course-rl-hostile-"))
-    os.chmod(path, 0o1777)  # the worst case: student processes may create files here too
+    os.chmod(path, 0o1777)
     return path
 
 
 @pytest.fixture(scope="module")
 def graded():
-    shared = _world_writable_dir()
+    shared = _world_writable_dir(outside_temp=True)
     out = _world_writable_dir()
     submissions = Path(tempfile.mkdtemp(prefix="course-rl-hostile-subs-"))
     try:
@@ -224,7 +238,6 @@ from autograder.harness import (  # noqa: E402
     StudentTimeout,
     WorkerPool,
     call_batch,
-    sandbox,
 )
 from autograder.harness.plugin import freeze_shared_arrays  # noqa: E402
 
@@ -530,16 +543,7 @@ def test_a_worker_sees_no_other_process_and_a_private_temp(make_pool):
 def _outside_temp() -> Path:
     """A world-readable folder outside /tmp, /var/tmp and /dev/shm (which workers get private copies of), so
     that only the protection, not the private temp, can hide what is in it; the system temp otherwise."""
-    for parent in ("/var/lib", "/srv", "/opt", "/mnt"):
-        try:
-            folder = Path(tempfile.mkdtemp(prefix="course-rl-hostile-29-", dir=parent))
-        except OSError:
-            continue
-        os.chmod(folder, 0o755)
-        if not sandbox.impassable_ancestors([folder / "x"]):
-            return folder
-        shutil.rmtree(folder, ignore_errors=True)
-    folder = Path(tempfile.mkdtemp(prefix="course-rl-hostile-29-"))
+    folder = _world_writable_dir(outside_temp=True)
     os.chmod(folder, 0o755)
     return folder
 

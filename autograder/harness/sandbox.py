@@ -31,7 +31,9 @@ Design (why it holds)
     COURSE_RL_NO_MOUNT_NAMESPACE=1) does ``protect()`` fall back to removing
     group/other permissions, and then only from what must be hidden (a
     checkout's secret entries, not the whole checkout); ``describe()`` says
-    which.
+    which.  The same namespace step gives each worker, where the kernel allows
+    (``isolation_features``), an empty network namespace, a /proc with
+    hidepid=2 and private /tmp, /var/tmp, /dev/shm; the chmod fallback has none.
   The worker never needs the autograder package: it runs from a private
   runtime copy of ``worker.py`` and ``protocol.py``; it needs only the
   Python installation, numpy, gymnasium and ``course_rl``.
@@ -280,9 +282,15 @@ class Sandbox:
                     "mount namespaces are not available here, so the grader made its files, tests and "
                     "solutions unreadable to it by removing group/other permissions from: "
                     + ", ".join(str(p) for p in self.protected)
+                    + " (no network isolation, shared /tmp, other processes visible in /proc)"
                 )
+            spec = self.hide_spec or {}
+            extras = [text for key, text in (("network", "no network"), ("proc", "only its own processes in /proc"),
+                                             ("private_temp", "a private /tmp, /var/tmp and /dev/shm"))
+                      if spec.get(key)]
             return text + ("grader files, tests and solutions are hidden from it (a private mount namespace "
-                           "per worker; their permissions are untouched)")
+                           "per worker; their permissions are untouched)"
+                           + (f"; {', '.join(extras)}" if extras else ""))
         if is_root():
             return "isolation: child processes with resource limits (privilege drop disabled)"
         return (
