@@ -36,11 +36,27 @@ def _hanging_module(folder: Path, marker: Path) -> Path:
     return folder
 
 
+def _shared_folder() -> Path:
+    """A folder anyone may write and this test can read, outside /tmp, /var/tmp and /dev/shm: workers get
+    private copies of those where namespaces work (sandbox.PRIVATE_TEMP_DIRS), so a marker there is unseen."""
+    from autograder.harness import sandbox
+
+    for parent in ("/var/lib", "/srv", "/opt", "/mnt", "/tmp"):
+        try:
+            folder = Path(tempfile.mkdtemp(prefix="course-rl-test-marker-", dir=parent))
+        except OSError:
+            continue
+        os.chmod(folder, 0o1777)
+        if parent == "/tmp" or not sandbox.impassable_ancestors([folder / "x"]):
+            return folder
+        shutil.rmtree(folder, ignore_errors=True)
+    raise RuntimeError("no folder for the marker")
+
+
 @pytest.fixture
 def marker():
     """A file the hanging code can write whatever uid it runs as (tmp_path lies under a root-only folder)."""
-    folder = Path(tempfile.mkdtemp(prefix="course-rl-test-marker-", dir="/tmp"))
-    os.chmod(folder, 0o1777)
+    folder = _shared_folder()
     yield folder / "pid"
     shutil.rmtree(folder, ignore_errors=True)
 

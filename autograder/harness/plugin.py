@@ -253,14 +253,16 @@ def pytest_collection_finish(session):
             _pool(config).prestart(modules)
         except HarnessError as error:
             state["collection_errors"].append(f"grader: {error}")
-    freeze_shared_arrays(Path(str(config.rootpath)))
+    for folder in sorted({str(item.path.parent) for item in session.items}):  # the grading tests' own folders
+        freeze_shared_arrays(Path(folder))
     _write_results(config, final=False)
 
 
 def freeze_shared_arrays(tests_dir: Path) -> int:
     """Make read-only every numpy array the grading tests share between tests: those held (directly or in
     lists, tuples, dicts and sets, a few levels deep) by the globals of modules loaded from ``tests_dir``
-    (the test files and their helpers, e.g. grading_cases.py).  Returns how many were frozen.
+    (a folder of collected test files: the test files and their helpers, e.g. grading_cases.py; never the
+    library's own modules).  Returns how many were frozen.
 
     A call's array arguments are copied back after the call only when they are writeable
     (``proxy.Worker._fill_record``): a student's function that changes a shared constant in place would
