@@ -59,8 +59,7 @@ import numpy as np
 
 from autograder.harness import protocol, sandbox
 from autograder.harness.envspec import encode_arguments
-from autograder.harness.failures import printable as failures_printable
-from autograder.harness.failures import (
+from autograder.harness.failures import (  # printable: escaping of what a worker says
     BadOutput,
     HarnessError,
     ImportFailed,
@@ -71,6 +70,7 @@ from autograder.harness.failures import (
     StudentException,
     StudentFailure,
     StudentTimeout,
+    printable,
 )
 from course_rl import registry
 
@@ -652,12 +652,6 @@ class Worker:
                                 f"from {original.shape} to {final.shape}")
             if original.flags.writeable:
                 np.copyto(original, final, casting="unsafe")
-
-
-def printable(text: str) -> str:
-    """``text`` with every control character but newline and tab shown escaped (ESC as ``\\x1b``, NUL as
-    ``\\x00``): what a worker says reaches the instructor's terminal and the feedback files as plain text."""
-    return failures_printable(text)
 
 
 def _field(value: Any, limit: int = 200) -> str:
