@@ -26,13 +26,38 @@ import numpy as np
 import pytest
 
 from autograder import mistakes
-from autograder.feedback import Cases, check_env_trace, fmt, is_close, matching_mistakes
+from autograder.feedback import Cases, fmt, is_close, matching_mistakes
 from autograder.harness import call_batch
 from autograder.harness.failures import StudentException, StudentFailure
 from autograder.stats import binomial_band, declared_delta, fmt_delta
 from autograder.tests import grading_cases as cases
 from autograder.tests.grading_cases import determinism
 from course_rl import TabularMDP
+
+# The exercise this file grades (course_rl/registry.py reads it with ast; docs/ADDING_AN_EXERCISE.md).
+EXERCISE = {"order": 40, "title": "Control: Q-learning and SARSA"}
+
+# This module's own known mistakes, name -> (title, hint), read with ast (autograder/mistakes.py;
+# the mistakes several modules share are in its CATALOG).
+MISTAKES = {
+    "sarsa_with_max": (
+        "SARSA with a max",
+        "SARSA's target uses Q(s', a') for the action a' actually taken next, not max_a' Q(s', a')."),
+    "q_learning_with_next_action": (
+        "Q-learning with SARSA's target",
+        "Q-learning's target is r + gamma max_a' Q(s', a')."),
+    "no_random_tie_break": (
+        "epsilon-greedy without random tie-breaking",
+        "among equal greedy values pick one uniformly at random (np.argmax always picks the first)."),
+    "greedy_excluded_from_exploration": (
+        "exploration never picks the greedy action",
+        "with probability epsilon the action is uniform over ALL actions, the greedy one included."),
+    "never_explores": ("never explores", "with probability epsilon pick a uniformly random action."),
+    "epsilon_inverted": (
+        "epsilon used the wrong way round",
+        "explore with probability epsilon, exploit with 1 - epsilon."),
+    "beta_ignored": ("beta ignored", "the probabilities are softmax(beta * q)."),
+}
 
 # epsilon_greedy's fixed cases (q_values, epsilon, number of calls) and boltzmann's (q_values, beta)
 EG_FIXED = [([0.0, 2.0, 2.0, 1.0], 0.6, 600), ([1.0, 0.0, 0.5], 0.2, 400), ([0.0, 0.0], 0.0, 100)]
@@ -193,7 +218,7 @@ def time_limit_data(mdp, seed, limit, gamma, alpha, n=TL_EPISODES) -> dict:
             "episodes": [{k: e[k] for k in ("states", "rewards", "next_states", "terminated")} for e in episodes]}
 
 
-# The known mistakes' answers on the same inputs: {catalog name (autograder.mistakes): answer}.
+# The known mistakes' answers on the same inputs: {mistake name (MISTAKES, or the shared CATALOG): answer}..
 
 
 def mistaken_epsilon_greedy_probabilities(q_values, epsilon) -> dict:
@@ -315,9 +340,6 @@ def expected_test_loops_time_limit_fixed():
 
 
 # ------------------------------------------------------------ exploration
-
-# The exercise this file grades (course_rl/registry.py reads it with ast; docs/ADDING_AN_EXERCISE.md).
-EXERCISE = {"order": 40, "title": "Control: Q-learning and SARSA"}
 
 
 def _action_counts(q_learning, function, make_args, n_actions, n_calls, tag, grading_seed=0):
@@ -546,9 +568,8 @@ def _tree(grading_seed, tag):
 
 def _run_loop(proxy, function, mdp, seed, rng_seed, n=N_EPISODES):
     """The student's ``function`` on the tree MDP: (Q, episode_returns, the episodes read from the returns)."""
-    result = getattr(proxy, function)(cases.env_spec(mdp, seed), GAMMA, ALPHA, EPSILON, n,
-                                      cases.student_rng(rng_seed, 410))
-    check_env_trace(proxy.last_call.env_trace, function, n)
+    result = cases.run_checked(proxy, function, lambda k: getattr(proxy, function)(
+        cases.env_spec(mdp, seed), GAMMA, ALPHA, EPSILON, k, cases.student_rng(rng_seed, 410)), n)
     if not isinstance(result, (tuple, list)) or len(result) != 2:
         raise AssertionError(f"{function} should return (Q, episode_returns); got {fmt(result)}")
     Q = np.asarray(result[0], dtype=float)
@@ -573,17 +594,16 @@ def _first_wrong_episode(run, episodes, prefixes) -> str:
     """Feedback only: the first episode after which the student's Q leaves the replay ("" if none is found).
 
     ``run(k)`` is the student's call with k episodes: with the same seeds its
-    first k episodes are those of the full run (``grading_cases.first_diverging_prefix``).
+    first k episodes are those of the full run (``grading_cases.diverging_episode``).
     """
     def rerun(k):
         Q_k, _, episodes_k = run(k)
         return Q_k if episodes_k == episodes[:k] else None  # None: not the same episodes, nothing to compare
 
-    found = cases.first_diverging_prefix(len(episodes), rerun, prefixes)
+    found = cases.diverging_episode(len(episodes), rerun, prefixes)
     if found is None or found[1] is None:
         return ""
-    k, Q_k = found
-    before = prefixes[k - 2] if k > 1 else np.zeros_like(prefixes[0])
+    k, Q_k, before = found
     return (f"\n  your Q first leaves the reference after episode {k}: {_describe_steps(episodes[k - 1])}"
             f"\n  Q before it (reference): {fmt(before)}"
             f"\n  after it, expected {fmt(prefixes[k - 1])}\n  got {fmt(Q_k)}")
@@ -731,12 +751,11 @@ def _close(got, want, atol=1e-9, rtol=1e-9) -> bool:
 
 def _first_wrong_time_limit_episode(run_q, data) -> str:
     """Feedback only: the first episode after which Q leaves the reference ("" if none is found)."""
-    found = cases.first_diverging_prefix(len(data["prefixes"]), run_q, data["prefixes"])
+    found = cases.diverging_episode(len(data["prefixes"]), run_q, data["prefixes"])
     if found is None:
         return ""
-    k, got_k = found
+    k, got_k, before = found
     prefixes = data["prefixes"]
-    before = prefixes[k - 2] if k > 1 else np.zeros_like(prefixes[0])
     return (f"Q first leaves the reference in episode {k}: steps {cases.describe_episode(data['episodes'][k - 1])}"
             f"\n  Q[:, 0] before it (reference): {fmt(before[:, 0])}; after it: expected "
             f"{fmt(prefixes[k - 1][:, 0])}, got {fmt(np.asarray(got_k, dtype=float).ravel())}")
@@ -747,8 +766,7 @@ def _judge_time_limit(proxy, function, check, mdp, seed, limit, gamma, alpha, ep
     n = len(data["prefixes"])
     call = lambda k: getattr(proxy, function)(cases.env_spec(mdp, seed, limit), gamma, alpha, epsilon, k,
                                               cases.student_rng(rng_seed, 417))
-    result = call(n)
-    check_env_trace(proxy.last_call.env_trace, function, n, max_episode_steps=limit)
+    result = cases.run_checked(proxy, function, call, n, max_episode_steps=limit)
     if not isinstance(result, (tuple, list)) or len(result) != 2:
         raise AssertionError(f"{function} should return (Q, episode_returns); got {fmt(result)}")
     label = (f"{function} on {cases.describe_mdp(mdp)} (one action), env seed {seed}, time limit {limit} steps "
@@ -794,3 +812,76 @@ def test_loops_time_limit_random(q_learning, grading_seed):
         _judge_time_limit(q_learning, function, check, mdp, seed, limit, gamma, alpha, 0.5, grading_seed,
                           time_limit_data(mdp, seed, limit, gamma, alpha))
     check.done()
+
+
+### BEGIN ORACLE
+# This module's correct variants (autograder/correct_variants.py): the reference drawing its randomness
+# another way, with the same law; the seed check grades them with the reference. Here, in an oracle
+# region, because the edits quote the solution.
+CORRECT_VARIANTS = {
+    "inverse_cdf": (
+        ("inverse CDF on rng.random(); epsilon_greedy reuses its exploration uniform for "
+         "the action; value_iteration breaks ties to the highest action"),
+        [
+            ("return int(rng.choice(len(q_values), p=p))",
+             "return _cv_inverse_cdf(p, rng.random())"),
+            (("    if rng.random() < epsilon:\n"
+              "        return int(rng.integers(len(q_values)))\n"
+              "    best_actions = np.flatnonzero(q_values == q_values.max())\n"
+              "    return int(best_actions[rng.integers(len(best_actions))])"),
+             ("    u = rng.random()\n"
+              "    if u < epsilon:  # given u < epsilon, u / epsilon is uniform on [0, 1)\n"
+              "        return min(int(u / epsilon * len(q_values)), len(q_values) - 1)\n"
+              "    best_actions = np.flatnonzero(q_values == q_values.max())\n"
+              "    return int(best_actions[min(int(rng.random() * len(best_actions)), len(best_actions) - 1)])")),
+        ],
+    ),
+    "gumbel": (
+        "Gumbel-max; epsilon_greedy draws its tie-break first (a permutation), then explore/exploit",
+        [
+            ("return int(rng.choice(len(q_values), p=p))",
+             "return _cv_gumbel(p, rng)"),
+            (("    if rng.random() < epsilon:\n"
+              "        return int(rng.integers(len(q_values)))\n"
+              "    best_actions = np.flatnonzero(q_values == q_values.max())\n"
+              "    return int(best_actions[rng.integers(len(best_actions))])"),
+             ("    best_actions = np.flatnonzero(q_values == q_values.max())\n"
+              "    greedy = int(rng.permutation(best_actions)[0])\n"
+              "    explore = rng.random() < epsilon\n"
+              "    return int(rng.choice(len(q_values))) if explore else greedy")),
+        ],
+    ),
+    "sequential_uniform": (
+        ("one rng.uniform() comparison per action; epsilon_greedy as one rng.choice over "
+         "its explicit distribution"),
+        [
+            ("return int(rng.choice(len(q_values), p=p))",
+             "return _cv_sequential(p, rng)"),
+            (("    if rng.random() < epsilon:\n"
+              "        return int(rng.integers(len(q_values)))\n"
+              "    best_actions = np.flatnonzero(q_values == q_values.max())\n"
+              "    return int(best_actions[rng.integers(len(best_actions))])"),
+             ("    greedy = (q_values == q_values.max()).astype(float)\n"
+              "    probs = epsilon / len(q_values) + (1.0 - epsilon) * greedy / greedy.sum()\n"
+              "    return int(rng.choice(len(q_values), p=probs / probs.sum()))")),
+        ],
+    ),
+    "predrawn": (
+        ("uniforms pre-drawn in batches (per call) and located in the cumulative "
+         "distribution; epsilon_greedy and boltzmann draw their uniforms as one array"),
+        [
+            (("    if rng.random() < epsilon:\n"
+              "        return int(rng.integers(len(q_values)))\n"
+              "    best_actions = np.flatnonzero(q_values == q_values.max())\n"
+              "    return int(best_actions[rng.integers(len(best_actions))])"),
+             ("    u = rng.random(3)  # explore?, which action if so, which greedy tie\n"
+              "    if u[0] < epsilon:\n"
+              "        return min(int(u[1] * len(q_values)), len(q_values) - 1)\n"
+              "    best_actions = np.flatnonzero(q_values == q_values.max())\n"
+              "    return int(best_actions[min(int(u[2] * len(best_actions)), len(best_actions) - 1)])")),
+            ("return int(rng.choice(len(q_values), p=p))",
+             "return _cv_inverse_cdf(p, rng.random(2)[1])"),
+        ],
+    ),
+}
+### END ORACLE
