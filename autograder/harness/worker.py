@@ -31,11 +31,12 @@ Either way it then becomes a worker the same way (``_become_worker``):
    of its functions (or why the import failed);
 4. on each ``call`` rebuilds the arguments (a fresh read-only TabularMDP, an
    honest Generator from a bit-generator state, an env built and reset by the
-   harness and wrapped in a recorder), says ``started`` (the student's clock
-   starts), calls the student's function with its
+   harness and wrapped in a recorder), calls the student's function with its
    prints captured (size-capped), and answers with the return value encoded as
    plain data, the final contents of the array arguments (in-place updates),
-   the captured output, the time taken and the env traces.
+   the captured output and the env traces.  The parent times the call itself
+   (from its request to this answer); the ``seconds`` sent are a courtesy it
+   does not use.
 
 On SIGUSR1 it writes its stack to its log (faulthandler), so a time-out can
 say where the student's code was.
@@ -272,15 +273,13 @@ class Worker:
             kwargs = {str(k): self.p.decode_plain(v, extra=self._decode_arg) for k, v in message["kwargs"].items()}
         except Exception as error:  # noqa: BLE001 - a harness bug, reported as such
             return {"op": "error", "id": call_id, "kind": "harness", "message": f"{type(error).__name__}: {error}"}
-        # The arguments are ready (envs built, gymnasium imported): the student's time starts now.
-        self._send(self.sock, {"op": "started", "id": call_id})
         return self._run(call_id, target, name, args, kwargs)
 
     def batch(self, message) -> dict | None:
         """Many calls of one function, answered one message per call (``proxy.call_batch``).
 
-        All the calls' arguments are rebuilt first (grader time), then
-        ``started``, then the calls run in order, each answered as ``call``
+        All the calls' arguments are rebuilt first, then the calls run in
+        order, each answered as ``call``
         would answer it, plus its ``index``.  The batch stops after the first
         call that fails, and after the first call that changed one of its
         array arguments in place (the parent copies it back and makes the
@@ -308,7 +307,6 @@ class Worker:
         except Exception as error:  # noqa: BLE001 - a harness bug, reported as such
             return {"op": "error", "id": call_id, "index": 0, "kind": "harness",
                     "message": f"{type(error).__name__}: {error}"}
-        self._send(self.sock, {"op": "started", "id": call_id})
         for index, (args, kwargs) in enumerate(calls):
             self._traces = []
             reply = self._run(call_id, target, name, args, kwargs)
@@ -450,6 +448,7 @@ def _recording_wrapper(gym):
 
 # Linux mount(2)/unshare(2) flags (<sys/mount.h>, <sched.h>).
 CLONE_NEWNS = 0x00020000
+CLONE_NEWNET = 0x40000000
 MS_RDONLY, MS_NOSUID, MS_NODEV, MS_NOEXEC = 1, 2, 4, 8
 MS_REMOUNT, MS_BIND, MS_REC, MS_PRIVATE = 32, 4096, 16384, 1 << 18
 
@@ -467,7 +466,14 @@ def hide_paths(spec: dict) -> None:
     file; a path that is gone (inside a folder covered before) or a symlink
     (its target is listed itself) is skipped.  The files themselves, and what
     every other process sees, are untouched.  Raises OSError if the kernel refuses (the caller then fails
-    closed).  Also used by ``sandbox.mount_namespaces_work`` to probe.
+    closed).  Also used by ``sandbox.mount_namespaces_work`` and ``sandbox.isolation_features`` to probe.
+
+    Optional keys (``sandbox.isolation_features`` says which work here): ``network`` (also a network
+    namespace of its own: no interface up, no connection even to 127.0.0.1), ``proc`` (/proc mounted
+    again with hidepid=2: after the privilege drop no other user's process, so no grader command line,
+    is visible), ``private_temp`` (folders such as /tmp given a fresh writable tmpfs of
+    ``private_temp_size`` bytes, kept folders inside bound back: nothing another worker left there is
+    seen, nothing left there outlives the worker).
     """
     import ctypes
 
@@ -480,12 +486,34 @@ def hide_paths(spec: dict) -> None:
             errno = ctypes.get_errno()
             raise OSError(errno, f"{what}: {os.strerror(errno)}")
 
-    check(libc.unshare(CLONE_NEWNS), "unshare(CLONE_NEWNS)")
+    # An empty network namespace (only a loopback that is down): no connection anywhere, 127.0.0.1 included.
+    check(libc.unshare(CLONE_NEWNS | (CLONE_NEWNET if spec.get("network") else 0)), "unshare")
     check(libc.mount(b"none", b"/", None, MS_REC | MS_PRIVATE, None), "making the mount tree private")
     keeps = [os.path.realpath(k) for k in spec.get("keep", [])]
-    blank = os.fsencode(spec["blank_file"])
+    blank = os.fsencode(spec.get("blank_file", ""))
     old_umask = os.umask(0o022)
+
+    def bring_back(handles) -> None:
+        for kept, handle in handles:
+            os.makedirs(kept, mode=0o711, exist_ok=True)
+            check(libc.mount(f"/proc/self/fd/{handle}".encode(), os.fsencode(kept), None, MS_BIND | MS_REC, None),
+                  f"bringing back {kept}")
+
     try:
+        if spec.get("proc"):  # a /proc of its own where, after the privilege drop, only its own uid's processes show
+            check(libc.mount(b"proc", b"/proc", b"proc", MS_NOSUID | MS_NODEV | MS_NOEXEC, b"hidepid=2"),
+                  "mounting /proc with hidepid=2")
+        size = int(spec.get("private_temp_size", 64 * 2**20))
+        for folder in spec.get("private_temp", []):  # fresh, writable, empty: nothing of anyone else's
+            inside = [k for k in keeps if (k + "/").startswith(folder.rstrip("/") + "/") and os.path.isdir(k)]
+            handles = [(k, os.open(k, os.O_PATH | os.O_DIRECTORY)) for k in inside]
+            try:
+                check(libc.mount(b"tmpfs", os.fsencode(folder), b"tmpfs", MS_NOSUID | MS_NODEV,
+                                 f"size={size},mode=1777".encode()), f"a private {folder}")
+                bring_back(handles)
+            finally:
+                for _, handle in handles:
+                    os.close(handle)
         for target in spec.get("paths", []):
             if not os.path.lexists(target) or os.path.islink(target):
                 continue  # gone already (inside a folder hidden before) or a link (its target is listed itself)
@@ -499,10 +527,7 @@ def hide_paths(spec: dict) -> None:
             try:
                 check(libc.mount(b"tmpfs", encoded, b"tmpfs", MS_NOSUID | MS_NODEV | MS_NOEXEC,
                                  b"size=64k,mode=" + mode), f"covering {target}")
-                for kept, handle in handles:
-                    os.makedirs(kept, mode=0o711, exist_ok=True)
-                    check(libc.mount(f"/proc/self/fd/{handle}".encode(), os.fsencode(kept), None, MS_BIND | MS_REC,
-                                     None), f"bringing back {kept}")
+                bring_back(handles)
             finally:
                 for _, handle in handles:
                     os.close(handle)
