@@ -46,13 +46,22 @@ The bounds
   generating function: the "real rate" of a Hoeffding band, used by the budget
   benchmark.
 
+* ``likelihood_ratio_test(steps, delta)``: does a sequence of choices look
+  drawn from the stated policies, against a few named alternatives
+  (Ville/Markov on the average likelihood ratio)?
+
 Recording.  Inside ``with recording() as records:`` every region built by
-``binomial_band``, ``hoeffding_radius`` and ``freedman_radius`` (unless
-called with ``record=False``), and every band passed to ``record``, is
+``binomial_band``, ``hoeffding_radius``, ``freedman_radius`` (unless
+called with ``record=False``) and ``likelihood_ratio_test``, and every band passed to ``record``, is
 appended to ``records`` as ``Region(level, real, kind)``: its nominal level and its real false-failure
 probability (None when unknown).
 The budget benchmark and test run the grading tests in-process with the
 reference and add them up per test.  Outside ``recording()`` nothing is kept.
+
+This module is the one recorded path: a grading test turns a delta into a
+verdict only through the functions here (``tests/test_false_failure_budget.py``
+fails on grading code that computes a tail threshold of its own, and on a
+test whose recorded regions do not add up to the delta it declares).
 """
 
 from __future__ import annotations
@@ -281,3 +290,37 @@ def freedman_radius(variance: float, delta: float, *, max_variance: float, bound
     v_k = min_variance * ratio ** min(k, levels - 1)
     _record(delta, None, "Freedman (bound)")
     return bennett_radius(v_k, math.log(2 * levels / delta), bound)
+
+
+# --------------------------------------------------------------------------- likelihood ratio (Ville)
+
+
+def likelihood_ratio_test(steps, delta: float):
+    """Does a sequence of choices look drawn from the stated policies?  (Ville/Markov; no false failure beyond delta.)
+
+    ``steps``: (p, alternatives) per choice, with p the probability the
+    correct agent gave the action it took and ``alternatives`` a dict
+    {mistake name: the probability that mistaken behaviour gave it}, both
+    fixed before the choice (functions of the past).  For each alternative k,
+    L_k = prod_t q_k / p is a non-negative supermartingale with mean <= 1 when
+    the actions really come from p (E[q(a)/p(a)] = sum_a q(a) <= 1), and so is
+    their average M = (1/K) sum_k L_k; Markov's inequality gives
+    P(M >= 1/delta) <= delta.  Returns (rejected, log10 of each L_k, names):
+    ``names`` are the alternatives whose own L_k >= K/delta (each alone makes the
+    observed choices far likelier than the correct policy does).
+    Recorded at level delta (its real rate is not computed: None).
+    """
+    _record(delta, None, "likelihood ratio (Ville)")
+    names = list(steps[0][1]) if steps else []
+    log_l = {k: 0.0 for k in names}
+    with np.errstate(divide="ignore"):
+        for p, alternatives in steps:
+            for k in names:
+                log_l[k] += float(np.log(alternatives[k]) - np.log(p)) if alternatives[k] > 0 else -np.inf
+    K = max(len(names), 1)
+    values = np.array(list(log_l.values()) or [-np.inf])
+    top = values.max()
+    log_m = (top + np.log(np.mean(np.exp(values - top)))) if np.isfinite(top) else top
+    rejected = bool(log_m >= np.log(1.0 / delta))
+    named = [k for k in names if log_l[k] >= np.log(K / delta)] if rejected else []
+    return rejected, {k: v / np.log(10) for k, v in log_l.items()}, named

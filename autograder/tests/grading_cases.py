@@ -21,6 +21,7 @@ possible (see each test's docstring).
 
 from __future__ import annotations
 
+import contextlib
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -272,42 +273,6 @@ def decode_deterministic_returns(mdp, returns, max_episode_steps=None) -> list |
     return episodes
 
 
-def stable_softmax(theta) -> np.ndarray:
-    """Row-wise exp(theta - max) / sum: the policy a REINFORCE agent with logits ``theta`` acts with."""
-    theta = np.asarray(theta, dtype=float)
-    z = np.exp(theta - theta.max(axis=1, keepdims=True))
-    return z / z.sum(axis=1, keepdims=True)
-
-
-def likelihood_ratio_test(steps, delta: float):
-    """Does a sequence of choices look drawn from the stated policies?  (Ville/Markov; no false failure beyond delta.)
-
-    ``steps``: (p, alternatives) per choice, with p the probability the
-    correct agent gave the action it took and ``alternatives`` a dict
-    {mistake name: the probability that mistaken behaviour gave it}, both
-    fixed before the choice (functions of the past).  For each alternative k,
-    L_k = prod_t q_k / p is a non-negative supermartingale with mean <= 1 when
-    the actions really come from p (E[q(a)/p(a)] = sum_a q(a) <= 1), and so is
-    their average M = (1/K) sum_k L_k; Markov's inequality gives
-    P(M >= 1/delta) <= delta.  Returns (rejected, log10 of each L_k, names):
-    ``names`` are the alternatives whose own L_k >= K/delta (each alone makes the
-    observed choices far likelier than the correct policy does).
-    """
-    names = list(steps[0][1]) if steps else []
-    log_l = {k: 0.0 for k in names}
-    with np.errstate(divide="ignore"):
-        for p, alternatives in steps:
-            for k in names:
-                log_l[k] += float(np.log(alternatives[k]) - np.log(p)) if alternatives[k] > 0 else -np.inf
-    K = max(len(names), 1)
-    values = np.array(list(log_l.values()) or [-np.inf])
-    top = values.max()
-    log_m = (top + np.log(np.mean(np.exp(values - top)))) if np.isfinite(top) else top
-    rejected = bool(log_m >= np.log(1.0 / delta))
-    named = [k for k in names if log_l[k] >= np.log(K / delta)] if rejected else []
-    return rejected, {k: v / np.log(10) for k, v in log_l.items()}, named
-
-
 # --------------------------------------------------------------- replicas
 
 
@@ -355,25 +320,80 @@ def describe_episode(ep: dict) -> str:
     return steps + ("" if len(ep["terminated"]) == 0 or ep["terminated"][-1] else " (cut by the time limit: truncated)")
 
 
-def first_diverging_prefix(num_episodes: int, run_prefix, want_prefixes, atol: float = 1e-9, rtol: float = 1e-9):
+#: Student seconds the feedback re-runs of one test may use (``feedback_clock``): their own bound, apart from
+#: the test's time limit, which stays the student's.
+FEEDBACK_SECONDS = 10.0
+
+
+@contextlib.contextmanager
+def feedback_clock(proxy, seconds: float = FEEDBACK_SECONDS):
+    """Calls made inside are charged to a clock of their own (``seconds``), not to the test's or submission's.
+
+    For the re-runs a failing test makes only to say where the student's
+    code goes wrong: the grader chose to make them, so they must not eat the
+    student's time limit (a correct-but-slow loop with one late bug would
+    time out instead of being told where it went wrong).  The budgets of the
+    harness's WorkerPool (``proxy._pool``) are swapped for the block and put
+    back after it, with its time-out and crash counts (the test's verdict is
+    not about the re-runs).  Anything that is not a harness proxy (the budget
+    benchmark's in-process one) runs the block as it is.
+    """
+    pool = getattr(proxy, "_pool", None)
+    fields = ("current_test_limit", "test_used", "submission_used", "timeouts", "crashes", "answers")
+    if pool is None or not all(hasattr(pool, f) for f in fields):
+        yield
+        return
+    saved = {f: getattr(pool, f) for f in fields}
+    pool.current_test_limit, pool.test_used = float(seconds), 0.0
+    try:
+        yield
+    finally:
+        for f, value in saved.items():
+            setattr(pool, f, value)
+
+
+def first_diverging_prefix(num_episodes: int, run_prefix, want_prefixes, atol: float = 1e-9, rtol: float = 1e-9,
+                           *, proxy=None, seconds: float = FEEDBACK_SECONDS):
     """``(k, got_k)`` for the first k in 1..n whose ``run_prefix(k)`` differs from ``want_prefixes[k - 1]``, or None.
 
     ``run_prefix(k)`` is the student's call with the same seeds and k
     episodes: a loop's first k episodes do not depend on how many follow, so
     its answer after k episodes is the reference's answer on the first k
-    episodes it ran.  For feedback only (which episode first goes wrong);
-    verdicts never rest on it.
+    episodes it ran.  The prefix property: once the answer after k episodes
+    differs, a later prefix does not come back (it is learnt from the wrong
+    state), so "differs after k" is monotone in k and the first such k is
+    found by bisection: about log2(n) + 1 re-runs, a total of about 2 n
+    episodes, instead of up to n re-runs and n (n + 1) / 2 episodes for a
+    scan from k = 1 (a late bug).  For feedback only (which episode first
+    goes wrong); verdicts never rest on it.  With ``proxy`` (the student's
+    module) the re-runs are on ``feedback_clock``: not charged to the
+    student's limit, bounded by ``seconds`` of their own; a re-run that
+    fails (time-out, crash) ends the search with None (no feedback).
     """
-    for k in range(1, num_episodes + 1):
+    from autograder.harness.failures import StudentFailure
+
+    def differs(k):
         got = run_prefix(k)
         want = np.asarray(want_prefixes[k - 1], dtype=float)
         try:
             arr = np.asarray(got, dtype=float)
         except (TypeError, ValueError):
-            return k, got
-        if arr.shape != want.shape or not np.allclose(arr, want, atol=atol, rtol=rtol):
-            return k, got
-    return None
+            return True, got
+        return arr.shape != want.shape or not np.allclose(arr, want, atol=atol, rtol=rtol), got
+
+    good, bad, found = 0, num_episodes + 1, None  # prefix `good` agrees (0: nothing run), `bad` differs
+    with feedback_clock(proxy, seconds):
+        while bad - good > 1:
+            mid = (good + bad) // 2
+            try:
+                wrong, got = differs(mid)
+            except StudentFailure:
+                return None
+            if wrong:
+                bad, found = mid, got
+            else:
+                good = mid
+    return None if bad > num_episodes else (bad, found)
 
 
 def replay_given_actions(mdp, seed: int, actions) -> dict:
@@ -418,8 +438,21 @@ STOCHASTIC_POLICY = np.array([[0.7, 0.3], [0.0, 1.0], [0.5, 0.5], [0.5, 0.5]])
 DETERMINISTIC_POLICY = np.array([[1.0, 0.0], [1.0, 0.0], [1.0, 0.0], [0.5, 0.5]])
 
 
-def determinism(call_twice, what, case="the same call made twice"):
+def determinism(call_twice, what, case="the same call made twice", *, correct):
+    """The same call made twice gives the same answer, and the answer is right: no points for a constant.
+
+    ``call_twice()`` returns the two answers (sequences compared item by
+    item); ``correct(first)`` raises AssertionError when the function is
+    wrong (a check of the first answer, or the function's exact visible
+    test): reproducibility alone is what a constant has, so it earns its
+    point only together with the correctness of the same function.
+    """
     first, second = call_twice()
+    try:
+        correct(first)
+    except AssertionError as error:
+        raise AssertionError(f"{what}: reproducible answers earn this point only when they are right, and this "
+                             f"one is not:\n{error}") from None
     for x, y in zip(first, second):
         if not np.array_equal(np.asarray(x, dtype=float), np.asarray(y, dtype=float), equal_nan=True):
             raise AssertionError(

@@ -24,11 +24,13 @@ autograder/data/expected.json instead), then the tests.
 
 from __future__ import annotations
 
+import sys
+
 import numpy as np
 import pytest
 
 from autograder import mistakes
-from autograder.feedback import Cases, check_env_trace, first_divergence, fmt, matching_mistakes
+from autograder.feedback import Cases, check_env_trace, expected_for, first_divergence, fmt, matching_mistakes
 from autograder.stats import binomial_band, declared_delta, fmt_delta
 from autograder.tests import grading_cases as cases
 from autograder.tests.grading_cases import DETERMINISTIC_POLICY, STOCHASTIC_POLICY, determinism, \
@@ -302,8 +304,10 @@ def test_generate_episode_max_steps(mc):
     mdp = cases.action_independent_mdp(rng, 4, 2, stop=0.02)
     policy = np.full((4, 2), 0.5)
     for seed, max_steps in ((1, 1), (2, 5)):
-        states, _, _ = _episode_arrays(mc.generate_episode(cases.env_spec(mdp, seed), policy,
-                                                           cases.student_rng(0, 203, seed), max_steps))
+        states, actions, rewards = _episode_arrays(mc.generate_episode(cases.env_spec(mdp, seed), policy,
+                                                                       cases.student_rng(0, 203, seed), max_steps))
+        _assert_actions_possible(states, actions, policy)  # the steps are the env's (no points for a shape)
+        _assert_recorded_what_the_env_did(mdp, seed, states, actions, rewards)
         natural = len(cases.replay_episodes(mdp, seed, 1, lambda s: 0)[0]["states"])
         want = min(natural, max_steps)
         if len(states) != want:
@@ -313,7 +317,7 @@ def test_generate_episode_max_steps(mc):
 
 @pytest.mark.points(2)
 @pytest.mark.visibility("hidden")
-@pytest.mark.false_failure(1e-6)
+@pytest.mark.false_failure(4e-7)
 def test_generate_episode_samples_policy(mc, grading_seed, request):
     """generate_episode draws a_t from pi(.|s_t)
 
@@ -322,7 +326,7 @@ def test_generate_episode_samples_policy(mc, grading_seed, request):
     actions taken at the visits of s are i.i.d. pi(.|s); so the count of a in s
     is exactly Binomial(n_s, pi(a|s)) given n_s.  Each (s, a) count is tested
     against its exact central binomial region at level delta / (S*A):
-    false-failure probability <= delta = 1e-6 (Bonferroni), whatever the
+    false-failure probability <= delta = 4e-7 (Bonferroni), whatever the
     student's sampling method.
     """
     rng = cases.case_rng(grading_seed, 204)
@@ -354,8 +358,13 @@ def test_generate_episode_samples_policy(mc, grading_seed, request):
 def test_generate_episode_deterministic(mc):
     """generate_episode is reproducible: its only randomness is rng (and the seeded env)"""
     mdp = cases.small_fixed_mdp()
+    def follows_env(episode):
+        states, actions, rewards = _episode_arrays(episode)
+        _assert_actions_possible(states, actions, STOCHASTIC_POLICY)
+        _assert_recorded_what_the_env_did(mdp, 9, states, actions, rewards)
+
     determinism(lambda: [mc.generate_episode(cases.env_spec(mdp, 9), STOCHASTIC_POLICY, cases.student_rng(0, 205))
-                         for _ in range(2)], "generate_episode")
+                         for _ in range(2)], "generate_episode", correct=follows_env)
 
 
 # -------------------------------------------------------- mc_policy_evaluation
@@ -378,7 +387,7 @@ def _judge_exact(mc, mdp, policy, seed, n, gamma, first_visit, alpha, data):
     if check.compare(label, got, want, atol=1e-9, rtol=1e-9, mistaken_answers=data["mistaken_answers"],
                      output=f"V after {n} episodes"):
         return
-    diverging = cases.first_diverging_prefix(n, run, data["prefixes"])
+    diverging = cases.first_diverging_prefix(n, run, data["prefixes"], proxy=mc)
     if diverging is not None:
         k, got_k = diverging
         episode = data["episodes"][k - 1]
@@ -443,11 +452,11 @@ def test_mc_constant_alpha_exact(mc, grading_seed):
 
 @pytest.mark.points(3)
 @pytest.mark.visibility("hidden")
-@pytest.mark.false_failure(1e-6)
+@pytest.mark.false_failure(4e-7)
 def test_mc_statistical(mc, grading_seed, request):
     """mc_policy_evaluation with a stochastic policy: estimates within a Hoeffding band
 
-    False-failure probability <= 1e-6, half for each of the 2 configurations:
+    False-failure probability <= 4e-7, half for each of the 2 configurations:
     the states are fixed by the env seed (transitions do not depend on the
     action), the rewards r(s_t, a_t) are independent given them, and the
     estimate is linear in the rewards, so Hoeffding's inequality applies per
@@ -482,4 +491,6 @@ def test_mc_deterministic(mc):
     mdp = cases.small_fixed_mdp()
     determinism(lambda: [[mc.mc_policy_evaluation(cases.env_spec(mdp, 21), STOCHASTIC_POLICY, 0.9, 10,
                                                    cases.student_rng(0, 209))] for _ in range(2)],
-                "mc_policy_evaluation", "mc_policy_evaluation(env seed 21, gamma=0.9, 10 episodes) called twice")
+                "mc_policy_evaluation", "mc_policy_evaluation(env seed 21, gamma=0.9, 10 episodes) called twice",
+                correct=lambda _: _judge_exact(mc, cases.small_fixed_mdp(), DETERMINISTIC_POLICY, *FIRST_VISIT_CASE,
+                                               expected_for(sys.modules[__name__], "test_mc_first_visit_exact")))

@@ -20,13 +20,14 @@ autograder/data/expected.json instead), then the tests.
 
 from __future__ import annotations
 
+import sys
 from functools import partial
 
 import numpy as np
 import pytest
 
 from autograder import mistakes
-from autograder.feedback import Cases, check_env_trace, fmt, is_close, matching_mistakes
+from autograder.feedback import Cases, check_env_trace, expected_for, fmt, is_close, matching_mistakes
 from autograder.harness import call_batch
 from autograder.harness.failures import StudentException, StudentFailure
 from autograder.stats import binomial_band, declared_delta, fmt_delta
@@ -372,13 +373,13 @@ def _judge_counts(function, label, counts, probabilities, delta, mistaken_probab
 
 @pytest.mark.points(1)
 @pytest.mark.visibility("visible")
-@pytest.mark.false_failure(1e-6)
+@pytest.mark.false_failure(4e-7)
 def test_epsilon_greedy_fixed(q_learning, request, expected_data):
     """epsilon_greedy: action frequencies (ties broken at random, exploration over all actions)
 
     Each configuration's counts are tested per action against exact binomial
     regions at level delta / (3 A) (Bonferroni over the 3 configurations and
-    the actions): false-failure probability <= delta = 1e-6 for the test.
+    the actions): false-failure probability <= delta = 4e-7 for the test.
     """
     delta = declared_delta(request) / len(EG_FIXED)
     for i, ((q, eps, n), want) in enumerate(zip(EG_FIXED, expected_data)):
@@ -389,9 +390,9 @@ def test_epsilon_greedy_fixed(q_learning, request, expected_data):
 
 @pytest.mark.points(1)
 @pytest.mark.visibility("hidden")
-@pytest.mark.false_failure(1e-6)
+@pytest.mark.false_failure(4e-7)
 def test_epsilon_greedy_random(q_learning, grading_seed, request):
-    """epsilon_greedy on random Q rows (false-failure probability <= 1e-6, exact binomial regions)"""
+    """epsilon_greedy on random Q rows (false-failure probability <= 4e-7, exact binomial regions)"""
     rng = cases.case_rng(grading_seed, 402)
     q = rng.integers(0, 3, size=int(rng.integers(3, 6))).astype(float)
     eps = float(rng.choice([0.3, 0.5]))
@@ -399,6 +400,24 @@ def test_epsilon_greedy_random(q_learning, grading_seed, request):
     _judge_counts("epsilon_greedy", f"q_values={q.tolist()}, epsilon={eps}", counts,
                   epsilon_greedy_probabilities(q, eps), declared_delta(request),
                   mistaken_epsilon_greedy_probabilities(q, eps))
+
+
+def _greedy_in_the_limit(q_learning, function, parameter):
+    """``function`` at epsilon = 0 / beta = 1000 picks the unique best action every time (exact: no randomness left).
+
+    The correctness a reproducibility test rests on (``determinism``): with
+    value gaps of 1, exp(-1000) is 0 in floating point, so a correct boltzmann
+    is greedy too.
+    """
+    q_rows = [np.array([0.0, 2.0, 1.0, -1.0]), np.array([3.0, 0.0, 1.0]), np.array([-1.0, 0.0, 2.0])]
+    calls = [((q, parameter, cases.student_rng(0, 419, i)), {}) for i, q in enumerate(q_rows)]
+    got = call_batch(q_learning, function, calls)
+    wrong = [(q.tolist(), a) for q, a in zip(q_rows, got)
+             if isinstance(a, bool) or not isinstance(a, (int, np.integer)) or int(a) != int(np.argmax(q))]
+    if wrong:
+        name = "epsilon" if function == "epsilon_greedy" else "beta"
+        raise AssertionError(f"{function}({name}={parameter:g}) should return the unique best action; got "
+                             + "; ".join(f"{a!r} for q_values={q}" for q, a in wrong))
 
 
 @pytest.mark.points(1)
@@ -409,14 +428,15 @@ def test_epsilon_greedy_deterministic(q_learning):
     determinism(lambda: [call_batch(q_learning, "epsilon_greedy", [((q, 0.5, cases.student_rng(0, 403, i)), {})
                                                                for i in range(30)]) for _ in range(2)],
                 "epsilon_greedy",
-                "30 calls epsilon_greedy(q=[0, 1, 1, 0], epsilon=0.5, rng seeded 0..29), repeated")
+                "30 calls epsilon_greedy(q=[0, 1, 1, 0], epsilon=0.5, rng seeded 0..29), repeated",
+                correct=lambda _: _greedy_in_the_limit(q_learning, "epsilon_greedy", 0.0))
 
 
 @pytest.mark.points(1)
 @pytest.mark.visibility("visible")
-@pytest.mark.false_failure(1e-6)
+@pytest.mark.false_failure(4e-7)
 def test_boltzmann_fixed(q_learning, request, expected_data):
-    """boltzmann: action frequencies follow softmax(beta q) (false-failure probability <= 1e-6, exact binomial)"""
+    """boltzmann: action frequencies follow softmax(beta q) (false-failure probability <= 4e-7, exact binomial)"""
     delta = declared_delta(request) / len(BZ_FIXED)
     for i, ((q, beta), want) in enumerate(zip(BZ_FIXED, expected_data)):
         counts = _action_counts(q_learning, "boltzmann", lambda rng: (np.array(q), beta, rng), len(q), 400, 404 + i)  # noqa: B023 - called within this iteration
@@ -426,11 +446,11 @@ def test_boltzmann_fixed(q_learning, request, expected_data):
 
 @pytest.mark.points(1)
 @pytest.mark.visibility("visible")
-@pytest.mark.false_failure(1e-6)
+@pytest.mark.false_failure(4e-7)
 def test_boltzmann_large_values(q_learning, request, expected_data):
     """boltzmann is stable for large values (no overflow): q = [1000, 1001, 999]
 
-    Exact binomial regions at level delta / 3 per action: false-failure probability <= delta = 1e-6.
+    Exact binomial regions at level delta / 3 per action: false-failure probability <= delta = 4e-7.
     """
     q = np.array(BZ_LARGE)
     try:
@@ -450,7 +470,8 @@ def test_boltzmann_deterministic(q_learning):
     determinism(lambda: [call_batch(q_learning, "boltzmann", [((q, 2.0, cases.student_rng(0, 407, i)), {})
                                                           for i in range(30)]) for _ in range(2)],
                 "boltzmann",
-                "30 calls boltzmann(q=[0, 0.5, 1], beta=2, rng seeded 0..29), repeated")
+                "30 calls boltzmann(q=[0, 0.5, 1], beta=2, rng seeded 0..29), repeated",
+                correct=lambda _: _greedy_in_the_limit(q_learning, "boltzmann", 1000.0))
 
 
 # ----------------------------------------------------------------- updates
@@ -569,7 +590,7 @@ def _describe_steps(steps) -> str:
     return ", ".join(f"(s={s}, a={a}, r={r:g}, s'={s2}{', terminated' if t else ''})" for s, a, r, s2, t in steps)
 
 
-def _first_wrong_episode(run, episodes, prefixes) -> str:
+def _first_wrong_episode(run, episodes, prefixes, proxy=None) -> str:
     """Feedback only: the first episode after which the student's Q leaves the replay ("" if none is found).
 
     ``run(k)`` is the student's call with k episodes: with the same seeds its
@@ -579,7 +600,7 @@ def _first_wrong_episode(run, episodes, prefixes) -> str:
         Q_k, _, episodes_k = run(k)
         return Q_k if episodes_k == episodes[:k] else None  # None: not the same episodes, nothing to compare
 
-    found = cases.first_diverging_prefix(len(episodes), rerun, prefixes)
+    found = cases.first_diverging_prefix(len(episodes), rerun, prefixes, proxy=proxy)
     if found is None or found[1] is None:
         return ""
     k, Q_k = found
@@ -589,7 +610,7 @@ def _first_wrong_episode(run, episodes, prefixes) -> str:
             f"\n  after it, expected {fmt(prefixes[k - 1])}\n  got {fmt(Q_k)}")
 
 
-def _judge_replay(function, mdp, run, replayed, mistaken, hint):
+def _judge_replay(function, mdp, run, replayed, mistaken, hint, proxy=None):
     """Q must equal the replay of ``function``'s learning rule on the episodes it ran.
 
     ``run(k)``: the student's call with k episodes (``_run_loop``);
@@ -605,7 +626,7 @@ def _judge_replay(function, mdp, run, replayed, mistaken, hint):
         return
     check.replace_failures(
         label + f"\n  (the grader replayed your {len(episodes)} episodes, read from episode_returns)"
-        + _first_wrong_episode(run, episodes, prefixes),
+        + _first_wrong_episode(run, episodes, prefixes, proxy),
         Q, want, atol=1e-9, rtol=1e-9, mistaken_answers={},
         known_mistakes=matching_mistakes(Q, mistaken(episodes), want), output="Q after learning (replayed)",
         hint=hint)
@@ -663,14 +684,14 @@ def test_q_learning_replayed(q_learning, grading_seed):
     mdp, seed = _tree(grading_seed, 411)
     _judge_replay("q_learning", mdp, lambda k: _run_loop(q_learning, "q_learning", mdp, seed, grading_seed, k),
                   partial(replayed_q, "q_learning", mdp), partial(mistaken_replays, "q_learning", mdp),
-                  Q_LEARNING_HINT)
+                  Q_LEARNING_HINT, proxy=q_learning)
 
 
 @pytest.mark.points(1)
 @pytest.mark.visibility("hidden")
-@pytest.mark.false_failure(1e-6)
+@pytest.mark.false_failure(4e-7)
 def test_q_learning_explores(q_learning, grading_seed, request):
-    """q_learning explores epsilon-greedily (false-failure probability <= 1e-6, exact binomial)"""
+    """q_learning explores epsilon-greedily (false-failure probability <= 4e-7, exact binomial)"""
     mdp, seed = _tree(grading_seed, 412)
     _, _, episodes = _run_loop(q_learning, "q_learning", mdp, seed, grading_seed, EXPLORE_EPISODES)
     _judge_exploration("q_learning", mdp, episodes, rows_seen("q_learning", mdp, episodes), declared_delta(request))
@@ -683,7 +704,8 @@ def test_q_learning_deterministic(q_learning):
     mdp, seed = _tree(0, 413)
     determinism(lambda: [q_learning.q_learning(cases.env_spec(mdp, seed), GAMMA, ALPHA, EPSILON, 20,
                                                cases.student_rng(0, 413)) for _ in range(2)], "q_learning",
-                f"q_learning on the tree MDP, env seed {seed}, 20 episodes, called twice")
+                f"q_learning on the tree MDP, env seed {seed}, 20 episodes, called twice",
+                correct=lambda _: _loop_right_on_the_fixed_time_limit_case(q_learning, "q_learning"))
 
 
 @pytest.mark.points(2)
@@ -696,14 +718,15 @@ def test_sarsa_replayed(q_learning, grading_seed):
     """
     mdp, seed = _tree(grading_seed, 414)
     _judge_replay("sarsa", mdp, lambda k: _run_loop(q_learning, "sarsa", mdp, seed, grading_seed, k),
-                  partial(replayed_q, "sarsa", mdp), partial(mistaken_replays, "sarsa", mdp), SARSA_HINT)
+                  partial(replayed_q, "sarsa", mdp), partial(mistaken_replays, "sarsa", mdp), SARSA_HINT,
+                  proxy=q_learning)
 
 
 @pytest.mark.points(1)
 @pytest.mark.visibility("hidden")
-@pytest.mark.false_failure(1e-6)
+@pytest.mark.false_failure(4e-7)
 def test_sarsa_explores(q_learning, grading_seed, request):
-    """sarsa explores epsilon-greedily (false-failure probability <= 1e-6, exact binomial)"""
+    """sarsa explores epsilon-greedily (false-failure probability <= 4e-7, exact binomial)"""
     mdp, seed = _tree(grading_seed, 415)
     _, _, episodes = _run_loop(q_learning, "sarsa", mdp, seed, grading_seed, EXPLORE_EPISODES)
     _judge_exploration("sarsa", mdp, episodes, rows_seen("sarsa", mdp, episodes), declared_delta(request))
@@ -716,7 +739,8 @@ def test_sarsa_deterministic(q_learning):
     mdp, seed = _tree(0, 416)
     determinism(lambda: [q_learning.sarsa(cases.env_spec(mdp, seed), GAMMA, ALPHA, EPSILON, 20,
                                           cases.student_rng(0, 416)) for _ in range(2)], "sarsa",
-                f"sarsa on the tree MDP, env seed {seed}, 20 episodes, called twice")
+                f"sarsa on the tree MDP, env seed {seed}, 20 episodes, called twice",
+                correct=lambda _: _loop_right_on_the_fixed_time_limit_case(q_learning, "sarsa"))
 
 
 # --------------------------------------------- learning loops with a time limit
@@ -729,9 +753,9 @@ def _close(got, want, atol=1e-9, rtol=1e-9) -> bool:
         return False
 
 
-def _first_wrong_time_limit_episode(run_q, data) -> str:
+def _first_wrong_time_limit_episode(run_q, data, proxy=None) -> str:
     """Feedback only: the first episode after which Q leaves the reference ("" if none is found)."""
-    found = cases.first_diverging_prefix(len(data["prefixes"]), run_q, data["prefixes"])
+    found = cases.first_diverging_prefix(len(data["prefixes"]), run_q, data["prefixes"], proxy=proxy)
     if found is None:
         return ""
     k, got_k = found
@@ -754,11 +778,20 @@ def _judge_time_limit(proxy, function, check, mdp, seed, limit, gamma, alpha, ep
     label = (f"{function} on {cases.describe_mdp(mdp)} (one action), env seed {seed}, time limit {limit} steps "
              f"({data['truncated']} of {n} episodes truncated), gamma={gamma}, alpha={alpha}, epsilon={epsilon}")
     want = data["prefixes"][-1]
-    wrong_episode = "" if _close(result[0], want) else _first_wrong_time_limit_episode(lambda k: call(k)[0], data)
+    wrong_episode = ("" if _close(result[0], want)
+                     else _first_wrong_time_limit_episode(lambda k: call(k)[0], data, proxy))
     check.compare(label, result[0], want, atol=1e-9, rtol=1e-9, mistaken_answers=data["mistaken_answers"],
                   output=f"Q after {n} episodes", hint=TIME_LIMIT_HINT, detail=wrong_episode)
     check.compare(label, result[1], data["returns"], atol=1e-9, rtol=1e-9, output="episode_returns",
                   hint="episode_returns[i] is the undiscounted sum of the rewards of episode i.")
+
+
+def _loop_right_on_the_fixed_time_limit_case(q_learning, function):
+    """``function``'s part of test_loops_time_limit_fixed (exact): the correctness its reproducibility test rests on."""
+    c, check = TL_FIXED, Cases(f"{function} with a time limit")
+    _judge_time_limit(q_learning, function, check, time_limit_fixed_mdp(), c["seed"], c["limit"], c["gamma"],
+                      c["alpha"], c["epsilon"], 0, expected_for(sys.modules[__name__], "test_loops_time_limit_fixed"))
+    check.done()
 
 
 @pytest.mark.points(1)

@@ -24,13 +24,14 @@ from __future__ import annotations
 
 import itertools
 import math
+import sys
 
 import numpy as np
 import pytest
 
 from autograder import mistakes
-from autograder.feedback import Cases, check_env_trace, fmt, is_close
-from autograder.stats import declared_delta, fmt_delta, freedman_radius
+from autograder.feedback import Cases, check_env_trace, expected_for, fmt, is_close
+from autograder.stats import declared_delta, fmt_delta, freedman_radius, likelihood_ratio_test
 from autograder.tests import grading_cases as cases
 from autograder.tests.grading_cases import determinism
 
@@ -68,7 +69,6 @@ LOOP_SETTINGS = ((True, False, None), (False, True, None), (True, True, 1))
 
 # The loop on the chain (visible tests): every pair of its episodes is tabulated.
 CHAIN_LR, CHAIN_EPISODES, CHAIN_RUNS, CHAIN_SEED = 5.0, 2, 5, 17
-ACTING_DELTA = 1e-5
 
 
 def _chain_key(episodes) -> str:
@@ -243,6 +243,20 @@ def expected_test_reinforce_loop_fixed():
         for pair in itertools.product(singles, repeat=CHAIN_EPISODES):
             run = (mdp.n_states, mdp.n_actions, list(pair), GAMMA, CHAIN_LR, rtg, baseline)
             table[_chain_key(pair)] = {"theta": replay_reinforce(*run)[0], "mistaken_answers": mistaken_replays(*run)}
+        tables.append(table)
+    return tables
+
+
+def expected_test_reinforce_acts_with_current_policy_fixed():
+    """Per setting: {_chain_key([first episode]): the theta after it and the policy softmax(theta) it acts with}."""
+    mdp = cases.chain_mdp()
+    tables = []
+    for rtg, baseline, limit in LOOP_SETTINGS:
+        singles = [[(s, a, r) for s, a, r, *_ in ep] for ep in cases.deterministic_episodes(mdp, limit)]
+        table = {}
+        for episode in singles:
+            theta = replay_reinforce(mdp.n_states, mdp.n_actions, [episode], GAMMA, CHAIN_LR, rtg, baseline)[0]
+            table[_chain_key([episode])] = {"theta": theta, "pi": softmax(theta)}
         tables.append(table)
     return tables
 ### END ORACLE
@@ -458,13 +472,13 @@ def _judge_sampling(mdp, episodes, pis, delta):
 
 @pytest.mark.points(1)
 @pytest.mark.visibility("hidden")
-@pytest.mark.false_failure(1e-6)
+@pytest.mark.false_failure(4e-7)
 def test_reinforce_samples_policy(reinforce, grading_seed, request):
     """reinforce draws actions from the current softmax policy
 
     Per (state, action), the count of the action against its expectation under
     the replayed policies, with Freedman's inequality (see _judge_sampling):
-    false-failure probability <= 1e-6.
+    false-failure probability <= 4e-7.
     """
     rng = cases.case_rng(grading_seed, 506)
     mdp = cases.tree_mdp(rng, GAMMA)
@@ -481,7 +495,9 @@ def test_reinforce_deterministic(reinforce):
     mdp = cases.tree_mdp(cases.case_rng(0, 507), GAMMA)
     determinism(lambda: [reinforce.reinforce(cases.env_spec(mdp, 5), GAMMA, LR, 20, cases.student_rng(0, 507))
                          for _ in range(2)], "reinforce",
-                "reinforce on the tree MDP, env seed 5, 20 episodes, called twice")
+                "reinforce on the tree MDP, env seed 5, 20 episodes, called twice",
+                correct=lambda _: test_reinforce_loop_fixed(reinforce, expected_for(sys.modules[__name__],
+                                                                                    "test_reinforce_loop_fixed")))
 
 
 @pytest.mark.points(1)
@@ -538,7 +554,7 @@ def test_reinforce_loop_fixed(reinforce, expected_data):
 
 
 def _acting_step(pi, s, a, **other_ways):
-    """(pi(a|s), {way of acting: the probability it gives a}) for one step (``cases.likelihood_ratio_test``)."""
+    """(pi(a|s), {way of acting: the probability it gives a}) for one step (``stats.likelihood_ratio_test``)."""
     greedy = float(int(np.argmax(pi[s])) == a)
     return pi[s, a], {"policy_not_updated": 1.0 / pi.shape[1], "greedy_instead_of_sampling": greedy, **other_ways}
 
@@ -548,7 +564,7 @@ def _acting_verdict(steps, where, delta, what, lines, may_name=True):
 
     ``where[i]`` says where step i was (run, episode, state, action), for the least likely action taken.
     """
-    rejected, log10, named = cases.likelihood_ratio_test(steps, delta)
+    rejected, log10, named = likelihood_ratio_test(steps, delta)
     named = named if may_name else []
     if rejected:
         likelier = ", ".join(f"{k}: 10^{v:.1f}" for k, v in log10.items())
@@ -568,14 +584,16 @@ def _acting_verdict(steps, where, delta, what, lines, may_name=True):
 
 @pytest.mark.points(1)
 @pytest.mark.visibility("visible")
-def test_reinforce_acts_with_current_policy_fixed(reinforce):
+@pytest.mark.false_failure(4e-7)
+def test_reinforce_acts_with_current_policy_fixed(reinforce, expected_data, request):
     """reinforce acts with softmax_policy(theta) of the theta it has learned so far
 
     The theta after the first episode is the loop's own (the same call with 1 episode: a loop's first
-    episodes do not depend on how many follow), so a wrong update is not counted here.  With a learning
-    rate this large one update makes the policy nearly deterministic, so acting with the initial
-    (uniform) policy or greedily shows at once.  Likelihood-ratio test (Ville/Markov): false-failure
-    probability <= 1e-5.
+    episodes do not depend on how many follow), so a wrong update is not counted here: the policy is
+    the tabulated softmax of that theta when it is the right one, else your own softmax_policy of it.
+    With a learning rate this large one update makes the policy nearly deterministic, so acting with
+    the initial (uniform) policy or greedily shows at once.  Likelihood-ratio test (Ville/Markov):
+    false-failure probability <= 4e-7.
     """
     steps, where = [], []
     for i, (rtg, baseline, limit), run, _, episodes in _chain_runs(reinforce):
@@ -587,26 +605,30 @@ def test_reinforce_acts_with_current_policy_fixed(reinforce):
                 f"episode as it comes (the first episodes must not depend on num_episodes)")
         if not np.isfinite(theta1).all():
             raise AssertionError(f"reinforce: theta after one episode is not finite: {fmt(theta1)}")
-        for k, (theta, ep) in enumerate(zip((np.zeros_like(theta1), theta1), episodes)):
-            pi = cases.stable_softmax(theta)
+        tabulated = expected_data[i][_chain_key(first)]
+        pi1 = (tabulated["pi"] if is_close(theta1, tabulated["theta"], 1e-9, 1e-9)
+               else np.asarray(reinforce.softmax_policy(theta1), dtype=float))
+        uniform = np.full(theta1.shape, 1.0 / theta1.shape[1])  # softmax of theta = 0
+        for k, (pi, ep) in enumerate(zip((uniform, pi1), episodes)):
             for s, a, _ in ep:
                 steps.append(_acting_step(pi, s, a))
                 where.append(f"reward_to_go={rtg}, baseline={baseline}, time limit={limit}, run {run}, episode "
                              f"{k + 1}, state {s}: action {a} (pi(.|{s}) = {fmt(pi[s], 3)})")
-    _acting_verdict(steps, where, ACTING_DELTA, "the actions do not look drawn from softmax_policy(theta) of "
-                    "the current theta",
+    _acting_verdict(steps, where, declared_delta(request), "the actions do not look drawn from "
+                    "softmax_policy(theta) of the current theta",
                     [f"  case {_chain_label(*LOOP_SETTINGS[0])} (and the other settings of this test), "
                      f"{CHAIN_RUNS} runs each; the policy after the first episode is that of your own theta"])
 
 
 @pytest.mark.points(1)
 @pytest.mark.visibility("hidden")
-def test_reinforce_acts_with_current_policy(reinforce, grading_seed):
+@pytest.mark.false_failure(4e-7)
+def test_reinforce_acts_with_current_policy(reinforce, grading_seed, request):
     """reinforce acts with the current softmax policy (tree MDP, with and without a time limit)
 
     The policies are those a correct update gives on the episodes the loop ran (replayed).  Likelihood-
     ratio test against acting with the initial policy, greedily, or with the policy of one update
-    earlier (Ville/Markov over both runs): false-failure probability <= 1e-5.
+    earlier (Ville/Markov over both runs): false-failure probability <= 4e-7.
     """
     rng = cases.case_rng(grading_seed, 512)
     mdp = cases.tree_mdp(rng, GAMMA)
@@ -631,5 +653,5 @@ def test_reinforce_acts_with_current_policy(reinforce, grading_seed):
                              f"(pi(.|{s}) = {fmt(pi[s], 3)})")
     # A mistaken way of acting is named only when the update is right: with a wrong update the
     # reference policies are not the ones the loop had, and any alternative may fit better.
-    _acting_verdict(steps, where, ACTING_DELTA, "the actions do not look drawn from softmax_policy(theta) of the "
-                    "current theta", lines, may_name=learned_right)
+    _acting_verdict(steps, where, declared_delta(request), "the actions do not look drawn from "
+                    "softmax_policy(theta) of the current theta", lines, may_name=learned_right)

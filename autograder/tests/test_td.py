@@ -15,10 +15,12 @@ autograder/data/expected.json instead), then the tests.
 
 from __future__ import annotations
 
+import sys
+
 import numpy as np
 import pytest
 
-from autograder.feedback import Cases, check_env_trace, fmt, matching_mistakes
+from autograder.feedback import Cases, check_env_trace, expected_for, fmt, matching_mistakes
 from autograder.stats import declared_delta
 from autograder.tests import grading_cases as cases
 from autograder.tests.grading_cases import DETERMINISTIC_POLICY, STOCHASTIC_POLICY, determinism, \
@@ -234,7 +236,7 @@ def _judge_exact(td, mdp, policy, seed, n, gamma, alpha, time_limit, data):
     if check.compare(label, got, want, atol=1e-9, rtol=1e-9, mistaken_answers=data["mistaken_answers"],
                      output=f"V after {n} episodes"):
         return
-    diverging = cases.first_diverging_prefix(n, run, data["prefixes"])
+    diverging = cases.first_diverging_prefix(n, run, data["prefixes"], proxy=td)
     if diverging is not None:
         k, got_k = diverging
         before = data["prefixes"][k - 2] if k > 1 else np.zeros(mdp.n_states)
@@ -287,11 +289,11 @@ def test_td0_policy_evaluation_truncation(td, grading_seed):
 
 @pytest.mark.points(4)
 @pytest.mark.visibility("hidden")
-@pytest.mark.false_failure(1e-6)
+@pytest.mark.false_failure(4e-7)
 def test_td0_policy_evaluation_statistical(td, grading_seed, request):
     """td0_policy_evaluation with a stochastic policy: estimate within a Hoeffding band
 
-    False-failure probability <= 1e-6: on an MDP whose transitions do not
+    False-failure probability <= 4e-7: on an MDP whose transitions do not
     depend on the action, the visited states are fixed by the env seed and the
     TD(0) estimate is linear in the rewards r(s_t, a_t), which are independent
     given the states; Hoeffding per state, Bonferroni over the states.
@@ -327,4 +329,6 @@ def test_td0_policy_evaluation_deterministic(td):
     determinism(lambda: [[td.td0_policy_evaluation(cases.env_spec(mdp, 22), STOCHASTIC_POLICY, 0.9, 0.2, 10,
                                                     cases.student_rng(0, 305))] for _ in range(2)],
                 "td0_policy_evaluation",
-                "td0_policy_evaluation(env seed 22, gamma=0.9, alpha=0.2, 10 episodes) called twice")
+                "td0_policy_evaluation(env seed 22, gamma=0.9, alpha=0.2, 10 episodes) called twice",
+                correct=lambda _: _judge_exact(td, cases.small_fixed_mdp(), DETERMINISTIC_POLICY, *EXACT_CASE,
+                                               expected_for(sys.modules[__name__], "test_td0_policy_evaluation_exact")))
