@@ -17,7 +17,19 @@ each it prints its top-level names, file count and size.  With
   ``autograder/tests/`` of the target (elsewhere such names are legitimate:
   ``def q_from_v`` is a stub in exercises/dp.py), or an oracle marker line;
 * a secret path (``autograder.publish.SECRET``: solutions/, the oracle, the
-  expected-data generator).
+  expected-data generator);
+* a function that behaves as a reference solution function (``--behaviour``,
+  on by default with ``--secret-free``): the visible and hidden grading tests
+  are run in-process on the reference at one grading seed, recording the
+  arguments each reference function is called with (random inputs of the
+  right shapes, envs and generators included); then, in a child process
+  with the target's code first on sys.path, every function of every Python
+  file of the target that accepts those arguments is called on fresh copies
+  of them, and one whose answers equal the reference's on every recorded
+  call (two or more) is a leak: ``grading_cases.stable_softmax`` was
+  ``reinforce.softmax_policy``'s solution, under another name, shipped to
+  every student.  The control: the course's own oracle (in the repository's
+  grading-test files) must be found behaving as the references.
 
 As a control, every distinctive line must be found in ``REPO/solutions`` by
 the same search, and every hidden test name in ``REPO/autograder/tests``:
@@ -31,9 +43,13 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+import pickle
 import re
+import subprocess
 import sys
 import tarfile
+import tempfile
 import zipfile
 from pathlib import Path
 
@@ -142,13 +158,178 @@ def leaks(files: dict[str, bytes], lines: dict[str, str], hidden: dict[str, list
     return found
 
 
+# --------------------------------------------------------------------------- behaviour
+
+#: Recorded calls per reference function (the first ones the grading tests make).
+CALLS_PER_FUNCTION = 6
+#: Seconds a public function may run on one recorded call before it counts as "not the same".
+CALL_SECONDS = 5
+
+
+def record_reference_calls(course: Path, grading_seed: int = 1) -> dict[str, list]:
+    """``{"module.function": [(args, kwargs), ...]}``: what the grading tests hand the references.
+
+    Runs every grading test of ``course`` in-process (the budget benchmark's
+    runner, benchmarks/bench_false_failure_budget.py) on the references with
+    each function wrapped to keep its first arguments (EnvSpecs as they are,
+    rebuilt per call later; generators as their state at the call).
+    """
+    import copy
+    from types import SimpleNamespace
+
+    sys.path.insert(0, str(course / "benchmarks"))
+    import bench_false_failure_budget as runner
+
+    calls: dict[str, list] = {}
+    impl = {}
+    for module, reference in runner.reference_modules(course / "solutions").items():
+        wrapped = {}
+        for name, function in vars(reference).items():
+            if (name.startswith("_") or not callable(function)
+                    or getattr(function, "__module__", None) != reference.__name__):
+                continue
+
+            def keep(*args, _name=f"{module}.{name}", _function=function, **kwargs):
+                kept = calls.setdefault(_name, [])
+                if len(kept) < CALLS_PER_FUNCTION:
+                    kept.append(copy.deepcopy((args, kwargs)))
+                return _function(*args, **kwargs)
+
+            wrapped[name] = keep
+        impl[module] = SimpleNamespace(**wrapped)
+    for test_id, module, function, marks, params in runner.grading_tests(course / "autograder" / "tests"):
+        if module in impl:
+            runner.run_test(function, marks, params, impl, grading_seed, test_id)
+    return calls
+
+
+def _child_scan(root: Path, course: Path, calls_file: Path) -> list[str]:
+    """In the child: call every function of ``root``'s Python files on the recorded calls (see the module doc)."""
+    import contextlib
+    import copy
+    import importlib.util
+    import inspect
+    import io
+    import signal
+
+    import numpy as np
+
+    sys.path.insert(0, str(course / "benchmarks"))
+    import bench_false_failure_budget as runner
+
+    calls = pickle.loads(calls_file.read_bytes())
+    references = runner.reference_modules(course / "solutions")
+
+    def fresh(value):
+        return runner._argument(copy.deepcopy(value))  # an EnvSpec becomes its env, built and reset; a copy else
+
+    def same(a, b) -> bool:
+        try:
+            if isinstance(a, (tuple, list)) and isinstance(b, (tuple, list)):
+                return len(a) == len(b) and all(same(x, y) for x, y in zip(a, b))
+            x, y = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+            return x.shape == y.shape and bool(np.allclose(x, y, rtol=1e-9, atol=1e-12, equal_nan=True))
+        except (TypeError, ValueError):
+            return False
+
+    def answer(function, args, kwargs, copies=True):
+        def stop(*_):
+            raise TimeoutError
+        signal.signal(signal.SIGALRM, stop)
+        signal.alarm(CALL_SECONDS)
+        try:
+            with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+                if not copies:
+                    return True, function(*args, **kwargs)
+                return True, function(*map(fresh, args), **{k: fresh(v) for k, v in kwargs.items()})
+        except BaseException:  # noqa: BLE001 - any failure means "not the same"
+            return False, None
+        finally:
+            signal.alarm(0)
+
+    wanted = {}
+    for key, recorded in calls.items():
+        module, name = key.split(".")
+        outputs = [answer(getattr(references[module], name), a, k) for a, k in recorded]
+        if len(recorded) >= 2 and all(ok for ok, _ in outputs):
+            wanted[key] = (recorded, [value for _, value in outputs])
+
+    found = []
+    sys.path.insert(0, str(root))
+    for path in sorted(root.rglob("*.py")):
+        relative = path.relative_to(root)
+        if "__pycache__" in relative.parts or path.name in ("setup.py", "conftest.py"):
+            continue
+        spec = importlib.util.spec_from_file_location(f"_scanned_{len(found)}_{path.stem}", path)
+        if spec is None or spec.loader is None:
+            continue
+        module_object = importlib.util.module_from_spec(spec)
+        ok, _ = answer(spec.loader.exec_module, (module_object,), {}, copies=False)
+        if not ok:
+            continue
+        for name, function in vars(module_object).items():
+            if not inspect.isfunction(function) or function.__module__ != module_object.__name__:
+                continue
+            try:
+                signature = inspect.signature(function)
+            except (TypeError, ValueError):
+                continue
+            if any(p.kind in (p.VAR_POSITIONAL, p.VAR_KEYWORD) for p in signature.parameters.values()):
+                continue  # wrappers and decorators take anything
+            for key, (recorded, outputs) in wanted.items():
+                try:
+                    for args, kwargs in recorded:
+                        signature.bind(*args, **kwargs)
+                except TypeError:
+                    continue
+                if all(ok and same(value, want) for (ok, value), want in
+                       zip((answer(function, a, k) for a, k in recorded), outputs)):
+                    found.append(f"{relative.as_posix()}: {name}() behaves as the reference {key} "
+                                 f"(same answers on its {len(recorded)} recorded calls)")
+    return found
+
+
+def behaviour_leaks(target_root: Path, course: Path, calls_file: Path) -> list[str]:
+    """The child run of ``_child_scan`` on a folder (a fresh interpreter: the target's code first on sys.path)."""
+    with tempfile.TemporaryDirectory() as scratch:
+        env = {**os.environ, "HOME": scratch, "MPLBACKEND": "Agg", "PYTHONPATH": str(target_root)}
+        result = subprocess.run([sys.executable, str(Path(__file__).resolve()), "--child-scan", str(target_root),
+                                 "--course", str(course), "--calls", str(calls_file)],
+                                cwd=scratch, env=env, stdin=subprocess.DEVNULL, capture_output=True, text=True,
+                                timeout=1800)
+    if result.returncode != 0:
+        return [f"the behaviour scan failed: {(result.stderr.strip().splitlines() or ['?'])[-1]}"]
+    return json.loads(result.stdout.strip().splitlines()[-1])
+
+
+def unpacked(target: Path, into: Path) -> Path:
+    """A folder holding the target's files (a folder target as it is)."""
+    if target.is_dir():
+        return target
+    for name, data in members(target).items():
+        path = into / name
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_bytes(data)
+    return into
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="release_scan.py")
     parser.add_argument("--course", required=True, type=Path,
                         help="the course repository (solutions/, autograder/tests/)")
     parser.add_argument("--secret-free", action="store_true", help="fail if a target holds a secret")
-    parser.add_argument("targets", nargs="+", type=Path)
+    parser.add_argument("--no-behaviour", action="store_true",
+                        help="with --secret-free, skip calling the target's functions (the behaviour scan)")
+    parser.add_argument("--child-scan", type=Path, help=argparse.SUPPRESS)
+    parser.add_argument("--calls", type=Path, help=argparse.SUPPRESS)
+    parser.add_argument("targets", nargs="*", type=Path)
     args = parser.parse_args(argv)
+    args.course = args.course.resolve()
+    if args.child_scan is not None:
+        print(json.dumps(_child_scan(args.child_scan, args.course, args.calls)))
+        return 0
+    if not args.targets:
+        parser.error("give at least one TARGET")
 
     lines = distinctive_lines(args.course / "solutions")
     hidden = hidden_tests(args.course / "autograder" / "tests")
@@ -167,12 +348,26 @@ def main(argv: list[str] | None = None) -> int:
     if args.secret_free:
         print(f"release-scan: looking for {len(lines)} reference functions' distinctive lines and "
               f"{sum(map(len, hidden.values()))} hidden tests and {sum(map(len, oracle.values()))} oracle functions")
+    behaviour = args.secret_free and not args.no_behaviour
+    scratch = tempfile.TemporaryDirectory()
+    calls_file = Path(scratch.name) / "calls.pickle"
+    if behaviour:
+        calls_file.write_bytes(pickle.dumps(record_reference_calls(args.course)))
+        control = behaviour_leaks(args.course / "autograder" / "tests", args.course, calls_file)
+        if not any("behaves as the reference" in c for c in control):
+            print(f"release-scan: the behaviour scan is broken (the course's oracle does not behave as the "
+                  f"references: {control[:3]})")
+            return 1
+        print(f"release-scan: calling every function of each target on the references' recorded inputs "
+              f"(control: {len(control)} oracle functions of the course's grading tests behave as references)")
     status = 0
-    for target in args.targets:
+    for k, target in enumerate(args.targets):
         files = members(target)
         print("  " + describe(target, files))
         if args.secret_free:
             found = leaks(files, lines, hidden, oracle)
+            if behaviour:
+                found += behaviour_leaks(unpacked(target, Path(scratch.name) / f"t{k}"), args.course, calls_file)
             for problem in found[:10]:
                 print(f"    LEAK: {problem}")
             if found:

@@ -175,6 +175,48 @@ def test_the_wheel_holds_the_library_the_engine_and_the_public_tests_only(wheel)
         [(e.name, e.order, e.title) for e in registry.EXERCISES]
 
 
+#: The class the behaviour scan catches: what autograder/tests/grading_cases.py shipped until issue 20
+#: (reinforce.softmax_policy's solution under another name).
+STABLE_SOFTMAX = '''import numpy as np
+
+
+def stable_softmax(theta) -> np.ndarray:
+    theta = np.asarray(theta, dtype=float)
+    z = np.exp(theta - theta.max(axis=1, keepdims=True))
+    return z / z.sum(axis=1, keepdims=True)
+
+
+def not_a_softmax(theta):
+    return np.asarray(theta, dtype=float) * 0 + 0.5
+'''
+
+
+def _release_scan():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("release_scan", PROJECT / ".ci" / "release_scan.py")
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_no_function_of_the_wheel_behaves_as_a_reference_solution(wheel, tmp_path):
+    """The behaviour scan (.ci/release_scan.py): every function of the wheel, called on the inputs the grading
+    tests give the references, never answers as a reference does; a planted copy of the old
+    grading_cases.stable_softmax is caught (and only it), so the scan is not blind."""
+    scan = _release_scan()
+    calls = tmp_path / "calls.pickle"
+    calls.write_bytes(scan.pickle.dumps(scan.record_reference_calls(PROJECT)))
+    assert scan.behaviour_leaks(scan.unpacked(wheel, tmp_path / "wheel"), PROJECT, calls) == []
+    planted = tmp_path / "planted" / "autograder" / "tests"
+    planted.mkdir(parents=True)
+    (planted / "grading_cases.py").write_text(STABLE_SOFTMAX, encoding="utf-8")
+    found = scan.behaviour_leaks(tmp_path / "planted", PROJECT, calls)
+    assert len(found) == 1 and found[0].startswith(
+        "autograder/tests/grading_cases.py: stable_softmax() behaves as the reference reinforce.softmax_policy"), found
+
+
 def test_the_wheel_metadata(wheel):
     archive = zipfile.ZipFile(wheel)
     metadata = archive.read(f"course_rl-{course_rl.__version__}.dist-info/METADATA").decode("utf-8")
