@@ -60,7 +60,17 @@ Notebooks: the module is what Jupyter runs top to bottom, as a ``.py`` file:
     from IPython and calls of ``display``/``get_ipython`` elsewhere get a
     do-nothing stand-in (IPython need not be installed where grading runs);
   * a cell with a syntax error is left out with a warning naming the
-    notebook, the cell (counting every cell, markdown too, from 1) and the line.
+    notebook, the cell (counting every cell, markdown too, from 1) and the line;
+  * a cell that waits for a person at its top level (``input()``,
+    ``getpass``, ``breakpoint()``, reading ``sys.stdin``; inside a function
+    it is the function's business) is left out with such a warning: nobody
+    answers during grading;
+  * a cell's top-level statements other than definitions and imports run
+    guarded: if they raise while the module is imported, the rest of that
+    run of statements is skipped (the definitions, and the cells after it,
+    still run: the exercise functions are graded) and a line naming the
+    notebook, the cell and the line goes to the import's output
+    (``_course_rl_cell_failed``).
 Definitions, imports, assignments and other statements are kept in order, so
 helper functions and constants the student wrote keep working.  A note at the
 top of the feedback says what was removed.
@@ -788,6 +798,93 @@ class _CellProblem(Exception):
     """A code cell that is not valid Python even without its IPython lines; the message says where."""
 
 
+#: Calls that wait for a person (nobody answers during grading): names, and attributes (``getpass.getpass``).
+_WAITS_FOR_A_PERSON = {"input", "breakpoint", "getpass", "set_trace", "interact"}
+_STDIN_READS = {"read", "readline", "readlines"}
+
+
+def _waits_for_a_person(code: str) -> tuple[int, str] | None:
+    """(line, call) of the first top-level call of ``code`` that waits for a person, or None.
+
+    Top level: not inside a function, a lambda or a class body (calling such a
+    function at the top level is a call of the function, which is looked at
+    only when it is one of these names).
+    """
+    tree = ast.parse(code)
+    stack: list[ast.AST] = list(reversed(tree.body))
+    while stack:
+        node = stack.pop()
+        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.Lambda, ast.ClassDef)):
+            continue
+        if isinstance(node, ast.Call):
+            func = node.func
+            name = func.id if isinstance(func, ast.Name) else func.attr if isinstance(func, ast.Attribute) else ""
+            on_stdin = isinstance(func, ast.Attribute) and name in _STDIN_READS and "stdin" in ast.unparse(func.value)
+            if name in _WAITS_FOR_A_PERSON or on_stdin:
+                return node.lineno, ast.unparse(func) + "()"
+        stack.extend(reversed(list(ast.iter_child_nodes(node))))
+    return None
+
+
+#: The guard a cell with top-level statements runs under (see the module doc), defined once per notebook module.
+_CELL_GUARD = '''
+def _course_rl_cell_failed(notebook, cell, error, body_lines, first):
+    """Added by the autograder: a notebook cell raised while the module was imported; the rest of it is skipped."""
+    import sys as _sys
+    import traceback as _traceback
+
+    here = _sys._getframe(1)
+    try_line = here.f_lineno - body_lines - 2  # this call is the line after "except ...:", after the body
+    frames = [f for f in _traceback.extract_tb(error.__traceback__) if f.filename == here.f_code.co_filename]
+    line = frames[0].lineno - try_line + first - 1 if frames and frames[0].lineno else "?"
+    print(f"{notebook}: cell {cell} raised {type(error).__name__}: {str(error)[:200]} at line {line} of the cell "
+          "while the module was imported; the rest of the cell was left out", file=_sys.stderr)
+'''
+
+
+def _guarded(code: str, notebook: str, cell: int) -> str:
+    """``code`` with each run of top-level statements other than definitions and imports inside try/except.
+
+    Definitions and imports stay at the top level as they are (the name
+    matching and the stub detection read the module's top-level ``def``s);
+    a run of other statements is indented by four spaces, except on the
+    lines that continue a multi-line string (their text is the string's
+    value), and its exception goes to ``_course_rl_cell_failed``.
+    """
+    tree = ast.parse(code)
+    plain = (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef, ast.Import, ast.ImportFrom)
+    runs: list[list[int]] = []  # [first line, last line] (1-based) of each run of other statements
+    for statement in tree.body:
+        if isinstance(statement, plain):
+            runs.append([])
+            continue
+        first, last = _first_line(statement), statement.end_lineno or statement.lineno
+        if runs and runs[-1]:
+            runs[-1][1] = last
+        else:
+            runs.append([first, last])
+    runs = [r for r in runs if r]
+    if not runs:
+        return code
+    lines = code.split("\n")
+    continued: set[int] = set()  # 1-based numbers of the lines inside a string token begun on an earlier line
+    string_types = {tokenize.STRING} | {getattr(tokenize, t) for t in ("FSTRING_MIDDLE",) if hasattr(tokenize, t)}
+    for token in tokenize.generate_tokens(io.StringIO(code).readline):
+        if token.type in string_types and token.end[0] > token.start[0]:
+            continued.update(range(token.start[0] + 1, token.end[0] + 1))
+    out: list[str] = []
+    at = 1
+    for first, last in runs:
+        out += lines[at - 1:first - 1]
+        body = [line if n in continued or not line.strip() else "    " + line
+                for n, line in enumerate(lines[first - 1:last], start=first)] + ["    pass"]
+        out += ["try:", *body, "except Exception as _course_rl_error:",
+                f"    _course_rl_cell_failed({notebook!r}, {cell}, _course_rl_error, {len(body)}, {first})"]
+        at = last + 1
+    out += lines[at - 1:]
+    return "\n".join(out)
+
+
 @dataclass
 class _NotebookReport:
     """What was left out of a notebook, for the note at the top of the feedback (cells numbered from 1)."""
@@ -845,6 +942,7 @@ def _notebook_code(data: bytes, name: str, warnings: list[str], notes: list[str]
     report = _NotebookReport()
     futures: list[str] = []
     pieces: list[str] = []
+    needs_guard = False
     for index, cell in enumerate(notebook.get("cells", []), start=1):
         if cell.get("cell_type") != "code":
             continue
@@ -866,8 +964,17 @@ def _notebook_code(data: bytes, name: str, warnings: list[str], notes: list[str]
                 "out (if your answer is in it, fix the cell and resubmit)"
             )
             continue
+        waits = _waits_for_a_person(code) if code.strip() else None
+        if waits is not None:
+            vars(report).update(saved)
+            warnings.append(f"{name}: cell {index} waits for a person at line {waits[0]} ({waits[1]}): nobody "
+                            "answers during grading, so the cell was left out (keep such calls out of the cells "
+                            "that define your functions)")
+            continue
         if code.strip():
-            pieces.append(f"\n# --- {name}, cell {index} ---\n{code}\n")
+            guarded = _guarded(code, name, index)
+            needs_guard = needs_guard or guarded is not code
+            pieces.append(f"\n# --- {name}, cell {index} ---\n{guarded}\n")
 
     body = "".join(pieces)
     header = f"# Code taken from the notebook {name} by the course-rl autograder.\n"
@@ -876,6 +983,8 @@ def _notebook_code(data: bytes, name: str, warnings: list[str], notes: list[str]
     used = [n for n in _IPYTHON_NAMES if _uses_name(body, n)]
     if used or report.ipython_imports:
         header += _STAND_IN + "".join(_STAND_IN_NAMES[n] for n in used)
+    if needs_guard:
+        header += _CELL_GUARD
     module = header + body
     try:  # each cell compiled alone; together they must too (a grader bug otherwise)
         compile(module, name, "exec", dont_inherit=True)
