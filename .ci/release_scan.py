@@ -289,6 +289,17 @@ def _child_scan(root: Path, course: Path, calls_file: Path) -> list[str]:
     return found
 
 
+def recorded_calls_file(course: Path, calls_file: Path) -> None:
+    """``record_reference_calls`` in a child whose ``autograder`` is the course's (all its tests, the oracle too),
+    whatever the interpreter has installed (the release check runs this with the wheel's); pickled to the file."""
+    env = {**os.environ, "PYTHONPATH": str(course), "MPLBACKEND": "Agg"}
+    result = subprocess.run([sys.executable, str(Path(__file__).resolve()), "--record-calls", str(calls_file),
+                             "--course", str(course)], cwd=course, env=env, stdin=subprocess.DEVNULL,
+                            capture_output=True, text=True, timeout=1800)
+    if result.returncode != 0 or not calls_file.is_file():
+        raise SystemExit(f"release-scan: recording the references' calls failed: {result.stderr.strip()[-500:]}")
+
+
 def behaviour_leaks(target_root: Path, course: Path, calls_file: Path) -> list[str]:
     """The child run of ``_child_scan`` on a folder (a fresh interpreter: the target's code first on sys.path)."""
     with tempfile.TemporaryDirectory() as scratch:
@@ -322,9 +333,13 @@ def main(argv: list[str] | None = None) -> int:
                         help="with --secret-free, skip calling the target's functions (the behaviour scan)")
     parser.add_argument("--child-scan", type=Path, help=argparse.SUPPRESS)
     parser.add_argument("--calls", type=Path, help=argparse.SUPPRESS)
+    parser.add_argument("--record-calls", type=Path, help=argparse.SUPPRESS)
     parser.add_argument("targets", nargs="*", type=Path)
     args = parser.parse_args(argv)
     args.course = args.course.resolve()
+    if args.record_calls is not None:
+        args.record_calls.write_bytes(pickle.dumps(record_reference_calls(args.course)))
+        return 0
     if args.child_scan is not None:
         print(json.dumps(_child_scan(args.child_scan, args.course, args.calls)))
         return 0
@@ -352,7 +367,7 @@ def main(argv: list[str] | None = None) -> int:
     scratch = tempfile.TemporaryDirectory()
     calls_file = Path(scratch.name) / "calls.pickle"
     if behaviour:
-        calls_file.write_bytes(pickle.dumps(record_reference_calls(args.course)))
+        recorded_calls_file(args.course, calls_file)
         control = behaviour_leaks(args.course / "autograder" / "tests", args.course, calls_file)
         if not any("behaves as the reference" in c for c in control):
             print(f"release-scan: the behaviour scan is broken (the course's oracle does not behave as the "

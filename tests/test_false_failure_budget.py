@@ -29,6 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from autograder import stats
+from course_rl import registry
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "benchmarks"))
@@ -49,9 +50,9 @@ def test_declared_deltas_fit_the_submission_budget():
     assert sum(delta for _, _, delta in tests) <= stats.SUBMISSION_BUDGET * (1 + 1e-9)
 
 
-#: The modules whose statistical tests share 5e-6 of the budget (the coordination board: the later modules get
-#: 8e-7 each, declared by their own authors).
-FIRST_MODULES, FIRST_MODULES_BUDGET = ("dp", "mc", "td", "q_learning", "reinforce"), 5e-6
+#: The first five modules (EXERCISE order <= 50) share 5e-6 of the budget (the coordination board: the later
+#: modules, order 60 on, get 8e-7 each, declared by their own authors).
+FIRST_ORDER, FIRST_MODULES_BUDGET = 50, 5e-6
 
 
 def test_the_first_five_modules_keep_to_their_share():
@@ -59,7 +60,9 @@ def test_the_first_five_modules_keep_to_their_share():
     for test_id, _, delta in declared_tests():
         module = test_id.split("::")[0].removeprefix("test_")
         per_module[module] = per_module.get(module, 0.0) + delta
-    first = sum(per_module.get(m, 0.0) for m in FIRST_MODULES)
+    first_modules = [e.name for e in registry.EXERCISES if e.order <= FIRST_ORDER]
+    assert len(first_modules) == 5, first_modules
+    first = sum(per_module.get(m, 0.0) for m in first_modules)
     assert 0 < first <= FIRST_MODULES_BUDGET * (1 + 1e-9), per_module
 
 

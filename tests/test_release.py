@@ -207,7 +207,7 @@ def test_no_function_of_the_wheel_behaves_as_a_reference_solution(wheel, tmp_pat
     grading_cases.stable_softmax is caught (and only it), so the scan is not blind."""
     scan = _release_scan()
     calls = tmp_path / "calls.pickle"
-    calls.write_bytes(scan.pickle.dumps(scan.record_reference_calls(PROJECT)))
+    scan.recorded_calls_file(PROJECT, calls)
     assert scan.behaviour_leaks(scan.unpacked(wheel, tmp_path / "wheel"), PROJECT, calls) == []
     planted = tmp_path / "planted" / "autograder" / "tests"
     planted.mkdir(parents=True)

@@ -410,7 +410,7 @@ def _greedy_in_the_limit(q_learning, function, parameter):
     is greedy too.
     """
     q_rows = [np.array([0.0, 2.0, 1.0, -1.0]), np.array([3.0, 0.0, 1.0]), np.array([-1.0, 0.0, 2.0])]
-    calls: list = [((q, parameter, cases.student_rng(0, 419, i)), {}) for i, q in enumerate(q_rows)]
+    calls: list = [((q, parameter, cases.student_rng(0, 420, i)), {}) for i, q in enumerate(q_rows)]
     got = call_batch(q_learning, function, calls)
     wrong = [(q.tolist(), a) for q, a in zip(q_rows, got)
              if isinstance(a, bool) or not isinstance(a, (int, np.integer)) or int(a) != int(np.argmax(q))]

@@ -503,9 +503,17 @@ def test_reinforce_deterministic(reinforce):
 @pytest.mark.points(1)
 @pytest.mark.visibility("visible")
 def test_reinforce_output(reinforce):
-    """reinforce returns (theta (S, A), episode_returns (n,)), each return the undiscounted sum of one episode"""
+    """reinforce returns (theta (S, A), episode_returns (n,)), each return the undiscounted sum of one episode
+
+    The form alone is what a constant of the right shape has: the point also needs the loop to be right
+    (test_reinforce_loop_fixed's exact check).
+    """
     mdp = cases.tree_mdp(cases.case_rng(0, 508), GAMMA)
     _run_reinforce(reinforce, mdp, 6, 0, True, False, 10)
+    try:  # the right shapes earn this point only with a right answer (no points for nothing)
+        test_reinforce_loop_fixed(reinforce, expected_for(sys.modules[__name__], "test_reinforce_loop_fixed"))
+    except AssertionError as error:
+        raise AssertionError(f"reinforce: the output has the right form, but it is not right:\n{error}") from None
 
 
 # ------------------------------------------- the loop against its own episodes
