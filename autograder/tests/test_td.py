@@ -15,10 +15,12 @@ autograder/data/expected.json instead), then the tests.
 
 from __future__ import annotations
 
+import sys
+
 import numpy as np
 import pytest
 
-from autograder.feedback import Cases, check_env_trace
+from autograder.feedback import Cases, check_env_trace, expected_for
 from autograder.stats import declared_delta
 from autograder.tests import grading_cases as cases
 from autograder.tests.grading_cases import DETERMINISTIC_POLICY, STOCHASTIC_POLICY, determinism, \
@@ -275,11 +277,11 @@ def test_td0_policy_evaluation_truncation(td, grading_seed):
 
 @pytest.mark.points(4)
 @pytest.mark.visibility("hidden")
-@pytest.mark.false_failure(1e-6)
+@pytest.mark.false_failure(4e-7)
 def test_td0_policy_evaluation_statistical(td, grading_seed, request):
     """td0_policy_evaluation with a stochastic policy: estimate within a Hoeffding band
 
-    False-failure probability <= 1e-6: on an MDP whose transitions do not
+    False-failure probability <= 4e-7: on an MDP whose transitions do not
     depend on the action, the visited states are fixed by the env seed and the
     TD(0) estimate is linear in the rewards r(s_t, a_t), which are independent
     given the states; Hoeffding per state, Bonferroni over the states.
@@ -315,7 +317,9 @@ def test_td0_policy_evaluation_deterministic(td):
     determinism(lambda: [[td.td0_policy_evaluation(cases.env_spec(mdp, 22), STOCHASTIC_POLICY, 0.9, 0.2, 10,
                                                     cases.student_rng(0, 305))] for _ in range(2)],
                 "td0_policy_evaluation",
-                "td0_policy_evaluation(env seed 22, gamma=0.9, alpha=0.2, 10 episodes) called twice")
+                "td0_policy_evaluation(env seed 22, gamma=0.9, alpha=0.2, 10 episodes) called twice",
+                correct=lambda _: _judge_exact(td, cases.small_fixed_mdp(), DETERMINISTIC_POLICY, *EXACT_CASE,
+                                               expected_for(sys.modules[__name__], "test_td0_policy_evaluation_exact")))
 
 
 ### BEGIN ORACLE
