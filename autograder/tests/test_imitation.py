@@ -1,0 +1,680 @@
+"""imitation: behaviour cloning, DAgger, advantage weighting and MARWIL (22 points).
+
+Every function of this module is a deterministic function of its inputs, so
+every test is exact (no statistical test, no false failure: the module
+declares no delta):
+
+* behavior_cloning, advantage_weighted_policy and marwil against the oracle's
+  answers on fixed and random data (tolerance 1e-12 relative; marwil at
+  beta = 0 against behaviour cloning with tolerance 0);
+* dagger by exact replay: the expert and the learner act with their most
+  likely actions and the env's stream is fixed by its seed, so the grader
+  rebuilds the env (``grading_cases.replica_env``) and replays the whole run,
+  whatever way the student's code is written; the env trace must show
+  num_iterations * episodes_per_iteration plain resets.
+
+Rules and the tests that check them:
+
+| rule (solutions/imitation.py's docstrings)                          | test(s)                                    |
+|---------------------------------------------------------------------|--------------------------------------------|
+| BC: pi(a|s) = N(s,a) / N(s)                                          | behavior_cloning_fixed, _random            |
+| BC: a never-demonstrated state gets the uniform row                  | behavior_cloning_fixed (cases 0, 1, 3)     |
+| BC: the input sequences are not modified                             | behavior_cloning_fixed                     |
+| AWP: pi~ proportional to pi exp(beta A), rows normalised             | advantage_weighted_policy_fixed, _random   |
+| AWP: beta = 0 gives pi back; pi(a|s) = 0 stays 0                     | advantage_weighted_policy_fixed (1, 2)     |
+| AWP: stable for large beta A (per-row shift)                         | advantage_weighted_policy_stable           |
+| MARWIL: A^_t = R_>=t - V^(s_t), every-visit mean, discount gamma     | marwil_fixed, marwil_random                |
+| MARWIL: weights exp(+beta A^), weighted counts normalised per state  | marwil_fixed, marwil_random                |
+| MARWIL: beta = 0 is behaviour cloning exactly                        | marwil_beta_zero_is_behavior_cloning       |
+| MARWIL: stable (shift per state), unseen states uniform              | marwil_stable, marwil_fixed                |
+| DAgger: iteration 0 clones the expert's episodes                     | dagger_one_iteration_is_cloning            |
+| DAgger: the learner rolls out, acting with its most likely action    | dagger_fixed, dagger_random                |
+| DAgger: labels are the expert's most likely actions                  | dagger_fixed, dagger_random                |
+| DAgger: every iteration's labels are kept (aggregation)              | dagger_fixed, dagger_random                |
+| DAgger: plain env.reset(), episodes end at terminated or truncated   | dagger_* (env trace), dagger_frozen_lake   |
+| every function on Gymnasium's FrozenLake-v1                          | dagger_frozen_lake                         |
+
+The file reads top to bottom: the cases, the oracle (the right answers, the
+known mistakes' answers and the visible tests' expected data, between the
+ORACLE markers: public copies of the course leave it out and read
+autograder/data/expected.json instead), then the tests.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from autograder.feedback import Cases, check_env_trace
+from autograder.tests import grading_cases as cases
+from course_rl import TabularMDP
+
+# The exercise this file grades (course_rl/registry.py reads it with ast; docs/ADDING_AN_EXERCISE.md).
+EXERCISE = {"order": 80, "title": "Imitation learning: behaviour cloning, DAgger, MARWIL"}
+MISTAKES = {
+    "counts_not_normalised": (
+        "the counts returned instead of frequencies",
+        "a policy row is a distribution: divide each state's counts by how often that state was demonstrated."),
+    "unseen_states_not_uniform": (
+        "a never-demonstrated state without the uniform row",
+        "a state with no data has nothing to divide by: give it probability 1/A for every action."),
+    "one_hot_clone": (
+        "the most frequent action only, instead of the frequencies",
+        "maximum likelihood for a table keeps every demonstrated action, with its frequency in that state."),
+    "add_one_smoothing": (
+        "counts smoothed with an added one",
+        "the maximum-likelihood fit is the plain frequency: no pseudo-counts."),
+    "advantage_sign_flipped": (
+        "exp(-beta A) instead of exp(beta A)",
+        "a better action (a positive advantage) must get a larger weight: the exponent is plus beta times A."),
+    "weights_not_normalised": (
+        "the weighted policy rows not normalised",
+        "divide each state's weights by their sum over the actions, so that each row sums to 1."),
+    "global_max_shift": (
+        "one shift for all states instead of one per state",
+        "a state whose exponents all lie far below the overall largest one gets 0/0: shift each state (each row) "
+        "by its own largest exponent."),
+    "whole_return_weights": (
+        "the episode's whole return in the weight instead of the step's advantage",
+        "step t is judged by what follows it: its reward-to-go minus the mean reward-to-go of its state, "
+        "not by the rewards before it."),
+    "dagger_no_aggregation": (
+        "DAgger without aggregation (only the newest labels cloned)",
+        "keep every iteration's (state, expert action) pairs, the expert's own episodes included, "
+        "and clone all of them."),
+    "dagger_expert_rollouts_only": (
+        "DAgger's rollouts made by the expert, never by the learner",
+        "after iteration 0 the LEARNER acts (its most likely action); the expert only labels the states it visits."),
+    "dagger_learner_labels": (
+        "the learner's own actions used as labels",
+        "label each visited state with the expert's most likely action there, not the action the learner took."),
+}
+
+HINT_BC = "pi(a|s) = N(s,a) / N(s); the uniform row 1/A where N(s) = 0."
+HINT_AWP = "each row proportional to pi(a|s) exp(beta A(s,a)), normalised; shift the exponents by the row's largest."
+HINT_MARWIL = ("R_>=t backwards per episode, V^(s) the mean R_>=t over the visits of s, "
+               "weights exp(beta (R_>=t - V^(s_t))) shifted per state, weighted counts normalised per state, "
+               "uniform where there are no data.")
+HINT_DAGGER = ("iteration 0: the expert acts; later: the learner acts with its most likely action; every visited "
+               "state labelled with the expert's most likely action; clone all the labels so far after each iteration.")
+
+# behavior_cloning's cases (states, actions, n_states, n_actions): an unseen state, no data, ties, an unseen last state.
+BC_FIXED = [
+    ([0, 0, 0, 1], [1, 1, 0, 2], 3, 3),
+    ([], [], 2, 2),
+    ([1, 1, 0], [0, 1, 1], 2, 2),
+    ([0, 1, 2, 0, 1, 2, 0], [0, 1, 2, 0, 0, 1, 3], 4, 4),
+]
+
+# advantage_weighted_policy's cases (policy, advantages, beta)
+AWP_FIXED = [
+    ([[0.5, 0.5], [0.9, 0.1]], [[1.0, -1.0], [-0.1, 0.9]], 1.0),
+    ([[0.2, 0.3, 0.5]], [[1.0, -2.0, 0.5]], 0.0),
+    ([[0.0, 0.3, 0.7], [0.25, 0.25, 0.5]], [[5.0, 1.0, 0.0], [0.0, -1.0, 1.0]], 2.0),
+    ([[0.4, 0.6], [0.1, 0.9], [1.0, 0.0]], [[0.3, -0.2], [0.5, -0.05], [0.0, 0.0]], 0.5),
+]
+# Large beta A: row 0 overflows exp without a shift, row 1 underflows with one shift for the whole array.
+AWP_STABLE = ([[0.5, 0.5], [0.25, 0.75], [0.5, 0.5]], [[1000.0, 999.0], [-1000.0, -1001.0], [0.0, 0.0]], 1.0)
+
+# marwil's cases (episodes, n_states, n_actions, gamma, beta)
+MARWIL_EPISODES = [
+    ([0, 1], [0, 1], [0.0, 1.0]),
+    ([0, 1], [1, 0], [0.0, 0.0]),
+]
+MARWIL_REVISITS = [
+    ([0, 1, 0, 2], [1, 0, 0, 1], [1.0, 0.0, 2.0, -1.0]),
+    ([2, 0], [0, 1], [0.5, 1.0]),
+    ([1, 1, 2], [1, 1, 0], [0.0, 3.0, 0.0]),
+]
+MARWIL_FIXED = [
+    (MARWIL_EPISODES, 3, 2, 0.9, 0.0),
+    (MARWIL_EPISODES, 3, 2, 0.9, 2.0),
+    (MARWIL_REVISITS, 4, 2, 0.5, 1.0),
+    (MARWIL_REVISITS, 4, 3, 1.0, 0.3),
+]
+# beta A^ up to about 1500 in state 0 (exp overflows without a shift), while every step in state 1 has the
+# same reward-to-go (A^ = 0: one shift for all the states gives 0/0 there).
+MARWIL_STABLE = ([([0, 1], [0, 1], [3.0, 1.0]), ([0, 1], [1, 0], [0.0, 1.0])], 2, 2, 1.0, 1000.0)
+
+
+def dagger_road() -> TabularMDP:
+    """The fixed DAgger case: a slippery road 0 -> 1 -> 2 -> goal 6 with a ditch (3, 4) and a field (5).
+
+    Action 1 (forward) on the road succeeds with probability 0.8, else the
+    car slips into the ditch 3; in the ditch action 1 climbs back to road 1,
+    action 0 sinks deeper (4); from 4 action 1 climbs out to the field 5,
+    action 0 stays; from the field action 1 drives to road 2.  Action 0 on the
+    road waits (stays).  The expert (action 1 everywhere) never enters 4 or 5:
+    only a learner acting with action 0 in the never-demonstrated ditch does.
+    """
+    S, A = 7, 2
+    P = np.zeros((S, A, S))
+    for s, nxt in ((0, 1), (1, 2), (2, 6)):
+        P[s, 1, nxt], P[s, 1, 3] = 0.8, 0.2
+        P[s, 0, s] = 1.0
+    P[3, 1, 1], P[3, 0, 4] = 1.0, 1.0
+    P[4, 1, 5], P[4, 0, 4] = 1.0, 1.0
+    P[5, 1, 2], P[5, 0, 5] = 1.0, 1.0
+    P[6, :, 6] = 1.0
+    R = np.array([[0.0, 0.0], [0.0, 0.0], [0.0, 0.8], [-0.1, -0.1], [-0.2, -0.2], [0.0, 0.0], [0.0, 0.0]])
+    terminal = np.zeros(S, dtype=bool)
+    terminal[6] = True
+    return TabularMDP(P, R, 0.9, terminal=terminal, initial=np.eye(S)[0], name="grader-road")
+
+
+ROAD_EXPERT = np.array([[0.0, 1.0]] * 7)
+# (env seed, num_iterations, episodes_per_iteration, time limit): the seed is one where every known
+# mistake's answer differs from the right one (iteration 0 never slips; the learner, later, does).
+DAGGER_FIXED = [(2, 3, 2, 8), (5, 1, 3, 8)]
+
+### BEGIN ORACLE
+# The right answers, from the definitions (written apart from solutions/imitation.py).
+
+
+def counts_table(states, actions, n_states, n_actions, weights=None):
+    """sum of the weights (1 each by default) of the steps per (s, a), by flat index s * A + a."""
+    flat = np.asarray(states, dtype=int) * n_actions + np.asarray(actions, dtype=int)
+    w = np.ones(len(flat)) if weights is None else np.asarray(weights, dtype=float)
+    return np.bincount(flat, weights=w, minlength=n_states * n_actions).reshape(n_states, n_actions)
+
+
+def rows_or_uniform(table):
+    """Each row divided by its sum; rows summing to 0 uniform."""
+    table = np.asarray(table, dtype=float)
+    out = np.full(table.shape, 1.0 / table.shape[1])
+    for s in range(table.shape[0]):
+        total = table[s].sum()
+        if total > 0:
+            out[s] = table[s] / total
+    return out
+
+
+def cloned(states, actions, n_states, n_actions):
+    return rows_or_uniform(counts_table(states, actions, n_states, n_actions))
+
+
+def mistaken_clones(states, actions, n_states, n_actions) -> dict:
+    N = counts_table(states, actions, n_states, n_actions)
+    seen = N.sum(axis=1) > 0
+    frequencies = np.where(seen[:, None], N / np.maximum(N.sum(axis=1, keepdims=True), 1), 0.0)
+    one_hot = np.where(seen[:, None], np.eye(n_actions)[np.argmax(N, axis=1)], 1.0 / n_actions)
+    return {"counts_not_normalised": N,
+            "unseen_states_not_uniform": frequencies,
+            "one_hot_clone": one_hot,
+            "add_one_smoothing": (N + 1) / (N.sum(axis=1, keepdims=True) + n_actions)}
+
+
+def weighted_policy(policy, advantages, beta):
+    """Row by row, over the actions pi can take: pi exp(beta A) / sum, with the row's largest exponent removed."""
+    policy, advantages = np.asarray(policy, dtype=float), np.asarray(advantages, dtype=float)
+    out = np.zeros(policy.shape)
+    for s in range(policy.shape[0]):
+        support = np.flatnonzero(policy[s] > 0)
+        exponents = np.log(policy[s, support]) + beta * advantages[s, support]
+        w = np.exp(exponents - exponents.max())
+        out[s, support] = w / w.sum()
+    return out
+
+
+def _unshifted(policy, advantages, beta, shift):
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore", under="ignore"):
+        w = np.asarray(policy, dtype=float) * np.exp(beta * np.asarray(advantages, dtype=float) - shift)
+        return w / w.sum(axis=1, keepdims=True)
+
+
+def mistaken_weighted(policy, advantages, beta) -> dict:
+    policy, advantages = np.asarray(policy, dtype=float), np.asarray(advantages, dtype=float)
+    with np.errstate(over="ignore", invalid="ignore"):
+        plain = policy * np.exp(beta * advantages)
+    return {"advantage_sign_flipped": weighted_policy(policy, -advantages, beta),
+            "weights_not_normalised": plain,
+            "policy_ignored": weighted_policy(np.full(policy.shape, 1.0 / policy.shape[1]), advantages, beta),
+            "softmax_overflow": _unshifted(policy, advantages, beta, 0.0),
+            "global_max_shift": _unshifted(policy, advantages, beta, float(np.max(beta * advantages)))}
+
+
+def rewards_to_go(rewards, gamma):
+    """R_>=t = sum_k gamma^k r_{t+k}, as a forward sum per t (not the backward recursion)."""
+    rewards = np.asarray(rewards, dtype=float)
+    T = len(rewards)
+    return np.array([sum(gamma ** k * rewards[t + k] for k in range(T - t)) for t in range(T)])
+
+
+def _steps(episodes, gamma, score):
+    """All steps: (states, actions, scores) with score(rewards, gamma) -> the per-step numbers of one episode."""
+    states = np.array([s for ep in episodes for s in ep[0]], dtype=int)
+    actions = np.array([a for ep in episodes for a in ep[1]], dtype=int)
+    scores = np.concatenate([score(ep[2], gamma) for ep in episodes]) if episodes else np.zeros(0)
+    return states, actions, scores
+
+
+def advantage_estimates(states, to_go, n_states):
+    """A^_t = R_>=t - (mean of R_>=t over the steps in s_t)."""
+    out = np.zeros(len(states))
+    for s in range(n_states):
+        mask = states == s
+        if mask.any():
+            out[mask] = to_go[mask] - to_go[mask].mean()
+    return out
+
+
+def weighted_fit(states, actions, exponents, n_states, n_actions):
+    """Weighted counts with weights exp(exponent - the state's largest exponent), normalised per state."""
+    weights = np.zeros(len(states))
+    for s in range(n_states):
+        mask = states == s
+        if mask.any():
+            weights[mask] = np.exp(exponents[mask] - exponents[mask].max())
+    return rows_or_uniform(counts_table(states, actions, n_states, n_actions, weights))
+
+
+def marwil_fit(episodes, n_states, n_actions, gamma, beta):
+    states, actions, to_go = _steps(episodes, gamma, rewards_to_go)
+    return weighted_fit(states, actions, beta * advantage_estimates(states, to_go, n_states), n_states, n_actions)
+
+
+def whole_returns(rewards, gamma):
+    """R(xi) repeated for every step of the episode."""
+    return np.full(len(rewards), rewards_to_go(rewards, gamma)[0] if len(rewards) else 0.0)
+
+
+def mistaken_marwil(episodes, n_states, n_actions, gamma, beta) -> dict:
+    states, actions, to_go = _steps(episodes, gamma, rewards_to_go)
+    exponents = beta * advantage_estimates(states, to_go, n_states)
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        raw = counts_table(states, actions, n_states, n_actions, np.exp(exponents))
+        unshifted = raw / raw.sum(axis=1, keepdims=True)
+        one_shift = counts_table(states, actions, n_states, n_actions, np.exp(exponents - exponents.max()))
+        one_shift = one_shift / one_shift.sum(axis=1, keepdims=True)
+    seen = np.bincount(states, minlength=n_states) > 0
+    s2, a2, R = _steps(episodes, gamma, whole_returns)
+    return {"missing_gamma": marwil_fit(episodes, n_states, n_actions, 1.0, beta),
+            "advantage_sign_flipped": weighted_fit(states, actions, -exponents, n_states, n_actions),
+            "weights_not_normalised": counts_table(states, actions, n_states, n_actions,
+                                                   np.exp(exponents - np.array([exponents[states == s].max()
+                                                                                for s in states]))),
+            "unseen_states_not_uniform": np.where(seen[:, None], marwil_fit(episodes, n_states, n_actions, gamma,
+                                                                            beta), 0.0),
+            "whole_return_weights": weighted_fit(s2, a2, beta * advantage_estimates(s2, R, n_states), n_states,
+                                                 n_actions),
+            "softmax_overflow": np.where(seen[:, None], unshifted, 1.0 / n_actions),
+            "global_max_shift": np.where(seen[:, None], one_shift, 1.0 / n_actions)}
+
+
+# DAgger, replayed on the replica env (the same env stream: same seed, same actions).
+
+
+def _rollouts(env, count, act, label):
+    """``count`` episodes acting with ``act(s)``: the visited states and ``label(s, a)`` of each step."""
+    states, labels = [], []
+    for _ in range(count):
+        s, _ = env.reset()
+        done = False
+        while not done:
+            a = int(act(int(s)))
+            states.append(int(s))
+            labels.append(int(label(int(s), a)))
+            s, _, terminated, truncated, _ = env.step(a)
+            done = terminated or truncated
+    return states, labels
+
+
+def _learner_acts(learner):
+    return lambda s: int(np.argmax(learner[s]))
+
+
+def dagger_run(env, n_states, n_actions, expert, iterations, episodes):
+    """DAgger replayed on ``env`` (the replica, seeded): the last cloned policy."""
+    star = np.argmax(np.asarray(expert), axis=1)
+    data_s: list[int] = []
+    data_a: list[int] = []
+    act = lambda s: star[s]
+    for _ in range(iterations):
+        new_s, new_a = _rollouts(env, episodes, act, lambda s, a: star[s])
+        data_s, data_a = data_s + new_s, data_a + new_a
+        learner = cloned(data_s, data_a, n_states, n_actions)
+        act = _learner_acts(learner)
+    return learner
+
+
+def dagger_without_aggregation(env, n_states, n_actions, expert, iterations, episodes):
+    """Each iteration clones only its own labels."""
+    star = np.argmax(np.asarray(expert), axis=1)
+    act = lambda s: star[s]
+    for _ in range(iterations):
+        learner = cloned(*_rollouts(env, episodes, act, lambda s, a: star[s]), n_states, n_actions)
+        act = _learner_acts(learner)
+    return learner
+
+
+def dagger_with_learner_labels(env, n_states, n_actions, expert, iterations, episodes):
+    """The steps labelled with the action taken (the expert's in iteration 0, the learner's later)."""
+    star = np.argmax(np.asarray(expert), axis=1)
+    data_s: list[int] = []
+    data_a: list[int] = []
+    act = lambda s: star[s]
+    for _ in range(iterations):
+        new_s, new_a = _rollouts(env, episodes, act, lambda s, a: a)
+        data_s, data_a = data_s + new_s, data_a + new_a
+        learner = cloned(data_s, data_a, n_states, n_actions)
+        act = _learner_acts(learner)
+    return learner
+
+
+def mistaken_dagger(make_env, n_states, n_actions, expert, iterations, episodes) -> dict:
+    """``make_env()``: a fresh seeded replica for each mistaken run."""
+    args = (n_states, n_actions, expert)
+    return {"dagger_no_aggregation": dagger_without_aggregation(make_env(), *args, iterations, episodes),
+            # the expert acting every time: behaviour cloning of all the episodes (the right oracle, one iteration)
+            "dagger_expert_rollouts_only": dagger_run(make_env(), *args, 1, iterations * episodes),
+            "dagger_learner_labels": dagger_with_learner_labels(make_env(), *args, iterations, episodes)}
+
+
+def dagger_data(mdp, seed, expert, iterations, episodes, time_limit) -> dict:
+    make_env = lambda: cases.replica_env(mdp, seed, time_limit)
+    args = (mdp.n_states, mdp.n_actions, expert, iterations, episodes)
+    return {"expected": dagger_run(make_env(), *args), "mistaken_answers": mistaken_dagger(make_env, *args)}
+
+
+def gym_dagger_data(env_id, seed, expert, iterations, episodes) -> dict:
+    """The same on a Gymnasium env made by gymnasium.make(env_id) and reset with ``seed`` (as the harness does)."""
+    import gymnasium as gym
+
+    def make_env():
+        env = gym.make(env_id)
+        env.reset(seed=seed)
+        return env
+
+    S, A = int(make_env().observation_space.n), int(make_env().action_space.n)
+    args = (S, A, expert, iterations, episodes)
+    return {"expected": dagger_run(make_env(), *args), "mistaken_answers": mistaken_dagger(make_env, *args)}
+
+
+# The visible tests' expected data (``expected_<test>``, read through the ``expected_data`` fixture).
+
+
+def expected_test_behavior_cloning_fixed():
+    return [{"expected": cloned(*case), "mistaken_answers": mistaken_clones(*case)} for case in BC_FIXED]
+
+
+def expected_test_advantage_weighted_policy_fixed():
+    return [{"expected": weighted_policy(*case), "mistaken_answers": mistaken_weighted(*case)} for case in AWP_FIXED]
+
+
+def expected_test_advantage_weighted_policy_stable():
+    return {"expected": weighted_policy(*AWP_STABLE), "mistaken_answers": mistaken_weighted(*AWP_STABLE)}
+
+
+def expected_test_marwil_fixed():
+    return [{"expected": marwil_fit(*case), "mistaken_answers": mistaken_marwil(*case)} for case in MARWIL_FIXED]
+
+
+def expected_test_marwil_stable():
+    return {"expected": marwil_fit(*MARWIL_STABLE), "mistaken_answers": mistaken_marwil(*MARWIL_STABLE)}
+
+
+def expected_test_dagger_fixed():
+    return [dagger_data(dagger_road(), *case[:1], ROAD_EXPERT, *case[1:]) for case in DAGGER_FIXED]
+### END ORACLE
+
+
+def _label_steps(states, actions, n_states, n_actions):
+    return (f"behavior_cloning(states={list(states)}, actions={list(actions)}, n_states={n_states}, "
+            f"n_actions={n_actions})")
+
+
+def _label_marwil(episodes, n_states, n_actions, gamma, beta):
+    shown = [tuple(list(x) for x in ep) for ep in episodes]
+    return f"marwil(episodes={shown}, n_states={n_states}, n_actions={n_actions}, gamma={gamma}, beta={beta})"
+
+
+def _compare_policy(check, label, got, want, order=0, hint="", **extra):
+    """Compare a policy; a non-finite answer matches the mistakes whose answers are non-finite in the same places."""
+    mistaken = want["mistaken_answers"]
+    arr = None
+    try:
+        arr = np.asarray(got, dtype=float)
+    except (TypeError, ValueError):
+        pass
+    expected = np.asarray(want["expected"], dtype=float)
+    if arr is not None and arr.shape == expected.shape and not np.isfinite(arr).all():
+        names = [name for name, m in mistaken.items() if m is not None
+                 and np.array_equal(np.isfinite(m), np.isfinite(arr))
+                 and np.allclose(np.where(np.isfinite(arr), arr, 0), np.where(np.isfinite(m), m, 0), atol=1e-9)]
+        check.fail(label, arr, expected, order=order, hint=hint, output="the policy (not finite: nan or inf)",
+                   known_mistakes=names, **extra)
+        return False
+    return check.compare(label, got, expected, order=order, atol=1e-12, rtol=1e-12, hint=hint,
+                         mistaken_answers=mistaken, output="the policy", **extra)
+
+
+# ------------------------------------------------------------ behavior_cloning
+
+
+@pytest.mark.points(2)
+@pytest.mark.visibility("visible")
+def test_behavior_cloning_fixed(imitation, expected_data):
+    """behavior_cloning: frequencies N(s,a)/N(s), uniform where never demonstrated"""
+    check = Cases("behavior_cloning")
+    for i, (case, want) in enumerate(zip(BC_FIXED, expected_data)):
+        states, actions = np.array(case[0], dtype=int), np.array(case[1], dtype=int)
+        got = imitation.behavior_cloning(states, actions, case[2], case[3])
+        _compare_policy(check, _label_steps(*case), got, want, order=i, hint=HINT_BC)
+        if not (np.array_equal(states, case[0]) and np.array_equal(actions, case[1])):
+            check.add(f"case {_label_steps(*case)}:\n  the states or actions array was changed by the call",
+                      known_mistakes=["modified_input"])
+    check.done()
+
+
+@pytest.mark.points(2)
+@pytest.mark.visibility("hidden")
+def test_behavior_cloning_random(imitation, grading_seed):
+    """behavior_cloning on random data sets"""
+    rng = cases.case_rng(grading_seed, 1201)
+    check = Cases("behavior_cloning")
+    for i in range(6):
+        S, A, n = 2 + i, 2 + i % 3, 3 + 4 * i
+        states = rng.integers(S - 1 if i % 2 else S, size=n)  # every other case leaves the last state unseen
+        actions = rng.integers(A, size=n)
+        case = (states.tolist(), actions.tolist(), S, A)
+        want = {"expected": cloned(*case), "mistaken_answers": mistaken_clones(*case)}
+        _compare_policy(check, _label_steps(*case), imitation.behavior_cloning(states, actions, S, A), want, order=i,
+                        hint=HINT_BC)
+    check.done()
+
+
+# --------------------------------------------------- advantage_weighted_policy
+
+
+def _label_awp(policy, advantages, beta):
+    return f"advantage_weighted_policy(policy={policy}, advantages={advantages}, beta={beta})"
+
+
+@pytest.mark.points(2)
+@pytest.mark.visibility("visible")
+def test_advantage_weighted_policy_fixed(imitation, expected_data):
+    """advantage_weighted_policy: rows proportional to pi exp(beta A), normalised"""
+    check = Cases("advantage_weighted_policy")
+    for i, (case, want) in enumerate(zip(AWP_FIXED, expected_data)):
+        got = imitation.advantage_weighted_policy(np.array(case[0]), np.array(case[1]), case[2])
+        _compare_policy(check, _label_awp(*case), got, want, order=i, hint=HINT_AWP)
+    check.done()
+
+
+@pytest.mark.points(1)
+@pytest.mark.visibility("visible")
+def test_advantage_weighted_policy_stable(imitation, expected_data):
+    """advantage_weighted_policy is stable for large beta A (advantages near +-1000)"""
+    check = Cases("advantage_weighted_policy")
+    got = imitation.advantage_weighted_policy(np.array(AWP_STABLE[0]), np.array(AWP_STABLE[1]), AWP_STABLE[2])
+    _compare_policy(check, _label_awp(*AWP_STABLE), got, expected_data, hint=HINT_AWP)
+    check.done()
+
+
+@pytest.mark.points(2)
+@pytest.mark.visibility("hidden")
+def test_advantage_weighted_policy_random(imitation, grading_seed):
+    """advantage_weighted_policy on random policies and advantages"""
+    rng = cases.case_rng(grading_seed, 1202)
+    check = Cases("advantage_weighted_policy")
+    for i in range(6):
+        S, A = 2 + i // 2, 2 + i % 3
+        policy = cases.random_policy(rng, S, A)
+        advantages = np.round(rng.normal(scale=[1, 1, 5, 50, 300, 1000][i], size=(S, A)), 2)
+        beta = float(rng.choice([0.5, 1.0, 2.0]))
+        case = (policy.tolist(), advantages.tolist(), beta)
+        want = {"expected": weighted_policy(*case), "mistaken_answers": mistaken_weighted(*case)}
+        _compare_policy(check, _label_awp(*case), imitation.advantage_weighted_policy(policy, advantages, beta), want,
+                        order=i, hint=HINT_AWP)
+    check.done()
+
+
+# ----------------------------------------------------------------------- marwil
+
+
+def _episodes_arg(episodes):
+    return [(np.array(s, dtype=int), np.array(a, dtype=int), np.array(r, dtype=float)) for s, a, r in episodes]
+
+
+@pytest.mark.points(2)
+@pytest.mark.visibility("visible")
+def test_marwil_fixed(imitation, expected_data):
+    """marwil: weights exp(beta (R_>=t - V^(s_t))), the weighted counts normalised per state"""
+    check = Cases("marwil")
+    for i, (case, want) in enumerate(zip(MARWIL_FIXED, expected_data)):
+        got = imitation.marwil(_episodes_arg(case[0]), *case[1:])
+        _compare_policy(check, _label_marwil(*case), got, want, order=i, hint=HINT_MARWIL)
+    check.done()
+
+
+@pytest.mark.points(1)
+@pytest.mark.visibility("visible")
+def test_marwil_beta_zero_is_behavior_cloning(imitation):
+    """marwil with beta = 0 equals behavior_cloning of the same steps, exactly"""
+    check = Cases("marwil")
+    for i, (episodes, S, A, gamma, _) in enumerate(MARWIL_FIXED):
+        states = np.concatenate([np.array(s, dtype=int) for s, _, _ in episodes])
+        actions = np.concatenate([np.array(a, dtype=int) for _, a, _ in episodes])
+        got = imitation.marwil(_episodes_arg(episodes), S, A, gamma, 0.0)
+        want = imitation.behavior_cloning(states, actions, S, A)
+        check.compare(_label_marwil(episodes, S, A, gamma, 0.0) + " against your behavior_cloning of its steps",
+                      got, want, order=i, atol=0.0, rtol=0.0, output="the policy (bit for bit)",
+                      hint="with beta = 0 every weight is exp(0) = 1, so the weighted counts are the counts.")
+    check.done()
+
+
+@pytest.mark.points(1)
+@pytest.mark.visibility("visible")
+def test_marwil_stable(imitation, expected_data):
+    """marwil is stable for large beta (beta = 1000: exponents up to 1500)"""
+    check = Cases("marwil")
+    got = imitation.marwil(_episodes_arg(MARWIL_STABLE[0]), *MARWIL_STABLE[1:])
+    _compare_policy(check, _label_marwil(*MARWIL_STABLE), got, expected_data, hint=HINT_MARWIL)
+    check.done()
+
+
+@pytest.mark.points(2)
+@pytest.mark.visibility("hidden")
+def test_marwil_random(imitation, grading_seed):
+    """marwil on random historical data"""
+    rng = cases.case_rng(grading_seed, 1203)
+    check = Cases("marwil")
+    for i in range(5):
+        S, A = 2 + i, 2 + i % 2
+        episodes = []
+        for _ in range(2 + i):
+            T = int(rng.integers(1, 6))
+            episodes.append((rng.integers(S - 1, size=T).tolist(), rng.integers(A, size=T).tolist(),
+                             np.round(rng.uniform(-1, 1, size=T), 1).tolist()))
+        case = (episodes, S, A, float(rng.choice([0.5, 0.9, 1.0])), float(rng.choice([0.5, 1.0, 3.0, 500.0])))
+        want = {"expected": marwil_fit(*case), "mistaken_answers": mistaken_marwil(*case)}
+        _compare_policy(check, _label_marwil(*case), imitation.marwil(_episodes_arg(episodes), *case[1:]), want,
+                        order=i, hint=HINT_MARWIL)
+    check.done()
+
+
+# ----------------------------------------------------------------------- dagger
+
+
+def _judge_dagger(imitation, check, mdp, seed, expert, iterations, episodes, time_limit, want, order=0):
+    label = (f"dagger on {cases.describe_mdp(mdp)}\n  expert's actions {np.argmax(expert, axis=1).tolist()}, "
+             f"env seed {seed}, time limit {time_limit}, num_iterations={iterations}, "
+             f"episodes_per_iteration={episodes}")
+    got = imitation.dagger(cases.env_spec(mdp, seed, time_limit), expert, iterations, episodes)
+    check_env_trace(imitation.last_call.env_trace, "dagger", iterations * episodes, max_episode_steps=time_limit)
+    _compare_policy(check, label, got, want, order=order, hint=HINT_DAGGER)
+
+
+@pytest.mark.points(2)
+@pytest.mark.visibility("visible")
+def test_dagger_fixed(imitation, expected_data):
+    """dagger on a slippery road with a ditch (exact replay of the seeded rollouts)
+
+    Exact (no false failures): the expert and the learner act with their most likely actions and the env
+    is seeded, so the grader replays the same run, whatever way the code is written.
+    """
+    check = Cases("dagger")
+    for i, (case, want) in enumerate(zip(DAGGER_FIXED, expected_data)):
+        seed, iterations, episodes, limit = case
+        _judge_dagger(imitation, check, dagger_road(), seed, ROAD_EXPERT, iterations, episodes, limit, want, order=i)
+    check.done()
+
+
+@pytest.mark.points(1)
+@pytest.mark.visibility("visible")
+def test_dagger_one_iteration_is_cloning(imitation):
+    """dagger with num_iterations = 1 clones the expert's own episodes (your behavior_cloning of them)"""
+    mdp, seed, limit = dagger_road(), 11, 8
+    env = cases.replica_env(mdp, seed, limit)
+    states = []
+    for _ in range(4):
+        s, _ = env.reset()
+        done = False
+        while not done:
+            states.append(int(s))
+            s, _, terminated, truncated, _ = env.step(1)
+            done = terminated or truncated
+    got = imitation.dagger(cases.env_spec(mdp, seed, limit), ROAD_EXPERT, 1, 4)
+    check_env_trace(imitation.last_call.env_trace, "dagger", 4, max_episode_steps=limit)
+    want = imitation.behavior_cloning(np.array(states), np.ones(len(states), dtype=int), mdp.n_states, mdp.n_actions)
+    check = Cases("dagger")
+    check.compare(f"dagger(road, seed {seed}, num_iterations=1, episodes_per_iteration=4): the expert's states "
+                  f"{states}, each labelled with action 1", got, want, atol=1e-12, rtol=1e-12,
+                  output="the policy", hint="iteration 0 is behaviour cloning of the expert's own episodes.")
+    check.done()
+
+
+@pytest.mark.points(3)
+@pytest.mark.visibility("hidden")
+def test_dagger_random(imitation, grading_seed):
+    """dagger on random MDPs (exact replay of the seeded rollouts)
+
+    Exact (no false failures): deterministic expert and learner, seeded env; the grader replays the run.
+    """
+    rng = cases.case_rng(grading_seed, 1204)
+    check = Cases("dagger")
+    for i in range(3):
+        mdp = cases.random_mdp(rng, 5 + i, 2 + i % 2, 0.9, 1, episodic=True)
+        expert = cases.random_policy(rng, mdp.n_states, mdp.n_actions)
+        seed, iterations, episodes, limit = int(rng.integers(1 << 30)), 3 + i, 2, 4
+        _judge_dagger(imitation, check, mdp, seed, expert, iterations, episodes, limit,
+                      dagger_data(mdp, seed, expert, iterations, episodes, limit), order=i)
+    check.done()
+
+
+@pytest.mark.points(1)
+@pytest.mark.visibility("hidden")
+def test_dagger_frozen_lake(imitation, grading_seed):
+    """dagger on Gymnasium's own FrozenLake-v1 (exact replay)"""
+    from autograder.harness import EnvSpec
+
+    rng = cases.case_rng(grading_seed, 1205)
+    seed = int(rng.integers(1 << 30))
+    expert = np.eye(4)[rng.integers(4, size=16)]
+    got = imitation.dagger(EnvSpec("FrozenLake-v1", seed), expert, 3, 2)
+    check_env_trace(imitation.last_call.env_trace, "dagger", 6)
+    check = Cases("dagger")
+    _compare_policy(check, f"dagger(gymnasium.make('FrozenLake-v1'), env seed {seed}, expert's actions "
+                    f"{np.argmax(expert, axis=1).tolist()}, num_iterations=3, episodes_per_iteration=2)", got,
+                    gym_dagger_data("FrozenLake-v1", seed, expert, 3, 2), hint=HINT_DAGGER)
+    check.done()
