@@ -163,9 +163,9 @@ def dagger_road() -> TabularMDP:
 
 
 ROAD_EXPERT = np.array([[0.0, 1.0]] * 7)
-# (env seed, num_iterations, episodes_per_iteration, time limit): the seed is one where every known
-# mistake's answer differs from the right one (iteration 0 never slips; the learner, later, does).
-DAGGER_FIXED = [(2, 3, 2, 8), (5, 1, 3, 8)]
+# (env seed, num_iterations, episodes_per_iteration, time limit): in the first case the known mistakes'
+# answers differ from the right one and from each other (seed found by trying; the second is plain cloning).
+DAGGER_FIXED = [(21, 3, 2, 8), (5, 1, 3, 8)]
 
 ### BEGIN ORACLE
 # The right answers, from the definitions (written apart from solutions/imitation.py).
@@ -654,9 +654,11 @@ def test_dagger_random(imitation, grading_seed):
     rng = cases.case_rng(grading_seed, 1204)
     check = Cases("dagger")
     for i in range(3):
-        mdp = cases.random_mdp(rng, 5 + i, 2 + i % 2, 0.9, 1, episodic=True)
+        # 12-14 states, episodes of up to 6 steps: the known mistakes' answers differ from each other in at
+        # least one of the three cases for 59 of 60 grading seeds (measured), so the feedback names one.
+        mdp = cases.random_mdp(rng, 12 + i, 2 + i % 2, 0.9, 1)
         expert = cases.random_policy(rng, mdp.n_states, mdp.n_actions)
-        seed, iterations, episodes, limit = int(rng.integers(1 << 30)), 3 + i, 2, 4
+        seed, iterations, episodes, limit = int(rng.integers(1 << 30)), 4, 1, 6
         _judge_dagger(imitation, check, mdp, seed, expert, iterations, episodes, limit,
                       dagger_data(mdp, seed, expert, iterations, episodes, limit), order=i)
     check.done()
