@@ -139,7 +139,8 @@ def run(args, implementation, session) -> int:
     (lake_name, lake), (grid_name, grid) = _models(args, fail)
     imitation, dp, mc = (implementation.module(m) for m in ("imitation", "dp", "mc"))
     print_header(session, "Imitation learning: behaviour cloning, DAgger, MARWIL", implementation,
-                 f"BC and DAgger on {lake_name}, MARWIL on {grid_name}; {args.runs} runs (--runs), seed {args.seed}")
+                 f"BC and DAgger on {lake_name}, MARWIL on {grid_name}",
+                 f"{args.runs} runs (--runs), seed {args.seed}")
     figure: dict = {}
 
     # 1. behaviour cloning and its compounding errors
@@ -149,11 +150,10 @@ def run(args, implementation, session) -> int:
         clone = _policy(imitation.dagger(env, expert, 1, DEMOS_FOR_TABLE), lake, "dagger")
         unseen = never_demonstrated(clone) & ~np.asarray(lake.terminal)
         (expert_rows, clone_rows) = horizon_table(lake, expert, clone, unseen)
-        session.print(f"Behaviour cloning of {DEMOS_FOR_TABLE} expert episodes on {lake_name} "
-                      f"(seed {args.seed}): {int(unseen.sum())} of {int((~lake.terminal).sum())} "
-                      "non-terminal states never demonstrated.",
-                      "Value of the first H steps from the start, and the chance that the clone has stood in a "
-                      "never-demonstrated state by then:")
+        session.print(f"Behaviour cloning of {DEMOS_FOR_TABLE} expert episodes on {lake_name} (seed {args.seed}):",
+                      f"{int(unseen.sum())} of {int((~lake.terminal).sum())} non-terminal states never demonstrated.",
+                      "Value of the first H steps from the start, and the chance that the clone",
+                      "has stood in a never-demonstrated state by then (where it acts at random):")
         session.print(textviz.table(
             ["horizon H", "expert", "clone", "gap", "P(clone off the data)"],
             [[H, f"{expert_rows[H][0]:.4f}", f"{clone_rows[H][0]:.4f}", f"{expert_rows[H][0] - clone_rows[H][0]:.4f}",
@@ -168,29 +168,31 @@ def run(args, implementation, session) -> int:
     # 2. BC against DAgger by the number of expert labels
     with session.part("BC against DAgger"):
         expert = _expert(dp, lake)
-        table = {"BC": [], "DAgger": []}
+        table: dict[str, list[tuple[int, float, float, float]]] = {"BC": [], "DAgger": []}
         for k in ITERATIONS:
             for method, call in (("DAgger", (k, EPISODES_PER_ITERATION)), ("BC", (1, k * EPISODES_PER_ITERATION))):
-                labels, values = [], []
+                labels, results = [], []
                 for r in range(args.runs):
                     session.progress(f"imitation: {method}, {k} iteration(s), run {r + 1}/{args.runs}", phase=method)
                     env = _Counting(make_env(lake, lake_name, args.seed + r))
                     policy = _policy(imitation.dagger(env, expert, *call), lake, "dagger")
                     labels.append(env.steps)
-                    values.append(_start_value(dp, lake, policy))
-                table[method].append((k, float(np.mean(labels)), float(np.mean(values)), float(np.std(values))))
+                    results.append(_start_value(dp, lake, policy))
+                table[method].append((k, float(np.mean(labels)), float(np.mean(results)), float(np.std(results))))
         session.end_progress()
         V_expert = _start_value(dp, lake, expert)
-        session.print(f"V(start) against expert labels on {lake_name} (mean of {args.runs} runs; expert "
-                      f"{V_expert:.4f}); DAgger: k iterations of {EPISODES_PER_ITERATION} episodes, BC: "
-                      f"{EPISODES_PER_ITERATION} k expert episodes:")
+        session.print(f"V(start) against expert labels on {lake_name}, mean of {args.runs} runs",
+                      f"(expert {V_expert:.4f}).",
+                      f"DAgger: k iterations of {EPISODES_PER_ITERATION} episodes; BC: "
+                      f"{EPISODES_PER_ITERATION} k expert episodes.")
         session.print(textviz.table(
             ["k", "DAgger labels", "DAgger V", "BC labels", "BC V", "gap closed by DAgger"],
             [[k, f"{dl:.0f}", f"{dv:.4f}", f"{bl:.0f}", f"{bv:.4f}",
               f"{(dv - table['DAgger'][0][2]) / (V_expert - table['DAgger'][0][2]):.0%}"
               if V_expert > table["DAgger"][0][2] else "-"]
              for (k, dl, dv, _), (_, bl, bv, _) in zip(table["DAgger"], table["BC"])]))
-        session.print("(gap closed: of the gap between one iteration's clone and the expert)", "")
+        session.print("(gap closed: the share of the gap between DAgger's first clone, k = 1, and the",
+                      " expert that k iterations close)", "")
         figure["dagger"], figure["V_expert_lake"] = table, V_expert
     session.pause("MARWIL")
 
@@ -212,8 +214,9 @@ def run(args, implementation, session) -> int:
         session.end_progress()
         ideal = [_start_value(dp, grid, _policy(imitation.advantage_weighted_policy(behaviour, advantages, beta),
                                                grid, "advantage_weighted_policy")) for beta in BETAS]
-        session.print(f"MARWIL on {NOISY_EPISODES} noisy episodes of {grid_name} per run (behaviour: the expert "
-                      f"with probability {EPSILON:g}, uniform otherwise); V(start), mean +- s.d. of {args.runs} runs:")
+        session.print(f"MARWIL on {NOISY_EPISODES} noisy episodes of {grid_name} per run (behaviour: the",
+                      f"expert with probability {EPSILON:g}, uniform otherwise); V(start), mean and s.d.",
+                      f"of {args.runs} runs:")
         session.print(textviz.table(
             ["beta", "MARWIL V", "s.d.", "pi~ (exact A^pi) V"],
             [[f"{b:g}" + (" (BC)" if b == 0 else ""), f"{values[:, j].mean():.3f}", f"{values[:, j].std():.3f}",
@@ -229,12 +232,18 @@ def run(args, implementation, session) -> int:
 
 
 def _figure(path, lake, lake_name: str, grid_name: str, data: dict, runs: int) -> None:
+    from course_rl.demos.figures import write
+
+    fig = build_figure(lake, lake_name, grid_name, data, runs)
+    write(path, lambda p: fig.savefig(p, format="png"))
+
+
+def build_figure(lake, lake_name: str, grid_name: str, data: dict, runs: int):
     """Up to three panels: the beta curve, BC vs DAgger by labels, the clone on the grid (unseen states hatched)."""
     from matplotlib.figure import Figure
     from matplotlib.patches import Rectangle
 
     from course_rl import plotting
-    from course_rl.demos.figures import write
 
     panels = [k for k in ("betas", "dagger", "clone") if k in data and (k != "clone" or lake.grid is not None)]
     fig = Figure(figsize=(5.2 * len(panels), 4.4), dpi=100, layout="constrained")
@@ -268,4 +277,4 @@ def _figure(path, lake, lake_name: str, grid_name: str, data: dict, runs: int) -
                 row, col = cells[s]
                 ax.add_patch(Rectangle((col - 0.5, row - 0.5), 1, 1, fill=False, hatch="xx", edgecolor="tab:red",
                                        linewidth=0))
-    write(path, lambda p: fig.savefig(p, format="png"))
+    return fig
