@@ -262,36 +262,37 @@ if __name__ == "__main__":  # try it: `python exercises/imitation.py`
     # An optimal policy of this lake (gamma 0.99), as found by value iteration (dp.py); 0 LEFT 1 DOWN 2 RIGHT 3 UP.
     expert = np.eye(A)[[0, 3, 3, 3, 0, 0, 0, 0, 3, 1, 0, 0, 0, 2, 1, 0]]
 
-    def value(policy):
+    def value(policy, mdp=mdp):
         """V_pi(start) by a linear solve (I - gamma P_pi) V = r_pi on the non-terminal states (dp.py's exact solve)."""
         live = ~mdp.terminal
         P_pi = np.einsum("sa,sat->st", policy, mdp.P)[np.ix_(live, live)]
         r_pi = np.sum(policy * mdp.R, axis=1)[live]
-        V = np.zeros(S)
+        V = np.zeros(mdp.n_states)
         V[live] = np.linalg.solve(np.eye(int(live.sum())) - mdp.gamma * P_pi, r_pi)
         return float(mdp.initial @ V)
 
-    def expert_episodes(n, seed):
-        """n episodes of the expert on the lake (the expert acts with its arrows)."""
-        env = gym.make("course_rl/FrozenLake4x4-v0")
+    def episodes_of(name, policy, n, seed, rng):
+        """n episodes [(states, actions, rewards)] of ``policy`` on course_rl/<name>, its actions drawn with rng."""
+        env = gym.make(f"course_rl/{name}")
         env.reset(seed=seed)
         out = []
         for _ in range(n):
             s, _ = env.reset()
-            states, actions, done = [], [], False
+            states, actions, rewards, done = [], [], [], False
             while not done:
-                a = int(np.argmax(expert[s]))
+                a = int(rng.choice(len(policy[s]), p=policy[s]))
+                s_next, r, terminated, truncated, _ = env.step(a)
                 states.append(s)
                 actions.append(a)
-                s, _, terminated, truncated, _ = env.step(a)
-                done = terminated or truncated
-            out.append((states, actions))
+                rewards.append(r)
+                s, done = s_next, terminated or truncated
+            out.append((states, actions, rewards))
         return out
 
     # %% try behavior_cloning
     print(behavior_cloning([0, 0, 0, 1], [1, 1, 0, 2], 3, 3))   # rows: [1/3, 2/3, 0], [0, 0, 1], uniform
-    demos = expert_episodes(3, seed=0)
-    clone = behavior_cloning(np.concatenate([s for s, _ in demos]), np.concatenate([a for _, a in demos]), S, A)
+    demos = episodes_of("FrozenLake4x4-v0", expert, 3, seed=0, rng=np.random.default_rng(0))
+    clone = behavior_cloning(np.concatenate([s for s, _, _ in demos]), np.concatenate([a for _, a, _ in demos]), S, A)
     print(f"3 demonstrations: expert {value(expert):.3f}, clone {value(clone):.3f} (value of the start state)")
 
     # %% try dagger
@@ -313,33 +314,25 @@ if __name__ == "__main__":  # try it: `python exercises/imitation.py`
     print(marwil(episodes, 3, 2, 0.9, 2.0))   # the first episode, with the reward, weighs more
 
     # %% demo
-    # MARWIL on noisy historical data: each step is the expert's action with probability eps, else a uniform one.
+    # MARWIL on noisy historical data (the slides' experiment): on Sutton & Barto's 5x5 grid (Example 3.5),
+    # 20 episodes of a behaviour policy that takes the expert's action with probability 0.3, a uniform one
+    # otherwise; the value of marwil's policy for the slides' betas (and 2), averaged over 5 data sets.
     import matplotlib.pyplot as plt
-    eps, betas, seeds = 0.3, [0.0, 0.25, 0.5, 0.75, 1.0, 2.0], range(10)
-    noisy = eps * expert + (1 - eps) / A
-    rng = np.random.default_rng(0)
-    values = np.zeros((len(seeds), len(betas)))
-    for i in seeds:
-        env = gym.make("course_rl/FrozenLake4x4-v0")
-        env.reset(seed=i)
-        data = []
-        for _ in range(50):
-            s, _ = env.reset()
-            states, actions, rewards, done = [], [], [], False
-            while not done:
-                a = int(rng.choice(A, p=noisy[s]))
-                s_next, r, terminated, truncated, _ = env.step(a)
-                states.append(s)
-                actions.append(a)
-                rewards.append(r)
-                s, done = s_next, terminated or truncated
-            data.append((states, actions, rewards))
-        values[i] = [value(marwil(data, S, A, mdp.gamma, beta * 10)) for beta in betas]
-    plt.plot(betas, values.mean(axis=0), marker="o", label="MARWIL (beta x 10)")
-    plt.axhline(value(noisy), color="gray", linestyle="--", label="the noisy behaviour policy")
-    plt.axhline(value(expert), color="k", linestyle=":", label="the expert")
-    plt.xlabel("beta / 10")
+    grid = make_mdp("Gridworld5x5-v0")
+    # An optimal policy of this grid (gamma 0.9), as value iteration finds it (dp.py); 0 LEFT 1 DOWN 2 RIGHT 3 UP.
+    grid_expert = np.eye(4)[[2, 0, 0, 0, 0, 2, 3, 0, 0, 0, 2, 3, 0, 0, 0, 2, 3, 0, 0, 0, 2, 3, 0, 0, 0]]
+    noisy = 0.3 * grid_expert + 0.7 / 4
+    betas = [0.0, 0.25, 0.5, 0.75, 1.0, 2.0]
+    values = np.array([[value(marwil(data, 25, 4, grid.gamma, beta), grid) for beta in betas]
+                       for data in (episodes_of("Gridworld5x5-v0", noisy, 20, seed, np.random.default_rng(seed))
+                                    for seed in range(5))])
+    for beta, v in zip(betas, values.mean(axis=0)):
+        print(f"beta {beta:4}: V(start) {v:.2f}" + ("  (behaviour cloning)" if beta == 0 else ""))
+    plt.plot(betas, values.mean(axis=0), marker="o", label="your MARWIL (mean of 5 data sets)")
+    plt.axhline(value(noisy, grid), color="gray", linestyle="--", label="the noisy behaviour policy")
+    plt.axhline(value(grid_expert, grid), color="k", linestyle=":", label="the expert")
+    plt.xlabel("beta")
     plt.ylabel("V(start) of the learned policy")
     plt.legend()
-    plt.title("Your MARWIL on 50 noisy episodes of the lake (mean of 10 data sets)")
+    plt.title("MARWIL on 20 noisy episodes of the 5x5 grid")
     plt.show()

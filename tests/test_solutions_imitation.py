@@ -340,3 +340,18 @@ def test_dagger_refuses_a_policy_of_the_wrong_shape_and_zero_iterations():
 def test_empty_data_gives_the_uniform_policy():
     assert np.array_equal(im.behavior_cloning([], [], 2, 4), np.full((2, 4), 0.25))
     assert np.array_equal(im.marwil([], 2, 4, 0.9, 1.0), np.full((2, 4), 0.25))
+
+
+@pytest.mark.parametrize("pattern, name", [(r"expert = np\.eye\(A\)\[(\[[\d, ]+\])\]", "FrozenLake4x4-v0"),
+                                           (r"grid_expert = np\.eye\(4\)\[(\[[\d, ]+\])\]", "Gridworld5x5-v0")])
+def test_the_notebooks_written_out_experts_are_optimal(pattern, name):
+    """The notebook cells give their experts as action lists (no dp code in the stub): each is optimal."""
+    import ast
+    import re
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[1] / "solutions" / "imitation.py").read_text()
+    actions = ast.literal_eval(re.search(pattern, text).group(1))
+    mdp = make_mdp(name)
+    written = np.eye(mdp.n_actions)[actions]
+    assert np.allclose(values(mdp, written), values(mdp, optimal_policy(mdp)), atol=1e-9)

@@ -342,7 +342,8 @@ def dagger_without_aggregation(env, n_states, n_actions, expert, iterations, epi
     star = np.argmax(np.asarray(expert), axis=1)
     act = lambda s: star[s]
     for _ in range(iterations):
-        learner = cloned(*_rollouts(env, episodes, act, lambda s, a: star[s]), n_states, n_actions)
+        new_s, new_a = _rollouts(env, episodes, act, lambda s, a: star[s])
+        learner = cloned(new_s, new_a, n_states, n_actions)
         act = _learner_acts(learner)
     return learner
 
