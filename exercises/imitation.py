@@ -45,7 +45,10 @@ rolls out the current learner (acting with its most likely action, as a
 classifier would), labels every state s_t it visits with the expert's action
 a*(s_t), adds these pairs (s_t, a*(s_t)) to the data set D (aggregation:
 nothing is thrown away) and clones D again.  States the learner reaches by
-its own mistakes are thus demonstrated too.
+its own mistakes are thus demonstrated too.  (In a table the clone copies
+the expert exactly wherever it has data, so on the slippery lakes more
+expert episodes close the gap about as fast per label; DAgger's advantage
+is that the states it asks about are the learner's, not the expert's.)
 
 **MARWIL** (Wang et al., 2018, "Exponentially Weighted Imitation Learning for
 Batched Historical Data", the course's slides).  Historical data come from an
@@ -73,7 +76,13 @@ reward-to-go R_>=t = sum_{k>=0} gamma^k r_{t+k} of each step (backwards:
 R_>=t = r_t + gamma R_>=t+1), the value estimate V^(s) = the mean of R_>=t
 over every visit t of s in the data, and A^_t = R_>=t - V^(s_t).  With
 beta = 0 every weight is 1 and MARWIL is behaviour cloning exactly; the
-larger beta, the more the fit imitates the data's better actions.
+larger beta, the more the fit imitates the data's better actions.  In a
+table, V^(s_t) is one factor exp(-beta V^(s)) for all the steps of a state,
+which the state's normalisation removes: weighting by exp(beta R_>=t) gives
+the same fit.  The baseline matters where states share parameters (a
+network) and for the size of the exponents; weighting by the whole
+episode's return R(xi) instead is a different fit, and a worse one (it
+credits a step with the rewards before it).
 
 Numerics.  exp(beta A) overflows for beta A above about 709.  A factor
 common to all the weights of one state cancels in that state's ratio, so
