@@ -15,24 +15,26 @@ declares no delta):
 
 Rules and the tests that check them:
 
-| rule (solutions/imitation.py's docstrings)                          | test(s)                                    |
-|---------------------------------------------------------------------|--------------------------------------------|
-| BC: pi(a|s) = N(s,a) / N(s)                                          | behavior_cloning_fixed, _random            |
-| BC: a never-demonstrated state gets the uniform row                  | behavior_cloning_fixed (cases 0, 1, 3)     |
-| BC: the input sequences are not modified                             | behavior_cloning_fixed                     |
-| AWP: pi~ proportional to pi exp(beta A), rows normalised             | advantage_weighted_policy_fixed, _random   |
-| AWP: beta = 0 gives pi back; pi(a|s) = 0 stays 0                     | advantage_weighted_policy_fixed (1, 2)     |
-| AWP: stable for large beta A (per-row shift)                         | advantage_weighted_policy_stable           |
-| MARWIL: A^_t = R_>=t - V^(s_t), every-visit mean, discount gamma     | marwil_fixed, marwil_random                |
-| MARWIL: weights exp(+beta A^), weighted counts normalised per state  | marwil_fixed, marwil_random                |
-| MARWIL: beta = 0 is behaviour cloning exactly                        | marwil_beta_zero_is_behavior_cloning       |
-| MARWIL: stable (shift per state), unseen states uniform              | marwil_stable, marwil_fixed                |
-| DAgger: iteration 0 clones the expert's episodes                     | dagger_one_iteration_is_cloning            |
-| DAgger: the learner rolls out, acting with its most likely action    | dagger_fixed, dagger_random                |
-| DAgger: labels are the expert's most likely actions                  | dagger_fixed, dagger_random                |
-| DAgger: every iteration's labels are kept (aggregation)              | dagger_fixed, dagger_random                |
-| DAgger: plain env.reset(), episodes end at terminated or truncated   | dagger_* (env trace), dagger_frozen_lake   |
-| every function on Gymnasium's FrozenLake-v1                          | dagger_frozen_lake                         |
+| rule (solutions/imitation.py's docstrings)                            | test(s)                                    |
+|-----------------------------------------------------------------------|--------------------------------------------|
+| BC: pi(a|s) = N(s,a) / N(s)                                           | behavior_cloning_fixed, _random            |
+| BC: a never-demonstrated state gets the uniform row                   | behavior_cloning_fixed (cases 0, 1, 3)     |
+| BC: the input sequences are not modified                              | behavior_cloning_fixed                     |
+| AWP: pi~ proportional to pi exp(beta A), rows normalised              | advantage_weighted_policy_fixed, _random   |
+| AWP: beta = 0 gives pi back; pi(a|s) = 0 stays 0                      | advantage_weighted_policy_fixed (1, 2)     |
+| AWP: stable for large beta A (per-row shift)                          | advantage_weighted_policy_stable           |
+| MARWIL: A^_t = R_>=t - V^(s_t), every-visit mean, discount gamma      | marwil_fixed, marwil_random                |
+| MARWIL: weights exp(+beta A^), weighted counts normalised per state   | marwil_fixed, marwil_random                |
+| MARWIL: beta = 0 is behaviour cloning exactly                         | marwil_beta_zero_is_behavior_cloning       |
+| MARWIL: stable (shift per state), unseen states uniform               | marwil_stable, marwil_fixed                |
+| DAgger: iteration 0 clones the expert's episodes                      | dagger_one_iteration_is_cloning            |
+| DAgger: the learner rolls out, acting with its most likely action     | dagger_fixed, dagger_random                |
+| DAgger: labels are the expert's most likely actions                   | dagger_fixed, dagger_random                |
+| DAgger: every iteration's labels are kept (aggregation)               | dagger_fixed, dagger_random                |
+| DAgger: plain env.reset(), episodes end at terminated or truncated    | dagger_* (env trace), dagger_frozen_lake   |
+| MARWIL: weighting by exp(beta R_>=t) (no baseline): not a mistake in  | none: the same fit (tests/                 |
+| a table, the per-state baseline cancels                               | test_solutions_imitation.py)               |
+| dagger (the one function given an env) on Gymnasium's FrozenLake-v1   | dagger_frozen_lake                         |
 
 The file reads top to bottom: the cases, the oracle (the right answers, the
 known mistakes' answers and the visible tests' expected data, between the
