@@ -1,0 +1,72 @@
+"""What one module adds to `course-rl check --path solutions`: the whole course, the course without it, it alone.
+
+    python benchmarks/bench_module_check.py MODULE [--rounds 3]
+
+The budget of a new module (coordination board, issue 24): at most 0.5 s added
+to the whole course's check and at most 2 s for its own check, on a quiet
+2-core machine.  The three commands run interleaved (all, without, alone; all,
+without, alone; ...) ``--rounds`` times, each as a subprocess of the installed
+``course-rl``, exactly as a student runs it.  Printed per run: wall time, CPU
+seconds of the child processes and the 1-minute load average before the run;
+then the medians and the difference "all - without" (what the module adds).
+A load average above ~0.5 makes the figures pessimistic: run it on a quiet
+machine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import resource
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+COURSE_RL = str(Path(sys.executable).with_name("course-rl"))
+
+
+def timed(args: list[str]) -> tuple[float, float, float]:
+    """(wall s, CPU s of the children, load average before) of one ``course-rl`` run."""
+    load = os.getloadavg()[0]
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    start = time.perf_counter()
+    proc = subprocess.run([COURSE_RL, *args], capture_output=True, text=True, cwd=ROOT)
+    wall = time.perf_counter() - start
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    if proc.returncode != 0:
+        raise SystemExit(f"course-rl {' '.join(args)} failed:\n{proc.stdout}{proc.stderr}")
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    return wall, cpu, load
+
+
+def main() -> None:
+    from course_rl.registry import MODULES
+
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("module", choices=list(MODULES))
+    parser.add_argument("--rounds", type=int, default=3)
+    args = parser.parse_args()
+    others = [m for m in MODULES if m != args.module]
+    commands = {"all": ["check", "--path", "solutions", "-q"],
+                "without": ["check", *others, "--path", "solutions", "-q"],
+                "alone": ["check", args.module, "--path", "solutions", "-q"]}
+    runs: dict[str, list[tuple[float, float, float]]] = {name: [] for name in commands}
+    for r in range(args.rounds):
+        for name, command in commands.items():
+            wall, cpu, load = timed(command)
+            runs[name].append((wall, cpu, load))
+            print(f"round {r + 1}  {name:8s} wall {wall:6.2f} s  cpu {cpu:6.2f} s  load before {load:5.2f}")
+    median = {name: (statistics.median(w for w, _, _ in rs), statistics.median(c for _, c, _ in rs))
+              for name, rs in runs.items()}
+    for name, (wall, cpu) in median.items():
+        print(f"median   {name:8s} wall {wall:6.2f} s  cpu {cpu:6.2f} s")
+    print(f"{args.module} adds {median['all'][0] - median['without'][0]:+.2f} s wall "
+          f"({median['all'][1] - median['without'][1]:+.2f} s cpu) to the whole course's check "
+          f"(budget +0.5 s); its own check: {median['alone'][0]:.2f} s wall (budget 2 s)")
+
+
+if __name__ == "__main__":
+    main()
