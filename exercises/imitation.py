@@ -206,9 +206,9 @@ def advantage_weighted_policy(policy, advantages, beta):
         raise ValueError("advantages must be finite numbers")
     beta = _check_beta(beta)
     raise NotImplementedError(
-        "advantage_weighted_policy: weight each pi(a|s) by exp(beta A(s, a)) and normalise each row; to stay finite, "
-        "work with the exponents log pi + beta A and subtract each row's largest one (over the actions pi can take) "
-        "before exp"
+        "advantage_weighted_policy: weight each pi(a|s) by exp of beta times its advantage and normalise each row; to "
+        "stay finite, work with the exponents log pi + beta A and subtract each row's largest one (over the actions pi "
+        "can take) before exp"
     )
 
 

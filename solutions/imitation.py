@@ -227,8 +227,9 @@ def advantage_weighted_policy(policy, advantages, beta):
     if not np.all(np.isfinite(advantages)):
         raise ValueError("advantages must be finite numbers")
     beta = _check_beta(beta)
-    ### BEGIN SOLUTION: weight each pi(a|s) by exp(beta A(s, a)) and normalise each row; to stay finite, work with the
-    ### exponents log pi + beta A and subtract each row's largest one (over the actions pi can take) before exp
+    ### BEGIN SOLUTION: weight each pi(a|s) by exp of beta times its advantage and normalise each row; to stay
+    ### finite, work with the exponents log pi + beta A and subtract each row's largest one (over the actions pi can
+    ### take) before exp
     with np.errstate(divide="ignore"):
         logits = np.where(policy > 0, np.log(policy), -np.inf) + beta * advantages
     logits = logits - logits.max(axis=1, keepdims=True)
