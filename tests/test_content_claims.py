@@ -188,6 +188,35 @@ def test_the_reinforce_demos_gamma_below_one_examples():
     assert DEFAULTS["env"] == "LectureCommute-v0" and make_mdp(DEFAULTS["env"]).gamma == 1.0
 
 
+def test_reward_to_go_can_raise_the_variance():
+    """reinforce.py: two steps, gamma 1, uniform policy (theta = 0), r_0 = 5 a_0, r_1 = -5 a_0 + a_1 (the second
+    state remembers a_0, so r_1 = r(s_1, a_1)).  Over the four equally likely episodes, both estimates have the
+    same mean, and the total variance (the sum over the entries of g of their variances) is 0.44 with the whole
+    return and 5.44 with reward-to-go."""
+    theta = np.zeros((3, 2))  # states: start, after a_0 = 0, after a_0 = 1
+    variances, means = {}, {}
+    for rtg in (False, True):
+        gs = np.array([rf.reinforce_gradient(theta, [0, 1 + a0], [a0, a1], [5.0 * a0, -5.0 * a0 + a1], 1.0,
+                                             reward_to_go=rtg) for a0 in (0, 1) for a1 in (0, 1)])
+        means[rtg], variances[rtg] = gs.mean(axis=0), float(gs.var(axis=0).sum())  # each episode has p = 1/4
+    np.testing.assert_allclose(means[True], means[False], atol=1e-15)
+    assert (round(variances[False], 2), round(variances[True], 2)) == (0.44, 5.44)
+    assert variances[True] > 10 * variances[False]
+
+
+def test_reinforce_defaults_are_the_lectures_reinforce():
+    """Called with its defaults, reinforce_gradient weighs every step by the whole return R(xi), as the lecture's
+    REINFORCE does, and reinforce runs with reward_to_go=False and baseline=False."""
+    import inspect
+
+    states, actions, rewards = [0, 1, 2], [1, 0, 1], [1.0, -2.0, 0.5]
+    np.testing.assert_array_equal(rf.reinforce_gradient(THETA, states, actions, rewards, 0.9),
+                                  whole_return(0.9)(states, actions, rewards))
+    defaults = {name: p.default for name, p in inspect.signature(rf.reinforce).parameters.items()
+                if p.default is not inspect.Parameter.empty}
+    assert defaults == {"reward_to_go": False, "baseline": False}
+
+
 # ================================================================== dp.py
 SSP_MODELS = ("Gridworld4x4-v0", "CliffWalking-v0", "Commute-v0", "LectureCommute-v0", "TwoRoutes-v0")
 
@@ -236,6 +265,104 @@ def test_random_walk_does_not_meet_them_but_value_iteration_from_zero_still_conv
 def test_cliff_walkings_uniform_policy_contracts_by_0_99984():
     """dp.py: evaluating the uniform random policy on cliff walking contracts by 0.99984 per sweep."""
     assert round(spectral_radius_of_uniform_policy(make_mdp("CliffWalking-v0")), 5) == 0.99984
+
+
+def sweeps_until_settled(mdp, policy, tol, block=100):
+    """The number of sweeps V <- r_pi + gamma P_pi V from 0 until no state changes by tol (policy_evaluation's rule).
+
+    Sweep k changes V by M^(k-1) r_pi, M = gamma P_pi (terminal columns 0): the changes are iterated ``block``
+    sweeps at a time with M^block, then one by one inside the block where the change first drops below tol
+    (the changes of these models shrink monotonically).
+    """
+    M = mdp.gamma * np.einsum("sa,sat->st", policy, mdp.P)
+    M[:, mdp.terminal] = 0.0
+    M_block = np.linalg.matrix_power(M, block)
+    change, sweeps = np.sum(policy * mdp.R, axis=1), 1  # the first sweep's change
+    while np.abs(M_block @ change).max() >= tol:
+        change, sweeps = M_block @ change, sweeps + block
+    while np.abs(change).max() >= tol:
+        change, sweeps = M @ change, sweeps + 1
+    return sweeps
+
+
+def test_cliff_walkings_uniform_policy_takes_about_133000_sweeps_and_max_sweeps_allows_it():
+    """dp.py and the demos: about 133,000 sweeps at the default tol 1e-8 (160,000 at 1e-10), below MAX_SWEEPS;
+    the demos' estimate (common.sweeps_to_converge) is within 1% of both counts.  Counted here on the exact
+    changes M^(k-1) r_pi; a loop on V's own differences stops a few sweeps later at 1e-8 (V is about -65,000 there,
+    so its round-off is 1e-11) and about 0.2% later at 1e-10, hence 160,000 to two figures."""
+    from course_rl.demos.common import sweeps_to_converge
+
+    mdp = make_mdp("CliffWalking-v0")
+    uniform = uniform_random(mdp.n_states, mdp.n_actions)
+    counts = {tol: sweeps_until_settled(mdp, uniform, tol) for tol in (1e-8, 1e-10)}
+    assert (round(counts[1e-8], -3), round(counts[1e-10], -4)) == (133_000, 160_000)
+    assert counts[1e-8] < counts[1e-10] < dp.MAX_SWEEPS
+    for tol, count in counts.items():
+        assert abs(sweeps_to_converge(mdp, uniform, tol) - count) < 0.01 * count
+    for where in ("solutions/dp.py", "course_rl/demos/policy_iteration.py", "course_rl/demos/policy_evaluation.py"):
+        text = (ROOT / where).read_text(encoding="utf-8")
+        assert "133,000" in text and not re.search(r"~\s*[12]e5|1e5\+|150,000", text), where
+
+
+def test_the_singular_system_does_not_reliably_raise():
+    """exact_policy_evaluation's docstring: with gamma 1 and a policy that can loop for ever, np.linalg.solve often
+    does not raise but returns huge values.  200 random models whose states 0, 1 form a closed class under the
+    uniform policy: over a quarter of the solves return, every one of those with max |V| above 1e10."""
+    from course_rl import TabularMDP
+
+    returned = []
+    for seed in range(200):
+        rng = np.random.default_rng(seed)
+        P = rng.random((6, 2, 6))
+        P[:2, :, 2:] = 0.0  # 0 and 1 never leave {0, 1}
+        P[5] = 0.0
+        P[5, :, 5] = 1.0
+        P /= P.sum(axis=2, keepdims=True)
+        R = rng.normal(size=(6, 2))
+        R[5] = 0.0
+        mdp = TabularMDP(P, R, 1.0, [False] * 5 + [True])
+        try:
+            returned.append(np.abs(dp.exact_policy_evaluation(mdp, np.full((6, 2), 0.5))).max())
+        except np.linalg.LinAlgError:
+            pass
+    assert len(returned) > 50 and min(returned) > 1e10
+
+
+def _named_after(text, phrase):
+    """The catalog names (``Name-v0``) in the sentence of ``text`` that contains ``phrase``."""
+    flat = " ".join(text.split())
+    sentence = next(part for part in flat.split(". ") if phrase in part)
+    return set(re.findall(r"\b[A-Z][A-Za-z0-9]*-v\d\b", sentence))
+
+
+def test_dps_docstring_lists_exactly_the_gamma_one_models_that_meet_the_ssp_conditions():
+    """Every gamma = 1 catalog model is either in dp.py's list (and meets the conditions: the test above) or
+    named as not meeting them (RandomWalk-v0: the test above shows its value-0 loop)."""
+    from course_rl.envs import names
+
+    text = dp.__doc__
+    listed = _named_after(text, "meet them:")
+    not_meeting = _named_after(text, "does not:")
+    gamma_one = {name for name in names() if make_mdp(name).gamma == 1.0}
+    assert listed == set(SSP_MODELS) and not_meeting == {"RandomWalk-v0"}
+    assert listed | not_meeting == gamma_one, "a gamma = 1 model is missing from dp.py's list (or its exception)"
+
+
+def test_the_policy_iteration_demos_tie_on_gridworld4x4():
+    """The demo's screen, its steps run here with the reference: greedy_policy on Q_1 differs from pi_1 at (2,1)
+    only, where the two actions' exact Q_1 are equal (a tie, -3 each), so pi_1 is greedy too and the demo stops
+    after 1 improvement.  (pi_1 comes from policy_evaluation at tol 1e-8, whose round-off breaks the uniform
+    policy's ties among equally good first steps: which of them pi_1 holds is not a claim.)"""
+    mdp = make_mdp("Gridworld4x4-v0")
+    uniform = uniform_random(mdp.n_states, mdp.n_actions)
+    pi_1 = dp.greedy_policy(dp.q_from_v(mdp, dp.policy_evaluation(mdp, uniform)))
+    Q_1 = dp.q_from_v(mdp, policy_value(mdp, pi_1))
+    pi_2 = dp.greedy_policy(dp.q_from_v(mdp, dp.policy_evaluation(mdp, pi_1)))
+    differ = [mdp.grid.cells[s] for s in np.flatnonzero((pi_2 != pi_1).any(axis=1))]
+    assert differ == [(2, 1)]
+    s = mdp.grid.cells.index((2, 1))
+    assert Q_1[s, np.argmax(pi_1[s])] == pytest.approx(-3.0) == Q_1[s, np.argmax(pi_2[s])] == Q_1[s].max()
+    assert np.allclose(np.sum(pi_1 * Q_1, axis=1), Q_1.max(axis=1))  # pi_1 greedy in its own value
 
 
 # ================================================================== the policy-evaluation example
@@ -374,10 +501,52 @@ def _hints():
 CODE = re.compile(r"np\.|rng\.|mdp\.|\+=|\s=\s|==|\[|\]|einsum|\.dot\b|@|\w+\(\w+,")
 
 
-@pytest.mark.parametrize("where, hint", list(_hints()))
+def _strings(node) -> list[str]:
+    """The text of a string expression: a constant, an f-string's literal parts, a + or a conditional of them."""
+    import ast
+
+    if isinstance(node, ast.Constant) and isinstance(node.value, str):
+        return [node.value]
+    if isinstance(node, ast.JoinedStr):
+        return ["".join(v.value if isinstance(v, ast.Constant) else "{...}" for v in node.values)]
+    if isinstance(node, ast.BinOp):
+        return _strings(node.left) + _strings(node.right)
+    if isinstance(node, ast.IfExp):
+        return _strings(node.body) + _strings(node.orelse)
+    return []
+
+
+def _feedback_hints():
+    """Every hint a failing grading test can show: ``hint=`` arguments, the ``*HINT`` constants, the
+    ``"  hint: ..."`` lines a test writes itself, of every grading-test file (hidden tests too: their feedback
+    reaches the student after grading)."""
+    import ast
+
+    for path in sorted((ROOT / "autograder" / "tests").glob("test_*.py")):
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            found = []
+            if isinstance(node, ast.Call):
+                found += [text for kw in node.keywords if kw.arg == "hint" for text in _strings(kw.value)]
+            elif isinstance(node, ast.Assign) and any(isinstance(t, ast.Name) and t.id.endswith("HINT")
+                                                      for t in node.targets):
+                found += _strings(node.value)
+            elif isinstance(node, (ast.Constant, ast.JoinedStr)):
+                found += [text for text in _strings(node) if text.lstrip().startswith("hint:")]
+            for text in found:
+                yield f"{path.name}:{node.lineno}", text
+
+
+@pytest.mark.parametrize("where, hint", list(_hints()) + list(_feedback_hints()))
 def test_hints_name_the_idea_not_the_code(where, hint):
+    """The stubs' hints (also the notebooks': the same cells) and the feedback's."""
     assert not CODE.search(hint), f"{where}: the hint spells code: {CODE.search(hint).group()!r} in {hint!r}"
     assert "G_t" not in hint and "G[" not in hint, f"{where}: the lecture writes R_>=t, not G_t"
+
+
+def test_the_feedback_hints_are_found():
+    """The collection above is not empty by accident: each module's file gives some."""
+    files = {where.split(":")[0] for where, _ in _feedback_hints()}
+    assert {f"test_{module}.py" for module in MODULES} <= files, files
 
 
 @pytest.mark.parametrize("module", MODULES)
@@ -388,3 +557,154 @@ def test_the_prose_uses_the_lectures_symbols(module):
     docstrings = [ast.get_docstring(node) or "" for node in ast.walk(tree)
                   if isinstance(node, (ast.Module, ast.FunctionDef))]
     assert not [d for d in docstrings if "G_t" in d], f"solutions/{module}.py: write R_>=t, the lecture's symbol"
+
+
+# ================================================================== the mc-vs-td demo (S&B Example 6.2)
+def random_walk_rms_curves(start_value, runs, episodes, seed, alphas_td=(0.15, 0.1, 0.05),
+                           alphas_mc=(0.01, 0.02, 0.03, 0.04), max_steps=100):
+    """RMS error over A..E after 0..episodes episodes, per run, for TD(0) and constant-alpha every-visit MC.
+
+    Written here, vectorised over runs and settings, independently of solutions/ and of the env: the walk
+    starts in C (index 3), moves -1 or +1 with probability 1/2, ends at 0 (reward 0) or 6 (reward 1), gamma 1,
+    every estimate starts at ``start_value``; MC updates t = 0..T-1 forwards with R_>=t (1 if the walk ends
+    right, else 0).  Every setting sees the same episodes.  Returns {"TD 0.15": (runs, episodes + 1), ...}.
+    """
+    rng = np.random.default_rng(seed)
+    true = np.arange(1, 6) / 6
+    alphas = np.array(alphas_td + alphas_mc)[:, None]
+    td, mc = slice(0, len(alphas_td)), slice(len(alphas_td), len(alphas))
+    V = np.full((len(alphas), runs, 7), float(start_value))
+    V[:, :, [0, 6]] = 0.0
+    errors = np.zeros((len(alphas), runs, episodes + 1))
+    errors[:, :, 0] = np.sqrt(np.mean((V[:, :, 1:6] - true) ** 2, axis=2))
+    run = np.arange(runs)
+    for episode in range(episodes):
+        path = 3 + np.cumsum(np.concatenate([np.zeros((runs, 1), int), rng.choice((-1, 1), size=(runs, max_steps))],
+                                            axis=1), axis=1)
+        ended = (path == 0) | (path == 6)
+        T = np.where(ended.any(axis=1), ended.argmax(axis=1), max_steps)  # steps taken (cut at max_steps)
+        path = np.clip(path, 0, 6)  # past T a path is never used (masked) but must stay an index
+        right = (path[run, T] == 6).astype(float)  # R_>=t for every t of the episode
+        for t in range(int(T.max())):
+            on = run[t < T]
+            s, s_next = path[on, t], path[on, t + 1]
+            terminal = (s_next == 0) | (s_next == 6)
+            target = (s_next == 6) + np.where(terminal, 0.0, V[td, on, s_next])
+            V[td, on, s] += alphas[td] * (target - V[td, on, s])
+        for t in range(int(T.max())):
+            on = run[t < T]
+            s = path[on, t]
+            V[mc, on, s] += alphas[mc] * (right[on] - V[mc, on, s])
+        errors[:, :, episode + 1] = np.sqrt(np.mean((V[:, :, 1:6] - true) ** 2, axis=2))
+    labels = [f"TD {a:g}" for a in alphas_td] + [f"MC {a:g}" for a in alphas_mc]
+    return dict(zip(labels, errors))
+
+
+def test_mc_vs_td_starts_at_the_books_rms():
+    """From V = 0.5 the RMS error over A..E is sqrt(10/180) = 0.236 (the book's start); from 0, 0.553."""
+    from course_rl.demos.mc_vs_td import BOOK_START, BOOK_VALUES
+
+    assert BOOK_START == 0.5
+    assert round(float(np.sqrt(np.mean((0.5 - BOOK_VALUES[1:6]) ** 2))), 3) == 0.236
+    assert round(float(np.sqrt(np.mean(BOOK_VALUES[1:6] ** 2))), 3) == 0.553
+    curves = random_walk_rms_curves(0.5, 2, 0, seed=0)
+    assert all(round(float(c[0, 0]), 3) == 0.236 for c in curves.values())
+
+
+def test_mc_vs_td_from_the_books_start_every_td_curve_is_below_every_mc_curve_from_20_episodes_on():
+    """The demo's claim, measured: 1000 runs from V = 0.5; at every n = 20..100 episodes the highest mean TD
+    curve lies below the lowest mean MC curve, by at least 5 standard errors of the paired difference (its runs
+    share their episodes), so the ordering is not an accident of this seed: under a normal approximation a
+    fresh set of 1000 runs reverses it at one n with probability below 3e-7 (the margins measured here are
+    10 standard errors and more).  Before 20 episodes the curves are close: at 10, TD 0.05 and MC 0.04 are
+    within 0.01 of each other."""
+    curves = random_walk_rms_curves(0.5, 1000, 100, seed=2026)
+    td = [c for label, c in curves.items() if label.startswith("TD")]
+    mc = [c for label, c in curves.items() if label.startswith("MC")]
+    for n in range(20, 101):
+        worst_td = max(td, key=lambda c: c[:, n].mean())
+        best_mc = min(mc, key=lambda c: c[:, n].mean())
+        difference = best_mc[:, n] - worst_td[:, n]
+        standard_error = difference.std(ddof=1) / np.sqrt(len(difference))
+        assert difference.mean() > 5 * standard_error, (n, difference.mean(), standard_error)
+    assert abs(curves["TD 0.05"][:, 10].mean() - curves["MC 0.04"][:, 10].mean()) < 0.01
+    means = {label: round(float(c[:, 100].mean()), 3) for label, c in curves.items()}
+    assert max(means[k] for k in means if k.startswith("TD")) < min(means[k] for k in means if k.startswith("MC"))
+
+
+def test_mc_vs_td_runs_the_books_start_through_code_that_starts_at_zero():
+    """StartShift: the solutions' TD(0) and every-visit MC from V = 0 on the shifted env, plus 0.5, are the same
+    updates started at V = 0.5 on the plain env (same env seed, same agent stream), written here with the
+    one-step pieces."""
+    from course_rl.demos.common import agent_rng, make_env
+    from course_rl.demos.mc_vs_td import StartShift
+
+    td, mc = load_module("solutions", "td"), load_module("solutions", "mc")
+    mdp = make_mdp("RandomWalk-v0")
+    policy = uniform_random(mdp.n_states, mdp.n_actions)
+    live = ~mdp.terminal
+    for seed in range(5):
+        shifted = td.td0_policy_evaluation(StartShift(make_env(mdp, "RandomWalk-v0", seed), 0.5), policy, 1.0, 0.1,
+                                           30, agent_rng(seed)) + 0.5 * live
+        env, rng, V = make_env(mdp, "RandomWalk-v0", seed), agent_rng(seed), 0.5 * live
+        for _ in range(30):
+            s, _ = env.reset()
+            while True:
+                s_next, r, terminated, truncated, _ = env.step(int(rng.choice(2, p=policy[s])))
+                td.td0_update(V, s, r, s_next, terminated, 0.1, 1.0)
+                if terminated or truncated:
+                    break
+                s = s_next
+        np.testing.assert_allclose(shifted, V, atol=1e-12)
+
+        shifted = mc.mc_policy_evaluation(StartShift(make_env(mdp, "RandomWalk-v0", seed), 0.5), policy, 1.0, 30,
+                                          agent_rng(seed), first_visit=False, alpha=0.03) + 0.5 * live
+        env, rng, V = make_env(mdp, "RandomWalk-v0", seed), agent_rng(seed), 0.5 * live
+        for _ in range(30):
+            states, _, rewards = mc.generate_episode(env, policy, rng)
+            for s, R in zip(states, mc.discounted_returns(rewards, 1.0)):
+                V[s] += 0.03 * (R - V[s])
+        np.testing.assert_allclose(shifted, V, atol=1e-12)
+
+
+def test_the_random_walks_time_limit_cuts_under_one_episode_in_a_million():
+    from course_rl.demos.common import share_cut_by_time_limit, time_limit
+
+    mdp = make_mdp("RandomWalk-v0")
+    cut = share_cut_by_time_limit(mdp, uniform_random(mdp.n_states, mdp.n_actions), time_limit("RandomWalk-v0"))
+    assert 0 < cut < 1e-6
+
+
+def _catalog_entries():
+    """Every mistake the feedback can name: the shared CATALOG and each module's MISTAKES (mistakes.catalog())."""
+    from autograder import mistakes
+
+    return [(name, m.title, m.hint) for name, m in mistakes.catalog().items()]
+
+
+@pytest.mark.parametrize("name, title, hint", _catalog_entries())
+def test_the_mistake_catalogs_hints_name_the_idea_not_the_code(name, title, hint):
+    """The hints shown after "this looks like a known mistake", wherever the mistake is declared."""
+    assert not CODE.search(hint), f"[{name}]: the hint spells code: {CODE.search(hint).group()!r} in {hint!r}"
+    assert not READS_G_T.search(title + " " + hint), f"[{name}]: the lecture writes R_>=t, not G_t"
+
+
+#: The book's and the tutorial's symbol for the reward-to-go, which the lecture writes R_>=t.
+READS_G_T = re.compile(r"\bG_t\b|\bG_\{|\bG_0\b|\bG_\(")
+
+
+def test_one_symbol_for_the_reward_to_go_in_what_a_student_reads():
+    """The stubs (and so the notebooks' cells), the public copies of the grading tests (their docstrings, hints
+    and messages), the mistake catalog and the demos' texts write R_>=t, never G_t."""
+    from autograder import publish
+
+    texts = {f"exercises/{m}.py": (ROOT / "exercises" / f"{m}.py").read_text(encoding="utf-8") for m in MODULES}
+    for path in sorted((ROOT / "autograder" / "tests").glob("test_*.py")):
+        public = publish.public_copy(f"autograder/tests/{path.name}", path.read_bytes())
+        if public is not None:
+            texts[f"autograder/tests/{path.name} (public copy)"] = public.decode("utf-8")
+    texts["the mistake catalog"] = "\n".join(f"{t} {h}" for _, t, h in _catalog_entries())
+    for path in sorted((ROOT / "course_rl" / "demos").glob("*.py")):
+        texts[f"course_rl/demos/{path.name}"] = path.read_text(encoding="utf-8")
+    found = {where: READS_G_T.search(text).group() for where, text in texts.items() if READS_G_T.search(text)}
+    assert not found, found

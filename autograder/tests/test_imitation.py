@@ -92,10 +92,11 @@ MISTAKES = {
         "label each visited state with the expert's most likely action there, not the action the learner took."),
 }
 
-HINT_BC = "pi(a|s) = N(s,a) / N(s); the uniform row 1/A where N(s) = 0."
-HINT_AWP = "each row proportional to pi(a|s) exp(beta A(s,a)), normalised; shift the exponents by the row's largest."
-HINT_MARWIL = ("R_>=t backwards per episode, V^(s) the mean R_>=t over the visits of s, "
-               "weights exp(beta (R_>=t - V^(s_t))) shifted per state, weighted counts normalised per state, "
+HINT_BC = "each state's action frequencies in the data; the uniform row where the state was never demonstrated."
+HINT_AWP = ("each row proportional to pi times exp of beta times the advantage, normalised; shift each row's "
+            "exponents by its largest before exp.")
+HINT_MARWIL = ("per episode the rewards-to-go, backwards; a step's advantage is its reward-to-go minus the mean one of "
+               "its state; weights exp of beta times it, shifted per state; weighted counts normalised per state, "
                "uniform where there are no data.")
 HINT_DAGGER = ("iteration 0: the expert acts; later: the learner acts with its most likely action; every visited "
                "state labelled with the expert's most likely action; clone all the labels so far after each iteration.")
@@ -562,7 +563,7 @@ def test_marwil_beta_zero_is_behavior_cloning(imitation):
         want = imitation.behavior_cloning(states, actions, S, A)
         check.compare(_label_marwil(episodes, S, A, gamma, 0.0) + " against your behavior_cloning of its steps",
                       got, want, order=i, atol=0.0, rtol=0.0, output="the policy (bit for bit)",
-                      hint="with beta = 0 every weight is exp(0) = 1, so the weighted counts are the counts.")
+                      hint="with beta 0 every weight is exp of 0, which is 1, so the weighted counts are the counts.")
     check.done()
 
 

@@ -65,6 +65,7 @@ DEMOS: dict[str, tuple[str, str]] = {
     "exploration": ("course_rl.demos.exploration", "epsilon-greedy vs Boltzmann, the lecture's two routes"),
     "reinforce": ("course_rl.demos.reinforce", "REINFORCE, with/without reward-to-go, baseline"),
     "imitation": ("course_rl.demos.imitation", "behaviour cloning's compounding errors, DAgger, MARWIL's beta"),
+    "soft": ("course_rl.demos.soft", "bounded optimality: soft value iteration from prior to optimizer"),
 }
 
 #: Every option a demo may take (each demo module lists the ones it takes in OPTIONS).
