@@ -55,9 +55,6 @@ CATALOG: dict[str, Mistake] = {
     "terminal_value_used": Mistake(
         "V of a terminal state used as given",
         "a terminal state's value counts as 0 whatever the input V holds there: mask it before the look-ahead."),
-    "prior_ignored": Mistake(
-        "the prior policy ignored (uniform used)",
-        "weight each action by the prior pi_0(a|s) you were given; None alone means uniform."),
     "modified_input": Mistake("the input array was modified", "return a new array and leave the argument unchanged."),
     "policy_ignored": Mistake(
         "the policy is ignored (uniform actions)",

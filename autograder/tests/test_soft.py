@@ -47,6 +47,9 @@ MISTAKES = {
     "outer_tau_dropped": (
         "the factor tau in front of the log left out",
         "the value is tau times log Z: without the factor it is in units of 1/tau (wrong unless tau is 1)."),
+    "prior_ignored": (
+        "the prior policy ignored (uniform used)",
+        "weight each action by the prior you were given; only a missing prior (None) means uniform."),
     "greedy_instead_of_soft": (
         "a greedy (one-hot) policy where the soft-greedy one is asked",
         "the bounded optimizer keeps every action the prior allows, weighted by pi_0 exp(Q/tau)."),
