@@ -1,0 +1,739 @@
+"""actor_critic: advantages, TD errors, GAE, the critic's fit and A2C (20 points).
+
+advantages_from_q, td_errors, gae and fit_critic are checked exactly against
+the oracle (the tutorial's table among the cases).  a2c runs on a small
+deterministic "diamond" MDP whose episode returns name every action taken
+(0 -> 1 -> 2 -> end or 0 -> 2 -> end, 2 actions per state), so the grader
+knows the loop's episodes from its ``episode_returns`` and checks it against
+them:
+
+* its theta and V are the exact replay of the A2C iterations on those
+  episodes (visible: every possible batch of the diamond with a time limit of
+  2 steps is tabulated; hidden: the oracle replays longer runs, with and
+  without a time limit, lambda in {0, 0.6, 1}); exact, no false failures;
+* its actions were drawn from the softmax policy of the theta at the start of
+  each iteration: per (state, action) count, Freedman's inequality
+  (false-failure probability <= 4e-7, the module's only statistical test).
+
+Every rule the docstrings state is mapped to the tests that break when it is
+broken (``RULE_TESTS`` below; tests/test_solutions_actor_critic.py checks the
+map names existing tests).
+
+The file reads top to bottom: the cases, the oracle (the right answers, the
+known mistakes' answers and the visible tests' expected data, between the
+ORACLE markers: public copies of the course leave it out and read
+autograder/data/expected.json instead), then the tests.
+"""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+
+from autograder.feedback import Cases, check_env_trace, fmt, is_close
+from autograder.stats import declared_delta, fmt_delta, freedman_radius
+from autograder.tests import grading_cases as cases
+from autograder.tests.grading_cases import determinism
+from course_rl import TabularMDP
+
+# The exercise this file grades (course_rl/registry.py reads it with ast; docs/ADDING_AN_EXERCISE.md).
+EXERCISE = {"order": 60, "title": "Actor-critic: advantages, GAE and A2C"}
+
+# This module's own mistakes (autograder.mistakes.catalog() reads them with ast): name -> (title, hint).
+MISTAKES = {
+    "value_unweighted_mean": (
+        "V(s) taken as the plain mean of Q(s, .)",
+        "V(s) is the policy's average of Q(s, a): weight each action by pi(a|s); a plain mean is right only for "
+        "the uniform policy."),
+    "value_wrong_axis": (
+        "V subtracted along the wrong axis",
+        "V(s) belongs to the state s: subtract it from every entry of row s, not of column s."),
+    "advantage_sign_flipped": (
+        "V - Q instead of Q - V", "the advantage says how much better a is than the state's value: Q minus V."),
+    "td_error_sign_flipped": (
+        "V(s) minus the target instead of the target minus V(s)",
+        "the TD error is the one-step target (reward plus discounted next value) minus the current value."),
+    "gae_lambda_ignored": (
+        "lambda ignored (every advantage the Monte Carlo one)",
+        "lambda sets how far the sum looks ahead: lambda 0 keeps delta_t alone, lambda 1 the whole discounted sum."),
+    "gae_forward_in_time": (
+        "GAE summed over the past TD errors",
+        "A_hat_t adds the TD errors from t to the END of the episode (later steps), so run the recursion backwards."),
+    "critic_sum_not_mean": (
+        "the errors of a state's visits summed instead of averaged",
+        "each visited state moves by the MEAN error over its visits; a sum moves often-visited states too far."),
+    "critic_last_visit_only": (
+        "only the last visit of a state counted",
+        "a state can appear several times in the batch; fancy-index assignment keeps only one of them, so "
+        "count the visits and add up the targets per state."),
+    "critic_unvisited_reset": (
+        "the unvisited states' values lost",
+        "a state with no visit in the batch keeps the value it had."),
+    "batch_sum_not_mean": (
+        "the gradient summed over the batch, not averaged",
+        "the ascent direction is (1/N) times the sum over the N episodes of the batch."),
+    "advantages_from_new_critic": (
+        "the advantages computed with the critic already fitted to this batch",
+        "use the critic as it was before the batch for the TD errors and the targets; fit it last."),
+    "critic_td_targets": (
+        "the critic fitted to one-step TD targets",
+        "the critic's targets are the discounted rewards-to-go G_t of the episode (bootstrapped only where a "
+        "time limit cut it), not r plus gamma V(s')."),
+    "critic_not_fitted": (
+        "the critic never fitted", "after the ascent step, fit V to the batch's rewards-to-go with fit_critic."),
+}
+
+# Each rule the docstrings state -> the tests that fail when it is broken (tests/test_solutions_actor_critic.py).
+RULE_TESTS = {
+    "advantages_from_q: A = Q - V with V(s) = sum_a pi(a|s) Q(s, a)": (
+        "test_advantages_from_q_tutorial_table", "test_advantages_from_q_fixed", "test_advantages_from_q_random"),
+    "advantages_from_q: Q and policy unchanged": ("test_advantages_from_q_fixed",),
+    "td_errors: delta_t = r_t + gamma V(s'_t) - V(s_t)": ("test_td_errors_fixed", "test_td_errors_random"),
+    "td_errors: V(s'_t) counts as 0 when terminated[t], whatever V holds there": (
+        "test_td_errors_fixed", "test_td_errors_random"),
+    "td_errors: V not changed": ("test_td_errors_fixed",),
+    "gae: A_hat_t = sum_k (gamma lam)^k delta_(t+k), forward in time": ("test_gae_fixed", "test_gae_random"),
+    "gae: lam 0 gives the TD errors, lam 1 the discounted sum; empty in, empty out": ("test_gae_fixed",),
+    "fit_critic: visited V(s) moves by learning_rate times the mean error of its visits": (
+        "test_fit_critic_fixed", "test_fit_critic_random"),
+    "fit_critic: unvisited states keep their value": ("test_fit_critic_fixed", "test_fit_critic_random"),
+    "fit_critic: V itself not changed (a new array returned)": ("test_fit_critic_fixed",),
+    "a2c: theta and V start at 0; one batch of N episodes per iteration with theta fixed": (
+        "test_a2c_loop_fixed", "test_a2c_replayed"),
+    "a2c: advantages by gae(td_errors(V_before_the_batch)), lam as given": ("test_a2c_loop_fixed", "test_a2c_replayed"),
+    "a2c: theta += learning_rate * (1/N) sum of A_hat_t grad log pi (ascent, mean over episodes)": (
+        "test_a2c_loop_fixed", "test_a2c_replayed"),
+    "a2c: critic fitted last, to the discounted rewards-to-go, critic_learning_rate": (
+        "test_a2c_loop_fixed", "test_a2c_replayed"),
+    "a2c: truncated episodes bootstrap from V (TD error and target), terminated ones do not": (
+        "test_a2c_loop_fixed", "test_a2c_replayed"),
+    "a2c: each episode from one plain env.reset(), ended at terminated or truncated": (
+        "test_a2c_loop_fixed", "test_a2c_replayed"),
+    "a2c: actions drawn from the softmax policy of the iteration's theta, rng only": (
+        "test_a2c_samples_policy", "test_a2c_loop_fixed"),
+    "a2c: returns (theta (S, A), V (S,), episode_returns (iterations * N,), undiscounted sums)": (
+        "test_a2c_loop_fixed", "test_a2c_replayed"),
+}
+
+# advantages_from_q's visible cases (Q, policy): a non-uniform policy on a square Q tells the axes apart.
+TUTORIAL_Q = [[8.0, -21.0, 4.0], [-15.0, -10.0, 1.0], [15.0, 4.0, 8.0]]
+TUTORIAL_V = [-3.0, -8.0, 9.0]  # the PPO tutorial's table (trick 3), under the uniform policy
+TUTORIAL_A = [[11.0, -18.0, 7.0], [-7.0, -2.0, 9.0], [6.0, -5.0, -1.0]]
+ADV_FIXED = [
+    ([[1.0, 3.0]], [[0.5, 0.5]]),
+    ([[2.0, 0.0], [1.0, -1.0]], [[0.25, 0.75], [1.0, 0.0]]),
+    (TUTORIAL_Q, [[0.5, 0.25, 0.25], [0.0, 0.0, 1.0], [0.2, 0.3, 0.5]]),
+    ([[1.0, 2.0, 4.0], [0.0, -1.0, 0.5]], [[0.1, 0.2, 0.7], [1 / 3, 1 / 3, 1 / 3]]),
+]
+ADV_HINT = "V(s) = sum_a pi(a|s) Q(s, a) per row; A = Q - V(s) in row s."
+
+# td_errors' visible cases (V, states, rewards, next_states, terminated, gamma); V is non-zero at the
+# terminal state 3, a truncated episode ends with terminated False, and one step loops s -> s.
+TD_FIXED = [
+    ([0.5, 2.0, 1.0, 9.0], [0], [1.0], [3], [True], 0.9),
+    ([0.5, 2.0, 1.0, 9.0], [0, 1], [1.0, -1.0], [1, 3], [False, True], 0.9),
+    ([0.5, 2.0, 1.0, 9.0], [2, 2, 1], [0.0, 1.0, 2.0], [2, 1, 0], [False, False, False], 0.5),
+    ([1.0, -1.0, 0.5, 4.0], [1, 0, 2, 1], [0.5, 0.0, -1.0, 3.0], [0, 2, 1, 3], [False, False, False, True], 1.0),
+]
+TD_HINT = "delta_t = r_t + gamma V(s'_t) - V(s_t), with V(s'_t) read as 0 where terminated[t]."
+
+# gae's visible cases (deltas, gamma, lam): lam 0, 1 and in between, the empty episode.
+GAE_FIXED = [
+    ([], 0.9, 0.5),
+    ([2.0], 0.9, 0.5),
+    ([2.3, -3.0], 0.9, 0.0),
+    ([2.3, -3.0], 0.9, 1.0),
+    ([1.0, 0.5, -2.0, 4.0], 0.9, 0.5),
+    ([0.0, 1.0, 0.0, -1.0, 2.0], 0.5, 0.8),
+]
+GAE_HINT = "A_hat_t = delta_t + gamma lam A_hat_(t+1), backwards from the last step (nothing after it)."
+
+# fit_critic's visible cases (V, states, targets, learning_rate): repeated visits, unvisited non-zero states.
+FIT_FIXED = [
+    ([0.0, 0.0, 0.0], [0, 1, 0], [1.0, 4.0, 3.0], 1.0),
+    ([0.0, 0.0, 0.0], [0, 1, 0], [1.0, 4.0, 3.0], 0.5),
+    ([1.0, -2.0, 5.0, 3.0], [2, 0, 2, 2, 1], [1.0, 2.0, 4.0, -2.0, 0.0], 0.3),
+    ([2.0, 1.0], [], [], 0.7),
+]
+FIT_HINT = "per visited state: V(s) + learning_rate * (mean of its targets - V(s)); other states unchanged."
+
+# a2c on the diamond: (iterations, episodes per iteration, lam, time limit).  With a limit of 2 steps the
+# path through state 1 is cut before state 2 (truncated, it bootstraps from V(2)), the other one ends.
+LOOP_SETTINGS = ((1, 2, 0.5, 2), (2, 1, 0.0, 2))
+LOOP_GAMMA, LOOP_LR, LOOP_CRITIC_LR = 0.9, 0.1, 0.5
+LOOP_RUNS, LOOP_SEED = 6, 23
+
+# The hidden replay: (iterations, episodes per iteration, lam, time limit) on a random diamond.
+REPLAY_SETTINGS = ((4, 3, 0.0, None), (4, 3, 0.6, 2), (3, 2, 1.0, None))
+REPLAY_LR, REPLAY_CRITIC_LR = 0.05, 0.5
+SAMPLING_ITERATIONS, SAMPLING_EPISODES = 25, 8
+
+
+def diamond_mdp(first=(10.0, 20.0), second=(1.0, 2.0), third=(4.0, 7.0), order=(1, 2), gamma=0.9) -> TabularMDP:
+    """0 --a--> ``order[a]`` (state 1 or 2); 1 --> 2; 2 --> end (state 3, terminal); 2 actions, deterministic.
+
+    r(0, .) = ``first``, r(1, .) = ``second``, r(2, .) = ``third``: with tens at the root and distinct digits
+    below, every episode (and every episode cut after 2 steps) has its own undiscounted return, which names
+    the actions taken.  State 2 is reached at step 1 or 2, so a cut episode bootstraps from a fitted V(2).
+    """
+    P = np.zeros((4, 2, 4))
+    for a in range(2):
+        P[0, a, order[a]] = 1.0
+    P[1, :, 2] = 1.0
+    P[2, :, 3] = 1.0
+    P[3, :, 3] = 1.0
+    R = np.array([list(first), list(second), list(third), [0.0, 0.0]])
+    return TabularMDP(P, R, gamma, terminal=[False, False, False, True], initial=[1.0, 0.0, 0.0, 0.0],
+                      name="grader-diamond")
+
+
+def random_diamond(rng) -> TabularMDP:
+    """A diamond with its rewards permuted and the root's actions possibly swapped (seed-derived)."""
+    return diamond_mdp(tuple(10.0 * rng.permutation([1, 2])), tuple(rng.permutation([1.0, 2.0])),
+                       tuple(rng.permutation([4.0, 7.0])), tuple(rng.permutation([1, 2])),
+                       float(rng.choice([0.9, 1.0])))
+
+
+def _batches_key(episodes) -> str:
+    """'01;1': the actions of each episode (the returns name them)."""
+    return ";".join("".join(str(a) for _, a, *_ in ep) for ep in episodes)
+
+
+### BEGIN ORACLE
+# The right answers, from the lecture's and the tutorial's definitions (written apart from solutions/actor_critic.py).
+
+
+def advantages(Q, policy):
+    """A = Q - V, with V = E_{a ~ pi}[Q(s, a)] as an einsum over the actions."""
+    Q, policy = np.asarray(Q, dtype=float), np.asarray(policy, dtype=float)
+    return Q - np.einsum("sa,sa->s", policy, Q)[:, None]
+
+
+def td_error_list(V, states, rewards, next_states, terminated, gamma):
+    """delta_t step by step: the target r_t (+ gamma V(s'_t) unless s'_t is terminal) minus V(s_t)."""
+    V = np.asarray(V, dtype=float)
+    out = []
+    for s, r, s2, done in zip(states, rewards, next_states, terminated):
+        target = float(r) if done else float(r) + gamma * V[int(s2)]
+        out.append(target - V[int(s)])
+    return np.array(out, dtype=float)
+
+
+def gae_matrix(deltas, gamma, lam):
+    """A_hat = M delta with M[t, k] = (gamma lam)^(k - t) for k >= t, else 0 (a matrix, not a backward loop)."""
+    d = np.asarray(deltas, dtype=float)
+    k = np.arange(len(d))
+    gap = k[None, :] - k[:, None]
+    return np.where(gap >= 0, float(gamma * lam) ** np.clip(gap, 0, None), 0.0) @ d
+
+
+def fitted(V, states, targets, learning_rate):
+    """Per state: the mean of its targets (masked), V(s) moved a learning_rate fraction toward it."""
+    V = np.array(V, dtype=float)
+    states, targets = np.asarray(states, dtype=int), np.asarray(targets, dtype=float)
+    out = V.copy()
+    for s in range(len(V)):
+        mask = states == s
+        if mask.any():
+            out[s] = V[s] + learning_rate * (targets[mask].mean() - V[s])
+    return out
+
+
+def policy_of(theta):
+    """The softmax policy of the logits, via log-sum-exp."""
+    theta = np.asarray(theta, dtype=float)
+    m = theta.max(axis=1, keepdims=True)
+    return np.exp(theta - m - np.log(np.exp(theta - m).sum(axis=1, keepdims=True)))
+
+
+def rewards_to_go(V, ep, gamma):
+    """G_t = sum_{k >= t} gamma^(k-t) r_k, plus gamma^(T-t) V(s_T) when the episode was cut (last step not terminal)."""
+    rewards = [r for _, _, r, _, _ in ep]
+    _, _, _, s_last, done = ep[-1]
+    tail = 0.0 if done else float(np.asarray(V)[int(s_last)])
+    G, out = tail, []
+    for r in reversed(rewards):
+        G = r + gamma * G
+        out.append(G)
+    return out[::-1]
+
+
+def episode_columns(ep):
+    """(states, actions, rewards, next_states, terminated) of one episode of (s, a, r, s', terminated) steps."""
+    return tuple(list(column) for column in zip(*ep))
+
+
+def td_targets(V, ep, gamma):
+    """The one-step targets r_t + gamma V(s'_t) (0 after a terminal s'): the mistaken critic targets."""
+    V = np.asarray(V, dtype=float)
+    return [r + (0.0 if done else gamma * V[int(s2)]) for _, _, r, s2, done in ep]
+
+
+def a2c_iteration(theta, V, batch, gamma, lr, critic_lr, lam, targets=rewards_to_go, advantage_critic=None):
+    """One A2C iteration replayed on its batch of episodes: (theta_new, V_new).
+
+    ``advantage_critic`` is the V the advantages are computed with (default: ``V``, the critic before the
+    batch: the right one); ``targets(V, ep, gamma)`` the critic's targets.  Mistaken iterations are this
+    function on changed inputs (``mistaken_replays``).
+    """
+    pi = policy_of(theta)
+    V_adv = V if advantage_critic is None else advantage_critic
+    grad = np.zeros_like(theta)
+    states, goals = [], []
+    for ep in batch:
+        s, a, r, s2, done = episode_columns(ep)
+        adv = gae_matrix(td_error_list(V_adv, s, r, s2, done, gamma), gamma, lam)
+        for t in range(len(s)):
+            grad[s[t]] += adv[t] * (np.eye(theta.shape[1])[a[t]] - pi[s[t]])
+        states += s
+        goals += list(targets(V, ep, gamma))
+    return theta + lr * grad / len(batch), fitted(V, states, goals, critic_lr)
+
+
+def replay_a2c(n_states, n_actions, episodes, per_iteration, gamma, lr, critic_lr, lam, iteration=a2c_iteration):
+    """A2C replayed on recorded episodes, ``per_iteration`` to a batch: (theta, V, the policy of each batch)."""
+    theta, V, pis = np.zeros((n_states, n_actions)), np.zeros(n_states), []
+    for i in range(0, len(episodes), per_iteration):
+        pis.append(policy_of(theta))
+        theta, V = iteration(theta, V, episodes[i:i + per_iteration], gamma, lr, critic_lr, lam)
+    return theta, V, pis
+
+
+def cut_as_terminated(episodes):
+    """The episodes as a loop that treats the time limit as termination sees them."""
+    return [ep[:-1] + [ep[-1][:4] + (True,)] for ep in episodes]
+
+
+def iteration_with_new_critic(theta, V, batch, gamma, lr, critic_lr, lam):
+    """The mistaken order: the critic fitted to the batch first, the advantages computed with the new V."""
+    _, V_new = a2c_iteration(theta, V, batch, gamma, lr, critic_lr, lam)
+    theta_new, _ = a2c_iteration(theta, V, batch, gamma, lr, critic_lr, lam, advantage_critic=V_new)
+    return theta_new, V_new
+
+
+def iteration_with_td_targets(theta, V, batch, gamma, lr, critic_lr, lam):
+    return a2c_iteration(theta, V, batch, gamma, lr, critic_lr, lam, targets=td_targets)
+
+
+def mistaken_replays(n_states, n_actions, episodes, per_iteration, gamma, lr, critic_lr, lam, truncated) -> dict:
+    """The loop's mistaken (theta, V) on the same episodes: {name: (theta, V)} (arguments as ``replay_a2c``)."""
+    def run(eps=episodes, g=gamma, step=lr, clr=critic_lr, lam_=lam, iteration=a2c_iteration):
+        theta, V, _ = replay_a2c(n_states, n_actions, eps, per_iteration, g, step, clr, lam_, iteration)
+        return theta, V
+
+    out = {"descent_instead_of_ascent": run(step=-lr),
+           "missing_gamma": run(g=1.0) if gamma != 1.0 else None,
+           "advantages_from_new_critic": run(iteration=iteration_with_new_critic),
+           "critic_td_targets": run(iteration=iteration_with_td_targets),
+           "critic_not_fitted": run(clr=0.0),
+           "gae_lambda_ignored": run(lam_=1.0) if lam != 1.0 else None}
+    if per_iteration > 1:
+        out["batch_sum_not_mean"] = run(step=lr * per_iteration)
+    if truncated:
+        out["no_bootstrap_on_truncation"] = run(eps=cut_as_terminated(episodes))
+    return out
+
+
+# The known mistakes' answers of the four functions: {name (autograder.mistakes.catalog()): answer}.
+
+
+def mistaken_advantages(Q, policy) -> dict:
+    Q, policy = np.asarray(Q, dtype=float), np.asarray(policy, dtype=float)
+    V = np.einsum("sa,sa->s", policy, Q)
+    return {"value_unweighted_mean": Q - Q.mean(axis=1, keepdims=True),
+            "advantage_sign_flipped": -advantages(Q, policy),
+            "value_wrong_axis": Q - V[None, :] if Q.shape[0] == Q.shape[1] else None}
+
+
+def mistaken_td_errors(V, states, rewards, next_states, terminated, gamma) -> dict:
+    right = td_error_list(V, states, rewards, next_states, terminated, gamma)
+    return {"terminal_bootstrap": td_error_list(V, states, rewards, next_states, [False] * len(states), gamma),
+            "missing_gamma": td_error_list(V, states, rewards, next_states, terminated, 1.0),
+            "td_error_sign_flipped": -right}
+
+
+def mistaken_gae(deltas, gamma, lam) -> dict:
+    forward = gae_matrix(np.asarray(deltas, dtype=float)[::-1], gamma, lam)[::-1]  # sums over t' <= t
+    return {"missing_gamma": gae_matrix(deltas, 1.0, lam),  # decayed by lam^k alone
+            "gae_lambda_ignored": gae_matrix(deltas, gamma, 1.0),
+            "gae_forward_in_time": forward}
+
+
+def mistaken_fits(V, states, targets, learning_rate) -> dict:
+    V = np.asarray(V, dtype=float)
+    states, targets = np.asarray(states, dtype=int), np.asarray(targets, dtype=float)
+    summed = V.copy()
+    last = V.copy()
+    for s, g in zip(states, targets):
+        summed[s] += learning_rate * (g - V[s])
+        last[s] = V[s] + learning_rate * (g - V[s])
+    visited = np.isin(np.arange(len(V)), states)
+    return {"critic_sum_not_mean": summed, "critic_last_visit_only": last,
+            "critic_unvisited_reset": np.where(visited, fitted(V, states, targets, learning_rate), 0.0),
+            "alpha_ignored": fitted(V, states, targets, 1.0)}
+
+
+# The visible tests' expected data (``expected_<test>``, read through the ``expected_data`` fixture).
+
+
+def expected_test_advantages_from_q_fixed():
+    return [{"expected": advantages(Q, p), "mistaken_answers": mistaken_advantages(Q, p)} for Q, p in ADV_FIXED]
+
+
+def expected_test_td_errors_fixed():
+    return [{"expected": td_error_list(*c), "mistaken_answers": mistaken_td_errors(*c)} for c in TD_FIXED]
+
+
+def expected_test_gae_fixed():
+    return [{"expected": gae_matrix(*c), "mistaken_answers": mistaken_gae(*c)} for c in GAE_FIXED]
+
+
+def expected_test_fit_critic_fixed():
+    return [{"expected": fitted(*c), "mistaken_answers": mistaken_fits(*c)} for c in FIT_FIXED]
+
+
+def expected_test_a2c_loop_fixed():
+    """Per setting: {_batches_key(episodes): theta, V and the mistakes' (theta, V)} for every possible run."""
+    mdp = diamond_mdp()
+    tables = []
+    for iterations, per_iteration, lam, limit in LOOP_SETTINGS:
+        singles = [list(ep) for ep in cases.deterministic_episodes(mdp, limit)]
+        table = {}
+        for run in itertools.product(singles, repeat=iterations * per_iteration):
+            episodes = list(run)
+            truncated = any(not ep[-1][4] for ep in episodes)
+            args = (mdp.n_states, mdp.n_actions, episodes, per_iteration, LOOP_GAMMA, LOOP_LR, LOOP_CRITIC_LR, lam)
+            theta, V, _ = replay_a2c(*args)
+            mistaken = mistaken_replays(*args, truncated)
+            # Stored to 10 decimals (the test compares to 1e-9); a mistake that leaves theta or V right is None.
+            short = lambda x, right: None if x is None or np.allclose(x, right, atol=1e-9) else np.round(x, 10)
+            table[_batches_key(episodes)] = {
+                "theta": np.round(theta, 10), "V": np.round(V, 10),
+                "theta_mistakes": {k: short(None if v is None else v[0], theta) for k, v in mistaken.items()},
+                "V_mistakes": {k: short(None if v is None else v[1], V) for k, v in mistaken.items()}}
+        tables.append(table)
+    return tables
+### END ORACLE
+
+
+# ---------------------------------------------------------------- advantages_from_q
+
+
+def _advantage_case(Q, policy):
+    return f"advantages_from_q(Q={np.asarray(Q).tolist()}, policy={np.round(policy, 4).tolist()})"
+
+
+def _advantages(m, check, Q, policy, want, order, mistaken):
+    """The student's A on one case, compared; Q and policy must be left as they were."""
+    Q_in, policy_in = np.array(Q, dtype=float), np.array(policy, dtype=float)
+    got = m.advantages_from_q(Q_in, policy_in)
+    if not (np.array_equal(Q_in, np.asarray(Q, dtype=float)) and np.array_equal(policy_in, np.asarray(policy))):
+        check.add(f"case {_advantage_case(Q, policy)}:\n  the call changed its input Q or policy "
+                  f"(now Q={fmt(Q_in)}, policy={fmt(policy_in)})", order, known_mistakes=["modified_input"])
+        return
+    check.compare(_advantage_case(Q, policy), got, want, order=order, atol=1e-10, rtol=1e-10,
+                  mistaken_answers=mistaken, hint=ADV_HINT, output="A")
+
+
+@pytest.mark.points(1)
+@pytest.mark.visibility("visible")
+def test_advantages_from_q_tutorial_table(actor_critic):
+    """advantages_from_q: the PPO tutorial's table (uniform policy: V = [-3, -8, 9])"""
+    check = Cases("advantages_from_q")
+    _advantages(actor_critic, check, TUTORIAL_Q, np.full((3, 3), 1 / 3), np.array(TUTORIAL_A), 0, {})
+    check.done()
+
+
+@pytest.mark.points(1)
+@pytest.mark.visibility("visible")
+def test_advantages_from_q_fixed(actor_critic, expected_data):
+    """advantages_from_q: A = Q - V with V(s) = sum_a pi(a|s) Q(s, a), non-uniform policies"""
+    check = Cases("advantages_from_q")
+    for i, ((Q, policy), want) in enumerate(zip(ADV_FIXED, expected_data)):
+        _advantages(actor_critic, check, Q, policy, want["expected"], i, want["mistaken_answers"])
+    check.done()
+
+
+@pytest.mark.points(1)
+@pytest.mark.visibility("hidden")
+def test_advantages_from_q_random(actor_critic, grading_seed):
+    """advantages_from_q on random Q and policies"""
+    rng = cases.case_rng(grading_seed, 1001)
+    check = Cases("advantages_from_q")
+    for i in range(5):
+        S, A = 2 + i % 3, 2 + (i + 1) % 3
+        S = A if i == 4 else S  # a square one: the axes told apart
+        Q = np.round(rng.normal(scale=3, size=(S, A)), 1)
+        policy = cases.random_policy(rng, S, A)
+        _advantages(actor_critic, check, Q, policy, advantages(Q, policy), i, mistaken_advantages(Q, policy))
+    check.done()
+
+
+# ------------------------------------------------------------------------ td_errors
+
+
+def _td_case(V, states, rewards, next_states, terminated, gamma):
+    return (f"td_errors(V={list(V)}, states={list(states)}, rewards={list(rewards)}, next_states={list(next_states)}, "
+            f"terminated={list(terminated)}, gamma={gamma})")
+
+
+def _td(m, check, case, want, order, mistaken):
+    V, states, rewards, next_states, terminated, gamma = case
+    V_in = np.array(V, dtype=float)
+    got = m.td_errors(V_in, np.array(states), np.array(rewards, dtype=float), np.array(next_states),
+                      np.array(terminated, dtype=bool), gamma)
+    if not np.array_equal(V_in, np.asarray(V, dtype=float)):
+        check.add(f"case {_td_case(*case)}:\n  the call changed V (now {fmt(V_in)})", order,
+                  known_mistakes=["modified_input"])
+        return
+    check.compare(_td_case(*case), got, want, order=order, atol=1e-10, rtol=1e-10, mistaken_answers=mistaken,
+                  hint=TD_HINT, output="delta")
+
+
+@pytest.mark.points(2)
+@pytest.mark.visibility("visible")
+def test_td_errors_fixed(actor_critic, expected_data):
+    """td_errors: r + gamma V(s') - V(s); V(s') = 0 after a terminal step (V non-zero there); truncation bootstraps"""
+    check = Cases("td_errors")
+    for i, (case, want) in enumerate(zip(TD_FIXED, expected_data)):
+        _td(actor_critic, check, case, want["expected"], i, want["mistaken_answers"])
+    check.done()
+
+
+@pytest.mark.points(1)
+@pytest.mark.visibility("hidden")
+def test_td_errors_random(actor_critic, grading_seed):
+    """td_errors on random batches of steps"""
+    rng = cases.case_rng(grading_seed, 1002)
+    check = Cases("td_errors")
+    for i in range(5):
+        S, T = 3 + i % 2, 1 + i
+        V = np.round(rng.normal(size=S), 1).tolist()  # non-zero everywhere, the terminal state included
+        terminated = (rng.random(T) < 0.4).tolist()
+        terminated[0] = i == 0 or terminated[0]  # every case but the first with mixed flags
+        case = (V, rng.integers(S, size=T).tolist(), np.round(rng.normal(size=T), 1).tolist(),
+                rng.integers(S, size=T).tolist(), terminated, float(rng.choice([0.5, 0.9, 0.99])))
+        _td(actor_critic, check, case, td_error_list(*case), i, mistaken_td_errors(*case))
+    check.done()
+
+
+# ------------------------------------------------------------------------------ gae
+
+
+def _gae(m, check, case, want, order, mistaken):
+    deltas, gamma, lam = case
+    check.compare(f"gae(deltas={list(deltas)}, gamma={gamma}, lam={lam})", m.gae(np.array(deltas, dtype=float),
+                  gamma, lam), want, order=order, atol=1e-10, rtol=1e-10, mistaken_answers=mistaken, hint=GAE_HINT,
+                  output="advantages", shape=(len(deltas),))
+
+
+@pytest.mark.points(2)
+@pytest.mark.visibility("visible")
+def test_gae_fixed(actor_critic, expected_data):
+    """gae: sum_k (gamma lam)^k delta_(t+k); lam = 0 and lam = 1; an empty episode"""
+    check = Cases("gae")
+    for i, (case, want) in enumerate(zip(GAE_FIXED, expected_data)):
+        _gae(actor_critic, check, case, want["expected"], i, want["mistaken_answers"])
+    check.done()
+
+
+@pytest.mark.points(1)
+@pytest.mark.visibility("hidden")
+def test_gae_random(actor_critic, grading_seed):
+    """gae on random episodes"""
+    rng = cases.case_rng(grading_seed, 1003)
+    check = Cases("gae")
+    for i in range(5):
+        case = (np.round(rng.normal(size=2 + i), 2).tolist(), float(rng.choice([0.5, 0.9, 0.99])),
+                float(rng.choice([0.0, 0.3, 0.7, 0.95, 1.0])))
+        _gae(actor_critic, check, case, gae_matrix(*case), i, mistaken_gae(*case))
+    check.done()
+
+
+# ------------------------------------------------------------------------ fit_critic
+
+
+def _fit(m, check, case, want, order, mistaken):
+    V, states, targets, lr = case
+    label = f"fit_critic(V={list(V)}, states={list(states)}, targets={list(targets)}, learning_rate={lr})"
+    V_in = np.array(V, dtype=float)
+    got = m.fit_critic(V_in, np.array(states, dtype=int), np.array(targets, dtype=float), lr)
+    if not np.array_equal(V_in, np.asarray(V, dtype=float)):
+        check.add(f"case {label}:\n  the call changed V (now {fmt(V_in)}): return a new array", order,
+                  known_mistakes=["modified_input"])
+        return
+    check.compare(label, got, want, order=order, atol=1e-10, rtol=1e-10, mistaken_answers=mistaken, hint=FIT_HINT,
+                  output="V_new")
+
+
+@pytest.mark.points(2)
+@pytest.mark.visibility("visible")
+def test_fit_critic_fixed(actor_critic, expected_data):
+    """fit_critic: the mean error of each visited state, unvisited states unchanged, V left as it was"""
+    check = Cases("fit_critic")
+    for i, (case, want) in enumerate(zip(FIT_FIXED, expected_data)):
+        _fit(actor_critic, check, case, want["expected"], i, want["mistaken_answers"])
+    check.done()
+
+
+@pytest.mark.points(1)
+@pytest.mark.visibility("hidden")
+def test_fit_critic_random(actor_critic, grading_seed):
+    """fit_critic on random batches"""
+    rng = cases.case_rng(grading_seed, 1004)
+    check = Cases("fit_critic")
+    for i in range(5):
+        S, T = 3 + i % 3, 2 + 2 * i
+        case = (np.round(rng.normal(size=S), 1).tolist(), rng.integers(S - 1, size=T).tolist(),  # state S-1 unvisited
+                np.round(rng.normal(scale=2, size=T), 1).tolist(), float(rng.choice([0.1, 0.5, 1.0])))
+        _fit(actor_critic, check, case, fitted(*case), i, mistaken_fits(*case))
+    check.done()
+
+
+# ------------------------------------------------------------------------------ a2c
+
+
+def _run_a2c(m, mdp, seed, rng_seed, tag, iterations, per_iteration, lam, limit, lr, critic_lr, gamma):
+    """Run the student's a2c on a diamond: (theta, V, episodes as lists of (s, a, r, s', terminated)).
+
+    Checks what every run must satisfy: the env trace (one plain reset per episode, ended at the time
+    limit), the output's shapes, and returns that are the undiscounted sums of episodes of this env.
+    """
+    n = iterations * per_iteration
+    result = m.a2c(cases.env_spec(mdp, seed, limit), gamma, lr, critic_lr, iterations, per_iteration,
+                   cases.student_rng(rng_seed, tag), lam)
+    check_env_trace(m.last_call.env_trace, "a2c", n, max_episode_steps=limit)
+    if not isinstance(result, (tuple, list)) or len(result) != 3:
+        raise AssertionError(f"a2c should return (theta, V, episode_returns); got {fmt(result)}")
+    theta, V, returns = (np.asarray(x, dtype=float) for x in result)
+    if theta.shape != (mdp.n_states, mdp.n_actions) or V.shape != (mdp.n_states,) or returns.shape != (n,):
+        raise AssertionError(f"a2c: theta should have shape {(mdp.n_states, mdp.n_actions)}, V ({mdp.n_states},) "
+                             f"and episode_returns ({n},); got {theta.shape}, {V.shape} and {returns.shape}")
+    episodes = cases.decode_deterministic_returns(mdp, returns, limit)
+    if episodes is None:
+        raise AssertionError(f"a2c: episode_returns {fmt(returns[:10])} are not undiscounted sums of the rewards of "
+                             f"one episode of this env")
+    return theta, V, [list(ep) for ep in episodes]
+
+
+DIAMOND_TEXT = ("the diamond 0 -a-> 1 (a=0) or 2 (a=1); 1 -> 2; 2 -> end 3; r(0, .) = (10, 20), r(1, .) = (1, 2), "
+                f"r(2, .) = (4, 7); gamma={LOOP_GAMMA}")
+
+
+def _loop_label(iterations, per_iteration, lam, limit, episodes=None, where=DIAMOND_TEXT):
+    text = (f"a2c on {where}, {iterations} iteration(s) of {per_iteration} episode(s), lam={lam}, "
+            f"time limit={limit}")
+    if episodes is not None:
+        text += "\n  your episodes (read from episode_returns), (s, a, r) per step: " + "; ".join(
+            ", ".join(f"({s}, {a}, {r:g})" for s, a, r, *_ in ep) + ("" if ep[-1][4] else " (truncated)")
+            for ep in episodes)
+    return text
+
+
+LOOP_HINT = ("per iteration: a batch of episodes with pi fixed; A_hat = gae(td_errors(V before the batch)); "
+             "theta += learning_rate times the batch MEAN of sum_t A_hat_t grad log pi; then fit V to the "
+             "rewards-to-go (bootstrapped from V where a time limit cut the episode).")
+
+
+@pytest.mark.points(2)
+@pytest.mark.visibility("visible")
+def test_a2c_loop_fixed(actor_critic, expected_data):
+    """a2c: theta and V are the A2C iterations on the episodes it ran (batch mean, GAE, critic, time limit)
+
+    Exact (no false failures): the returns name the actions, and every possible run of the diamond with a
+    time limit of 2 steps is tabulated.  Also: the same seeds give the same result.
+    """
+    mdp = diamond_mdp(gamma=LOOP_GAMMA)
+    determinism(lambda: [actor_critic.a2c(cases.env_spec(mdp, LOOP_SEED, 2), LOOP_GAMMA, LOOP_LR, LOOP_CRITIC_LR,
+                                          1, 2, cases.student_rng(0, 1005), 0.5) for _ in range(2)], "a2c",
+                "a2c on the diamond, env seed 23, 1 iteration of 2 episodes, called twice")
+    check = Cases("a2c")
+    for i, (iterations, per_iteration, lam, limit) in enumerate(LOOP_SETTINGS):
+        for run in range(LOOP_RUNS):
+            theta, V, episodes = _run_a2c(actor_critic, mdp, LOOP_SEED + run, run, 1006 + i, iterations,
+                                          per_iteration, lam, limit, LOOP_LR, LOOP_CRITIC_LR, LOOP_GAMMA)
+            want = expected_data[i][_batches_key(episodes)]
+            label = _loop_label(iterations, per_iteration, lam, limit, episodes) + (
+                f", learning_rate={LOOP_LR}, critic_learning_rate={LOOP_CRITIC_LR} (run {run})")
+            check.compare(label, theta, want["theta"], order=i, atol=1e-9, rtol=1e-9, hint=LOOP_HINT,
+                          mistaken_answers=want["theta_mistakes"], output="theta")
+            check.compare(label, V, want["V"], order=i, atol=1e-9, rtol=1e-9, hint=LOOP_HINT,
+                          mistaken_answers=want["V_mistakes"], output="V")
+    check.done()
+
+
+@pytest.mark.points(4)
+@pytest.mark.visibility("hidden")
+def test_a2c_replayed(actor_critic, grading_seed):
+    """a2c: theta and V equal the exact replay of its iterations (lam 0, 0.6, 1; with and without a time limit)
+
+    Exact (no false failures): the trajectory is fixed by the env seed and the actions taken, which the
+    grader reads from the returns; any correct way of sampling gives the same check.
+    """
+    rng = cases.case_rng(grading_seed, 1007)
+    mdp = random_diamond(rng)
+    check = Cases("a2c")
+    for i, (iterations, per_iteration, lam, limit) in enumerate(REPLAY_SETTINGS):
+        seed = int(rng.integers(1 << 30))
+        theta, V, episodes = _run_a2c(actor_critic, mdp, seed, grading_seed + i, 1008, iterations, per_iteration,
+                                      lam, limit, REPLAY_LR, REPLAY_CRITIC_LR, mdp.gamma)
+        args = (mdp.n_states, mdp.n_actions, episodes, per_iteration, mdp.gamma, REPLAY_LR, REPLAY_CRITIC_LR, lam)
+        want_theta, want_V, _ = replay_a2c(*args)
+        right = is_close(theta, want_theta, 1e-9, 1e-8) and is_close(V, want_V, 1e-9, 1e-8)
+        mistaken = {} if right else mistaken_replays(*args, any(not ep[-1][4] for ep in episodes))
+        label = (f"{cases.describe_mdp(mdp)}\n  env seed {seed}, {iterations} iterations of {per_iteration} episodes, "
+                 f"lam={lam}, time limit={limit}, learning_rate={REPLAY_LR}, critic_learning_rate={REPLAY_CRITIC_LR} "
+                 f"(the grader replayed your episodes, read from episode_returns)")
+        check.compare(label, theta, want_theta, order=i, atol=1e-9, rtol=1e-8, hint=LOOP_HINT, output="theta",
+                      mistaken_answers={k: None if v is None else v[0] for k, v in mistaken.items()})
+        check.compare(label, V, want_V, order=i, atol=1e-9, rtol=1e-8, hint=LOOP_HINT, output="V",
+                      mistaken_answers={k: None if v is None else v[1] for k, v in mistaken.items()})
+    check.done()
+
+
+@pytest.mark.points(2)
+@pytest.mark.visibility("hidden")
+@pytest.mark.false_failure(4e-7)
+def test_a2c_samples_policy(actor_critic, grading_seed, request):
+    """a2c draws its actions from the softmax policy of the iteration's theta
+
+    Per (state, action) of the diamond, M = sum over the visits of s of (1[a_t = b] - pi_k(b|s)), pi_k the
+    policy of the visit's iteration (replayed from the episodes), is a martingale with increments in [-1, 1];
+    Freedman's inequality with its predictable variance, Bonferroni over the 6 pairs: false-failure
+    probability <= 4e-7.  Acting greedily, uniformly, or with the policy of another iteration leaves the band.
+    """
+    delta = declared_delta(request)
+    rng = cases.case_rng(grading_seed, 1009)
+    mdp = random_diamond(rng)
+    theta, V, episodes = _run_a2c(actor_critic, mdp, int(rng.integers(1 << 30)), grading_seed, 1009,
+                                  SAMPLING_ITERATIONS, SAMPLING_EPISODES, 0.5, None, REPLAY_LR, REPLAY_CRITIC_LR,
+                                  mdp.gamma)
+    _, _, pis = replay_a2c(mdp.n_states, mdp.n_actions, episodes, SAMPLING_EPISODES, mdp.gamma, REPLAY_LR,
+                           REPLAY_CRITIC_LR, 0.5)
+    live = [s for s in range(mdp.n_states) if not mdp.terminal[s]]
+    pairs = len(live) * mdp.n_actions
+    n = sum(len(ep) for ep in episodes)
+    M = np.zeros((mdp.n_states, mdp.n_actions))
+    Var = np.zeros((mdp.n_states, mdp.n_actions))
+    taken = np.zeros((mdp.n_states, mdp.n_actions), dtype=int)
+    for k, ep in enumerate(episodes):
+        pi = pis[k // SAMPLING_EPISODES]
+        for s, a, *_ in ep:
+            M[s] += (np.arange(mdp.n_actions) == a) - pi[s]
+            Var[s] += pi[s] * (1.0 - pi[s])
+            taken[s, a] += 1
+    for s in live:
+        for b in range(mdp.n_actions):
+            x = freedman_radius(Var[s, b], delta / pairs, max_variance=n / 4)
+            if abs(M[s, b]) > x:
+                raise AssertionError(
+                    f"a2c: in state {s} (visited {taken[s].sum()} times) action {b} was taken {taken[s, b]} times, "
+                    f"while the policies of your iterations (replayed from your episodes) give it "
+                    f"{taken[s, b] - M[s, b]:.1f} in expectation; a difference above {x:.1f} has probability < "
+                    f"{fmt_delta(delta / pairs)} for a correct sampler.\n  case "
+                    f"{_loop_label(SAMPLING_ITERATIONS, SAMPLING_EPISODES, 0.5, None, where=cases.describe_mdp(mdp))}"
+                    f"\n  hint: draw a_t with rng.choice(A, p=pi[s_t]), pi the softmax of the theta at the start of "
+                    f"the iteration (if the replay test fails too, fix the update first: these policies are those of "
+                    f"a correct update on your episodes).")
