@@ -32,6 +32,7 @@ import itertools
 import numpy as np
 import pytest
 
+from autograder import mistakes, stats
 from autograder.feedback import Cases, check_env_trace, fmt, is_close
 from autograder.stats import declared_delta, fmt_delta, freedman_radius
 from autograder.tests import grading_cases as cases
@@ -112,7 +113,7 @@ RULE_TESTS = {
     "a2c: each episode from one plain env.reset(), ended at terminated or truncated": (
         "test_a2c_loop_fixed", "test_a2c_replayed"),
     "a2c: actions drawn from the softmax policy of the iteration's theta, rng only": (
-        "test_a2c_samples_policy", "test_a2c_loop_fixed"),
+        "test_a2c_acts_with_current_policy_fixed", "test_a2c_samples_policy", "test_a2c_loop_fixed"),
     "a2c: returns (theta (S, A), V (S,), episode_returns (iterations * N,), undiscounted sums)": (
         "test_a2c_loop_fixed", "test_a2c_replayed"),
 }
@@ -415,6 +416,21 @@ def expected_test_a2c_loop_fixed():
                 "V_mistakes": {k: short(None if v is None else v[1], V) for k, v in mistaken.items()}}
         tables.append(table)
     return tables
+
+
+def expected_test_a2c_acts_with_current_policy_fixed():
+    """Per setting: {_batches_key(episodes): the policy of each iteration under a correct update} for every run."""
+    mdp = diamond_mdp()
+    tables = []
+    for iterations, per_iteration, lam, limit in LOOP_SETTINGS:
+        singles = [list(ep) for ep in cases.deterministic_episodes(mdp, limit)]
+        table = {}
+        for run in itertools.product(singles, repeat=iterations * per_iteration):
+            theta, _, pis = replay_a2c(mdp.n_states, mdp.n_actions, list(run), per_iteration, LOOP_GAMMA, LOOP_LR,
+                                       LOOP_CRITIC_LR, lam)
+            table[_batches_key(run)] = {"theta": np.round(theta, 10), "policies": np.round(pis, 12)}
+        tables.append(table)
+    return tables
 ### END ORACLE
 
 
@@ -664,6 +680,61 @@ def test_a2c_loop_fixed(actor_critic, expected_data):
     check.done()
 
 
+def _acting_verdict(steps, where, delta, lines, may_name=True):
+    """Fail if the likelihood-ratio test (Ville/Markov, ``cases.likelihood_ratio_test``) rejects; recorded at delta."""
+    stats.record(delta, None, "likelihood ratio (Ville/Markov)")
+    rejected, log10, named = cases.likelihood_ratio_test(steps, delta)
+    if not rejected:
+        return
+    i = int(np.argmin([p for p, _ in steps]))
+    likelier = ", ".join(f"{k}: 10^{v:.1f}" for k, v in log10.items())
+    raise AssertionError("\n".join(
+        ["a2c: the actions do not look drawn from the softmax policy of the iteration's theta", *lines,
+         f"  the least likely action taken: {where[i]}, probability {steps[i][0]:.3g}",
+         f"  how much likelier your {len(steps)} actions are under other ways of acting: {likelier}; above "
+         f"1/{fmt_delta(delta)} (averaged) has probability < {fmt_delta(delta)} for a correct loop"]
+        + (mistakes.describe(named) if named and may_name else
+           ["  hint: draw each action with rng.choice(A, p=pi[s]), pi the softmax of theta at the start of the "
+            "iteration" + ("" if may_name else " (fix the update first: the loop test; these policies are those "
+                                              "of a correct update on your episodes)")])))
+
+
+def _acting_step(pi, s, a):
+    """(pi(a|s), {way of acting: the probability it gives a}) for one step."""
+    return pi[s, a], {"greedy_instead_of_sampling": float(int(np.argmax(pi[s])) == a),
+                      "policy_not_updated": 1.0 / pi.shape[1]}
+
+
+@pytest.mark.points(1)
+@pytest.mark.visibility("visible")
+@pytest.mark.false_failure(2e-7)
+def test_a2c_acts_with_current_policy_fixed(actor_critic, expected_data, request):
+    """a2c acts with the softmax policy of the iteration's theta (not greedily, not with the initial policy)
+
+    The runs of the loop test; the policy of each iteration is that of a correct update on the run's own
+    episodes (tabulated; a mistaken way of acting is named only when the loop's theta is right, since with a
+    wrong update these are not the policies it had).  Likelihood-ratio test against acting greedily or with
+    the initial (uniform) policy (Ville/Markov): false-failure probability <= 2e-7.
+    """
+    delta = declared_delta(request)
+    mdp = diamond_mdp(gamma=LOOP_GAMMA)
+    steps, where, right = [], [], True
+    for i, (iterations, per_iteration, lam, limit) in enumerate(LOOP_SETTINGS):
+        for run in range(LOOP_RUNS):
+            theta, V, episodes = _run_a2c(actor_critic, mdp, LOOP_SEED + run, run, 1006 + i, iterations,
+                                          per_iteration, lam, limit, LOOP_LR, LOOP_CRITIC_LR, LOOP_GAMMA)
+            want = expected_data[i][_batches_key(episodes)]
+            right &= is_close(theta, want["theta"], 1e-9, 1e-9)
+            for k, ep in enumerate(episodes):
+                pi = np.asarray(want["policies"][k // per_iteration])
+                for s, a, *_ in ep:
+                    steps.append(_acting_step(pi, s, a))
+                    where.append(f"setting {i} run {run}, episode {k + 1}, state {s}: action {a} "
+                                 f"(pi(.|{s}) = {fmt(pi[s], 3)})")
+    _acting_verdict(steps, where, delta, [f"  case {_loop_label(*LOOP_SETTINGS[0])} and "
+                                          f"{_loop_label(*LOOP_SETTINGS[1])}, {LOOP_RUNS} runs each"], may_name=right)
+
+
 @pytest.mark.points(4)
 @pytest.mark.visibility("hidden")
 def test_a2c_replayed(actor_critic, grading_seed):
@@ -693,7 +764,7 @@ def test_a2c_replayed(actor_critic, grading_seed):
     check.done()
 
 
-@pytest.mark.points(2)
+@pytest.mark.points(1)
 @pytest.mark.visibility("hidden")
 @pytest.mark.false_failure(4e-7)
 def test_a2c_samples_policy(actor_critic, grading_seed, request):
@@ -724,11 +795,14 @@ def test_a2c_samples_policy(actor_critic, grading_seed, request):
             M[s] += (np.arange(mdp.n_actions) == a) - pi[s]
             Var[s] += pi[s] * (1.0 - pi[s])
             taken[s, a] += 1
+    greedy = all(a == int(np.argmax(pis[k // SAMPLING_EPISODES][s])) for k, ep in enumerate(episodes)
+                 for s, a, *_ in ep)
     for s in live:
         for b in range(mdp.n_actions):
             x = freedman_radius(Var[s, b], delta / pairs, max_variance=n / 4)
             if abs(M[s, b]) > x:
-                raise AssertionError(
+                named = mistakes.describe(["greedy_instead_of_sampling"]) if greedy else []
+                raise AssertionError("\n".join([
                     f"a2c: in state {s} (visited {taken[s].sum()} times) action {b} was taken {taken[s, b]} times, "
                     f"while the policies of your iterations (replayed from your episodes) give it "
                     f"{taken[s, b] - M[s, b]:.1f} in expectation; a difference above {x:.1f} has probability < "
@@ -736,4 +810,4 @@ def test_a2c_samples_policy(actor_critic, grading_seed, request):
                     f"{_loop_label(SAMPLING_ITERATIONS, SAMPLING_EPISODES, 0.5, None, where=cases.describe_mdp(mdp))}"
                     f"\n  hint: draw a_t with rng.choice(A, p=pi[s_t]), pi the softmax of the theta at the start of "
                     f"the iteration (if the replay test fails too, fix the update first: these policies are those of "
-                    f"a correct update on your episodes).")
+                    f"a correct update on your episodes).", *named]))
