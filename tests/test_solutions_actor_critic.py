@@ -71,11 +71,12 @@ def n_step_mix(rewards, values, gamma, lam):
     T = len(rewards)
     V = np.append(values, 0.0)
     out = []
+    def a_n(t, n):
+        return sum(gamma ** k * rewards[t + k] for k in range(n)) + gamma ** n * V[t + n] - V[t]
+
     for t in range(T):
-        def a_n(n):
-            return sum(gamma ** k * rewards[t + k] for k in range(n)) + gamma ** n * V[t + n] - V[t]
         mc = T - t
-        out.append(sum((1 - lam) * lam ** (n - 1) * a_n(n) for n in range(1, mc)) + lam ** (mc - 1) * a_n(mc))
+        out.append(sum((1 - lam) * lam ** (n - 1) * a_n(t, n) for n in range(1, mc)) + lam ** (mc - 1) * a_n(t, mc))
     return np.array(out)
 
 
@@ -108,8 +109,10 @@ def test_fit_critic_is_the_least_squares_fit_and_leaves_v_alone():
 # ------------------------------------------------------------------ course_rl/exact.py
 def test_enumeration_matches_the_other_one():
     mdp = layered_mdp(1.0)
-    ours = sorted((tuple(s), tuple(a), tuple(r), round(p, 15)) for s, a, r, p in enumerate_episodes(mdp, softmax(THETA)))
-    theirs = sorted((tuple(s), tuple(a), tuple(r), round(p, 15)) for s, a, r, p in all_episodes(mdp, THETA))
+    def listed(episodes):
+        return sorted((tuple(s), tuple(a), tuple(r), round(p, 15)) for s, a, r, p in episodes)
+
+    ours, theirs = listed(enumerate_episodes(mdp, softmax(THETA))), listed(all_episodes(mdp, THETA))
     assert ours == theirs and abs(sum(p for *_, p in ours) - 1.0) < 1e-12
 
 
@@ -199,7 +202,7 @@ def test_a2c_replayed_by_hand():
             assert returns[k] == pytest.approx(sum(r for _, _, r, _, _ in steps))
             k += 1
             tail = 0.0 if steps[-1][4] else v[steps[-1][3]]
-            for t, (s, a, r, s2, term) in enumerate(steps):
+            for t, (s, a, *_) in enumerate(steps):
                 adv = sum((0.9 * 0.7) ** (j - t) * (steps[j][2] + (0 if steps[j][4] else 0.9 * v[steps[j][3]])
                                                     - v[steps[j][0]]) for j in range(t, len(steps)))
                 grad[s] += adv * (np.eye(2)[a] - pi[s])
