@@ -45,7 +45,7 @@ trick 6) mixes every n-step estimate with weights lambda^(n-1):
 terminal state gives R_>=t - V(s_t), whatever V (the sum telescopes).
 
 The critic is fitted by regression, the tutorial's
-phi' = argmin (1/NT) sum_n sum_t (V_phi(s_t) - G_t)^2.  For a table the
+phi' = argmin (1/NT) sum_n sum_t (V_phi(s_t) - R_>=t)^2.  For a table the
 least-squares fit sets V(s) to the mean of the targets at the visits of s;
 ``fit_critic`` moves V(s) a fraction ``learning_rate`` of the way there
 (learning_rate = 1: the least-squares fit itself; unvisited states keep
@@ -58,8 +58,8 @@ from the critic of *before* this batch, ascend
     theta <- theta + learning_rate * (1/N) sum_n sum_t A_hat_t grad log pi(a_t|s_t),
 
 (the tutorial's sum over steps, averaged over the N episodes), then fit V to
-the discounted rewards-to-go G_t = sum_{k=t}^{T-1} gamma^(k-t) r_k.  When an
-episode was cut by a time limit (truncated) its future is not zero: its G_t
+the discounted rewards-to-go R_>=t = sum_{k=t}^{T-1} gamma^(k-t) r_k.  When an
+episode was cut by a time limit (truncated) its future is not zero: its R_>=t
 gets gamma^(T-t) V(s_T) added, V the critic before the batch (the same V
 that bootstraps its last TD error); a terminated episode adds nothing.
 
@@ -115,8 +115,8 @@ def gae(deltas, gamma, lam):
     if deltas.ndim != 1:
         raise ValueError(f"deltas must be 1-D (one episode); got shape {deltas.shape}")
     raise NotImplementedError(
-        "gae: the sum looks forward in time, so run backwards from the last step with A_hat_t = delta_t + (gamma lam) "
-        "A_hat_(t+1) and nothing after the end; the decay is gamma times lam"
+        "gae: the sum looks forward in time, so run backwards from the last step: each step's advantage is its TD "
+        "error plus gamma times lam times the next step's (nothing after the end)"
     )
 
 
@@ -145,7 +145,7 @@ def a2c(env, gamma, learning_rate, critic_learning_rate, num_iterations, episode
     before this iteration (a truncated episode's last step bootstraps from V);
     theta += learning_rate * (1/N) sum over the batch of A_hat_t grad log
     pi(a_t|s_t); then V = fit_critic(V, every state of the batch, its discounted
-    reward-to-go G_t (plus gamma^(T-t) V(s_T) if the episode was truncated),
+    reward-to-go R_>=t (plus gamma^(T-t) V(s_T) if the episode was truncated),
     critic_learning_rate).  ``episode_returns`` has num_iterations * N entries.
     """
     try:
@@ -154,7 +154,7 @@ def a2c(env, gamma, learning_rate, critic_learning_rate, num_iterations, episode
         raise ValueError("env must have Discrete observation and action spaces") from None
     raise NotImplementedError(
         "a2c: per iteration: the softmax policy of theta (shift each row by its maximum), a batch of episodes acted "
-        "with it; per episode the TD errors with the old V, their GAE, the targets (the lam = 1 sum plus the old "
+        "with it; per episode the TD errors with the old V, their GAE, the targets (the lambda 1 sum plus the old "
         "V(s_t) is the bootstrapped reward-to-go); the score of a_t is onehot(a_t) - pi(.|s_t) in row s_t; the ascent "
         "step averages over the episodes; the critic is fitted last, on the whole batch"
     )

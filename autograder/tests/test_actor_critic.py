@@ -80,7 +80,7 @@ MISTAKES = {
         "use the critic as it was before the batch for the TD errors and the targets; fit it last."),
     "critic_td_targets": (
         "the critic fitted to one-step TD targets",
-        "the critic's targets are the discounted rewards-to-go G_t of the episode (bootstrapped only where a "
+        "the critic's targets are the discounted rewards-to-go R_>=t of the episode (bootstrapped only where a "
         "time limit cut it), not r plus gamma V(s')."),
     "critic_not_fitted": (
         "the critic never fitted", "after the ascent step, fit V to the batch's rewards-to-go with fit_critic."),
@@ -250,7 +250,7 @@ def policy_of(theta):
 
 
 def rewards_to_go(V, ep, gamma):
-    """G_t = sum_{k >= t} gamma^(k-t) r_k, plus gamma^(T-t) V(s_T) when the episode was cut (last step not terminal)."""
+    """R_>=t = sum_{k >= t} gamma^(k-t) r_k, plus gamma^(T-t) V(s_T) when the episode was cut (last step not terminal)."""
     rewards = [r for _, _, r, _, _ in ep]
     _, _, _, s_last, done = ep[-1]
     tail = 0.0 if done else float(np.asarray(V)[int(s_last)])
