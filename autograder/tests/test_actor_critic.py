@@ -45,9 +45,9 @@ EXERCISE = {"order": 60, "title": "Actor-critic: advantages, GAE and A2C"}
 # This module's own mistakes (autograder.mistakes.catalog() reads them with ast): name -> (title, hint).
 MISTAKES = {
     "value_unweighted_mean": (
-        "V(s) taken as the plain mean of Q(s, .)",
-        "V(s) is the policy's average of Q(s, a): weight each action by pi(a|s); a plain mean is right only for "
-        "the uniform policy."),
+        "V(s) taken as the plain mean of its row of Q",
+        "V(s) is the policy's average of the row: weight each action's value by its probability pi(a|s); a plain "
+        "mean is right only for the uniform policy."),
     "value_wrong_axis": (
         "V subtracted along the wrong axis",
         "V(s) belongs to the state s: subtract it from every entry of row s, not of column s."),
@@ -82,6 +82,13 @@ MISTAKES = {
         "the critic fitted to one-step TD targets",
         "the critic's targets are the discounted rewards-to-go R_>=t of the episode (bootstrapped only where a "
         "time limit cut it), not r plus gamma V(s')."),
+    "actor_descent": (
+        "descent instead of ascent on the actor",
+        "A2C maximises J: move theta along the advantage-weighted scores, not against them."),
+    "acting_with_initial_policy": (
+        "acting with a policy that is not updated",
+        "draw each batch's actions from the softmax of the theta at the start of THAT batch: recompute the "
+        "policy after every update, not once before the loop."),
     "critic_not_fitted": (
         "the critic never fitted", "after the ascent step, fit V to the batch's rewards-to-go with fit_critic."),
 }
@@ -250,7 +257,7 @@ def policy_of(theta):
 
 
 def rewards_to_go(V, ep, gamma):
-    """R_>=t = sum_{k >= t} gamma^(k-t) r_k, plus gamma^(T-t) V(s_T) when the episode was cut (last step not terminal)."""
+    """R_>=t = sum_{k >= t} gamma^(k-t) r_k, plus gamma^(T-t) V(s_T) when the episode was cut (not terminated)."""
     rewards = [r for _, _, r, _, _ in ep]
     _, _, _, s_last, done = ep[-1]
     tail = 0.0 if done else float(np.asarray(V)[int(s_last)])
@@ -324,7 +331,7 @@ def mistaken_replays(n_states, n_actions, episodes, per_iteration, gamma, lr, cr
         theta, V, _ = replay_a2c(n_states, n_actions, eps, per_iteration, g, step, clr, lam_, iteration)
         return theta, V
 
-    out = {"descent_instead_of_ascent": run(step=-lr),
+    out = {"actor_descent": run(step=-lr),
            "missing_gamma": run(g=1.0) if gamma != 1.0 else None,
            "advantages_from_new_critic": run(iteration=iteration_with_new_critic),
            "critic_td_targets": run(iteration=iteration_with_td_targets),
@@ -702,7 +709,7 @@ def _acting_verdict(steps, where, delta, lines, may_name=True):
 def _acting_step(pi, s, a):
     """(pi(a|s), {way of acting: the probability it gives a}) for one step."""
     return pi[s, a], {"greedy_instead_of_sampling": float(int(np.argmax(pi[s])) == a),
-                      "policy_not_updated": 1.0 / pi.shape[1]}
+                      "acting_with_initial_policy": 1.0 / pi.shape[1]}
 
 
 @pytest.mark.points(1)

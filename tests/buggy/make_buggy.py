@@ -147,7 +147,7 @@ VARIANTS = {
         "batch_sum": ("theta += learning_rate * gradient / episodes_per_iteration",
                       "theta += learning_rate * gradient", "batch_sum_not_mean"),
         "descent": ("theta += learning_rate * gradient / episodes_per_iteration",
-                    "theta -= learning_rate * gradient / episodes_per_iteration", "descent_instead_of_ascent"),
+                    "theta -= learning_rate * gradient / episodes_per_iteration", "actor_descent"),
         "truncation_as_termination": ("(s, a, r, s_next, terminated)):", "(s, a, r, s_next, terminated or truncated)):",
                                       "no_bootstrap_on_truncation"),
         "critic_td_targets": ("batch_targets.extend(gae(deltas, gamma, 1.0) + V[states])",
