@@ -233,7 +233,8 @@ if __name__ == "__main__":  # try it: `python exercises/actor_critic.py`
     print(fit_critic(np.zeros(3), [0, 1, 0], [1.0, 4.0, 3.0], 0.5))        # [1, 2, 0]
 
     # %% try a2c
-    theta, V, returns = a2c(env, 1.0, 0.002, 0.5, 100, 4, rng, lam=0.9)
+    # Expected return: -55 minutes for the uniform policy, -40 for the best one.
+    theta, V, returns = a2c(env, 1.0, 0.01, 0.5, 100, 4, rng, lam=0.9)
     print("mean return, first / last 40 episodes:", np.mean(returns[:40]), np.mean(returns[-40:]))
 
     # %% demo
