@@ -79,6 +79,14 @@ def _steps(*arrays, names):
         raise ValueError(f"{', '.join(names)} must be 1-D of one length; got shapes {', '.join(map(str, shapes))}")
 
 
+def _state_indices(states, V, name="states"):
+    """``states`` as ints, each a valid index of V (a clear error otherwise)."""
+    states = np.asarray(states, dtype=int)
+    if states.size and (states.min() < 0 or states.max() >= len(V)):
+        raise ValueError(f"{name} must be states 0..{len(V) - 1} (V has {len(V)} entries); got {states.tolist()}")
+    return states
+
+
 def advantages_from_q(Q, policy):
     """A(s, a) = Q(s, a) - V(s) with V(s) = sum_a pi(a|s) Q(s, a); an (S, A) array, Q and policy unchanged."""
     Q = np.asarray(Q, dtype=float)
@@ -99,7 +107,7 @@ def td_errors(V, states, rewards, next_states, terminated, gamma):
     """
     V = np.asarray(V, dtype=float)
     _steps(states, rewards, next_states, terminated, names=("states", "rewards", "next_states", "terminated"))
-    states, next_states = np.asarray(states, dtype=int), np.asarray(next_states, dtype=int)
+    states, next_states = _state_indices(states, V), _state_indices(next_states, V, "next_states")
     rewards, terminated = np.asarray(rewards, dtype=float), np.asarray(terminated, dtype=bool)
     ### BEGIN SOLUTION: one step of look-ahead per t: the reward plus the discounted value of s'_t, but only
     ### where s'_t is not terminal (whatever V holds there), minus the value of s_t
@@ -135,7 +143,7 @@ def fit_critic(V, states, targets, learning_rate=1.0):
     """
     V = np.asarray(V, dtype=float)
     _steps(states, targets, names=("states", "targets"))
-    states, targets = np.asarray(states, dtype=int), np.asarray(targets, dtype=float)
+    states, targets = _state_indices(states, V), np.asarray(targets, dtype=float)
     ### BEGIN SOLUTION: per state: count its visits and add up its targets (a state can appear many times);
     ### move only the visited states, by the mean error of their visits, into a new array
     visits = np.bincount(states, minlength=len(V))
@@ -164,6 +172,10 @@ def a2c(env, gamma, learning_rate, critic_learning_rate, num_iterations, episode
         n_states, n_actions = int(env.observation_space.n), int(env.action_space.n)
     except AttributeError:
         raise ValueError("env must have Discrete observation and action spaces") from None
+    for name, count, least in (("num_iterations", num_iterations, 0),
+                               ("episodes_per_iteration", episodes_per_iteration, 1)):
+        if not isinstance(count, (int, np.integer)) or count < least:
+            raise ValueError(f"{name} must be an int >= {least}; got {count!r}")
     ### BEGIN SOLUTION: per iteration: the softmax policy of theta (shift each row by its maximum), a batch of
     ### episodes acted with it; per episode the TD errors with the old V, their GAE, the targets (the lambda 1
     ### sum plus the old V(s_t) is the bootstrapped reward-to-go); the score of a_t is onehot(a_t) - pi(.|s_t)

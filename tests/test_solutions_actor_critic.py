@@ -60,6 +60,12 @@ def test_td_errors_by_definition_and_bad_input():
     np.testing.assert_allclose(delta, [1 + 0.5 * -2 - 1, 0 + 0.5 * 0.5 + 2, 2 - 0.5])
     with pytest.raises(ValueError, match="one length"):
         ac.td_errors(V, [0, 1], [1.0], [1, 2], [False, True], 0.9)
+    with pytest.raises(ValueError, match="next_states must be states 0..3"):
+        ac.td_errors(V, [0], [1.0], [4], [False], 0.9)
+    with pytest.raises(ValueError, match="states must be states 0..3"):
+        ac.fit_critic(V, [0, -1], [1.0, 2.0])
+    with pytest.raises(ValueError, match="episodes_per_iteration must be an int >= 1"):
+        ac.a2c(TabularEnv(layered_mdp(0.9)), 0.9, 0.1, 0.5, 3, 0, np.random.default_rng(0))
 
 
 def n_step_mix(rewards, values, gamma, lam):

@@ -169,8 +169,10 @@ FIT_HINT = "per visited state: V(s) + learning_rate * (mean of its targets - V(s
 
 # a2c on the diamond: (iterations, episodes per iteration, lam, time limit).  With a limit of 2 steps the
 # path through state 1 is cut before state 2 (truncated, it bootstraps from V(2)), the other one ends.
+# The learning rate is large so that one update makes the policy nearly deterministic: acting with any
+# other policy than the updated one shows at once (the acting test).
 LOOP_SETTINGS = ((1, 2, 0.5, 2), (2, 1, 0.0, 2))
-LOOP_GAMMA, LOOP_LR, LOOP_CRITIC_LR = 0.9, 0.1, 0.5
+LOOP_GAMMA, LOOP_LR, LOOP_CRITIC_LR = 0.9, 1.0, 0.5
 LOOP_RUNS, LOOP_SEED = 6, 23
 
 # The hidden replay: (iterations, episodes per iteration, lam, time limit) on a random diamond.
@@ -179,12 +181,14 @@ REPLAY_LR, REPLAY_CRITIC_LR = 0.05, 0.5
 SAMPLING_ITERATIONS, SAMPLING_EPISODES = 25, 8
 
 
-def diamond_mdp(first=(10.0, 20.0), second=(1.0, 2.0), third=(4.0, 7.0), order=(1, 2), gamma=0.9) -> TabularMDP:
+def diamond_mdp(first=(-10.0, -20.0), second=(1.0, 2.0), third=(4.0, 7.0), order=(1, 2), gamma=0.9) -> TabularMDP:
     """0 --a--> ``order[a]`` (state 1 or 2); 1 --> 2; 2 --> end (state 3, terminal); 2 actions, deterministic.
 
     r(0, .) = ``first``, r(1, .) = ``second``, r(2, .) = ``third``: with tens at the root and distinct digits
     below, every episode (and every episode cut after 2 steps) has its own undiscounted return, which names
     the actions taken.  State 2 is reached at step 1 or 2, so a cut episode bootstraps from a fitted V(2).
+    Negative tens at the root make the first update discourage the root action taken, so the next episode
+    tends to take the other path (a cut one after one that fitted V(2), and back).
     """
     P = np.zeros((4, 2, 4))
     for a in range(2):
@@ -198,8 +202,9 @@ def diamond_mdp(first=(10.0, 20.0), second=(1.0, 2.0), third=(4.0, 7.0), order=(
 
 
 def random_diamond(rng) -> TabularMDP:
-    """A diamond with its rewards permuted and the root's actions possibly swapped (seed-derived)."""
-    return diamond_mdp(tuple(10.0 * rng.permutation([1, 2])), tuple(rng.permutation([1.0, 2.0])),
+    """A diamond with its rewards permuted, the root's sign and its actions possibly swapped (seed-derived)."""
+    tens = float(rng.choice([-10.0, 10.0])) * rng.permutation([1, 2])
+    return diamond_mdp(tuple(tens), tuple(rng.permutation([1.0, 2.0])),
                        tuple(rng.permutation([4.0, 7.0])), tuple(rng.permutation([1, 2])),
                        float(rng.choice([0.9, 1.0])))
 
@@ -279,14 +284,16 @@ def td_targets(V, ep, gamma):
     return [r + (0.0 if done else gamma * V[int(s2)]) for _, _, r, s2, done in ep]
 
 
-def a2c_iteration(theta, V, batch, gamma, lr, critic_lr, lam, targets=rewards_to_go, advantage_critic=None):
+def a2c_iteration(theta, V, batch, gamma, lr, critic_lr, lam, targets=rewards_to_go, advantage_critic=None,
+                  acting_theta=None):
     """One A2C iteration replayed on its batch of episodes: (theta_new, V_new).
 
     ``advantage_critic`` is the V the advantages are computed with (default: ``V``, the critic before the
-    batch: the right one); ``targets(V, ep, gamma)`` the critic's targets.  Mistaken iterations are this
-    function on changed inputs (``mistaken_replays``).
+    batch: the right one); ``targets(V, ep, gamma)`` the critic's targets; ``acting_theta`` the logits of
+    the policy in the scores (default: ``theta``).  Mistaken iterations are this function on changed
+    inputs (``mistaken_replays``).
     """
-    pi = policy_of(theta)
+    pi = policy_of(theta if acting_theta is None else acting_theta)
     V_adv = V if advantage_critic is None else advantage_critic
     grad = np.zeros_like(theta)
     states, goals = [], []
@@ -325,6 +332,11 @@ def iteration_with_td_targets(theta, V, batch, gamma, lr, critic_lr, lam):
     return a2c_iteration(theta, V, batch, gamma, lr, critic_lr, lam, targets=td_targets)
 
 
+def iteration_with_initial_policy(theta, V, batch, gamma, lr, critic_lr, lam):
+    """The policy computed once, before the loop: the scores use the uniform policy at every iteration."""
+    return a2c_iteration(theta, V, batch, gamma, lr, critic_lr, lam, acting_theta=np.zeros_like(theta))
+
+
 def mistaken_replays(n_states, n_actions, episodes, per_iteration, gamma, lr, critic_lr, lam, truncated) -> dict:
     """The loop's mistaken (theta, V) on the same episodes: {name: (theta, V)} (arguments as ``replay_a2c``)."""
     def run(eps=episodes, g=gamma, step=lr, clr=critic_lr, lam_=lam, iteration=a2c_iteration):
@@ -336,6 +348,8 @@ def mistaken_replays(n_states, n_actions, episodes, per_iteration, gamma, lr, cr
            "advantages_from_new_critic": run(iteration=iteration_with_new_critic),
            "critic_td_targets": run(iteration=iteration_with_td_targets),
            "critic_not_fitted": run(clr=0.0),
+           "acting_with_initial_policy": run(iteration=iteration_with_initial_policy) if len(episodes) > per_iteration
+           else None,
            "gae_lambda_ignored": run(lam_=1.0) if lam != 1.0 else None}
     if per_iteration > 1:
         out["batch_sum_not_mean"] = run(step=lr * per_iteration)
@@ -641,8 +655,8 @@ def _run_a2c(m, mdp, seed, rng_seed, tag, iterations, per_iteration, lam, limit,
     return theta, V, [list(ep) for ep in episodes]
 
 
-DIAMOND_TEXT = ("the diamond 0 -a-> 1 (a=0) or 2 (a=1); 1 -> 2; 2 -> end 3; r(0, .) = (10, 20), r(1, .) = (1, 2), "
-                f"r(2, .) = (4, 7); gamma={LOOP_GAMMA}")
+DIAMOND_TEXT = ("the diamond 0 -a-> 1 (a=0) or 2 (a=1); 1 -> 2; 2 -> end 3; r(0, .) = (-10, -20), "
+                f"r(1, .) = (1, 2), r(2, .) = (4, 7); gamma={LOOP_GAMMA}")
 
 
 def _loop_label(iterations, per_iteration, lam, limit, episodes=None, where=DIAMOND_TEXT):

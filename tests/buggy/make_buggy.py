@@ -159,6 +159,11 @@ VARIANTS = {
                         "gae_lambda_ignored"),
         "greedy_actions": ("a = int(rng.choice(n_actions, p=pi[s]))", "a = int(np.argmax(pi[s]))",
                            "greedy_instead_of_sampling"),
+        # the policy computed once, before the loop (acting and scoring with the uniform policy throughout)
+        "policy_not_updated": ("    for _ in range(num_iterations):\n        z = np.exp(theta - theta.max(axis=1, "
+                               "keepdims=True))\n        pi = z / z.sum(axis=1, keepdims=True)\n",
+                               "    z = np.exp(theta - theta.max(axis=1, keepdims=True))\n    pi = z / z.sum(axis=1, "
+                               "keepdims=True)\n    for _ in range(num_iterations):\n", "acting_with_initial_policy"),
     },
 }
 
