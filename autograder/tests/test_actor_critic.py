@@ -832,3 +832,21 @@ def test_a2c_samples_policy(actor_critic, grading_seed, request):
                     f"\n  hint: draw a_t with rng.choice(A, p=pi[s_t]), pi the softmax of the theta at the start of "
                     f"the iteration (if the replay test fails too, fix the update first: these policies are those of "
                     f"a correct update on your episodes).", *named]))
+
+
+### BEGIN ORACLE
+# This module's correct variants (autograder/correct_variants.py): a2c drawing its actions another way, with
+# the same law; the seed check grades them with the reference. Here, in an oracle region, because the edits
+# quote the solution.
+CORRECT_VARIANTS = {
+    "inverse_cdf": ("a2c: inverse CDF on rng.random()",
+                    [("a = int(rng.choice(n_actions, p=pi[s]))", "a = _cv_inverse_cdf(pi[s], rng.random())")]),
+    "gumbel": ("a2c: Gumbel-max", [("a = int(rng.choice(n_actions, p=pi[s]))", "a = _cv_gumbel(pi[s], rng)")]),
+    "sequential_uniform": ("a2c: one rng.uniform() comparison per action",
+                           [("a = int(rng.choice(n_actions, p=pi[s]))", "a = _cv_sequential(pi[s], rng)")]),
+    "predrawn": ("a2c: uniforms pre-drawn in batches (per call), located in the cumulative distribution",
+                 [("    theta = np.zeros((n_states, n_actions))\n",
+                   "    draws = _CvUniforms(rng)\n    theta = np.zeros((n_states, n_actions))\n"),
+                  ("a = int(rng.choice(n_actions, p=pi[s]))", "a = _cv_inverse_cdf(pi[s], draws.next())")]),
+}
+### END ORACLE
