@@ -135,7 +135,7 @@ ADV_FIXED = [
     (TUTORIAL_Q, [[0.5, 0.25, 0.25], [0.0, 0.0, 1.0], [0.2, 0.3, 0.5]]),
     ([[1.0, 2.0, 4.0], [0.0, -1.0, 0.5]], [[0.1, 0.2, 0.7], [1 / 3, 1 / 3, 1 / 3]]),
 ]
-ADV_HINT = "V(s) = sum_a pi(a|s) Q(s, a) per row; A = Q - V(s) in row s."
+ADV_HINT = "V(s) is the policy's average of row s of Q (weighted by pi(a|s)); subtract it from that whole row."
 
 # td_errors' visible cases (V, states, rewards, next_states, terminated, gamma); V is non-zero at the
 # terminal state 3, a truncated episode ends with terminated False, and one step loops s -> s.
@@ -145,7 +145,8 @@ TD_FIXED = [
     ([0.5, 2.0, 1.0, 9.0], [2, 2, 1], [0.0, 1.0, 2.0], [2, 1, 0], [False, False, False], 0.5),
     ([1.0, -1.0, 0.5, 4.0], [1, 0, 2, 1], [0.5, 0.0, -1.0, 3.0], [0, 2, 1, 3], [False, False, False, True], 1.0),
 ]
-TD_HINT = "delta_t = r_t + gamma V(s'_t) - V(s_t), with V(s'_t) read as 0 where terminated[t]."
+TD_HINT = ("the TD error is the reward plus the discounted value of s', minus the value of s; after a terminal "
+           "step the value of s' counts as 0, whatever V holds there.")
 
 # gae's visible cases (deltas, gamma, lam): lam 0, 1 and in between, the empty episode.
 GAE_FIXED = [
@@ -156,7 +157,8 @@ GAE_FIXED = [
     ([1.0, 0.5, -2.0, 4.0], 0.9, 0.5),
     ([0.0, 1.0, 0.0, -1.0, 2.0], 0.5, 0.8),
 ]
-GAE_HINT = "A_hat_t = delta_t + gamma lam A_hat_(t+1), backwards from the last step (nothing after it)."
+GAE_HINT = ("backwards from the last step: each advantage is its TD error plus gamma times lam times the next "
+            "step's advantage (nothing after the end).")
 
 # fit_critic's visible cases (V, states, targets, learning_rate): repeated visits, unvisited non-zero states.
 FIT_FIXED = [
@@ -669,9 +671,10 @@ def _loop_label(iterations, per_iteration, lam, limit, episodes=None, where=DIAM
     return text
 
 
-LOOP_HINT = ("per iteration: a batch of episodes with pi fixed; A_hat = gae(td_errors(V before the batch)); "
-             "theta += learning_rate times the batch MEAN of sum_t A_hat_t grad log pi; then fit V to the "
-             "rewards-to-go (bootstrapped from V where a time limit cut the episode).")
+LOOP_HINT = ("per iteration: a batch of episodes with pi fixed; the advantages by GAE from the TD errors of the "
+             "critic as it was before the batch; theta moves up by learning_rate times the batch MEAN of the "
+             "advantage-weighted scores; then V is fitted to the rewards-to-go (bootstrapped from V where a time "
+             "limit cut the episode).")
 
 
 @pytest.mark.points(2)
@@ -715,7 +718,7 @@ def _acting_verdict(steps, where, delta, lines, may_name=True):
          f"  how much likelier your {len(steps)} actions are under other ways of acting: {likelier}; above "
          f"1/{fmt_delta(delta)} (averaged) has probability < {fmt_delta(delta)} for a correct loop"]
         + (mistakes.describe(named) if named and may_name else
-           ["  hint: draw each action with rng.choice(A, p=pi[s]), pi the softmax of theta at the start of the "
+           ["  hint: draw each action from pi(.|s), the softmax policy of the theta at the start of the "
             "iteration" + ("" if may_name else " (fix the update first: the loop test; these policies are those "
                                               "of a correct update on your episodes)")])))
 
@@ -829,7 +832,7 @@ def test_a2c_samples_policy(actor_critic, grading_seed, request):
                     f"{taken[s, b] - M[s, b]:.1f} in expectation; a difference above {x:.1f} has probability < "
                     f"{fmt_delta(delta / pairs)} for a correct sampler.\n  case "
                     f"{_loop_label(SAMPLING_ITERATIONS, SAMPLING_EPISODES, 0.5, None, where=cases.describe_mdp(mdp))}"
-                    f"\n  hint: draw a_t with rng.choice(A, p=pi[s_t]), pi the softmax of the theta at the start of "
+                    f"\n  hint: draw a_t from pi(.|s_t), the softmax policy of the theta at the start of "
                     f"the iteration (if the replay test fails too, fix the update first: these policies are those of "
                     f"a correct update on your episodes).", *named]))
 
