@@ -686,9 +686,6 @@ def test_a2c_loop_fixed(actor_critic, expected_data):
     time limit of 2 steps is tabulated.  Also: the same seeds give the same result.
     """
     mdp = diamond_mdp(gamma=LOOP_GAMMA)
-    determinism(lambda: [actor_critic.a2c(cases.env_spec(mdp, LOOP_SEED, 2), LOOP_GAMMA, LOOP_LR, LOOP_CRITIC_LR,
-                                          1, 2, cases.student_rng(0, 1005), 0.5) for _ in range(2)], "a2c",
-                "a2c on the diamond, env seed 23, 1 iteration of 2 episodes, called twice")
     check = Cases("a2c")
     for i, (iterations, per_iteration, lam, limit) in enumerate(LOOP_SETTINGS):
         for run in range(LOOP_RUNS):
@@ -701,13 +698,16 @@ def test_a2c_loop_fixed(actor_critic, expected_data):
                           mistaken_answers=want["theta_mistakes"], output="theta")
             check.compare(label, V, want["V"], order=i, atol=1e-9, rtol=1e-9, hint=LOOP_HINT,
                           mistaken_answers=want["V_mistakes"], output="V")
-    check.done()
+    # reproducible only counts together with right (a constant is reproducible): the replay above first
+    determinism(lambda: [actor_critic.a2c(cases.env_spec(mdp, LOOP_SEED, 2), LOOP_GAMMA, LOOP_LR, LOOP_CRITIC_LR,
+                                          1, 2, cases.student_rng(0, 1005), 0.5) for _ in range(2)], "a2c",
+                "a2c on the diamond, env seed 23, 1 iteration of 2 episodes, called twice",
+                correct=lambda _first: check.done())
 
 
 def _acting_verdict(steps, where, delta, lines, may_name=True):
-    """Fail if the likelihood-ratio test (Ville/Markov, ``cases.likelihood_ratio_test``) rejects; recorded at delta."""
-    stats.record(delta, None, "likelihood ratio (Ville/Markov)")
-    rejected, log10, named = cases.likelihood_ratio_test(steps, delta)
+    """Fail if the likelihood-ratio test (Ville/Markov, ``stats.likelihood_ratio_test``, which records it) rejects."""
+    rejected, log10, named = stats.likelihood_ratio_test(steps, delta)
     if not rejected:
         return
     i = int(np.argmin([p for p, _ in steps]))
