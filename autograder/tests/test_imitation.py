@@ -66,7 +66,7 @@ MISTAKES = {
     "add_one_smoothing": (
         "counts smoothed with an added one",
         "the maximum-likelihood fit is the plain frequency: no pseudo-counts."),
-    "advantage_sign_flipped": (
+    "advantage_weight_sign_flipped": (
         "exp(-beta A) instead of exp(beta A)",
         "a better action (a positive advantage) must get a larger weight: the exponent is plus beta times A."),
     "weights_not_normalised": (
@@ -229,7 +229,7 @@ def mistaken_weighted(policy, advantages, beta) -> dict:
     policy, advantages = np.asarray(policy, dtype=float), np.asarray(advantages, dtype=float)
     with np.errstate(over="ignore", invalid="ignore"):
         plain = policy * np.exp(beta * advantages)
-    return {"advantage_sign_flipped": weighted_policy(policy, -advantages, beta),
+    return {"advantage_weight_sign_flipped": weighted_policy(policy, -advantages, beta),
             "weights_not_normalised": plain,
             "policy_ignored": weighted_policy(np.full(policy.shape, 1.0 / policy.shape[1]), advantages, beta),
             "softmax_overflow": _unshifted(policy, advantages, beta, 0.0),
@@ -292,7 +292,7 @@ def mistaken_marwil(episodes, n_states, n_actions, gamma, beta) -> dict:
     seen = np.bincount(states, minlength=n_states) > 0
     s2, a2, R = _steps(episodes, gamma, whole_returns)
     return {"missing_gamma": marwil_fit(episodes, n_states, n_actions, 1.0, beta),
-            "advantage_sign_flipped": weighted_fit(states, actions, -exponents, n_states, n_actions),
+            "advantage_weight_sign_flipped": weighted_fit(states, actions, -exponents, n_states, n_actions),
             "weights_not_normalised": counts_table(states, actions, n_states, n_actions,
                                                    np.exp(exponents - np.array([exponents[states == s].max()
                                                                                 for s in states]))),
