@@ -24,6 +24,7 @@ import pytest
 from autograder.feedback import Cases, fmt
 from autograder.harness.failures import StudentException
 from autograder.tests import grading_cases as cases
+from course_rl import TabularMDP
 
 # The exercise this file grades (course_rl/registry.py reads it with ast; docs/ADDING_AN_EXERCISE.md).
 EXERCISE = {"order": 10, "title": "Dynamic programming"}
@@ -44,7 +45,8 @@ def frozen(values) -> np.ndarray:
 FIXED_MDP = cases.small_fixed_mdp()
 TIE_MDP = cases.tie_mdp()
 FIXED_POLICIES = [frozen(np.full((4, 2), 0.5)), frozen([[0.2, 0.8], [1.0, 0.0], [0.6, 0.4], [0.5, 0.5]])]
-FIXED_VALUES = [frozen(np.zeros(4)), frozen([1.0, -2.0, 0.5, 0.0])]
+# The last V is non-zero at the terminal state 3: the functions mask it (it counts as 0 whatever V holds there).
+FIXED_VALUES = [frozen(np.zeros(4)), frozen([1.0, -2.0, 0.5, 0.0]), frozen([0.5, 1.0, -1.0, 4.0])]
 TIE_POLICY = frozen([[0.3, 0.3, 0.4], [0.0, 1.0, 0.0], [1 / 3, 1 / 3, 1 / 3]])
 
 BACKUP_CASES = [(FIXED_MDP, policy, V) for policy in FIXED_POLICIES for V in FIXED_VALUES]
@@ -52,6 +54,16 @@ BACKUP_CASES = [(FIXED_MDP, policy, V) for policy in FIXED_POLICIES for V in FIX
 EVALUATION_CASES = [(FIXED_MDP, policy) for policy in FIXED_POLICIES] + [(TIE_MDP, TIE_POLICY)]
 Q_FROM_V_CASES = [(FIXED_MDP, V) for V in FIXED_VALUES]
 GREEDY_CASES = [frozen([[1.0, 2.0]]), frozen([[0.0, 0.0, 0.0], [1.0, 3.0, 3.0], [-1.0, -2.0, -1.0], [5.0, 4.0, 0.0]])]
+# The stopping rule at coarse tolerances (policy_evaluation's and value_iteration's tol): a tol above every first
+# change stops after one sweep (V_1 is returned), a middling one after a few; (mdp, policy or None, tol).
+TOL_CASES = [(FIXED_MDP, FIXED_POLICIES[1], 100.0), (FIXED_MDP, FIXED_POLICIES[0], 0.05), (TIE_MDP, TIE_POLICY, 0.3)]
+# A policy that never ends with gamma = 1: state 0 loops on itself under action 0 (reward -1), action 1 ends.
+# Its values are -infinity: policy_evaluation's sweeps never settle (RuntimeError after MAX_SWEEPS) and
+# exact_policy_evaluation's system is singular (ValueError), as their docstrings say.
+NEVER_ENDING_MDP = TabularMDP(np.array([[[1.0, 0.0], [0.0, 1.0]], [[0.0, 1.0], [0.0, 1.0]]]),
+                              np.array([[-1.0, -1.0], [0.0, 0.0]]), 1.0, terminal=[False, True], initial=[1.0, 0.0],
+                              name="grader-never-ending")
+NEVER_ENDING_POLICY = frozen([[1.0, 0.0], [1.0, 0.0]])
 # value_iteration's and policy_iteration's cases: (what the MDP is, the MDP)
 OPTIMAL_CASES = [("hand-written 4-state MDP", FIXED_MDP), ("an MDP whose actions 0 and 2 are copies (ties)", TIE_MDP)]
 
@@ -84,6 +96,33 @@ def solve_on_live_states(mdp, P_pi, r_pi):
     except np.linalg.LinAlgError:
         return None
     return V
+
+
+def sweeps_until_settled(step, n_states, tol):
+    """(V_{k+1}, V_k, margin) for the first k with max_s |V_{k+1}(s) - V_k(s)| < tol, from V_0 = 0.
+
+    ``step(V)`` is one sweep.  ``margin``: how far that last change, and each
+    earlier one, was from tol (a case is usable only where round-off cannot
+    flip the stopping decision).
+    """
+    V, margin = np.zeros(n_states), np.inf
+    for _ in range(100_000):
+        V_new = step(V)
+        change = float(np.max(np.abs(V_new - V)))
+        margin = min(margin, abs(change - tol))
+        if change < tol:
+            return V_new, V, margin
+        V = V_new
+    raise RuntimeError("oracle sweeps did not settle")
+
+
+def settled_tol(step, n_states, tol):
+    """tol, or the first of tol * 1.37^j whose stopping decisions are all 1e-6 away from a change."""
+    for _ in range(50):
+        if sweeps_until_settled(step, n_states, tol)[2] > 1e-6:
+            return tol
+        tol *= 1.37
+    raise RuntimeError("no usable tol")
 
 
 def policy_values(mdp, policy):
@@ -161,6 +200,24 @@ def uniform_policy(mdp):
     return np.full((mdp.n_states, mdp.n_actions), 1.0 / mdp.n_actions)
 
 
+def terminal_value_used(mdp, V, right) -> dict:
+    """{"terminal_value_used": the answer with V(t) used as given at terminal states t}, or {} where V(t) = 0.
+
+    ``right(mdp, V)`` is the right answer; the mistaken one is the same with
+    the terminal states' V read as given: V(t) enters every Q(s, a) that can
+    reach t, while the output at t is still set to 0 (the half of the mask
+    that is usually remembered).
+    """
+    terminal = np.asarray(mdp.terminal)
+    if not np.any(np.asarray(V, dtype=float)[terminal]):
+        return {}
+    unmasked = SimpleNamespace(P=mdp.P, R=mdp.R, gamma=mdp.gamma, terminal=np.zeros(mdp.n_states, dtype=bool),
+                               n_states=mdp.n_states, n_actions=mdp.n_actions)
+    answer = np.array(right(unmasked, V), dtype=float)
+    answer[terminal] = 0.0
+    return {"terminal_value_used": answer}
+
+
 def mistaken_backups(mdp, policy, V) -> dict:
     """bellman_expectation_backup's mistaken answers."""
     V = np.asarray(V, dtype=float)
@@ -172,6 +229,7 @@ def mistaken_backups(mdp, policy, V) -> dict:
         "max_instead_of_expectation": q_from_v(mdp, V).max(axis=1),
         "in_place_sweep": gauss_seidel,
         "policy_ignored": backup(mdp, uniform_policy(mdp), V),
+        **terminal_value_used(mdp, V, lambda mdp_, V_: backup(mdp_, policy, V_)),
     }
 
 
@@ -208,7 +266,8 @@ def mistaken_q_tables(mdp, V) -> dict:
     terminal = np.asarray(mdp.terminal)
     current_state = np.asarray(mdp.R) + mdp.gamma * np.where(terminal, 0.0, np.asarray(V, dtype=float))[:, None]
     current_state[terminal] = 0.0
-    return {"missing_gamma": q_from_v(undiscounted(mdp), V), "q_uses_current_state": current_state}
+    return {"missing_gamma": q_from_v(undiscounted(mdp), V), "q_uses_current_state": current_state,
+            **terminal_value_used(mdp, V, q_from_v)}
 
 
 def mistaken_greedy_policies(Q) -> dict:
@@ -234,6 +293,21 @@ def mistaken_policy_iterations(mdp) -> dict:
     return {"evaluation_only": policy_values(mdp, uniform_policy(mdp))}
 
 
+def stopped_evaluation(mdp, policy, tol) -> dict:
+    """policy_evaluation(mdp, policy, tol) exactly: the sweep that first changes no state by tol, and the mistakes'."""
+    V, previous, margin = sweeps_until_settled(lambda V: backup(mdp, policy, V), mdp.n_states, tol)
+    assert margin > 1e-6, f"tol={tol} is too close to a sweep's change ({margin}): round-off could flip the stop"
+    return {"expected": V, "mistaken_answers": {"returns_previous_sweep": previous,
+                                                "max_instead_of_expectation": stopped_optimal(mdp, tol)["V"]}}
+
+
+def stopped_optimal(mdp, tol) -> dict:
+    """value_iteration(mdp, tol)'s V exactly (the sweep of T* that first changes no state by tol), and its Q."""
+    V, previous, margin = sweeps_until_settled(lambda V: q_from_v(mdp, V).max(axis=1), mdp.n_states, tol)
+    assert margin > 1e-6, f"tol={tol} is too close to a sweep's change ({margin}): round-off could flip the stop"
+    return {"V": V, "Q": q_from_v(mdp, V), "mistaken_answers": {"returns_previous_sweep": previous}}
+
+
 def answers(right, mistaken, *inputs) -> dict:
     """What a test compares one case with: the right answer and the known mistakes' answers on ``inputs``."""
     return {"expected": right(*inputs), "mistaken_answers": mistaken(*inputs)}
@@ -254,6 +328,14 @@ def expected_test_backup_fixed():
 
 def expected_test_policy_evaluation_fixed():
     return [answers(policy_values, mistaken_evaluations, *case) for case in EVALUATION_CASES]
+
+
+def expected_test_policy_evaluation_tol():
+    return [stopped_evaluation(mdp, policy, tol) for mdp, policy, tol in TOL_CASES]
+
+
+def expected_test_value_iteration_tol():
+    return [stopped_optimal(mdp, tol) for mdp, _, tol in TOL_CASES]
 
 
 def expected_test_exact_policy_evaluation_fixed():
@@ -278,8 +360,9 @@ def expected_test_policy_iteration_fixed():
 
 
 def _random_values(rng, mdp):
-    """A V with entries that are multiples of 0.01 (readable feedback), 0 on the terminal states."""
-    return np.where(mdp.terminal, 0.0, np.round(rng.normal(size=mdp.n_states), 2))
+    """A V with entries that are multiples of 0.01 (readable feedback), non-zero on the terminal states too
+    (where it must count as 0)."""
+    return np.round(rng.normal(size=mdp.n_states), 2)
 
 
 def _random_policy_cases(grading_seed: int, tag: int):
@@ -342,7 +425,7 @@ def _check_policy_evaluation(dp, check, case, order, mdp, pi, want):
                   hint="repeat synchronous backups from V = 0 until the largest change is below tol.")
 
 
-@pytest.mark.points(2)
+@pytest.mark.points(1)
 @pytest.mark.visibility("visible")
 def test_policy_evaluation_fixed(dp, expected_data):
     """policy_evaluation against the exact solution of the Bellman equation"""
@@ -350,6 +433,9 @@ def test_policy_evaluation_fixed(dp, expected_data):
     for (mdp, pi), want in zip(EVALUATION_CASES, expected_data):
         _check_policy_evaluation(dp, check, f"{cases.describe_mdp(mdp)}\n  policy={pi.tolist()}", mdp.n_states,
                                  mdp, pi, want)
+    _check_never_ending(check, "policy_evaluation", lambda: dp.policy_evaluation(NEVER_ENDING_MDP,
+                                                                                 NEVER_ENDING_POLICY),
+                        ["RuntimeError"], 100)
     check.done()
 
 
@@ -361,7 +447,47 @@ def test_policy_evaluation_random(dp, grading_seed):
     for case, order, mdp, pi in _random_policy_cases(grading_seed, 102):
         _check_policy_evaluation(dp, check, case, order, mdp, pi,
                                  answers(policy_values, mistaken_evaluations, mdp, pi))
+    # the stopping rule at a random coarse tol (moved off any sweep's change by at least 1e-6)
+    tols = cases.case_rng(grading_seed, 110)
+    for case, order, mdp, pi in _random_policy_cases(grading_seed, 108):
+        tol = settled_tol(lambda V: backup(mdp, pi, V), mdp.n_states,  # noqa: B023 - used within this iteration
+                          float(10 ** tols.uniform(-2, 0.5)))
+        _check_stopped_evaluation(dp, check, case, 100 + order, mdp, pi, tol, stopped_evaluation(mdp, pi, tol))
     check.done()
+
+
+def _check_stopped_evaluation(dp, check, case, order, mdp, policy, tol, want):
+    got = dp.policy_evaluation(mdp, policy, tol)
+    check.compare(f"{case}\n  policy={np.round(policy, 4).tolist()}, tol={tol}", got, want["expected"], order=order,
+                  atol=1e-9, rtol=1e-9, mistaken_answers=want["mistaken_answers"], output="V (the last sweep)",
+                  hint="from V_0 = 0 stop at the first sweep k+1 with max_s |V_{k+1}(s) - V_k(s)| < tol and return "
+                       "V_{k+1}, the sweep that settled.")
+
+
+@pytest.mark.points(1)
+@pytest.mark.visibility("visible")
+def test_policy_evaluation_tol(dp, expected_data):
+    """policy_evaluation at coarse tol: it returns the sweep V_{k+1} that first changes no state by tol"""
+    check = Cases("policy_evaluation")
+    for order, ((mdp, policy, tol), want) in enumerate(zip(TOL_CASES, expected_data)):
+        _check_stopped_evaluation(dp, check, cases.describe_mdp(mdp), order, mdp, policy, tol, want)
+    check.done()
+
+
+def _check_never_ending(check, function, call, error_names, order):
+    """``call()`` (``function`` on NEVER_ENDING_MDP's looping policy) must raise one of ``error_names``."""
+    case = (f"{cases.describe_mdp(NEVER_ENDING_MDP)}\n  policy={NEVER_ENDING_POLICY.tolist()} (state 0 loops on "
+            f"itself for ever: with gamma = 1 its value is -infinity)")
+    try:
+        got = call()
+    except StudentException as error:
+        if any(name in str(error) for name in error_names):
+            return
+        check.add(f"case {case}:\n  {function} raised {error}\n  expected: {' or '.join(error_names)}", order)
+        return
+    check.add(f"case {case}:\n  {function} returned {fmt(got)}\n  expected: {' or '.join(error_names)} (see the "
+              f"docstring: a policy that never reaches a terminal state with gamma = 1 has no finite value)", order,
+              known_mistakes=["no_error_for_a_policy_that_never_ends"])
 
 
 # ------------------------------------------------------ exact_policy_evaluation
@@ -396,6 +522,9 @@ def test_exact_policy_evaluation_fixed(dp, expected_data):
     for (mdp, pi), want in zip(EVALUATION_CASES, expected_data):
         _check_exact_policy_evaluation(dp, check, f"{cases.describe_mdp(mdp)}\n  policy={pi.tolist()}",
                                        mdp.n_states, mdp, pi, want)
+    _check_never_ending(check, "exact_policy_evaluation", lambda: dp.exact_policy_evaluation(NEVER_ENDING_MDP,
+                                                                                             NEVER_ENDING_POLICY),
+                        ["ValueError", "LinAlgError"], 100)
     check.done()
 
 
@@ -414,7 +543,14 @@ def test_exact_policy_evaluation_random(dp, grading_seed):
 
 
 def _check_q_from_v(dp, check, case, order, mdp, V, want, hint):
-    check.compare(f"{case}\n  V={V.tolist()}", dp.q_from_v(mdp, V), want["expected"], order=order, atol=TOL,
+    """One look-ahead: V must come back unchanged (it is often masked in place by mistake), Q match the oracle."""
+    V_in = np.array(V, dtype=float)
+    got = dp.q_from_v(mdp, V_in)
+    if not np.array_equal(V_in, V):
+        check.fail(f"{case}\n  V={V.tolist()}", V_in, V, order=order, output="V after the call (must be unchanged)",
+                   mistaken_answers={}, known_mistakes=["modified_input"])
+        return
+    check.compare(f"{case}\n  V={V.tolist()}", got, want["expected"], order=order, atol=TOL,
                   rtol=TOL, mistaken_answers=want["mistaken_answers"], hint=hint)
 
 
@@ -425,7 +561,8 @@ def test_q_from_v_fixed(dp, expected_data):
     check = Cases("q_from_v")
     for order, ((mdp, V), want) in enumerate(zip(Q_FROM_V_CASES, expected_data)):
         _check_q_from_v(dp, check, cases.describe_mdp(mdp), order, mdp, V, want,
-                        hint="Q(s,a) = r(s,a) + gamma sum_s' p(s'|s,a) V(s'); Q(terminal, .) = 0.")
+                        hint="Q(s,a) = r(s,a) + gamma sum_s' p(s'|s,a) V(s'); V(terminal) counts as 0 whatever "
+                             "V holds there, and Q(terminal, .) = 0.")
     check.done()
 
 
@@ -437,7 +574,7 @@ def test_q_from_v_random(dp, grading_seed):
     for case, order, mdp, rng in cases.dp_random_cases(grading_seed, 103):
         V = _random_values(rng, mdp)
         _check_q_from_v(dp, check, case, order, mdp, V, answers(q_from_v, mistaken_q_tables, mdp, V),
-                        hint="Q(s,a) = r(s,a) + gamma sum_s' p(s'|s,a) V(s').")
+                        hint="Q(s,a) = r(s,a) + gamma sum_s' p(s'|s,a) V(s'); V(terminal) counts as 0.")
     check.done()
 
 
@@ -502,6 +639,14 @@ def _judge_optimal(check, function, case, order, mdp, result, want):
         check.add(f"case {case}:\n  {function}: the policy must be an (S, A) array of probability rows; "
                   f"got {str(policy)[:200]}", order)
         return
+    spread = [s for s in range(mdp.n_states) if not (np.isin(policy[s], (0.0, 1.0)).all() and policy[s].sum() == 1)]
+    if spread:  # the docstrings: a greedy (deterministic, one-hot) policy, even where actions tie
+        s = spread[0]
+        mass = policy[s][policy[s] > 0]
+        check.add(f"case {case}:\n  {function}: the policy must be deterministic (one-hot rows); in state {s} "
+                  f"it is {fmt(policy[s])}\n  hint: break ties as greedy_policy does, one action per state.",
+                  order, known_mistakes=["uniform_over_ties"] if np.all(mass == mass[0]) else [])
+        return
     # Action gaps below 1e-6 count as ties: V is only known to ~1e-8 after the
     # stopping rule, so such an action loses at most ~1e-6 of value.
     optimal = Q_star >= V_star[:, None] - 1e-6
@@ -524,7 +669,7 @@ def _judge_optimal_fixed(check, function, solve, expected_data):
         _judge_optimal(check, function, f"{what}\n  {cases.describe_mdp(mdp)}", mdp.n_states, mdp, solve(mdp), want)
 
 
-@pytest.mark.points(2)
+@pytest.mark.points(1)
 @pytest.mark.visibility("visible")
 def test_value_iteration_fixed(dp, expected_data):
     """value_iteration: V* and an optimal policy (any optimal policy passes)"""
@@ -541,6 +686,48 @@ def test_value_iteration_random(dp, grading_seed):
     for case, order, mdp, _ in cases.dp_random_cases(grading_seed, 105):
         _judge_optimal(check, "value_iteration", case, order, mdp, dp.value_iteration(mdp, 1e-10),
                        optimal_answers(mdp, mistaken_value_iterations))
+    # the stopping rule at a random coarse tol (moved off any sweep's change by at least 1e-6)
+    for case, order, mdp, rng in cases.dp_random_cases(grading_seed, 109, count=3):
+        tol = settled_tol(lambda V: q_from_v(mdp, V).max(axis=1), mdp.n_states,  # noqa: B023
+                          float(10 ** rng.uniform(-2, 0.5)))
+        _judge_stopped_optimal(check, case, 100 + order, mdp, tol, dp.value_iteration(mdp, tol),
+                               stopped_optimal(mdp, tol))
+    check.done()
+
+
+def _judge_stopped_optimal(check, case, order, mdp, tol, result, want):
+    """value_iteration(mdp, tol) at a coarse tol: V the sweep that settled, the policy greedy (one-hot) in it."""
+    label = f"{case}\n  tol={tol}"
+    if not isinstance(result, (tuple, list)) or len(result) != 2:
+        check.add(f"case {label}:\n  value_iteration should return (V, policy); got {str(result)[:200]}", order)
+        return
+    V, policy = result
+    if not check.compare(label, V, want["V"], order=order, atol=1e-9, rtol=1e-9, output="V (the last sweep)",
+                         mistaken_answers=want["mistaken_answers"],
+                         hint="from V_0 = 0 stop at the first sweep with max_s |V_new(s) - V(s)| < tol and return "
+                              "that V_new (with the policy greedy in q_from_v(mdp, V_new))."):
+        return
+    Q = want["Q"]
+    best = Q >= Q.max(axis=1, keepdims=True) - 1e-9 * (1 + np.abs(Q).max(axis=1, keepdims=True))
+    try:
+        policy = np.asarray(policy, dtype=float)
+        ok = (policy.shape == Q.shape and bool(np.isin(policy, (0.0, 1.0)).all())
+              and bool((policy.sum(axis=1) == 1).all()))
+    except (TypeError, ValueError):
+        ok = False
+    if not ok or not best[policy.astype(bool)].all():
+        check.add(f"case {label}:\n  value_iteration: the policy must be greedy (one-hot) in q_from_v(mdp, V) of the "
+                  f"returned V\n  q_from_v(mdp, V) = {fmt(Q)}\n  got policy {str(policy)[:300]}", order,
+                  hint="return greedy_policy(q_from_v(mdp, V)) for the V you return.")
+
+
+@pytest.mark.points(1)
+@pytest.mark.visibility("visible")
+def test_value_iteration_tol(dp, expected_data):
+    """value_iteration at coarse tol: the sweep that first changes no state by tol, and the policy greedy in it"""
+    check = Cases("value_iteration")
+    for order, ((mdp, _, tol), want) in enumerate(zip(TOL_CASES, expected_data)):
+        _judge_stopped_optimal(check, cases.describe_mdp(mdp), order, mdp, tol, dp.value_iteration(mdp, tol), want)
     check.done()
 
 

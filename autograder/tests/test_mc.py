@@ -297,18 +297,23 @@ def test_generate_episode_follows_env(mc):
 @pytest.mark.points(1)
 @pytest.mark.visibility("visible")
 def test_generate_episode_max_steps(mc):
-    """generate_episode stops after max_steps steps"""
+    """generate_episode stops after max_steps steps (max_steps=0: no step), and when the env says truncated"""
     rng = cases.case_rng(0, 203)
     mdp = cases.action_independent_mdp(rng, 4, 2, stop=0.02)
     policy = np.full((4, 2), 0.5)
-    for seed, max_steps in ((1, 1), (2, 5)):
-        states, _, _ = _episode_arrays(mc.generate_episode(cases.env_spec(mdp, seed), policy,
+    # (env seed, max_steps, the env's time limit): the episodes of this MDP are long (it ends w.p. 0.02 per step)
+    for seed, max_steps, limit in ((1, 1, None), (2, 5, None), (3, 0, None), (4, None, 4), (5, 6, 3)):
+        states, _, _ = _episode_arrays(mc.generate_episode(cases.env_spec(mdp, seed, limit), policy,
                                                            cases.student_rng(0, 203, seed), max_steps))
+        check_env_trace(mc.last_call.env_trace, "generate_episode", 1, max_episode_steps=limit)
         natural = len(cases.replay_episodes(mdp, seed, 1, lambda s: 0)[0]["states"])
-        want = min(natural, max_steps)
+        want = min(natural, *(m for m in (max_steps, limit) if m is not None))
         if len(states) != want:
-            raise AssertionError(f"generate_episode(max_steps={max_steps}) returned {len(states)} steps; "
-                                 f"expected {want} (the episode ends after max_steps steps or at a terminal state)")
+            named = ["max_steps_checked_after_step"] if max_steps == 0 and len(states) > 0 else []
+            raise AssertionError("\n".join(
+                [f"generate_episode(max_steps={max_steps}) on an env with time limit {limit} returned {len(states)} "
+                 f"steps; expected {want} (the episode ends after max_steps steps, when the env says truncated, "
+                 f"or at a terminal state)"] + mistakes.describe(named)))
 
 
 @pytest.mark.points(2)

@@ -686,10 +686,10 @@ def test_q_learning_deterministic(q_learning):
                 f"q_learning on the tree MDP, env seed {seed}, 20 episodes, called twice")
 
 
-@pytest.mark.points(2)
+@pytest.mark.points(1)
 @pytest.mark.visibility("hidden")
 def test_sarsa_replayed(q_learning, grading_seed):
-    """sarsa: Q equals the exact replay of SARSA on the episodes it ran
+    """sarsa: Q equals the exact replay of SARSA on the episodes it ran, and no a' is drawn after a terminal s'
 
     Exact (no false failures): the trajectory is fixed by the env seed and the actions taken, which the
     grader knows; any correct way of sampling gives the same check.
@@ -697,6 +697,10 @@ def test_sarsa_replayed(q_learning, grading_seed):
     mdp, seed = _tree(grading_seed, 414)
     _judge_replay("sarsa", mdp, lambda k: _run_loop(q_learning, "sarsa", mdp, seed, grading_seed, k),
                   partial(replayed_q, "sarsa", mdp), partial(mistaken_replays, "sarsa", mdp), SARSA_HINT)
+    # and no a' drawn after a terminal s' (the replay cannot see it: it reads the actions from the returns)
+    check = Cases("sarsa (no a' after a terminal state)")
+    _random_one_step_checks(q_learning, check, grading_seed)
+    check.done()
 
 
 @pytest.mark.points(1)
@@ -717,6 +721,89 @@ def test_sarsa_deterministic(q_learning):
     determinism(lambda: [q_learning.sarsa(cases.env_spec(mdp, seed), GAMMA, ALPHA, EPSILON, 20,
                                           cases.student_rng(0, 416)) for _ in range(2)], "sarsa",
                 f"sarsa on the tree MDP, env seed {seed}, 20 episodes, called twice")
+
+
+def one_step_mdp(rewards) -> TabularMDP:
+    """State 0 -> terminal state 1 whatever the action, reward ``rewards[a]`` (distinct: a return names its action).
+
+    Every episode is one terminated step, so Q-learning and SARSA make the same
+    update (target r alone) and, as documented, each draws exactly one action
+    per episode: SARSA draws no a' after a terminal s'.
+    """
+    A = len(rewards)
+    P = np.zeros((2, A, 2))
+    P[:, :, 1] = 1.0
+    R = np.array([list(rewards), [0.0] * A], dtype=float)
+    return TabularMDP(P, R, 0.9, terminal=[False, True], initial=[1.0, 0.0], name="grader-one-step")
+
+
+ONE_STEP_FIXED = dict(rewards=(1.0, 3.0, 2.0), episodes=40, seeds=(51, 52, 53))
+
+
+def _judge_no_draw_after_terminal(q_learning, check, mdp, n, env_seed, rng_seed, tag, order):
+    """sarsa against the student's own q_learning on one-step episodes: the same seeds must give the same run.
+
+    Both loops choose every action with epsilon_greedy(Q[s]) on the same Q (their
+    updates coincide when every step terminates), so a correct pair takes the
+    same actions, whatever way epsilon_greedy consumes the rng; an a' drawn after
+    the terminal state shifts SARSA's stream.  Exact: no false failures.
+    """
+    runs = {}
+    for function in LOOPS:
+        result = getattr(q_learning, function)(cases.env_spec(mdp, env_seed), GAMMA, ALPHA, EPSILON, n,
+                                               cases.student_rng(rng_seed, tag, order))
+        check_env_trace(q_learning.last_call.env_trace, function, n)
+        if not isinstance(result, (tuple, list)) or len(result) != 2:
+            raise AssertionError(f"{function} should return (Q, episode_returns); got {fmt(result)}")
+        returns = np.asarray(result[1], dtype=float)
+        episodes = cases.decode_deterministic_returns(mdp, returns) if returns.shape == (n,) else None
+        if episodes is None:
+            raise AssertionError(f"{function}: episode_returns {fmt(returns[:10])}... are not the rewards of one-step "
+                                 f"episodes of this env (rewards {np.asarray(mdp.R)[0].tolist()})")
+        runs[function] = (np.asarray(result[0], dtype=float), [ep[0][1] for ep in episodes], episodes)
+    label = (f"{cases.describe_mdp(mdp)} (every episode one terminated step), env seed {env_seed}, gamma={GAMMA}, "
+             f"alpha={ALPHA}, epsilon={EPSILON}, {n} episodes, the same rng seed for q_learning and sarsa")
+    for function, (Q, _, episodes) in runs.items():
+        want = replay(mdp.n_states, mdp.n_actions, [[step] for step, *_ in episodes], STEPS[function], GAMMA,
+                      ALPHA)[0][-1]
+        if not is_close(Q, want, 1e-9, 1e-9):
+            check.add(f"case {label}:\n  {function}: Q is not the replay of its own updates on the episodes it ran "
+                      f"(expected {fmt(want)}, got {fmt(Q)}); fix the update first (the replay tests), then this test "
+                      f"compares how the two loops draw their actions", order)
+            return
+    (_, q_actions, _), (_, s_actions, _) = runs["q_learning"], runs["sarsa"]
+    if q_actions != s_actions:
+        k = next(i for i, (a, b) in enumerate(zip(q_actions, s_actions)) if a != b)
+        check.add(f"case {label}:\n  the actions of q_learning: {q_actions}\n  the actions of sarsa:      {s_actions}"
+                  f"\n  they first differ in episode {k + 1}; both should choose each action with one "
+                  f"epsilon_greedy(Q[s]) call on the same Q, and sarsa should draw no a' after a terminal s'.", order,
+                  known_mistakes=["sarsa_draws_after_terminal"])
+
+
+@pytest.mark.points(1)
+@pytest.mark.visibility("visible")
+def test_sarsa_no_action_after_terminal_fixed(q_learning):
+    """sarsa draws no a' after a terminal s': on one-step episodes it acts exactly as q_learning does
+
+    Exact (no false failures): with the same seeds both loops make the same calls epsilon_greedy(Q[s]) on
+    the same Q, whatever way epsilon_greedy draws.
+    """
+    c = ONE_STEP_FIXED
+    check = Cases("sarsa (no a' after a terminal state)")
+    for order, seed in enumerate(c["seeds"]):
+        _judge_no_draw_after_terminal(q_learning, check, one_step_mdp(c["rewards"]), c["episodes"], seed, 0, 420,
+                                      order)
+    check.done()
+
+
+def _random_one_step_checks(q_learning, check, grading_seed):
+    """sarsa draws no a' after a terminal s': random one-step MDPs, seeds from the grading seed (tag 421)."""
+    rng = cases.case_rng(grading_seed, 421)
+    for order in range(2):
+        A = int(rng.integers(2, 5))
+        rewards = tuple(float(r) for r in rng.permutation(np.arange(1, A + 1)) * float(rng.choice([0.5, 1.0, 2.0])))
+        _judge_no_draw_after_terminal(q_learning, check, one_step_mdp(rewards), 40, int(rng.integers(1 << 30)),
+                                      grading_seed, 421, order)
 
 
 # --------------------------------------------- learning loops with a time limit

@@ -189,10 +189,24 @@ def gradient_with_baseline_added(theta, states, actions, rewards, gamma, reward_
     return reinforce_gradient(theta, states, actions, rewards, gamma, reward_to_go, -baseline)
 
 
+def gradient_one_term_per_state(theta, states, actions, rewards, gamma, reward_to_go, baseline):
+    """The gradient written with fancy-index updates (g[states] -= ..., g[states, actions] += ...): numpy keeps
+    one term per repeated index (the last), so a state visited twice contributes once; None without repeats."""
+    states, actions = np.asarray(states, dtype=int), np.asarray(actions, dtype=int)
+    if len(np.unique(states)) == len(states):
+        return None
+    weights = psi(rewards, gamma, reward_to_go) - baseline
+    g = np.zeros_like(np.asarray(theta, dtype=float))
+    g[states] -= weights[:, None] * softmax(theta)[states]
+    g[states, actions] += weights
+    return g
+
+
 def mistaken_gradients(theta, states, actions, rewards, gamma, reward_to_go, baseline) -> dict:
     """reinforce_gradient's mistaken answers (None where the mistake changes nothing: no baseline)."""
     episode = (theta, states, actions, rewards)
     return {
+        "repeated_visits_overwritten": gradient_one_term_per_state(*episode, gamma, reward_to_go, baseline),
         "baseline_added": gradient_with_baseline_added(*episode, gamma, reward_to_go, baseline) if baseline else None,
         "baseline_ignored": reinforce_gradient(*episode, gamma, reward_to_go, 0.0) if baseline else None,
         "gamma_t_factor": gradient_with_gamma_t(*episode, gamma, reward_to_go, baseline),

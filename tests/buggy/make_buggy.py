@@ -45,6 +45,33 @@ VARIANTS = {
                                               "terminal_states_in_solve"),
         "exact_pe_transposed": ('    P_pi = np.einsum("sa,sat->st", policy, mdp.P)',
                                 '    P_pi = np.einsum("sa,sat->ts", policy, mdp.P)', "transposed_transition_matrix"),
+        # the rules of the docstrings (each RULES entry of autograder/tests/test_dp.py names its variants)
+        "q_from_v_terminal_value_used": ("V_next = np.where(mdp.terminal, 0.0, V)  # V(terminal) = 0 by definition",
+                                         "V_next = V", "terminal_value_used"),
+        "q_from_v_masks_v_in_place": ("V_next = np.where(mdp.terminal, 0.0, V)  # V(terminal) = 0 by definition",
+                                      "V_next = V\n    V_next[mdp.terminal] = 0.0", "modified_input"),
+        "backup_terminal_value_used": ("    Q = q_from_v(mdp, V)\n    V_new = np.sum(policy * Q, axis=1)",
+                                       "    Q = mdp.R + mdp.gamma * mdp.P.dot(V)\n"
+                                       "    V_new = np.sum(policy * Q, axis=1)", "terminal_value_used"),
+        "evaluation_returns_previous_sweep": ("        if np.abs(V_new - V).max() < tol:\n            return V_new\n",
+                                              "        if np.abs(V_new - V).max() < tol:\n            return V\n",
+                                              "returns_previous_sweep"),
+        "value_iteration_returns_previous_sweep": ("            return V_new, greedy_policy(q_from_v(mdp, V_new))",
+                                                   "            return V, greedy_policy(q_from_v(mdp, V))",
+                                                   "returns_previous_sweep"),
+        "policy_iteration_spreads_ties": ("        new_policy = greedy_policy(Q)\n",
+                                          "        best = Q == Q.max(axis=1, keepdims=True)\n"
+                                          "        new_policy = best / best.sum(axis=1, keepdims=True)\n",
+                                          "uniform_over_ties"),
+        # a least-squares "solution" where the system is singular: no error, a meaningless V
+        "exact_pe_no_error_when_singular": ("        V[live] = np.linalg.solve(A, r_pi[live])\n",
+                                            "        V[live] = np.linalg.lstsq(A, r_pi[live], rcond=None)[0]\n",
+                                            "no_error_for_a_policy_that_never_ends"),
+        # the last sweep returned when the sweeps do not settle, instead of the RuntimeError
+        "evaluation_never_gives_up": (
+            '    raise RuntimeError(f"policy_evaluation did not converge in {MAX_SWEEPS} sweeps "\n',
+            '    return V\n    raise RuntimeError(f"policy_evaluation did not converge in {MAX_SWEEPS} sweeps "\n',
+            "no_error_for_a_policy_that_never_ends"),
     },
     "mc": {
         "every_visit_always": ("            if first_visit and s in seen:\n                continue\n", "",
@@ -60,6 +87,14 @@ VARIANTS = {
         # the off-by-one that coincides with "return_excludes_current_reward" on a one-step episode
         "last_reward_dropped": ("    for t in reversed(range(len(rewards))):\n",
                                 "    for t in reversed(range(len(rewards) - 1)):\n", "last_reward_dropped"),
+        "generate_episode_ignores_truncation": (
+            "        if terminated or truncated:\n            break\n        s = s_next\n",
+            "        if terminated:\n            break\n        s = s_next\n", "episode_not_ended_at_truncation"),
+        # the step count tested after the step: max_steps=0 still takes one step (and then runs to the end)
+        "max_steps_checked_after_step": (
+            "    while max_steps is None or len(states) < max_steps:\n",
+            "    while True:\n        if max_steps is not None and len(states) == max_steps and len(states) > 0:\n"
+            "            break\n", "max_steps_checked_after_step"),
     },
     "td": {
         "terminal_bootstrap": ("target = r if terminated else r + gamma * V[s_next]", "target = r + gamma * V[s_next]",
@@ -104,6 +139,9 @@ VARIANTS = {
                                  "            s = s_next\n",
                                  "            if terminated:\n                break\n            s = s_next\n",
                                  "episode_not_ended_at_truncation"),
+        "sarsa_draws_after_terminal": ("a_next = 0 if terminated else epsilon_greedy(Q[s_next], epsilon, rng)",
+                                       "a_next = epsilon_greedy(Q[s_next], epsilon, rng)",
+                                       "sarsa_draws_after_terminal"),
     },
     "reinforce": {
         "missing_minus_pi": ("grad[s] = -softmax_policy(theta)[s]", "grad[s] = 0.0", "missing_minus_pi"),
@@ -125,6 +163,11 @@ VARIANTS = {
         # "truncation treated as termination" changes nothing; the truncation bug it can have is this one.
         "ignores_truncation": ("            if terminated or truncated:\n                break",
                                "            if terminated:\n                break", "episode_not_ended_at_truncation"),
+        # fancy-index assignment keeps one term per repeated state (np.add.at adds them all)
+        "repeated_visits_overwritten": ("    np.add.at(g, states, -weights[:, None] * pi[states])\n"
+                                        "    np.add.at(g, (states, actions), weights)\n",
+                                        "    g[states] -= weights[:, None] * pi[states]\n"
+                                        "    g[states, actions] += weights\n", "repeated_visits_overwritten"),
     },
 }
 
