@@ -118,7 +118,8 @@ def test_buggy_variant_loses_points_and_is_named(module, variant, mistake, tmp_p
     assert failed, f"{module}/{variant} was not caught: {[t['name'] for t in ours]}"
     feedback = "\n".join(t["output"] for t in failed)
     assert any(word in feedback for word in ("case ", "episode", "expected")), f"no failing case shown:\n{feedback}"
-    assert f"[{mistake}]" in feedback, f"{module}/{variant}: feedback does not name [{mistake}]:\n{feedback}"
+    if mistake is not None:  # None: a mistake the feedback has no name for (it must still lose points)
+        assert f"[{mistake}]" in feedback, f"{module}/{variant}: feedback does not name [{mistake}]:\n{feedback}"
 
 
 def test_committed_expected_data_is_current():

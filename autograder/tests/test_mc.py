@@ -366,16 +366,21 @@ def test_generate_episode_deterministic(mc):
 # -------------------------------------------------------- mc_policy_evaluation
 
 
-def _judge_exact(mc, mdp, policy, seed, n, gamma, first_visit, alpha, data):
+def _judge_exact(mc, mdp, policy, seed, n, gamma, first_visit, alpha, data, defaults=False):
     """mc_policy_evaluation on the replayable episodes of ``data`` (see ``exact_data``); exact, no false failure.
 
     A wrong final V is shown at the first episode after which the student's V
-    leaves the reference (``grading_cases.first_diverging_prefix``).
+    leaves the reference (``grading_cases.first_diverging_prefix``).  With
+    ``defaults`` first_visit and alpha are not passed: the case must be the
+    defaults' (first_visit=True, alpha=None).
     """
+    assert not defaults or (first_visit, alpha) == (True, None)
+    passed = " (the defaults: not passed)" if defaults else ""
     label = (f"{cases.describe_mdp(mdp)}\n  deterministic policy {policy.tolist()}, env seed {seed}, gamma={gamma}, "
-             f"first_visit={first_visit}, alpha={alpha}")
+             f"first_visit={first_visit}, alpha={alpha}{passed}")
+    settings = () if defaults else (first_visit, alpha)
     run = lambda k: mc.mc_policy_evaluation(cases.env_spec(mdp, seed), policy, gamma, k,
-                                            cases.student_rng(0, 206, seed), first_visit, alpha)
+                                            cases.student_rng(0, 206, seed), *settings)
     got = run(n)
     check_env_trace(mc.last_call.env_trace, "mc_policy_evaluation", n)
     want = data["prefixes"][-1]
@@ -400,11 +405,12 @@ def _judge_exact(mc, mdp, policy, seed, n, gamma, first_visit, alpha, data):
 @pytest.mark.points(2)
 @pytest.mark.visibility("visible")
 def test_mc_first_visit_exact(mc, expected_data):
-    """mc_policy_evaluation, first-visit sample averages, on reproducible episodes
+    """mc_policy_evaluation, first-visit sample averages (the defaults), on reproducible episodes
 
-    Exact: the policy is deterministic, so the episodes are fixed by the env seed.
+    Exact: the policy is deterministic, so the episodes are fixed by the env seed.  Called without
+    first_visit and alpha: first-visit sample averages are the defaults.
     """
-    _judge_exact(mc, cases.small_fixed_mdp(), DETERMINISTIC_POLICY, *FIRST_VISIT_CASE, expected_data)
+    _judge_exact(mc, cases.small_fixed_mdp(), DETERMINISTIC_POLICY, *FIRST_VISIT_CASE, expected_data, defaults=True)
 
 
 @pytest.mark.points(1)

@@ -72,6 +72,11 @@ VARIANTS = {
             '    raise RuntimeError(f"policy_evaluation did not converge in {MAX_SWEEPS} sweeps "\n',
             '    return V\n    raise RuntimeError(f"policy_evaluation did not converge in {MAX_SWEEPS} sweeps "\n',
             "no_error_for_a_policy_that_never_ends"),
+        "greedy_spreads_ties": ("    policy[np.arange(Q.shape[0]), np.argmax(Q, axis=1)] = 1.0\n",
+                                "    best = Q == Q.max(axis=1, keepdims=True)\n"
+                                "    policy = best / best.sum(axis=1, keepdims=True)\n", "uniform_over_ties"),
+        "value_iteration_averages": ("V_new = q_from_v(mdp, V).max(axis=1)", "V_new = q_from_v(mdp, V).mean(axis=1)",
+                                     "expectation_instead_of_max"),
     },
     "mc": {
         "every_visit_always": ("            if first_visit and s in seen:\n                continue\n", "",
@@ -95,6 +100,12 @@ VARIANTS = {
             "    while max_steps is None or len(states) < max_steps:\n",
             "    while True:\n        if max_steps is not None and len(states) == max_steps and len(states) > 0:\n"
             "            break\n", "max_steps_checked_after_step"),
+        "terminal_state_recorded": ("        states.append(s)\n", "        states.append(s_next)\n", None),
+        "updates_backwards": ("        for t, s in enumerate(states):\n",
+                              "        for t, s in reversed(list(enumerate(states))):\n", None),
+        "default_every_visit": ("first_visit=True, alpha=None):", "first_visit=False, alpha=None):",
+                                "every_visit_instead_of_first"),
+        "values_start_at_one": ("    V = np.zeros(policy.shape[0])\n", "    V = np.ones(policy.shape[0])\n", None),
     },
     "td": {
         "terminal_bootstrap": ("target = r if terminated else r + gamma * V[s_next]", "target = r + gamma * V[s_next]",
@@ -111,6 +122,14 @@ VARIANTS = {
                                "    V[s] += alpha * delta\n    return float(target - V[s])", "delta_after_update"),
         "global_rng": ("a = int(rng.choice(n_actions, p=policy[s]))",
                        "a = int(np.random.choice(n_actions, p=policy[s]))", "global_rng"),
+        "reset_with_seed": ("        s, _ = env.reset()\n", "        s, _ = env.reset(seed=0)\n", "reset_with_seed"),
+        "td_ignores_truncation": ("            if terminated or truncated:\n                break\n",
+                                  "            if terminated:\n                break\n",
+                                  "episode_not_ended_at_truncation"),
+        "td_update_not_in_place": ("    target = r if terminated else r + gamma * V[s_next]\n",
+                                   "    V = np.array(V, dtype=float)\n"
+                                   "    target = r if terminated else r + gamma * V[s_next]\n",
+                                   "not_in_place"),
     },
     "q_learning": {
         "no_random_tie_break": ("return int(best_actions[rng.integers(len(best_actions))])",
@@ -142,6 +161,22 @@ VARIANTS = {
         "sarsa_draws_after_terminal": ("a_next = 0 if terminated else epsilon_greedy(Q[s_next], epsilon, rng)",
                                        "a_next = epsilon_greedy(Q[s_next], epsilon, rng)",
                                        "sarsa_draws_after_terminal"),
+        "beta_ignored": ("    z = beta * q_values\n", "    z = q_values\n", "beta_ignored"),
+        "q_starts_at_one": ("    Q = np.zeros((n_states, n_actions))\n    episode_returns = np.zeros(num_episodes)\n"
+                            "    for episode in range(num_episodes):\n        s, _ = env.reset()\n"
+                            "        while True:\n",
+                            "    Q = np.ones((n_states, n_actions))\n    episode_returns = np.zeros(num_episodes)\n"
+                            "    for episode in range(num_episodes):\n        s, _ = env.reset()\n"
+                            "        while True:\n",
+                            None),
+        "sarsa_last_reward_as_return": (
+            "            sarsa_update(Q, s, a, r, s_next, a_next, terminated, alpha, gamma)\n"
+            "            episode_returns[episode] += r\n",
+            "            sarsa_update(Q, s, a, r, s_next, a_next, terminated, alpha, gamma)\n"
+            "            episode_returns[episode] = r\n", None),
+        "q_reset_with_seed": ("        s, _ = env.reset()\n        a = epsilon_greedy(Q[s], epsilon, rng)\n",
+                              "        s, _ = env.reset(seed=0)\n        a = epsilon_greedy(Q[s], epsilon, rng)\n",
+                              "reset_with_seed"),
     },
     "reinforce": {
         "missing_minus_pi": ("grad[s] = -softmax_policy(theta)[s]", "grad[s] = 0.0", "missing_minus_pi"),
@@ -168,6 +203,28 @@ VARIANTS = {
                                         "    np.add.at(g, (states, actions), weights)\n",
                                         "    g[states] -= weights[:, None] * pi[states]\n"
                                         "    g[states, actions] += weights\n", "repeated_visits_overwritten"),
+        "softmax_over_states": ("    return e / e.sum(axis=1, keepdims=True)\n",
+                                "    return e / e.sum(axis=0, keepdims=True)\n",
+                                None),
+        "baseline_includes_current": (
+            "        b = mean_return if baseline else 0.0\n"
+            "        theta += learning_rate * reinforce_gradient(theta, states, actions, rewards, gamma, "
+            "reward_to_go, b)\n"
+            "        episode_returns[episode] = np.sum(rewards)\n"
+            "        discounted_return = np.sum(np.asarray(rewards) * gamma ** np.arange(len(rewards)))\n"
+            "        mean_return += (discounted_return - mean_return) / (episode + 1)\n",
+            "        episode_returns[episode] = np.sum(rewards)\n"
+            "        discounted_return = np.sum(np.asarray(rewards) * gamma ** np.arange(len(rewards)))\n"
+            "        mean_return += (discounted_return - mean_return) / (episode + 1)\n"
+            "        b = mean_return if baseline else 0.0\n"
+            "        theta += learning_rate * reinforce_gradient(theta, states, actions, rewards, gamma, "
+            "reward_to_go, b)\n",
+            None),
+        "discounted_episode_returns": ("        episode_returns[episode] = np.sum(rewards)\n",
+                                       "        episode_returns[episode] = np.sum(np.asarray(rewards) * gamma ** "
+                                       "np.arange(len(rewards)))\n", None),
+        "global_rng": ("a = int(rng.choice(n_actions, p=pi[s]))", "a = int(np.random.choice(n_actions, p=pi[s]))",
+                       "global_rng"),
     },
 }
 
