@@ -211,3 +211,162 @@ def test_share_of_variants_with_full_visible_marks_that_lose_hidden_points(tmp_p
             f"(target < 10%): {', '.join(slipped) or 'none'}; caught by no test: {', '.join(uncaught) or 'none'}")
     print(line)
     assert share < 0.10 and not uncaught, line
+
+
+# ------------------------------------------------- every documented rule has a test
+
+def _literal(tree, name):
+    """The value of the top-level ``name = <literal>`` of a parsed file (None if there is none)."""
+    import ast
+
+    for node in tree.body:
+        if isinstance(node, ast.Assign) and any(isinstance(t, ast.Name) and t.id == name for t in node.targets):
+            return ast.literal_eval(node.value)
+    return None
+
+
+def _sentences(text: str) -> list[str]:
+    """A docstring's sentences, whitespace collapsed (split after '.' or ';' before a capital, '(', '`' or '*')."""
+    text = re.sub(r"\s+", " ", text).strip()
+    return [s for s in re.split(r"(?<=[.;])\s+(?=[A-Z(`*])", text) if s]
+
+
+def documented_places(solution_source: str) -> dict[str, list[str]]:
+    """{place: its sentences}: "conventions" (the module docstring's Conventions bullets) and each exercise function
+    (a public function with a solution block) of a reference solution."""
+    import ast
+
+    tree = ast.parse(solution_source)
+    places = {}
+    module_doc = ast.get_docstring(tree) or ""
+    if "Conventions\n-----------\n" in module_doc:
+        section = module_doc.split("Conventions\n-----------\n", 1)[1].split("\n\n", 1)[0]
+        places["conventions"] = [s for item in re.split(r"\n\* ", "\n" + section)
+                                 for s in _sentences(item.lstrip("* "))]
+    for node in tree.body:
+        if (isinstance(node, ast.FunctionDef) and not node.name.startswith("_")
+                and "BEGIN SOLUTION" in (ast.get_source_segment(solution_source, node) or "")):
+            places[node.name] = _sentences(ast.get_docstring(node) or "")
+    return places
+
+
+def rule_table_problems(module: str, test_source: str, solution_source: str, variants) -> list[str]:
+    """What is wrong with a grading-test file's RULES / NOT_RULES tables (see autograder/tests/test_dp.py's).
+
+    Every sentence of the exercise's docstrings (its Conventions and each exercise function's) must hold words
+    that a RULES entry or NOT_RULES cites for that place; every exercise function has a rule; every rule names
+    tests that exist in the file (one of them visible at least) and buggy variants of tests/buggy/ that exist;
+    every buggy variant of the module breaks some rule; NOT_RULES gives a reason for each of its words.
+    """
+    import ast
+
+    tree = ast.parse(test_source)
+    rules, not_rules = _literal(tree, "RULES"), _literal(tree, "NOT_RULES")
+    if not isinstance(rules, dict) or not rules:
+        return [f"{module}: no RULES table (a literal dict) in its grading-test file"]
+    not_rules = not_rules or {}
+    tests = {}
+    for node in tree.body:
+        if isinstance(node, ast.FunctionDef) and node.name.startswith("test_"):
+            marks = [ast.unparse(d) for d in node.decorator_list]
+            tests[node.name] = any("visibility('visible')" in m or 'visibility("visible")' in m for m in marks)
+    places = documented_places(solution_source)
+    text = {place: " ".join(sentences) for place, sentences in places.items()}
+    problems = []
+    cited: dict[str, list[str]] = {place: [] for place in places}
+    for rule, entry in rules.items():
+        where, says = entry.get("where", ()), entry.get("says", ())
+        unknown = [w for w in where if w not in places]
+        if unknown or not where:
+            problems.append(f"{module}: rule {rule!r}: 'where' {unknown or where} is not a documented place "
+                            f"(one of {sorted(places)})")
+            continue
+        for words in says:
+            found = [w for w in where if words in text[w]]
+            if not found:
+                problems.append(f"{module}: rule {rule!r}: the words {words!r} are in none of the docstrings of {where}")
+            for w in found:
+                cited[w].append(words)
+        named = entry.get("tests", ())
+        if not named:
+            problems.append(f"{module}: rule {rule!r} has no test")
+        for name in named:
+            if name not in tests:
+                problems.append(f"{module}: rule {rule!r} names the test {name!r}, which does not exist")
+        if named and not any(tests.get(name) for name in named):
+            problems.append(f"{module}: rule {rule!r} has no visible test (the student reads the rule: a visible test "
+                            f"must check it)")
+        breaking = entry.get("broken_by", ())
+        if not breaking:
+            problems.append(f"{module}: rule {rule!r} names no buggy variant that breaks it")
+        for variant in breaking:
+            if variant not in variants:
+                problems.append(f"{module}: rule {rule!r} names the buggy variant {variant!r}, which does not exist "
+                                f"in tests/buggy/make_buggy.py")
+    for place, entries in not_rules.items():
+        if place not in places:
+            problems.append(f"{module}: NOT_RULES names {place!r}, which is not a documented place")
+            continue
+        for words, why in entries.items():
+            if words not in text[place]:
+                problems.append(f"{module}: NOT_RULES[{place!r}]: the words {words!r} are not in its docstring")
+            if not (isinstance(why, str) and why.strip()):
+                problems.append(f"{module}: NOT_RULES[{place!r}][{words!r}] gives no reason")
+            cited[place].append(words)
+    for place, sentences in places.items():
+        if place != "conventions" and not any(place in entry.get("where", ()) for entry in rules.values()):
+            problems.append(f"{module}: {place} states no rule in RULES (every exercise function needs one)")
+        for sentence in sentences:
+            if not any(words in sentence or sentence in words for words in cited[place]):
+                problems.append(f"{module}: {place}'s docstring says {sentence!r}, which no RULES entry (nor NOT_RULES) "
+                                f"cites: a documented rule with no test")
+    unused = sorted(set(variants) - {v for entry in rules.values() for v in entry.get("broken_by", ())})
+    if unused:
+        problems.append(f"{module}: the buggy variants {unused} break no rule of RULES")
+    return problems
+
+
+#: The modules whose docstrings issue 20 went through: their RULES tables are required.
+ISSUE_20_MODULES = ("dp", "mc", "td", "q_learning", "reinforce")
+
+
+def _rule_sources(module):
+    return ((ROOT / "autograder" / "tests" / f"test_{module}.py").read_text(),
+            (ROOT / "solutions" / f"{module}.py").read_text())
+
+
+@pytest.mark.parametrize("module", MODULES)
+def test_every_documented_rule_has_a_test(module):
+    """Issue 20 part 1: each sentence of the docstrings that states a rule maps to tests that exist (one visible)
+    and to buggy variants that break it (each of which test_buggy_variant_loses_points_and_is_named grades)."""
+    test_source, solution_source = _rule_sources(module)
+    if module not in ISSUE_20_MODULES and "\nRULES = {" not in test_source:
+        pytest.skip(f"{module}: no RULES table yet (a module added after issue 20; its tables make this check apply)")
+    problems = rule_table_problems(module, test_source, solution_source, VARIANTS.get(module, {}))
+    assert not problems, "\n".join(problems)
+
+
+def test_rule_table_check_fails_on_a_gap():
+    """The control: the check above reports a rule's test that does not exist, a rule with no visible test, a
+    docstring sentence no rule cites, and a rule whose words the docstring no longer says."""
+    test_source, solution_source = _rule_sources("dp")
+    assert not rule_table_problems("dp", test_source, solution_source, VARIANTS["dp"])
+    renamed = test_source.replace("def test_policy_evaluation_tol(", "def test_policy_evaluation_tolerance(")
+    assert any("'test_policy_evaluation_tol', which does not exist" in p
+               for p in rule_table_problems("dp", renamed, solution_source, VARIANTS["dp"]))
+    hidden = test_source.replace('@pytest.mark.visibility("visible")\ndef test_policy_evaluation_tol(',
+                                 '@pytest.mark.visibility("hidden")\ndef test_policy_evaluation_tol(')
+    assert hidden != test_source
+    assert any("no visible test" in p for p in rule_table_problems("dp", hidden, solution_source, VARIANTS["dp"]))
+    new_rule = solution_source.replace('    """One-step look-ahead: Q(s,a) = r(s,a) + gamma sum_s\' p(s\'|s,a) V(s\').\n',
+                                       '    """One-step look-ahead: Q(s,a) = r(s,a) + gamma sum_s\' p(s\'|s,a) V(s\').\n\n'
+                                       '    Raises ValueError if V has a NaN.\n')
+    assert new_rule != solution_source
+    assert any("'Raises ValueError if V has a NaN.', which no RULES entry" in p
+               for p in rule_table_problems("dp", test_source, new_rule, VARIANTS["dp"]))
+    reworded = solution_source.replace("Ties go to the lowest action index", "Ties go to the first action")
+    assert any("the words 'Ties go to the lowest action index' are in none" in p
+               for p in rule_table_problems("dp", test_source, reworded, VARIANTS["dp"]))
+    untabled = test_source.replace("\nRULES = {", "\nRULES_DRAFT = {")
+    assert rule_table_problems("dp", untabled, solution_source, VARIANTS["dp"]) == [
+        "dp: no RULES table (a literal dict) in its grading-test file"]

@@ -67,6 +67,136 @@ NEVER_ENDING_POLICY = frozen([[1.0, 0.0], [1.0, 0.0]])
 # value_iteration's and policy_iteration's cases: (what the MDP is, the MDP)
 OPTIMAL_CASES = [("hand-written 4-state MDP", FIXED_MDP), ("an MDP whose actions 0 and 2 are copies (ties)", TIE_MDP)]
 
+# Every rule the exercise's docstrings state (solutions/dp.py: its Conventions and each exercise function's
+# docstring), the words that state it, the tests that fail when it is broken (at least one visible) and the
+# buggy variants (tests/buggy/make_buggy.py) that break it; tests/test_grading_content.py checks that every
+# sentence of those docstrings is cited here or in NOT_RULES, and that every test and variant named exists.
+RULES = {
+    "a terminal state's V counts as 0 and is returned as 0": {
+        "where": ("conventions", "bellman_expectation_backup", "q_from_v"),
+        "says": ("whatever value a terminal state holds in an input ``V``, it counts as 0 and is returned as 0",
+                 "terminal states count as 0 in ``V`` and get V_new = 0", "Terminal states count as 0 in ``V``",
+                 "Q(t, a) = 0 for a terminal state t", "so ``V(t) = 0`` and ``Q(t, a) = 0``"),
+        "tests": ("test_q_from_v_fixed", "test_q_from_v_random", "test_backup_fixed", "test_backup_random"),
+        "broken_by": ("q_from_v_terminal_value_used", "backup_terminal_value_used"),
+    },
+    "the backup is synchronous and averages over the policy's actions": {
+        "where": ("bellman_expectation_backup",),
+        "says": ("One synchronous sweep of the Bellman expectation operator",
+                 "V_new(s) = sum_a pi(a|s) [ r(s,a) + gamma sum_s' p(s'|s,a) V(s') ]",
+                 "Every state is backed up from the *old* ``V``"),
+        "tests": ("test_backup_fixed", "test_backup_random"),
+        "broken_by": ("in_place_sweep", "max_instead_of_expectation", "missing_gamma"),
+    },
+    "the backup and q_from_v return a new array and leave V unchanged": {
+        "where": ("bellman_expectation_backup", "q_from_v"),
+        "says": ("returns a new array", "(which is not modified)", "Returns a new (S, A) array"),
+        "tests": ("test_backup_fixed", "test_backup_random", "test_q_from_v_fixed", "test_q_from_v_random"),
+        "broken_by": ("modifies_input", "q_from_v_masks_v_in_place"),
+    },
+    "policy_evaluation converges to V_pi": {
+        "where": ("policy_evaluation",),
+        "says": ("V_pi by repeated sweeps from V = 0",),
+        "tests": ("test_policy_evaluation_fixed", "test_policy_evaluation_random"),
+        "broken_by": ("missing_gamma", "max_instead_of_expectation"),
+    },
+    "policy_evaluation stops at the first sweep below tol and returns that sweep": {
+        "where": ("policy_evaluation",),
+        "says": ("until the largest change is below ``tol``",
+                 "Stops at the first k with max_s |V_{k+1}(s) - V_k(s)| < tol and returns V_{k+1}"),
+        "tests": ("test_policy_evaluation_tol", "test_policy_evaluation_random"),
+        "broken_by": ("evaluation_returns_previous_sweep",),
+    },
+    "policy_evaluation raises RuntimeError when the sweeps never settle": {
+        "where": ("policy_evaluation",),
+        "says": ("Raises RuntimeError if the sweeps have not settled after MAX_SWEEPS",),
+        "tests": ("test_policy_evaluation_fixed",),
+        "broken_by": ("evaluation_never_gives_up",),
+    },
+    "q_from_v is the one-step look-ahead": {
+        "where": ("q_from_v",),
+        "says": ("One-step look-ahead: Q(s,a) = r(s,a) + gamma sum_s' p(s'|s,a) V(s')",),
+        "tests": ("test_q_from_v_fixed", "test_q_from_v_random"),
+        "broken_by": ("missing_gamma",),
+    },
+    "greedy_policy is one-hot on an argmax": {
+        "where": ("greedy_policy",),
+        "says": ("The deterministic policy pi(s) = argmax_a Q(s,a) as a one-hot (S, A) array",),
+        "tests": ("test_greedy_policy_fixed", "test_greedy_policy_random"),
+        "broken_by": ("greedy_spreads_ties",),
+    },
+    "greedy_policy breaks ties to the lowest action index": {
+        "where": ("greedy_policy",),
+        "says": ("Ties go to the lowest action index",),
+        "tests": ("test_greedy_policy_fixed", "test_greedy_policy_random"),
+        "broken_by": ("ties_to_highest",),
+    },
+    "value_iteration finds V* and a greedy optimal policy": {
+        "where": ("value_iteration",),
+        "says": ("V* and a greedy optimal policy by iterating V <- max_a Q(s,a) from V = 0",),
+        "tests": ("test_value_iteration_fixed", "test_value_iteration_random"),
+        "broken_by": ("value_iteration_averages", "missing_gamma"),
+    },
+    "value_iteration stops at the first sweep below tol and returns that V with the policy greedy in it": {
+        "where": ("value_iteration",),
+        "says": ("Stops at the first sweep that changes no state by ``tol`` or more",
+                 "returns that V together with ``greedy_policy(q_from_v(mdp, V))``"),
+        "tests": ("test_value_iteration_tol", "test_value_iteration_random"),
+        "broken_by": ("value_iteration_returns_previous_sweep", "greedy_spreads_ties"),
+    },
+    "exact_policy_evaluation solves the Bellman equation on the non-terminal states": {
+        "where": ("exact_policy_evaluation",),
+        "says": ("V_pi exactly, by solving the Bellman equation as a linear system",
+                 "On the non-terminal states N, V = r_pi + gamma P_pi V",
+                 "(I - gamma P_pi[N, N]) V[N] = r_pi[N], V = 0 on terminal states"),
+        "tests": ("test_exact_policy_evaluation_fixed", "test_exact_policy_evaluation_random"),
+        "broken_by": ("exact_pe_missing_gamma", "exact_pe_terminal_states_in_solve", "exact_pe_transposed"),
+    },
+    "exact_policy_evaluation raises ValueError on a singular system": {
+        "where": ("exact_policy_evaluation",),
+        "says": ("that is a ValueError",),
+        "tests": ("test_exact_policy_evaluation_fixed",),
+        "broken_by": ("exact_pe_no_error_when_singular",),
+    },
+    "policy_iteration improves until stable and returns V* with a one-hot optimal policy": {
+        "where": ("policy_iteration",),
+        "says": ("Optimal (V, policy) by policy iteration from the uniform random policy",
+                 "until policy' == policy (the policy is stable)",
+                 "Returns the last V and the (deterministic, one-hot) policy"),
+        "tests": ("test_policy_iteration_fixed", "test_policy_iteration_random"),
+        "broken_by": ("never_improves", "policy_iteration_spreads_ties"),
+    },
+}
+# The sentences that state no rule of their own (notation, the math a rule above cites, cost), and what the
+# reference does that the grader deliberately leaves free: {where: {words: why no test of its own}}.
+NOT_RULES = {
+    "conventions": {
+        "``mdp`` is a ``course_rl.TabularMDP``": "notation",
+        "``policy`` is an array (S, A)": "notation (a malformed policy is the given code's ValueError)",
+        "``V`` is (S,) and ``Q`` is (S, A)": "notation (the shapes are checked with every answer)",
+        "That is what makes gamma = 1 usable": "motivation",
+    },
+    "policy_evaluation": {
+        "(For gamma < 1 its error is at most": "a consequence of the stopping rule",
+        "Each sweep is ``bellman_expectation_backup``": "how to compute a sweep cheaply; the sweep's result is graded",
+        "Zeroing the columns of the terminal states in P_pi": "how the mask reads in the cheap form",
+    },
+    "value_iteration": {},
+    "exact_policy_evaluation": {
+        "One ``np.linalg.solve`` (cost ~S^3)": "cost",
+    },
+    "policy_iteration": {
+        "Repeat: V = V_pi (``exact_policy_evaluation``); policy' = greedy in q_from_v(mdp, V)":
+            "the method; its result (V* and an optimal policy) is graded",
+        "(Iterative ``policy_evaluation`` works too": "cost",
+        "Why the tie rule below": "a means to terminate: any loop that stops with an optimal policy passes",
+        "V carries round-off": "why the tie rule is needed",
+        "The current action is therefore kept whenever it is within":
+            "a means to terminate (a loop without it may cycle, which the time limit catches), not an output rule: "
+            "the returned policy is judged by its value",
+    },
+}
+
 ### BEGIN ORACLE
 # The right answers, from the lecture's definitions (written apart from solutions/dp.py: linear solves
 # instead of sweeps, closed forms instead of loops, so that a shared bug is unlikely).

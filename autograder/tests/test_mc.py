@@ -51,6 +51,100 @@ FIRST_VISIT_CASE = (11, EXACT_EPISODES, 0.9, True, None)
 EVERY_VISIT_CASE = (12, EXACT_EPISODES, 0.9, False, None)
 CONSTANT_ALPHA_CASE = (13, EXACT_EPISODES, 0.9, False, 0.3)
 
+# Every rule the exercise's docstrings state, the tests that fail when it is broken and the buggy variants
+# that break it (the format: autograder/tests/test_dp.py's RULES; checked by tests/test_grading_content.py).
+RULES = {
+    "every episode starts with one plain env.reset()": {
+        "where": ("conventions", "generate_episode"),
+        "says": ("every episode here starts with a plain ``env.reset()``", "Starts with ``env.reset()``"),
+        "tests": ("test_generate_episode_follows_env", "test_mc_first_visit_exact", "test_mc_statistical"),
+        "broken_by": ("reset_with_seed",),
+    },
+    "rng is the agent's only randomness": {
+        "where": ("conventions",),
+        "says": ("the agent's only randomness (the action draws)", "Never the global ``np.random`` or ``random``"),
+        "tests": ("test_generate_episode_deterministic", "test_mc_deterministic"),
+        "broken_by": ("global_rng",),
+    },
+    "an episode ends at terminated, truncated or max_steps": {
+        "where": ("conventions", "generate_episode"),
+        "says": ("An episode ends when ``env.step`` says ``terminated``",
+                 "stops when the env says ``terminated`` or ``truncated``, or after ``max_steps`` steps"),
+        "tests": ("test_generate_episode_max_steps", "test_generate_episode_follows_env"),
+        "broken_by": ("generate_episode_ignores_truncation", "max_steps_checked_after_step"),
+    },
+    "generate_episode records (s_t, a_t, r_t), not the terminal state": {
+        "where": ("generate_episode",),
+        "says": ("``(states, actions, rewards)``, arrays of one length T", "records (s_t, a_t, r_t)",
+                 "The terminal state itself is not recorded"),
+        "tests": ("test_generate_episode_follows_env",),
+        "broken_by": ("terminal_state_recorded",),
+    },
+    "generate_episode draws a_t from pi(.|s_t)": {
+        "where": ("generate_episode",),
+        "says": ("Run one episode of ``policy``", "at each step draws a_t ~ pi(.|s_t)"),
+        "tests": ("test_generate_episode_follows_env", "test_generate_episode_samples_policy"),
+        "broken_by": ("actions_not_sampled",),
+    },
+    "terminal and unvisited states keep V = 0": {
+        "where": ("conventions", "mc_policy_evaluation"),
+        "says": ("Terminal states are never updated, so they keep V = 0; so do states no episode visits",
+                 "Unvisited states keep V = 0"),
+        "tests": ("test_mc_first_visit_exact", "test_mc_every_visit_exact", "test_mc_constant_alpha_exact"),
+        "broken_by": ("values_start_at_one",),
+    },
+    "discounted_returns gives every reward-to-go R_>=t": {
+        "where": ("discounted_returns",),
+        "says": ("R_>=t = sum_k gamma^k r_{t+k} for every t, as a float array of len(rewards)",),
+        "tests": ("test_discounted_returns_fixed", "test_discounted_returns_random"),
+        "broken_by": ("missing_gamma", "gamma_t_in_returns", "last_reward_dropped"),
+    },
+    "mc_policy_evaluation: first- or every-visit, sample average or constant alpha": {
+        "where": ("mc_policy_evaluation",),
+        "says": ("Monte Carlo estimate of V_pi from ``num_episodes`` episodes, first- or every-visit",
+                 "``first_visit=False`` is the lecture's version 2 (every visit)",
+                 "keeps only each state's first visit", "with ``alpha=None`` the sample average"),
+        "tests": ("test_mc_first_visit_exact", "test_mc_every_visit_exact", "test_mc_constant_alpha_fixed",
+                  "test_mc_constant_alpha_exact", "test_mc_statistical"),
+        "broken_by": ("every_visit_always", "alpha_ignored", "missing_gamma"),
+    },
+    "first-visit sample averages are the defaults": {
+        "where": ("mc_policy_evaluation",),
+        "says": ("``first_visit=True`` (the default)",),
+        "tests": ("test_mc_first_visit_exact",),
+        "broken_by": ("default_every_visit",),
+    },
+    "the updates of an episode run forwards, t = 0..T-1": {
+        "where": ("mc_policy_evaluation",),
+        "says": ("for t = 0..T-1 in order", "The order is part of the contract",
+                 "then update forwards; the grader checks this order exactly"),
+        "tests": ("test_mc_constant_alpha_fixed", "test_mc_constant_alpha_exact", "test_mc_first_visit_exact"),
+        "broken_by": ("updates_backwards",),
+    },
+}
+NOT_RULES = {
+    "conventions": {
+        "``env`` is any ``gymnasium.Env``": "notation",
+        "The caller seeds it once": "what the caller does",
+        "``policy`` is an array (S, A)": "notation (a malformed policy is the given code's ValueError)",
+        "``V`` is (S,)": "notation (the shape is checked with every answer)",
+        "``rng`` is a ``numpy.random.Generator``": "notation; the rule is the next words (its own entry)",
+        "A cut episode (truncated, or stopped by ``max_steps``) has returns that stop at the cut":
+            "a consequence: the returns are those of the recorded rewards (graded), nothing follows a cut",
+        "TD(0) (``td.py``) bootstraps from V(s') at a truncation instead": "about td.py",
+    },
+    "discounted_returns": {"One backward pass": "the method; its result is graded"},
+    "generate_episode": {
+        "with ``rng.choice(A, p=policy[s_t])``":
+            "how the reference draws (a student can reproduce it bit for bit); any correct way of drawing from "
+            "pi(.|s_t) passes (tests/correct_variants/make_correct.py)",
+    },
+    "mc_policy_evaluation": {
+        "Compute all the R_>=t first (``discounted_returns``)": "the method (nothing depends on the student's "
+                                                                 "discounted_returns)",
+    },
+}
+
 ### BEGIN ORACLE
 # The right answers, from the lecture's definitions (written apart from solutions/mc.py).
 

@@ -77,6 +77,103 @@ def time_limit_fixed_mdp():
                       name="grader-one-action")
 
 
+# Every rule the exercise's docstrings state, the tests that fail when it is broken and the buggy variants
+# that break it (the format: autograder/tests/test_dp.py's RULES; checked by tests/test_grading_content.py).
+RULES = {
+    "every episode starts with one plain env.reset()": {
+        "where": ("conventions",),
+        "says": ("every episode here starts with a plain ``env.reset()``",),
+        "tests": ("test_sarsa_no_action_after_terminal_fixed", "test_loops_time_limit_fixed", "test_sarsa_replayed"),
+        "broken_by": ("q_reset_with_seed",),
+    },
+    "Q starts at 0 and terminal states are never updated": {
+        "where": ("conventions", "q_learning", "sarsa"),
+        "says": ("it starts at 0", "Terminal states are never updated, so Q(terminal, .) stays 0", "Q starts at 0"),
+        "tests": ("test_loops_time_limit_fixed", "test_sarsa_no_action_after_terminal_fixed",
+                  "test_q_learning_replayed", "test_sarsa_replayed"),
+        "broken_by": ("q_starts_at_one",),
+    },
+    "rng is the agent's only randomness (exploration and tie-breaking)": {
+        "where": ("conventions",),
+        "says": ("the agent's only randomness (exploration and tie-breaking)",),
+        "tests": ("test_epsilon_greedy_deterministic", "test_epsilon_greedy_fixed", "test_boltzmann_deterministic"),
+        "broken_by": ("q_global_rng",),
+    },
+    "bootstrap on truncation, never on termination": {
+        "where": ("conventions", "q_learning_update", "sarsa_update"),
+        "says": ("Bootstrap on truncation, never on termination", "the target is r alone",
+                 "the target still uses Q(s', .)", "(r if terminated)"),
+        "tests": ("test_q_learning_update_fixed", "test_sarsa_update_fixed", "test_loops_time_limit_fixed",
+                  "test_loops_time_limit_random"),
+        "broken_by": ("terminal_bootstrap", "q_truncation_as_termination", "sarsa_truncation_as_termination",
+                      "q_ignores_truncation"),
+    },
+    "episode_returns[i] is the undiscounted sum of episode i's rewards": {
+        "where": ("conventions",),
+        "says": ("``episode_returns[i]`` is the undiscounted sum of the rewards of episode i",),
+        "tests": ("test_loops_time_limit_fixed", "test_loops_time_limit_random", "test_sarsa_replayed"),
+        "broken_by": ("sarsa_last_reward_as_return",),
+    },
+    "epsilon_greedy: uniform over all actions with probability epsilon, else greedy": {
+        "where": ("epsilon_greedy",),
+        "says": ("uniform over all actions with probability epsilon, else greedy",),
+        "tests": ("test_epsilon_greedy_fixed", "test_epsilon_greedy_random"),
+        "broken_by": ("epsilon_inverted", "greedy_excluded_from_exploration"),
+    },
+    "epsilon_greedy breaks greedy ties uniformly at random": {
+        "where": ("epsilon_greedy",),
+        "says": ("Greedy ties are broken uniformly at random",),
+        "tests": ("test_epsilon_greedy_fixed", "test_epsilon_greedy_random"),
+        "broken_by": ("no_random_tie_break",),
+    },
+    "boltzmann samples softmax(beta q), stable for large values": {
+        "where": ("boltzmann",),
+        "says": ("An action index drawn from softmax(beta * q_values), stable for large values",),
+        "tests": ("test_boltzmann_fixed", "test_boltzmann_large_values"),
+        "broken_by": ("softmax_overflow", "beta_ignored"),
+    },
+    "q_learning_update: in place, target with the max, returns delta": {
+        "where": ("q_learning_update",),
+        "says": ("One Q-learning step, in place: target r + gamma max_a' Q(s',a')", "returns delta"),
+        "tests": ("test_q_learning_update_fixed", "test_q_learning_update_random"),
+        "broken_by": ("terminal_bootstrap",),
+    },
+    "sarsa_update: in place, target with the given a', returns delta": {
+        "where": ("sarsa_update",),
+        "says": ("One SARSA step, in place: target r + gamma Q(s',a')", "returns delta"),
+        "tests": ("test_sarsa_update_fixed", "test_sarsa_update_random"),
+        "broken_by": ("sarsa_with_max",),
+    },
+    "q_learning: epsilon-greedy behaviour and Q-learning updates, returns (Q, episode_returns)": {
+        "where": ("q_learning",),
+        "says": ("Q-learning with epsilon-greedy behaviour: ``(Q, episode_returns)``",
+                 "Each step: a = epsilon_greedy(Q[s]), step, q_learning_update"),
+        "tests": ("test_loops_time_limit_fixed", "test_q_learning_replayed", "test_q_learning_explores"),
+        "broken_by": ("q_ignores_truncation", "q_starts_at_one", "epsilon_inverted"),
+    },
+    "sarsa: a' is the action taken next, not drawn after a terminal s'": {
+        "where": ("sarsa",),
+        "says": ("SARSA with epsilon-greedy behaviour: ``(Q, episode_returns)``", "a is chosen before the step",
+                 "a' = epsilon_greedy(Q[s']) (not drawn when s' is terminal)", "then (s, a) = (s', a')"),
+        "tests": ("test_sarsa_no_action_after_terminal_fixed", "test_sarsa_replayed", "test_sarsa_explores",
+                  "test_loops_time_limit_fixed"),
+        "broken_by": ("sarsa_draws_after_terminal", "sarsa_with_max", "sarsa_truncation_as_termination"),
+    },
+}
+NOT_RULES = {
+    "conventions": {
+        "``env`` is any ``gymnasium.Env``": "notation",
+        "The caller seeds it once": "what the caller does",
+        "``Q`` is an array (S, A)": "notation (the shape is checked with every answer)",
+        "``rng`` is a ``numpy.random.Generator``": "notation; the rule is the next words (its own entry)",
+    },
+    "epsilon_greedy": {
+        "Draws: ``rng.random()`` decides explore/exploit, then one ``rng.integers`` picks the action":
+            "how the reference draws (a student can reproduce it bit for bit); any correct way of drawing the "
+            "same law passes (tests/correct_variants/make_correct.py)",
+    },
+}
+
 ### BEGIN ORACLE
 # The right answers, from the lecture's definitions (written apart from solutions/q_learning.py).
 

@@ -76,6 +76,84 @@ def _chain_key(episodes) -> str:
     return ";".join("".join(str(a) for _, a, _ in ep) for ep in episodes)
 
 
+# Every rule the exercise's docstrings state, the tests that fail when it is broken and the buggy variants
+# that break it (the format: autograder/tests/test_dp.py's RULES; checked by tests/test_grading_content.py).
+RULES = {
+    "pi_theta is the row-wise softmax of theta, stable for large logits": {
+        "where": ("conventions", "softmax_policy"),
+        "says": ("the policy is pi_theta(a|s) = exp(theta[s, a]) / sum_b exp(theta[s, b])",
+                 "pi(a|s) = exp(theta[s,a]) / sum_b exp(theta[s,b]) as an (S, A) array, stable for large logits"),
+        "tests": ("test_softmax_policy_fixed", "test_softmax_policy_large_logits", "test_softmax_policy_random"),
+        "broken_by": ("softmax_overflow", "softmax_over_states"),
+    },
+    "every episode starts with one plain env.reset()": {
+        "where": ("conventions",),
+        "says": ("every episode starts with ``env.reset()``",),
+        "tests": ("test_reinforce_output", "test_reinforce_loop_fixed", "test_reinforce_replayed"),
+        "broken_by": ("reset_with_seed",),
+    },
+    "rng is the agent's only randomness": {
+        "where": ("conventions",),
+        "says": ("the agent's only randomness",),
+        "tests": ("test_reinforce_deterministic", "test_reinforce_acts_with_current_policy_fixed"),
+        "broken_by": ("global_rng",),
+    },
+    "episode_returns[i] is the undiscounted sum of episode i's rewards": {
+        "where": ("conventions",),
+        "says": ("``episode_returns[i]`` is the undiscounted sum of the rewards of episode i",),
+        "tests": ("test_reinforce_output", "test_reinforce_loop_fixed"),
+        "broken_by": ("discounted_episode_returns",),
+    },
+    "log_policy_gradient: row s is onehot(a) - pi(.|s), the other rows 0": {
+        "where": ("log_policy_gradient",),
+        "says": ("grad_theta log pi(a|s), an (S, A) array: row s is onehot(a) - pi(.|s), other rows 0",),
+        "tests": ("test_log_policy_gradient_fixed", "test_log_policy_gradient_random"),
+        "broken_by": ("missing_minus_pi",),
+    },
+    "reinforce_gradient sums (Psi_t - b) grad log pi over the steps (repeated states add up)": {
+        "where": ("reinforce_gradient",),
+        "says": ("One-episode estimate g = sum_t (Psi_t - b) grad log pi(a_t|s_t), shape (S, A)", "b = ``baseline``"),
+        "tests": ("test_reinforce_gradient_fixed", "test_reinforce_gradient_random"),
+        "broken_by": ("repeated_visits_overwritten", "baseline_added"),
+    },
+    "Psi_t is R_>=t or R(xi), with no gamma^t factor": {
+        "where": ("reinforce_gradient",),
+        "says": ("Psi_t = R_>=t (discounted reward-to-go) if ``reward_to_go`` else R(xi) for every t",
+                 "no gamma^t factor"),
+        "tests": ("test_reinforce_gradient_fixed", "test_reinforce_gradient_random", "test_reinforce_loop_fixed"),
+        "broken_by": ("reward_to_go_swapped", "gamma_t_factor"),
+    },
+    "reinforce: gradient ascent from theta = 0, one step per episode": {
+        "where": ("reinforce",),
+        "says": ("``(theta, episode_returns)`` after ``num_episodes`` gradient-ascent steps", "theta starts at 0",
+                 "theta += learning_rate * g"),
+        "tests": ("test_reinforce_loop_fixed", "test_reinforce_replayed", "test_reinforce_output"),
+        "broken_by": ("descent",),
+    },
+    "each episode is sampled with pi_theta of the current theta, fixed during the episode": {
+        "where": ("reinforce",),
+        "says": ("Per episode: sample it with pi_theta (theta fixed during the episode)",),
+        "tests": ("test_reinforce_acts_with_current_policy_fixed", "test_reinforce_acts_with_current_policy",
+                  "test_reinforce_samples_policy", "test_reinforce_loop_fixed"),
+        "broken_by": ("policy_not_updated", "greedy_actions", "ignores_truncation"),
+    },
+    "the baseline is the mean discounted return of the earlier episodes (0 for the first)": {
+        "where": ("reinforce",),
+        "says": ("b = mean of the discounted returns R(xi) of the earlier episodes (0 for the first); else b = 0",),
+        "tests": ("test_reinforce_loop_fixed", "test_reinforce_replayed"),
+        "broken_by": ("baseline_includes_current", "baseline_added"),
+    },
+}
+NOT_RULES = {
+    "conventions": {
+        "``theta`` is an array (S, A) of logits": "notation",
+        "``env`` is any ``gymnasium.Env``": "notation",
+        "``rng`` is a ``numpy.random.Generator``": "notation; the rule is the next words (its own entry)",
+        "``states, actions, rewards`` are one episode, arrays of one length T": "notation (the given code's "
+                                                                                 "ValueError)",
+    },
+}
+
 ### BEGIN ORACLE
 # The right answers, from the lecture's definitions (written apart from solutions/reinforce.py).
 

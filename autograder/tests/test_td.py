@@ -47,6 +47,56 @@ EXACT_EPISODES = 12
 EXACT_CASE = (31, EXACT_EPISODES, 0.9, 0.3, None)
 TIME_LIMIT_CASE = (32, EXACT_EPISODES, 0.9, 0.3, 2)
 
+# Every rule the exercise's docstrings state, the tests that fail when it is broken and the buggy variants
+# that break it (the format: autograder/tests/test_dp.py's RULES; checked by tests/test_grading_content.py).
+RULES = {
+    "every episode starts with one plain env.reset()": {
+        "where": ("conventions", "td0_policy_evaluation"),
+        "says": ("every episode here starts with a plain ``env.reset()``", "Each episode: s = env.reset()"),
+        "tests": ("test_td0_policy_evaluation_exact", "test_td0_policy_evaluation_truncation"),
+        "broken_by": ("reset_with_seed",),
+    },
+    "rng is the agent's only randomness": {
+        "where": ("conventions",),
+        "says": ("the agent's only randomness",),
+        "tests": ("test_td0_policy_evaluation_deterministic", "test_td0_policy_evaluation_statistical"),
+        "broken_by": ("global_rng",),
+    },
+    "bootstrap on truncation, never on termination": {
+        "where": ("conventions", "td0_update"),
+        "says": ("Bootstrap on truncation, never on termination", "so the target is r alone",
+                 "so the target still uses V(s')", "(delta = r - V(s) if terminated)"),
+        "tests": ("test_td0_update_fixed", "test_td0_update_random", "test_td0_policy_evaluation_time_limit_fixed",
+                  "test_td0_policy_evaluation_truncation"),
+        "broken_by": ("terminal_bootstrap", "no_bootstrap_on_truncation"),
+    },
+    "td0_update changes V[s] in place by alpha delta and returns delta": {
+        "where": ("td0_update",),
+        "says": ("One TD(0) step, in place: V[s] += alpha * delta; returns delta",
+                 "delta = r + gamma V(s_next) - V(s)"),
+        "tests": ("test_td0_update_fixed", "test_td0_update_random", "test_td0_update_sequence"),
+        "broken_by": ("td_update_not_in_place", "delta_after_update", "alpha_ignored", "missing_gamma"),
+    },
+    "td0_policy_evaluation: from V = 0, a td0_update after every step, until terminated or truncated": {
+        "where": ("td0_policy_evaluation",),
+        "says": ("TD(0) estimate of V_pi from ``num_episodes`` episodes, starting from V = 0",
+                 "repeat a ~ pi(.|s) (``rng.choice``), step, ``td0_update``, until terminated or truncated"),
+        "tests": ("test_td0_policy_evaluation_exact", "test_td0_policy_evaluation_time_limit_fixed",
+                  "test_td0_policy_evaluation_truncation", "test_td0_policy_evaluation_statistical"),
+        "broken_by": ("td_ignores_truncation", "no_bootstrap_on_truncation", "alpha_ignored", "missing_gamma"),
+    },
+}
+NOT_RULES = {
+    "conventions": {
+        "``env`` is any ``gymnasium.Env``": "notation",
+        "The caller seeds it once": "what the caller does",
+        "``policy`` is an array (S, A)": "notation (a malformed policy is the given code's ValueError)",
+        "``V`` is (S,)": "notation (the shape is checked with every answer)",
+        "Terminal states are never updated: they keep V = 0":
+            "holds by construction (no step starts in a terminal state); the exact tests compare the whole V",
+    },
+}
+
 ### BEGIN ORACLE
 # The right answers, from the lecture's definitions (written apart from solutions/td.py).
 

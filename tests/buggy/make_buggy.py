@@ -106,6 +106,8 @@ VARIANTS = {
         "default_every_visit": ("first_visit=True, alpha=None):", "first_visit=False, alpha=None):",
                                 "every_visit_instead_of_first"),
         "values_start_at_one": ("    V = np.zeros(policy.shape[0])\n", "    V = np.ones(policy.shape[0])\n", None),
+        # the most likely action instead of a draw: only the (hidden) statistical tests can tell
+        "actions_not_sampled": ("a = int(rng.choice(n_actions, p=policy[s]))", "a = int(np.argmax(policy[s]))", None),
     },
     "td": {
         "terminal_bootstrap": ("target = r if terminated else r + gamma * V[s_next]", "target = r + gamma * V[s_next]",
@@ -162,6 +164,7 @@ VARIANTS = {
                                        "a_next = epsilon_greedy(Q[s_next], epsilon, rng)",
                                        "sarsa_draws_after_terminal"),
         "beta_ignored": ("    z = beta * q_values\n", "    z = q_values\n", "beta_ignored"),
+        "q_global_rng": ("    if rng.random() < epsilon:\n", "    if np.random.random() < epsilon:\n", "global_rng"),
         "q_starts_at_one": ("    Q = np.zeros((n_states, n_actions))\n    episode_returns = np.zeros(num_episodes)\n"
                             "    for episode in range(num_episodes):\n        s, _ = env.reset()\n"
                             "        while True:\n",
@@ -225,6 +228,7 @@ VARIANTS = {
                                        "np.arange(len(rewards)))\n", None),
         "global_rng": ("a = int(rng.choice(n_actions, p=pi[s]))", "a = int(np.random.choice(n_actions, p=pi[s]))",
                        "global_rng"),
+        "reset_with_seed": ("        s, _ = env.reset()\n", "        s, _ = env.reset(seed=0)\n", "reset_with_seed"),
     },
 }
 
