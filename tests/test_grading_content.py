@@ -284,7 +284,8 @@ def rule_table_problems(module: str, test_source: str, solution_source: str, var
         for words in says:
             found = [w for w in where if words in text[w]]
             if not found:
-                problems.append(f"{module}: rule {rule!r}: the words {words!r} are in none of the docstrings of {where}")
+                problems.append(f"{module}: rule {rule!r}: the words {words!r} are in none of the docstrings "
+                                f"of {where}")
             for w in found:
                 cited[w].append(words)
         named = entry.get("tests", ())
@@ -318,8 +319,8 @@ def rule_table_problems(module: str, test_source: str, solution_source: str, var
             problems.append(f"{module}: {place} states no rule in RULES (every exercise function needs one)")
         for sentence in sentences:
             if not any(words in sentence or sentence in words for words in cited[place]):
-                problems.append(f"{module}: {place}'s docstring says {sentence!r}, which no RULES entry (nor NOT_RULES) "
-                                f"cites: a documented rule with no test")
+                problems.append(f"{module}: {place}'s docstring says {sentence!r}, which no RULES entry (nor "
+                                f"NOT_RULES) cites: a documented rule with no test")
     unused = sorted(set(variants) - {v for entry in rules.values() for v in entry.get("broken_by", ())})
     if unused:
         problems.append(f"{module}: the buggy variants {unused} break no rule of RULES")
@@ -358,9 +359,8 @@ def test_rule_table_check_fails_on_a_gap():
                                  '@pytest.mark.visibility("hidden")\ndef test_policy_evaluation_tol(')
     assert hidden != test_source
     assert any("no visible test" in p for p in rule_table_problems("dp", hidden, solution_source, VARIANTS["dp"]))
-    new_rule = solution_source.replace('    """One-step look-ahead: Q(s,a) = r(s,a) + gamma sum_s\' p(s\'|s,a) V(s\').\n',
-                                       '    """One-step look-ahead: Q(s,a) = r(s,a) + gamma sum_s\' p(s\'|s,a) V(s\').\n\n'
-                                       '    Raises ValueError if V has a NaN.\n')
+    look_ahead = '    """One-step look-ahead: Q(s,a) = r(s,a) + gamma sum_s\' p(s\'|s,a) V(s\').\n'
+    new_rule = solution_source.replace(look_ahead, look_ahead + "\n    Raises ValueError if V has a NaN.\n")
     assert new_rule != solution_source
     assert any("'Raises ValueError if V has a NaN.', which no RULES entry" in p
                for p in rule_table_problems("dp", test_source, new_rule, VARIANTS["dp"]))
