@@ -59,6 +59,18 @@ MISTAKES = {
     "ties_to_highest": ("ties broken to the highest index", "np.argmax picks the lowest index among equal values."),
     "argmin": ("argmin instead of argmax", "the greedy action maximises Q(s, a)."),
     "uniform_over_ties": ("ties spread uniformly", "greedy_policy is one-hot: put all the mass on one action."),
+    "terminal_value_used": (
+        "V of a terminal state used as given",
+        "a terminal state's value counts as 0 whatever the input V holds there: mask it before the look-ahead "
+        "(in a copy, leaving the caller's V unchanged)."),
+    "returns_previous_sweep": (
+        "the sweep before the last one returned",
+        "stop at the first sweep that changes no state by tol or more, and return the values that sweep produced, "
+        "not the ones it started from."),
+    "no_error_for_a_policy_that_never_ends": (
+        "no error for a policy that never ends",
+        "with gamma 1 a policy that loops for ever has no finite value: the docstring asks for an error there "
+        "(a RuntimeError after MAX_SWEEPS sweeps, a ValueError for a singular system), not a number."),
 }
 
 TOL = 1e-9

@@ -58,6 +58,9 @@ MISTAKES = {
     "first_visit_instead_of_every": (
         "first-visit where every-visit is asked",
         "with first_visit=False, every time t counts."),
+    "max_steps_checked_after_step": (
+        "max_steps checked only after a step",
+        "test the step count before taking each step: with max_steps 0 the episode is empty."),
 }
 
 RETURNS_HINT = "G_t = r_t + gamma G_{t+1}, computed backwards from the end."

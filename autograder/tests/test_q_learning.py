@@ -57,6 +57,10 @@ MISTAKES = {
         "epsilon used the wrong way round",
         "explore with probability epsilon, exploit with 1 - epsilon."),
     "beta_ignored": ("beta ignored", "the probabilities are softmax(beta * q)."),
+    "sarsa_draws_after_terminal": (
+        "an a' drawn after a terminal state",
+        "when s' is terminal the episode is over: draw no next action there (its Q is 0 anyway); the extra draw "
+        "shifts the rng stream of every later choice."),
 }
 
 # epsilon_greedy's fixed cases (q_values, epsilon, number of calls) and boltzmann's (q_values, beta)

@@ -71,6 +71,10 @@ MISTAKES = {
         "update theta after the episode, then compute pi = softmax_policy(theta) for the next one: each episode "
         "is drawn from the theta of its start."),
     "descent_instead_of_ascent": ("descent instead of ascent", "REINFORCE maximises J: theta += learning_rate * g."),
+    "repeated_visits_overwritten": (
+        "a repeated state's terms overwritten",
+        "a state visited twice in one episode gets both of its terms added; a fancy-index update keeps only one "
+        "term per repeated index, an unbuffered add keeps them all."),
 }
 
 # softmax_policy's cases (theta) and log_policy_gradient's (theta, s, a)
