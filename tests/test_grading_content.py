@@ -327,10 +327,6 @@ def rule_table_problems(module: str, test_source: str, solution_source: str, var
     return problems
 
 
-#: The modules whose docstrings issue 20 went through: their RULES tables are required.
-ISSUE_20_MODULES = ("dp", "mc", "td", "q_learning", "reinforce")
-
-
 def _rule_sources(module):
     return ((ROOT / "autograder" / "tests" / f"test_{module}.py").read_text(),
             (ROOT / "solutions" / f"{module}.py").read_text())
@@ -341,8 +337,10 @@ def test_every_documented_rule_has_a_test(module):
     """Issue 20 part 1: each sentence of the docstrings that states a rule maps to tests that exist (one visible)
     and to buggy variants that break it (each of which test_buggy_variant_loses_points_and_is_named grades)."""
     test_source, solution_source = _rule_sources(module)
-    if module not in ISSUE_20_MODULES and "\nRULES = {" not in test_source:
-        pytest.skip(f"{module}: no RULES table yet (a module added after issue 20; its tables make this check apply)")
+    # Required of every module with buggy variants (each variant breaks a rule); a module added since issue 20
+    # without variants yet is checked once it has a RULES table.
+    if module not in VARIANTS and "\nRULES = {" not in test_source:
+        pytest.skip(f"{module}: no buggy variants and no RULES table yet")
     problems = rule_table_problems(module, test_source, solution_source, VARIANTS.get(module, {}))
     assert not problems, "\n".join(problems)
 

@@ -886,9 +886,11 @@ def _judge_no_draw_after_terminal(q_learning, check, mdp, n, env_seed, rng_seed,
         runs[function] = (np.asarray(result[0], dtype=float), [ep[0][1] for ep in episodes], episodes)
     label = (f"{cases.describe_mdp(mdp)} (every episode one terminated step), env seed {env_seed}, gamma={GAMMA}, "
              f"alpha={ALPHA}, epsilon={EPSILON}, {n} episodes, the same rng seed for q_learning and sarsa")
-    for function, (Q, _, episodes) in runs.items():
-        want = replay(mdp.n_states, mdp.n_actions, [[step] for step, *_ in episodes], STEPS[function], GAMMA,
-                      ALPHA)[0][-1]
+    for function, (Q, actions, episodes) in runs.items():
+        # every step terminates: both updates are Q(0, a) += alpha (r - Q(0, a)) (not the oracle: public copies run it)
+        want = np.zeros((mdp.n_states, mdp.n_actions))
+        for a, ((_, _, r, _, _),) in zip(actions, episodes):
+            want[0, a] += ALPHA * (r - want[0, a])
         if not is_close(Q, want, 1e-9, 1e-9):
             check.add(f"case {label}:\n  {function}: Q is not the replay of its own updates on the episodes it ran "
                       f"(expected {fmt(want)}, got {fmt(Q)}); fix the update first (the replay tests), then this test "
