@@ -813,12 +813,12 @@ def _judge_optimal(check, function, case, order, mdp, result, want):
         check.add(f"case {case}:\n  {function}: the policy must be an (S, A) array of probability rows; "
                   f"got {str(policy)[:200]}", order)
         return
-    spread = [s for s in range(mdp.n_states) if not (np.isin(policy[s], (0.0, 1.0)).all() and policy[s].sum() == 1)]
+    spread = [t for t in range(mdp.n_states) if not (np.isin(policy[t], (0.0, 1.0)).all() and policy[t].sum() == 1)]
     if spread:  # the docstrings: a greedy (deterministic, one-hot) policy, even where actions tie
-        s = spread[0]
-        mass = policy[s][policy[s] > 0]
-        check.add(f"case {case}:\n  {function}: the policy must be deterministic (one-hot rows); in state {s} "
-                  f"it is {fmt(policy[s])}\n  hint: break ties as greedy_policy does, one action per state.",
+        state = spread[0]
+        mass = policy[state][policy[state] > 0]
+        check.add(f"case {case}:\n  {function}: the policy must be deterministic (one-hot rows); in state {state} "
+                  f"it is {fmt(policy[state])}\n  hint: break ties as greedy_policy does, one action per state.",
                   order, known_mistakes=["uniform_over_ties"] if np.all(mass == mass[0]) else [])
         return
     # Action gaps below 1e-6 count as ties: V is only known to ~1e-8 after the

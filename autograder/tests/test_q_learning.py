@@ -860,7 +860,8 @@ def one_step_mdp(rewards) -> TabularMDP:
     return TabularMDP(P, R, 0.9, terminal=[False, True], initial=[1.0, 0.0], name="grader-one-step")
 
 
-ONE_STEP_FIXED = dict(rewards=(1.0, 3.0, 2.0), episodes=40, seeds=(51, 52, 53))
+# The visible case: one_step_mdp's rewards, the episodes per run, the env seeds of the runs.
+ONE_STEP_REWARDS, ONE_STEP_EPISODES, ONE_STEP_SEEDS = (1.0, 3.0, 2.0), 40, (51, 52, 53)
 
 
 def _judge_no_draw_after_terminal(q_learning, check, mdp, n, env_seed, rng_seed, tag, order):
@@ -913,11 +914,10 @@ def test_sarsa_no_action_after_terminal_fixed(q_learning):
     Exact (no false failures): with the same seeds both loops make the same calls epsilon_greedy(Q[s]) on
     the same Q, whatever way epsilon_greedy draws.
     """
-    c = ONE_STEP_FIXED
     check = Cases("sarsa (no a' after a terminal state)")
-    for order, seed in enumerate(c["seeds"]):
-        _judge_no_draw_after_terminal(q_learning, check, one_step_mdp(c["rewards"]), c["episodes"], seed, 0, 420,
-                                      order)
+    for order, seed in enumerate(ONE_STEP_SEEDS):
+        _judge_no_draw_after_terminal(q_learning, check, one_step_mdp(ONE_STEP_REWARDS), ONE_STEP_EPISODES, seed, 0,
+                                      420, order)
     check.done()
 
 
