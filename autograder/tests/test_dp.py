@@ -69,8 +69,8 @@ MISTAKES = {
         "not the ones it started from."),
     "no_error_for_a_policy_that_never_ends": (
         "no error for a policy that never ends",
-        "with gamma 1 a policy that loops for ever has no finite value: the docstring asks for an error there "
-        "(a RuntimeError after MAX_SWEEPS sweeps, a ValueError for a singular system), not a number."),
+        "with gamma 1 a policy that loops for ever has no finite value: the docstring asks for a ValueError "
+        "there (the system is singular), not a number."),
 }
 
 TOL = 1e-9
@@ -102,8 +102,8 @@ GREEDY_CASES = [frozen([[1.0, 2.0]]), frozen([[0.0, 0.0, 0.0], [1.0, 3.0, 3.0], 
 # change stops after one sweep (V_1 is returned), a middling one after a few; (mdp, policy or None, tol).
 TOL_CASES = [(FIXED_MDP, FIXED_POLICIES[1], 100.0), (FIXED_MDP, FIXED_POLICIES[0], 0.05), (TIE_MDP, TIE_POLICY, 0.3)]
 # A policy that never ends with gamma = 1: state 0 loops on itself under action 0 (reward -1), action 1 ends.
-# Its values are -infinity: policy_evaluation's sweeps never settle (RuntimeError after MAX_SWEEPS) and
-# exact_policy_evaluation's system is singular (ValueError), as their docstrings say.
+# Its values are -infinity: exact_policy_evaluation's system is singular (a ValueError, as its docstring says).
+# (policy_evaluation's RuntimeError after MAX_SWEEPS is not graded: 1e5 sweeps cost too much; see NOT_RULES.)
 NEVER_ENDING_MDP = TabularMDP(np.array([[[1.0, 0.0], [0.0, 1.0]], [[0.0, 1.0], [0.0, 1.0]]]),
                               np.array([[-1.0, -1.0], [0.0, 0.0]]), 1.0, terminal=[False, True], initial=[1.0, 0.0],
                               name="grader-never-ending")
@@ -150,12 +150,6 @@ RULES = {
                  "Stops at the first k with max_s |V_{k+1}(s) - V_k(s)| < tol and returns V_{k+1}"),
         "tests": ("test_policy_evaluation_tol", "test_policy_evaluation_random"),
         "broken_by": ("evaluation_returns_previous_sweep",),
-    },
-    "policy_evaluation raises RuntimeError when the sweeps never settle": {
-        "where": ("policy_evaluation",),
-        "says": ("Raises RuntimeError if the sweeps have not settled after MAX_SWEEPS",),
-        "tests": ("test_policy_evaluation_fixed",),
-        "broken_by": ("evaluation_never_gives_up",),
     },
     "q_from_v is the one-step look-ahead": {
         "where": ("q_from_v",),
@@ -224,6 +218,10 @@ NOT_RULES = {
         "(For gamma < 1 its error is at most": "a consequence of the stopping rule",
         "Each sweep is ``bellman_expectation_backup``": "how to compute a sweep cheaply; the sweep's result is graded",
         "Zeroing the columns of the terminal states in P_pi": "how the mask reads in the cheap form",
+        "Raises RuntimeError if the sweeps have not settled after MAX_SWEEPS":
+            "a safety net, not graded: reaching it costs MAX_SWEEPS (1e5) sweeps, seconds for the reference and a "
+            "minute for a loop of bellman_expectation_backup calls; a loop without the net is stopped by the time "
+            "limit",
     },
     "value_iteration": {},
     "exact_policy_evaluation": {
@@ -607,9 +605,6 @@ def test_policy_evaluation_fixed(dp, expected_data):
     for (mdp, pi), want in zip(EVALUATION_CASES, expected_data):
         _check_policy_evaluation(dp, check, f"{cases.describe_mdp(mdp)}\n  policy={pi.tolist()}", mdp.n_states,
                                  mdp, pi, want)
-    _check_never_ending(check, "policy_evaluation", lambda: dp.policy_evaluation(NEVER_ENDING_MDP,
-                                                                                 NEVER_ENDING_POLICY),
-                        ["RuntimeError"], 100)
     check.done()
 
 

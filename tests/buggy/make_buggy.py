@@ -67,11 +67,6 @@ VARIANTS = {
         "exact_pe_no_error_when_singular": ("        V[live] = np.linalg.solve(A, r_pi[live])\n",
                                             "        V[live] = np.linalg.lstsq(A, r_pi[live], rcond=None)[0]\n",
                                             "no_error_for_a_policy_that_never_ends"),
-        # the last sweep returned when the sweeps do not settle, instead of the RuntimeError
-        "evaluation_never_gives_up": (
-            '    raise RuntimeError(f"policy_evaluation did not converge in {MAX_SWEEPS} sweeps "\n',
-            '    return V\n    raise RuntimeError(f"policy_evaluation did not converge in {MAX_SWEEPS} sweeps "\n',
-            "no_error_for_a_policy_that_never_ends"),
         "greedy_spreads_ties": ("    policy[np.arange(Q.shape[0]), np.argmax(Q, axis=1)] = 1.0\n",
                                 "    best = Q == Q.max(axis=1, keepdims=True)\n"
                                 "    policy = best / best.sum(axis=1, keepdims=True)\n", "uniform_over_ties"),
