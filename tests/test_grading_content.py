@@ -8,6 +8,12 @@ from today's references by tests/buggy/make_buggy.py (which records the
 catalog name each variant's feedback should give).  A few grading seeds only: the 200-seed calibration is
 benchmarks/calibrate_grader.py. It also prints (``pytest -s``) the share of the variants that
 get full visible marks but lose hidden points (issue 9 §5: below 10%).
+
+And every rule the exercises' docstrings state has a test (issue 20 part 1): each grading-test file's
+RULES table maps a rule to the docstring words that state it, the tests that fail when it is broken (one
+visible at least) and the buggy variants that break it; NOT_RULES gives the reason for each sentence that
+states no rule of its own.  ``rule_table_problems`` fails on a sentence nobody cites, a named test or
+variant that does not exist, a rule without a visible test, a variant that breaks no rule.
 """
 
 from __future__ import annotations

@@ -431,9 +431,10 @@ def test_generate_episode_max_steps(mc):
         if len(states) != want:
             named = ["max_steps_checked_after_step"] if max_steps == 0 and len(states) > 0 else []
             raise AssertionError("\n".join(
-                [f"generate_episode(max_steps={max_steps}) on an env with time limit {limit} returned {len(states)} "
-                 f"steps; expected {want} (the episode ends after max_steps steps, when the env says truncated, "
-                 f"or at a terminal state)"] + mistakes.describe(named)))
+                [f"generate_episode(max_steps={max_steps}) on an env "
+                 f"{'without a time limit' if limit is None else f'with a time limit of {limit} steps'} returned "
+                 f"{len(states)} steps; expected {want} (the episode ends after max_steps steps, when the env says "
+                 f"truncated, or at a terminal state)"] + mistakes.describe(named)))
 
 
 @pytest.mark.points(2)

@@ -885,8 +885,8 @@ def _judge_no_draw_after_terminal(q_learning, check, mdp, n, env_seed, rng_seed,
             raise AssertionError(f"{function}: episode_returns {fmt(returns[:10])}... are not the rewards of one-step "
                                  f"episodes of this env (rewards {np.asarray(mdp.R)[0].tolist()})")
         runs[function] = (np.asarray(result[0], dtype=float), [ep[0][1] for ep in episodes], episodes)
-    label = (f"{cases.describe_mdp(mdp)} (every episode one terminated step), env seed {env_seed}, gamma={GAMMA}, "
-             f"alpha={ALPHA}, epsilon={EPSILON}, {n} episodes, the same rng seed for q_learning and sarsa")
+    label = (f"{cases.describe_mdp(mdp)}\n  every episode is one terminated step; env seed {env_seed}, gamma={GAMMA}, "
+             f"alpha={ALPHA}, epsilon={EPSILON}, {n} episodes, the same seeds for q_learning and sarsa")
     for function, (Q, actions, episodes) in runs.items():
         # every step terminates: both updates are Q(0, a) += alpha (r - Q(0, a)) (not the oracle: public copies run it)
         want = np.zeros((mdp.n_states, mdp.n_actions))
