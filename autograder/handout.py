@@ -25,7 +25,10 @@ previous handout cleanly; without ``--force`` a non-empty OUT_DIR is refused.
 
 Everything is read from the course repository: ``--course DIR``, else the
 current directory (or a parent), else the checkout course_rl runs from
-(``course_rl.impl.course_repository``).
+(``course_rl.impl.course_repository``); its modules are its own
+(``course_rl.impl.course_exercises``: ``registry.discover`` of its
+autograder/tests), not the running package's, and the README lists their
+topics (each module's EXERCISE title).
 """
 
 from __future__ import annotations
@@ -39,7 +42,7 @@ from pathlib import Path
 
 from autograder import publish
 from autograder.publish import HIDDEN_VISIBILITIES, public_test_source  # noqa: F401 - part of this module's API
-from course_rl.impl import HANDOUT_MARKER, MODULES, CourseRepositoryError, course_repository
+from course_rl.impl import HANDOUT_MARKER, CourseRepositoryError, course_exercises, course_repository
 
 MARKER = HANDOUT_MARKER
 
@@ -52,9 +55,10 @@ _SKIP_SUFFIXES = (".pyc", ".pyo")
 STUDENT_README = """\
 # course-rl: tabular reinforcement learning exercises
 
-Your workbook for the exercises of "RL in a nutshell": dynamic programming,
-Monte Carlo, TD(0), Q-learning and SARSA, and REINFORCE, on small MDPs you
-can watch.
+Your workbook for the exercises of "RL in a nutshell", on small MDPs you can
+watch:
+
+{topics}
 
 ## Set up (once)
 
@@ -94,8 +98,11 @@ run `jupyter notebook notebooks/`.
 
 ## Submitting
 
-Upload your `.py` files ({files}), or the notebooks if you worked in them
-(a `.py` file wins over a notebook of the same name). A zip of them is fine.
+Upload your `.py` files ({files}), or the notebooks if you worked in them.
+A zip of them is fine. If you hand in one module twice (its `.py` file and
+its notebook), the file with fewer functions still raising
+`NotImplementedError` is graded, and on a tie the `.py` file; the feedback
+says at its top which file was graded and why.
 The grader runs these public tests and more hidden ones, on fresh random
 cases: passing `course-rl check` is necessary, not sufficient. Write code
 that is right for any MDP, not for the cases you see.
@@ -148,6 +155,8 @@ def planned_files(project_root: Path | None = None) -> dict[str, bytes]:
     from course_rl.build import make_stub
 
     project_root = course_repository() if project_root is None else Path(project_root)
+    exercises_of_course = course_exercises(project_root)  # the course's own modules, not the running package's
+    modules = [exercise.name for exercise in exercises_of_course]
 
     files: dict[str, bytes] = {}
     for relative, path in _walk(project_root / "course_rl"):
@@ -158,7 +167,7 @@ def planned_files(project_root: Path | None = None) -> dict[str, bytes]:
     exercises = project_root / "exercises"
     init = exercises / "__init__.py"
     files["exercises/__init__.py"] = init.read_bytes() if init.is_file() else b""
-    for module in MODULES:
+    for module in modules:
         if (solutions / f"{module}.py").is_file():
             source = (solutions / f"{module}.py").read_text(encoding="utf-8")
             files[f"exercises/{module}.py"] = make_stub(source, f"solutions/{module}.py").encode("utf-8")
@@ -186,12 +195,13 @@ def planned_files(project_root: Path | None = None) -> dict[str, bytes]:
                            "the handout's `course-rl check` would test nothing")
 
     files["README.md"] = STUDENT_README.format(
-        modules=", ".join(MODULES), files=", ".join(f"{m}.py" for m in MODULES)
+        topics="\n".join(f"* `{e.name}`: {e.title}" for e in exercises_of_course),
+        modules=", ".join(modules), files=", ".join(f"{m}.py" for m in modules)
     ).encode("utf-8")
     files["pyproject.toml"] = _student_pyproject(project_root).encode("utf-8")
     if (project_root / "LICENSE").is_file():
         files["LICENSE"] = (project_root / "LICENSE").read_bytes()
-    files.update(_notebooks(project_root))
+    files.update(_notebooks(project_root, modules))
     return files
 
 
@@ -199,12 +209,38 @@ def planned_files(project_root: Path | None = None) -> dict[str, bytes]:
 _INCLUDE_RE = re.compile(r"^include\s*=\s*\[(?P<names>[^\]]*)\]", re.MULTILINE)
 
 
+#: The top of the handout's pyproject.toml, in place of the repository's comments (which speak to its authors).
+STUDENT_PYPROJECT_NOTE = ("# course-rl for your exercises: `pip install -e .` installs course_rl and autograder "
+                          "(README.md says what to do).\n\n")
+
+
+def _without_comments(toml: str) -> str:
+    """``toml`` without its comments: whole comment lines, and a ``#`` outside quotes to the end of its line."""
+    lines = []
+    for line in toml.splitlines():
+        quote, cut = None, len(line)
+        for i, char in enumerate(line):
+            if quote is None and char in "\"'":
+                quote = char
+            elif char == quote and (quote == "'" or line[i - 1] != "\\"):
+                quote = None
+            elif quote is None and char == "#":
+                cut = i
+                break
+        kept = line[:cut].rstrip()
+        if kept or cut == len(line):  # a comment line goes, an empty line stays
+            lines.append(kept)
+    return "\n".join(lines).strip("\n") + "\n"
+
+
 def _student_pyproject(project_root: Path) -> str:
-    """The repository's pyproject.toml, as it is: it installs only course_rl and autograder.
+    """The repository's pyproject.toml without its comments: it installs only course_rl and autograder.
 
     In the handout there is no setup.py (its files are public already) and no
     solutions/; exercises/ must stay the student's folder of files, never an
     importable top-level package, so a pyproject that would install it is refused.
+    The comments speak to the project's authors (CI, benchmarks, solutions/):
+    they are left out, the settings are the same.
     """
     text = (project_root / "pyproject.toml").read_text(encoding="utf-8")
     match = _INCLUDE_RE.search(text)
@@ -212,15 +248,15 @@ def _student_pyproject(project_root: Path) -> str:
     if sorted(names) != ["autograder*", "course_rl*"]:
         raise HandoutError("pyproject.toml's [tool.setuptools.packages.find] must include exactly course_rl* and "
                            f"autograder* (found {names or 'no include list'}); update autograder/handout.py")
-    return text
+    return STUDENT_PYPROJECT_NOTE + _without_comments(text)
 
 
-def _notebooks(project_root: Path) -> dict[str, bytes]:
+def _notebooks(project_root: Path, modules: list[str]) -> dict[str, bytes]:
     """The exercise notebooks of the course repository's modules (stubs), from course_rl.notebooks."""
     from course_rl.notebooks import NotebookSourceError, notebook_for_module
 
     try:
-        return {f"notebooks/{module}.ipynb": notebook_for_module(module, course=project_root) for module in MODULES}
+        return {f"notebooks/{module}.ipynb": notebook_for_module(module, course=project_root) for module in modules}
     except NotebookSourceError as error:  # a malformed __main__ block of a solution file: nothing written yet
         raise HandoutError(str(error)) from None
 

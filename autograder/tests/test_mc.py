@@ -28,7 +28,7 @@ import numpy as np
 import pytest
 
 from autograder import mistakes
-from autograder.feedback import Cases, check_env_trace, first_divergence, fmt, matching_mistakes
+from autograder.feedback import Cases, check_env_trace, first_divergence, fmt
 from autograder.stats import binomial_band, declared_delta, fmt_delta
 from autograder.tests import grading_cases as cases
 from autograder.tests.grading_cases import DETERMINISTIC_POLICY, STOCHASTIC_POLICY, determinism, \
@@ -42,30 +42,32 @@ EXERCISE = {"order": 20, "title": "Monte Carlo policy evaluation"}
 MISTAKES = {
     "gamma_power_from_episode_start": (
         "gamma^t factor added",
-        "G_t = sum_k gamma^k r_{t+k}: the discount restarts at 1 at time t."),
+        "each R_>=t discounts from its own time t: its first reward counts in full, not gamma^t times."),
     "forward_returns": (
         "returns summed from the episode start",
-        "G_t sums the rewards from t to the end (reward-to-go), not up to t."),
+        "R_>=t sums the rewards from t to the end (the reward-to-go), not those up to t."),
     "return_excludes_current_reward": (
-        "the reward of step t left out of G_t",
-        "G_t = r_t + gamma G_{t+1} includes r_t."),
+        "the reward of step t left out of R_>=t",
+        "R_>=t includes the reward of step t itself."),
     "last_reward_dropped": (
         "the last reward of the episode left out",
-        "the backward pass covers every step t = T-1, ..., 0 (range(T), not range(T - 1)): G_{T-1} = r_{T-1}."),
+        "the backward pass covers every step, the last one included: the last return is the last reward alone; an "
+        "off-by-one loop bound drops it."),
     "every_visit_instead_of_first": (
         "every-visit where first-visit is asked",
-        "with first_visit=True, only the first time t a state appears in an episode counts."),
+        "with first_visit on, only the first time a state appears in an episode counts."),
     "first_visit_instead_of_every": (
         "first-visit where every-visit is asked",
-        "with first_visit=False, every time t counts."),
+        "with first_visit off, every visit counts."),
     "max_steps_checked_after_step": (
         "max_steps checked only after a step",
         "test the step count before taking each step: with max_steps 0 the episode is empty."),
 }
 
-RETURNS_HINT = "G_t = r_t + gamma G_{t+1}, computed backwards from the end."
-ESTIMATE_HINT = ("after each episode, for t = 0..T-1 in order, move V(s_t) towards G_t "
-                 "(first visits only if first_visit; step 1/N(s) or alpha).")
+RETURNS_HINT = ("work backwards from the last reward: each R_>=t is r_t plus gamma times the one after it; "
+                "the trap: r_t itself belongs to R_>=t.")
+ESTIMATE_HINT = ("after each episode, in time order, move each visited state's V towards the return R_>=t seen "
+                 "from it (its first visit only if first_visit), by the step 1/N(s) or by alpha.")
 
 # discounted_returns' cases (rewards, gamma): small and readable, the empty episode included.
 FIXED_RETURNS = [([1.0], 0.9), ([0.0, 0.0, 1.0], 0.5), ([1.0, -1.0, 2.0, 0.5], 0.9), ([3.0, 1.0], 1.0), ([], 0.9)]
@@ -395,7 +397,7 @@ def _assert_recorded_what_the_env_did(mdp, seed, states, actions, rewards):
         f"  states  {replay['states'].tolist()}\n  rewards {replay['rewards'].tolist()}\n"
         f"  yours:  states {states.tolist()}\n          rewards {np.asarray(rewards).tolist()}\n"
         f"  first difference at t={first}. Record (s_t, a_t, r_t) with s_t the state the action was "
-        f"taken in, start from env.reset(), and stop when terminated or truncated (the terminal state "
+        f"taken in, start with one plain reset of the env, and stop when terminated or truncated (the terminal state "
         f"itself is not recorded).")
 
 
@@ -472,7 +474,8 @@ def test_generate_episode_samples_policy(mc, grading_seed, request):
                     f"with pi(a|s) = {policy[s, a]} a count in [{lo}, {hi}] was expected (a correct sampler falls "
                     f"outside with probability < {fmt_delta(delta)}). "
                     f"Counts per action in state {s}: {counts[s].tolist()}. "
-                    f"Draw a_t with rng.choice(A, p=policy[s_t]).")
+                    f"Draw each action from the policy's row of the current state, with the one draw the docstring "
+                    f"names.")
 
 
 @pytest.mark.points(1)
@@ -490,8 +493,8 @@ def test_generate_episode_deterministic(mc):
 def _judge_exact(mc, mdp, policy, seed, n, gamma, first_visit, alpha, data, defaults=False):
     """mc_policy_evaluation on the replayable episodes of ``data`` (see ``exact_data``); exact, no false failure.
 
-    A wrong final V is shown at the first episode after which the student's V
-    leaves the reference (``grading_cases.first_diverging_prefix``).  With
+    ``grading_cases.judge_exact_replay``: a wrong final V is shown at the
+    first episode after which the student's V leaves the reference.  With
     ``defaults`` first_visit and alpha are not passed: the case must be the
     defaults' (first_visit=True, alpha=None).
     """
@@ -502,25 +505,15 @@ def _judge_exact(mc, mdp, policy, seed, n, gamma, first_visit, alpha, data, defa
     settings = () if defaults else (first_visit, alpha)
     run = lambda k: mc.mc_policy_evaluation(cases.env_spec(mdp, seed), policy, gamma, k,
                                             cases.student_rng(0, 206, seed), *settings)
-    got = run(n)
-    check_env_trace(mc.last_call.env_trace, "mc_policy_evaluation", n)
-    want = data["prefixes"][-1]
-    check = Cases("mc_policy_evaluation")
-    if check.compare(label, got, want, atol=1e-9, rtol=1e-9, mistaken_answers=data["mistaken_answers"],
-                     output=f"V after {n} episodes"):
-        return
-    diverging = cases.first_diverging_prefix(n, run, data["prefixes"])
-    if diverging is not None:
-        k, got_k = diverging
+
+    def episode_text(k):
         episode = data["episodes"][k - 1]
-        before = data["prefixes"][k - 2] if k > 1 else np.zeros(mdp.n_states)
-        check.replace_failures(
-            label + f"\n  the values first leave the reference after episode {k}: "
-            f"states {np.asarray(episode['states']).tolist()}, rewards {np.asarray(episode['rewards']).tolist()}"
-            f"\n  V before that episode (reference): {fmt(before)}",
-            got_k, data["prefixes"][k - 1], atol=1e-9, rtol=1e-9, output=f"V after {k} episode(s)",
-            known_mistakes=matching_mistakes(got, data["mistaken_answers"], want), hint=ESTIMATE_HINT)
-    check.done()
+        return (f"after episode {k}: states {np.asarray(episode['states']).tolist()}, "
+                f"rewards {np.asarray(episode['rewards']).tolist()}")
+
+    assert len(data["prefixes"]) == n
+    cases.judge_exact_replay(mc, "mc_policy_evaluation", label, run, data, episode_text=episode_text,
+                             hint=ESTIMATE_HINT)
 
 
 @pytest.mark.points(2)
@@ -615,3 +608,48 @@ def test_mc_deterministic(mc):
     determinism(lambda: [[mc.mc_policy_evaluation(cases.env_spec(mdp, 21), STOCHASTIC_POLICY, 0.9, 10,
                                                    cases.student_rng(0, 209))] for _ in range(2)],
                 "mc_policy_evaluation", "mc_policy_evaluation(env seed 21, gamma=0.9, 10 episodes) called twice")
+
+
+### BEGIN ORACLE
+# This module's correct variants (autograder/correct_variants.py): the reference drawing its randomness
+# another way, with the same law; the seed check grades them with the reference. Here, in an oracle
+# region, because the edits quote the solution.
+CORRECT_VARIANTS = {
+    "inverse_cdf": (
+        ("inverse CDF on rng.random(); epsilon_greedy reuses its exploration uniform for "
+         "the action; value_iteration breaks ties to the highest action"),
+        [
+            ("a = int(rng.choice(n_actions, p=policy[s]))",
+             "a = _cv_inverse_cdf(policy[s], rng.random())"),
+        ],
+    ),
+    "gumbel": (
+        "Gumbel-max; epsilon_greedy draws its tie-break first (a permutation), then explore/exploit",
+        [
+            ("a = int(rng.choice(n_actions, p=policy[s]))",
+             "a = _cv_gumbel(policy[s], rng)"),
+        ],
+    ),
+    "sequential_uniform": (
+        ("one rng.uniform() comparison per action; epsilon_greedy as one rng.choice over "
+         "its explicit distribution"),
+        [
+            ("a = int(rng.choice(n_actions, p=policy[s]))",
+             "a = _cv_sequential(policy[s], rng)"),
+        ],
+    ),
+    "predrawn": (
+        ("uniforms pre-drawn in batches (per call) and located in the cumulative "
+         "distribution; epsilon_greedy and boltzmann draw their uniforms as one array"),
+        [
+            (("    s, _ = env.reset()\n"
+              "    while max_steps is None"),
+             ("    draws = _CvUniforms(rng)\n"
+              "    s, _ = env.reset()\n"
+              "    while max_steps is None")),
+            ("a = int(rng.choice(n_actions, p=policy[s]))",
+             "a = _cv_inverse_cdf(policy[s], draws.next())"),
+        ],
+    ),
+}
+### END ORACLE
