@@ -24,7 +24,6 @@ import pytest
 from autograder.feedback import Cases, fmt
 from autograder.harness.failures import StudentException
 from autograder.tests import grading_cases as cases
-from course_rl import TabularMDP
 
 # The exercise this file grades (course_rl/registry.py reads it with ast; docs/ADDING_AN_EXERCISE.md).
 EXERCISE = {"order": 10, "title": "Dynamic programming"}
@@ -72,10 +71,6 @@ MISTAKES = {
         "the sweep before the last one returned",
         "stop at the first sweep that changes no state by tol or more, and return the values that sweep produced, "
         "not the ones it started from."),
-    "no_error_for_a_policy_that_never_ends": (
-        "no error for a policy that never ends",
-        "with gamma 1 a policy that loops for ever has no finite value: the docstring asks for a ValueError "
-        "there (the system is singular), not a number."),
 }
 
 TOL = 1e-9
@@ -106,13 +101,6 @@ GREEDY_CASES = [frozen([[1.0, 2.0]]), frozen([[0.0, 0.0, 0.0], [1.0, 3.0, 3.0], 
 # The stopping rule at coarse tolerances (policy_evaluation's and value_iteration's tol): a tol above every first
 # change stops after one sweep (V_1 is returned), a middling one after a few; (mdp, policy or None, tol).
 TOL_CASES = [(FIXED_MDP, FIXED_POLICIES[1], 100.0), (FIXED_MDP, FIXED_POLICIES[0], 0.05), (TIE_MDP, TIE_POLICY, 0.3)]
-# A policy that never ends with gamma = 1: state 0 loops on itself under action 0 (reward -1), action 1 ends.
-# Its values are -infinity: exact_policy_evaluation's system is singular (a ValueError, as its docstring says).
-# (policy_evaluation's RuntimeError after MAX_SWEEPS is not graded: 1e5 sweeps cost too much; see NOT_RULES.)
-NEVER_ENDING_MDP = TabularMDP(np.array([[[1.0, 0.0], [0.0, 1.0]], [[0.0, 1.0], [0.0, 1.0]]]),
-                              np.array([[-1.0, -1.0], [0.0, 0.0]]), 1.0, terminal=[False, True], initial=[1.0, 0.0],
-                              name="grader-never-ending")
-NEVER_ENDING_POLICY = frozen([[1.0, 0.0], [1.0, 0.0]])
 # value_iteration's and policy_iteration's cases: (what the MDP is, the MDP)
 OPTIMAL_CASES = [("hand-written 4-state MDP", FIXED_MDP), ("an MDP whose actions 0 and 2 are copies (ties)", TIE_MDP)]
 
@@ -195,12 +183,6 @@ RULES = {
         "tests": ("test_exact_policy_evaluation_fixed", "test_exact_policy_evaluation_random"),
         "broken_by": ("exact_pe_missing_gamma", "exact_pe_terminal_states_in_solve", "exact_pe_transposed"),
     },
-    "exact_policy_evaluation raises ValueError on a singular system": {
-        "where": ("exact_policy_evaluation",),
-        "says": ("that is a ValueError",),
-        "tests": ("test_exact_policy_evaluation_fixed",),
-        "broken_by": ("exact_pe_no_error_when_singular",),
-    },
     "policy_iteration improves until stable and returns V* with a one-hot optimal policy": {
         "where": ("policy_iteration",),
         "says": ("Optimal (V, policy) by policy iteration from the uniform random policy",
@@ -224,13 +206,15 @@ NOT_RULES = {
         "Each sweep is ``bellman_expectation_backup``": "how to compute a sweep cheaply; the sweep's result is graded",
         "Zeroing the columns of the terminal states in P_pi": "how the mask reads in the cheap form",
         "Raises RuntimeError if the sweeps have not settled after MAX_SWEEPS":
-            "a safety net, not graded: reaching it costs MAX_SWEEPS (1e5) sweeps, seconds for the reference and a "
-            "minute for a loop of bellman_expectation_backup calls; a loop without the net is stopped by the time "
-            "limit",
+            "a safety net, not graded: reaching it costs MAX_SWEEPS sweeps (1e6), far too long for a test (1e5 took "
+            "seconds for the reference and a minute for a loop of bellman_expectation_backup calls); a loop without "
+            "the net is stopped by the time limit",
     },
     "value_iteration": {},
     "exact_policy_evaluation": {
         "One ``np.linalg.solve`` (cost ~S^3)": "cost",
+        "Call it on a policy that ends": "a precondition on the caller, nothing the function must do",
+        "this function is not asked to detect that": "says what is not asked (a singular system is not graded)",
     },
     "policy_iteration": {
         "Repeat: V = V_pi (``exact_policy_evaluation``); policy' = greedy in q_from_v(mdp, V)":
@@ -634,8 +618,8 @@ def _check_stopped_evaluation(dp, check, case, order, mdp, policy, tol, want):
     got = dp.policy_evaluation(mdp, policy, tol)
     check.compare(f"{case}\n  policy={np.round(policy, 4).tolist()}, tol={tol}", got, want["expected"], order=order,
                   atol=1e-9, rtol=1e-9, mistaken_answers=want["mistaken_answers"], output="V (the last sweep)",
-                  hint="from V_0 = 0 stop at the first sweep k+1 with max_s |V_{k+1}(s) - V_k(s)| < tol and return "
-                       "V_{k+1}, the sweep that settled.")
+                  hint="start from all zeros, stop at the first sweep that changes no state by tol or more, and "
+                       "return the values that sweep produced (not the ones it started from).")
 
 
 @pytest.mark.points(1)
@@ -646,22 +630,6 @@ def test_policy_evaluation_tol(dp, expected_data):
     for order, ((mdp, policy, tol), want) in enumerate(zip(TOL_CASES, expected_data)):
         _check_stopped_evaluation(dp, check, cases.describe_mdp(mdp), order, mdp, policy, tol, want)
     check.done()
-
-
-def _check_never_ending(check, function, call, error_names, order):
-    """``call()`` (``function`` on NEVER_ENDING_MDP's looping policy) must raise one of ``error_names``."""
-    case = (f"{cases.describe_mdp(NEVER_ENDING_MDP)}\n  policy={NEVER_ENDING_POLICY.tolist()} (state 0 loops on "
-            f"itself for ever: with gamma = 1 its value is -infinity)")
-    try:
-        got = call()
-    except StudentException as error:
-        if any(name in str(error) for name in error_names):
-            return
-        check.add(f"case {case}:\n  {function} raised {error}\n  expected: {' or '.join(error_names)}", order)
-        return
-    check.add(f"case {case}:\n  {function} returned {fmt(got)}\n  expected: {' or '.join(error_names)} (see the "
-              f"docstring: a policy that never reaches a terminal state with gamma = 1 has no finite value)", order,
-              known_mistakes=["no_error_for_a_policy_that_never_ends"])
 
 
 # ------------------------------------------------------ exact_policy_evaluation
@@ -696,9 +664,6 @@ def test_exact_policy_evaluation_fixed(dp, expected_data):
     for (mdp, pi), want in zip(EVALUATION_CASES, expected_data):
         _check_exact_policy_evaluation(dp, check, f"{cases.describe_mdp(mdp)}\n  policy={pi.tolist()}",
                                        mdp.n_states, mdp, pi, want)
-    _check_never_ending(check, "exact_policy_evaluation", lambda: dp.exact_policy_evaluation(NEVER_ENDING_MDP,
-                                                                                             NEVER_ENDING_POLICY),
-                        ["ValueError", "LinAlgError"], 100)
     check.done()
 
 
@@ -880,8 +845,9 @@ def _judge_stopped_optimal(check, case, order, mdp, tol, result, want):
     V, policy = result
     if not check.compare(label, V, want["V"], order=order, atol=1e-9, rtol=1e-9, output="V (the last sweep)",
                          mistaken_answers=want["mistaken_answers"],
-                         hint="from V_0 = 0 stop at the first sweep with max_s |V_new(s) - V(s)| < tol and return "
-                              "that V_new (with the policy greedy in q_from_v(mdp, V_new))."):
+                         hint="start from all zeros, stop at the first sweep that changes no state by tol or more, "
+                              "and return the values that sweep produced, with the policy greedy in their "
+                              "look-ahead."):
         return
     Q = want["Q"]
     best = Q >= Q.max(axis=1, keepdims=True) - 1e-9 * (1 + np.abs(Q).max(axis=1, keepdims=True))
@@ -894,7 +860,7 @@ def _judge_stopped_optimal(check, case, order, mdp, tol, result, want):
     if not ok or not best[policy.astype(bool)].all():
         check.add(f"case {label}:\n  value_iteration: the policy must be greedy (one-hot) in q_from_v(mdp, V) of the "
                   f"returned V\n  q_from_v(mdp, V) = {fmt(Q)}\n  got policy {str(policy)[:300]}", order,
-                  hint="return greedy_policy(q_from_v(mdp, V)) for the V you return.")
+                  hint="the policy must be greedy (one-hot) in the look-ahead of the V you return.")
 
 
 @pytest.mark.points(1)

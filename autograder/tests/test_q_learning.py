@@ -917,18 +917,18 @@ def test_sarsa_no_action_after_terminal_fixed(q_learning):
     check = Cases("sarsa (no a' after a terminal state)")
     for order, seed in enumerate(ONE_STEP_SEEDS):
         _judge_no_draw_after_terminal(q_learning, check, one_step_mdp(ONE_STEP_REWARDS), ONE_STEP_EPISODES, seed, 0,
-                                      422, order)
+                                      430, order)
     check.done()
 
 
 def _random_one_step_checks(q_learning, check, grading_seed):
-    """sarsa draws no a' after a terminal s': random one-step MDPs, seeds from the grading seed (tag 423)."""
-    rng = cases.case_rng(grading_seed, 423)
+    """sarsa draws no a' after a terminal s': random one-step MDPs, seeds from the grading seed (tag 431)."""
+    rng = cases.case_rng(grading_seed, 431)
     for order in range(2):
         A = int(rng.integers(2, 5))
         rewards = tuple(float(r) for r in rng.permutation(np.arange(1, A + 1)) * float(rng.choice([0.5, 1.0, 2.0])))
         _judge_no_draw_after_terminal(q_learning, check, one_step_mdp(rewards), 40, int(rng.integers(1 << 30)),
-                                      grading_seed, 423, order)
+                                      grading_seed, 431, order)
 
 
 # --------------------------------------------- learning loops with a time limit

@@ -168,12 +168,18 @@ RULES = {
         "tests": ("test_reinforce_gradient_fixed", "test_reinforce_gradient_random"),
         "broken_by": ("repeated_visits_overwritten", "baseline_added"),
     },
-    "Psi_t is R_>=t or R(xi), with no gamma^t factor": {
+    "Psi_t is R(xi) or R_>=t, with no gamma^t factor": {
         "where": ("reinforce_gradient",),
-        "says": ("Psi_t = R_>=t (discounted reward-to-go) if ``reward_to_go`` else R(xi) for every t",
+        "says": ("Psi_t = R(xi) for every t", "R_>=t (the discounted reward-to-go) if ``reward_to_go``",
                  "no gamma^t factor"),
         "tests": ("test_reinforce_gradient_fixed", "test_reinforce_gradient_random", "test_reinforce_loop_fixed"),
         "broken_by": ("reward_to_go_swapped", "gamma_t_factor"),
+    },
+    "the whole return R(xi) and no baseline are reinforce_gradient's defaults": {
+        "where": ("reinforce_gradient",),
+        "says": ("(the default: the lecture's REINFORCE)",),
+        "tests": ("test_reinforce_gradient_fixed",),
+        "broken_by": ("reward_to_go_by_default",),
     },
     "reinforce: gradient ascent from theta = 0, one step per episode": {
         "where": ("reinforce",),
@@ -474,8 +480,10 @@ def test_log_policy_gradient_random(reinforce, grading_seed):
 def _gradient(reinforce, theta, episode):
     """The student's reinforce_gradient on one episode case (its steps as numpy arrays, as the loop has them)."""
     states, actions, rewards, gamma, reward_to_go, baseline = episode
-    return reinforce.reinforce_gradient(theta, np.array(states), np.array(actions), np.array(rewards), gamma,
-                                        reward_to_go, baseline)
+    steps = (theta, np.array(states), np.array(actions), np.array(rewards), gamma)
+    if (reward_to_go, baseline) == (False, 0.0):  # the defaults (documented): not passed
+        return reinforce.reinforce_gradient(*steps)
+    return reinforce.reinforce_gradient(*steps, reward_to_go, baseline)
 
 
 def _gradient_case(theta, episode):

@@ -63,10 +63,6 @@ VARIANTS = {
                                           "        best = Q == Q.max(axis=1, keepdims=True)\n"
                                           "        new_policy = best / best.sum(axis=1, keepdims=True)\n",
                                           "uniform_over_ties"),
-        # a least-squares "solution" where the system is singular: no error, a meaningless V
-        "exact_pe_no_error_when_singular": ("        V[live] = np.linalg.solve(A, r_pi[live])\n",
-                                            "        V[live] = np.linalg.lstsq(A, r_pi[live], rcond=None)[0]\n",
-                                            "no_error_for_a_policy_that_never_ends"),
         "greedy_spreads_ties": ("    policy[np.arange(Q.shape[0]), np.argmax(Q, axis=1)] = 1.0\n",
                                 "    best = Q == Q.max(axis=1, keepdims=True)\n"
                                 "    policy = best / best.sum(axis=1, keepdims=True)\n", "uniform_over_ties"),
@@ -224,6 +220,8 @@ VARIANTS = {
         "global_rng": ("a = int(rng.choice(n_actions, p=pi[s]))", "a = int(np.random.choice(n_actions, p=pi[s]))",
                        "global_rng"),
         "reset_with_seed": ("        s, _ = env.reset()\n", "        s, _ = env.reset(seed=0)\n", "reset_with_seed"),
+        "reward_to_go_by_default": ("gamma, reward_to_go=False, baseline=0.0):",
+                                    "gamma, reward_to_go=True, baseline=0.0):", "reward_to_go_always"),
     },
 }
 
