@@ -51,6 +51,10 @@ class Mistake:
 CATALOG: dict[str, Mistake] = {
     # -- values and backups
     "missing_gamma": Mistake("a missing gamma", "the future value is discounted: multiply it by gamma."),
+    "single_sweep": Mistake("only one sweep", "repeat the backup until the largest change is below tol."),
+    "terminal_value_used": Mistake(
+        "V of a terminal state used as given",
+        "a terminal state's value counts as 0 whatever the input V holds there: mask it before the look-ahead."),
     "modified_input": Mistake("the input array was modified", "return a new array and leave the argument unchanged."),
     "policy_ignored": Mistake(
         "the policy is ignored (uniform actions)",
@@ -81,6 +85,8 @@ CATALOG: dict[str, Mistake] = {
         "softmax overflow",
         "shift the values by their maximum before exponentiating (the probabilities stay the same): exp of 1000 "
         "overflows to inf."),
+    "softmax_wrong_axis": Mistake(
+        "softmax over the wrong axis", "normalise each state's row over its actions, not each action over the states."),
     "greedy_instead_of_sampling": Mistake(
         "the most likely action instead of a sample",
         "draw the action at random from its probabilities, with the rng you were given, instead of taking the most "
