@@ -62,10 +62,6 @@ MISTAKES = {
         "argmin instead of argmax",
         "the greedy action is the one with the largest look-ahead value, not the smallest."),
     "uniform_over_ties": ("ties spread uniformly", "greedy_policy is one-hot: put all the mass on one action."),
-    "terminal_value_used": (
-        "V of a terminal state used as given",
-        "a terminal state's value counts as 0 whatever the input V holds there: mask it before the look-ahead "
-        "(in a copy, leaving the caller's V unchanged)."),
     "returns_previous_sweep": (
         "the sweep before the last one returned",
         "stop at the first sweep that changes no state by tol or more, and return the values that sweep produced, "
