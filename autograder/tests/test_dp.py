@@ -62,6 +62,10 @@ MISTAKES = {
         "argmin instead of argmax",
         "the greedy action is the one with the largest look-ahead value, not the smallest."),
     "uniform_over_ties": ("ties spread uniformly", "greedy_policy is one-hot: put all the mass on one action."),
+    "returns_previous_sweep": (
+        "the sweep before the last one returned",
+        "stop at the first sweep that changes no state by tol or more, and return the values that sweep produced, "
+        "not the ones it started from."),
 }
 
 TOL = 1e-9
@@ -80,7 +84,8 @@ def frozen(values) -> np.ndarray:
 FIXED_MDP = cases.small_fixed_mdp()
 TIE_MDP = cases.tie_mdp()
 FIXED_POLICIES = [frozen(np.full((4, 2), 0.5)), frozen([[0.2, 0.8], [1.0, 0.0], [0.6, 0.4], [0.5, 0.5]])]
-FIXED_VALUES = [frozen(np.zeros(4)), frozen([1.0, -2.0, 0.5, 0.0])]
+# The last V is non-zero at the terminal state 3: the functions mask it (it counts as 0 whatever V holds there).
+FIXED_VALUES = [frozen(np.zeros(4)), frozen([1.0, -2.0, 0.5, 0.0]), frozen([0.5, 1.0, -1.0, 4.0])]
 TIE_POLICY = frozen([[0.3, 0.3, 0.4], [0.0, 1.0, 0.0], [1 / 3, 1 / 3, 1 / 3]])
 
 BACKUP_CASES = [(FIXED_MDP, policy, V) for policy in FIXED_POLICIES for V in FIXED_VALUES]
@@ -88,8 +93,135 @@ BACKUP_CASES = [(FIXED_MDP, policy, V) for policy in FIXED_POLICIES for V in FIX
 EVALUATION_CASES = [(FIXED_MDP, policy) for policy in FIXED_POLICIES] + [(TIE_MDP, TIE_POLICY)]
 Q_FROM_V_CASES = [(FIXED_MDP, V) for V in FIXED_VALUES]
 GREEDY_CASES = [frozen([[1.0, 2.0]]), frozen([[0.0, 0.0, 0.0], [1.0, 3.0, 3.0], [-1.0, -2.0, -1.0], [5.0, 4.0, 0.0]])]
+# The stopping rule at coarse tolerances (policy_evaluation's and value_iteration's tol): a tol above every first
+# change stops after one sweep (V_1 is returned), a middling one after a few; (mdp, policy or None, tol).
+TOL_CASES = [(FIXED_MDP, FIXED_POLICIES[1], 100.0), (FIXED_MDP, FIXED_POLICIES[0], 0.05), (TIE_MDP, TIE_POLICY, 0.3)]
 # value_iteration's and policy_iteration's cases: (what the MDP is, the MDP)
 OPTIMAL_CASES = [("hand-written 4-state MDP", FIXED_MDP), ("an MDP whose actions 0 and 2 are copies (ties)", TIE_MDP)]
+
+# Every rule the exercise's docstrings state (solutions/dp.py: its Conventions and each exercise function's
+# docstring), the words that state it, the tests that fail when it is broken (at least one visible) and the
+# buggy variants (tests/buggy/make_buggy.py) that break it; tests/test_grading_content.py checks that every
+# sentence of those docstrings is cited here or in NOT_RULES, and that every test and variant named exists.
+RULES = {
+    "a terminal state's V counts as 0 and is returned as 0": {
+        "where": ("conventions", "bellman_expectation_backup", "q_from_v"),
+        "says": ("whatever value a terminal state holds in an input ``V``, it counts as 0 and is returned as 0",
+                 "terminal states count as 0 in ``V`` and get V_new = 0", "Terminal states count as 0 in ``V``",
+                 "Q(t, a) = 0 for a terminal state t", "so ``V(t) = 0`` and ``Q(t, a) = 0``"),
+        "tests": ("test_q_from_v_fixed", "test_q_from_v_random", "test_backup_fixed", "test_backup_random"),
+        "broken_by": ("q_from_v_terminal_value_used", "backup_terminal_value_used"),
+    },
+    "the backup is synchronous and averages over the policy's actions": {
+        "where": ("bellman_expectation_backup",),
+        "says": ("One synchronous sweep of the Bellman expectation operator",
+                 "V_new(s) = sum_a pi(a|s) [ r(s,a) + gamma sum_s' p(s'|s,a) V(s') ]",
+                 "Every state is backed up from the *old* ``V``"),
+        "tests": ("test_backup_fixed", "test_backup_random"),
+        "broken_by": ("in_place_sweep", "max_instead_of_expectation", "missing_gamma"),
+    },
+    "the backup and q_from_v return a new array and leave V unchanged": {
+        "where": ("bellman_expectation_backup", "q_from_v"),
+        "says": ("returns a new array", "(which is not modified)", "Returns a new (S, A) array"),
+        "tests": ("test_backup_fixed", "test_backup_random", "test_q_from_v_fixed", "test_q_from_v_random"),
+        "broken_by": ("modifies_input", "q_from_v_masks_v_in_place"),
+    },
+    "policy_evaluation converges to V_pi": {
+        "where": ("policy_evaluation",),
+        "says": ("V_pi by repeated sweeps from V = 0",),
+        "tests": ("test_policy_evaluation_fixed", "test_policy_evaluation_random"),
+        "broken_by": ("missing_gamma", "max_instead_of_expectation"),
+    },
+    "policy_evaluation stops at the first sweep below tol and returns that sweep": {
+        "where": ("policy_evaluation",),
+        "says": ("until the largest change is below ``tol``",
+                 "Stops at the first k with max_s |V_{k+1}(s) - V_k(s)| < tol and returns V_{k+1}"),
+        "tests": ("test_policy_evaluation_tol", "test_policy_evaluation_random"),
+        "broken_by": ("evaluation_returns_previous_sweep",),
+    },
+    "q_from_v is the one-step look-ahead": {
+        "where": ("q_from_v",),
+        "says": ("One-step look-ahead: Q(s,a) = r(s,a) + gamma sum_s' p(s'|s,a) V(s')",),
+        "tests": ("test_q_from_v_fixed", "test_q_from_v_random"),
+        "broken_by": ("missing_gamma",),
+    },
+    "greedy_policy is one-hot on an argmax": {
+        "where": ("greedy_policy",),
+        "says": ("The deterministic policy pi(s) = argmax_a Q(s,a) as a one-hot (S, A) array",),
+        "tests": ("test_greedy_policy_fixed", "test_greedy_policy_random"),
+        "broken_by": ("greedy_spreads_ties",),
+    },
+    "greedy_policy breaks ties to the lowest action index": {
+        "where": ("greedy_policy",),
+        "says": ("Ties go to the lowest action index",),
+        "tests": ("test_greedy_policy_fixed", "test_greedy_policy_random"),
+        "broken_by": ("ties_to_highest",),
+    },
+    "value_iteration finds V* and a greedy optimal policy": {
+        "where": ("value_iteration",),
+        "says": ("V* and a greedy optimal policy by iterating V <- max_a Q(s,a) from V = 0",),
+        "tests": ("test_value_iteration_fixed", "test_value_iteration_random"),
+        "broken_by": ("value_iteration_averages", "missing_gamma"),
+    },
+    "value_iteration stops at the first sweep below tol and returns that V with the policy greedy in it": {
+        "where": ("value_iteration",),
+        "says": ("Stops at the first sweep that changes no state by ``tol`` or more",
+                 "returns that V together with ``greedy_policy(q_from_v(mdp, V))``"),
+        "tests": ("test_value_iteration_tol", "test_value_iteration_random"),
+        "broken_by": ("value_iteration_returns_previous_sweep", "greedy_spreads_ties"),
+    },
+    "exact_policy_evaluation solves the Bellman equation on the non-terminal states": {
+        "where": ("exact_policy_evaluation",),
+        "says": ("V_pi exactly, by solving the Bellman equation as a linear system",
+                 "On the non-terminal states N, V = r_pi + gamma P_pi V",
+                 "(I - gamma P_pi[N, N]) V[N] = r_pi[N], V = 0 on terminal states"),
+        "tests": ("test_exact_policy_evaluation_fixed", "test_exact_policy_evaluation_random"),
+        "broken_by": ("exact_pe_missing_gamma", "exact_pe_terminal_states_in_solve", "exact_pe_transposed"),
+    },
+    "policy_iteration improves until stable and returns V* with a one-hot optimal policy": {
+        "where": ("policy_iteration",),
+        "says": ("Optimal (V, policy) by policy iteration from the uniform random policy",
+                 "until policy' == policy (the policy is stable)",
+                 "Returns the last V and the (deterministic, one-hot) policy"),
+        "tests": ("test_policy_iteration_fixed", "test_policy_iteration_random"),
+        "broken_by": ("never_improves", "policy_iteration_spreads_ties"),
+    },
+}
+# The sentences that state no rule of their own (notation, the math a rule above cites, cost), and what the
+# reference does that the grader deliberately leaves free: {where: {words: why no test of its own}}.
+NOT_RULES = {
+    "conventions": {
+        "``mdp`` is a ``course_rl.TabularMDP``": "notation",
+        "``policy`` is an array (S, A)": "notation (a malformed policy is the given code's ValueError)",
+        "``V`` is (S,) and ``Q`` is (S, A)": "notation (the shapes are checked with every answer)",
+        "That is what makes gamma = 1 usable": "motivation",
+    },
+    "policy_evaluation": {
+        "(For gamma < 1 its error is at most": "a consequence of the stopping rule",
+        "Each sweep is ``bellman_expectation_backup``": "how to compute a sweep cheaply; the sweep's result is graded",
+        "Zeroing the columns of the terminal states in P_pi": "how the mask reads in the cheap form",
+        "Raises RuntimeError if the sweeps have not settled after MAX_SWEEPS":
+            "a safety net, not graded: reaching it costs MAX_SWEEPS sweeps (1e6), far too long for a test (1e5 took "
+            "seconds for the reference and a minute for a loop of bellman_expectation_backup calls); a loop without "
+            "the net is stopped by the time limit",
+    },
+    "value_iteration": {},
+    "exact_policy_evaluation": {
+        "One ``np.linalg.solve`` (cost ~S^3)": "cost",
+        "Call it on a policy that ends": "a precondition on the caller, nothing the function must do",
+        "this function is not asked to detect that": "says what is not asked (a singular system is not graded)",
+    },
+    "policy_iteration": {
+        "Repeat: V = V_pi (``exact_policy_evaluation``); policy' = greedy in q_from_v(mdp, V)":
+            "the method; its result (V* and an optimal policy) is graded",
+        "(Iterative ``policy_evaluation`` works too": "cost",
+        "Why the tie rule below": "a means to terminate: any loop that stops with an optimal policy passes",
+        "V carries round-off": "why the tie rule is needed",
+        "The current action is therefore kept whenever it is within":
+            "a means to terminate (a loop without it may cycle, which the time limit catches), not an output rule: "
+            "the returned policy is judged by its value",
+    },
+}
 
 ### BEGIN ORACLE
 # The right answers, from the lecture's definitions (written apart from solutions/dp.py: linear solves
@@ -120,6 +252,33 @@ def solve_on_live_states(mdp, P_pi, r_pi):
     except np.linalg.LinAlgError:
         return None
     return V
+
+
+def sweeps_until_settled(step, n_states, tol):
+    """(V_{k+1}, V_k, margin) for the first k with max_s |V_{k+1}(s) - V_k(s)| < tol, from V_0 = 0.
+
+    ``step(V)`` is one sweep.  ``margin``: how far that last change, and each
+    earlier one, was from tol (a case is usable only where round-off cannot
+    flip the stopping decision).
+    """
+    V, margin = np.zeros(n_states), np.inf
+    for _ in range(100_000):
+        V_new = step(V)
+        change = float(np.max(np.abs(V_new - V)))
+        margin = min(margin, abs(change - tol))
+        if change < tol:
+            return V_new, V, margin
+        V = V_new
+    raise RuntimeError("oracle sweeps did not settle")
+
+
+def settled_tol(step, n_states, tol):
+    """tol, or the first of tol * 1.37^j whose stopping decisions are all 1e-6 away from a change."""
+    for _ in range(50):
+        if sweeps_until_settled(step, n_states, tol)[2] > 1e-6:
+            return tol
+        tol *= 1.37
+    raise RuntimeError("no usable tol")
 
 
 def policy_values(mdp, policy):
@@ -197,6 +356,24 @@ def uniform_policy(mdp):
     return np.full((mdp.n_states, mdp.n_actions), 1.0 / mdp.n_actions)
 
 
+def terminal_value_used(mdp, V, right) -> dict:
+    """{"terminal_value_used": the answer with V(t) used as given at terminal states t}, or {} where V(t) = 0.
+
+    ``right(mdp, V)`` is the right answer; the mistaken one is the same with
+    the terminal states' V read as given: V(t) enters every Q(s, a) that can
+    reach t, while the output at t is still set to 0 (the half of the mask
+    that is usually remembered).
+    """
+    terminal = np.asarray(mdp.terminal)
+    if not np.any(np.asarray(V, dtype=float)[terminal]):
+        return {}
+    unmasked = SimpleNamespace(P=mdp.P, R=mdp.R, gamma=mdp.gamma, terminal=np.zeros(mdp.n_states, dtype=bool),
+                               n_states=mdp.n_states, n_actions=mdp.n_actions)
+    answer = np.array(right(unmasked, V), dtype=float)
+    answer[terminal] = 0.0
+    return {"terminal_value_used": answer}
+
+
 def mistaken_backups(mdp, policy, V) -> dict:
     """bellman_expectation_backup's mistaken answers."""
     V = np.asarray(V, dtype=float)
@@ -208,6 +385,7 @@ def mistaken_backups(mdp, policy, V) -> dict:
         "max_instead_of_expectation": q_from_v(mdp, V).max(axis=1),
         "in_place_sweep": gauss_seidel,
         "policy_ignored": backup(mdp, uniform_policy(mdp), V),
+        **terminal_value_used(mdp, V, lambda mdp_, V_: backup(mdp_, policy, V_)),
     }
 
 
@@ -244,7 +422,8 @@ def mistaken_q_tables(mdp, V) -> dict:
     terminal = np.asarray(mdp.terminal)
     current_state = np.asarray(mdp.R) + mdp.gamma * np.where(terminal, 0.0, np.asarray(V, dtype=float))[:, None]
     current_state[terminal] = 0.0
-    return {"missing_gamma": q_from_v(undiscounted(mdp), V), "q_uses_current_state": current_state}
+    return {"missing_gamma": q_from_v(undiscounted(mdp), V), "q_uses_current_state": current_state,
+            **terminal_value_used(mdp, V, q_from_v)}
 
 
 def mistaken_greedy_policies(Q) -> dict:
@@ -270,6 +449,21 @@ def mistaken_policy_iterations(mdp) -> dict:
     return {"evaluation_only": policy_values(mdp, uniform_policy(mdp))}
 
 
+def stopped_evaluation(mdp, policy, tol) -> dict:
+    """policy_evaluation(mdp, policy, tol) exactly: the sweep that first changes no state by tol, and the mistakes'."""
+    V, previous, margin = sweeps_until_settled(lambda V: backup(mdp, policy, V), mdp.n_states, tol)
+    assert margin > 1e-6, f"tol={tol} is too close to a sweep's change ({margin}): round-off could flip the stop"
+    return {"expected": V, "mistaken_answers": {"returns_previous_sweep": previous,
+                                                "max_instead_of_expectation": stopped_optimal(mdp, tol)["V"]}}
+
+
+def stopped_optimal(mdp, tol) -> dict:
+    """value_iteration(mdp, tol)'s V exactly (the sweep of T* that first changes no state by tol), and its Q."""
+    V, previous, margin = sweeps_until_settled(lambda V: q_from_v(mdp, V).max(axis=1), mdp.n_states, tol)
+    assert margin > 1e-6, f"tol={tol} is too close to a sweep's change ({margin}): round-off could flip the stop"
+    return {"V": V, "Q": q_from_v(mdp, V), "mistaken_answers": {"returns_previous_sweep": previous}}
+
+
 def answers(right, mistaken, *inputs) -> dict:
     """What a test compares one case with: the right answer and the known mistakes' answers on ``inputs``."""
     return {"expected": right(*inputs), "mistaken_answers": mistaken(*inputs)}
@@ -290,6 +484,14 @@ def expected_test_backup_fixed():
 
 def expected_test_policy_evaluation_fixed():
     return [answers(policy_values, mistaken_evaluations, *case) for case in EVALUATION_CASES]
+
+
+def expected_test_policy_evaluation_tol():
+    return [stopped_evaluation(mdp, policy, tol) for mdp, policy, tol in TOL_CASES]
+
+
+def expected_test_value_iteration_tol():
+    return [stopped_optimal(mdp, tol) for mdp, _, tol in TOL_CASES]
 
 
 def expected_test_exact_policy_evaluation_fixed():
@@ -314,8 +516,9 @@ def expected_test_policy_iteration_fixed():
 
 
 def _random_values(rng, mdp):
-    """A V with entries that are multiples of 0.01 (readable feedback), 0 on the terminal states."""
-    return np.where(mdp.terminal, 0.0, np.round(rng.normal(size=mdp.n_states), 2))
+    """A V with entries that are multiples of 0.01 (readable feedback), non-zero on the terminal states too
+    (where it must count as 0)."""
+    return np.round(rng.normal(size=mdp.n_states), 2)
 
 
 def _random_policy_cases(grading_seed: int, tag: int):
@@ -378,7 +581,7 @@ def _check_policy_evaluation(dp, check, case, order, mdp, pi, want):
                   hint="repeat synchronous backups from an all-zero V until no state changes by tol or more.")
 
 
-@pytest.mark.points(2)
+@pytest.mark.points(1)
 @pytest.mark.visibility("visible")
 def test_policy_evaluation_fixed(dp, expected_data):
     """policy_evaluation against the exact solution of the Bellman equation"""
@@ -397,6 +600,30 @@ def test_policy_evaluation_random(dp, grading_seed):
     for case, order, mdp, pi in _random_policy_cases(grading_seed, 102):
         _check_policy_evaluation(dp, check, case, order, mdp, pi,
                                  answers(policy_values, mistaken_evaluations, mdp, pi))
+    # the stopping rule at a random coarse tol (moved off any sweep's change by at least 1e-6)
+    tols = cases.case_rng(grading_seed, 110)
+    for case, order, mdp, pi in _random_policy_cases(grading_seed, 108):
+        tol = settled_tol(lambda V: backup(mdp, pi, V), mdp.n_states,  # noqa: B023 - used within this iteration
+                          float(10 ** tols.uniform(-2, 0.5)))
+        _check_stopped_evaluation(dp, check, case, 100 + order, mdp, pi, tol, stopped_evaluation(mdp, pi, tol))
+    check.done()
+
+
+def _check_stopped_evaluation(dp, check, case, order, mdp, policy, tol, want):
+    got = dp.policy_evaluation(mdp, policy, tol)
+    check.compare(f"{case}\n  policy={np.round(policy, 4).tolist()}, tol={tol}", got, want["expected"], order=order,
+                  atol=1e-9, rtol=1e-9, mistaken_answers=want["mistaken_answers"], output="V (the last sweep)",
+                  hint="start from all zeros, stop at the first sweep that changes no state by tol or more, and "
+                       "return the values that sweep produced (not the ones it started from).")
+
+
+@pytest.mark.points(1)
+@pytest.mark.visibility("visible")
+def test_policy_evaluation_tol(dp, expected_data):
+    """policy_evaluation at coarse tol: it returns the sweep V_{k+1} that first changes no state by tol"""
+    check = Cases("policy_evaluation")
+    for order, ((mdp, policy, tol), want) in enumerate(zip(TOL_CASES, expected_data)):
+        _check_stopped_evaluation(dp, check, cases.describe_mdp(mdp), order, mdp, policy, tol, want)
     check.done()
 
 
@@ -450,7 +677,14 @@ def test_exact_policy_evaluation_random(dp, grading_seed):
 
 
 def _check_q_from_v(dp, check, case, order, mdp, V, want, hint):
-    check.compare(f"{case}\n  V={V.tolist()}", dp.q_from_v(mdp, V), want["expected"], order=order, atol=TOL,
+    """One look-ahead: V must come back unchanged (it is often masked in place by mistake), Q match the oracle."""
+    V_in = np.array(V, dtype=float)
+    got = dp.q_from_v(mdp, V_in)
+    if not np.array_equal(V_in, V):
+        check.fail(f"{case}\n  V={V.tolist()}", V_in, V, order=order, output="V after the call (must be unchanged)",
+                   mistaken_answers={}, known_mistakes=["modified_input"])
+        return
+    check.compare(f"{case}\n  V={V.tolist()}", got, want["expected"], order=order, atol=TOL,
                   rtol=TOL, mistaken_answers=want["mistaken_answers"], hint=hint)
 
 
@@ -474,7 +708,8 @@ def test_q_from_v_random(dp, grading_seed):
     for case, order, mdp, rng in cases.dp_random_cases(grading_seed, 103):
         V = _random_values(rng, mdp)
         _check_q_from_v(dp, check, case, order, mdp, V, answers(q_from_v, mistaken_q_tables, mdp, V),
-                        hint="the reward plus gamma times the next state's value expected under p(s'|s,a).")
+                        hint="the reward plus gamma times the next state's value expected under p(s'|s,a); "
+                             "a terminal state's V counts as 0 whatever V holds there.")
     check.done()
 
 
@@ -540,6 +775,14 @@ def _judge_optimal(check, function, case, order, mdp, result, want):
         check.add(f"case {case}:\n  {function}: the policy must be an (S, A) array of probability rows; "
                   f"got {str(policy)[:200]}", order)
         return
+    spread = [t for t in range(mdp.n_states) if not (np.isin(policy[t], (0.0, 1.0)).all() and policy[t].sum() == 1)]
+    if spread:  # the docstrings: a greedy (deterministic, one-hot) policy, even where actions tie
+        state = spread[0]
+        mass = policy[state][policy[state] > 0]
+        check.add(f"case {case}:\n  {function}: the policy must be deterministic (one-hot rows); in state {state} "
+                  f"it is {fmt(policy[state])}\n  hint: break ties as greedy_policy does, one action per state.",
+                  order, known_mistakes=["uniform_over_ties"] if np.all(mass == mass[0]) else [])
+        return
     # Action gaps below 1e-6 count as ties: V is only known to ~1e-8 after the
     # stopping rule, so such an action loses at most ~1e-6 of value.
     optimal = Q_star >= V_star[:, None] - 1e-6
@@ -562,7 +805,7 @@ def _judge_optimal_fixed(check, function, solve, expected_data):
         _judge_optimal(check, function, f"{what}\n  {cases.describe_mdp(mdp)}", mdp.n_states, mdp, solve(mdp), want)
 
 
-@pytest.mark.points(2)
+@pytest.mark.points(1)
 @pytest.mark.visibility("visible")
 def test_value_iteration_fixed(dp, expected_data):
     """value_iteration: V* and an optimal policy (any optimal policy passes)"""
@@ -579,6 +822,49 @@ def test_value_iteration_random(dp, grading_seed):
     for case, order, mdp, _ in cases.dp_random_cases(grading_seed, 105):
         _judge_optimal(check, "value_iteration", case, order, mdp, dp.value_iteration(mdp, 1e-10),
                        optimal_answers(mdp, mistaken_value_iterations))
+    # the stopping rule at a random coarse tol (moved off any sweep's change by at least 1e-6)
+    for case, order, mdp, rng in cases.dp_random_cases(grading_seed, 109, count=3):
+        tol = settled_tol(lambda V: q_from_v(mdp, V).max(axis=1), mdp.n_states,  # noqa: B023
+                          float(10 ** rng.uniform(-2, 0.5)))
+        _judge_stopped_optimal(check, case, 100 + order, mdp, tol, dp.value_iteration(mdp, tol),
+                               stopped_optimal(mdp, tol))
+    check.done()
+
+
+def _judge_stopped_optimal(check, case, order, mdp, tol, result, want):
+    """value_iteration(mdp, tol) at a coarse tol: V the sweep that settled, the policy greedy (one-hot) in it."""
+    label = f"{case}\n  tol={tol}"
+    if not isinstance(result, (tuple, list)) or len(result) != 2:
+        check.add(f"case {label}:\n  value_iteration should return (V, policy); got {str(result)[:200]}", order)
+        return
+    V, policy = result
+    if not check.compare(label, V, want["V"], order=order, atol=1e-9, rtol=1e-9, output="V (the last sweep)",
+                         mistaken_answers=want["mistaken_answers"],
+                         hint="start from all zeros, stop at the first sweep that changes no state by tol or more, "
+                              "and return the values that sweep produced, with the policy greedy in their "
+                              "look-ahead."):
+        return
+    Q = want["Q"]
+    best = Q >= Q.max(axis=1, keepdims=True) - 1e-9 * (1 + np.abs(Q).max(axis=1, keepdims=True))
+    try:
+        policy = np.asarray(policy, dtype=float)
+        ok = (policy.shape == Q.shape and bool(np.isin(policy, (0.0, 1.0)).all())
+              and bool((policy.sum(axis=1) == 1).all()))
+    except (TypeError, ValueError):
+        ok = False
+    if not ok or not best[policy.astype(bool)].all():
+        check.add(f"case {label}:\n  value_iteration: the policy must be greedy (one-hot) in q_from_v(mdp, V) of the "
+                  f"returned V\n  q_from_v(mdp, V) = {fmt(Q)}\n  got policy {str(policy)[:300]}", order,
+                  hint="the policy must be greedy (one-hot) in the look-ahead of the V you return.")
+
+
+@pytest.mark.points(1)
+@pytest.mark.visibility("visible")
+def test_value_iteration_tol(dp, expected_data):
+    """value_iteration at coarse tol: the sweep that first changes no state by tol, and the policy greedy in it"""
+    check = Cases("value_iteration")
+    for order, ((mdp, _, tol), want) in enumerate(zip(TOL_CASES, expected_data)):
+        _judge_stopped_optimal(check, cases.describe_mdp(mdp), order, mdp, tol, dp.value_iteration(mdp, tol), want)
     check.done()
 
 

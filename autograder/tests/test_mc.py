@@ -61,6 +61,9 @@ MISTAKES = {
     "first_visit_instead_of_every": (
         "first-visit where every-visit is asked",
         "with first_visit off, every visit counts."),
+    "max_steps_checked_after_step": (
+        "max_steps checked only after a step",
+        "test the step count before taking each step: with max_steps 0 the episode is empty."),
 }
 
 RETURNS_HINT = ("work backwards from the last reward: each R_>=t is r_t plus gamma times the one after it; "
@@ -77,6 +80,100 @@ EXACT_EPISODES = 12
 FIRST_VISIT_CASE = (11, EXACT_EPISODES, 0.9, True, None)
 EVERY_VISIT_CASE = (12, EXACT_EPISODES, 0.9, False, None)
 CONSTANT_ALPHA_CASE = (13, EXACT_EPISODES, 0.9, False, 0.3)
+
+# Every rule the exercise's docstrings state, the tests that fail when it is broken and the buggy variants
+# that break it (the format: autograder/tests/test_dp.py's RULES; checked by tests/test_grading_content.py).
+RULES = {
+    "every episode starts with one plain env.reset()": {
+        "where": ("conventions", "generate_episode"),
+        "says": ("every episode here starts with a plain ``env.reset()``", "Starts with ``env.reset()``"),
+        "tests": ("test_generate_episode_follows_env", "test_mc_first_visit_exact", "test_mc_statistical"),
+        "broken_by": ("reset_with_seed",),
+    },
+    "rng is the agent's only randomness": {
+        "where": ("conventions",),
+        "says": ("the agent's only randomness (the action draws)", "Never the global ``np.random`` or ``random``"),
+        "tests": ("test_generate_episode_deterministic", "test_mc_deterministic"),
+        "broken_by": ("global_rng",),
+    },
+    "an episode ends at terminated, truncated or max_steps": {
+        "where": ("conventions", "generate_episode"),
+        "says": ("An episode ends when ``env.step`` says ``terminated``",
+                 "stops when the env says ``terminated`` or ``truncated``, or after ``max_steps`` steps"),
+        "tests": ("test_generate_episode_max_steps", "test_generate_episode_follows_env"),
+        "broken_by": ("generate_episode_ignores_truncation", "max_steps_checked_after_step"),
+    },
+    "generate_episode records (s_t, a_t, r_t), not the terminal state": {
+        "where": ("generate_episode",),
+        "says": ("``(states, actions, rewards)``, arrays of one length T", "records (s_t, a_t, r_t)",
+                 "The terminal state itself is not recorded"),
+        "tests": ("test_generate_episode_follows_env",),
+        "broken_by": ("terminal_state_recorded",),
+    },
+    "generate_episode draws a_t from pi(.|s_t)": {
+        "where": ("generate_episode",),
+        "says": ("Run one episode of ``policy``", "at each step draws a_t ~ pi(.|s_t)"),
+        "tests": ("test_generate_episode_follows_env", "test_generate_episode_samples_policy"),
+        "broken_by": ("actions_not_sampled",),
+    },
+    "terminal and unvisited states keep V = 0": {
+        "where": ("conventions", "mc_policy_evaluation"),
+        "says": ("Terminal states are never updated, so they keep V = 0; so do states no episode visits",
+                 "Unvisited states keep V = 0"),
+        "tests": ("test_mc_first_visit_exact", "test_mc_every_visit_exact", "test_mc_constant_alpha_exact"),
+        "broken_by": ("values_start_at_one",),
+    },
+    "discounted_returns gives every reward-to-go R_>=t": {
+        "where": ("discounted_returns",),
+        "says": ("R_>=t = sum_k gamma^k r_{t+k} for every t, as a float array of len(rewards)",),
+        "tests": ("test_discounted_returns_fixed", "test_discounted_returns_random"),
+        "broken_by": ("missing_gamma", "gamma_t_in_returns", "last_reward_dropped"),
+    },
+    "mc_policy_evaluation: first- or every-visit, sample average or constant alpha": {
+        "where": ("mc_policy_evaluation",),
+        "says": ("Monte Carlo estimate of V_pi from ``num_episodes`` episodes, first- or every-visit",
+                 "``first_visit=False`` is the lecture's version 2 (every visit)",
+                 "keeps only each state's first visit", "with ``alpha=None`` the sample average"),
+        "tests": ("test_mc_first_visit_exact", "test_mc_every_visit_exact", "test_mc_constant_alpha_fixed",
+                  "test_mc_constant_alpha_exact", "test_mc_statistical"),
+        "broken_by": ("every_visit_always", "alpha_ignored", "missing_gamma"),
+    },
+    "first-visit sample averages are the defaults": {
+        "where": ("mc_policy_evaluation",),
+        "says": ("``first_visit=True`` (the default)",),
+        "tests": ("test_mc_first_visit_exact",),
+        "broken_by": ("default_every_visit",),
+    },
+    "the updates of an episode run forwards, t = 0..T-1": {
+        "where": ("mc_policy_evaluation",),
+        "says": ("for t = 0..T-1 in order", "The order is part of the contract",
+                 "then update forwards; the grader checks this order exactly"),
+        "tests": ("test_mc_constant_alpha_fixed", "test_mc_constant_alpha_exact", "test_mc_first_visit_exact"),
+        "broken_by": ("updates_backwards",),
+    },
+}
+NOT_RULES = {
+    "conventions": {
+        "``env`` is any ``gymnasium.Env``": "notation",
+        "The caller seeds it once": "what the caller does",
+        "``policy`` is an array (S, A)": "notation (a malformed policy is the given code's ValueError)",
+        "``V`` is (S,)": "notation (the shape is checked with every answer)",
+        "``rng`` is a ``numpy.random.Generator``": "notation; the rule is the next words (its own entry)",
+        "A cut episode (truncated, or stopped by ``max_steps``) has returns that stop at the cut":
+            "a consequence: the returns are those of the recorded rewards (graded), nothing follows a cut",
+        "TD(0) (``td.py``) bootstraps from V(s') at a truncation instead": "about td.py",
+    },
+    "discounted_returns": {"One backward pass": "the method; its result is graded"},
+    "generate_episode": {
+        "with ``rng.choice(A, p=policy[s_t])``":
+            "how the reference draws (a student can reproduce it bit for bit); any correct way of drawing from "
+            "pi(.|s_t) passes (tests/correct_variants/make_correct.py)",
+    },
+    "mc_policy_evaluation": {
+        "Compute all the R_>=t first (``discounted_returns``)": "the method (nothing depends on the student's "
+                                                                 "discounted_returns)",
+    },
+}
 
 ### BEGIN ORACLE
 # The right answers, from the lecture's definitions (written apart from solutions/mc.py).
@@ -324,20 +421,26 @@ def test_generate_episode_follows_env(mc):
 @pytest.mark.points(1)
 @pytest.mark.visibility("visible")
 def test_generate_episode_max_steps(mc):
-    """generate_episode stops after max_steps steps"""
+    """generate_episode stops after max_steps steps (max_steps=0: no step), and when the env says truncated"""
     rng = cases.case_rng(0, 203)
     mdp = cases.action_independent_mdp(rng, 4, 2, stop=0.02)
     policy = np.full((4, 2), 0.5)
-    for seed, max_steps in ((1, 1), (2, 5)):
-        states, actions, rewards = _episode_arrays(mc.generate_episode(cases.env_spec(mdp, seed), policy,
+    # (env seed, max_steps, the env's time limit): the episodes of this MDP are long (it ends w.p. 0.02 per step)
+    for seed, max_steps, limit in ((1, 1, None), (2, 5, None), (3, 0, None), (4, None, 4), (5, 6, 3)):
+        states, actions, rewards = _episode_arrays(mc.generate_episode(cases.env_spec(mdp, seed, limit), policy,
                                                                        cases.student_rng(0, 203, seed), max_steps))
+        check_env_trace(mc.last_call.env_trace, "generate_episode", 1, max_episode_steps=limit)
         _assert_actions_possible(states, actions, policy)  # the steps are the env's (no points for a shape)
         _assert_recorded_what_the_env_did(mdp, seed, states, actions, rewards)
         natural = len(cases.replay_episodes(mdp, seed, 1, lambda s: 0)[0]["states"])
-        want = min(natural, max_steps)
+        want = min(natural, *(m for m in (max_steps, limit) if m is not None))
         if len(states) != want:
-            raise AssertionError(f"generate_episode(max_steps={max_steps}) returned {len(states)} steps; "
-                                 f"expected {want} (the episode ends after max_steps steps or at a terminal state)")
+            named = ["max_steps_checked_after_step"] if max_steps == 0 and len(states) > 0 else []
+            raise AssertionError("\n".join(
+                [f"generate_episode(max_steps={max_steps}) on an env "
+                 f"{'without a time limit' if limit is None else f'with a time limit of {limit} steps'} returned "
+                 f"{len(states)} steps; expected {want} (the episode ends after max_steps steps, when the env says "
+                 f"truncated, or at a terminal state)"] + mistakes.describe(named)))
 
 
 @pytest.mark.points(2)
@@ -396,16 +499,21 @@ def test_generate_episode_deterministic(mc):
 # -------------------------------------------------------- mc_policy_evaluation
 
 
-def _judge_exact(mc, mdp, policy, seed, n, gamma, first_visit, alpha, data):
+def _judge_exact(mc, mdp, policy, seed, n, gamma, first_visit, alpha, data, defaults=False):
     """mc_policy_evaluation on the replayable episodes of ``data`` (see ``exact_data``); exact, no false failure.
 
     ``grading_cases.judge_exact_replay``: a wrong final V is shown at the
-    first episode after which the student's V leaves the reference.
+    first episode after which the student's V leaves the reference.  With
+    ``defaults`` first_visit and alpha are not passed: the case must be the
+    defaults' (first_visit=True, alpha=None).
     """
+    assert not defaults or (first_visit, alpha) == (True, None)
+    passed = " (the defaults: not passed)" if defaults else ""
     label = (f"{cases.describe_mdp(mdp)}\n  deterministic policy {policy.tolist()}, env seed {seed}, gamma={gamma}, "
-             f"first_visit={first_visit}, alpha={alpha}")
+             f"first_visit={first_visit}, alpha={alpha}{passed}")
+    settings = () if defaults else (first_visit, alpha)
     run = lambda k: mc.mc_policy_evaluation(cases.env_spec(mdp, seed), policy, gamma, k,
-                                            cases.student_rng(0, 206, seed), first_visit, alpha)
+                                            cases.student_rng(0, 206, seed), *settings)
 
     def episode_text(k):
         episode = data["episodes"][k - 1]
@@ -420,11 +528,12 @@ def _judge_exact(mc, mdp, policy, seed, n, gamma, first_visit, alpha, data):
 @pytest.mark.points(2)
 @pytest.mark.visibility("visible")
 def test_mc_first_visit_exact(mc, expected_data):
-    """mc_policy_evaluation, first-visit sample averages, on reproducible episodes
+    """mc_policy_evaluation, first-visit sample averages (the defaults), on reproducible episodes
 
-    Exact: the policy is deterministic, so the episodes are fixed by the env seed.
+    Exact: the policy is deterministic, so the episodes are fixed by the env seed.  Called without
+    first_visit and alpha: first-visit sample averages are the defaults.
     """
-    _judge_exact(mc, cases.small_fixed_mdp(), DETERMINISTIC_POLICY, *FIRST_VISIT_CASE, expected_data)
+    _judge_exact(mc, cases.small_fixed_mdp(), DETERMINISTIC_POLICY, *FIRST_VISIT_CASE, expected_data, defaults=True)
 
 
 @pytest.mark.points(1)

@@ -58,6 +58,10 @@ MISTAKES = {
         "epsilon used the wrong way round",
         "explore with probability epsilon, exploit with 1 - epsilon."),
     "beta_ignored": ("beta ignored", "the inverse temperature beta multiplies the values before the softmax."),
+    "sarsa_draws_after_terminal": (
+        "an a' drawn after a terminal state",
+        "when s' is terminal the episode is over: draw no next action there (its Q is 0 anyway); the extra draw "
+        "shifts the rng stream of every later choice."),
 }
 
 # epsilon_greedy's fixed cases (q_values, epsilon, number of calls) and boltzmann's (q_values, beta)
@@ -105,6 +109,103 @@ def time_limit_fixed_mdp():
     return TabularMDP(P, R, 0.9, terminal=[False, False, False, True], initial=[1.0, 0.0, 0.0, 0.0],
                       name="grader-one-action")
 
+
+# Every rule the exercise's docstrings state, the tests that fail when it is broken and the buggy variants
+# that break it (the format: autograder/tests/test_dp.py's RULES; checked by tests/test_grading_content.py).
+RULES = {
+    "every episode starts with one plain env.reset()": {
+        "where": ("conventions",),
+        "says": ("every episode here starts with a plain ``env.reset()``",),
+        "tests": ("test_sarsa_no_action_after_terminal_fixed", "test_loops_time_limit_fixed", "test_sarsa_replayed"),
+        "broken_by": ("q_reset_with_seed",),
+    },
+    "Q starts at 0 and terminal states are never updated": {
+        "where": ("conventions", "q_learning", "sarsa"),
+        "says": ("it starts at 0", "Terminal states are never updated, so Q(terminal, .) stays 0", "Q starts at 0"),
+        "tests": ("test_loops_time_limit_fixed", "test_sarsa_no_action_after_terminal_fixed",
+                  "test_q_learning_replayed", "test_sarsa_replayed"),
+        "broken_by": ("q_starts_at_one",),
+    },
+    "rng is the agent's only randomness (exploration and tie-breaking)": {
+        "where": ("conventions",),
+        "says": ("the agent's only randomness (exploration and tie-breaking)",),
+        "tests": ("test_epsilon_greedy_deterministic", "test_epsilon_greedy_fixed", "test_boltzmann_deterministic"),
+        "broken_by": ("q_global_rng",),
+    },
+    "bootstrap on truncation, never on termination": {
+        "where": ("conventions", "q_learning_update", "sarsa_update"),
+        "says": ("Bootstrap on truncation, never on termination", "the target is r alone",
+                 "the target still uses Q(s', .)", "(r if terminated)"),
+        "tests": ("test_q_learning_update_fixed", "test_sarsa_update_fixed", "test_loops_time_limit_fixed",
+                  "test_loops_time_limit_random"),
+        "broken_by": ("terminal_bootstrap", "q_truncation_as_termination", "sarsa_truncation_as_termination",
+                      "q_ignores_truncation"),
+    },
+    "episode_returns[i] is the undiscounted sum of episode i's rewards": {
+        "where": ("conventions",),
+        "says": ("``episode_returns[i]`` is the undiscounted sum of the rewards of episode i",),
+        "tests": ("test_loops_time_limit_fixed", "test_loops_time_limit_random", "test_sarsa_replayed"),
+        "broken_by": ("sarsa_last_reward_as_return",),
+    },
+    "epsilon_greedy: uniform over all actions with probability epsilon, else greedy": {
+        "where": ("epsilon_greedy",),
+        "says": ("uniform over all actions with probability epsilon, else greedy",),
+        "tests": ("test_epsilon_greedy_fixed", "test_epsilon_greedy_random"),
+        "broken_by": ("epsilon_inverted", "greedy_excluded_from_exploration"),
+    },
+    "epsilon_greedy breaks greedy ties uniformly at random": {
+        "where": ("epsilon_greedy",),
+        "says": ("Greedy ties are broken uniformly at random",),
+        "tests": ("test_epsilon_greedy_fixed", "test_epsilon_greedy_random"),
+        "broken_by": ("no_random_tie_break",),
+    },
+    "boltzmann samples softmax(beta q), stable for large values": {
+        "where": ("boltzmann",),
+        "says": ("An action index drawn from softmax(beta * q_values), stable for large values",),
+        "tests": ("test_boltzmann_fixed", "test_boltzmann_large_values"),
+        "broken_by": ("softmax_overflow", "beta_ignored"),
+    },
+    "q_learning_update: in place, target with the max, returns delta": {
+        "where": ("q_learning_update",),
+        "says": ("One Q-learning step, in place: target r + gamma max_a' Q(s',a')", "returns delta"),
+        "tests": ("test_q_learning_update_fixed", "test_q_learning_update_random"),
+        "broken_by": ("terminal_bootstrap",),
+    },
+    "sarsa_update: in place, target with the given a', returns delta": {
+        "where": ("sarsa_update",),
+        "says": ("One SARSA step, in place: target r + gamma Q(s',a')", "returns delta"),
+        "tests": ("test_sarsa_update_fixed", "test_sarsa_update_random"),
+        "broken_by": ("sarsa_with_max",),
+    },
+    "q_learning: epsilon-greedy behaviour and Q-learning updates, returns (Q, episode_returns)": {
+        "where": ("q_learning",),
+        "says": ("Q-learning with epsilon-greedy behaviour: ``(Q, episode_returns)``",
+                 "Each step: a = epsilon_greedy(Q[s]), step, q_learning_update"),
+        "tests": ("test_loops_time_limit_fixed", "test_q_learning_replayed", "test_q_learning_explores"),
+        "broken_by": ("q_ignores_truncation", "q_starts_at_one", "epsilon_inverted"),
+    },
+    "sarsa: a' is the action taken next, not drawn after a terminal s'": {
+        "where": ("sarsa",),
+        "says": ("SARSA with epsilon-greedy behaviour: ``(Q, episode_returns)``", "a is chosen before the step",
+                 "a' = epsilon_greedy(Q[s']) (not drawn when s' is terminal)", "then (s, a) = (s', a')"),
+        "tests": ("test_sarsa_no_action_after_terminal_fixed", "test_sarsa_replayed", "test_sarsa_explores",
+                  "test_loops_time_limit_fixed"),
+        "broken_by": ("sarsa_draws_after_terminal", "sarsa_with_max", "sarsa_truncation_as_termination"),
+    },
+}
+NOT_RULES = {
+    "conventions": {
+        "``env`` is any ``gymnasium.Env``": "notation",
+        "The caller seeds it once": "what the caller does",
+        "``Q`` is an array (S, A)": "notation (the shape is checked with every answer)",
+        "``rng`` is a ``numpy.random.Generator``": "notation; the rule is the next words (its own entry)",
+    },
+    "epsilon_greedy": {
+        "Draws: ``rng.random()`` decides explore/exploit, then one ``rng.integers`` picks the action":
+            "how the reference draws (a student can reproduce it bit for bit); any correct way of drawing the "
+            "same law passes (tests/correct_variants/make_correct.py)",
+    },
+}
 
 ### BEGIN ORACLE
 # The right answers, from the lecture's definitions (written apart from solutions/q_learning.py).
@@ -731,10 +832,10 @@ def test_q_learning_deterministic(q_learning):
                 correct=lambda _: _loop_right_on_the_fixed_time_limit_case(q_learning, "q_learning"))
 
 
-@pytest.mark.points(2)
+@pytest.mark.points(1)
 @pytest.mark.visibility("hidden")
 def test_sarsa_replayed(q_learning, grading_seed):
-    """sarsa: Q equals the exact replay of SARSA on the episodes it ran
+    """sarsa: Q equals the exact replay of SARSA on the episodes it ran, and no a' is drawn after a terminal s'
 
     Exact (no false failures): the trajectory is fixed by the env seed and the actions taken, which the
     grader knows; any correct way of sampling gives the same check.
@@ -743,6 +844,10 @@ def test_sarsa_replayed(q_learning, grading_seed):
     _judge_replay("sarsa", mdp, lambda k: _run_loop(q_learning, "sarsa", mdp, seed, grading_seed, k),
                   partial(replayed_q, "sarsa", mdp), partial(mistaken_replays, "sarsa", mdp), SARSA_HINT,
                   proxy=q_learning)
+    # and no a' drawn after a terminal s' (the replay cannot see it: it reads the actions from the returns)
+    check = Cases("sarsa (no a' after a terminal state)")
+    _random_one_step_checks(q_learning, check, grading_seed)
+    check.done()
 
 
 @pytest.mark.points(1)
@@ -764,6 +869,90 @@ def test_sarsa_deterministic(q_learning):
                                           cases.student_rng(0, 416)) for _ in range(2)], "sarsa",
                 f"sarsa on the tree MDP, env seed {seed}, 20 episodes, called twice",
                 correct=lambda _: _loop_right_on_the_fixed_time_limit_case(q_learning, "sarsa"))
+
+
+def one_step_mdp(rewards) -> TabularMDP:
+    """State 0 -> terminal state 1 whatever the action, reward ``rewards[a]`` (distinct: a return names its action).
+
+    Every episode is one terminated step, so Q-learning and SARSA make the same
+    update (target r alone) and, as documented, each draws exactly one action
+    per episode: SARSA draws no a' after a terminal s'.
+    """
+    A = len(rewards)
+    P = np.zeros((2, A, 2))
+    P[:, :, 1] = 1.0
+    R = np.array([list(rewards), [0.0] * A], dtype=float)
+    return TabularMDP(P, R, 0.9, terminal=[False, True], initial=[1.0, 0.0], name="grader-one-step")
+
+
+# The visible case: one_step_mdp's rewards, the episodes per run, the env seeds of the runs.
+ONE_STEP_REWARDS, ONE_STEP_EPISODES, ONE_STEP_SEEDS = (1.0, 3.0, 2.0), 40, (51, 52, 53)
+
+
+def _judge_no_draw_after_terminal(q_learning, check, mdp, n, env_seed, rng_seed, tag, order):
+    """sarsa against the student's own q_learning on one-step episodes: the same seeds must give the same run.
+
+    Both loops choose every action with epsilon_greedy(Q[s]) on the same Q (their
+    updates coincide when every step terminates), so a correct pair takes the
+    same actions, whatever way epsilon_greedy consumes the rng; an a' drawn after
+    the terminal state shifts SARSA's stream.  Exact: no false failures.
+    """
+    runs = {}
+    for function in LOOPS:
+        result = cases.run_checked(q_learning, function, lambda k: getattr(q_learning, function)(  # noqa: B023
+            cases.env_spec(mdp, env_seed), GAMMA, ALPHA, EPSILON, k, cases.student_rng(rng_seed, tag, order)), n)
+        if not isinstance(result, (tuple, list)) or len(result) != 2:
+            raise AssertionError(f"{function} should return (Q, episode_returns); got {fmt(result)}")
+        returns = np.asarray(result[1], dtype=float)
+        episodes = cases.decode_deterministic_returns(mdp, returns) if returns.shape == (n,) else None
+        if episodes is None:
+            raise AssertionError(f"{function}: episode_returns {fmt(returns[:10])}... are not the rewards of one-step "
+                                 f"episodes of this env (rewards {np.asarray(mdp.R)[0].tolist()})")
+        runs[function] = (np.asarray(result[0], dtype=float), [ep[0][1] for ep in episodes], episodes)
+    label = (f"{cases.describe_mdp(mdp)}\n  every episode is one terminated step; env seed {env_seed}, gamma={GAMMA}, "
+             f"alpha={ALPHA}, epsilon={EPSILON}, {n} episodes, the same seeds for q_learning and sarsa")
+    for function, (Q, actions, episodes) in runs.items():
+        # every step terminates: both updates are Q(0, a) += alpha (r - Q(0, a)) (not the oracle: public copies run it)
+        want = np.zeros((mdp.n_states, mdp.n_actions))
+        for a, ((_, _, r, _, _),) in zip(actions, episodes):
+            want[0, a] += ALPHA * (r - want[0, a])
+        if not is_close(Q, want, 1e-9, 1e-9):
+            check.add(f"case {label}:\n  {function}: Q is not the replay of its own updates on the episodes it ran "
+                      f"(expected {fmt(want)}, got {fmt(Q)}); fix the update first (the replay tests), then this test "
+                      f"compares how the two loops draw their actions", order)
+            return
+    (_, q_actions, _), (_, s_actions, _) = runs["q_learning"], runs["sarsa"]
+    if q_actions != s_actions:
+        k = next(i for i, (a, b) in enumerate(zip(q_actions, s_actions)) if a != b)
+        check.add(f"case {label}:\n  the actions of q_learning: {q_actions}\n  the actions of sarsa:      {s_actions}"
+                  f"\n  they first differ in episode {k + 1}; both should choose each action with one "
+                  f"epsilon_greedy(Q[s]) call on the same Q, and sarsa should draw no a' after a terminal s'.", order,
+                  known_mistakes=["sarsa_draws_after_terminal"])
+
+
+@pytest.mark.points(1)
+@pytest.mark.visibility("visible")
+def test_sarsa_no_action_after_terminal_fixed(q_learning):
+    """sarsa draws no a' after a terminal s': on one-step episodes it acts exactly as q_learning does
+
+    Exact (no false failures): with the same seeds both loops make the same calls epsilon_greedy(Q[s]) on
+    the same Q, whatever way epsilon_greedy draws.
+    """
+    check = Cases("sarsa (no a' after a terminal state)")
+    for order, seed in enumerate(ONE_STEP_SEEDS):
+        _judge_no_draw_after_terminal(q_learning, check, one_step_mdp(ONE_STEP_REWARDS), ONE_STEP_EPISODES, seed, 0,
+                                      430, order)
+    check.done()
+
+
+def _random_one_step_checks(q_learning, check, grading_seed):
+    """sarsa draws no a' after a terminal s': random one-step MDPs, seeds from the grading seed (tag 431)."""
+    rng = cases.case_rng(grading_seed, 431)
+    for order in range(2):
+        A = int(rng.integers(2, 5))
+        rewards = tuple(float(r) for r in rng.permutation(np.arange(1, A + 1)) * float(rng.choice([0.5, 1.0, 2.0])))
+        _judge_no_draw_after_terminal(q_learning, check, one_step_mdp(rewards), 40, int(rng.integers(1 << 30)),
+                                      grading_seed, 431, order)
 
 
 # --------------------------------------------- learning loops with a time limit

@@ -80,6 +80,10 @@ MISTAKES = {
     "descent_instead_of_ascent": (
         "descent instead of ascent",
         "REINFORCE maximises J: step along the gradient estimate, not against it."),
+    "repeated_visits_overwritten": (
+        "a repeated state's terms overwritten",
+        "a state visited twice in one episode gets both of its terms added; a fancy-index update keeps only one "
+        "term per repeated index, an unbuffered add keeps them all."),
 }
 
 # softmax_policy's cases (theta) and log_policy_gradient's (theta, s, a)
@@ -120,6 +124,90 @@ def _chain_key(episodes) -> str:
     """'01;10': the actions of each episode (the returns name them)."""
     return ";".join("".join(str(a) for _, a, _ in ep) for ep in episodes)
 
+
+# Every rule the exercise's docstrings state, the tests that fail when it is broken and the buggy variants
+# that break it (the format: autograder/tests/test_dp.py's RULES; checked by tests/test_grading_content.py).
+RULES = {
+    "pi_theta is the row-wise softmax of theta, stable for large logits": {
+        "where": ("conventions", "softmax_policy"),
+        "says": ("the policy is pi_theta(a|s) = exp(theta[s, a]) / sum_b exp(theta[s, b])",
+                 "pi(a|s) = exp(theta[s,a]) / sum_b exp(theta[s,b]) as an (S, A) array, stable for large logits"),
+        "tests": ("test_softmax_policy_fixed", "test_softmax_policy_large_logits", "test_softmax_policy_random"),
+        "broken_by": ("softmax_overflow", "softmax_over_states"),
+    },
+    "every episode starts with one plain env.reset()": {
+        "where": ("conventions",),
+        "says": ("every episode starts with ``env.reset()``",),
+        "tests": ("test_reinforce_output", "test_reinforce_loop_fixed", "test_reinforce_replayed"),
+        "broken_by": ("reset_with_seed",),
+    },
+    "rng is the agent's only randomness": {
+        "where": ("conventions",),
+        "says": ("the agent's only randomness",),
+        "tests": ("test_reinforce_deterministic", "test_reinforce_acts_with_current_policy_fixed"),
+        "broken_by": ("global_rng",),
+    },
+    "episode_returns[i] is the undiscounted sum of episode i's rewards": {
+        "where": ("conventions",),
+        "says": ("``episode_returns[i]`` is the undiscounted sum of the rewards of episode i",),
+        "tests": ("test_reinforce_output", "test_reinforce_loop_fixed"),
+        "broken_by": ("discounted_episode_returns",),
+    },
+    "log_policy_gradient: row s is onehot(a) - pi(.|s), the other rows 0": {
+        "where": ("log_policy_gradient",),
+        "says": ("grad_theta log pi(a|s), an (S, A) array: row s is onehot(a) - pi(.|s), other rows 0",),
+        "tests": ("test_log_policy_gradient_fixed", "test_log_policy_gradient_random"),
+        "broken_by": ("missing_minus_pi",),
+    },
+    "reinforce_gradient sums (Psi_t - b) grad log pi over the steps (repeated states add up)": {
+        "where": ("reinforce_gradient",),
+        "says": ("One-episode estimate g = sum_t (Psi_t - b) grad log pi(a_t|s_t), shape (S, A)", "b = ``baseline``"),
+        "tests": ("test_reinforce_gradient_fixed", "test_reinforce_gradient_random"),
+        "broken_by": ("repeated_visits_overwritten", "baseline_added"),
+    },
+    "Psi_t is R(xi) or R_>=t, with no gamma^t factor": {
+        "where": ("reinforce_gradient",),
+        "says": ("Psi_t = R(xi) for every t", "R_>=t (the discounted reward-to-go) if ``reward_to_go``",
+                 "no gamma^t factor"),
+        "tests": ("test_reinforce_gradient_fixed", "test_reinforce_gradient_random", "test_reinforce_loop_fixed"),
+        "broken_by": ("reward_to_go_swapped", "gamma_t_factor"),
+    },
+    "the whole return R(xi) and no baseline are reinforce_gradient's defaults": {
+        "where": ("reinforce_gradient",),
+        "says": ("(the default: the lecture's REINFORCE)",),
+        "tests": ("test_reinforce_gradient_fixed",),
+        "broken_by": ("reward_to_go_by_default",),
+    },
+    "reinforce: gradient ascent from theta = 0, one step per episode": {
+        "where": ("reinforce",),
+        "says": ("``(theta, episode_returns)`` after ``num_episodes`` gradient-ascent steps", "theta starts at 0",
+                 "theta += learning_rate * g"),
+        "tests": ("test_reinforce_loop_fixed", "test_reinforce_replayed", "test_reinforce_output"),
+        "broken_by": ("descent",),
+    },
+    "each episode is sampled with pi_theta of the current theta, fixed during the episode": {
+        "where": ("reinforce",),
+        "says": ("Per episode: sample it with pi_theta (theta fixed during the episode)",),
+        "tests": ("test_reinforce_acts_with_current_policy_fixed", "test_reinforce_acts_with_current_policy",
+                  "test_reinforce_samples_policy", "test_reinforce_loop_fixed"),
+        "broken_by": ("policy_not_updated", "greedy_actions", "ignores_truncation"),
+    },
+    "the baseline is the mean discounted return of the earlier episodes (0 for the first)": {
+        "where": ("reinforce",),
+        "says": ("b = mean of the discounted returns R(xi) of the earlier episodes (0 for the first); else b = 0",),
+        "tests": ("test_reinforce_loop_fixed", "test_reinforce_replayed"),
+        "broken_by": ("baseline_includes_current", "baseline_added"),
+    },
+}
+NOT_RULES = {
+    "conventions": {
+        "``theta`` is an array (S, A) of logits": "notation",
+        "``env`` is any ``gymnasium.Env``": "notation",
+        "``rng`` is a ``numpy.random.Generator``": "notation; the rule is the next words (its own entry)",
+        "``states, actions, rewards`` are one episode, arrays of one length T": "notation (the given code's "
+                                                                                 "ValueError)",
+    },
+}
 
 ### BEGIN ORACLE
 # The right answers, from the lecture's definitions (written apart from solutions/reinforce.py).
@@ -234,10 +322,24 @@ def gradient_with_baseline_added(theta, states, actions, rewards, gamma, reward_
     return reinforce_gradient(theta, states, actions, rewards, gamma, reward_to_go, -baseline)
 
 
+def gradient_one_term_per_state(theta, states, actions, rewards, gamma, reward_to_go, baseline):
+    """The gradient written with fancy-index updates (g[states] -= ..., g[states, actions] += ...): numpy keeps
+    one term per repeated index (the last), so a state visited twice contributes once; None without repeats."""
+    states, actions = np.asarray(states, dtype=int), np.asarray(actions, dtype=int)
+    if len(np.unique(states)) == len(states):
+        return None
+    weights = psi(rewards, gamma, reward_to_go) - baseline
+    g = np.zeros_like(np.asarray(theta, dtype=float))
+    g[states] -= weights[:, None] * softmax(theta)[states]
+    g[states, actions] += weights
+    return g
+
+
 def mistaken_gradients(theta, states, actions, rewards, gamma, reward_to_go, baseline) -> dict:
     """reinforce_gradient's mistaken answers (None where the mistake changes nothing: no baseline)."""
     episode = (theta, states, actions, rewards)
     return {
+        "repeated_visits_overwritten": gradient_one_term_per_state(*episode, gamma, reward_to_go, baseline),
         "baseline_added": gradient_with_baseline_added(*episode, gamma, reward_to_go, baseline) if baseline else None,
         "baseline_ignored": reinforce_gradient(*episode, gamma, reward_to_go, 0.0) if baseline else None,
         "gamma_t_factor": gradient_with_gamma_t(*episode, gamma, reward_to_go, baseline),
@@ -389,8 +491,10 @@ def test_log_policy_gradient_random(reinforce, grading_seed):
 def _gradient(reinforce, theta, episode):
     """The student's reinforce_gradient on one episode case (its steps as numpy arrays, as the loop has them)."""
     states, actions, rewards, gamma, reward_to_go, baseline = episode
-    return reinforce.reinforce_gradient(theta, np.array(states), np.array(actions), np.array(rewards), gamma,
-                                        reward_to_go, baseline)
+    steps = (theta, np.array(states), np.array(actions), np.array(rewards), gamma)
+    if (reward_to_go, baseline) == (False, 0.0):  # the defaults (documented): not passed
+        return reinforce.reinforce_gradient(*steps)
+    return reinforce.reinforce_gradient(*steps, reward_to_go, baseline)
 
 
 def _gradient_case(theta, episode):

@@ -45,6 +45,29 @@ VARIANTS = {
                                               "terminal_states_in_solve"),
         "exact_pe_transposed": ('    P_pi = np.einsum("sa,sat->st", policy, mdp.P)',
                                 '    P_pi = np.einsum("sa,sat->ts", policy, mdp.P)', "transposed_transition_matrix"),
+        # the rules of the docstrings (each RULES entry of autograder/tests/test_dp.py names its variants)
+        "q_from_v_terminal_value_used": ("V_next = np.where(mdp.terminal, 0.0, V)  # V(terminal) = 0 by definition",
+                                         "V_next = V", "terminal_value_used"),
+        "q_from_v_masks_v_in_place": ("V_next = np.where(mdp.terminal, 0.0, V)  # V(terminal) = 0 by definition",
+                                      "V_next = V\n    V_next[mdp.terminal] = 0.0", "modified_input"),
+        "backup_terminal_value_used": ("    Q = q_from_v(mdp, V)\n    V_new = np.sum(policy * Q, axis=1)",
+                                       "    Q = mdp.R + mdp.gamma * mdp.P.dot(V)\n"
+                                       "    V_new = np.sum(policy * Q, axis=1)", "terminal_value_used"),
+        "evaluation_returns_previous_sweep": ("        if np.abs(V_new - V).max() < tol:\n            return V_new\n",
+                                              "        if np.abs(V_new - V).max() < tol:\n            return V\n",
+                                              "returns_previous_sweep"),
+        "value_iteration_returns_previous_sweep": ("            return V_new, greedy_policy(q_from_v(mdp, V_new))",
+                                                   "            return V, greedy_policy(q_from_v(mdp, V))",
+                                                   "returns_previous_sweep"),
+        "policy_iteration_spreads_ties": ("        new_policy = greedy_policy(Q)\n",
+                                          "        best = Q == Q.max(axis=1, keepdims=True)\n"
+                                          "        new_policy = best / best.sum(axis=1, keepdims=True)\n",
+                                          "uniform_over_ties"),
+        "greedy_spreads_ties": ("    policy[np.arange(Q.shape[0]), np.argmax(Q, axis=1)] = 1.0\n",
+                                "    best = Q == Q.max(axis=1, keepdims=True)\n"
+                                "    policy = best / best.sum(axis=1, keepdims=True)\n", "uniform_over_ties"),
+        "value_iteration_averages": ("V_new = q_from_v(mdp, V).max(axis=1)", "V_new = q_from_v(mdp, V).mean(axis=1)",
+                                     "expectation_instead_of_max"),
     },
     "mc": {
         "every_visit_always": ("            if first_visit and s in seen:\n                continue\n", "",
@@ -60,6 +83,22 @@ VARIANTS = {
         # the off-by-one that coincides with "return_excludes_current_reward" on a one-step episode
         "last_reward_dropped": ("    for t in reversed(range(len(rewards))):\n",
                                 "    for t in reversed(range(len(rewards) - 1)):\n", "last_reward_dropped"),
+        "generate_episode_ignores_truncation": (
+            "        if terminated or truncated:\n            break\n        s = s_next\n",
+            "        if terminated:\n            break\n        s = s_next\n", "episode_not_ended_at_truncation"),
+        # the step count tested after the step: max_steps=0 still takes one step (and then runs to the end)
+        "max_steps_checked_after_step": (
+            "    while max_steps is None or len(states) < max_steps:\n",
+            "    while True:\n        if max_steps is not None and len(states) == max_steps and len(states) > 0:\n"
+            "            break\n", "max_steps_checked_after_step"),
+        "terminal_state_recorded": ("        states.append(s)\n", "        states.append(s_next)\n", None),
+        "updates_backwards": ("        for t, s in enumerate(states):\n",
+                              "        for t, s in reversed(list(enumerate(states))):\n", None),
+        "default_every_visit": ("first_visit=True, alpha=None):", "first_visit=False, alpha=None):",
+                                "every_visit_instead_of_first"),
+        "values_start_at_one": ("    V = np.zeros(policy.shape[0])\n", "    V = np.ones(policy.shape[0])\n", None),
+        # the most likely action instead of a draw: only the (hidden) statistical tests can tell
+        "actions_not_sampled": ("a = int(rng.choice(n_actions, p=policy[s]))", "a = int(np.argmax(policy[s]))", None),
     },
     "td": {
         "terminal_bootstrap": ("target = r if terminated else r + gamma * V[s_next]", "target = r + gamma * V[s_next]",
@@ -76,6 +115,14 @@ VARIANTS = {
                                "    V[s] += alpha * delta\n    return float(target - V[s])", "delta_after_update"),
         "global_rng": ("a = int(rng.choice(n_actions, p=policy[s]))",
                        "a = int(np.random.choice(n_actions, p=policy[s]))", "global_rng"),
+        "reset_with_seed": ("        s, _ = env.reset()\n", "        s, _ = env.reset(seed=0)\n", "reset_with_seed"),
+        "td_ignores_truncation": ("            if terminated or truncated:\n                break\n",
+                                  "            if terminated:\n                break\n",
+                                  "episode_not_ended_at_truncation"),
+        "td_update_not_in_place": ("    target = r if terminated else r + gamma * V[s_next]\n",
+                                   "    V = np.array(V, dtype=float)\n"
+                                   "    target = r if terminated else r + gamma * V[s_next]\n",
+                                   "not_in_place"),
     },
     "q_learning": {
         "no_random_tie_break": ("return int(best_actions[rng.integers(len(best_actions))])",
@@ -104,6 +151,26 @@ VARIANTS = {
                                  "            s = s_next\n",
                                  "            if terminated:\n                break\n            s = s_next\n",
                                  "episode_not_ended_at_truncation"),
+        "sarsa_draws_after_terminal": ("a_next = 0 if terminated else epsilon_greedy(Q[s_next], epsilon, rng)",
+                                       "a_next = epsilon_greedy(Q[s_next], epsilon, rng)",
+                                       "sarsa_draws_after_terminal"),
+        "beta_ignored": ("    z = beta * q_values\n", "    z = q_values\n", "beta_ignored"),
+        "q_global_rng": ("    if rng.random() < epsilon:\n", "    if np.random.random() < epsilon:\n", "global_rng"),
+        "q_starts_at_one": ("    Q = np.zeros((n_states, n_actions))\n    episode_returns = np.zeros(num_episodes)\n"
+                            "    for episode in range(num_episodes):\n        s, _ = env.reset()\n"
+                            "        while True:\n",
+                            "    Q = np.ones((n_states, n_actions))\n    episode_returns = np.zeros(num_episodes)\n"
+                            "    for episode in range(num_episodes):\n        s, _ = env.reset()\n"
+                            "        while True:\n",
+                            None),
+        "sarsa_last_reward_as_return": (
+            "            sarsa_update(Q, s, a, r, s_next, a_next, terminated, alpha, gamma)\n"
+            "            episode_returns[episode] += r\n",
+            "            sarsa_update(Q, s, a, r, s_next, a_next, terminated, alpha, gamma)\n"
+            "            episode_returns[episode] = r\n", None),
+        "q_reset_with_seed": ("        s, _ = env.reset()\n        a = epsilon_greedy(Q[s], epsilon, rng)\n",
+                              "        s, _ = env.reset(seed=0)\n        a = epsilon_greedy(Q[s], epsilon, rng)\n",
+                              "reset_with_seed"),
     },
     "reinforce": {
         "missing_minus_pi": ("grad[s] = -softmax_policy(theta)[s]", "grad[s] = 0.0", "missing_minus_pi"),
@@ -125,6 +192,36 @@ VARIANTS = {
         # "truncation treated as termination" changes nothing; the truncation bug it can have is this one.
         "ignores_truncation": ("            if terminated or truncated:\n                break",
                                "            if terminated:\n                break", "episode_not_ended_at_truncation"),
+        # fancy-index assignment keeps one term per repeated state (np.add.at adds them all)
+        "repeated_visits_overwritten": ("    np.add.at(g, states, -weights[:, None] * pi[states])\n"
+                                        "    np.add.at(g, (states, actions), weights)\n",
+                                        "    g[states] -= weights[:, None] * pi[states]\n"
+                                        "    g[states, actions] += weights\n", "repeated_visits_overwritten"),
+        "softmax_over_states": ("    return e / e.sum(axis=1, keepdims=True)\n",
+                                "    return e / e.sum(axis=0, keepdims=True)\n",
+                                None),
+        "baseline_includes_current": (
+            "        b = mean_return if baseline else 0.0\n"
+            "        theta += learning_rate * reinforce_gradient(theta, states, actions, rewards, gamma, "
+            "reward_to_go, b)\n"
+            "        episode_returns[episode] = np.sum(rewards)\n"
+            "        discounted_return = np.sum(np.asarray(rewards) * gamma ** np.arange(len(rewards)))\n"
+            "        mean_return += (discounted_return - mean_return) / (episode + 1)\n",
+            "        episode_returns[episode] = np.sum(rewards)\n"
+            "        discounted_return = np.sum(np.asarray(rewards) * gamma ** np.arange(len(rewards)))\n"
+            "        mean_return += (discounted_return - mean_return) / (episode + 1)\n"
+            "        b = mean_return if baseline else 0.0\n"
+            "        theta += learning_rate * reinforce_gradient(theta, states, actions, rewards, gamma, "
+            "reward_to_go, b)\n",
+            None),
+        "discounted_episode_returns": ("        episode_returns[episode] = np.sum(rewards)\n",
+                                       "        episode_returns[episode] = np.sum(np.asarray(rewards) * gamma ** "
+                                       "np.arange(len(rewards)))\n", None),
+        "global_rng": ("a = int(rng.choice(n_actions, p=pi[s]))", "a = int(np.random.choice(n_actions, p=pi[s]))",
+                       "global_rng"),
+        "reset_with_seed": ("        s, _ = env.reset()\n", "        s, _ = env.reset(seed=0)\n", "reset_with_seed"),
+        "reward_to_go_by_default": ("gamma, reward_to_go=False, baseline=0.0):",
+                                    "gamma, reward_to_go=True, baseline=0.0):", "reward_to_go_always"),
     },
     "actor_critic": {
         "value_unweighted_mean": ("V = np.sum(policy * Q, axis=1)", "V = np.mean(Q, axis=1)", "value_unweighted_mean"),
