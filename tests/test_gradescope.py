@@ -301,17 +301,34 @@ def test_a_grader_writing_garbage_is_caught(tmp_path):
 
 
 def test_a_grader_that_hangs_is_killed_with_its_children(tmp_path):
+    """The 1 s limit kills the grader and its children: run_autograder waits for neither.
+
+    Both would end by themselves only after 60 s, leaving a file as they do; none exists when
+    run_autograder has returned (no clock is read: a slow machine cannot fail this).
+    """
     root = _bare_root(tmp_path, time_limit=1.0)
     pid_file = tmp_path / "grandchild.pid"
-    body = f"sleep 60 & echo $! > {pid_file}; sleep 60"
-    started = time.monotonic()
+    ended = tmp_path / "ended"
+    body = f"(sleep 60; echo child >> {ended}) & echo $! > {pid_file}; sleep 60; echo grader >> {ended}"
     gradescope.run_autograder(root, python=_fake_python(tmp_path, body))
-    assert time.monotonic() - started < 30
     results = _results(root)
     assert schema_problems(results) == [] and "did not finish within 1 seconds" in results["output"]
+    assert not ended.exists(), f"run_autograder waited for the grader's processes: {ended.read_text()}"
     grandchild = int(pid_file.read_text())
-    time.sleep(0.2)
-    assert not _running(grandchild), "a process the grader started survived the time-out"
+    assert _soon(lambda: not _running(grandchild)), "a process the grader started survived the time-out"
+
+
+def _soon(condition, seconds: float = 30.0) -> bool:
+    """Whether ``condition()`` holds within ``seconds`` (polled): SIGKILL's delivery is not instantaneous.
+
+    30 s: far more than any machine needs to deliver a signal, well under the 60 s after which the
+    processes of these tests would have ended by themselves."""
+    deadline = time.monotonic() + seconds
+    while not condition():
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.05)
+    return True
 
 
 def _running(pid: int) -> bool:

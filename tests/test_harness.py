@@ -276,6 +276,12 @@ def test_failures_have_clear_messages(make_pool):
 
 
 def test_timeout_kills_a_sigterm_ignoring_worker_and_its_children(make_pool):
+    """At the 1 s limit the worker and its child are killed: the parent waits for neither.
+
+    Both ignore SIGTERM and would end by themselves only after 60 s, writing a file as they do; that
+    no such file exists once the call has failed shows the time-out did not wait for them (however
+    slow the machine: no clock is read here).
+    """
     source = STUDENT + """
 import os, signal, time
 def stubborn(path):
@@ -283,20 +289,25 @@ def stubborn(path):
     if os.fork() == 0:
         signal.signal(signal.SIGTERM, signal.SIG_IGN)
         time.sleep(60)
+        open(path + ".child-ended", "w").close()
         os._exit(0)
     with open(path, "w") as handle:
         handle.write(str(os.getpid()))
-    while True:
+    end = time.monotonic() + 60
+    while time.monotonic() < end:
         pass
+    open(path + ".worker-ended", "w").close()
 """
     pool, dp = make_pool(source)
     pool.start_test(1.0)
     worker = pool.worker("dp")
     pid_file = worker.scratch / "pid"
-    started = time.monotonic()
     with pytest.raises(StudentTimeout, match=r"dp.stubborn did not finish within this test's time limit of 1 s"):
         dp.stubborn(str(pid_file))
-    assert time.monotonic() - started < 5
+    assert pool.test_used >= 1.0 - 1e-3  # not stopped before its limit (to the clock's rounding)
+    assert pid_file.exists()  # the worker did run (its scratch folder stays until the pool's cleanup)
+    ended = sorted(p.name for p in worker.scratch.glob("pid.*-ended"))
+    assert ended == [], f"the time-out waited for the student's processes to end by themselves: {ended}"
     assert sandbox.processes_in_group(worker.process.pid) == []
     if sandbox.is_root():
         assert sandbox.processes_of_uid(worker.uid) == []
@@ -913,18 +924,28 @@ def test_batch_crash_is_the_single_calls(make_pool):
 
 
 def test_batch_time_counts_like_its_calls(make_pool):
-    pool, dp = make_pool(BATCH_STUDENT, test_limit=5.0)
+    """A batch is charged its calls' time, once each, and its calls together run out of one test's limit.
+
+    Speed-independent: the charge lies between the sum of the sleeps and the batch's duration in the
+    parent; in the time-out case each call alone is under the limit, and the sleeps before the 4th
+    call's end already exceed it, so the 4th call can never end in time, however slow the machine.
+    """
+    pool, dp = make_pool(BATCH_STUDENT, test_limit=60.0)
+    assert dp.talk() == 1  # the worker is up: its start-up is not inside the batch timed below
     before = pool.test_used
-    assert call_batch(dp, "spend", _batch([(i, 0.05) for i in range(6)])) == list(range(6))
-    assert 0.3 <= pool.test_used - before < 3.0 and pool.submission_used >= 0.3  # the sum of the sleeps, + overhead
-    pool.start_test(1.0)
     started = time.monotonic()
-    with pytest.raises(StudentTimeout, match=r"^dp.spend did not finish within this test's time limit of 1 s; "
+    assert call_batch(dp, "spend", _batch([(i, 0.05) for i in range(6)])) == list(range(6))
+    duration = time.monotonic() - started
+    # at least the sleeps; at most the batch's own duration (counting a call from the batch's start,
+    # or twice, would exceed it: 0.05 * (1 + ... + 6) = 1.05 s against 0.3 s of sleeps)
+    assert 0.3 <= pool.test_used - before <= duration and pool.submission_used >= 0.3
+    pool.start_test(2.0)
+    with pytest.raises(StudentTimeout, match=r"^dp.spend did not finish within this test's time limit of 2 s; "
                                              r"it was stopped while running dp.py line \d+, in spend") as stopped:
-        call_batch(dp, "spend", _batch([(i, 0.3) for i in range(10)]))  # 3 s in all: stopped at 1 s
-    assert time.monotonic() - started < 4 and pool.timeouts == 1
-    done = stopped.value.batch_values  # the calls that ended within the second: at most 3 of 0.3 s
-    assert 1 <= len(done) <= 3 and done == list(range(len(done)))
+        call_batch(dp, "spend", _batch([(0, 0.0), (1, 0.5), (2, 0.5), (3, 1.5), (4, 0.0)]))  # 2.5 s by call 3's end
+    assert pool.timeouts == 1 and pool.test_used >= 2.0 - 1e-3  # stopped at the limit, not before
+    done = stopped.value.batch_values  # the calls that ended in time, in order: never call 3 or 4
+    assert done in ([0], [0, 1], [0, 1, 2]), done  # call 0 sleeps 0 s; 0 and 1 and 2 end at 1 s on a quiet machine
     with pytest.raises(StudentTimeout, match="dp.spend was not run: earlier calls used up this test's time limit"):
         call_batch(dp, "spend", _batch([(0, 0.0)]))
 
