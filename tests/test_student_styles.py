@@ -12,11 +12,14 @@ many instructors run it), and each is checked with ``course-rl check <its module
 user (uid 65534), as a student does on their own machine.  Both must give full marks on the modules the
 case concerns, with identical per-test verdicts (names, pass/fail, points).
 
-The unprivileged run needs an interpreter it can read.  A student's machine has one; here the interpreters
-live under ``/root`` (mode 0700).  So, only when the interpreter's prefix is not reachable by that uid, the
-check runs in a mount namespace of its own (``unshare --mount``) in which the closed folder is covered by
-an empty tmpfs and the interpreter's prefix alone is bound back at its place; nothing on disk changes and
-no other process sees it.  Not root: both runs are as the current user.
+The unprivileged run needs an interpreter and a course-rl installation it can read.  A student's machine
+has them; here the interpreters live under ``/root`` (mode 0700), and this checkout with its virtual
+environment may lie anywhere: in a ``mktemp -d`` folder (0700), under /root, in a 0750 home.  So, only
+when one of those (the interpreter's prefix, the venv, the checkout, see ``_needed_by_the_user``) is not
+reachable by that uid, the check runs in a mount namespace of its own (``unshare --mount``) in which each
+closed folder on the way is covered by an empty tmpfs with just the needed entry bound back at its place
+(a needed folder that is itself closed gets all its entries bound back); nothing on disk changes and no
+other process sees it.  Not root: both runs are as the current user.
 """
 
 from __future__ import annotations
@@ -272,27 +275,88 @@ CASES: dict[str, Case] = {
 # --------------------------------------------------------------------------- running as an unprivileged user
 
 
-def _closed_ancestor(path: Path) -> Path | None:
-    """The outermost folder on the way to ``path`` that others may not pass (no o+x), if any."""
-    for parent in reversed([path, *path.parents]):
-        if parent != Path("/") and not os.stat(parent).st_mode & 0o001:
-            return parent
-    return None
+#: Run as root inside the check's own mount namespace, before the privilege drop: make each path given
+#: reachable by every user (see the module doc), then exec the command that follows "--".
+_REVEAL = r"""
+import os, subprocess, sys
+
+def passable(path):  # others may pass through it
+    return os.stat(path).st_mode & 0o001
+
+def open_to_others(path):  # others may enter it and list it
+    return os.stat(path).st_mode & 0o005 == 0o005
+
+def mount(*args):
+    subprocess.run(["mount", *args], check=True)
+
+def stash_and_cover(folder, stashes, stage):
+    # the folder's entries stay at hand in the stage; the folder becomes an empty tmpfs anyone can pass
+    stashes[folder] = os.path.join(stage, str(len(stashes)))
+    os.mkdir(stashes[folder])
+    mount("--bind", folder, stashes[folder])
+    mount("-t", "tmpfs", "-o", "mode=0755,size=1m", "tmpfs", folder)
+
+def bring_back(folder, name, stashes):
+    source, target = os.path.join(stashes[folder], name), os.path.join(folder, name)
+    if os.path.lexists(target):
+        return
+    if os.path.islink(source):
+        os.symlink(os.readlink(source), target)
+        return
+    if os.path.isdir(source):
+        os.mkdir(target)
+    else:
+        open(target, "w").close()
+    mount("--bind", source, target)
+
+def reveal(path, stashes, stage):
+    parts = path.strip("/").split("/")
+    for depth in range(len(parts)):
+        folder = "/" + "/".join(parts[:depth])
+        if folder not in stashes and not passable(folder):
+            stash_and_cover(folder, stashes, stage)
+        if folder in stashes:
+            bring_back(folder, parts[depth], stashes)
+    if path not in stashes and not open_to_others(path):  # closed itself: all of it is needed
+        stash_and_cover(path, stashes, stage)
+        for name in sorted(os.listdir(stashes[path])):
+            bring_back(path, name, stashes)
+
+stage, paths, command = sys.argv[1], sys.argv[2:sys.argv.index("--")], sys.argv[sys.argv.index("--") + 1:]
+stashes = {}
+for path in paths:
+    reveal(path, stashes, stage)
+os.execvp(command[0], command)
+"""
+
+
+def _needed_by_the_user() -> list[Path]:
+    """What the unprivileged check reads: the interpreter's installation, the virtual environment with its
+    site-packages, and this checkout (course_rl and autograder, installed in editable mode from here)."""
+    return sorted({Path(sys.base_prefix).resolve(), Path(sys.prefix).resolve(), PROJECT.resolve()})
+
+
+def _closed_on_the_way(path: Path) -> list[Path]:
+    """The folders from / to ``path`` that others may not pass, and ``path`` if they may not list it."""
+    return [folder for folder in reversed(path.parents) if not os.stat(folder).st_mode & 0o001] + (
+        [path] if os.stat(path).st_mode & 0o005 != 0o005 else [])
 
 
 def _as_user(command: list[str], stage: Path) -> list[str]:
-    """``command`` as uid USER (root only), with the interpreter reachable (see the module doc)."""
+    """``command`` as uid USER (root only), with the interpreter and this checkout reachable (module doc).
+
+    ``stage`` is a folder of root's outside every closed one; the namespace keeps its stashes there.
+    """
     if not IS_ROOT:
         return command
     drop = ["setpriv", f"--reuid={USER}", f"--regid={USER}", "--clear-groups"]
-    prefix = Path(sys.base_prefix).resolve()
-    closed = _closed_ancestor(prefix)
-    if closed is None:
+    needed = _needed_by_the_user()
+    closed = sorted({folder for path in needed for folder in _closed_on_the_way(path)})
+    if not closed:
         return drop + command
-    script = ('set -e; mount --bind "$1" "$2"; mount -t tmpfs -o mode=0755,size=1m tmpfs "$3"; '
-              'mkdir -p "$1"; mount --bind "$2" "$1"; shift 3; exec "$@"')
-    return ["unshare", "--mount", "--propagation", "private", "sh", "-c", script, "sh",
-            str(prefix), str(stage), str(closed), *drop, *command]
+    assert not any(stage.resolve().is_relative_to(folder) for folder in closed), (stage, closed)
+    return ["unshare", "--mount", "--propagation", "private", sys.executable, "-I", "-c", _REVEAL,
+            str(stage), *map(str, needed), "--", *drop, *command]
 
 
 def _readable_copy(folder: Path, parent: Path) -> Path:
