@@ -292,7 +292,7 @@ def mount(*args):
 def stash_and_cover(folder, stashes, stage):
     # the folder's entries stay at hand in the stage; the folder becomes an empty tmpfs anyone can pass
     stashes[folder] = os.path.join(stage, str(len(stashes)))
-    os.mkdir(stashes[folder])
+    os.makedirs(stashes[folder], exist_ok=True)  # (a stage used before keeps its empty mount points)
     mount("--bind", folder, stashes[folder])
     mount("-t", "tmpfs", "-o", "mode=0755,size=1m", "tmpfs", folder)
 
