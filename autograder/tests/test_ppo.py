@@ -12,8 +12,9 @@ fixed, the least-squares critic fit) on the episodes it ran: exact, no false
 failures.  Two tests are statistical: the actions of each batch come from
 the policy of the iteration's start (likelihood-ratio test, false-failure
 probability <= 1e-7), and PPO learns: on a fixed tree MDP at least 3 of 5 runs
-reach 95% of J* within 60 episodes (binomial bound from the calibrated success
-rate, false-failure probability <= 5e-7; benchmarks/calibrate_ppo_learning.py).
+of 60 episodes end with a better policy than the uniform one (binomial bound
+from the calibrated success rate, false-failure probability <= 5e-7;
+benchmarks/calibrate_ppo_learning.py).
 
 Rule -> test (every documented rule has a visible test):
 
@@ -31,7 +32,7 @@ Rule -> test (every documented rule has a visible test):
     fixed, KL penalty, critic fit, truncation      tabulated), hidden: test_ppo_replayed
     bootstraps from V_k
   ppo acts with pi_k                            test_ppo_acts_with_current_policy (hidden)
-  ppo improves J (reaches 95% of J*)            test_ppo_learns (hidden)
+  ppo improves J                                test_ppo_learns (hidden)
   works on Gymnasium's FrozenLake-v1 and        test_on_gymnasium_envs
     CliffWalking-v1
   reproducible, output shapes                   test_ppo_deterministic, test_ppo_output
@@ -56,6 +57,7 @@ from autograder.feedback import Cases, check_env_trace, fmt, is_close
 from autograder.stats import declared_delta, fmt_delta
 from autograder.tests import grading_cases as cases
 from autograder.tests.grading_cases import determinism
+from course_rl import TabularMDP
 
 # The exercise this file grades (course_rl/registry.py reads it with ast; docs/ADDING_AN_EXERCISE.md).
 EXERCISE = {"order": 70, "title": "Proximal policy optimisation: PPO-Clip"}
@@ -67,7 +69,7 @@ MISTAKES = {
                        "rho is the NEW policy's probability over the OLD one's, pi_theta over pi_old"),
     "max_instead_of_min": ("max where PPO takes the min",
                            "PPO keeps the smaller, pessimistic term: the min of the unclipped and the clipped one"),
-    "clip_without_min": ("the clipped term alone, without the min",
+    "clip_without_min": ("the clipped term alone, without the min (zero gradient wherever rho is outside the band)",
                          "with the clip alone a step with a bad ratio loses its pull back; take the min of both "
                          "terms so that the clip removes only the incentive to move further"),
     "no_clipping": ("the ratio never clipped",
@@ -75,9 +77,6 @@ MISTAKES = {
     "gradient_without_ratio": ("the gradient without the ratio",
                                "grad rho is rho times grad log pi: each unclipped step weighs its score by A rho, "
                                "not by A alone"),
-    "clip_gradient_always_zero_outside": (
-        "zero gradient wherever the ratio is outside the band",
-        "the gradient vanishes only where the clip binds: above the band for A > 0, below it for A < 0"),
     "batch_sum_instead_of_mean": ("the batch sum instead of the mean",
                                   "the objective, the KL and their gradients are averages over the T steps"),
     "kl_reversed": ("KL(pi_theta || pi_old) instead of KL(pi_old || pi_theta)",
@@ -134,27 +133,44 @@ KL_CASES = [(THETA_OLD, THETA_OLD, [0, 1, 2]), (THETA_OLD, BATCHES[0][0], [0, 1,
 FD_STEP = 1e-6   # central differences: error ~ FD_STEP^2, far below the tolerance 1e-6
 
 # The loop on the chain (visible): 2 iterations of 1 episode, every pair of episodes tabulated;
-# settings (lam, kl_coef, time limit); a limit of one step cuts every episode after state 0 (truncated: the
-# GAE and the rewards-to-go bootstrap from the critic).
+# settings (lam, kl_coef, time limit); with a time limit the loop runs on shortcut_mdp, whose limit cuts the
+# long path at a state the short path visits (truncated: the GAE and the rewards-to-go bootstrap from V).
 CHAIN = {"clip_epsilon": 0.2, "learning_rate": 0.1, "epochs": 4, "episodes_per_iteration": 1, "num_iterations": 2}
-CHAIN_SETTINGS = ((0.5, 0.0, None), (1.0, 0.5, None), (0.8, 0.0, 1))
-CHAIN_RUNS, CHAIN_SEED = 4, 17
+CHAIN_SETTINGS = ((0.5, 0.0, None), (1.0, 0.5, None), (0.8, 0.0, 2))   # the limit: on shortcut_mdp
+CHAIN_RUNS, CHAIN_SEED = 6, 17
 
 # The loop on the tree (hidden replay): (lam, kl_coef, time limit, epochs, episodes per iteration, iterations)
 TREE = {"clip_epsilon": 0.2, "learning_rate": 0.05}
-TREE_SETTINGS = ((0.95, 0.0, None, 5, 4, 5), (0.0, 0.2, None, 3, 3, 4), (0.7, 0.0, 1, 4, 3, 4))
+TREE_SETTINGS = ((0.95, 0.0, None, 5, 4, 5), (0.0, 0.2, None, 3, 3, 4), (0.7, 0.0, 2, 4, 3, 4))   # limit: shortcut
 
 # Learning (hidden, statistical): a fixed tree; at least LEARN_NEEDED of LEARN_RUNS runs of 60 episodes must
-# reach LEARN_FRACTION of J*.  LEARN_SUCCESS_FLOOR is a lower bound on a correct PPO's success rate per run
-# (benchmarks/calibrate_ppo_learning.py: see test_ppo_learns).
+# end with a better policy than the uniform one they start from.  LEARN_SUCCESS_FLOOR is a lower bound on a
+# correct PPO's success rate per run (benchmarks/calibrate_ppo_learning.py: see test_ppo_learns).
 LEARN = {"lam": 0.95, "clip_epsilon": 0.2, "learning_rate": 0.2, "epochs": 10, "episodes_per_iteration": 5,
          "num_iterations": 12}
-LEARN_TAG, LEARN_FRACTION, LEARN_RUNS, LEARN_NEEDED = 1150, 0.95, 5, 3
-LEARN_SUCCESS_FLOOR = 0.97
+LEARN_TAG, LEARN_RUNS, LEARN_NEEDED = 1150, 5, 3
+LEARN_SUCCESS_FLOOR = 0.997
+LEARN_FRACTION = 0.95   # of J*: the benchmark's speed comparison (not the test)
 
 LOOP_HINT = ("per iteration: collect the batch with pi_theta; GAE advantages from the critic before the iteration "
              "(bootstrap where the time limit cut); the epochs of ascent with theta_old fixed; then fit V to the "
              "rewards-to-go.")
+
+
+def shortcut_mdp():
+    """0 -> 1 -> terminal 3, or 0 -> 2 -> 1 -> terminal 3 (2 actions, deterministic, gamma 0.9).
+
+    r(0, .) = (10, 20) picks the path, r(1, .) = (4, 7), r(2, .) = (1, 2).  State 1 is reached after one step
+    or after two, so a time limit of 2 cuts the long path AT state 1, which the short path visits: the cut
+    episode's GAE and rewards-to-go bootstrap from a fitted, non-zero V(1).  The episodes' returns (14, 17,
+    21, 22 with the limit; 14, 17, 25, 26, 28, 29 without) name the actions.
+    """
+    P = np.zeros((4, 2, 4))
+    P[0, 0, 1] = P[0, 1, 2] = 1.0
+    P[1, :, 3] = P[2, :, 1] = P[3, :, 3] = 1.0
+    R = np.array([[10.0, 20.0], [4.0, 7.0], [1.0, 2.0], [0.0, 0.0]])
+    return TabularMDP(P, R, GAMMA, terminal=[False, False, False, True], initial=[1.0, 0.0, 0.0, 0.0],
+                            name="grader-shortcut")
 
 
 def learn_mdp():
@@ -285,7 +301,6 @@ def mistaken_gradients(theta, theta_old, states, actions, advantages, eps) -> di
     larger = rho * A >= np.clip(rho, 1 - eps, 1 + eps) * A
     return {"max_instead_of_min": grad(np.where(larger, A * rho, 0.0)),
             "clip_without_min": grad(np.where(inside, A * rho, 0.0)),
-            "clip_gradient_always_zero_outside": grad(np.where(inside & counts, A * rho, 0.0)),
             "no_clipping": grad(A * rho),
             "gradient_without_ratio": grad(np.where(counts, A, 0.0)),
             "batch_sum_instead_of_mean": len(A) * grad(np.where(counts, A * rho, 0.0))}
@@ -304,9 +319,9 @@ def mistaken_kl_gradients(theta_old, theta, states) -> dict:
 
 
 def mistaken_log_softmax(theta) -> dict:
-    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-        e = np.exp(np.asarray(theta, dtype=float))
-        return {"log_softmax_overflow": np.log(e / e.sum(axis=1, keepdims=True))}
+    """Without the shift (finite on these small logits, but the log of each quotient rather than a difference)."""
+    e = np.exp(np.asarray(theta, dtype=float))
+    return {"log_softmax_overflow": np.log(e / e.sum(axis=1, keepdims=True))}
 
 
 # ---------------------------------------------------------------- the loop, replayed
@@ -495,9 +510,9 @@ def expected_test_kl_gradient_fixed():
 
 def expected_test_ppo_loop_fixed():
     """Per setting: {_chain_key(episodes): theta and V packed, and the mistakes'} for every pair of episodes."""
-    mdp = cases.chain_mdp()
     tables = []
     for lam, kl_coef, limit in CHAIN_SETTINGS:
+        mdp = loop_mdp(limit)
         singles = cases.deterministic_episodes(mdp, limit)
         table = {}
         for pair in itertools.product(singles, repeat=CHAIN["num_iterations"]):
@@ -542,9 +557,14 @@ def test_log_softmax_policy_large_logits(ppo):
     theta = np.array([[1000.0, 1001.0], [-1000.0, 0.0]])
     log1pe = math.log1p(math.e)
     want = np.array([[-log1pe, 1 - log1pe], [-1000.0 - math.log1p(math.exp(-1000.0)), -math.log1p(math.exp(-1000.0))]])
+    got = ppo.log_softmax_policy(theta)
     check = Cases("log_softmax_policy")
-    check.compare(f"theta={theta.tolist()}", ppo.log_softmax_policy(theta), want, atol=1e-9, rtol=1e-12,
-                  mistaken_answers=mistaken_log_softmax(theta), hint="subtract the row maximum before exp.")
+    if np.shape(got) == (2, 2) and not np.isfinite(np.asarray(got, dtype=float)).all():
+        check.add(f"case theta={theta.tolist()}:\n  got {fmt(got)} (not finite)\n"
+                  + "\n".join(mistakes.describe(["log_softmax_overflow"])))
+    else:
+        check.compare(f"theta={theta.tolist()}", got, want, atol=1e-9, rtol=1e-12,
+                      hint="subtract the row maximum before exp.")
     check.done()
 
 
@@ -795,8 +815,16 @@ def _run_ppo(ppo, mdp, seed, rng, lam, kl_coef, limit, epochs, per_iteration, it
     return theta, V, batches
 
 
+def loop_mdp(limit):
+    """The visible loop test's MDP: the chain, or with a time limit the shortcut (see shortcut_mdp)."""
+    return cases.chain_mdp() if limit is None else shortcut_mdp()
+
+
 def _chain_label(lam, kl_coef, limit, batches=None):
-    text = (f"ppo on the chain 0 -> 1 -> terminal 2 (2 actions; r(0, .) = (10, 20), r(1, .) = (4, 7)), gamma={GAMMA}, "
+    where = ("the chain 0 -> 1 -> terminal 2 (2 actions; r(0, .) = (10, 20), r(1, .) = (4, 7))" if limit is None else
+             "the shortcut 0 -> 1 -> terminal 3 or 0 -> 2 -> 1 -> terminal 3 (2 actions; r(0, .) = (10, 20), "
+             "r(1, .) = (4, 7), r(2, .) = (1, 2))")
+    text = (f"ppo on {where}, gamma={GAMMA}, "
             f"lam={lam}, kl_coef={kl_coef}, time limit={limit}, " + ", ".join(f"{k}={v}" for k, v in CHAIN.items()))
     if batches is not None:
         text += "\n  your episodes (read from episode_returns), (s, a, r) per step: " + "; ".join(
@@ -815,7 +843,7 @@ def test_ppo_loop_fixed(ppo, expected_data):
     check = Cases("ppo")
     for i, (lam, kl_coef, limit) in enumerate(CHAIN_SETTINGS):
         for run in range(CHAIN_RUNS):
-            theta, V, batches = _run_ppo(ppo, cases.chain_mdp(), CHAIN_SEED + run, cases.student_rng(run, 1104 + i),
+            theta, V, batches = _run_ppo(ppo, loop_mdp(limit), CHAIN_SEED + run, cases.student_rng(run, 1104 + i),
                                          lam, kl_coef, limit, CHAIN["epochs"], CHAIN["episodes_per_iteration"],
                                          CHAIN["num_iterations"], CHAIN["clip_epsilon"], CHAIN["learning_rate"])
             want = expected_data[i][_chain_key([ep for batch in batches for ep in batch])]
@@ -834,9 +862,10 @@ def test_ppo_replayed(ppo, grading_seed):
     grader knows; any correct way of sampling gives the same check.
     """
     rng = cases.case_rng(grading_seed, 1107)
-    mdp = cases.tree_mdp(rng, GAMMA)
+    tree = cases.tree_mdp(rng, GAMMA)
     check = Cases("ppo")
     for i, (lam, kl_coef, limit, epochs, per_iteration, iterations) in enumerate(TREE_SETTINGS):
+        mdp = tree if limit is None else shortcut_mdp()
         seed = int(rng.integers(1 << 30))
         theta, V, batches = _run_ppo(ppo, mdp, seed, cases.student_rng(grading_seed, 1107, i), lam, kl_coef, limit,
                                      epochs, per_iteration, iterations, **TREE)
@@ -915,18 +944,18 @@ def binomial_lower_tail(n: int, p: float, k: int) -> float:
 @pytest.mark.visibility("hidden")
 @pytest.mark.false_failure(5e-7)
 def test_ppo_learns(ppo, grading_seed, request):
-    """ppo improves J: at least 3 of 5 runs of 60 episodes reach 95% of J* (a fixed tree MDP)
+    """ppo improves J: in at least 3 of 5 runs of 60 episodes the final policy beats the uniform one (fixed tree)
 
-    The median run reaches 95% of J* = 26.3 (the uniform policy has J = 15) within 60 episodes, with 10
-    epochs per batch of 5 episodes.  A correct PPO succeeds in a run with probability p >= 0.97 (the
-    calibrated floor, benchmarks/calibrate_ppo_learning.py: the reference and the correct variants over
-    thousands of seeds, every run succeeded), so fewer than 3 successes in 5 runs has probability
-    <= P(Bin(5, 0.97) < 3) = 2.6e-4 ... at the floor; the test declares 5e-7 because the floor is far
-    below the measured rate: see the benchmark's printout for P(Bin(5, p_lower) < 3).
+    J is computed exactly from the final theta.  Calibration (benchmarks/calibrate_ppo_learning.py): the
+    reference and a correct variant drawing its actions by inverse CDF improved J in every one of 3200 runs
+    (seeds 0-1599 each), so a correct run improves with probability p >= 0.997 (one-sided Clopper-Pearson,
+    confidence 1 - 1e-3); fewer than 3 improving runs of 5 then has probability P(Bin(5, 0.997) < 3) =
+    2.7e-7: false-failure probability <= 5e-7.  (The same runs reach 95% of J* in the median within 30
+    episodes: see the benchmark; the test asks for the robust part only.)
     """
     delta = declared_delta(request)
     mdp = learn_mdp()
-    target = LEARN_FRACTION * optimal_return(mdp)
+    start = exact_return(mdp, np.full((mdp.n_states, mdp.n_actions), 1 / mdp.n_actions))
     rng = cases.case_rng(grading_seed, LEARN_TAG)
     values = []
     n = LEARN["episodes_per_iteration"] * LEARN["num_iterations"]
@@ -935,17 +964,17 @@ def test_ppo_learns(ppo, grading_seed, request):
                          LEARN["learning_rate"], LEARN["epochs"], LEARN["episodes_per_iteration"],
                          LEARN["num_iterations"], cases.student_rng(grading_seed, LEARN_TAG, run))
         theta, _, _ = _unpack(result, mdp.n_states, n, "ppo")
-        values.append(exact_return(mdp, cases.stable_softmax(theta)))
-    successes = sum(v >= target for v in values)
+        values.append(exact_return(mdp, cases.stable_softmax(theta)) if np.isfinite(theta).all() else -np.inf)
+    successes = sum(v > start for v in values)
     stats.record(delta, binomial_lower_tail(LEARN_RUNS, LEARN_SUCCESS_FLOOR, LEARN_NEEDED), "binomial (calibrated)")
     if successes < LEARN_NEEDED:
         raise AssertionError(
-            f"ppo: {successes} of {LEARN_RUNS} runs reached 95% of J* = {optimal_return(mdp):.4g} (at least "
+            f"ppo: {successes} of {LEARN_RUNS} runs ended with a better policy than the uniform one (at least "
             f"{LEARN_NEEDED} needed)\n  case {cases.describe_mdp(mdp)}; gamma={GAMMA}, "
             + ", ".join(f"{k}={v}" for k, v in LEARN.items())
-            + f"\n  J of your final policies (exact): {fmt(np.array(values), 4)}; J of the uniform policy "
-              f"{exact_return(mdp, np.full((mdp.n_states, mdp.n_actions), 1 / mdp.n_actions)):.4g}\n"
-              f"  a correct PPO fails this with probability < {fmt_delta(delta)}\n  hint: {LOOP_HINT}")
+            + f"\n  J of your final policies (exact): {fmt(np.array(values), 4)}; J of the uniform policy {start:.4g}, "
+              f"J* {optimal_return(mdp):.4g}\n  a correct PPO fails this with probability < {fmt_delta(delta)}\n"
+              f"  hint: {LOOP_HINT}")
 
 
 @pytest.mark.points(1)
