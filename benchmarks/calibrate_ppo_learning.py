@@ -4,7 +4,7 @@ Part 1 (the test's false-failure rate).  The test runs ppo LEARN_RUNS times on
 a fixed tree MDP and needs LEARN_NEEDED runs whose final policy is better than
 the uniform one it starts from (J exact).  Here the same run is repeated over N seeds with the
 reference and with a correct variant that draws its actions another way
-(inverse CDF instead of ``rng.choice``).  With k failures in n runs, p_lower
+(Gumbel-max instead of ``rng.choice``: another stream, the same law).  With k failures in n runs, p_lower
 is the one-sided Clopper-Pearson lower bound on the success rate at confidence
 1 - 1e-3; the printed P(Bin(LEARN_RUNS, p_lower) < LEARN_NEEDED) must be below
 the test's declared delta, and p_lower above the test's LEARN_SUCCESS_FLOOR.
@@ -36,7 +36,10 @@ from autograder.tests import test_ppo as T  # noqa: E402  (the test's constants 
 from course_rl.env import TabularEnv  # noqa: E402
 
 CHOICE = "a = int(rng.choice(n_actions, p=pi[s]))"
-INVERSE_CDF = "a = int(min(np.searchsorted(np.cumsum(pi[s]), rng.random(), side='right'), n_actions - 1))"
+# Gumbel-max: argmax_a log pi(a|s) + G_a, G_a iid Gumbel, has the law pi(.|s) and draws A numbers per step, so
+# its stream (and every episode after the first draw) differs from rng.choice's (one uniform per step).
+GUMBEL = ("a = int(np.argmax(np.where(pi[s] > 0, np.log(np.maximum(pi[s], 1e-300)), -np.inf) "
+          "+ rng.gumbel(size=n_actions)))")
 
 
 def load(path: Path, edits=()) -> types.ModuleType:
@@ -50,15 +53,26 @@ def load(path: Path, edits=()) -> types.ModuleType:
     return module
 
 
+def binomial_upper_tail(n: int, p: float, k: int) -> float:
+    """P(X >= k) for X ~ Bin(n, p), summed in log space (n in the thousands)."""
+    if p <= 0.0:
+        return float(k <= 0)
+    if p >= 1.0:
+        return 1.0
+    logs = [math.lgamma(n + 1) - math.lgamma(j + 1) - math.lgamma(n - j + 1) + j * math.log(p)
+            + (n - j) * math.log1p(-p) for j in range(k, n + 1)]
+    top = max(logs)
+    return float(math.exp(top) * sum(math.exp(x - top) for x in logs))
+
+
 def clopper_pearson_lower(successes: int, n: int, alpha: float) -> float:
-    """The largest p with P(Bin(n, p) >= successes) <= alpha, by bisection (one-sided lower bound)."""
+    """The one-sided lower confidence bound: the p with P(Bin(n, p) >= successes) = alpha (bisection)."""
     if successes == 0:
         return 0.0
     lo, hi = 0.0, 1.0
     for _ in range(60):
         mid = (lo + hi) / 2
-        tail = 1.0 - T.binomial_lower_tail(n, mid, successes)   # P(X >= successes)
-        lo, hi = (mid, hi) if tail <= alpha else (lo, mid)
+        lo, hi = (mid, hi) if binomial_upper_tail(n, mid, successes) <= alpha else (lo, mid)
     return lo
 
 
@@ -162,7 +176,7 @@ def main() -> None:
     args = parser.parse_args()
     folder = (ROOT / args.path).resolve()
     ppo_path = folder / "ppo.py"
-    part1({"reference": load(ppo_path), "inverse CDF": load(ppo_path, [(CHOICE, INVERSE_CDF)])}, args.n)
+    part1({"reference": load(ppo_path), "Gumbel-max": load(ppo_path, [(CHOICE, GUMBEL)])}, args.n)
     if args.compare:
         part2(ppo_path, load(folder / "reinforce.py"), args.compare, (0.01, 0.02, 0.05, 0.1))
 

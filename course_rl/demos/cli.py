@@ -64,6 +64,7 @@ DEMOS: dict[str, tuple[str, str]] = {
     "cliff": ("course_rl.demos.cliff", "Q-learning vs SARSA, cliff walking (S&B Ex. 6.6)"),
     "exploration": ("course_rl.demos.exploration", "epsilon-greedy vs Boltzmann, the lecture's two routes"),
     "reinforce": ("course_rl.demos.reinforce", "REINFORCE, with/without reward-to-go, baseline"),
+    "policy-gradient": ("course_rl.demos.policy_gradient", "REINFORCE -> baseline -> reward-to-go -> A2C -> PPO"),
 }
 
 #: Every option a demo may take (each demo module lists the ones it takes in OPTIONS).
