@@ -225,10 +225,12 @@ def surrogate(theta, theta_old, states, actions, advantages, eps, rho_of=ratios)
 
 
 def weighted_score_sum(theta, states, actions, weights):
-    """sum_t weights[t] grad log pi(a_t|s_t), step by step."""
+    """sum_t weights[t] grad log pi(a_t|s_t): row s_t of each score is onehot(a_t) - pi(.|s_t), added up by
+    np.add.at (which accumulates repeated states)."""
+    s, a, w = np.asarray(states, dtype=int), np.asarray(actions, dtype=int), np.asarray(weights, dtype=float)
     g = np.zeros(np.shape(theta))
-    for w, s, a in zip(weights, states, actions):
-        g += w * score(theta, int(s), int(a))
+    np.add.at(g, (s, a), w)
+    np.add.at(g, s, -w[:, None] * policy(theta)[s])
     return g
 
 
@@ -249,11 +251,10 @@ def kl(theta_old, theta, states):
 
 def kl_grad(theta_old, theta, states):
     """-(1/T) sum_t sum_a pi_old(a|s_t) grad log pi_theta(a|s_t): the cross-entropy's gradient, step by step."""
-    p = policy(theta_old)
+    p, q, eye = policy(theta_old), policy(theta), np.eye(np.shape(theta)[1])
     g = np.zeros(np.shape(theta))
-    for s in states:
-        for a in range(np.shape(theta)[1]):
-            g -= p[s, a] * score(theta, int(s), a)
+    for s in states:   # sum_a p(a) times the score of a (onehot(a) - q, in row s): p[s] @ (eye - q[s])
+        g[int(s)] -= p[int(s)] @ (eye - q[int(s)][None, :])
     return g / len(states)
 
 
@@ -290,20 +291,25 @@ def mistaken_objectives(theta, theta_old, states, actions, advantages, eps) -> d
             "batch_sum_instead_of_mean": len(A) * surrogate(theta, theta_old, states, actions, A, eps)}
 
 
-def mistaken_gradients(theta, theta_old, states, actions, advantages, eps) -> dict:
-    """clipped_objective_gradient's mistaken answers, each from the case split it gets wrong."""
-    A = np.asarray(advantages, dtype=float)
-    rho = ratios(theta, theta_old, states, actions)
+def mistaken_gradient_weights(rho, A, eps) -> dict:
+    """Each mistaken gradient's weight per step (its gradient: sum_t w_t grad log pi(a_t|s_t) / T)."""
     inside = (rho >= 1 - eps) & (rho <= 1 + eps)
     counts = rho * A <= A + np.abs(eps * A)
-    grad = lambda weights: weighted_score_sum(theta, states, actions, weights) / len(A)
     # max(rho A, clip(rho) A): the unclipped side counts where it is the LARGER one
     larger = rho * A >= np.clip(rho, 1 - eps, 1 + eps) * A
-    return {"max_instead_of_min": grad(np.where(larger, A * rho, 0.0)),
-            "clip_without_min": grad(np.where(inside, A * rho, 0.0)),
-            "no_clipping": grad(A * rho),
-            "gradient_without_ratio": grad(np.where(counts, A, 0.0)),
-            "batch_sum_instead_of_mean": len(A) * grad(np.where(counts, A * rho, 0.0))}
+    return {"max_instead_of_min": np.where(larger, A * rho, 0.0),
+            "clip_without_min": np.where(inside, A * rho, 0.0),
+            "no_clipping": A * rho,
+            "gradient_without_ratio": np.where(counts, A, 0.0),
+            "batch_sum_instead_of_mean": len(A) * np.where(counts, A * rho, 0.0)}
+
+
+def mistaken_gradients(theta, theta_old, states, actions, advantages, eps, only=None) -> dict:
+    """clipped_objective_gradient's mistaken answers, each from the case split it gets wrong (``only``: one)."""
+    A = np.asarray(advantages, dtype=float)
+    weights = mistaken_gradient_weights(ratios(theta, theta_old, states, actions), A, eps)
+    return {name: weighted_score_sum(theta, states, actions, w) / len(A) for name, w in weights.items()
+            if only in (None, name)}
 
 
 def mistaken_kls(theta_old, theta, states) -> dict:
@@ -363,7 +369,8 @@ def least_squares_fit(V, states, targets):
 
 
 def ascent_direction(theta, theta_old, s, a, adv, eps, kl_coef):
-    return surrogate_gradient(theta, theta_old, s, a, adv, eps) - kl_coef * kl_grad(theta_old, theta, s)
+    penalty = kl_coef * kl_grad(theta_old, theta, s) if kl_coef else 0.0
+    return surrogate_gradient(theta, theta_old, s, a, adv, eps) - penalty
 
 
 def ppo_iteration(theta, V, episodes, gamma, lam, eps, lr, epochs, kl_coef, *, direction=ascent_direction,
@@ -413,8 +420,8 @@ def mistaken_iterations(lam, kl_coef, limit, gamma=GAMMA) -> dict:
 
     def gradient_mistake(name):
         def direction(theta, theta_old, s, a, adv, eps, kl_coef):
-            return (mistaken_gradients(theta, theta_old, s, a, adv, eps)[name]
-                    - kl_coef * kl_grad(theta_old, theta, s))
+            return (mistaken_gradients(theta, theta_old, s, a, adv, eps, only=name)[name]
+                    - (kl_coef * kl_grad(theta_old, theta, s) if kl_coef else 0.0))
         return with_direction(direction)
 
     out = {
@@ -427,11 +434,12 @@ def mistaken_iterations(lam, kl_coef, limit, gamma=GAMMA) -> dict:
         "gae_gamma_dropped": lambda *args: it(*args, advantage_factor=lam),
         "missing_gamma": lambda th, V, batch, g, *rest: it(th, V, batch, 1.0, *rest),
         "no_bootstrap_on_truncation": (lambda *args: it(*args, bootstrap=False)) if limit is not None else None,
-        "kl_penalty_added": (lambda *args: it(*args[:-1], -args[-1]))
+        "kl_penalty_added": (lambda th, V, batch, g, lam_, e, lr, ep, k: it(th, V, batch, g, lam_, e, lr, ep, -k))
         if kl_coef else None,
     }
-    for name in ("max_instead_of_min", "clip_without_min", "no_clipping", "gradient_without_ratio"):
-        out[name] = gradient_mistake(name)
+    if kl_coef == 0 and limit is None:   # the gradient's own mistakes (its tests name them too): one setting
+        for name in ("max_instead_of_min", "clip_without_min", "no_clipping", "gradient_without_ratio"):
+            out[name] = gradient_mistake(name)
     return {k: v for k, v in out.items() if v is not None}
 
 
@@ -515,7 +523,7 @@ def expected_test_ppo_loop_fixed():
         mdp = loop_mdp(limit)
         singles = cases.deterministic_episodes(mdp, limit)
         table = {}
-        for pair in itertools.product(singles, repeat=CHAIN["num_iterations"]):
+        for pair in itertools.product(singles, repeat=int(CHAIN["num_iterations"])):
             batches = [[ep] for ep in pair]
             run = (mdp.n_states, mdp.n_actions, batches, GAMMA, lam, CHAIN["clip_epsilon"], CHAIN["learning_rate"],
                    CHAIN["epochs"], kl_coef)

@@ -1,4 +1,4 @@
-"""``course-rl demo policy-gradient``: the PPO tutorial's ladder, REINFORCE -> + baseline -> + reward-to-go -> A2C -> PPO.
+"""``course-rl demo policy-gradient``: the PPO tutorial's ladder, REINFORCE -> baseline -> reward-to-go -> A2C -> PPO.
 
 "PPO = policy gradient + tricks": each rung adds one trick of the tutorial and
 runs on the same small episodic MDP (default: the lecture's commute,
