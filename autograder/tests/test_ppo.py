@@ -955,11 +955,13 @@ def test_ppo_learns(ppo, grading_seed, request):
     """ppo improves J: in at least 3 of 5 runs of 60 episodes the final policy beats the uniform one (fixed tree)
 
     J is computed exactly from the final theta.  Calibration (benchmarks/calibrate_ppo_learning.py): the
-    reference and a correct variant drawing its actions by inverse CDF improved J in every one of 3200 runs
-    (seeds 0-1599 each), so a correct run improves with probability p >= 0.997 (one-sided Clopper-Pearson,
-    confidence 1 - 1e-3); fewer than 3 improving runs of 5 then has probability P(Bin(5, 0.997) < 3) =
-    2.7e-7: false-failure probability <= 5e-7.  (The same runs reach 95% of J* in the median within 30
-    episodes: see the benchmark; the test asks for the robust part only.)
+    reference and a correct variant drawing its actions by Gumbel-max (another stream, the same law) improved
+    J in 3199 of 3200 runs (seeds 0-1599 each; the one miss ended at J = 14.81), so a correct run improves
+    with probability p >= 0.9971 (one-sided Clopper-Pearson, confidence 1 - 1e-3); the test's floor is
+    0.997, and fewer than 3 improving runs of 5 then has probability P(Bin(5, 0.997) < 3) = 2.7e-7:
+    false-failure probability <= 5e-7.  (The median run reaches 95% of J* within 30 episodes, see the
+    benchmark; the test asks for the robust part only: about 4% of correct runs settle on the second-best
+    first action within 60 episodes.)
     """
     delta = declared_delta(request)
     mdp = learn_mdp()
