@@ -96,6 +96,7 @@ def _each(expression: str) -> dict:
         "td": [(MC_TD_DRAW, "a = " + expression.format(p="policy[s]"))],
         "reinforce": [(REINFORCE_DRAW, "a = " + expression.format(p="pi[s]"))],
         "q_learning": [(BOLTZMANN_DRAW, "return " + expression.format(p="p"))],
+        "ppo": [(REINFORCE_DRAW, "a = " + expression.format(p="pi[s]"))],   # ppo draws as reinforce does
     }
 
 
@@ -155,6 +156,9 @@ VARIANTS = {
             "reinforce": [("    theta = np.zeros((n_states, n_actions))\n",
                            "    draws = _CvUniforms(rng)\n    theta = np.zeros((n_states, n_actions))\n"),
                           (REINFORCE_DRAW, "a = _cv_inverse_cdf(pi[s], draws.next())")],
+            "ppo": [("    theta = np.zeros((n_states, n_actions))\n",
+                     "    draws = _CvUniforms(rng)\n    theta = np.zeros((n_states, n_actions))\n"),
+                    (REINFORCE_DRAW, "a = _cv_inverse_cdf(pi[s], draws.next())")],
             "q_learning": [(EG_REFERENCE,
                             "    u = rng.random(3)  # explore?, which action if so, which greedy tie\n"
                             "    if u[0] < epsilon:\n"
