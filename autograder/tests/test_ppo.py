@@ -1003,3 +1003,19 @@ def test_ppo_output(ppo):
     """ppo returns (theta (S, A), V (S,), episode_returns (iterations * episodes,)), each return one episode's sum"""
     mdp = cases.tree_mdp(cases.case_rng(0, 1110), GAMMA)
     _run_ppo(ppo, mdp, 6, cases.student_rng(0, 1110), 0.9, 0.0, None, 2, 3, 2, 0.2, 0.1)
+
+
+### BEGIN ORACLE
+# The correct variants (autograder/correct_variants.py): the reference drawing its actions another way.
+CORRECT_VARIANTS = {
+    "inverse_cdf": ("inverse CDF on rng.random()",
+                    [("a = int(rng.choice(n_actions, p=pi[s]))", "a = _cv_inverse_cdf(pi[s], rng.random())")]),
+    "gumbel": ("Gumbel-max", [("a = int(rng.choice(n_actions, p=pi[s]))", "a = _cv_gumbel(pi[s], rng)")]),
+    "sequential_uniform": ("one rng.uniform() comparison per action",
+                           [("a = int(rng.choice(n_actions, p=pi[s]))", "a = _cv_sequential(pi[s], rng)")]),
+    "predrawn": ("uniforms pre-drawn in batches (per call) and located in the cumulative distribution",
+                 [("    theta = np.zeros((n_states, n_actions))\n",
+                   "    draws = _CvUniforms(rng)\n    theta = np.zeros((n_states, n_actions))\n"),
+                  ("a = int(rng.choice(n_actions, p=pi[s]))", "a = _cv_inverse_cdf(pi[s], draws.next())")]),
+}
+### END ORACLE
