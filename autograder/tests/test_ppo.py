@@ -148,7 +148,7 @@ TREE_SETTINGS = ((0.95, 0.0, None, 5, 4, 5), (0.0, 0.2, None, 3, 3, 4), (0.7, 0.
 # correct PPO's success rate per run (benchmarks/calibrate_ppo_learning.py: see test_ppo_learns).
 LEARN = {"lam": 0.95, "clip_epsilon": 0.2, "learning_rate": 0.2, "epochs": 10, "episodes_per_iteration": 5,
          "num_iterations": 12}
-LEARN_TAG, LEARN_RUNS, LEARN_NEEDED = 1150, 5, 3
+LEARN_RUNS, LEARN_NEEDED = 5, 3
 LEARN_SUCCESS_FLOOR = 0.997
 LEARN_FRACTION = 0.95   # of J*: the benchmark's speed comparison (not the test)
 
@@ -175,7 +175,7 @@ def shortcut_mdp():
 
 def learn_mdp():
     """The learning test's fixed tree (J* = 26.3, J of the uniform policy = 15)."""
-    return cases.tree_mdp(cases.case_rng(0, LEARN_TAG), GAMMA)
+    return cases.tree_mdp(cases.case_rng(0, 1150), GAMMA)
 
 
 def _chain_key(episodes) -> str:
@@ -966,13 +966,13 @@ def test_ppo_learns(ppo, grading_seed, request):
     delta = declared_delta(request)
     mdp = learn_mdp()
     start = exact_return(mdp, np.full((mdp.n_states, mdp.n_actions), 1 / mdp.n_actions))
-    rng = cases.case_rng(grading_seed, LEARN_TAG)
+    rng = cases.case_rng(grading_seed, 1151)
     values = []
     n = LEARN["episodes_per_iteration"] * LEARN["num_iterations"]
     for run in range(LEARN_RUNS):
         result = ppo.ppo(cases.env_spec(mdp, int(rng.integers(1 << 30))), GAMMA, LEARN["lam"], LEARN["clip_epsilon"],
                          LEARN["learning_rate"], LEARN["epochs"], LEARN["episodes_per_iteration"],
-                         LEARN["num_iterations"], cases.student_rng(grading_seed, LEARN_TAG, run))
+                         LEARN["num_iterations"], cases.student_rng(grading_seed, 1151, run))
         theta, _, _ = _unpack(result, mdp.n_states, n, "ppo")
         values.append(exact_return(mdp, cases.stable_softmax(theta)) if np.isfinite(theta).all() else -np.inf)
     successes = sum(v > start for v in values)
