@@ -389,12 +389,22 @@ def ppo_iteration(theta, V, episodes, gamma, lam, eps, lr, epochs, kl_coef, *, d
     return theta, least_squares_fit(V, s, target(adv, V, s, to_go))
 
 
-def replay_ppo(n_states, n_actions, batches, gamma, lam, eps, lr, epochs, kl_coef, iteration=ppo_iteration):
-    """The loop on recorded batches (one list of episodes per iteration): (theta, V, the policy of each batch)."""
+def replay_ppo(n_states, n_actions, batches, gamma, lam, eps, lr, epochs, kl_coef, iteration=ppo_iteration,
+               memo=None):
+    """The loop on recorded batches (one list of episodes per iteration): (theta, V, the policy of each batch).
+
+    ``memo`` (a dict, optional) keeps each prefix's result, for tables of runs that share their first batches.
+    """
     theta, V, pis = np.zeros((n_states, n_actions)), np.zeros(n_states), []
-    for episodes in batches:
+    for k, episodes in enumerate(batches):
         pis.append(policy(theta))
+        key = (iteration, repr(batches[:k + 1]))
+        if memo is not None and key in memo:
+            theta, V = memo[key]
+            continue
         theta, V = iteration(theta, V, episodes, gamma, lam, eps, lr, epochs, kl_coef)
+        if memo is not None:
+            memo[key] = theta, V
     return theta, V, pis
 
 
@@ -448,10 +458,12 @@ def packed(theta, V):
     return np.concatenate([np.ravel(theta), V])
 
 
-def mistaken_replays(n_states, n_actions, batches, gamma, lam, eps, lr, epochs, kl_coef, limit) -> dict:
+def mistaken_replays(n_states, n_actions, batches, gamma, lam, eps, lr, epochs, kl_coef, limit, iterations=None,
+                     memo=None) -> dict:
+    """{mistake: its theta and V packed}; ``iterations`` (mistaken_iterations' dict) and ``memo`` shared by a table."""
     out = {}
-    for name, iteration in mistaken_iterations(lam, kl_coef, limit, gamma).items():
-        theta, V, _ = replay_ppo(n_states, n_actions, batches, gamma, lam, eps, lr, epochs, kl_coef, iteration)
+    for name, iteration in (iterations or mistaken_iterations(lam, kl_coef, limit, gamma)).items():
+        theta, V, _ = replay_ppo(n_states, n_actions, batches, gamma, lam, eps, lr, epochs, kl_coef, iteration, memo)
         out[name] = packed(theta, V)
     return out
 
@@ -522,13 +534,14 @@ def expected_test_ppo_loop_fixed():
     for lam, kl_coef, limit in CHAIN_SETTINGS:
         mdp = loop_mdp(limit)
         singles = cases.deterministic_episodes(mdp, limit)
-        table = {}
+        table, memo, iterations = {}, {}, mistaken_iterations(lam, kl_coef, limit)
         for pair in itertools.product(singles, repeat=int(CHAIN["num_iterations"])):
             batches = [[ep] for ep in pair]
             run = (mdp.n_states, mdp.n_actions, batches, GAMMA, lam, CHAIN["clip_epsilon"], CHAIN["learning_rate"],
                    CHAIN["epochs"], kl_coef)
-            theta, V, _ = replay_ppo(*run)
-            table[_chain_key(pair)] = {"expected": packed(theta, V), "mistaken_answers": mistaken_replays(*run, limit)}
+            theta, V, _ = replay_ppo(*run, memo=memo)
+            table[_chain_key(pair)] = {"expected": packed(theta, V),
+                                       "mistaken_answers": mistaken_replays(*run, limit, iterations, memo)}
         tables.append(table)
     return tables
 
