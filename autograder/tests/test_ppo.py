@@ -534,7 +534,9 @@ def expected_test_ppo_loop_fixed():
     for lam, kl_coef, limit in CHAIN_SETTINGS:
         mdp = loop_mdp(limit)
         singles = cases.deterministic_episodes(mdp, limit)
-        table, memo, iterations = {}, {}, mistaken_iterations(lam, kl_coef, limit)
+        table: dict = {}
+        memo: dict = {}
+        iterations = mistaken_iterations(lam, kl_coef, limit)
         for pair in itertools.product(singles, repeat=int(CHAIN["num_iterations"])):
             batches = [[ep] for ep in pair]
             run = (mdp.n_states, mdp.n_actions, batches, GAMMA, lam, CHAIN["clip_epsilon"], CHAIN["learning_rate"],
