@@ -183,6 +183,11 @@ def _chain_key(episodes) -> str:
     return ";".join("".join(str(a) for _, a, *_ in ep) for ep in episodes)
 
 
+def packed(theta, V):
+    """theta and V as one vector: what the loop tests compare."""
+    return np.concatenate([np.ravel(theta), V])
+
+
 def batch_label(theta, theta_old, states, actions, advantages=None, clip_epsilon=None) -> str:
     text = (f"theta={np.asarray(theta).tolist()}, theta_old={np.asarray(theta_old).tolist()}, states={list(states)}, "
             f"actions={list(actions)}")
@@ -453,11 +458,6 @@ def mistaken_iterations(lam, kl_coef, limit, gamma=GAMMA) -> dict:
     return {k: v for k, v in out.items() if v is not None}
 
 
-def packed(theta, V):
-    """theta and V as one vector: what the loop tests compare."""
-    return np.concatenate([np.ravel(theta), V])
-
-
 def mistaken_replays(n_states, n_actions, batches, gamma, lam, eps, lr, epochs, kl_coef, limit, iterations=None,
                      memo=None) -> dict:
     """{mistake: its theta and V packed}; ``iterations`` (mistaken_iterations' dict) and ``memo`` shared by a table."""
@@ -526,6 +526,18 @@ def expected_test_kl_divergence_fixed():
 def expected_test_kl_gradient_fixed():
     return [{"expected": kl_grad(*c), "fd": finite_differences(lambda t, c=c: kl(c[0], t, c[2]), c[1]),
              "mistaken_answers": mistaken_kl_gradients(*c)} for c in KL_CASES]
+
+
+def expected_test_clipped_gradient_zero_beyond_the_band():
+    """The case's ratios; every step's clip must bind there (a sign and a side per step)."""
+    theta, theta_old, states, actions, advantages, eps = _batch_args(BEYOND)
+    rho = policy(theta)[states, actions] / policy(theta_old)[states, actions]
+    assert np.all(((advantages > 0) & (rho > 1 + eps)) | ((advantages < 0) & (rho < 1 - eps))), "the case"
+    return {"rho": rho}
+
+
+def expected_test_ppo_deterministic():
+    return expected_test_ppo_loop_fixed()[0]
 
 
 def expected_test_ppo_loop_fixed():
@@ -673,7 +685,7 @@ def test_clipped_gradient_at_theta_old(ppo, expected_data):
 
 @pytest.mark.points(1)
 @pytest.mark.visibility("visible")
-def test_clipped_gradient_zero_beyond_the_band(ppo):
+def test_clipped_gradient_zero_beyond_the_band(ppo, expected_data):
     """no incentive beyond 1 +- eps: the gradient is zero when every step's clip binds
 
     Each step's action was made likelier (rho > 1 + eps) with A > 0 or less likely (rho < 1 - eps) with A < 0:
@@ -681,8 +693,7 @@ def test_clipped_gradient_zero_beyond_the_band(ppo):
     """
     args = _batch_args(BEYOND)
     theta, theta_old, states, actions, advantages, eps = args
-    rho = cases.stable_softmax(theta)[states, actions] / cases.stable_softmax(theta_old)[states, actions]
-    assert np.all(((advantages > 0) & (rho > 1 + eps)) | ((advantages < 0) & (rho < 1 - eps))), "grader error: case"
+    rho = np.asarray(expected_data["rho"])  # the case's ratios (its builder checks that every clip binds)
     check = Cases("clipped_objective_gradient")
     check.compare(batch_label(*BEYOND) + f" (ratios {fmt(rho, 3)}: every clip binds)",
                   ppo.clipped_objective_gradient(*args), np.zeros_like(theta), atol=1e-14, rtol=0,
@@ -938,8 +949,7 @@ def test_ppo_acts_with_current_policy(ppo, grading_seed, request):
                                          "batch_collected_greedily": greedy,
                                          "batch_from_policy_one_iteration_late": late[s, a]}))
                 where.append(f"iteration {k + 1}, state {s}: action {a} (pi(.|{s}) = {fmt(pi[s], 3)})")
-    stats.record(delta, None, "likelihood ratio (Ville)")
-    rejected, log10, named = cases.likelihood_ratio_test(steps, delta)
+    rejected, log10, named = stats.likelihood_ratio_test(steps, delta)  # recorded there
     if rejected:
         named = named if learned_right else []
         i = int(np.argmin([p for p, _ in steps]))
@@ -989,7 +999,7 @@ def test_ppo_learns(ppo, grading_seed, request):
                          LEARN["learning_rate"], LEARN["epochs"], LEARN["episodes_per_iteration"],
                          LEARN["num_iterations"], cases.student_rng(grading_seed, 1151, run))
         theta, _, _ = _unpack(result, mdp.n_states, n, "ppo")
-        values.append(exact_return(mdp, cases.stable_softmax(theta)) if np.isfinite(theta).all() else -np.inf)
+        values.append(exact_return(mdp, policy(theta)) if np.isfinite(theta).all() else -np.inf)
     successes = sum(v > start for v in values)
     stats.record(delta, binomial_lower_tail(LEARN_RUNS, LEARN_SUCCESS_FLOOR, LEARN_NEEDED), "binomial (calibrated)")
     if successes < LEARN_NEEDED:
@@ -1004,12 +1014,30 @@ def test_ppo_learns(ppo, grading_seed, request):
 
 @pytest.mark.points(1)
 @pytest.mark.visibility("visible")
-def test_ppo_deterministic(ppo):
-    """ppo is reproducible: same seeds, same theta, V and returns"""
-    mdp = cases.tree_mdp(cases.case_rng(0, 1109), GAMMA)
-    determinism(lambda: [ppo.ppo(cases.env_spec(mdp, 5), GAMMA, 0.9, 0.2, 0.1, 3, 2, 3, cases.student_rng(0, 1109))
-                         for _ in range(2)], "ppo", "ppo on the tree MDP, env seed 5, 3 iterations of 2 episodes, "
-                                                    "called twice")
+def test_ppo_deterministic(ppo, expected_data):
+    """ppo is reproducible: same seeds, same theta and V (and right: the chain's tabulated replay)"""
+    lam, kl_coef, limit = CHAIN_SETTINGS[0]
+    batches_seen = []
+
+    def call_twice():
+        answers = []
+        for _ in range(2):
+            theta, V, batches = _run_ppo(ppo, loop_mdp(limit), CHAIN_SEED, cases.student_rng(0, 1109), lam, kl_coef,
+                                         limit, CHAIN["epochs"], CHAIN["episodes_per_iteration"],
+                                         CHAIN["num_iterations"], CHAIN["clip_epsilon"], CHAIN["learning_rate"])
+            batches_seen.append(batches)
+            answers.append([theta, V])
+        return answers
+
+    def correct(first):
+        want = expected_data[_chain_key([ep for batch in batches_seen[0] for ep in batch])]
+        check = Cases("ppo")
+        check.compare(_chain_label(lam, kl_coef, limit, batches_seen[0]), packed(*first), want["expected"],
+                      atol=1e-9, rtol=1e-9, mistaken_answers=want["mistaken_answers"],
+                      output="[theta (row by row)..., V...]", hint=LOOP_HINT)
+        check.done()
+
+    determinism(call_twice, "ppo", f"ppo on the chain, env seed {CHAIN_SEED}, called twice", correct=correct)
 
 
 @pytest.mark.points(1)

@@ -117,7 +117,10 @@ def variance_table(session, implementation, mdp) -> None:
     }
     rows, means = [], []
     for label, estimate in estimates.items():
-        mean, variance = exact.moments(episodes, lambda s, a, r, f=estimate: np.asarray(f(s, a, r), dtype=float))
+        def as_array(s, a, r, f=estimate) -> np.ndarray:  # a named function: mypy cannot type the lambda's default
+            return np.asarray(f(s, a, r), dtype=float)
+
+        mean, variance = exact.moments(episodes, as_array)
         means.append(mean)
         rows.append([label, f"{np.abs(mean - means[0]).max():.2g}", f"{variance:.4g}"])
     session.print("The one-episode gradient estimate g at theta = 0 (the uniform policy), exactly:",
