@@ -260,5 +260,5 @@ if __name__ == "__main__":  # try it: `python exercises/soft.py`
     plt.semilogx(taus, values, marker="o")
     plt.xlabel("tau (= 1/beta)")
     plt.ylabel("soft value V(start)")
-    plt.title("Your soft value iteration on the cliff: from the prior (large tau) to V* (small tau)")
+    plt.title("Your soft value iteration on the cliff:\nfrom the prior (large tau) to V* (small tau)")
     plt.show()

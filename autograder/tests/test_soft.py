@@ -681,7 +681,8 @@ def test_soft_q_learning_acts_soft_greedily(soft, grading_seed, request):
             if abs(M[s, b]) > x:
                 named = ["greedy_instead_of_sampling"] if greedy_choices == n else []
                 raise AssertionError(
-                    f"soft_q_learning: in state {s} action {b} was taken {taken[s, b]} times, while the soft-greedy "
+                    f"soft_q_learning: case {cases.describe_mdp(mdp)}, {SAMPLING_EPISODES} episodes, tau={TAU}\n"
+                    f"  in state {s} action {b} was taken {taken[s, b]} times, while the soft-greedy "
                     f"policies of your Q (replayed, tau={TAU}) give it {taken[s, b] - M[s, b]:.1f} in expectation; a "
                     f"difference above {x:.1f} has probability < {fmt_delta(delta / pairs)} for a correct sampler.\n"
                     + ("\n".join(mistakes.describe(named)) if named else
