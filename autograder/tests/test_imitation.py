@@ -419,6 +419,16 @@ def expected_test_marwil_stable():
 
 def expected_test_dagger_fixed():
     return [dagger_data(dagger_road(), *case[:1], ROAD_EXPERT, *case[1:]) for case in DAGGER_FIXED]
+
+
+def expected_test_marwil_beta_zero_is_behavior_cloning():
+    """The right cloning of each fixed data set's steps (beta 0: every weight 1)."""
+    out = []
+    for episodes, S, A, _gamma, _ in MARWIL_FIXED:
+        states = np.concatenate([np.array(st, dtype=int) for st, _, _ in episodes])
+        actions = np.concatenate([np.array(a, dtype=int) for _, a, _ in episodes])
+        out.append(cloned(states, actions, S, A))
+    return out
 ### END ORACLE
 
 
@@ -553,13 +563,16 @@ def test_marwil_fixed(imitation, expected_data):
 
 @pytest.mark.points(1)
 @pytest.mark.visibility("visible")
-def test_marwil_beta_zero_is_behavior_cloning(imitation):
-    """marwil with beta = 0 equals behavior_cloning of the same steps, exactly"""
+def test_marwil_beta_zero_is_behavior_cloning(imitation, expected_data):
+    """marwil with beta = 0 equals behavior_cloning of the same steps, exactly (and is the right cloning)"""
     check = Cases("marwil")
     for i, (episodes, S, A, gamma, _) in enumerate(MARWIL_FIXED):
         states = np.concatenate([np.array(s, dtype=int) for s, _, _ in episodes])
         actions = np.concatenate([np.array(a, dtype=int) for _, a, _ in episodes])
         got = imitation.marwil(_episodes_arg(episodes), S, A, gamma, 0.0)
+        # the same answer as your behavior_cloning earns the point only when it is the right cloning
+        check.compare(_label_marwil(episodes, S, A, gamma, 0.0), got, expected_data[i], order=i, atol=1e-12,
+                      rtol=1e-12, output="the policy", hint="with beta 0 marwil is plain behaviour cloning.")
         want = imitation.behavior_cloning(states, actions, S, A)
         check.compare(_label_marwil(episodes, S, A, gamma, 0.0) + " against your behavior_cloning of its steps",
                       got, want, order=i, atol=0.0, rtol=0.0, output="the policy (bit for bit)",

@@ -533,7 +533,7 @@ def expected_test_clipped_gradient_zero_beyond_the_band():
     theta, theta_old, states, actions, advantages, eps = _batch_args(BEYOND)
     rho = policy(theta)[states, actions] / policy(theta_old)[states, actions]
     assert np.all(((advantages > 0) & (rho > 1 + eps)) | ((advantages < 0) & (rho < 1 - eps))), "the case"
-    return {"rho": rho}
+    return {"rho": rho, "control": surrogate_gradient(*BATCHES[0])}
 
 
 def expected_test_ppo_deterministic():
@@ -698,6 +698,11 @@ def test_clipped_gradient_zero_beyond_the_band(ppo, expected_data):
     check.compare(batch_label(*BEYOND) + f" (ratios {fmt(rho, 3)}: every clip binds)",
                   ppo.clipped_objective_gradient(*args), np.zeros_like(theta), atol=1e-14, rtol=0,
                   hint="where the clip binds the term is constant: its gradient is exactly 0.")
+    # a zero gradient earns this point only from a gradient that is right where the clip does not bind
+    control = _batch_args(BATCHES[0])
+    check.compare(batch_label(*BATCHES[0]) + " (the control case: not every clip binds)",
+                  ppo.clipped_objective_gradient(*control), expected_data["control"], order=1, atol=1e-12,
+                  rtol=1e-10, hint=GRADIENT_HINT)
     check.done()
 
 
@@ -1000,7 +1005,7 @@ def test_ppo_learns(ppo, grading_seed, request):
                          LEARN["num_iterations"], cases.student_rng(grading_seed, 1151, run))
         theta, _, _ = _unpack(result, mdp.n_states, n, "ppo")
         values.append(exact_return(mdp, policy(theta)) if np.isfinite(theta).all() else -np.inf)
-    successes = sum(v > start for v in values)
+    successes = sum(v > start + 1e-9 * (1 + abs(start)) for v in values)  # strictly better, not a rounding
     stats.record(delta, binomial_lower_tail(LEARN_RUNS, LEARN_SUCCESS_FLOOR, LEARN_NEEDED), "binomial (calibrated)")
     if successes < LEARN_NEEDED:
         raise AssertionError(
