@@ -624,8 +624,8 @@ def test_importance_ratios_fixed(ppo, expected_data):
     check.done()
 
 
-OBJECTIVE_HINT = ("the batch mean of min(rho A, clip(rho, 1 - eps, 1 + eps) A), which is the lecture's "
-                  "min(rho A, A + |eps A|).")
+OBJECTIVE_HINT = ("the batch mean of the smaller of rho A and the clipped ratio times A (the ratio held in "
+                  "1 - eps .. 1 + eps), which is the lecture's min of rho A and A + |eps A|.")
 GRADIENT_HINT = ("a step whose clip binds (A > 0 and rho > 1 + eps, or A < 0 and rho < 1 - eps) adds 0; any other "
                  "adds A rho (onehot(a) - pi(.|s)) in row s; divide by T.")
 
@@ -679,7 +679,8 @@ def test_clipped_gradient_at_theta_old(ppo, expected_data):
     check.compare(batch_label(*AT_OLD) + " (theta = theta_old: every rho is 1)",
                   ppo.clipped_objective_gradient(*_batch_args(AT_OLD)), expected_data["expected"], atol=1e-12,
                   rtol=1e-10, mistaken_answers=expected_data["mistaken_answers"],
-                  hint="with rho = 1 no clip binds and each step adds A (onehot(a) - pi(.|s)) / T in row s.")
+                  hint=("where every rho is 1 no clip binds: each step adds A times its score (onehot of a "
+                        "minus pi(.|s)) / T in row s."))
     check.done()
 
 
@@ -921,12 +922,9 @@ def test_ppo_replayed(ppo, grading_seed):
     check.done()
 
 
-ACTING_DELTA = 1e-7
-
-
 @pytest.mark.points(1)
 @pytest.mark.visibility("hidden")
-@pytest.mark.false_failure(ACTING_DELTA)
+@pytest.mark.false_failure(1e-7)
 def test_ppo_acts_with_current_policy(ppo, grading_seed, request):
     """ppo collects each batch with the softmax policy of the iteration's start
 
@@ -969,8 +967,8 @@ def test_ppo_acts_with_current_policy(ppo, grading_seed, request):
              f"  how much likelier your {len(steps)} actions are under other ways of acting: {likelier}; above "
              f"1/{fmt_delta(delta)} has probability < {fmt_delta(delta)} for a correct loop"]
             + (mistakes.describe(named) if named else
-               ["  hint: collect each batch with rng.choice(A, p=pi[s]), pi the softmax of the theta at the start of "
-                "the iteration."])))
+               ["  hint: draw each batch's actions at random, with the rng you were given, from the softmax policy "
+                "of the theta at the start of the iteration."])))
 
 
 def binomial_lower_tail(n: int, p: float, k: int) -> float:
