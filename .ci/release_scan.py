@@ -184,7 +184,7 @@ def record_reference_calls(course: Path, grading_seed: int = 1) -> dict[str, lis
     impl = {}
     for module, reference in runner.reference_modules(course / "solutions").items():
         wrapped = {}
-        for name, function in vars(reference).items():
+        for name, function in list(vars(reference).items()):
             if (name.startswith("_") or not callable(function)
                     or getattr(function, "__module__", None) != reference.__name__):
                 continue
@@ -267,7 +267,7 @@ def _child_scan(root: Path, course: Path, calls_file: Path) -> list[str]:
         ok, _ = answer(spec.loader.exec_module, (module_object,), {}, copies=False)
         if not ok:
             continue
-        for name, function in vars(module_object).items():
+        for name, function in list(vars(module_object).items()):  # a call may add a global (a cache)
             if not inspect.isfunction(function) or function.__module__ != module_object.__name__:
                 continue
             try:
