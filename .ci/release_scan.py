@@ -92,18 +92,23 @@ def as_text(name: str, data: bytes) -> str:
 
 
 def distinctive_lines(solutions: Path) -> dict[str, str]:
-    """``module.function`` -> the longest line of its solution block that its stub does not have."""
+    """``module.function`` -> the longest line of its solution block that no stub has.
+
+    What students get (every module's stub: its given code, its notebook cells) distinguishes nothing: a
+    line one stub gives away, such as the Gymnasium step call of a notebook's rollout, is no secret of
+    another module.
+    """
     found: dict[str, str] = {}
-    for path in sorted(solutions.glob("*.py")):
-        if path.name == "__init__.py":
-            continue
-        source = path.read_text(encoding="utf-8")
-        stub = make_stub(source, str(path))  # what students get: a line found in it distinguishes nothing
+    paths = [path for path in sorted(solutions.glob("*.py")) if path.name != "__init__.py"]
+    sources = {path: path.read_text(encoding="utf-8") for path in paths}
+    given = "\n".join(make_stub(source, str(path)) for path, source in sources.items())
+    for path in paths:
+        source = sources[path]
         for segment in split_solution(source, str(path)):
             if not segment.has_solution:
                 continue
             candidates = [line.strip() for line in segment.source.splitlines()
-                          if line.strip() and not line.strip().startswith("#") and line.strip() not in stub]
+                          if line.strip() and not line.strip().startswith("#") and line.strip() not in given]
             if candidates:
                 found[f"{path.stem}.{segment.name}"] = max(candidates, key=len)
     return found
