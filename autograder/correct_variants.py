@@ -13,8 +13,8 @@ so public copies leave them out), as a top-level literal read with ``ast``
     ### BEGIN ORACLE
     CORRECT_VARIANTS = {
         "inverse_cdf": ("inverse CDF on rng.random()",
-                        [("a = int(rng.choice(n_actions, p=policy[s]))",
-                          "a = _cv_inverse_cdf(policy[s], rng.random())")]),
+                        [("<the reference's line that draws the action>",
+                          "a = _cv_inverse_cdf(<its probabilities>, rng.random())")]),
     }
     ### END ORACLE
 
