@@ -257,6 +257,14 @@ def deterministic_episodes(mdp, max_episode_steps=None, max_steps: int = 8) -> l
     return out
 
 
+def episodes_key(episodes) -> str:
+    """'01;10': the actions of each episode, the key under which a visible test tabulates every possible run.
+
+    ``episodes``: lists of steps whose second field is the action, e.g. ``decode_deterministic_returns``'s.
+    """
+    return ";".join("".join(str(a) for _, a, *_ in ep) for ep in episodes)
+
+
 def decode_deterministic_returns(mdp, returns, max_episode_steps=None) -> list | None:
     """Episodes from undiscounted returns, on an MDP whose episodes all have distinct returns (None if one fits none).
 

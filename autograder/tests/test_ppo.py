@@ -178,11 +178,6 @@ def learn_mdp():
     return cases.tree_mdp(cases.case_rng(0, 1150), GAMMA)
 
 
-def _chain_key(episodes) -> str:
-    """'01;10': the actions of each episode (the returns name them)."""
-    return ";".join("".join(str(a) for _, a, *_ in ep) for ep in episodes)
-
-
 def packed(theta, V):
     """theta and V as one vector: what the loop tests compare."""
     return np.concatenate([np.ravel(theta), V])
@@ -541,7 +536,7 @@ def expected_test_ppo_deterministic():
 
 
 def expected_test_ppo_loop_fixed():
-    """Per setting: {_chain_key(episodes): theta and V packed, and the mistakes'} for every pair of episodes."""
+    """Per setting: {episodes_key(episodes): theta and V packed, and the mistakes'} for every pair of episodes."""
     tables = []
     for lam, kl_coef, limit in CHAIN_SETTINGS:
         mdp = loop_mdp(limit)
@@ -554,7 +549,7 @@ def expected_test_ppo_loop_fixed():
             run = (mdp.n_states, mdp.n_actions, batches, GAMMA, lam, CHAIN["clip_epsilon"], CHAIN["learning_rate"],
                    CHAIN["epochs"], kl_coef)
             theta, V, _ = replay_ppo(*run, memo=memo)
-            table[_chain_key(pair)] = {"expected": packed(theta, V),
+            table[cases.episodes_key(pair)] = {"expected": packed(theta, V),
                                        "mistaken_answers": mistaken_replays(*run, limit, iterations, memo)}
         tables.append(table)
     return tables
@@ -886,7 +881,7 @@ def test_ppo_loop_fixed(ppo, expected_data):
             theta, V, batches = _run_ppo(ppo, loop_mdp(limit), CHAIN_SEED + run, cases.student_rng(run, 1104 + i),
                                          lam, kl_coef, limit, CHAIN["epochs"], CHAIN["episodes_per_iteration"],
                                          CHAIN["num_iterations"], CHAIN["clip_epsilon"], CHAIN["learning_rate"])
-            want = expected_data[i][_chain_key([ep for batch in batches for ep in batch])]
+            want = expected_data[i][cases.episodes_key([ep for batch in batches for ep in batch])]
             check.compare(_chain_label(lam, kl_coef, limit, batches) + f" (run {run})", packed(theta, V),
                           want["expected"], order=i, atol=1e-9, rtol=1e-9, mistaken_answers=want["mistaken_answers"],
                           output="[theta (row by row)..., V...]", hint=LOOP_HINT)
@@ -1033,7 +1028,7 @@ def test_ppo_deterministic(ppo, expected_data):
         return answers
 
     def correct(first):
-        want = expected_data[_chain_key([ep for batch in batches_seen[0] for ep in batch])]
+        want = expected_data[cases.episodes_key([ep for batch in batches_seen[0] for ep in batch])]
         check = Cases("ppo")
         check.compare(_chain_label(lam, kl_coef, limit, batches_seen[0]), packed(*first), want["expected"],
                       atol=1e-9, rtol=1e-9, mistaken_answers=want["mistaken_answers"],

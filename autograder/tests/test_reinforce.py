@@ -120,11 +120,6 @@ LOOP_SETTINGS = ((True, False, None), (False, True, None), (True, True, 1))
 CHAIN_LR, CHAIN_EPISODES, CHAIN_RUNS, CHAIN_SEED = 5.0, 2, 5, 17
 
 
-def _chain_key(episodes) -> str:
-    """'01;10': the actions of each episode (the returns name them)."""
-    return ";".join("".join(str(a) for _, a, _ in ep) for ep in episodes)
-
-
 # Every rule the exercise's docstrings state, the tests that fail when it is broken and the buggy variants
 # that break it (the format: autograder/tests/test_dp.py's RULES; checked by tests/test_grading_content.py).
 RULES = {
@@ -381,7 +376,7 @@ def expected_test_reinforce_gradient_fixed():
 
 
 def expected_test_reinforce_loop_fixed():
-    """Per setting: {_chain_key(episodes): theta and the mistakes' theta} for every possible pair of chain episodes."""
+    """Per setting: {episodes_key(episodes): theta and the mistakes' theta} for every pair of chain episodes."""
     mdp = cases.chain_mdp()
     tables = []
     for rtg, baseline, limit in LOOP_SETTINGS:
@@ -389,13 +384,14 @@ def expected_test_reinforce_loop_fixed():
         table = {}
         for pair in itertools.product(singles, repeat=CHAIN_EPISODES):
             run = (mdp.n_states, mdp.n_actions, list(pair), GAMMA, CHAIN_LR, rtg, baseline)
-            table[_chain_key(pair)] = {"theta": replay_reinforce(*run)[0], "mistaken_answers": mistaken_replays(*run)}
+            table[cases.episodes_key(pair)] = {"theta": replay_reinforce(*run)[0],
+                                               "mistaken_answers": mistaken_replays(*run)}
         tables.append(table)
     return tables
 
 
 def expected_test_reinforce_acts_with_current_policy_fixed():
-    """Per setting: {_chain_key([first episode]): the theta after it and the policy softmax(theta) it acts with}."""
+    """Per setting: {episodes_key([first episode]): the theta after it and the policy softmax(theta) it acts with}."""
     mdp = cases.chain_mdp()
     tables = []
     for rtg, baseline, limit in LOOP_SETTINGS:
@@ -403,7 +399,7 @@ def expected_test_reinforce_acts_with_current_policy_fixed():
         table = {}
         for episode in singles:
             theta = replay_reinforce(mdp.n_states, mdp.n_actions, [episode], GAMMA, CHAIN_LR, rtg, baseline)[0]
-            table[_chain_key([episode])] = {"theta": theta, "pi": softmax(theta)}
+            table[cases.episodes_key([episode])] = {"theta": theta, "pi": softmax(theta)}
         tables.append(table)
     return tables
 ### END ORACLE
@@ -702,7 +698,7 @@ def test_reinforce_loop_fixed(reinforce, expected_data):
     """
     check = Cases("reinforce")
     for i, (rtg, baseline, limit), run, theta, episodes in _chain_runs(reinforce):
-        want = expected_data[i][_chain_key(episodes)]
+        want = expected_data[i][cases.episodes_key(episodes)]
         check.compare(_chain_label(rtg, baseline, limit, episodes) + f" (run {run})", theta, want["theta"], order=i,
                       atol=1e-9, rtol=1e-9, mistaken_answers=want["mistaken_answers"], output="theta after 2 episodes",
                       hint="per episode: draw it with the current policy, then one ascent step with its gradient; "
@@ -762,7 +758,7 @@ def test_reinforce_acts_with_current_policy_fixed(reinforce, expected_data, requ
                 f"episode as it comes (the first episodes must not depend on num_episodes)")
         if not np.isfinite(theta1).all():
             raise AssertionError(f"reinforce: theta after one episode is not finite: {fmt(theta1)}")
-        tabulated = expected_data[i][_chain_key(first)]
+        tabulated = expected_data[i][cases.episodes_key(first)]
         pi1 = (tabulated["pi"] if is_close(theta1, tabulated["theta"], 1e-9, 1e-9)
                else np.asarray(reinforce.softmax_policy(theta1), dtype=float))
         uniform = np.full(theta1.shape, 1.0 / theta1.shape[1])  # softmax of theta = 0

@@ -111,11 +111,6 @@ def time_limit_mdp() -> TabularMDP:
                       initial=[1.0, 0.0, 0.0], name="grader-soft-time-limit")
 
 
-def _chain_key(episodes) -> str:
-    """'01;10': the actions of each episode (the chain's returns name them)."""
-    return ";".join("".join(str(a) for _, a, *_ in ep) for ep in episodes)
-
-
 ### BEGIN ORACLE
 # The right answers, from the lecture's definitions (written apart from solutions/soft.py): the soft maximum
 # with numpy's logaddexp, which never forms exp of a large number.
@@ -334,7 +329,7 @@ def expected_test_soft_q_learning_fixed():
         for first in episodes:
             for second in episodes:
                 run = [first, second]
-                table[_chain_key(run)] = {
+                table[cases.episodes_key(run)] = {
                     "Q": replay(mdp.n_states, mdp.n_actions, run, GAMMA, ALPHA, TAU)[0][-1],
                     "mistaken_answers": mistaken_replays(mdp.n_states, mdp.n_actions, run, GAMMA, ALPHA, TAU, limit)}
         out.append(table)
@@ -594,10 +589,10 @@ def test_soft_q_learning_fixed(soft, expected_data):
                     raise AssertionError(f"soft_q_learning: the same call made twice (env seed {CHAIN_SEED}, the same "
                                          f"rng seed) gave different Q: {fmt(Q)} then {fmt(again)}\n"
                                          + "\n".join(mistakes.describe(["global_rng"])))
-            want = expected_data[i][_chain_key(episodes)]
+            want = expected_data[i][cases.episodes_key(episodes)]
             check.compare(f"{cases.describe_mdp(mdp)}; gamma={GAMMA}, alpha={ALPHA}, tau={TAU}, time limit={limit}, "
                           f"run {run}: the episodes you ran (read from episode_returns) took the actions "
-                          f"{_chain_key(episodes)}", Q, want["Q"], order=i, atol=1e-9, rtol=1e-9,
+                          f"{cases.episodes_key(episodes)}", Q, want["Q"], order=i, atol=1e-9, rtol=1e-9,
                           mistaken_answers=want["mistaken_answers"], output="Q after 2 episodes", hint=LOOP_HINT)
     check.done()
 
