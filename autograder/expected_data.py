@@ -17,6 +17,19 @@ oracle: nothing to compute (``compute`` gives {}).
 Values are compared with a tolerance of 1e-12 (``stale_entries``): an entry
 whose numbers moved only in their last bits (another BLAS, another machine) is
 not stale, so the committed file does not churn.
+
+Beside it, ``autograder/data/expected_sources.json`` records what the data
+was computed from (``sources``): a hash of every course_rl and autograder
+module the builders imported, of each grading-test file, and the numpy and
+gymnasium versions.  Where the oracle is (the course repository, the
+Gradescope bundle), a visible test reads its committed data instead of
+running its builder when all of these are unchanged
+(``autograder.feedback.expected_for``): the builders are pure functions of
+them, and a few re-run whole training loops (two seconds of a whole check).
+Any edit to such a file makes its tests build live again, until the next
+``course-rl build``; ``build --check`` names the file when the hashes are out
+of date (a version difference alone makes the data live, not stale: CI may
+install newer releases than the committed ones).
 """
 
 from __future__ import annotations
@@ -51,6 +64,33 @@ def compute() -> dict:
     return {key: feedback.encode(function()) for key, function in sorted(builders.items())}
 
 
+def sources() -> dict:
+    """What the data computed in this process depends on (call after ``compute``).
+
+    ``{"versions": feedback.library_versions(), "modules": {dotted name: hash},
+    "tests": {data-key prefix: hash}}``: ``modules`` every course_rl /
+    autograder module imported so far except the grading-test files, which
+    are under ``tests`` by the prefix of their data keys (``"dp"`` for
+    test_dp.py), so that an edit to one module's tests leaves the others'
+    data current.
+    """
+    modules, tests = {}, {}
+    for name, module in sorted(sys.modules.items()):
+        origin = getattr(module, "__file__", None)
+        if not origin or not origin.endswith(".py") or name.split(".")[0] not in ("course_rl", "autograder"):
+            continue
+        if name.startswith("autograder.tests.test_"):
+            tests[name.rsplit(".", 1)[1][len("test_"):]] = feedback.source_hash(origin)
+        else:
+            modules[name] = feedback.source_hash(origin)
+    return {"versions": feedback.library_versions(), "modules": modules, "tests": tests}
+
+
+def stale_sources(committed: dict, live: dict) -> bool:
+    """Whether the committed sources record differs from the live one in a hash (versions aside)."""
+    return any(committed.get(part) != live.get(part) for part in ("modules", "tests"))
+
+
 def text(data: dict) -> str:
     """The file's text for ``data``, as committed."""
     return json.dumps(data, indent=1, sort_keys=True) + "\n"
@@ -78,16 +118,32 @@ def stale_entries(committed: dict, live: dict) -> list[str]:
             or not _same(feedback.decode(committed[key]), feedback.decode(live[key]))]
 
 
-def main() -> int:
-    """Print one JSON line for ``course-rl build``: {"path", "stale": [keys], "text": the current file's text}."""
-    live = compute()
-    path = Path(feedback.DATA_FILE)
+def _committed(path: Path) -> dict:
     try:
         committed = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, ValueError):
-        committed = {}
-    stale = stale_entries(committed if isinstance(committed, dict) else {}, live)
-    sys.stdout.write(json.dumps({"path": str(path), "stale": stale, "text": text(live)}) + "\n")
+        return {}
+    return committed if isinstance(committed, dict) else {}
+
+
+def main() -> int:
+    """Print one JSON line for ``course-rl build``: the data file's and the sources file's state.
+
+    ``{"path", "stale": [keys], "text", "sources_path", "sources_stale": bool, "sources_differ": bool,
+    "sources_text"}``: ``sources_stale`` a hash differs (``build --check`` names the file), ``sources_differ``
+    anything does, versions included (``build`` rewrites it).
+    """
+    live = compute()
+    live_sources = sources()
+    path, sources_path = Path(feedback.DATA_FILE), Path(feedback.SOURCES_FILE)
+    stale = stale_entries(_committed(path), live)
+    committed_sources = _committed(sources_path)
+    sys.stdout.write(json.dumps({
+        "path": str(path), "stale": stale, "text": text(live),
+        "sources_path": str(sources_path), "sources_stale": stale_sources(committed_sources, live_sources),
+        "sources_differ": committed_sources != live_sources,
+        "sources_text": text(live_sources),
+    }) + "\n")
     return 0
 
 

@@ -39,6 +39,8 @@ import numpy as np
 from autograder import mistakes as catalog
 
 DATA_FILE = Path(__file__).resolve().parent / "data" / "expected.json"
+#: What DATA_FILE was computed from (``autograder.expected_data.sources``): only where the oracle is.
+SOURCES_FILE = DATA_FILE.with_name("expected_sources.json")
 
 
 # ------------------------------------------------------------- formatting
@@ -365,16 +367,24 @@ def expected_builders(test_module: ModuleType) -> dict[str, Callable[[], Any]]:
 
 
 def expected_for(test_module: ModuleType, test_name: str) -> Any:
-    """The expected data of the visible test ``test_name``: live from its builder, else the committed data.
+    """The expected data of the visible test ``test_name``: the committed data where it is current, else live.
 
     The builder is ``expected_<test_name>()`` in the test file's oracle region:
     present in the course repository and the Gradescope bundle, cut from every
-    public copy, which reads ``autograder/data/expected.json`` instead.
+    public copy, which reads ``autograder/data/expected.json`` instead.  Where
+    the builder is present, the committed data is used when it was computed
+    from exactly these sources (``committed_data_is_current``: the same
+    hashes of the test file and of every module the builders import, the same
+    library versions), else the builder runs.
     """
     builder = getattr(test_module, EXPECTED_PREFIX + test_name, None)
-    if builder is not None:
-        return builder()
     key = data_key(test_module, test_name)
+    if builder is not None:
+        if committed_data_is_current(str(test_module.__file__)):
+            data = _committed_data()
+            if key in data:
+                return decode(data[key])
+        return builder()
     if expected_builders(test_module):  # the file has its oracle region, but no builder for this test
         raise LookupError(f"{key}: the test asks for expected_data but its file has no "
                           f"{EXPECTED_PREFIX}{test_name}() in its oracle region")
@@ -383,6 +393,69 @@ def expected_for(test_module: ModuleType, test_name: str) -> Any:
         raise LookupError(f"no expected data for {key} in {DATA_FILE.name} (regenerate it: "
                           "course-rl build)")
     return decode(data[key])
+
+
+def committed_data_is_current(test_file: str) -> bool:
+    """Whether expected.json's entries of ``test_file`` were computed from the sources loaded here.
+
+    True when expected_sources.json records this test file's hash, the hash
+    of every module the builders imported (as this process would import
+    them), and the library versions it records are the ones installed.
+    """
+    recorded = _recorded_sources()
+    prefix = Path(test_file).stem[len("test_"):]
+    try:
+        return (_shared_sources_are_current()
+                and recorded["tests"].get(prefix) == source_hash(test_file))
+    except (KeyError, TypeError, AttributeError, OSError):
+        return False
+
+
+@functools.lru_cache(maxsize=1)
+def _recorded_sources() -> dict[str, Any]:
+    try:
+        with open(SOURCES_FILE) as handle:
+            recorded = json.load(handle)
+    except (OSError, ValueError):
+        return {}
+    return recorded if isinstance(recorded, dict) else {}
+
+
+@functools.lru_cache(maxsize=1)
+def _shared_sources_are_current() -> bool:
+    """The versions and the non-test modules' hashes of expected_sources.json, checked once per process."""
+    import importlib.util
+    import sys
+
+    recorded = _recorded_sources()
+    try:
+        if recorded["versions"] != library_versions():
+            return False
+        for name, digest in recorded["modules"].items():
+            loaded = sys.modules.get(name)
+            origin = getattr(loaded, "__file__", None) if loaded is not None else None
+            if origin is None:  # not imported yet here: where it would be imported from
+                spec = importlib.util.find_spec(name)
+                origin = spec.origin if spec is not None else None
+            if origin is None or source_hash(origin) != digest:
+                return False
+    except (KeyError, TypeError, AttributeError, OSError, ImportError, ValueError):
+        return False
+    return True
+
+
+def source_hash(path: str | Path) -> str:
+    """The hash expected_sources.json records per source file (sha256 of its bytes, 16 hex digits)."""
+    import hashlib
+
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()[:16]
+
+
+def library_versions() -> dict[str, str]:
+    """The versions of the libraries the builders' answers could depend on (random streams, env tables)."""
+    import gymnasium
+
+    return {"numpy": np.__version__, "gymnasium": gymnasium.__version__}
 
 
 @functools.lru_cache(maxsize=1)

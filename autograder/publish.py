@@ -47,6 +47,7 @@ HIDDEN_VISIBILITIES = frozenset({"hidden", "after_published", "after_due_date"})
 SECRET = (
     "solutions",
     "autograder/tests/shared_oracle.py",  # oracle helpers several grading files import inside their ORACLE regions
+    "autograder/data/expected_sources.json",  # what the oracle computed the expected data from: no oracle, no use
 )
 
 #: In the wheel (instructors install it) but not in the student handout.

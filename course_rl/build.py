@@ -47,10 +47,11 @@ directory or a parent, else the checkout course-rl runs from), the
 generated parts of its ``README.md`` (the modules table and list, from the
 course's own registry: ``readme_parts``) and ``autograder/data/expected.json``
 (the visible tests' expected data, computed by the course's own oracle:
-``autograder.expected_data``, run with the course first on the path), writing
-only files whose content changes.  ``--check`` writes nothing and exits 1
-naming each out-of-date file on a line of its own (for expected.json, its
-stale entries).
+``autograder.expected_data``, run with the course first on the path) with
+``autograder/data/expected_sources.json`` (what that data was computed
+from), writing only files whose content changes.  ``--check`` writes nothing
+and exits 1 naming each out-of-date file on a line of its own (for
+expected.json, its stale entries).
 """
 
 from __future__ import annotations
@@ -395,8 +396,18 @@ class ExpectedDataError(Exception):
     """The course's oracle could not compute the expected data; the message says why in one line."""
 
 
-def planned_expected_data(course: Path) -> tuple[dict[Path, str], list[str]]:
-    """({expected.json path: its current text} if stale else {}, the stale entries' keys), from the course's oracle.
+#: Beside it: what the expected data was computed from (``autograder.expected_data.sources``).
+EXPECTED_SOURCES = EXPECTED_DATA.with_name("expected_sources.json")
+
+
+def planned_expected_data(course: Path) -> tuple[dict[Path, str], dict[Path, str], list[str]]:
+    """(stale files, refreshed files, the stale entries' keys) of the expected data, from the course's oracle.
+
+    Stale files: {path: its current text} of expected.json when an entry is
+    stale and of expected_sources.json when a source hash differs (``--check``
+    names them); refreshed: expected_sources.json when only a library version
+    differs (``build`` rewrites it, ``--check`` does not complain: CI may
+    install newer releases than the committed ones).
 
     Computed in a child Python with ``course`` first on its path (``python -m
     autograder.expected_data``): the course's own grading tests and oracle
@@ -418,8 +429,14 @@ def planned_expected_data(course: Path) -> tuple[dict[Path, str], list[str]]:
         said = [line for line in child.stderr.strip().splitlines() if line.strip()]
         raise ExpectedDataError(f"computing {EXPECTED_DATA} failed: " + (said[-1][:300] if said else
                                                                         f"exit status {child.returncode}"))
-    path = course / EXPECTED_DATA
-    return ({path: answer["text"]} if answer["stale"] else {}), [str(key) for key in answer["stale"]]
+    path, sources_path = course / EXPECTED_DATA, course / EXPECTED_SOURCES
+    stale = {path: answer["text"]} if answer["stale"] else {}
+    refreshed: dict[Path, str] = {}
+    if answer.get("sources_stale"):
+        stale[sources_path] = answer["sources_text"]
+    elif answer.get("sources_differ"):
+        refreshed[sources_path] = answer["sources_text"]
+    return stale, refreshed, [str(key) for key in answer["stale"]]
 
 
 def _stale_entries_text(keys: list[str], limit: int = 4) -> str:
@@ -468,7 +485,8 @@ def run(args: argparse.Namespace) -> int:
     try:
         planned = planned_stubs(solutions, exercises)
         readme = planned_readme(course, solutions) if course is not None and planned else {}
-        expected, stale_keys = planned_expected_data(course) if course is not None and planned else ({}, [])
+        expected, refreshed, stale_keys = (planned_expected_data(course) if course is not None and planned
+                                           else ({}, {}, []))
     except (MarkerError, ExpectedDataError) as error:
         sys.stderr.write(f"course-rl build: error: {error}\n")
         return 2
@@ -486,13 +504,19 @@ def run(args: argparse.Namespace) -> int:
         if stale:
             print(f"{len(stale)} generated file(s) out of date (run 'course-rl build'):")
             for path in stale:
-                print(f"  {_shown(path)}" + (f" ({_stale_entries_text(stale_keys)})" if path in expected else ""))
+                note = ""
+                if path in expected:
+                    note = (f" ({_stale_entries_text(stale_keys)})" if path.name == EXPECTED_DATA.name
+                            else " (a file the expected data is computed from changed)")
+                print(f"  {_shown(path)}{note}")
             return 1
         print(f"exercises up to date ({len(planned)} files)" + (", and the README's module lists" if readme else "")
               + (", and the expected data" if course is not None else ""))
         return 0
     planned.update(readme)
     planned.update(expected)
+    planned.update(refreshed)
+    stale += list(refreshed)
     try:
         exercises.mkdir(parents=True, exist_ok=True)
         for path in stale:

@@ -19,6 +19,7 @@ variant that does not exist, a rule without a visible test, a variant that break
 from __future__ import annotations
 
 import json
+import os
 import re
 import subprocess
 import sys
@@ -151,14 +152,63 @@ def test_buggy_variant_loses_points_and_is_named(module, variant, mistake, tmp_p
 
 
 def test_committed_expected_data_is_current():
-    """autograder/data/expected.json (what the handout's visible tests read) matches the oracle."""
+    """autograder/data/expected.json (what the handout's visible tests read) matches the oracle, and
+    expected_sources.json records the files it was computed from (computed as `course-rl build` does: in a fresh
+    Python, whose imports are the builders' own)."""
     import json
 
-    from autograder.expected_data import compute, stale_entries
-    from autograder.feedback import DATA_FILE
+    from course_rl.impl import PROJECT_ROOT
 
-    committed = json.loads(Path(DATA_FILE).read_text())
-    assert stale_entries(committed, compute()) == [], "stale: run course-rl build"
+    env = {**os.environ, "PYTHONPATH": str(PROJECT_ROOT)}
+    child = subprocess.run([sys.executable, "-m", "autograder.expected_data"], capture_output=True, text=True,
+                           cwd=PROJECT_ROOT, env=env, timeout=600)
+    assert child.returncode == 0, child.stderr
+    answer = json.loads(child.stdout.strip().splitlines()[-1])
+    assert answer["stale"] == [], "stale: run course-rl build"
+    assert not answer["sources_stale"], "expected_sources.json is out of date: run course-rl build"
+
+
+def _fake_test_module(tmp_path: Path, name: str, text: str):
+    import types
+
+    path = tmp_path / f"{name}.py"
+    path.write_text(text)
+    module = types.ModuleType(name)
+    module.__file__ = str(path)
+    return module
+
+
+def test_the_committed_expected_data_stands_in_for_the_builder_only_when_its_sources_are_unchanged(tmp_path,
+                                                                                                   monkeypatch):
+    """feedback.expected_for: with the recorded hash of the test file (and of every shared module) the committed
+    value is returned; an edited test file, another hash of a shared module, or other library versions run the
+    builder instead."""
+    import importlib
+
+    from autograder import feedback
+
+    real = importlib.import_module("autograder.tests.test_dp")
+    key = "dp::test_backup_fixed"
+    committed = feedback.decode(feedback._committed_data()[key])
+    copy = _fake_test_module(tmp_path, "test_dp", Path(real.__file__).read_text())
+    copy.expected_test_backup_fixed = lambda: "built live"
+    assert feedback.committed_data_is_current(copy.__file__)
+    assert feedback.encode(feedback.expected_for(copy, "test_backup_fixed")) == feedback.encode(committed)
+
+    edited = _fake_test_module(tmp_path / "..", "test_dp", Path(real.__file__).read_text() + "# an edit\n")
+    edited.expected_test_backup_fixed = lambda: "built live"
+    assert not feedback.committed_data_is_current(edited.__file__)
+    assert feedback.expected_for(edited, "test_backup_fixed") == "built live"
+
+    recorded = feedback._recorded_sources()
+    for changed in ({**recorded, "versions": {**recorded["versions"], "numpy": "0.0"}},
+                    {**recorded, "modules": {**recorded["modules"], "course_rl.mdp": "0" * 16}},
+                    {}):
+        with monkeypatch.context() as patch:
+            patch.setattr(feedback, "_recorded_sources", lambda changed=changed: changed)
+            feedback._shared_sources_are_current.cache_clear()
+            assert feedback.expected_for(copy, "test_backup_fixed") == "built live", sorted(changed)
+    feedback._shared_sources_are_current.cache_clear()
 
 
 

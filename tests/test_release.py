@@ -153,7 +153,7 @@ def test_the_wheel_holds_the_library_the_engine_and_the_public_tests_only(wheel)
                                                       f"course_rl-{course_rl.__version__}.dist-info"}
     assert [name for name in names if publish.is_secret(name)] == []
     shipped = set(names)
-    for path in _declared_package_data():
+    for path in filter(_public, _declared_package_data()):  # (a secret data file: the oracle's, not shipped)
         assert path.relative_to(PROJECT).as_posix() in shipped
     assert publish.PUBLIC_TESTS_NOTE in shipped
     archive = zipfile.ZipFile(wheel)
