@@ -32,7 +32,6 @@ SIGHUP) stops every grading process, writes nothing and exits 130.
 from __future__ import annotations
 
 import argparse
-import contextlib
 import csv
 import io
 import json
@@ -42,7 +41,6 @@ import signal
 import subprocess
 import sys
 import tempfile
-import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -51,7 +49,7 @@ from autograder.harness import results
 from autograder.harness.failures import printable
 from autograder.harness.budget import DEFAULT_SUBMISSION_LIMIT
 from autograder.harness.results import MODULES
-from autograder.harness.run import STOP_SIGNALS, stop_signals_interrupt
+from autograder.harness.run import signals_ignored, stop_signals_interrupt
 
 #: What a submission given as a file may be (a folder may hold anything: the reader picks the exercise files).
 SUBMISSION_SUFFIXES = (".py", ".ipynb", ".zip")
@@ -293,7 +291,7 @@ def _run_jobs(jobs: list[Job], tests_dir: Path, args, modules) -> None:
         while pending or running:
             done = _step(pending, running, done, tests_dir, args, modules, env, limit, progress)
     except BaseException:  # Ctrl-C, SIGTERM, SIGHUP (see stop_signals_interrupt) or a bug: no orphan grading
-        with _signals_ignored():  # a second signal must not cut the clean-up short
+        with signals_ignored():  # a second signal must not cut the clean-up short
             for job in running:
                 if job.process is not None:  # every running job has been started
                     _stop(job.process)
@@ -302,17 +300,6 @@ def _run_jobs(jobs: list[Job], tests_dir: Path, args, modules) -> None:
                          "no results written (grading processes stopped)\n")
         raise
     progress.finish()
-
-
-@contextlib.contextmanager
-def _signals_ignored():
-    numbers = (signal.SIGINT, *STOP_SIGNALS) if threading.current_thread() is threading.main_thread() else ()
-    previous = {number: signal.signal(number, signal.SIG_IGN) for number in numbers}
-    try:
-        yield
-    finally:
-        for number, handler in previous.items():
-            signal.signal(number, handler)
 
 
 def _step(pending, running, done, tests_dir, args, modules, env, limit, progress) -> int:

@@ -11,6 +11,13 @@ seconds of the child processes and the 1-minute load average before the run;
 then the medians and the difference "all - without" (what the module adds).
 A load average above ~0.5 makes the figures pessimistic: run it on a quiet
 machine.
+
+``check`` grades in two sessions at once on two cores or more (``--jobs``,
+default 2): the figures are what a student sees; "all --jobs 1" is the same
+check in one session, for comparison.  The children run with Python's
+bytecode cache on, as a student's do: a ``PYTHONDONTWRITEBYTECODE`` in the
+caller's environment (which recompiles every project file on each run, about
+0.7 s) is left out, and the script says so.
 """
 
 from __future__ import annotations
@@ -26,6 +33,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 COURSE_RL = str(Path(sys.executable).with_name("course-rl"))
+CHILD_ENV = {key: value for key, value in os.environ.items() if key != "PYTHONDONTWRITEBYTECODE"}
 
 
 def timed(args: list[str]) -> tuple[float, float, float]:
@@ -33,7 +41,7 @@ def timed(args: list[str]) -> tuple[float, float, float]:
     load = os.getloadavg()[0]
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     start = time.perf_counter()
-    proc = subprocess.run([COURSE_RL, *args], capture_output=True, text=True, cwd=ROOT)
+    proc = subprocess.run([COURSE_RL, *args], capture_output=True, text=True, cwd=ROOT, env=CHILD_ENV)
     wall = time.perf_counter() - start
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     if proc.returncode != 0:
@@ -50,7 +58,12 @@ def main() -> None:
     parser.add_argument("--rounds", type=int, default=3)
     args = parser.parse_args()
     others = [m for m in MODULES if m != args.module]
+    if "PYTHONDONTWRITEBYTECODE" in os.environ:
+        print("(PYTHONDONTWRITEBYTECODE is set here: left out of the children's environment, as a student's has it)")
+    subprocess.run([COURSE_RL, "check", "dp", "--path", "solutions", "-q"], capture_output=True, cwd=ROOT,
+                   env=CHILD_ENV)  # (writes the bytecode cache once, outside the figures)
     commands = {"all": ["check", "--path", "solutions", "-q"],
+                "all --jobs 1": ["check", "--path", "solutions", "-q", "--jobs", "1"],
                 "without": ["check", *others, "--path", "solutions", "-q"],
                 "alone": ["check", args.module, "--path", "solutions", "-q"]}
     runs: dict[str, list[tuple[float, float, float]]] = {name: [] for name in commands}
@@ -58,11 +71,11 @@ def main() -> None:
         for name, command in commands.items():
             wall, cpu, load = timed(command)
             runs[name].append((wall, cpu, load))
-            print(f"round {r + 1}  {name:8s} wall {wall:6.2f} s  cpu {cpu:6.2f} s  load before {load:5.2f}")
+            print(f"round {r + 1}  {name:12s} wall {wall:6.2f} s  cpu {cpu:6.2f} s  load before {load:5.2f}")
     median = {name: (statistics.median(w for w, _, _ in rs), statistics.median(c for _, c, _ in rs))
               for name, rs in runs.items()}
     for name, (wall, cpu) in median.items():
-        print(f"median   {name:8s} wall {wall:6.2f} s  cpu {cpu:6.2f} s")
+        print(f"median   {name:12s} wall {wall:6.2f} s  cpu {cpu:6.2f} s")
     print(f"{args.module} adds {median['all'][0] - median['without'][0]:+.2f} s wall "
           f"({median['all'][1] - median['without'][1]:+.2f} s cpu) to the whole course's check "
           f"(budget +0.5 s); its own check: {median['alone'][0]:.2f} s wall (budget 2 s)")

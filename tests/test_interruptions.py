@@ -219,3 +219,38 @@ def test_check_at_a_terminal_shows_the_running_test_while_it_runs(tmp_path, mark
     assert "....  dp: values sums the rewards of each state" in text
     assert "(running 2 s)" in text  # refreshed while the student's code hangs, not silence
     assert text.index("PASS  1/1  dp: add returns the sum") < text.index("(running 2 s)")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM, signal.SIGHUP], ids=["ctrl-c", "sigterm", "sighup"])
+def test_check_in_two_sessions_stopped_mid_test_stops_both_and_leaves_nothing(tmp_path, signum, marker):
+    """check --jobs 2 on two modules (the toy dp file and its copy as td's, tests/test_check_parts.py): both
+    sessions hang in a student's loop; one signal to check ends both (the second runs in a process session of its
+    own: check passes it on), both tests in progress "not finished", exit 130, no worker and no scratch left."""
+    from test_check_parts import two_module_suite
+
+    suite = two_module_suite(tmp_path / "tests", td_time_limit=120)
+    folder = tmp_path / "sub"
+    folder.mkdir()
+    hang = (f"def values(mdp):\n    import os\n    with open({str(marker.parent)!r} + '/pid-' + str(os.getpid()), "
+            "'w') as f:\n        f.write(str(os.getpid()))\n    while True:\n        pass\n\n\n"
+            "def _values_unused(mdp):")
+    source = CORRECT.replace("def values(mdp):", hang, 1)
+    (folder / "dp.py").write_text(source)
+    scratch = tmp_path / "tmp"
+    scratch.mkdir()
+    process = _start(["check", "--path", str(folder), "--tests", str(suite), "--time-limit", "120", "--jobs", "2"],
+                     scratch)
+    deadline = time.monotonic() + 120
+    while len(list(marker.parent.glob("pid-*"))) < 2 and time.monotonic() < deadline:
+        assert process.poll() is None, process.communicate()
+        time.sleep(0.05)
+    workers = [int(path.read_text() or 0) for path in marker.parent.glob("pid-*")]
+    assert len(workers) == 2, "the two sessions' hanging tests never both started"
+    process.send_signal(signum)
+    out, err = process.communicate(timeout=60)
+    assert process.returncode == 130, (out, err)
+    assert out.count("not finished: grading stopped during this test") == 2, out
+    assert "FAIL  0/2  dp: values" in out and "FAIL  0/2  td: values" in out and "Interrupted:" in out
+    for worker in workers:
+        _assert_nothing_left(worker, scratch)

@@ -25,6 +25,8 @@ Options (all optional):
 ``--grading-modules a,b``      grade only these modules' tests
 ``--grading-results FILE``     also write the results (internal JSON, see results.py) there: ``grade``'s
                                grading process hands them to its parent this way
+``--grading-progress FILE``    append one JSON line per test as it starts ({"start": record}) and as it ends
+                               ({"done": record}): ``check`` shows a session it runs beside its own live
 ``--grading-context FILE``     JSON {"missing_reasons": {module: text}, "protect": [path, ...]}
 ``--protect PATH``             (repeatable) also close PATH to the workers (root only; the tests
                                folder, pytest's rootdir, is always closed)
@@ -91,6 +93,7 @@ def pytest_addoption(parser):
     group.addoption("--import-time-limit", type=float, default=None, help="time to import a module (s)")
     group.addoption("--grading-modules", default=None, help="comma-separated modules to grade")
     group.addoption("--grading-results", default=None, help="write the results JSON here")
+    group.addoption("--grading-progress", default=None, help="append a JSON line per test start and end here")
     group.addoption("--grading-context", default=None, help="JSON with missing_reasons and notes")
     group.addoption("--protect", action="append", default=[], help="also close this path to workers (root)")
 
@@ -313,6 +316,21 @@ class GradingSession:
                           output=results_mod.capped(info["message"], results_mod.MAX_TEST_OUTPUT), score=0.0)
         elif report.when == "call" and report.passed and record["kind"] == "not_finished":
             record.update(status="passed", kind="passed", output="", score=record["max_score"])
+
+    def pytest_runtest_logstart(self, nodeid, location):
+        self._progress("start", nodeid)
+
+    def pytest_runtest_logfinish(self, nodeid, location):
+        self._progress("done", nodeid)
+
+    def _progress(self, event: str, nodeid: str) -> None:
+        """One line of the ``--grading-progress`` stream (its reader may see the file grow line by line)."""
+        record = self.records.get(nodeid)
+        path = self.config.getoption("--grading-progress") if self.config is not None else None
+        if record is None or not path:
+            return
+        with open(path, "a", encoding="utf-8") as handle:
+            handle.write(json.dumps({event: record}, allow_nan=False, default=str) + "\n")
 
     def pytest_internalerror(self, excrepr, excinfo):
         """pytest's INTERNALERROR (a bug in this plugin or the grader): keep the traceback for the results."""

@@ -52,13 +52,26 @@ def stop_signals_interrupt():
             signal.signal(number, handler)
 
 
+@contextlib.contextmanager
+def signals_ignored():
+    """While inside, Ctrl-C and the stop signals are ignored: a clean-up that a second signal must not cut short."""
+    numbers = (signal.SIGINT, *STOP_SIGNALS) if threading.current_thread() is threading.main_thread() else ()
+    previous = {number: signal.signal(number, signal.SIG_IGN) for number in numbers}
+    try:
+        yield
+    finally:
+        for number, handler in previous.items():
+            signal.signal(number, handler)
+
+
 def default_tests_dir() -> Path:
     """The autograder's own tests: autograder/tests/."""
     return AUTOGRADER_DIR / "tests"
 
 
 def pytest_arguments(tests_dir, impl_dir, results_path=None, *, modules=None, seed=None, time_limit=None,
-                     submission_limit=None, import_limit=None, context_path=None, protect=()) -> list[str]:
+                     submission_limit=None, import_limit=None, context_path=None, protect=(),
+                     progress_path=None) -> list[str]:
     tests_dir = Path(tests_dir).resolve()
     args = [
         str(tests_dir),
@@ -84,6 +97,8 @@ def pytest_arguments(tests_dir, impl_dir, results_path=None, *, modules=None, se
         args += ["--import-time-limit", str(float(import_limit))]
     if context_path is not None:
         args += ["--grading-context", str(context_path)]
+    if progress_path is not None:
+        args += ["--grading-progress", str(progress_path)]
     for path in protect:
         args += ["--protect", str(path)]
     return args
@@ -123,6 +138,7 @@ def main(argv=None) -> int:
     parser.add_argument("--submission-time-limit", type=float, default=None)
     parser.add_argument("--import-time-limit", type=float, default=None)
     parser.add_argument("--context", default=None)
+    parser.add_argument("--progress", default=None)
     parser.add_argument("--protect", action="append", default=[])
     args = parser.parse_args(argv)
 
@@ -134,6 +150,7 @@ def main(argv=None) -> int:
             args.tests, args.impl, args.results, modules=args.modules.split(",") if args.modules else None,
             seed=args.seed, time_limit=args.time_limit, submission_limit=args.submission_time_limit,
             import_limit=args.import_time_limit, context_path=args.context, protect=args.protect,
+            progress_path=args.progress,
         ))
     if not Path(args.results).exists():
         return 3 if int(code) == 0 else int(code)

@@ -584,11 +584,15 @@ def kill_uid(uid: int | None) -> None:
     ``kill(-1, sig)`` sends to every process the caller may signal (those of
     its uid) except itself, in one system call: forked, re-parented and
     ``setsid()`` processes included.  Repeated until none is left (a process
-    being forked at that moment).
+    being forked at that moment).  The /proc scan comes first: a uid with no
+    process (a new worker's, or one whose worker was the only process) costs
+    no fork of this, the grader's large, process.
     """
     if uid is None or not is_root():
         return
     for _ in range(20):
+        if not processes_of_uid(uid):
+            return
         pid = os.fork()
         if pid == 0:  # the helper: only system calls between fork and _exit
             try:
@@ -600,8 +604,6 @@ def kill_uid(uid: int | None) -> None:
                 os._exit(1)
             os._exit(0)
         os.waitpid(pid, 0)
-        if not processes_of_uid(uid):
-            return
 
 
 def processes_of_uid(uid: int) -> list[int]:
