@@ -210,6 +210,23 @@ def helper():
 def uses_helper():
     return helper()
 
+class Buffer:
+    def add(self, item):
+        raise NotImplementedError("write Buffer.add")
+
+    @staticmethod
+    def make():
+        raise NotImplementedError("write Buffer.make")
+
+def buffer_session(items):
+    buffer = Buffer()
+    for item in items:
+        buffer.add(item)
+    return len(items)
+
+def made():
+    return Buffer.make()
+
 def fails():
     return 1 / 0
 
@@ -290,8 +307,15 @@ def test_failures_have_clear_messages(make_pool):
     pool, dp = make_pool(STUDENT)
     with pytest.raises(NotImplementedByStudent, match=r"^dp.helper is not implemented yet$"):
         dp.helper()
-    with pytest.raises(NotImplementedByStudent, match=r"dp.uses_helper is not implemented yet \(dp.helper, which"):
+    with pytest.raises(NotImplementedByStudent, match=r"^dp.helper is not implemented yet \(it still raises "
+                                                      r"NotImplementedError; dp.uses_helper calls it\)$"):
         dp.uses_helper()
+    # A method of a student's class (a given driver calls it): named as Class.method, on every Python
+    with pytest.raises(NotImplementedByStudent, match=r"^dp.Buffer.add is not implemented yet \(it still raises "
+                                                      r"NotImplementedError; dp.buffer_session calls it\)$"):
+        dp.buffer_session([1, 2])
+    with pytest.raises(NotImplementedByStudent, match=r"^dp.Buffer.make is not implemented yet"):
+        dp.made()
     with pytest.raises(StudentException, match=r"dp.fails raised ZeroDivisionError: division by zero\n  at dp.py line"):
         dp.fails()
     with pytest.raises(MissingFunction, match="dp.py has no function nothing"):

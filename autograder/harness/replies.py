@@ -88,7 +88,7 @@ def raise_failure(reply: dict, label: str, stdout: str, box: sandbox.Sandbox) ->
         called = label.split(".", 1)[1]
         if where != called:
             raise NotImplementedByStudent(
-                f"{label} is not implemented yet ({module}.{where}, which it calls, still raises NotImplementedError)"
+                f"{module}.{where} is not implemented yet (it still raises NotImplementedError; {label} calls it)"
             )
         raise NotImplementedByStudent(f"{label} is not implemented yet")
     if kind == "exit":
