@@ -394,23 +394,24 @@ class Worker:
     def _raised_in(self, error, called: str) -> str:
         """The student's function that raised ``error``: a module function's name, a method's "Class.name"
         (found by its code object: co_qualname is Python 3.11+), else ``called``."""
-        code = None
+        code: Any = None
         tb = error.__traceback__
         while tb is not None:  # the innermost frame in the student's file
             if self.path and os.path.abspath(tb.tb_frame.f_code.co_filename) == self.path:
                 code = tb.tb_frame.f_code
             tb = tb.tb_next
-        if code is None or code.co_name == "<module>":
+        module = self.module
+        if code is None or code.co_name == "<module>" or module is None:
             return called
-        if getattr(getattr(self.module, code.co_name, None), "__code__", None) is code:
+        if getattr(getattr(module, code.co_name, None), "__code__", None) is code:
             return code.co_name
-        for class_name, value in vars(self.module).items():
-            if isinstance(value, type) and value.__module__ == getattr(self.module, "__name__", None):
+        for class_name, value in vars(module).items():
+            if isinstance(value, type) and value.__module__ == module.__name__:
                 for attribute, member in vars(value).items():
                     function = getattr(member, "__func__", member)  # (a staticmethod's or classmethod's)
                     if getattr(function, "__code__", None) is code:
                         return f"{class_name}.{attribute}"
-        return code.co_name if callable(getattr(self.module, code.co_name, None)) else called  # (a decorated one)
+        return code.co_name if callable(getattr(module, code.co_name, None)) else called  # (a decorated one)
 
     def serve(self) -> None:
         self._traces = []
