@@ -403,15 +403,16 @@ class Worker:
         module = self.module
         if code is None or code.co_name == "<module>" or module is None:
             return called
-        if getattr(getattr(module, code.co_name, None), "__code__", None) is code:
-            return code.co_name
+        name = str(code.co_name)
+        if getattr(getattr(module, name, None), "__code__", None) is code:
+            return name
         for class_name, value in vars(module).items():
             if isinstance(value, type) and value.__module__ == module.__name__:
                 for attribute, member in vars(value).items():
                     function = getattr(member, "__func__", member)  # (a staticmethod's or classmethod's)
                     if getattr(function, "__code__", None) is code:
                         return f"{class_name}.{attribute}"
-        return code.co_name if callable(getattr(module, code.co_name, None)) else called  # (a decorated one)
+        return name if callable(getattr(module, name, None)) else called  # (a decorated one)
 
     def serve(self) -> None:
         self._traces = []
