@@ -189,14 +189,20 @@ def run(args, implementation, session) -> int:
             model = make_mdp(BEACON, None) if label == "with a beacon" else mdp
             paths[label] = greedy_path(q_learning, model, Q, args.seed)
         for label, path in paths.items():
-            end = ("reaches the goal" if mdp.terminal[path[-1]] and len(set(path)) == len(path)
-                   else f"loops at cell {path[-1]}")
-            session.print(f"  {label:<17} greedy path of run 1: {len(path) - 1} moves, {end}")
+            session.print(f"  {label:<17} greedy path of run 1: {_path_verdict(mdp, path)}")
         session.print("")
     if args.plot:
         _figure(args.plot, mdp, results, paths)
         session.print(f"Wrote {args.plot}")
     return 0
+
+
+def _path_verdict(mdp, path) -> str:
+    """'29 moves, reaches the goal' or '1 move, loops at cell 0' (the path's last state is where it repeats)."""
+    end = ("reaches the goal" if mdp.terminal[path[-1]] and len(set(path)) == len(path)
+           else f"loops at cell {path[-1]}")
+    moves = len(path) - 1
+    return f"{moves} move{'' if moves == 1 else 's'}, {end}"
 
 
 def _shaped(model_based, mdp, phi):
@@ -224,6 +230,7 @@ def _figure(path, mdp, results, paths) -> None:
             for s, s_next in zip(states[:-1], states[1:]):
                 a = int(np.argmax([mdp.P[s, b, s_next] for b in range(mdp.n_actions)]))
                 arrows[s] = np.eye(mdp.n_actions)[a]
-            grids.append(PolicyPanel(f"{label}: greedy path", arrows, states=list(states[:-1])))
+            grids.append(PolicyPanel(f"{label}: greedy path of run 1 ({_path_verdict(mdp, states)})", arrows,
+                                     states=list(states[:-1])))
     figures.write(path, lambda p: plotting.multi_panel(mdp, grids, [panel],
                                                        title=f"Reward shaping on {mdp.name}", path=p))
