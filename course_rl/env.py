@@ -113,6 +113,22 @@ class TabularEnv(gym.Env):
 
 
 # ---------------------------------------------------------------- rendering
+def discrete_sizes(env) -> tuple[int, int]:
+    """``(S, A)``, the sizes of a tabular env's ``Discrete`` observation and action spaces.
+
+    For the exercises' env loops (a Q table is ``np.zeros((S, A))``); works on
+    any Gymnasium env, wrapped or not, whose two spaces have an ``n``.  Another
+    space (a ``Box``: not a tabular env) is a ``ValueError`` naming it.
+    """
+    try:
+        return int(env.observation_space.n), int(env.action_space.n)
+    except (AttributeError, TypeError, ValueError):
+        spaces_seen = (f"observation_space {getattr(env, 'observation_space', None)!r}, "
+                       f"action_space {getattr(env, 'action_space', None)!r}")
+        raise ValueError(f"env must have Discrete observation and action spaces (a tabular env); got {spaces_seen}"
+                         ) from None
+
+
 def render_text(mdp: TabularMDP, state: int | None, last_action: int | None = None) -> str:
     """A text picture: the grid with the agent as ``@`` (or a state line without a grid)."""
     lines = []

@@ -61,12 +61,7 @@ from __future__ import annotations
 
 import numpy as np
 
-
-def _spaces(env) -> tuple[int, int]:
-    try:
-        return int(env.observation_space.n), int(env.action_space.n)
-    except AttributeError:
-        raise ValueError("env must have Discrete observation and action spaces") from None
+from course_rl.env import discrete_sizes
 
 
 def _positive_int(value, label: str) -> int:
@@ -163,7 +158,7 @@ def q_learning_replay(env, gamma, alpha, epsilon, num_episodes, rng, buffer_size
     until the episode is terminated or truncated.  With ``buffer_size=1,
     batch_size=1, target_update_every=1`` it is plain Q-learning.
     """
-    n_states, n_actions = _spaces(env)
+    n_states, n_actions = discrete_sizes(env)
     buffer_size = _positive_int(buffer_size, "buffer_size")
     batch_size = _positive_int(batch_size, "batch_size")
     target_update_every = _positive_int(target_update_every, "target_update_every")

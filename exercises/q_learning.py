@@ -69,12 +69,7 @@ from __future__ import annotations
 
 import numpy as np
 
-
-def _spaces(env) -> tuple[int, int]:
-    try:
-        return int(env.observation_space.n), int(env.action_space.n)
-    except AttributeError:
-        raise ValueError("env must have Discrete observation and action spaces") from None
+from course_rl.env import discrete_sizes
 
 
 def epsilon_greedy(q_values, epsilon, rng):
@@ -122,7 +117,7 @@ def q_learning(env, gamma, alpha, epsilon, num_episodes, rng):
 
     Q starts at 0.  Each step: a = epsilon_greedy(Q[s]), step, q_learning_update.
     """
-    n_states, n_actions = _spaces(env)
+    n_states, n_actions = discrete_sizes(env)
     raise NotImplementedError(
         "q_learning: from an all-zero Q, per episode: reset, then choose epsilon-greedily, step, update, and add r to "
         "the episode's return, until terminated or truncated"
@@ -135,7 +130,7 @@ def sarsa(env, gamma, alpha, epsilon, num_episodes, rng):
     Q starts at 0.  a is chosen before the step; after it, a' = epsilon_greedy(Q[s'])
     (not drawn when s' is terminal), sarsa_update(Q, s, a, r, s', a'), then (s, a) = (s', a').
     """
-    n_states, n_actions = _spaces(env)
+    n_states, n_actions = discrete_sizes(env)
     raise NotImplementedError(
         "sarsa: choose the first action before the first step; after each step choose the next action first, update "
         "with it, then take it; trap: no next action is drawn after a terminal state"

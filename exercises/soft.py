@@ -78,6 +78,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from course_rl.env import discrete_sizes
+
 #: Soft value iteration gives up (RuntimeError) after this many sweeps.
 MAX_SWEEPS = 100_000
 
@@ -109,13 +111,6 @@ def _check_values(mdp, V) -> np.ndarray:
     if V.shape != (mdp.n_states,):
         raise ValueError(f"V must have shape (S,) = ({mdp.n_states},); got {V.shape}")
     return V
-
-
-def _spaces(env) -> tuple[int, int]:
-    try:
-        return int(env.observation_space.n), int(env.action_space.n)
-    except AttributeError:
-        raise ValueError("env must have Discrete observation and action spaces") from None
 
 
 def soft_backup(mdp, V, tau, prior=None):
@@ -200,7 +195,7 @@ def soft_q_learning(env, gamma, alpha, tau, num_episodes, rng, prior=None):
     (bootstrap on truncation, never on termination), add r to the episode's
     return (undiscounted), until terminated or truncated.
     """
-    n_states, n_actions = _spaces(env)
+    n_states, n_actions = discrete_sizes(env)
     tau = _check_tau(tau)
     prior = _prior(prior, n_states, n_actions)
     if num_episodes < 0:

@@ -78,13 +78,7 @@ from __future__ import annotations
 import numpy as np
 
 from course_rl import TabularMDP
-
-
-def _spaces(env) -> tuple[int, int]:
-    try:
-        return int(env.observation_space.n), int(env.action_space.n)
-    except AttributeError:
-        raise ValueError("env must have Discrete observation and action spaces") from None
+from course_rl.env import discrete_sizes
 
 
 def _count(value, label: str, minimum: int = 0) -> int:
@@ -164,7 +158,7 @@ def dyna_q(env, gamma, alpha, epsilon, num_episodes, planning_steps, rng):
     first taken), and the Q-learning update on (s~, a~, Model(s~, a~)).  Add r
     to the episode's return; stop at terminated or truncated.
     """
-    n_states, n_actions = _spaces(env)
+    n_states, n_actions = discrete_sizes(env)
     if not 0.0 <= epsilon <= 1.0:
         raise ValueError(f"epsilon must be in [0, 1]; got {epsilon}")
     num_episodes = _count(num_episodes, "num_episodes")

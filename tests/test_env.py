@@ -268,3 +268,18 @@ if __name__ == "__main__":  # calibration over many seeds
     print(f"{failed} failed checks in {100 * len(FREQUENCY_MDPS)} (seeds 0..99 x {len(FREQUENCY_MDPS)} MDPs); "
           f"{all_p.size} chi-square p-values: fraction < 0.05 = {np.mean(all_p < 0.05):.4f}, "
           f"< 0.01 = {np.mean(all_p < 0.01):.4f}, < 0.001 = {np.mean(all_p < 0.001):.4f}")
+
+
+def test_discrete_sizes_reads_a_tabular_envs_spaces_and_names_any_other():
+    """course_rl.env.discrete_sizes: (S, A) of a wrapped or bare tabular env; a Box space is one ValueError."""
+    import gymnasium
+
+    from course_rl.env import discrete_sizes
+
+    assert discrete_sizes(gymnasium.make("course_rl/CliffWalking-v0")) == (48, 4)
+    assert discrete_sizes(gymnasium.make("FrozenLake-v1")) == (16, 4)
+    with pytest.raises(ValueError, match=r"^env must have Discrete observation and action spaces \(a tabular env\); "
+                                         r"got observation_space Box"):
+        discrete_sizes(gymnasium.make("CartPole-v1"))
+    with pytest.raises(ValueError, match="got observation_space None"):
+        discrete_sizes(object())
