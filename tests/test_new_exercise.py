@@ -176,9 +176,11 @@ def test_discounted_return_random(toy, grading_seed, length):
 '''
 
 ADDED = {"solutions/toy.py": TOY_SOLUTION, "autograder/tests/test_toy.py": TOY_TESTS}
-#: What the author's command generates inside the copy (``build``): the stub, the README's module lists and the
-#: toy's visible test's data added to expected.json.  Every other output goes elsewhere.
-GENERATED = {"?? exercises/toy.py", " M autograder/data/expected.json", " M README.md"}
+#: What the author's command generates inside the copy (``build``): the stub, the README's module lists, the
+#: toy's visible test's data added to expected.json and its test file's hash to expected_sources.json.  Every
+#: other output goes elsewhere.
+GENERATED = {"?? exercises/toy.py", " M autograder/data/expected.json", " M autograder/data/expected_sources.json",
+             " M README.md"}
 EXPECTED_JSON = "autograder/data/expected.json"
 
 _GIT = ["git", "-c", "user.name=course-rl test", "-c", "user.email=test@example.invalid",
@@ -233,8 +235,9 @@ def course(tmp_path_factory) -> Path:
     assert "autograder/data/expected.json (1 stale entry: toy::test_discounted_return)" in _cli(
         "build", "--check", cwd=copy, expect=1)
     output = _cli("build", cwd=copy)
-    assert all(f"wrote {name}" in output for name in ("exercises/toy.py", "README.md", "autograder/data/expected.json"))
-    assert "3 written" in output, output
+    assert all(f"wrote {name}" in output for name in ("exercises/toy.py", "README.md", "autograder/data/expected.json",
+                                                      "autograder/data/expected_sources.json"))  # (a new test file)
+    assert "4 written" in output, output
     return copy
 
 
