@@ -856,6 +856,28 @@ def test_same_seed_same_results(tmp_path):
     assert results.validate_gradescope(gradescope) == [] and gradescope["score"] == 1
 
 
+def test_the_top_text_counts_no_test_that_gradescope_shows_only_later():
+    """Gradescope hides the total score until the due date when tests are after_due_date / after_published; the
+    top text (always visible) must not give it away: its points per module and total leave those tests out and
+    say how many points they hold. Hidden tests count there (their points, not their names)."""
+    def test(module, visibility, score, max_score):
+        return {"nodeid": f"test_{module}.py::t{visibility}", "module": module, "name": f"{module}: {visibility}",
+                "score": score, "max_score": max_score, "status": "passed" if score == max_score else "failed",
+                "kind": "passed" if score == max_score else "failed", "output": "", "visibility": visibility}
+
+    record = {"tests": [test("dp", "visible", 2, 2), test("dp", "hidden", 0, 3), test("dp", "after_due_date", 4, 4),
+                        test("td", "visible", 1, 1), test("td", "after_published", 0, 5)]}
+    gradescope = results.to_gradescope(record)
+    assert results.validate_gradescope(gradescope) == []
+    assert gradescope["score"] == 7 and gradescope["max_score"] == 15  # what Gradescope itself shows, when it does
+    lines = gradescope["output"].splitlines()
+    assert "Points per module: dp 2/5, td 1/1" in lines
+    assert ("Total: 3/6 (not counted here: tests worth 9 more points, which Gradescope shows after the due date or "
+            "once the grades are published)") in lines
+    every_test_now = results.to_gradescope({"tests": record["tests"][:2] + record["tests"][3:4]})["output"]
+    assert "Points per module: dp 2/5, td 1/1" in every_test_now and "Total: 3/6" in every_test_now.splitlines()
+
+
 def test_validate_gradescope_catches_problems():
     good = {"score": 1, "max_score": 2, "execution_time": 0.1, "output": "", "tests": [
         {"name": "dp: x", "score": 1, "max_score": 2, "status": "passed", "output": "", "visibility": "visible"}]}

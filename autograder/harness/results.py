@@ -41,6 +41,8 @@ from course_rl import registry
 MODULES = registry.MODULES  # the exercise modules, in teaching order
 STATUSES = ("passed", "failed")
 VISIBILITIES = ("visible", "hidden", "after_due_date", "after_published")
+#: Tests Gradescope shows students only later: the top text (visible at once) does not count them.
+SHOWN_LATER = ("after_due_date", "after_published")
 #: Characters kept of one test's output, and of the notes at the top of a results file.
 MAX_TEST_OUTPUT = 8000
 MAX_TOP_OUTPUT = 64 * 1024
@@ -119,11 +121,19 @@ def to_gradescope(internal: dict, notes: list[str] | tuple = ()) -> dict:
     max_score = sum(t["max_score"] for t in tests)
     lines = [line for line in notes if line]
     lines.extend(f"Note: {line}" for line in internal.get("import_notes", []) if isinstance(line, str))
-    per_module = module_scores(internal.get("tests", []))
+    # The top text is visible at once: it counts no test that Gradescope shows only later (after the due date,
+    # once published), as Gradescope itself hides the total score until then; hidden tests count (their points,
+    # not their names: docs/INSTRUCTORS.md, "What students see").
+    now = [t for t in records if t.get("visibility", "visible") not in SHOWN_LATER]
+    later = sum(float(t["max_score"]) for t in records if t.get("visibility", "visible") in SHOWN_LATER)
+    per_module = module_scores(now)
     if per_module:
         lines.append("Points per module: "
                      + ", ".join(f"{m} {points_text(s)}/{points_text(t)}" for m, (s, t) in per_module.items()))
-    lines.append(f"Total: {points_text(score)}/{points_text(max_score)}")
+    counted = (points_text(sum(float(t["score"]) for t in now)), points_text(sum(float(t["max_score"]) for t in now)))
+    lines.append(f"Total: {counted[0]}/{counted[1]}" + (
+        f" (not counted here: tests worth {points_text(later)} more points, which Gradescope shows after the due "
+        "date or once the grades are published)" if later else ""))
     broken = sum(1 for t in internal.get("tests", []) if t.get("kind") == "grader_error")
     if broken:
         lines.append(f"{broken} test(s) could not be graded because of a grader error (not your fault; "
