@@ -33,9 +33,11 @@ from __future__ import annotations
 
 import argparse
 import csv
+import functools
 import io
 import json
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -393,10 +395,12 @@ GRADEBOOK_ID_COLUMNS = ("student_id", "student_name", "submission", "path", "sta
 def gradebook_csv(jobs: list[Job]) -> str:
     """The gradebook: a header row, then one row per submission (UTF-8, comma-separated, RFC 4180 quoting).
 
-    Columns: ``student_id`` (the e-mail addresses, else ids, of the users in
-    the platform's ``submission_metadata.json``: the one Gradescope puts
-    beside the submission, never one inside it, which the student wrote;
-    several joined by ';'; else the submission's name),
+    Columns: ``student_id`` (the e-mail addresses, else ids, of the
+    submitters the platform names beside the submission: a Gradescope
+    export's ``submission_metadata.yml`` beside the ``submission_<id>``
+    folders, or the ``submission_metadata.json`` Gradescope puts beside the
+    one submission it grades; never a file inside it, which the student
+    wrote; several joined by ';'; else the submission's name),
     ``student_name``, ``submission`` (the name used for --out files: unique,
     ``alice-2`` for the second ``alice``), ``path`` (the submission as given:
     which file or folder the row is), ``status`` (graded, import failed, not
@@ -458,14 +462,23 @@ def _platform_metadata_folders(jobs: list[Job]) -> set[Path]:
 
 
 def _student_identity(job: Job, beside: set[Path] | None = None) -> tuple[str, str]:
-    """(id, name) from the platform's submission_metadata.json beside the submission, else its name.
+    """(id, name) from the platform's metadata beside the submission, else its name.
 
-    Only the file beside the submission counts: one inside it is the student's
-    own (anyone can write one naming someone else).  ``beside``: the folders
-    whose metadata may be used (``_platform_metadata_folders``; default: this
+    Gradescope's export: ``submission_metadata.yml`` in the folder holding the
+    ``submission_<id>`` folders names each one's submitters
+    (``export_submitters``).  Gradescope's own layout when it grades:
+    ``submission_metadata.json`` beside the one submission.  Only a file
+    beside the submission counts: one inside it is the student's own (anyone
+    can write one naming someone else).  ``beside``: the folders whose JSON
+    metadata may be used (``_platform_metadata_folders``; default: this
     submission's folder).
     """
     parent = Path(os.path.abspath(job.source)).parent
+    submitters = _export_metadata(parent).get(Path(os.path.abspath(job.source)).name)
+    if submitters:
+        ids = [s.get("email") or s.get("sid") or "" for s in submitters]
+        if any(ids):
+            return ";".join(i for i in ids if i), ";".join(s["name"] for s in submitters if s.get("name"))
     candidates = [parent / "submission_metadata.json"] if beside is None or parent in beside else []
     for candidate in candidates:
         try:
@@ -481,6 +494,93 @@ def _student_identity(job: Job, beside: set[Path] | None = None) -> tuple[str, s
         if any(ids):
             return ";".join(i for i in ids if i), ";".join(n for n in names if n)
     return job.name, ""
+
+
+@functools.lru_cache(maxsize=64)
+def _export_metadata(folder: Path) -> dict[str, list[dict[str, str]]]:
+    """``folder/submission_metadata.yml`` read by ``export_submitters`` ({} when absent or unreadable)."""
+    path = folder / "submission_metadata.yml"
+    try:
+        if not path.is_file() or path.stat().st_size > 64 << 20:
+            return {}
+        return export_submitters(path.read_text(encoding="utf-8", errors="replace"))
+    except OSError:
+        return {}
+
+
+def export_submitters(text: str) -> dict[str, list[dict[str, str]]]:
+    """The submitters of each submission in a Gradescope export's ``submission_metadata.yml``.
+
+    ``{"submission_1001": [{"name": "Ada Lovelace", "sid": "1001", "email": "ada@example.edu"}], ...}``.
+    Gradescope writes the file with Ruby symbol keys::
+
+        submission_1001:
+          :submitters:
+          - :name: Ada Lovelace
+            :sid: '1001'
+            :email: ada@example.edu
+          :created_at: 2027-02-01 10:00:00.000000000 -08:00
+
+    This reads that shape only (no YAML library: a top-level key per
+    submission, its ``:submitters:`` list and their name, sid and email;
+    plain, single- and double-quoted scalars); everything else (scores,
+    results, nested data) is skipped.  A line it cannot read is skipped too:
+    a submission without readable submitters keeps its folder name.
+    """
+    found: dict[str, list[dict[str, str]]] = {}
+    current: list[dict[str, str]] | None = None
+    child_indent: int | None = None  # the indentation of a submission's own keys (:submitters:, :created_at:)
+    list_indent: int | None = None  # the :submitters: key's indentation while inside its list
+    person: dict[str, str] | None = None
+    for raw in text.splitlines():
+        stripped = raw.strip()
+        if not stripped or stripped.startswith("#") or stripped in ("---", "..."):
+            continue
+        indent = len(raw) - len(raw.lstrip(" "))
+        if indent == 0:
+            key = re.fullmatch(r"""(['"]?)([^'":\s][^'":]*)\1:""", stripped)
+            current = found.setdefault(key.group(2), []) if key else None
+            child_indent, list_indent, person = None, None, None
+            continue
+        if current is None:
+            continue
+        child_indent = indent if child_indent is None else child_indent
+        if list_indent is not None and (indent < list_indent or (indent == list_indent
+                                                                 and not stripped.startswith("- "))):
+            list_indent, person = None, None  # the next key of this submission
+        if list_indent is None:
+            if indent == child_indent and re.fullmatch(r":?submitters:", stripped):
+                list_indent = indent
+            continue
+        if stripped.startswith("- "):
+            person = {}
+            current.append(person)
+            stripped = stripped[2:].strip()
+        field = re.fullmatch(r":?(name|sid|email):\s*(.*)", stripped)
+        if field and person is not None:
+            person[field.group(1)] = _yaml_scalar(field.group(2))
+    return {key: people for key, people in found.items() if people}
+
+
+def _yaml_scalar(text: str) -> str:
+    """A one-line YAML scalar: plain, 'single' ('' is a quote) or "double" (backslash escapes)."""
+    text = text.strip()
+    if len(text) >= 2 and text[0] == text[-1] == "'":
+        return text[1:-1].replace("''", "'")
+    if len(text) >= 2 and text[0] == text[-1] == '"':
+        escapes = {"n": "\n", "t": "\t", "0": "\0", '"': '"', "\\": "\\", "/": "/", " ": " ", "e": "\x1b"}
+
+        def unescape(match: re.Match) -> str:
+            code = match.group(1)
+            if code[0] in "xuU":
+                try:
+                    return chr(int(code[1:], 16))
+                except ValueError:
+                    return match.group(0)
+            return escapes.get(code, match.group(0))
+
+        return re.sub(r'\\(x[0-9A-Fa-f]{2}|u[0-9A-Fa-f]{4}|U[0-9A-Fa-f]{8}|.)', unescape, text[1:-1])
+    return text.split(" #", 1)[0].strip()
 
 
 def _summary(jobs: list[Job], seconds: float, n_jobs: int, out) -> None:

@@ -57,3 +57,53 @@ def test_tests_come_in_the_courses_order(tmp_path):
         if module not in seen:
             seen.append(module)
     assert seen == list(MODULES)
+
+
+EXPORT_METADATA = """\
+submission_1001:
+  :submitters:
+  - :name: Ada Lovelace
+    :sid: '1001'
+    :email: ada@example.edu
+  :created_at: 2027-02-01 10:00:00.000000000 -08:00
+  :results:
+    tests:
+    - :name: 'dp: add returns the sum'
+submission_1002:
+  :submitters:
+  - :name: "Jos\\xE9 O'Neil"
+    :sid: '1002'
+  - :name: 'Bea ''B'' Lee'
+    :sid: '1003'
+    :email: bea@example.edu
+"""
+
+
+def test_a_gradescope_exports_gradebook_names_its_students(tmp_path):
+    """The export's submission_metadata.yml (Ruby symbol keys, as Gradescope writes it) names each
+    submission_<id> folder's submitters; a group submission has all of them; a folder it does not name keeps its
+    own name; a submission_metadata.yml inside a submission (the student's own) names nobody."""
+    from autograder.cli_grade import export_submitters
+
+    assert export_submitters(EXPORT_METADATA) == {
+        "submission_1001": [{"name": "Ada Lovelace", "sid": "1001", "email": "ada@example.edu"}],
+        "submission_1002": [{"name": "José O'Neil", "sid": "1002"},
+                            {"name": "Bea 'B' Lee", "sid": "1003", "email": "bea@example.edu"}],
+    }
+    export = tmp_path / "assignment_1_export"
+    for name in ("submission_1001", "submission_1002", "submission_1004"):
+        (export / name).mkdir(parents=True)
+        (export / name / "dp.py").write_text(CORRECT)
+    (export / "submission_metadata.yml").write_text(EXPORT_METADATA)
+    (export / "submission_1004" / "submission_metadata.yml").write_text(
+        "submission_1004:\n  :submitters:\n  - :name: Someone Else\n    :email: else@example.edu\n")
+    gradebook = tmp_path / "gradebook.csv"
+    run = subprocess.run([sys.executable, "-m", "course_rl.cli", "grade", *(str(export / n) for n in (
+        "submission_1001", "submission_1002", "submission_1004")), "--tests", str(TOY_TESTS), "--csv",
+        str(gradebook), "--quiet"], capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr
+    with open(gradebook, newline="") as handle:
+        rows = [(r["student_id"], r["student_name"], r["submission"]) for r in csv.DictReader(handle)]
+    assert rows == [("ada@example.edu", "Ada Lovelace", "submission_1001"),
+                    ("1002;bea@example.edu", "José O'Neil;Bea 'B' Lee", "submission_1002"),
+                    ("submission_1004", "", "submission_1004")]
