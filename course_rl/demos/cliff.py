@@ -157,8 +157,7 @@ def run(args, implementation, session) -> int:
         session.print(f"Greedy paths of the learned Q (run 1): {_legend(mdp)}",
                       textviz.side_by_side([path_picture(mdp, paths[n][0], paths[n][1], LABELS[n]) for n in paths]))
     if args.plot:
-        from course_rl.demos import figures
-        figures.cliff_figure(args.plot, mdp, {LABELS[n]: returns[n] for n in returns},
+        _figure(args.plot, mdp, {LABELS[n]: returns[n] for n in returns},
                              {LABELS[n]: paths[n] for n in paths},
                              window=max(1, args.episodes // 50), ylim=(-150, 0) if name == EXAMPLE else None)
         session.print(*([""] if paths else []), f"Wrote {args.plot}")
@@ -202,3 +201,32 @@ def _legend(mdp) -> str:
     labels = set(dict(mdp.grid.labels or {}).values()) if mdp.grid is not None else set()
     known = (("S", "S start"), ("G", "G goal"), ("C", "C cliff"), ("H", "H hole"))
     return ", ".join(text for letter, text in known if letter in labels)
+
+
+def _figure(path, mdp, returns, paths, window: int, ylim) -> None:
+    """Greedy paths of the learned Q on the grid, and the online returns (moving average, band over runs).
+
+    ``paths[label] = (states, {state: action})``, the actions the
+    implementation chose along the path; drawn as arrows on those states only.
+    """
+    from course_rl import plotting
+    from course_rl.demos.figures import write
+    from course_rl.plotting import CurvePanel, PolicyPanel
+
+    grids = []
+    for label, (states, actions) in paths.items():
+        arrows = np.full((mdp.n_states, mdp.n_actions), 1.0 / mdp.n_actions)  # off the path: not drawn
+        for s, a in actions.items():
+            arrows[s] = np.eye(mdp.n_actions)[a]
+        steps = plural(len(states) - 1, "step") + ("" if mdp.terminal[states[-1]] else ", no goal: a loop")
+        grids.append(PolicyPanel(f"{label}: greedy path ({steps})", arrows, states=list(actions)))
+    curve = CurvePanel(returns, smooth=window, band="sem", ylabel=f"return per episode (mean of last {window})",
+                       title="Online returns of the epsilon-greedy agents (band: +- 1 s.e. over runs)", ylim=ylim,
+                       legend="outside")  # noisy returns with bands fill every corner (FrozenLake)
+    # The letters on the grid, explained (when there is a grid panel to read them on).
+    labels = set(dict(mdp.grid.labels or {}).values()) if mdp.grid is not None and grids else set()
+    legend = ", ".join(text for letter, text in (("S", "S start"), ("G", "G goal"), ("C", "C cliff"))
+                       if letter in labels)
+    write(path, lambda p: plotting.multi_panel(
+        mdp, grids, [curve], title=f"Q-learning vs SARSA on {mdp.name}" + (f" ({legend})" if legend else ""),
+        path=p))

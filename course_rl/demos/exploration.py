@@ -131,7 +131,28 @@ def run(args, implementation, session) -> int:
     session.print("", f"(always route 2: {ROUTE_MEANS[best]:g} minutes a drive; always route 1: "
                   f"{ROUTE_MEANS[1 - best]:g}; beta in 1/minutes)")
     if args.plot:
-        from course_rl.demos import figures
-        figures.exploration_figure(args.plot, minutes, chose_best, window=max(1, args.episodes // 25), runs=args.runs)
+        _figure(args.plot, minutes, chose_best, window=max(1, args.episodes // 25), runs=args.runs)
         session.print(f"Wrote {args.plot}")
     return 0
+
+
+def _figure(path, minutes, chose_best, window: int, runs: int) -> None:
+    """Minutes per drive and share of drives on the faster route, moving average, band over runs.
+
+    Both panels draw the same rules in the same colours (epsilon-greedy solid
+    in cool hues, Boltzmann dashed in warm hues), so one legend, outside the
+    right panel, serves both.
+    """
+    from course_rl import plotting
+    from course_rl.demos.figures import COOL, WARM, family_colours, last_number, write
+    from course_rl.plotting import CurvePanel
+
+    colours = family_colours(minutes, {"epsilon": COOL, "beta": WARM}, key=last_number)
+    styles = {label: "--" if label.startswith("beta") else "-" for label in minutes}
+    panels = [CurvePanel(minutes, smooth=window, band="sem", xlabel="drive", ylabel=f"minutes (mean of last {window})",
+                         title="Minutes per drive", colors=colours, linestyles=styles, legend="none"),
+              CurvePanel(chose_best, smooth=window, band="sem", xlabel="drive",
+                         ylabel=f"P(route 2) (mean of last {window})", title="Share of drives on route 2 (faster)",
+                         colors=colours, linestyles=styles, legend="outside")]
+    write(path, lambda p: plotting.multi_panel(
+        None, (), panels, title=f"Exploration on the lecture's two routes ({runs} runs; band: +- 1 s.e.)", path=p))

@@ -194,8 +194,27 @@ def run(args, implementation, session) -> int:
     session.print(f"Lowest error after {args.episodes} episodes: {best[0]} alpha {best[1]:g} "
                   f"({format_error(float(curves[best].mean(axis=0)[-1]))}).")
     if args.plot:
-        from course_rl.demos import figures
-        figures.mc_vs_td_figure(args.plot, name, points, {f"{m} alpha {a:g}": curves[(m, a)] for m, a in curves},
+        _figure(args.plot, name, points, {f"{m} alpha {a:g}": curves[(m, a)] for m, a in curves},
                                 args.runs, short)
         session.print(f"Wrote {args.plot}")
     return 0
+
+
+def _figure(path, env_name: str, points, errors, runs: int, reference: str) -> None:
+    """RMS error against episodes, mean over runs ± one standard error, one line per method and alpha.
+
+    ``errors[label]`` (runs, checkpoints); labels starting "MC" are dashed in
+    warm hues, TD solid in cool hues.  The legend sits outside the axes: seven
+    curves with bands leave no free corner.
+    """
+    from course_rl import plotting
+    from course_rl.demos.figures import COOL, WARM, family_colours, last_number, write
+    from course_rl.plotting import CurvePanel
+
+    styles = {label: "--" if label.startswith("MC") else "-" for label in errors}
+    panel = CurvePanel(errors, x=points, band="sem", xlabel="episodes", ylabel="RMS error of V (non-terminal states)",
+                       title=f"TD(0) solid, constant-alpha MC dashed; V_pi: {reference}", linestyles=styles,
+                       colors=family_colours(errors, {"TD": COOL, "MC": WARM}, key=last_number),
+                       legend="outside")
+    write(path, lambda p: plotting.multi_panel(
+        None, (), [panel], title=f"MC vs TD(0) on {env_name}: mean of {runs} runs (band: ± 1 s.e.)", path=p))

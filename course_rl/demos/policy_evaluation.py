@@ -394,6 +394,32 @@ def _print_comparison(session, mdp, exact, exact_label, results, labels, non_ter
 
 
 def _plot(path, mdp, exact, exact_label, results, labels, curves) -> None:
-    from course_rl.demos.figures import policy_evaluation_figure
+    _figure(path, mdp, exact, results, labels, curves, exact_label)
 
-    policy_evaluation_figure(path, mdp, exact, results, labels, curves, exact_label)
+
+def _figure(path, mdp, exact, results, labels, curves, exact_label: str) -> None:
+    """Top: value heatmaps (exact and each method); bottom: error against sweeps / episodes.
+
+    ``curves[method] = (x, RMS errors)``: sweeps for ``"dp"``, episodes for ``"mc"``/``"td"``.
+    ``exact`` may be None (the implementation's policy_evaluation not written):
+    then the estimates alone, and no error curves.
+    """
+    from course_rl import plotting
+    from course_rl.demos.figures import write
+    from course_rl.plotting import CurvePanel, ValuePanel
+
+    grids = ([ValuePanel(exact_label, exact)] if exact is not None else []) + \
+        [ValuePanel(labels[m], V) for m, V in results.items()]
+    below = []
+    if "dp" in curves:
+        sweeps, errors = curves["dp"]
+        below.append(CurvePanel({"DP": errors}, x=sweeps, xlabel="sweep k", ylabel="RMS error of V_k",
+                                title="DP: error against sweeps", logy=True, marker=".", legend="none"))
+    sampled = [m for m in ("mc", "td") if m in curves]
+    if sampled:
+        episodes = curves[sampled[0]][0]
+        below.append(CurvePanel({labels[m]: curves[m][1] for m in sampled}, x=episodes, xlabel="episodes",
+                                ylabel="RMS error", title="From episodes: error against episodes",
+                                logx=True, logy=True, marker="o"))
+    write(path, lambda p: plotting.multi_panel(
+        mdp, grids, below, title=f"Policy evaluation on {mdp.name}, gamma {mdp.gamma:g}: V_pi(s)", path=p))

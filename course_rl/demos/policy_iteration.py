@@ -112,7 +112,30 @@ def run(args, implementation, session) -> int:
             session.print("", f"max |V (this view) - V (policy_iteration)| = "
                               f"{format_error(float(np.max(np.abs(values[-1] - V_star))))}")
     if args.plot and (values or V_star is not None):
-        from course_rl.demos import figures
-        figures.policy_iteration_figure(args.plot, mdp, values, policies, values_at_start, V_star, pi_star)
+        _figure(args.plot, mdp, values, policies, values_at_start, V_star, pi_star)
         session.print(f"Wrote {args.plot}")
     return 0
+
+
+def _figure(path, mdp, values, policies, start_values, V_star=None, pi_star=None) -> None:
+    """V of pi_0, ..., the last policy's arrows, and the start value of each pi_i.
+
+    Without the view (``values`` empty: its code not written yet), the
+    implementation's ``policy_iteration`` result (``V_star``, ``pi_star``) instead.
+    """
+    from course_rl import plotting
+    from course_rl.demos.figures import write
+    from course_rl.plotting import CurvePanel, PolicyPanel, ValuePanel
+
+    shown = list(range(len(values))) if len(values) <= 4 else [0, 1, len(values) - 2, len(values) - 1]
+    grids: list[ValuePanel | PolicyPanel] = [ValuePanel(f"V of pi_{i}", values[i]) for i in shown]
+    curves: list[CurvePanel] = []
+    if values:
+        grids.append(PolicyPanel(f"pi_{len(policies) - 1} (stable)", policies[-1]))
+        curves.append(CurvePanel({"sum_s initial(s) V_pi_i(s)": start_values}, x=np.arange(len(start_values)),
+                                 xlabel="improvement i", ylabel="value of pi_i from the start", marker="o",
+                                 title="Policy iteration: each improvement is at least as good", legend="none"))
+    elif V_star is not None:
+        grids += [ValuePanel("V (your policy_iteration)", V_star), PolicyPanel("its policy", pi_star)]
+    write(path, lambda p: plotting.multi_panel(
+        mdp, grids, curves, title=f"Policy iteration on {mdp.name}, gamma {mdp.gamma:g}", path=p))

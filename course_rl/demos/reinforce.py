@@ -121,8 +121,24 @@ def run(args, implementation, session) -> int:
                           textviz.table(["state"] + list(mdp.action_names),
                                         [[mdp.state_names[s]] + [f"{p:.2f}" for p in policy[s]] for s in live]))
     if args.plot:
-        from course_rl.demos import figures
-        figures.reinforce_figure(args.plot, mdp, curves, policy, label,
+        _figure(args.plot, mdp, curves, policy, label,
                                  window=max(1, args.episodes // 30), runs=args.runs)
         session.print("", f"Wrote {args.plot}")
     return 0
+
+
+def _figure(path, mdp, curves, policy, policy_label: str, window: int, runs: int) -> None:
+    """Learning curves of the four variants; on a grid world also the final policy of one of them.
+
+    (A model without a grid, like the commutes, has state names too long for a
+    strip of cells: the text output prints its policy as a table instead.)
+    """
+    from course_rl import plotting
+    from course_rl.demos.figures import write
+    from course_rl.plotting import CurvePanel, PolicyPanel
+
+    curve = CurvePanel(curves, smooth=window, band="sem", ylabel=f"return (mean of last {window} episodes)",
+                       title=f"Online returns, {runs} runs (band: ± 1 s.e.)", legend="outside")
+    grids = ([PolicyPanel(f"final pi_theta, run 1, {policy_label}", policy)]
+             if mdp.grid is not None and policy is not None else [])
+    write(path, lambda p: plotting.multi_panel(mdp, grids, [curve], title=f"REINFORCE on {mdp.name}", path=p))

@@ -135,8 +135,30 @@ def run(args, implementation, session) -> int:
                       block_table("agent", {"soft Q-learning": learning}, block_edges(args.episodes)))
 
     if args.plot and (policies or curve is not None or learning is not None):
-        from course_rl.demos import figures
-        figures.soft_figure(args.plot, mdp, policies, CURVE, curve, limits, learning,
+        _figure(args.plot, mdp, policies, CURVE, curve, limits, learning,
                             window=max(1, args.episodes // 20))
         session.print("", f"Wrote {args.plot}")
     return 0
+
+
+def _figure(path, mdp, policies, taus, values, limits, learning, window: int) -> None:
+    """The soft-optimal policies per tau (arrows as long as their probabilities), V(start) against tau, learning."""
+    from course_rl import plotting
+    from course_rl.demos.figures import write
+    from course_rl.plotting import CurvePanel, PolicyPanel
+
+    grids = [PolicyPanel(f"soft-optimal, tau {tau:g}", policy) for tau, policy in policies.items()] \
+        if mdp.grid is not None else []
+    curves = []
+    if values is not None:
+        lines = {"V(start), your soft_value_iteration": np.asarray(values)}
+        if limits is not None:
+            lines["tau 0.001: the optimizer (V*)"] = np.full(len(taus), limits[0])
+            lines["tau 100000: the prior's value"] = np.full(len(taus), limits[1])
+        curves.append(CurvePanel(lines, x=np.asarray(taus), logx=True, xlabel="tau (= 1/beta)", ylabel="V(start)",
+                                 title="From the prior (large tau) to the optimizer (small tau)", band="none"))
+    if learning is not None:
+        curves.append(CurvePanel({"soft Q-learning, tau 1": learning}, smooth=window, band="sem",
+                                 ylabel=f"return (mean of last {window} episodes)",
+                                 title=f"Online returns, {len(learning)} runs (band: ± 1 s.e.)"))
+    write(path, lambda p: plotting.multi_panel(mdp, grids, curves, title=f"Bounded optimality on {mdp.name}", path=p))

@@ -99,7 +99,28 @@ def run(args, implementation, session) -> int:
             session.print("", f"max |V_k - V*| after {k} iterations of the view: "
                               f"{format_error(float(np.max(np.abs(V - V_star))))}")
     if args.plot and (snapshots or V_star is not None):
-        from course_rl.demos import figures
-        figures.value_iteration_figure(args.plot, mdp, snapshots, V_star, pi_star, history)
+        _figure(args.plot, mdp, snapshots, V_star, pi_star, history)
         session.print(f"Wrote {args.plot}")
     return 0
+
+
+def _figure(path, mdp, snapshots, V_star, pi_star, changes) -> None:
+    """V_k for a few k, V* with its greedy policy, and max |V_k+1 - V_k| against k.
+
+    What a part of the demo could not compute is left out: no ``snapshots``
+    and ``changes`` without the view, no ``V_star``/``pi_star`` (None) without
+    the implementation's value_iteration.
+    """
+    from course_rl import plotting
+    from course_rl.demos.figures import write
+    from course_rl.plotting import CurvePanel, PolicyPanel, ValuePanel
+
+    grids: list[ValuePanel | PolicyPanel] = [ValuePanel(title, V) for title, V in snapshots]
+    if V_star is not None:
+        grids += [ValuePanel("V* (your value_iteration)", V_star), PolicyPanel("its greedy policy", pi_star)]
+    curves = [CurvePanel({"max |V_k+1 - V_k|": changes}, x=np.arange(1, len(changes) + 1), xlabel="iteration k",
+                         ylabel="max |V_k+1 - V_k|", title="Value iteration: change per iteration", logy=True,
+                         legend="none")
+              ] if len(changes) else []
+    write(path, lambda p: plotting.multi_panel(
+        mdp, grids, curves, title=f"Value iteration on {mdp.name}, gamma {mdp.gamma:g}", path=p))
