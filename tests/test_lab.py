@@ -437,3 +437,196 @@ def test_the_play_line_in_a_kernel_shows_the_widget_or_one_line_without_anywidge
     else:
         assert [o.output_type for o in outputs] == ["display_data"]
         assert "application/vnd.jupyter.widget-view+json" in outputs[0]["data"]
+
+
+# ------------------------------------------------------------------ the reference beside the student's code
+SOLUTIONS = {name: (PROJECT / "solutions" / f"{name}.py").read_text() for name in ("dp", "td", "q_learning")}
+
+
+def _solutions_with(module: str, old: str, new: str) -> str:
+    assert SOLUTIONS[module].count(old) == 1, old
+    return SOLUTIONS[module].replace(old, new)
+
+
+def paired(code: Code, *args, **options) -> LabModel:
+    """The lab on ``code`` with the course's solutions beside it (the widget's default in this checkout)."""
+    lab = LabModel(code, *args, reference="auto", **options)
+    assert lab.reference_status == "shown" and lab.twin is not None, lab.reference_line
+    return lab
+
+
+def test_the_default_reference_is_the_courses_solutions_and_runs_beside_the_students_code():
+    lab = paired(Code("exercises"))
+    assert lab.twin.code.describe() == "solutions/" and lab.twin.mdp is lab.mdp
+    view = lab.view()
+    assert view["reference"]["status"] == "shown" and view["reference"]["line"] == "reference: solutions/"
+    json.dumps(view, allow_nan=False)
+
+
+def test_where_no_reference_is_present_one_line_says_where_it_appears(monkeypatch, tmp_path):
+    from course_rl.lab import code as lab_code
+
+    handout = tmp_path / "handout"
+    handout.mkdir()
+    (handout / impl.HANDOUT_MARKER).write_text("")
+    monkeypatch.setattr(impl, "find_course_repository", lambda cwd=None: None)
+    monkeypatch.setattr(impl, "local_project", lambda: handout)
+    assert lab_code.default_reference() is None  # a student's handout: no solutions/
+    lab = LabModel(Code("solutions"), reference="auto")
+    assert lab.twin is None and lab.view()["reference"] == {"status": "none", "line": lab_code.NO_REFERENCE}
+    lab.handle({"name": "sweep"})
+    assert lab.message_kind == "info" and lab.sweeps == 1  # the lab works as before
+    (handout / "solutions").mkdir()  # the instructor copies the solutions in after the due date
+    (handout / "solutions" / "dp.py").write_text(SOLUTIONS["dp"])
+    assert lab_code.default_reference() == (handout / "solutions").resolve()
+
+
+def test_the_students_own_source_as_reference_is_one_line_and_no_twin():
+    lab = LabModel(Code("solutions"), reference="auto")
+    assert lab.twin is None and lab.reference_status == "same"
+    assert lab.reference_line == ("reference: solutions/ is your code's own source, so there is no second grid "
+                                  "to compare with")
+    assert LabModel(Code("solutions"), reference=None).view()["reference"] == {"status": "off", "line": ""}
+
+
+def test_a_reference_folder_that_is_not_there_is_a_one_line_error(tmp_path):
+    with pytest.raises(ValueError, match=r"^reference: implementation folder .*nowhere not found") as caught:
+        LabModel(Code("solutions"), reference=tmp_path / "nowhere")
+    assert "\n" not in str(caught.value)
+
+
+def test_a_correct_copy_shows_no_difference(tmp_path):
+    lab = paired(student(tmp_path, **SOLUTIONS))
+    for action in ("sweep", "sweep", "evaluate", "improve", "sweep", "value_iteration"):
+        lab.handle({"name": action})
+        reference = lab.view()["reference"]
+        assert reference["differ"] == [] and "max |V_you − V_ref| = 0" in reference["compare"], reference
+    np.testing.assert_array_equal(lab.V, lab.twin.V)
+
+
+def test_a_backup_that_is_off_shows_where_and_by_how_much(tmp_path):
+    """dp.py whose backup forgets the discount on the next state's value: the twin grid shows what it should be."""
+    buggy = _solutions_with("dp", "    V_new = np.sum(policy * Q, axis=1)\n",
+                            "    V_new = np.sum(policy * Q, axis=1) * 0.99\n")
+    lab = paired(student(tmp_path, dp=buggy))
+    mdp, policy = make_mdp("PolicyEvaluation-v0"), uniform_random(11, 4)
+    V_ref = np.zeros(11)
+    for _ in range(3):
+        lab.handle({"name": "sweep"})
+        V_ref = dp.bellman_expectation_backup(mdp, policy, V_ref)
+    reference = lab.view()["reference"]
+    assert reference["values"] == V_ref.tolist()  # the reference's own three sweeps, beside the student's
+    gap = np.abs(lab.V - V_ref)
+    expected = [s for s in range(11) if gap[s] > 1e-6]
+    assert expected and reference["differ"] == expected
+    assert reference["compare"] == (f"after the same 3 presses: max |V_you − V_ref| = {gap.max():.3g}; policy: the same "
+                                    "(outlined where they differ)")
+
+
+def test_a_stub_on_the_students_side_leaves_the_reference_running_and_says_they_are_not_compared():
+    lab = paired(Code("exercises"))
+    lab.handle({"name": "sweep"})  # greyed out in the widget; sent anyway
+    assert lab.message == "bellman_expectation_backup in exercises/dp.py is not implemented yet"
+    reference = lab.view()["reference"]
+    assert lab.twin.sweeps == 1 and reference["values"] == lab.twin.V.tolist() and lab.twin.message_kind == "info"
+    assert reference["compare"].startswith("not compared: a press failed on one side")
+    lab.handle({"name": "reset"})
+    assert lab.view()["reference"]["compare"].startswith("after the same 0 presses: max |V_you − V_ref| = 0")
+
+
+def test_a_reference_that_raises_leaves_the_students_side_running(tmp_path):
+    broken = student(tmp_path, dp=_solutions_with("dp", "    V_new = np.sum(policy * Q, axis=1)\n",
+                                                  "    raise RuntimeError('broken reference')\n"))
+    lab = LabModel(Code("solutions"), reference=broken)
+    lab.handle({"name": "sweep"})
+    assert lab.message_kind == "info" and lab.sweeps == 1
+    reference = lab.view()["reference"]
+    assert reference["message_kind"] == "error" and "raised RuntimeError: broken reference" in reference["message"]
+    assert reference["compare"].startswith("not compared")
+
+
+def test_an_edit_is_checked_once_and_the_reference_runs_on_the_same_model(tmp_path):
+    lab = paired(student(tmp_path, **SOLUTIONS))
+    lab.handle({"name": "edit", "row": 2, "col": 1, "tool": "cycle"})
+    assert lab.twin.mdp is lab.mdp and lab.twin.mdp.n_states == 10
+    lab.handle({"name": "edit", "row": 0, "col": 3, "tool": "cycle"})  # refused: the only goal
+    assert lab.message.startswith("edit refused") and lab.twin.mdp is lab.mdp
+    lab.handle({"name": "set", "field": "gamma", "value": 0.5})
+    assert lab.twin.mdp is lab.mdp and lab.mdp.gamma == 0.5
+
+
+@pytest.mark.parametrize("algorithm", ["td0", "sarsa", "q_learning"])
+def test_a_correct_agent_agrees_draw_for_draw(tmp_path, algorithm):
+    lab = paired(student(tmp_path, **SOLUTIONS), algorithm=algorithm)
+    lab.handle({"name": "agent_episodes", "n": 25})
+    lab.handle({"name": "agent_step"})
+    assert lab.divergence is None and lab.checked_steps == lab.agent.steps > 25
+    reference = lab.view()["reference"]
+    table = "V" if algorithm == "td0" else "Q"
+    assert reference["compare"].startswith(f"the runs agree draw for draw ({lab.agent.steps} steps): "
+                                           f"max |{table}_you − {table}_ref| = 0")
+    assert reference["differ"] == []
+
+
+def test_a_wrong_update_is_caught_at_the_step_where_it_wrote_another_number(tmp_path):
+    """q_learning_update with the discount left out: same transitions and draws until the first step whose
+    target bootstraps from a non-zero Q(s', .); there it writes another value, and the line says so."""
+    buggy = _solutions_with("q_learning", "    target = r if terminated else r + gamma * np.max(Q[s_next])\n",
+                            "    target = r if terminated else r + np.max(Q[s_next])\n")
+    lab = paired(student(tmp_path, q_learning=buggy), gamma=0.9)
+    lab.handle({"name": "agent_episodes", "n": 30})
+    found = lab.divergence
+    assert found is not None and found.kind == "values" and found.mine != found.theirs
+    # The twin's own table at that step is the reference's q_learning over the same seeds: recomputed here.
+    line = lab.view()["reference"]["compare"]
+    assert line.startswith(f"same draws and transitions up to step {found.step} (") and \
+        "where your q_learning_update wrote Q = " in line and "max |Q_you − Q_ref| = " in line
+
+
+def _epsilon_greedy(body: str) -> str:
+    start = SOLUTIONS["q_learning"].index("    if rng.random() < epsilon:\n        return int(rng.integers(len(q_values)))")
+    end = SOLUTIONS["q_learning"].index("    ### END SOLUTION", start)
+    return SOLUTIONS["q_learning"][:start] + textwrap.indent(textwrap.dedent(body), "    ") + \
+        SOLUTIONS["q_learning"][end:]
+
+
+def test_an_epsilon_greedy_that_draws_otherwise_is_a_different_sample_not_a_wrong_value(tmp_path):
+    """A correct epsilon-greedy that draws in another order (action first, then explore/exploit): the runs are
+    different samples from the first step, and the lab says so rather than calling the values wrong."""
+    other_order = _epsilon_greedy("""
+        explore_action = int(rng.integers(len(q_values)))
+        if rng.random() < epsilon:
+            return explore_action
+        best_actions = np.flatnonzero(q_values == q_values.max())
+        return int(best_actions[rng.integers(len(best_actions))])
+    """)
+    lab = paired(student(tmp_path, q_learning=other_order))
+    lab.handle({"name": "agent_episodes", "n": 5})
+    assert lab.divergence is not None and lab.divergence.kind == "drew" and lab.divergence.step == 1
+    assert lab.view()["reference"]["compare"].startswith(
+        "the runs drew differently from step 1 (your epsilon_greedy uses rng otherwise than the reference's): from "
+        "there they are different samples, so their values may differ with neither wrong; max |Q_you − Q_ref| = ")
+
+
+def test_an_epsilon_greedy_that_picks_another_action_from_the_same_draws_is_said_so(tmp_path):
+    last_of_ties = _epsilon_greedy("""
+        if rng.random() < epsilon:
+            return int(rng.integers(len(q_values)))
+        best_actions = np.flatnonzero(q_values == q_values.max())[::-1]
+        return int(best_actions[rng.integers(len(best_actions))])
+    """)
+    lab = paired(student(tmp_path, q_learning=last_of_ties))
+    lab.handle({"name": "agent_episodes", "n": 5})
+    assert lab.divergence is not None and lab.divergence.kind == "chose"
+    assert f"from step {lab.divergence.step} your epsilon_greedy chose another action" in \
+        lab.view()["reference"]["compare"]
+
+
+def test_a_failing_agent_click_on_one_side_stops_the_comparison_until_reset(tmp_path):
+    lab = paired(Code("exercises"))
+    lab.handle({"name": "agent_step"})  # the student's epsilon_greedy is a stub; the reference steps
+    assert lab.message_kind == "missing" and lab.twin.agent.steps == 1 and lab.agent.steps == 0
+    lab.handle({"name": "set", "field": "layer", "value": "agent"})
+    assert lab.view()["reference"]["compare"].startswith("not compared: an agent click failed on one side")
+    lab.handle({"name": "agent_reset"})
+    assert lab.twin.agent.steps == 0 and not lab.agent_failed

@@ -325,6 +325,7 @@ def test_the_reference_at_work_for_the_screenshot(browser, lab_server, tmp_path)
 def test_a_sweep_on_a_10x10_grid_redraws_and_its_time_is_printed(browser, lab_server, capsys):
     box = _open_and_run_all(browser, lab_server, "timing.ipynb")
     roundtrip, render, compute, receive = [], [], [], []
+    inbound, kernel, outbound = [], [], []
     for _ in range(8):
         _click(browser, box, "sweep")
         _wait(browser, lambda d: box.get_attribute("data-roundtrip-ms"), SHORT_WAIT, "the timing")
@@ -332,6 +333,9 @@ def test_a_sweep_on_a_10x10_grid_redraws_and_its_time_is_printed(browser, lab_se
         render.append(float(box.get_attribute("data-render-ms")))
         compute.append(float(box.get_attribute("data-compute-ms")))
         receive.append(float(box.get_attribute("data-receive-ms")))
+        inbound.append(float(box.get_attribute("data-inbound-ms")))
+        kernel.append(float(box.get_attribute("data-kernel-ms")))
+        outbound.append(float(box.get_attribute("data-outbound-ms")))
     from selenium.webdriver.common.by import By
 
     assert len(box.find_elements(By.CSS_SELECTOR, "text.crl-v")) > 70  # the 10x10 map's live cells are drawn
@@ -340,3 +344,5 @@ def test_a_sweep_on_a_10x10_grid_redraws_and_its_time_is_printed(browser, lab_se
               f"{statistics.median(roundtrip):.1f} ms (answer arrived after {statistics.median(receive):.1f} ms, "
               f"of which the model's work {statistics.median(compute):.1f} ms; SVG build "
               f"{statistics.median(render):.1f} ms)")
+        print(f"  the answer's way: click to kernel {statistics.median(inbound):.1f} ms, in the kernel "
+              f"{statistics.median(kernel):.1f} ms, kernel to the browser's redraw {statistics.median(outbound):.1f} ms")

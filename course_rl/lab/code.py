@@ -20,6 +20,12 @@ Two kinds of trouble, each one line (the demos' words):
 * :class:`StudentError`: the code raised, or answered with the wrong shape;
   the message names the function and the line ("td0_update in exercises/td.py
   raised IndexError: index 11 is out of bounds (at line 73)").
+
+The reference beside the student's code (``reference_code``): a second
+``Code``, loaded by path the same way, never imported by name.  By default
+the course's ``solutions/`` where this install can see them (a course
+repository, for instructors and course authors; a handout into which the
+instructor copied ``solutions/`` after the due date), else none.
 """
 
 from __future__ import annotations
@@ -34,6 +40,13 @@ from pathlib import Path
 from typing import Any
 
 from course_rl import impl
+
+
+#: The ``reference=`` default: the course's solutions where present, else none.
+AUTO = "auto"
+#: The one line the lab shows where no reference is present (not an error).
+NO_REFERENCE = ("no reference values here: the course's solutions/ appear in a second grid beside yours where "
+                "they are present (a course repository; a handout once the instructor adds them)")
 
 
 class StudentError(Exception):
@@ -207,3 +220,72 @@ def _where(error: BaseException, called: str, files: set[str]) -> str:
     if line is None:
         return ""
     return f" (at line {line})" if function == called else f" (at line {line}, in {function})"
+
+
+# ---------------------------------------------------------------------------- the reference
+def _has_solution_files(folder: Path) -> bool:
+    return folder.is_dir() and any(path.name != "__init__.py" for path in folder.glob("*.py"))
+
+
+def default_reference(cwd: str | Path | None = None) -> Path | None:
+    """The course's reference ``solutions/`` folder where this install can see it, else None.
+
+    The course repository in use (``impl.find_course_repository``: the
+    current folder or a parent, else the checkout course_rl runs from); else
+    a handout (the folder holding ``impl.HANDOUT_MARKER``: the one course_rl
+    runs from, or the current folder or a parent) whose ``solutions/`` the
+    instructor filled in; else None (a student's handout before that).
+    """
+    course = impl.find_course_repository(cwd)
+    if course is not None:
+        return (course / "solutions").resolve()
+    here = (Path.cwd() if cwd is None else Path(cwd)).expanduser().resolve()
+    roots = [root for root in (impl.local_project(), here, *here.parents) if root is not None]
+    for root in roots:
+        if (root / impl.HANDOUT_MARKER).is_file() and _has_solution_files(root / "solutions"):
+            return (root / "solutions").resolve()
+    return None
+
+
+def _folder(code: Code) -> Path | None:
+    try:
+        return impl.resolve_source(code.source)
+    except impl.ImplementationError:
+        return None
+
+
+def reference_code(student: Code, reference: Any = AUTO) -> tuple[Code | None, str, str]:
+    """``(code, status, line)``: the reference to run beside ``student`` (or None), and the one line about it.
+
+    ``status``: "shown" (a second grid), "none" (no reference here: the line
+    says where it appears), "same" (the student's own source), "off"
+    (``reference=None``: nothing said).
+
+    ``reference``: ``"auto"`` (the course's solutions where present:
+    ``default_reference``), a source (``"solutions"``, a folder), a ``Code``,
+    or None / False (no reference, nothing said).  No second grid where the
+    reference is the student's own source (``GridLab("solutions")``): the
+    line says so.  A source that cannot be found is a ValueError (one line).
+    """
+    if reference is None or reference is False:
+        return None, "off", ""
+    if isinstance(reference, Code):
+        code = reference
+    elif isinstance(reference, str) and reference == AUTO:
+        folder = default_reference()
+        if folder is None:
+            return None, "none", NO_REFERENCE
+        code = Code(folder)
+    elif isinstance(reference, (str, Path)):
+        try:
+            impl.resolve_source(reference)
+        except impl.ImplementationError as error:
+            raise ValueError(f"reference: {error}") from None
+        code = Code(reference)
+    else:
+        raise ValueError(f"reference must be a folder, 'solutions', 'auto' or None; got {reference!r}")
+    mine, theirs = _folder(student), _folder(code)
+    if not student.namespaces and not code.namespaces and mine is not None and mine == theirs:
+        return None, "same", (f"reference: {code.describe()} is your code's own source, so there is no second "
+                              "grid to compare with")
+    return code, "shown", f"reference: {code.describe()}"

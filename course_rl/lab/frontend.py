@@ -171,6 +171,7 @@ function render({ model, el: root }) {
   const send = (action) => {
     counter += 1;
     pending = {id: `c${counter}`, t0: performance.now()};
+    pending.epoch = performance.timeOrigin + pending.t0;
     model.send(Object.assign({type: "action", id: pending.id}, action));
   };
   const button = (name, text, extra) => {
@@ -284,11 +285,16 @@ function render({ model, el: root }) {
     box.dataset.seq = view.seq;
     const renderMs = performance.now() - t0;
     if (pending && view.answer_to === pending.id) {
-      const started = pending.t0, id = pending.id;
+      const started = pending.t0, id = pending.id, pending_epoch = pending.epoch;
       pending = null;
       box.dataset.renderMs = renderMs.toFixed(2);
       box.dataset.receiveMs = (t0 - started).toFixed(2);  // click to the answer's arrival (kernel and comms)
       box.dataset.computeMs = view.compute_ms;
+      if (view.kernel_in !== undefined) {  // the kernel's wall clock: the same machine's
+        box.dataset.inboundMs = (view.kernel_in - pending_epoch).toFixed(2);
+        box.dataset.kernelMs = (view.kernel_out - view.kernel_in).toFixed(2);
+        box.dataset.outboundMs = (performance.timeOrigin + t0 - view.kernel_out).toFixed(2);
+      }
       requestAnimationFrame(() => {
         box.dataset.roundtripMs = (performance.now() - started).toFixed(2);
         box.dataset.answered = id;

@@ -35,14 +35,14 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from course_rl import impl
-from course_rl.lab.code import Code, StudentError
+from course_rl.lab.code import Code, StudentError, reference_code
 from course_rl.lab.grid import GridMap, catalog_map, lab_problem
 from course_rl.mdp import TabularMDP
 
@@ -274,13 +274,112 @@ def agent_step(code: Code, env: Any, rng: np.random.Generator, agent: AgentState
         steps=agent.steps + 1, last=last)
 
 
-def agent_episode(code: Code, env: Any, rng: np.random.Generator, agent: AgentState, **parameters) -> AgentState:
-    """Steps until the current (or next) episode ends; the env's time limit ends every episode."""
+def agent_episode(code: Code, env: Any, rng: np.random.Generator, agent: AgentState, *,
+                  on_step: Callable[[AgentState], None] | None = None, **parameters) -> AgentState:
+    """Steps until the current (or next) episode ends; the env's time limit ends every episode.
+
+    ``on_step(agent)`` is called after each step (the lab's record of the run).
+    """
     episodes = len(agent.returns)
     while True:
         agent = agent_step(code, env, rng, agent, **parameters)
+        if on_step is not None:
+            on_step(agent)
         if len(agent.returns) > episodes or agent.s is None:
             return agent
+
+
+# =========================================================================== the reference beside
+#: Cells are marked as differing where the two sides differ by more than this, relative to the values'
+#: scale max(1, max |x|): float rounding and policy_evaluation's own stopping tolerance (1e-8) stay below it.
+DIFFERENCE_TOLERANCE = 1e-6
+
+
+def differing_states(mine: np.ndarray | None, theirs: np.ndarray | None) -> tuple[list[int], float | None]:
+    """(states where ``mine`` and ``theirs`` differ, max |mine - theirs|) of two (S,) or (S, A) tables.
+
+    Equal non-finite entries (nan and nan, inf and inf) count as equal; a
+    non-finite entry against another value is an infinite difference.  None
+    for either table: nothing to compare, ``([], None)``.
+    """
+    if mine is None or theirs is None:
+        return [], None
+    a, b = np.asarray(mine, dtype=float), np.asarray(theirs, dtype=float)
+    if a.shape != b.shape:
+        return list(range(len(a))), float("inf")
+    with np.errstate(invalid="ignore", over="ignore"):
+        same = (a == b) | (np.isnan(a) & np.isnan(b))
+        gap = np.where(same, 0.0, np.abs(a - b))
+    gap = np.where(np.isnan(gap), np.inf, gap)
+    finite = np.abs(b[np.isfinite(b)])
+    tolerance = DIFFERENCE_TOLERANCE * max(1.0, float(finite.max()) if finite.size else 1.0)
+    per_state = gap.reshape(len(a), -1).max(axis=1) if gap.size else gap
+    return [int(state) for state in np.flatnonzero(per_state > tolerance)], (float(gap.max()) if gap.size else 0.0)
+
+
+def differing_policies(mine: np.ndarray | None, theirs: np.ndarray | None, terminal: np.ndarray) -> list[int]:
+    """Non-terminal states whose action probabilities differ (by more than 1e-9) between the two policies."""
+    if mine is None or theirs is None or np.shape(mine) != np.shape(theirs):
+        return []
+    gap = np.abs(np.asarray(mine, dtype=float) - np.asarray(theirs, dtype=float)).max(axis=1)
+    return [int(state) for state in np.flatnonzero((gap > 1e-9) & ~np.asarray(terminal, dtype=bool))]
+
+
+def _generator_state(rng: np.random.Generator) -> int:
+    """A fingerprint of the Generator's state: equal after two runs that drew the same numbers."""
+    state = rng.bit_generator.state
+    inner = state.get("state")
+    core = (inner.get("state"), inner.get("inc")) if isinstance(inner, dict) else repr(inner)
+    return hash((core, state.get("has_uint32"), state.get("uinteger")))
+
+
+class StepRecord:
+    """One side's agent steps of a click, as the other side checks them: transition, generator, updated entry.
+
+    Compact arrays (a click may run a million steps): per step a hash of the
+    transition (s, a, r, s', terminated, truncated), a fingerprint of the
+    Generator after it, and the table entry the update wrote (V[s], Q[s, a]).
+    """
+
+    def __init__(self) -> None:
+        from array import array
+
+        self.transitions, self.generators, self.entries = array("q"), array("q"), array("d")
+
+    @staticmethod
+    def of(agent: AgentState, rng: np.random.Generator) -> tuple[int, int, float]:
+        last = agent.last
+        assert last is not None  # called after a step
+        entry = agent.table[last.s] if agent.table.ndim == 1 else agent.table[last.s, last.a]
+        return (hash((last.s, last.a, last.r, last.s_next, last.terminated, last.truncated)),
+                _generator_state(rng), float(entry))
+
+    def add(self, record: tuple[int, int, float]) -> None:
+        self.transitions.append(record[0])
+        self.generators.append(record[1])
+        self.entries.append(record[2])
+
+    def __len__(self) -> int:
+        return len(self.transitions)
+
+
+@dataclass(frozen=True)
+class Divergence:
+    """Where the student's agent run first differs from the reference's, which ran on the same seeds.
+
+    ``step`` counts from the last agent reset (1 = the first step).
+    ``kind``: "drew" (the Generators differ after this step: the student's
+    epsilon_greedy draws otherwise than the reference's, so from here the
+    runs are different samples), "chose" (same Q, same Generator state, another
+    action or transition), "values" (same transition and draws, but the update wrote
+    another number: ``mine``, ``theirs``).
+    """
+
+    step: int
+    kind: str
+    transition: str = ""
+    mine: float = 0.0
+    theirs: float = 0.0
 
 
 # =========================================================================== the lab
@@ -303,11 +402,17 @@ class LabModel:
         The agent: "td0" (evaluates the policy drawn), "sarsa" or "q_learning".
     seed : int
         Seeds the agent's env (``env.reset(seed=seed)``) and Generator (``[seed, 1]``, as the demos do).
+    reference : optional
+        A second implementation run beside ``code`` on every click (``course_rl.lab.code.reference_code``:
+        "auto" = the course's solutions where present; a source; a Code; None = none, the default here).
+        It gets the same model, the same clicks and its own env and Generator seeded alike, so the two
+        agents draw the same numbers while the student's code draws as the reference's does.
+        ``self.twin`` is that side (a LabModel), ``self.reference_line`` the one line said about it.
     """
 
     def __init__(self, code: Code, env_id: str = "PolicyEvaluation-v0", *, grid_map: GridMap | str | None = None,
                  gamma: float | None = None, slip: float | None = None, policy: Any = None, seed: int = 0,
-                 max_episode_steps: int | None = None, algorithm: str = "q_learning") -> None:
+                 max_episode_steps: int | None = None, algorithm: str = "q_learning", reference: Any = None) -> None:
         from course_rl import envs
         from course_rl.demos.common import normalise_env_name
 
@@ -352,13 +457,32 @@ class LabModel:
         self.failed: dict[str, str] = {}  # button -> why it failed at run time (not implemented yet)
         self.seq, self.answer_to = 0, None
         self.compute_ms = 0.0
+        # What this side did since its last reset, so the two sides are compared only at the same point.
+        self.dp_trail: tuple[str, ...] = ()
+        self.agent_failed = False  # an agent click failed since the last agent reset
+        self.step_record: StepRecord | None = None  # the reference's steps of the click being run
+        self.divergence: Divergence | None = None
+        self.checked_steps = 0  # agent steps compared with the reference's so far
         self._set_model(mdp)
+        twin_code, self.reference_status, self.reference_line = reference_code(code, reference)
+        self.twin: LabModel | None = None
+        if twin_code is not None:
+            self.twin = LabModel(twin_code, env_id, grid_map=grid_map, gamma=gamma, slip=slip, policy=policy,
+                                 seed=seed, max_episode_steps=max_episode_steps, algorithm=algorithm)
+            self.twin.follow_model(self)
 
     # ------------------------------------------------------------------ state
     def _set_model(self, mdp: TabularMDP) -> None:
         self.mdp = mdp
         self.reset_dp()
         self.reset_agent()
+
+    def follow_model(self, other: LabModel) -> None:
+        """Take ``other``'s map and model (the very object: the twin runs on the student's model), values reset."""
+        self.name, self.grid_map, self.edit_reason = other.name, other.grid_map, other.edit_reason
+        self.max_episode_steps = other.max_episode_steps
+        self.failed.clear()
+        self._set_model(other.mdp)
 
     def reset_dp(self) -> None:
         """V = 0, no Q, the first policy again (the one given, else uniform random), no sweeps."""
@@ -370,6 +494,7 @@ class LabModel:
         self.max_change: float | None = None
         self.sweep_base = "V = 0"  # what the sweeps counted in self.sweeps started from
         self.dp_what = "V_0 = 0"
+        self.dp_trail = ()
         if self.initial_policy is None or self.initial_policy.shape != (self.mdp.n_states, self.mdp.n_actions):
             self.policy = uniform_random(self.mdp.n_states, self.mdp.n_actions)
         else:
@@ -385,6 +510,7 @@ class LabModel:
         self.env.reset(seed=self.seed)  # seeded once; each episode starts with a plain reset()
         self.rng = np.random.default_rng([self.seed, 1])
         self.agent = AgentState.fresh(self.algorithm, self.mdp)
+        self.agent_failed, self.divergence, self.checked_steps = False, None, 0
 
     # ------------------------------------------------------------------ what can run
     def disabled(self) -> dict[str, str]:
@@ -414,27 +540,64 @@ class LabModel:
         (``row``, ``col``, ``tool`` "cycle" or "reward", ``reward``), set
         (``field``, ``value``: gamma, slip, epsilon, alpha, episodes,
         algorithm, layer, show_q).  ``action["id"]`` is echoed in the view.
+
+        With a reference (``self.twin``) the same action is done on its side
+        too: first there (its agent steps recorded), then here (each step
+        checked against the record), except an edit, which the twin takes over
+        from here once it is accepted (the same model object on both sides).
         """
         started = time.perf_counter()
+        twin = self.twin
+        name = str(action.get("name", ""))
+        changes_model = name == "edit" or (name == "set" and action.get("field") in ("gamma", "slip"))
+        compare_steps = (twin is not None and name in AGENT_BUTTONS and self.divergence is None
+                         and not self.agent_failed and not twin.agent_failed and self.agent.steps == twin.agent.steps)
+        if twin is not None and not changes_model:
+            twin.step_record = StepRecord() if compare_steps else None
+            twin._handle(action)
+        check = twin.step_record if twin is not None and compare_steps and not twin.agent_failed else None
+        self._handle(action, check_steps=check)
+        if twin is not None:
+            twin.step_record = None
+            if changes_model and twin.mdp is not self.mdp:  # the edit was accepted here: the twin follows
+                twin.follow_model(self)
+        self.compute_ms = 1000.0 * (time.perf_counter() - started)
+
+    def _handle(self, action: Mapping[str, Any], check_steps: StepRecord | None = None) -> None:
+        """One side's part of ``handle``: the action on this side's code, every failure its message."""
         self.seq += 1
         self.answer_to = action.get("id")
         name = str(action.get("name", ""))
+        self._check, self._check_start = check_steps, self.agent.steps
         try:
             message = self._do(name, action)
             self.message, self.message_kind = message, "info"
+            if name in DP_BUTTONS:
+                self.dp_trail += (name,)
         except impl.NotImplementedYet as error:
             if name in DP_BUTTONS or name in AGENT_BUTTONS:
                 self.failed[name] = str(error)
             self.message, self.message_kind = str(error), "missing"
+            self._failed_on(name)
         except (impl.ImplementationError, StudentError) as error:
             self.message, self.message_kind = str(error), "error"
             if name in AGENT_BUTTONS:
                 self.agent = dataclasses.replace(self.agent, s=None, a_next=None)  # the env starts a new episode
+            self._failed_on(name)
         except ValueError as error:
             prefix = "edit refused: " if name in ("edit", "set") and action.get("field") in (None, "gamma", "slip") \
                 else ""
             self.message, self.message_kind = f"{prefix}{' '.join(str(error).split())}", "error"
-        self.compute_ms = 1000.0 * (time.perf_counter() - started)
+            self._failed_on(name)
+        finally:
+            self._check = None
+
+    def _failed_on(self, name: str) -> None:
+        """Mark that ``name`` failed on this side: the two sides are no longer at the same point."""
+        if name in DP_BUTTONS:
+            self.dp_trail += (f"{name} failed",)
+        elif name in AGENT_BUTTONS:
+            self.agent_failed = True
 
     def _do(self, name: str, action: Mapping[str, Any]) -> str:
         if name in DP_BUTTONS or name in AGENT_BUTTONS:
@@ -491,20 +654,49 @@ class LabModel:
         parameters: dict[str, Any] = dict(policy=self.policy, epsilon=self.epsilon, alpha=self.alpha,
                                           gamma=self.mdp.gamma)
         self.layer = "agent"
+        on_step = self._on_step if self.step_record is not None or self._check is not None else None
         if name == "agent_step":
             self.agent = agent_step(self.code, self.env, self.rng, self.agent, **parameters)
+            if on_step is not None:
+                on_step(self.agent)
             return self._transition_text()
         count = 1 if name == "agent_episode" else int(action.get("n", self.episodes_per_click))
         if not 1 <= count <= MAX_EPISODES_PER_CLICK:
             raise ValueError(f"episodes per click must be 1..{MAX_EPISODES_PER_CLICK}; got {count}")
         for _ in range(count):
-            self.agent = agent_episode(self.code, self.env, self.rng, self.agent, **parameters)
+            self.agent = agent_episode(self.code, self.env, self.rng, self.agent, on_step=on_step, **parameters)
         last = self.agent.returns[-1] if self.agent.returns else float("nan")
         return (f"{count} episode{'s' if count > 1 else ''} of {ALGORITHMS[self.agent.algorithm][0]}: "
                 f"{len(self.agent.returns)} in all, last return {last:.3g}")
 
-    def _transition_text(self) -> str:
-        last = self.agent.last
+    def _on_step(self, agent: AgentState) -> None:
+        """After each agent step: record it (the reference's side) or check it against the record (the student's)."""
+        record = StepRecord.of(agent, self.rng)
+        if self.step_record is not None:
+            self.step_record.add(record)
+        check = self._check
+        if check is None:
+            return
+        index = agent.steps - self._check_start - 1
+        if index >= len(check):  # the reference's click ended sooner: its runs differed already (not reached)
+            self._check = None
+            return
+        theirs_entry = check.entries[index]
+        if record[1] != check.generators[index]:
+            kind = "drew"
+        elif record[0] != check.transitions[index]:
+            kind = "chose"
+        elif not (record[2] == theirs_entry or (np.isnan(record[2]) and np.isnan(theirs_entry))
+                  or abs(record[2] - theirs_entry) <= 1e-9 * max(1.0, abs(theirs_entry))):
+            kind = "values"
+        else:
+            self.checked_steps = agent.steps
+            return
+        self.divergence = Divergence(agent.steps, kind, self._transition_text(agent), record[2], theirs_entry)
+        self._check = None
+
+    def _transition_text(self, agent: AgentState | None = None) -> str:
+        last = (agent or self.agent).last
         if last is None:
             return ""
         names = self.mdp.action_arrows or self.mdp.action_names
@@ -587,9 +779,78 @@ class LabModel:
         raise ValueError(f"unknown setting {field!r}")
 
     # ------------------------------------------------------------------ the view
-    def shown(self) -> tuple[np.ndarray | None, np.ndarray | None, np.ndarray | None, str]:
-        """(V, Q, policy, title) of the layer drawn: the DP's, or the agent's table."""
+    def _reference_view(self, mine: tuple, theirs: tuple | None, show_q: bool) -> dict[str, Any]:
+        """The reference's grid (what it shows on the same layer) and the comparison line."""
+        if self.twin is None or theirs is None:
+            return {"status": self.reference_status, "line": self.reference_line}
+        twin = self.twin
+        V, Q, policy = mine
+        tV, tQ, tpolicy, ttitle = theirs
+        grid = self.mdp.grid
+        assert grid is not None  # checked in __init__
+        position = None
+        if twin.agent.s is not None:
+            position = list(grid.cells[twin.agent.s])
+        elif twin.agent.last is not None:
+            position = list(grid.cells[twin.agent.last.s_next])
+        block: dict[str, Any] = {
+            "status": "shown", "line": self.reference_line, "label": twin.code.describe(), "title": ttitle,
+            "values": _json_numbers(tV), "q": None if tQ is None else [_json_numbers(row) for row in tQ],
+            "policy": None if tpolicy is None else [_json_numbers(row) for row in tpolicy],
+            "position": position, "ended": twin.agent.s is None and twin.agent.last is not None,
+            "message": twin.message, "message_kind": twin.message_kind, "differ": [], "compare": ""}
+        table = "V" if self.layer == "dp" or self.agent.algorithm == "td0" else "Q"
+        if self.layer == "dp":
+            if self.dp_trail != twin.dp_trail:
+                block["compare"] = ("not compared: a press failed on one side since the last reset, so the two "
+                                    "grids are not at the same point (reset to compare again)")
+                return block
+            head = f"after the same {len(self.dp_trail)} press{'es' if len(self.dp_trail) != 1 else ''}: "
+        else:
+            if self.agent_failed or twin.agent_failed:  # (after the runs diverged, their step counts differ)
+                block["compare"] = ("not compared: an agent click failed on one side since the last agent reset "
+                                    "(reset agent to compare again)")
+                return block
+            head = ""
+        v_states, v_gap = differing_states(V, tV)
+        q_states, q_gap = differing_states(Q, tQ) if (show_q or table == "Q") else ([], None)
+        p_states = differing_policies(policy, tpolicy, self.mdp.terminal)
+        parts = []
+        if v_gap is not None:
+            parts.append(f"max |V_you − V_ref| = {_amount(v_gap)}")
+        if q_gap is not None:
+            parts.append(f"max |Q_you − Q_ref| = {_amount(q_gap)}")
+        if policy is not None and tpolicy is not None:
+            parts.append("policy: the same" if not p_states else
+                         f"policy differs in {len(p_states)} state{'s' if len(p_states) != 1 else ''}")
+        differ = sorted(set(v_states) | set(q_states) | set(p_states))
+        line = head + "; ".join(parts)
+        if differ:
+            line += " (outlined where they differ)"
         if self.layer == "agent":
+            line = self._divergence_line(table) + line
+        block["differ"], block["compare"] = differ, line
+        return block
+
+    def _divergence_line(self, table: str) -> str:
+        """Whether the two runs are the same samples (then a table difference is the code's), or from which step not."""
+        found = self.divergence
+        if found is None:
+            return (f"the runs agree draw for draw ({self.checked_steps} steps): " if self.checked_steps else "")
+        if found.kind == "drew":
+            return (f"the runs drew differently from step {found.step} (your epsilon_greedy uses rng otherwise than "
+                    "the reference's): from there they are different samples, so their values may differ with "
+                    f"neither wrong; ")
+        if found.kind == "chose":
+            return (f"from step {found.step} your epsilon_greedy chose another action than the reference's with the "
+                    "generator in the same state: the runs are different samples from there; ")
+        name = {"td0": "td0_update", "sarsa": "sarsa_update", "q_learning": "q_learning_update"}[self.agent.algorithm]
+        return (f"same draws and transitions up to step {found.step} ({found.transition}), where your {name} wrote "
+                f"{table} = {found.mine:.6g}, the reference's {found.theirs:.6g}; ")
+
+    def shown(self, layer: str | None = None) -> tuple[np.ndarray | None, np.ndarray | None, np.ndarray | None, str]:
+        """(V, Q, policy, title) of the layer drawn (``layer``, default this lab's): the DP's, or the agent's table."""
+        if (layer or self.layer) == "agent":
             name = ALGORITHMS[self.agent.algorithm][0]
             if self.agent.algorithm == "td0":
                 title = f"{name}: V of the policy drawn ({len(self.agent.returns)} episodes)"
@@ -632,6 +893,10 @@ class LabModel:
         live = ~np.asarray(mdp.terminal, dtype=bool)
         show_q = bool(Q is not None and (self.show_q or (self.layer == "agent" and self.agent.algorithm != "td0")))
         scale_source = ([] if V is None else [V[live]]) + ([Q[live]] if show_q and Q is not None else [])
+        twin_shown = self.twin.shown(self.layer) if self.twin is not None else None  # the layer the student sees
+        if twin_shown is not None:  # one colour scale for both grids: equal colours are equal values
+            tV, tQ = twin_shown[0], twin_shown[1]
+            scale_source += ([] if tV is None else [tV[live]]) + ([tQ[live]] if show_q and tQ is not None else [])
         low, high = value_range(*scale_source)
         magnitude = max((abs(x) for arr in scale_source for x in np.ravel(arr) if np.isfinite(x)), default=0.0)
         decimals = 2 if magnitude < 10 else 1 if magnitude < 100 else 0
@@ -661,8 +926,13 @@ class LabModel:
             "disabled": self.disabled(),
             "message": self.message, "message_kind": self.message_kind,
             "implementation": self.code.describe(),
+            "reference": self._reference_view((V, Q, policy), twin_shown, show_q),
             "seq": self.seq, "answer_to": self.answer_to, "compute_ms": round(self.compute_ms, 3),
         }
+
+
+def _amount(value: float | None) -> str:
+    return "not a number" if value is None or np.isnan(value) else f"{value:.3g}"
 
 
 def _json_number(value: float) -> float | str:
