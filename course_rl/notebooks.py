@@ -32,12 +32,16 @@ A notebook holds, in order:
 * a cell tagged ``check`` that runs the autograder's public tests on the code
   *as executed in this notebook* (see :func:`check_notebook_code`);
 * the demo/plot cell (tagged ``demo``, role ``demo``) that uses the student's
-  functions.
+  functions;
+* the *play* cell (tagged ``demo``, role ``play``), after a markdown cell
+  "Play with it" holding the section's leading comment lines: an interactive
+  view on the student's functions (the course's grid-world lab), the
+  notebook's last cell.
 
-The set-up, try-it and demo cells are course content, so they live in the
-solution file, not here: its trailing ``if __name__ == "__main__":`` block,
-cut at ``# %% setup`` / ``# %% try <function>`` / ``# %% demo`` lines (see
-:func:`notebook_sections`).  The stub keeps the block, so ``python
+The set-up, try-it, demo and play cells are course content, so they live in
+the solution file, not here: its trailing ``if __name__ == "__main__":`` block,
+cut at ``# %% setup`` / ``# %% try <function>`` / ``# %% demo`` / ``# %% play``
+lines (see :func:`notebook_sections`).  The stub keeps the block, so ``python
 exercises/<m>.py`` runs the same cells as a script on the student's code.  A
 file without the block gets a notebook without those cells.  This module
 names no exercise module and holds no course content.
@@ -81,7 +85,7 @@ META = "course_rl"
 # ------------------------------------------------------------------ the cells of the __main__ block
 #: A section line of the ``__main__`` block, at the block's indentation.
 _SECTION_RE = re.compile(r"^#\s*%%(?P<rest>.*)$")
-_SECTION_FORMS = "'# %% setup', '# %% try <function>' or '# %% demo'"
+_SECTION_FORMS = "'# %% setup', '# %% try <function>', '# %% demo' or '# %% play'"
 
 
 class NotebookSourceError(ValueError):
@@ -92,17 +96,21 @@ class NotebookSourceError(ValueError):
 class Section:
     """One ``# %%`` section of the ``__main__`` block: a cell of the notebook.
 
-    kind      "setup", "try" or "demo"
+    kind      "setup", "try", "demo" or "play"
     function  the function tried (kind "try"), else None
     source    the section's code, dedented by the block's indentation, without
-              leading and trailing blank lines
+              leading and trailing blank lines (a play section: without its
+              leading comment lines, which are its ``note``)
     line      1-based line of its ``# %%`` line in the file
+    note      a play section's leading comment lines, ``# `` taken off (the
+              markdown above its cell), else ""
     """
 
     kind: str
     function: str | None
     source: str
     line: int
+    note: str = ""
 
 
 def notebook_sections(segments: list[Segment], exercises: Iterable[str], filename: str) -> list[Section]:
@@ -116,7 +124,10 @@ def notebook_sections(segments: list[Segment], exercises: Iterable[str], filenam
             ...
             # %% try td0_update            (at most one per exercise function)
             ...
-            # %% demo                      (at most one; the last section)
+            # %% demo                      (at most one; the last section but play)
+            ...
+            # %% play                      (at most one; the last section)
+            # Play with it: ...            (leading comments: the markdown above the cell)
             ...
 
     So the same code runs as a script (``python exercises/td.py`` tries the
@@ -162,7 +173,7 @@ def notebook_sections(segments: list[Segment], exercises: Iterable[str], filenam
             raise error(row + offset, f"{text.strip()!r} is not at the block's indentation (each '# %%' line "
                                       "starts a cell: write it at the indentation of the block's body)")
         words = match["rest"].split()
-        if text.startswith("# %% ") and words in (["setup"], ["demo"]):
+        if text.startswith("# %% ") and words in (["setup"], ["demo"], ["play"]):
             headers.append((row, words[0], None))
         elif text.startswith("# %% ") and len(words) == 2 and words[0] == "try" and words[1].isidentifier():
             headers.append((row, "try", words[1]))
@@ -185,8 +196,11 @@ def notebook_sections(segments: list[Segment], exercises: Iterable[str], filenam
                                       f"(those are: {', '.join(exercises) or 'none'})")
         if kind == "setup" and index > 0:
             raise error(row + offset, f"{label} must be the first section (the notebook runs it before the rest)")
-        if kind == "demo" and index < len(headers) - 1:
-            raise error(row + offset, f"{label} must be the last section (the notebook runs it at the end)")
+        if kind == "demo" and headers[index + 1:] and [h[1] for h in headers[index + 1:]] != ["play"]:
+            raise error(row + offset, f"{label} must be the last section, or be followed by '# %% play' alone "
+                                      "(the notebook runs it at the end)")
+        if kind == "play" and index < len(headers) - 1:
+            raise error(row + offset, f"{label} must be the last section (the notebook's last cell)")
         stop = min(headers[index + 1][0] - 1 if index + 1 < len(headers) else len(lines), node.end_lineno or 0)
         body = []
         for number in range(row + 1, stop + 1):
@@ -199,9 +213,15 @@ def notebook_sections(segments: list[Segment], exercises: Iterable[str], filenam
                 raise error(number + offset, "a line less indented than the __main__ block's body (the cell "
                                              "would not be the block's code dedented)")
         source = "".join(body).strip("\n").rstrip()
+        note_lines: list[str] = []
+        if kind == "play":  # its leading comment lines are the markdown cell above it
+            code_lines = source.splitlines()
+            while code_lines and code_lines[0].startswith("#"):
+                note_lines.append(code_lines.pop(0)[1:].strip())
+            source = "\n".join(code_lines).strip("\n").rstrip()
         if not source:
             raise error(row + offset, f"{label} is empty")
-        sections.append(Section(kind, function, source, row + offset))
+        sections.append(Section(kind, function, source, row + offset, " ".join(note_lines)))
     return sections
 
 
@@ -339,6 +359,7 @@ def build_notebook(module: str, *, solutions: bool = False, course: str | Path |
     sections = notebook_sections(segments, [s.name for s in exercises if s.name], str(path))
     setup = next((section for section in sections if section.kind == "setup"), None)
     demo = next((section for section in sections if section.kind == "demo"), None)
+    play = next((section for section in sections if section.kind == "play"), None)
     tries = {section.function: section for section in sections if section.kind == "try"}
 
     docstring = next((s.docstring for s in segments if s.kind == "docstring"), "") or ""
@@ -385,6 +406,9 @@ def build_notebook(module: str, *, solutions: bool = False, course: str | Path |
     if demo is not None:
         cells.append(markdown("## Demo: your code at work"))
         cells.append(code(demo.source, ["demo"], role="demo", module=module))
+    if play is not None:
+        cells.append(markdown("## Play with it" + (f"\n\n{play.note}" if play.note else "")))
+        cells.append(code(play.source, ["demo"], role="play", module=module))
 
     # Cell ids from the module, the place and the source, not nbformat's random ones: a notebook built
     # twice from the same source is the same file (a handout rebuilt into a git template changes nothing).

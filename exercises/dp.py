@@ -288,7 +288,10 @@ if __name__ == "__main__":  # try it: `python exercises/dp.py`
     fig.colorbar(image, ax=axes, shrink=0.8, label="V(s)")
     plt.show()
 
-    # Play with it: the grid-world lab (a sweep, an evaluation, an improvement by your functions; edit the grid).
-    # It runs in the notebook (pip install -e ".[notebook]"); elsewhere it says so in one line.
+    # %% play
+    # The grid-world lab on your functions, a click at a time: a sweep of your bellman_expectation_backup, your
+    # policy_evaluation, one improvement, value_iteration; edit the grid with the mouse. Where the course's
+    # reference solutions are present, their values are drawn beside yours and the cells that differ outlined.
+    # It needs the notebook extra (pip install -e ".[notebook]"); elsewhere the cell says so in one line.
     from course_rl.lab import open_lab
     lab = open_lab(globals(), "dp", env_id="PolicyEvaluation-v0")

@@ -131,7 +131,10 @@ if __name__ == "__main__":  # try it: `python exercises/td.py`
     plt.title("Your TD(0) estimates on the random walk (alpha 0.1)")
     plt.show()
 
-    # Play with it: the grid-world lab (TD(0) with your td0_update, step by step, on the policy drawn; edit the grid).
-    # It runs in the notebook (pip install -e ".[notebook]"); elsewhere it says so in one line.
+    # %% play
+    # The grid-world lab on your functions: TD(0) with your td0_update, a step or an episode at a time, on the
+    # policy drawn; edit the grid with the mouse. Where the course's reference solutions are present, their run
+    # on the same draws is drawn beside yours and the cells that differ outlined.
+    # It needs the notebook extra (pip install -e ".[notebook]"); elsewhere the cell says so in one line.
     from course_rl.lab import open_lab
     lab = open_lab(globals(), "td", env_id="PolicyEvaluation-v0", algorithm="td0")

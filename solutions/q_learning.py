@@ -231,7 +231,11 @@ if __name__ == "__main__":  # try it: `python exercises/q_learning.py`
     plt.title("Online returns on the cliff (epsilon 0.1, alpha 0.5)")
     plt.show()
 
-    # Play with it: the grid-world lab (SARSA and Q-learning with your updates and epsilon_greedy, step by step).
-    # It runs in the notebook (pip install -e ".[notebook]"); elsewhere it says so in one line.
+    # %% play
+    # The grid-world lab on your functions: SARSA or Q-learning with your updates and epsilon_greedy, a step or
+    # an episode at a time, with the ε and α sliders. Where the course's reference solutions are present, their
+    # run on the same seeds is drawn beside yours: if your epsilon_greedy draws as the docstring says, the two
+    # runs agree draw for draw, else the lab says from which step they drew differently.
+    # It needs the notebook extra (pip install -e ".[notebook]"); elsewhere the cell says so in one line.
     from course_rl.lab import open_lab
     lab = open_lab(globals(), "q_learning", env_id="CliffWalking-v0")

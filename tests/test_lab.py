@@ -413,11 +413,19 @@ def test_the_widget_holds_the_model_and_redraws_on_a_message():
     pytest.importorskip("anywidget", reason="the widget needs the notebook extra (anywidget)")
     from course_rl.lab import GridLab
 
+    from course_rl.lab.widget import LAYOUT_KEYS
+
     widget = GridLab("solutions")
+    layout = widget.layout
     widget.click("sweep")
-    assert widget.view["dp"]["sweeps"] == 1 and widget.view == widget.model.view()
+    full = widget.model.view()
+    assert widget.layout is layout and widget.layout == {key: full.pop(key) for key in LAYOUT_KEYS}  # not sent again
+    assert widget.view["dp"]["sweeps"] == 1
+    assert {k: v for k, v in widget.view.items() if k not in ("kernel_in", "kernel_out")} == full
     widget._on_message(widget, {"type": "action", "name": "sweep", "id": "c9"}, [])
     assert widget.view["answer_to"] == "c9" and widget.view["seq"] == 2
+    widget.click("edit", row=2, col=1, tool="cycle")  # a wall: the new map is sent
+    assert widget.layout is not layout and len([c for c in widget.layout["cells"] if c["kind"] == "wall"]) == 2
 
 
 def test_the_play_line_in_a_kernel_shows_the_widget_or_one_line_without_anywidget():
@@ -519,8 +527,8 @@ def test_a_backup_that_is_off_shows_where_and_by_how_much(tmp_path):
     gap = np.abs(lab.V - V_ref)
     expected = [s for s in range(11) if gap[s] > 1e-6]
     assert expected and reference["differ"] == expected
-    assert reference["compare"] == (f"after the same 3 presses: max |V_you − V_ref| = {gap.max():.3g}; policy: the same "
-                                    "(outlined where they differ)")
+    assert reference["compare"] == (f"after the same 3 presses: max |V_you − V_ref| = {gap.max():.3g}; "
+                                    "policy: the same (outlined where they differ)")
 
 
 def test_a_stub_on_the_students_side_leaves_the_reference_running_and_says_they_are_not_compared():
@@ -584,7 +592,7 @@ def test_a_wrong_update_is_caught_at_the_step_where_it_wrote_another_number(tmp_
 
 
 def _epsilon_greedy(body: str) -> str:
-    start = SOLUTIONS["q_learning"].index("    if rng.random() < epsilon:\n        return int(rng.integers(len(q_values)))")
+    start = SOLUTIONS["q_learning"].index("    if rng.random() < epsilon:\n        return int(rng.integers(")
     end = SOLUTIONS["q_learning"].index("    ### END SOLUTION", start)
     return SOLUTIONS["q_learning"][:start] + textwrap.indent(textwrap.dedent(body), "    ") + \
         SOLUTIONS["q_learning"][end:]

@@ -71,6 +71,12 @@ S.........
 """
 
 
+def _max_backup() -> str:
+    source = (PROJECT / "solutions" / "dp.py").read_text()
+    assert source.count("    V_new = np.sum(policy * Q, axis=1)\n") == 1
+    return source.replace("    V_new = np.sum(policy * Q, axis=1)\n", "    V_new = np.max(Q, axis=1)\n")
+
+
 def _free_port() -> int:
     with socket.socket() as sock:
         sock.bind(("127.0.0.1", 0))
@@ -97,6 +103,19 @@ def lab_server(tmp_path_factory):
         "from course_rl.lab import GridLab\nlab = GridLab('solutions', env_id='PolicyEvaluation-v0')\nlab")])
     showcase.metadata["kernelspec"] = timing.metadata["kernelspec"]
     nbformat.write(showcase, str(work / "showcase.ipynb"))
+    # Two student folders: one whose backup takes the max over actions (value iteration's backup, a classic
+    # slip), one a correct copy; the reference beside them is the course's solutions (GridLab's default here).
+    for folder, dp_source in (("my_code", _max_backup()), ("correct", (PROJECT / "solutions" / "dp.py").read_text())):
+        (work / folder).mkdir()
+        (work / folder / "dp.py").write_text(dp_source)
+        for module in ("td", "q_learning"):
+            (work / folder / f"{module}.py").write_text((PROJECT / "solutions" / f"{module}.py").read_text())
+    for name, folder, where in (("reference", "my_code", "env_id='PolicyEvaluation-v0'"),
+                                ("timing_twin", "correct", f"map={TEN_BY_TEN!r}, gamma=0.95")):
+        book = nbformat.v4.new_notebook(cells=[nbformat.v4.new_code_cell(
+            f"from course_rl.lab import GridLab\nlab = GridLab({folder!r}, {where})\nlab")])
+        book.metadata["kernelspec"] = timing.metadata["kernelspec"]
+        nbformat.write(book, str(work / f"{name}.ipynb"))
     settings = root / "settings" / "@jupyterlab" / "apputils-extension"
     settings.mkdir(parents=True)
     (settings / "notification.jupyterlab-settings").write_text(json.dumps({"fetchNews": "false"}))
@@ -226,18 +245,19 @@ def _click(driver, box, action: str, timeout=SHORT_WAIT) -> None:
           f"the answer to {action}")
 
 
-def _shown_values(box) -> dict[int, tuple[str, float]]:
+def _shown_values(box, grid: str = "you") -> dict[int, tuple[str, float]]:
+    """State -> (number drawn, its value) in the student's grid ("you") or the reference's ("ref")."""
     from selenium.webdriver.common.by import By
 
     return {int(node.get_attribute("data-state")): (node.text, float(node.get_attribute("data-v")))
-            for node in box.find_elements(By.CSS_SELECTOR, "text.crl-v")}
+            for node in box.find_elements(By.CSS_SELECTOR, f".crl-{grid} text.crl-v")}
 
 
-def _reference_sweeps(mdp, count: int) -> np.ndarray:
+def _reference_sweeps(mdp, count: int, source="solutions") -> np.ndarray:
     from course_rl import impl
     from course_rl.policies import uniform_random
 
-    dp = impl.load_module("solutions", "dp")
+    dp = impl.load_module(source, "dp")
     V = np.zeros(mdp.n_states)
     for _ in range(count):
         V = dp.bellman_expectation_backup(mdp, uniform_random(mdp.n_states, mdp.n_actions), V)
@@ -267,8 +287,14 @@ def test_three_sweeps_then_a_wall_and_the_stubs_greyed(browser, lab_server):
         assert box.find_element(By.CSS_SELECTOR, ".crl-dpstats").get_attribute("data-sweeps") == str(sweep)
     three = _reference_sweeps(mdp, 3)
     _assert_drawn(_shown_values(box), mdp, three)
-    labels = {node.text for node in box.find_elements(By.CSS_SELECTOR, "text.crl-terminal")}
+    labels = {node.text for node in box.find_elements(By.CSS_SELECTOR, ".crl-you text.crl-terminal")}
     assert labels == {"G", "H"}
+    # The notebook's own functions beside the reference (solutions/): the same numbers, nothing outlined.
+    _assert_drawn(_shown_values(box, "ref"), mdp, three)
+    compare = box.find_element(By.CSS_SELECTOR, ".crl-compare").text
+    assert compare == "after the same 3 presses: max |V_you − V_ref| = 0; policy: the same", compare
+    assert not [m for m in box.find_elements(By.CSS_SELECTOR, "rect.crl-diffmark") if m.get_attribute("visibility")
+                == "visible"]
 
     # A wall at (2, 1), the bottom row's second cell: the model is rebuilt (10 states), sweeps start again.
     Select(box.find_element(By.CSS_SELECTOR, 'select[data-field="tool"]')).select_by_value("cycle")
@@ -310,6 +336,8 @@ def test_the_reference_at_work_for_the_screenshot(browser, lab_server, tmp_path)
     _click(browser, box, "agent_step")  # the agent on the grid, its Q as triangles, its last transition
     assert len(box.find_elements(By.CSS_SELECTOR, "polygon.crl-q")) == 4 * 9  # the 9 live cells
     assert box.find_elements(By.CSS_SELECTOR, "circle.crl-agent")
+    assert not box.find_elements(By.CSS_SELECTOR, ".crl-ref svg")  # solutions beside solutions: no twin ...
+    assert "is your code's own source" in box.find_element(By.CSS_SELECTOR, ".crl-refnote").text  # ... one line
     target = Path(os.environ.get("COURSE_RL_LAB_SCREENSHOT") or tmp_path / "lab.png")
     target.parent.mkdir(parents=True, exist_ok=True)
     assert box.screenshot(str(target.with_name(f"{target.stem}_agent.png")))
@@ -322,27 +350,65 @@ def test_the_reference_at_work_for_the_screenshot(browser, lab_server, tmp_path)
     assert target.stat().st_size > 5000
 
 
-def test_a_sweep_on_a_10x10_grid_redraws_and_its_time_is_printed(browser, lab_server, capsys):
-    box = _open_and_run_all(browser, lab_server, "timing.ipynb")
-    roundtrip, render, compute, receive = [], [], [], []
-    inbound, kernel, outbound = [], [], []
-    for _ in range(8):
-        _click(browser, box, "sweep")
-        _wait(browser, lambda d: box.get_attribute("data-roundtrip-ms"), SHORT_WAIT, "the timing")
-        roundtrip.append(float(box.get_attribute("data-roundtrip-ms")))
-        render.append(float(box.get_attribute("data-render-ms")))
-        compute.append(float(box.get_attribute("data-compute-ms")))
-        receive.append(float(box.get_attribute("data-receive-ms")))
-        inbound.append(float(box.get_attribute("data-inbound-ms")))
-        kernel.append(float(box.get_attribute("data-kernel-ms")))
-        outbound.append(float(box.get_attribute("data-outbound-ms")))
+def test_the_reference_beside_a_buggy_backup_outlines_where_it_differs(browser, lab_server, tmp_path):
+    """A student's backup that takes the max over actions, beside the reference: the two grids show each side's
+    three sweeps, the cells where they differ are outlined in both, and one line gives the largest gap."""
     from selenium.webdriver.common.by import By
 
-    assert len(box.find_elements(By.CSS_SELECTOR, "text.crl-v")) > 70  # the 10x10 map's live cells are drawn
+    from course_rl.envs import make_mdp
+
+    box = _open_and_run_all(browser, lab_server, "reference.ipynb")
+    for _ in range(3):
+        _click(browser, box, "sweep")
+    mdp = make_mdp("PolicyEvaluation-v0")
+    theirs, mine = _reference_sweeps(mdp, 3), _reference_sweeps(mdp, 3, lab_server[2] / "notebooks" / "my_code")
+    assert box.find_element(By.CSS_SELECTOR, ".crl-you").find_element(By.XPATH, "..").text.startswith(
+        "your code: my_code/")
+    _assert_drawn(_shown_values(box, "you"), mdp, mine)
+    _assert_drawn(_shown_values(box, "ref"), mdp, theirs)
+    differ = {s for s in range(mdp.n_states) if abs(mine[s] - theirs[s]) > 1e-6}
+    assert differ  # the slip shows after three sweeps
+    for grid in ("you", "ref"):
+        outlined = {int(m.get_attribute("data-state")) for m in box.find_elements(
+            By.CSS_SELECTOR, f".crl-{grid} rect.crl-diffmark") if m.get_attribute("visibility") == "visible"}
+        assert outlined == differ, (grid, outlined, differ)
+    compare = box.find_element(By.CSS_SELECTOR, ".crl-compare").text
+    assert compare == (f"after the same 3 presses: max |V_you − V_ref| = {np.abs(mine - theirs).max():.3g}; "
+                       "policy: the same (outlined where they differ)"), compare
+    target = Path(os.environ.get("COURSE_RL_LAB_SCREENSHOT") or tmp_path / "lab.png")
+    target = target.with_name(f"{target.stem}_reference.png")
+    target.parent.mkdir(parents=True, exist_ok=True)
+    time.sleep(0.5)
+    assert box.screenshot(str(target))
+    assert target.stat().st_size > 5000
+
+
+def _time_sweeps(browser, box, clicks: int = 8) -> dict[str, float]:
+    """Medians (ms) over ``clicks`` sweeps of the figures the front end writes on its root element."""
+    figures: dict[str, list[float]] = {name: [] for name in ("roundtrip", "receive", "render", "compute", "inbound",
+                                                             "kernel", "outbound")}
+    for _ in range(clicks):
+        _click(browser, box, "sweep")
+        _wait(browser, lambda d: box.get_attribute("data-roundtrip-ms"), SHORT_WAIT, "the timing")
+        for name, values in figures.items():
+            values.append(float(box.get_attribute(f"data-{name}-ms")))
+    return {name: statistics.median(values) for name, values in figures.items()}
+
+
+def test_a_sweep_on_a_10x10_grid_redraws_and_its_time_is_printed(browser, lab_server, capsys):
+    """Click to redrawn frame of one sweep on the 10x10 map, alone and with the reference's grid beside it."""
+    from selenium.webdriver.common.by import By
+
+    lines = []
+    for notebook, what in (("timing.ipynb", "one grid"), ("timing_twin.ipynb", "with the reference beside")):
+        box = _open_and_run_all(browser, lab_server, notebook)
+        _click(browser, box, "sweep")  # the first answer builds the SVG; the timed ones update it in place
+        m = _time_sweeps(browser, box)
+        assert len(box.find_elements(By.CSS_SELECTOR, ".crl-you text.crl-v")) > 70  # the 10x10 map's live cells
+        lines.append(f"lab, 10x10 sweep, {what} (median of 8): click to redrawn frame {m['roundtrip']:.1f} ms "
+                     f"(answer arrived after {m['receive']:.1f} ms: click to kernel {m['inbound']:.1f}, in the kernel "
+                     f"{m['kernel']:.1f} (the model's work {m['compute']:.1f}), kernel to the browser "
+                     f"{m['outbound']:.1f}; redraw {m['render']:.1f} ms)")
     with capsys.disabled():
-        print(f"\nlab, 10x10 sweep (median of {len(roundtrip)}): click to redrawn frame "
-              f"{statistics.median(roundtrip):.1f} ms (answer arrived after {statistics.median(receive):.1f} ms, "
-              f"of which the model's work {statistics.median(compute):.1f} ms; SVG build "
-              f"{statistics.median(render):.1f} ms)")
-        print(f"  the answer's way: click to kernel {statistics.median(inbound):.1f} ms, in the kernel "
-              f"{statistics.median(kernel):.1f} ms, kernel to the browser's redraw {statistics.median(outbound):.1f} ms")
+        load = os.getloadavg()[0]
+        print("\n" + "\n".join(lines) + f"\n(load average {load:.2f} on {os.cpu_count()} cores)")

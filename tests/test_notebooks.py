@@ -321,11 +321,19 @@ def _roles(notebook) -> list[tuple[str | None, str | None]]:
             for c in notebook.cells if c.cell_type == "code"]
 
 
+#: The modules whose notebooks end with a "play with it" cell (the grid-world lab), after the demo.
+PLAYED = ("dp", "td", "q_learning")
+
+
 @pytest.mark.parametrize("solutions", [False, True])
 @pytest.mark.parametrize("module", MODULES)
 def test_each_exercise_cell_is_followed_by_its_one_try_cell(module, solutions):
-    """Given, set-up, then (exercise f, try f) pairs, the check, the demo: one try cell per exercise, right after it."""
+    """Given, set-up, then (exercise f, try f) pairs, the check, the demo (and play): one try cell per exercise,
+    right after it."""
     roles = _roles(notebooks.build_notebook(module, solutions=solutions))
+    if module in PLAYED:
+        assert roles[-1] == ("play", None)
+        roles = roles[:-1]
     assert roles[:2] == [("given", None), ("setup", None)] and roles[-2:] == [("check", None), ("demo", None)]
     pairs = roles[2:-2]
     exercises = [function for role, function in pairs[0::2]]
@@ -343,7 +351,7 @@ def test_the_block_runs_its_sections_in_the_notebooks_order(module):
     sections = notebooks.notebook_sections(segments, exercises, str(path))
     in_block = [(s.kind, s.function) for s in sections]
     in_notebook = [(role, function) for role, function in _roles(notebooks.build_notebook(module, solutions=True))
-                   if role in ("setup", "try", "demo")]
+                   if role in ("setup", "try", "demo", "play")]
     assert in_block == in_notebook
     # Each cell is its section of the block, dedented: it compiles as a module of its own.
     cells = {(role, function): c.source for c, (role, function)
@@ -351,6 +359,7 @@ def test_the_block_runs_its_sections_in_the_notebooks_order(module):
                     _roles(notebooks.build_notebook(module)))}
     for section in sections:
         assert cells[section.kind, section.function] == section.source
+        assert bool(section.note) == (section.kind == "play")  # only a play section's comments become markdown
         compile(section.source, f"{module} {section.kind}", "exec")
         assert not section.source.startswith((" ", "\n")) and not section.source.endswith("\n")
 
@@ -404,8 +413,9 @@ def test_a_module_without_the_block_gets_no_setup_try_or_demo_cells(tmp_path):
     assert "tries it" not in how and "4. The demo cells" not in how and "3. Run the **check** cell" in how
     # The rest is the notebook with the block, less those cells.
     full = notebooks.build_notebook(module)
-    kept = [c.source for c in full.cells if c.metadata.get("course_rl", {}).get("role") not in ("setup", "try", "demo")
-            and c.source != "## Demo: your code at work"]
+    kept = [c.source for c in full.cells
+            if c.metadata.get("course_rl", {}).get("role") not in ("setup", "try", "demo", "play")
+            and c.source != "## Demo: your code at work" and not c.source.startswith("## Play with it")]
     assert [c.source for c in notebook.cells][2:] == kept[2:]
 
 
@@ -440,6 +450,12 @@ _TD_BLOCK = next(s for s in split_solution(_TD) if s.kind == "main")
     (("    # %% demo\n", "    if True:\n        # %% demo\n        pass\n"), "# %% demo",
      "'# %% demo' is not at the block's indentation"),
     (("    # %% demo\n", "    pass  # %% demo\n"), "pass  # %% demo", "after code"),
+    (("    # %% demo\n", "    # %% play\n    x = 1\n    # %% demo\n"), "x = 1", "'# %% play' must be the last section"),
+    (('    from course_rl.lab import open_lab\n    lab = open_lab(globals(), "td", env_id="PolicyEvaluation-v0", '
+      'algorithm="td0")\n', ""), "# %% play", "'# %% play' is empty"),
+    (("    # %% demo\n", "    # %% play please\n    x = 1\n    # %% demo\n"), "# %% play please",
+     "unknown notebook section '# %% play please': write '# %% setup', '# %% try <function>', '# %% demo' or "
+     "'# %% play'"),
     ((_TD_BLOCK.source, _TD_BLOCK.source + "\nx = 1\n"), "x = 1", "code after the if __name__"),
     ((_TD_BLOCK.source, _TD_BLOCK.source + '\nif __name__ == "__main__":\n    pass\n'), 'if __name__ == "__main__"',
      "a second if __name__"),
@@ -452,7 +468,7 @@ def test_a_bad_block_is_a_one_line_error_naming_file_and_line(tmp_path, capsys, 
     path = course / "solutions" / "td.py"
     line = [n for n, text in enumerate(source.splitlines(), 1) if text.strip().startswith(at)][-1]
     if "must be the last" in words:
-        line -= 1  # the inserted demo's own '# %%' line, just above its code
+        line -= 1  # the inserted section's own '# %%' line, just above its code
     with pytest.raises(notebooks.NotebookSourceError) as error:
         notebooks.build_notebook("td", course=course)
     message = str(error.value)
@@ -522,3 +538,38 @@ def test_notebooks_rebuilt_in_a_handout_keep_the_shipped_order(built, handout, m
         assert rebuilt.metadata["course_rl"]["built_from"].startswith(".course-rl/stubs"), rebuilt.metadata
         shipped = nbformat.read(built / "stubs" / f"{module}.ipynb", as_version=4)
         assert _exercise_order(rebuilt) == _exercise_order(shipped), module
+
+
+@pytest.mark.parametrize("solutions", [False, True])
+@pytest.mark.parametrize("module", PLAYED)
+def test_the_lab_notebooks_end_with_a_play_cell_after_its_markdown(module, solutions):
+    """dp, td, q_learning: the last code cell is the play cell (the lab on the notebook's own functions), the
+    last cell of all, with its "Play with it" markdown just before it and the demo cell before that."""
+    notebook = notebooks.build_notebook(module, solutions=solutions)
+    *_, demo, note, play = notebook.cells
+    assert play.metadata["course_rl"]["role"] == "play" and tags(play) == ["demo"]  # the grader skips it
+    assert play.source.splitlines()[0] == "from course_rl.lab import open_lab"
+    assert play.source.splitlines()[-1].startswith(f'lab = open_lab(globals(), "{module}", env_id=')
+    assert note.cell_type == "markdown" and note.source.startswith("## Play with it\n\nThe grid-world lab on your ")
+    assert "#" not in note.source.split("\n", 1)[1] and "open_lab" not in demo.source
+    assert demo.metadata["course_rl"]["role"] == "demo"
+    assert [c for c in notebook.cells if c.cell_type == "code"][-1] is play
+
+
+@pytest.mark.parametrize("module", PLAYED)
+def test_a_new_play_cell_keeps_the_ids_of_the_cells_before_it(module):
+    """Cell ids come from (module, place, source): a section added at the end changes no earlier cell's id."""
+    notebook = notebooks.build_notebook(module)
+    path = PROJECT_ROOT / "solutions" / f"{module}.py"
+    source = path.read_text()
+    play_at = source.index("    # %% play\n")
+    without = source[:play_at].rstrip("\n") + "\n"
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as folder:
+        course = Path(folder)
+        (course / "solutions").mkdir()
+        (course / "autograder" / "tests").mkdir(parents=True)
+        (course / "solutions" / f"{module}.py").write_text(without)
+        before = notebooks.build_notebook(module, course=course)
+    assert [c["id"] for c in notebook.cells[:-2]] == [c["id"] for c in before.cells]

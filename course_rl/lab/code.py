@@ -75,12 +75,14 @@ class Code:
             raise ValueError(f"unknown exercise module {unknown[0]!r}; choose from {', '.join(impl.MODULES)}")
         self._modules: dict[str, Any] = {}
         self._load_errors: dict[str, impl.ImplementationError] = {}
+        self._labels: dict[str, str] = {}  # a folder's file names (found on disk once: every call names its file)
 
     # ------------------------------------------------------------------ finding
     def reload(self) -> None:
         """Forget the loaded files: the next call reads them again (a student saved a change)."""
         self._modules.clear()
         self._load_errors.clear()
+        self._labels.clear()
 
     def label(self, module: str) -> str:
         """How messages name the module: ``exercises/dp.py``, a path, or "this notebook"."""
@@ -89,16 +91,21 @@ class Code:
             path = getattr(namespace, "__file__", None)
             return impl.display_path(Path(path).parent, module) if path and Path(path).stem == module \
                 else str(path) if path else NOTEBOOK_LABEL
-        try:
-            return impl.display_path(self.source, module)
-        except impl.ImplementationError:
-            return f"{self.source}/{module}.py"
+        if module not in self._labels:
+            try:
+                self._labels[module] = impl.display_path(self.source, module)
+            except impl.ImplementationError:
+                return f"{self.source}/{module}.py"
+        return self._labels[module]
 
     def describe(self) -> str:
         """One line: where each module's code comes from."""
         try:
             folder = impl.resolve_source(self.source)
-            where = f"{folder.name}/" if folder.name in ("solutions", "exercises") else str(folder)
+            if folder.name in ("solutions", "exercises"):
+                where = f"{folder.name}/"
+            else:  # a student's folder: as the notebook's own folder names it, where it is inside that
+                where = f"{folder.relative_to(Path.cwd())}/" if folder.is_relative_to(Path.cwd()) else str(folder)
         except impl.ImplementationError:
             where = str(self.source)
         extra = ", ".join(f"{module} from {self.label(module)}" for module in self.namespaces)

@@ -42,9 +42,17 @@ function el(tag, attrs, ...children) {
   return node;
 }
 
-function gridSvg(view, cs) {
-  const W = view.n_cols * cs, H = view.n_rows * cs;
-  const [lo, hi] = view.vrange, d = view.decimals;
+// One grid: its SVG is built from a string when its structure changes (the map, the cell size, the layer,
+// Q shown or not, the arrows, which terminal cells are hatched); otherwise a redraw only sets the colours,
+// numbers and outlines of the elements already there (a sweep changes nothing else).
+// As the plots mark a terminal cell (while its value is 0): grey, hatched, its label (or "end") instead of 0.
+function cellMarked(cell, v, q) {
+  return cell.terminal && (v === null || (typeof v === "number" && Math.abs(v) < 1e-12)) &&
+         (q === null || q.every(x => typeof x === "number" && Math.abs(x) < 1e-12));
+}
+
+function gridSvg(layout, side, view, cs) {
+  const W = layout.n_cols * cs, H = layout.n_rows * cs;
   const parts = [];
   parts.push(`<svg xmlns="${SVGNS}" class="crl-svg" width="${W}" height="${H}" viewBox="0 0 ${W} ${H}">`);
   parts.push(`<defs><pattern id="crl-hatch" width="8" height="8" patternUnits="userSpaceOnUse" ` +
@@ -53,7 +61,7 @@ function gridSvg(view, cs) {
              `<marker id="crl-head" viewBox="0 0 10 10" refX="7" refY="5" markerWidth="3.2" markerHeight="3.2" ` +
              `orient="auto-start-reverse"><path d="M0,0 L10,5 L0,10 z" fill="#111"/></marker></defs>`);
   const font = Math.max(9, Math.round(cs * 0.22)), small = Math.max(7, Math.round(cs * 0.15));
-  for (const cell of view.cells) {
+  for (const cell of layout.cells) {
     const x = cell.col * cs, y = cell.row * cs, cx = x + cs / 2, cy = y + cs / 2, s = cell.state;
     parts.push(`<g class="crl-cell" data-row="${cell.row}" data-col="${cell.col}" data-kind="${cell.kind}"` +
                (s === null ? "" : ` data-state="${s}"`) + `>`);
@@ -61,40 +69,33 @@ function gridSvg(view, cs) {
       parts.push(`<rect x="${x}" y="${y}" width="${cs}" height="${cs}" fill="#404040"/></g>`);
       continue;
     }
-    const v = view.values ? view.values[s] : null;
-    const q = view.q ? view.q[s] : null;
-    const marked = cell.terminal && (v === null || (typeof v === "number" && Math.abs(v) < 1e-12)) &&
-                   (q === null || q.every(x => typeof x === "number" && Math.abs(x) < 1e-12));
-    if (marked) {  // as the plots mark it: grey, hatched, its label (or "end") instead of 0
+    const v = side.values ? side.values[s] : null;
+    const q = side.q ? side.q[s] : null;
+    const marked = cellMarked(cell, v, q);
+    if (marked) {
       parts.push(`<rect x="${x}" y="${y}" width="${cs}" height="${cs}" fill="url(#crl-hatch)"/>` +
                  `<text class="crl-terminal" x="${cx}" y="${cy}" font-size="${font + 2}">` +
                  `${esc(cell.label || "end")}</text>`);
     } else if (view.show_q && q) {
       const corners = {"←": [[x, y], [x, y + cs]], "→": [[x + cs, y], [x + cs, y + cs]],
                        "↑": [[x, y], [x + cs, y]], "↓": [[x, y + cs], [x + cs, y + cs]]};
-      view.arrows.forEach((glyph, a) => {
+      layout.arrows.forEach((glyph, a) => {
         const c = corners[glyph];
         if (!c) return;
-        const lv = level(q[a], lo, hi);
         const points = `${cx},${cy} ${c[0][0]},${c[0][1]} ${c[1][0]},${c[1][1]}`;
-        parts.push(`<polygon class="crl-q" data-action="${a}" data-q="${q[a]}" points="${points}" ` +
-                   `fill="${colour(lv)}" stroke="#fff" stroke-width="0.6"/>`);
+        parts.push(`<polygon class="crl-q" data-state="${s}" data-action="${a}" points="${points}" ` +
+                   `stroke="#fff" stroke-width="0.6"/>`);
         if (cs >= 44) {
           const [dx, dy] = VECTORS[glyph];
-          const tc = Math.abs(lv - 0.5) > 0.38 ? "#fff" : "#000";
-          parts.push(`<text class="crl-qv" x="${cx + dx * cs * 0.29}" y="${cy + dy * cs * 0.34}" ` +
-                     `font-size="${Math.max(7, Math.round(cs * 0.13))}" fill="${tc}">${fmt(q[a], d)}</text>`);
+          parts.push(`<text class="crl-qv" data-state="${s}" data-action="${a}" x="${cx + dx * cs * 0.29}" ` +
+                     `y="${cy + dy * cs * 0.34}" font-size="${Math.max(7, Math.round(cs * 0.13))}"></text>`);
         }
       });
     } else {
-      const lv = level(v, lo, hi);
-      const fill = v === null ? "#ebebeb" : colour(lv);
-      parts.push(`<rect x="${x}" y="${y}" width="${cs}" height="${cs}" fill="${fill}"/>`);
-      if (v !== null) {
-        const tc = Math.abs(lv - 0.5) > 0.38 ? "#fff" : "#000";
-        parts.push(`<text class="crl-v" data-state="${s}" data-v="${v}" x="${cx}" y="${cy + cs * 0.28}" ` +
-                   `font-size="${font}" fill="${tc}">${fmt(v, d)}</text>`);
-      }
+      parts.push(`<rect class="crl-vcell" data-state="${s}" x="${x}" y="${y}" width="${cs}" height="${cs}" ` +
+                 `fill="#ebebeb"/>`);
+      if (v !== null)
+        parts.push(`<text class="crl-v" data-state="${s}" x="${cx}" y="${cy + cs * 0.28}" font-size="${font}"></text>`);
     }
     if (cell.label && !marked)
       parts.push(`<text class="crl-label" x="${x + 3}" y="${y + small + 3}" font-size="${small + 3}">` +
@@ -102,14 +103,14 @@ function gridSvg(view, cs) {
     if (cell.reward !== null && cell.reward !== undefined)
       parts.push(`<text class="crl-reward" x="${x + cs - 3}" y="${y + small + 1}" font-size="${small}">` +
                  `r ${+cell.reward.toPrecision(3)}</text>`);
-    const pi = view.policy ? view.policy[s] : null;
+    const pi = side.policy ? side.policy[s] : null;
     if (pi && !cell.terminal) {
       const shown = pi.map((p, a) => [p, a])
-        .filter(([p, a]) => typeof p === "number" && p > 1e-9 && VECTORS[view.arrows[a]]);
+        .filter(([p, a]) => typeof p === "number" && p > 1e-9 && VECTORS[layout.arrows[a]]);
       const single = shown.length === 1;
       const ay = view.show_q ? cy : cy - cs * 0.1;
       for (const [p, a] of shown) {
-        const [dx, dy] = VECTORS[view.arrows[a]];
+        const [dx, dy] = VECTORS[layout.arrows[a]];
         // As long as its probability (plotting.draw_policy_arrows); shorter over Q's numbers.
         const len = (0.12 + 0.3 * p) * cs * (view.show_q ? 0.55 : 1);
         const x0 = single ? cx - dx * len / 2 : cx, y0 = single ? ay - dy * len / 2 : ay;
@@ -118,21 +119,98 @@ function gridSvg(view, cs) {
                    `stroke-width="${(1 + 2.5 * p).toFixed(2)}" marker-end="url(#crl-head)"/>`);
       }
     }
+    parts.push(`<rect class="crl-diffmark" data-state="${s}" x="${x + 2}" y="${y + 2}" width="${cs - 4}" ` +
+               `height="${cs - 4}" visibility="hidden"/>`);
     parts.push(`</g>`);
   }
   const rule = (x1, y1, x2, y2) => `<line x1="${x1}" y1="${y1}" x2="${x2}" y2="${y2}" stroke="#fff" stroke-width="2"/>`;
-  for (let r = 0; r <= view.n_rows; r++) parts.push(rule(0, r * cs, W, r * cs));
-  for (let c = 0; c <= view.n_cols; c++) parts.push(rule(c * cs, 0, c * cs, H));
-  const pos = view.layer === "agent" ? view.agent.position : null;
-  if (pos) {
-    const [r, c] = pos;
-    const look = view.agent.ended ? `fill="none" stroke="#1f4e99" stroke-width="3"` :
-                                    `fill="#1f4e99" stroke="#fff" stroke-width="2"`;
-    const radius = cs * (view.show_q ? 0.1 : 0.16);  // smaller over Q's numbers
-    parts.push(`<circle class="crl-agent" cx="${c * cs + cs / 2}" cy="${r * cs + cs / 2}" r="${radius}" ${look}/>`);
-  }
+  for (let r = 0; r <= layout.n_rows; r++) parts.push(rule(0, r * cs, W, r * cs));
+  for (let c = 0; c <= layout.n_cols; c++) parts.push(rule(c * cs, 0, c * cs, H));
   parts.push(`</svg>`);
   return parts.join("");
+}
+
+class Grid {
+  constructor(box) { this.box = box; this.key = null; }
+
+  update(layout, layoutId, side, view, cs) {
+    const marks = layout.cells.map(cell => cell.state === null ? 0 :
+      +cellMarked(cell, side.values ? side.values[cell.state] : null, side.q ? side.q[cell.state] : null));
+    const key = JSON.stringify([layoutId, cs, view.show_q, side.values === null, side.q === null, marks,
+                                side.policy]);
+    if (key !== this.key) {
+      this.key = key;
+      this.box.innerHTML = gridSvg(layout, side, view, cs);
+      this.svg = this.box.firstChild;
+      const byState = (selector) => {
+        const found = {};
+        for (const node of this.svg.querySelectorAll(selector)) (found[node.dataset.state] ||= []).push(node);
+        return found;
+      };
+      this.rects = byState("rect.crl-vcell");
+      this.texts = byState("text.crl-v");
+      this.polys = byState("polygon.crl-q");
+      this.qtexts = byState("text.crl-qv");
+      this.marks = byState("rect.crl-diffmark");
+      this.agent = null;
+      this.differ = new Set();
+      this.values = {};
+    }
+    const [lo, hi] = view.vrange, d = view.decimals;
+    const set = (node, name, value) => { if (node.getAttribute(name) !== value) node.setAttribute(name, value); };
+    if (side.values) {
+      for (const [s, [rect]] of Object.entries(this.rects)) {
+        const v = side.values[s], lv = level(v, lo, hi);
+        set(rect, "fill", colour(lv));
+        const text = this.texts[s] && this.texts[s][0];
+        if (text) {
+          const shown = fmt(v, d);
+          if (text.textContent !== shown) text.textContent = shown;
+          set(text, "fill", Math.abs(lv - 0.5) > 0.38 ? "#fff" : "#000");
+          set(text, "data-v", String(v));
+        }
+      }
+    }
+    if (side.q) {
+      for (const [s, polys] of Object.entries(this.polys)) {
+        const q = side.q[s];
+        const texts = this.qtexts[s] || [];
+        polys.forEach((poly, i) => {
+          const a = +poly.dataset.action, lv = level(q[a], lo, hi);
+          set(poly, "fill", colour(lv));
+          set(poly, "data-q", String(q[a]));
+          const text = texts[i];
+          if (text) {
+            const shown = fmt(q[a], d);
+            if (text.textContent !== shown) text.textContent = shown;
+            set(text, "fill", Math.abs(lv - 0.5) > 0.38 ? "#fff" : "#000");
+          }
+        });
+      }
+    }
+    const differ = new Set((side.differ || []).map(String));
+    for (const s of new Set([...differ, ...this.differ]))
+      if (this.marks[s]) set(this.marks[s][0], "visibility", differ.has(s) ? "visible" : "hidden");
+    this.differ = differ;
+    const pos = view.layer === "agent" ? side.position : null;
+    if (pos) {
+      if (!this.agent) {
+        this.agent = document.createElementNS(SVGNS, "circle");
+        this.agent.setAttribute("class", "crl-agent");
+        this.svg.append(this.agent);
+      }
+      const [r, c] = pos, look = side.ended ? ["none", "#1f4e99", "3"] : ["#1f4e99", "#fff", "2"];
+      set(this.agent, "cx", String(c * cs + cs / 2));
+      set(this.agent, "cy", String(r * cs + cs / 2));
+      set(this.agent, "r", String(cs * (view.show_q ? 0.1 : 0.16)));  // smaller over Q's numbers
+      set(this.agent, "fill", look[0]);
+      set(this.agent, "stroke", look[1]);
+      set(this.agent, "stroke-width", look[2]);
+    } else if (this.agent) {
+      this.agent.remove();
+      this.agent = null;
+    }
+  }
 }
 
 function curveSvg(all) {
@@ -188,12 +266,23 @@ function render({ model, el: root }) {
   };
 
   const head = el("div", {class: "crl-head"});
-  const gridBox = el("div", {class: "crl-grid"});
+  const refNote = el("div", {class: "crl-refnote"});
+  const gridBox = el("div", {class: "crl-grid crl-you"});
+  const youCaption = el("div", {class: "crl-caption"});
+  const refBox = el("div", {class: "crl-grid crl-ref"});
+  const refCaption = el("div", {class: "crl-caption"});
+  const refMessage = el("div", {class: "crl-refmessage"});
+  const refPanel = el("div", {class: "crl-panel crl-refpanel"}, refCaption, refBox, refMessage);
+  const compare = el("div", {class: "crl-compare"});
   const curveBox = el("div", {class: "crl-curvebox"});
   const agentText = el("div", {class: "crl-transition"});
   const dpText = el("div", {class: "crl-dpstats"});
   const side = el("div", {class: "crl-side"}, dpText, curveBox, agentText);
-  box.append(head, el("div", {class: "crl-body"}, gridBox, side));
+  const youPanel = el("div", {class: "crl-panel"}, youCaption, gridBox);
+  const grids = el("div", {class: "crl-grids"}, el("div", {class: "crl-pair"}, youPanel, refPanel), compare);
+  box.append(head, refNote, el("div", {class: "crl-body"}, grids, side));
+  const you = new Grid(gridBox), ref = new Grid(refBox);
+  let layoutSeen = null, layoutId = 0, curveKey = null;
 
   const dpRow = el("div", {class: "crl-row"}, el("b", {text: "DP "}),
     button("sweep", "sweep"), button("evaluate", "evaluate"), button("improve", "improve"),
@@ -243,15 +332,45 @@ function render({ model, el: root }) {
   };
 
   function draw() {
-    const view = model.get("view");
-    if (!view || !view.cells) return;
+    const view = model.get("view"), layout = model.get("layout");
+    if (!view || !layout || !layout.cells) return;
     const t0 = performance.now();
-    // Cells as large as fit 600 px, at most 64 px (84 px with Q's four numbers per cell), at least 34 px.
-    const cs = Math.max(34, Math.min(view.show_q ? 84 : 64, Math.floor(600 / Math.max(view.n_rows, view.n_cols))));
+    if (layout !== layoutSeen) { layoutSeen = layout; layoutId += 1; }  // a new map: the grids are built again
+    const reference = view.reference || {status: "off", line: ""};
+    const twin = reference.status === "shown";
+    // Cells as large as fit 600 px (420 px each with the reference's grid beside), at most 64 px (84 px with
+    // Q's four numbers per cell), at least 34 px.
+    const budget = twin ? 420 : 600;
+    const cs = Math.max(34, Math.min(view.show_q ? 84 : 64,
+                                     Math.floor(budget / Math.max(layout.n_rows, layout.n_cols))));
     head.innerHTML = `<span class="crl-title">${esc(view.title)}</span> ` +
                      `<span class="crl-impl">code: ${esc(view.implementation)}</span>`;
-    gridBox.innerHTML = gridSvg(view, cs);
-    curveBox.innerHTML = curveSvg(view.agent.returns);
+    you.update(layout, layoutId, {values: view.values, q: view.q, policy: view.policy,
+                                  position: view.agent.position, ended: view.agent.ended,
+                                  differ: twin ? reference.differ : []}, view, cs);
+    refNote.textContent = twin ? "" : reference.line;
+    refNote.style.display = twin || !reference.line ? "none" : "";
+    refPanel.style.display = twin ? "" : "none";
+    compare.style.display = twin ? "" : "none";
+    const caption = (node, text) => {  // one line as wide as the grid (the two grids stay level), all of it on hover
+      node.textContent = text;
+      node.title = text;
+      node.style.maxWidth = `${layout.n_cols * cs}px`;
+    };
+    caption(youCaption, `your code: ${view.implementation}`);
+    youCaption.style.display = twin ? "" : "none";
+    if (twin) {
+      ref.update(layout, layoutId, reference, view, cs);
+      const ownTitle = `${view.title.slice(view.title.indexOf(": ") + 2)}`;
+      const extra = reference.title !== ownTitle ? `; ${reference.title}` : "";
+      caption(refCaption, `reference: ${reference.label}${extra}`);
+      refMessage.textContent = reference.message_kind === "info" ? "" : reference.message;
+      refMessage.className = `crl-refmessage crl-${reference.message_kind}`;
+      compare.textContent = reference.compare;
+    }
+    const returns = view.agent.returns;
+    const newCurve = `${returns.length}/${returns.length ? returns[returns.length - 1] : ""}`;
+    if (newCurve !== curveKey) { curveKey = newCurve; curveBox.innerHTML = curveSvg(returns); }
     const dp = view.dp;
     dpText.textContent = `DP: ${dp.what}` +
       (dp.max_change === null ? "" : `; max change ${Number(dp.max_change).toPrecision(4)}`);
@@ -301,7 +420,7 @@ function render({ model, el: root }) {
       });
     }
   }
-  model.on("change:view", draw);
+  model.on("change:view", draw);  // one message per click sets layout (when the map changed) and view together
   draw();
   return () => model.off("change:view", draw);
 }
@@ -320,6 +439,16 @@ CSS = """
 .crl-svg .crl-reward { text-anchor: end; fill: #333; }
 .crl-svg .crl-terminal { font-weight: 700; fill: #404040; }
 .crl-svg .crl-cell { cursor: pointer; }
+.crl-svg .crl-diffmark { fill: none; stroke: #d4007f; stroke-width: 3; stroke-dasharray: 5 3; }
+.crl-panel { display: flex; flex-direction: column; gap: 3px; }
+.crl-caption { font-size: 12px; color: #444; white-space: nowrap; overflow: hidden; text-overflow: ellipsis; }
+.crl-grids { display: flex; flex-direction: column; gap: 4px; }
+.crl-pair { display: flex; gap: 14px; align-items: flex-start; }
+.crl-refnote { color: #666; font-size: 12px; margin: 0 0 4px; }
+.crl-refmessage { font-size: 12px; max-width: 430px; }
+.crl-refmessage.crl-error { color: #b00020; }
+.crl-refmessage.crl-missing { color: #8a6d00; }
+.crl-compare { font-size: 12px; color: #5a0036; max-width: 860px; }
 .crl-side { display: flex; flex-direction: column; gap: 6px; max-width: 320px; }
 .crl-curve .crl-axis { font-size: 10px; fill: #555; }
 .crl-transition, .crl-dpstats { font-size: 12px; }

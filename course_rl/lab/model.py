@@ -463,6 +463,7 @@ class LabModel:
         self.step_record: StepRecord | None = None  # the reference's steps of the click being run
         self.divergence: Divergence | None = None
         self.checked_steps = 0  # agent steps compared with the reference's so far
+        self._cells_of: tuple[TabularMDP, GridMap | None, list[dict[str, Any]]] | None = None
         self._set_model(mdp)
         twin_code, self.reference_status, self.reference_line = reference_code(code, reference)
         self.twin: LabModel | None = None
@@ -795,8 +796,8 @@ class LabModel:
             position = list(grid.cells[twin.agent.last.s_next])
         block: dict[str, Any] = {
             "status": "shown", "line": self.reference_line, "label": twin.code.describe(), "title": ttitle,
-            "values": _json_numbers(tV), "q": None if tQ is None else [_json_numbers(row) for row in tQ],
-            "policy": None if tpolicy is None else [_json_numbers(row) for row in tpolicy],
+            "values": _json_numbers(tV), "q": _json_rows(tQ),
+            "policy": _json_rows(tpolicy),
             "position": position, "ended": twin.agent.s is None and twin.agent.last is not None,
             "message": twin.message, "message_kind": twin.message_kind, "differ": [], "compare": ""}
         table = "V" if self.layer == "dp" or self.agent.algorithm == "td0" else "Q"
@@ -866,11 +867,13 @@ class LabModel:
                 "" if greedy is not None else "; arrows need greedy_policy")
         return self.V, self.Q_dp, self.policy, self.dp_what
 
-    def view(self) -> dict[str, Any]:
-        """Everything the front end draws, as JSON-ready data (non-finite numbers as strings)."""
+    def _cells(self) -> list[dict[str, Any]]:
+        """The map's cells as the front end draws them (the same list object until the model changes)."""
         mdp = self.mdp
         assert mdp.grid is not None  # checked in __init__
-        V, Q, policy, title = self.shown()
+        cached = self._cells_of
+        if cached is not None and cached[0] is mdp and cached[1] is self.grid_map:
+            return cached[2]
         labels = dict(mdp.grid.labels or {})
         cell_rewards = self.grid_map.rewards_by_cell() if self.grid_map is not None else {}
         state_at = {cell: s for s, cell in enumerate(mdp.grid.cells)}
@@ -888,6 +891,15 @@ class LabModel:
                 cells.append({"row": r, "col": c, "state": s, "kind": kind, "char": char,
                               "label": labels.get((r, c)), "terminal": bool(s is not None and mdp.terminal[s]),
                               "reward": cell_rewards.get((r, c))})
+        self._cells_of = (mdp, self.grid_map, cells)
+        return cells
+
+    def view(self) -> dict[str, Any]:
+        """Everything the front end draws, as JSON-ready data (non-finite numbers as strings)."""
+        mdp = self.mdp
+        assert mdp.grid is not None  # checked in __init__
+        V, Q, policy, title = self.shown()
+        cells = self._cells()
         from course_rl.plotting import value_range
 
         live = ~np.asarray(mdp.terminal, dtype=bool)
@@ -911,8 +923,8 @@ class LabModel:
             "n_rows": mdp.grid.n_rows, "n_cols": mdp.grid.n_cols, "cells": cells,
             "arrows": list(mdp.action_arrows or mdp.action_names),
             "layer": self.layer, "show_q": show_q,
-            "values": _json_numbers(V), "q": None if Q is None else [_json_numbers(row) for row in Q],
-            "policy": None if policy is None else [_json_numbers(row) for row in policy],
+            "values": _json_numbers(V), "q": _json_rows(Q),
+            "policy": _json_rows(policy),
             "vrange": [low, high], "decimals": decimals,
             "dp": {"sweeps": self.sweeps, "what": self.dp_what,
                    "max_change": None if self.max_change is None else _json_number(self.max_change)},
@@ -941,9 +953,21 @@ def _json_number(value: float) -> float | str:
 
 
 def _json_numbers(values: Any) -> list | None:
+    """A flat list for JSON (non-finite numbers as their text), or None."""
     if values is None:
         return None
-    return [_json_number(x) for x in np.asarray(values, dtype=float).ravel()]
+    flat = np.asarray(values, dtype=float).ravel()
+    if np.isfinite(flat).all():
+        return flat.tolist()  # one C loop: the usual case, every click
+    return [_json_number(x) for x in flat]
+
+
+def _json_rows(table: Any) -> list | None:
+    """The rows of an (S, A) table for JSON, each as ``_json_numbers`` makes it, or None."""
+    if table is None:
+        return None
+    array = np.asarray(table, dtype=float)
+    return array.tolist() if np.isfinite(array).all() else [_json_numbers(row) for row in array]
 
 
 def _number(value: Any, label: str) -> float:
