@@ -8,9 +8,13 @@ notebook's own functions) and a one-cell notebook with a 10x10 map.  The test
 runs the dp notebook, clicks "sweep" three times and reads the numbers drawn
 in the cells against three sweeps of the reference computed here; turns a
 cell into a wall and checks the numbers drawn are the sweeps of the edited
-map (and differ); takes a screenshot (``$COURSE_RL_LAB_SCREENSHOT`` to keep
-it, e.g. docs/img/lab.png); and prints how long a sweep on the 10x10 grid
-takes from click to redrawn frame (a figure, never asserted).
+map (and differ), and that the reference's grid beside the notebook's own
+functions shows the same numbers; runs a student folder whose backup takes
+the max over actions beside the reference and checks both grids, the outlined
+cells and the comparison line; takes screenshots (``$COURSE_RL_LAB_SCREENSHOT``
+to keep them, e.g. docs/img/lab.png, with lab_agent.png and lab_reference.png
+beside); and prints how long a sweep on the 10x10 grid takes from click to
+redrawn frame, alone and with the reference's grid (a figure, never asserted).
 
 Needs Debian's ``chromium`` and ``chromium-driver``, and the notebook extra
 plus selenium (``pip install -e ".[notebook]" selenium``); without them it

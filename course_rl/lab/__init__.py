@@ -16,6 +16,14 @@ position, last transition and learning curve); an edit mode (click a cell:
 empty / wall / pit / goal, or its reward; γ and slip), each edit rebuilt with
 ``gridworld_from_ascii`` and validated, a bad one refused in one line.
 
+Beside the reference (``reference=``, default "auto": the course's
+``solutions/`` where this install sees them, loaded by path as any source):
+every click is done on both sides, on the same model, the agents with their
+own env and Generator seeded alike; the reference's values are drawn in a
+second grid, the cells that differ outlined, with one line "max |V_you −
+V_ref| = ..." (and where the two agents' runs stopped drawing the same
+numbers).  Without a reference one line says where it appears.
+
 The parts: ``code`` (which functions, called how), ``grid`` (the editable
 map), ``model`` (the lab as plain Python: ``LabModel``, tested without a
 browser), ``frontend`` (the ES module), ``widget`` (``GridLab``, the only part
@@ -53,7 +61,8 @@ def open_lab(namespace: Mapping[str, Any] | None = None, module: str | None = No
     """Show the lab in this notebook on the code of ``namespace`` (its ``globals()``) for ``module``.
 
     The other modules come from ``source`` (default: the student's
-    exercises/).  Returns the widget, or None after one line saying why it
+    exercises/); ``reference`` (in ``options``, default "auto") is drawn
+    beside it where present.  Returns the widget, or None after one line saying why it
     cannot open here (anywidget not installed; not in a notebook; a bad
     option), so a notebook runs on without it.
     """

@@ -1,12 +1,23 @@
 """The lab's front end: one ES module and its CSS, handed to anywidget as strings (no build step, no files).
 
-The front end is a thin layer: it draws the ``view`` the Python model sends
-(``LabModel.view()``) as one SVG and a row of controls, and sends every click
-back as a message ``{"type": "action", "name": ..., "id": ...}``.  It computes
-no value.  After drawing the answer to its own request it writes on the root
-element ``data-render-ms`` (building the SVG) and ``data-roundtrip-ms``
-(click to the next frame after the redraw) and ``data-receive-ms`` (click to the
-answer's arrival) for the browser test to read.
+The front end is a thin layer: it draws what the Python model sends (the
+``layout`` trait: the map, sent again only after an edit; the ``view`` trait:
+``LabModel.view()`` less the layout, after every click, both in one message)
+as SVG grids and a row of controls, and sends every click back as a message
+``{"type": "action", "name": ..., "id": ...}``.  It computes no value.  A grid's
+SVG is built from a string only when its structure changes (map, cell size,
+layer, Q shown, arrows, hatched terminals); a sweep only sets the colours and
+numbers of the elements already drawn.  With a reference (``view.reference``)
+a second grid, the reference's, stands beside the student's, the cells where
+they differ outlined in both.
+
+After drawing the answer to its own request it writes on the root element,
+for the browser test: ``data-roundtrip-ms`` (click to the next frame after
+the redraw), ``data-receive-ms`` (click to the answer's arrival),
+``data-render-ms`` (the redraw), ``data-compute-ms`` (the model's work), and,
+from the kernel's wall-clock stamps (the same machine's clock),
+``data-inbound-ms`` (click to the kernel), ``data-kernel-ms`` (in the kernel)
+and ``data-outbound-ms`` (kernel to the redraw's start).
 
 Kept as Python strings so the wheel needs no package data (tests/test_release.py).
 """
