@@ -75,6 +75,36 @@ S.........
 """
 
 
+#: The floor of a click's round trip here: a widget whose answer is one counter (no model, no drawing).
+ECHO = '''
+import anywidget, traitlets
+
+class Echo(anywidget.AnyWidget):
+    _esm = """
+    function render({ model, el }) {
+      const button = document.createElement("button");
+      button.className = "crl-echo";
+      button.textContent = "echo";
+      el.append(button);
+      let t0 = 0;
+      button.addEventListener("click", () => { t0 = performance.now(); model.send({}); });
+      model.on("change:n", () => requestAnimationFrame(() => {
+        button.dataset.roundtripMs = (performance.now() - t0).toFixed(2);
+        button.dataset.answered = model.get("n");
+      }));
+    }
+    export default { render };
+    """
+    n = traitlets.Int(0).tag(sync=True)
+
+    def __init__(self):
+        super().__init__()
+        self.on_msg(lambda widget, content, buffers: setattr(self, "n", self.n + 1))
+
+Echo()
+'''
+
+
 def _max_backup() -> str:
     source = (PROJECT / "solutions" / "dp.py").read_text()
     assert source.count("    V_new = np.sum(policy * Q, axis=1)\n") == 1
@@ -114,6 +144,9 @@ def lab_server(tmp_path_factory):
         (work / folder / "dp.py").write_text(dp_source)
         for module in ("td", "q_learning"):
             (work / folder / f"{module}.py").write_text((PROJECT / "solutions" / f"{module}.py").read_text())
+    echo = nbformat.v4.new_notebook(cells=[nbformat.v4.new_code_cell(ECHO.strip())])
+    echo.metadata["kernelspec"] = timing.metadata["kernelspec"]
+    nbformat.write(echo, str(work / "echo.ipynb"))
     for name, folder, where in (("reference", "my_code", "env_id='PolicyEvaluation-v0'"),
                                 ("timing_twin", "correct", f"map={TEN_BY_TEN!r}, gamma=0.95")):
         book = nbformat.v4.new_notebook(cells=[nbformat.v4.new_code_cell(
@@ -196,8 +229,9 @@ def _outputs(driver) -> str:
     return " | ".join(text[-300:] for text in texts[-3:] if text) or "(no output)"
 
 
-def _open_and_run_all(driver, lab_server, notebook: str):
-    """Open ``notebook`` in JupyterLab, run all its cells, wait for the lab widget's first drawing; return its box."""
+def _open_and_run_all(driver, lab_server, notebook: str, widget: str = ".crl-lab .crl-svg"):
+    """Open ``notebook`` in JupyterLab, run all its cells, wait for the lab widget's first drawing; return its box
+    (or the element ``widget`` itself, for another widget)."""
     from selenium.webdriver.common.by import By
 
     url, token, _ = lab_server
@@ -223,8 +257,11 @@ def _open_and_run_all(driver, lab_server, notebook: str):
             break
         except AssertionError:
             driver.find_element(By.TAG_NAME, "body").send_keys("\ue00c")  # Escape: close a menu left open
-    return _wait(driver, lambda d: d.find_elements(By.CSS_SELECTOR, f"{panel} .crl-lab .crl-svg"), LONG_WAIT,
-                 f"the lab widget of {notebook}")[0].find_element(By.XPATH, "ancestor::div[contains(@class,'crl-lab')]")
+    found = _wait(driver, lambda d: d.find_elements(By.CSS_SELECTOR, f"{panel} {widget}"), LONG_WAIT,
+                  f"the widget of {notebook}")[0]
+    if widget != ".crl-lab .crl-svg":
+        return found
+    return found.find_element(By.XPATH, "ancestor::div[contains(@class,'crl-lab')]")
 
 
 def _accept_dialogs(driver) -> None:
@@ -385,6 +422,12 @@ def test_the_reference_beside_a_buggy_backup_outlines_where_it_differs(browser, 
     time.sleep(0.5)
     assert box.screenshot(str(target))
     assert target.stat().st_size > 5000
+    # The agent: my_code's q_learning is the reference's, so the two runs agree draw for draw.
+    _click(browser, box, "agent_episodes", LONG_WAIT)
+    compare = box.find_element(By.CSS_SELECTOR, ".crl-compare").text
+    assert compare.startswith("the runs agree draw for draw (") and "max |Q_you − Q_ref| = 0;" in compare, compare
+    assert len(box.find_elements(By.CSS_SELECTOR, ".crl-ref polygon.crl-q")) == 4 * 9
+    assert box.find_elements(By.CSS_SELECTOR, ".crl-ref circle.crl-agent")
 
 
 def _time_sweeps(browser, box, clicks: int = 8) -> dict[str, float]:
@@ -413,6 +456,14 @@ def test_a_sweep_on_a_10x10_grid_redraws_and_its_time_is_printed(browser, lab_se
                      f"(answer arrived after {m['receive']:.1f} ms: click to kernel {m['inbound']:.1f}, in the kernel "
                      f"{m['kernel']:.1f} (the model's work {m['compute']:.1f}), kernel to the browser "
                      f"{m['outbound']:.1f}; redraw {m['render']:.1f} ms)")
+    button = _open_and_run_all(browser, lab_server, "echo.ipynb", "button.crl-echo")
+    floor = []
+    for count in range(1, 9):
+        button.click()
+        _wait(browser, lambda d, n=str(count): button.get_attribute("data-answered") == n, SHORT_WAIT, "the echo")
+        floor.append(float(button.get_attribute("data-roundtrip-ms")))
+    lines.append(f"the floor here: a widget that answers a click with one counter, click to frame "
+                 f"{statistics.median(floor):.1f} ms (median of 8)")
     with capsys.disabled():
         load = os.getloadavg()[0]
         print("\n" + "\n".join(lines) + f"\n(load average {load:.2f} on {os.cpu_count()} cores)")
