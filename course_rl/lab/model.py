@@ -461,6 +461,8 @@ class LabModel:
         self.dp_trail: tuple[str, ...] = ()
         self.agent_failed = False  # an agent click failed since the last agent reset
         self.step_record: StepRecord | None = None  # the reference's steps of the click being run
+        self._check: StepRecord | None = None  # the record this side's steps are checked against (this click)
+        self._check_start = 0  # agent steps before this click
         self.divergence: Divergence | None = None
         self.checked_steps = 0  # agent steps compared with the reference's so far
         self._cells_of: tuple[TabularMDP, GridMap | None, list[dict[str, Any]]] | None = None
