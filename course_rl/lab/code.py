@@ -45,8 +45,7 @@ from course_rl import impl
 #: The ``reference=`` default: the course's solutions where present, else none.
 AUTO = "auto"
 #: The one line the lab shows where no reference is present (not an error).
-NO_REFERENCE = ("no reference values here: the course's solutions/ appear in a second grid beside yours where "
-                "they are present (a course repository; a handout once the instructor adds them)")
+NO_REFERENCE = "no reference values here: they appear beside your grid where the course's solutions/ are present"
 
 
 class StudentError(Exception):
