@@ -539,7 +539,7 @@ def test_a_stub_on_the_students_side_leaves_the_reference_running_and_says_they_
     assert lab.twin.sweeps == 1 and reference["values"] == lab.twin.V.tolist() and lab.twin.message_kind == "info"
     assert reference["compare"].startswith("not compared: a press failed on one side")
     lab.handle({"name": "reset"})
-    assert lab.view()["reference"]["compare"].startswith("after the same 0 presses: max |V_you − V_ref| = 0")
+    assert lab.view()["reference"]["compare"].startswith("max |V_you − V_ref| = 0")
 
 
 def test_a_reference_that_raises_leaves_the_students_side_running(tmp_path):

@@ -808,7 +808,8 @@ class LabModel:
                 block["compare"] = ("not compared: a press failed on one side since the last reset, so the two "
                                     "grids are not at the same point (reset to compare again)")
                 return block
-            head = f"after the same {len(self.dp_trail)} press{'es' if len(self.dp_trail) != 1 else ''}: "
+            presses = len(self.dp_trail)
+            head = f"after the same {presses} press{'es' if presses != 1 else ''}: " if presses else ""
         else:
             if self.agent_failed or twin.agent_failed:  # (after the runs diverged, their step counts differ)
                 block["compare"] = ("not compared: an agent click failed on one side since the last agent reset "
