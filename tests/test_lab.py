@@ -611,6 +611,8 @@ def test_an_epsilon_greedy_that_draws_otherwise_is_a_different_sample_not_a_wron
     lab = paired(student(tmp_path, q_learning=other_order))
     lab.handle({"name": "agent_episodes", "n": 5})
     assert lab.divergence is not None and lab.divergence.kind == "drew" and lab.divergence.step == 1
+    assert lab.view()["reference"]["differ"] == []  # different samples: no cell is outlined as if it were wrong
+    assert not np.array_equal(lab.agent.table, lab.twin.agent.table)
     assert lab.view()["reference"]["compare"].startswith(
         "the runs drew differently from step 1 (your epsilon_greedy uses rng otherwise than the reference's): from "
         "there they are different samples, so their values may differ with neither wrong; max |Q_you − Q_ref| = ")

@@ -828,6 +828,8 @@ class LabModel:
             parts.append("policy: the same" if not p_states else
                          f"policy differs in {len(p_states)} state{'s' if len(p_states) != 1 else ''}")
         differ = sorted(set(v_states) | set(q_states) | set(p_states))
+        if self.layer == "agent" and self.divergence is not None and self.divergence.kind in ("drew", "chose"):
+            differ = []  # different samples: their differences are no sign of a mistake, so none is outlined
         line = head + "; ".join(parts)
         if differ:
             line += " (outlined where they differ)"
