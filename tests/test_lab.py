@@ -413,19 +413,30 @@ def test_the_widget_holds_the_model_and_redraws_on_a_message():
     pytest.importorskip("anywidget", reason="the widget needs the notebook extra (anywidget)")
     from course_rl.lab import GridLab
 
-    from course_rl.lab.widget import LAYOUT_KEYS
-
     widget = GridLab("solutions")
-    layout = widget.layout
+    sent: list[set] = []  # the traits each click's one message holds
+    widget.send_state = lambda key=None: sent.append(set(key) if key is not None else {"all"})
     widget.click("sweep")
-    full = widget.model.view()
-    assert widget.layout is layout and widget.layout == {key: full.pop(key) for key in LAYOUT_KEYS}  # not sent again
-    assert widget.view["dp"]["sweeps"] == 1
-    assert {k: v for k, v in widget.view.items() if k not in ("kernel_in", "kernel_out")} == full
+    assert widget.view["dp"]["sweeps"] == 1 and widget.full_view() == widget.model.view()
+    assert sent == [{"values", "view"}]  # not the map, not the policy: unchanged
     widget._on_message(widget, {"type": "action", "name": "sweep", "id": "c9"}, [])
     assert widget.view["answer_to"] == "c9" and widget.view["seq"] == 2
+    widget.click("improve")
+    assert sent[-1] == {"policy", "q", "view"}  # improve changes the policy, not V
     widget.click("edit", row=2, col=1, tool="cycle")  # a wall: the new map is sent
-    assert widget.layout is not layout and len([c for c in widget.layout["cells"] if c["kind"] == "wall"]) == 2
+    assert "layout" in sent[-1] and len([c for c in widget.layout["cells"] if c["kind"] == "wall"]) == 2
+    assert widget.full_view() == widget.model.view()
+
+
+def test_beside_a_reference_the_widget_sends_a_table_equal_to_the_students_as_one_word(tmp_path):
+    pytest.importorskip("anywidget", reason="the widget needs the notebook extra (anywidget)")
+    from course_rl.lab import GridLab
+
+    buggy = _solutions_with("dp", "    V_new = np.sum(policy * Q, axis=1)\n", "    V_new = np.max(Q, axis=1)\n")
+    widget = GridLab(str(student(tmp_path, dp=buggy).source))
+    widget.click("sweep")
+    assert widget.ref_policy == "yours" and widget.ref_values != "yours"  # the same uniform policy; other V
+    assert widget.full_view() == widget.model.view()
 
 
 def test_the_play_line_in_a_kernel_shows_the_widget_or_one_line_without_anywidget():

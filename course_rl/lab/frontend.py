@@ -1,8 +1,10 @@
 """The lab's front end: one ES module and its CSS, handed to anywidget as strings (no build step, no files).
 
 The front end is a thin layer: it draws what the Python model sends (the
-``layout`` trait: the map, sent again only after an edit; the ``view`` trait:
-``LabModel.view()`` less the layout, after every click, both in one message)
+``layout`` trait: the map, sent again only after an edit; the tables, V, Q and
+the policy, and the reference's, each a trait sent only when it changed; the
+``view`` trait: the rest of ``LabModel.view()``, after every click; all in one
+message per click)
 as SVG grids and a row of controls, and sends every click back as a message
 ``{"type": "action", "name": ..., "id": ...}``.  It computes no value.  A grid's
 SVG is built from a string only when its structure changes (map, cell size,
@@ -343,11 +345,18 @@ function render({ model, el: root }) {
   };
 
   function draw() {
-    const view = model.get("view"), layout = model.get("layout");
-    if (!view || !layout || !layout.cells) return;
+    const light = model.get("view"), layout = model.get("layout");
+    if (!light || !layout || !layout.cells) return;
     const t0 = performance.now();
     if (layout !== layoutSeen) { layoutSeen = layout; layoutId += 1; }  // a new map: the grids are built again
-    const reference = view.reference || {status: "off", line: ""};
+    // The tables come in traits of their own (sent only when changed); "yours": the reference's equals yours.
+    const view = Object.assign({}, light, {values: model.get("values"), q: model.get("q"),
+                                           policy: model.get("policy")});
+    const reference = Object.assign({status: "off", line: ""}, light.reference || {});
+    for (const key of ["values", "q", "policy"]) {
+      const theirs = model.get(`ref_${key}`);
+      reference[key] = theirs === "yours" ? view[key] : theirs;
+    }
     const twin = reference.status === "shown";
     // Cells as large as fit 600 px (420 px each with the reference's grid beside), at most 64 px (84 px with
     // Q's four numbers per cell), at least 34 px.

@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping
 import time
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -18,6 +18,12 @@ from course_rl.lab.model import LabModel
 
 #: The parts of ``LabModel.view()`` that change only with the map.
 LAYOUT_KEYS = ("n_rows", "n_cols", "cells", "arrows")
+#: The tables of ``LabModel.view()`` (and of its "reference" block), each in a trait of its own: a click
+#: sends only those that changed (a sweep changes V, not the policy). Measured in the browser test's
+#: probe: each KB a click sends costs about half a millisecond to a millisecond on its way to the page.
+TABLES = ("values", "q", "policy")
+#: A reference table equal to the student's is sent as this word, not again.
+YOURS = "yours"
 
 
 class GridLab(anywidget.AnyWidget):
@@ -35,8 +41,15 @@ class GridLab(anywidget.AnyWidget):
     _css = CSS
     #: The map (rows, columns, cells, action glyphs): sent again only when an edit changed it.
     layout = traitlets.Dict().tag(sync=True)
-    #: Everything else the front end draws (``LabModel.view()`` less the layout), sent after every click.
+    #: Everything else the front end draws (``LabModel.view()`` less the layout and the tables), every click.
     view = traitlets.Dict().tag(sync=True)
+    #: The student's tables (V, Q, policy) and the reference's (or "yours" where equal to the student's).
+    values = traitlets.Any(None).tag(sync=True)
+    q = traitlets.Any(None).tag(sync=True)
+    policy = traitlets.Any(None).tag(sync=True)
+    ref_values = traitlets.Any(None).tag(sync=True)
+    ref_q = traitlets.Any(None).tag(sync=True)
+    ref_policy = traitlets.Any(None).tag(sync=True)
 
     def __init__(self, impl: str | Path | Code | None = "exercises", env_id: str = "PolicyEvaluation-v0", *,
                  namespaces: Mapping[str, Any] | None = None, map: GridMap | str | None = None,
@@ -51,14 +64,36 @@ class GridLab(anywidget.AnyWidget):
         self.on_msg(self._on_message)
 
     def _show(self, full: dict[str, Any], arrived: float | None = None) -> None:
-        """Sync ``full`` (a ``LabModel.view()``): the layout only when it changed, both in one message."""
+        """Sync ``full`` (a ``LabModel.view()``) in one message: the layout and each table only when changed.
+
+        Each trait holds its whole current value (a second view of the widget gets all of them), so
+        leaving out what did not change needs no history on the page.
+        """
         layout = {key: full.pop(key) for key in LAYOUT_KEYS}
+        tables = {key: full.pop(key) for key in TABLES}
+        reference = full.get("reference") or {}
+        theirs = {key: reference.pop(key) for key in TABLES if key in reference}
+        theirs = {key: YOURS if value is not None and value == tables[key] else value for key, value in theirs.items()}
         if arrived is not None:  # wall-clock stamps (ms since the epoch, this machine's clock as the browser's)
             full["kernel_in"], full["kernel_out"] = 1000.0 * arrived, 1000.0 * time.time()
-        with self.hold_sync():  # one comm message per click
+        with self.hold_sync():  # one comm message per click, holding only the traits that changed
             if layout["cells"] is not self.layout.get("cells") and layout != self.layout:  # same list: same map
                 self.layout = layout
+            for key in TABLES:
+                setattr(self, key, tables[key])  # an equal value is no change: not sent
+                setattr(self, f"ref_{key}", theirs.get(key))
             self.view = full
+
+    def full_view(self) -> dict[str, Any]:
+        """``LabModel.view()`` as the page puts it together from the traits (what the tests compare)."""
+        full = {**self.view, **self.layout, **{key: getattr(self, key) for key in TABLES}}
+        full.pop("kernel_in", None)
+        full.pop("kernel_out", None)
+        if full.get("reference", {}).get("status") == "shown":
+            full["reference"] = {**full["reference"], **{
+                key: full[key] if getattr(self, f"ref_{key}") == YOURS else getattr(self, f"ref_{key}")
+                for key in TABLES}}
+        return full
 
     def _on_message(self, _widget: Any, content: Any, _buffers: Any) -> None:
         if isinstance(content, dict) and content.get("type") == "action":
