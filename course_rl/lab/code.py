@@ -20,6 +20,12 @@ Two kinds of trouble, each one line (the demos' words):
 * :class:`StudentError`: the code raised, or answered with the wrong shape;
   the message names the function and the line ("td0_update in exercises/td.py
   raised IndexError: index 11 is out of bounds (at line 73)").
+
+The reference beside the student's code (``reference_code``): a second
+``Code``, loaded by path the same way, never imported by name.  By default
+the course's ``solutions/`` where this install can see them (a course
+repository, for instructors and course authors; a handout into which the
+instructor copied ``solutions/`` after the due date), else none.
 """
 
 from __future__ import annotations
@@ -34,6 +40,12 @@ from pathlib import Path
 from typing import Any
 
 from course_rl import impl
+
+
+#: The ``reference=`` default: the course's solutions where present, else none.
+AUTO = "auto"
+#: The one line the lab shows where no reference is present (not an error).
+NO_REFERENCE = "no reference values here: they appear beside your grid where the course's solutions/ are present"
 
 
 class StudentError(Exception):
@@ -62,12 +74,14 @@ class Code:
             raise ValueError(f"unknown exercise module {unknown[0]!r}; choose from {', '.join(impl.MODULES)}")
         self._modules: dict[str, Any] = {}
         self._load_errors: dict[str, impl.ImplementationError] = {}
+        self._labels: dict[str, str] = {}  # a folder's file names (found on disk once: every call names its file)
 
     # ------------------------------------------------------------------ finding
     def reload(self) -> None:
         """Forget the loaded files: the next call reads them again (a student saved a change)."""
         self._modules.clear()
         self._load_errors.clear()
+        self._labels.clear()
 
     def label(self, module: str) -> str:
         """How messages name the module: ``exercises/dp.py``, a path, or "this notebook"."""
@@ -76,16 +90,21 @@ class Code:
             path = getattr(namespace, "__file__", None)
             return impl.display_path(Path(path).parent, module) if path and Path(path).stem == module \
                 else str(path) if path else NOTEBOOK_LABEL
-        try:
-            return impl.display_path(self.source, module)
-        except impl.ImplementationError:
-            return f"{self.source}/{module}.py"
+        if module not in self._labels:
+            try:
+                self._labels[module] = impl.display_path(self.source, module)
+            except impl.ImplementationError:
+                return f"{self.source}/{module}.py"
+        return self._labels[module]
 
     def describe(self) -> str:
         """One line: where each module's code comes from."""
         try:
             folder = impl.resolve_source(self.source)
-            where = f"{folder.name}/" if folder.name in ("solutions", "exercises") else str(folder)
+            if folder.name in ("solutions", "exercises"):
+                where = f"{folder.name}/"
+            else:  # a student's folder: as the notebook's own folder names it, where it is inside that
+                where = f"{folder.relative_to(Path.cwd())}/" if folder.is_relative_to(Path.cwd()) else str(folder)
         except impl.ImplementationError:
             where = str(self.source)
         extra = ", ".join(f"{module} from {self.label(module)}" for module in self.namespaces)
@@ -207,3 +226,72 @@ def _where(error: BaseException, called: str, files: set[str]) -> str:
     if line is None:
         return ""
     return f" (at line {line})" if function == called else f" (at line {line}, in {function})"
+
+
+# ---------------------------------------------------------------------------- the reference
+def _has_solution_files(folder: Path) -> bool:
+    return folder.is_dir() and any(path.name != "__init__.py" for path in folder.glob("*.py"))
+
+
+def default_reference(cwd: str | Path | None = None) -> Path | None:
+    """The course's reference ``solutions/`` folder where this install can see it, else None.
+
+    The course repository in use (``impl.find_course_repository``: the
+    current folder or a parent, else the checkout course_rl runs from); else
+    a handout (the folder holding ``impl.HANDOUT_MARKER``: the one course_rl
+    runs from, or the current folder or a parent) whose ``solutions/`` the
+    instructor filled in; else None (a student's handout before that).
+    """
+    course = impl.find_course_repository(cwd)
+    if course is not None:
+        return (course / "solutions").resolve()
+    here = (Path.cwd() if cwd is None else Path(cwd)).expanduser().resolve()
+    roots = [root for root in (impl.local_project(), here, *here.parents) if root is not None]
+    for root in roots:
+        if (root / impl.HANDOUT_MARKER).is_file() and _has_solution_files(root / "solutions"):
+            return (root / "solutions").resolve()
+    return None
+
+
+def _folder(code: Code) -> Path | None:
+    try:
+        return impl.resolve_source(code.source)
+    except impl.ImplementationError:
+        return None
+
+
+def reference_code(student: Code, reference: Any = AUTO) -> tuple[Code | None, str, str]:
+    """``(code, status, line)``: the reference to run beside ``student`` (or None), and the one line about it.
+
+    ``status``: "shown" (a second grid), "none" (no reference here: the line
+    says where it appears), "same" (the student's own source), "off"
+    (``reference=None``: nothing said).
+
+    ``reference``: ``"auto"`` (the course's solutions where present:
+    ``default_reference``), a source (``"solutions"``, a folder), a ``Code``,
+    or None / False (no reference, nothing said).  No second grid where the
+    reference is the student's own source (``GridLab("solutions")``): the
+    line says so.  A source that cannot be found is a ValueError (one line).
+    """
+    if reference is None or reference is False:
+        return None, "off", ""
+    if isinstance(reference, Code):
+        code = reference
+    elif isinstance(reference, str) and reference == AUTO:
+        folder = default_reference()
+        if folder is None:
+            return None, "none", NO_REFERENCE
+        code = Code(folder)
+    elif isinstance(reference, (str, Path)):
+        try:
+            impl.resolve_source(reference)
+        except impl.ImplementationError as error:
+            raise ValueError(f"reference: {error}") from None
+        code = Code(reference)
+    else:
+        raise ValueError(f"reference must be a folder, 'solutions', 'auto' or None; got {reference!r}")
+    mine, theirs = _folder(student), _folder(code)
+    if not student.namespaces and not code.namespaces and mine is not None and mine == theirs:
+        return None, "same", (f"reference: {code.describe()} is your code's own source, so there is no second "
+                              "grid to compare with")
+    return code, "shown", f"reference: {code.describe()}"
