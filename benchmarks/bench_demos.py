@@ -15,31 +15,9 @@ start-up alone) as the yardstick.  Bytecode caching on, as a student has it
 from __future__ import annotations
 
 import argparse
-import os
-import resource
 import statistics
-import subprocess
-import sys
-import time
-from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-COURSE_RL = str(Path(sys.executable).with_name("course-rl"))
-CHILD_ENV = {key: value for key, value in os.environ.items() if key != "PYTHONDONTWRITEBYTECODE"}
-
-
-def timed(args: list[str]) -> tuple[float, float, float]:
-    """(wall s, CPU s of the child, load average before) of one ``course-rl`` run."""
-    load = os.getloadavg()[0]
-    before = resource.getrusage(resource.RUSAGE_CHILDREN)
-    start = time.perf_counter()
-    proc = subprocess.run([COURSE_RL, *args], capture_output=True, text=True, cwd=ROOT, env=CHILD_ENV)
-    wall = time.perf_counter() - start
-    after = resource.getrusage(resource.RUSAGE_CHILDREN)
-    if proc.returncode != 0:
-        raise SystemExit(f"course-rl {' '.join(args)} failed (exit {proc.returncode}):\n{proc.stderr[-2000:]}")
-    return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime), load
-
+from timing import timed, warm_up  # (benchmarks/timing.py: the script's folder is on the path)
 
 def main() -> None:
     from course_rl.demos.cli import declared_demos
@@ -52,7 +30,7 @@ def main() -> None:
     chosen = args.demos or names
     commands = {"(start-up: demo --help)": ["demo", "--help"],
                 **{name: ["demo", name, "--impl", "solutions"] for name in chosen}}
-    subprocess.run([COURSE_RL, "demo", "--help"], capture_output=True, cwd=ROOT, env=CHILD_ENV)  # bytecode cache
+    warm_up(["demo", "--help"])
     runs: dict[str, list[tuple[float, float, float]]] = {name: [] for name in commands}
     for r in range(args.rounds):
         for name, command in commands.items():

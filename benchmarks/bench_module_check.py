@@ -24,31 +24,9 @@ from __future__ import annotations
 
 import argparse
 import os
-import resource
 import statistics
-import subprocess
-import sys
-import time
-from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-COURSE_RL = str(Path(sys.executable).with_name("course-rl"))
-CHILD_ENV = {key: value for key, value in os.environ.items() if key != "PYTHONDONTWRITEBYTECODE"}
-
-
-def timed(args: list[str]) -> tuple[float, float, float]:
-    """(wall s, CPU s of the children, load average before) of one ``course-rl`` run."""
-    load = os.getloadavg()[0]
-    before = resource.getrusage(resource.RUSAGE_CHILDREN)
-    start = time.perf_counter()
-    proc = subprocess.run([COURSE_RL, *args], capture_output=True, text=True, cwd=ROOT, env=CHILD_ENV)
-    wall = time.perf_counter() - start
-    after = resource.getrusage(resource.RUSAGE_CHILDREN)
-    if proc.returncode != 0:
-        raise SystemExit(f"course-rl {' '.join(args)} failed:\n{proc.stdout}{proc.stderr}")
-    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
-    return wall, cpu, load
-
+from timing import timed, warm_up  # (benchmarks/timing.py: the script's folder is on the path)
 
 def main() -> None:
     from course_rl.registry import MODULES
@@ -60,8 +38,7 @@ def main() -> None:
     others = [m for m in MODULES if m != args.module]
     if "PYTHONDONTWRITEBYTECODE" in os.environ:
         print("(PYTHONDONTWRITEBYTECODE is set here: left out of the children's environment, as a student's has it)")
-    subprocess.run([COURSE_RL, "check", "dp", "--path", "solutions", "-q"], capture_output=True, cwd=ROOT,
-                   env=CHILD_ENV)  # (writes the bytecode cache once, outside the figures)
+    warm_up(["check", "dp", "--path", "solutions", "-q"])
     commands = {"all": ["check", "--path", "solutions", "-q"],
                 "all --jobs 1": ["check", "--path", "solutions", "-q", "--jobs", "1"],
                 "without": ["check", *others, "--path", "solutions", "-q"],
