@@ -187,6 +187,11 @@ def test_the_committed_expected_data_stands_in_for_the_builder_only_when_its_sou
 
     from autograder import feedback
 
+    # The record as committed, with the versions installed here (CI and Python 3.10 may have other releases than
+    # the record's, which alone makes the data live: the last loop below).
+    recorded = {**feedback._recorded_sources(), "versions": feedback.library_versions()}
+    monkeypatch.setattr(feedback, "_recorded_sources", lambda: recorded)
+    feedback._shared_sources_are_current.cache_clear()
     real = importlib.import_module("autograder.tests.test_dp")
     key = "dp::test_backup_fixed"
     committed = feedback.decode(feedback._committed_data()[key])
@@ -200,7 +205,6 @@ def test_the_committed_expected_data_stands_in_for_the_builder_only_when_its_sou
     assert not feedback.committed_data_is_current(edited.__file__)
     assert feedback.expected_for(edited, "test_backup_fixed") == "built live"
 
-    recorded = feedback._recorded_sources()
     for changed in ({**recorded, "versions": {**recorded["versions"], "numpy": "0.0"}},
                     {**recorded, "modules": {**recorded["modules"], "course_rl.mdp": "0" * 16}},
                     {}):
