@@ -1179,3 +1179,36 @@ def count():
         call_batch(dp, "counted", _batch([(1,)]), stop=3)
     with pytest.raises(protocol.ProtocolError, match="malformed batch stop predicate"):
         StopPredicate("runs_student_code", 1)  # only the predicates the worker knows by name
+
+
+def test_a_grading_session_loads_no_installed_pytest_plugin(tmp_path):
+    """An installed third-party pytest plugin (an entry point in group pytest11) is loaded by a plain pytest run but
+    not by check's two sessions nor by grade's (run.no_plugin_autoload): it could slow every check, or reorder and
+    reseed the tests."""
+    import os
+    import shutil
+
+    site = tmp_path / "site"
+    (site / "nosy_plugin-1.0.dist-info").mkdir(parents=True)
+    (site / "nosy_plugin-1.0.dist-info" / "METADATA").write_text("Metadata-Version: 2.1\nName: nosy-plugin\n"
+                                                                   "Version: 1.0\n")
+    (site / "nosy_plugin-1.0.dist-info" / "entry_points.txt").write_text("[pytest11]\nnosy = nosy_plugin\n")
+    marker = tmp_path / "loaded"
+    (site / "nosy_plugin.py").write_text(f"open({str(marker)!r}, 'a').write('loaded\\n')\n")
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(site), *filter(None, [os.environ.get("PYTHONPATH")])])}
+    env.pop("PYTEST_DISABLE_PLUGIN_AUTOLOAD", None)
+    plain = subprocess.run([sys.executable, "-m", "pytest", "--co", "-q", str(TOY_TESTS), "-p", "no:cacheprovider"],
+                           capture_output=True, text=True, timeout=300, env=env, cwd=tmp_path)
+    assert marker.exists(), (plain.stdout, plain.stderr)  # the fake plugin is real: plain pytest loads it
+    marker.unlink()
+    suite = tmp_path / "tests"
+    suite.mkdir()
+    shutil.copy(TOY_TESTS / "test_dp.py", suite / "test_dp.py")
+    shutil.copy(TOY_TESTS / "test_dp.py", suite / "test_td.py")  # two modules: check runs two sessions
+    correct = _impl(tmp_path, "correct")
+    for command in (["check", "--path", str(correct), "--tests", str(suite), "--jobs", "2"],
+                    ["grade", str(correct), "--tests", str(suite)]):
+        run = subprocess.run([sys.executable, "-m", "course_rl.cli", *command], capture_output=True, text=True,
+                             timeout=300, env=env)
+        assert run.returncode == 0, (command, run.stdout, run.stderr)
+        assert not marker.exists(), f"{command[0]} loaded an installed pytest plugin"

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import os
 import signal
 import sys
 import threading
@@ -62,6 +63,28 @@ def signals_ignored():
     finally:
         for number, handler in previous.items():
             signal.signal(number, handler)
+
+
+@contextlib.contextmanager
+def no_plugin_autoload():
+    """While inside, pytest loads no plugin through entry points: a grading session has the harness's only.
+
+    An installed third-party plugin (hypothesis, anyio, pytest-randomly: any
+    a course's or instructor's environment happens to hold) would otherwise
+    load into every grading session: about 0.5 s of each ``check`` here, and
+    one that reorders tests or reseeds generators could change a verdict.
+    ``PYTEST_DISABLE_PLUGIN_AUTOLOAD`` works with every pytest the package
+    accepts (the command-line flag is pytest 8.4+).
+    """
+    previous = os.environ.get("PYTEST_DISABLE_PLUGIN_AUTOLOAD")
+    os.environ["PYTEST_DISABLE_PLUGIN_AUTOLOAD"] = "1"
+    try:
+        yield
+    finally:
+        if previous is None:
+            os.environ.pop("PYTEST_DISABLE_PLUGIN_AUTOLOAD", None)
+        else:
+            os.environ["PYTEST_DISABLE_PLUGIN_AUTOLOAD"] = previous
 
 
 def default_tests_dir() -> Path:
@@ -118,7 +141,7 @@ def run_session(tests_dir, impl_dir, *, modules=None, seed=None, time_limit=None
     session = GradingSession(context=context)
     args = pytest_arguments(tests_dir, impl_dir, modules=modules, seed=seed, time_limit=time_limit,
                             submission_limit=submission_limit, import_limit=import_limit, protect=protect)
-    with stop_signals_interrupt():
+    with stop_signals_interrupt(), no_plugin_autoload():
         code = pytest.main(args, plugins=[session, *plugins])
     if session.results is None:
         return {"version": 1, "final": False, "tests": [], "execution_time": 0.0, "isolation": "",
@@ -145,7 +168,7 @@ def main(argv=None) -> int:
     import pytest
 
     # SIGTERM is the orchestrator's time-out or interruption: end the session, kill the workers, write results.
-    with stop_signals_interrupt():
+    with stop_signals_interrupt(), no_plugin_autoload():
         code = pytest.main(pytest_arguments(
             args.tests, args.impl, args.results, modules=args.modules.split(",") if args.modules else None,
             seed=args.seed, time_limit=args.time_limit, submission_limit=args.submission_time_limit,
