@@ -204,19 +204,23 @@ class SideSession:
         self.results, self.progress = self.folder / "results.json", self.folder / "progress.jsonl"
         self.log = self.folder / "grader.log"
         command = [sys.executable, *(["-S"] if sys.flags.no_site else []), "-m", "autograder.harness.run",
-                   "--tests", str(tests_dir), "--impl", str(impl_dir), "--results", str(self.results),
+                   "--tests", str(Path(tests_dir).resolve()), "--impl", str(Path(impl_dir).resolve()),
+                   "--results", str(self.results),
                    "--progress", str(self.progress), "--modules", ",".join(modules), "--protect", str(self.folder)]
         if seed is not None:
             command += ["--seed", str(seed)]
         if time_limit is not None:
             command += ["--time-limit", str(time_limit)]
-        env = dict(os.environ)  # the same autograder and course_rl as this process, however they were found
+        # The same autograder and course_rl as this process, however they were found: ``-m`` puts the child's
+        # working directory first on its path, so it runs in the folder holding them (from a handout folder, an
+        # installed course-rl would otherwise import the handout's copies and collect the installed tests).
+        env = dict(os.environ)
         package_root = str(Path(autograder.__file__).resolve().parents[1])
         env["PYTHONPATH"] = os.pathsep.join([package_root, *filter(None, [env.get("PYTHONPATH")])])
         self.started = time.monotonic()
         with open(self.log, "wb") as log:
             self.process = subprocess.Popen(command, stdin=subprocess.DEVNULL, stdout=log, stderr=log, env=env,
-                                            start_new_session=True)
+                                            cwd=package_root, start_new_session=True)
         self._read = 0
 
     def finish(self, live: LiveReport | None) -> dict:

@@ -171,3 +171,22 @@ def test_at_a_terminal_the_second_sessions_running_test_ticks_and_ctrl_c_ends_bo
     assert dp_verdict < td_running < text.index("Interrupted:")
     assert "FAIL  0/2  td: values sums the rewards of each state (td copy)" in text
     assert "not finished: grading stopped during this test" in text[td_running:]
+
+
+def test_the_second_session_imports_the_grader_this_process_runs_even_from_a_handout_folder(tmp_path):
+    """``course-rl check`` (the installed command) run inside a student handout: this process imports the installed
+    autograder, and so must the second session (``-m`` puts its working directory first on its path: from the
+    handout folder it imported the handout's copies and collected nothing it could match, pytest's "import file
+    mismatch"; .ci/release-check found it)."""
+    handout = tmp_path / "handout"
+    made = subprocess.run([str(Path(sys.executable).with_name("course-rl")), "handout", str(handout), "--modules",
+                           "dp,td"], capture_output=True, text=True, timeout=300, cwd=HERE.parent)
+    assert made.returncode == 0, made.stderr
+    solutions = tmp_path / "mine"
+    solutions.mkdir()
+    for module in ("dp", "td"):
+        shutil.copy(HERE.parent / "solutions" / f"{module}.py", solutions / f"{module}.py")
+    run = subprocess.run([str(Path(sys.executable).with_name("course-rl")), "check", "dp", "td", "--path",
+                          str(solutions), "--jobs", "2", "-q"], capture_output=True, text=True, timeout=300, cwd=handout)
+    assert run.returncode == 0, (run.stdout, run.stderr)
+    assert "dp: 20/20 points" in run.stdout and "td: 20/20 points" in run.stdout  # the installed (course) tests
