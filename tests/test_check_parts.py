@@ -187,6 +187,7 @@ def test_the_second_session_imports_the_grader_this_process_runs_even_from_a_han
     for module in ("dp", "td"):
         shutil.copy(HERE.parent / "solutions" / f"{module}.py", solutions / f"{module}.py")
     run = subprocess.run([str(Path(sys.executable).with_name("course-rl")), "check", "dp", "td", "--path",
-                          str(solutions), "--jobs", "2", "-q"], capture_output=True, text=True, timeout=300, cwd=handout)
+                          str(solutions), "--jobs", "2", "-q"], capture_output=True, text=True, timeout=300,
+                         cwd=handout)
     assert run.returncode == 0, (run.stdout, run.stderr)
     assert "dp: 20/20 points" in run.stdout and "td: 20/20 points" in run.stdout  # the installed (course) tests

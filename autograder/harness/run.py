@@ -28,6 +28,19 @@ STOP_SIGNALS = (signal.SIGTERM, signal.SIGHUP)
 
 
 @contextlib.contextmanager
+def _handling(numbers, handler):
+    """While inside, ``handler`` handles the signals ``numbers`` (in the main thread only: elsewhere none can)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = {number: signal.signal(number, handler) for number in numbers}
+    try:
+        yield
+    finally:
+        for number, old in previous.items():
+            signal.signal(number, old)
+
+
 def stop_signals_interrupt():
     """While inside, SIGTERM and SIGHUP raise KeyboardInterrupt, as Ctrl-C does.
 
@@ -38,31 +51,15 @@ def stop_signals_interrupt():
     leaves a worker running or a ``course-rl-grading-*`` folder behind.
     Outside the main thread (where signals cannot be handled) it does nothing.
     """
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-
     def interrupt(signum, frame):
         raise KeyboardInterrupt(f"stopped by {signal.Signals(signum).name}")
 
-    previous = {number: signal.signal(number, interrupt) for number in STOP_SIGNALS}
-    try:
-        yield
-    finally:
-        for number, handler in previous.items():
-            signal.signal(number, handler)
+    return _handling(STOP_SIGNALS, interrupt)
 
 
-@contextlib.contextmanager
 def signals_ignored():
     """While inside, Ctrl-C and the stop signals are ignored: a clean-up that a second signal must not cut short."""
-    numbers = (signal.SIGINT, *STOP_SIGNALS) if threading.current_thread() is threading.main_thread() else ()
-    previous = {number: signal.signal(number, signal.SIG_IGN) for number in numbers}
-    try:
-        yield
-    finally:
-        for number, handler in previous.items():
-            signal.signal(number, handler)
+    return _handling((signal.SIGINT, *STOP_SIGNALS), signal.SIG_IGN)
 
 
 @contextlib.contextmanager
