@@ -277,13 +277,10 @@ class SideSession:
 
     def _record(self) -> dict:
         """Its results file; if it ended without its final record, its unfinished tests as grader errors."""
-        try:
-            data = json.loads(self.results.read_text(encoding="utf-8"))
-        except (OSError, ValueError):
-            data = None
-        if isinstance(data, dict) and data.get("final") and isinstance(data.get("tests"), list):
-            return data
-        tests = data.get("tests", []) if isinstance(data, dict) else []
+        final, data = results.read_record(self.results)
+        if final is not None:
+            return final
+        tests = data.get("tests", []) if data is not None else []
         reason = (f"grader error (not your fault): the grading process of {', '.join(self.modules)} stopped "
                   f"unexpectedly (exit status {self.process.returncode}); this test was not graded")
         result = results.failed_grading(tests, reason, time.monotonic() - self.started)

@@ -345,15 +345,10 @@ def _stop(process: subprocess.Popen) -> None:
 
 
 def _collect(job: Job, timed_out: bool) -> dict:
-    path = job.folder / "results.json"
-    data = None
-    try:
-        data = json.loads(path.read_text())
-    except (OSError, ValueError):
-        pass
-    if isinstance(data, dict) and data.get("final") and isinstance(data.get("tests"), list):
-        return data
-    tests = data.get("tests", []) if isinstance(data, dict) else []
+    final, data = results.read_record(job.folder / "results.json")
+    if final is not None:
+        return final
+    tests = data.get("tests", []) if data is not None else []
     if timed_out:
         reason = "not run: grading of this submission did not finish in time and was stopped"
     else:

@@ -37,6 +37,25 @@ def two_module_suite(folder: Path, td_time_limit: float | None = None) -> Path:
     return folder
 
 
+def read_terminal(leader: int, seconds: float, watch=None) -> str:
+    """What a command wrote to the pty whose ``leader`` end this is, until it closed it (or ``seconds``); closes
+    ``leader``.  ``watch(text so far)`` is called after each chunk (to act on what is shown)."""
+    seen = b""
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline:
+        try:
+            chunk = os.read(leader, 4096)
+        except OSError:  # EIO: the command ended and closed the terminal
+            break
+        if not chunk:
+            break
+        seen += chunk
+        if watch is not None:
+            watch(seen.decode("utf-8", "replace"))
+    os.close(leader)
+    return seen.decode("utf-8", "replace")
+
+
 def _check(*args: str, cwd: Path | None = None, timeout: float = 300) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "course_rl.cli", "check", *args], capture_output=True, text=True,
                           cwd=cwd, timeout=timeout)
@@ -147,24 +166,16 @@ def test_at_a_terminal_the_second_sessions_running_test_ticks_and_ctrl_c_ends_bo
                                 str(suite), "--jobs", "2"], stdin=follower, stdout=follower, stderr=follower,
                                close_fds=True, preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     os.close(follower)
-    seen = b""
-    ticking = re.compile(rb"td: values sums the rewards of each state \(td copy\)\s+\(running [1-9][0-9]* s\)")
-    interrupted = False
-    deadline = time.monotonic() + 240
-    while time.monotonic() < deadline:
-        try:
-            chunk = os.read(leader, 4096)
-        except OSError:  # EIO: the command ended and closed the terminal
-            break
-        if not chunk:
-            break
-        seen += chunk
+    ticking = re.compile(r"td: values sums the rewards of each state \(td copy\)\s+\(running [1-9][0-9]* s\)")
+    interrupted = []
+
+    def ctrl_c_once_ticking(seen: str) -> None:
         if not interrupted and ticking.search(seen):
             process.send_signal(signal.SIGINT)
-            interrupted = True
+            interrupted.append(True)
+
+    text = read_terminal(leader, 240, watch=ctrl_c_once_ticking)
     process.wait(timeout=60)
-    os.close(leader)
-    text = seen.decode("utf-8", "replace")
     assert interrupted and process.returncode == 130, text
     dp_verdict = text.index("FAIL  0/2  dp: values")
     td_running = text.index("....  td: values sums the rewards of each state (td copy)")

@@ -202,19 +202,10 @@ def test_check_at_a_terminal_shows_the_running_test_while_it_runs(tmp_path, mark
                                 str(TOY_TESTS), "--time-limit", "4"], stdin=follower, stdout=follower,
                                stderr=follower, close_fds=True)
     os.close(follower)
-    seen = b""
-    deadline = time.monotonic() + 120
-    while time.monotonic() < deadline:
-        try:
-            chunk = os.read(leader, 4096)
-        except OSError:  # EIO: the command ended and closed the terminal
-            break
-        if not chunk:
-            break
-        seen += chunk
+    from test_check_parts import read_terminal
+
+    text = read_terminal(leader, 120)
     process.wait(timeout=60)
-    os.close(leader)
-    text = seen.decode("utf-8", "replace")
     assert "PASS  1/1  dp: add returns the sum" in text
     assert "....  dp: values sums the rewards of each state" in text
     assert "(running 2 s)" in text  # refreshed while the student's code hangs, not silence

@@ -220,6 +220,22 @@ def feedback_text(gradescope: dict, title: str = "") -> str:
     return printable("\n".join(lines)) + "\n"
 
 
+def read_record(path: Path) -> tuple[dict | None, dict | None]:
+    """A grading process's ``--grading-results`` file: (the final record or None, whatever record it holds or None).
+
+    The file is written once the tests are collected (not final) and again at
+    the end (final); a process killed or crashed mid-way leaves the first.
+    """
+    try:
+        data = json.loads(Path(path).read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None, None
+    if not isinstance(data, dict):
+        return None, None
+    final = data if data.get("final") and isinstance(data.get("tests"), list) else None
+    return final, data
+
+
 def failed_grading(tests: list[dict], reason: str, execution_time: float = 0.0) -> dict:
     """The internal record when grading itself did not finish: every test not run fails with ``reason``."""
     fixed = []
